@@ -1,0 +1,1 @@
+"""Trifocal-tensor geometry as an HTTP service (see SPEC.md)."""
