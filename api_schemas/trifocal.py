@@ -1,0 +1,315 @@
+"""POST /v1/trifocal/*: three cameras and their trifocal tensor (sections 5-6, SPEC §2)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import ConfigDict, Field
+
+from ._types import (
+    BATCH_NOTE,
+    MAX_BATCH_ITEMS,
+    THREE_CAMERAS,
+    Double,
+    ImageVectors,
+    Matrix3x3,
+    NullableVec3,
+    RequestModel,
+    ResponseModel,
+    Tensor3,
+    ThreeCameras,
+    Vec3,
+)
+from .diagnostics import Diagnostics, TransferDegeneracy
+from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
+
+# Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
+# tensors, and bound on each normalised residual.
+DEFAULT_TOLERANCE = 1e-6
+
+TENSOR_DESCRIPTION = (
+    "Trifocal tensor T, 3x3x3, indexed T[n][u][v] = entry (u, v) of the paper's matrix "
+    "G^(n+1), for view i with views (j, k); default (i, j, k) = (1, 2, 3). Homogeneous: "
+    "any non-zero scale, sign included, is the same tensor."
+)
+Tolerance = Annotated[
+    float,
+    Field(
+        gt=0,
+        le=1,
+        allow_inf_nan=False,
+        json_schema_extra={"format": "double"},
+        description="Tolerance on the relative distance to the manifold and on each "
+        "normalised residual (residuals are evaluated on T / ||T||_F).",
+    ),
+]
+
+
+# ---------------------------------------------------------------- from-cameras
+
+
+class TrifocalFromCamerasRequest(RequestModel):
+    """Three cameras, and the view the tensor is for."""
+
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"cameras": [P1, P2, P3], "view": 1}]}
+    )
+
+    cameras: ThreeCameras = Field(description=THREE_CAMERAS)
+    view: Literal[1, 2, 3] = Field(
+        default=1,
+        description="View i of the tensor; the other two are taken in cyclic order: "
+        "1 -> (1, 2, 3), 2 -> (2, 3, 1), 3 -> (3, 1, 2).",
+    )
+
+
+class TrifocalEpipoles(ResponseModel):
+    """The six epipoles e_ab: the image in view a of the centre of view b."""
+
+    e12: Vec3 = Field(alias="12", description="e_12, image of C_2 in view 1.")
+    e13: Vec3 = Field(alias="13", description="e_13, image of C_3 in view 1.")
+    e21: Vec3 = Field(alias="21", description="e_21, image of C_1 in view 2.")
+    e23: Vec3 = Field(alias="23", description="e_23, image of C_3 in view 2.")
+    e31: Vec3 = Field(alias="31", description="e_31, image of C_1 in view 3.")
+    e32: Vec3 = Field(alias="32", description="e_32, image of C_2 in view 3.")
+
+
+class TrifocalFundamentals(ResponseModel):
+    """Fundamental matrices F_ab with m_b^T F_ab m_a = 0 (F_ba = F_ab^T)."""
+
+    F12: Matrix3x3 = Field(alias="12", description="F_12, 3x3 row-major: m_2^T F_12 m_1 = 0.")
+    F13: Matrix3x3 = Field(alias="13", description="F_13, 3x3 row-major: m_3^T F_13 m_1 = 0.")
+    F23: Matrix3x3 = Field(alias="23", description="F_23, 3x3 row-major: m_3^T F_23 m_2 = 0.")
+
+
+class TrifocalFromCamerasResponse(ResponseModel):
+    """The tensor of the chosen view, with the two-view objects of the three cameras."""
+
+    tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION + " Computed by eq. 22.")
+    views: Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)] = Field(
+        description="[i, j, k]: the tensor is for view i with views (j, k), 1-based."
+    )
+    epipoles: TrifocalEpipoles
+    fundamentals: TrifocalFundamentals
+    diagnostics: Diagnostics
+
+
+# ---------------------------------------------------------------- check
+
+
+class TensorCheckRequest(RequestModel):
+    """A 3x3x3 array to test for membership of the manifold of trifocal tensors."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+
+    tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+    tolerance: Tolerance = DEFAULT_TOLERANCE
+
+
+class ConstraintFamily(ResponseModel):
+    """One family of polynomial constraints of SPEC §2, evaluated on T / ||T||_F."""
+
+    residuals: list[Double] = Field(
+        description="Normalised residual of each constraint of the family, in the order of "
+        "SPEC §2 (rank 3, epipolar 2, vertical 9, row 9, column 9, extended_rank 10)."
+    )
+    max: Double = Field(description="Largest absolute residual.")
+    satisfied: bool = Field(description="max <= tolerance.")
+
+
+class Constraints(ResponseModel):
+    """Every family of constraints (SPEC §2)."""
+
+    rank: ConstraintFamily = Field(description="det T[n], 3 constraints of degree 3.")
+    epipolar: ConstraintFamily = Field(
+        description="Determinant of the 3 left, then the 3 right, null vectors (degree 6)."
+    )
+    vertical: ConstraintFamily = Field(description="9 vertical constraints (degree 6).")
+    row: ConstraintFamily = Field(description="9 row constraints (degree 6).")
+    column: ConstraintFamily = Field(description="9 column constraints (degree 6).")
+    extended_rank: ConstraintFamily = Field(
+        description="The 10 coefficients of det(l1 T[0] + l2 T[1] + l3 T[2]) (degree 3)."
+    )
+
+
+class TheoremVerdict(ResponseModel):
+    """What one characterisation theorem says about the tensor."""
+
+    satisfied: bool = Field(description="Every constraint the theorem uses is satisfied.")
+    hypotheses_hold: bool = Field(
+        description="The proof's hypotheses hold: each T[n] of rank exactly 2 and each "
+        "triple of null lines of rank exactly 2."
+    )
+    detail: str = Field(description="The verdict and its assumptions, in plain words.")
+
+
+class NearestTensor(ResponseModel):
+    """The nearest trifocal tensor and cameras that produce it."""
+
+    tensor: Tensor3 = Field(description="Nearest trifocal tensor, same scale as the input's "
+                            "unit-norm version. " + TENSOR_DESCRIPTION)
+    cameras: ThreeCameras = Field(description="Witness cameras " + THREE_CAMERAS)
+
+
+class TensorCheckResponse(ResponseModel):
+    """Algebraic and geometric verdicts on one tensor."""
+
+    constraints: Constraints
+    theorem4: TheoremVerdict = Field(description="Theorem 4: rank + epipolar + vertical.")
+    theorem5: TheoremVerdict = Field(description="Theorem 5: extended rank + epipolar.")
+    distance: Double = Field(
+        description="min ||T - T*||_F / ||T||_F over trifocal tensors T* of any scale and "
+        "sign: the sine of the angle to the manifold's cone, in [0, 1]."
+    )
+    nearest: NearestTensor
+    is_trifocal: bool = Field(description="distance <= tolerance.")
+    diagnostics: Diagnostics
+
+
+class TensorCheckBatchRequest(RequestModel):
+    """Many tensors to check with one tolerance; results keep the order."""
+
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-6}]}
+    )
+
+    tensors: Annotated[list[Tensor3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)] = Field(
+        description="Tensors, each " + TENSOR_DESCRIPTION
+    )
+    tolerance: Tolerance = DEFAULT_TOLERANCE
+
+
+class ConstraintSummary(ResponseModel):
+    """One family's verdict without its residuals."""
+
+    max: Double = Field(description="Largest absolute normalised residual of the family.")
+    satisfied: bool = Field(description="max <= tolerance.")
+
+
+class ConstraintSummaries(ResponseModel):
+    """Each family's maximum and verdict (SPEC §2)."""
+
+    rank: ConstraintSummary
+    epipolar: ConstraintSummary
+    vertical: ConstraintSummary
+    row: ConstraintSummary
+    column: ConstraintSummary
+    extended_rank: ConstraintSummary
+
+
+class TensorCheckSummary(ResponseModel):
+    """The verdicts on one tensor of a batch."""
+
+    is_trifocal: bool = Field(description="distance <= tolerance.")
+    distance: Double = Field(description="Relative distance to the manifold, in [0, 1].")
+    constraints: ConstraintSummaries
+    theorem4: TheoremVerdict
+    theorem5: TheoremVerdict
+
+
+class TensorCheckBatchResponse(ResponseModel):
+    """One summary per input tensor, in order."""
+
+    results: list[TensorCheckSummary]
+    diagnostics: Diagnostics
+
+
+# ---------------------------------------------------------------- decompose
+
+
+class TensorDecomposeRequest(RequestModel):
+    """A trifocal tensor to decompose into epipoles, F's and canonical cameras."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+
+    tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+
+
+class DecomposeEpipoles(ResponseModel):
+    """The epipoles read off the tensor (Props. 18-19)."""
+
+    e21: Vec3 = Field(alias="21", description="e_21: common point of the left null lines.")
+    e31: Vec3 = Field(alias="31", description="e_31: common point of the right null lines.")
+
+
+class DecomposeFundamentals(ResponseModel):
+    """Fundamental matrices recovered from the tensor (they satisfy eq. 17)."""
+
+    F12: Matrix3x3 = Field(alias="12", description="F_12, 3x3 row-major: m_2^T F_12 m_1 = 0.")
+    F13: Matrix3x3 = Field(alias="13", description="F_13, 3x3 row-major: m_3^T F_13 m_1 = 0.")
+
+
+class TensorDecomposeResponse(ResponseModel):
+    """Epipoles, fundamental matrices and canonical cameras of the tensor."""
+
+    epipoles: DecomposeEpipoles
+    fundamentals: DecomposeFundamentals
+    cameras: ThreeCameras = Field(
+        description="Canonical cameras P_1 = [I|0], P_2, P_3 (Hartley & Zisserman, Algorithm "
+        "15.1), each 3x4 row-major; their tensor is the input up to scale."
+    )
+    diagnostics: Diagnostics
+
+
+# ---------------------------------------------------------------- transfer
+
+
+class LineTransferRequest(RequestModel):
+    """Lines l_j, l_k seen in views j and k, to transfer to view i (eq. 21)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}]
+        }
+    )
+
+    tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+    lines_j: ImageVectors = Field(
+        description="Image lines of view j, each (a, b, c) with l . m = 0; " + BATCH_NOTE + "."
+    )
+    lines_k: ImageVectors = Field(
+        description="Image lines of view k, parallel to lines_j (same length)."
+    )
+
+
+class LineTransferResponse(ResponseModel):
+    """l_i = (l_j^T T[0] l_k, l_j^T T[1] l_k, l_j^T T[2] l_k) per item."""
+
+    lines_i: list[NullableVec3] = Field(
+        description="Image line in view i per item, or null where undefined (Theorem 1)."
+    )
+    degeneracies: list[TransferDegeneracy | None] = Field(
+        description="Per item: null, or why lines_i is null."
+    )
+    diagnostics: Diagnostics
+
+
+class PointTransferRequest(RequestModel):
+    """Corresponding points of views i and j, to transfer to view k."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}]
+        }
+    )
+
+    tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+    points_i: ImageVectors = Field(
+        description="Image points of view i, each homogeneous (x, y, z); " + BATCH_NOTE + "."
+    )
+    points_j: ImageVectors = Field(
+        description="Corresponding image points of view j, parallel to points_i."
+    )
+
+
+class PointTransferResponse(ResponseModel):
+    """m_k per item, through the line of view j perpendicular to the epipolar line of m_i."""
+
+    points_k: list[NullableVec3] = Field(
+        description="Image point in view k per item, homogeneous (x, y, z), or null where "
+        "undefined."
+    )
+    degeneracies: list[TransferDegeneracy | None] = Field(
+        description="Per item: null, or why points_k is null."
+    )
+    diagnostics: Diagnostics
