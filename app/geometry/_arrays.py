@@ -1,0 +1,109 @@
+"""Validation at the entry, exact power-of-two conditioning, and small shared helpers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError, ZeroVectorError
+
+# numpy arrays of floats or booleans; shapes are stated in each docstring.
+Array = NDArray[Any]
+
+
+def _index_of_first(mask: Any) -> tuple[int, ...] | None:
+    hits = np.argwhere(mask)
+    return tuple(int(i) for i in hits[0]) if hits.size else None
+
+
+def _where(name: str, index: tuple[int, ...] | None) -> str:
+    if not index:
+        return name
+    return name + "".join(f"[{i}]" for i in index)
+
+
+def as_array(x: Any, core: tuple[int, ...], name: str) -> Array:
+    """Return ``x`` as a float64 array whose trailing dimensions are ``core``.
+
+    Raises InvalidInputError when the shape is wrong or an entry is not finite.
+    """
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be an array of numbers of shape (..., "
+                                f"{', '.join(map(str, core))})", field=name) from exc
+    if a.ndim < len(core) or a.shape[a.ndim - len(core):] != core:
+        raise InvalidInputError(
+            f"{name} must have shape (..., {', '.join(map(str, core))}); got {a.shape}",
+            field=name)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        item = bad.reshape(a.shape[:a.ndim - len(core)] + (-1,)).any(axis=-1)
+        index = _index_of_first(item)
+        raise InvalidInputError(f"{_where(name, index)} has a non-finite entry", field=name,
+                                index=index)
+    return a
+
+
+def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> Array:
+    """Scale each item by a power of two so that its largest entry lies in [0.5, 1).
+
+    The scaling is exact in binary floating point, so the result of any homogeneous formula
+    on the conditioned item is the same, up to a positive factor, as on the original, and
+    entries of 1e+-300 neither overflow nor underflow in later products.
+    """
+    axes = tuple(range(a.ndim - ncore, a.ndim))
+    m = np.max(np.abs(a), axis=axes, keepdims=True) if a.size else np.zeros(a.shape)
+    zero = m == 0
+    if zero.any() and not allow_zero:
+        index = _index_of_first(np.asarray(zero.reshape(a.shape[:a.ndim - ncore])))
+        raise ZeroVectorError(f"{_where(name, index)} is zero, which represents no geometric "
+                              "object", field=name, index=index)
+    _, e = np.frexp(np.where(zero, 1.0, m))
+    out: Array = np.ldexp(a, -e)
+    return out
+
+
+def norm(a: Array, ncore: int = 1) -> Array:
+    axes = tuple(range(a.ndim - ncore, a.ndim))
+    out: Array = np.sqrt(np.sum(a * a, axis=axes))
+    return out
+
+
+def unit(a: Array, ncore: int = 1) -> Array:
+    """Divide each item by its Frobenius norm (a positive factor); zero items stay zero."""
+    n = norm(a, ncore)
+    n = n.reshape(n.shape + (1,) * ncore)
+    out: Array = a / np.where(n == 0, 1.0, n)
+    return out
+
+
+def cross(a: Array, b: Array) -> Array:
+    """Cross product over the last axis (faster than np.cross on small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def skew(v: Array) -> Array:
+    """[v]x with [v]x w = v x w, shape (..., 3, 3)."""
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1),
+                     np.stack([-y, x, z], -1)], -2)
+
+
+def det3(m: Array) -> Array:
+    """Determinant of (..., 3, 3) by the rule of Sarrus (exact formula, vectorised)."""
+    out: Array = (m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+                  - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+                  + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0]))
+    return out
+
+
+def det3_cols(a: Array, b: Array, c: Array) -> Array:
+    """d(a, b, c): the determinant of the matrix with columns a, b, c (SPEC §2)."""
+    out: Array = np.sum(a * cross(b, c), axis=-1)
+    return out

@@ -1,0 +1,172 @@
+"""The algebraic equations of the manifold of trifocal tensors (paper 5.4-5.5; SPEC §2).
+
+Every family is evaluated on T / ||T||_F, and reported as absolute values, so that a verdict
+does not change when T is multiplied by any non-zero number (the degree-3 families change
+sign with T; the null vectors of the epipolar family have no sign of their own).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._arrays import Array, det3, det3_cols
+from .decompose import null_lines
+
+UNORDERED = ((0, 1), (0, 2), (1, 2))
+FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
+FAMILY_SIZES = {"rank": 3, "epipolar": 2, "vertical": 9, "row": 9, "column": 9,
+                "extended_rank": 10}
+# Monomials of det(l1 T[0] + l2 T[1] + l3 T[2]) in the order of the extended rank residuals:
+# the three cubes (the rank constraints), then eqs. 29-35.
+EXTENDED_MONOMIALS = ((0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 0, 1), (0, 0, 2), (1, 1, 0),
+                      (1, 1, 2), (2, 2, 0), (2, 2, 1), (0, 1, 2))
+# A slice or a triple of null lines has rank exactly 2 when its second singular value exceeds
+# this fraction of its first (the hypotheses of Theorems 4 and 5).
+HYPOTHESIS_TOL = 1e-6
+DEFAULT_TOLERANCE = 1e-8
+
+
+def q_expression(l1: Array, l2: Array, l3: Array, l4: Array) -> Array:
+    """``Q = d(l1,l3,l4) d(l1,l2,l4) - d(l2,l3,l4) d(l1,l2,l3)`` (eqs. 24-25)."""
+    out: Array = (det3_cols(l1, l3, l4) * det3_cols(l1, l2, l4)
+                  - det3_cols(l2, l3, l4) * det3_cols(l1, l2, l3))
+    return out
+
+
+def rank_residuals(T: Array) -> Array:
+    """``det T[n]``, n = 0, 1, 2 (Prop. 21). (..., 3, 3, 3) -> (..., 3)."""
+    return det3(T)
+
+
+def epipolar_residuals(T: Array) -> Array:
+    """d of the three unit left null vectors, then of the three right ones (Prop. 21)."""
+    nl = null_lines(T)
+    return np.stack([det3(nl.left), det3(nl.right)], axis=-1)
+
+
+def vertical_residuals(T: Array) -> Array:
+    """For (k2,l2), (k3,l3) in UNORDERED: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3])."""
+    V = np.moveaxis(T, -3, -1)  # V[u, v] = T[:, u, v]
+    return np.stack([q_expression(V[..., k2, k3, :], V[..., l2, k3, :], V[..., k2, l3, :],
+                                  V[..., l2, l3, :])
+                     for k2, l2 in UNORDERED for k3, l3 in UNORDERED], axis=-1)
+
+
+def row_residuals(T: Array) -> Array:
+    """For (k1,l1), (k3,l3): Q(T[k1,:,k3], T[l1,:,k3], T[k1,:,l3], T[l1,:,l3]) (Theorem 3)."""
+    R = np.moveaxis(T, -2, -1)  # R[n, v] = T[n, :, v]
+    return np.stack([q_expression(R[..., k1, k3, :], R[..., l1, k3, :], R[..., k1, l3, :],
+                                  R[..., l1, l3, :])
+                     for k1, l1 in UNORDERED for k3, l3 in UNORDERED], axis=-1)
+
+
+def column_residuals(T: Array) -> Array:
+    """For (k1,l1), (k2,l2): Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (Theorem 3)."""
+    return np.stack([q_expression(T[..., k1, k2, :], T[..., l1, k2, :], T[..., k1, l2, :],
+                                  T[..., l1, l2, :])
+                     for k1, l1 in UNORDERED for k2, l2 in UNORDERED], axis=-1)
+
+
+def extended_rank_residuals(T: Array) -> Array:
+    """The 10 coefficients of ``det(l1 T[0] + l2 T[1] + l3 T[2])`` (Prop. 22, eqs. 29-35).
+
+    The determinant is multilinear in the columns, so with D[a,b,c] = d(T[a][:,0], T[b][:,1],
+    T[c][:,2]) the coefficient of a monomial is the sum of D over the distinct orderings of
+    its factors.
+    """
+    c0, c1, c2 = T[..., :, :, 0], T[..., :, :, 1], T[..., :, :, 2]   # (..., 3 [n], 3)
+    D = det3_cols(c0[..., :, None, None, :], c1[..., None, :, None, :],
+                  c2[..., None, None, :, :])                          # (..., 3, 3, 3)
+    out = []
+    for mono in EXTENDED_MONOMIALS:
+        perms = {(mono[p[0]], mono[p[1]], mono[p[2]])
+                 for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))}
+        out.append(sum(D[..., a, b, c] for a, b, c in sorted(perms)))
+    return np.stack(out, axis=-1)
+
+
+_EVALUATORS = {"rank": rank_residuals, "epipolar": epipolar_residuals,
+               "vertical": vertical_residuals, "row": row_residuals,
+               "column": column_residuals, "extended_rank": extended_rank_residuals}
+
+
+def constraint_residuals(T: Array) -> dict[str, Array]:
+    """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3)."""
+    return {name: np.abs(f(T)) for name, f in _EVALUATORS.items()}
+
+
+@dataclass(frozen=True)
+class Theorem:
+    satisfied: Array        # its equations hold within the tolerance
+    hypotheses_hold: Array  # each T[n] of rank exactly 2, each triple of null lines too
+    certified: Array        # satisfied and hypotheses_hold: the theorem proves T trifocal
+
+
+@dataclass(frozen=True)
+class AlgebraicCheck:
+    residuals: dict[str, Array]   # family -> (..., count)
+    max: dict[str, Array]         # family -> (...)
+    satisfied: dict[str, Array]   # family -> (...)
+    slice_rank_two: Array         # (..., 3): T[n] has rank >= 2
+    null_lines_rank_two: Array    # (..., 2): left, right triples have rank >= 2
+    theorem4: Theorem
+    theorem5: Theorem
+    tolerance: float
+
+
+def _second_ratio(m: Array) -> Array:
+    s = np.linalg.svd(m, compute_uv=False)
+    out: Array = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
+    return out
+
+
+def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE) -> AlgebraicCheck:
+    """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
+    residuals = constraint_residuals(T)
+    mx = {k: np.max(v, axis=-1) for k, v in residuals.items()}
+    ok = {k: v <= tolerance for k, v in mx.items()}
+    nl = null_lines(T)
+    slice_two = nl.singular[..., 1] > HYPOTHESIS_TOL * nl.singular[..., 0]
+    lines_two = np.stack([_second_ratio(nl.left), _second_ratio(nl.right)], -1) > HYPOTHESIS_TOL
+    hyp = np.asarray(slice_two.all(axis=-1) & lines_two.all(axis=-1))
+    eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
+    eq5 = ok["extended_rank"] & ok["epipolar"]
+    return AlgebraicCheck(residuals=residuals, max=mx, satisfied=ok, slice_rank_two=slice_two,
+                          null_lines_rank_two=lines_two,
+                          theorem4=Theorem(eq4, hyp, eq4 & hyp),
+                          theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = ()) -> str:
+    """Plain words for the verdict of Theorem 4 or 5 on one item of a check."""
+    families = ("rank", "epipolar", "vertical") if number == 4 else ("extended_rank",
+                                                                      "epipolar")
+    thm = check.theorem4 if number == 4 else check.theorem5
+    failing = [f"{f.replace('_', ' ')} (max {_fmt(float(check.max[f][index]))})"
+               for f in families if not bool(check.satisfied[f][index])]
+    problems = []
+    rank_one = [str(n) for n in range(3) if not bool(check.slice_rank_two[index + (n,)])]
+    if rank_one:
+        problems.append("T[" + "], T[".join(rank_one) + "] of rank below 2")
+    sides = [s for s, b in zip(("left", "right"), check.null_lines_rank_two[index], strict=True)
+             if not bool(b)]
+    if sides:
+        problems.append(" and ".join(sides) + " null lines of rank below 2")
+    names = " + ".join(f.replace("_", " ") for f in families)
+    if failing:
+        text = f"Theorem {number} ({names}): not satisfied; failing: {', '.join(failing)}"
+    else:
+        text = f"Theorem {number} ({names}): all equations hold within {_fmt(check.tolerance)}"
+    if problems:
+        text += ("; hypotheses fail (" + "; ".join(problems) + ")"
+                 + (", so the theorem does not certify this tensor" if bool(thm.satisfied[index])
+                    else ""))
+    elif bool(thm.satisfied[index]):
+        text += "; hypotheses hold (each T[n] and each triple of null lines of rank 2): trifocal"
+    return text

@@ -1,0 +1,306 @@
+"""One entry point per service operation: validate, compute, and describe what was met.
+
+These are what the HTTP routers call. Each validates its raw input once, computes with the
+modules of this package, and returns arrays together with ``Diagnostics`` in plain data, so
+that the HTTP layer only translates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import camera as cam
+from . import lines as pl
+from ._arrays import Array, as_array, condition, norm, unit
+from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
+from .decompose import Decomposition, decompose, tensors_of_other_views
+from .errors import DEGENERACY_NAMES, DegenerateConfigurationError
+from .manifold import Projection, nearest_trifocal
+from .transfer import Transfer, epipolar_transfer, transfer_lines, transfer_points
+from .trifocal import ThreeViews, trifocal_from_cameras, validate_tensor, validate_vectors
+from .two_view import centres_coincide, epipoles_from_cameras, fundamental_from_cameras
+
+PAIR_NAMES = ("(1, 2)", "(1, 3)", "(2, 3)")
+
+
+@dataclass
+class Diagnostics:
+    """What a response says besides its result: condition numbers, degenerate cases, warnings."""
+
+    condition: dict[str, float] = field(default_factory=dict)
+    degeneracies: list[dict[str, str]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def degenerate(self, code: str, detail: str) -> None:
+        self.degeneracies.append({"code": code, "name": DEGENERACY_NAMES.get(code, code),
+                                  "detail": detail})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"condition": self.condition, "degeneracies": self.degeneracies,
+                "warnings": self.warnings}
+
+
+def _cond(x: Array) -> float:
+    return float(np.max(x)) if np.size(x) else 1.0
+
+
+# --- one camera -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CameraAnalysis:
+    center: Array           # (4,)
+    planes: Array           # (3, 4)
+    rays: Array             # (3, 6)
+    line_projection: Array  # (3, 6)
+    is_affine: bool
+    diagnostics: Diagnostics
+
+
+def analyze_camera(camera: Any) -> CameraAnalysis:
+    P = cam.validate_cameras(camera, "camera")
+    d = Diagnostics(condition={"camera": float(cam.condition_number(P))})
+    affine = bool(cam.is_affine(P))
+    if d.condition["camera"] > 1e8:
+        d.warnings.append("the camera is ill-conditioned (sigma_1/sigma_3 > 1e8)")
+    return CameraAnalysis(center=unit(cam.optical_centre(P)), planes=unit(P),
+                          rays=unit(cam.projection_rays(P)),
+                          line_projection=unit(cam.line_projection_matrix(P), 2),
+                          is_affine=affine, diagnostics=d)
+
+
+# --- lines of P^3 ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LineResult:
+    line: Array
+    diagnostics: Diagnostics
+
+
+def _points4(x: Any, name: str) -> Array:
+    return unit(condition(as_array(x, (4,), name), 1, name))
+
+
+def join_points(a: Any, b: Any) -> LineResult:
+    """The line through two points of P^3 (section 2)."""
+    A, B = _points4(a, "a"), _points4(b, "b")
+    line = pl.join(A, B)
+    if np.all(norm(line) <= 1e-12):
+        raise DegenerateConfigurationError("the points a and b coincide: their join is not a "
+                                           "line", code="coincident_points")
+    return LineResult(unit(line), Diagnostics(condition={"sine_of_angle": float(norm(line))}))
+
+
+def meet_planes(a: Any, b: Any) -> LineResult:
+    """The line common to two planes of P^3 (section 2)."""
+    A, B = _points4(a, "a"), _points4(b, "b")
+    line = pl.meet(A, B)
+    if np.all(norm(line) <= 1e-12):
+        raise DegenerateConfigurationError("the planes a and b coincide: their meet is not a "
+                                           "line", code="coincident_planes")
+    return LineResult(unit(line), Diagnostics(condition={"sine_of_angle": float(norm(line))}))
+
+
+@dataclass(frozen=True)
+class InnerResult:
+    value: float      # [L|L'] / (|L| |L'|)
+    coplanar: bool
+    is_line: tuple[bool, bool]
+    diagnostics: Diagnostics
+
+
+def inner_product(a: Any, b: Any, tol: float = 1e-10) -> InnerResult:
+    """``[L|L']`` of eq. 4 on unit 6-vectors, coplanarity (Prop. 5) and Prop. 1 for each."""
+    A = unit(condition(as_array(a, (6,), "a"), 1, "a"))
+    B = unit(condition(as_array(b, (6,), "b"), 1, "b"))
+    d = Diagnostics()
+    flags = (bool(pl.is_line(A, tol)), bool(pl.is_line(B, tol)))
+    for name, ok in zip("ab", flags, strict=True):
+        if not ok:
+            d.warnings.append(f"{name} is not a line ([L|L] != 0, Prop. 1); coplanarity "
+                              "(Prop. 5) is only meaningful for lines")
+    value = float(pl.inner(A, B))
+    return InnerResult(value=value, coplanar=abs(value) <= tol, is_line=flags, diagnostics=d)
+
+
+# --- two cameras ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TwoViews:
+    F: Array
+    e12: Array
+    e21: Array
+    diagnostics: Diagnostics
+
+
+def two_views(cameras: Any) -> TwoViews:
+    """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14) of two cameras (2, 3, 4)."""
+    P = cam.validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras")
+    P1, P2 = P[..., 0, :, :], P[..., 1, :, :]
+    if bool(np.any(centres_coincide(P1, P2))):
+        raise DegenerateConfigurationError(
+            "the optical centres of the two cameras coincide: F vanishes and there are no "
+            "epipoles", code="coincident_centres", field="cameras")
+    e12, e21 = epipoles_from_cameras(P1, P2)
+    F = unit(fundamental_from_cameras(P1, P2), 2)
+    k = cam.condition_number(P)
+    d = Diagnostics(condition={"camera_1": float(k[0]), "camera_2": float(k[1])})
+    if bool(cam.is_affine(P1)) and bool(cam.is_affine(P2)):
+        d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
+                          "2x2 block)")
+    return TwoViews(F=F, e12=unit(e12), e21=unit(e21), diagnostics=d)
+
+
+# --- three cameras --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ThreeViewResult:
+    views: ThreeViews
+    diagnostics: Diagnostics
+
+
+def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostics:
+    d = Diagnostics(condition={f"camera_{n + 1}": float(v.condition[..., n].max())
+                               for n in range(3)})
+    flags = [bool(x) for x in np.asarray(v.coincident).reshape(-1, 3).any(0)]
+    for flag, pair in zip(flags, PAIR_NAMES, strict=True):
+        if flag and refuse_coincident:
+            raise DegenerateConfigurationError(
+                f"the optical centres of the pair {pair} coincide: the general viewpoint "
+                "assumption of section 5.1 fails and the epipoles of that pair are undefined",
+                code="coincident_centres", field="cameras")
+    if bool(np.any(v.collinear)):
+        d.degenerate("collinear_centres", "the three optical centres are collinear: the tensor "
+                     "is still trifocal, but there is no trifocal plane and epipolar transfer "
+                     "always fails")
+    return d
+
+
+def three_views(cameras: Any, view: int = 1) -> ThreeViewResult:
+    """The tensor of a view (eq. 22) with the epipoles and fundamental matrices (3, 3, 4)."""
+    v = trifocal_from_cameras(cameras, view)
+    return ThreeViewResult(v, _triple_diagnostics(v, refuse_coincident=True))
+
+
+# --- membership -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TensorCheck:
+    algebraic: AlgebraicCheck
+    projection: Projection | None
+    is_trifocal: Array          # (...) distance <= tolerance (algebraic when no distance)
+    tolerance: float
+    diagnostics: Diagnostics
+
+    def theorem_detail(self, number: int, index: tuple[int, ...] = ()) -> str:
+        return theorem_detail(self.algebraic, number, index)
+
+
+def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
+                  with_distance: bool = True, deadline: float | None = None,
+                  name: str = "tensor") -> TensorCheck:
+    """The 42 residuals, Theorems 4 and 5, and the distance to the manifold, batched.
+
+    ``is_trifocal`` is ``distance <= tolerance``; without the distance it falls back on
+    Theorem 4 certified (equations and hypotheses).
+    """
+    T = validate_tensor(tensors, name)
+    alg = check_algebraic(T, tolerance)
+    proj = nearest_trifocal(T, deadline=deadline) if with_distance else None
+    is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
+    d = Diagnostics()
+    if proj is not None and not bool(np.all(proj.converged)):
+        n = int(np.sum(~proj.converged))
+        d.warnings.append(f"the distance optimiser did not converge for {n} tensor(s) within "
+                          "its iteration limit; the distance is an upper bound there")
+    rank_one = alg.slice_rank_two.all(-1) if alg.slice_rank_two.ndim else alg.slice_rank_two
+    if not bool(np.all(rank_one)):
+        d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not apply "
+                     "(the distance still decides)")
+    if not bool(np.all(alg.null_lines_rank_two)):
+        d.degenerate("degenerate_null_lines", "a triple of null lines of rank below 2 "
+                     "(Proposition 20): Theorems 4 and 5 do not apply")
+    return TensorCheck(algebraic=alg, projection=proj, is_trifocal=is_tri, tolerance=tolerance,
+                       diagnostics=d)
+
+
+# --- decomposition --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DecompositionResult:
+    decomposition: Decomposition
+    other_views: tuple[Array, Array]   # unit tensors of views 2 and 3
+    diagnostics: Diagnostics
+
+
+def decompose_tensor(tensor: Any) -> DecompositionResult:
+    """Epipoles e21, e31, F_12, F_13, canonical cameras and the other views' tensors."""
+    T = validate_tensor(tensor)
+    dec = decompose(T)
+    d = Diagnostics(condition={"rebuild_error": float(dec.rebuild_error)})
+    if bool(np.any(dec.null.rank_one)):
+        d.degenerate("rank_one_slice", "T[" + "], T[".join(
+            str(n) for n in np.flatnonzero(dec.null.rank_one)) + "] has rank 1; the epipole "
+            "is read off the other null lines (Remark 1)")
+    if dec.rebuild_error > 1e-6:
+        d.warnings.append(f"the tensor is not trifocal: the canonical cameras reproduce it only "
+                          f"to a relative error of {float(dec.rebuild_error):.3g}; "
+                          "/v1/trifocal/check gives the nearest trifocal tensor")
+    return DecompositionResult(dec, tensors_of_other_views(dec.cameras), d)
+
+
+# --- transfer -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TransferResult:
+    transfer: Transfer
+    diagnostics: Diagnostics
+
+
+def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
+    d = Diagnostics(condition={"min_relative_size": float(np.min(t.conditioning))
+                               if t.conditioning.size else 1.0},
+                    warnings=list(t.warnings))
+    for code in sorted({c for c in t.degeneracies() if c is not None}):
+        n = sum(1 for c in t.degeneracies() if c == code)
+        d.degenerate(code, f"{n} {what} undefined")
+    return d
+
+
+def _same_length(a: Array, b: Array, names: tuple[str, str]) -> None:
+    if a.shape != b.shape:
+        from .errors import InvalidInputError
+        raise InvalidInputError(f"{names[0]} and {names[1]} must have the same number of items "
+                                f"({a.shape[0]} != {b.shape[0]})", field=names[1])
+
+
+def lines_transfer(tensor: Any, lines_j: Any, lines_k: Any) -> TransferResult:
+    T = validate_tensor(tensor)
+    lj, lk = validate_vectors(lines_j, "lines_j"), validate_vectors(lines_k, "lines_k")
+    _same_length(lj, lk, ("lines_j", "lines_k"))
+    t = transfer_lines(T, lj, lk)
+    return TransferResult(t, _transfer_diagnostics(t, "line transfer(s)"))
+
+
+def points_transfer(tensor: Any, points_i: Any, points_j: Any) -> TransferResult:
+    T = validate_tensor(tensor)
+    mi, mj = validate_vectors(points_i, "points_i"), validate_vectors(points_j, "points_j")
+    _same_length(mi, mj, ("points_i", "points_j"))
+    t = transfer_points(T, mi, mj)
+    return TransferResult(t, _transfer_diagnostics(t, "point transfer(s)"))
+
+
+def points_epipolar_transfer(cameras: Any, points_1: Any, points_2: Any) -> TransferResult:
+    v = trifocal_from_cameras(cameras)
+    d0 = _triple_diagnostics(v, refuse_coincident=True)
+    P = cam.validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras")
+    m1, m2 = validate_vectors(points_1, "points_1"), validate_vectors(points_2, "points_2")
+    _same_length(m1, m2, ("points_1", "points_2"))
+    t = epipolar_transfer(P, m1, m2)
+    d = _transfer_diagnostics(t, "epipolar transfer(s)")
+    d.condition.update(d0.condition)
+    d.degeneracies = [x for x in d0.degeneracies if x["code"] != "collinear_centres"] + \
+        d.degeneracies
+    return TransferResult(t, d)

@@ -1,0 +1,128 @@
+"""Transfer of lines and points through a tensor, and epipolar transfer, with each degenerate
+case of Theorem 1 and section 5.1 detected and named (SPEC §3 codes).
+
+Every function broadcasts: a tensor (..., 3, 3, 3) against vectors (..., 3). Degeneracies are
+returned as small integers indexing TRANSFER_CODES (0: none).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._arrays import Array, cross, norm, unit
+from .camera import backproject_line
+from .decompose import Decomposition, decompose
+from .lines import join
+from .trifocal import bilinear, centres_collinear, contract_point, epipolar_transfer_points
+
+TRANSFER_CODES: tuple[str | None, ...] = (None, "corresponding_epipolar_lines",
+                                          "epipolar_lines_of_view_i", "point_on_epipolar_line",
+                                          "trifocal_plane", "collinear_centres")
+_CODE = {c: i for i, c in enumerate(TRANSFER_CODES)}
+# A transferred vector smaller than this, relative to the product of the norms of what made
+# it, is zero: the transfer is undefined.
+TRANSFER_TOL = 1e-10
+# A tensor whose decomposition does not reproduce it to this relative error is not trifocal,
+# and the names of the degenerate cases may not apply.
+NOT_TRIFOCAL_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Transfer:
+    values: Array               # (..., 3) unit vectors; zero where undefined
+    defined: NDArray[np.bool_]  # (...)
+    codes: NDArray[np.int8]     # (...) index into TRANSFER_CODES
+    conditioning: Array         # (...) relative size of the transferred vector (1 = best)
+    warnings: list[str]
+
+    def degeneracies(self) -> list[str | None]:
+        """The code of each item of a one-dimensional batch, None where defined."""
+        return [TRANSFER_CODES[c] for c in self.codes.reshape(-1).tolist()]
+
+
+def _not_trifocal_warning(dec: Decomposition) -> list[str]:
+    err = float(np.max(dec.rebuild_error)) if dec.rebuild_error.size else 0.0
+    if err > NOT_TRIFOCAL_TOL:
+        return [f"the tensor is not trifocal (its decomposition reproduces it only to a "
+                f"relative error of {err:.3g}); transfers and the names of degenerate cases "
+                "assume a trifocal tensor: see /v1/trifocal/check for the nearest one"]
+    return []
+
+
+def _vec(M: Array, v: Array) -> Array:
+    out: Array = np.einsum("...uv,...v->...u", M, v)
+    return out
+
+
+def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) -> Transfer:
+    """``l_i = (l_j^T T[n] l_k)_n`` (eq. 21) for unit tensors and unit lines.
+
+    Where the result vanishes (Theorem 1.1) the case is named: ``corresponding_epipolar_lines``
+    when the planes back-projected from l_j and l_k coincide (1b, checked on the tensor's
+    canonical cameras), otherwise ``epipolar_lines_of_view_i`` (1a: l_j through e_ji and l_k
+    through e_ki).
+    """
+    li = bilinear(T, lj, lk)
+    size = norm(li)
+    zero = size <= tol
+    dec = decompose(T)
+    pj = unit(backproject_line(dec.cameras[..., 1, :, :], lj))
+    pk = unit(backproject_line(dec.cameras[..., 2, :, :], lk))
+    planes_apart = norm(join(pj, pk))
+    off_epipoles = np.maximum(np.abs(np.sum(lj * dec.e21, -1)), np.abs(np.sum(lk * dec.e31, -1)))
+    corresponding = planes_apart <= np.maximum(off_epipoles, 1e-6)
+    codes = np.where(zero, np.where(corresponding, _CODE["corresponding_epipolar_lines"],
+                                    _CODE["epipolar_lines_of_view_i"]), 0).astype(np.int8)
+    return Transfer(values=np.where(zero[..., None], 0.0, unit(li)), defined=~zero,
+                    codes=codes, conditioning=size, warnings=_not_trifocal_warning(dec))
+
+
+def perpendicular_through(m: Array, line: Array) -> Array:
+    """The line through m perpendicular to ``line`` (Hartley & Zisserman 15.3): the join of
+    m with the point at infinity (a, b, 0) of the line's normal; where m is that very point,
+    the line through m parallel to ``line`` instead."""
+    zero = np.zeros(line.shape[:-1] + (1,))
+    normal = np.concatenate([line[..., :2], zero], -1)
+    along = np.concatenate([-line[..., 1:2], line[..., 0:1], zero], -1)
+    first, second = cross(m, normal), cross(m, along)
+    use_first = norm(first) > 1e-12 * norm(normal)
+    return unit(np.where(use_first[..., None], first, second))
+
+
+def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -> Transfer:
+    """``m_k = (sum_n m_i[n] T[n])^T l_j``, l_j through m_j perpendicular to the epipolar line
+    of m_i in view j (SPEC §1). Unit tensors, unit points.
+
+    ``point_on_epipolar_line`` where m_i is the epipole e_ij (its epipolar line vanishes) or
+    the chosen l_j is the epipolar line of m_i (the result vanishes).
+    """
+    dec = decompose(T)
+    M = contract_point(T, mi)                                   # (..., 3, 3)
+    scale = np.maximum(norm(M, 2), 1e-300)
+    epiline = cross(dec.e21, _vec(M, dec.e31))                  # F_ij m_i, in view j
+    lsize = norm(epiline) / scale
+    lj = perpendicular_through(mj, unit(epiline))
+    mk = np.einsum("...uv,...u->...v", M, lj)
+    size = norm(mk) / scale
+    zero = (size <= tol) | (lsize <= tol)
+    codes = np.where(zero, _CODE["point_on_epipolar_line"], 0).astype(np.int8)
+    return Transfer(values=np.where(zero[..., None], 0.0, unit(mk)), defined=~zero,
+                    codes=codes, conditioning=np.minimum(size, lsize),
+                    warnings=_not_trifocal_warning(dec))
+
+
+def epipolar_transfer(P: Array, m1: Array, m2: Array, tol: float = TRANSFER_TOL) -> Transfer:
+    """``m_3 = (F13 m_1) x (F23 m_2)`` (section 5.1): undefined for every point when the
+    centres are collinear (``collinear_centres``), and for points of the trifocal plane
+    (``trifocal_plane``). P (..., 3, 3, 4) conditioned cameras; unit points (..., 3).
+    """
+    m3, size = epipolar_transfer_points(P, m1, m2)
+    collinear = np.broadcast_to(centres_collinear(P), size.shape)
+    zero = collinear | (size <= tol)
+    codes = np.where(collinear, _CODE["collinear_centres"],
+                     np.where(zero, _CODE["trifocal_plane"], 0)).astype(np.int8)
+    return Transfer(values=np.where(zero[..., None], 0.0, m3), defined=~zero, codes=codes,
+                    conditioning=size, warnings=[])

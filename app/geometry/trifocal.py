@@ -1,0 +1,144 @@
+"""Three cameras: the trifocal tensor and its uses (paper section 5; SPEC §1).
+
+A tensor is a (..., 3, 3, 3) array with ``T[n][u][v]`` = entry (u, v) of the paper's G^(n+1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._arrays import Array, as_array, condition, cross, norm, unit
+from .camera import optical_centre, project_points, projection_rays, validate_cameras
+from .errors import InvalidInputError
+from .lines import INNER, meet
+from .two_view import centres_coincide, fundamental_from_cameras
+
+# (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
+VIEW_ORDERS: dict[int, tuple[int, int, int]] = {1: (0, 1, 2), 2: (1, 2, 0), 3: (2, 0, 1)}
+COLLINEAR_TOL = 1e-10
+EPIPOLE_KEYS = ("12", "13", "21", "23", "31", "32")
+FUNDAMENTAL_KEYS = ("12", "13", "23")
+
+
+def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
+    """``T[n][u][v] = det[P_i[PAIRS[n]]; P_j[u]; P_k[v]]`` (eq. 22), unnormalised.
+
+    Each determinant is, by Prop. 4, the inner product of the n-th projection ray of P_i with
+    the meet of the planes P_j[u] and P_k[v]. Shapes (..., 3, 4) -> (..., 3, 3, 3).
+    """
+    rays = projection_rays(Pi) @ INNER
+    lines = meet(Pj[..., :, None, :], Pk[..., None, :, :])
+    out: Array = np.einsum("...na,...uva->...nuv", rays, lines)
+    return out
+
+
+def canonical_tensor(X: Array, e21: Array, Y: Array, e31: Array) -> Array:
+    """Hartley's form (Prop. 16, SPEC sign): ``T[n] = X[:, n] e31^T - e21 Y[:, n]^T``.
+
+    This is eq. 22 for P1 = [I|0], P2 = [X|e21], P3 = [Y|e31]. X, Y (..., 3, 3); e (..., 3).
+    """
+    Xn = np.swapaxes(X, -1, -2)[..., :, :, None] * e31[..., None, None, :]
+    Yn = e21[..., None, :, None] * np.swapaxes(Y, -1, -2)[..., :, None, :]
+    out: Array = Xn - Yn
+    return out
+
+
+def _pairs_coincide(P: Array) -> Array:
+    """(..., 3) booleans for the pairs (1,2), (1,3), (2,3)."""
+    return np.stack([centres_coincide(P[..., a, :, :], P[..., b, :, :])
+                     for a, b in ((0, 1), (0, 2), (1, 2))], axis=-1)
+
+
+def centres_collinear(P: Array, tol: float = COLLINEAR_TOL) -> Array:
+    """True where the three optical centres lie on a line (rank of [C1 C2 C3] below 3)."""
+    C = unit(optical_centre(P))
+    s = np.linalg.svd(np.swapaxes(C, -1, -2), compute_uv=False)
+    out: Array = s[..., 2] <= tol * s[..., 0]
+    return out
+
+
+@dataclass(frozen=True)
+class ThreeViews:
+    """Tensor of one view and the two-view objects of a camera triple, each of unit norm."""
+
+    tensor: Array                    # (..., 3, 3, 3)
+    views: tuple[int, int, int]      # (i, j, k), 1-based
+    epipoles: dict[str, Array]       # "ab": e_ab, image in view a of centre b, (..., 3)
+    fundamentals: dict[str, Array]   # "ab": F_ab, m_b^T F_ab m_a = 0, (..., 3, 3)
+    coincident: Array                # (..., 3) for the pairs (1,2), (1,3), (2,3)
+    collinear: Array                 # (...)
+    condition: Array                 # (..., 3) sigma_1/sigma_3 of each conditioned camera
+
+
+def validate_camera_triples(cameras: Any, name: str = "cameras") -> Array:
+    P = as_array(cameras, (3, 3, 4), name)
+    return validate_cameras(P, name)
+
+
+def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
+    """The trifocal tensor of ``view`` (1, 2 or 3) and the epipolar geometry of three cameras.
+
+    cameras : array_like, shape (..., 3, 3, 4): P_1, P_2, P_3. The tensor uses the order
+    (i, j, k) = VIEW_ORDERS[view]. Every output is divided by its norm (a positive factor).
+    """
+    if view not in VIEW_ORDERS:
+        raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
+    P = validate_camera_triples(cameras)
+    i, j, k = VIEW_ORDERS[view]
+    T = unit(tensor_from_cameras(P[..., i, :, :], P[..., j, :, :], P[..., k, :, :]), 3)
+    C = optical_centre(P)
+    epipoles = {f"{a}{b}": unit(project_points(P[..., a - 1, :, :], C[..., b - 1, :]))
+                for a, b in (map(int, key) for key in EPIPOLE_KEYS)}
+    fundamentals = {f"{a}{b}": unit(fundamental_from_cameras(P[..., a - 1, :, :],
+                                                             P[..., b - 1, :, :]), 2)
+                    for a, b in (map(int, key) for key in FUNDAMENTAL_KEYS)}
+    s = np.linalg.svd(P, compute_uv=False)
+    return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
+                      fundamentals=fundamentals, coincident=_pairs_coincide(P),
+                      collinear=centres_collinear(P), condition=s[..., 0] / s[..., 2])
+
+
+def validate_tensor(T: Any, name: str = "tensor") -> Array:
+    """Check shape and finiteness, refuse the zero tensor; return T / ||T||_F."""
+    return unit(condition(as_array(T, (3, 3, 3), name), 3, name), 3)
+
+
+def validate_vectors(v: Any, name: str) -> Array:
+    """Homogeneous 3-vectors (..., 3): finite, non-zero, returned with unit norm."""
+    return unit(condition(as_array(v, (3,), name), 1, name))
+
+
+def bilinear(T: Array, lj: Array, lk: Array) -> Array:
+    """``l_i = (l_j^T T[n] l_k)_n`` (eq. 21). T (..., 3, 3, 3), l (..., 3) -> (..., 3)."""
+    out: Array = np.einsum("...nuv,...u,...v->...n", T, lj, lk)
+    return out
+
+
+def contract_point(T: Array, mi: Array) -> Array:
+    """``sum_n m_i[n] T[n]``, shape (..., 3, 3)."""
+    out: Array = np.einsum("...n,...nuv->...uv", mi, T)
+    return out
+
+
+def trilinearities(T: Array, mi: Array, mj: Array, mk: Array) -> Array:
+    """``[m_j]x (sum_n m_i[n] T[n]) [m_k]x``, zero for corresponding points, (..., 3, 3)."""
+    from ._arrays import skew
+
+    out: Array = skew(mj) @ contract_point(T, mi) @ skew(mk)
+    return out
+
+
+def epipolar_transfer_points(P: Array, m1: Array, m2: Array) -> tuple[Array, Array]:
+    """``m_3 = (F13 m_1) x (F23 m_2)`` (section 5.1) and the relative size of the product.
+
+    Returns (m3 of unit norm or zero, |m3| / (|F13 m1| |F23 m2|)).
+    """
+    F13 = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 2, :, :]), 2)
+    F23 = unit(fundamental_from_cameras(P[..., 1, :, :], P[..., 2, :, :]), 2)
+    l1 = np.einsum("...ij,...j->...i", F13, m1)
+    l2 = np.einsum("...ij,...j->...i", F23, m2)
+    m3 = cross(unit(l1), unit(l2))
+    return unit(m3), norm(m3)
