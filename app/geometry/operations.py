@@ -164,7 +164,8 @@ class ThreeViewResult:
 def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostics:
     d = Diagnostics(condition={f"camera_{n + 1}": float(v.condition[..., n].max())
                                for n in range(3)})
-    flags = [bool(x) for x in np.asarray(v.coincident).reshape(-1, 3).any(0)]
+    coincident: Array = np.asarray(np.asarray(v.coincident).reshape(-1, 3).any(axis=0))
+    flags = [bool(x) for x in coincident]
     for flag, pair in zip(flags, PAIR_NAMES, strict=True):
         if flag and refuse_coincident:
             raise DegenerateConfigurationError(
