@@ -35,26 +35,47 @@ def null_lines(T: Array) -> NullLines:
                      right2=vt[..., :, 1, :], singular=s, rank_one=rank_one)
 
 
-def _common_point(last: Array, second: Array, rank_one: Array) -> Array:
-    """Unit point on every null line: smallest eigenvector of sum_n l_n l_n^T.
-
-    A rank-1 T[n] has a two-dimensional null space, every line of which contains the epipole,
-    so its second null vector joins the sum (this keeps decomposition working in Remark 1's
-    special image coordinates).
-    """
-    m = np.einsum("...ni,...nj->...ij", last, last)
-    w = rank_one.astype(float)[..., :, None]
-    m = m + np.einsum("...ni,...nj->...ij", second * w, second)
+def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) -> Array:
+    """Unit point on every null line: smallest eigenvector of sum_n w l_n l_n^T."""
+    m = (np.einsum("...ni,...nj->...ij", last * w_last[..., None], last)
+         + np.einsum("...ni,...nj->...ij", second * w_second[..., None], second))
     _, vecs = np.linalg.eigh(m)
     out: Array = vecs[..., :, 0]
     return out
 
 
+def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
+    """(e21, e31) from the null lines, minding the rank-1 slices of Remark 1.
+
+    A rank-1 slice ``x y^T`` arises when X[:, n] ~ e21 (then every left null line passes
+    through e21, but its right null lines need not pass through e31) or when Y[:, n] ~ e31
+    (the other way round). For such slices both readings are tried and the one whose canonical
+    cameras reproduce T best is kept.
+    """
+    one = nl.rank_one.astype(float)
+    ones, zeros = np.ones_like(one), np.zeros_like(one)
+    e21 = _common_point(nl.left, nl.left2, ones, zeros)
+    e31 = _common_point(nl.right, nl.right2, ones, zeros)
+    if not bool(np.any(nl.rank_one)):
+        return e21, e31
+    best = rebuild_error(T, canonical_cameras(T, e21, e31))
+    for choice in range(8):
+        left_side = np.array([(choice >> n) & 1 for n in range(3)], dtype=float)
+        wl = one * left_side                    # rank-1 slices read on the left
+        wr = one * (1.0 - left_side)            # rank-1 slices read on the right
+        a = _common_point(nl.left, nl.left2, 1.0 - wr, wl)
+        b = _common_point(nl.right, nl.right2, 1.0 - wl, wr)
+        err = rebuild_error(T, canonical_cameras(T, a, b))
+        better = err < best
+        e21 = np.where(better[..., None], a, e21)
+        e31 = np.where(better[..., None], b, e31)
+        best = np.minimum(err, best)
+    return e21, e31
+
+
 def epipoles_from_tensor(T: Array) -> tuple[Array, Array]:
     """(e21, e31) of unit norm: the common points of the left and of the right null lines."""
-    nl = null_lines(T)
-    return (_common_point(nl.left, nl.left2, nl.rank_one),
-            _common_point(nl.right, nl.right2, nl.rank_one))
+    return _epipoles(T, null_lines(T))
 
 
 def columns(T: Array, v: Array) -> Array:
@@ -105,8 +126,7 @@ class Decomposition:
 def decompose(T: Array) -> Decomposition:
     """Epipoles, fundamental matrices and canonical cameras of a unit tensor (..., 3, 3, 3)."""
     nl = null_lines(T)
-    e21 = _common_point(nl.left, nl.left2, nl.rank_one)
-    e31 = _common_point(nl.right, nl.right2, nl.rank_one)
+    e21, e31 = _epipoles(T, nl)
     F12, F13 = fundamentals_from_tensor(T, e21, e31)
     P = canonical_cameras(T, e21, e31)
     return Decomposition(e21=e21, e31=e31, F12=F12, F13=F13, cameras=P, null=nl,

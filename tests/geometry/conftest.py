@@ -1,40 +1,9 @@
-"""Shared constructions for the geometry tests: random cameras, points, and comparison up to
-scale (homogeneous objects are equal when proportional, sign included)."""
+"""Fixtures for the geometry tests."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-
-
-def proportional_error(a: np.ndarray, b: np.ndarray, ncore: int = 1) -> np.ndarray:
-    """min over s of |a/|a| - s b/|b||, per item: 0 when a and b are proportional."""
-    axes = tuple(range(-ncore, 0))
-    a = a / np.sqrt(np.sum(a * a, axis=axes, keepdims=True))
-    b = b / np.sqrt(np.sum(b * b, axis=axes, keepdims=True))
-    c = np.sum(a * b, axis=axes, keepdims=True)
-    return np.sqrt(np.sum((a - c * b) ** 2, axis=axes))
-
-
-def assert_proportional(a, b, ncore: int = 1, tol: float = 1e-10) -> None:
-    err = proportional_error(np.asarray(a, float), np.asarray(b, float), ncore)
-    assert np.all(err <= tol), f"not proportional: max error {np.max(err):.3g}"
-
-
-def random_cameras(rng: np.random.Generator, n: int | tuple[int, ...] = (), views: int = 3):
-    shape = (n,) if isinstance(n, int) else n
-    return rng.normal(size=shape + (views, 3, 4))
-
-
-def det4_tensor(Pi, Pj, Pk):
-    """eq. 22 by brute force with np.linalg.det, 0-based PAIRS."""
-    pairs = [(1, 2), (2, 0), (0, 1)]
-    T = np.empty((3, 3, 3))
-    for n, (a, b) in enumerate(pairs):
-        for u in range(3):
-            for v in range(3):
-                T[n, u, v] = np.linalg.det(np.stack([Pi[a], Pi[b], Pj[u], Pk[v]]))
-    return T
 
 
 @pytest.fixture
