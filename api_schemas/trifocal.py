@@ -25,7 +25,7 @@ from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
 
 # Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
 # tensors, and bound on each normalised residual.
-DEFAULT_TOLERANCE = 1e-6
+DEFAULT_TOLERANCE = 1e-8
 
 TENSOR_DESCRIPTION = (
     "Trifocal tensor T, 3x3x3, indexed T[n][u][v] = entry (u, v) of the paper's matrix "
@@ -170,7 +170,7 @@ class TensorCheckBatchRequest(RequestModel):
     """Many tensors to check with one tolerance; results keep the order."""
 
     model_config = ConfigDict(
-        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-6}]}
+        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}]}
     )
 
     tensors: Annotated[list[Tensor3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)] = Field(

@@ -46,6 +46,11 @@ PROBLEMS: dict[str, tuple[int, str]] = {
 # response of 100,000 entries.
 MAX_LISTED_ERRORS = 100
 
+DEADLINE_DETAIL = (
+    "The computation did not finish within the service's time limit "
+    "(TRIFOCAL_REQUEST_TIMEOUT_S); send smaller batches."
+)
+
 _STATUS_CODES = {status: code for code, (status, _) in PROBLEMS.items() if status != 422}
 
 
@@ -145,10 +150,26 @@ async def _on_deadline(request: Request, exc: Exception) -> Response:
 
 
 def deadline_response() -> Response:
+    return problem_response("deadline_exceeded", DEADLINE_DETAIL)
+
+
+class RequestLimitError(Exception):
+    """A request over a configured limit that the schema cannot state (e.g. batch size)."""
+
+    def __init__(self, message: str, *, field: str, code: str = "too_many_items") -> None:
+        super().__init__(message)
+        self.message = message
+        self.field = field
+        self.code = code
+
+
+async def _on_request_limit(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, RequestLimitError)
     return problem_response(
-        "deadline_exceeded",
-        "The computation did not finish within the service's time limit "
-        "(TRIFOCAL_REQUEST_TIMEOUT_S); send smaller batches.",
+        exc.code,
+        exc.message,
+        status=422,
+        errors=[ProblemItem(loc=["body", exc.field], msg=exc.message)],
     )
 
 
@@ -200,6 +221,7 @@ async def _on_unexpected(request: Request, exc: Exception) -> Response:
 def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _on_validation_error)
     app.add_exception_handler(GeometryError, _on_geometry_error)
+    app.add_exception_handler(RequestLimitError, _on_request_limit)
     app.add_exception_handler(DeadlineExceeded, _on_deadline)
     app.add_exception_handler(StarletteHTTPException, _on_http_error)
     app.add_exception_handler(ValidationError, _on_response_validation)
@@ -232,3 +254,7 @@ def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
         }
         for s in statuses
     }
+
+
+# What every geometry route can answer besides its 200.
+GEOMETRY_ERRORS = problem_responses(400, 401, 408, 413, 415, 422, 500, 503)

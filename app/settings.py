@@ -29,7 +29,7 @@ class Settings(BaseSettings):
     request_timeout_s: Annotated[float, Field(gt=0)] = 30.0
     # Uvicorn has no timeout for a body that never finishes; the body-limit middleware has.
     body_timeout_s: Annotated[float, Field(gt=0)] = 10.0
-    keep_alive_s: Annotated[float, Field(gt=0)] = 5.0
+    keep_alive_s: Annotated[int, Field(ge=1)] = 5
 
     @field_validator("cors_origins", mode="before")
     @classmethod

@@ -1,0 +1,42 @@
+"""``python -m app``: serve with uvicorn, configured by the TRIFOCAL_* environment.
+
+Flags override the server-level settings for one run: --host, --port, --workers,
+--log-level.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import uvicorn
+
+from .settings import get_settings
+
+
+def main(argv: list[str] | None = None) -> None:
+    settings = get_settings()
+    parser = argparse.ArgumentParser(prog="python -m app", description=__doc__)
+    parser.add_argument("--host", default=settings.host)
+    parser.add_argument("--port", type=int, default=settings.port)
+    parser.add_argument("--workers", type=int, default=settings.workers)
+    parser.add_argument("--log-level", default=settings.log_level)
+    args = parser.parse_args(argv)
+    uvicorn.run(
+        "app.main:create_app",
+        factory=True,
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+        log_level=args.log_level,
+        http="httptools",
+        loop="uvloop",
+        server_header=False,
+        timeout_keep_alive=settings.keep_alive_s,
+        # SIGTERM: stop accepting, let in-flight requests finish (they are bounded by the
+        # request deadline), then exit.
+        timeout_graceful_shutdown=int(settings.request_timeout_s) + 5,
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""POST /v1/epipolar/transfer (paper section 5.1)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from api_schemas import EpipolarTransferRequest, EpipolarTransferResponse
+from app import geometry
+from app.errors import GEOMETRY_ERRORS
+
+from ._translate import BatchLimit, diagnostics, limit_batch, nullable
+
+router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS)
+
+
+@router.post("/transfer")
+def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> EpipolarTransferResponse:
+    """m_3 = (F13 m_1) x (F23 m_2) per item; null with `trifocal_plane` or
+    `collinear_centres` where undefined."""
+    limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
+    r = geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2)
+    t = r.transfer
+    return EpipolarTransferResponse.model_validate(
+        {
+            "points_3": nullable(t.values, t.defined),
+            "degeneracies": t.degeneracies(),
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )

@@ -1,0 +1,29 @@
+"""POST /v1/fundamental/from-cameras (paper section 4)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from api_schemas import FundamentalFromCamerasRequest, FundamentalFromCamerasResponse
+from app import geometry
+from app.errors import GEOMETRY_ERRORS
+
+from ._translate import diagnostics
+
+router = APIRouter(prefix="/v1/fundamental", tags=["fundamental"], responses=GEOMETRY_ERRORS)
+
+
+@router.post("/from-cameras")
+def from_cameras(body: FundamentalFromCamerasRequest) -> FundamentalFromCamerasResponse:
+    """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14), each with unit norm.
+
+    422 `coincident_centres` when the two optical centres coincide (F vanishes).
+    """
+    r = geometry.two_views(body.cameras)
+    return FundamentalFromCamerasResponse.model_validate(
+        {
+            "F": r.F.tolist(),
+            "epipoles": {"12": r.e12.tolist(), "21": r.e21.tolist()},
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )

@@ -1,0 +1,162 @@
+"""POST /v1/trifocal/*: the trifocal tensor (paper sections 5-6, SPEC §2)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from api_schemas import (
+    LineTransferRequest,
+    LineTransferResponse,
+    PointTransferRequest,
+    PointTransferResponse,
+    TensorCheckBatchRequest,
+    TensorCheckBatchResponse,
+    TensorCheckRequest,
+    TensorCheckResponse,
+    TensorDecomposeRequest,
+    TensorDecomposeResponse,
+    TrifocalFromCamerasRequest,
+    TrifocalFromCamerasResponse,
+)
+from app import geometry
+from app.errors import GEOMETRY_ERRORS
+from app.middleware import current_deadline
+
+from ._translate import BatchLimit, diagnostics, limit_batch, nullable
+
+router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
+
+
+@router.post("/from-cameras")
+def from_cameras(body: TrifocalFromCamerasRequest) -> TrifocalFromCamerasResponse:
+    """The tensor of view i (eq. 22) with the six epipoles and three F's, each unit norm.
+
+    422 `coincident_centres` when two optical centres coincide.
+    """
+    r = geometry.three_views(body.cameras, body.view)
+    v = r.views
+    return TrifocalFromCamerasResponse.model_validate(
+        {
+            "tensor": v.tensor.tolist(),
+            "views": list(v.views),
+            "epipoles": {k: e.tolist() for k, e in v.epipoles.items()},
+            "fundamentals": {k: f.tolist() for k, f in v.fundamentals.items()},
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )
+
+
+def _theorem(check: geometry.operations.TensorCheck, number: int, index: tuple[int, ...],
+             theorem: Any) -> dict[str, Any]:
+    return {
+        "satisfied": bool(theorem.satisfied[index]),
+        "hypotheses_hold": bool(theorem.hypotheses_hold[index]),
+        "detail": check.theorem_detail(number, index),
+    }
+
+
+@router.post("/check")
+def check(body: TensorCheckRequest) -> TensorCheckResponse:
+    """Every constraint family, Theorems 4 and 5, and the distance to the manifold with the
+    nearest trifocal tensor and witness cameras."""
+    r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline())
+    alg, proj = r.algebraic, r.projection
+    assert proj is not None  # with_distance=True
+    return TensorCheckResponse.model_validate(
+        {
+            "constraints": {
+                family: {
+                    "residuals": alg.residuals[family].tolist(),
+                    "max": float(alg.max[family]),
+                    "satisfied": bool(alg.satisfied[family]),
+                }
+                for family in alg.residuals
+            },
+            "theorem4": _theorem(r, 4, (), alg.theorem4),
+            "theorem5": _theorem(r, 5, (), alg.theorem5),
+            "distance": float(proj.distance),
+            "nearest": {"tensor": proj.nearest.tolist(), "cameras": proj.cameras.tolist()},
+            "is_trifocal": bool(r.is_trifocal),
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )
+
+
+@router.post("/check/batch")
+def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> TensorCheckBatchResponse:
+    """The verdicts of /v1/trifocal/check for each tensor, without residuals or nearest
+    tensors; results keep the order of `tensors`."""
+    limit_batch(limit, tensors=body.tensors)
+    r = geometry.check_tensors(
+        body.tensors, body.tolerance, deadline=current_deadline(), name="tensors"
+    )
+    alg, proj = r.algebraic, r.projection
+    assert proj is not None
+    families = list(alg.residuals)
+    maxima = {f: alg.max[f].tolist() for f in families}
+    satisfied = {f: alg.satisfied[f].tolist() for f in families}
+    distance = proj.distance.tolist()
+    is_trifocal = r.is_trifocal.tolist()
+    results = [
+        {
+            "is_trifocal": is_trifocal[i],
+            "distance": distance[i],
+            "constraints": {
+                f: {"max": maxima[f][i], "satisfied": satisfied[f][i]} for f in families
+            },
+            "theorem4": _theorem(r, 4, (i,), alg.theorem4),
+            "theorem5": _theorem(r, 5, (i,), alg.theorem5),
+        }
+        for i in range(len(distance))
+    ]
+    return TensorCheckBatchResponse.model_validate(
+        {"results": results, "diagnostics": diagnostics(r.diagnostics)}
+    )
+
+
+@router.post("/decompose")
+def decompose(body: TensorDecomposeRequest) -> TensorDecomposeResponse:
+    """Epipoles e_21, e_31, F_12, F_13 and canonical cameras (Props. 18-19, H&Z Alg. 15.1)."""
+    r = geometry.decompose_tensor(body.tensor)
+    d = r.decomposition
+    return TensorDecomposeResponse.model_validate(
+        {
+            "epipoles": {"21": d.e21.tolist(), "31": d.e31.tolist()},
+            "fundamentals": {"12": d.F12.tolist(), "13": d.F13.tolist()},
+            "cameras": d.cameras.tolist(),
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )
+
+
+@router.post("/transfer/lines")
+def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> LineTransferResponse:
+    """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined."""
+    limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
+    r = geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k)
+    t = r.transfer
+    return LineTransferResponse.model_validate(
+        {
+            "lines_i": nullable(t.values, t.defined),
+            "degeneracies": t.degeneracies(),
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )
+
+
+@router.post("/transfer/points")
+def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> PointTransferResponse:
+    """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
+    line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined."""
+    limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
+    r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
+    t = r.transfer
+    return PointTransferResponse.model_validate(
+        {
+            "points_k": nullable(t.values, t.defined),
+            "degeneracies": t.degeneracies(),
+            "diagnostics": diagnostics(r.diagnostics),
+        }
+    )
