@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import Array, det3, det3_cols
+from ._arrays import Array, cross, det3, det3_cols, norm, unit
 from .decompose import null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -40,10 +40,29 @@ def rank_residuals(T: Array) -> Array:
     return det3(T)
 
 
+def _settle_rank_one(last: Array, second: Array, rank_one: Array) -> Array:
+    """Null lines, with those of rank-1 slices (a 2D null space) chosen through the point
+    where the other two null lines meet, the only choice under which a trifocal tensor's
+    lines concur (Remark 1)."""
+    lines = last.copy()
+    for n in range(3):
+        if not bool(np.any(rank_one[..., n])):
+            continue
+        a, b = last[..., (n + 1) % 3, :], last[..., (n + 2) % 3, :]
+        p = cross(a, b)
+        v = (np.sum(p * second[..., n, :], -1)[..., None] * last[..., n, :]
+             - np.sum(p * last[..., n, :], -1)[..., None] * second[..., n, :])
+        ok = rank_one[..., n] & (norm(v) > 1e-12 * np.maximum(norm(p), 1e-300))
+        lines[..., n, :] = np.where(ok[..., None], unit(v), last[..., n, :])
+    return lines
+
+
 def epipolar_residuals(T: Array) -> Array:
     """d of the three unit left null vectors, then of the three right ones (Prop. 21)."""
     nl = null_lines(T)
-    return np.stack([det3(nl.left), det3(nl.right)], axis=-1)
+    left = _settle_rank_one(nl.left, nl.left2, nl.rank_one)
+    right = _settle_rank_one(nl.right, nl.right2, nl.rank_one)
+    return np.stack([det3(left), det3(right)], axis=-1)
 
 
 def vertical_residuals(T: Array) -> Array:
