@@ -146,6 +146,14 @@ def test_world_change_leaves_the_tensor_unchanged(seed):
     assert verdicts(T) == verdicts(TH)
 
 
+def well_conditioned_homography(rng):
+    """A homography with singular values in [0.5, 2]: the tolerance of a verdict is relative,
+    so a nearly singular change of coordinates could move a residual across it."""
+    q1, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q2, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q1 @ np.diag(rng.uniform(0.5, 2.0, size=3)) @ q2
+
+
 def transform(T, Hi, Hj, Hk):
     """Covariant change of image coordinates: l' = H^-T l in each view."""
     return np.einsum("nm,mab,ua,vb->nuv", np.linalg.inv(Hi).T, T, Hj, Hk)
@@ -155,7 +163,7 @@ def transform(T, Hi, Hj, Hk):
 @given(seed=seeds, trifocal=st.booleans())
 def test_image_homographies_leave_verdicts_unchanged(seed, trifocal):
     rng = np.random.default_rng(seed)
-    Hs = [np.eye(3) + 0.3 * rng.normal(size=(3, 3)) for _ in range(3)]
+    Hs = [well_conditioned_homography(rng) for _ in range(3)]
     P = rng.normal(size=(3, 3, 4))
     T = trifocal_from_cameras(P).tensor if trifocal else rng.normal(size=(3, 3, 3))
     T2 = transform(T, *Hs)
