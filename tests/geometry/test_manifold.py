@@ -1,0 +1,99 @@
+"""Distance to the manifold of trifocal tensors and the nearest tensor (SPEC §2)."""
+
+import time
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from app.geometry import DeadlineExceeded, check_tensors
+from app.geometry.constraints import constraint_residuals
+from app.geometry.decompose import rebuild_error
+from app.geometry.manifold import nearest_trifocal
+from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
+
+
+def unit(T):
+    return T / np.linalg.norm(T.reshape(T.shape[:-3] + (-1,)), axis=-1)[..., None, None, None]
+
+
+def test_distance_is_zero_for_exact_tensors(rng):
+    T = trifocal_from_cameras(rng.normal(size=(100, 3, 3, 4))).tensor
+    p = nearest_trifocal(T)
+    assert np.max(p.distance) < 1e-12
+    assert np.all(p.converged)
+
+
+@pytest.mark.parametrize("noise", [1e-6, 1e-5, 1e-4, 1e-3, 1e-2])
+def test_distance_is_of_the_order_of_the_noise(rng, noise):
+    T = trifocal_from_cameras(rng.normal(size=(50, 3, 3, 4))).tensor
+    N = rng.normal(size=T.shape)
+    N *= noise / np.linalg.norm(N.reshape(50, -1), axis=1)[:, None, None, None]
+    noisy = unit(T + N)
+    d = nearest_trifocal(noisy).distance
+    # the exact tensor is a candidate, so the minimum is at most the perturbation; the normal
+    # space has 27 - 19 = 8 of 27 dimensions, so about sqrt(8/27) = 0.54 of it remains
+    true_gap = np.linalg.norm((noisy - unit(T) * np.sum(noisy * unit(T), axis=(1, 2, 3))
+                               [:, None, None, None]).reshape(50, -1), axis=1)
+    assert np.all(d <= true_gap * (1 + 1e-6))
+    assert 0.35 < np.median(d / noise) < 0.75
+
+
+def test_nearest_tensor_is_trifocal_and_its_cameras_reproduce_it(rng):
+    T = unit(rng.normal(size=(20, 3, 3, 3)))
+    p = nearest_trifocal(T)
+    res = constraint_residuals(unit(p.nearest))
+    for fam, r in res.items():
+        assert np.max(r) < 1e-9, fam
+    assert np.max(rebuild_error(unit(p.nearest), p.cameras)) < 1e-9
+    np.testing.assert_allclose(np.linalg.norm((T - p.nearest).reshape(20, -1), axis=1),
+                               p.distance, rtol=1e-9)
+    assert np.all((p.distance > 0) & (p.distance <= 1))
+
+
+def test_batch_equals_loop(rng):
+    T = unit(np.concatenate([rng.normal(size=(5, 3, 3, 3)),
+                             trifocal_from_cameras(rng.normal(size=(5, 3, 3, 4))).tensor
+                             + 1e-3 * rng.normal(size=(5, 3, 3, 3))]))
+    batch = nearest_trifocal(T)
+    for n in range(len(T)):
+        one = nearest_trifocal(T[n])
+        assert one.distance == pytest.approx(batch.distance[n], rel=1e-10, abs=1e-15)
+        np.testing.assert_allclose(one.nearest, batch.nearest[n], atol=1e-10)
+
+
+def camera_residual(x, T):
+    """T - T(P1=[I|0], P2=[A|a], P3=[B|b]) over the 24 camera parameters."""
+    A, a, B, b = x[:9].reshape(3, 3), x[9:12], x[12:21].reshape(3, 3), x[21:]
+    return (canonical_tensor(A, a, B, b) - T).ravel()
+
+
+def test_no_better_minimum_from_many_random_starts(rng):
+    """Global check: LM over all 24 camera parameters from 30 random starts never beats us."""
+    for _ in range(6):
+        T = unit(rng.normal(size=(3, 3, 3)))
+        ours = float(nearest_trifocal(T).distance)
+        best = min(np.linalg.norm(least_squares(camera_residual, rng.normal(size=24),
+                                                args=(T,), method="lm").fun)
+                   for _ in range(30))
+        assert ours <= best + 1e-9
+
+
+def test_deadline_stops_the_optimiser(rng):
+    T = unit(rng.normal(size=(50, 3, 3, 3)))
+    with pytest.raises(DeadlineExceeded):
+        nearest_trifocal(T, deadline=time.monotonic() - 1)
+
+
+def test_is_trifocal_follows_the_tolerance(rng):
+    T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
+    noisy = T + 1e-6 * rng.normal(size=T.shape)
+    assert not bool(check_tensors(noisy).is_trifocal)
+    assert bool(check_tensors(noisy, tolerance=1e-4).is_trifocal)
+
+
+def test_check_without_distance_falls_back_on_theorem4(rng):
+    T = trifocal_from_cameras(rng.normal(size=(4, 3, 3, 4))).tensor
+    r = check_tensors(np.concatenate([T, rng.normal(size=(2, 3, 3, 3))]), with_distance=False)
+    assert r.projection is None
+    assert r.is_trifocal.tolist() == [True] * 4 + [False] * 2
