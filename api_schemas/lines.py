@@ -64,7 +64,7 @@ class LineInnerResponse(ResponseModel):
 
     value: Double = Field(
         description="[a|b] = a12 b34 + a34 b12 - a13 b24 - a24 b13 + a14 b23 + a23 b14, "
-        "as given (not normalised)."
+        "evaluated on a / |a| and b / |b| (so it lies in [-1, 1] and does not depend on scale)."
     )
     coplanar: bool = Field(
         description="True when [a|b] = 0 relative to |a||b|: two lines that meet (Prop. 5)."

@@ -22,7 +22,7 @@ class ProblemItem(BaseModel):
 
 
 class Problem(BaseModel):
-    """An error, as RFC 9457 ``application/problem+json``."""
+    """An error, as RFC 9457 `application/problem+json`."""
 
     model_config = ConfigDict(
         extra="forbid",
