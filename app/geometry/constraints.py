@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import Array, cross, det3, det3_cols, norm, unit
-from .decompose import null_lines
+from .decompose import NullLines, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -57,35 +57,67 @@ def _settle_rank_one(last: Array, second: Array, rank_one: Array) -> Array:
     return lines
 
 
-def epipolar_residuals(T: Array) -> Array:
+def epipolar_residuals(T: Array, nl: NullLines | None = None) -> Array:
     """d of the three unit left null vectors, then of the three right ones (Prop. 21)."""
-    nl = null_lines(T)
+    nl = null_lines(T) if nl is None else nl
     left = _settle_rank_one(nl.left, nl.left2, nl.rank_one)
     right = _settle_rank_one(nl.right, nl.right2, nl.rank_one)
     return np.stack([det3(left), det3(right)], axis=-1)
 
 
+def _q_indices(fixed_axis: int) -> tuple[Array, ...]:
+    """Flat indices into T (27 entries) of the four vectors of each of the nine Q expressions
+    of a family. ``fixed_axis`` is the tensor axis that runs along the vectors (0 vertical,
+    1 row, 2 column); the pairs run over the other two axes, first pair outer."""
+    others = [a for a in range(3) if a != fixed_axis]
+    idx = np.empty((4, 9, 3), dtype=np.intp)
+    for c, ((k, l_), (k2, l2)) in enumerate((p, q) for p in UNORDERED for q in UNORDERED):
+        for slot, (x, y) in enumerate(((k, k2), (l_, k2), (k, l2), (l_, l2))):
+            for r in range(3):
+                pos = [0, 0, 0]
+                pos[fixed_axis], pos[others[0]], pos[others[1]] = r, x, y
+                idx[slot, c, r] = pos[0] * 9 + pos[1] * 3 + pos[2]
+    return tuple(idx)
+
+
+# vertical: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3]); row: Q(T[k1,:,k3], ...);
+# column: Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (SPEC §2), all 27 gathered at once.
+_Q_INDEX = tuple(np.concatenate(parts) for parts in zip(*(_q_indices(a) for a in range(3)),
+                                                         strict=True))
+
+
+def _degree_six(T: Array) -> Array:
+    """The vertical, row and column residuals, (..., 27), in that order."""
+    flat = T.reshape(T.shape[:-3] + (27,))
+    return q_expression(*(flat[..., i] for i in _Q_INDEX))
+
+
 def vertical_residuals(T: Array) -> Array:
     """For (k2,l2), (k3,l3) in UNORDERED: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3])."""
-    V = np.moveaxis(T, -3, -1)  # V[u, v] = T[:, u, v]
-    return np.stack([q_expression(V[..., k2, k3, :], V[..., l2, k3, :], V[..., k2, l3, :],
-                                  V[..., l2, l3, :])
-                     for k2, l2 in UNORDERED for k3, l3 in UNORDERED], axis=-1)
+    return _degree_six(T)[..., :9]
 
 
 def row_residuals(T: Array) -> Array:
     """For (k1,l1), (k3,l3): Q(T[k1,:,k3], T[l1,:,k3], T[k1,:,l3], T[l1,:,l3]) (Theorem 3)."""
-    R = np.moveaxis(T, -2, -1)  # R[n, v] = T[n, :, v]
-    return np.stack([q_expression(R[..., k1, k3, :], R[..., l1, k3, :], R[..., k1, l3, :],
-                                  R[..., l1, l3, :])
-                     for k1, l1 in UNORDERED for k3, l3 in UNORDERED], axis=-1)
+    return _degree_six(T)[..., 9:18]
 
 
 def column_residuals(T: Array) -> Array:
     """For (k1,l1), (k2,l2): Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (Theorem 3)."""
-    return np.stack([q_expression(T[..., k1, k2, :], T[..., l1, k2, :], T[..., k1, l2, :],
-                                  T[..., l1, l2, :])
-                     for k1, l1 in UNORDERED for k2, l2 in UNORDERED], axis=-1)
+    return _degree_six(T)[..., 18:]
+
+
+def _extended_matrix() -> Array:
+    """(10, 27): row m sums D[a, b, c] over the distinct orderings of monomial m's factors."""
+    m = np.zeros((10, 27))
+    for row, mono in enumerate(EXTENDED_MONOMIALS):
+        for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+            a, b, c = mono[p[0]], mono[p[1]], mono[p[2]]
+            m[row, a * 9 + b * 3 + c] = 1.0
+    return m
+
+
+_EXTENDED = _extended_matrix()
 
 
 def extended_rank_residuals(T: Array) -> Array:
@@ -98,22 +130,16 @@ def extended_rank_residuals(T: Array) -> Array:
     c0, c1, c2 = T[..., :, :, 0], T[..., :, :, 1], T[..., :, :, 2]   # (..., 3 [n], 3)
     D = det3_cols(c0[..., :, None, None, :], c1[..., None, :, None, :],
                   c2[..., None, None, :, :])                          # (..., 3, 3, 3)
-    out = []
-    for mono in EXTENDED_MONOMIALS:
-        perms = {(mono[p[0]], mono[p[1]], mono[p[2]])
-                 for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))}
-        out.append(sum(D[..., a, b, c] for a, b, c in sorted(perms)))
-    return np.stack(out, axis=-1)
+    out: Array = D.reshape(D.shape[:-3] + (27,)) @ _EXTENDED.T
+    return out
 
 
-_EVALUATORS = {"rank": rank_residuals, "epipolar": epipolar_residuals,
-               "vertical": vertical_residuals, "row": row_residuals,
-               "column": column_residuals, "extended_rank": extended_rank_residuals}
-
-
-def constraint_residuals(T: Array) -> dict[str, Array]:
+def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
     """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3)."""
-    return {name: np.abs(f(T)) for name, f in _EVALUATORS.items()}
+    six = np.abs(_degree_six(T))
+    return {"rank": np.abs(rank_residuals(T)), "epipolar": np.abs(epipolar_residuals(T, nl)),
+            "vertical": six[..., :9], "row": six[..., 9:18], "column": six[..., 18:],
+            "extended_rank": np.abs(extended_rank_residuals(T))}
 
 
 @dataclass(frozen=True)
@@ -135,20 +161,22 @@ class AlgebraicCheck:
     tolerance: float
 
 
-def _second_ratio(m: Array) -> Array:
-    s = np.linalg.svd(m, compute_uv=False)
+def _ratios(nl: NullLines) -> Array:
+    """Second-to-first singular value of the left and right null-line triples, (..., 2)."""
+    s = np.linalg.svd(np.stack([nl.left, nl.right], axis=-3), compute_uv=False)
     out: Array = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
     return out
 
 
-def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE) -> AlgebraicCheck:
+def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
+                    nl: NullLines | None = None) -> AlgebraicCheck:
     """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
-    residuals = constraint_residuals(T)
+    nl = null_lines(T) if nl is None else nl
+    residuals = constraint_residuals(T, nl)
     mx = {k: np.max(v, axis=-1) for k, v in residuals.items()}
     ok = {k: v <= tolerance for k, v in mx.items()}
-    nl = null_lines(T)
     slice_two = nl.singular[..., 1] > HYPOTHESIS_TOL * nl.singular[..., 0]
-    lines_two = np.stack([_second_ratio(nl.left), _second_ratio(nl.right)], -1) > HYPOTHESIS_TOL
+    lines_two = _ratios(nl) > HYPOTHESIS_TOL
     hyp = np.asarray(slice_two.all(axis=-1) & lines_two.all(axis=-1))
     eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
     eq5 = ok["extended_rank"] & ok["epipolar"]

@@ -73,6 +73,11 @@ def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
     return e21, e31
 
 
+def epipoles_from_null_lines(T: Array, nl: NullLines) -> tuple[Array, Array]:
+    """(e21, e31) from null lines already computed for T."""
+    return _epipoles(T, nl)
+
+
 def epipoles_from_tensor(T: Array) -> tuple[Array, Array]:
     """(e21, e31) of unit norm: the common points of the left and of the right null lines."""
     return _epipoles(T, null_lines(T))

@@ -23,10 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import Array, cross, unit
-from .decompose import canonical_cameras, epipoles_from_tensor
+from .decompose import NullLines, canonical_cameras, epipoles_from_null_lines, epipoles_from_tensor
 from .errors import DeadlineExceeded
 
 MAX_ITERATIONS = 100
+# Tensors this close to the manifold converge from the decomposition's epipoles; farther ones
+# are restarted from more points (a test compares with 30 random starts over all 24 camera
+# parameters).
+RESTART_ABOVE = 1e-3
 _EYE = np.eye(3)
 
 
@@ -66,16 +70,12 @@ def _objective(T: Array, a: Array, b: Array) -> Array:
     return out
 
 
-def _starts(T: Array) -> tuple[Array, Array]:
-    """Starting epipoles, (..., S, 3) each: the decomposition's, then unfolding pairs."""
-    e21, e31 = epipoles_from_tensor(T)
-    # Unfoldings: the u index (view j, where a lives) and the v index (view k, b).
-    U = np.linalg.svd(np.moveaxis(T, -2, -1).reshape(T.shape[:-3] + (9, 3)),
-                      compute_uv=True)[2]  # rows: right singular vectors in u-space
-    V = np.linalg.svd(T.reshape(T.shape[:-3] + (9, 3)), compute_uv=True)[2]
-    a = [e21] + [U[..., s, :] for s in (2, 1, 0)]
-    b = [e31] + [V[..., s, :] for s in (2, 1, 0)]
-    return np.stack(a, axis=-2), np.stack(b, axis=-2)
+def _more_starts(T: Array) -> tuple[Array, Array]:
+    """Further starting epipoles, (K, 3, 3) each: pairs of singular vectors of the unfoldings
+    of T along the u index (view j, where e21 lives) and the v index (view k, e31)."""
+    U = np.linalg.svd(np.moveaxis(T, -2, -1).reshape(T.shape[:-3] + (9, 3)))[2]
+    V = np.linalg.svd(T.reshape(T.shape[:-3] + (9, 3)))[2]
+    return U[..., ::-1, :], V[..., ::-1, :]
 
 
 def _jacobian(T: Array, a: Array, b: Array, Ba: Array, Bb: Array) -> Array:
@@ -137,29 +137,40 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int,
 
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
-                     deadline: float | None = None) -> Projection:
+                     deadline: float | None = None, nl: NullLines | None = None,
+                     restart_above: float = RESTART_ABOVE) -> Projection:
     """The trifocal tensor nearest to each unit tensor T (..., 3, 3, 3), with its distance.
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
-    [0, 1]. Raises DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
+    [0, 1]. LM starts from the decomposition's epipoles; a tensor left farther than
+    ``restart_above`` from the manifold is restarted from three more pairs and the best end
+    kept. Raises DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
-    a0, b0 = _starts(flat)
-    S = a0.shape[-2]
-    Tk = np.repeat(flat, S, axis=0)
-    a, b, f, conv, its = _levenberg_marquardt(Tk, a0.reshape(-1, 3).copy(),
-                                              b0.reshape(-1, 3).copy(), max_iter, deadline)
-    f = f.reshape(-1, S)
-    best = np.argmin(f, axis=-1)
-    rows = np.arange(f.shape[0])
-    pick = rows * S + best
-    a, b = a[pick], b[pick]
-    dist = np.sqrt(np.clip(f[rows, best], 0.0, 1.0))
+    if nl is None:
+        a0, b0 = epipoles_from_tensor(flat)
+    else:
+        a0, b0 = (e.reshape(-1, 3) for e in epipoles_from_null_lines(T, nl))
+    a, b, f, conv, its = _levenberg_marquardt(flat, a0.copy(), b0.copy(), max_iter, deadline)
+    far = np.flatnonzero(f > restart_above ** 2)
+    if far.size:
+        ua, vb = _more_starts(flat[far])
+        S = ua.shape[-2]
+        ra, rb, rf, rc, ri = _levenberg_marquardt(
+            np.repeat(flat[far], S, axis=0), ua.reshape(-1, 3).copy(), vb.reshape(-1, 3).copy(),
+            max_iter, deadline)
+        rf = rf.reshape(-1, S)
+        best = np.argmin(rf, axis=-1)
+        pick = np.arange(far.size) * S + best
+        better = rf[np.arange(far.size), best] < f[far]
+        take = far[better]
+        a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
+        conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
+    dist = np.sqrt(np.clip(f, 0.0, 1.0))
     nearest = flat - residual(flat, a, b)
     cameras = canonical_cameras(nearest, a, b)
     return Projection(distance=dist.reshape(batch), nearest=nearest.reshape(batch + (3, 3, 3)),
                       cameras=cameras.reshape(batch + (3, 3, 4)),
                       epipoles=(a.reshape(batch + (3,)), b.reshape(batch + (3,))),
-                      converged=conv[pick].reshape(batch),
-                      iterations=its[pick].reshape(batch))
+                      converged=conv.reshape(batch), iterations=its.reshape(batch))

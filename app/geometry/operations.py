@@ -16,7 +16,7 @@ from . import camera as cam
 from . import lines as pl
 from ._arrays import Array, as_array, condition, norm, unit
 from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
-from .decompose import Decomposition, decompose, tensors_of_other_views
+from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
 from .errors import DEGENERACY_NAMES, DegenerateConfigurationError
 from .manifold import Projection, nearest_trifocal
 from .transfer import Transfer, epipolar_transfer, transfer_lines, transfer_points
@@ -208,8 +208,9 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     Theorem 4 certified (equations and hypotheses).
     """
     T = validate_tensor(tensors, name)
-    alg = check_algebraic(T, tolerance)
-    proj = nearest_trifocal(T, deadline=deadline) if with_distance else None
+    nl = null_lines(T)
+    alg = check_algebraic(T, tolerance, nl)
+    proj = nearest_trifocal(T, deadline=deadline, nl=nl) if with_distance else None
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
     d = Diagnostics()
     if proj is not None and not bool(np.all(proj.converged)):

@@ -51,6 +51,25 @@ def test_none_vanish_on_random_tensors(rng):
         assert np.min(np.max(r, axis=-1)) > 1e-5, family
 
 
+def test_degree_six_families_follow_the_spec_definitions(rng):
+    from app.geometry.constraints import (
+        UNORDERED,
+        column_residuals,
+        row_residuals,
+        vertical_residuals,
+    )
+    T = rng.normal(size=(3, 3, 3))
+    vertical = [q_expression(T[:, k2, k3], T[:, l2, k3], T[:, k2, l3], T[:, l2, l3])
+                for k2, l2 in UNORDERED for k3, l3 in UNORDERED]
+    row = [q_expression(T[k1, :, k3], T[l1, :, k3], T[k1, :, l3], T[l1, :, l3])
+           for k1, l1 in UNORDERED for k3, l3 in UNORDERED]
+    column = [q_expression(T[k1, k2, :], T[l1, k2, :], T[k1, l2, :], T[l1, l2, :])
+              for k1, l1 in UNORDERED for k2, l2 in UNORDERED]
+    np.testing.assert_allclose(vertical_residuals(T), vertical, rtol=1e-12)
+    np.testing.assert_allclose(row_residuals(T), row, rtol=1e-12)
+    np.testing.assert_allclose(column_residuals(T), column, rtol=1e-12)
+
+
 def test_vertical_check_value_of_the_paper():
     e = np.eye(3)
     assert q_expression(e[0], e[1], e[2], np.ones(3)) == pytest.approx(-2.0)

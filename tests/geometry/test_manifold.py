@@ -97,3 +97,14 @@ def test_check_without_distance_falls_back_on_theorem4(rng):
     r = check_tensors(np.concatenate([T, rng.normal(size=(2, 3, 3, 3))]), with_distance=False)
     assert r.projection is None
     assert r.is_trifocal.tolist() == [True] * 4 + [False] * 2
+
+
+@pytest.mark.parametrize("noise", [3e-4, 2e-3])
+def test_restarting_every_tensor_finds_nothing_better(rng, noise):
+    """Tensors near the manifold are not restarted; restarting them all would not help."""
+    T = trifocal_from_cameras(rng.normal(size=(300, 3, 3, 4))).tensor
+    N = rng.normal(size=T.shape)
+    noisy = unit(T + noise * N / np.linalg.norm(N.reshape(300, -1), axis=1)[:, None, None, None])
+    staged = nearest_trifocal(noisy).distance
+    always = nearest_trifocal(noisy, restart_above=0.0).distance
+    assert np.all(staged <= always + 1e-12)
