@@ -5,7 +5,7 @@ A camera is a (..., 3, 4) array whose rows are the projection planes Gamma, Lamb
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -27,7 +27,18 @@ def camera_singular_values(P: Array) -> Array:
     return out
 
 
-def validate_cameras(P: Any, name: str = "camera", *, rank_tol: float = RANK_TOL) -> Array:
+@overload
+def validate_cameras(P: Any, name: str = ..., *, rank_tol: float = ...,
+                     with_singular_values: Literal[False] = ...) -> Array: ...
+
+
+@overload
+def validate_cameras(P: Any, name: str = ..., *, rank_tol: float = ...,
+                     with_singular_values: Literal[True]) -> tuple[Array, Array]: ...
+
+
+def validate_cameras(P: Any, name: str = "camera", *, rank_tol: float = RANK_TOL,
+                     with_singular_values: bool = False) -> Array | tuple[Array, Array]:
     """Check shape, finiteness and rank 3; return the cameras conditioned by powers of two.
 
     P : array_like, shape (..., 3, 4). Raises RankDeficientCameraError naming the first
@@ -42,7 +53,7 @@ def validate_cameras(P: Any, name: str = "camera", *, rank_tol: float = RANK_TOL
         raise RankDeficientCameraError(
             f"{where} has rank < 3 (singular values {np.array2string(s[index], precision=3)}): "
             "it is not a camera", field=name, index=index)
-    return a
+    return (a, s) if with_singular_values else a
 
 
 def condition_number(P: Array) -> Array:

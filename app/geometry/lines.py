@@ -99,15 +99,14 @@ def meet_planes(p: Array, q: Array, r: Array) -> Array:
     return centre_of_rows(np.stack(np.broadcast_arrays(p, q, r), axis=-2))
 
 
+_KEEP = np.array([(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)])
+_ALTERNATE = np.array([1.0, -1.0, 1.0, -1.0])
+
+
 def centre_of_rows(m: Array) -> Array:
     """Signed 3x3 minors of a (..., 3, 4) matrix: its null vector (Prop. 7)."""
-    m = np.asarray(m, float)
-    cols = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
-    out = []
-    for c, keep in enumerate(cols):
-        sub = m[..., :, keep]
-        d = (sub[..., 0, 0] * (sub[..., 1, 1] * sub[..., 2, 2] - sub[..., 1, 2] * sub[..., 2, 1])
-             - sub[..., 0, 1] * (sub[..., 1, 0] * sub[..., 2, 2] - sub[..., 1, 2] * sub[..., 2, 0])
-             + sub[..., 0, 2] * (sub[..., 1, 0] * sub[..., 2, 1] - sub[..., 1, 1] * sub[..., 2, 0]))
-        out.append(d if c % 2 == 0 else -d)
-    return np.stack(out, axis=-1)
+    from ._arrays import det3
+
+    sub = np.swapaxes(np.asarray(m, float)[..., :, _KEEP], -3, -2)   # (..., 4, 3, 3)
+    out: Array = det3(sub) * _ALTERNATE
+    return out

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from ._arrays import Array, as_array, condition, cross, norm, unit
-from .camera import optical_centre, project_points, projection_rays, validate_cameras
+from .camera import optical_centre, projection_rays, validate_cameras
 from .errors import InvalidInputError
 from .lines import INNER, meet
-from .two_view import centres_coincide, fundamental_from_cameras
+from .two_view import fundamental_from_cameras, points_coincide
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
 VIEW_ORDERS: dict[int, tuple[int, int, int]] = {1: (0, 1, 2), 2: (1, 2, 0), 3: (2, 0, 1)}
@@ -46,16 +46,18 @@ def canonical_tensor(X: Array, e21: Array, Y: Array, e31: Array) -> Array:
     return out
 
 
-def _pairs_coincide(P: Array) -> Array:
-    """(..., 3) booleans for the pairs (1,2), (1,3), (2,3)."""
-    return np.stack([centres_coincide(P[..., a, :, :], P[..., b, :, :])
-                     for a, b in ((0, 1), (0, 2), (1, 2))], axis=-1)
+def _pairs_coincide(C: Array) -> Array:
+    """(..., 3) booleans for the pairs (1,2), (1,3), (2,3), from centres (..., 3, 4)."""
+    return points_coincide(C[..., [0, 0, 1], :], C[..., [1, 2, 2], :])
 
 
 def centres_collinear(P: Array, tol: float = COLLINEAR_TOL) -> Array:
     """True where the three optical centres lie on a line (rank of [C1 C2 C3] below 3)."""
-    C = unit(optical_centre(P))
-    s = np.linalg.svd(np.swapaxes(C, -1, -2), compute_uv=False)
+    return _collinear(optical_centre(P), tol)
+
+
+def _collinear(C: Array, tol: float = COLLINEAR_TOL) -> Array:
+    s = np.linalg.svd(unit(C), compute_uv=False)
     out: Array = s[..., 2] <= tol * s[..., 0]
     return out
 
@@ -73,9 +75,10 @@ class ThreeViews:
     condition: Array                 # (..., 3) sigma_1/sigma_3 of each conditioned camera
 
 
-def validate_camera_triples(cameras: Any, name: str = "cameras") -> Array:
+def validate_camera_triples(cameras: Any, name: str = "cameras") -> tuple[Array, Array]:
+    """Conditioned camera triples (..., 3, 3, 4) and their singular values (..., 3, 3)."""
     P = as_array(cameras, (3, 3, 4), name)
-    return validate_cameras(P, name)
+    return validate_cameras(P, name, with_singular_values=True)
 
 
 def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
@@ -86,19 +89,23 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     """
     if view not in VIEW_ORDERS:
         raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
-    P = validate_camera_triples(cameras)
+    P, s = validate_camera_triples(cameras)
     i, j, k = VIEW_ORDERS[view]
-    T = unit(tensor_from_cameras(P[..., i, :, :], P[..., j, :, :], P[..., k, :, :]), 3)
-    C = optical_centre(P)
-    epipoles = {f"{a}{b}": unit(project_points(P[..., a - 1, :, :], C[..., b - 1, :]))
-                for a, b in (map(int, key) for key in EPIPOLE_KEYS)}
-    fundamentals = {f"{a}{b}": unit(fundamental_from_cameras(P[..., a - 1, :, :],
-                                                             P[..., b - 1, :, :]), 2)
-                    for a, b in (map(int, key) for key in FUNDAMENTAL_KEYS)}
-    s = np.linalg.svd(P, compute_uv=False)
+    rays = projection_rays(P)                                  # (..., 3 cameras, 3, 6)
+    lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])  # (..., 3, 3, 6)
+    RW = rays @ INNER
+    T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
+    C = optical_centre(P)                                      # (..., 3, 4)
+    # e_ab = P_a C_b for every ordered pair at once; F_ab = rays_b W rays_a^T (eq. 15)
+    images = np.einsum("...aij,...bj->...abi", P, C)
+    epipoles = {key: unit(images[..., int(key[0]) - 1, int(key[1]) - 1, :])
+                for key in EPIPOLE_KEYS}
+    fundamentals = {key: unit(RW[..., int(key[1]) - 1, :, :]
+                              @ np.swapaxes(rays[..., int(key[0]) - 1, :, :], -1, -2), 2)
+                    for key in FUNDAMENTAL_KEYS}
     return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
-                      fundamentals=fundamentals, coincident=_pairs_coincide(P),
-                      collinear=centres_collinear(P), condition=s[..., 0] / s[..., 2])
+                      fundamentals=fundamentals, coincident=_pairs_coincide(C),
+                      collinear=_collinear(C), condition=s[..., 0] / s[..., 2])
 
 
 def validate_tensor(T: Any, name: str = "tensor") -> Array:

@@ -32,8 +32,12 @@ def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:
 
 def centres_coincide(P: Array, Pp: Array, tol: float = COINCIDENT_TOL) -> Array:
     """True where the optical centres coincide: their join vanishes relative to |C||C'|."""
-    c, cp = unit(optical_centre(P)), unit(optical_centre(Pp))
-    out: Array = norm(join(c, cp)) <= tol
+    return points_coincide(optical_centre(P), optical_centre(Pp), tol)
+
+
+def points_coincide(c: Array, cp: Array, tol: float = COINCIDENT_TOL) -> Array:
+    """True where two points of P^3 coincide: their join vanishes relative to |c||c'|."""
+    out: Array = norm(join(unit(c), unit(cp))) <= tol
     return out
 
 
