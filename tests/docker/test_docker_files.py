@@ -142,7 +142,7 @@ def _compose_v2() -> tuple[list[str] | None, str]:
     for cand in (_tool("docker-compose"),):
         if cand:
             proc = subprocess.run([cand, "version"], capture_output=True, text=True)
-            if proc.returncode == 0 and re.search(r"\bv?2\.\d+", proc.stdout):
+            if proc.returncode == 0 and re.search(r"version v?2\.", proc.stdout):
                 return [cand], proc.stdout.strip()
     # Docker Compose v2 from PyPI's compose-go, cached outside the work tree.
     cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "trifocal-tools"
