@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import ConfigDict, Field
+from pydantic import ConfigDict, Field, field_validator
 
 from ._types import (
     BATCH_NOTE,
@@ -61,6 +61,14 @@ class TrifocalFromCamerasRequest(RequestModel):
         description="View i of the tensor; the other two are taken in cyclic order: "
         "1 -> (1, 2, 3), 2 -> (2, 3, 1), 3 -> (3, 1, 2).",
     )
+
+    @field_validator("view", mode="before")
+    @classmethod
+    def _integer_view(cls, value: object) -> object:
+        # A Literal takes True and 1.0 for 1 (they compare equal); the contract says integer.
+        if type(value) is not int:
+            raise ValueError("view must be the integer 1, 2 or 3")
+        return value
 
 
 class TrifocalEpipoles(ResponseModel):
@@ -210,7 +218,9 @@ class TensorCheckSummary(ResponseModel):
 class TensorCheckBatchResponse(ResponseModel):
     """One summary per input tensor, in order."""
 
-    results: list[TensorCheckSummary]
+    results: list[TensorCheckSummary] = Field(
+        description="One summary per tensor of the request, in the same order."
+    )
     diagnostics: Diagnostics
 
 
