@@ -14,8 +14,9 @@ from numpy.typing import NDArray
 
 from ._arrays import Array, cross, norm, unit
 from .camera import backproject_line
-from .decompose import Decomposition, decompose
+from .decompose import canonical_cameras, epipoles_from_tensor
 from .lines import join
+from .manifold import residual
 from .trifocal import bilinear, centres_collinear, contract_point, epipolar_transfer_points
 
 TRANSFER_CODES: tuple[str | None, ...] = (None, "corresponding_epipolar_lines",
@@ -43,13 +44,20 @@ class Transfer:
         return [TRANSFER_CODES[c] for c in self.codes.reshape(-1).tolist()]
 
 
-def _not_trifocal_warning(dec: Decomposition) -> list[str]:
-    err = float(np.max(dec.rebuild_error)) if dec.rebuild_error.size else 0.0
-    if err > NOT_TRIFOCAL_TOL:
-        return [f"the tensor is not trifocal (its decomposition reproduces it only to a "
-                f"relative error of {err:.3g}); transfers and the names of degenerate cases "
-                "assume a trifocal tensor: see /v1/trifocal/check for the nearest one"]
-    return []
+def _epipoles_and_warnings(T: Array) -> tuple[Array, Array, list[str]]:
+    """e21, e31 of each tensor, and a warning when a tensor is visibly not trifocal: the part
+    of T that no tensor with these epipoles explains (an upper bound of the distance to the
+    manifold, zero for a trifocal tensor) exceeds NOT_TRIFOCAL_TOL."""
+    e21, e31 = epipoles_from_tensor(T)
+    gap = norm(residual(T, e21, e31), 3)
+    worst = float(np.max(gap)) if gap.size else 0.0
+    if worst > NOT_TRIFOCAL_TOL:
+        return e21, e31, [
+            f"the tensor is not trifocal (at least {worst:.3g} of it, relative, is off the "
+            "form of Definition 1 for its own epipoles); transfers and the names of "
+            "degenerate cases assume a trifocal tensor: see /v1/trifocal/check for the "
+            "nearest one"]
+    return e21, e31, []
 
 
 def _vec(M: Array, v: Array) -> Array:
@@ -68,16 +76,19 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     li = bilinear(T, lj, lk)
     size = norm(li)
     zero = size <= tol
-    dec = decompose(T)
-    pj = unit(backproject_line(dec.cameras[..., 1, :, :], lj))
-    pk = unit(backproject_line(dec.cameras[..., 2, :, :], lk))
-    planes_apart = norm(join(pj, pk))
-    off_epipoles = np.maximum(np.abs(np.sum(lj * dec.e21, -1)), np.abs(np.sum(lk * dec.e31, -1)))
-    corresponding = planes_apart <= np.maximum(off_epipoles, 1e-6)
-    codes = np.where(zero, np.where(corresponding, _CODE["corresponding_epipolar_lines"],
-                                    _CODE["epipolar_lines_of_view_i"]), 0).astype(np.int8)
+    e21, e31, warnings = _epipoles_and_warnings(T)
+    codes = np.zeros(zero.shape, dtype=np.int8)
+    if bool(np.any(zero)):
+        P = canonical_cameras(T, e21, e31)
+        pj = unit(backproject_line(P[..., 1, :, :], lj))
+        pk = unit(backproject_line(P[..., 2, :, :], lk))
+        planes_apart = norm(join(pj, pk))
+        off_epipoles = np.maximum(np.abs(np.sum(lj * e21, -1)), np.abs(np.sum(lk * e31, -1)))
+        corresponding = planes_apart <= np.maximum(off_epipoles, 1e-6)
+        codes = np.where(zero, np.where(corresponding, _CODE["corresponding_epipolar_lines"],
+                                        _CODE["epipolar_lines_of_view_i"]), 0).astype(np.int8)
     return Transfer(values=np.where(zero[..., None], 0.0, unit(li)), defined=~zero,
-                    codes=codes, conditioning=size, warnings=_not_trifocal_warning(dec))
+                    codes=codes, conditioning=size, warnings=warnings)
 
 
 def perpendicular_through(m: Array, line: Array) -> Array:
@@ -99,10 +110,10 @@ def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -
     ``point_on_epipolar_line`` where m_i is the epipole e_ij (its epipolar line vanishes) or
     the chosen l_j is the epipolar line of m_i (the result vanishes).
     """
-    dec = decompose(T)
+    e21, e31, warnings = _epipoles_and_warnings(T)
     M = contract_point(T, mi)                                   # (..., 3, 3)
     scale = np.maximum(norm(M, 2), 1e-300)
-    epiline = cross(dec.e21, _vec(M, dec.e31))                  # F_ij m_i, in view j
+    epiline = cross(e21, _vec(M, e31))                          # F_ij m_i, in view j
     lsize = norm(epiline) / scale
     lj = perpendicular_through(mj, unit(epiline))
     mk = np.einsum("...uv,...u->...v", M, lj)
@@ -110,8 +121,7 @@ def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -
     zero = (size <= tol) | (lsize <= tol)
     codes = np.where(zero, _CODE["point_on_epipolar_line"], 0).astype(np.int8)
     return Transfer(values=np.where(zero[..., None], 0.0, unit(mk)), defined=~zero,
-                    codes=codes, conditioning=np.minimum(size, lsize),
-                    warnings=_not_trifocal_warning(dec))
+                    codes=codes, conditioning=np.minimum(size, lsize), warnings=warnings)
 
 
 def epipolar_transfer(P: Array, m1: Array, m2: Array, tol: float = TRANSFER_TOL) -> Transfer:

@@ -222,3 +222,12 @@ def test_extreme_magnitudes_give_the_same_tensor(rng, scale):
     P = rng.normal(size=(3, 3, 4))
     np.testing.assert_allclose(trifocal_from_cameras(P * scale).tensor,
                                trifocal_from_cameras(P).tensor, rtol=1e-12, atol=1e-14)
+
+
+def test_transfer_through_a_tensor_that_is_not_trifocal_warns(rng):
+    T = rng.normal(size=(3, 3, 3))
+    out = lines_transfer(T, rng.normal(size=(2, 3)), rng.normal(size=(2, 3)))
+    assert any("not trifocal" in w for w in out.diagnostics.warnings)
+    good = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
+    assert not lines_transfer(good, rng.normal(size=(2, 3)),
+                              rng.normal(size=(2, 3))).diagnostics.warnings
