@@ -1,0 +1,121 @@
+"""Run every curl example of README.md against a live server and check (or rewrite) the output
+shown under it.
+
+An example in README.md is a ```sh block whose command starts with `curl`, directly followed by
+a ```json block with its output, the pair preceded by an `<!-- example: NAME -->` line. The
+commands address http://127.0.0.1:8000; here they are sent to a server started on a free port.
+
+    .venv/bin/python scripts/readme_examples.py          # check: exit 1 on any difference
+    .venv/bin/python scripts/readme_examples.py --write  # rewrite the outputs in README.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+ADDRESS = "http://127.0.0.1:8000"
+EXAMPLE = re.compile(
+    r"<!-- example: (?P<name>[\w./-]+) -->\n```sh\n(?P<command>.*?)\n```\n"
+    r"```json\n(?P<output>.*?)```\n", re.S)
+
+
+@dataclass(frozen=True)
+class Example:
+    name: str
+    command: str
+    output: str
+    span: tuple[int, int]
+
+
+def examples(text: str) -> list[Example]:
+    return [Example(m["name"], m["command"], m["output"], m.span("output"))
+            for m in EXAMPLE.finditer(text)]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+class Server:
+    """`python -m app` on a free loopback port, with default settings."""
+
+    def __init__(self) -> None:
+        self.port = free_port()
+        env = {k: v for k, v in os.environ.items() if not k.startswith("TRIFOCAL_")}
+        env.update(TRIFOCAL_HOST="127.0.0.1", TRIFOCAL_PORT=str(self.port),
+                   TRIFOCAL_LOG_LEVEL="warning")
+        self.process = subprocess.Popen([sys.executable, "-m", "app"], cwd=ROOT, env=env)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", self.port), timeout=0.5).close()
+                return
+            except OSError:
+                time.sleep(0.1)
+        self.stop()
+        raise RuntimeError("the server did not start within 30 s")
+
+    @property
+    def address(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def stop(self) -> None:
+        self.process.terminate()
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+
+
+def run(example: Example, address: str) -> tuple[int, str]:
+    command = example.command.replace(ADDRESS, address)
+    done = subprocess.run(["bash", "-o", "pipefail", "-c", command], capture_output=True,
+                          text=True, timeout=60, cwd=ROOT)
+    return done.returncode, done.stdout
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--write", action="store_true", help="rewrite the outputs in README.md")
+    args = ap.parse_args()
+    text = README.read_text()
+    found = examples(text)
+    server = Server()
+    failures, pieces, last = [], [], 0
+    try:
+        for ex in found:
+            code, out = run(ex, server.address)
+            if code != 0:
+                failures.append(f"{ex.name}: the command failed with exit code {code}")
+            elif out != ex.output:
+                failures.append(f"{ex.name}: the output differs from README.md")
+            pieces += [text[last:ex.span[0]], out if args.write and code == 0 else ex.output]
+            last = ex.span[1]
+    finally:
+        server.stop()
+    if args.write:
+        README.write_text("".join(pieces) + text[last:])
+        print(f"rewrote the outputs of {len(found)} examples")
+        return 0
+    for f in failures:
+        print(f)
+    print(f"{len(found)} examples, {len(failures)} differ"
+          + ("; run scripts/readme_examples.py --write after checking them" if failures else ""))
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

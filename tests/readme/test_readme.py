@@ -1,0 +1,43 @@
+"""Every curl example in README.md runs against the real server and prints what is shown."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("readme_examples",
+                                              ROOT / "scripts" / "readme_examples.py")
+assert spec and spec.loader
+readme_examples = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(readme_examples)
+
+TEXT = (ROOT / "README.md").read_text()
+EXAMPLES = readme_examples.examples(TEXT)
+
+
+@pytest.fixture(scope="module")
+def server():
+    s = readme_examples.Server()
+    yield s
+    s.stop()
+
+
+def test_every_route_has_an_example():
+    from app.main import create_app
+
+    paths = {p for p in create_app().openapi()["paths"] if not p.startswith("/v1/_baseline")}
+    shown = {m for ex in EXAMPLES for m in re.findall(r"127\.0\.0\.1:8000(/[\w/.-]*)",
+                                                       ex.command)}
+    assert paths - {"/docs", "/openapi.json"} <= shown, sorted(paths - shown)
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=[e.name for e in EXAMPLES])
+def test_example_prints_what_the_readme_shows(server, example):
+    code, out = readme_examples.run(example, server.address)
+    assert code == 0, f"{example.name} failed"
+    assert out == example.output, (f"{example.name}: README.md shows another output; run "
+                                   "scripts/readme_examples.py --write and review the diff")
