@@ -178,10 +178,10 @@ async def _on_http_error(request: Request, exc: Exception) -> Response:
     status = exc.status_code
     headers = dict(exc.headers or {})
     if status == 404:
-        detail = f"No route {request.url.path}; see /docs for the routes."
+        detail = "No route at this path; see /docs for the routes."
     elif status == 405:
         allow = headers.get("Allow") or headers.get("allow") or ""
-        detail = f"{request.method} is not allowed on {request.url.path}; allowed: {allow}."
+        detail = f"{request.method} is not allowed on this route; allowed: {allow}."
     elif status == 400:
         # FastAPI's "There was an error parsing the body": bad UTF-8, nesting too deep, ...
         detail = "The body could not be parsed as JSON."
