@@ -231,13 +231,17 @@ class DeadlineMiddleware:
             await send(message)
 
         done = anyio.Event()
+        error: Exception | None = None
 
         async def run() -> None:
+            nonlocal error
             try:
                 await self.app(scope, receive, guarded_send)
-            except Exception:
+            except Exception as exc:
+                # Re-raised below, outside the task group, so that Starlette's error
+                # handler sees the exception itself and not an ExceptionGroup.
                 if not expired:
-                    raise
+                    error = exc
             finally:
                 done.set()
 
@@ -256,3 +260,5 @@ class DeadlineMiddleware:
                     tg.cancel_scope.cancel()
         finally:
             REQUEST_DEADLINE.reset(token)
+        if error is not None:
+            raise error
