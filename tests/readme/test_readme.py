@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ spec = importlib.util.spec_from_file_location("readme_examples",
                                               ROOT / "scripts" / "readme_examples.py")
 assert spec and spec.loader
 readme_examples = importlib.util.module_from_spec(spec)
+sys.modules["readme_examples"] = readme_examples  # dataclasses look their module up there
 spec.loader.exec_module(readme_examples)
 
 TEXT = (ROOT / "README.md").read_text()
