@@ -148,6 +148,10 @@ class TheoremVerdict(ResponseModel):
         description="The proof's hypotheses hold: each T[n] of rank exactly 2 and each "
         "triple of null lines of rank exactly 2."
     )
+    certified: bool = Field(
+        description="satisfied and hypotheses_hold: the theorem proves the tensor trifocal. "
+        "A tensor that satisfies the equations but not the hypotheses is not certified."
+    )
     detail: str = Field(description="The verdict and its assumptions, in plain words.")
 
 
@@ -185,6 +189,12 @@ class TensorCheckBatchRequest(RequestModel):
         description="Tensors, each " + TENSOR_DESCRIPTION
     )
     tolerance: Tolerance = DEFAULT_TOLERANCE
+    distance: bool = Field(
+        default=True,
+        description="Compute the distance to the manifold (a nonlinear least-squares per "
+        "tensor). false: only the algebraic constraints, much faster; `distance` is then null "
+        "and `is_trifocal` is Theorem 4's certified verdict.",
+    )
 
 
 class ConstraintSummary(ResponseModel):
@@ -208,8 +218,13 @@ class ConstraintSummaries(ResponseModel):
 class TensorCheckSummary(ResponseModel):
     """The verdicts on one tensor of a batch."""
 
-    is_trifocal: bool = Field(description="distance <= tolerance.")
-    distance: Double = Field(description="Relative distance to the manifold, in [0, 1].")
+    is_trifocal: bool = Field(
+        description="distance <= tolerance; without the distance, Theorem 4 certified."
+    )
+    distance: Double | None = Field(
+        description="Relative distance to the manifold, in [0, 1]; null when the request "
+        "asked for no distance."
+    )
     constraints: ConstraintSummaries
     theorem4: TheoremVerdict
     theorem5: TheoremVerdict

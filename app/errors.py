@@ -26,6 +26,7 @@ log = logging.getLogger("app.errors")
 # made from the code.
 PROBLEMS: dict[str, tuple[int, str]] = {
     "malformed_json": (400, "Malformed JSON"),
+    "malformed_npy": (400, "Malformed .npy body"),
     "unauthorized": (401, "Unauthorized"),
     "not_found": (404, "Not found"),
     "method_not_allowed": (405, "Method not allowed"),

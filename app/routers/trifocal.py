@@ -24,6 +24,7 @@ from app import geometry
 from app.errors import GEOMETRY_ERRORS
 from app.middleware import current_deadline
 
+from . import _npy as npy
 from ._translate import BatchLimit, diagnostics, limit_batch, nullable
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
@@ -53,6 +54,7 @@ def _theorem(check: geometry.operations.TensorCheck, number: int, index: tuple[i
     return {
         "satisfied": bool(theorem.satisfied[index]),
         "hypotheses_hold": bool(theorem.hypotheses_hold[index]),
+        "certified": bool(theorem.certified[index]),
         "detail": check.theorem_detail(number, index),
     }
 
@@ -84,21 +86,14 @@ def check(body: TensorCheckRequest) -> TensorCheckResponse:
     )
 
 
-@router.post("/check/batch")
-def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> TensorCheckBatchResponse:
-    """The verdicts of /v1/trifocal/check for each tensor, without residuals or nearest
-    tensors; results keep the order of `tensors`."""
-    limit_batch(limit, tensors=body.tensors)
-    r = geometry.check_tensors(
-        body.tensors, body.tolerance, deadline=current_deadline(), name="tensors"
-    )
+def batch_results(r: geometry.operations.TensorCheck) -> TensorCheckBatchResponse:
+    """The JSON answer of check/batch from the core's arrays."""
     alg, proj = r.algebraic, r.projection
-    assert proj is not None
     families = list(alg.residuals)
     maxima = {f: alg.max[f].tolist() for f in families}
     satisfied = {f: alg.satisfied[f].tolist() for f in families}
-    distance = proj.distance.tolist()
     is_trifocal = r.is_trifocal.tolist()
+    distance = proj.distance.tolist() if proj is not None else [None] * len(is_trifocal)
     results = [
         {
             "is_trifocal": is_trifocal[i],
@@ -109,11 +104,33 @@ def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> TensorCheck
             "theorem4": _theorem(r, 4, (i,), alg.theorem4),
             "theorem5": _theorem(r, 5, (i,), alg.theorem5),
         }
-        for i in range(len(distance))
+        for i in range(len(is_trifocal))
     ]
     return TensorCheckBatchResponse.model_validate(
         {"results": results, "diagnostics": diagnostics(r.diagnostics)}
     )
+
+
+def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
+    return geometry.check_tensors(tensors, tolerance, with_distance=distance,
+                                  deadline=current_deadline(), name="tensors")
+
+
+def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> TensorCheckBatchResponse:
+    """The verdicts of /v1/trifocal/check for each tensor, without residuals or nearest
+    tensors; results keep the order of `tensors`.
+
+    Also takes and gives `application/x-npy` (see the request and response content types):
+    a float64 array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
+    limit_batch(limit, tensors=body.tensors)
+    return batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
+
+
+# Registered by hand: the route class that also speaks application/x-npy is not a keyword of
+# the decorators.
+router.add_api_route("/check/batch", check_batch, methods=["POST"],
+                     route_class_override=npy.CheckBatchRoute,
+                     openapi_extra=npy.CHECK_BATCH_OPENAPI)
 
 
 @router.post("/decompose")

@@ -1,0 +1,170 @@
+"""``application/x-npy`` for check/batch: numpy's own format, for bulk clients.
+
+A request body may be an .npy file holding a real array of shape (N, 3, 3, 3) (N tensors,
+T[n][u][v] each); its options then come from the query (``tolerance``, ``distance``). A
+request with ``Accept: application/x-npy`` (JSON or .npy body) gets its verdicts back as a
+structured .npy array, one record per tensor (RESULT_FIELDS). Only translation lives here:
+the verdicts are the core's, as for JSON.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import numpy as np
+from fastapi import Request, Response
+from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from starlette.concurrency import run_in_threadpool
+
+from api_schemas import TensorCheckBatchRequest
+from app.errors import RequestLimitError, problem_response
+
+NPY = "application/x-npy"
+FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
+# One record per tensor; `distance` is left out when the request asked for no distance.
+RESULT_FIELDS: list[tuple[str, str]] = (
+    [("is_trifocal", "?"), ("distance", "<f8")]
+    + [(f"{f}_{what}", kind) for f in FAMILIES for what, kind in (("max", "<f8"),
+                                                                   ("satisfied", "?"))]
+    + [(f"theorem{n}_{what}", "?") for n in (4, 5)
+       for what in ("satisfied", "hypotheses_hold", "certified")]
+)
+
+
+class NpyOptions(BaseModel):
+    """Query options of an .npy request (a JSON body carries them itself)."""
+
+    model_config = ConfigDict(extra="ignore")
+    tolerance: float = Field(default=1e-8, gt=0, le=1, allow_inf_nan=False)
+    distance: bool = True
+
+
+def _media(value: str | None) -> str:
+    return (value or "").split(";")[0].strip().lower()
+
+
+def _wants_npy(request: Request) -> bool:
+    return any(_media(part) == NPY for part in request.headers.get("accept", "").split(","))
+
+
+class MalformedNpy(Exception):
+    """A body sent as application/x-npy that is not an .npy file (answered 400)."""
+
+
+def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
+    """The (N, 3, 3, 3) float64 array of an .npy body; MalformedNpy when it is not an .npy
+    file, RequestValidationError when it is one of the wrong kind."""
+    def invalid(msg: str) -> RequestValidationError:
+        return RequestValidationError([{"type": "value_error", "loc": ("body",), "msg": msg,
+                                        "input": None}])
+    if not raw.startswith(b"\x93NUMPY"):
+        raise MalformedNpy("The body is not an .npy file (numpy.save format, starting with "
+                           "the bytes \\x93NUMPY).")
+    try:
+        array = np.load(io.BytesIO(raw), allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise MalformedNpy(f"The .npy body cannot be read: {exc}") from None
+    if not isinstance(array, np.ndarray) or array.dtype.kind not in "fiu":
+        raise invalid("the .npy array must hold real numbers (float or integer dtype)")
+    if array.ndim != 4 or array.shape[1:] != (3, 3, 3) or array.shape[0] < 1:
+        raise invalid(f"the .npy array must have shape (N, 3, 3, 3) with N >= 1; got "
+                      f"{array.shape}")
+    if array.shape[0] > limit:
+        raise RequestLimitError(f"tensors has {array.shape[0]} items; this service accepts at "
+                                f"most {limit}", field="tensors")
+    return np.ascontiguousarray(array, dtype=np.float64)
+
+
+def encode_results(r: Any) -> bytes:
+    """The structured .npy array of check/batch verdicts."""
+    alg, proj = r.algebraic, r.projection
+    fields = [f for f in RESULT_FIELDS if proj is not None or f[0] != "distance"]
+    out = np.zeros(r.is_trifocal.shape, dtype=fields)
+    out["is_trifocal"] = r.is_trifocal
+    if proj is not None:
+        out["distance"] = proj.distance
+    for f in FAMILIES:
+        out[f"{f}_max"] = alg.max[f]
+        out[f"{f}_satisfied"] = alg.satisfied[f]
+    for n, thm in ((4, alg.theorem4), (5, alg.theorem5)):
+        out[f"theorem{n}_satisfied"] = thm.satisfied
+        out[f"theorem{n}_hypotheses_hold"] = thm.hypotheses_hold
+        out[f"theorem{n}_certified"] = thm.certified
+    buffer = io.BytesIO()
+    np.save(buffer, out, allow_pickle=False)
+    return buffer.getvalue()
+
+
+class CheckBatchRoute(APIRoute):
+    """check/batch as usual for JSON; .npy bodies and ``Accept: application/x-npy`` here."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        json_handler = super().get_route_handler()
+
+        async def handler(request: Request) -> Response:
+            # The query options are checked whatever the body (a JSON body's own fields win).
+            try:
+                options = NpyOptions.model_validate(dict(request.query_params))
+            except ValidationError as exc:
+                raise RequestValidationError(
+                    [{**e, "loc": ("query", *e["loc"])} for e in exc.errors()]) from None
+            npy_body = _media(request.headers.get("content-type")) == NPY
+            if not npy_body and not _wants_npy(request):
+                return await json_handler(request)
+            from .trifocal import batch_results, run_check_batch
+
+            limit: int = request.app.state.settings.max_batch_items
+            raw = await request.body()
+            if npy_body:
+                try:
+                    tensors: Any = parse_tensors(raw, limit)
+                except MalformedNpy as exc:
+                    return problem_response("malformed_npy", str(exc))
+                tolerance, distance = options.tolerance, options.distance
+            else:
+                try:
+                    body = TensorCheckBatchRequest.model_validate_json(raw)
+                except ValidationError as exc:
+                    raise RequestValidationError(
+                        [{**e, "loc": ("body", *e["loc"])} for e in exc.errors()],
+                        body=None) from None
+                if len(body.tensors) > limit:
+                    raise RequestLimitError(f"tensors has {len(body.tensors)} items; this "
+                                            f"service accepts at most {limit}", field="tensors")
+                tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
+            result = await run_in_threadpool(run_check_batch, tensors, tolerance, distance)
+            if _wants_npy(request):
+                return Response(await run_in_threadpool(encode_results, result),
+                                media_type=NPY)
+            return Response(batch_results(result).model_dump_json(), media_type="application/json")
+
+        return handler
+
+
+def _binary(description: str) -> dict[str, Any]:
+    return {"schema": {"type": "string", "format": "binary", "description": description}}
+
+
+CHECK_BATCH_OPENAPI: dict[str, Any] = {
+    "parameters": [
+        {"name": "tolerance", "in": "query", "required": False,
+         "description": "For an application/x-npy body (a JSON body carries its own, which "
+                        "wins): tolerance on the distance and on each normalised residual.",
+         "schema": {"type": "number", "format": "double", "exclusiveMinimum": 0,
+                    "maximum": 1, "default": 1e-8}},
+        {"name": "distance", "in": "query", "required": False,
+         "description": "For an application/x-npy body: compute the distance.",
+         "schema": {"type": "boolean", "default": True}},
+    ],
+    "requestBody": {"content": {NPY: _binary(
+        "An .npy file (numpy.save) of a real array of shape (N, 3, 3, 3): N tensors "
+        "T[n][u][v].")}},
+    "responses": {"200": {"content": {NPY: _binary(
+        "With Accept: application/x-npy, a structured .npy array with one record per "
+        "tensor and the fields " + ", ".join(n for n, _ in RESULT_FIELDS) + " (distance "
+        "absent when not computed); the theorems' details in words are JSON only.")}}},
+}
