@@ -1,0 +1,50 @@
+"""/docs renders in a real headless Chromium with no internet: the page lists the operations.
+
+Chromium comes from Debian's packages (the test installs it when missing, as root); the
+Swagger UI assets come from the service itself.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+
+import pytest
+
+from tests.api.conftest import LiveServer
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync"]
+
+
+def chromium() -> str:
+    found = shutil.which("chromium")
+    if found:
+        return found
+    if os.geteuid() != 0 or not shutil.which("apt-get"):
+        pytest.skip("chromium is not installed and cannot be installed here (not root)")
+    subprocess.run(["apt-get", "update", "-qq"], check=True, timeout=600)
+    subprocess.run(["apt-get", "install", "-y", "-qq", "--no-install-recommends", "chromium"],
+                   check=True, timeout=900, env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
+    found = shutil.which("chromium")
+    assert found, "apt-get installed chromium but it is not on PATH"
+    return found
+
+
+@pytest.mark.slow
+def test_docs_page_shows_every_operation(live: LiveServer):
+    with tempfile.TemporaryDirectory() as profile:
+        done = subprocess.run(
+            [chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
+             "--virtual-time-budget=15000", "--dump-dom", live.url + "/docs"],
+            capture_output=True, text=True, timeout=120)
+    dom = done.stdout
+    assert "swagger-ui" in dom, done.stderr[-2000:]
+    # Swagger UI renders one block per operation, with its path, once the spec has loaded
+    for path in ("/v1/trifocal/check", "/v1/trifocal/from-cameras", "/v1/cameras/analyze",
+                 "/v1/epipolar/transfer", "/v1/lines/join", "/healthz"):
+        assert f'data-path="{path}"' in dom, f"{path} is not on the rendered /docs page"
+    assert "Failed to load API definition" not in dom
