@@ -15,7 +15,9 @@ class ProblemItem(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    loc: list[str | int] = Field(
+    # int before str: openapi-generator's Java anyOf takes the first branch that Jackson can
+    # read, and Jackson reads the index 1 as the string "1".
+    loc: list[int | str] = Field(
         description='Path to the offending value, e.g. ["body", "camera", 0, 1].'
     )
     msg: str = Field(description="What was expected and what came.")
