@@ -13,4 +13,15 @@
     <module>client</module>
     <module>demo</module>
   </modules>
+  <build>
+    <pluginManagement>
+      <plugins>
+        <plugin>
+          <!-- the version `mvn -N dependency:copy` (the generator's jar) runs -->
+          <artifactId>maven-dependency-plugin</artifactId>
+          <version>3.3.0</version>
+        </plugin>
+      </plugins>
+    </pluginManagement>
+  </build>
 </project>

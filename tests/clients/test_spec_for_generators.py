@@ -1,0 +1,69 @@
+"""What the four generators need from openapi.json, checked on the document itself (no build).
+
+The two expected failures are spec problems the generated clients show today; each reason says
+what to change. When one is fixed the test passes, and strict xfail turns that into a failure:
+then remove its mark (and the workaround the reason names).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any
+
+import jsonschema
+import pytest
+from referencing import Registry, Resource
+from referencing.jsonschema import DRAFT202012
+
+from tests.clients.harness import OPENAPI
+
+SPEC: dict[str, Any] = json.loads(OPENAPI.read_text())
+SCHEMAS: dict[str, Any] = SPEC["components"]["schemas"]
+OPERATION_IDS = sorted(op["operationId"] for ops in SPEC["paths"].values() for op in ops.values())
+
+
+def _go_name(operation_id: str) -> str:
+    """oapi-codegen's ToCamelCase: words split at non-alphanumerics, each capitalised."""
+    return "".join(w[:1].upper() + w[1:] for w in re.split(r"[^0-9A-Za-z]+", operation_id) if w)
+
+
+def test_every_example_validates_against_its_schema() -> None:
+    registry = Registry().with_resource("urn:openapi", Resource(SPEC, DRAFT202012))
+    checked = 0
+    for name, schema in SCHEMAS.items():
+        validator = jsonschema.Draft202012Validator(
+            {"$ref": f"urn:openapi#/components/schemas/{name}"}, registry=registry)
+        for example in schema.get("examples", []):
+            errors = [e.message for e in validator.iter_errors(example)]
+            assert not errors, f"{name}'s example: {errors}"
+            checked += 1
+    assert checked >= 10
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="oapi-codegen names each operation's client response wrapper <OperationId>Response, "
+    "which three response schemas already are (TrifocalFromCamerasResponse, "
+    "FundamentalFromCamerasResponse, EpipolarTransferResponse): with its default options the Go "
+    "package does not compile. Rename those schemas in api_schemas (e.g. "
+    "TensorFromCamerasResponse, FundamentalMatrixFromCamerasResponse, "
+    "EpipolarPointTransferResponse), then drop resolve-type-name-collisions from "
+    "tests/clients/go/oapi-codegen.yaml and the README section.",
+)
+def test_no_schema_has_the_go_name_of_an_operations_response_wrapper() -> None:
+    wrappers = {_go_name(op) + "Response" for op in OPERATION_IDS}
+    assert sorted(wrappers & set(SCHEMAS)) == []
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="openapi-python-client keeps only letters, digits and '. _-' of an operationId, so "
+    "'trifocal:from_cameras' becomes the module trifocalfrom_cameras (healthhealthz, "
+    "camerasanalyze, ...). With 'tag.name' (or 'tag_name') it is trifocal_from_cameras, and Go "
+    "and Java names do not change (TrifocalFromCameras, trifocalFromCameras). Change "
+    "app.main._operation_id and tests/api/test_openapi.py, then the Python demo's imports and "
+    "the python-call block of tests/clients/README-section.md.",
+)
+def test_operation_ids_keep_their_word_breaks_in_python() -> None:
+    assert [op for op in OPERATION_IDS if re.search(r"[^0-9A-Za-z._ -]", op)] == []
