@@ -47,6 +47,12 @@ def _media(value: str | None) -> str:
     return (value or "").split(";")[0].strip().lower()
 
 
+def _is_json(media: str) -> bool:
+    """What FastAPI parses as JSON: application/json and application/*+json."""
+    return media == "application/json" or (media.startswith("application/")
+                                           and media.endswith("+json"))
+
+
 def _wants_npy(request: Request) -> bool:
     return any(_media(part) == NPY for part in request.headers.get("accept", "").split(","))
 
@@ -76,7 +82,8 @@ def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
     if array.shape[0] > limit:
         raise RequestLimitError(f"tensors has {array.shape[0]} items; this service accepts at "
                                 f"most {limit}", field="tensors")
-    return np.ascontiguousarray(array, dtype=np.float64)
+    with np.errstate(over="ignore"):  # past float64: inf, refused as non-finite by the core
+        return np.ascontiguousarray(array, dtype=np.float64)
 
 
 def encode_results(r: Any) -> bytes:
@@ -112,8 +119,10 @@ class CheckBatchRoute(APIRoute):
             except ValidationError as exc:
                 raise RequestValidationError(
                     [{**e, "loc": ("query", *e["loc"])} for e in exc.errors()]) from None
-            npy_body = _media(request.headers.get("content-type")) == NPY
-            if not npy_body and not _wants_npy(request):
+            media = _media(request.headers.get("content-type"))
+            npy_body = media == NPY
+            if not npy_body and (not _wants_npy(request) or not _is_json(media)):
+                # JSON in and out, or a body that is neither: FastAPI's own handling (415).
                 return await json_handler(request)
             from .trifocal import batch_results, run_check_batch
 
