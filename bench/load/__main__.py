@@ -9,6 +9,7 @@ import sys
 from . import MAX_GROWTH, report, run_load
 from . import __doc__ as DOC
 from .record import record, row
+from .service import MissingTool
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,4 +53,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except MissingTool as exc:
+        print(f"FAIL: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -24,7 +24,7 @@ BEGIN = "<!-- BEGIN reliability-table: written by bench/load/record.py, do not e
 END = "<!-- END reliability-table -->"
 # Row order of the table; keys not listed come last, by name.
 ORDER = ["schemathesis", "numeric-fuzz", "hostile", "load", "determinism", "fault-nginx",
-         "fault-worker", "fault-sigterm"]
+         "fault-worker", "fault-sigterm", "fault-rolling"]
 
 
 def row(area: str, what: str, result: str, passed: bool, command: str) -> dict[str, Any]:

@@ -242,6 +242,10 @@ def running_service(workers: int = 2, **kw: Any) -> Iterator[Service]:
         service.log.unlink(missing_ok=True)
 
 
+class MissingTool(RuntimeError):
+    """A program the run needs is not installed and could not be installed."""
+
+
 def ensure_tool(name: str, package: str | None = None) -> str:
     """The path of ``name``; installs the Debian package when missing and root, or fails
     with what to run."""
@@ -259,5 +263,5 @@ def ensure_tool(name: str, package: str | None = None) -> str:
         found = shutil.which(name) or shutil.which(name, path="/usr/sbin:/usr/bin:/sbin:/bin")
         if found:
             return found
-    raise SystemExit(f"{name} is needed and missing: install it with "
-                     f"`apt-get install {package}` (as root), then run again.")
+    raise MissingTool(f"{name} is needed and missing: install it with "
+                      f"`apt-get install {package}` (as root), then run again.")
