@@ -3,11 +3,11 @@
 from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse
 from .diagnostics import Degeneracy, Diagnostics, TransferDegeneracy
-from .epipolar import EpipolarTransferRequest, EpipolarTransferResponse
+from .epipolar import EpipolarTransferRequest, EpipolarPointTransferResponse
 from .fundamental import (
     FundamentalEpipoles,
     FundamentalFromCamerasRequest,
-    FundamentalFromCamerasResponse,
+    FundamentalMatrixFromCamerasResponse,
 )
 from .health import Health
 from .lines import (
@@ -42,7 +42,7 @@ from .trifocal import (
     TheoremVerdict,
     TrifocalEpipoles,
     TrifocalFromCamerasRequest,
-    TrifocalFromCamerasResponse,
+    TensorFromCamerasResponse,
     TrifocalFundamentals,
 )
 
@@ -62,10 +62,10 @@ __all__ = [
     "Degeneracy",
     "Diagnostics",
     "EpipolarTransferRequest",
-    "EpipolarTransferResponse",
+    "EpipolarPointTransferResponse",
     "FundamentalEpipoles",
     "FundamentalFromCamerasRequest",
-    "FundamentalFromCamerasResponse",
+    "FundamentalMatrixFromCamerasResponse",
     "Health",
     "IsLine",
     "LineInnerRequest",
@@ -91,6 +91,6 @@ __all__ = [
     "TransferDegeneracy",
     "TrifocalEpipoles",
     "TrifocalFromCamerasRequest",
-    "TrifocalFromCamerasResponse",
+    "TensorFromCamerasResponse",
     "TrifocalFundamentals",
 ]

@@ -37,7 +37,7 @@ class EpipolarTransferRequest(RequestModel):
     )
 
 
-class EpipolarTransferResponse(ResponseModel):
+class EpipolarPointTransferResponse(ResponseModel):
     """m_3 = (F13 m_1) x (F23 m_2) per item."""
 
     points_3: list[NullableVec3] = Field(

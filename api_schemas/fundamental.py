@@ -32,7 +32,7 @@ class FundamentalEpipoles(ResponseModel):
     e21: Vec3 = Field(alias="21", description="e_21, image of C_1 in view 2: F^T e_21 = 0.")
 
 
-class FundamentalFromCamerasResponse(ResponseModel):
+class FundamentalMatrixFromCamerasResponse(ResponseModel):
     """F_12 and the two epipoles."""
 
     F: Matrix3x3 = Field(

@@ -90,7 +90,7 @@ class TrifocalFundamentals(ResponseModel):
     F23: Matrix3x3 = Field(alias="23", description="F_23, 3x3 row-major: m_3^T F_23 m_2 = 0.")
 
 
-class TrifocalFromCamerasResponse(ResponseModel):
+class TensorFromCamerasResponse(ResponseModel):
     """The tensor of the chosen view, with the two-view objects of the three cameras."""
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION + " Computed by eq. 22.")

@@ -96,10 +96,13 @@ class TrifocalAPI(FastAPI):
             schemas.update(problem.pop("$defs", {}))
             schemas["Problem"] = problem
             components["securitySchemes"] = SECURITY_SCHEMES
+            # The optional key applies to the whole API; the public paths opt out. Stated once
+            # at the top, generators (openapi-python-client) accept a plain client too.
+            schema["security"] = OPTIONAL_KEY
             for path, operations in schema["paths"].items():
-                if path not in PUBLIC_PATHS:
+                if path in PUBLIC_PATHS:
                     for operation in operations.values():
-                        operation["security"] = OPTIONAL_KEY
+                        operation["security"] = []
             self.openapi_schema = schema
         return self.openapi_schema
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from api_schemas import EpipolarTransferRequest, EpipolarTransferResponse
+from api_schemas import EpipolarTransferRequest, EpipolarPointTransferResponse
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
@@ -14,13 +14,13 @@ router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_
 
 
 @router.post("/transfer")
-def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> EpipolarTransferResponse:
+def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> EpipolarPointTransferResponse:
     """m_3 = (F13 m_1) x (F23 m_2) per item; null with `trifocal_plane` or
     `collinear_centres` where undefined."""
     limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
     r = geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2)
     t = r.transfer
-    return EpipolarTransferResponse.model_validate(
+    return EpipolarPointTransferResponse.model_validate(
         {
             "points_3": nullable(t.values, t.defined),
             "degeneracies": t.degeneracies(),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from api_schemas import FundamentalFromCamerasRequest, FundamentalFromCamerasResponse
+from api_schemas import FundamentalFromCamerasRequest, FundamentalMatrixFromCamerasResponse
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
@@ -14,13 +14,13 @@ router = APIRouter(prefix="/v1/fundamental", tags=["fundamental"], responses=GEO
 
 
 @router.post("/from-cameras")
-def from_cameras(body: FundamentalFromCamerasRequest) -> FundamentalFromCamerasResponse:
+def from_cameras(body: FundamentalFromCamerasRequest) -> FundamentalMatrixFromCamerasResponse:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14), each with unit norm.
 
     422 `coincident_centres` when the two optical centres coincide (F vanishes).
     """
     r = geometry.two_views(body.cameras)
-    return FundamentalFromCamerasResponse.model_validate(
+    return FundamentalMatrixFromCamerasResponse.model_validate(
         {
             "F": r.F.tolist(),
             "epipoles": {"12": r.e12.tolist(), "21": r.e21.tolist()},

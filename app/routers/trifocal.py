@@ -18,7 +18,7 @@ from api_schemas import (
     TensorDecomposeRequest,
     TensorDecomposeResponse,
     TrifocalFromCamerasRequest,
-    TrifocalFromCamerasResponse,
+    TensorFromCamerasResponse,
 )
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
@@ -31,14 +31,14 @@ router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_
 
 
 @router.post("/from-cameras")
-def from_cameras(body: TrifocalFromCamerasRequest) -> TrifocalFromCamerasResponse:
+def from_cameras(body: TrifocalFromCamerasRequest) -> TensorFromCamerasResponse:
     """The tensor of view i (eq. 22) with the six epipoles and three F's, each unit norm.
 
     422 `coincident_centres` when two optical centres coincide.
     """
     r = geometry.three_views(body.cameras, body.view)
     v = r.views
-    return TrifocalFromCamerasResponse.model_validate(
+    return TensorFromCamerasResponse.model_validate(
         {
             "tensor": v.tensor.tolist(),
             "views": list(v.views),

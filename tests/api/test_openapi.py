@@ -82,9 +82,10 @@ def test_operation_ids_and_problem_responses() -> None:
                 assert content["application/problem+json"]["schema"] == {
                     "$ref": "#/components/schemas/Problem"}
             if path == "/healthz":
-                assert "security" not in op
+                assert op["security"] == []
             else:
-                assert op["security"] == [{"bearerAuth": []}, {"apiKeyHeader": []}, {}]
+                assert "security" not in op  # the document's top-level optional key applies
+    assert doc["security"] == [{"bearerAuth": []}, {"apiKeyHeader": []}, {}]
     assert len(ids) == len(set(ids))
     assert {"trifocal:check", "cameras:analyze", "health:healthz", "trifocal:check_batch",
             "epipolar:transfer", "baseline:echo_check"} <= set(ids)

@@ -41,17 +41,9 @@ def test_every_example_validates_against_its_schema() -> None:
     assert checked >= 10
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="oapi-codegen names each operation's client response wrapper <OperationId>Response, "
-    "which three response schemas already are (TrifocalFromCamerasResponse, "
-    "FundamentalFromCamerasResponse, EpipolarTransferResponse): with its default options the Go "
-    "package does not compile. Rename those schemas in api_schemas (e.g. "
-    "TensorFromCamerasResponse, FundamentalMatrixFromCamerasResponse, "
-    "EpipolarPointTransferResponse), then drop resolve-type-name-collisions from "
-    "tests/clients/go/oapi-codegen.yaml and the README section.",
-)
 def test_no_schema_has_the_go_name_of_an_operations_response_wrapper() -> None:
+    """oapi-codegen names each operation's response wrapper <OperationId>Response; a schema
+    of that name would make the Go package fail to compile with default options."""
     wrappers = {_go_name(op) + "Response" for op in OPERATION_IDS}
     assert sorted(wrappers & set(SCHEMAS)) == []
 

@@ -3,10 +3,4 @@ package: trifocal
 generate:
   models: true
   client: true
-output-options:
-  # Three response schemas (TrifocalFromCamerasResponse, FundamentalFromCamerasResponse,
-  # EpipolarTransferResponse) have the name oapi-codegen gives the client's response wrapper of
-  # their operation; without this option the package does not compile. With it, the wrappers of
-  # those three operations are named ...Response2.
-  resolve-type-name-collisions: true
 output: trifocal/trifocal.gen.go

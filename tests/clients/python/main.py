@@ -20,7 +20,7 @@ from trifocal_client.models import (
     Problem,
     TensorCheckResponse,
     TrifocalFromCamerasRequest,
-    TrifocalFromCamerasResponse,
+    TensorFromCamerasResponse,
 )
 
 
@@ -48,7 +48,7 @@ def main() -> None:
 
     cameras = trifocalfrom_cameras.sync(
         client=client, body=TrifocalFromCamerasRequest.from_dict(cases["from_cameras"]))
-    assert isinstance(cameras, TrifocalFromCamerasResponse), cameras
+    assert isinstance(cameras, TensorFromCamerasResponse), cameras
     out["from_cameras"] = cameras.to_dict()
 
     out["check"] = check_tensor(base_url, api_key, cases["check"]["tensor"]).to_dict()

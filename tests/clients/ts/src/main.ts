@@ -17,7 +17,7 @@ export type NullableItems = Assert<null extends LineItem ? true : false>;
 export type ItemsAreNumbers = Assert<LineItem extends number[] | null ? true : false>;
 type Distance = Schemas["TensorCheckResponse"]["distance"];
 export type DistanceIsNumber = Assert<Distance extends number ? true : false>;
-type View = Schemas["TrifocalFromCamerasResponse"]["views"][number];
+type View = Schemas["TensorFromCamerasResponse"]["views"][number];
 export type ViewsAreEnums = Assert<View extends 1 | 2 | 3 ? true : false>;
 // A field with a default is optional in a request (openapi-typescript --default-non-nullable
 // false: by default it would make `tolerance` and `view` required).

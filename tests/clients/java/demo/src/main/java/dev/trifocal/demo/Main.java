@@ -19,7 +19,7 @@ import dev.trifocal.client.model.TensorCheckRequest;
 import dev.trifocal.client.model.TensorCheckResponse;
 import dev.trifocal.client.model.TransferDegeneracy;
 import dev.trifocal.client.model.TrifocalFromCamerasRequest;
-import dev.trifocal.client.model.TrifocalFromCamerasResponse;
+import dev.trifocal.client.model.TensorFromCamerasResponse;
 import java.io.File;
 import java.io.IOException;
 import java.net.http.HttpClient;
@@ -73,7 +73,7 @@ public final class Main {
     TrifocalApi trifocal = new TrifocalApi(apiClient);
     Map<String, Object> out = new LinkedHashMap<>();
 
-    TrifocalFromCamerasResponse cameras = trifocal.trifocalFromCameras(
+    TensorFromCamerasResponse cameras = trifocal.trifocalFromCameras(
         mapper.treeToValue(cases.get("from_cameras"), TrifocalFromCamerasRequest.class));
     out.put("from_cameras", cameras);
 
