@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     # Uvicorn has no timeout for a body that never finishes; the body-limit middleware has.
     body_timeout_s: Annotated[float, Field(gt=0)] = 10.0
     keep_alive_s: Annotated[int, Field(ge=1)] = 5
+    # uvicorn's HTTP/1.1 parser. httptools drops the body of a request that asks for an h2c
+    # upgrade (the JDK HttpClient's default on http://; uvicorn#2722), h11 answers it.
+    http: Literal["h11", "httptools"] = "h11"
 
     @field_validator("cors_origins", mode="before")
     @classmethod

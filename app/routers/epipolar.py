@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from api_schemas import EpipolarTransferRequest, EpipolarPointTransferResponse
+from api_schemas import EpipolarPointTransferResponse, EpipolarTransferRequest
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 

@@ -17,8 +17,8 @@ from api_schemas import (
     TensorCheckResponse,
     TensorDecomposeRequest,
     TensorDecomposeResponse,
-    TrifocalFromCamerasRequest,
     TensorFromCamerasResponse,
+    TrifocalFromCamerasRequest,
 )
 from app import geometry
 from app.errors import GEOMETRY_ERRORS

@@ -36,12 +36,6 @@ def test_java_client_matches_the_service(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="uvicorn's httptools protocol drops a POST body sent with `Upgrade: h2c` (the JDK "
-    "HttpClient's default on http://): the service answers 400/422. Fix in app/ (h11, or "
-    "ignore the h2c upgrade), then remove this mark.",
-)
 def test_java_default_http_version_client_gets_its_answer(
     java_build: tuple[Path, dict[str, Any]], service: Service, service_answers: dict[str, Any]
 ) -> None:

@@ -19,8 +19,8 @@ from trifocal_client.models import (
     LineTransferResponse,
     Problem,
     TensorCheckResponse,
-    TrifocalFromCamerasRequest,
     TensorFromCamerasResponse,
+    TrifocalFromCamerasRequest,
 )
 
 
