@@ -15,12 +15,20 @@ import numpy as np
 from . import camera as cam
 from . import lines as pl
 from ._arrays import Array, as_array, condition, norm, unit
+from .camera import optical_centre
 from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
-from .errors import DEGENERACY_NAMES, DegenerateConfigurationError
+from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
 from .manifold import Projection, nearest_trifocal
 from .transfer import Transfer, epipolar_transfer, transfer_lines, transfer_points
-from .trifocal import ThreeViews, trifocal_from_cameras, validate_tensor, validate_vectors
+from .trifocal import (
+    ThreeViews,
+    pairs_coincide,
+    trifocal_from_cameras,
+    validate_camera_triples,
+    validate_tensor,
+    validate_vectors,
+)
 from .two_view import centres_coincide, epipoles_from_cameras, fundamental_from_cameras
 
 PAIR_NAMES = ("(1, 2)", "(1, 3)", "(2, 3)")
@@ -271,38 +279,38 @@ def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
     return d
 
 
-def _same_length(a: Array, b: Array, names: tuple[str, str]) -> None:
-    if a.shape != b.shape:
-        from .errors import InvalidInputError
+def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Array, Array]:
+    """Two parallel batches of unit 3-vectors with the same number of items."""
+    x, y = validate_vectors(a, names[0]), validate_vectors(b, names[1])
+    if x.shape != y.shape:
         raise InvalidInputError(f"{names[0]} and {names[1]} must have the same number of items "
-                                f"({a.shape[0]} != {b.shape[0]})", field=names[1])
+                                f"({x.shape[0]} != {y.shape[0]})", field=names[1])
+    return x, y
 
 
 def lines_transfer(tensor: Any, lines_j: Any, lines_k: Any) -> TransferResult:
-    T = validate_tensor(tensor)
-    lj, lk = validate_vectors(lines_j, "lines_j"), validate_vectors(lines_k, "lines_k")
-    _same_length(lj, lk, ("lines_j", "lines_k"))
-    t = transfer_lines(T, lj, lk)
+    """l_i from l_j, l_k through the tensor of view i (eq. 21), Theorem 1's cases named."""
+    t = transfer_lines(validate_tensor(tensor), *_pair(lines_j, lines_k, ("lines_j", "lines_k")))
     return TransferResult(t, _transfer_diagnostics(t, "line transfer(s)"))
 
 
 def points_transfer(tensor: Any, points_i: Any, points_j: Any) -> TransferResult:
-    T = validate_tensor(tensor)
-    mi, mj = validate_vectors(points_i, "points_i"), validate_vectors(points_j, "points_j")
-    _same_length(mi, mj, ("points_i", "points_j"))
-    t = transfer_points(T, mi, mj)
+    """m_k from m_i, m_j through the tensor (SPEC §1 point transfer)."""
+    t = transfer_points(validate_tensor(tensor),
+                        *_pair(points_i, points_j, ("points_i", "points_j")))
     return TransferResult(t, _transfer_diagnostics(t, "point transfer(s)"))
 
 
 def points_epipolar_transfer(cameras: Any, points_1: Any, points_2: Any) -> TransferResult:
-    v = trifocal_from_cameras(cameras)
-    d0 = _triple_diagnostics(v, refuse_coincident=True)
-    P = cam.validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras")
-    m1, m2 = validate_vectors(points_1, "points_1"), validate_vectors(points_2, "points_2")
-    _same_length(m1, m2, ("points_1", "points_2"))
-    t = epipolar_transfer(P, m1, m2)
+    """m_3 from m_1, m_2 by the fundamental matrices (section 5.1)."""
+    P, s = validate_camera_triples(cameras)
+    coincident: Array = np.asarray(pairs_coincide(optical_centre(P)))
+    for flag, pair in zip(coincident.tolist(), PAIR_NAMES, strict=True):
+        if flag:
+            raise DegenerateConfigurationError(
+                f"the optical centres of the pair {pair} coincide: its fundamental matrix "
+                "vanishes", code="coincident_centres", field="cameras")
+    t = epipolar_transfer(P, *_pair(points_1, points_2, ("points_1", "points_2")))
     d = _transfer_diagnostics(t, "epipolar transfer(s)")
-    d.condition.update(d0.condition)
-    d.degeneracies = [x for x in d0.degeneracies if x["code"] != "collinear_centres"] + \
-        d.degeneracies
+    d.condition.update({f"camera_{n + 1}": float(s[n, 0] / s[n, 2]) for n in range(3)})
     return TransferResult(t, d)

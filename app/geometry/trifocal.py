@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._arrays import Array, as_array, condition, cross, norm, unit
+from ._arrays import Array, as_array, cross, norm, unit, validated_unit
 from .camera import optical_centre, projection_rays, validate_cameras
 from .errors import InvalidInputError
 from .lines import INNER, meet
@@ -46,7 +46,7 @@ def canonical_tensor(X: Array, e21: Array, Y: Array, e31: Array) -> Array:
     return out
 
 
-def _pairs_coincide(C: Array) -> Array:
+def pairs_coincide(C: Array) -> Array:
     """(..., 3) booleans for the pairs (1,2), (1,3), (2,3), from centres (..., 3, 4)."""
     return points_coincide(C[..., [0, 0, 1], :], C[..., [1, 2, 2], :])
 
@@ -104,18 +104,18 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
                               @ np.swapaxes(rays[..., int(key[0]) - 1, :, :], -1, -2), 2)
                     for key in FUNDAMENTAL_KEYS}
     return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
-                      fundamentals=fundamentals, coincident=_pairs_coincide(C),
+                      fundamentals=fundamentals, coincident=pairs_coincide(C),
                       collinear=_collinear(C), condition=s[..., 0] / s[..., 2])
 
 
 def validate_tensor(T: Any, name: str = "tensor") -> Array:
     """Check shape and finiteness, refuse the zero tensor; return T / ||T||_F."""
-    return unit(condition(as_array(T, (3, 3, 3), name), 3, name), 3)
+    return validated_unit(T, (3, 3, 3), name)
 
 
 def validate_vectors(v: Any, name: str) -> Array:
     """Homogeneous 3-vectors (..., 3): finite, non-zero, returned with unit norm."""
-    return unit(condition(as_array(v, (3,), name), 1, name))
+    return validated_unit(v, (3,), name)
 
 
 def bilinear(T: Array, lj: Array, lk: Array) -> Array:
