@@ -66,6 +66,32 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     return out
 
 
+# Batches of at least this many items take the one-pass path of ``validated_unit``.
+_FAST_ITEMS = 24
+
+
+def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
+    """``unit(condition(as_array(x, core, name), len(core), name), len(core))``: finite,
+    non-zero items of shape ``core``, each divided by its Frobenius norm.
+
+    Over large batches whose squared norms are all finite and far from underflow (the usual
+    case) the norms come from one fused pass and the power-of-two conditioning is skipped: it
+    cancels in the quotient, so the result is the same to rounding. Anything else (a
+    non-finite entry, a zero item, magnitudes near the ends of the exponent range) takes the
+    careful path, which also raises the errors.
+    """
+    a = np.asarray(x, dtype=np.float64) if isinstance(x, np.ndarray) else None
+    k = int(np.prod(core))
+    if (a is not None and a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core
+            and a.size >= _FAST_ITEMS * k):
+        flat = a.reshape((-1, k))
+        n2 = np.einsum("ij,ij->i", flat, flat)
+        if bool(np.all((n2 > 1e-280) & (n2 < 1e280))):   # False for NaN and inf too
+            out: Array = (flat / np.sqrt(n2)[:, None]).reshape(a.shape)
+            return out
+    return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
 def norm(a: Array, ncore: int = 1) -> Array:
     axes = tuple(range(a.ndim - ncore, a.ndim))
     out: Array = np.sqrt(np.sum(a * a, axis=axes))

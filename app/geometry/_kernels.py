@@ -3,11 +3,15 @@
 The public functions of this package take arrays whose batch dimensions come first and whose
 small core dimensions (3, 4, 3x3x3) come last. Over a large batch that layout makes every numpy
 call loop over tiny trailing axes. The kernels here take the transpose: the core dimensions
-first and the batch as the LAST, contiguous axis, e.g. a block of tensors of shape
-(3, 3, 3, B), so that each numpy call runs one long SIMD loop over B items. ``to_cm`` and
-``from_cm`` move a block of at most CHUNK items between the two layouts; callers walk a batch
-block by block so that the temporaries stay in cache, and keep their trailing-axis code for
-batches of fewer than SMALL items, where fewer numpy calls matter more than long loops.
+first and the batch as the LAST, contiguous axis, so that each numpy call runs one long SIMD
+loop over the items. ``to_cm`` and ``from_cm`` move a block of at most CHUNK items between the
+two layouts; callers walk a batch block by block so that the temporaries stay in cache, and
+keep their trailing-axis code for batches of fewer than SMALL items (there fewer numpy calls
+matter more than long loops).
+
+A block of tensors is held as X[u, v, n, b] = T_b[n][u][v]: each slice T[n] is then a 3x3
+matrix whose entries X[u, v] are contiguous runs of 3 B numbers (slice-major), and a stack of
+3x3 matrices in general is an array A[i, j, L] with the batch L last.
 
 Null vectors of 3x3 matrices are read off the cofactor matrix where that is as accurate as
 LAPACK (the results equal ``np.linalg.svd``'s to rounding), and flagged for the SVD where it is
@@ -18,51 +22,83 @@ largest norm is off v3 by an angle below about sqrt(3) rho, rho = s3 / s2, and e
 with cof^T cof multiplies that error by rho^2; a block takes the fewest steps that bring
 sqrt(3) rho^(2k+1) below STEP_TARGET for all its items. The singular values come from
 invariants: s1 s2 s3 = |det A|, s1^2 + s2^2 + s3^2 = |A|_F^2, and
-(s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = |cof A|_F^2. An item with rho > RHO_MAX, or with
-s2 / s1 < SEPARATION (where the cofactors lose relative accuracy), is flagged (``ok`` False).
+(s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = |cof A|_F^2, and s1^2 - s2^2 from A^T A restricted to the
+plane orthogonal to v3. An item with rho > RHO_MAX, or with s2 / s1 below a separation (where
+the cofactors lose relative accuracy), is flagged (``ok`` False).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from ._arrays import Array
 
-# Items per block: the temporaries of a block of CHUNK tensors stay within a 2 MB L2.
+# Items per block: the temporaries of a block stay within a 2 MB L2 cache.
 CHUNK = 2048
 # Batches of fewer items than this keep the trailing-axis code.
 SMALL = 24
 
 # Power steps are taken until sqrt(3) rho ** (2 k + 1) <= STEP_TARGET for every item.
 STEP_TARGET = 1e-16
-# Flagged for the SVD: s3 / s2 above RHO_MAX, or s2 / s1 below SEPARATION.
+# Flagged for the SVD: s3 / s2 above RHO_MAX, or s2 / s1 below the separation.
 RHO_MAX = 1e-2
 SEPARATION = 1e-4
 # |A|_F^2 below this is treated as zero (the squares of the cofactors would underflow).
 TINY = 1e-140
 MAX_STEPS = 8
 
+_N1 = (1, 2, 0)
+_N2 = (2, 0, 1)
 
-def to_cm(a: Array, start: int, stop: int, core: tuple[int, ...]) -> Array:
-    """Items start:stop of a flat batch (M, *core) as a contiguous (*core, B) block."""
-    block = a[start:stop].reshape(stop - start, -1)
-    out: Array = np.ascontiguousarray(block.T).reshape(core + (stop - start,))
+
+# --- layout ---------------------------------------------------------------------------------
+
+def chunks(m: int, size: int | None = None) -> list[tuple[int, int]]:
+    """(start, stop) of the blocks of at most ``size`` (default CHUNK) of m items."""
+    step = CHUNK if size is None else size
+    return [(s, min(s + step, m)) for s in range(0, m, step)]
+
+
+def to_cm(a: Array, start: int, stop: int, core: tuple[int, ...],
+          axes: tuple[int, ...] | None = None) -> Array:
+    """Items start:stop of a flat batch ``a`` (M, *core) as a contiguous block whose last
+    axis is the item; ``axes`` permutes the core axes (default: in order)."""
+    block = a[start:stop].reshape((stop - start,) + core)
+    order = tuple(1 + i for i in (axes if axes is not None else range(len(core)))) + (0,)
+    out: Array = np.ascontiguousarray(block.transpose(order))
     return out
 
 
 def from_cm(out: Array, start: int, block: Array) -> None:
     """Write a (*core, B) block into items start:start+B of a flat (M, *core) array."""
     b = block.shape[-1]
-    out[start:start + b].reshape(b, -1)[...] = block.reshape(-1, b).T
+    out[start:start + b] = np.moveaxis(block, -1, 0)
 
 
-def chunks(m: int, size: int = CHUNK) -> list[tuple[int, int]]:
-    return [(s, min(s + size, m)) for s in range(0, m, size)]
+def tensors_block(flat: Array, start: int, stop: int) -> Array:
+    """X[n, u, v, b] = T_b[n][u][v] for items start:stop of flat tensors (M, 3, 3, 3)."""
+    return to_cm(flat, start, stop, (3, 3, 3))
 
+
+def slices(X: Array) -> Array:
+    """The slices T[n] of a block X[n, u, v, b] as 3x3 matrices A[u, v, n, b] (a view)."""
+    return X.transpose(1, 2, 0, 3)
+
+
+def slice_cofactors(X: Array) -> Array:
+    """cofS[n, i, j, b]: the cofactors of the slices of a block X[n, u, v, b]."""
+    cof = np.empty(X.shape)
+    cofactors(slices(X), out=slices(cof))
+    return cof
+
+
+# --- small linear algebra over the leading axes --------------------------------------------
 
 def cross0(a: Array, b: Array) -> Array:
     """Cross product over the FIRST axis of (3, ...) arrays."""
-    out: Array = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out: Array = np.empty((3,) + np.broadcast_shapes(a.shape[1:], b.shape[1:]))
     np.multiply(a[1], b[2], out=out[0])
     out[0] -= a[2] * b[1]
     np.multiply(a[2], b[0], out=out[1])
@@ -72,232 +108,259 @@ def cross0(a: Array, b: Array) -> Array:
     return out
 
 
-def det0(a: Array, b: Array, c: Array) -> Array:
-    """d(a, b, c) for (3, ...) arrays: the determinant with columns a, b, c."""
-    out: Array = (a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2])
-                  + a[2] * (b[0] * c[1] - b[1] * c[0]))
+def dot0(a: Array, b: Array) -> Array:
+    """Sum over the first axis of a * b, for (3, ...) arrays."""
+    out: Array = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
     return out
 
 
-def cofactors(A: Array) -> Array:
-    """cof(A) of stacked matrices A (K, 3, 3, B): row i is A[i+1] x A[i+2], column j is
-    A[:, j+1] x A[:, j+2] (indices mod 3), so that A cof(A)^T = det(A) I."""
-    cof = np.empty(A.shape)
+def det0(a: Array, b: Array, c: Array) -> Array:
+    """d(a, b, c) for (3, ...) arrays: the determinant with columns a, b, c."""
+    return dot0(a, cross0(b, c))
+
+
+def unit0(v: Array) -> Array:
+    """v / |v| over the first axis; zero vectors stay zero."""
+    n = np.sqrt(dot0(v, v))
+    out: Array = v / np.where(n > 0, n, 1.0)
+    return out
+
+
+def cofactors(A: Array, out: Array | None = None) -> Array:
+    """cof(A) of 3x3 matrices A[i, j, ...]: row i is A[i+1] x A[i+2], column j is
+    A[:, j+1] x A[:, j+2] (indices mod 3), so that A cof(A)^T = det(A) I. ``out``, when
+    given, is a view in which out[i, j] receives entry (i, j)."""
+    cof: Array = np.empty((3, 3) + A.shape[2:]) if out is None else out
     for i in range(3):
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        i1, i2 = _N1[i], _N2[i]
         for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            c = cof[:, i, j]
-            np.multiply(A[:, i1, j1], A[:, i2, j2], out=c)
-            c -= A[:, i1, j2] * A[:, i2, j1]
+            j1, j2 = _N1[j], _N2[j]
+            c = cof[i, j]
+            np.multiply(A[i1, j1], A[i2, j2], out=c)
+            c -= A[i1, j2] * A[i2, j1]
     return cof
 
 
-def _unit1(v: Array) -> Array:
-    """Normalise (K, 3, B) vectors along axis 1; zero vectors stay zero."""
-    n = np.sqrt(np.einsum("kib,kib->kb", v, v))
-    out: Array = v / np.where(n > 0, n, 1.0)[:, None]
+def _largest(v0: Array, v1: Array, v2: Array, n0: Array, n1: Array, n2: Array) -> Array:
+    """Of three (3, ...) vectors with squared norms n0, n1, n2, the largest one."""
+    take = n1 > n0
+    v = np.where(take, v1, v0)
+    out: Array = np.where(n2 > np.maximum(n0, n1), v2, v)
     return out
-
-
-def _largest(vectors: tuple[Array, Array, Array], norms2: Array) -> Array:
-    """The unit vector of largest norm of three (K, 3, B) candidates with squared norms
-    norms2 (K, 3, B)."""
-    n0, n1, n2 = norms2[:, 0], norms2[:, 1], norms2[:, 2]
-    take1 = n1 > n0
-    best = np.maximum(n0, n1)
-    v = np.where(take1[:, None], vectors[1], vectors[0])
-    take2 = n2 > best
-    best = np.maximum(best, n2)
-    v = np.where(take2[:, None], vectors[2], v)
-    out: Array = v / np.sqrt(np.where(best > 0, best, 1.0))[:, None]
-    return out
-
-
-def _steps(rho: Array, usable: Array) -> int:
-    r = float(np.max(rho, where=usable, initial=0.0))
-    k = 0
-    while k < MAX_STEPS and np.sqrt(3.0) * r ** (2 * k + 1) > STEP_TARGET:
-        k += 1
-    return k
 
 
 class Nulls:
-    """Unit null vectors of stacked 3x3 matrices A (K, 3, 3, B) from their cofactors.
+    """Unit null vectors of 3x3 matrices A[i, j, ...] from their cofactors.
 
-    right, left : (K, 3, B)   v3 and u3 (left only when asked for)
-    ok          : (K, B)      False where the caller must take the SVD's instead
-    det, p      : (K, B)      det(A), and s1 s2
+    right, left : (3, ...)   v3 and u3 (left only when asked for)
+    ok          : (...)      False where the caller must take the SVD's instead
+    det, p, s3  : (...)      det(A), s1 s2 and s3
+    cof         : (3, 3, ...)
     """
 
-    __slots__ = ("A", "det", "frob2", "left", "ok", "p", "right", "s3")
+    __slots__ = ("A", "cof", "det", "frob2", "left", "ok", "p", "right", "s3")
 
-    def __init__(self, A: Array, *, left: bool = True) -> None:
-        cof = cofactors(A)
-        rows = np.einsum("kijb,kijb->kib", cof, cof)          # squared norms of the rows
-        cols = np.einsum("kijb,kijb->kjb", cof, cof)          # and of the columns
-        cof2 = rows[:, 0] + rows[:, 1] + rows[:, 2]           # |cof|_F^2
-        frob2 = np.einsum("kijb,kijb->kb", A, A)              # |A|_F^2
-        det = np.einsum("kjb,kjb->kb", A[:, 0], cof[:, 0])
+    def __init__(self, A: Array, *, left: bool = True, separation: float = SEPARATION,
+                 cof: Array | None = None) -> None:
+        cof = cofactors(A) if cof is None else cof
+        sq = cof * cof
+        cof2 = np.sum(sq, axis=(0, 1))             # |cof|_F^2
+        frob2 = np.einsum("ij...,ij...->...", A, A)  # |A|_F^2
+        det = dot0(A[0], cof[0])
         adet = np.abs(det)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             # p = s1 s2 solves p^2 = |cof|_F^2 - s3^2 (|A|_F^2 - s3^2) with s3 = |det| / p;
             # from p = |cof|_F the relative error shrinks by about rho^2 per iteration
             p = np.sqrt(cof2)
             s3 = adet / p
-            for _ in range(2):
-                p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
-                s3 = adet / p
-            s12 = frob2 - s3 * s3
-            # s1 to within a factor sqrt(2) (enough for rho)
-            rho = s3 * np.sqrt(s12) / p
-            # after n iterations the relative error of p is about rho^(2 (n + 1))
-            r = min(float(np.max(rho, where=np.isfinite(rho), initial=0.0)), 0.5)
-            n = 2
-            while n < 2 + MAX_STEPS and r ** (2 * (n + 1)) > STEP_TARGET:
+            p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
+            s3 = adet / p
+            # an upper bound of rho = s3 / s2 = s3 s1 / p (s1 <= |A|_F), within sqrt(2)
+            rho = s3 * np.sqrt(frob2 - s3 * s3) / p
+            ok = (frob2 > TINY) & (p > separation * frob2) & (rho <= RHO_MAX)
+            r = float(np.max(rho, where=ok, initial=0.0))
+            n = 1
+            while n < 1 + MAX_STEPS and r ** (2 * (n + 1)) > STEP_TARGET:
                 p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
                 s3 = adet / p
                 n += 1
-        ok = (frob2 > TINY) & (p > SEPARATION * frob2) & (rho <= RHO_MAX)
-        k = _steps(rho, ok)
-        v = _largest((cof[:, 0], cof[:, 1], cof[:, 2]), rows)
-        for _ in range(k):
-            v = _unit1(np.einsum("kijb,kib->kjb", cof, np.einsum("kijb,kjb->kib", cof, v)))
+        # u0, the column of cof of largest norm, is off u3 by an angle below sqrt(3) rho;
+        # v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by sqrt(3) rho^3, and so on:
+        # half steps alternate until the last two are within STEP_TARGET, all items taking
+        # two (enough for rho < 1e-8) and the rest taking theirs on the subset that needs them.
+        cols = sq[0] + sq[1] + sq[2]
+        u = _largest(cof[:, 0], cof[:, 1], cof[:, 2], cols[0], cols[1], cols[2])
+        v = unit0(np.einsum("ij...,i...->j...", cof, u))
+        u = unit0(np.einsum("ij...,j...->i...", cof, v))
+        if r > 0 and np.sqrt(3.0) * r * r > STEP_TARGET:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                need = np.where(ok, np.ceil(np.log(STEP_TARGET / np.sqrt(3.0)) / np.log(rho)),
+                                0.0)
+            h = 2
+            while h < MAX_STEPS:
+                more = need > h
+                count = int(np.count_nonzero(more))
+                if count == 0:
+                    break
+                if 4 * count < more.size:     # few: finish them on their own
+                    where = np.nonzero(more)
+                    at: tuple[Any, ...] = (slice(None), *where)
+                    c = cof[(slice(None),) + at]
+                    su, sv = u[at], v[at]
+                    for step in range(h, int(min(np.max(need[where]), MAX_STEPS))):
+                        if step % 2:
+                            su = unit0(np.einsum("ijk,jk->ik", c, sv))
+                        else:
+                            sv = unit0(np.einsum("ijk,ik->jk", c, su))
+                    u[at], v[at] = su, sv
+                    break
+                if h % 2:
+                    u = unit0(np.einsum("ij...,j...->i...", cof, v))
+                else:
+                    v = unit0(np.einsum("ij...,i...->j...", cof, u))
+                h += 1
         self.right = v
         if left:
-            u = _largest((cof[:, :, 0], cof[:, :, 1], cof[:, :, 2]), cols)
-            for _ in range(k):
-                u = _unit1(np.einsum("kijb,kjb->kib", cof,
-                                     np.einsum("kijb,kib->kjb", cof, u)))
             self.left = u
-        self.A, self.det, self.frob2, self.p, self.s3, self.ok = A, det, frob2, p, s3, ok
+        self.A, self.cof, self.det, self.frob2, self.p, self.s3, self.ok = (
+            A, cof, det, frob2, p, s3, ok)
 
     def singular_and_second(self) -> tuple[Array, Array, Array]:
-        """Singular values (K, 3, B), largest first, and the second right and left singular
-        vectors v2, u2 (K, 3, B) paired as A v2 = s2 u2; needs ``left``."""
+        """Singular values (3, L), largest first, and the second right and left singular
+        vectors v2, u2 (3, L) paired as A v2 = s2 u2; needs ``left``."""
+        with np.errstate(divide="ignore", invalid="ignore"):   # NaN where not ok
+            return self._singular_and_second()
+
+    def _singular_and_second(self) -> tuple[Array, Array, Array]:
         A, v, p, s3 = self.A, self.right, self.p, self.s3
         s12 = self.frob2 - s3 * s3
         # Km = A^T A - m (I - v v^T) - s3^2 v v^T = (D / 2) (v1 v1^T - v2 v2^T), with
         # m = (s1^2 + s2^2) / 2 and D = s1^2 - s2^2 = sqrt(2) |Km|_F: D without cancellation
-        H = np.empty(A.shape)
-        for i in range(3):
-            for j in range(i, 3):
-                np.sum(A[:, :, i] * A[:, :, j], axis=1, out=H[:, i, j])
-                if j > i:
-                    H[:, j, i] = H[:, i, j]
+        Km = np.einsum("ki...,kj...->ij...", A, A)
         m = 0.5 * s12
-        vv = v[:, :, None, :] * v[:, None, :, :]
-        Km = H + (m - s3 * s3)[:, None, None, :] * vv
+        Km += (m - s3 * s3) * (v[:, None] * v[None, :])
         for j in range(3):
-            Km[:, j, j] -= m
-        D = np.sqrt(2.0 * np.sum(Km * Km, axis=(1, 2)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s1 = np.sqrt(0.5 * (s12 + D))
-            s2 = p / s1
+            Km[j, j] -= m
+        D = np.sqrt(2.0 * np.einsum("ij...,ij...->...", Km, Km))
+        s1 = np.sqrt(0.5 * (s12 + D))
+        s2 = p / s1
         # Km - (D / 2)(I - v v^T) = -D v2 v2^T: its column of largest diagonal entry is v2
-        M2 = Km + (0.5 * D)[:, None, None, :] * vv
+        M2 = Km + (0.5 * D) * (v[:, None] * v[None, :])
         for j in range(3):
-            M2[:, j, j] -= 0.5 * D
-        diag = np.abs(np.stack([M2[:, 0, 0], M2[:, 1, 1], M2[:, 2, 2]], axis=1))
-        v2 = _unit1(_largest((M2[:, :, 0], M2[:, :, 1], M2[:, :, 2]), diag))
+            M2[j, j] -= 0.5 * D
+        d0, d1, d2 = np.abs(M2[0, 0]), np.abs(M2[1, 1]), np.abs(M2[2, 2])
+        v2 = unit0(_largest(M2[:, 0], M2[:, 1], M2[:, 2], d0, d1, d2))
         # u2 = +-(u3 x u1) with u1 = A v1 / s1, v1 = v2 x v3, signed so that A v2 = s2 u2
         # (A v2 / s2 itself would lose a factor s1 / s2 in accuracy)
-        u1 = _unit1(_matvec(A, _cross1(v2, v)))
-        u2 = _cross1(self.left, u1)
-        sign = np.sign(np.sum(_matvec(A, v2) * u2, axis=1))
-        u2 *= np.where(sign == 0, 1.0, sign)[:, None]
-        return np.stack([s1, s2, s3], axis=1), v2, u2
-
-
-def _cross1(a: Array, b: Array) -> Array:
-    """Cross product over axis 1 of (K, 3, B) arrays."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-
-
-def _matvec(A: Array, v: Array) -> Array:
-    """A v for A (K, 3, 3, B), v (K, 3, B)."""
-    out: Array = np.sum(A * v[:, None, :, :], axis=2)
-    return out
+        u1 = unit0(np.einsum("ij...,j...->i...", A, cross0(v2, v)))
+        u2 = cross0(self.left, u1)
+        sign = np.sign(dot0(np.einsum("ij...,j...->i...", A, v2), u2))
+        u2 *= np.where(sign == 0, 1.0, sign)
+        return np.stack([s1, s2, s3]), v2, u2
 
 
 # --- the polynomial constraints of SPEC section 2 -------------------------------------------
 
-def _q_gather() -> Array:
-    """(4, 27, 3) flat indices into T (27) of the four vectors of the 27 degree-six
-    residuals: vertical, row, column (SPEC section 2), each family's pairs first pair outer."""
-    idx = np.empty((4, 27, 3), dtype=np.intp)
-    for fixed in range(3):
-        others = [a for a in range(3) if a != fixed]
-        for c, ((k, l_), (k2, l2)) in enumerate((p, q) for p in UNORDERED for q in UNORDERED):
-            for slot, (x, y) in enumerate(((k, k2), (l_, k2), (k, l2), (l_, l2))):
-                for r in range(3):
-                    pos = [0, 0, 0]
-                    pos[fixed], pos[others[0]], pos[others[1]] = r, x, y
-                    idx[slot, 9 * fixed + c, r] = pos[0] * 9 + pos[1] * 3 + pos[2]
+UNORDERED = ((0, 1), (0, 2), (1, 2))
+
+
+def _q_tables() -> Array:
+    """Flat indices (4, 9) into a table E[s, t, s', m] (81 entries) of the four dot products
+    of each degree-six residual of a family, in SPEC order (pairs (k, l) over s outer,
+    (k', l') over t inner): d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m],
+    b.Z = E[l, k', k, m], with m the index not in (k', l')."""
+    idx = np.empty((4, 9), dtype=np.intp)
+    for c, ((k, l_), (k2, l2)) in enumerate((p, q) for p in UNORDERED for q in UNORDERED):
+        m = 3 - k2 - l2
+        for slot, (s, t, s2) in enumerate(((l_, l2, k), (k, k2, l_), (k, l2, l_),
+                                           (l_, k2, k))):
+            idx[slot, c] = ((s * 3 + t) * 3 + s2) * 3 + m
     return idx
 
 
-UNORDERED = ((0, 1), (0, 2), (1, 2))
-Q_GATHER = _q_gather()
+_QI = _q_tables()
+# E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
+# det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals;
+# E_col[a, 0, a, 0] = det T[a].
+_SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
+_TRACE = np.array([[((b * 3 + t) * 3 + a) * 3 + t for a, b in _SQ] for t in range(3)])
+_CUBES = np.array([((a * 3 + 0) * 3 + a) * 3 + 0 for a in range(3)])
 
 
-def degree_six(T27: Array) -> Array:
-    """The vertical, row and column residuals (27, B) of tensors T27 (27, B), in that order.
+def _q_family(E: Array) -> Array:
+    """The nine residuals of one family from its table E (81, B), (9, B).
 
-    With a, b, c, d the four vectors of a residual, X = a x b and Y = c x d:
-    Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c) = (a.Y)(d.X) - (b.Y)(c.X).
+    For the vectors a = V[k][k'], b = V[l][k'], c = V[k][l'], d = V[l][l'] of a residual,
+    Z = a x c and W = b x d are (up to one common sign) the cofactor vectors
+    cofV[k][m], cofV[l][m], so Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c)
+    = (d.Z)(a.W) - (c.W)(b.Z): every residual is read off the dot products
+    E[s, t, s', m] = V[s][t] . cofV[s'][m].
     """
-    G = T27[Q_GATHER]                                       # (4, 27, 3, B): a, b, c, d
-    a, b, c, d = G
-    X = _cross_mid(a, b)
-    Y = _cross_mid(c, d)
-    AY = np.einsum("sqcb,qcb->sqb", G[0:2], Y)              # a.Y, b.Y
-    CX = np.einsum("sqcb,qcb->sqb", G[2:4], X)              # c.X, d.X
-    out: Array = AY[0] * CX[1] - AY[1] * CX[0]
+    g = np.take(E, _QI, axis=0)                      # (4, 9, B)
+    out: Array = g[0] * g[1] - g[2] * g[3]
     return out
 
 
-def _cross_mid(a: Array, b: Array) -> Array:
-    """Cross product over axis 1 of (Q, 3, B) arrays."""
-    out: Array = np.empty(a.shape)
-    np.multiply(a[:, 1], b[:, 2], out=out[:, 0])
-    out[:, 0] -= a[:, 2] * b[:, 1]
-    np.multiply(a[:, 2], b[:, 0], out=out[:, 1])
-    out[:, 1] -= a[:, 0] * b[:, 2]
-    np.multiply(a[:, 0], b[:, 1], out=out[:, 2])
-    out[:, 2] -= a[:, 1] * b[:, 0]
-    return out
+def _table(V: Array, W: Array) -> Array:
+    """E[s, t, s', m] = sum_c V[s, t, c] W[s', m, c], (81, B), for (3, 3, 3, B) operands
+    (contiguous ones make numpy's einsum take its fast loop)."""
+    E: Array = np.einsum("stcb,rmcb->strmb", V, W)
+    return E.reshape((81,) + V.shape[3:])
 
 
-def _extended_matrix() -> Array:
-    """(10, 27): row m sums D[a, b, c] over the distinct orderings of monomial m's factors."""
-    monomials = ((0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 0, 1), (0, 0, 2), (1, 1, 0),
-                 (1, 1, 2), (2, 2, 0), (2, 2, 1), (0, 1, 2))
-    m = np.zeros((10, 27))
-    for row, mono in enumerate(monomials):
-        for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
-            a, b, c = mono[p[0]], mono[p[1]], mono[p[2]]
-            m[row, a * 9 + b * 3 + c] = 1.0
-    return m
+def polynomial_residuals(X: Array, cofS: Array) -> Array:
+    """The 40 polynomial residuals (40, B) of X[n, u, v, b] = T[n][u][v], unnormalised, in
+    the order rank (3), vertical, row, column (9 each), extended rank (10).
 
-
-EXTENDED = _extended_matrix()
-
-
-def mixed_determinants(T: Array) -> Array:
-    """D[a, b, c] = d(T[a][:, 0], T[b][:, 1], T[c][:, 2]), (27, B) for T (3, 3, 3, B).
-
-    det(l1 T[0] + l2 T[1] + l3 T[2]) = sum D[a, b, c] l_a l_b l_c (multilinearity in the
-    columns); D[n, n, n] = det T[n].
+    cofS[n, i, j] = cofactor (i, j) of the slice T[n]. The vectors of the column family are
+    the rows of the slices (their cross products: rows of cofS), of the row family the columns
+    (columns of cofS), of the vertical family the columns of U[u] = T[:, u, :] (columns of
+    cof(U[u])). The extended rank constraints, the coefficients of det(l1 T[0] + l2 T[1] +
+    l3 T[2]), come from the multilinearity of det in the rows: the coefficient of l_a^2 l_b is
+    sum_t det(T[a] with row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of
+    l0 l1 l2 sums det[T[a][0]; T[b][1]; T[c][2]] over the permutations (a, b, c).
     """
-    X = cross0(T[:, :, 1][:, None].swapaxes(0, 2), T[:, :, 2][None].swapaxes(0, 2))
-    # X (u, b, c, B) = T[b][:, 1] x T[c][:, 2]
-    out: Array = np.einsum("aub,ucdb->acdb", T[:, :, 0], X)
-    return out.reshape((27,) + T.shape[3:])
-
-
-def extended_rank(D: Array) -> Array:
-    """The 10 coefficients of det(l1 T[0] + l2 T[1] + l3 T[2]) from D (27, B)."""
-    out: Array = EXTENDED @ D
+    out: Array = np.empty((40,) + X.shape[3:])
+    # one table E[s, t, s', m] = V[s][t] . cofV[s'][m] per family, one at a time (each is
+    # 81 numbers per item: together they would not stay in cache)
+    E = _table(X, cofS)                              # column family: V[s][t] = T[s, t, :]
+    out[21:30] = _q_family(E)
+    np.take(E, _CUBES, axis=0, out=out[0:3])
+    tr = np.take(E, _TRACE, axis=0)
+    np.add(tr[0], tr[1], out=out[33:39])
+    out[33:39] += tr[2]
+    out[30:33] = out[0:3]
+    # U[u][n][v] = T[n, u, v] = Xt[n, v, u]: cofU[u, j, i] = cof(U[u])[i, j]
+    Xt = np.ascontiguousarray(X.transpose(0, 2, 1, 3))
+    cofU = np.empty(X.shape)
+    cofactors(Xt, out=cofU.transpose(2, 1, 0, 3))
+    E = _table(np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU)  # V[s][t] = T[:, s, t]
+    out[3:12] = _q_family(E)
+    del cofU
+    E = _table(Xt, np.ascontiguousarray(cofS.transpose(0, 2, 1, 3)))  # V[s][t] = T[s, :, t]
+    out[12:21] = _q_family(E)
+    del E, Xt
+    # l0 l1 l2: sum over a of T[a][0] . (T[b][1] x T[c][2] + T[c][1] x T[b][2]), (b, c) the
+    # other two slices; the rows T[n][r] are X[n, r] (3, B)
+    total = np.zeros(X.shape[3:])
+    for a, b, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        w = cross0(X[b, 1], X[c, 2])
+        w += cross0(X[c, 1], X[b, 2])
+        total += dot0(X[a, 0], w)
+    out[39] = total
     return out
+
+
+def lines_rank_two(L: Array, tol: float) -> tuple[Array, Array]:
+    """For triples of unit vectors L[component, n, B] (the rows of 3x3 matrices M):
+    (certainly s2 > tol s1, certainly s2 <= tol s1).
+
+    The cofactor rows of M are the cross products of pairs of rows, so for unit rows
+    e2 = |cof M|_F^2 = (s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = 3 - sum_{i<j} (l_i . l_j)^2, and
+    s1^2 lies in [1, 3] (|M|_F^2 = 3), (s1 s2)^2 in [e2 / 3, e2]: s2 / s1 = s1 s2 / s1^2 lies
+    in [sqrt(e2 / 3) / 3, sqrt(e2)]. Where neither holds the caller takes the SVD."""
+    c01, c02, c12 = dot0(L[:, 0], L[:, 1]), dot0(L[:, 0], L[:, 2]), dot0(L[:, 1], L[:, 2])
+    e2 = np.maximum(3.0 - (c01 * c01 + c02 * c02 + c12 * c12), 0.0)
+    r = np.sqrt(e2)
+    # a margin of 1e-3 for the rounding of 1 - c^2 near parallel lines
+    return r * (1.0 - 1e-3) / (3.0 * np.sqrt(3.0)) > tol, r * (1.0 + 1e-3) <= tol

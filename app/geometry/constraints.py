@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels as _k
 from ._arrays import Array, cross, det3, det3_cols, norm, unit
-from .decompose import NullLines, null_lines
+from .decompose import NullLines, _null_lines_svd, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -172,11 +173,16 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                     nl: NullLines | None = None) -> AlgebraicCheck:
     """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
     nl = null_lines(T) if nl is None else nl
-    residuals = constraint_residuals(T, nl)
-    mx = {k: np.max(v, axis=-1) for k, v in residuals.items()}
+    T = np.asarray(T, dtype=np.float64)
+    batch = T.shape[:-3]
+    if int(np.prod(batch, dtype=np.int64)) >= _k.SMALL:
+        residuals, mx, lines_two = _fast_residuals(T, nl)
+    else:
+        residuals = constraint_residuals(T, nl)
+        mx = {k: np.max(v, axis=-1) for k, v in residuals.items()}
+        lines_two = _ratios(nl) > HYPOTHESIS_TOL
     ok = {k: v <= tolerance for k, v in mx.items()}
-    slice_two = nl.singular[..., 1] > HYPOTHESIS_TOL * nl.singular[..., 0]
-    lines_two = _ratios(nl) > HYPOTHESIS_TOL
+    slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
     hyp = np.asarray(slice_two.all(axis=-1) & lines_two.all(axis=-1))
     eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
     eq5 = ok["extended_rank"] & ok["epipolar"]
@@ -184,6 +190,62 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                           null_lines_rank_two=lines_two,
                           theorem4=Theorem(eq4, hyp, eq4 & hyp),
                           theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
+
+
+# Offsets of each family in the 42 residuals, in FAMILIES order.
+_OFFSETS = np.cumsum([0] + [FAMILY_SIZES[f] for f in FAMILIES])
+
+
+def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
+                                                        Array]:
+    """constraint_residuals, their maxima and the null lines' rank-2 test, block by block
+    in the component-major layout (``_kernels``); equal to the trailing-axis code to
+    rounding."""
+    batch = T.shape[:-3]
+    flat = T.reshape((-1, 3, 3, 3))
+    m = flat.shape[0]
+    left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
+    blocks = nl.blocks_of(T)
+    # component-major results: the families are views of R's rows, transposed
+    R = np.empty((42, m))
+    MX = np.empty((len(FAMILIES), m))
+    two = np.empty((2, m), dtype=bool)
+    unsure = np.zeros(m, dtype=bool)
+    for index, (start, stop) in enumerate(_k.chunks(m)):
+        if blocks is not None:
+            X, cofS, Lb, Rb = blocks[index]
+        else:
+            X = _k.tensors_block(flat, start, stop)
+            cofS = _k.slice_cofactors(X)
+            Lb = _k.to_cm(left, start, stop, (3, 3), (1, 0))      # [component, n, b]
+            Rb = _k.to_cm(right, start, stop, (3, 3), (1, 0))
+        poly = _k.polynomial_residuals(X, cofS)
+        out = R[:, start:stop]
+        np.abs(poly[0:3], out=out[0:3])
+        np.abs(_k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2]), out=out[3])
+        np.abs(_k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2]), out=out[4])
+        np.abs(poly[3:], out=out[5:])
+        for i in range(len(FAMILIES)):
+            np.max(out[_OFFSETS[i]:_OFFSETS[i + 1]], axis=0, out=MX[i, start:stop])
+        for side, lines in enumerate((Lb, Rb)):
+            yes, no = _k.lines_rank_two(lines, HYPOTHESIS_TOL)
+            two[side, start:stop] = yes
+            unsure[start:stop] |= ~(yes | no)
+    # the rank-1 slices of Remark 1 choose their null lines (_settle_rank_one)
+    redo = np.flatnonzero(np.any(nl.rank_one.reshape((m, 3)), axis=-1))
+    if redo.size:
+        sub = flat[redo]
+        epi = np.abs(epipolar_residuals(sub, _null_lines_svd(sub)))
+        R[_OFFSETS[1]:_OFFSETS[2], redo] = epi.T
+        MX[1, redo] = np.max(epi, axis=-1)
+    sure = np.flatnonzero(unsure)
+    if sure.size:
+        s = np.linalg.svd(np.stack([left[sure], right[sure]], axis=-3), compute_uv=False)
+        two[:, sure] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > HYPOTHESIS_TOL).T
+    residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))
+                 for i, f in enumerate(FAMILIES)}
+    mxd = {f: MX[i].reshape(batch) for i, f in enumerate(FAMILIES)}
+    return residuals, mxd, two.T.reshape(batch + (2,))
 
 
 def _fmt(x: float) -> str:

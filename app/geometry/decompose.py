@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels as _k
 from ._arrays import Array, norm, skew, unit
 from .trifocal import canonical_tensor, tensor_from_cameras
 
@@ -18,21 +19,155 @@ from .trifocal import canonical_tensor, tensor_from_cameras
 RANK_ONE_TOL = 1e-8
 
 
-@dataclass(frozen=True)
 class NullLines:
-    left: Array     # (..., 3, 3): row n is the unit left null vector of T[n] (a line of view j)
-    right: Array    # (..., 3, 3): row n is the unit right null vector of T[n] (view k)
-    left2: Array    # second-smallest left singular vectors (null too where T[n] has rank 1)
-    right2: Array
-    singular: Array  # (..., 3, 3): singular values of each T[n], largest first
-    rank_one: Array  # (..., 3): T[n] has rank 1
+    """Null lines of the slices of a batch of tensors, from ``null_lines``.
+
+    left      (..., 3, 3): row n is the unit left null vector of T[n] (a line of view j)
+    right     (..., 3, 3): row n is the unit right null vector of T[n] (view k)
+    left2, right2        : second-smallest singular vectors (null too where T[n] has rank 1)
+    singular  (..., 3, 3): singular values of each T[n], largest first
+    rank_one  (..., 3)   : T[n] has rank 1
+
+    Over large batches left2, right2 and singular are computed on first use (the algebraic
+    check and the epipoles need only the null lines and rank_one).
+    """
+
+    def __init__(self, left: Array, right: Array, left2: Array | None = None,
+                 right2: Array | None = None, singular: Array | None = None,
+                 rank_one: Array | None = None, *, lazy: _LazySVD | None = None) -> None:
+        self.left, self.right = left, right
+        self._left2, self._right2, self._singular, self._lazy = left2, right2, singular, lazy
+        if rank_one is None:
+            s = self.singular
+            rank_one = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
+        self.rank_one: Array = rank_one
+
+    def _complete(self) -> None:
+        if self._lazy is not None:
+            self._singular, self._left2, self._right2 = self._lazy.compute()
+            self._lazy = None
+
+    @property
+    def singular(self) -> Array:
+        self._complete()
+        assert self._singular is not None
+        return self._singular
+
+    @property
+    def left2(self) -> Array:
+        self._complete()
+        assert self._left2 is not None
+        return self._left2
+
+    @property
+    def right2(self) -> Array:
+        self._complete()
+        assert self._right2 is not None
+        return self._right2
+
+    def blocks_of(self, T: Array) -> list[tuple[Array, Array, Array, Array]] | None:
+        """The component-major blocks computed for T, when these null lines were computed
+        from that very array: per block of items, X[n, u, v, b] = T_b[n][u][v], the
+        cofactors cofS[n, i, j, b] of the slices, and the left and right null lines
+        [component, n, b]."""
+        lazy = self._lazy
+        if lazy is None or lazy.source is not T:
+            return None
+        return [(n.A.transpose(2, 0, 1, 3), n.cof.transpose(2, 0, 1, 3), n.left, n.right)
+                for _, _, n in lazy.blocks]
+
+    def slice_rank_two(self, tol: float) -> Array:
+        """s2 > tol * s1 for each slice, (..., 3), without the singular values where the fast
+        path has already shown s2 > SEPARATION * s1."""
+        if self._lazy is not None and tol <= _k.SEPARATION:
+            return self._lazy.rank_two(tol)
+        s = self.singular
+        out: Array = s[..., 1] > tol * s[..., 0]
+        return out
 
 
-def null_lines(T: Array) -> NullLines:
+class _LazySVD:
+    """What the fast path of ``null_lines`` keeps to complete a NullLines on demand: the
+    blocks it computed (as ``_k.Nulls``) and the SVD of the items it handed to LAPACK."""
+
+    def __init__(self, source: Array, batch: tuple[int, ...],
+                 blocks: list[tuple[int, int, _k.Nulls]], fallback: Array,
+                 svd: tuple[Array, Array, Array] | None) -> None:
+        self.source, self.batch, self.blocks = source, batch, blocks
+        self.fallback, self.svd = fallback, svd
+
+    def compute(self) -> tuple[Array, Array, Array]:
+        m = int(np.prod(self.batch, dtype=np.int64))
+        s = np.empty((m, 3, 3))
+        l2, r2 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+        for start, _, nulls in self.blocks:
+            sv, v2, u2 = nulls.singular_and_second()       # [component, n, b]
+            _k.from_cm(s, start, sv.transpose(1, 0, 2))
+            _k.from_cm(r2, start, v2.transpose(1, 0, 2))
+            _k.from_cm(l2, start, u2.transpose(1, 0, 2))
+        if self.svd is not None:
+            u, sv, vt = self.svd
+            s[self.fallback], l2[self.fallback] = sv, u[..., :, :, 1]
+            r2[self.fallback] = vt[..., :, 1, :]
+        shape = self.batch + (3, 3)
+        return s.reshape(shape), l2.reshape(shape), r2.reshape(shape)
+
+    def rank_two(self, tol: float) -> Array:
+        m = int(np.prod(self.batch, dtype=np.int64))
+        out = np.ones((m, 3), dtype=bool)
+        if self.svd is not None:
+            sv = self.svd[1]
+            out[self.fallback] = sv[..., 1] > tol * sv[..., 0]
+        return out.reshape(self.batch + (3,))
+
+
+def _null_lines_svd(T: Array) -> NullLines:
     u, s, vt = np.linalg.svd(T)
     rank_one = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
     return NullLines(left=u[..., :, :, 2], right=vt[..., :, 2, :], left2=u[..., :, :, 1],
                      right2=vt[..., :, 1, :], singular=s, rank_one=rank_one)
+
+
+def null_lines(T: Array) -> NullLines:
+    """Left and right null vectors of each slice T[n] of tensors T (..., 3, 3, 3).
+
+    Equal to the last singular vectors of np.linalg.svd, to rounding and up to sign. Over
+    batches of at least ``_k.SMALL`` tensors they are read off the cofactors (``_k.Nulls``),
+    and LAPACK is called only for the tensors where that is not as accurate.
+    """
+    source = T
+    T = np.asarray(T, dtype=np.float64)
+    batch = T.shape[:-3]
+    flat = T.reshape((-1, 3, 3, 3))
+    m = flat.shape[0]
+    if m < _k.SMALL:
+        return _null_lines_svd(T)
+    left, right = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+    ok = np.empty(m, dtype=bool)
+    blocks = []
+    for start, stop in _k.chunks(m):
+        X = _k.tensors_block(flat, start, stop)
+        cof = _k.slice_cofactors(X)
+        nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
+        # [component, n, b] -> rows n of (b, 3, 3)
+        _k.from_cm(left, start, nulls.left.transpose(1, 0, 2))
+        _k.from_cm(right, start, nulls.right.transpose(1, 0, 2))
+        ok[start:stop] = np.all(nulls.ok, axis=0)
+        blocks.append((start, stop, nulls))
+    fallback = np.flatnonzero(~ok)
+    rank_one = np.zeros((m, 3), dtype=bool)
+    svd = None
+    if fallback.size:
+        u, s, vt = svd = np.linalg.svd(flat[fallback])
+        left[fallback], right[fallback] = u[..., :, :, 2], vt[..., :, 2, :]
+        rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
+        for start, stop, nulls in blocks:       # the blocks' lines too, for blocks_of
+            here = fallback[(fallback >= start) & (fallback < stop)]
+            nulls.left[:, :, here - start] = left[here].transpose(2, 1, 0)
+            nulls.right[:, :, here - start] = right[here].transpose(2, 1, 0)
+    return NullLines(left=left.reshape(batch + (3, 3)), right=right.reshape(batch + (3, 3)),
+                     rank_one=rank_one.reshape(batch + (3,)),
+                     lazy=_LazySVD(source, batch, blocks, fallback, svd))
 
 
 def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) -> Array:

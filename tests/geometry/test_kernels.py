@@ -1,0 +1,228 @@
+"""The component-major kernels (app.geometry._kernels) and the large-batch paths built on them
+equal the trailing-axis code (np.linalg.svd, the per-item formulas) to rounding.
+
+Large-batch paths start at ``_kernels.SMALL`` items: every test here uses batches at least that
+large, and compares with the same items computed one at a time (the small path) or with LAPACK.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.geometry import _kernels as K
+from app.geometry import constraints as C
+from app.geometry.decompose import _null_lines_svd, null_lines
+from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, validate_tensor
+
+N = 4 * K.SMALL + 5
+NOISES = (0.0, 1e-12, 1e-8, 1e-5, 1e-3, 1e-1, 1.0)
+
+
+def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min(|a - b|, |a + b|) over the last axis: vectors equal up to sign."""
+    return np.minimum(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+def tensors(rng: np.random.Generator, n: int, noise: float = 0.0) -> np.ndarray:
+    T = trifocal_from_cameras(rng.normal(size=(n, 3, 3, 4))).tensor
+    return validate_tensor(T + noise * rng.normal(size=T.shape)) if noise else T
+
+
+def rank_one_slice(rng: np.random.Generator) -> np.ndarray:
+    """Remark 1: canonical cameras with X[:, 0] = e21 make T[0] of rank 1."""
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    X[:, 0] = e21
+    T = canonical_tensor(X, e21, Y, e31)
+    return T / np.linalg.norm(T)
+
+
+def exactly_rank_two(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Slices u v^T + w z^T of small integers: rank 2 exactly, det 0 exactly in floating point."""
+    a = rng.integers(-4, 5, size=(n, 3, 4, 3)).astype(float)
+    T = np.einsum("nsi,nsj->nsij", a[..., 0, :], a[..., 1, :]) + np.einsum(
+        "nsi,nsj->nsij", a[..., 2, :], a[..., 3, :])
+    keep = np.all(np.linalg.matrix_rank(T) == 2, axis=-1)
+    return T[keep]
+
+
+# --- null vectors of 3x3 matrices -----------------------------------------------------------
+
+@pytest.mark.parametrize("noise", NOISES)
+def test_nulls_equal_the_svd(rng, noise):
+    T = tensors(rng, 500, noise)
+    X = K.tensors_block(T, 0, len(T))
+    nulls = K.Nulls(K.slices(X))
+    s_fast, v2, u2 = nulls.singular_and_second()
+    u, s, vt = np.linalg.svd(T)
+    ok = nulls.ok.T                                   # (b, n)
+    assert ok.mean() > (0.9 if noise <= 1e-5 else 0.0)
+    right, left = nulls.right.transpose(2, 1, 0), nulls.left.transpose(2, 1, 0)
+    # LAPACK's own error is about eps s1 / (s2 - s3); allow 100 eps times that
+    cond = s[..., 0] / (s[..., 1] - s[..., 2])
+    tol = 100 * np.finfo(float).eps * cond
+    assert np.all(sign_free(right, vt[..., 2, :])[ok] <= tol[ok])
+    assert np.all(sign_free(left, u[..., :, 2])[ok] <= tol[ok])
+    gap = s[..., 0] / (s[..., 0] - s[..., 1]) + cond
+    assert np.all(sign_free(v2.transpose(2, 1, 0), vt[..., 1, :])[ok] <= (100 * 2.3e-16 * gap)[ok])
+    assert np.all(sign_free(u2.transpose(2, 1, 0), u[..., :, 1])[ok] <= (100 * 2.3e-16 * gap)[ok])
+    err = np.abs(s_fast.transpose(2, 1, 0) - s) / s[..., :1]
+    assert np.max(err[ok]) < 1e-13
+
+
+def test_nulls_on_exactly_rank_two_slices(rng):
+    T = exactly_rank_two(rng, 300)
+    X = K.tensors_block(T, 0, len(T))
+    nulls = K.Nulls(K.slices(X))
+    assert np.all(nulls.det == 0) and np.mean(nulls.ok) > 0.95
+    # exact null vectors: A v = 0 and u^T A = 0 to rounding
+    v, u = nulls.right.transpose(2, 1, 0), nulls.left.transpose(2, 1, 0)
+    ok = nulls.ok.T
+    assert np.max(np.abs(np.einsum("bnij,bnj->bni", T, v))[ok]) < 1e-13
+    assert np.max(np.abs(np.einsum("bnij,bni->bnj", T, u))[ok]) < 1e-13
+    _, _, vt = np.linalg.svd(T)
+    assert np.max(sign_free(v, vt[..., 2, :])[ok]) < 1e-12
+
+
+def test_nulls_flag_what_they_cannot_do(rng):
+    # s3 ~ s2 (a random matrix), s2 << s1 (nearly rank 1), rank 1, zero, and rank 2: only the
+    # last is served by the cofactors
+    A = np.empty((5, 3, 3))
+    A[0] = rng.normal(size=(3, 3))
+    A[1] = np.outer(rng.normal(size=3), rng.normal(size=3)) + 1e-6 * rng.normal(size=(3, 3))
+    A[2] = np.outer(rng.normal(size=3), rng.normal(size=3))
+    A[3] = 0.0
+    A[4] = np.outer(rng.normal(size=3), rng.normal(size=3)) + np.outer(rng.normal(size=3),
+                                                                      rng.normal(size=3))
+    nulls = K.Nulls(np.moveaxis(A, 0, -1))
+    assert nulls.ok.tolist() == [False, False, False, False, True]
+
+
+def test_cofactors_are_the_adjugate_transposed(rng):
+    A = rng.normal(size=(3, 3, 50))
+    cof = K.cofactors(A)
+    for b in range(50):
+        a = A[..., b]
+        np.testing.assert_allclose(a @ cof[..., b].T, np.linalg.det(a) * np.eye(3), atol=1e-12)
+
+
+# --- null_lines: the batch path against the per-item SVD ------------------------------------
+
+@pytest.mark.parametrize("noise", NOISES)
+def test_null_lines_batch_equals_svd(rng, noise):
+    T = tensors(rng, N, noise)
+    fast, ref = null_lines(T), _null_lines_svd(T)
+    assert np.max(sign_free(fast.left, ref.left)) < 1e-11
+    assert np.max(sign_free(fast.right, ref.right)) < 1e-11
+    assert np.array_equal(fast.rank_one, ref.rank_one)
+    assert np.array_equal(fast.slice_rank_two(1e-6),
+                          ref.singular[..., 1] > 1e-6 * ref.singular[..., 0])
+    np.testing.assert_allclose(fast.singular, ref.singular, rtol=0,
+                               atol=1e-14 * np.max(ref.singular))
+    gap = ref.singular[..., 0] - ref.singular[..., 1]
+    fine = gap > 1e-3 * ref.singular[..., 0]
+    assert np.max(sign_free(fast.left2, ref.left2)[fine]) < 1e-10
+    assert np.max(sign_free(fast.right2, ref.right2)[fine]) < 1e-10
+
+
+def test_null_lines_fall_back_for_rank_one_and_random_slices(rng):
+    T = tensors(rng, N)
+    T[3] = rank_one_slice(rng)
+    T[7] = validate_tensor(rng.normal(size=(3, 3, 3)))
+    fast, ref = null_lines(T), _null_lines_svd(T)
+    assert fast.rank_one[3, 0] and not fast.rank_one[7].any()
+    # the SVD's own vectors where the cofactors cannot serve, bit for bit
+    for i in (3, 7):
+        np.testing.assert_array_equal(fast.left[i], ref.left[i])
+        np.testing.assert_array_equal(fast.right[i], ref.right[i])
+        np.testing.assert_array_equal(fast.left2[i], ref.left2[i])
+        np.testing.assert_array_equal(fast.singular[i], ref.singular[i])
+
+
+def test_null_lines_keep_leading_dimensions(rng):
+    T = tensors(rng, 6 * K.SMALL).reshape(2, 3, K.SMALL, 3, 3, 3)
+    nl, flat = null_lines(T), null_lines(T.reshape(-1, 3, 3, 3))
+    assert nl.left.shape == (2, 3, K.SMALL, 3, 3) and nl.rank_one.shape == (2, 3, K.SMALL, 3)
+    np.testing.assert_array_equal(nl.left.reshape(-1, 3, 3), flat.left)
+    np.testing.assert_array_equal(nl.singular.reshape(-1, 3, 3), flat.singular)
+
+
+def test_null_lines_across_blocks(rng, monkeypatch):
+    monkeypatch.setattr(K, "CHUNK", 32)
+    T = tensors(rng, 100, 1e-6)
+    T[40] = rank_one_slice(rng)
+    fast, ref = null_lines(T), _null_lines_svd(T)
+    assert np.max(sign_free(fast.left, ref.left)) < 1e-11
+    assert np.max(sign_free(fast.right2, ref.right2)) < 1e-9
+    assert np.array_equal(fast.rank_one, ref.rank_one)
+
+
+# --- the algebraic check --------------------------------------------------------------------
+
+def loop_check(T: np.ndarray, tol: float = C.DEFAULT_TOLERANCE) -> list[C.AlgebraicCheck]:
+    return [C.check_algebraic(t, tol) for t in T]
+
+
+@pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-5, 1e-2, 1.0))
+def test_check_batch_equals_loop(rng, noise):
+    T = tensors(rng, N, noise)
+    T[5] = rank_one_slice(rng)
+    batch = C.check_algebraic(T)
+    for i, one in enumerate(loop_check(T)):
+        for f in C.FAMILIES:
+            np.testing.assert_allclose(batch.residuals[f][i], one.residuals[f], rtol=1e-10,
+                                       atol=1e-13)
+            np.testing.assert_allclose(batch.max[f][i], one.max[f], rtol=1e-10, atol=1e-13)
+        assert np.array_equal(batch.slice_rank_two[i], one.slice_rank_two)
+        assert np.array_equal(batch.null_lines_rank_two[i], one.null_lines_rank_two)
+        for thm in ("theorem4", "theorem5"):
+            a, b = getattr(batch, thm), getattr(one, thm)
+            assert bool(a.hypotheses_hold[i]) == bool(b.hypotheses_hold)
+
+
+def test_check_verdicts_equal_the_loop_near_the_tolerance(rng):
+    T = tensors(rng, N, 1e-5)
+    tol = float(np.median(C.check_algebraic(T).max["vertical"]))
+    batch = C.check_algebraic(T, tol)
+    for i, one in enumerate(loop_check(T, tol)):
+        for f in C.FAMILIES:
+            if abs(float(batch.max[f][i]) - tol) > 1e-12 * tol:
+                assert bool(batch.satisfied[f][i]) == bool(one.satisfied[f])
+
+
+def test_polynomial_residuals_equal_the_spec_formulas(rng):
+    T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3), rng.normal(size=(40, 3, 3, 3))])
+    X = K.tensors_block(T, 0, len(T))
+    got = K.polynomial_residuals(X, K.slice_cofactors(X)).T
+    want = np.concatenate([C.rank_residuals(T), C.vertical_residuals(T), C.row_residuals(T),
+                           C.column_residuals(T), C.extended_rank_residuals(T)], axis=-1)
+    scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
+    assert np.max(np.abs(got - want) / scale) < 1e-13
+
+
+def test_null_lines_rank_two_near_the_threshold(rng):
+    # three unit lines through one point, spread by about `angle` around a common direction
+    n = N
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    angle = np.geomspace(1e-8, 1e-4, n)
+    lines = d[:, None, :] + angle[:, None, None] * rng.normal(size=(n, 3, 3))
+    lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
+    L = np.moveaxis(lines, 0, -1).transpose(1, 0, 2)          # [component, n, b]
+    yes, no = K.lines_rank_two(L, C.HYPOTHESIS_TOL)
+    s = np.linalg.svd(lines, compute_uv=False)
+    truth = s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL
+    assert not np.any(yes & no)
+    assert np.all(truth[yes]) and not np.any(truth[no])
+    assert 0 < np.sum(~(yes | no)) < n / 2      # an undecided band, for the SVD
+
+
+def test_check_of_random_tensors_falls_back_and_agrees(rng):
+    T = validate_tensor(rng.normal(size=(N, 3, 3, 3)))
+    batch = C.check_algebraic(T)
+    for i, one in enumerate(loop_check(T)):
+        np.testing.assert_allclose(batch.residuals["epipolar"][i], one.residuals["epipolar"],
+                                   rtol=1e-9, atol=1e-14)
+        assert np.array_equal(batch.null_lines_rank_two[i], one.null_lines_rank_two)
