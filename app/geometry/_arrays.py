@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -81,7 +82,7 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     careful path, which also raises the errors.
     """
     a = np.asarray(x, dtype=np.float64) if isinstance(x, np.ndarray) else None
-    k = int(np.prod(core))
+    k = math.prod(core)
     if (a is not None and a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core
             and a.size >= _FAST_ITEMS * k):
         flat = a.reshape((-1, k))

@@ -364,3 +364,107 @@ def lines_rank_two(L: Array, tol: float) -> tuple[Array, Array]:
     r = np.sqrt(e2)
     # a margin of 1e-3 for the rounding of 1 - c^2 near parallel lines
     return r * (1.0 - 1e-3) / (3.0 * np.sqrt(3.0)) > tol, r * (1.0 + 1e-3) <= tol
+
+
+# --- construction (SPEC eq. 22) -------------------------------------------------------------
+
+_RA, _RB = [1, 2, 0], [2, 0, 1]          # PAIRS: the rows of the n-th projection ray
+
+
+def row_minors(P: Array) -> Array:
+    """s[n, k, B]: the 2x2 minors s_cd = a_c b_d - a_d b_c, (c, d) in the order
+    (01, 02, 03, 12, 13, 23), of the rows (a, b) = PAIRS[n] of cameras P[row, col, B]."""
+    A, Bm = P[_RA], P[_RB]
+    s = np.empty((3, 6) + P.shape[2:])
+    for k, (c, d) in enumerate(((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))):
+        np.multiply(A[:, c], Bm[:, d], out=s[:, k])
+        s[:, k] -= A[:, d] * Bm[:, c]
+    return s
+
+
+def tensor_block(Pi: Array, Pj: Array, Pk: Array, s: Array | None = None) -> Array:
+    """X[n, u, v, B] = det[P_i[PAIRS[n]]; P_j[u]; P_k[v]] for cameras P[row, col, B].
+
+    As in the C floor: the minors s of the n-th pair of rows of P_i and the row c = P_j[u]
+    give the point w common to the three planes (the signed 3x3 minors of [a; b; c]), and
+    T[n][u][v] = w . P_k[v] expands the 4x4 determinant along its last row. ``s`` may hold
+    ``row_minors(Pi)`` already."""
+    s = row_minors(Pi) if s is None else s
+    # w[n, u] = M[n] P_j[u] with M[n] the 4x4 skew matrix of the minors of the n-th ray
+    M = np.zeros((3, 4, 4) + Pi.shape[2:])
+    for c, d, k, positive in _DUAL:
+        if positive:
+            M[:, c, d] = s[:, k]
+        else:
+            np.negative(s[:, k], out=M[:, c, d])
+    w = np.einsum("ncdb,udb->nucb", M, Pj)
+    out: Array = np.einsum("nucb,vcb->nuvb", w, Pk)
+    return out
+
+
+# (row, column, minor, sign) of the entries of the matrix M of row minors s (01, 02, 03, 12,
+# 13, 23) with M x = the point common to the two planes and the plane x
+_DUAL = ((0, 1, 5, False), (0, 2, 4, True), (0, 3, 3, False), (1, 0, 5, True),
+         (1, 2, 2, False), (1, 3, 1, True), (2, 0, 4, False), (2, 1, 2, True),
+         (2, 3, 0, False), (3, 0, 3, True), (3, 1, 1, False), (3, 2, 0, True))
+
+
+# --- decomposition (Props. 18-19, Hartley & Zisserman Alg. 15.1) ----------------------------
+
+# The common point of three null lines is read off their cofactors only where the triple has
+# s2 / s1 above this: there the smallest eigenvector of sum l l^T (what eigh gives) agrees
+# with it to eps (s1 / s2)^2 <= 1e-12.
+COMMON_SEPARATION = 1e-2
+
+
+def common_points(L: Array, R: Array) -> tuple[Array, Array, Array]:
+    """e21, e31 (3, B): unit points on the three left lines L[component, n, B] and on the
+    three right lines R; and ``ok`` (2, B), False where the caller must use eigh instead."""
+    A = np.stack([L, R], axis=2).transpose(1, 0, 2, 3)    # rows n, columns component
+    nulls = Nulls(A, left=False, separation=COMMON_SEPARATION)
+    return nulls.right[:, 0], nulls.right[:, 1], nulls.ok
+
+
+def _unit9(F: Array) -> Array:
+    n = np.sqrt(np.einsum("ij...,ij...->...", F, F))
+    out: Array = F / np.where(n > 0, n, 1.0)
+    return out
+
+
+def fundamentals_block(X: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array, Array]:
+    """F12 = [e21]x [T[n] e31]_n, F13 = [e31]x [T[n]^T e21]_n (unit, [row, column, B]), and
+    the columns Xc = [T[n] e31]_n, Yt = [T[n]^T e21]_n, for X[n, u, v, B]."""
+    Xc = np.einsum("nuvb,vb->unb", X, e31)
+    Yt = np.einsum("nuvb,ub->vnb", X, e21)
+    return _unit9(cross0(e21[:, None], Xc)), _unit9(cross0(e31[:, None], Yt)), Xc, Yt
+
+
+def cameras_block(e21: Array, e31: Array, Xc: Array, Yt: Array) -> tuple[Array, Array]:
+    """Canonical cameras [camera, row, column, B] (P1 = [I|0], P2 = [Xc | e21],
+    P3 = [(e31 e31^T - I) Yt | e31]) and the Y of P3."""
+    Y = e31[:, None] * np.einsum("vnb,vb->nb", Yt, e31)[None] - Yt
+    P = np.zeros((3, 3, 4) + e21.shape[1:])
+    for r in range(3):
+        P[0, r, r] = 1.0
+    P[1, :, :3], P[1, :, 3] = Xc, e21
+    P[2, :, :3], P[2, :, 3] = Y, e31
+    return P, Y
+
+
+def rebuild_block(X: Array, e21: Array, e31: Array, Xc: Array, Y: Array) -> Array:
+    """min_s |T - s T(P)| / |T| (B,) for the canonical cameras, whose tensor is Hartley's form
+    T(P)[n] = Xc[:, n] e31^T - e21 Y[:, n]^T (eq. 22 for P1 = [I|0])."""
+    Rt = (Xc.transpose(1, 0, 2)[:, :, None] * e31[None, None]
+          - e21[None, :, None] * Y.transpose(1, 0, 2)[:, None, :])
+    t = X / np.sqrt(np.einsum("nuvb,nuvb->b", X, X))
+    r = _unit27(Rt)
+    c = np.einsum("nuvb,nuvb->b", t, r)
+    d = t - c * r
+    out: Array = np.sqrt(np.einsum("nuvb,nuvb->b", d, d))
+    return out
+
+
+def _unit27(X: Array) -> Array:
+    n = np.sqrt(np.einsum("nuvb,nuvb->b", X, X))
+    out: Array = X / np.where(n > 0, n, 1.0)
+    return out

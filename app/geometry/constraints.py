@@ -7,6 +7,7 @@ sign with T; the null vectors of the epipolar family have no sign of their own).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,7 +176,7 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
     nl = null_lines(T) if nl is None else nl
     T = np.asarray(T, dtype=np.float64)
     batch = T.shape[:-3]
-    if int(np.prod(batch, dtype=np.int64)) >= _k.SMALL:
+    if math.prod(batch) >= _k.SMALL:
         residuals, mx, lines_two = _fast_residuals(T, nl)
     else:
         residuals = constraint_residuals(T, nl)

@@ -7,6 +7,7 @@ e_ki = e31.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,7 @@ class _LazySVD:
         self.fallback, self.svd = fallback, svd
 
     def compute(self) -> tuple[Array, Array, Array]:
-        m = int(np.prod(self.batch, dtype=np.int64))
+        m = math.prod(self.batch)
         s = np.empty((m, 3, 3))
         l2, r2 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
         for start, _, nulls in self.blocks:
@@ -113,7 +114,7 @@ class _LazySVD:
         return s.reshape(shape), l2.reshape(shape), r2.reshape(shape)
 
     def rank_two(self, tol: float) -> Array:
-        m = int(np.prod(self.batch, dtype=np.int64))
+        m = math.prod(self.batch)
         out = np.ones((m, 3), dtype=bool)
         if self.svd is not None:
             sv = self.svd[1]
@@ -179,7 +180,51 @@ def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) ->
     return out
 
 
+def _line_blocks(T: Array, nl: NullLines) -> list[tuple[int, int, Array, Array, Array]]:
+    """Per block: (start, stop, X[n, u, v, b], left and right lines [component, n, b])."""
+    flat = T.reshape((-1, 3, 3, 3))
+    m = flat.shape[0]
+    blocks = nl.blocks_of(T)
+    out = []
+    for index, (start, stop) in enumerate(_k.chunks(m)):
+        if blocks is not None:
+            X, _, Lb, Rb = blocks[index]
+        else:
+            X = _k.tensors_block(flat, start, stop)
+            Lb = _k.to_cm(nl.left.reshape((m, 3, 3)), start, stop, (3, 3), (1, 0))
+            Rb = _k.to_cm(nl.right.reshape((m, 3, 3)), start, stop, (3, 3), (1, 0))
+        out.append((start, stop, X, Lb, Rb))
+    return out
+
+
+def _redo(nl: NullLines, m: int, unsure: Array) -> Array:
+    """Items the block path hands to the trailing-axis code: those whose common points the
+    cofactors could not give, and those with a rank-1 slice (Remark 1)."""
+    return np.flatnonzero(unsure | np.any(nl.rank_one.reshape((m, 3)), axis=-1))
+
+
 def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
+    """(e21, e31) from the null lines (the trailing-axis code below over small batches)."""
+    T = np.asarray(T, dtype=np.float64)
+    batch = T.shape[:-3]
+    m = math.prod(batch)
+    if m < _k.SMALL:
+        return _epipoles_small(T, nl)
+    e21, e31 = np.empty((m, 3)), np.empty((m, 3))
+    unsure = np.zeros(m, dtype=bool)
+    for start, stop, _, Lb, Rb in _line_blocks(T, nl):
+        a, b, ok = _k.common_points(Lb, Rb)
+        _k.from_cm(e21, start, a)
+        _k.from_cm(e31, start, b)
+        unsure[start:stop] = ~np.all(ok, axis=0)
+    redo = _redo(nl, m, unsure)
+    if redo.size:
+        sub = T.reshape((m, 3, 3, 3))[redo]
+        e21[redo], e31[redo] = _epipoles_small(sub, _null_lines_svd(sub))
+    return e21.reshape(batch + (3,)), e31.reshape(batch + (3,))
+
+
+def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     """(e21, e31) from the null lines, minding the rank-1 slices of Remark 1.
 
     A rank-1 slice ``x y^T`` arises when X[:, n] ~ e21 (then every left null line passes
@@ -232,9 +277,24 @@ def columns_t(T: Array, v: Array) -> Array:
 
 def fundamentals_from_tensor(T: Array, e21: Array, e31: Array) -> tuple[Array, Array]:
     """``F_12 = [e21]x [T[n] e31]_n`` and ``F_13 = [e31]x [T[n]^T e21]_n``, unit norm."""
-    F12 = skew(e21) @ columns(T, e31)
-    F13 = skew(e31) @ columns_t(T, e21)
-    return unit(F12, 2), unit(F13, 2)
+    T, e21, e31 = np.asarray(T), np.asarray(e21), np.asarray(e31)
+    if max(T.size // 27, e21.size // 3, e31.size // 3) < _k.SMALL:
+        F12 = skew(e21) @ columns(T, e31)
+        F13 = skew(e31) @ columns_t(T, e21)
+        return unit(F12, 2), unit(F13, 2)
+    batch = np.broadcast_shapes(T.shape[:-3], e21.shape[:-1], e31.shape[:-1])
+    m = math.prod(batch)
+    flat = np.broadcast_to(T, batch + (3, 3, 3)).reshape((m, 3, 3, 3))
+    a = np.broadcast_to(e21, batch + (3,)).reshape((m, 3))
+    b = np.broadcast_to(e31, batch + (3,)).reshape((m, 3))
+    F12, F13 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+    for start, stop in _k.chunks(m):
+        f12, f13, _, _ = _k.fundamentals_block(_k.tensors_block(flat, start, stop),
+                                               _k.to_cm(a, start, stop, (3,)),
+                                               _k.to_cm(b, start, stop, (3,)))
+        _k.from_cm(F12, start, f12)
+        _k.from_cm(F13, start, f13)
+    return F12.reshape(batch + (3, 3)), F13.reshape(batch + (3, 3))
 
 
 def canonical_cameras(T: Array, e21: Array, e31: Array) -> Array:
@@ -265,8 +325,38 @@ class Decomposition:
 
 def decompose(T: Array) -> Decomposition:
     """Epipoles, fundamental matrices and canonical cameras of a unit tensor (..., 3, 3, 3)."""
+    T = np.asarray(T, dtype=np.float64)
     nl = null_lines(T)
-    e21, e31 = _epipoles(T, nl)
+    batch = T.shape[:-3]
+    m = math.prod(batch)
+    if m < _k.SMALL:
+        return _decompose_small(T, nl)
+    e21, e31 = np.empty((m, 3)), np.empty((m, 3))
+    F12, F13 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+    P, err = np.empty((m, 3, 3, 4)), np.empty(m)
+    unsure = np.zeros(m, dtype=bool)
+    for start, stop, X, Lb, Rb in _line_blocks(T, nl):
+        a, b, ok = _k.common_points(Lb, Rb)
+        f12, f13, Xc, Yt = _k.fundamentals_block(X, a, b)
+        cams, Y = _k.cameras_block(a, b, Xc, Yt)
+        for out, block in ((e21, a), (e31, b), (F12, f12), (F13, f13), (P, cams)):
+            _k.from_cm(out, start, block)
+        err[start:stop] = _k.rebuild_block(X, a, b, Xc, Y)
+        unsure[start:stop] = ~np.all(ok, axis=0)
+    redo = _redo(nl, m, unsure)
+    if redo.size:
+        sub = T.reshape((m, 3, 3, 3))[redo]
+        d = _decompose_small(sub, _null_lines_svd(sub))
+        e21[redo], e31[redo], F12[redo], F13[redo] = d.e21, d.e31, d.F12, d.F13
+        P[redo], err[redo] = d.cameras, d.rebuild_error
+    return Decomposition(e21=e21.reshape(batch + (3,)), e31=e31.reshape(batch + (3,)),
+                         F12=F12.reshape(batch + (3, 3)), F13=F13.reshape(batch + (3, 3)),
+                         cameras=P.reshape(batch + (3, 3, 4)), null=nl,
+                         rebuild_error=err.reshape(batch))
+
+
+def _decompose_small(T: Array, nl: NullLines) -> Decomposition:
+    e21, e31 = _epipoles_small(T, nl)
     F12, F13 = fundamentals_from_tensor(T, e21, e31)
     P = canonical_cameras(T, e21, e31)
     return Decomposition(e21=e21, e31=e31, F12=F12, F13=F13, cameras=P, null=nl,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels as _k
 from ._arrays import Array, cross, norm, unit
 from .camera import backproject_line
 from .decompose import canonical_cameras, epipoles_from_tensor
@@ -73,7 +74,18 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     canonical cameras), otherwise ``epipolar_lines_of_view_i`` (1a: l_j through e_ji and l_k
     through e_ki).
     """
-    li = bilinear(T, lj, lk)
+    T, lj, lk = (np.asarray(x, dtype=np.float64) for x in (T, lj, lk))
+    one = _one_tensor(T, lj, lk)
+    if one is not None:
+        # l_i[n] = sum_{u,v} l_j[u] l_k[v] T[n, u, v]: one product with T as a 9 x 3 matrix
+        T0, batch = one
+        a = np.broadcast_to(lj, batch + (3,)).reshape((-1, 3))
+        b = np.broadcast_to(lk, batch + (3,)).reshape((-1, 3))
+        li = ((a[:, :, None] * b[:, None, :]).reshape((-1, 9))
+              @ T0.reshape((3, 9)).T).reshape(batch + (3,))
+        lj, lk = a.reshape(batch + (3,)), b.reshape(batch + (3,))
+    else:
+        li = bilinear(T, lj, lk)
     size = norm(li)
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
@@ -103,6 +115,62 @@ def perpendicular_through(m: Array, line: Array) -> Array:
     return unit(np.where(use_first[..., None], first, second))
 
 
+def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | None:
+    """(T as (3, 3, 3), the batch shape) when one tensor meets at least ``_k.SMALL`` vectors:
+    the case of the transfer routes, computed with a few small matrix products."""
+    if T.size != 27 or max(v.size for v in vectors) < 3 * _k.SMALL:
+        return None
+    batch = np.broadcast_shapes(T.shape[:-3], *(v.shape[:-1] for v in vectors))
+    return T.reshape((3, 3, 3)), batch
+
+
+# Items per block in the one-tensor transfers (a few vectors of 3 numbers each).
+_BLOCK = 4096
+
+
+def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,
+                       tol: float) -> tuple[Array, Array, Array, Array]:
+    """transfer_points for one tensor T (3, 3, 3) and points (M, 3), block by block with the
+    components first: the epipolar line F m_i (F[:, n] = e21 x T[n] e31), the scale
+    |sum_n m_i[n] T[n]|_F = sqrt(m_i^T G m_i) (G the Gram matrix of the slices), and
+    m_k = T9^T (m_i (x) l_j) are small matrix products; the rest is the same arithmetic as
+    the general path. Returns values (M, 3), zero (M,), size, lsize."""
+    m = mi.shape[0]
+    F = cross(e21, np.einsum("nuv,v->nu", T, e31)).T          # F[k, n]
+    G = np.einsum("nuv,muv->nm", T, T)
+    T9 = np.ascontiguousarray(T.reshape((9, 3)).T)            # T9[v, 3 n + u]
+    values, size, lsize = np.empty((m, 3)), np.empty(m), np.empty(m)
+    for start, stop in _k.chunks(m, _BLOCK):
+        x = _k.to_cm(mi, start, stop, (3,))
+        y = _k.to_cm(mj, start, stop, (3,))
+        epi = F @ x
+        scale = np.maximum(np.sqrt(_k.dot0(x, G @ x)), 1e-300)
+        en = np.sqrt(_k.dot0(epi, epi))
+        lsize[start:stop] = en / scale
+        l0, l1 = epi[0] / np.where(en > 0, en, 1.0), epi[1] / np.where(en > 0, en, 1.0)
+        # perpendicular_through(m_j, unit(epiline)), with its fallback where it is needed
+        lj = np.empty(x.shape)
+        np.multiply(y[2], l1, out=lj[0])
+        np.negative(lj[0], out=lj[0])
+        np.multiply(y[2], l0, out=lj[1])
+        np.multiply(y[0], l1, out=lj[2])
+        lj[2] -= y[1] * l0
+        nf = np.sqrt(_k.dot0(lj, lj))
+        use = nf > 1e-12 * np.sqrt(l0 * l0 + l1 * l1)
+        if not bool(np.all(use)):
+            second = np.stack([-y[2] * l0, -y[2] * l1, y[0] * l0 + y[1] * l1])
+            lj = np.where(use, lj, second)
+            nf = np.where(use, nf, np.sqrt(_k.dot0(second, second)))
+        lj /= np.where(nf > 0, nf, 1.0)
+        mk = T9 @ (x[:, None] * lj[None, :]).reshape((9, -1))
+        nk = np.sqrt(_k.dot0(mk, mk))
+        size[start:stop] = nk / scale
+        _k.from_cm(values, start, mk / np.where(nk > 0, nk, 1.0))
+    zero = (size <= tol) | (lsize <= tol)
+    values[zero] = 0.0
+    return values, zero, size, lsize
+
+
 def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -> Transfer:
     """``m_k = (sum_n m_i[n] T[n])^T l_j``, l_j through m_j perpendicular to the epipolar line
     of m_i in view j (SPEC §1). Unit tensors, unit points.
@@ -110,7 +178,19 @@ def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -
     ``point_on_epipolar_line`` where m_i is the epipole e_ij (its epipolar line vanishes) or
     the chosen l_j is the epipolar line of m_i (the result vanishes).
     """
+    T, mi, mj = (np.asarray(x, dtype=np.float64) for x in (T, mi, mj))
     e21, e31, warnings = _epipoles_and_warnings(T)
+    one = _one_tensor(T, mi, mj)
+    if one is not None:
+        T0, batch = one
+        values, zero, size, lsize = _points_one_tensor(
+            T0, e21.reshape(3), e31.reshape(3),
+            np.broadcast_to(mi, batch + (3,)).reshape((-1, 3)),
+            np.broadcast_to(mj, batch + (3,)).reshape((-1, 3)), tol)
+        codes = np.where(zero, _CODE["point_on_epipolar_line"], 0).astype(np.int8)
+        return Transfer(values=values.reshape(batch + (3,)), defined=~zero.reshape(batch),
+                        codes=codes.reshape(batch),
+                        conditioning=np.minimum(size, lsize).reshape(batch), warnings=warnings)
     M = contract_point(T, mi)                                   # (..., 3, 3)
     scale = np.maximum(norm(M, 2), 1e-300)
     epiline = cross(e21, _vec(M, e31))                          # F_ij m_i, in view j

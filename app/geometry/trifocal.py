@@ -5,11 +5,13 @@ A tensor is a (..., 3, 3, 3) array with ``T[n][u][v]`` = entry (u, v) of the pap
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from . import _kernels as _k
 from ._arrays import Array, as_array, cross, norm, unit, validated_unit
 from .camera import optical_centre, projection_rays, validate_cameras
 from .errors import InvalidInputError
@@ -29,10 +31,21 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
     Each determinant is, by Prop. 4, the inner product of the n-th projection ray of P_i with
     the meet of the planes P_j[u] and P_k[v]. Shapes (..., 3, 4) -> (..., 3, 3, 3).
     """
-    rays = projection_rays(Pi) @ INNER
-    lines = meet(Pj[..., :, None, :], Pk[..., None, :, :])
-    out: Array = np.einsum("...na,...uva->...nuv", rays, lines)
-    return out
+    Pi, Pj, Pk = np.asarray(Pi), np.asarray(Pj), np.asarray(Pk)
+    if max(Pi.size, Pj.size, Pk.size) < 12 * _k.SMALL:
+        rays = projection_rays(Pi) @ INNER
+        lines = meet(Pj[..., :, None, :], Pk[..., None, :, :])
+        small: Array = np.einsum("...na,...uva->...nuv", rays, lines)
+        return small
+    Pi, Pj, Pk = (P.astype(np.float64, copy=False) for P in (Pi, Pj, Pk))
+    batch = np.broadcast_shapes(Pi.shape[:-2], Pj.shape[:-2], Pk.shape[:-2])
+    m = math.prod(batch)
+    flat = [np.broadcast_to(P, batch + (3, 4)).reshape((m, 3, 4)) for P in (Pi, Pj, Pk)]
+    out = np.empty((m, 3, 3, 3))
+    for start, stop in _k.chunks(m):
+        blocks = [_k.to_cm(P, start, stop, (3, 4)) for P in flat]
+        _k.from_cm(out, start, _k.tensor_block(*blocks))
+    return out.reshape(batch + (3, 3, 3))
 
 
 def canonical_tensor(X: Array, e21: Array, Y: Array, e31: Array) -> Array:

@@ -13,7 +13,13 @@ import pytest
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
 from app.geometry.decompose import _null_lines_svd, null_lines
-from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, validate_tensor
+from app.geometry.trifocal import (
+    canonical_tensor,
+    tensor_from_cameras,
+    trifocal_from_cameras,
+    validate_tensor,
+    validate_vectors,
+)
 
 N = 4 * K.SMALL + 5
 NOISES = (0.0, 1e-12, 1e-8, 1e-5, 1e-3, 1e-1, 1.0)
@@ -226,3 +232,145 @@ def test_check_of_random_tensors_falls_back_and_agrees(rng):
         np.testing.assert_allclose(batch.residuals["epipolar"][i], one.residuals["epipolar"],
                                    rtol=1e-9, atol=1e-14)
         assert np.array_equal(batch.null_lines_rank_two[i], one.null_lines_rank_two)
+
+
+# --- construction ---------------------------------------------------------------------------
+
+def test_tensor_block_equals_4x4_determinants(rng):
+    from tests.geometry.helpers import det4_tensor
+
+    P = rng.normal(size=(N, 3, 3, 4))
+    got = tensor_from_cameras(P[:, 0], P[:, 1], P[:, 2])
+    want = np.array([det4_tensor(*p) for p in P])
+    assert np.max(np.abs(got - want) / np.max(np.abs(want), axis=(1, 2, 3), keepdims=True)) < 1e-13
+    loop = np.array([tensor_from_cameras(*p) for p in P])      # the small path, item by item
+    np.testing.assert_allclose(got, loop, rtol=0, atol=1e-13 * np.max(np.abs(loop)))
+
+
+def test_tensor_from_cameras_broadcasts(rng):
+    P = rng.normal(size=(2, K.SMALL, 3, 4))
+    P1 = np.eye(3, 4)                                            # one camera for all
+    got = tensor_from_cameras(P1, P[0], P[1])
+    want = np.array([tensor_from_cameras(P1, a, b) for a, b in zip(P[0], P[1], strict=True)])
+    assert got.shape == (K.SMALL, 3, 3, 3)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    big = rng.normal(size=(3, K.SMALL, 3, 3, 4))
+    got = tensor_from_cameras(big[0], big[1], big[2])
+    np.testing.assert_allclose(got.reshape(-1, 3, 3, 3),
+                               tensor_from_cameras(*(b.reshape(-1, 3, 4) for b in big)), atol=0)
+
+
+# --- decomposition --------------------------------------------------------------------------
+
+def aligned_cameras(P: np.ndarray, e21: np.ndarray, e31: np.ndarray, r21: np.ndarray,
+                    r31: np.ndarray) -> np.ndarray:
+    """Cameras P rewritten for the signs of the reference epipoles r21, r31: each epipole is a
+    homogeneous vector, and flipping e21 (e31) flips the columns of P3 (P2) built on it."""
+    s21 = np.sign(np.sum(e21 * r21, -1))[:, None, None]
+    s31 = np.sign(np.sum(e31 * r31, -1))[:, None, None]
+    out = P.copy()
+    out[:, 1, :, :3] *= s31
+    out[:, 1, :, 3:] *= s21
+    out[:, 2, :, :3] *= s21
+    out[:, 2, :, 3:] *= s31
+    return out
+
+
+@pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-4, 1e-1))
+def test_decompose_batch_equals_loop(rng, noise):
+    from app.geometry.decompose import decompose
+    from tests.geometry.helpers import proportional_error
+
+    T = tensors(rng, N, noise)
+    T[9] = rank_one_slice(rng)
+    batch = decompose(T)
+    loop = [decompose(t) for t in T]
+    e21 = np.array([d.e21 for d in loop])
+    e31 = np.array([d.e31 for d in loop])
+    assert np.max(proportional_error(batch.e21, e21)) < 1e-11
+    assert np.max(proportional_error(batch.e31, e31)) < 1e-11
+    for f in ("F12", "F13"):
+        want = np.array([getattr(d, f) for d in loop])
+        assert np.max(proportional_error(getattr(batch, f), want, 2)) < 1e-11
+    P = aligned_cameras(batch.cameras, batch.e21, batch.e31, e21, e31)
+    np.testing.assert_allclose(P, np.array([d.cameras for d in loop]), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(batch.rebuild_error, [d.rebuild_error for d in loop],
+                               rtol=1e-6, atol=1e-12)
+
+
+def test_epipoles_and_fundamentals_batch_equal_loop(rng):
+    from app.geometry.decompose import epipoles_from_tensor, fundamentals_from_tensor
+    from tests.geometry.helpers import proportional_error
+
+    T = tensors(rng, N, 1e-6)
+    a, b = epipoles_from_tensor(T)
+    loop = [epipoles_from_tensor(t) for t in T]
+    assert np.max(proportional_error(a, np.array([x[0] for x in loop]))) < 1e-11
+    assert np.max(proportional_error(b, np.array([x[1] for x in loop]))) < 1e-11
+    F12, F13 = fundamentals_from_tensor(T, a, b)
+    for i in range(0, N, 7):
+        f12, f13 = fundamentals_from_tensor(T[i], a[i], b[i])
+        np.testing.assert_allclose(F12[i], f12, atol=1e-14)
+        np.testing.assert_allclose(F13[i], f13, atol=1e-14)
+
+
+def test_common_points_fall_back_to_eigh_for_nearly_parallel_lines(rng):
+    # three null lines within 1e-4 of each other: s2 / s1 of the triple is far below
+    # COMMON_SEPARATION, so the block path must hand the item to eigh
+    L = np.moveaxis(rng.normal(size=(5, 3, 3)), 0, -1)           # [component, n, b]
+    L[:, 1, 2] = L[:, 0, 2] + 1e-4 * rng.normal(size=3)
+    L[:, 2, 2] = L[:, 0, 2] + 1e-4 * rng.normal(size=3)
+    L /= np.linalg.norm(L, axis=0)
+    _, _, ok = K.common_points(L, L)
+    assert not ok[0, 2] and not ok[1, 2]
+
+
+# --- transfers through one tensor -----------------------------------------------------------
+
+def test_point_transfer_through_one_tensor_equals_loop(rng):
+    from app.geometry.camera import project_points
+    from app.geometry.transfer import transfer_points
+
+    P = rng.normal(size=(3, 3, 4))
+    T = trifocal_from_cameras(P).tensor
+    X = rng.normal(size=(N, 4))
+    mi = validate_vectors(project_points(P[0], X), "mi")
+    mj = validate_vectors(project_points(P[1], X) + 1e-4 * rng.normal(size=(N, 3)), "mj")
+    C2 = np.linalg.svd(P[1])[2][-1]
+    mi[3] = validate_vectors(project_points(P[0], C2), "e12")   # the epipole: undefined
+    mj[4] = np.array([0.6, 0.8, 0.0])                           # a point at infinity
+    batch = transfer_points(T, mi, mj)
+    loop = [transfer_points(T, a[None], b[None]) for a, b in zip(mi, mj, strict=True)]
+    assert batch.codes[3] == 3 and not batch.defined[3]
+    np.testing.assert_array_equal(batch.codes, np.concatenate([t.codes for t in loop]))
+    cond = np.concatenate([t.conditioning for t in loop])
+    ok = batch.defined
+    np.testing.assert_allclose(batch.values[ok], np.concatenate([t.values for t in loop])[ok],
+                               atol=1e-15 / np.min(cond[ok]))
+    np.testing.assert_allclose(batch.conditioning[ok], cond[ok], rtol=1e-10)
+    assert batch.warnings == loop[0].warnings
+
+
+def test_line_transfer_through_one_tensor_equals_loop(rng):
+    from app.geometry.camera import optical_centre, project_line
+    from app.geometry.lines import join
+    from app.geometry.transfer import transfer_lines
+
+    P = rng.normal(size=(3, 3, 4))
+    T = trifocal_from_cameras(P).tensor
+    L = join(rng.normal(size=(N, 4)), rng.normal(size=(N, 4)))
+    lj = validate_vectors(project_line(P[1], L), "lj")
+    lk = validate_vectors(project_line(P[2], L), "lk")
+    # lines through the epipoles e21, e31 (Theorem 1.1a): the transfer vanishes
+    C1 = optical_centre(P[0])
+    lj[2] = validate_vectors(np.cross(P[1] @ C1, rng.normal(size=3)), "lj")
+    lk[2] = validate_vectors(np.cross(P[2] @ C1, rng.normal(size=3)), "lk")
+    batch = transfer_lines(T, lj, lk)
+    loop = [transfer_lines(T, a[None], b[None]) for a, b in zip(lj, lk, strict=True)]
+    assert not batch.defined[2]
+    np.testing.assert_array_equal(batch.codes, np.concatenate([t.codes for t in loop]))
+    np.testing.assert_allclose(batch.values, np.concatenate([t.values for t in loop]),
+                               atol=1e-12)
+    np.testing.assert_allclose(batch.conditioning,
+                               np.concatenate([t.conditioning for t in loop]), rtol=1e-10,
+                               atol=1e-15)
