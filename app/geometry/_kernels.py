@@ -35,8 +35,11 @@ import numpy as np
 
 from ._arrays import Array
 
-# Items per block: the temporaries of a block stay within a 2 MB L2 cache.
-CHUNK = 2048
+# Items per block. Larger blocks mean fewer numpy calls per item; the tables of the degree-six
+# residuals (81 numbers per item each) are built TABLE_BLOCK items at a time, to stay in a
+# 2 MB L2 cache.
+CHUNK = 8192
+TABLE_BLOCK = 1024
 # Batches of fewer items than this keep the trailing-axis code.
 SMALL = 24
 
@@ -161,10 +164,11 @@ class Nulls:
     __slots__ = ("A", "cof", "det", "frob2", "left", "ok", "p", "right", "s3")
 
     def __init__(self, A: Array, *, left: bool = True, separation: float = SEPARATION,
-                 cof: Array | None = None) -> None:
+                 cof: Array | None = None, lines: tuple[Array, Array] | None = None) -> None:
+        """``lines`` = (u3, v3) already found (for ``singular_and_second`` only)."""
         cof = cofactors(A) if cof is None else cof
-        sq = cof * cof
-        cof2 = np.sum(sq, axis=(0, 1))             # |cof|_F^2
+        cols = np.einsum("ij...,ij...->j...", cof, cof)   # squared norms of the columns
+        cof2 = cols[0] + cols[1] + cols[2]         # |cof|_F^2
         frob2 = np.einsum("ij...,ij...->...", A, A)  # |A|_F^2
         det = dot0(A[0], cof[0])
         adet = np.abs(det)
@@ -184,11 +188,15 @@ class Nulls:
                 p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
                 s3 = adet / p
                 n += 1
+        if lines is not None:
+            self.left, self.right = lines
+            self.A, self.cof, self.det, self.frob2, self.p, self.s3, self.ok = (
+                A, cof, det, frob2, p, s3, ok)
+            return
         # u0, the column of cof of largest norm, is off u3 by an angle below sqrt(3) rho;
         # v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by sqrt(3) rho^3, and so on:
         # half steps alternate until the last two are within STEP_TARGET, all items taking
         # two (enough for rho < 1e-8) and the rest taking theirs on the subset that needs them.
-        cols = sq[0] + sq[1] + sq[2]
         u = _largest(cof[:, 0], cof[:, 1], cof[:, 2], cols[0], cols[1], cols[2])
         v = unit0(np.einsum("ij...,i...->j...", cof, u))
         u = unit0(np.einsum("ij...,j...->i...", cof, v))
@@ -264,51 +272,66 @@ class Nulls:
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 
 
+def _pair_index(s: int, t: int, s2: int, m: int) -> int:
+    """Flat index of E[s, t, s', m] (s' != s) in a pair table (2, 3, 3, 3): k = s' - s - 1
+    (mod 3) first, then s, t, m."""
+    return ((((s2 - s) % 3 - 1) * 3 + s) * 3 + t) * 3 + m
+
+
 def _q_tables() -> Array:
-    """Flat indices (4, 9) into a table E[s, t, s', m] (81 entries) of the four dot products
-    of each degree-six residual of a family, in SPEC order (pairs (k, l) over s outer,
-    (k', l') over t inner): d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m],
-    b.Z = E[l, k', k, m], with m the index not in (k', l')."""
+    """Flat indices (4, 9) into a pair table of the four dot products of each degree-six
+    residual of a family, in SPEC order (pairs (k, l) over s outer, (k', l') over t inner):
+    d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m], b.Z = E[l, k', k, m],
+    with m the index not in (k', l')."""
     idx = np.empty((4, 9), dtype=np.intp)
     for c, ((k, l_), (k2, l2)) in enumerate((p, q) for p in UNORDERED for q in UNORDERED):
         m = 3 - k2 - l2
         for slot, (s, t, s2) in enumerate(((l_, l2, k), (k, k2, l_), (k, l2, l_),
                                            (l_, k2, k))):
-            idx[slot, c] = ((s * 3 + t) * 3 + s2) * 3 + m
+            idx[slot, c] = _pair_index(s, t, s2, m)
     return idx
 
 
 _QI = _q_tables()
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
-# det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals;
-# E_col[a, 0, a, 0] = det T[a].
+# det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
-_TRACE = np.array([[((b * 3 + t) * 3 + a) * 3 + t for a, b in _SQ] for t in range(3)])
-_CUBES = np.array([((a * 3 + 0) * 3 + a) * 3 + 0 for a in range(3)])
+_TRACE = np.array([[_pair_index(b, t, a, t) for a, b in _SQ] for t in range(3)])
 
 
 def _q_family(E: Array) -> Array:
-    """The nine residuals of one family from its table E (81, B), (9, B).
+    """The nine residuals of one family from its pair table E (54, B), (9, B).
 
     For the vectors a = V[k][k'], b = V[l][k'], c = V[k][l'], d = V[l][l'] of a residual,
     Z = a x c and W = b x d are (up to one common sign) the cofactor vectors
     cofV[k][m], cofV[l][m], so Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c)
     = (d.Z)(a.W) - (c.W)(b.Z): every residual is read off the dot products
-    E[s, t, s', m] = V[s][t] . cofV[s'][m].
+    E[s, t, s', m] = V[s][t] . cofV[s'][m] with s' != s.
     """
     g = np.take(E, _QI, axis=0)                      # (4, 9, B)
     out: Array = g[0] * g[1] - g[2] * g[3]
     return out
 
 
-def _table(V: Array, W: Array) -> Array:
-    """E[s, t, s', m] = sum_c V[s, t, c] W[s', m, c], (81, B), for (3, 3, 3, B) operands
-    (contiguous ones make numpy's einsum take its fast loop)."""
-    E: Array = np.einsum("stcb,rmcb->strmb", V, W)
-    return E.reshape((81,) + V.shape[3:])
+def _pair_table(V: Array, Wx: Array) -> Array:
+    """E[k, s, t, m] = sum_c V[s, t, c] W[s + 1 + k, m, c] (indices of W mod 3), (54, B),
+    for V (3, 3, 3, B) and Wx = W with its first two slices repeated (5, 3, 3, B): the dot
+    products between different slices only (one einsum over a strided view)."""
+    V, Wx = np.ascontiguousarray(V), np.ascontiguousarray(Wx)
+    st = Wx.strides
+    pairs = np.lib.stride_tricks.as_strided(Wx[1:], shape=(2, 3) + Wx.shape[1:],
+                                            strides=(st[0], st[0]) + st[1:], writeable=False)
+    E: Array = np.einsum("stcb,ksmcb->kstmb", V, pairs)
+    return E.reshape((54,) + V.shape[3:])
 
 
-def polynomial_residuals(X: Array, cofS: Array) -> Array:
+def _extended(W: Array) -> Array:
+    """W (3, 3, 3, B) with its first two slices repeated, (5, 3, 3, B)."""
+    out: Array = np.concatenate([W, W[:2]])
+    return out
+
+
+def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Array:
     """The 40 polynomial residuals (40, B) of X[n, u, v, b] = T[n][u][v], unnormalised, in
     the order rank (3), vertical, row, column (9 each), extended rank (10).
 
@@ -320,35 +343,39 @@ def polynomial_residuals(X: Array, cofS: Array) -> Array:
     sum_t det(T[a] with row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of
     l0 l1 l2 sums det[T[a][0]; T[b][1]; T[c][2]] over the permutations (a, b, c).
     """
-    out: Array = np.empty((40,) + X.shape[3:])
-    # one table E[s, t, s', m] = V[s][t] . cofV[s'][m] per family, one at a time (each is
-    # 81 numbers per item: together they would not stay in cache)
-    E = _table(X, cofS)                              # column family: V[s][t] = T[s, t, :]
-    out[21:30] = _q_family(E)
-    np.take(E, _CUBES, axis=0, out=out[0:3])
-    tr = np.take(E, _TRACE, axis=0)
-    np.add(tr[0], tr[1], out=out[33:39])
-    out[33:39] += tr[2]
-    out[30:33] = out[0:3]
-    # U[u][n][v] = T[n, u, v] = Xt[n, v, u]: cofU[u, j, i] = cof(U[u])[i, j]
+    b = X.shape[3]
+    res: Array = np.empty((40, b)) if out is None else out
+    # the operands of the three pair tables, as contiguous (3, 3, 3, B) arrays:
+    # column family V[s][t] = T[s, t, :] with cofS rows; row family V[s][t] = T[s, :, t] with
+    # cofS columns; vertical V[s][t] = T[:, s, t] with the columns of cof(U[u]),
+    # U[u][n][v] = T[n, u, v] = Xt[n, v, u] (cofU[u, j, i] = cof(U[u])[i, j])
     Xt = np.ascontiguousarray(X.transpose(0, 2, 1, 3))
-    cofU = np.empty(X.shape)
-    cofactors(Xt, out=cofU.transpose(2, 1, 0, 3))
-    E = _table(np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU)  # V[s][t] = T[:, s, t]
-    out[3:12] = _q_family(E)
-    del cofU
-    E = _table(Xt, np.ascontiguousarray(cofS.transpose(0, 2, 1, 3)))  # V[s][t] = T[s, :, t]
-    out[12:21] = _q_family(E)
-    del E, Xt
+    cofU = np.empty((5,) + X.shape[1:])
+    cofactors(Xt, out=cofU[:3].transpose(2, 1, 0, 3))
+    cofU[3:] = cofU[:2]
+    families = ((np.ascontiguousarray(X), _extended(cofS), 21),
+                (Xt, _extended(cofS.transpose(0, 2, 1, 3)), 12),
+                (np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU, 3))
+    for start in range(0, b, TABLE_BLOCK):      # 54 numbers per item per table: in blocks
+        stop = min(start + TABLE_BLOCK, b)
+        for V, Wx, row in families:
+            E = _pair_table(V[..., start:stop], Wx[..., start:stop])
+            res[row:row + 9, start:stop] = _q_family(E)
+            if row == 21:
+                tr = np.take(E, _TRACE, axis=0)
+                np.add(tr[0], tr[1], out=res[33:39, start:stop])
+                res[33:39, start:stop] += tr[2]
+    np.einsum("njb,njb->nb", X[:, 0], cofS[:, 0], out=res[0:3])     # det T[n]
+    res[30:33] = res[0:3]
     # l0 l1 l2: sum over a of T[a][0] . (T[b][1] x T[c][2] + T[c][1] x T[b][2]), (b, c) the
     # other two slices; the rows T[n][r] are X[n, r] (3, B)
     total = np.zeros(X.shape[3:])
-    for a, b, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        w = cross0(X[b, 1], X[c, 2])
-        w += cross0(X[c, 1], X[b, 2])
+    for a, b_, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        w = cross0(X[b_, 1], X[c, 2])
+        w += cross0(X[c, 1], X[b_, 2])
         total += dot0(X[a, 0], w)
-    out[39] = total
-    return out
+    res[39] = total
+    return res
 
 
 def lines_rank_two(L: Array, tol: float) -> tuple[Array, Array]:

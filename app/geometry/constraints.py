@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _kernels as _k
 from ._arrays import Array, cross, det3, det3_cols, norm, unit
-from .decompose import NullLines, _null_lines_svd, null_lines
+from .decompose import NullLines, _line_blocks, _null_lines_svd, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -200,47 +200,47 @@ _OFFSETS = np.cumsum([0] + [FAMILY_SIZES[f] for f in FAMILIES])
 def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
                                                         Array]:
     """constraint_residuals, their maxima and the null lines' rank-2 test, block by block
-    in the component-major layout (``_kernels``); equal to the trailing-axis code to
-    rounding."""
+    in the component-major layout (``_kernels``), in the same pass as the null lines when
+    they are still to be computed; equal to the trailing-axis code to rounding."""
     batch = T.shape[:-3]
-    flat = T.reshape((-1, 3, 3, 3))
-    m = flat.shape[0]
-    left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
-    blocks = nl.blocks_of(T)
+    m = math.prod(batch)
     # component-major results: the families are views of R's rows, transposed
     R = np.empty((42, m))
     MX = np.empty((len(FAMILIES), m))
     two = np.empty((2, m), dtype=bool)
     unsure = np.zeros(m, dtype=bool)
-    for index, (start, stop) in enumerate(_k.chunks(m)):
-        if blocks is not None:
-            X, cofS, Lb, Rb = blocks[index]
-        else:
-            X = _k.tensors_block(flat, start, stop)
-            cofS = _k.slice_cofactors(X)
-            Lb = _k.to_cm(left, start, stop, (3, 3), (1, 0))      # [component, n, b]
-            Rb = _k.to_cm(right, start, stop, (3, 3), (1, 0))
-        poly = _k.polynomial_residuals(X, cofS)
+
+    def each(start: int, stop: int, X: Array, cofS: Array, Lb: Array, Rb: Array) -> None:
         out = R[:, start:stop]
-        np.abs(poly[0:3], out=out[0:3])
-        np.abs(_k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2]), out=out[3])
-        np.abs(_k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2]), out=out[4])
-        np.abs(poly[3:], out=out[5:])
+        poly = _k.polynomial_residuals(X, cofS, out=out[2:])     # rows 2..41, then
+        out[0:3] = poly[0:3]                                       # the rank ones first
+        out[3] = _k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2])
+        out[4] = _k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2])
+        np.abs(out, out=out)
         for i in range(len(FAMILIES)):
             np.max(out[_OFFSETS[i]:_OFFSETS[i + 1]], axis=0, out=MX[i, start:stop])
         for side, lines in enumerate((Lb, Rb)):
             yes, no = _k.lines_rank_two(lines, HYPOTHESIS_TOL)
             two[side, start:stop] = yes
             unsure[start:stop] |= ~(yes | no)
-    # the rank-1 slices of Remark 1 choose their null lines (_settle_rank_one)
+
+    fallback = _line_blocks(T, nl, each)
+    flat = T.reshape((m, 3, 3, 3))
+    # items whose null lines came from the SVD, and the rank-1 slices of Remark 1 (which
+    # choose their null lines, _settle_rank_one): their line-dependent parts again
     redo = np.flatnonzero(np.any(nl.rank_one.reshape((m, 3)), axis=-1))
+    redo = np.union1d(redo, fallback)
     if redo.size:
         sub = flat[redo]
-        epi = np.abs(epipolar_residuals(sub, _null_lines_svd(sub)))
+        snl = _null_lines_svd(sub)
+        epi = np.abs(epipolar_residuals(sub, snl))
         R[_OFFSETS[1]:_OFFSETS[2], redo] = epi.T
         MX[1, redo] = np.max(epi, axis=-1)
+        two[:, redo] = (_ratios(snl) > HYPOTHESIS_TOL).T
+        unsure[redo] = False
     sure = np.flatnonzero(unsure)
     if sure.size:
+        left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
         s = np.linalg.svd(np.stack([left[sure], right[sure]], axis=-3), compute_uv=False)
         two[:, sure] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > HYPOTHESIS_TOL).T
     residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))

@@ -8,6 +8,7 @@ e_ki = e31.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,11 @@ from .trifocal import canonical_tensor, tensor_from_cameras
 RANK_ONE_TOL = 1e-8
 
 
+# Per block of a large batch: (start, stop, X[n, u, v, b], cofactors of the slices
+# cofS[n, i, j, b], left and right null lines [component, n, b] read off the cofactors).
+BlockFn = Callable[[int, int, Array, Array, Array, Array], None]
+
+
 class NullLines:
     """Null lines of the slices of a batch of tensors, from ``null_lines``.
 
@@ -29,97 +35,143 @@ class NullLines:
     singular  (..., 3, 3): singular values of each T[n], largest first
     rank_one  (..., 3)   : T[n] has rank 1
 
-    Over large batches left2, right2 and singular are computed on first use (the algebraic
-    check and the epipoles need only the null lines and rank_one).
+    Over large batches (``source`` given) nothing is computed until first use, so that the
+    algebraic check and the decomposition can compute the null lines in the same pass over
+    the batch as their own work (``pending_for`` and ``run``); left2, right2 and singular,
+    which they do not need, are computed only if asked for.
     """
 
-    def __init__(self, left: Array, right: Array, left2: Array | None = None,
-                 right2: Array | None = None, singular: Array | None = None,
-                 rank_one: Array | None = None, *, lazy: _LazySVD | None = None) -> None:
-        self.left, self.right = left, right
-        self._left2, self._right2, self._singular, self._lazy = left2, right2, singular, lazy
-        if rank_one is None:
-            s = self.singular
-            rank_one = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
-        self.rank_one: Array = rank_one
+    def __init__(self, left: Array | None = None, right: Array | None = None,
+                 left2: Array | None = None, right2: Array | None = None,
+                 singular: Array | None = None, rank_one: Array | None = None, *,
+                 source: Array | None = None) -> None:
+        self._left, self._right, self._rank_one = left, right, rank_one
+        self._left2, self._right2, self._singular = left2, right2, singular
+        self._source = source
+        self._fallback: Array | None = None        # items handed to LAPACK (block path)
+        self._svd: tuple[Array, Array, Array] | None = None
+        if source is None and rank_one is None and singular is not None:
+            self._rank_one = singular[..., 1] <= RANK_ONE_TOL * singular[..., 0]
+
+    # --- the null lines and rank_one ---------------------------------------------------
+    def _lines(self) -> tuple[Array, Array, Array]:
+        if self._left is None:
+            self.run()
+        assert self._left is not None and self._right is not None
+        assert self._rank_one is not None
+        return self._left, self._right, self._rank_one
+
+    @property
+    def left(self) -> Array:
+        return self._lines()[0]
+
+    @property
+    def right(self) -> Array:
+        return self._lines()[1]
+
+    @property
+    def rank_one(self) -> Array:
+        return self._lines()[2]
+
+    def pending_for(self, T: Array) -> bool:
+        """True when these null lines are still to be computed, from that very array T."""
+        return self._left is None and self._source is T
+
+    def fallback(self) -> Array:
+        """Flat indices of the items whose null lines came from np.linalg.svd."""
+        self._lines()
+        return np.zeros(0, dtype=np.intp) if self._fallback is None else self._fallback
+
+    def run(self, each: BlockFn | None = None) -> None:
+        """Compute the null lines block by block, calling ``each`` on every block; the lines
+        it receives for the fallback items are replaced afterwards by the SVD's."""
+        assert self._source is not None
+        T = np.asarray(self._source, dtype=np.float64)
+        batch = T.shape[:-3]
+        flat = T.reshape((-1, 3, 3, 3))
+        m = flat.shape[0]
+        left, right = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+        ok = np.empty(m, dtype=bool)
+        for start, stop in _k.chunks(m):
+            X = _k.tensors_block(flat, start, stop)
+            cof = _k.slice_cofactors(X)
+            nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
+            # [component, n, b] -> rows n of (b, 3, 3)
+            _k.from_cm(left, start, nulls.left.transpose(1, 0, 2))
+            _k.from_cm(right, start, nulls.right.transpose(1, 0, 2))
+            ok[start:stop] = np.all(nulls.ok, axis=0)
+            if each is not None:
+                each(start, stop, X, cof, nulls.left, nulls.right)
+        fallback = np.flatnonzero(~ok)
+        rank_one = np.zeros((m, 3), dtype=bool)
+        if fallback.size:
+            u, s, vt = self._svd = np.linalg.svd(flat[fallback])
+            left[fallback], right[fallback] = u[..., :, :, 2], vt[..., :, 2, :]
+            rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
+        self._fallback = fallback
+        self._left, self._right = left.reshape(batch + (3, 3)), right.reshape(batch + (3, 3))
+        self._rank_one = rank_one.reshape(batch + (3,))
+
+    # --- what the checks do not need ---------------------------------------------------
+    def _second(self) -> tuple[Array, Array, Array]:
+        if self._singular is None:
+            self._complete()
+        assert self._singular is not None and self._left2 is not None
+        assert self._right2 is not None
+        return self._singular, self._left2, self._right2
 
     def _complete(self) -> None:
-        if self._lazy is not None:
-            self._singular, self._left2, self._right2 = self._lazy.compute()
-            self._lazy = None
-
-    @property
-    def singular(self) -> Array:
-        self._complete()
-        assert self._singular is not None
-        return self._singular
-
-    @property
-    def left2(self) -> Array:
-        self._complete()
-        assert self._left2 is not None
-        return self._left2
-
-    @property
-    def right2(self) -> Array:
-        self._complete()
-        assert self._right2 is not None
-        return self._right2
-
-    def blocks_of(self, T: Array) -> list[tuple[Array, Array, Array, Array]] | None:
-        """The component-major blocks computed for T, when these null lines were computed
-        from that very array: per block of items, X[n, u, v, b] = T_b[n][u][v], the
-        cofactors cofS[n, i, j, b] of the slices, and the left and right null lines
-        [component, n, b]."""
-        lazy = self._lazy
-        if lazy is None or lazy.source is not T:
-            return None
-        return [(n.A.transpose(2, 0, 1, 3), n.cof.transpose(2, 0, 1, 3), n.left, n.right)
-                for _, _, n in lazy.blocks]
-
-    def slice_rank_two(self, tol: float) -> Array:
-        """s2 > tol * s1 for each slice, (..., 3), without the singular values where the fast
-        path has already shown s2 > SEPARATION * s1."""
-        if self._lazy is not None and tol <= _k.SEPARATION:
-            return self._lazy.rank_two(tol)
-        s = self.singular
-        out: Array = s[..., 1] > tol * s[..., 0]
-        return out
-
-
-class _LazySVD:
-    """What the fast path of ``null_lines`` keeps to complete a NullLines on demand: the
-    blocks it computed (as ``_k.Nulls``) and the SVD of the items it handed to LAPACK."""
-
-    def __init__(self, source: Array, batch: tuple[int, ...],
-                 blocks: list[tuple[int, int, _k.Nulls]], fallback: Array,
-                 svd: tuple[Array, Array, Array] | None) -> None:
-        self.source, self.batch, self.blocks = source, batch, blocks
-        self.fallback, self.svd = fallback, svd
-
-    def compute(self) -> tuple[Array, Array, Array]:
-        m = math.prod(self.batch)
-        s = np.empty((m, 3, 3))
-        l2, r2 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
-        for start, _, nulls in self.blocks:
+        """Singular values and second vectors over the block path: the same blocks again,
+        with the null lines already found."""
+        left, right, _ = self._lines()
+        T = np.asarray(self._source, dtype=np.float64)
+        batch = T.shape[:-3]
+        flat = T.reshape((-1, 3, 3, 3))
+        m = flat.shape[0]
+        L, R = left.reshape((m, 3, 3)), right.reshape((m, 3, 3))
+        s, l2, r2 = np.empty((m, 3, 3)), np.empty((m, 3, 3)), np.empty((m, 3, 3))
+        for start, stop in _k.chunks(m):
+            X = _k.tensors_block(flat, start, stop)
+            lines = (_k.to_cm(L, start, stop, (3, 3), (1, 0)),
+                     _k.to_cm(R, start, stop, (3, 3), (1, 0)))
+            nulls = _k.Nulls(_k.slices(X), lines=lines)
             sv, v2, u2 = nulls.singular_and_second()       # [component, n, b]
             _k.from_cm(s, start, sv.transpose(1, 0, 2))
             _k.from_cm(r2, start, v2.transpose(1, 0, 2))
             _k.from_cm(l2, start, u2.transpose(1, 0, 2))
-        if self.svd is not None:
-            u, sv, vt = self.svd
-            s[self.fallback], l2[self.fallback] = sv, u[..., :, :, 1]
-            r2[self.fallback] = vt[..., :, 1, :]
-        shape = self.batch + (3, 3)
-        return s.reshape(shape), l2.reshape(shape), r2.reshape(shape)
+        if self._svd is not None:
+            u, sv, vt = self._svd
+            s[self._fallback], l2[self._fallback] = sv, u[..., :, :, 1]
+            r2[self._fallback] = vt[..., :, 1, :]
+        shape = batch + (3, 3)
+        self._singular, self._left2, self._right2 = (s.reshape(shape), l2.reshape(shape),
+                                                     r2.reshape(shape))
 
-    def rank_two(self, tol: float) -> Array:
-        m = math.prod(self.batch)
-        out = np.ones((m, 3), dtype=bool)
-        if self.svd is not None:
-            sv = self.svd[1]
-            out[self.fallback] = sv[..., 1] > tol * sv[..., 0]
-        return out.reshape(self.batch + (3,))
+    @property
+    def singular(self) -> Array:
+        return self._second()[0]
+
+    @property
+    def left2(self) -> Array:
+        return self._second()[1]
+
+    @property
+    def right2(self) -> Array:
+        return self._second()[2]
+
+    def slice_rank_two(self, tol: float) -> Array:
+        """s2 > tol * s1 for each slice, (..., 3), without the singular values where the block
+        path has already shown s2 > SEPARATION * s1."""
+        if self._source is not None and self._singular is None and tol <= _k.SEPARATION:
+            rank_one = self.rank_one
+            out = np.ones(rank_one.shape, dtype=bool)
+            if self._svd is not None:
+                sv = self._svd[1]
+                out.reshape((-1, 3))[self.fallback()] = sv[..., 1] > tol * sv[..., 0]
+            return out
+        s = self.singular
+        two: Array = s[..., 1] > tol * s[..., 0]
+        return two
 
 
 def _null_lines_svd(T: Array) -> NullLines:
@@ -134,41 +186,12 @@ def null_lines(T: Array) -> NullLines:
 
     Equal to the last singular vectors of np.linalg.svd, to rounding and up to sign. Over
     batches of at least ``_k.SMALL`` tensors they are read off the cofactors (``_k.Nulls``),
-    and LAPACK is called only for the tensors where that is not as accurate.
+    on first use, and LAPACK is called only for the tensors where that is not as accurate.
     """
-    source = T
-    T = np.asarray(T, dtype=np.float64)
-    batch = T.shape[:-3]
-    flat = T.reshape((-1, 3, 3, 3))
-    m = flat.shape[0]
-    if m < _k.SMALL:
-        return _null_lines_svd(T)
-    left, right = np.empty((m, 3, 3)), np.empty((m, 3, 3))
-    ok = np.empty(m, dtype=bool)
-    blocks = []
-    for start, stop in _k.chunks(m):
-        X = _k.tensors_block(flat, start, stop)
-        cof = _k.slice_cofactors(X)
-        nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
-        # [component, n, b] -> rows n of (b, 3, 3)
-        _k.from_cm(left, start, nulls.left.transpose(1, 0, 2))
-        _k.from_cm(right, start, nulls.right.transpose(1, 0, 2))
-        ok[start:stop] = np.all(nulls.ok, axis=0)
-        blocks.append((start, stop, nulls))
-    fallback = np.flatnonzero(~ok)
-    rank_one = np.zeros((m, 3), dtype=bool)
-    svd = None
-    if fallback.size:
-        u, s, vt = svd = np.linalg.svd(flat[fallback])
-        left[fallback], right[fallback] = u[..., :, :, 2], vt[..., :, 2, :]
-        rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
-        for start, stop, nulls in blocks:       # the blocks' lines too, for blocks_of
-            here = fallback[(fallback >= start) & (fallback < stop)]
-            nulls.left[:, :, here - start] = left[here].transpose(2, 1, 0)
-            nulls.right[:, :, here - start] = right[here].transpose(2, 1, 0)
-    return NullLines(left=left.reshape(batch + (3, 3)), right=right.reshape(batch + (3, 3)),
-                     rank_one=rank_one.reshape(batch + (3,)),
-                     lazy=_LazySVD(source, batch, blocks, fallback, svd))
+    a = np.asarray(T, dtype=np.float64)
+    if math.prod(a.shape[:-3]) < _k.SMALL:
+        return _null_lines_svd(a)
+    return NullLines(source=T if isinstance(T, np.ndarray) else a)
 
 
 def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) -> Array:
@@ -180,46 +203,48 @@ def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) ->
     return out
 
 
-def _line_blocks(T: Array, nl: NullLines) -> list[tuple[int, int, Array, Array, Array]]:
-    """Per block: (start, stop, X[n, u, v, b], left and right lines [component, n, b])."""
-    flat = T.reshape((-1, 3, 3, 3))
+def _line_blocks(T: Array, nl: NullLines, each: BlockFn) -> Array:
+    """Call ``each`` on every block of T with its null lines, in the same pass as the null
+    lines themselves when they are still to be computed; returns the items whose lines
+    came from the SVD (the block's lines for them are not the final ones)."""
+    if nl.pending_for(T):
+        nl.run(each)
+        return nl.fallback()
+    flat = np.asarray(T, dtype=np.float64).reshape((-1, 3, 3, 3))
     m = flat.shape[0]
-    blocks = nl.blocks_of(T)
-    out = []
-    for index, (start, stop) in enumerate(_k.chunks(m)):
-        if blocks is not None:
-            X, _, Lb, Rb = blocks[index]
-        else:
-            X = _k.tensors_block(flat, start, stop)
-            Lb = _k.to_cm(nl.left.reshape((m, 3, 3)), start, stop, (3, 3), (1, 0))
-            Rb = _k.to_cm(nl.right.reshape((m, 3, 3)), start, stop, (3, 3), (1, 0))
-        out.append((start, stop, X, Lb, Rb))
-    return out
+    L, R = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
+    for start, stop in _k.chunks(m):
+        X = _k.tensors_block(flat, start, stop)
+        each(start, stop, X, _k.slice_cofactors(X), _k.to_cm(L, start, stop, (3, 3), (1, 0)),
+             _k.to_cm(R, start, stop, (3, 3), (1, 0)))
+    return nl.fallback()
 
 
-def _redo(nl: NullLines, m: int, unsure: Array) -> Array:
-    """Items the block path hands to the trailing-axis code: those whose common points the
-    cofactors could not give, and those with a rank-1 slice (Remark 1)."""
+def _redo(nl: NullLines, m: int, unsure: Array, fallback: Array) -> Array:
+    """Items the block path hands to the trailing-axis code: those whose null lines or common
+    points the cofactors could not give, and those with a rank-1 slice (Remark 1)."""
+    unsure[fallback] = True
     return np.flatnonzero(unsure | np.any(nl.rank_one.reshape((m, 3)), axis=-1))
 
 
 def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
     """(e21, e31) from the null lines (the trailing-axis code below over small batches)."""
-    T = np.asarray(T, dtype=np.float64)
-    batch = T.shape[:-3]
+    batch = np.shape(T)[:-3]
     m = math.prod(batch)
     if m < _k.SMALL:
-        return _epipoles_small(T, nl)
+        return _epipoles_small(np.asarray(T, dtype=np.float64), nl)
     e21, e31 = np.empty((m, 3)), np.empty((m, 3))
     unsure = np.zeros(m, dtype=bool)
-    for start, stop, _, Lb, Rb in _line_blocks(T, nl):
+
+    def each(start: int, stop: int, X: Array, cof: Array, Lb: Array, Rb: Array) -> None:
         a, b, ok = _k.common_points(Lb, Rb)
         _k.from_cm(e21, start, a)
         _k.from_cm(e31, start, b)
         unsure[start:stop] = ~np.all(ok, axis=0)
-    redo = _redo(nl, m, unsure)
+
+    redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
     if redo.size:
-        sub = T.reshape((m, 3, 3, 3))[redo]
+        sub = np.asarray(T, dtype=np.float64).reshape((m, 3, 3, 3))[redo]
         e21[redo], e31[redo] = _epipoles_small(sub, _null_lines_svd(sub))
     return e21.reshape(batch + (3,)), e31.reshape(batch + (3,))
 
@@ -335,7 +360,8 @@ def decompose(T: Array) -> Decomposition:
     F12, F13 = np.empty((m, 3, 3)), np.empty((m, 3, 3))
     P, err = np.empty((m, 3, 3, 4)), np.empty(m)
     unsure = np.zeros(m, dtype=bool)
-    for start, stop, X, Lb, Rb in _line_blocks(T, nl):
+
+    def each(start: int, stop: int, X: Array, cof: Array, Lb: Array, Rb: Array) -> None:
         a, b, ok = _k.common_points(Lb, Rb)
         f12, f13, Xc, Yt = _k.fundamentals_block(X, a, b)
         cams, Y = _k.cameras_block(a, b, Xc, Yt)
@@ -343,7 +369,8 @@ def decompose(T: Array) -> Decomposition:
             _k.from_cm(out, start, block)
         err[start:stop] = _k.rebuild_block(X, a, b, Xc, Y)
         unsure[start:stop] = ~np.all(ok, axis=0)
-    redo = _redo(nl, m, unsure)
+
+    redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
     if redo.size:
         sub = T.reshape((m, 3, 3, 3))[redo]
         d = _decompose_small(sub, _null_lines_svd(sub))
