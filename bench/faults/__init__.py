@@ -117,6 +117,9 @@ class Nginx:
 def running_nginx(upstream_ports: list[int]) -> Iterator[Nginx]:
     nginx = ensure_tool("nginx")
     with tempfile.TemporaryDirectory(prefix="trifocal-nginx-") as tmp:
+        # Started as root, nginx's workers run as nobody: they must reach the temp paths
+        # (request bodies over 16 kB are buffered there).
+        os.chmod(tmp, 0o755)
         port = free_port()
         servers = "\n".join(f"        server {HOST}:{p} max_fails=1 fail_timeout=2s;"
                             for p in upstream_ports)
@@ -200,7 +203,7 @@ def _line(name: str, passed: bool, text: str) -> str:
 
 def fault_nginx(seconds: float = 15, connections: int = 32, max_errors: int = 5,
                 ) -> dict[str, Any]:
-    calls = mix()
+    calls = (*mix(), _big_call())  # the 100 kB body goes through nginx's temp files
     services = [start_service(workers=1), start_service(workers=1)]
     try:
         reference = answers(services[0], calls, 1)

@@ -23,11 +23,15 @@ AREAS = {"nginx": ("fault-nginx", "SIGKILL one of 2 instances behind nginx, unde
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.faults", description=DOC,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("faults", nargs="*", choices=[*FAULTS, []], default=list(FAULTS))
+    ap.add_argument("faults", nargs="*", metavar="fault",
+                    help=f"any of {', '.join(FAULTS)} (default: all)")
     ap.add_argument("--seconds", type=float, default=15, help="wrk time of nginx and worker")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--no-record", action="store_true", help="leave RELIABILITY.md alone")
     args = ap.parse_args(argv)
+    unknown = [f for f in args.faults if f not in FAULTS]
+    if unknown:
+        ap.error(f"unknown fault {', '.join(unknown)}; choose from {', '.join(FAULTS)}")
     ok = True
     for name in args.faults or list(FAULTS):
         kw: dict[str, Any] = {} if name == "sigterm" else {"seconds": args.seconds}

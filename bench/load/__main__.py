@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from . import MAX_GROWTH, report, run_load
@@ -39,7 +40,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"({load['non_2xx']} non-2xx, "
                 f"{sum(load['socket_errors'].values())} socket), p50 {load['p50_ms']:.1f} ms, "
                 f"p99 {load['p99_ms']:.1f} ms; RSS per worker {mem} "
-                f"(max growth {growth:+.1f} %, limit {100 * MAX_GROWTH:.0f} %)",
+                f"(max growth {growth:+.1f} %, limit {100 * MAX_GROWTH:.0f} %); machine "
+                f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} shared CPUs",
                 result["passed"], command),
             row("determinism", f"each of the {len(result['routes'])} bodies ×6 on fresh "
                 "connections to the 2 workers, before and after the load",

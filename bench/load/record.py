@@ -33,7 +33,9 @@ def row(area: str, what: str, result: str, passed: bool, command: str) -> dict[s
 
 def machine() -> dict[str, Any]:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
-            "machine": platform.machine()}
+            "machine": platform.machine(),
+            # The machine is shared: how busy it was when the figures were taken.
+            "loadavg_1_5_15": [round(x, 2) for x in os.getloadavg()]}
 
 
 def record(key: str, rows: list[dict[str, Any]], details: dict[str, Any] | None = None) -> Path:

@@ -400,3 +400,74 @@ def _scale(x: Any, f: float) -> Any:
     if isinstance(x, list):
         return [_scale(v, f) for v in x]
     return float(x) * f
+
+
+# ---------------------------------------------------------------------------- round trips
+
+
+def _close_up_to_scale(a: Any, b: Any, tol: float) -> bool:
+    """a and b proportional (any non-zero factor, sign included), relative to their norms."""
+    u, v = np.ravel(np.asarray(a, float)), np.ravel(np.asarray(b, float))
+    u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+    return bool(min(np.linalg.norm(u - v), np.linalg.norm(u + v)) <= tol)
+
+
+CAMERA_KIND = st.sampled_from(["general", "affine", "near-affine"])
+
+
+def _cameras(rng: np.random.Generator, kind: str) -> list[np.ndarray]:
+    P = [camera_with_centre(rng, c) for c in random_centres(rng, 3)]
+    if kind != "general":
+        # Theta = (0, 0, 0, 1) (affine, Prop. 12), or nearly so.
+        for p in P:
+            p[2] = [0.0, 0.0, 0.0, 1.0]
+            if kind == "near-affine":
+                p[2, :3] = 1e-9 * rng.normal(size=3)
+    return P
+
+
+@FUZZ
+@given(seed=SEED, scale=SCALE, kind=CAMERA_KIND)
+def test_tensor_check_decompose_round_trip(client: TestClient, seed: int, scale: float,
+                                           kind: str) -> None:
+    """The tensor of three cameras is trifocal; its canonical cameras give it back; points
+    and lines transfer to their true images."""
+    rng = np.random.default_rng(seed)
+    P = _cameras(rng, kind)
+    r, made = post(client, "/v1/trifocal/from-cameras",
+                   {"cameras": [scaled(p, scale) for p in P]}, "round_trip")
+    assert r.status_code == 200, made
+    T = made["tensor"]
+    assert _close_up_to_scale(T, tensor_from_cameras(*P), 1e-9)
+
+    r, check = post(client, "/v1/trifocal/check", {"tensor": scaled(np.asarray(T), scale)},
+                    "round_trip")
+    assert r.status_code == 200, check
+    assert check["is_trifocal"] and check["distance"] <= 1e-8, check["distance"]
+    assert check["theorem5"]["satisfied"], check["theorem5"]
+
+    r, dec = post(client, "/v1/trifocal/decompose", {"tensor": scaled(np.asarray(T), scale)},
+                  "round_trip")
+    assert r.status_code == 200, dec
+    r, again = post(client, "/v1/trifocal/from-cameras", {"cameras": dec["cameras"]},
+                    "round_trip")
+    assert r.status_code == 200, again
+    assert _close_up_to_scale(again["tensor"], T, 1e-7)
+
+    X = np.append(rng.normal(size=(4, 3)) * 3, np.ones((4, 1)), axis=1)
+    m = [X @ p.T for p in P]
+    r, pts = post(client, "/v1/trifocal/transfer/points",
+                  {"tensor": T, "points_i": scaled(m[0], scale), "points_j": scaled(m[1], 1.0)},
+                  "round_trip")
+    assert r.status_code == 200, pts
+    for got, want in zip(pts["points_k"], m[2], strict=True):
+        assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
+
+    L = join(X[:2], X[2:])
+    li, lj, lk = (np.einsum("ij,nj->ni", _line_projection(p), L) for p in P)
+    r, lines = post(client, "/v1/trifocal/transfer/lines",
+                    {"tensor": T, "lines_j": scaled(lj, scale), "lines_k": scaled(lk, 1.0)},
+                    "round_trip")
+    assert r.status_code == 200, lines
+    for got, want in zip(lines["lines_i"], li, strict=True):
+        assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
