@@ -1,0 +1,650 @@
+"""BENCHMARKS.md from bench/results/*.json: the machine, the date, medians, ratios, and each
+goal of issue 5 with its measured ratio and whether it is met.
+
+    .venv/bin/python bench/make_report.py [--results bench/results] [--out BENCHMARKS.md]
+        [--command "bench/run_all"]
+
+Reads what exists: http_single, http_bulk, http_npy, http_scaling (bench/http_bench.py),
+scipy_baseline (bench/scipy_baseline.py), core (bench/core_bench.py), native
+(bench/native_bench.py), geometry (bench/geometry_bench.py). A missing file leaves its
+section with a note saying how to produce it. Only the standard library is used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+FILES = {
+    "single": ("http_single.json", "bench/http_bench.py --parts single"),
+    "bulk": ("http_bulk.json", "bench/http_bench.py --parts bulk"),
+    "npy": ("http_npy.json", "bench/http_bench.py --parts npy"),
+    "scaling": ("http_scaling.json", "bench/http_bench.py --parts scaling"),
+    "scipy": ("scipy_baseline.json", "bench/scipy_baseline.py"),
+    "core": ("core.json", "bench/core_bench.py"),
+    "native": ("native.json", "bench/native_bench.py"),
+    "geometry": ("geometry.json", "bench/geometry_bench.py"),
+}
+LABELS = {"from_cameras": "trifocal/from-cameras", "fundamental": "fundamental/from-cameras",
+          "transfer_lines_1": "trifocal/transfer/lines (1 line)",
+          "check": "trifocal/check (with distance)",
+          "check_algebraic": "trifocal/check (distance: false)"}
+
+
+# --------------------------------------------------------------------------- formatting
+
+def f(x: Any, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits, no exponent for everyday magnitudes."""
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return f"{x:,}"
+    if not isinstance(x, float) or math.isnan(x):
+        return str(x)
+    if x == 0:
+        return "0"
+    a = abs(x)
+    if a >= 10 ** digits:
+        return f"{x:,.0f}"
+    if a < 1e-3:
+        return f"{x:.{digits - 1}e}"
+    decimals = max(0, digits - 1 - int(math.floor(math.log10(a))))
+    return f"{x:.{decimals}f}"
+
+
+def table(header: list[str], rows: list[list[Any]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for r in rows:
+        out.append("| " + " | ".join(c if isinstance(c, str) else f(c) for c in r) + " |")
+    return "\n".join(out)
+
+
+def met(ok: bool | None) -> str:
+    return "–" if ok is None else ("**met**" if ok else "**not met**")
+
+
+def load(results: Path, since: float | None = None) -> dict[str, Any]:
+    """Each results file as a dict; ``_stale`` is set on those not written since ``since``
+    (epoch seconds: the start of bench/run_all)."""
+    out: dict[str, Any] = {}
+    for key, (name, _) in FILES.items():
+        p = results / name
+        if p.exists():
+            try:
+                out[key] = json.loads(p.read_text())
+            except json.JSONDecodeError as exc:
+                out[key] = {"_error": f"{name} does not parse: {exc}"}
+                continue
+            if isinstance(out[key], dict):
+                out[key]["_stale"] = since is not None and p.stat().st_mtime < since
+    return out
+
+
+def missing(key: str) -> str:
+    name, cmd = FILES[key]
+    return f"_Not measured: bench/results/{name} is missing (run `.venv/bin/python {cmd}`)._"
+
+
+# --------------------------------------------------------------------------- goals
+
+def goals(d: dict[str, Any]) -> list[list[Any]]:
+    """One row per goal of issue 5: item, what, measured, target, verdict, where."""
+    rows: list[list[Any]] = []
+    s = d.get("single")
+    if s and "summary" in s:
+        for r in s["summary"]:
+            cpu = f" (CPU {f(r['cpu_ratio'])}×)" if r.get("cpu_ratio") else ""
+            rows.append(["5.1", f"{LABELS.get(r['pair'], r['pair'])}, {r['workers']} worker(s)"
+                         ": req/s route / echo baseline", f"{f(r['ratio'])}×{cpu}",
+                         f"≥ {r['goal']}×", met(r["ratio"] >= r["goal"]), "§1"])
+    else:
+        rows.append(["5.1", "single items over HTTP", "not measured", "≥ 0.7× (check 0.5×)",
+                     met(None), "§1"])
+    b = d.get("bulk")
+    if b and "modes" in b:
+        alg = next((m for m in b["modes"] if m["mode"].startswith("algebraic")), None)
+        if alg:
+            est = " (estimate: no flag)" if alg.get("estimate") else ""
+            rows.append(["5.2", f"check/batch {b['n']:,} tensors, distance false: HTTP time / "
+                         f"floor{est}", f"{f(alg['ratio_to_floor'])}× ("
+                         f"{f(alg['ratio_to_strict_floor'])}× the strict floor)", "≤ 2×",
+                         met(alg["ratio_to_floor"] <= 2), "§2"])
+    else:
+        rows.append(["5.2", "check/batch algebraic vs floor", "not measured", "≤ 2×",
+                     met(None), "§2"])
+    sc = d.get("scipy")
+    if sc and b and "modes" in b and "variants" in sc:
+        dist = next(m for m in b["modes"] if m["mode"] == "distance")
+        best = min(sc["variants"].values(), key=lambda v: v["seconds_per_tensor"])
+        loop = best["seconds_per_tensor"] * b["n"]
+        others = "; ".join(
+            f"{k}: {f(v['seconds_per_tensor'] * b['n'] / dist['http_seconds'])}×"
+            for k, v in sc["variants"].items() if v is not best)
+        core = sc["core_in_process"]["seconds_scale_to"]
+        if best.get("cpu_seconds_per_tensor") and dist.get("server_cpu_seconds"):
+            loop_cpu, server_cpu = best["cpu_seconds_per_tensor"] * b["n"], \
+                dist["server_cpu_seconds"]
+            others += (f"; CPU: loop {f(loop_cpu)} s / server {f(server_cpu)} s = "
+                       f"{f(loop_cpu / server_cpu)}×")
+        rows.append(["5.2", f"check/batch {b['n']:,} with distance over HTTP vs a per-tensor "
+                     "least_squares loop (fastest variant, same starts): loop time / HTTP time",
+                     f"{f(loop / dist['http_seconds'])}× (in-process core: "
+                     f"{f(loop / core)}×; {others})", "≥ 20×",
+                     met(loop / dist["http_seconds"] >= 20), "§3"])
+    else:
+        rows.append(["5.2", "distance vs scipy least_squares loop", "not measured", "≥ 20×",
+                     met(None), "§3"])
+    npy = d.get("npy")
+    if npy and npy.get("rows"):
+        for r in npy["rows"]:
+            rows.append(["5.3", f"check/batch N = {r['n']:,} ({r['mode']}): tensors/s npy / "
+                         "JSON", f"{f(r['ratio'])}×", "≥ 5×", met(r["ratio"] >= 5), "§4"])
+    else:
+        why = npy.get("skipped", "not measured") if npy else "not measured"
+        rows.append(["5.3", "npy vs JSON tensors/s", why, "≥ 5×", met(None), "§4"])
+    for r in native_goals(d):
+        rows.append(r)
+    rows.append(["5.6", "time against N and workers", "table and bend in §5", "reported",
+                 "reported" if d.get("scaling") else met(None), "§5"])
+    return rows
+
+
+NATIVE_PAIRS = [
+    # (item, label, numpy ops that do at least the compiled side's work (the fastest is
+    #  taken), compiled impl, compiled op, target: numpy/compiled <= 10, or compiled/numpy > 1)
+    ("5.4", "construction: numpy / C per item", ("construct", "construct_full"), "c",
+     "construct", "le10"),
+    ("5.4", "42 constraints: numpy / C per item", ("check", "check_full"), "c", "check",
+     "le10"),
+    ("5.5", "createTrifocal: BoofCV / numpy per item", ("construct", "construct_full"),
+     "boofcv", "construct", "gt1"),
+    ("5.5", "transfer_1_to_3: BoofCV / numpy per item", ("transfer_points",), "boofcv",
+     "transfer_points", "gt1"),
+    ("5.5", "epipoles + F's: BoofCV / numpy per item", ("extract_epipoles_fundamentals",),
+     "boofcv", "extract_epipoles_fundamentals", "gt1"),
+]
+
+
+def _per_item(rows: list[dict[str, Any]], impl: str, op: str, n: int) -> float | None:
+    for r in rows:
+        if r.get("impl") == impl and r.get("op") == op and r.get("n") == n:
+            return float(r["per_item_ns"])
+    return None
+
+
+def native_goals(d: dict[str, Any]) -> list[list[Any]]:
+    """Goals 5.4 and 5.5 at N = 100,000; a quick run without that N falls back on the largest
+    N both sides measured, and says so."""
+    nat, core = d.get("native"), d.get("core")
+    out: list[list[Any]] = []
+    nat_rows = nat.get("results", []) if nat else []
+    core_rows = core.get("results", []) if core else []
+    common = ({r["n"] for r in nat_rows} & {r["n"] for r in core_rows})
+    n = 100_000 if 100_000 in common else max(common, default=100_000)
+    at = f"N = {n:,}" + ("" if n == 100_000 else " (this run has no N = 100,000: the goal's "
+                                                  "N)")
+    for item, label, np_ops, impl, c_op, target in NATIVE_PAIRS:
+        found = [(v, op) for op in np_ops
+                 if (v := _per_item(core_rows, "numpy", op, n)) is not None]
+        ours, np_op = min(found) if found else (None, np_ops[0])
+        theirs = _per_item(nat_rows, impl, c_op, n)
+        if impl == "boofcv" and c_op == "extract_epipoles_fundamentals":
+            alt = _per_item(nat_rows, impl, c_op + "_static", n)
+            if theirs is not None and alt is not None:
+                theirs = min(theirs, alt)
+        goal = "≤ 10×" if target == "le10" else "> 1× (ours faster)"
+        if ours is None or theirs is None:
+            why = ("core.json missing" if not core else "native.json missing" if not nat
+                   else f"no {np_op if ours is None else c_op} at {at}")
+            out.append([item, f"{label}, {at}", f"not measured ({why})", goal, met(None),
+                        "§6"])
+            continue
+        ratio = ours / theirs if target == "le10" else theirs / ours
+        ok = ratio <= 10 if target == "le10" else ratio > 1
+        out.append([item, f"{label}, {at}", f"{f(ratio)}× (numpy `{np_op}`)", goal, met(ok),
+                    "§6"])
+    # The same work as SPEC's transfer, for information: BoofCV's transfer_1_to_3 also moves
+    # both points onto their epipolar lines first.
+    ours = _per_item(core_rows, "numpy", "transfer_points", n)
+    same = _per_item(nat_rows, "boofcv", "transfer_points_perpendicular", n)
+    if ours and same:
+        out.append(["5.5", "for information, the same work as ours (BoofCV's pieces, "
+                    f"perpendicular line through m_j): BoofCV / numpy per item, {at}",
+                    f"{f(same / ours)}×", "–", "info", "§6"])
+    return out
+
+
+# --------------------------------------------------------------------------- sections
+
+def machine_section(d: dict[str, Any]) -> str:
+    m = None
+    for key in ("single", "bulk", "npy", "scaling", "scipy", "core"):
+        if d.get(key, {}).get("machine"):
+            m = d[key]["machine"]
+            break
+    lines = []
+    if m:
+        v = m.get("versions", {})
+        lines.append(table(["nproc", "CPU", "memory", "load average at start", "system"],
+                           [[m.get("nproc"), m.get("cpu"), f"{f(m.get('memory_gib'))} GiB",
+                             ", ".join(f"{x:.2f}" for x in m.get("loadavg_at_start") or []),
+                             m.get("system")]]))
+        lines.append("")
+        lines.append("Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".")
+        gs = m.get("git") or {}
+        if gs.get("commit"):
+            dirty = gs.get("uncommitted_service_files") or []
+            lines += ["", f"Code measured: commit `{gs['commit']}`" + (
+                f", with uncommitted changes to {', '.join(f'`{p}`' for p in dirty)} (a "
+                "shared working tree)" if dirty else ", app/ and api_schemas/ as committed")
+                + "."]
+    srv = next((d[k]["server"] for k in ("single", "bulk", "npy", "scaling")
+                if isinstance(d.get(k), dict) and d[k].get("server")), None)
+    if srv and "http" in srv:
+        lines += ["", f"Servers: `python -m app` on 127.0.0.1, uvicorn with the `{srv['http']}` "
+                  "HTTP parser (TRIFOCAL_HTTP; `BENCH_HTTP=httptools bench/run_all` for the "
+                  "other), uvloop, body limit and request deadline raised for the 100,000-item "
+                  "requests, no API key."]
+    dates = []
+    for key, (name, _) in FILES.items():
+        if key in d and isinstance(d[key], dict):
+            date = d[key].get("date") or d[key].get("meta", {}).get("date")
+            cmd = d[key].get("command") or d[key].get("meta", {}).get("command")
+            dates.append([f"`{name}`", date or "–", f"`{cmd}`" if cmd else "–",
+                          f(d[key].get("seconds_total")) if d[key].get("seconds_total")
+                          else "–",
+                          "**no: an earlier run's**" if d[key].get("_stale") else "yes"])
+    lines.append("")
+    lines.append(table(["results file", "date", "command", "seconds", "from this run"],
+                       dates))
+    return "\n".join(lines)
+
+
+def single_section(s: dict[str, Any] | None) -> str:
+    if not s:
+        return missing("single")
+    st = s["settings"]
+    out = [f"wrk, {st['connections']} connections on {st['wrk_threads']} threads, "
+           f"{st['duration_s']:g} s per cell after {st['warmup_s']:g} s of warm-up per "
+           f"endpoint, {st['reps']} repetitions, route and baseline in turns (the order "
+           "alternating); the same request body for both. **ratio** = median over "
+           "repetitions of (route req/s / baseline req/s in the same repetition). **CPU "
+           "ratio** = baseline / route server CPU per request (user + system of the server's "
+           "processes during the cell): the throughput ratio on a dedicated core, steadier "
+           "on a shared machine.", ""]
+    rows = []
+    for r in s["summary"]:
+        rows.append([LABELS.get(r["pair"], r["pair"]), r["workers"], r["baseline_rps"],
+                     r["route_rps"], f"**{f(r['ratio'])}**",
+                     f"{f(r['ratio_min'])}–{f(r['ratio_max'])}", r.get("cpu_ratio"),
+                     f"{f(r['baseline_p50_ms'])} / {f(r['route_p50_ms'])}",
+                     f"{f(r.get('baseline_cpu_us'))} / {f(r.get('route_cpu_us'))}",
+                     f"≥ {r['goal']}", met(r["ratio"] >= r["goal"])])
+    out.append(table(["route", "workers", "baseline req/s", "route req/s", "ratio",
+                      "ratio range", "CPU ratio", "p50 ms baseline / route",
+                      "server CPU µs/req baseline / route", "goal", ""], rows))
+    ip = s.get("in_process")
+    if ip:
+        out += ["", "The same requests in one process, without HTTP (median µs per call): "
+                "validation of the request, the endpoint (geometry and building the response "
+                "model), and the response's validation and dump_json. The difference between "
+                "the server's CPU per request and these totals is the HTTP stack (uvicorn, "
+                "Starlette, middlewares, FastAPI's dependency solving and thread pool).", ""]
+        rows = []
+        for name, r in ip.items():
+            if name in ("profiles", "profile_check"):
+                continue
+            rows.append([LABELS.get(name, name), r["baseline"]["total_us"],
+                         r["route"]["total_us"], r["route"]["validate_us"],
+                         r["route"]["endpoint_us"], r["route"]["serialise_us"]])
+        out.append(table(["route", "baseline total µs", "route total µs", "route validate µs",
+                          "route endpoint µs", "route serialise µs"], rows))
+        for name, prof in (ip.get("profiles") or {}).items():
+            out += ["", f"<details><summary>cProfile, {LABELS.get(name, name)} (100 calls "
+                    f"in-process; full listing in bench/results/profile_single_{name}.txt)"
+                    "</summary>", "", profile_table(prof, 8), "", "</details>"]
+    for n in s.get("notes", []):
+        out += ["", f"Note: {n}"]
+    return "\n".join(out)
+
+
+def profile_table(rows: list[dict[str, Any]], top: int) -> str:
+    return table(["function", "calls", "own s", "cumulative s", "share of own time"],
+                 [[f"`{r['function']}`", r["calls"], r["tottime_s"], r["cumtime_s"],
+                   f"{100 * r['share']:.1f}%"] for r in rows[:top]])
+
+
+def bulk_section(b: dict[str, Any] | None, sc: dict[str, Any] | None) -> str:
+    if not b:
+        return missing("bulk")
+    fd = b["floor_definition"]
+    out = [f"N = {b['n']:,} realistic tensors (those of random cameras with 1e-6 relative "
+           "noise, one in ten a random tensor), POSTed as JSON with httpx on one open "
+           "connection to 1 worker; each HTTP request is followed by one pass of the floor's "
+           "steps in a fresh Python process that holds only that request body and its "
+           "response (so that its heap, and its garbage collector's work, are a server's), "
+           "repeated, medians. **ratio** = median of (HTTP time / "
+           "floor time) over these pairs.", "",
+           f"- **floor** (the app's own way): {fd['app_floor']}.",
+           f"- **strict floor**: {fd['strict_floor']}.", ""]
+    rows = []
+    for m in b["modes"]:
+        rows.append([m["mode"], m["http_seconds"], m["floor"]["app_floor_s"],
+                     f"**{f(m['ratio_to_floor'])}**", m["floor"]["strict_floor_s"],
+                     m["ratio_to_strict_floor"], m.get("cpu_ratio_to_floor"),
+                     f"{f(m.get('request_bytes', 0) / 1e6)} / "
+                     f"{f(m.get('response_bytes', 0) / 1e6)}" if m.get("request_bytes")
+                     else "–",
+                     "≤ 2" if m["mode"].startswith("algebraic") else "–",
+                     met(m["ratio_to_floor"] <= 2) if m["mode"].startswith("algebraic")
+                     else "–"])
+    out.append(table(["mode", "HTTP s", "floor s", "ratio", "strict floor s",
+                      "ratio to strict", "server CPU / floor CPU", "MB in / out", "goal",
+                      ""], rows))
+    m0 = b["modes"][0]
+    fl = m0["floor"]
+    out += ["", f"Floor steps (median s, mode {m0['mode']}):", "",
+            table(["json.loads", "orjson.loads", "validate request", "response model_validate",
+                   "response dump_json", "orjson.dumps of the dict"],
+                  [[fl["json_loads_s"], fl["orjson_loads_s"], fl["validate_request_s"],
+                    fl["response_model_validate_s"], fl["response_dump_json_s"],
+                    fl["response_orjson_dumps_s"]]])]
+    rows = []
+    for m in b["modes"]:
+        bd = m.get("breakdown")
+        if not bd:
+            continue
+        rows.append([m["mode"], bd.get("geometry_s"), bd.get("geometry_algebraic_s"),
+                     bd.get("as_array_s"), bd.get("endpoint_s"), bd.get("serialise_s")])
+    if rows:
+        out += ["", "In-process breakdown of the route (median s): the core's check_tensors "
+                "alone (with the mode's distance setting, and without the distance), "
+                "np.asarray of the validated lists, the endpoint (core + results list + "
+                "model_validate) and FastAPI's response validate + dump_json.", "",
+                table(["mode", "check_tensors", "check_tensors, no distance", "np.asarray",
+                       "endpoint", "serialise"], rows)]
+    for m in b["modes"]:
+        prof = (m.get("breakdown") or {}).get("profile")
+        if prof:
+            out += ["", f"<details><summary>cProfile of the endpoint + serialisation, mode "
+                    f"{m['mode']} (bench/results/profile_check_batch_{m['mode']}.txt)"
+                    "</summary>", "", profile_table(prof, 12), "", "</details>"]
+    for n in b.get("notes", []):
+        out += ["", f"Note: {n}"]
+    out += ["", "## 3. The distance beside a per-tensor scipy.optimize.least_squares loop (5.2)",
+            ""]
+    out.append(scipy_section(sc, b))
+    return "\n".join(out)
+
+
+def scipy_section(sc: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
+    if not sc:
+        return missing("scipy")
+    n, big = sc["n_measured"], sc["scale_to"]
+    out = [f"The same 27 residuals (Q_a T[n] Q_b, 6 parameters a, b unnormalised) minimised "
+           f"per tensor by `least_squares(method='lm')`, ftol = xtol = gtol = "
+           f"{sc['tolerances']['ftol']:g}, from the core's starting points (the "
+           "decomposition's epipoles; and the core's three further pairs, keeping the best, "
+           f"when the first run ends above the core's restart threshold "
+           f"{sc['restart_above']:g}), computed outside the timed loop; {n:,} tensors of the "
+           f"bulk workload timed, scaled to {big:,}. Both variants must give the core's "
+           "distances: the disagreements over 1e-8 are counted.", ""]
+    dist = None
+    if b and "modes" in b:
+        dist = next((m for m in b["modes"] if m["mode"] == "distance"), None)
+    core_big = sc["core_in_process"]["seconds_scale_to"]
+    rows = []
+    for name, v in sc["variants"].items():
+        loop = v["seconds_per_tensor"] * big
+        rows.append([f"{name} ({v['jacobian']} Jacobian)", v["seconds_per_tensor"] * 1e3,
+                     loop, v["nfev_per_tensor"], v["restarted"], v["max_abs_diff_vs_core"],
+                     v["disagree_over_1e-8"], loop / core_big,
+                     f"**{f(loop / dist['http_seconds'])}**" if dist else "–"])
+    out.append(table(["variant", "ms / tensor", f"loop s for {big:,}", "evaluations / tensor",
+                      "restarted", "max abs(d − d_core)", "over 1e-8",
+                      f"vs core in-process ({f(core_big)} s)",
+                      f"vs HTTP end to end ({f(dist['http_seconds']) if dist else '–'} s)"],
+                     rows))
+    worse = [f"{k}: scipy lower on {v['scipy_lower']}, core lower on {v['core_lower']}"
+             for k, v in sc["variants"].items() if v["disagree_over_1e-8"]]
+    if worse:
+        out += ["", "Disagreements (a lower distance is a better minimum): " + "; ".join(worse)
+                + "."]
+    return "\n".join(out)
+
+
+def npy_section(npy: dict[str, Any] | None) -> str:
+    if not npy:
+        return missing("npy")
+    if npy.get("skipped"):
+        return f"_{npy['skipped']}_"
+    out = ["Same server (1 worker), same tensors; JSON and npy requests in turns; tensors/s = "
+           "N / median end-to-end time. npy: float64 (N, 3, 3, 3) in, "
+           f"{npy.get('response_format')} out.", ""]
+    rows = [[r["n"], r["mode"], r["json_tensors_per_s"], r["npy_tensors_per_s"],
+             f"**{f(r['ratio'])}**", r.get("cpu_ratio"),
+             f"{f(r['json_bytes'] / 1e6)} / {f(r['npy_bytes'] / 1e6)}",
+             f"{f(r['json_response_bytes'] / 1e6)} / {f(r['npy_response_bytes'] / 1e6)}",
+             "≥ 5", met(r["ratio"] >= 5)] for r in npy["rows"]]
+    out.append(table(["N", "mode", "JSON tensors/s", "npy tensors/s", "ratio",
+                      "server CPU ratio", "MB in JSON / npy", "MB out JSON / npy", "goal", ""],
+                     rows))
+    for n in npy.get("notes", []):
+        out += ["", f"Note: {n}"]
+    return "\n".join(out)
+
+
+def scaling_section(s: dict[str, Any] | None) -> str:
+    if not s:
+        return missing("scaling")
+    rows_all = s["rows"]
+    out = ["Each cell: median end-to-end time of one request (1 worker, 1 client, requests "
+           "one after another), cost per item (that time / N), the server's CPU per item, and "
+           "throughput in items/s with 2 concurrent clients against 1 and against 2 workers "
+           "(each client on its own connection). The fixed cost per request is the time at "
+           "N = 1; the per-item cost is the slope between the two largest N; the bend is the "
+           "N where the two are equal (fixed / per-item), below which a request pays "
+           "mostly for HTTP and the per-request work.", ""]
+    routes = list(dict.fromkeys(r["route"] for r in rows_all))
+    bends = []
+    for route in routes:
+        rs = [r for r in rows_all if r["route"] == route]
+
+        def cell(n: int, w: int, c: int, rs: list[dict[str, Any]] = rs) -> dict[str, Any] | None:
+            return next((r for r in rs if r["n"] == n and r["workers"] == w
+                         and r["clients"] == c), None)
+
+        rows = []
+        for n in s["ns"]:
+            a, b2, c2 = cell(n, 1, 1), cell(n, 1, 2), cell(n, 2, 2)
+            if not (a or b2 or c2):
+                continue
+
+            def val(r: dict[str, Any] | None, key: str, scale: float = 1.0) -> Any:
+                if r is None:
+                    return "not run"
+                if "error" in r:
+                    return "**failed**"
+                return r[key] * scale if r.get(key) is not None else None
+
+            ok = b2 and c2 and "error" not in b2 and "error" not in c2
+            speed = (c2["items_per_s"] / b2["items_per_s"]) if ok and b2 and c2 else None
+            rows.append([n, val(a, "median_s", 1e3), val(a, "us_per_item"),
+                         val(a, "server_cpu_us_per_item"), val(b2, "items_per_s"),
+                         val(c2, "items_per_s"), speed])
+        out += [f"**{route}**", "", table(
+            ["N", "ms / request", "µs / item", "server CPU µs / item (– under 50 ms in all)",
+             "items/s, 1 worker 2 clients", "items/s, 2 workers 2 clients",
+             "2 workers / 1 worker"], rows), ""]
+        good = {n: r for n in s["ns"] if (r := cell(n, 1, 1)) and "error" not in r}
+        ns = sorted(good)
+        if len(ns) >= 3:
+            # per-item cost: the slope over the linear stretch (1,000 -> 10,000 when both
+            # were run), where neither the fixed cost nor memory effects dominate
+            lo, hi = (1000, 10_000) if {1000, 10_000} <= set(ns) else (ns[-2], ns[-1])
+            fixed = good[ns[0]]["median_s"]
+            slope = (good[hi]["median_s"] - good[lo]["median_s"]) / (hi - lo)
+            bend = fixed / slope if slope > 0 else None
+            top = good[ns[-1]]
+            top_vs = (top["us_per_item"] / (slope * 1e6)) if slope > 0 else None
+            bends.append([route, fixed * 1e3, f"{f(slope * 1e6)} ({lo:,} → {hi:,})", bend,
+                          f"{f(top['us_per_item'])} ({f(top_vs)}× the slope; server CPU "
+                          f"{f(top.get('server_cpu_us_per_item'))})" if top_vs else "–"])
+        errors = [r for r in rs if "error" in r]
+        for r in errors:
+            out += [f"- failed: N = {r['n']:,}, {r['workers']} worker(s), {r['clients']} "
+                    f"client(s): `{r['error']}`"]
+        if errors:
+            out.append("")
+    if bends:
+        out += ["Where it bends (1 worker, 1 client): below the bend a request pays mostly "
+                "for HTTP and per-request work; at the largest N the cost per item against the "
+                "slope shows whether big requests cost more per item (memory, or other load: "
+                "compare the server's CPU per item).", "",
+                table(["route", "fixed ms / request (N = 1)", "µs per extra item (slope)",
+                       "bend: N where fixed = N × slope",
+                       f"µs / item at N = {max(s['ns']):,}"], bends)]
+    if s.get("concurrent_max_n"):
+        out += ["", f"The 2-client cells stop at N = {s['concurrent_max_n']:,}."]
+    probes = s.get("probes", [])
+    if probes:
+        p0 = probes[0]
+        ok = sum(1 for p in probes if p.get("status") == 200)
+        out += ["", f"Probe: {len(probes)} requests of check/batch with {p0['n']:,} tensors "
+                f"({'with' if p0['distance'] else 'without'} the distance, "
+                f"{f(p0['request_bytes'] / 1e6)} MB) to {p0['workers']} workers: {ok} answered "
+                "200 (" + ", ".join(f"{f(p['seconds'])} s: " + (str(p["status"]) if "status"
+                                    in p else f"`{p.get('error')}`") for p in probes) + ")."]
+        if ok < len(probes):
+            out += ["", "With several workers uvicorn's supervisor pings each worker and "
+                    "kills one that does not answer within `timeout_worker_healthcheck` (5 s "
+                    "by default); the answer needs the worker's GIL, which a single long "
+                    "C call (json.loads, pydantic validation or serialisation of a whole "
+                    "batch) holds for seconds, so the worker dies under the request and the "
+                    "client sees the connection close."]
+    return "\n".join(out)
+
+
+def native_section(d: dict[str, Any]) -> str:
+    nat, core = d.get("native"), d.get("core")
+    out = []
+    if not nat:
+        out.append(missing("native"))
+    if not core:
+        out.append(missing("core"))
+    if not nat and not core:
+        return "\n\n".join(out)
+    res = (nat or {}).get("results", []) + (core or {}).get("results", [])
+    ns = sorted({r["n"] for r in res})
+    ops = list(dict.fromkeys((r["impl"], r["op"]) for r in res))
+    rows = [[impl, op] + [_per_item(res, impl, op, n) for n in ns] for impl, op in ops]
+    out.append("Nanoseconds per item (median of repetitions of one pass over N items; each "
+               "producer's notes in its JSON). The numpy rows are bench/core_bench.py; the C "
+               "and BoofCV rows bench/native_bench.py. `construct`/`check` of numpy do the "
+               "C floor's work (tensor alone; 42 residuals of T/|T|); `*_full` add what the "
+               "routes add (validation, epipoles and F's; theorems and verdicts).")
+    out.append("")
+    out.append(table(["impl", "op"] + [f"N = {n:,}" for n in ns], rows))
+    if nat and nat.get("notes"):
+        out += [""] + [f"- native: {n}" for n in nat["notes"]]
+    if nat and nat.get("machine") and core and core.get("date") and nat.get("date"):
+        out += ["", f"Measured at {nat['date']} (native) and {core['date']} (numpy), on the "
+                "same machine; the ratios of §0 divide these medians."]
+    return "\n".join(out)
+
+
+def geometry_section(g: dict[str, Any] | None) -> str:
+    if not g:
+        return missing("geometry")
+    rows = [[r["operation"], r["n"], r["batched_items_per_s"], r["loop_items_per_s"],
+             r["speedup"]] for r in g["rows"]]
+    meta = g.get("meta", {})
+    return "\n".join([f"The lead's bench/geometry_bench.py (`{meta.get('command')}`, "
+                      f"{meta.get('date')}): the core batched beside a per-item Python loop.",
+                      "", table(["operation", "N", "batched items/s", "loop items/s",
+                                 "speed-up"], rows)])
+
+
+# --------------------------------------------------------------------------- main
+
+def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> str:
+    g = goals(d)
+    n_met = sum(1 for r in g if r[4] == "**met**")  # rows marked info are not goals
+    n_not = sum(1 for r in g if r[4] == "**not met**")
+    parts = [
+        "# Benchmarks",
+        "",
+        f"Written by `bench/make_report.py` from bench/results/*.json; reproduce with "
+        f"`{command}` from the repository root (`bench/run_all --quick` for a short run). "
+        "The machine is shared and small: every comparison below is a ratio of medians "
+        "measured in the same run, interleaved where the two sides can be; absolute numbers "
+        "are given only beside their baselines.",
+        "",
+        *([f"**Steps that failed in this run: {', '.join(failed)}** (their sections show an "
+             "earlier run's results, marked below, or none).", ""] if failed else []),
+        "## Machine and runs",
+        "",
+        machine_section(d),
+        "",
+        f"## 0. Goals of issue 5 ({n_met} met, {n_not} not met)",
+        "",
+        table(["item", "goal", "measured", "target", "verdict", "details"], g),
+        "",
+        "## 1. Single items over HTTP (5.1)",
+        "",
+        single_section(d.get("single")),
+        "",
+        "## 2. Bulk check/batch beside the parse + serialise floor (5.2)",
+        "",
+        bulk_section(d.get("bulk"), d.get("scipy")),
+        "",
+        "## 4. Binary wire format, application/x-npy (5.3)",
+        "",
+        npy_section(d.get("npy")),
+        "",
+        "## 5. Scaling with N and workers (5.6)",
+        "",
+        scaling_section(d.get("scaling")),
+        "",
+        "## 6. Compiled floor (C) and peer (BoofCV) beside the numpy core (5.4, 5.5)",
+        "",
+        native_section(d),
+        "",
+        "## 7. Geometry core, batched vs loop",
+        "",
+        geometry_section(d.get("geometry")),
+        "",
+    ]
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
+    ap.add_argument("--command", default="bench/run_all")
+    ap.add_argument("--since", type=float, default=None,
+                    help="epoch seconds; results files older than this are marked stale")
+    ap.add_argument("--failed", default="", help="names of the steps that failed")
+    args = ap.parse_args(argv)
+    d = load(args.results, args.since)
+    errors = [v["_error"] for v in d.values() if isinstance(v, dict) and "_error" in v]
+    d = {k: v for k, v in d.items() if not (isinstance(v, dict) and "_error" in v)}
+    text = report(d, args.command, args.failed.split())
+    if errors:
+        text += "\n" + "\n".join(f"- {e}" for e in errors) + "\n"
+    args.out.write_text(text)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
