@@ -495,3 +495,42 @@ def _unit27(X: Array) -> Array:
     n = np.sqrt(np.einsum("nuvb,nuvb->b", X, X))
     out: Array = X / np.where(n > 0, n, 1.0)
     return out
+
+
+# --- cameras ----------------------------------------------------------------------------
+
+# Singular values of a 3x4 camera from invariants are taken where the roots of its cubic
+# are this far apart (relative), and where s1^2 / (s2 s3), which bounds the relative error
+# of |C| = s1 s2 s3 in units of eps, is below CAMERA_SPREAD; elsewhere the SVD.
+CAMERA_GAP = 1e-3
+CAMERA_SPREAD = 1e4
+
+
+def camera_singular(P: Array, minors: Array, C: Array) -> tuple[Array, Array, Array]:
+    """s1, s3 and ``ok`` (cam, B) of cameras P[cam, row, col, B] with their row minors
+    minors[n, k, cam, B] and centres C[4, cam, B].
+
+    The eigenvalues l1 >= l2 >= l3 of P P^T are the roots of l^3 - F l^2 + e2 l - c with
+    F = |P|_F^2, e2 = the sum of the squared 2x2 minors, c = |C|^2 (Cauchy-Binet): l1 from
+    the trigonometric formula refined by two Newton steps (its relative error is about
+    3 eps / (gap12 gap13)), then l2 + l3 = (e2 - c / l1) / l1 and l2 l3 = c / l1, so that
+    s3 = |C| / (s1 s2) keeps the relative accuracy of |C|.
+    """
+    F = np.einsum("arcb,arcb->ab", P, P)
+    e2 = np.einsum("nkab,nkab->ab", minors, minors)
+    c = np.einsum("iab,iab->ab", C, C)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        q = F / 3.0
+        p = np.sqrt(np.maximum(F * F - 3.0 * e2, 0.0)) / 3.0
+        r = -(((q - F) * q + e2) * q - c) / (2.0 * p * p * p)
+        lam = q + 2.0 * p * np.cos(np.arccos(np.clip(r, -1.0, 1.0)) / 3.0)
+        for _ in range(2):
+            lam = lam - (((lam - F) * lam + e2) * lam - c) / ((3.0 * lam - 2.0 * F) * lam + e2)
+        pi = c / lam
+        sigma = (e2 - pi) / lam
+        D = np.sqrt(np.maximum(sigma * sigma - 4.0 * pi, 0.0))
+        l2 = 0.5 * (sigma + D)
+        l3 = pi / l2
+        ok = ((lam - l2 >= CAMERA_GAP * lam) & (D >= CAMERA_GAP * sigma)
+              & (lam <= CAMERA_SPREAD * np.sqrt(l2 * l3)) & (c > 0) & np.isfinite(lam))
+    return np.sqrt(lam), np.sqrt(l3), ok

@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, as_array, cross, norm, unit, validated_unit
-from .camera import optical_centre, projection_rays, validate_cameras
-from .errors import InvalidInputError
+from ._arrays import Array, as_array, condition, cross, norm, unit, validated_unit
+from .camera import RANK_TOL, optical_centre, projection_rays, validate_cameras
+from .errors import InvalidInputError, RankDeficientCameraError
 from .lines import INNER, meet
-from .two_view import fundamental_from_cameras, points_coincide
+from .two_view import COINCIDENT_TOL, fundamental_from_cameras, points_coincide
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
 VIEW_ORDERS: dict[int, tuple[int, int, int]] = {1: (0, 1, 2), 2: (1, 2, 0), 3: (2, 0, 1)}
@@ -102,7 +102,10 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     """
     if view not in VIEW_ORDERS:
         raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
-    P, s = validate_camera_triples(cameras)
+    raw = as_array(cameras, (3, 3, 4), "cameras")
+    if math.prod(raw.shape[:-3]) >= _k.SMALL:
+        return _three_views_blocks(raw, view)
+    P, s = validate_cameras(raw, "cameras", with_singular_values=True)
     i, j, k = VIEW_ORDERS[view]
     rays = projection_rays(P)                                  # (..., 3 cameras, 3, 6)
     lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])  # (..., 3, 3, 6)
@@ -119,6 +122,114 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
                       fundamentals=fundamentals, coincident=pairs_coincide(C),
                       collinear=_collinear(C), condition=s[..., 0] / s[..., 2])
+
+
+_RAYS = np.array([5, 4, 3, 2, 1, 0])              # meet = (s23, -s13, s12, s03, -s02, s01)
+_RAY_SIGN = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])[:, None, None]
+_JOIN = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+
+
+def _centres_block(r: Array, s: Array) -> Array:
+    """Signed 3x3 minors C[c] = (-1)^c det(rows without column c) from the third rows
+    r[col, ...] and the minors s[k, ...] (01, 02, 03, 12, 13, 23) of the first two rows."""
+    C = np.empty((4,) + r.shape[1:])
+    C[0] = r[1] * s[5] - r[2] * s[4] + r[3] * s[3]
+    C[1] = r[2] * s[2] - r[0] * s[5] - r[3] * s[1]
+    C[2] = r[0] * s[4] - r[1] * s[2] + r[3] * s[0]
+    C[3] = r[1] * s[1] - r[0] * s[3] - r[2] * s[0]
+    return C
+
+
+_NORM_SPEC = {1: "i...,i...->...", 2: "ij...,ij...->...", 3: "ijk...,ijk...->..."}
+
+
+def _unit_first(v: Array, axes: int = 1) -> Array:
+    """v divided by its norm over the first ``axes`` axes; zero stays zero."""
+    n = np.sqrt(np.einsum(_NORM_SPEC[axes], v, v))
+    out: Array = v / np.where(n > 0, n, 1.0)
+    return out
+
+
+def _three_views_blocks(raw: Array, view: int) -> ThreeViews:
+    """trifocal_from_cameras over a large batch, block by block with the batch last: the
+    camera conditioning, their singular values (from invariants, ``_k.camera_singular``,
+    np.linalg.svd where those are not as accurate), the tensor, centres, epipoles and
+    fundamental matrices, and the coincidence and collinearity tests (bounds from the joins
+    of the centres, np.linalg.svd where undecided). Equal to the trailing-axis code to
+    rounding."""
+    batch = raw.shape[:-3]
+    m = math.prod(batch)
+    flat = raw.reshape((m, 3, 3, 4))
+    i, j, k = VIEW_ORDERS[view]
+    T, cond = np.empty((m, 3, 3, 3)), np.empty((m, 3))
+    epipoles = {key: np.empty((m, 3)) for key in EPIPOLE_KEYS}   # e_ab = P_a C_b
+    F = {key: np.empty((m, 3, 3)) for key in FUNDAMENTAL_KEYS}
+    coincident, collinear = np.empty((m, 3), dtype=bool), np.empty(m, dtype=bool)
+    svd_cams = np.zeros((m, 3), dtype=bool)
+    undecided = np.zeros(m, dtype=bool)
+    for start, stop in _k.chunks(m):
+        Pb = _k.to_cm(flat, start, stop, (3, 3, 4))              # [camera, row, col, b]
+        top = np.max(np.abs(Pb), axis=(1, 2))
+        if not bool(np.all(np.isfinite(top))):
+            validate_cameras(raw, "cameras")                     # raises, naming the item
+        _, e = np.frexp(np.where(top == 0, 1.0, top))
+        Pb = np.ldexp(Pb, -e[:, None, None])
+        minors = _k.row_minors(Pb.transpose(1, 2, 0, 3))        # [n, k, camera, b]
+        C = _centres_block(Pb[:, 2].transpose(1, 0, 2), minors[2])   # [4, camera, b]
+        s1, s3, ok = _k.camera_singular(Pb, minors, C)
+        cond[start:stop] = (s1 / np.where(ok, s3, 1.0)).T
+        svd_cams[start:stop] = ~ok.T
+        X = _k.tensor_block(Pb[i], Pb[j], Pb[k], s=minors[:, :, i])
+        _k.from_cm(T, start, _unit_first(X, 3))
+        for key in EPIPOLE_KEYS:
+            a, b = int(key[0]) - 1, int(key[1]) - 1
+            _k.from_cm(epipoles[key], start,
+                       _unit_first(np.einsum("rcb,cb->rb", Pb[a], C[:, b])))
+        rays = minors[:, _RAYS] * _RAY_SIGN                     # [n, 6, camera, b]
+        for key in FUNDAMENTAL_KEYS:                             # F_ab = rays_b W rays_a^T
+            a, b = int(key[0]) - 1, int(key[1]) - 1
+            f = np.einsum("ukb,vkb->uvb", minors[:, :, b], rays[:, :, a])
+            _k.from_cm(F[key], start, _unit_first(f, 2))
+        # centres: coincident pairs and collinear triples (the joins of the unit centres give
+        # both; s3 / s1 of the 3x4 matrix of unit centres lies in [|plane| / sqrt(3 e2),
+        # sqrt(3) |plane| / sqrt(e2)] with e2 the sum of the squared joins)
+        Cu = _unit_first(C)
+        joins = []
+        for pair, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+            jn = np.stack([Cu[x, a] * Cu[y, b] - Cu[y, a] * Cu[x, b] for x, y in _JOIN])
+            joins.append(jn)
+            coincident[start:stop, pair] = np.sqrt(np.sum(jn * jn, axis=0)) <= COINCIDENT_TOL
+        e2 = sum(np.sum(jn * jn, axis=0) for jn in joins)
+        plane = _centres_block(Cu[:, 2], joins[0])
+        size = np.sqrt(np.sum(plane * plane, axis=0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            low = size / np.sqrt(3.0 * e2) * (1.0 - 1e-9)
+            high = np.sqrt(3.0) * size / np.sqrt(e2) * (1.0 + 1e-9)
+        collinear[start:stop] = high <= COLLINEAR_TOL
+        undecided[start:stop] = ~((high <= COLLINEAR_TOL) | (low > COLLINEAR_TOL))
+    cams = np.flatnonzero(svd_cams.reshape(-1))
+    if cams.size:                                                # the SVD's, and the rank test
+        sub = condition(flat.reshape((-1, 3, 4))[cams], 2, "cameras", allow_zero=True)
+        sv = np.linalg.svd(sub, compute_uv=False)
+        bad = sv[:, 2] <= RANK_TOL * sv[:, 0]
+        if bad.any():
+            first = int(cams[np.argmax(bad)])
+            index = tuple(int(x) for x in np.unravel_index(first, batch + (3,)))
+            where = "cameras" + "".join(f"[{x}]" for x in index)
+            raise RankDeficientCameraError(
+                f"{where} has rank < 3 (singular values "
+                f"{np.array2string(sv[int(np.argmax(bad))], precision=3)}): it is not a camera",
+                field="cameras", index=index)
+        cond.reshape(-1)[cams] = sv[:, 0] / sv[:, 2]
+    redo = np.flatnonzero(undecided)
+    if redo.size:
+        sub = condition(flat[redo], 2, "cameras", allow_zero=True)
+        collinear[redo] = _collinear(optical_centre(sub))
+    return ThreeViews(tensor=T.reshape(batch + (3, 3, 3)), views=(i + 1, j + 1, k + 1),
+                      epipoles={key: e.reshape(batch + (3,)) for key, e in epipoles.items()},
+                      fundamentals={key: f.reshape(batch + (3, 3)) for key, f in F.items()},
+                      coincident=coincident.reshape(batch + (3,)),
+                      collinear=collinear.reshape(batch), condition=cond.reshape(batch + (3,)))
 
 
 def validate_tensor(T: Any, name: str = "tensor") -> Array:

@@ -374,3 +374,81 @@ def test_line_transfer_through_one_tensor_equals_loop(rng):
     np.testing.assert_allclose(batch.conditioning,
                                np.concatenate([t.conditioning for t in loop]), rtol=1e-10,
                                atol=1e-15)
+
+
+# --- three views from cameras ---------------------------------------------------------------
+
+def camera_triples(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random triples, with some collinear centres, some coincident pairs, some K[R|t]
+    cameras and magnitudes over many orders."""
+    P = rng.normal(size=(n, 3, 3, 4))
+    for i in range(0, n, 11):                         # collinear centres
+        A = rng.normal(size=(2, 4))
+        for a in range(3):
+            M, c = rng.normal(size=(3, 4)), A[0] + rng.normal() * A[1]
+            P[i, a] = M - np.outer(M @ c, c) / (c @ c)
+    for i in range(5, n, 13):                         # cameras 1 and 2 share a centre
+        P[i, 1] = rng.normal(size=(3, 3)) @ P[i, 0]
+    for i in range(3, n, 7):                          # K [R | t], f = 1000 pixels
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        P[i, 2] = np.array([[1e3, 0, 320], [0, 1e3, 240], [0, 0, 1]]) @ np.c_[R, rng.normal(
+            size=3)]
+    return P * np.exp(3 * rng.normal(size=(n, 3, 1, 1)))
+
+
+@pytest.mark.parametrize("view", (1, 2, 3))
+def test_three_views_batch_equals_loop(rng, view):
+    from tests.geometry.helpers import proportional_error
+
+    P = camera_triples(rng, 4 * N)
+    batch = trifocal_from_cameras(P, view)
+    loop = [trifocal_from_cameras(p, view) for p in P]
+    assert batch.views == loop[0].views
+    good = ~batch.coincident.any(-1)                  # else epipoles and F are noise
+    assert np.max(proportional_error(batch.tensor, np.array([x.tensor for x in loop]), 3)) < 1e-12
+    for key in batch.epipoles:
+        want = np.array([x.epipoles[key] for x in loop])
+        assert np.max(proportional_error(batch.epipoles[key][good], want[good])) < 1e-11
+    for key in batch.fundamentals:
+        want = np.array([x.fundamentals[key] for x in loop])
+        assert np.max(proportional_error(batch.fundamentals[key][good], want[good], 2)) < 1e-11
+    np.testing.assert_array_equal(batch.coincident, [x.coincident for x in loop])
+    np.testing.assert_array_equal(batch.collinear, [x.collinear for x in loop])
+    assert batch.coincident.any() and batch.collinear.any()
+    np.testing.assert_allclose(batch.condition, [x.condition for x in loop], rtol=1e-11)
+
+
+def test_camera_singular_values_equal_the_svd_or_are_flagged(rng):
+    from app.geometry.lines import centre_of_rows
+
+    P = camera_triples(rng, 2000)
+    P[0, 0] = np.c_[np.eye(3), np.zeros(3)]            # s = (1, 1, 1): equal roots, the SVD
+    P[1, 1, 2] = P[1, 1, 0] + P[1, 1, 1]               # rank 2: the SVD
+    Pb = np.ascontiguousarray(np.moveaxis(P, 0, -1))
+    minors = K.row_minors(Pb.transpose(1, 2, 0, 3))
+    C = np.ascontiguousarray(np.moveaxis(centre_of_rows(P), (0, 1, 2), (2, 1, 0)))
+    s1, s3, ok = K.camera_singular(Pb, minors, C)
+    s = np.linalg.svd(P, compute_uv=False)
+    ok = ok.T
+    assert not ok[0, 0] and not ok[1, 1] and ok.mean() > 0.95
+    np.testing.assert_allclose(s1.T[ok], s[..., 0][ok], rtol=1e-12)
+    np.testing.assert_allclose(s3.T[ok], s[..., 2][ok], rtol=1e-11)
+
+
+def test_three_views_batch_rejects_the_same_camera_as_the_loop(rng):
+    from app.geometry.errors import InvalidInputError, RankDeficientCameraError
+
+    P = rng.normal(size=(N, 3, 3, 4))
+    P[17, 2, 1] = 2 * P[17, 2, 0]
+    P[30, 0] = 0.0
+    with pytest.raises(RankDeficientCameraError) as batch:
+        trifocal_from_cameras(P)
+    with pytest.raises(RankDeficientCameraError) as one:
+        trifocal_from_cameras(P[17])
+    assert batch.value.index == (17, 2)
+    assert str(batch.value).split(" has ")[1] == str(one.value).split(" has ")[1]
+    P[17] = rng.normal(size=(3, 3, 4))
+    P[21, 1, 0, 3] = np.nan
+    with pytest.raises(InvalidInputError) as bad:
+        trifocal_from_cameras(P)
+    assert bad.value.index == (21,)
