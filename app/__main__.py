@@ -35,6 +35,10 @@ def main(argv: list[str] | None = None) -> None:
         # SIGTERM: stop accepting, let in-flight requests finish (they are bounded by the
         # request deadline), then exit.
         timeout_graceful_shutdown=int(settings.request_timeout_s) + 5,
+        # The supervisor pings each worker and kills one that does not answer in time; a
+        # worker inside a long numpy or pydantic call holds the GIL for seconds, so the grace
+        # must cover the longest computation the deadline allows.
+        timeout_worker_healthcheck=int(settings.request_timeout_s) + 5,
     )
 
 
