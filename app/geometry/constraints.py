@@ -253,30 +253,63 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = ()) -> str:
-    """Plain words for the verdict of Theorem 4 or 5 on one item of a check."""
-    families = ("rank", "epipolar", "vertical") if number == 4 else ("extended_rank",
-                                                                      "epipolar")
-    thm = check.theorem4 if number == 4 else check.theorem5
-    failing = [f"{f.replace('_', ' ')} (max {_fmt(float(check.max[f][index]))})"
-               for f in families if not bool(check.satisfied[f][index])]
+_THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
+
+
+def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
+            slices: list[bool], lines: list[bool], satisfied: bool) -> str:
+    names = " + ".join(f.replace("_", " ") for f in _THEOREM_FAMILIES[number])
     problems = []
-    rank_one = [str(n) for n in range(3) if not bool(check.slice_rank_two[index + (n,)])]
+    rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
     if rank_one:
         problems.append("T[" + "], T[".join(rank_one) + "] of rank below 2")
-    sides = [s for s, b in zip(("left", "right"), check.null_lines_rank_two[index], strict=True)
-             if not bool(b)]
+    sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
     if sides:
         problems.append(" and ".join(sides) + " null lines of rank below 2")
-    names = " + ".join(f.replace("_", " ") for f in families)
     if failing:
-        text = f"Theorem {number} ({names}): not satisfied; failing: {', '.join(failing)}"
+        text = (f"Theorem {number} ({names}): not satisfied; failing: "
+                + ", ".join(f"{f.replace('_', ' ')} (max {_fmt(m)})" for f, m in failing))
     else:
-        text = f"Theorem {number} ({names}): all equations hold within {_fmt(check.tolerance)}"
+        text = f"Theorem {number} ({names}): all equations hold within {_fmt(tolerance)}"
     if problems:
         text += ("; hypotheses fail (" + "; ".join(problems) + ")"
-                 + (", so the theorem does not certify this tensor" if bool(thm.satisfied[index])
-                    else ""))
-    elif bool(thm.satisfied[index]):
+                 + (", so the theorem does not certify this tensor" if satisfied else ""))
+    elif satisfied:
         text += "; hypotheses hold (each T[n] and each triple of null lines of rank 2): trifocal"
     return text
+
+
+def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = ()) -> str:
+    """Plain words for the verdict of Theorem 4 or 5 on one item of a check."""
+    thm = check.theorem4 if number == 4 else check.theorem5
+    failing = [(f, float(check.max[f][index])) for f in _THEOREM_FAMILIES[number]
+               if not bool(check.satisfied[f][index])]
+    return _detail(number, check.tolerance, failing,
+                   [bool(x) for x in check.slice_rank_two[index]],
+                   [bool(x) for x in check.null_lines_rank_two[index]],
+                   bool(thm.satisfied[index]))
+
+
+def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
+    """theorem_detail for every item of a check, in order (flattened batch). Items with the
+    same verdicts and no failing family share one string, so a batch of trifocal tensors
+    costs one formatting."""
+    thm = check.theorem4 if number == 4 else check.theorem5
+    families = _THEOREM_FAMILIES[number]
+    ok = {f: np.asarray(check.satisfied[f]).reshape(-1).tolist() for f in families}
+    mx = {f: np.asarray(check.max[f]).reshape(-1).tolist() for f in families}
+    slices = np.asarray(check.slice_rank_two).reshape(-1, 3).tolist()
+    lines = np.asarray(check.null_lines_rank_two).reshape(-1, 2).tolist()
+    satisfied = np.asarray(thm.satisfied).reshape(-1).tolist()
+    shared: dict[tuple[bool, ...], str] = {}
+    out = []
+    for i, sat in enumerate(satisfied):
+        failing = [(f, mx[f][i]) for f in families if not ok[f][i]]
+        if failing:
+            out.append(_detail(number, check.tolerance, failing, slices[i], lines[i], sat))
+            continue
+        key = (*slices[i], *lines[i], sat)
+        if key not in shared:
+            shared[key] = _detail(number, check.tolerance, [], slices[i], lines[i], sat)
+        out.append(shared[key])
+    return out

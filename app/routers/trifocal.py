@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from fastapi import APIRouter
 
 from api_schemas import (
@@ -21,10 +22,11 @@ from api_schemas import (
     TrifocalFromCamerasRequest,
 )
 from app import geometry
-from app.errors import GEOMETRY_ERRORS
+from app.errors import GEOMETRY_ERRORS, non_finite_response
+from app.geometry.constraints import theorem_details
 from app.middleware import current_deadline
 
-from . import _npy as npy
+from . import _bulk as bulk
 from ._translate import BatchLimit, diagnostics, limit_batch, nullable
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
@@ -86,14 +88,28 @@ def check(body: TensorCheckRequest) -> TensorCheckResponse:
     )
 
 
-def batch_results(r: geometry.operations.TensorCheck) -> TensorCheckBatchResponse:
-    """The JSON answer of check/batch from the core's arrays."""
+def batch_results(r: geometry.operations.TensorCheck) -> dict[str, Any] | None:
+    """The JSON answer of check/batch from the core's arrays, as plain data in the field
+    order of TensorCheckBatchResponse, or None when a number is not finite (the answer is
+    then a non_finite_result problem). Built without pydantic: at 10,000 tensors, validating
+    the model cost ten times the algebraic check it reports."""
     alg, proj = r.algebraic, r.projection
     families = list(alg.residuals)
-    maxima = {f: alg.max[f].tolist() for f in families}
-    satisfied = {f: alg.satisfied[f].tolist() for f in families}
-    is_trifocal = r.is_trifocal.tolist()
-    distance = proj.distance.tolist() if proj is not None else [None] * len(is_trifocal)
+    numbers = [alg.max[f] for f in families] + ([proj.distance] if proj is not None else [])
+    if not all(bool(np.all(np.isfinite(a))) for a in numbers):
+        return None
+    maxima = {f: alg.max[f].reshape(-1).tolist() for f in families}
+    satisfied = {f: alg.satisfied[f].reshape(-1).tolist() for f in families}
+    is_trifocal = r.is_trifocal.reshape(-1).tolist()
+    distance = (proj.distance.reshape(-1).tolist() if proj is not None
+                else [None] * len(is_trifocal))
+    theorems = []
+    for number, thm in ((4, alg.theorem4), (5, alg.theorem5)):
+        flags = [np.asarray(x).reshape(-1).tolist()
+                 for x in (thm.satisfied, thm.hypotheses_hold, thm.certified)]
+        theorems.append([{"satisfied": a, "hypotheses_hold": b, "certified": c, "detail": d}
+                         for a, b, c, d in zip(*flags, theorem_details(alg, number),
+                                               strict=True)])
     results = [
         {
             "is_trifocal": is_trifocal[i],
@@ -101,14 +117,15 @@ def batch_results(r: geometry.operations.TensorCheck) -> TensorCheckBatchRespons
             "constraints": {
                 f: {"max": maxima[f][i], "satisfied": satisfied[f][i]} for f in families
             },
-            "theorem4": _theorem(r, 4, (i,), alg.theorem4),
-            "theorem5": _theorem(r, 5, (i,), alg.theorem5),
+            "theorem4": theorems[0][i],
+            "theorem5": theorems[1][i],
         }
         for i in range(len(is_trifocal))
     ]
-    return TensorCheckBatchResponse.model_validate(
-        {"results": results, "diagnostics": diagnostics(r.diagnostics)}
-    )
+    d = r.diagnostics
+    return {"results": results, "diagnostics": {"condition_numbers": d.condition,
+                                                "degeneracies": d.degeneracies,
+                                                "warnings": d.warnings}}
 
 
 def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
@@ -116,21 +133,23 @@ def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
                                   deadline=current_deadline(), name="tensors")
 
 
-def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> TensorCheckBatchResponse:
+def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
     """The verdicts of /v1/trifocal/check for each tensor, without residuals or nearest
     tensors; results keep the order of `tensors`.
 
     Also takes and gives `application/x-npy` (see the request and response content types):
     a float64 array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
     limit_batch(limit, tensors=body.tensors)
-    return batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
+    results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
+    return non_finite_response() if results is None else results
 
 
 # Registered by hand: the route class that also speaks application/x-npy is not a keyword of
 # the decorators.
 router.add_api_route("/check/batch", check_batch, methods=["POST"],
-                     route_class_override=npy.CheckBatchRoute,
-                     openapi_extra=npy.CHECK_BATCH_OPENAPI)
+                     response_model=TensorCheckBatchResponse,
+                     route_class_override=bulk.CheckBatchRoute,
+                     openapi_extra=bulk.CHECK_BATCH_OPENAPI)
 
 
 @router.post("/decompose")

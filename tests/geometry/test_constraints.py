@@ -210,3 +210,17 @@ def test_tensors_of_every_view_are_trifocal(rng):
     for view in (1, 2, 3):
         r = check_tensors(trifocal_from_cameras(P, view).tensor)
         assert np.all(r.is_trifocal)
+
+
+def test_batched_theorem_details_equal_one_by_one(rng):
+    from app.geometry.constraints import check_algebraic, theorem_detail, theorem_details
+    from app.geometry.trifocal import canonical_tensor
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    X[:, 1] = e21                                   # rank-1 slice: hypotheses fail
+    T = np.concatenate([genuine(rng, 3), unit(rng.normal(size=(3, 3, 3, 3))),
+                        unit(canonical_tensor(X, e21, Y, e31))[None], CORRECTED_PROP27[None]])
+    check = check_algebraic(unit(T))
+    for number in (4, 5):
+        assert theorem_details(check, number) == [theorem_detail(check, number, (i,))
+                                                  for i in range(len(T))]

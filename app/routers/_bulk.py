@@ -14,6 +14,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 import numpy as np
+import orjson
 from fastapi import Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
@@ -21,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from api_schemas import TensorCheckBatchRequest
-from app.errors import RequestLimitError, problem_response
+from app.errors import RequestLimitError, non_finite_response, problem_response
 
 NPY = "application/x-npy"
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -107,7 +108,13 @@ def encode_results(r: Any) -> bytes:
 
 
 class CheckBatchRoute(APIRoute):
-    """check/batch as usual for JSON; .npy bodies and ``Accept: application/x-npy`` here."""
+    """check/batch: JSON and .npy bodies, JSON and .npy answers.
+
+    The JSON body is validated straight from its bytes (pydantic's parser, with the same
+    errors as FastAPI's) and the answer written by orjson from the core's arrays: for 10,000
+    tensors FastAPI's own path (json.loads, then the response model) cost more than the
+    check itself. Bodies that are neither JSON nor .npy, and empty ones, go to FastAPI's
+    handling, which answers them as on every other route."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         json_handler = super().get_route_handler()
@@ -121,13 +128,14 @@ class CheckBatchRoute(APIRoute):
                     [{**e, "loc": ("query", *e["loc"])} for e in exc.errors()]) from None
             media = _media(request.headers.get("content-type"))
             npy_body = media == NPY
-            if not npy_body and (not _wants_npy(request) or not _is_json(media)):
-                # JSON in and out, or a body that is neither: FastAPI's own handling (415).
+            raw = await request.body()
+            if not npy_body and (not _is_json(media) or raw.lstrip()[:1] != b"{"):
+                # Neither JSON nor .npy (415), no body, not an object, a byte-order mark or
+                # UTF-16: FastAPI's own handling, as on every other route.
                 return await json_handler(request)
             from .trifocal import batch_results, run_check_batch
 
             limit: int = request.app.state.settings.max_batch_items
-            raw = await request.body()
             if npy_body:
                 try:
                     tensors: Any = parse_tensors(raw, limit)
@@ -149,7 +157,10 @@ class CheckBatchRoute(APIRoute):
             if _wants_npy(request):
                 return Response(await run_in_threadpool(encode_results, result),
                                 media_type=NPY)
-            return Response(batch_results(result).model_dump_json(), media_type="application/json")
+            answer = await run_in_threadpool(batch_results, result)
+            if answer is None:
+                return non_finite_response()
+            return Response(orjson.dumps(answer), media_type="application/json")
 
         return handler
 
