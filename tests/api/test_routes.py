@@ -17,14 +17,14 @@ RESPONSE_MODELS: dict[str, type[Any]] = {
     "/v1/lines/join": s.LineResponse,
     "/v1/lines/meet": s.LineResponse,
     "/v1/lines/inner": s.LineInnerResponse,
-    "/v1/fundamental/from-cameras": s.FundamentalFromCamerasResponse,
-    "/v1/trifocal/from-cameras": s.TrifocalFromCamerasResponse,
+    "/v1/fundamental/from-cameras": s.FundamentalMatrixFromCamerasResponse,
+    "/v1/trifocal/from-cameras": s.TensorFromCamerasResponse,
     "/v1/trifocal/check": s.TensorCheckResponse,
     "/v1/trifocal/check/batch": s.TensorCheckBatchResponse,
     "/v1/trifocal/decompose": s.TensorDecomposeResponse,
     "/v1/trifocal/transfer/lines": s.LineTransferResponse,
     "/v1/trifocal/transfer/points": s.PointTransferResponse,
-    "/v1/epipolar/transfer": s.EpipolarTransferResponse,
+    "/v1/epipolar/transfer": s.EpipolarPointTransferResponse,
 }
 
 
