@@ -9,22 +9,23 @@ two layouts; callers walk a batch block by block so that the temporaries stay in
 keep their trailing-axis code for batches of fewer than SMALL items (there fewer numpy calls
 matter more than long loops).
 
-A block of tensors is held as X[u, v, n, b] = T_b[n][u][v]: each slice T[n] is then a 3x3
-matrix whose entries X[u, v] are contiguous runs of 3 B numbers (slice-major), and a stack of
-3x3 matrices in general is an array A[i, j, L] with the batch L last.
+A block of tensors is held as X[n, u, v, b] = T_b[n][u][v]; ``slices`` views it as the 3x3
+matrices A[u, v, n, b] of the slices; a stack of 3x3 matrices in general is an array
+A[i, j, ...] with the batch last.
 
 Null vectors of 3x3 matrices are read off the cofactor matrix where that is as accurate as
 LAPACK (the results equal ``np.linalg.svd``'s to rounding), and flagged for the SVD where it is
 not. For A = U S V^T, cof(A) = det(A) A^-T = U diag(s2 s3, s1 s3, s1 s2) V^T up to the signs of
 the columns: its rows, the cross products of pairs of rows of A, are right null vectors of A
-when A has rank 2, and its columns (cross products of columns) left null vectors. The row of
-largest norm is off v3 by an angle below about sqrt(3) rho, rho = s3 / s2, and each power step
-with cof^T cof multiplies that error by rho^2; a block takes the fewest steps that bring
-sqrt(3) rho^(2k+1) below STEP_TARGET for all its items. The singular values come from
-invariants: s1 s2 s3 = |det A|, s1^2 + s2^2 + s3^2 = |A|_F^2, and
-(s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = |cof A|_F^2, and s1^2 - s2^2 from A^T A restricted to the
-plane orthogonal to v3. An item with rho > RHO_MAX, or with s2 / s1 below a separation (where
-the cofactors lose relative accuracy), is flagged (``ok`` False).
+when A has rank 2, and its columns (cross products of columns) left null vectors. The column of
+largest norm is off u3 by an angle below about sqrt(3) rho, rho = s3 / s2; v = cof^T u / |.|
+is off v3 by sqrt(3) rho^2, u = cof v / |.| off u3 by sqrt(3) rho^3, and so on: every item
+takes these two half power steps, and the few whose bound sqrt(3) rho^h exceeds STEP_TARGET
+take more. rho is bounded from invariants: s1 s2 s3 = |det A|, s1^2 + s2^2 + s3^2 = |A|_F^2,
+(s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = |cof A|_F^2 (singular values follow the same way, with
+s1^2 - s2^2 from A^T A restricted to the plane orthogonal to v3). An item with rho > RHO_MAX,
+or with s2 / s1 below a separation (where the cofactors lose relative accuracy), is flagged
+(``ok`` False) and its caller takes the SVD's.
 """
 
 from __future__ import annotations
@@ -36,14 +37,14 @@ import numpy as np
 from ._arrays import Array
 
 # Items per block. Larger blocks mean fewer numpy calls per item; the tables of the degree-six
-# residuals (81 numbers per item each) are built TABLE_BLOCK items at a time, to stay in a
+# residuals (54 numbers per item each) are built TABLE_BLOCK items at a time, to stay in a
 # 2 MB L2 cache.
 CHUNK = 8192
 TABLE_BLOCK = 1024
 # Batches of fewer items than this keep the trailing-axis code.
 SMALL = 24
 
-# Power steps are taken until sqrt(3) rho ** (2 k + 1) <= STEP_TARGET for every item.
+# Half power steps are taken until sqrt(3) rho ** h <= STEP_TARGET for every item.
 STEP_TARGET = 1e-16
 # Flagged for the SVD: s3 / s2 above RHO_MAX, or s2 / s1 below the separation.
 RHO_MAX = 1e-2
@@ -315,9 +316,8 @@ def _q_family(E: Array) -> Array:
 
 def _pair_table(V: Array, Wx: Array) -> Array:
     """E[k, s, t, m] = sum_c V[s, t, c] W[s + 1 + k, m, c] (indices of W mod 3), (54, B),
-    for V (3, 3, 3, B) and Wx = W with its first two slices repeated (5, 3, 3, B): the dot
-    products between different slices only (one einsum over a strided view)."""
-    V, Wx = np.ascontiguousarray(V), np.ascontiguousarray(Wx)
+    for contiguous V (3, 3, 3, B) and Wx = W with its first two slices repeated (5, 3, 3, B):
+    the dot products between different slices only (one einsum over a strided view)."""
     st = Wx.strides
     pairs = np.lib.stride_tricks.as_strided(Wx[1:], shape=(2, 3) + Wx.shape[1:],
                                             strides=(st[0], st[0]) + st[1:], writeable=False)
@@ -329,6 +329,27 @@ def _extended(W: Array) -> Array:
     """W (3, 3, 3, B) with its first two slices repeated, (5, 3, 3, B)."""
     out: Array = np.concatenate([W, W[:2]])
     return out
+
+
+def _tables_block(X: Array, cofS: Array, res: Array) -> None:
+    """The degree-six residuals and the l_a^2 l_b coefficients of a few items, from the three
+    pair tables; every operand is made contiguous once, in the layout its table wants:
+    column family V[s][t] = T[s, t, :] with the rows of cofS; row family V[s][t] = T[s, :, t]
+    with the columns of cofS; vertical V[s][t] = T[:, s, t] with the columns of cof(U[u]),
+    U[u][n][v] = T[n, u, v] = Xt[n, v, u] (cofU[u, j, i] = cof(U[u])[i, j])."""
+    Xt = np.ascontiguousarray(X.transpose(0, 2, 1, 3))
+    E = _pair_table(np.ascontiguousarray(X), _extended(cofS))
+    res[21:30] = _q_family(E)
+    tr = np.take(E, _TRACE, axis=0)
+    np.add(tr[0], tr[1], out=res[33:39])
+    res[33:39] += tr[2]
+    E = _pair_table(Xt, _extended(cofS.transpose(0, 2, 1, 3)))
+    res[12:21] = _q_family(E)
+    cofU = np.empty((5,) + X.shape[1:])
+    cofactors(Xt, out=cofU[:3].transpose(2, 1, 0, 3))
+    cofU[3:] = cofU[:2]
+    E = _pair_table(np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU)
+    res[3:12] = _q_family(E)
 
 
 def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Array:
@@ -345,26 +366,9 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
     """
     b = X.shape[3]
     res: Array = np.empty((40, b)) if out is None else out
-    # the operands of the three pair tables, as contiguous (3, 3, 3, B) arrays:
-    # column family V[s][t] = T[s, t, :] with cofS rows; row family V[s][t] = T[s, :, t] with
-    # cofS columns; vertical V[s][t] = T[:, s, t] with the columns of cof(U[u]),
-    # U[u][n][v] = T[n, u, v] = Xt[n, v, u] (cofU[u, j, i] = cof(U[u])[i, j])
-    Xt = np.ascontiguousarray(X.transpose(0, 2, 1, 3))
-    cofU = np.empty((5,) + X.shape[1:])
-    cofactors(Xt, out=cofU[:3].transpose(2, 1, 0, 3))
-    cofU[3:] = cofU[:2]
-    families = ((np.ascontiguousarray(X), _extended(cofS), 21),
-                (Xt, _extended(cofS.transpose(0, 2, 1, 3)), 12),
-                (np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU, 3))
     for start in range(0, b, TABLE_BLOCK):      # 54 numbers per item per table: in blocks
-        stop = min(start + TABLE_BLOCK, b)
-        for V, Wx, row in families:
-            E = _pair_table(V[..., start:stop], Wx[..., start:stop])
-            res[row:row + 9, start:stop] = _q_family(E)
-            if row == 21:
-                tr = np.take(E, _TRACE, axis=0)
-                np.add(tr[0], tr[1], out=res[33:39, start:stop])
-                res[33:39, start:stop] += tr[2]
+        sl = slice(start, min(start + TABLE_BLOCK, b))
+        _tables_block(X[..., sl], cofS[..., sl], res[:, sl])
     np.einsum("njb,njb->nb", X[:, 0], cofS[:, 0], out=res[0:3])     # det T[n]
     res[30:33] = res[0:3]
     # l0 l1 l2: sum over a of T[a][0] . (T[b][1] x T[c][2] + T[c][1] x T[b][2]), (b, c) the

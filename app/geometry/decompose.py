@@ -50,16 +50,35 @@ class NullLines:
         self._source = source
         self._fallback: Array | None = None        # items handed to LAPACK (block path)
         self._svd: tuple[Array, Array, Array] | None = None
+        self._blocks: list[tuple[int, Array, Array]] = []   # lines of each block, until used
+        self._batch: tuple[int, ...] = ()
         if source is None and rank_one is None and singular is not None:
             self._rank_one = singular[..., 1] <= RANK_ONE_TOL * singular[..., 0]
 
     # --- the null lines and rank_one ---------------------------------------------------
     def _lines(self) -> tuple[Array, Array, Array]:
-        if self._left is None:
+        if self._rank_one is None:
             self.run()
+        if self._left is None:
+            self._assemble()
         assert self._left is not None and self._right is not None
         assert self._rank_one is not None
         return self._left, self._right, self._rank_one
+
+    def _assemble(self) -> None:
+        """The (..., 3, 3) arrays of null lines from the blocks ``run`` kept."""
+        m = math.prod(self._batch)
+        left, right = np.empty((m, 3, 3)), np.empty((m, 3, 3))
+        for start, Lb, Rb in self._blocks:
+            # [component, n, b] -> rows n of (b, 3, 3)
+            _k.from_cm(left, start, Lb.transpose(1, 0, 2))
+            _k.from_cm(right, start, Rb.transpose(1, 0, 2))
+        if self._svd is not None:
+            u, _, vt = self._svd
+            left[self._fallback], right[self._fallback] = u[..., :, :, 2], vt[..., :, 2, :]
+        self._blocks = []
+        shape = self._batch + (3, 3)
+        self._left, self._right = left.reshape(shape), right.reshape(shape)
 
     @property
     def left(self) -> Array:
@@ -75,11 +94,12 @@ class NullLines:
 
     def pending_for(self, T: Array) -> bool:
         """True when these null lines are still to be computed, from that very array T."""
-        return self._left is None and self._source is T
+        return self._rank_one is None and self._source is T
 
     def fallback(self) -> Array:
         """Flat indices of the items whose null lines came from np.linalg.svd."""
-        self._lines()
+        if self._rank_one is None:
+            self.run()
         return np.zeros(0, dtype=np.intp) if self._fallback is None else self._fallback
 
     def run(self, each: BlockFn | None = None) -> None:
@@ -87,29 +107,25 @@ class NullLines:
         it receives for the fallback items are replaced afterwards by the SVD's."""
         assert self._source is not None
         T = np.asarray(self._source, dtype=np.float64)
-        batch = T.shape[:-3]
+        self._batch = batch = T.shape[:-3]
         flat = T.reshape((-1, 3, 3, 3))
         m = flat.shape[0]
-        left, right = np.empty((m, 3, 3)), np.empty((m, 3, 3))
         ok = np.empty(m, dtype=bool)
+        blocks = []
         for start, stop in _k.chunks(m):
             X = _k.tensors_block(flat, start, stop)
             cof = _k.slice_cofactors(X)
             nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
-            # [component, n, b] -> rows n of (b, 3, 3)
-            _k.from_cm(left, start, nulls.left.transpose(1, 0, 2))
-            _k.from_cm(right, start, nulls.right.transpose(1, 0, 2))
             ok[start:stop] = np.all(nulls.ok, axis=0)
+            blocks.append((start, nulls.left, nulls.right))
             if each is not None:
                 each(start, stop, X, cof, nulls.left, nulls.right)
         fallback = np.flatnonzero(~ok)
         rank_one = np.zeros((m, 3), dtype=bool)
         if fallback.size:
-            u, s, vt = self._svd = np.linalg.svd(flat[fallback])
-            left[fallback], right[fallback] = u[..., :, :, 2], vt[..., :, 2, :]
+            _, s, _ = self._svd = np.linalg.svd(flat[fallback])
             rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
-        self._fallback = fallback
-        self._left, self._right = left.reshape(batch + (3, 3)), right.reshape(batch + (3, 3))
+        self._fallback, self._blocks = fallback, blocks
         self._rank_one = rank_one.reshape(batch + (3,))
 
     # --- what the checks do not need ---------------------------------------------------

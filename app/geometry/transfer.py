@@ -125,47 +125,49 @@ def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | No
 
 
 # Items per block in the one-tensor transfers (a few vectors of 3 numbers each).
-_BLOCK = 4096
+_BLOCK = 16384
 
 
 def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,
                        tol: float) -> tuple[Array, Array, Array, Array]:
     """transfer_points for one tensor T (3, 3, 3) and points (M, 3), block by block with the
-    components first: the epipolar line F m_i (F[:, n] = e21 x T[n] e31), the scale
-    |sum_n m_i[n] T[n]|_F = sqrt(m_i^T G m_i) (G the Gram matrix of the slices), and
-    m_k = T9^T (m_i (x) l_j) are small matrix products; the rest is the same arithmetic as
-    the general path. Returns values (M, 3), zero (M,), size, lsize."""
+    components first: the epipolar line e = F m_i (F[:, n] = e21 x T[n] e31), the scale
+    |sum_n m_i[n] T[n]|_F = sqrt(m_i^T G m_i) (G the Gram matrix of the slices) and
+    m_k = T9^T (m_i (x) l_j) are small matrix products. The perpendicular line and m_k are
+    computed from e and l_j unnormalised (their norms divide out), which is the same arithmetic
+    as the general path up to rounding. Returns values (M, 3), zero (M,), size, lsize."""
     m = mi.shape[0]
-    F = cross(e21, np.einsum("nuv,v->nu", T, e31)).T          # F[k, n]
-    G = np.einsum("nuv,muv->nm", T, T)
+    FG = np.concatenate([cross(e21, np.einsum("nuv,v->nu", T, e31)).T,      # F[k, n]
+                         np.einsum("nuv,muv->nm", T, T)])                   # G
     T9 = np.ascontiguousarray(T.reshape((9, 3)).T)            # T9[v, 3 n + u]
     values, size, lsize = np.empty((m, 3)), np.empty(m), np.empty(m)
     for start, stop in _k.chunks(m, _BLOCK):
         x = _k.to_cm(mi, start, stop, (3,))
         y = _k.to_cm(mj, start, stop, (3,))
-        epi = F @ x
-        scale = np.maximum(np.sqrt(_k.dot0(x, G @ x)), 1e-300)
-        en = np.sqrt(_k.dot0(epi, epi))
-        lsize[start:stop] = en / scale
-        l0, l1 = epi[0] / np.where(en > 0, en, 1.0), epi[1] / np.where(en > 0, en, 1.0)
-        # perpendicular_through(m_j, unit(epiline)), with its fallback where it is needed
-        lj = np.empty(x.shape)
-        np.multiply(y[2], l1, out=lj[0])
-        np.negative(lj[0], out=lj[0])
-        np.multiply(y[2], l0, out=lj[1])
-        np.multiply(y[0], l1, out=lj[2])
-        lj[2] -= y[1] * l0
-        nf = np.sqrt(_k.dot0(lj, lj))
-        use = nf > 1e-12 * np.sqrt(l0 * l0 + l1 * l1)
+        ez = FG @ x
+        e, z = ez[:3], ez[3:]
+        scale = np.maximum(np.sqrt(_k.dot0(x, z)), 1e-300)
+        n01 = e[0] * e[0] + e[1] * e[1]
+        lsize[start:stop] = np.sqrt(n01 + e[2] * e[2]) / scale
+        # perpendicular_through(m_j, e): m_j x (e0, e1, 0), or m_j x (-e1, e0, 0) where the
+        # first vanishes (relative to the normal, as there)
+        f = np.empty(x.shape)
+        np.multiply(y[2], e[1], out=f[0])
+        np.negative(f[0], out=f[0])
+        np.multiply(y[2], e[0], out=f[1])
+        np.multiply(y[0], e[1], out=f[2])
+        f[2] -= y[1] * e[0]
+        nf2 = _k.dot0(f, f)
+        use = nf2 > 1e-24 * n01
         if not bool(np.all(use)):
-            second = np.stack([-y[2] * l0, -y[2] * l1, y[0] * l0 + y[1] * l1])
-            lj = np.where(use, lj, second)
-            nf = np.where(use, nf, np.sqrt(_k.dot0(second, second)))
-        lj /= np.where(nf > 0, nf, 1.0)
-        mk = T9 @ (x[:, None] * lj[None, :]).reshape((9, -1))
-        nk = np.sqrt(_k.dot0(mk, mk))
-        size[start:stop] = nk / scale
-        _k.from_cm(values, start, mk / np.where(nk > 0, nk, 1.0))
+            second = np.stack([-y[2] * e[0], -y[2] * e[1], y[0] * e[0] + y[1] * e[1]])
+            f = np.where(use, f, second)
+            nf2 = np.where(use, nf2, _k.dot0(second, second))
+        mk = T9 @ (x[:, None] * f[None, :]).reshape((9, -1))  # m_k |f|
+        nk2 = _k.dot0(mk, mk)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            size[start:stop] = np.where(nf2 > 0, np.sqrt(nk2 / nf2), 0.0) / scale
+            _k.from_cm(values, start, mk / np.where(nk2 > 0, np.sqrt(nk2), 1.0))
     zero = (size <= tol) | (lsize <= tol)
     values[zero] = 0.0
     return values, zero, size, lsize

@@ -452,3 +452,45 @@ def test_three_views_batch_rejects_the_same_camera_as_the_loop(rng):
     with pytest.raises(InvalidInputError) as bad:
         trifocal_from_cameras(P)
     assert bad.value.index == (21,)
+
+
+# --- null lines computed on first use -------------------------------------------------------
+
+def test_null_lines_pending_then_fused_equal_plain(rng):
+    from app.geometry.decompose import NullLines, decompose
+
+    T = tensors(rng, N, 1e-7)
+    T[4] = rank_one_slice(rng)
+    fused = null_lines(T)
+    assert fused.pending_for(T)
+    check = C.check_algebraic(T, nl=fused)                # computes the lines in its pass
+    assert not fused.pending_for(T)
+    plain = null_lines(T.copy())
+    np.testing.assert_array_equal(fused.left, plain.left)
+    np.testing.assert_array_equal(fused.right, plain.right)
+    np.testing.assert_array_equal(fused.rank_one, plain.rank_one)
+    np.testing.assert_array_equal(fused.singular, plain.singular)
+    again = C.check_algebraic(T, nl=plain)                # lines given: a second pass
+    for f in C.FAMILIES:
+        np.testing.assert_array_equal(check.residuals[f], again.residuals[f])
+    a, b = decompose(T), decompose(T.copy())
+    np.testing.assert_array_equal(a.e21, b.e21)
+    # the keyword constructor of the trailing-axis path still works
+    svd = _null_lines_svd(T[:3])
+    copy = NullLines(left=svd.left, right=svd.right, left2=svd.left2, right2=svd.right2,
+                     singular=svd.singular, rank_one=svd.rank_one)
+    np.testing.assert_array_equal(copy.rank_one, svd.rank_one)
+    assert np.array_equal(copy.slice_rank_two(1e-6),
+                          svd.singular[..., 1] > 1e-6 * svd.singular[..., 0])
+
+
+def test_check_tensors_with_distance_reuses_the_null_lines(rng):
+    from app.geometry import check_tensors
+
+    T = tensors(rng, N, 1e-6)
+    batch = check_tensors(T)
+    for i in range(0, N, 9):
+        one = check_tensors(T[i])
+        np.testing.assert_allclose(batch.projection.distance[i], one.projection.distance,
+                                   rtol=1e-6, atol=1e-12)
+        assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
