@@ -113,11 +113,11 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
     C = optical_centre(P)                                      # (..., 3, 4)
     # e_ab = P_a C_b for every ordered pair at once; F_ab = rays_b W rays_a^T (eq. 15)
-    images = np.einsum("...aij,...bj->...abi", P, C)
-    epipoles = {key: unit(images[..., int(key[0]) - 1, int(key[1]) - 1, :])
-                for key in EPIPOLE_KEYS}
-    fundamentals = {key: unit(RW[..., int(key[1]) - 1, :, :]
-                              @ np.swapaxes(rays[..., int(key[0]) - 1, :, :], -1, -2), 2)
+    # (one unit() over all pairs: on a single triple each numpy call costs more than its work)
+    images = unit(np.einsum("...aij,...bj->...abi", P, C))
+    epipoles = {key: images[..., int(key[0]) - 1, int(key[1]) - 1, :] for key in EPIPOLE_KEYS}
+    Fs = unit(np.einsum("...bua,...cva->...cbuv", RW, rays), 2)   # [a, b]: F_ab
+    fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
                     for key in FUNDAMENTAL_KEYS}
     return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
                       fundamentals=fundamentals, coincident=pairs_coincide(C),
