@@ -29,7 +29,7 @@ from .trifocal import (
     validate_tensor,
     validate_vectors,
 )
-from .two_view import centres_coincide, epipoles_from_cameras, fundamental_from_cameras
+from .two_view import fundamental_from_cameras, points_coincide
 
 PAIR_NAMES = ("(1, 2)", "(1, 3)", "(2, 3)")
 
@@ -145,20 +145,22 @@ class TwoViews:
 
 def two_views(cameras: Any) -> TwoViews:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14) of two cameras (2, 3, 4)."""
-    P = cam.validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras")
-    P1, P2 = P[..., 0, :, :], P[..., 1, :, :]
-    if bool(np.any(centres_coincide(P1, P2))):
+    P, s = cam.validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
+                                with_singular_values=True)
+    C = optical_centre(P)                                    # both centres at once
+    if bool(np.any(points_coincide(C[..., 0, :], C[..., 1, :]))):
         raise DegenerateConfigurationError(
             "the optical centres of the two cameras coincide: F vanishes and there are no "
             "epipoles", code="coincident_centres", field="cameras")
-    e12, e21 = epipoles_from_cameras(P1, P2)
-    F = unit(fundamental_from_cameras(P1, P2), 2)
-    k = cam.condition_number(P)
+    # e_12 = P_1 C_2 and e_21 = P_2 C_1 (Prop. 14), normalised together
+    e = unit(np.einsum("...aij,...aj->...ai", P, C[..., ::-1, :]))
+    F = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 1, :, :]), 2)
+    k = s[..., 0] / s[..., 2]
     d = Diagnostics(condition={"camera_1": float(k[0]), "camera_2": float(k[1])})
-    if bool(cam.is_affine(P1)) and bool(cam.is_affine(P2)):
+    if bool(np.all(cam.is_affine(P))):
         d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
                           "2x2 block)")
-    return TwoViews(F=F, e12=unit(e12), e21=unit(e21), diagnostics=d)
+    return TwoViews(F=F, e12=e[..., 0, :], e21=e[..., 1, :], diagnostics=d)
 
 
 # --- three cameras --------------------------------------------------------------------------
