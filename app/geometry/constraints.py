@@ -88,10 +88,18 @@ _Q_INDEX = tuple(np.concatenate(parts) for parts in zip(*(_q_indices(a) for a in
                                                          strict=True))
 
 
+# Q = d(l1,l3,l4) d(l1,l2,l4) - d(l2,l3,l4) d(l1,l2,l3): the entries of T that make the
+# columns of each of the four 3x3 matrices, for all 27 expressions, as one gather
+# [det, expression, row, column].
+_Q_MATRICES = np.transpose(np.stack(_Q_INDEX)[[[0, 2, 3], [0, 1, 3], [1, 2, 3], [0, 1, 2]]],
+                           (0, 2, 3, 1))
+
+
 def _degree_six(T: Array) -> Array:
-    """The vertical, row and column residuals, (..., 27), in that order."""
-    flat = T.reshape(T.shape[:-3] + (27,))
-    return q_expression(*(flat[..., i] for i in _Q_INDEX))
+    """The vertical, row and column residuals, (..., 27), in that order (eqs. 24-27)."""
+    d = det3(T.reshape(T.shape[:-3] + (27,))[..., _Q_MATRICES])
+    out: Array = d[..., 0, :] * d[..., 1, :] - d[..., 2, :] * d[..., 3, :]
+    return out
 
 
 def vertical_residuals(T: Array) -> Array:
