@@ -81,10 +81,11 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     non-finite entry, a zero item, magnitudes near the ends of the exponent range) takes the
     careful path, which also raises the errors.
     """
-    a = np.asarray(x, dtype=np.float64) if isinstance(x, np.ndarray) else None
+    if not isinstance(x, np.ndarray) or x.size < _FAST_ITEMS * math.prod(core):
+        return unit(condition(as_array(x, core, name), len(core), name), len(core))
+    a = np.asarray(x, dtype=np.float64)
     k = math.prod(core)
-    if (a is not None and a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core
-            and a.size >= _FAST_ITEMS * k):
+    if a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core:
         flat = a.reshape((-1, k))
         n2 = np.einsum("ij,ij->i", flat, flat)
         if bool(np.all((n2 > 1e-280) & (n2 < 1e280))):   # False for NaN and inf too

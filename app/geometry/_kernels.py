@@ -125,7 +125,7 @@ def det0(a: Array, b: Array, c: Array) -> Array:
 
 def unit0(v: Array) -> Array:
     """v / |v| over the first axis; zero vectors stay zero."""
-    n = np.sqrt(dot0(v, v))
+    n = np.sqrt(np.einsum("i...,i...->...", v, v))
     out: Array = v / np.where(n > 0, n, 1.0)
     return out
 
@@ -146,10 +146,12 @@ def cofactors(A: Array, out: Array | None = None) -> Array:
 
 
 def _largest(v0: Array, v1: Array, v2: Array, n0: Array, n1: Array, n2: Array) -> Array:
-    """Of three (3, ...) vectors with squared norms n0, n1, n2, the largest one."""
-    take = n1 > n0
-    v = np.where(take, v1, v0)
-    out: Array = np.where(n2 > np.maximum(n0, n1), v2, v)
+    """Of three (3, ...) vectors with squared norms n0, n1, n2, the largest one (selected by
+    multiplying with 0 and 1, which is exact and faster than np.where here)."""
+    t1 = n1 > n0
+    t2 = (n2 > np.maximum(n0, n1)).astype(np.float64)
+    t1f = t1.astype(np.float64)
+    out: Array = (v0 * (1.0 - t1f) + v1 * t1f) * (1.0 - t2) + v2 * t2
     return out
 
 

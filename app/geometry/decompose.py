@@ -38,32 +38,54 @@ class NullLines:
     Over large batches (``source`` given) nothing is computed until first use, so that the
     algebraic check and the decomposition can compute the null lines in the same pass over
     the batch as their own work (``pending_for`` and ``run``); left2, right2 and singular,
-    which they do not need, are computed only if asked for.
+    which they do not need, are computed only if asked for. The fields are plain attributes
+    once known (``__getattr__`` runs only for one not yet computed).
     """
+
+    left: Array
+    right: Array
+    left2: Array
+    right2: Array
+    singular: Array
+    rank_one: Array
 
     def __init__(self, left: Array | None = None, right: Array | None = None,
                  left2: Array | None = None, right2: Array | None = None,
                  singular: Array | None = None, rank_one: Array | None = None, *,
                  source: Array | None = None) -> None:
-        self._left, self._right, self._rank_one = left, right, rank_one
-        self._left2, self._right2, self._singular = left2, right2, singular
         self._source = source
         self._fallback: Array | None = None        # items handed to LAPACK (block path)
         self._svd: tuple[Array, Array, Array] | None = None
         self._blocks: list[tuple[int, Array, Array]] = []   # lines of each block, until used
         self._batch: tuple[int, ...] = ()
-        if source is None and rank_one is None and singular is not None:
-            self._rank_one = singular[..., 1] <= RANK_ONE_TOL * singular[..., 0]
+        if source is None:       # the trailing-axis path: everything is known
+            if left is not None and right is not None:
+                self.left, self.right = left, right
+            if left2 is not None and right2 is not None:
+                self.left2, self.right2 = left2, right2
+            if singular is not None:
+                self.singular = singular
+                if rank_one is None:
+                    rank_one = singular[..., 1] <= RANK_ONE_TOL * singular[..., 0]
+            if rank_one is not None:
+                self.rank_one = rank_one
+
+    def __getattr__(self, name: str) -> Array:
+        if name in ("left", "right", "rank_one"):
+            self._lines()
+        elif name in ("left2", "right2", "singular"):
+            self._complete()
+        else:
+            raise AttributeError(name)
+        out: Array = self.__dict__[name]
+        return out
 
     # --- the null lines and rank_one ---------------------------------------------------
-    def _lines(self) -> tuple[Array, Array, Array]:
-        if self._rank_one is None:
+    def _lines(self) -> None:
+        if "rank_one" not in self.__dict__:
             self.run()
-        if self._left is None:
+        if "left" not in self.__dict__:
             self._assemble()
-        assert self._left is not None and self._right is not None
-        assert self._rank_one is not None
-        return self._left, self._right, self._rank_one
 
     def _assemble(self) -> None:
         """The (..., 3, 3) arrays of null lines from the blocks ``run`` kept."""
@@ -78,27 +100,15 @@ class NullLines:
             left[self._fallback], right[self._fallback] = u[..., :, :, 2], vt[..., :, 2, :]
         self._blocks = []
         shape = self._batch + (3, 3)
-        self._left, self._right = left.reshape(shape), right.reshape(shape)
-
-    @property
-    def left(self) -> Array:
-        return self._lines()[0]
-
-    @property
-    def right(self) -> Array:
-        return self._lines()[1]
-
-    @property
-    def rank_one(self) -> Array:
-        return self._lines()[2]
+        self.left, self.right = left.reshape(shape), right.reshape(shape)
 
     def pending_for(self, T: Array) -> bool:
         """True when these null lines are still to be computed, from that very array T."""
-        return self._rank_one is None and self._source is T
+        return self._source is T and "rank_one" not in self.__dict__
 
     def fallback(self) -> Array:
         """Flat indices of the items whose null lines came from np.linalg.svd."""
-        if self._rank_one is None:
+        if "rank_one" not in self.__dict__:
             self.run()
         return np.zeros(0, dtype=np.intp) if self._fallback is None else self._fallback
 
@@ -126,20 +136,13 @@ class NullLines:
             _, s, _ = self._svd = np.linalg.svd(flat[fallback])
             rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
         self._fallback, self._blocks = fallback, blocks
-        self._rank_one = rank_one.reshape(batch + (3,))
+        self.rank_one = rank_one.reshape(batch + (3,))
 
     # --- what the checks do not need ---------------------------------------------------
-    def _second(self) -> tuple[Array, Array, Array]:
-        if self._singular is None:
-            self._complete()
-        assert self._singular is not None and self._left2 is not None
-        assert self._right2 is not None
-        return self._singular, self._left2, self._right2
-
     def _complete(self) -> None:
         """Singular values and second vectors over the block path: the same blocks again,
         with the null lines already found."""
-        left, right, _ = self._lines()
+        left, right = self.left, self.right
         T = np.asarray(self._source, dtype=np.float64)
         batch = T.shape[:-3]
         flat = T.reshape((-1, 3, 3, 3))
@@ -160,25 +163,14 @@ class NullLines:
             s[self._fallback], l2[self._fallback] = sv, u[..., :, :, 1]
             r2[self._fallback] = vt[..., :, 1, :]
         shape = batch + (3, 3)
-        self._singular, self._left2, self._right2 = (s.reshape(shape), l2.reshape(shape),
-                                                     r2.reshape(shape))
-
-    @property
-    def singular(self) -> Array:
-        return self._second()[0]
-
-    @property
-    def left2(self) -> Array:
-        return self._second()[1]
-
-    @property
-    def right2(self) -> Array:
-        return self._second()[2]
+        self.singular, self.left2, self.right2 = (s.reshape(shape), l2.reshape(shape),
+                                                  r2.reshape(shape))
 
     def slice_rank_two(self, tol: float) -> Array:
         """s2 > tol * s1 for each slice, (..., 3), without the singular values where the block
         path has already shown s2 > SEPARATION * s1."""
-        if self._source is not None and self._singular is None and tol <= _k.SEPARATION:
+        if (self._source is not None and "singular" not in self.__dict__
+                and tol <= _k.SEPARATION):
             rank_one = self.rank_one
             out = np.ones(rank_one.shape, dtype=bool)
             if self._svd is not None:
@@ -245,10 +237,10 @@ def _redo(nl: NullLines, m: int, unsure: Array, fallback: Array) -> Array:
 
 def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
     """(e21, e31) from the null lines (the trailing-axis code below over small batches)."""
-    batch = np.shape(T)[:-3]
+    if not isinstance(T, np.ndarray) or T.size < 27 * _k.SMALL:
+        return _epipoles_small(T, nl)
+    batch = T.shape[:-3]
     m = math.prod(batch)
-    if m < _k.SMALL:
-        return _epipoles_small(np.asarray(T, dtype=np.float64), nl)
     e21, e31 = np.empty((m, 3)), np.empty((m, 3))
     unsure = np.zeros(m, dtype=bool)
 

@@ -74,13 +74,13 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     canonical cameras), otherwise ``epipolar_lines_of_view_i`` (1a: l_j through e_ji and l_k
     through e_ki).
     """
-    T, lj, lk = (np.asarray(x, dtype=np.float64) for x in (T, lj, lk))
+    T, lj, lk = np.asarray(T), np.asarray(lj), np.asarray(lk)
     one = _one_tensor(T, lj, lk)
     if one is not None:
         # l_i[n] = sum_{u,v} l_j[u] l_k[v] T[n, u, v]: one product with T as a 9 x 3 matrix
         T0, batch = one
-        a = np.broadcast_to(lj, batch + (3,)).reshape((-1, 3))
-        b = np.broadcast_to(lk, batch + (3,)).reshape((-1, 3))
+        a = np.broadcast_to(lj, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
+        b = np.broadcast_to(lk, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
         li = ((a[:, :, None] * b[:, None, :]).reshape((-1, 9))
               @ T0.reshape((3, 9)).T).reshape(batch + (3,))
         lj, lk = a.reshape(batch + (3,)), b.reshape(batch + (3,))
@@ -118,10 +118,10 @@ def perpendicular_through(m: Array, line: Array) -> Array:
 def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | None:
     """(T as (3, 3, 3), the batch shape) when one tensor meets at least ``_k.SMALL`` vectors:
     the case of the transfer routes, computed with a few small matrix products."""
-    if T.size != 27 or max(v.size for v in vectors) < 3 * _k.SMALL:
+    if T.size != 27 or max(vectors[0].size, vectors[1].size) < 3 * _k.SMALL:
         return None
     batch = np.broadcast_shapes(T.shape[:-3], *(v.shape[:-1] for v in vectors))
-    return T.reshape((3, 3, 3)), batch
+    return T.reshape((3, 3, 3)).astype(np.float64, copy=False), batch
 
 
 # Items per block in the one-tensor transfers (a few vectors of 3 numbers each).
@@ -180,15 +180,16 @@ def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -
     ``point_on_epipolar_line`` where m_i is the epipole e_ij (its epipolar line vanishes) or
     the chosen l_j is the epipolar line of m_i (the result vanishes).
     """
-    T, mi, mj = (np.asarray(x, dtype=np.float64) for x in (T, mi, mj))
+    T, mi, mj = np.asarray(T), np.asarray(mi), np.asarray(mj)
     e21, e31, warnings = _epipoles_and_warnings(T)
     one = _one_tensor(T, mi, mj)
     if one is not None:
         T0, batch = one
         values, zero, size, lsize = _points_one_tensor(
             T0, e21.reshape(3), e31.reshape(3),
-            np.broadcast_to(mi, batch + (3,)).reshape((-1, 3)),
-            np.broadcast_to(mj, batch + (3,)).reshape((-1, 3)), tol)
+            np.broadcast_to(mi, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False),
+            np.broadcast_to(mj, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False),
+            tol)
         codes = np.where(zero, _CODE["point_on_epipolar_line"], 0).astype(np.int8)
         return Transfer(values=values.reshape(batch + (3,)), defined=~zero.reshape(batch),
                         codes=codes.reshape(batch),
