@@ -3,7 +3,7 @@
 from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse
 from .diagnostics import Degeneracy, Diagnostics, TransferDegeneracy
-from .epipolar import EpipolarTransferRequest, EpipolarPointTransferResponse
+from .epipolar import EpipolarPointTransferResponse, EpipolarTransferRequest
 from .fundamental import (
     FundamentalEpipoles,
     FundamentalFromCamerasRequest,
@@ -39,10 +39,10 @@ from .trifocal import (
     TensorCheckSummary,
     TensorDecomposeRequest,
     TensorDecomposeResponse,
+    TensorFromCamerasResponse,
     TheoremVerdict,
     TrifocalEpipoles,
     TrifocalFromCamerasRequest,
-    TensorFromCamerasResponse,
     TrifocalFundamentals,
 )
 
