@@ -1,7 +1,9 @@
 """POST /v1/_baseline/*: validate a request model and return it unchanged.
 
 For benchmarks only: the cost of HTTP, JSON and validation without any geometry, to set
-beside the real routes with the same bodies.
+beside the real routes with the same bodies. Each echo runs as its route does (on the event
+loop for the fixed-size routes, in the thread pool for transfer), so that the comparison does
+not credit a route for how FastAPI schedules it.
 """
 
 from __future__ import annotations
@@ -20,19 +22,19 @@ router = APIRouter(prefix="/v1/_baseline", tags=["baseline"], responses=GEOMETRY
 
 
 @router.post("/echo-check")
-def echo_check(body: TensorCheckRequest) -> TensorCheckRequest:
+async def echo_check(body: TensorCheckRequest) -> TensorCheckRequest:
     """For benchmarks: the body of /v1/trifocal/check, validated and echoed."""
     return body
 
 
 @router.post("/echo-from-cameras")
-def echo_from_cameras(body: TrifocalFromCamerasRequest) -> TrifocalFromCamerasRequest:
+async def echo_from_cameras(body: TrifocalFromCamerasRequest) -> TrifocalFromCamerasRequest:
     """For benchmarks: the body of /v1/trifocal/from-cameras, validated and echoed."""
     return body
 
 
 @router.post("/echo-fundamental")
-def echo_fundamental(body: FundamentalFromCamerasRequest) -> FundamentalFromCamerasRequest:
+async def echo_fundamental(body: FundamentalFromCamerasRequest) -> FundamentalFromCamerasRequest:
     """For benchmarks: the body of /v1/fundamental/from-cameras, validated and echoed."""
     return body
 

@@ -14,7 +14,7 @@ router = APIRouter(prefix="/v1/fundamental", tags=["fundamental"], responses=GEO
 
 
 @router.post("/from-cameras")
-def from_cameras(body: FundamentalFromCamerasRequest) -> FundamentalMatrixFromCamerasResponse:
+async def from_cameras(body: FundamentalFromCamerasRequest) -> FundamentalMatrixFromCamerasResponse:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14), each with unit norm.
 
     422 `coincident_centres` when the two optical centres coincide (F vanishes).

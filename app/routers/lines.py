@@ -20,21 +20,21 @@ router = APIRouter(prefix="/v1/lines", tags=["lines"], responses=GEOMETRY_ERRORS
 
 
 @router.post("/join")
-def join(body: LineJoinRequest) -> LineResponse:
+async def join(body: LineJoinRequest) -> LineResponse:
     """The line through two points of P^3, with unit norm; 422 when they coincide."""
     r = geometry.join_points(body.a, body.b)
     return LineResponse(line=r.line.tolist(), diagnostics=diagnostics(r.diagnostics))
 
 
 @router.post("/meet")
-def meet(body: LineMeetRequest) -> LineResponse:
+async def meet(body: LineMeetRequest) -> LineResponse:
     """The line common to two planes, with unit norm; 422 when they coincide."""
     r = geometry.meet_planes(body.a, body.b)
     return LineResponse(line=r.line.tolist(), diagnostics=diagnostics(r.diagnostics))
 
 
 @router.post("/inner")
-def inner(body: LineInnerRequest) -> LineInnerResponse:
+async def inner(body: LineInnerRequest) -> LineInnerResponse:
     """The inner product [a|b] of eq. 4 on unit vectors, coplanarity and Prop. 1 for each."""
     r = geometry.inner_product(body.a, body.b)
     return LineInnerResponse.model_validate(
