@@ -212,7 +212,14 @@ class Pipeline:
                 kwargs[p] = 100_000
             else:
                 raise LookupError(f"endpoint parameter {p!r} has no in-process value")
-        return self.route.endpoint(**kwargs)
+        result = self.route.endpoint(**kwargs)
+        if inspect.iscoroutine(result):      # an async endpoint that never awaits: run it
+            try:
+                result.send(None)
+            except StopIteration as done:
+                return done.value
+            raise RuntimeError("the endpoint awaited something; run it in an event loop")
+        return result
 
     def serialise(self, result: Any) -> bytes:
         value, errors = self.response_field.validate(result, {}, loc=("response",))
