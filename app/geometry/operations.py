@@ -91,24 +91,23 @@ def _points4(x: Any, name: str) -> Array:
     return unit(condition(as_array(x, (4,), name), 1, name))
 
 
+def _line(a: Any, b: Any, combine: Any, code: str, what: str) -> LineResult:
+    A, B = _points4(a, "a"), _points4(b, "b")
+    line = combine(A, B)
+    if np.all(norm(line) <= 1e-12):
+        raise DegenerateConfigurationError(f"the {what} a and b coincide: their "
+                                           f"{combine.__name__} is not a line", code=code)
+    return LineResult(unit(line), Diagnostics(condition={"sine_of_angle": float(norm(line))}))
+
+
 def join_points(a: Any, b: Any) -> LineResult:
     """The line through two points of P^3 (section 2)."""
-    A, B = _points4(a, "a"), _points4(b, "b")
-    line = pl.join(A, B)
-    if np.all(norm(line) <= 1e-12):
-        raise DegenerateConfigurationError("the points a and b coincide: their join is not a "
-                                           "line", code="coincident_points")
-    return LineResult(unit(line), Diagnostics(condition={"sine_of_angle": float(norm(line))}))
+    return _line(a, b, pl.join, "coincident_points", "points")
 
 
 def meet_planes(a: Any, b: Any) -> LineResult:
     """The line common to two planes of P^3 (section 2)."""
-    A, B = _points4(a, "a"), _points4(b, "b")
-    line = pl.meet(A, B)
-    if np.all(norm(line) <= 1e-12):
-        raise DegenerateConfigurationError("the planes a and b coincide: their meet is not a "
-                                           "line", code="coincident_planes")
-    return LineResult(unit(line), Diagnostics(condition={"sine_of_angle": float(norm(line))}))
+    return _line(a, b, pl.meet, "coincident_planes", "planes")
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,14 @@ def nullable(values: np.ndarray, defined: np.ndarray) -> list[Any]:
                                                    strict=True)]
 
 
+def transfer_fields(r: geometry.operations.TransferResult, values: str) -> dict[str, Any]:
+    """The body of a transfer response: the vectors under ``values`` (null where undefined),
+    their degeneracy codes, and the diagnostics."""
+    t = r.transfer
+    return {values: nullable(t.values, t.defined), "degeneracies": t.degeneracies(),
+            "diagnostics": diagnostics(r.diagnostics)}
+
+
 def _batch_limit(request: Request) -> int:
     limit: int = request.app.state.settings.max_batch_items
     return limit

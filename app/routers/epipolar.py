@@ -8,7 +8,7 @@ from api_schemas import EpipolarPointTransferResponse, EpipolarTransferRequest
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
-from ._translate import BatchLimit, diagnostics, limit_batch, nullable
+from ._translate import BatchLimit, limit_batch, transfer_fields
 
 router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS)
 
@@ -19,11 +19,4 @@ def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> EpipolarPointT
     `collinear_centres` where undefined."""
     limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
     r = geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2)
-    t = r.transfer
-    return EpipolarPointTransferResponse.model_validate(
-        {
-            "points_3": nullable(t.values, t.defined),
-            "degeneracies": t.degeneracies(),
-            "diagnostics": diagnostics(r.diagnostics),
-        }
-    )
+    return EpipolarPointTransferResponse.model_validate(transfer_fields(r, "points_3"))

@@ -33,7 +33,7 @@ from app.geometry.constraints import theorem_details
 from app.middleware import current_deadline
 
 from . import _bulk as bulk
-from ._translate import BatchLimit, diagnostics, limit_batch, nullable
+from ._translate import BatchLimit, diagnostics, limit_batch, transfer_fields
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
@@ -178,14 +178,7 @@ def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> LineTransfer
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     r = geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k)
-    t = r.transfer
-    return LineTransferResponse.model_validate(
-        {
-            "lines_i": nullable(t.values, t.defined),
-            "degeneracies": t.degeneracies(),
-            "diagnostics": diagnostics(r.diagnostics),
-        }
-    )
+    return LineTransferResponse.model_validate(transfer_fields(r, "lines_i"))
 
 
 @router.post("/transfer/points")
@@ -194,11 +187,4 @@ def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> PointTrans
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
-    t = r.transfer
-    return PointTransferResponse.model_validate(
-        {
-            "points_k": nullable(t.values, t.defined),
-            "degeneracies": t.degeneracies(),
-            "diagnostics": diagnostics(r.diagnostics),
-        }
-    )
+    return PointTransferResponse.model_validate(transfer_fields(r, "points_k"))
