@@ -6,24 +6,52 @@ the request limits that depend on the settings.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import Depends, Request
+import orjson
+from fastapi import Depends, Request, Response
 
-from api_schemas import Diagnostics
 from app import geometry
-from app.errors import RequestLimitError
+from app.errors import RequestLimitError, non_finite_response
+
+_NUMPY = orjson.OPT_SERIALIZE_NUMPY
 
 
-def diagnostics(d: geometry.Diagnostics) -> Diagnostics:
-    return Diagnostics.model_validate(
-        {
-            "condition_numbers": d.condition,
-            "degeneracies": d.degeneracies,
-            "warnings": d.warnings,
-        }
-    )
+def _fallback(x: Any) -> Any:
+    # orjson writes C-contiguous float64 arrays itself; views that are not (a slice of the
+    # epipoles, a transposed block) come here.
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def diagnostics(d: geometry.Diagnostics) -> dict[str, Any]:
+    """The ``diagnostics`` object of api_schemas.Diagnostics, in its field order."""
+    return {"condition_numbers": d.condition, "degeneracies": d.degeneracies,
+            "warnings": d.warnings}
+
+
+def answer(payload: dict[str, Any], *numbers: Any,
+           condition: dict[str, float] | None = None) -> Response:
+    """A route's JSON answer, written by orjson straight from the core's arrays.
+
+    ``payload`` holds plain data and numpy arrays, keyed and ordered as the route's declared
+    response model (which the OpenAPI publishes and the tests validate every answer
+    against). ``numbers`` are the arrays and floats that go into it, and ``condition`` the
+    diagnostics' condition numbers: when one is not finite, the answer is the
+    non_finite_result problem, so that no response carries NaN or Infinity (orjson would
+    write null). Skipping the response model's construction and validation saves more than
+    the geometry of a single item costs.
+    """
+    for x in numbers:
+        if not bool(np.isfinite(x).all()):
+            return non_finite_response()
+    if condition and not all(math.isfinite(v) for v in condition.values()):
+        return non_finite_response()
+    return Response(orjson.dumps(payload, default=_fallback, option=_NUMPY),
+                    media_type="application/json")
 
 
 def nullable(values: np.ndarray, defined: np.ndarray) -> list[Any]:
@@ -39,6 +67,14 @@ def transfer_fields(r: geometry.operations.TransferResult, values: str) -> dict[
     t = r.transfer
     return {values: nullable(t.values, t.defined), "degeneracies": t.degeneracies(),
             "diagnostics": diagnostics(r.diagnostics)}
+
+
+def transfer_answer(r: geometry.operations.TransferResult, values: str) -> Response:
+    """transfer_fields as the route's answer; undefined items are null by design, so the
+    finiteness test is on the defined ones."""
+    t = r.transfer
+    return answer(transfer_fields(r, values), t.values[t.defined],
+                  condition=r.diagnostics.condition)
 
 
 def _batch_limit(request: Request) -> int:

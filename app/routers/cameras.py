@@ -2,29 +2,32 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from api_schemas import CameraAnalyzeRequest, CameraAnalyzeResponse
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
-from ._translate import diagnostics
+from ._translate import answer, diagnostics
 
 router = APIRouter(prefix="/v1/cameras", tags=["cameras"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/analyze")
-def analyze(body: CameraAnalyzeRequest) -> CameraAnalyzeResponse:
+@router.post("/analyze", response_model=CameraAnalyzeResponse)
+def analyze(body: CameraAnalyzeRequest) -> Response:
     """Optical centre, projection planes and rays, line projection matrix, affinity.
 
     Outputs are homogeneous and returned with unit norm.
     """
     r = geometry.analyze_camera(body.camera)
-    return CameraAnalyzeResponse(
-        center=r.center.tolist(),
-        planes=r.planes.tolist(),
-        rays=r.rays.tolist(),
-        line_projection=r.line_projection.tolist(),
-        is_affine=r.is_affine,
-        diagnostics=diagnostics(r.diagnostics),
+    return answer(
+        {
+            "center": r.center,
+            "planes": r.planes,
+            "rays": r.rays,
+            "line_projection": r.line_projection,
+            "is_affine": r.is_affine,
+            "diagnostics": diagnostics(r.diagnostics),
+        },
+        r.center, r.planes, r.rays, r.line_projection, condition=r.diagnostics.condition,
     )

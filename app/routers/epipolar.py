@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from api_schemas import EpipolarPointTransferResponse, EpipolarTransferRequest
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
-from ._translate import BatchLimit, limit_batch, transfer_fields
+from ._translate import BatchLimit, limit_batch, transfer_answer
 
 router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/transfer")
-def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> EpipolarPointTransferResponse:
+@router.post("/transfer", response_model=EpipolarPointTransferResponse)
+def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> Response:
     """m_3 = (F13 m_1) x (F23 m_2) per item; null with `trifocal_plane` or
     `collinear_centres` where undefined."""
     limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
     r = geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2)
-    return EpipolarPointTransferResponse.model_validate(transfer_fields(r, "points_3"))
+    return transfer_answer(r, "points_3")

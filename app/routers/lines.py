@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from api_schemas import (
     LineInnerRequest,
@@ -14,34 +14,38 @@ from api_schemas import (
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
-from ._translate import diagnostics
+from ._translate import answer, diagnostics
 
 router = APIRouter(prefix="/v1/lines", tags=["lines"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/join")
-async def join(body: LineJoinRequest) -> LineResponse:
+def _line(r: geometry.operations.LineResult) -> Response:
+    return answer({"line": r.line, "diagnostics": diagnostics(r.diagnostics)}, r.line,
+                  condition=r.diagnostics.condition)
+
+
+@router.post("/join", response_model=LineResponse)
+async def join(body: LineJoinRequest) -> Response:
     """The line through two points of P^3, with unit norm; 422 when they coincide."""
-    r = geometry.join_points(body.a, body.b)
-    return LineResponse(line=r.line.tolist(), diagnostics=diagnostics(r.diagnostics))
+    return _line(geometry.join_points(body.a, body.b))
 
 
-@router.post("/meet")
-async def meet(body: LineMeetRequest) -> LineResponse:
+@router.post("/meet", response_model=LineResponse)
+async def meet(body: LineMeetRequest) -> Response:
     """The line common to two planes, with unit norm; 422 when they coincide."""
-    r = geometry.meet_planes(body.a, body.b)
-    return LineResponse(line=r.line.tolist(), diagnostics=diagnostics(r.diagnostics))
+    return _line(geometry.meet_planes(body.a, body.b))
 
 
-@router.post("/inner")
-async def inner(body: LineInnerRequest) -> LineInnerResponse:
+@router.post("/inner", response_model=LineInnerResponse)
+async def inner(body: LineInnerRequest) -> Response:
     """The inner product [a|b] of eq. 4 on unit vectors, coplanarity and Prop. 1 for each."""
     r = geometry.inner_product(body.a, body.b)
-    return LineInnerResponse.model_validate(
+    return answer(
         {
             "value": r.value,
             "coplanar": r.coplanar,
             "is_line": {"a": r.is_line[0], "b": r.is_line[1]},
             "diagnostics": diagnostics(r.diagnostics),
-        }
+        },
+        r.value, condition=r.diagnostics.condition,
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from api_schemas import (
     LineTransferRequest,
@@ -33,27 +33,29 @@ from app.geometry.constraints import theorem_details
 from app.middleware import current_deadline
 
 from . import _bulk as bulk
-from ._translate import BatchLimit, diagnostics, limit_batch, transfer_fields
+from ._translate import BatchLimit, answer, diagnostics, limit_batch, transfer_answer
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/from-cameras")
-async def from_cameras(body: TrifocalFromCamerasRequest) -> TensorFromCamerasResponse:
+@router.post("/from-cameras", response_model=TensorFromCamerasResponse)
+async def from_cameras(body: TrifocalFromCamerasRequest) -> Response:
     """The tensor of view i (eq. 22) with the six epipoles and three F's, each unit norm.
 
     422 `coincident_centres` when two optical centres coincide.
     """
     r = geometry.three_views(body.cameras, body.view)
     v = r.views
-    return TensorFromCamerasResponse.model_validate(
+    return answer(
         {
-            "tensor": v.tensor.tolist(),
+            "tensor": v.tensor,
             "views": list(v.views),
-            "epipoles": {k: e.tolist() for k, e in v.epipoles.items()},
-            "fundamentals": {k: f.tolist() for k, f in v.fundamentals.items()},
+            "epipoles": v.epipoles,
+            "fundamentals": v.fundamentals,
             "diagnostics": diagnostics(r.diagnostics),
-        }
+        },
+        v.tensor, *v.epipoles.values(), *v.fundamentals.values(),
+        condition=r.diagnostics.condition,
     )
 
 
@@ -67,18 +69,18 @@ def _theorem(check: geometry.operations.TensorCheck, number: int, index: tuple[i
     }
 
 
-@router.post("/check")
-async def check(body: TensorCheckRequest) -> TensorCheckResponse:
+@router.post("/check", response_model=TensorCheckResponse)
+async def check(body: TensorCheckRequest) -> Response:
     """Every constraint family, Theorems 4 and 5, and the distance to the manifold with the
     nearest trifocal tensor and witness cameras."""
     r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline())
     alg, proj = r.algebraic, r.projection
     assert proj is not None  # with_distance=True
-    return TensorCheckResponse.model_validate(
+    return answer(
         {
             "constraints": {
                 family: {
-                    "residuals": alg.residuals[family].tolist(),
+                    "residuals": alg.residuals[family],
                     "max": float(alg.max[family]),
                     "satisfied": bool(alg.satisfied[family]),
                 }
@@ -87,10 +89,12 @@ async def check(body: TensorCheckRequest) -> TensorCheckResponse:
             "theorem4": _theorem(r, 4, (), alg.theorem4),
             "theorem5": _theorem(r, 5, (), alg.theorem5),
             "distance": float(proj.distance),
-            "nearest": {"tensor": proj.nearest.tolist(), "cameras": proj.cameras.tolist()},
+            "nearest": {"tensor": proj.nearest, "cameras": proj.cameras},
             "is_trifocal": bool(r.is_trifocal),
             "diagnostics": diagnostics(r.diagnostics),
-        }
+        },
+        *alg.residuals.values(), proj.distance, proj.nearest, proj.cameras,
+        condition=r.diagnostics.condition,
     )
 
 
@@ -158,33 +162,34 @@ router.add_api_route("/check/batch", check_batch, methods=["POST"],
                      openapi_extra=bulk.CHECK_BATCH_OPENAPI)
 
 
-@router.post("/decompose")
-async def decompose(body: TensorDecomposeRequest) -> TensorDecomposeResponse:
+@router.post("/decompose", response_model=TensorDecomposeResponse)
+async def decompose(body: TensorDecomposeRequest) -> Response:
     """Epipoles e_21, e_31, F_12, F_13 and canonical cameras (Props. 18-19, H&Z Alg. 15.1)."""
     r = geometry.decompose_tensor(body.tensor)
     d = r.decomposition
-    return TensorDecomposeResponse.model_validate(
+    return answer(
         {
-            "epipoles": {"21": d.e21.tolist(), "31": d.e31.tolist()},
-            "fundamentals": {"12": d.F12.tolist(), "13": d.F13.tolist()},
-            "cameras": d.cameras.tolist(),
+            "epipoles": {"21": d.e21, "31": d.e31},
+            "fundamentals": {"12": d.F12, "13": d.F13},
+            "cameras": d.cameras,
             "diagnostics": diagnostics(r.diagnostics),
-        }
+        },
+        d.e21, d.e31, d.F12, d.F13, d.cameras, condition=r.diagnostics.condition,
     )
 
 
-@router.post("/transfer/lines")
-def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> LineTransferResponse:
+@router.post("/transfer/lines", response_model=LineTransferResponse)
+def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     r = geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k)
-    return LineTransferResponse.model_validate(transfer_fields(r, "lines_i"))
+    return transfer_answer(r, "lines_i")
 
 
-@router.post("/transfer/points")
-def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> PointTransferResponse:
+@router.post("/transfer/points", response_model=PointTransferResponse)
+def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
-    return PointTransferResponse.model_validate(transfer_fields(r, "points_k"))
+    return transfer_answer(r, "points_k")

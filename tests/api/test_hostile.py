@@ -343,3 +343,21 @@ def test_unexpected_error_is_a_500_without_internals(
     assert "secret" not in r.text and "/srv" not in r.text and "Traceback" not in r.text
     assert set(got) == {"type", "title", "status", "detail", "code"}
     assert r.headers["x-content-type-options"] == "nosniff"
+
+
+@pytest.mark.parametrize("numbers, condition", [
+    ((np.array([1.0, np.inf]),), {}),
+    ((np.array([[0.5, 0.5]]).T[:, 0], np.float64(np.nan)), {}),
+    ((np.ones(3),), {"camera_1": float("inf")}),
+])
+def test_answer_refuses_what_is_not_finite(numbers: tuple[Any, ...],
+                                           condition: dict[str, float]) -> None:
+    # The routes write their answers with orjson, which would turn NaN into null: answer()
+    # checks the numbers and the condition numbers first.
+    from app.routers._translate import answer
+
+    r = answer({"x": list(numbers)}, *numbers, condition=condition)
+    assert r.status_code == 422
+    assert b"non_finite_result" in r.body
+    ok = answer({"x": np.ones((2, 3)).T, "y": np.float64(0.25)}, np.ones(3))
+    assert ok.status_code == 200 and ok.body == b'{"x":[[1.0,1.0],[1.0,1.0],[1.0,1.0]],"y":0.25}'

@@ -51,9 +51,13 @@ def test_every_route_has_a_response_model_here() -> None:
 
 @pytest.mark.parametrize("path", GEOMETRY_PATHS)
 def test_example_works_and_matches_the_response_schema(client: TestClient, path: str) -> None:
-    body = post(client, path, EXAMPLES[path])
-    RESPONSE_MODELS[path].model_validate(body)
-    assert body["diagnostics"]["degeneracies"] == []
+    r = client.post(path, json=EXAMPLES[path])
+    assert r.status_code == 200, r.text
+    model = RESPONSE_MODELS[path].model_validate_json(r.content)
+    # The routes write their answers without the model: the bytes must still be exactly the
+    # model's own serialisation (its field order, aliases, every field present).
+    assert model.model_dump_json(by_alias=True).encode() == r.content
+    assert r.json()["diagnostics"]["degeneracies"] == []
 
 
 @pytest.mark.parametrize("path", BASELINE_PATHS)
