@@ -9,8 +9,11 @@ the verdicts are the core's, as for JSON.
 
 from __future__ import annotations
 
+import gc
 import io
-from collections.abc import Callable, Coroutine
+import threading
+from collections.abc import Callable, Coroutine, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -56,6 +59,31 @@ def _is_json(media: str) -> bool:
 
 def _wants_npy(request: Request) -> bool:
     return any(_media(part) == NPY for part in request.headers.get("accept", "").split(","))
+
+
+_paused = 0
+_paused_lock = threading.Lock()
+
+
+@contextmanager
+def paused_gc() -> Iterator[None]:
+    """Hold off the cyclic garbage collector while a bulk request builds and drops its
+    objects: 10,000 tensors are some 130,000 nested lists in and 60,000 dicts out, all freed
+    by reference counting, and the collector's passes over them cost a third of the JSON
+    path (measured: 351 -> 223 ms for the algebraic check of 10,000). Counted, so that
+    overlapping requests resume it only when the last one ends."""
+    global _paused
+    with _paused_lock:
+        _paused += 1
+        if _paused == 1:
+            gc.disable()
+    try:
+        yield
+    finally:
+        with _paused_lock:
+            _paused -= 1
+            if _paused == 0:
+                gc.enable()
 
 
 class MalformedNpy(Exception):
@@ -120,6 +148,10 @@ class CheckBatchRoute(APIRoute):
         json_handler = super().get_route_handler()
 
         async def handler(request: Request) -> Response:
+            with paused_gc():
+                return await bulk(request)
+
+        async def bulk(request: Request) -> Response:
             # The query options are checked whatever the body (a JSON body's own fields win).
             try:
                 options = NpyOptions.model_validate(dict(request.query_params))
