@@ -39,6 +39,10 @@ def as_array(x: Any, core: tuple[int, ...], name: str) -> Array:
         raise InvalidInputError(
             f"{name} must have shape (..., {', '.join(map(str, core))}); got {a.shape}",
             field=name)
+    # one sum decides when it is finite (a non-finite entry makes it inf or NaN); only when it
+    # is not are the entries looked at one by one
+    if math.isfinite(np.add.reduce(a, axis=None)):
+        return a
     bad = ~np.isfinite(a)
     if bad.any():
         item = bad.reshape(a.shape[:a.ndim - len(core)] + (-1,)).any(axis=-1)
@@ -56,13 +60,16 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     entries of 1e+-300 neither overflow nor underflow in later products.
     """
     axes = tuple(range(a.ndim - ncore, a.ndim))
-    m = np.max(np.abs(a), axis=axes, keepdims=True) if a.size else np.zeros(a.shape)
-    zero = m == 0
-    if zero.any() and not allow_zero:
-        index = _index_of_first(np.asarray(zero.reshape(a.shape[:a.ndim - ncore])))
-        raise ZeroVectorError(f"{_where(name, index)} is zero, which represents no geometric "
-                              "object", field=name, index=index)
-    _, e = np.frexp(np.where(zero, 1.0, m))
+    # np.maximum.reduce is what np.max calls, without the wrapper's cost on tiny arrays
+    m = np.maximum.reduce(np.abs(a), axis=axes, keepdims=True) if a.size else np.zeros(a.shape)
+    if not allow_zero:
+        zero = m == 0
+        if zero.any():
+            index = _index_of_first(np.asarray(zero.reshape(a.shape[:a.ndim - ncore])))
+            raise ZeroVectorError(f"{_where(name, index)} is zero, which represents no "
+                                  "geometric object", field=name, index=index)
+    # a zero item gets the exponent 0 and stays zero, as with any other exponent
+    _, e = np.frexp(m)
     out: Array = np.ldexp(a, -e)
     return out
 
@@ -82,7 +89,7 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     careful path, which also raises the errors.
     """
     if not isinstance(x, np.ndarray) or x.size < _FAST_ITEMS * math.prod(core):
-        return unit(condition(as_array(x, core, name), len(core), name), len(core))
+        return _validated_unit_direct(x, core, name)
     a = np.asarray(x, dtype=np.float64)
     k = math.prod(core)
     if a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core:
@@ -94,9 +101,31 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
+def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
+    """``validated_unit`` on a few items (a request's one tensor or line): where every squared
+    norm lies far from the ends of the exponent range, ``a / |a|`` straight from the input.
+    That is the careful path's quotient bit for bit: its power-of-two scaling is exact, so it
+    scales the squares, their sum and the square root exactly and cancels in the quotient.
+    Anything else takes the careful path, which also raises the errors."""
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is not None and a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core:
+        # no square overflows below 1e140, and a NaN fails the comparison
+        if a.size and np.maximum.reduce(np.abs(a), axis=None) < 1e140:
+            n2 = np.add.reduce(a * a, axis=tuple(range(a.ndim - len(core), a.ndim)),
+                               keepdims=True)
+            if 1e-280 < np.minimum.reduce(n2, axis=None):
+                out: Array = a / np.sqrt(n2)
+                return out
+    return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
 def norm(a: Array, ncore: int = 1) -> Array:
+    # np.add.reduce is what np.sum calls, without the wrapper's cost on tiny arrays
     axes = tuple(range(a.ndim - ncore, a.ndim))
-    out: Array = np.sqrt(np.sum(a * a, axis=axes))
+    out: Array = np.sqrt(np.add.reduce(a * a, axis=axes))
     return out
 
 
