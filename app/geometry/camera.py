@@ -68,6 +68,28 @@ def optical_centre(P: Array) -> Array:
     return centre_of_rows(P)
 
 
+# C = (r (x) s) @ _CENTRE_FROM_MINORS: the signed 3x3 minors expanded along the third row r,
+# with s the join minors (01, 02, 03, 12, 13, 23) of the first two rows; r (x) s is the
+# (..., 24) outer product, index 6 col + k.
+_CENTRE_FROM_MINORS = np.zeros((24, 4))
+for _c, _terms in enumerate((((1, 5, 1.0), (2, 4, -1.0), (3, 3, 1.0)),
+                             ((2, 2, 1.0), (0, 5, -1.0), (3, 1, -1.0)),
+                             ((0, 4, 1.0), (1, 2, -1.0), (3, 0, 1.0)),
+                             ((1, 1, 1.0), (0, 3, -1.0), (2, 0, -1.0)))):
+    for _col, _k, _sign in _terms:
+        _CENTRE_FROM_MINORS[6 * _col + _k, _c] = _sign
+_CENTRE_FROM_MINORS.setflags(write=False)
+
+
+def centres_from_minors(P: Array, s01: Array) -> Array:
+    """``optical_centre(P)`` from the join minors s01 (..., 6) of the rows Gamma, Lambda of
+    each camera P (..., 3, 4), already at hand in the small-batch paths: two numpy calls."""
+    r = P[..., 2, :]
+    out: Array = (r[..., :, None] * s01[..., None, :]).reshape(r.shape[:-1] + (24,)) \
+        @ _CENTRE_FROM_MINORS
+    return out
+
+
 def projection_planes(P: Array) -> Array:
     """The rows Gamma, Lambda, Theta as planes, shape (..., 3, 4)."""
     return np.asarray(P, float).copy()

@@ -47,6 +47,27 @@ def meet(p: Array, q: Array) -> Array:
     return out
 
 
+def minor_index(p: int, q: int, kind: str) -> list[tuple[int, int, int, int]]:
+    """Positions (a, b, c, d) in a flat item x with ``x[a] x[b] - x[c] x[d]`` the six
+    coordinates of ``join`` (kind "join") or ``meet`` (kind "meet") of the 4-vectors that start
+    at positions p and q: a sign of the meet swaps the two products, which is exact."""
+    out = []
+    for t in range(6):
+        k, sign = (t, 1.0) if kind == "join" else (int(_MEET_ORDER[t]), _MEET_SIGN[t])
+        i, j = PLUCKER_PAIRS[k]
+        out.append((p + i, q + j, p + j, q + i) if sign > 0 else (p + j, q + i, p + i, q + j))
+    return out
+
+
+def minors_at(flat: Array, index: Array) -> Array:
+    """``x[a] x[b] - x[c] x[d]`` for the columns (a, b, c, d) of index (4, K), on each item of
+    flat (M, N): many join and meet coordinates of small items in a few numpy calls."""
+    x = flat.take(index, axis=1)                  # (M, 4, K); take is cheaper than x[:, index]
+    products = x[:, ::2] * x[:, 1::2]
+    out: Array = products[:, 0] - products[:, 1]
+    return out
+
+
 def inner(l1: Array, l2: Array) -> Array:
     """The inner product ``[L|L']`` of eq. 4. Shapes (..., 6) -> (...)."""
     out: Array = np.einsum("...i,ij,...j->...", l1, INNER, l2)

@@ -29,7 +29,7 @@ from .trifocal import (
     validate_tensor,
     validate_vectors,
 )
-from .two_view import fundamental_from_cameras, points_coincide
+from .two_view import camera_pairs
 
 PAIR_NAMES = ("(1, 2)", "(1, 3)", "(2, 3)")
 
@@ -144,22 +144,18 @@ class TwoViews:
 
 def two_views(cameras: Any) -> TwoViews:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14) of two cameras (2, 3, 4)."""
-    P, s = cam.validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
-                                with_singular_values=True)
-    C = optical_centre(P)                                    # both centres at once
-    if bool(np.any(points_coincide(C[..., 0, :], C[..., 1, :]))):
+    pair = camera_pairs(as_array(cameras, (2, 3, 4), "cameras"))
+    if bool(pair.coincident.any()):
         raise DegenerateConfigurationError(
             "the optical centres of the two cameras coincide: F vanishes and there are no "
             "epipoles", code="coincident_centres", field="cameras")
-    # e_12 = P_1 C_2 and e_21 = P_2 C_1 (Prop. 14), normalised together
-    e = unit(np.einsum("...aij,...aj->...ai", P, C[..., ::-1, :]))
-    F = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 1, :, :]), 2)
-    k = s[..., 0] / s[..., 2]
+    k = pair.singular[..., 0] / pair.singular[..., 2]
     d = Diagnostics(condition={"camera_1": float(k[0]), "camera_2": float(k[1])})
-    if bool(np.all(cam.is_affine(P))):
+    if bool(pair.affine.all()):
         d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
                           "2x2 block)")
-    return TwoViews(F=F, e12=e[..., 0, :], e21=e[..., 1, :], diagnostics=d)
+    return TwoViews(F=pair.F, e12=pair.epipoles[..., 0, :], e21=pair.epipoles[..., 1, :],
+                    diagnostics=d)
 
 
 # --- three cameras --------------------------------------------------------------------------
@@ -171,17 +167,18 @@ class ThreeViewResult:
 
 
 def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostics:
-    d = Diagnostics(condition={f"camera_{n + 1}": float(v.condition[..., n].max())
-                               for n in range(3)})
-    coincident: Array = np.asarray(np.asarray(v.coincident).reshape(-1, 3).any(axis=0))
-    flags = [bool(x) for x in coincident]
+    # one reduction for the three worst condition numbers, one for the pairs (a few numpy calls
+    # matter on a single triple); an empty batch raises ValueError in max() as before
+    worst = np.maximum.reduce(np.asarray(v.condition).reshape(-1, 3), axis=0).tolist()
+    d = Diagnostics(condition={f"camera_{n + 1}": worst[n] for n in range(3)})
+    flags = np.logical_or.reduce(np.asarray(v.coincident).reshape(-1, 3), axis=0).tolist()
     for flag, pair in zip(flags, PAIR_NAMES, strict=True):
         if flag and refuse_coincident:
             raise DegenerateConfigurationError(
                 f"the optical centres of the pair {pair} coincide: the general viewpoint "
                 "assumption of section 5.1 fails and the epipoles of that pair are undefined",
                 code="coincident_centres", field="cameras")
-    if bool(np.any(v.collinear)):
+    if np.asarray(v.collinear).any():
         d.degenerate("collinear_centres", "the three optical centres are collinear: the tensor "
                      "is still trifocal, but there is no trifocal plane and epipolar transfer "
                      "always fails")
@@ -271,12 +268,15 @@ class TransferResult:
 
 
 def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
-    d = Diagnostics(condition={"min_relative_size": float(np.min(t.conditioning))
+    d = Diagnostics(condition={"min_relative_size": float(np.minimum.reduce(t.conditioning,
+                                                                            axis=None))
                                if t.conditioning.size else 1.0},
                     warnings=list(t.warnings))
-    for code in sorted({c for c in t.degeneracies() if c is not None}):
-        n = sum(1 for c in t.degeneracies() if c == code)
-        d.degenerate(code, f"{n} {what} undefined")
+    if not t.codes.any():                      # the usual case: nothing to name
+        return d
+    codes = t.degeneracies()
+    for code in sorted({c for c in codes if c is not None}):
+        d.degenerate(code, f"{codes.count(code)} {what} undefined")
     return d
 
 

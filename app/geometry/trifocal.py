@@ -13,9 +13,16 @@ import numpy as np
 
 from . import _kernels as _k
 from ._arrays import Array, as_array, condition, cross, norm, unit, validated_unit
-from .camera import RANK_TOL, optical_centre, projection_rays, validate_cameras
+from .camera import (
+    PAIRS,
+    RANK_TOL,
+    centres_from_minors,
+    optical_centre,
+    projection_rays,
+    validate_cameras,
+)
 from .errors import InvalidInputError, RankDeficientCameraError
-from .lines import INNER, meet
+from .lines import INNER, meet, minor_index, minors_at
 from .two_view import COINCIDENT_TOL, fundamental_from_cameras, points_coincide
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
@@ -105,23 +112,97 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     raw = as_array(cameras, (3, 3, 4), "cameras")
     if math.prod(raw.shape[:-3]) >= _k.SMALL:
         return _three_views_blocks(raw, view)
-    P, s = validate_cameras(raw, "cameras", with_singular_values=True)
+    return _three_views_small(raw, view)
+
+
+def _camera_rows(c: int, u: int) -> int:
+    """Position of row u of camera c in a flat camera triple (36,)."""
+    return 12 * c + 4 * u
+
+
+_PAIR_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_KEYS)
+
+
+def _triple_index(view: int) -> Array:
+    """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in five blocks: the join
+    minors of the row pairs of P_i (3, 6) and the meets of the P_j[u] with the P_k[v] (6, 9),
+    whose product is T (eq. 22); for each F_ab the join minors of the row pairs of P_b (3, 3, 6)
+    and the meets of those of P_a (3, 6, 3), whose products are the F_ab (eq. 15); and the join
+    minors of the rows Gamma, Lambda of each camera (3, 6)."""
     i, j, k = VIEW_ORDERS[view]
-    rays = projection_rays(P)                                  # (..., 3 cameras, 3, 6)
-    lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])  # (..., 3, 3, 6)
-    RW = rays @ INNER
-    T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
-    C = optical_centre(P)                                      # (..., 3, 4)
-    # e_ab = P_a C_b for every ordered pair at once; F_ab = rays_b W rays_a^T (eq. 15)
-    # (one unit() over all pairs: on a single triple each numpy call costs more than its work)
-    images = unit(np.einsum("...aij,...bj->...abi", P, C))
-    epipoles = {key: images[..., int(key[0]) - 1, int(key[1]) - 1, :] for key in EPIPOLE_KEYS}
-    Fs = unit(np.einsum("...bua,...cva->...cbuv", RW, rays), 2)   # [a, b]: F_ab
-    fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
-                    for key in FUNDAMENTAL_KEYS}
-    return ThreeViews(tensor=T, views=(i + 1, j + 1, k + 1), epipoles=epipoles,
-                      fundamentals=fundamentals, coincident=pairs_coincide(C),
-                      collinear=_collinear(C), condition=s[..., 0] / s[..., 2])
+
+    def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
+        a, b = PAIRS[n]
+        return minor_index(_camera_rows(c, a), _camera_rows(c, b), kind)
+
+    rays_i = [x for n in range(3) for x in pair(i, n, "join")]
+    lines = [minor_index(_camera_rows(j, u), _camera_rows(k, v), "meet")[t]
+             for t in range(6) for u in range(3) for v in range(3)]
+    f_left = [x for _, b in _PAIR_CAMERAS for n in range(3) for x in pair(b, n, "join")]
+    f_right = [pair(a, n, "meet")[t] for a, _ in _PAIR_CAMERAS for t in range(6)
+               for n in range(3)]
+    first_rows = [x for c in range(3) for x in minor_index(_camera_rows(c, 0),
+                                                           _camera_rows(c, 1), "join")]
+    return np.array(rays_i + lines + f_left + f_right + first_rows).T
+
+
+_TRIPLE_INDEX = {view: _triple_index(view) for view in VIEW_ORDERS}
+# The joins of the unit centres of the pairs (1, 2), (1, 3), (2, 3), from the flat (12,).
+_CENTRE_JOINS = np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
+                          for x in minor_index(4 * a, 4 * b, "join")]).T
+# The flat outputs of _three_views_small, (93,): the tensor (27), F_12, F_13,
+# F_23 (9 each), the images P_a C_b as [a][b] (3 each) and the centres (4 each): 16 items,
+# normalised by np.add.reduceat over _STARTS (row by row, so a batch equals a loop) and the
+# sizes spread back by _ITEM_OF.
+_EPIPOLE_AT, _CENTRES_AT = 54, 81
+_STARTS = np.array([0, 27, 36, 45] + list(range(54, 81, 3)) + list(range(81, 93, 4)))
+_ITEM_OF = np.searchsorted(_STARTS, np.arange(93), side="right") - 1
+_EPIPOLE_SLICES = {key: slice(_EPIPOLE_AT + 9 * (int(key[0]) - 1) + 3 * (int(key[1]) - 1),
+                              _EPIPOLE_AT + 9 * (int(key[0]) - 1) + 3 * int(key[1]))
+                   for key in EPIPOLE_KEYS}
+_FUNDAMENTAL_SLICES = {key: slice(27 + 9 * n, 36 + 9 * n)
+                       for n, key in enumerate(FUNDAMENTAL_KEYS)}
+# Rank tests on the singular values of the three cameras and of the matrix of unit centres.
+_SVD_TOLS = np.array([RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL])
+_TINY = float(np.finfo(np.float64).smallest_subnormal)
+
+
+def _three_views_small(raw: Array, view: int) -> ThreeViews:
+    """trifocal_from_cameras below ``_k.SMALL`` triples (a request's one), in few numpy calls:
+    every 2x2 minor that the tensor, the F's and the centres need from one ``minors_at``, every
+    output normalised in one pass over its segments, one np.linalg.svd for the cameras and the
+    matrices of unit centres (collinearity). The same conditioning and tests as the definitions
+    it stands for (``tensor_from_cameras``, ``fundamental_from_cameras``, ``optical_centre``,
+    ``pairs_coincide``, ``_collinear``), equal to them to rounding; every item is computed by
+    the same operations whatever the batch, so a batch equals a loop exactly."""
+    batch = raw.shape[:-3]
+    m = math.prod(batch)
+    P = condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
+    M = minors_at(P.reshape((m, 36)), _TRIPLE_INDEX[view])
+    T = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:72].reshape((m, 6, 9))         # eq. 22
+    F = M[:, 72:126].reshape((m, 3, 3, 6)) @ M[:, 126:180].reshape((m, 3, 6, 3))  # eq. 15
+    C = centres_from_minors(P, M[:, 180:].reshape((m, 3, 6)))                # (m, 3, 4)
+    E = C[:, None, :, :] @ P.mT                                         # [m, a, b]: P_a C_b
+    out = np.concatenate([T.reshape((m, 27)), F.reshape((m, 27)), E.reshape((m, 27)),
+                          C.reshape((m, 12))], axis=1)
+    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
+    out = out / size.take(_ITEM_OF, axis=1)                             # zero items stay zero
+    Cu = out[:, _CENTRES_AT:].reshape((m, 3, 4))
+    joins = minors_at(Cu.reshape((m, 12)), _CENTRE_JOINS).reshape((m, 3, 6))
+    coincident = norm(joins) <= COINCIDENT_TOL
+    s = np.linalg.svd(np.concatenate([P, Cu[:, None]], axis=1), compute_uv=False)
+    below = s[:, :, 2] <= _SVD_TOLS * s[:, :, 0]
+    if np.logical_or.reduce(below[:, :3], axis=None):
+        validate_cameras(raw, "cameras")                      # raises, naming the camera
+    i, j, k = VIEW_ORDERS[view]
+    return ThreeViews(
+        tensor=np.ascontiguousarray(out[:, :27]).reshape(batch + (3, 3, 3)),
+        views=(i + 1, j + 1, k + 1),
+        epipoles={key: out[:, at].reshape(batch + (3,)) for key, at in _EPIPOLE_SLICES.items()},
+        fundamentals={key: out[:, at].reshape(batch + (3, 3))
+                      for key, at in _FUNDAMENTAL_SLICES.items()},
+        coincident=coincident.reshape(batch + (3,)), collinear=below[:, 3].reshape(batch),
+        condition=(s[:, :3, 0] / s[:, :3, 2]).reshape(batch + (3,)))
 
 
 _RAYS = np.array([5, 4, 3, 2, 1, 0])              # meet = (s23, -s13, s12, s03, -s02, s01)
@@ -155,7 +236,7 @@ def _three_views_blocks(raw: Array, view: int) -> ThreeViews:
     camera conditioning, their singular values (from invariants, ``_k.camera_singular``,
     np.linalg.svd where those are not as accurate), the tensor, centres, epipoles and
     fundamental matrices, and the coincidence and collinearity tests (bounds from the joins
-    of the centres, np.linalg.svd where undecided). Equal to the trailing-axis code to
+    of the centres, np.linalg.svd where undecided). Equal to ``_three_views_small`` to
     rounding."""
     batch = raw.shape[:-3]
     m = math.prod(batch)

@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
-from ._arrays import Array, norm, unit
-from .camera import optical_centre, project_points, projection_rays
-from .lines import INNER, join
+from ._arrays import Array, condition, norm, unit
+from .camera import (
+    PAIRS,
+    RANK_TOL,
+    centres_from_minors,
+    optical_centre,
+    project_points,
+    projection_rays,
+    validate_cameras,
+)
+from .lines import INNER, join, minor_index, minors_at
 
 COINCIDENT_TOL = 1e-10
 
@@ -20,6 +31,77 @@ def fundamental_from_cameras(P: Array, Pp: Array) -> Array:
     """
     out: Array = projection_rays(Pp) @ INNER @ np.swapaxes(projection_rays(P), -1, -2)
     return out
+
+
+class CameraPair(NamedTuple):
+    """The two-view objects of camera pairs (..., 2, 3, 4), each of unit norm."""
+
+    F: Array            # (..., 3, 3): F_12 (eq. 15)
+    epipoles: Array     # (..., 2, 3): e_12 = P_1 C_2, e_21 = P_2 C_1 (Prop. 14)
+    coincident: Array   # (...) the centres coincide (``centres_coincide``)
+    singular: Array     # (..., 2, 3) singular values of each conditioned camera
+    affine: Array       # (..., 2) Theta proportional to (0, 0, 0, 1) (``camera.is_affine``)
+
+
+def _pair_index() -> Array:
+    """Columns of ``minors_at`` for a flat camera pair (24,): the join minors of the row pairs
+    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the join minors of the
+    rows Gamma, Lambda of each camera (2, 6)."""
+    def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
+        a, b = PAIRS[n]
+        return minor_index(12 * c + 4 * a, 12 * c + 4 * b, kind)
+
+    left = [x for n in range(3) for x in pair(1, n, "join")]
+    right = [pair(0, n, "meet")[t] for t in range(6) for n in range(3)]
+    first_rows = [x for c in range(2) for x in minor_index(12 * c, 12 * c + 4, "join")]
+    return np.array(left + right + first_rows).T
+
+
+_PAIR_INDEX = _pair_index()
+_CENTRE_JOIN = np.array(minor_index(0, 4, "join")).T
+# The flat outputs of camera_pairs, (45,): F (9), e_12, e_21 (3 each), the centres (4 each),
+# the join of the centres (6), the focal planes Theta (4 each) and their first three
+# coordinates (3 each): 10 items, whose norms np.add.reduceat over _PAIR_STARTS gives row by
+# row (so that a batch equals a loop); _UNIT_OF spreads those of F, e_12, e_21 back.
+_PAIR_STARTS = np.array([0, 9, 12, 15, 19, 23, 29, 33, 37, 40])
+_UNIT_OF = np.array([0] * 9 + [1] * 3 + [2] * 3)
+_TINY = float(np.finfo(np.float64).smallest_subnormal)
+AFFINE_TOL = 1e-12
+
+
+def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
+    """F_12, e_12, e_21, the coincidence of the centres and the singular values of camera pairs
+    raw (..., 2, 3, 4) (finite, as from ``as_array``), conditioned as ``validate_cameras`` does
+    and refused by it when a camera has rank < 3.
+
+    Made for a request's one pair: every 2x2 minor from one ``minors_at``, and the norms of
+    the outputs, of the join of the centres and of the focal planes from one product. Equal,
+    to rounding, to ``fundamental_from_cameras``, ``epipoles_from_cameras``,
+    ``centres_coincide`` (|C1 v C2| / (|C1| |C2|), which is the join of the unit centres) and
+    ``camera.is_affine`` on the conditioned cameras.
+    """
+    batch = raw.shape[:-3]
+    m = math.prod(batch)
+    P = condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
+    M = minors_at(P.reshape((m, 24)), _PAIR_INDEX)
+    F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
+    C = centres_from_minors(P, M[:, 36:].reshape((m, 2, 6))).reshape((m, 8))
+    e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
+    theta = P[:, :, 2, :]
+    out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,
+                          minors_at(C, _CENTRE_JOIN), theta.reshape((m, 8)),
+                          theta[:, :, :3].reshape((m, 6))], axis=1)
+    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), _TINY))
+    unit_out = out[:, :15] / size.take(_UNIT_OF, axis=1)               # zero items stay zero
+    coincident = size[:, 5] <= COINCIDENT_TOL * size[:, 3] * size[:, 4]
+    affine = size[:, 8:] <= AFFINE_TOL * size[:, 6:8]
+    s = np.linalg.svd(P, compute_uv=False)
+    if np.logical_or.reduce(s[:, :, 2] <= RANK_TOL * s[:, :, 0], axis=None):
+        validate_cameras(raw, name)                           # raises, naming the camera
+    return CameraPair(F=unit_out[:, :9].reshape(batch + (3, 3)),
+                      epipoles=unit_out[:, 9:].reshape(batch + (2, 3)),
+                      coincident=coincident.reshape(batch), singular=s.reshape(batch + (2, 3)),
+                      affine=affine.reshape(batch + (2,)))
 
 
 def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:

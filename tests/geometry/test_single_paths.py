@@ -1,0 +1,329 @@
+"""The paths made for one request's item (a camera triple, a camera pair, one tensor and line)
+against the code they replaced, on seeded random configurations and the degenerate ones.
+
+The references below are the previous trailing-axis implementations, kept here verbatim in
+substance: ``trifocal_from_cameras`` and ``two_views`` composed from the public definitions,
+and the careful path of ``validated_unit``.
+"""
+
+import numpy as np
+import pytest
+
+from app.geometry import (
+    DegenerateConfigurationError,
+    InvalidInputError,
+    RankDeficientCameraError,
+    ZeroVectorError,
+    lines_transfer,
+    three_views,
+    two_views,
+)
+from app.geometry import camera as cam
+from app.geometry._arrays import as_array, condition, unit, validated_unit
+from app.geometry.camera import (
+    centres_from_minors,
+    optical_centre,
+    project_line,
+    projection_rays,
+    validate_cameras,
+)
+from app.geometry.lines import INNER, PLUCKER_PAIRS, join, meet, minor_index, minors_at
+from app.geometry.trifocal import (
+    EPIPOLE_KEYS,
+    FUNDAMENTAL_KEYS,
+    VIEW_ORDERS,
+    _collinear,
+    _three_views_blocks,
+    _three_views_small,
+    bilinear,
+    pairs_coincide,
+    trifocal_from_cameras,
+)
+from app.geometry.two_view import camera_pairs, fundamental_from_cameras, points_coincide
+from tests.geometry.test_trifocal import collinear_cameras
+
+SHAPES = [(), (1,), (5,), (2, 3)]
+
+
+# --- the previous implementations -------------------------------------------------------------
+
+def reference_three_views(cameras, view=1):
+    P, s = validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras",
+                            with_singular_values=True)
+    i, j, k = VIEW_ORDERS[view]
+    rays = projection_rays(P)
+    lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])
+    RW = rays @ INNER
+    T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
+    C = optical_centre(P)
+    images = unit(np.einsum("...aij,...bj->...abi", P, C))
+    epipoles = {key: images[..., int(key[0]) - 1, int(key[1]) - 1, :] for key in EPIPOLE_KEYS}
+    Fs = unit(np.einsum("...bua,...cva->...cbuv", RW, rays), 2)
+    fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
+                    for key in FUNDAMENTAL_KEYS}
+    return dict(tensor=T, epipoles=epipoles, fundamentals=fundamentals,
+                coincident=pairs_coincide(C), collinear=_collinear(C),
+                condition=s[..., 0] / s[..., 2])
+
+
+def reference_two_views(cameras):
+    P, s = validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
+                            with_singular_values=True)
+    C = optical_centre(P)
+    coincident = points_coincide(C[..., 0, :], C[..., 1, :])
+    e = unit(np.einsum("...aij,...aj->...ai", P, C[..., ::-1, :]))
+    F = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 1, :, :]), 2)
+    return dict(F=F, e12=e[..., 0, :], e21=e[..., 1, :], coincident=coincident,
+                condition=s[..., 0] / s[..., 2], affine=cam.is_affine(P))
+
+
+def careful_unit(x, core, name):
+    return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
+def assert_close(a, b, rtol=1e-12):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    scale = max(float(np.max(np.abs(b))) if b.size else 0.0, 1e-300)
+    assert float(np.max(np.abs(a - b))) <= rtol * scale if a.size else True
+
+
+def compare_three(got, ref, skip_pairs=()):
+    assert_close(got.tensor, ref["tensor"])
+    assert_close(got.condition, ref["condition"])
+    np.testing.assert_array_equal(got.coincident, ref["coincident"])
+    np.testing.assert_array_equal(got.collinear, ref["collinear"])
+    for key in EPIPOLE_KEYS:
+        if not any(set(key) == set(p) for p in skip_pairs):
+            assert_close(got.epipoles[key], ref["epipoles"][key])
+    for key in FUNDAMENTAL_KEYS:
+        if key not in skip_pairs:
+            assert_close(got.fundamentals[key], ref["fundamentals"][key])
+
+
+def scaled_cameras(rng, shape, views=3):
+    P = rng.normal(size=shape + (views, 3, 4))
+    return P * 10.0 ** rng.uniform(-120, 120, size=shape + (views, 1, 1))
+
+
+# --- three views ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("view", [1, 2, 3])
+@pytest.mark.parametrize("shape", SHAPES)
+def test_three_views_equal_the_previous_code(rng, view, shape):
+    for _ in range(20):
+        P = scaled_cameras(rng, shape)
+        got = trifocal_from_cameras(P, view)
+        assert got.views == tuple(v + 1 for v in VIEW_ORDERS[view])
+        compare_three(got, reference_three_views(P, view))
+
+
+def test_three_views_from_nested_lists(rng):
+    P = rng.normal(size=(3, 3, 4))
+    compare_three(trifocal_from_cameras(P.tolist()), reference_three_views(P))
+
+
+def test_small_path_batch_equals_loop(rng):
+    for m in (2, 7, 23):
+        P = rng.normal(size=(m, 3, 3, 4))
+        batch = trifocal_from_cameras(P, 2)
+        for n in range(m):
+            one = trifocal_from_cameras(P[n], 2)
+            np.testing.assert_array_equal(batch.tensor[n], one.tensor)
+            np.testing.assert_array_equal(batch.condition[n], one.condition)
+            for key in EPIPOLE_KEYS:
+                np.testing.assert_array_equal(batch.epipoles[key][n], one.epipoles[key])
+            for key in FUNDAMENTAL_KEYS:
+                np.testing.assert_array_equal(batch.fundamentals[key][n], one.fundamentals[key])
+
+
+def test_small_path_equals_the_block_path(rng):
+    raw = scaled_cameras(rng, (40,))
+    raw[3] = collinear_cameras(rng)
+    for view in (1, 2, 3):
+        small, blocks = _three_views_small(raw, view), _three_views_blocks(raw, view)
+        assert_close(small.tensor, blocks.tensor, 1e-11)
+        assert_close(small.condition, blocks.condition, 1e-11)
+        for key in EPIPOLE_KEYS:
+            assert_close(small.epipoles[key], blocks.epipoles[key], 1e-11)
+        for key in FUNDAMENTAL_KEYS:
+            assert_close(small.fundamentals[key], blocks.fundamentals[key], 1e-11)
+        np.testing.assert_array_equal(small.coincident, blocks.coincident)
+        np.testing.assert_array_equal(small.collinear, blocks.collinear)
+
+
+def test_collinear_and_coincident_triples_as_before(rng):
+    for _ in range(10):
+        P = collinear_cameras(rng)
+        got, ref = trifocal_from_cameras(P), reference_three_views(P)
+        assert bool(got.collinear) and not got.coincident.any()
+        compare_three(got, ref)
+        Q = rng.normal(size=(3, 3, 4))
+        Q[2] = rng.normal(size=(3, 3)) @ Q[1]           # C2 = C3
+        got, ref = trifocal_from_cameras(Q), reference_three_views(Q)
+        assert got.coincident.tolist() == [False, False, True]
+        # F_23 and e_23, e_32 are rounding noise there: the rest must agree
+        compare_three(got, ref, skip_pairs=("23",))
+        with pytest.raises(DegenerateConfigurationError, match=r"\(2, 3\)"):
+            three_views(Q)
+
+
+def test_three_views_diagnostics_as_before(rng):
+    P = collinear_cameras(rng)
+    P[1] *= 1e-90
+    r = three_views(P)
+    ref = reference_three_views(P)
+    assert list(r.diagnostics.condition) == ["camera_1", "camera_2", "camera_3"]
+    for n in range(3):
+        value = r.diagnostics.condition[f"camera_{n + 1}"]
+        assert type(value) is float
+        assert value == pytest.approx(float(ref["condition"][n]), rel=1e-12)
+    assert [d["code"] for d in r.diagnostics.degeneracies] == ["collinear_centres"]
+    Q = rng.normal(size=(4, 3, 3, 4))
+    worst = reference_three_views(Q)["condition"].max(axis=0)
+    assert three_views(Q).diagnostics.condition == pytest.approx(
+        {f"camera_{n + 1}": float(worst[n]) for n in range(3)}, rel=1e-12)
+    with pytest.raises(ValueError):
+        three_views(np.zeros((0, 3, 3, 4)))              # no item: no worst condition number
+
+
+@pytest.mark.parametrize("shape", [(), (4,)])
+def test_three_views_refuse_what_they_refused(rng, shape):
+    P = rng.normal(size=shape + (3, 3, 4))
+    bad = P.copy()
+    bad[(..., 1, 2, slice(None))] = bad[(..., 1, 0, slice(None))] * 3.0     # rank 2
+    with pytest.raises(RankDeficientCameraError) as new:
+        trifocal_from_cameras(bad)
+    with pytest.raises(RankDeficientCameraError) as old:
+        validate_cameras(as_array(bad, (3, 3, 4), "cameras"), "cameras")
+    assert str(new.value) == str(old.value) and new.value.index == old.value.index
+    zero = P.copy()
+    zero[(..., 2, slice(None), slice(None))] = 0.0
+    with pytest.raises(RankDeficientCameraError, match="not a camera"):
+        trifocal_from_cameras(zero)
+    nan = P.copy()
+    nan[(..., 0, 1, 2)] = np.nan
+    with pytest.raises(InvalidInputError, match="non-finite"):
+        trifocal_from_cameras(nan)
+    with pytest.raises(InvalidInputError, match="shape"):
+        trifocal_from_cameras(P[..., :3])
+
+
+# --- two views --------------------------------------------------------------------------------
+
+def test_two_views_equal_the_previous_code(rng):
+    for n in range(200):
+        P = rng.normal(size=(2, 3, 4))
+        if n % 4 == 0:
+            P[:, 2] = [0.0, 0.0, 0.0, 1.0]                  # affine: Prop. 15
+        P = P * 10.0 ** rng.uniform(-120, 120, size=(2, 1, 1))
+        got, ref = two_views(P), reference_two_views(P)
+        assert_close(got.F, ref["F"])
+        assert_close(got.e12, ref["e12"])
+        assert_close(got.e21, ref["e21"])
+        assert got.diagnostics.condition == pytest.approx(
+            {"camera_1": float(ref["condition"][0]), "camera_2": float(ref["condition"][1])},
+            rel=1e-12)
+        affine = bool(np.all(ref["affine"]))
+        assert bool(got.diagnostics.warnings) == affine == (n % 4 == 0)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_camera_pairs_batch_equals_reference_and_loop(rng, shape):
+    P = rng.normal(size=shape + (2, 3, 4))
+    P[(..., 1, 2, slice(None))] = [0.0, 0.0, 0.0, 1.0]
+    P = P * 10.0 ** rng.uniform(-120, 120, size=shape + (2, 1, 1))
+    got, ref = camera_pairs(P), reference_two_views(P)
+    assert_close(got.F, ref["F"])
+    assert_close(got.epipoles[..., 0, :], ref["e12"])
+    assert_close(got.epipoles[..., 1, :], ref["e21"])
+    assert_close(got.singular[..., 0] / got.singular[..., 2], ref["condition"])
+    np.testing.assert_array_equal(got.coincident, ref["coincident"])
+    np.testing.assert_array_equal(got.affine, ref["affine"])
+    flat = P.reshape((-1, 2, 3, 4))
+    for n in range(flat.shape[0]):
+        one = camera_pairs(flat[n])
+        np.testing.assert_array_equal(got.F.reshape((-1, 3, 3))[n], one.F)
+        np.testing.assert_array_equal(got.epipoles.reshape((-1, 2, 3))[n], one.epipoles)
+
+
+def test_two_views_refuse_what_they_refused(rng):
+    P1 = rng.normal(size=(3, 4))
+    P = np.stack([P1, rng.normal(size=(3, 3)) @ P1])
+    assert bool(reference_two_views(P)["coincident"])
+    with pytest.raises(DegenerateConfigurationError, match="coincide") as info:
+        two_views(P)
+    assert info.value.code == "coincident_centres"
+    bad = rng.normal(size=(2, 3, 4))
+    bad[1, 2] = bad[1, 0] + bad[1, 1]
+    with pytest.raises(RankDeficientCameraError) as new:
+        two_views(bad)
+    with pytest.raises(RankDeficientCameraError) as old:
+        validate_cameras(bad, "cameras")
+    assert str(new.value) == str(old.value) and new.value.index == (1,)
+    bad[1, 2, 0] = np.inf
+    with pytest.raises(InvalidInputError, match=r"^cameras has a non-finite entry"):
+        two_views(bad)
+
+
+# --- the pieces -------------------------------------------------------------------------------
+
+def test_minor_index_gives_join_and_meet(rng):
+    flat = rng.normal(size=(5, 8))
+    for kind, op in (("join", join), ("meet", meet)):
+        index = np.array(minor_index(0, 4, kind)).T
+        np.testing.assert_array_equal(minors_at(flat, index), op(flat[:, :4], flat[:, 4:]))
+    assert len(PLUCKER_PAIRS) == 6
+
+
+def test_centres_from_minors_is_the_optical_centre(rng):
+    P = rng.normal(size=(7, 3, 4))
+    s01 = join(P[:, 0], P[:, 1])
+    np.testing.assert_allclose(centres_from_minors(P, s01), optical_centre(P),
+                               rtol=1e-12, atol=1e-14)
+
+
+def test_validated_unit_direct_is_the_careful_path_bit_for_bit(rng):
+    for n in range(3000):
+        core = [(3,), (3, 3, 3), (4,)][n % 3]
+        batch = [(), (1,), (2,), (7,)][n % 4]
+        exponents = rng.uniform(-130, 130, size=batch + (1,) * len(core))
+        x = rng.normal(size=batch + core) * 10.0 ** exponents
+        if n % 5 == 0:
+            x = x.tolist()
+        np.testing.assert_array_equal(validated_unit(x, core, "x"), careful_unit(x, core, "x"))
+
+
+def test_validated_unit_direct_leaves_the_rest_to_the_careful_path(rng):
+    for value in (1e200, 1e-200, 1e-300, 1e300):
+        x = rng.normal(size=(2, 3)) * value
+        np.testing.assert_array_equal(validated_unit(x, (3,), "v"), careful_unit(x, (3,), "v"))
+    x = rng.normal(size=(3, 3))
+    x[1] = 0.0
+    with pytest.raises(ZeroVectorError, match=r"v\[1\] is zero"):
+        validated_unit(x, (3,), "v")
+    x[1] = [1.0, np.nan, 0.0]
+    with pytest.raises(InvalidInputError, match=r"v\[1\] has a non-finite entry"):
+        validated_unit(x, (3,), "v")
+    with pytest.raises(InvalidInputError, match="shape"):
+        validated_unit([[1.0, 2.0]], (3,), "v")
+    with pytest.raises(InvalidInputError, match="array of numbers"):
+        validated_unit([[1.0, "a", 2.0]], (3,), "v")
+    assert validated_unit(np.zeros((0, 3)), (3,), "v").shape == (0, 3)
+
+
+def test_one_line_transfer_as_before(rng):
+    P = rng.normal(size=(3, 3, 4))
+    T = trifocal_from_cameras(P).tensor
+    L = join(*rng.normal(size=(2, 12, 4)))
+    lj, lk = project_line(P[1], L), project_line(P[2], L)
+    for n in range(12):
+        out = lines_transfer(T.tolist(), lj[n:n + 1].tolist(), lk[n:n + 1].tolist())
+        li = bilinear(careful_unit(T, (3, 3, 3), "t"), careful_unit(lj[n:n + 1], (3,), "l"),
+                      careful_unit(lk[n:n + 1], (3,), "l"))
+        size = np.sqrt(np.sum(li * li, axis=-1))
+        np.testing.assert_array_equal(out.transfer.values, li / size[:, None])
+        np.testing.assert_array_equal(out.transfer.conditioning, size)
+        assert out.diagnostics.as_dict() == {
+            "condition": {"min_relative_size": float(size[0])}, "degeneracies": [],
+            "warnings": []}
