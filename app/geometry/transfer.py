@@ -51,7 +51,7 @@ def _epipoles_and_warnings(T: Array) -> tuple[Array, Array, list[str]]:
     manifold, zero for a trifocal tensor) exceeds NOT_TRIFOCAL_TOL."""
     e21, e31 = epipoles_from_tensor(T)
     gap = norm(residual(T, e21, e31), 3)
-    worst = float(np.max(gap)) if gap.size else 0.0
+    worst = float(np.maximum.reduce(gap, axis=None)) if gap.size else 0.0
     if worst > NOT_TRIFOCAL_TOL:
         return e21, e31, [
             f"the tensor is not trifocal (at least {worst:.3g} of it, relative, is off the "
@@ -90,7 +90,7 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
     codes = np.zeros(zero.shape, dtype=np.int8)
-    if bool(np.any(zero)):
+    if zero.any():
         P = canonical_cameras(T, e21, e31)
         pj = unit(backproject_line(P[..., 1, :, :], lj))
         pk = unit(backproject_line(P[..., 2, :, :], lk))
@@ -99,8 +99,10 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
         corresponding = planes_apart <= np.maximum(off_epipoles, 1e-6)
         codes = np.where(zero, np.where(corresponding, _CODE["corresponding_epipolar_lines"],
                                         _CODE["epipolar_lines_of_view_i"]), 0).astype(np.int8)
-    return Transfer(values=np.where(zero[..., None], 0.0, unit(li)), defined=~zero,
-                    codes=codes, conditioning=size, warnings=warnings)
+    # unit(li) from the size at hand: the same quotient
+    values = np.where(zero[..., None], 0.0, li / np.where(size == 0, 1.0, size)[..., None])
+    return Transfer(values=values, defined=~zero, codes=codes, conditioning=size,
+                    warnings=warnings)
 
 
 def perpendicular_through(m: Array, line: Array) -> Array:
