@@ -154,14 +154,12 @@ _CENTRE_JOINS = np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
 # F_23 (9 each), the images P_a C_b as [a][b] (3 each) and the centres (4 each): 16 items,
 # normalised by np.add.reduceat over _STARTS (row by row, so a batch equals a loop) and the
 # sizes spread back by _ITEM_OF.
-_EPIPOLE_AT, _CENTRES_AT = 54, 81
+_CENTRES_AT = 81
 _STARTS = np.array([0, 27, 36, 45] + list(range(54, 81, 3)) + list(range(81, 93, 4)))
 _ITEM_OF = np.searchsorted(_STARTS, np.arange(93), side="right") - 1
-_EPIPOLE_SLICES = {key: slice(_EPIPOLE_AT + 9 * (int(key[0]) - 1) + 3 * (int(key[1]) - 1),
-                              _EPIPOLE_AT + 9 * (int(key[0]) - 1) + 3 * int(key[1]))
-                   for key in EPIPOLE_KEYS}
-_FUNDAMENTAL_SLICES = {key: slice(27 + 9 * n, 36 + 9 * n)
-                       for n, key in enumerate(FUNDAMENTAL_KEYS)}
+_EPIPOLE_AT = {key: (..., int(key[0]) - 1, int(key[1]) - 1, slice(None)) for key in EPIPOLE_KEYS}
+_FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
+                   for n, key in enumerate(FUNDAMENTAL_KEYS)}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
 _SVD_TOLS = np.array([RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL])
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
@@ -195,12 +193,13 @@ def _three_views_small(raw: Array, view: int) -> ThreeViews:
     if np.logical_or.reduce(below[:, :3], axis=None):
         validate_cameras(raw, "cameras")                      # raises, naming the camera
     i, j, k = VIEW_ORDERS[view]
+    images = out[:, 54:81].reshape(batch + (3, 3, 3))                  # [a, b]: e_ab
+    Fs = out[:, 27:54].reshape(batch + (3, 3, 3))
     return ThreeViews(
         tensor=np.ascontiguousarray(out[:, :27]).reshape(batch + (3, 3, 3)),
         views=(i + 1, j + 1, k + 1),
-        epipoles={key: out[:, at].reshape(batch + (3,)) for key, at in _EPIPOLE_SLICES.items()},
-        fundamentals={key: out[:, at].reshape(batch + (3, 3))
-                      for key, at in _FUNDAMENTAL_SLICES.items()},
+        epipoles={key: images[at] for key, at in _EPIPOLE_AT.items()},
+        fundamentals={key: Fs[at] for key, at in _FUNDAMENTAL_AT.items()},
         coincident=coincident.reshape(batch + (3,)), collinear=below[:, 3].reshape(batch),
         condition=(s[:, :3, 0] / s[:, :3, 2]).reshape(batch + (3,)))
 
