@@ -327,3 +327,19 @@ def test_one_line_transfer_as_before(rng):
         assert out.diagnostics.as_dict() == {
             "condition": {"min_relative_size": float(size[0])}, "degeneracies": [],
             "warnings": []}
+
+
+def test_one_degenerate_line_transfer_as_before(rng):
+    P = rng.normal(size=(3, 3, 4))
+    C = optical_centre(P)
+    T = trifocal_from_cameras(P).tensor
+    through_c1 = join(C[0], rng.normal(size=4))                   # Theorem 1.1a
+    plane_23 = join(C[1] + C[2], C[1] - 2 * C[2] + rng.normal(size=4))   # Theorem 1.1b
+    for L, code in ((through_c1, "epipolar_lines_of_view_i"),
+                    (plane_23, "corresponding_epipolar_lines")):
+        out = lines_transfer(T, project_line(P[1], L)[None], project_line(P[2], L)[None])
+        assert out.transfer.degeneracies() == [code]
+        np.testing.assert_array_equal(out.transfer.values, np.zeros((1, 3)))
+        assert not out.transfer.defined.any()
+        assert [d["code"] for d in out.diagnostics.degeneracies] == [code]
+        assert out.diagnostics.degeneracies[0]["detail"] == "1 line transfer(s) undefined"
