@@ -40,8 +40,11 @@ def as_array(x: Any, core: tuple[int, ...], name: str) -> Array:
             f"{name} must have shape (..., {', '.join(map(str, core))}); got {a.shape}",
             field=name)
     # one sum decides when it is finite (a non-finite entry makes it inf or NaN); only when it
-    # is not are the entries looked at one by one
-    if math.isfinite(np.add.reduce(a, axis=None)):
+    # is not are the entries looked at one by one; a sum of finite entries may overflow,
+    # which is only a reason to look closer, not a warning for the log
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(a, axis=None)
+    if math.isfinite(total):
         return a
     bad = ~np.isfinite(a)
     if bad.any():
