@@ -10,9 +10,28 @@ and
 
 a nonlinear least-squares problem in the four degrees of freedom of the epipoles, the other 14
 of the 18-dimensional manifold (X, Y up to gauge, and scale) being eliminated exactly (variable
-projection). It is solved by Levenberg-Marquardt on the two spheres, batched over tensors and
-over several starting points (the decomposition's epipoles, and pairs built from the singular
-vectors of the tensor's unfoldings) so that it does not stop in a poor local minimum.
+projection). It is solved by a damped Newton method on the two spheres, batched over tensors
+and over several starting points (the decomposition's epipoles, and pairs built from the
+singular vectors of the tensor's unfoldings) so that it does not stop in a poor local minimum.
+
+The derivatives come in closed form from 3x3 quantities. For unit a, b,
+``f = |T|^2 - a^T A a - b^T B b + sum_n c_n^2`` with ``A = sum_n T_n T_n^T``,
+``B = sum_n T_n^T T_n`` and ``c_n = a^T T_n b = x^T S_n x / 2``, where x = (a, b) and
+``S_n = [[0, T_n], [T_n^T, 0]]``, whose gradient is ``Z_n = S_n x = (T_n b, T_n^T a)``. With
+``N = -blockdiag(A, B)``, half the gradient in R^6 is ``g = N x + sum_n c_n Z_n`` and half the
+Hessian ``N + sum_n (Z_n Z_n^T + c_n S_n)``; the Gauss-Newton matrix (J^T J of the residual) is
+``N + sum_n Z_n Z_n^T`` with the signs of its diagonal blocks flipped. On S^2 x S^2 both act
+on the tangent space through the projector P, plus ``diag(s_a I, s_b I)`` with
+``s = -x . g`` per sphere. The objective itself is always evaluated from R, which keeps its
+relative accuracy when f is tiny.
+
+Far from a minimum the steps are Levenberg-Marquardt (Gauss-Newton, as the optimiser always
+was, so that it settles in the same minima); once a step is shorter than ``SWITCH`` (or from
+the start when ``f <= NEAR``, a distance below 1e-3) they are Newton steps, which converge
+quadratically. A Newton step too short for the cubic remainder of the model to undo
+its predicted decrease is taken without evaluating f, and so is the last step, whose
+predicted decrease is negligible: from the decomposition's epipoles a tensor with noise 1e-6
+takes two iterations.
 """
 
 from __future__ import annotations
@@ -22,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import Array, cross, unit
+from ._arrays import Array
 from .decompose import NullLines, canonical_cameras, epipoles_from_null_lines, epipoles_from_tensor
 from .errors import DeadlineExceeded
 
@@ -31,7 +50,25 @@ MAX_ITERATIONS = 100
 # are restarted from more points (a test compares with 30 random starts over all 24 camera
 # parameters).
 RESTART_ABOVE = 1e-3
+# Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12).
+PRED_TOL = 1e-12
+# Newton steps from the start for f <= NEAR, otherwise after a Gauss-Newton step shorter than
+# SWITCH (larger values reach other, sometimes poorer, minima from far starts).
+NEAR = 1e-6
+SWITCH = 1e-2
+NEWTON_MU = 1e-12
+# Along a step d the remainder of the quadratic model of f is below about 6 |d|^3 for a unit
+# tensor (f is a trigonometric polynomial of degree 4 along great circles, with values in
+# [0, 1]); a Newton step with CUBIC |d|^3 <= its predicted decrease is taken unevaluated.
+CUBIC = 100.0
+# Batches of at most this many items keep the inverse of a short Newton step's matrix, to test
+# convergence at the next point without building the Hessian again.
+CHORD_ITEMS = 24
+
 _EYE = np.eye(3)
+_EYE6 = np.eye(6)
+_BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))                           # the a and b blocks
+_GAUSS_NEWTON = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.ones((3, 3)))
 
 
 @dataclass(frozen=True)
@@ -55,21 +92,6 @@ def residual(T: Array, a: Array, b: Array) -> Array:
     return out
 
 
-def _tangent_basis(x: Array) -> Array:
-    """Two unit vectors orthogonal to unit x and to each other, (..., 2, 3)."""
-    axis = np.argmin(np.abs(x), axis=-1)
-    e = np.eye(3)[axis]
-    u = unit(cross(x, e))
-    v = cross(x, u)
-    return np.stack([u, v], axis=-2)
-
-
-def _objective(T: Array, a: Array, b: Array) -> Array:
-    r = residual(T, a, b)
-    out: Array = np.sum(r * r, axis=(-1, -2, -3))
-    return out
-
-
 def _more_starts(T: Array) -> tuple[Array, Array]:
     """Further starting epipoles, (K, 3, 3) each: pairs of singular vectors of the unfoldings
     of T along the u index (view j, where e21 lives) and the v index (view k, e31)."""
@@ -78,62 +100,164 @@ def _more_starts(T: Array) -> tuple[Array, Array]:
     return U[..., ::-1, :], V[..., ::-1, :]
 
 
-def _jacobian(T: Array, a: Array, b: Array, Ba: Array, Bb: Array) -> Array:
-    """d vec(Q_a T Q_b) / d(alpha, beta) for a -> a + Ba^T alpha, b -> b + Bb^T beta."""
-    Qa, Qb = _projector(a), _projector(b)
-    TQb = T @ Qb[..., None, :, :]
-    QaT = Qa[..., None, :, :] @ T
-    cols = []
-    for i in range(2):
-        u = Ba[..., i, :]
-        dQ = u[..., :, None] * a[..., None, :] + a[..., :, None] * u[..., None, :]
-        cols.append(-(dQ[..., None, :, :] @ TQb))
-    for i in range(2):
-        v = Bb[..., i, :]
-        dQ = v[..., :, None] * b[..., None, :] + b[..., :, None] * v[..., None, :]
-        cols.append(-(QaT @ dQ[..., None, :, :]))
-    J = np.stack(cols, axis=-1)  # (..., 3, 3, 3, 4)
-    return J.reshape(J.shape[:-4] + (27, 4))
+def _moments(T: Array) -> Array:
+    """NS (K, 4, 6, 6): NS[:, 0] = N = -blockdiag(A, B) and NS[:, 1 + n] = S_n."""
+    NS = np.zeros((T.shape[0], 4, 6, 6))
+    NS[:, 1:, :3, 3:] = T
+    NS[:, 1:, 3:, :3] = T.swapaxes(-1, -2)
+    NS[:, 0, :3, :3] = -np.einsum("knuv,knwv->kuw", T, T)
+    NS[:, 0, 3:, 3:] = -np.einsum("knuv,knuw->kvw", T, T)
+    return NS
 
 
-def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int,
-                         deadline: float | None) -> tuple[Array, Array, Array, Array, Array]:
-    """Batched LM over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3)."""
+def _at(NS: Array, x: Array) -> tuple[Array, Array]:
+    """W (K, 4, 6) with W[:, 0] = N x and W[:, 1 + n] = Z_n, and cc (K, 4) = (1, c)."""
+    W: Array = (NS @ x[:, None, :, None])[..., 0]
+    cc: Array = (W[:, :, :3] @ x[:, :3, None])[..., 0]
+    cc[:, 0] = 1.0
+    return W, cc
+
+
+def _newton_matrix(NS: Array, cc: Array, ZZ: Array) -> Array:
+    """Half the Hessian of f in R^6, ``N + sum_n (Z_n Z_n^T + c_n S_n)`` (K, 6, 6), from
+    ``ZZ = sum_n Z_n Z_n^T``."""
+    k = NS.shape[0]
+    out: Array = (cc[:, None, :] @ NS.reshape(k, 4, 36)).reshape(k, 6, 6) + ZZ
+    return out
+
+
+def _residual_at(T: Array, x: Array, W: Array, cc: Array) -> Array:
+    """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` from W and cc, (K, 3, 3, 3)."""
+    a, b = x[:, None, :3], x[:, None, 3:]
+    out: Array = (T - a[..., :, None] * (W[:, 1:, None, 3:] - cc[:, 1:, None, None]
+                                         * b[..., None, :])
+                  - W[:, 1:, :3, None] * b[..., None, :])
+    return out
+
+
+def _sum_squares(R: Array) -> Array:
+    out: Array = np.einsum("knuv,knuv->k", R, R)
+    return out
+
+
+def _retract(x: Array, d: Array) -> Array:
+    """(unit(a + d_a), unit(b + d_b))."""
+    y = x + d
+    out: Array = y / np.sqrt((y * y) @ _BLOCKS)
+    return out
+
+
+def _negligible(step2: Array, pred: Array, f: Array) -> Array:
+    out: Array = (step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+    return out
+
+
+def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None
+                         ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
+
+    Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b), with
+    ``f = |R|^2``.
+    """
     K = T.shape[0]
-    f = _objective(T, a, b)
-    mu = np.full(K, 1e-3)
-    converged = f <= 1e-30
-    iterations = np.zeros(K, dtype=np.int64)
-    eye4 = np.eye(4)
-    for _ in range(max_iter):
+    NS = NS_all = _moments(T)
+    T_all = T
+    x_out = np.concatenate([a, b], axis=-1)
+    conv_out = np.zeros(K, dtype=bool)
+    its_out = np.zeros(K, dtype=np.int64)
+    # the items still iterating, and their state at their current point x
+    idx: Array = np.arange(K)
+    x = x_out
+    W, cc = _at(NS, x)
+    f = _sum_squares(_residual_at(T, x, W, cc))
+    mu = np.full(K, 1e-3)                  # Levenberg-Marquardt damping of Gauss-Newton steps
+    newton: Array = f <= NEAR              # the next step is a Newton step
+    radius = np.full(K, SWITCH ** 2)       # squared Gauss-Newton step that switches to Newton
+    done = f <= 1e-30
+    chord: Array | None = None             # inverse of the last step's matrix, while valid
+    for it in range(max_iter + 1):
+        ndone = np.count_nonzero(done)
+        if ndone == idx.size:
+            x_out[idx], conv_out[idx], its_out[idx] = x, True, it
+            break
+        if ndone:
+            di = idx[done]
+            x_out[di], conv_out[di], its_out[di] = x[done], True, it
+            keep = ~done
+            idx, NS, T, x, W, cc, f, mu, newton, radius = (
+                v[keep] for v in (idx, NS, T, x, W, cc, f, mu, newton, radius))
+        if it == max_iter:
+            x_out[idx], its_out[idx] = x, it
+            break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        act = np.flatnonzero(~converged)
-        if act.size == 0:
-            break
-        Ta, aa, bb, ff, mm = T[act], a[act], b[act], f[act], mu[act]
-        Ba, Bb = _tangent_basis(aa), _tangent_basis(bb)
-        r = residual(Ta, aa, bb).reshape(-1, 27)
-        J = _jacobian(Ta, aa, bb, Ba, Bb)
-        H = np.einsum("kri,krj->kij", J, J)
-        g = np.einsum("kri,kr->ki", J, r)
-        scale = np.trace(H, axis1=-2, axis2=-1) / 4 + 1e-300
-        step = -np.linalg.solve(H + (mm * scale)[:, None, None] * eye4, g[..., None])[..., 0]
-        na = unit(aa + np.einsum("ki,kij->kj", step[:, :2], Ba))
-        nb = unit(bb + np.einsum("ki,kij->kj", step[:, 2:], Bb))
-        nf = _objective(Ta, na, nb)
-        better = nf < ff
-        iterations[act] += 1
-        a[act] = np.where(better[:, None], na, aa)
-        b[act] = np.where(better[:, None], nb, bb)
-        f[act] = np.where(better, nf, ff)
-        mu[act] = np.where(better, np.maximum(mm / 3, 1e-12), mm * 4)
-        gain = (ff - nf) / np.maximum(ff, 1e-300)
-        tiny_step = np.sqrt(np.sum(step * step, axis=-1)) <= 1e-12
-        done = ((better & (gain <= 1e-13)) | (np.minimum(nf, ff) <= 1e-30) | tiny_step
-                | (mm > 1e12))
-        converged[act] = done
-    return a, b, f, converged, iterations
+        k = idx.size
+        g6 = (cc[:, None, :] @ W)[:, 0]
+        XX = x[:, :, None] * x[:, None, :] * _BLOCKS
+        P = _EYE6 - XX
+        g = (P @ g6[..., None])[..., 0]
+        if chord is not None:
+            # every item's last step was a short Newton step: the Hessian has hardly changed
+            d = -(chord @ g[..., None])[..., 0]
+            step2 = np.einsum("ks,ks->k", d, d)
+            final = _negligible(step2, 0.5 * (NEWTON_MU * step2 - np.einsum("ks,ks->k", g, d)),
+                                f)
+            if np.count_nonzero(final) == k:
+                x, done = _retract(x, d), final
+                continue
+            chord = None
+        s6 = -(g6 * x) @ _BLOCKS           # (s_a, s_a, s_a, s_b, s_b, s_b)
+        Z = W[:, 1:]
+        ZZ = Z.swapaxes(1, 2) @ Z
+        nnewton = np.count_nonzero(newton)
+        damp: Array | float
+        if nnewton == k:
+            M = _newton_matrix(NS, cc, ZZ)
+            damp = NEWTON_MU
+        else:
+            M = (NS[:, 0] + ZZ) * _GAUSS_NEWTON
+            if nnewton:
+                M = np.where(newton[:, None, None], _newton_matrix(NS, cc, ZZ), M)
+            # mu times trace(J^T J) / 4 = (s_a + s_b + f) / 2, as the optimiser always did
+            damp = np.where(newton, NEWTON_MU, mu * ((s6[:, 0] + s6[:, 3] + f) / 2))[:, None]
+        M.reshape(k, 36)[:, ::7] += s6 + damp
+        # P (M + D) P on the tangent space, the identity on its complement
+        if nnewton == k and k <= CHORD_ITEMS:
+            inverse = np.linalg.inv(P @ M @ P + XX)
+            d = -(inverse @ g[..., None])[..., 0]
+        else:
+            inverse = None
+            d = -np.linalg.solve(P @ M @ P + XX, g[..., None])[..., 0]
+        step2 = np.einsum("ks,ks->k", d, d)
+        # the decrease of f/2 the model predicts: -(g.d + d^T H d / 2), H d = -g - damp d
+        pred = 0.5 * (np.ravel(damp) * step2 - np.einsum("ks,ks->k", g, d))
+        final = _negligible(step2, pred, f)
+        xn = _retract(x, d)
+        if np.count_nonzero(final) == k:
+            x, done = xn, final
+            continue
+        blind = final | (newton & (CUBIC * step2 * np.sqrt(step2) <= pred))
+        Wn, ccn = _at(NS, xn)
+        if np.count_nonzero(blind) == k:
+            x, W, cc, done = xn, Wn, ccn, final
+            if not np.count_nonzero(final):
+                chord = inverse
+            continue
+        fn = _sum_squares(_residual_at(T, xn, Wn, ccn))
+        better = fn < f
+        take = better | blind
+        x = np.where(take[:, None], xn, x)
+        W = np.where(take[:, None, None], Wn, W)
+        cc = np.where(take[:, None], ccn, cc)
+        f = np.where(take, fn, f)
+        mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
+        # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
+        radius = np.where(newton & ~take, radius * 1e-2, radius)
+        newton = take & (newton | (step2 <= radius))
+        done = final | (f <= 1e-30) | (mu > 1e12)
+    W, cc = _at(NS_all, x_out)
+    R = _residual_at(T_all, x_out, W, cc)
+    return x_out[:, :3], x_out[:, 3:], _sum_squares(R), conv_out, its_out, R
 
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
@@ -142,7 +266,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     """The trifocal tensor nearest to each unit tensor T (..., 3, 3, 3), with its distance.
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
-    [0, 1]. LM starts from the decomposition's epipoles; a tensor left farther than
+    [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
     ``restart_above`` from the manifold is restarted from three more pairs and the best end
     kept. Raises DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
     """
@@ -152,13 +276,13 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         a0, b0 = epipoles_from_tensor(flat)
     else:
         a0, b0 = (e.reshape(-1, 3) for e in epipoles_from_null_lines(T, nl))
-    a, b, f, conv, its = _levenberg_marquardt(flat, a0.copy(), b0.copy(), max_iter, deadline)
+    a, b, f, conv, its, R = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
     far = np.flatnonzero(f > restart_above ** 2)
     if far.size:
         ua, vb = _more_starts(flat[far])
         S = ua.shape[-2]
-        ra, rb, rf, rc, ri = _levenberg_marquardt(
-            np.repeat(flat[far], S, axis=0), ua.reshape(-1, 3).copy(), vb.reshape(-1, 3).copy(),
+        ra, rb, rf, rc, ri, rR = _levenberg_marquardt(
+            np.repeat(flat[far], S, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
             max_iter, deadline)
         rf = rf.reshape(-1, S)
         best = np.argmin(rf, axis=-1)
@@ -167,8 +291,9 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         take = far[better]
         a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
         conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
-    dist = np.sqrt(np.clip(f, 0.0, 1.0))
-    nearest = flat - residual(flat, a, b)
+        R[take] = rR[pick][better]
+    dist = np.sqrt(np.minimum(f, 1.0))
+    nearest = flat - R
     cameras = canonical_cameras(nearest, a, b)
     return Projection(distance=dist.reshape(batch), nearest=nearest.reshape(batch + (3, 3, 3)),
                       cameras=cameras.reshape(batch + (3, 3, 4)),

@@ -1,0 +1,191 @@
+"""The closed-form derivatives and the step kinds of the distance optimiser (manifold.py).
+
+The optimiser takes Gauss-Newton steps far from a minimum and Newton steps near one, some
+without evaluating f, and for few items a chord step at the end; each path is compared here
+with an independent computation or with another path.
+"""
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from app.geometry import manifold
+from app.geometry.decompose import rebuild_error
+from app.geometry.manifold import nearest_trifocal, residual
+from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
+from tests.geometry.helpers import assert_proportional
+
+
+def unit(T):
+    return T / np.linalg.norm(T.reshape(T.shape[:-3] + (-1,)), axis=-1)[..., None, None, None]
+
+
+def noisy(rng, n, noise):
+    T = unit(trifocal_from_cameras(rng.normal(size=(n, 3, 3, 4))).tensor)
+    N = rng.normal(size=T.shape)
+    return unit(T + noise * N / np.linalg.norm(N.reshape(n, -1), axis=1)[:, None, None, None])
+
+
+def rank_one_slice(rng):
+    """Remark 1: X[:, 0] = e21 makes T[0] = e21 (e31 - Y[:, 0])^T of rank 1."""
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    X[:, 0] = e21
+    return unit(canonical_tensor(X, e21, Y, e31))
+
+
+def mixed(rng):
+    """Exact, near, far and random tensors, and one with a rank-1 slice, 7 of each kind."""
+    parts = [unit(trifocal_from_cameras(rng.normal(size=(7, 3, 3, 4))).tensor)]
+    parts += [noisy(rng, 7, noise) for noise in (1e-9, 1e-6, 1e-3, 3e-2)]
+    parts += [unit(rng.normal(size=(7, 3, 3, 3)))]
+    parts += [np.stack([unit(rank_one_slice(rng) + 1e-6 * rng.normal(size=(3, 3, 3)))
+                        for _ in range(7)])]
+    return np.concatenate(parts)
+
+
+def unit_pair(rng, n):
+    x = rng.normal(size=(n, 2, 3))
+    return (x / np.linalg.norm(x, axis=-1, keepdims=True)).reshape(n, 6)
+
+
+def objective(T, x):
+    r = residual(T, x[..., :3], x[..., 3:])
+    return np.sum(r * r, axis=(-1, -2, -3))
+
+
+def retract(x, d):
+    y = (x + d).reshape(x.shape[:-1] + (2, 3))
+    return (y / np.linalg.norm(y, axis=-1, keepdims=True)).reshape(x.shape)
+
+
+def tangent_model(T, x, kind):
+    """Half the gradient and half the Hessian (Newton or Gauss-Newton) of f on S^2 x S^2, in
+    R^6, as the optimiser assembles them."""
+    NS = manifold._moments(T)
+    W, cc = manifold._at(NS, x)
+    g6 = (cc[:, None, :] @ W)[:, 0]
+    Z = W[:, 1:]
+    ZZ = Z.swapaxes(1, 2) @ Z
+    if kind == "newton":
+        M = manifold._newton_matrix(NS, cc, ZZ)
+    else:
+        M = (NS[:, 0] + ZZ) * manifold._GAUSS_NEWTON
+    M = M + np.eye(6) * (-(g6 * x) @ manifold._BLOCKS)[:, None, :]
+    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    P = np.eye(6) - XX
+    return (P @ g6[..., None])[..., 0], P @ M @ P
+
+
+def tangent_directions(rng, x):
+    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    d = ((np.eye(6) - XX) @ rng.normal(size=x.shape + (1,)))[..., 0]
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def test_gradient_and_hessian_match_finite_differences(rng):
+    T = np.concatenate([unit(rng.normal(size=(4, 3, 3, 3))), noisy(rng, 4, 1e-2)])
+    x = unit_pair(rng, 8)
+    g, H = tangent_model(T, x, "newton")
+    d = tangent_directions(rng, x)
+    h = 1e-4
+    fp, f0, fm = objective(T, retract(x, h * d)), objective(T, x), objective(T, retract(x, -h * d))
+    np.testing.assert_allclose((fp - fm) / (2 * h), 2 * np.sum(g * d, -1), atol=1e-7)
+    np.testing.assert_allclose((fp - 2 * f0 + fm) / h ** 2,
+                               2 * np.einsum("ks,kst,kt->k", d, H, d), atol=1e-5)
+
+
+def test_gauss_newton_matrix_is_jtj_of_the_residual(rng):
+    T = unit(rng.normal(size=(5, 3, 3, 3)))
+    x = unit_pair(rng, 5)
+    _, H = tangent_model(T, x, "gauss-newton")
+    for k in range(5):
+        XX = np.outer(x[k], x[k]) * manifold._BLOCKS
+        basis = np.linalg.eigh(np.eye(6) - XX)[1][:, 2:]      # the tangent space, 6 x 4
+        h = 1e-6
+        J = np.stack([(residual(T[k], *np.split(retract(x[k], h * e), 2))
+                       - residual(T[k], *np.split(retract(x[k], -h * e), 2))).ravel() / (2 * h)
+                      for e in basis.T], axis=1)
+        np.testing.assert_allclose(basis.T @ H[k] @ basis, J.T @ J, atol=1e-6)
+
+
+@pytest.mark.parametrize("length", [1e-1, 1e-2, 1e-3])
+def test_cubic_remainder_bound_behind_unevaluated_steps(rng, length):
+    """|f(x + d) - f - 2 g.d - d^T H d| <= 6 |d|^3 for unit tensors: CUBIC = 100 leaves a margin
+    of 16 before a step taken without evaluation could raise f."""
+    T = np.concatenate([unit(rng.normal(size=(200, 3, 3, 3))), noisy(rng, 200, 1e-3)])
+    x = unit_pair(rng, 400)
+    g, H = tangent_model(T, x, "newton")
+    d = length * tangent_directions(rng, x)
+    model = objective(T, x) + 2 * np.sum(g * d, -1) + np.einsum("ks,kst,kt->k", d, H, d)
+    assert np.max(np.abs(objective(T, retract(x, d)) - model)) <= 6 * length ** 3
+    assert manifold.CUBIC >= 16 * 6
+
+
+def test_single_tensor_path_equals_the_batched_path(rng):
+    """One tensor at a time takes the lean path (inverse kept, chord step at the end); a batch
+    larger than CHORD_ITEMS solves, and mixes Newton and Gauss-Newton items."""
+    T = mixed(rng)
+    assert len(T) > manifold.CHORD_ITEMS
+    batch = nearest_trifocal(T)
+    for n in range(len(T)):
+        one = nearest_trifocal(T[n])
+        assert one.distance == pytest.approx(batch.distance[n], rel=1e-10, abs=1e-14)
+        np.testing.assert_allclose(one.nearest, batch.nearest[n], atol=1e-10)
+        # the epipoles are defined up to sign (and so are the columns of the cameras); f is
+        # flat at its minimum, so two ends from different starts agree to about sqrt(eps)
+        for e, eb in zip(one.epipoles, batch.epipoles, strict=True):
+            assert_proportional(e, eb[n], tol=1e-7)
+        assert rebuild_error(unit(one.nearest), one.cameras) < 1e-9
+        assert bool(one.converged) == bool(batch.converged[n])
+
+
+def test_small_batches_equal_single_tensors(rng):
+    T = noisy(rng, manifold.CHORD_ITEMS, 1e-6)
+    batch = nearest_trifocal(T)
+    single = np.array([float(nearest_trifocal(t).distance) for t in T])
+    np.testing.assert_allclose(single, batch.distance, rtol=1e-10, atol=1e-14)
+
+
+def ab_residual(y, T):
+    a, b = y[:3] / np.linalg.norm(y[:3]), y[3:] / np.linalg.norm(y[3:])
+    return residual(T, a, b).ravel()
+
+
+@pytest.mark.parametrize("noise", [1e-8, 1e-6, 1e-4])
+def test_newton_end_equals_a_tightly_converged_reference(rng, noise):
+    """Near the manifold two or three iterations reach the minimum scipy's LM reaches from the
+    same start with tolerances at machine precision."""
+    from app.geometry.decompose import epipoles_from_tensor
+
+    T = noisy(rng, 20, noise)
+    p = nearest_trifocal(T)
+    assert np.all(p.converged)
+    assert np.all(p.iterations <= 3)
+    a0, b0 = epipoles_from_tensor(T)
+    for n in range(20):
+        ref = least_squares(ab_residual, np.concatenate([a0[n], b0[n]]), args=(T[n],),
+                            method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        assert p.distance[n] == pytest.approx(np.linalg.norm(ref.fun), rel=1e-9, abs=1e-16)
+
+
+def test_the_end_is_a_local_minimum(rng):
+    """At the end the gradient vanishes and the Newton Hessian is positive semi-definite."""
+    T = np.concatenate([unit(rng.normal(size=(30, 3, 3, 3))), noisy(rng, 30, 1e-2)])
+    p = nearest_trifocal(T)
+    assert np.all(p.converged)
+    x = np.concatenate(p.epipoles, axis=-1)
+    g, H = tangent_model(T, x, "newton")
+    assert np.max(np.linalg.norm(g, axis=-1)) < 1e-7
+    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    assert np.min(np.linalg.eigvalsh(H + XX)) > -1e-9
+
+
+@pytest.mark.parametrize("n", [1, 3, 40])
+def test_deadline_is_checked_on_every_path(rng, n):
+    import time
+
+    from app.geometry import DeadlineExceeded
+
+    with pytest.raises(DeadlineExceeded, match="ran past the request deadline"):
+        nearest_trifocal(noisy(rng, n, 1e-6), deadline=time.monotonic() - 1)
