@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 import orjson
+from starlette.responses import Response
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
@@ -183,7 +184,8 @@ class Pipeline:
 
     Mirrors fastapi.routing.get_request_handler as installed: Starlette's request.json()
     (stdlib json.loads), the body field's validate, the endpoint, the response field's
-    validate and serialize_json (pydantic's dump_json).
+    validate and serialize_json (pydantic's dump_json), or the body of the Response an endpoint
+    returns itself.
     """
 
     def __init__(self, app: Any, path: str):
@@ -222,6 +224,9 @@ class Pipeline:
         return result
 
     def serialise(self, result: Any) -> bytes:
+        if isinstance(result, Response):     # the route wrote its answer itself
+            body: bytes = bytes(result.body)
+            return body
         value, errors = self.response_field.validate(result, {}, loc=("response",))
         if errors:
             raise ValueError(errors)

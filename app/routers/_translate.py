@@ -41,17 +41,22 @@ def answer(payload: dict[str, Any], *numbers: Any,
     response model (which the OpenAPI publishes and the tests validate every answer
     against). ``numbers`` are the arrays and floats that go into it, and ``condition`` the
     diagnostics' condition numbers: when one is not finite, the answer is the
-    non_finite_result problem, so that no response carries NaN or Infinity (orjson would
-    write null). Skipping the response model's construction and validation saves more than
-    the geometry of a single item costs.
+    non_finite_result problem, so that no response carries NaN or Infinity. Skipping the
+    response model's construction and validation saves more than the geometry of a single
+    item costs.
+
+    orjson writes a non-finite float as ``null``; an answer without the bytes ``null`` had
+    none, so the numbers are looked at one by one only when it has them (a nullable field,
+    or the words "null lines" in a message).
     """
-    for x in numbers:
-        if not bool(np.isfinite(x).all()):
+    out = orjson.dumps(payload, default=_fallback, option=_NUMPY)
+    if b"null" in out:
+        for x in numbers:
+            if not bool(np.isfinite(x).all()):
+                return non_finite_response()
+        if condition and not all(math.isfinite(v) for v in condition.values()):
             return non_finite_response()
-    if condition and not all(math.isfinite(v) for v in condition.values()):
-        return non_finite_response()
-    return Response(orjson.dumps(payload, default=_fallback, option=_NUMPY),
-                    media_type="application/json")
+    return Response(out, media_type="application/json")
 
 
 def nullable(values: np.ndarray, defined: np.ndarray) -> list[Any]:

@@ -353,11 +353,15 @@ def test_unexpected_error_is_a_500_without_internals(
 def test_answer_refuses_what_is_not_finite(numbers: tuple[Any, ...],
                                            condition: dict[str, float]) -> None:
     # The routes write their answers with orjson, which would turn NaN into null: answer()
-    # checks the numbers and the condition numbers first.
+    # refuses them, the numbers and the condition numbers (a part of every payload).
     from app.routers._translate import answer
 
-    r = answer({"x": list(numbers)}, *numbers, condition=condition)
+    r = answer({"x": list(numbers), "condition_numbers": condition}, *numbers,
+               condition=condition)
     assert r.status_code == 422
     assert b"non_finite_result" in r.body
     ok = answer({"x": np.ones((2, 3)).T, "y": np.float64(0.25)}, np.ones(3))
     assert ok.status_code == 200 and ok.body == b'{"x":[[1.0,1.0],[1.0,1.0],[1.0,1.0]],"y":0.25}'
+    # a legitimate null (an undefined transfer, a word in a message) is not a refusal
+    fine = answer({"x": [None, [1.0]], "w": "null lines"}, np.ones(1))
+    assert fine.status_code == 200 and fine.body == b'{"x":[null,[1.0]],"w":"null lines"}'
