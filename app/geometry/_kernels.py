@@ -30,6 +30,7 @@ or with s2 / s1 below a separation (where the cofactors lose relative accuracy),
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -71,7 +72,14 @@ def to_cm(a: Array, start: int, stop: int, core: tuple[int, ...],
     axis is the item; ``axes`` permutes the core axes (default: in order)."""
     block = a[start:stop].reshape((stop - start,) + core)
     order = tuple(1 + i for i in (axes if axes is not None else range(len(core)))) + (0,)
-    out: Array = np.ascontiguousarray(block.transpose(order))
+    if math.prod(core) < 24:
+        out: Array = np.ascontiguousarray(block.transpose(order))
+        return out
+    # many components: 512 items at a time, whose strided reads stay in cache
+    src = block.transpose(order)
+    out = np.empty(src.shape)
+    for s in range(0, stop - start, 512):
+        np.copyto(out[..., s:s + 512], src[..., s:s + 512])
     return out
 
 
@@ -92,9 +100,12 @@ def slices(X: Array) -> Array:
 
 
 def slice_cofactors(X: Array) -> Array:
-    """cofS[n, i, j, b]: the cofactors of the slices of a block X[n, u, v, b]."""
-    cof = np.empty(X.shape)
-    cofactors(slices(X), out=slices(cof))
+    """cofS[n, i, j, b]: the cofactors of the slices of a block X[n, u, v, b], for n = 0..4
+    with cofS[3], cofS[4] repeating cofS[0], cofS[1] (the pair tables of
+    ``polynomial_residuals`` read the slices cyclically); cofS[:3] are the cofactors."""
+    cof = np.empty((5,) + X.shape[1:])
+    cofactors(slices(X), out=slices(cof[:3]))
+    cof[3:] = cof[:2]
     return cof
 
 
@@ -113,8 +124,9 @@ def cross0(a: Array, b: Array) -> Array:
 
 
 def dot0(a: Array, b: Array) -> Array:
-    """Sum over the first axis of a * b, for (3, ...) arrays."""
-    out: Array = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    """Sum over the first axis of a * b, for (3, ...) arrays: a[0] b[0] + a[1] b[1] +
+    a[2] b[2], in that order (one einsum, the same numbers as the three products)."""
+    out: Array = np.einsum("i...,i...->...", a, b)
     return out
 
 
@@ -145,13 +157,18 @@ def cofactors(A: Array, out: Array | None = None) -> Array:
     return cof
 
 
-def _largest(v0: Array, v1: Array, v2: Array, n0: Array, n1: Array, n2: Array) -> Array:
-    """Of three (3, ...) vectors with squared norms n0, n1, n2, the largest one (selected by
-    multiplying with 0 and 1, which is exact and faster than np.where here)."""
+def _largest(M: Array, norms: Array) -> Array:
+    """Of the columns M[:, j] (3, ...) of 3x3 matrices M[i, j, ...], with squared norms
+    norms[j], the largest one (the first of equal ones): M times the indicator of that
+    column, one einsum (multiplying by 0 and 1 is exact, and faster than np.where here)."""
+    n0, n1, n2 = norms
     t1 = n1 > n0
-    t2 = (n2 > np.maximum(n0, n1)).astype(np.float64)
-    t1f = t1.astype(np.float64)
-    out: Array = (v0 * (1.0 - t1f) + v1 * t1f) * (1.0 - t2) + v2 * t2
+    t2 = n2 > np.maximum(n0, n1)
+    pick = np.empty((3,) + np.shape(n0))
+    np.logical_not(t1 | t2, out=pick[0], casting="unsafe")
+    np.greater(t1, t2, out=pick[1], casting="unsafe")              # t1 and not t2
+    np.copyto(pick[2], t2, casting="unsafe")
+    out: Array = np.einsum("ij...,j...->i...", M, pick)
     return out
 
 
@@ -200,7 +217,7 @@ class Nulls:
         # v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by sqrt(3) rho^3, and so on:
         # half steps alternate until the last two are within STEP_TARGET, all items taking
         # two (enough for rho < 1e-8) and the rest taking theirs on the subset that needs them.
-        u = _largest(cof[:, 0], cof[:, 1], cof[:, 2], cols[0], cols[1], cols[2])
+        u = _largest(cof, cols)
         v = unit0(np.einsum("ij...,i...->j...", cof, u))
         u = unit0(np.einsum("ij...,j...->i...", cof, v))
         if r > 0 and np.sqrt(3.0) * r * r > STEP_TARGET:
@@ -259,8 +276,7 @@ class Nulls:
         M2 = Km + (0.5 * D) * (v[:, None] * v[None, :])
         for j in range(3):
             M2[j, j] -= 0.5 * D
-        d0, d1, d2 = np.abs(M2[0, 0]), np.abs(M2[1, 1]), np.abs(M2[2, 2])
-        v2 = unit0(_largest(M2[:, 0], M2[:, 1], M2[:, 2], d0, d1, d2))
+        v2 = unit0(_largest(M2, np.abs(np.einsum("jj...->j...", M2))))
         # u2 = +-(u3 x u1) with u1 = A v1 / s1, v1 = v2 x v3, signed so that A v2 = s2 u2
         # (A v2 / s2 itself would lose a factor s1 / s2 in accuracy)
         u1 = unit0(np.einsum("ij...,j...->i...", A, cross0(v2, v)))
@@ -302,76 +318,104 @@ _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
 _TRACE = np.array([[_pair_index(b, t, a, t) for a, b in _SQ] for t in range(3)])
 
 
-def _q_family(E: Array) -> Array:
-    """The nine residuals of one family from its pair table E (54, B), (9, B).
-
-    For the vectors a = V[k][k'], b = V[l][k'], c = V[k][l'], d = V[l][l'] of a residual,
-    Z = a x c and W = b x d are (up to one common sign) the cofactor vectors
-    cofV[k][m], cofV[l][m], so Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c)
-    = (d.Z)(a.W) - (c.W)(b.Z): every residual is read off the dot products
-    E[s, t, s', m] = V[s][t] . cofV[s'][m] with s' != s.
-    """
-    g = np.take(E, _QI, axis=0)                      # (4, 9, B)
-    out: Array = g[0] * g[1] - g[2] * g[3]
-    return out
-
-
-def _pair_table(V: Array, Wx: Array) -> Array:
-    """E[k, s, t, m] = sum_c V[s, t, c] W[s + 1 + k, m, c] (indices of W mod 3), (54, B),
-    for contiguous V (3, 3, 3, B) and Wx = W with its first two slices repeated (5, 3, 3, B):
-    the dot products between different slices only (one einsum over a strided view)."""
+def _pairs(Wx: Array, axis: int) -> Array:
+    """The view P[..., k, s, ...] = Wx[..., s + 1 + k, ...] (k = 0, 1; s = 0, 1, 2) of an
+    array whose axis ``axis`` (of length 5) repeats its first two entries at the end."""
     st = Wx.strides
-    pairs = np.lib.stride_tricks.as_strided(Wx[1:], shape=(2, 3) + Wx.shape[1:],
-                                            strides=(st[0], st[0]) + st[1:], writeable=False)
-    E: Array = np.einsum("stcb,ksmcb->kstmb", V, pairs)
-    return E.reshape((54,) + V.shape[3:])
-
-
-def _extended(W: Array) -> Array:
-    """W (3, 3, 3, B) with its first two slices repeated, (5, 3, 3, B)."""
-    out: Array = np.concatenate([W, W[:2]])
+    shape = Wx.shape[:axis] + (2, 3) + Wx.shape[axis + 1:]
+    strides = st[:axis] + (st[axis], st[axis]) + st[axis + 1:]
+    base = Wx[(slice(None),) * axis + (slice(1, None),)]
+    out: Array = np.lib.stride_tricks.as_strided(base, shape=shape, strides=strides,
+                                                 writeable=False)
     return out
 
 
-def _tables_block(X: Array, cofS: Array, res: Array) -> None:
+class _Tables:
+    """Work arrays of ``_tables_block`` for blocks of up to ``size`` items, reused from block
+    to block and from family to family (fresh arrays each time would leave the L2 cache).
+
+    V holds the vectors of the row family, T[n, :, v] as V[n, v, :], with its first two
+    slices repeated (V[3:5]), so that V[i + 1], V[i + 2] are the rows i + 1, i + 2 (mod 3)
+    of the matrices U[u][n][v] = T[n, u, v] whose cofactors the vertical family uses."""
+
+    def __init__(self, size: int) -> None:
+        self.E = np.empty((2, 3, 3, 3, size))
+        self.g = np.empty((4, 9, size))
+        self.V = np.empty((5, 3, 3, size))
+        self.W = np.empty((5, 3, 3, size))
+        self.C = np.empty((3, 3, 3, size))
+        self.W_pairs = _pairs(self.W, 0)
+
+    def family(self, V: Array, pairs: Array, res: Array, b: int) -> Array:
+        """The nine residuals of one family into res (9, b); returns its pair table (54, b).
+
+        The pair table is E[k, s, t, m] = sum_c V[s, t, c] W[s + 1 + k, m, c] (indices of W
+        mod 3), for V (3, 3, 3, b) and ``pairs`` = _pairs(W with its first two slices
+        repeated): the dot products between different slices only (one einsum over a
+        strided view; it is fastest with (m, c) of W in C order). For the vectors
+        a = V[k][k'], b = V[l][k'], c = V[k][l'], d = V[l][l'] of a residual, Z = a x c and
+        W = b x d are (up to one common sign) the cofactor vectors cofV[k][m], cofV[l][m], so
+        Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c) = (d.Z)(a.W) - (c.W)(b.Z): every residual
+        is read off E[s, t, s', m] = V[s][t] . cofV[s'][m] with s' != s.
+        """
+        E = self.E[..., :b]
+        np.einsum("stcb,ksmcb->kstmb", V, pairs, out=E)
+        E54 = E.reshape((54, b))
+        g = np.take(E54, _QI, axis=0, out=self.g[..., :b], mode="clip")   # (4, 9, b)
+        np.multiply(g[0], g[1], out=res)
+        np.multiply(g[2], g[3], out=g[2])
+        res -= g[2]
+        return E54
+
+
+def _tables_block(X: Array, cofS: Array, cof_pairs: Array, res: Array, work: _Tables) -> None:
     """The degree-six residuals and the l_a^2 l_b coefficients of a few items, from the three
-    pair tables; every operand is made contiguous once, in the layout its table wants:
-    column family V[s][t] = T[s, t, :] with the rows of cofS; row family V[s][t] = T[s, :, t]
-    with the columns of cofS; vertical V[s][t] = T[:, s, t] with the columns of cof(U[u]),
-    U[u][n][v] = T[n, u, v] = Xt[n, v, u] (cofU[u, j, i] = cof(U[u])[i, j])."""
-    Xt = np.ascontiguousarray(X.transpose(0, 2, 1, 3))
-    E = _pair_table(np.ascontiguousarray(X), _extended(cofS))
-    res[21:30] = _q_family(E)
-    tr = np.take(E, _TRACE, axis=0)
+    pair tables (``_Tables.family``): column family V[s][t] = T[s, t, :] with the rows of
+    cofS (``cof_pairs`` = _pairs(cofS)); row family V[s][t] = T[s, :, t] with the columns of
+    cofS; vertical V[s][t] = T[:, s, t] with the columns of cof(U[u]), U[u][n][v] =
+    T[n, u, v] (W[u, j, i] = cof(U[u])[i, j])."""
+    b = X.shape[3]
+    V, W, C = work.V[..., :b], work.W[..., :b], work.C[..., :b]
+    E = work.family(X, cof_pairs, res[21:30], b)
+    tr = np.take(E, _TRACE, axis=0, mode="clip")
     np.add(tr[0], tr[1], out=res[33:39])
     res[33:39] += tr[2]
-    E = _pair_table(Xt, _extended(cofS.transpose(0, 2, 1, 3)))
-    res[12:21] = _q_family(E)
-    cofU = np.empty((5,) + X.shape[1:])
-    cofactors(Xt, out=cofU[:3].transpose(2, 1, 0, 3))
-    cofU[3:] = cofU[:2]
-    E = _pair_table(np.ascontiguousarray(X.transpose(1, 2, 0, 3)), cofU)
-    res[3:12] = _q_family(E)
+    np.copyto(V[:3], X.transpose(0, 2, 1, 3))        # V[n, v, u] = T[n, u, v]
+    V[3:] = V[:2]
+    np.copyto(W, cofS.transpose(0, 2, 1, 3))
+    work.family(V[:3], work.W_pairs[..., :b], res[12:21], b)
+    # C[i, j, u] = cof(U[u])[i, j]: row i is U[u][i + 1] x U[u][i + 2], crossed over j
+    a, c = V[1:4], V[2:5]
+    for j in range(3):
+        j1, j2 = _N1[j], _N2[j]
+        np.multiply(a[:, j1], c[:, j2], out=C[:, j])
+        C[:, j] -= a[:, j2] * c[:, j1]
+    np.copyto(W[:3], C.transpose(2, 1, 0, 3))
+    W[3:] = W[:2]
+    work.family(X.transpose(1, 2, 0, 3), work.W_pairs[..., :b], res[3:12], b)
 
 
 def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Array:
     """The 40 polynomial residuals (40, B) of X[n, u, v, b] = T[n][u][v], unnormalised, in
     the order rank (3), vertical, row, column (9 each), extended rank (10).
 
-    cofS[n, i, j] = cofactor (i, j) of the slice T[n]. The vectors of the column family are
-    the rows of the slices (their cross products: rows of cofS), of the row family the columns
-    (columns of cofS), of the vertical family the columns of U[u] = T[:, u, :] (columns of
-    cof(U[u])). The extended rank constraints, the coefficients of det(l1 T[0] + l2 T[1] +
-    l3 T[2]), come from the multilinearity of det in the rows: the coefficient of l_a^2 l_b is
-    sum_t det(T[a] with row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of
-    l0 l1 l2 sums det[T[a][0]; T[b][1]; T[c][2]] over the permutations (a, b, c).
+    cofS[n, i, j] = cofactor (i, j) of the slice T[n], from ``slice_cofactors`` (n = 0..4,
+    cyclically). The vectors of the column family are the rows of the slices (their cross
+    products: rows of cofS), of the row family the columns (columns of cofS), of the vertical
+    family the columns of U[u] = T[:, u, :] (columns of cof(U[u])). The extended rank
+    constraints, the coefficients of det(l1 T[0] + l2 T[1] + l3 T[2]), come from the
+    multilinearity of det in the rows: the coefficient of l_a^2 l_b is sum_t det(T[a] with
+    row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of l0 l1 l2 sums
+    det[T[a][0]; T[b][1]; T[c][2]] over the permutations (a, b, c).
     """
     b = X.shape[3]
     res: Array = np.empty((40, b)) if out is None else out
+    work = _Tables(min(b, TABLE_BLOCK))
+    cof_pairs = _pairs(cofS, 0)
     for start in range(0, b, TABLE_BLOCK):      # 54 numbers per item per table: in blocks
         sl = slice(start, min(start + TABLE_BLOCK, b))
-        _tables_block(X[..., sl], cofS[..., sl], res[:, sl])
-    np.einsum("njb,njb->nb", X[:, 0], cofS[:, 0], out=res[0:3])     # det T[n]
+        _tables_block(X[..., sl], cofS[..., sl], cof_pairs[..., sl], res[:, sl], work)
+    np.einsum("njb,njb->nb", X[:, 0], cofS[:3, 0], out=res[0:3])     # det T[n]
     res[30:33] = res[0:3]
     # l0 l1 l2: sum over a of T[a][0] . (T[b][1] x T[c][2] + T[c][1] x T[b][2]), (b, c) the
     # other two slices; the rows T[n][r] are X[n, r] (3, B)
@@ -386,17 +430,23 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
 
 def lines_rank_two(L: Array, tol: float) -> tuple[Array, Array]:
     """For triples of unit vectors L[component, n, B] (the rows of 3x3 matrices M):
-    (certainly s2 > tol s1, certainly s2 <= tol s1).
+    (certainly s2 > tol s1, certainly s2 <= tol s1), from ``rank_two_bounds``."""
+    c01, c02, c12 = dot0(L[:, 0], L[:, 1]), dot0(L[:, 0], L[:, 2]), dot0(L[:, 1], L[:, 2])
+    return rank_two_bounds(c01 * c01 + c02 * c02 + c12 * c12, tol)
+
+
+def rank_two_bounds(squares: Array, tol: float) -> tuple[Array, Array]:
+    """(certainly s2 > tol s1, certainly s2 <= tol s1) for a matrix M of three unit rows
+    l_i, from ``squares`` = sum_{i<j} (l_i . l_j)^2.
 
     The cofactor rows of M are the cross products of pairs of rows, so for unit rows
-    e2 = |cof M|_F^2 = (s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = 3 - sum_{i<j} (l_i . l_j)^2, and
-    s1^2 lies in [1, 3] (|M|_F^2 = 3), (s1 s2)^2 in [e2 / 3, e2]: s2 / s1 = s1 s2 / s1^2 lies
-    in [sqrt(e2 / 3) / 3, sqrt(e2)]. Where neither holds the caller takes the SVD."""
-    c01, c02, c12 = dot0(L[:, 0], L[:, 1]), dot0(L[:, 0], L[:, 2]), dot0(L[:, 1], L[:, 2])
-    e2 = np.maximum(3.0 - (c01 * c01 + c02 * c02 + c12 * c12), 0.0)
-    r = np.sqrt(e2)
-    # a margin of 1e-3 for the rounding of 1 - c^2 near parallel lines
-    return r * (1.0 - 1e-3) / (3.0 * np.sqrt(3.0)) > tol, r * (1.0 + 1e-3) <= tol
+    e2 = |cof M|_F^2 = (s1 s2)^2 + (s1 s3)^2 + (s2 s3)^2 = 3 - squares, and s1^2 lies in
+    [1, 3] (|M|_F^2 = 3), (s1 s2)^2 in [e2 / 3, e2]: s2 / s1 = s1 s2 / s1^2 lies in
+    [sqrt(e2 / 3) / 3, sqrt(e2)], with a margin of 1e-3 for the rounding of 1 - c^2 near
+    parallel lines. Where neither holds the caller takes the SVD."""
+    surely = (3.0 * math.sqrt(3.0) * tol / (1.0 - 1e-3)) ** 2    # e2 above: s2 > tol s1
+    never = (tol / (1.0 + 1e-3)) ** 2                             # e2 at most: s2 <= tol s1
+    return squares < 3.0 - surely, squares >= 3.0 - never
 
 
 # --- construction (SPEC eq. 22) -------------------------------------------------------------

@@ -22,7 +22,8 @@ RANK_ONE_TOL = 1e-8
 
 
 # Per block of a large batch: (start, stop, X[n, u, v, b], cofactors of the slices
-# cofS[n, i, j, b], left and right null lines [component, n, b] read off the cofactors).
+# cofS[n, i, j, b] (n = 0..4 cyclically, ``_k.slice_cofactors``), left and right null lines
+# [component, n, b] read off the cofactors).
 BlockFn = Callable[[int, int, Array, Array, Array, Array], None]
 
 
@@ -125,7 +126,7 @@ class NullLines:
         for start, stop in _k.chunks(m):
             X = _k.tensors_block(flat, start, stop)
             cof = _k.slice_cofactors(X)
-            nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
+            nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof[:3]))
             ok[start:stop] = np.all(nulls.ok, axis=0)
             blocks.append((start, nulls.left, nulls.right))
             if each is not None:

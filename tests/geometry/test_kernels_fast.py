@@ -1,0 +1,89 @@
+"""The reworked pieces of the component-major kernels against the plain formulas they
+replaced: the pair tables over several blocks, the selection of the largest column, the dot
+products, the block transposition and the rank-2 bounds of the null lines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.geometry import _kernels as K
+from app.geometry import constraints as C
+from app.geometry.trifocal import trifocal_from_cameras, validate_tensor
+
+
+def spec_polynomials(T: np.ndarray) -> np.ndarray:
+    return np.concatenate([C.rank_residuals(T), C.vertical_residuals(T), C.row_residuals(T),
+                           C.column_residuals(T), C.extended_rank_residuals(T)], axis=-1)
+
+
+@pytest.mark.parametrize("table_block", (16, 37, 1024))
+def test_polynomial_residuals_over_several_table_blocks(rng, monkeypatch, table_block):
+    monkeypatch.setattr(K, "TABLE_BLOCK", table_block)
+    T = trifocal_from_cameras(rng.normal(size=(60, 3, 3, 4))).tensor
+    T = np.concatenate([T, validate_tensor(T + 1e-4 * rng.normal(size=T.shape)),
+                        rng.normal(size=(41, 3, 3, 3))])
+    X = K.tensors_block(T, 0, len(T))
+    got = K.polynomial_residuals(X, K.slice_cofactors(X)).T
+    want = spec_polynomials(T)
+    scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
+    assert np.max(np.abs(got - want) / scale) < 1e-13
+    # the same numbers whatever the blocks
+    monkeypatch.setattr(K, "TABLE_BLOCK", 1024)
+    np.testing.assert_array_equal(got, K.polynomial_residuals(X, K.slice_cofactors(X)).T)
+
+
+def test_slice_cofactors_repeat_the_first_two_slices(rng):
+    X = rng.normal(size=(3, 3, 3, 10))
+    cof = K.slice_cofactors(X)
+    assert cof.shape == (5, 3, 3, 10)
+    np.testing.assert_array_equal(cof[3:], cof[:2])
+    np.testing.assert_array_equal(cof[:3], K.cofactors(K.slices(X)).transpose(2, 0, 1, 3))
+
+
+def test_largest_column_is_the_first_of_largest_norm(rng):
+    M = rng.normal(size=(3, 3, 4, 50))
+    M[:, 1, 0, :5] = M[:, 0, 0, :5]                    # ties: the first one
+    M[:, 2, 1, :5] = M[:, 1, 1, :5]
+    norms = np.einsum("ij...,ij...->j...", M, M)
+    got = K._largest(M, norms)
+    pick = np.argmax(norms, axis=0)                    # first maximum, as the kernel
+    want = np.take_along_axis(M, pick[None, None], axis=1)[:, 0]
+    np.testing.assert_array_equal(got, want)
+
+
+def test_dot0_is_the_sum_of_three_products_in_order(rng):
+    a, b = rng.normal(size=(2, 3, 7, 300))
+    np.testing.assert_array_equal(K.dot0(a, b), a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+    np.testing.assert_array_equal(K.dot0(a[:, 0], b), a[0, 0] * b[0] + a[1, 0] * b[1]
+                                  + a[2, 0] * b[2])     # broadcasting
+
+
+@pytest.mark.parametrize("core", ((3,), (3, 4), (3, 3, 3), (3, 3, 4)))
+def test_to_cm_is_the_transposition(rng, core):
+    a = rng.normal(size=(1500,) + core)
+    for start, stop in ((0, 1500), (7, 1300), (100, 101)):
+        block = K.to_cm(a, start, stop, core)
+        assert block.flags.c_contiguous
+        np.testing.assert_array_equal(block, np.moveaxis(a[start:stop], 0, -1))
+    if len(core) == 2:
+        np.testing.assert_array_equal(K.to_cm(a, 3, 900, core, (1, 0)),
+                                      a[3:900].transpose(2, 1, 0))
+
+
+def test_rank_two_bounds_are_certain(rng):
+    n = 4000
+    d = rng.normal(size=(n, 1, 3))
+    spread = np.geomspace(1e-9, 1.0, n)[:, None, None]
+    L = d + spread * rng.normal(size=(n, 3, 3))
+    L /= np.linalg.norm(L, axis=-1, keepdims=True)
+    G = L @ np.swapaxes(L, -1, -2)
+    squares = G[:, 0, 1] ** 2 + G[:, 0, 2] ** 2 + G[:, 1, 2] ** 2
+    s = np.linalg.svd(L, compute_uv=False)
+    for tol in (1e-6, 1e-3):
+        truth = s[:, 1] / s[:, 0] > tol
+        yes, no = K.rank_two_bounds(squares, tol)
+        assert not np.any(yes & no)
+        assert np.all(truth[yes]) and not np.any(truth[no])
+        assert np.mean(yes | no) > 0.9
