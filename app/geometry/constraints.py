@@ -7,6 +7,7 @@ sign with T; the null vectors of the epipolar family have no sign of their own).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -145,11 +146,13 @@ def extended_rank_residuals(T: Array) -> Array:
 
 
 def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
-    """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3)."""
-    six = np.abs(_degree_six(T))
-    return {"rank": np.abs(rank_residuals(T)), "epipolar": np.abs(epipolar_residuals(T, nl)),
-            "vertical": six[..., :9], "row": six[..., 9:18], "column": six[..., 18:],
-            "extended_rank": np.abs(extended_rank_residuals(T))}
+    """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3).
+
+    They equal the family functions above (the SPEC formulas) to rounding; small batches
+    read every determinant off one gather (``_small_residuals``), large ones go block by
+    block (``_fast_residuals``)."""
+    nl = null_lines(T) if nl is None else nl
+    return _residuals(np.asarray(T, dtype=np.float64), nl)[0]
 
 
 @dataclass(frozen=True)
@@ -183,13 +186,7 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
     """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
     nl = null_lines(T) if nl is None else nl
     T = np.asarray(T, dtype=np.float64)
-    batch = T.shape[:-3]
-    if math.prod(batch) >= _k.SMALL:
-        residuals, mx, lines_two = _fast_residuals(T, nl)
-    else:
-        residuals = constraint_residuals(T, nl)
-        mx = {k: np.max(v, axis=-1) for k, v in residuals.items()}
-        lines_two = _ratios(nl) > HYPOTHESIS_TOL
+    residuals, mx, lines_two = _residuals(T, nl)
     ok = {k: v <= tolerance for k, v in mx.items()}
     slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
     hyp = np.asarray(slice_two.all(axis=-1) & lines_two.all(axis=-1))
@@ -201,8 +198,112 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                           theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
 
 
+def _residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array], Array]:
+    """The residuals by family, their maxima by family, and the null lines' rank-2 test
+    (..., 2): block by block over large batches, from one gather over small ones."""
+    if math.prod(T.shape[:-3]) >= _k.SMALL:
+        return _fast_residuals(T, nl)
+    return _small_residuals(T, nl)
+
+
+# --- small batches: every determinant of the 42 residuals from one gather ------------------
+#
+# Over a few tensors each numpy call costs more than its arithmetic, so the determinants are
+# written out as signed sums of six products of three entries and all taken at once from a
+# source holding T (27 entries, [n][u][v]), the left and the right null lines (9 each, row n
+# = line n), 1 and 0.
+
+_ONE, _ZERO = 45, 46
+
+
+def _det_terms(x: list[int], y: list[int], z: list[int]) -> list[tuple[int, int, int]]:
+    """d(x, y, z) as the products of its six terms, signs (+, +, +, -, -, -)."""
+    return [(x[0], y[1], z[2]), (x[1], y[2], z[0]), (x[2], y[0], z[1]),
+            (x[0], y[2], z[1]), (x[1], y[0], z[2]), (x[2], y[1], z[0])]
+
+
+def _dot_terms(x: list[int], y: list[int]) -> list[tuple[int, int, int]]:
+    """x . y in the same form (its last three terms vanish)."""
+    return [(x[0], y[0], _ONE), (x[1], y[1], _ONE), (x[2], y[2], _ONE)] + [(_ZERO,) * 3] * 3
+
+
+def _gather_table() -> Array:
+    """Indices into the source, (3 factors, 6 terms, 143): in order d of the left and of the
+    right null lines (2); the four determinants of the 27 degree-six residuals in blocks of
+    27, d(l1,l3,l4), d(l1,l2,l4), d(l2,l3,l4), d(l1,l2,l3) (as ``_Q_MATRICES``);
+    D[a, b, c] = d(T[a][:, 0], T[b][:, 1], T[c][:, 2]) (27, as ``extended_rank_residuals``);
+    and l_i . l_j (i < j) of the left, then the right null lines (6)."""
+    def line(side: int, n: int) -> list[int]:
+        return [27 + 9 * side + 3 * n + i for i in range(3)]
+
+    def column(a: int, v: int) -> list[int]:
+        return [9 * a + 3 * u + v for u in range(3)]
+
+    rows = [_det_terms(line(0, 0), line(0, 1), line(0, 2)),
+            _det_terms(line(1, 0), line(1, 1), line(1, 2))]
+    for a, b, c in ((0, 2, 3), (0, 1, 3), (1, 2, 3), (0, 1, 2)):
+        rows += [_det_terms(*(list(_Q_INDEX[slot][e]) for slot in (a, b, c)))
+                 for e in range(27)]
+    rows += [_det_terms(column(a, 0), column(b, 1), column(c, 2))
+             for a in range(3) for b in range(3) for c in range(3)]
+    rows += [_dot_terms(line(side, i), line(side, j))
+             for side in (0, 1) for i, j in ((0, 1), (0, 2), (1, 2))]
+    out: Array = np.array(rows, dtype=np.intp).transpose(2, 1, 0)
+    return out
+
+
+_GATHER = _gather_table()
+_GATHER_FLAT = _GATHER.reshape(-1)
+_TERM_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+_SOURCE_TAIL = np.array([[1.0, 0.0]])
+_SUM_THREES = np.repeat(np.eye(2), 3, axis=0)       # (6, 2): the sums of the three squares
+
+
+def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
+                                                         Array]:
+    """constraint_residuals, their maxima and the null lines' rank-2 test for a few tensors:
+    one gather of every factor, two products, one signed sum."""
+    batch = T.shape[:-3]
+    m = math.prod(batch)
+    left, right = nl.left, nl.right
+    rank_one = bool(nl.rank_one.any())
+    if rank_one:
+        left = _settle_rank_one(left, nl.left2, nl.rank_one)
+        right = _settle_rank_one(right, nl.right2, nl.rank_one)
+    tail = _SOURCE_TAIL if m == 1 else np.broadcast_to(_SOURCE_TAIL, (m, 2))
+    src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
+                          tail], axis=1)
+    g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
+    products = g[:, 0] * g[:, 1]
+    products *= g[:, 2]
+    d = _TERM_SIGNS @ products                                   # (m, 143)
+    six = d[:, 2:29] * d[:, 29:56]                               # eq. 24-25
+    six -= d[:, 56:83] * d[:, 83:110]
+    ext = d[:, 110:137] @ _EXTENDED.T
+    # rank: the cubes of the extended rank family, D[n, n, n] = det T[n]
+    R = np.concatenate([ext[:, :3], d[:, :2], six, ext], axis=1)
+    np.abs(R, out=R)
+    mx = np.maximum.reduceat(R, _OFFSETS[:-1], axis=1)
+    if rank_one:     # the rank-2 test is on the lines as found, not as settled
+        lines_two = _ratios(nl) > HYPOTHESIS_TOL
+    else:
+        dots = d[:, 137:]
+        yes, no = _k.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
+        if not bool(yes.all()) and not bool((yes | no).all()):
+            yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
+        lines_two = yes.reshape(batch + (2,))
+    R = R.reshape(batch + (42,))
+    residuals = {f: R[..., a:b] for f, a, b in _FAMILY_SLICES}
+    if batch:
+        maxima = {f: v.reshape(batch) for f, v in zip(FAMILIES, mx.T, strict=True)}
+    else:            # numpy scalars, as np.max over the last axis gives for one tensor
+        maxima = dict(zip(FAMILIES, mx[0], strict=True))
+    return residuals, maxima, lines_two
+
+
 # Offsets of each family in the 42 residuals, in FAMILIES order.
 _OFFSETS = np.cumsum([0] + [FAMILY_SIZES[f] for f in FAMILIES])
+_FAMILY_SLICES = [(f, int(_OFFSETS[i]), int(_OFFSETS[i + 1])) for i, f in enumerate(FAMILIES)]
 
 
 def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
@@ -292,10 +393,19 @@ def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = 
     thm = check.theorem4 if number == 4 else check.theorem5
     failing = [(f, float(check.max[f][index])) for f in _THEOREM_FAMILIES[number]
                if not bool(check.satisfied[f][index])]
-    return _detail(number, check.tolerance, failing,
-                   [bool(x) for x in check.slice_rank_two[index]],
-                   [bool(x) for x in check.null_lines_rank_two[index]],
-                   bool(thm.satisfied[index]))
+    slices = tuple(np.asarray(check.slice_rank_two[index]).tolist())
+    lines = tuple(np.asarray(check.null_lines_rank_two[index]).tolist())
+    satisfied = bool(thm.satisfied[index])
+    if failing:
+        return _detail(number, check.tolerance, failing, list(slices), list(lines), satisfied)
+    return _detail_holding(number, check.tolerance, slices, lines, satisfied)
+
+
+@functools.lru_cache(maxsize=64)
+def _detail_holding(number: int, tolerance: float, slices: tuple[bool, ...],
+                    lines: tuple[bool, ...], satisfied: bool) -> str:
+    """_detail when no family fails: a few strings, the same for most tensors."""
+    return _detail(number, tolerance, [], list(slices), list(lines), satisfied)
 
 
 def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
@@ -309,15 +419,12 @@ def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
     slices = np.asarray(check.slice_rank_two).reshape(-1, 3).tolist()
     lines = np.asarray(check.null_lines_rank_two).reshape(-1, 2).tolist()
     satisfied = np.asarray(thm.satisfied).reshape(-1).tolist()
-    shared: dict[tuple[bool, ...], str] = {}
     out = []
     for i, sat in enumerate(satisfied):
         failing = [(f, mx[f][i]) for f in families if not ok[f][i]]
         if failing:
             out.append(_detail(number, check.tolerance, failing, slices[i], lines[i], sat))
-            continue
-        key = (*slices[i], *lines[i], sat)
-        if key not in shared:
-            shared[key] = _detail(number, check.tolerance, [], slices[i], lines[i], sat)
-        out.append(shared[key])
+        else:
+            out.append(_detail_holding(number, check.tolerance, tuple(slices[i]),
+                                       tuple(lines[i]), sat))
     return out

@@ -266,12 +266,15 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     (the other way round). For such slices both readings are tried and the one whose canonical
     cameras reproduce T best is kept.
     """
+    if not bool(nl.rank_one.any()):
+        # both sides at once: the smallest eigenvectors of sum_n l_n l_n^T, left and right
+        lines = np.stack([nl.left, nl.right], axis=-3)                  # (..., 2, 3, 3)
+        _, vecs = np.linalg.eigh(np.einsum("...ni,...nj->...ij", lines, lines))
+        return vecs[..., 0, :, 0], vecs[..., 1, :, 0]
     one = nl.rank_one.astype(float)
     ones, zeros = np.ones_like(one), np.zeros_like(one)
     e21 = _common_point(nl.left, nl.left2, ones, zeros)
     e31 = _common_point(nl.right, nl.right2, ones, zeros)
-    if not bool(np.any(nl.rank_one)):
-        return e21, e31
     best = rebuild_error(T, canonical_cameras(T, e21, e31))
     for choice in range(8):
         left_side = np.array([(choice >> n) & 1 for n in range(3)], dtype=float)

@@ -1,0 +1,212 @@
+"""The gather path of the algebraic check for one tensor and small batches (fewer than
+``_kernels.SMALL``) against the SPEC formulas it replaced: the family functions of
+``constraints``, np.max, the SVD ratio of the null lines, and the eigh of the epipoles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.geometry import _kernels as K
+from app.geometry import constraints as C
+from app.geometry.decompose import (
+    NullLines,
+    _common_point,
+    _null_lines_svd,
+    epipoles_from_null_lines,
+    epipoles_from_tensor,
+    null_lines,
+)
+from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, validate_tensor
+
+NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
+SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
+CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
+                             [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
+                             [[1, 0, 1], [0, 1, 0], [0, 0, 0]]], dtype=float)
+
+
+def tensors(rng: np.random.Generator, shape: tuple[int, ...], noise: float) -> np.ndarray:
+    T = trifocal_from_cameras(rng.normal(size=shape + (3, 3, 4))).tensor
+    return validate_tensor(T + noise * rng.normal(size=T.shape)) if noise else T
+
+
+def rank_one_slice(rng: np.random.Generator, n: int = 0) -> np.ndarray:
+    """Remark 1: canonical cameras with X[:, n] = e21 make T[n] of rank 1."""
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    X[:, n] = e21
+    return validate_tensor(canonical_tensor(X, e21, Y, e31))
+
+
+def special(rng: np.random.Generator) -> np.ndarray:
+    """Rank-1 slices (Remark 1) on each side, random tensors, Prop. 27 as corrected (null
+    lines of the identity), and a tensor with two equal slices (degenerate null lines)."""
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    Y[:, 2] = e31                                     # T[2] of rank 1 read on the right
+    equal = tensors(rng, (), 0.0)
+    equal[1] = equal[0]
+    return np.stack([rank_one_slice(rng, 0), rank_one_slice(rng, 1),
+                     validate_tensor(canonical_tensor(X, e21, Y, e31)),
+                     validate_tensor(rng.normal(size=(3, 3, 3))),
+                     validate_tensor(CORRECTED_PROP27), validate_tensor(equal)])
+
+
+def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
+    """The 42 residuals by the trailing-axis formulas of SPEC section 2."""
+    nl = _null_lines_svd(T)
+    return {"rank": np.abs(C.rank_residuals(T)),
+            "epipolar": np.abs(C.epipolar_residuals(T, nl)),
+            "vertical": np.abs(C.vertical_residuals(T)),
+            "row": np.abs(C.row_residuals(T)),
+            "column": np.abs(C.column_residuals(T)),
+            "extended_rank": np.abs(C.extended_rank_residuals(T))}
+
+
+def assert_residuals_equal(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
+    for f in C.FAMILIES:
+        assert got[f].shape == want[f].shape, f
+        # unit tensors: the residuals are at most of order one, so 1e-15 absolute is rounding
+        np.testing.assert_allclose(got[f], want[f], rtol=1e-12, atol=1e-15, err_msg=f)
+
+
+@pytest.mark.parametrize("noise", NOISES)
+@pytest.mark.parametrize("shape", SHAPES)
+def test_small_residuals_equal_the_spec_formulas(rng, shape, noise):
+    T = tensors(rng, shape, noise)
+    assert_residuals_equal(C.constraint_residuals(T), reference_residuals(T))
+
+
+def test_small_residuals_of_special_tensors(rng):
+    T = special(rng)
+    assert null_lines(T).rank_one[:3].any(axis=-1).all()
+    assert_residuals_equal(C.constraint_residuals(T), reference_residuals(T))
+    for t in T:
+        assert_residuals_equal(C.constraint_residuals(t), reference_residuals(t))
+
+
+def reference_check(T: np.ndarray, tol: float) -> dict[str, object]:
+    nl = _null_lines_svd(T)
+    res = reference_residuals(T)
+    mx = {f: np.max(v, axis=-1) for f, v in res.items()}
+    ok = {f: v <= tol for f, v in mx.items()}
+    s = np.linalg.svd(np.stack([nl.left, nl.right], axis=-3), compute_uv=False)
+    lines_two = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > C.HYPOTHESIS_TOL
+    slices_two = nl.singular[..., 1] > C.HYPOTHESIS_TOL * nl.singular[..., 0]
+    hyp = slices_two.all(-1) & lines_two.all(-1)
+    eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
+    eq5 = ok["extended_rank"] & ok["epipolar"]
+    return {"max": mx, "ok": ok, "lines_two": lines_two, "slices_two": slices_two,
+            "theorem4": (eq4, hyp, eq4 & hyp), "theorem5": (eq5, hyp, eq5 & hyp)}
+
+
+def assert_check_equal(check: C.AlgebraicCheck, ref: dict[str, object]) -> None:
+    for f in C.FAMILIES:
+        np.testing.assert_allclose(check.max[f], ref["max"][f], rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(check.satisfied[f], ref["ok"][f])
+    np.testing.assert_array_equal(check.null_lines_rank_two, ref["lines_two"])
+    np.testing.assert_array_equal(check.slice_rank_two, ref["slices_two"])
+    for name in ("theorem4", "theorem5"):
+        thm = getattr(check, name)
+        for got, want in zip((thm.satisfied, thm.hypotheses_hold, thm.certified), ref[name],
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("noise", NOISES)
+def test_small_check_equals_the_reference(rng, noise):
+    T = np.concatenate([tensors(rng, (5,), noise), special(rng)])
+    for tol in (1e-8, 1e-4):
+        assert_check_equal(C.check_algebraic(T, tol), reference_check(T, tol))
+        for t in T:
+            assert_check_equal(C.check_algebraic(t, tol), reference_check(t, tol))
+
+
+def test_one_tensor_gives_numpy_scalars_as_before(rng):
+    check = C.check_algebraic(tensors(rng, (), 1e-6))
+    for f in C.FAMILIES:
+        assert type(check.max[f]) is np.float64
+        assert type(check.satisfied[f]) is np.bool_
+        assert check.residuals[f].shape == (C.FAMILY_SIZES[f],)
+    assert check.slice_rank_two.shape == (3,) and check.null_lines_rank_two.shape == (2,)
+    assert check.theorem4.hypotheses_hold.shape == ()
+
+
+def test_small_batch_equals_loop(rng):
+    T = np.concatenate([tensors(rng, (8,), 1e-7), special(rng)]).reshape(2, 7, 3, 3, 3)
+    batch = C.check_algebraic(T)
+    for idx in np.ndindex(2, 7):
+        one = C.check_algebraic(T[idx])
+        for f in C.FAMILIES:
+            np.testing.assert_allclose(batch.residuals[f][idx], one.residuals[f], rtol=1e-12,
+                                       atol=1e-16)
+            assert bool(batch.satisfied[f][idx]) == bool(one.satisfied[f])
+        np.testing.assert_array_equal(batch.null_lines_rank_two[idx], one.null_lines_rank_two)
+        assert C.theorem_detail(batch, 4, idx) == C.theorem_detail(one, 4)
+
+
+def test_empty_batch(rng):
+    check = C.check_algebraic(np.zeros((0, 3, 3, 3)))
+    assert check.residuals["column"].shape == (0, 9) and check.max["rank"].shape == (0,)
+    assert check.null_lines_rank_two.shape == (0, 2)
+
+
+def unit_rows(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+
+def test_null_lines_rank_two_near_the_threshold_on_the_small_path(rng):
+    # triples of unit lines spread by `angle` about one direction: certain verdicts from the
+    # bounds, the undecided band from the SVD, always the SVD's verdict
+    n = K.SMALL - 1
+    T = tensors(rng, (n,), 1e-6)
+    svd = _null_lines_svd(T)
+    d = unit_rows(rng.normal(size=(n, 1, 3)))
+    angle = np.geomspace(1e-8, 1e-4, n)[:, None, None]
+    left = unit_rows(d + angle * rng.normal(size=(n, 3, 3)))
+    nl = NullLines(left=left, right=svd.right, left2=svd.left2, right2=svd.right2,
+                   singular=svd.singular, rank_one=svd.rank_one)
+    got = C.check_algebraic(T, nl=nl).null_lines_rank_two
+    s = np.linalg.svd(left, compute_uv=False)
+    np.testing.assert_array_equal(got[:, 0], s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL)
+    assert got[:, 0].any() and not got[:, 0].all()
+    yes, no = K.rank_two_bounds(np.sum(np.triu(left @ np.swapaxes(left, -1, -2), 1) ** 2,
+                                       axis=(-1, -2)), C.HYPOTHESIS_TOL)
+    assert np.any(~(yes | no))              # some items went to the SVD
+
+
+def reference_epipoles(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    nl = _null_lines_svd(T)
+    ones, zeros = np.ones(T.shape[:-3] + (3,)), np.zeros(T.shape[:-3] + (3,))
+    return (_common_point(nl.left, nl.left2, ones, zeros),
+            _common_point(nl.right, nl.right2, ones, zeros))
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(rng, shape):
+    for noise in (0.0, 1e-6, 1e-1):
+        T = tensors(rng, shape, noise)
+        for got, want in zip(epipoles_from_tensor(T), reference_epipoles(T), strict=True):
+            np.testing.assert_array_equal(got, want)        # the same eigh, the same input
+    T = special(rng)[3:]                                    # no rank-1 slice
+    for t in [T, *T]:
+        for got, want in zip(epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t),
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_theorem_details_are_the_plain_formatting(rng):
+    T = np.concatenate([tensors(rng, (3,), 0.0), special(rng)])
+    check = C.check_algebraic(T)
+    for number in (4, 5):
+        for i in range(len(T)):
+            fams = C._THEOREM_FAMILIES[number]
+            failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
+            thm = check.theorem4 if number == 4 else check.theorem5
+            want = C._detail(number, check.tolerance, failing,
+                             [bool(x) for x in check.slice_rank_two[i]],
+                             [bool(x) for x in check.null_lines_rank_two[i]],
+                             bool(thm.satisfied[i]))
+            assert C.theorem_detail(check, number, (i,)) == want
