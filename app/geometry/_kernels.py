@@ -31,6 +31,7 @@ or with s2 / s1 below a separation (where the cofactors lose relative accuracy),
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -297,21 +298,28 @@ def _pair_index(s: int, t: int, s2: int, m: int) -> int:
     return ((((s2 - s) % 3 - 1) * 3 + s) * 3 + t) * 3 + m
 
 
-def _q_tables() -> Array:
+def _pair_index36(s: int, t: int, s2: int, m: int) -> int:
+    """Flat index of E[s, t, s', m] (s' != s, m != t) in a table of those only (2, 3, 2, 3):
+    k = s' - s - 1, s, j = m - t - 1 (mod 3), t."""
+    return ((((s2 - s) % 3 - 1) * 3 + s) * 2 + (m - t) % 3 - 1) * 3 + t
+
+
+def _q_tables(index: Callable[[int, int, int, int], int]) -> Array:
     """Flat indices (4, 9) into a pair table of the four dot products of each degree-six
     residual of a family, in SPEC order (pairs (k, l) over s outer, (k', l') over t inner):
     d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m], b.Z = E[l, k', k, m],
-    with m the index not in (k', l')."""
+    with m the index not in (k', l') (so m != t always)."""
     idx = np.empty((4, 9), dtype=np.intp)
     for c, ((k, l_), (k2, l2)) in enumerate((p, q) for p in UNORDERED for q in UNORDERED):
         m = 3 - k2 - l2
         for slot, (s, t, s2) in enumerate(((l_, l2, k), (k, k2, l_), (k, l2, l_),
                                            (l_, k2, k))):
-            idx[slot, c] = _pair_index(s, t, s2, m)
+            idx[slot, c] = index(s, t, s2, m)
     return idx
 
 
-_QI = _q_tables()
+_QI = _q_tables(_pair_index)
+_QI36 = _q_tables(_pair_index36)
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
 # det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
@@ -336,18 +344,25 @@ class _Tables:
 
     V holds the vectors of the row family, T[n, :, v] as V[n, v, :], with its first two
     slices repeated (V[3:5]), so that V[i + 1], V[i + 2] are the rows i + 1, i + 2 (mod 3)
-    of the matrices U[u][n][v] = T[n, u, v] whose cofactors the vertical family uses."""
+    of the matrices U[u][n][v] = T[n, u, v] whose cofactors the vertical family uses. W holds
+    the cofactor vectors of the row and vertical families, W[s', m], repeated cyclically in
+    both indices (5, 5, 3)."""
 
     def __init__(self, size: int) -> None:
         self.E = np.empty((2, 3, 3, 3, size))
+        self.E36 = np.empty((2, 3, 2, 3, size))
         self.g = np.empty((4, 9, size))
         self.V = np.empty((5, 3, 3, size))
-        self.W = np.empty((5, 3, 3, size))
+        self.W = np.empty((5, 5, 3, size))
         self.C = np.empty((3, 3, 3, size))
-        self.W_pairs = _pairs(self.W, 0)
+        st = self.W.strides           # W_pairs[k, s, j, t] = W[s + 1 + k, t + 1 + j]
+        self.W_pairs = np.lib.stride_tricks.as_strided(
+            self.W[1:, 1:], shape=(2, 3, 2, 3, 3, size),
+            strides=(st[0], st[0], st[1], st[1], st[2], st[3]), writeable=False)
 
     def family(self, V: Array, pairs: Array, res: Array, b: int) -> Array:
-        """The nine residuals of one family into res (9, b); returns its pair table (54, b).
+        """The nine residuals of the column family into res (9, b); returns its pair table
+        (54, b).
 
         The pair table is E[k, s, t, m] = sum_c V[s, t, c] W[s + 1 + k, m, c] (indices of W
         mod 3), for V (3, 3, 3, b) and ``pairs`` = _pairs(W with its first two slices
@@ -356,16 +371,34 @@ class _Tables:
         a = V[k][k'], b = V[l][k'], c = V[k][l'], d = V[l][l'] of a residual, Z = a x c and
         W = b x d are (up to one common sign) the cofactor vectors cofV[k][m], cofV[l][m], so
         Q = d(a,c,d) d(a,b,d) - d(b,c,d) d(a,b,c) = (d.Z)(a.W) - (c.W)(b.Z): every residual
-        is read off E[s, t, s', m] = V[s][t] . cofV[s'][m] with s' != s.
+        is read off E[s, t, s', m] = V[s][t] . cofV[s'][m] with s' != s (and m != t; the
+        column family's table also holds m = t, for the extended rank coefficients).
         """
         E = self.E[..., :b]
         np.einsum("stcb,ksmcb->kstmb", V, pairs, out=E)
         E54 = E.reshape((54, b))
-        g = np.take(E54, _QI, axis=0, out=self.g[..., :b], mode="clip")   # (4, 9, b)
+        self._q(E54, _QI, res, b)
+        return E54
+
+    def family36(self, V: Array, res: Array, b: int) -> None:
+        """The nine residuals of a family whose cofactor vectors are in W (all of it
+        written): as ``family`` with the 36 dot products m != t only (two thirds of the
+        einsum)."""
+        E = self.E36[..., :b]
+        np.einsum("stcb,ksjtcb->ksjtb", V, self.W_pairs[..., :b], out=E)
+        self._q(E.reshape((36, b)), _QI36, res, b)
+
+    def _q(self, E: Array, index: Array, res: Array, b: int) -> None:
+        g = np.take(E, index, axis=0, out=self.g[..., :b], mode="clip")   # (4, 9, b)
         np.multiply(g[0], g[1], out=res)
         np.multiply(g[2], g[3], out=g[2])
         res -= g[2]
-        return E54
+
+    def extend_W(self, b: int) -> None:
+        """W[s', m] for s', m in 0..4 from its entries 0..2, cyclically."""
+        W = self.W[..., :b]
+        W[:3, 3:] = W[:3, :2]
+        W[3:] = W[:2]
 
 
 def _tables_block(X: Array, cofS: Array, cof_pairs: Array, res: Array, work: _Tables) -> None:
@@ -382,17 +415,18 @@ def _tables_block(X: Array, cofS: Array, cof_pairs: Array, res: Array, work: _Ta
     res[33:39] += tr[2]
     np.copyto(V[:3], X.transpose(0, 2, 1, 3))        # V[n, v, u] = T[n, u, v]
     V[3:] = V[:2]
-    np.copyto(W, cofS.transpose(0, 2, 1, 3))
-    work.family(V[:3], work.W_pairs[..., :b], res[12:21], b)
+    np.copyto(W[:3, :3], cofS[:3].transpose(0, 2, 1, 3))
+    work.extend_W(b)
+    work.family36(V[:3], res[12:21], b)
     # C[i, j, u] = cof(U[u])[i, j]: row i is U[u][i + 1] x U[u][i + 2], crossed over j
     a, c = V[1:4], V[2:5]
     for j in range(3):
         j1, j2 = _N1[j], _N2[j]
         np.multiply(a[:, j1], c[:, j2], out=C[:, j])
         C[:, j] -= a[:, j2] * c[:, j1]
-    np.copyto(W[:3], C.transpose(2, 1, 0, 3))
-    W[3:] = W[:2]
-    work.family(X.transpose(1, 2, 0, 3), work.W_pairs[..., :b], res[3:12], b)
+    np.copyto(W[:3, :3], C.transpose(2, 1, 0, 3))
+    work.extend_W(b)
+    work.family36(X.transpose(1, 2, 0, 3), res[3:12], b)
 
 
 def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Array:
