@@ -132,12 +132,12 @@ class NullLines:
             if each is not None:
                 each(start, stop, X, cof, nulls.left, nulls.right)
         fallback = np.flatnonzero(~ok)
-        rank_one = np.zeros((m, 3), dtype=bool)
+        rank_one = np.zeros((3, m), dtype=bool)     # slice-major: see _slice_flags
         if fallback.size:
             _, s, _ = self._svd = np.linalg.svd(flat[fallback])
-            rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
+            rank_one[:, fallback] = (s[..., 1] <= RANK_ONE_TOL * s[..., 0]).T
         self._fallback, self._blocks = fallback, blocks
-        self.rank_one = rank_one.reshape(batch + (3,))
+        self.rank_one = _slice_flags(rank_one, batch)
 
     # --- what the checks do not need ---------------------------------------------------
     def _complete(self) -> None:
@@ -173,14 +173,22 @@ class NullLines:
         if (self._source is not None and "singular" not in self.__dict__
                 and tol <= _k.SEPARATION):
             rank_one = self.rank_one
-            out = np.ones(rank_one.shape, dtype=bool)
+            out = np.ones((3, math.prod(rank_one.shape[:-1])), dtype=bool)
             if self._svd is not None:
                 sv = self._svd[1]
-                out.reshape((-1, 3))[self.fallback()] = sv[..., 1] > tol * sv[..., 0]
-            return out
+                out[:, self.fallback()] = (sv[..., 1] > tol * sv[..., 0]).T
+            return _slice_flags(out, rank_one.shape[:-1])
         s = self.singular
         two: Array = s[..., 1] > tol * s[..., 0]
         return two
+
+
+def _slice_flags(flags: Array, batch: tuple[int, ...]) -> Array:
+    """Flags per slice (3, M) as the (..., 3) array of the batch, a view: reductions over
+    the three slices (``.all(-1)``, ``.any(-1)``) then run along the batch, some hundred
+    times faster over large batches than over a trailing axis of length 3."""
+    out: Array = flags.T.reshape(batch + (3,))
+    return out
 
 
 def _null_lines_svd(T: Array) -> NullLines:

@@ -87,3 +87,23 @@ def test_rank_two_bounds_are_certain(rng):
         assert not np.any(yes & no)
         assert np.all(truth[yes]) and not np.any(truth[no])
         assert np.mean(yes | no) > 0.9
+
+
+def test_slice_flags_of_the_block_path_equal_the_svd(rng):
+    from app.geometry.decompose import _null_lines_svd, null_lines
+    from app.geometry.trifocal import canonical_tensor
+
+    T = trifocal_from_cameras(rng.normal(size=(4, K.SMALL, 3, 3, 4))).tensor
+    T[1, 3] = validate_tensor(rng.normal(size=(3, 3, 3)))        # the SVD's, random
+    X, Y = rng.normal(size=(2, 3, 3))
+    e21, e31 = rng.normal(size=(2, 3))
+    X[:, 2] = e21                                                 # T[2] of rank 1
+    T[2, 5] = validate_tensor(canonical_tensor(X, e21, Y, e31))
+    fast, ref = null_lines(T), _null_lines_svd(T)
+    assert fast.rank_one.shape == (4, K.SMALL, 3)
+    np.testing.assert_array_equal(fast.rank_one, ref.rank_one)
+    assert fast.rank_one[2, 5].tolist() == [False, False, True]
+    two = fast.slice_rank_two(C.HYPOTHESIS_TOL)
+    np.testing.assert_array_equal(two, ref.singular[..., 1]
+                                  > C.HYPOTHESIS_TOL * ref.singular[..., 0])
+    np.testing.assert_array_equal(two.all(-1), np.all(np.array(two), axis=-1))
