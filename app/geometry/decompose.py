@@ -22,7 +22,8 @@ RANK_ONE_TOL = 1e-8
 
 
 # Per block of a large batch: (start, stop, X[n, u, v, b], cofactors of the slices
-# cofS[n, i, j, b], left and right null lines [component, n, b] read off the cofactors).
+# cofS[n, i, j, b] (n = 0..4 cyclically, ``_k.slice_cofactors``), left and right null lines
+# [component, n, b] read off the cofactors).
 BlockFn = Callable[[int, int, Array, Array, Array, Array], None]
 
 
@@ -125,18 +126,18 @@ class NullLines:
         for start, stop in _k.chunks(m):
             X = _k.tensors_block(flat, start, stop)
             cof = _k.slice_cofactors(X)
-            nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof))
+            nulls = _k.Nulls(_k.slices(X), cof=_k.slices(cof[:3]))
             ok[start:stop] = np.all(nulls.ok, axis=0)
             blocks.append((start, nulls.left, nulls.right))
             if each is not None:
                 each(start, stop, X, cof, nulls.left, nulls.right)
         fallback = np.flatnonzero(~ok)
-        rank_one = np.zeros((m, 3), dtype=bool)
+        rank_one = np.zeros((3, m), dtype=bool)     # slice-major: see _slice_flags
         if fallback.size:
             _, s, _ = self._svd = np.linalg.svd(flat[fallback])
-            rank_one[fallback] = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
+            rank_one[:, fallback] = (s[..., 1] <= RANK_ONE_TOL * s[..., 0]).T
         self._fallback, self._blocks = fallback, blocks
-        self.rank_one = rank_one.reshape(batch + (3,))
+        self.rank_one = _slice_flags(rank_one, batch)
 
     # --- what the checks do not need ---------------------------------------------------
     def _complete(self) -> None:
@@ -172,14 +173,22 @@ class NullLines:
         if (self._source is not None and "singular" not in self.__dict__
                 and tol <= _k.SEPARATION):
             rank_one = self.rank_one
-            out = np.ones(rank_one.shape, dtype=bool)
+            out = np.ones((3, math.prod(rank_one.shape[:-1])), dtype=bool)
             if self._svd is not None:
                 sv = self._svd[1]
-                out.reshape((-1, 3))[self.fallback()] = sv[..., 1] > tol * sv[..., 0]
-            return out
+                out[:, self.fallback()] = (sv[..., 1] > tol * sv[..., 0]).T
+            return _slice_flags(out, rank_one.shape[:-1])
         s = self.singular
         two: Array = s[..., 1] > tol * s[..., 0]
         return two
+
+
+def _slice_flags(flags: Array, batch: tuple[int, ...]) -> Array:
+    """Flags per slice (3, M) as the (..., 3) array of the batch, a view: reductions over
+    the three slices (``.all(-1)``, ``.any(-1)``) then run along the batch, some hundred
+    times faster over large batches than over a trailing axis of length 3."""
+    out: Array = flags.T.reshape(batch + (3,))
+    return out
 
 
 def _null_lines_svd(T: Array) -> NullLines:
@@ -265,12 +274,15 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     (the other way round). For such slices both readings are tried and the one whose canonical
     cameras reproduce T best is kept.
     """
+    if not bool(nl.rank_one.any()):
+        # both sides at once: the smallest eigenvectors of sum_n l_n l_n^T, left and right
+        lines = np.stack([nl.left, nl.right], axis=-3)                  # (..., 2, 3, 3)
+        _, vecs = np.linalg.eigh(np.einsum("...ni,...nj->...ij", lines, lines))
+        return vecs[..., 0, :, 0], vecs[..., 1, :, 0]
     one = nl.rank_one.astype(float)
     ones, zeros = np.ones_like(one), np.zeros_like(one)
     e21 = _common_point(nl.left, nl.left2, ones, zeros)
     e31 = _common_point(nl.right, nl.right2, ones, zeros)
-    if not bool(np.any(nl.rank_one)):
-        return e21, e31
     best = rebuild_error(T, canonical_cameras(T, e21, e31))
     for choice in range(8):
         left_side = np.array([(choice >> n) & 1 for n in range(3)], dtype=float)
