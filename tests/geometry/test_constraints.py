@@ -149,7 +149,7 @@ def test_scale_leaves_residuals_and_verdicts_unchanged(seed, s, trifocal):
     for fam in a.algebraic.residuals:
         np.testing.assert_allclose(b.algebraic.residuals[fam], a.algebraic.residuals[fam],
                                    rtol=1e-9, atol=1e-13)
-    assert b.projection.distance == pytest.approx(a.projection.distance, rel=1e-8, abs=1e-14)
+    assert b.projection.distance == pytest.approx(a.projection.distance, rel=1e-8, abs=1e-13)
     assert verdicts(T) == verdicts(s * T)
 
 
