@@ -245,21 +245,23 @@ BENCH_ENV = {
 
 
 @contextmanager
-def server(workers: int, startup_timeout_s: float = 60.0) -> Iterator[Server]:
-    """``python -m app`` on a free 127.0.0.1 port with ``workers`` workers; the HTTP parser
-    is the service's default unless BENCH_HTTP (h11 or httptools) says otherwise."""
+def server(workers: int, startup_timeout_s: float = 60.0, launcher: Sequence[str] = ("-m", "app"),
+           extra_env: dict[str, str] | None = None) -> Iterator[Server]:
+    """``python -m app`` (or ``python <launcher>``, which takes the same flags) on a free
+    127.0.0.1 port with ``workers`` workers; the HTTP parser is the service's default unless
+    BENCH_HTTP (h11 or httptools) says otherwise."""
     import httpx
 
     port = free_port()
     env = {**os.environ, **BENCH_ENV, "TRIFOCAL_PORT": str(port),
-           "TRIFOCAL_WORKERS": str(workers)}
+           "TRIFOCAL_WORKERS": str(workers), **(extra_env or {})}
     if os.environ.get("BENCH_HTTP"):
         env["TRIFOCAL_HTTP"] = os.environ["BENCH_HTTP"]
     log = RESULTS / f"server-{port}.log.tmp"
     RESULTS.mkdir(parents=True, exist_ok=True)
     with log.open("wb") as out:
         proc = subprocess.Popen(
-            [PYTHON, "-m", "app", "--host", HOST, "--port", str(port), "--workers",
+            [PYTHON, *launcher, "--host", HOST, "--port", str(port), "--workers",
              str(workers), "--log-level", "warning"],
             cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
         )

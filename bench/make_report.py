@@ -30,6 +30,7 @@ FILES = {
     "core": ("core.json", "bench/core_bench.py"),
     "native": ("native.json", "bench/native_bench.py"),
     "geometry": ("geometry.json", "bench/geometry_bench.py"),
+    "inflation": ("inflation.json", "bench/inflation_bench.py"),
 }
 LABELS = {"from_cameras": "trifocal/from-cameras", "fundamental": "fundamental/from-cameras",
           "transfer_lines_1": "trifocal/transfer/lines (1 line)",
@@ -313,6 +314,26 @@ def single_section(s: dict[str, Any] | None) -> str:
                     "</summary>", "", profile_table(prof, 8), "", "</details>"]
     for n in s.get("notes", []):
         out += ["", f"Note: {n}"]
+    return "\n".join(out)
+
+
+def inflation_section(inf: dict[str, Any] | None) -> str:
+    if not inf:
+        return missing("inflation")
+    out = ["The geometry of each single route, CPU µs per call: back to back in one process "
+           "(micro), and inside a 1-worker server under wrk load, between the HTTP stack's "
+           "own work (server; bench/_instrumented_server.py sums each call's thread CPU "
+           "time). The control is a pure-Python computation of fixed work (a tensor's 27 "
+           "entries from 2x2 minors), timed the same two ways. Numpy's calls on tiny arrays "
+           "get much dearer in the server than plain Python does: the number of numpy calls "
+           "per request, more than their micro-benchmark time, is what sets the ratios of §1.",
+           ""]
+    rows = [[r["route"], f"`{r['call']}`", r["micro_us"], r["server_us"],
+             f"{f(r['inflation'])}×", r["micro_control_us"], r["server_control_us"],
+             f"{f(r['control_inflation'])}×"] for r in inf["rows"]]
+    out.append(table(["route", "geometry", "micro µs", "server µs", "server / micro",
+                      "control micro µs", "control server µs", "control server / micro"],
+                     rows))
     return "\n".join(out)
 
 
@@ -601,6 +622,10 @@ def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> 
         "## 1. Single items over HTTP (5.1)",
         "",
         single_section(d.get("single")),
+        "",
+        "### Where a single item's time goes in the server",
+        "",
+        inflation_section(d.get("inflation")),
         "",
         "## 2. Bulk check/batch beside the parse + serialise floor (5.2)",
         "",
