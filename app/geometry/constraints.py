@@ -189,7 +189,8 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
     residuals, mx, lines_two = _residuals(T, nl)
     ok = {k: v <= tolerance for k, v in mx.items()}
     slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
-    hyp = np.asarray(slice_two.all(axis=-1) & lines_two.all(axis=-1))
+    hyp = np.asarray(np.logical_and.reduce(slice_two, axis=-1)
+                     & np.logical_and.reduce(lines_two, axis=-1))
     eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
     eq5 = ok["extended_rank"] & ok["epipolar"]
     return AlgebraicCheck(residuals=residuals, max=mx, satisfied=ok, slice_rank_two=slice_two,
@@ -266,7 +267,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     batch = T.shape[:-3]
     m = math.prod(batch)
     left, right = nl.left, nl.right
-    rank_one = bool(nl.rank_one.any())
+    rank_one = bool(np.logical_or.reduce(nl.rank_one, axis=None))
     if rank_one:
         left = _settle_rank_one(left, nl.left2, nl.rank_one)
         right = _settle_rank_one(right, nl.right2, nl.rank_one)
@@ -289,7 +290,8 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     else:
         dots = d[:, 137:]
         yes, no = _k.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
-        if not bool(yes.all()) and not bool((yes | no).all()):
+        if (not bool(np.logical_and.reduce(yes, axis=None))
+                and not bool(np.logical_and.reduce(yes | no, axis=None))):
             yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
         lines_two = yes.reshape(batch + (2,))
     R = R.reshape(batch + (42,))

@@ -274,9 +274,11 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     (the other way round). For such slices both readings are tried and the one whose canonical
     cameras reproduce T best is kept.
     """
-    if not bool(nl.rank_one.any()):
+    if not bool(np.logical_or.reduce(nl.rank_one, axis=None)):
         # both sides at once: the smallest eigenvectors of sum_n l_n l_n^T, left and right
-        lines = np.stack([nl.left, nl.right], axis=-3)                  # (..., 2, 3, 3)
+        # (..., 2, 3, 3) by concatenate (np.stack's Python layer costs more than the copy on
+        # a few tensors)
+        lines = np.concatenate((nl.left[..., None, :, :], nl.right[..., None, :, :]), axis=-3)
         _, vecs = np.linalg.eigh(np.einsum("...ni,...nj->...ij", lines, lines))
         return vecs[..., 0, :, 0], vecs[..., 1, :, 0]
     one = nl.rank_one.astype(float)

@@ -36,6 +36,7 @@ takes two iterations.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -69,6 +70,12 @@ _EYE = np.eye(3)
 _EYE6 = np.eye(6)
 _BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))                           # the a and b blocks
 _GAUSS_NEWTON = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.ones((3, 3)))
+_EYE34 = np.eye(3, 4)
+# S_n of ``_moments`` for one tensor as one scatter: entry (u, v) of T[n] (source u * 3 + v)
+# goes to (u, 3 + v) and to (3 + v, u) of the 6x6 matrix (flat index).
+_S_SRC = np.array([u * 3 + v for u in range(3) for v in range(3)] * 2, dtype=np.intp)
+_S_DST = np.array([u * 6 + 3 + v for u in range(3) for v in range(3)]
+                  + [(3 + v) * 6 + u for u in range(3) for v in range(3)], dtype=np.intp)
 
 
 @dataclass(frozen=True)
@@ -260,6 +267,146 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
     return x_out[:, :3], x_out[:, 3:], _sum_squares(R), conv_out, its_out, R
 
 
+# --- one tensor ---------------------------------------------------------------------------
+#
+# A request checks one tensor, and over one tensor each numpy call costs more than its
+# arithmetic: the loop below is ``_levenberg_marquardt`` for K = 1 with the masks, gathers and
+# per-item bookkeeping replaced by Python floats and branches, (6,) and (4, 6) arrays in place
+# of (K, 6) and (K, 4, 6), and matmul in place of einsum. It takes the same steps (a test
+# compares it with the batched loop on every kind of tensor).
+
+def _moments_one(T: Array) -> tuple[Array, Array]:
+    """NS (4, 6, 6) of ``_moments`` for one tensor T (3, 3, 3), and its (4, 36) view; N from
+    ``sum_n S_n S_n = blockdiag(A, B)``."""
+    flat = np.zeros((4, 36))
+    flat[1:, _S_DST] = T.reshape(3, 9)[:, _S_SRC]
+    NS = flat.reshape(4, 6, 6)
+    S = NS[1:]
+    NS[0] = -np.add.reduce(S @ S)
+    return NS, flat
+
+
+def _at_one(NS: Array, x: Array) -> tuple[Array, Array, Array, Array]:
+    """``_at`` for one tensor, W (4, 6) and cc (4,), with XX = blockdiag(a a^T, b b^T) and
+    the tangent projector P = I - XX (6, 6) at x."""
+    W: Array = NS @ x
+    cc: Array = W[:, :3] @ x[:3]
+    cc[0] = 1.0
+    XX: Array = np.multiply.outer(x, x) * _BLOCKS
+    return W, cc, XX, _EYE6 - XX
+
+
+def _residual_one(T: Array, P: Array) -> Array:
+    """``residual`` for one tensor from the projector P at x: Q_a T[n] Q_b, (3, 3, 3)."""
+    out: Array = P[:3, :3] @ T @ P[3:, 3:]
+    return out
+
+
+def _sum_squares_one(R: Array) -> float:
+    r = R.reshape(27)
+    return float(r @ r)
+
+
+def _retract_one(x: Array, d: Array) -> Array:
+    y = x + d
+    out: Array = y / np.sqrt((y * y) @ _BLOCKS)
+    return out
+
+
+def _negligible_one(step2: float, pred: float, f: float) -> bool:
+    return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
+
+
+def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float | None
+                             ) -> tuple[Array, float, bool, int, Array, Array, Array]:
+    """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x = (a, b) (6,).
+
+    Returns x, f, converged, iterations, and at x the residual R (3, 3, 3), W (4, 6) and the
+    projector P (6, 6).
+    """
+    NS, NS36 = _moments_one(T)
+    W, cc, XX, P = _at_one(NS, x)
+    f = _sum_squares_one(_residual_one(T, P))
+    mu = 1e-3
+    newton = f <= NEAR
+    radius = SWITCH ** 2
+    done = f <= 1e-30
+    conv, its = False, max_iter
+    chord: Array | None = None
+    for it in range(max_iter + 1):
+        if done:
+            conv, its = True, it
+            break
+        if it == max_iter:
+            break
+        if deadline is not None and time.monotonic() > deadline:
+            raise DeadlineExceeded("the distance computation ran past the request deadline")
+        g6 = cc @ W
+        g = P @ g6
+        if chord is not None:
+            d = -(chord @ g)
+            step2, gd = float(d @ d), float(g @ d)
+            if _negligible_one(step2, 0.5 * (NEWTON_MU * step2 - gd), f):
+                x, done = _retract_one(x, d), True
+                continue
+            chord = None
+        s6 = -(g6 * x) @ _BLOCKS
+        Z = W[1:]
+        ZZ = Z.T @ Z
+        if newton:
+            M = (cc @ NS36).reshape(6, 6) + ZZ
+            damp = NEWTON_MU
+        else:
+            M = (NS[0] + ZZ) * _GAUSS_NEWTON
+            s = s6.tolist()
+            damp = mu * ((s[0] + s[3] + f) / 2)
+        M += _EYE6 * (s6 + damp)
+        A = P @ M @ P + XX
+        inverse: Array | None
+        if newton:
+            inverse = np.linalg.inv(A)
+            d = -(inverse @ g)
+        else:
+            inverse = None
+            d = -np.linalg.solve(A, g)
+        step2, gd = float(d @ d), float(g @ d)
+        pred = 0.5 * (damp * step2 - gd)
+        xn = _retract_one(x, d)
+        if _negligible_one(step2, pred, f):
+            x, done = xn, True
+            continue
+        state = _at_one(NS, xn)
+        if newton and CUBIC * step2 * math.sqrt(step2) <= pred:
+            x, (W, cc, XX, P), chord = xn, state, inverse
+            continue
+        fn = _sum_squares_one(_residual_one(T, state[3]))
+        better = fn < f
+        if better:
+            x, (W, cc, XX, P), f = xn, state, fn
+        elif newton:
+            # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
+            radius *= 1e-2
+        if not newton:
+            mu = max(mu / 3, 1e-12) if better else mu * 4
+        newton = better and (newton or step2 <= radius)
+        done = f <= 1e-30 or mu > 1e12
+    W, _, _, P = _at_one(NS, x)
+    R = _residual_one(T, P)
+    return x, _sum_squares_one(R), conv, its, R, W, P
+
+
+def _cameras_one(x: Array, W: Array, P: Array) -> Array:
+    """``canonical_cameras(T - R, a, b)`` at the end x of the optimiser, from W and P there:
+    the columns T*[n] b = T[n] b and T*[n]^T a = T[n]^T a (R b = 0, R^T a = 0), and
+    b b^T - I = -Q_b, (3, 3, 4)."""
+    cams = np.empty((3, 3, 4))
+    cams[0] = _EYE34
+    cams[1:, :, 3] = x.reshape(2, 3)
+    cams[1, :, :3] = W[1:, :3].T
+    cams[2, :, :3] = -(P[3:, 3:] @ W[1:, 3:].T)
+    return cams
+
+
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                      deadline: float | None = None, nl: NullLines | None = None,
                      restart_above: float = RESTART_ABOVE) -> Projection:
@@ -272,11 +419,28 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
-    if nl is None:
-        a0, b0 = epipoles_from_tensor(flat)
+    e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
+    if flat.shape[0] == 1:
+        x1, f1, c1, i1, R1, W1, P1 = _levenberg_marquardt_one(
+            flat[0], np.concatenate((e21.reshape(3), e31.reshape(3))), max_iter, deadline)
+        if f1 <= restart_above ** 2:
+            nearest1, cams1 = flat[0] - R1, _cameras_one(x1, W1, P1)
+            e21, e31 = x1[:3], x1[3:]
+            dist1, conv1 = np.array(math.sqrt(min(f1, 1.0))), np.array(c1)
+            its1 = np.array(i1, dtype=np.int64)
+            if batch:
+                dist1, conv1 = dist1.reshape(batch), conv1.reshape(batch)
+                its1 = its1.reshape(batch)
+                nearest1, cams1 = nearest1.reshape(T.shape), cams1.reshape(batch + (3, 3, 4))
+                e21, e31 = e21.reshape(batch + (3,)), e31.reshape(batch + (3,))
+            return Projection(distance=dist1, nearest=nearest1, cameras=cams1,
+                              epipoles=(e21, e31), converged=conv1, iterations=its1)
+        # far: the restarts below compare their f with this one, both summed by einsum
+        a, b, R = x1[None, :3].copy(), x1[None, 3:].copy(), R1[None]
+        f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
     else:
-        a0, b0 = (e.reshape(-1, 3) for e in epipoles_from_null_lines(T, nl))
-    a, b, f, conv, its, R = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
+        a, b, f, conv, its, R = _levenberg_marquardt(flat, e21.reshape(-1, 3),
+                                                     e31.reshape(-1, 3), max_iter, deadline)
     far = np.flatnonzero(f > restart_above ** 2)
     if far.size:
         ua, vb = _more_starts(flat[far])

@@ -205,6 +205,11 @@ class TensorCheck:
         return theorem_detail(self.algebraic, number, index)
 
 
+def _every(flags: Any) -> bool:
+    """All of an array of booleans, over every axis."""
+    return bool(np.logical_and.reduce(flags, axis=None))
+
+
 def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                   with_distance: bool = True, deadline: float | None = None,
                   name: str = "tensor") -> TensorCheck:
@@ -219,15 +224,16 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     proj = nearest_trifocal(T, deadline=deadline, nl=nl) if with_distance else None
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
     d = Diagnostics()
-    if proj is not None and not bool(np.all(proj.converged)):
+    # each verdict over the whole batch in one ufunc reduction (np.all's wrappers cost more
+    # than the reduction on one tensor)
+    if proj is not None and not _every(proj.converged):
         n = int(np.sum(~proj.converged))
         d.warnings.append(f"the distance optimiser did not converge for {n} tensor(s) within "
                           "its iteration limit; the distance is an upper bound there")
-    rank_one = alg.slice_rank_two.all(-1) if alg.slice_rank_two.ndim else alg.slice_rank_two
-    if not bool(np.all(rank_one)):
+    if not _every(alg.slice_rank_two):
         d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not apply "
                      "(the distance still decides)")
-    if not bool(np.all(alg.null_lines_rank_two)):
+    if not _every(alg.null_lines_rank_two):
         d.degenerate("degenerate_null_lines", "a triple of null lines of rank below 2 "
                      "(Proposition 20): Theorems 4 and 5 do not apply")
     return TensorCheck(algebraic=alg, projection=proj, is_trifocal=is_tri, tolerance=tolerance,
