@@ -1,0 +1,124 @@
+"""The one-tensor path of the distance (manifold._levenberg_marquardt_one and its cameras)
+against the batched loop it replaces for K = 1, and check_tensors on one tensor against a
+batch, on exact, near, far, random and rank-1-slice tensors."""
+
+import numpy as np
+import pytest
+
+from app.geometry import check_tensors, manifold
+from app.geometry.decompose import canonical_cameras, epipoles_from_tensor, rebuild_error
+from app.geometry.manifold import nearest_trifocal
+from tests.geometry.helpers import assert_proportional
+from tests.geometry.test_manifold_newton import mixed, unit
+
+
+def batched_reference(T):
+    """nearest_trifocal of one tensor (3, 3, 3) through the batched loop (K = 1), as before."""
+    flat = T.reshape(1, 3, 3, 3)
+    a0, b0 = epipoles_from_tensor(flat)
+    a, b, f, conv, its, R = manifold._levenberg_marquardt(flat, a0, b0, 100, None)
+    if f[0] > manifold.RESTART_ABOVE ** 2:
+        ua, vb = manifold._more_starts(flat)
+        ra, rb, rf, rc, _, rR = manifold._levenberg_marquardt(
+            np.repeat(flat, 3, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None)
+        k = int(np.argmin(rf))
+        if rf[k] < f[0]:
+            a, b, f, R, conv = ra[k:k + 1], rb[k:k + 1], rf[k:k + 1], rR[k:k + 1], rc[k:k + 1]
+    nearest = flat - R
+    return (np.sqrt(np.minimum(f, 1.0))[0], nearest[0], canonical_cameras(nearest, a, b)[0],
+            a[0], b[0], bool(conv[0]))
+
+
+def cameras_up_to_sign(P, Q, a, b, qa, qb):
+    """Q with the signs of its epipoles aligned on P's: P2 = [T b | a], P3 = [Y(a) | b]."""
+    sa, sb = np.sign(a @ qa), np.sign(b @ qb)
+    Q = Q.copy()
+    Q[1, :, :3] *= sb
+    Q[1, :, 3] *= sa
+    Q[2, :, :3] *= sa
+    Q[2, :, 3] *= sb
+    return np.max(np.abs(P - Q))
+
+
+def test_one_tensor_loop_equals_the_batched_loop(rng):
+    T = mixed(rng)
+    a0, b0 = epipoles_from_tensor(T)
+    for n in range(len(T)):
+        a, b, f, conv, its, R = manifold._levenberg_marquardt(T[n:n + 1], a0[n:n + 1],
+                                                              b0[n:n + 1], 100, None)
+        x, f1, conv1, its1, R1, W1, P1 = manifold._levenberg_marquardt_one(
+            T[n], np.concatenate([a0[n], b0[n]]), 100, None)
+        assert f1 == pytest.approx(f[0], rel=1e-9, abs=1e-22)   # f of R to rounding
+        np.testing.assert_allclose(R1, R[0], atol=1e-12)
+        assert_proportional(x[:3], a[0], tol=1e-7)
+        assert_proportional(x[3:], b[0], tol=1e-7)
+        assert conv1 == bool(conv[0])
+        assert its1 == its[0]
+        # what the loop hands on for the cameras is at its end point
+        W, cc = manifold._at(manifold._moments(T[n:n + 1]), x[None])
+        np.testing.assert_allclose(W1, W[0], atol=1e-14)
+        np.testing.assert_allclose(P1, np.eye(6) - np.kron(np.eye(2), np.ones((3, 3)))
+                                   * np.outer(x, x), atol=1e-15)
+
+
+def test_moments_of_one_tensor(rng):
+    T = unit(rng.normal(size=(5, 3, 3, 3)))
+    for t in T:
+        NS, flat = manifold._moments_one(t)
+        np.testing.assert_allclose(NS, manifold._moments(t[None])[0], rtol=1e-14, atol=1e-15)
+        assert np.shares_memory(NS, flat) and flat.shape == (4, 36)
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (1, 1)])
+def test_nearest_of_one_tensor_equals_the_batched_path(rng, shape):
+    T = mixed(rng)
+    for n in range(len(T)):
+        p = nearest_trifocal(T[n].reshape(shape + (3, 3, 3)))
+        dist, nearest, cams, a, b, conv = batched_reference(T[n])
+        assert p.distance.shape == shape and p.distance.dtype == np.float64
+        assert p.nearest.shape == shape + (3, 3, 3) and p.cameras.shape == shape + (3, 3, 4)
+        assert p.converged.shape == shape and p.converged.dtype == bool
+        assert p.iterations.shape == shape and p.iterations.dtype == np.int64
+        assert all(e.shape == shape + (3,) for e in p.epipoles)
+        assert float(p.distance.reshape(())) == pytest.approx(dist, rel=1e-10, abs=1e-14)
+        np.testing.assert_allclose(p.nearest.reshape(3, 3, 3), nearest, atol=1e-10)
+        pa, pb = (e.reshape(3) for e in p.epipoles)
+        assert_proportional(pa, a, tol=1e-7)
+        assert_proportional(pb, b, tol=1e-7)
+        assert cameras_up_to_sign(cams, p.cameras.reshape(3, 3, 4), a, b, pa, pb) < 1e-7
+        assert bool(p.converged.reshape(())) == conv
+        assert rebuild_error(unit(p.nearest), p.cameras) < 1e-9
+
+
+def test_cameras_of_one_tensor_are_the_canonical_cameras_of_the_nearest(rng):
+    T = mixed(rng)
+    for n in range(len(T)):
+        p = nearest_trifocal(T[n])
+        want = canonical_cameras(p.nearest, *p.epipoles)
+        np.testing.assert_allclose(p.cameras, want, atol=1e-12)
+
+
+def test_check_of_one_tensor_equals_the_batch(rng):
+    T = mixed(rng)
+    batch = check_tensors(T)
+    for n in range(len(T)):
+        one = check_tensors(T[n])
+        assert float(one.projection.distance) == pytest.approx(
+            float(batch.projection.distance[n]), rel=1e-10, abs=1e-14)
+        np.testing.assert_allclose(one.projection.nearest, batch.projection.nearest[n],
+                                   atol=1e-10)
+        assert bool(one.is_trifocal) == bool(batch.is_trifocal[n])
+
+
+def test_diagnostics_of_one_tensor_as_np_all_gives_them(rng):
+    """The verdicts over the batch by one ufunc reduction name what np.all named."""
+    T = mixed(rng)
+    for t in [*T, T[:3], T[-3:]]:
+        c = check_tensors(t)
+        d = c.diagnostics.as_dict()
+        assert not d["warnings"] or not bool(np.all(c.projection.converged))
+        rank_one = not bool(np.all(c.algebraic.slice_rank_two))
+        lines = not bool(np.all(c.algebraic.null_lines_rank_two))
+        codes = [x["code"] for x in d["degeneracies"]]
+        assert codes == ([*(["rank_one_slice"] if rank_one else []),
+                          *(["degenerate_null_lines"] if lines else [])])
