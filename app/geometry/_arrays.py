@@ -77,6 +77,32 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     return out
 
 
+def as_conditioned(x: Any, core: tuple[int, ...], name: str,
+                   items: int) -> tuple[Array, Array | None]:
+    """``as_array(x, core, name)`` and, when it holds fewer than ``items`` items of shape
+    ``core`` (at least one), ``condition(that, len(core) - 1, name, allow_zero=True)``: each
+    sub-item (a camera of a camera pair or triple) scaled by its power of two; None otherwise.
+
+    Made for a request's one item: the largest |entry| of each sub-item, which conditioning
+    needs, also decides finiteness (np.maximum propagates NaN and inf), so the sum and the
+    errstate of ``as_array`` are spared. Anything else (no item, a non-finite entry, a wrong
+    shape, not numbers) takes ``as_array``, which raises its errors.
+    """
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        return as_array(x, core, name), None       # raises
+    k = len(core)
+    if a.ndim >= k and a.shape[a.ndim - k:] == core and 0 < a.size < items * math.prod(core):
+        top = np.maximum.reduce(np.abs(a), axis=tuple(range(a.ndim - k + 1, a.ndim)),
+                                keepdims=True)
+        if math.isfinite(np.maximum.reduce(top, axis=None)):
+            _, e = np.frexp(top)                  # as ``condition``: a zero sub-item stays zero
+            out: Array = np.ldexp(a, -e)
+            return a, out
+    return as_array(a, core, name), None
+
+
 # Batches of at least this many items take the one-pass path of ``validated_unit``.
 _FAST_ITEMS = 24
 

@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from . import _kernels as _k
 from . import camera as cam
 from . import lines as pl
-from ._arrays import Array, as_array, condition, norm, unit
+from ._arrays import Array, as_array, as_conditioned, condition, norm, unit
 from .camera import optical_centre
 from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
@@ -144,14 +145,19 @@ class TwoViews:
 
 def two_views(cameras: Any) -> TwoViews:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14) of two cameras (2, 3, 4)."""
-    pair = camera_pairs(as_array(cameras, (2, 3, 4), "cameras"))
-    if bool(pair.coincident.any()):
+    raw, P = as_conditioned(cameras, (2, 3, 4), "cameras", _k.SMALL)
+    pair = camera_pairs(raw, conditioned=P)
+    if np.logical_or.reduce(pair.coincident, axis=None):
         raise DegenerateConfigurationError(
             "the optical centres of the two cameras coincide: F vanishes and there are no "
             "epipoles", code="coincident_centres", field="cameras")
-    k = pair.singular[..., 0] / pair.singular[..., 2]
-    d = Diagnostics(condition={"camera_1": float(k[0]), "camera_2": float(k[1])})
-    if bool(pair.affine.all()):
+    if pair.singular.shape == (2, 3):      # one pair: its values as they are
+        k = [x[0] / x[2] for x in pair.singular.tolist()]
+        d = Diagnostics(condition={"camera_1": k[0], "camera_2": k[1]})
+    else:
+        ks = pair.singular[..., 0] / pair.singular[..., 2]
+        d = Diagnostics(condition={"camera_1": float(ks[0]), "camera_2": float(ks[1])})
+    if np.logical_and.reduce(pair.affine, axis=None):
         d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
                           "2x2 block)")
     return TwoViews(F=pair.F, e12=pair.epipoles[..., 0, :], e21=pair.epipoles[..., 1, :],
@@ -168,17 +174,22 @@ class ThreeViewResult:
 
 def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostics:
     # one reduction for the three worst condition numbers, one for the pairs (a few numpy calls
-    # matter on a single triple); an empty batch raises ValueError in max() as before
-    worst = np.maximum.reduce(np.asarray(v.condition).reshape(-1, 3), axis=0).tolist()
+    # matter on a single triple, whose values are read as they are); an empty batch raises
+    # ValueError in max() as before
+    cond, coincident = np.asarray(v.condition), np.asarray(v.coincident)
+    single = cond.ndim == 1
+    worst = (cond.tolist() if single
+             else np.maximum.reduce(cond.reshape(-1, 3), axis=0).tolist())
     d = Diagnostics(condition={f"camera_{n + 1}": worst[n] for n in range(3)})
-    flags = np.logical_or.reduce(np.asarray(v.coincident).reshape(-1, 3), axis=0).tolist()
+    flags = (coincident.tolist() if single
+             else np.logical_or.reduce(coincident.reshape(-1, 3), axis=0).tolist())
     for flag, pair in zip(flags, PAIR_NAMES, strict=True):
         if flag and refuse_coincident:
             raise DegenerateConfigurationError(
                 f"the optical centres of the pair {pair} coincide: the general viewpoint "
                 "assumption of section 5.1 fails and the epipoles of that pair are undefined",
                 code="coincident_centres", field="cameras")
-    if np.asarray(v.collinear).any():
+    if bool(v.collinear) if single else np.asarray(v.collinear).any():
         d.degenerate("collinear_centres", "the three optical centres are collinear: the tensor "
                      "is still trifocal, but there is no trifocal plane and epipolar transfer "
                      "always fails")

@@ -12,7 +12,16 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, as_array, condition, cross, norm, unit, validated_unit
+from ._arrays import (
+    Array,
+    as_array,
+    as_conditioned,
+    condition,
+    cross,
+    norm,
+    unit,
+    validated_unit,
+)
 from .camera import (
     PAIRS,
     RANK_TOL,
@@ -109,10 +118,10 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     """
     if view not in VIEW_ORDERS:
         raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
-    raw = as_array(cameras, (3, 3, 4), "cameras")
+    raw, P = as_conditioned(cameras, (3, 3, 4), "cameras", _k.SMALL)
     if math.prod(raw.shape[:-3]) >= _k.SMALL:
         return _three_views_blocks(raw, view)
-    return _three_views_small(raw, view)
+    return _three_views_small(raw, view, P)
 
 
 def _camera_rows(c: int, u: int) -> int:
@@ -161,21 +170,33 @@ _EPIPOLE_AT = {key: (..., int(key[0]) - 1, int(key[1]) - 1, slice(None)) for key
 _FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
                    for n, key in enumerate(FUNDAMENTAL_KEYS)}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
-_SVD_TOLS = np.array([RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL])
+_SVD_TOL_LIST = (RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL)
+# _three_views_small joins the centres only in collinear triples (see there): this must hold.
+assert COINCIDENT_TOL <= COLLINEAR_TOL
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 
 
-def _three_views_small(raw: Array, view: int) -> ThreeViews:
+def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) -> ThreeViews:
     """trifocal_from_cameras below ``_k.SMALL`` triples (a request's one), in few numpy calls:
     every 2x2 minor that the tensor, the F's and the centres need from one ``minors_at``, every
     output normalised in one pass over its segments, one np.linalg.svd for the cameras and the
     matrices of unit centres (collinearity). The same conditioning and tests as the definitions
     it stands for (``tensor_from_cameras``, ``fundamental_from_cameras``, ``optical_centre``,
     ``pairs_coincide``, ``_collinear``), equal to them to rounding; every item is computed by
-    the same operations whatever the batch, so a batch equals a loop exactly."""
+    the same operations whatever the batch, so a batch equals a loop exactly. ``conditioned``
+    is ``raw`` conditioned, when the caller has it (``as_conditioned``).
+
+    The centres are joined (the coincidence test) only where a triple is collinear: a pair
+    whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the smallest
+    singular value of the matrix of the three unit centres at most sin(angle) / sqrt(2), while
+    its largest is at least 1, so the triple is collinear (s3 <= COLLINEAR_TOL s1, with
+    COLLINEAR_TOL >= COINCIDENT_TOL) by a factor sqrt(2) beyond rounding; elsewhere no pair
+    coincides. The rank flags and the condition numbers of a single triple are read in plain
+    Python from the singular values (the same IEEE comparisons and quotients)."""
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    P = condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
+    P = (condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
+         if conditioned is None else conditioned.reshape((m, 3, 3, 4)))
     M = minors_at(P.reshape((m, 36)), _TRIPLE_INDEX[view])
     T = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:72].reshape((m, 6, 9))         # eq. 22
     F = M[:, 72:126].reshape((m, 3, 3, 6)) @ M[:, 126:180].reshape((m, 3, 6, 3))  # eq. 15
@@ -185,13 +206,20 @@ def _three_views_small(raw: Array, view: int) -> ThreeViews:
                           C.reshape((m, 12))], axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
     out = out / size.take(_ITEM_OF, axis=1)                             # zero items stay zero
-    Cu = out[:, _CENTRES_AT:].reshape((m, 3, 4))
-    joins = minors_at(Cu.reshape((m, 12)), _CENTRE_JOINS).reshape((m, 3, 6))
-    coincident = norm(joins) <= COINCIDENT_TOL
-    s = np.linalg.svd(np.concatenate([P, Cu[:, None]], axis=1), compute_uv=False)
-    below = s[:, :, 2] <= _SVD_TOLS * s[:, :, 0]
-    if np.logical_or.reduce(below[:, :3], axis=None):
+    Cu = out[:, _CENTRES_AT:]
+    s = np.linalg.svd(np.concatenate([P, Cu.reshape((m, 1, 3, 4))], axis=1),
+                      compute_uv=False).tolist()
+    # [item][camera 1, 2, 3, centres]: s3 <= tol * s1, and sigma_1 / sigma_3 of each camera
+    below = [[x[2] <= tol * x[0] for x, tol in zip(item, _SVD_TOL_LIST, strict=True)]
+             for item in s]
+    if any(b[0] or b[1] or b[2] for b in below):
         validate_cameras(raw, "cameras")                      # raises, naming the camera
+    collinear = [b[3] for b in below]
+    if any(collinear):
+        joins = minors_at(Cu, _CENTRE_JOINS).reshape((m, 3, 6))
+        coincident = norm(joins) <= COINCIDENT_TOL
+    else:
+        coincident = np.zeros((m, 3), dtype=bool)
     i, j, k = VIEW_ORDERS[view]
     images = out[:, 54:81].reshape(batch + (3, 3, 3))                  # [a, b]: e_ab
     Fs = out[:, 27:54].reshape(batch + (3, 3, 3))
@@ -200,8 +228,10 @@ def _three_views_small(raw: Array, view: int) -> ThreeViews:
         views=(i + 1, j + 1, k + 1),
         epipoles={key: images[at] for key, at in _EPIPOLE_AT.items()},
         fundamentals={key: Fs[at] for key, at in _FUNDAMENTAL_AT.items()},
-        coincident=coincident.reshape(batch + (3,)), collinear=below[:, 3].reshape(batch),
-        condition=(s[:, :3, 0] / s[:, :3, 2]).reshape(batch + (3,)))
+        coincident=coincident.reshape(batch + (3,)),
+        collinear=np.array(collinear, dtype=bool).reshape(batch),
+        condition=np.array([[x[0] / x[2] for x in item[:3]] for item in s],
+                           dtype=np.float64).reshape(batch + (3,)))
 
 
 _RAYS = np.array([5, 4, 3, 2, 1, 0])              # meet = (s23, -s13, s12, s03, -s02, s01)

@@ -69,7 +69,8 @@ _TINY = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
 
-def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
+def camera_pairs(raw: Array, name: str = "cameras",
+                 conditioned: Array | None = None) -> CameraPair:
     """F_12, e_12, e_21, the coincidence of the centres and the singular values of camera pairs
     raw (..., 2, 3, 4) (finite, as from ``as_array``), conditioned as ``validate_cameras`` does
     and refused by it when a camera has rank < 3.
@@ -78,11 +79,14 @@ def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
     the outputs, of the join of the centres and of the focal planes from one product. Equal,
     to rounding, to ``fundamental_from_cameras``, ``epipoles_from_cameras``,
     ``centres_coincide`` (|C1 v C2| / (|C1| |C2|), which is the join of the unit centres) and
-    ``camera.is_affine`` on the conditioned cameras.
+    ``camera.is_affine`` on the conditioned cameras. ``conditioned`` is
+    ``raw`` conditioned, when the caller has it (``as_conditioned``); the rank test reads the
+    singular values in plain Python (the same IEEE comparisons).
     """
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    P = condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
+    P = (condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
+         if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
     M = minors_at(P.reshape((m, 24)), _PAIR_INDEX)
     F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
     C = centres_from_minors(P, M[:, 36:].reshape((m, 2, 6))).reshape((m, 8))
@@ -96,7 +100,7 @@ def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
     coincident = size[:, 5] <= COINCIDENT_TOL * size[:, 3] * size[:, 4]
     affine = size[:, 8:] <= AFFINE_TOL * size[:, 6:8]
     s = np.linalg.svd(P, compute_uv=False)
-    if np.logical_or.reduce(s[:, :, 2] <= RANK_TOL * s[:, :, 0], axis=None):
+    if any(x[2] <= RANK_TOL * x[0] for item in s.tolist() for x in item):
         validate_cameras(raw, name)                           # raises, naming the camera
     return CameraPair(F=unit_out[:, :9].reshape(batch + (3, 3)),
                       epipoles=unit_out[:, 9:].reshape(batch + (2, 3)),

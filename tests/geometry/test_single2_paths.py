@@ -1,0 +1,112 @@
+"""The second round of the single-item paths (fewer numpy calls) against what they replaced:
+``as_conditioned`` against ``as_array`` then ``condition``, the coincidence test that
+``_three_views_small`` runs only on collinear triples against ``pairs_coincide`` on every
+triple, and the diagnostics read in plain Python against the array reductions."""
+
+import numpy as np
+import pytest
+
+from app.geometry import InvalidInputError, three_views, two_views
+from app.geometry._arrays import as_array, as_conditioned, condition
+from app.geometry.camera import validate_cameras
+from app.geometry.trifocal import _three_views_small, trifocal_from_cameras
+from tests.geometry.test_single_paths import (
+    compare_three,
+    reference_three_views,
+    reference_two_views,
+)
+
+
+@pytest.mark.parametrize("core", [(3, 3, 4), (2, 3, 4)])
+def test_as_conditioned_is_as_array_then_condition(rng, core):
+    for n in range(400):
+        batch = [(), (1,), (3,), (2, 2)][n % 4]
+        x = rng.normal(size=batch + core) * 10.0 ** rng.uniform(
+            -300, 300, size=batch + (core[0], 1, 1))
+        if n % 7 == 0:
+            x[(..., 1, slice(None), slice(None))] = 0.0           # a zero camera stays zero
+        if n % 3 == 0:
+            x = x.tolist()
+        raw, P = as_conditioned(x, core, "cameras", 24)
+        ref = as_array(x, core, "cameras")
+        np.testing.assert_array_equal(raw, ref)
+        assert P is not None
+        np.testing.assert_array_equal(P, condition(ref, 2, "cameras", allow_zero=True))
+
+
+def test_as_conditioned_leaves_the_rest_to_as_array(rng):
+    big = rng.normal(size=(24, 3, 3, 4))
+    raw, P = as_conditioned(big, (3, 3, 4), "cameras", 24)
+    assert P is None
+    np.testing.assert_array_equal(raw, big)
+    raw, P = as_conditioned(np.zeros((0, 3, 3, 4)), (3, 3, 4), "cameras", 24)
+    assert P is None and raw.shape == (0, 3, 3, 4)
+    for bad in (np.nan, np.inf, -np.inf):
+        x = rng.normal(size=(2, 3, 3, 4))
+        x[1, 2, 0, 3] = bad
+        with pytest.raises(InvalidInputError) as new:
+            as_conditioned(x.tolist(), (3, 3, 4), "cameras", 24)
+        with pytest.raises(InvalidInputError) as old:
+            as_array(x, (3, 3, 4), "cameras")
+        assert str(new.value) == str(old.value) and new.value.index == old.value.index == (1,)
+    with pytest.raises(InvalidInputError, match=r"shape \(\.\.\., 3, 3, 4\); got \(3, 3, 3\)"):
+        as_conditioned(np.ones((3, 3, 3)), (3, 3, 4), "cameras", 24)
+    with pytest.raises(InvalidInputError, match="array of numbers"):
+        as_conditioned([[1.0, "a"]], (3, 3, 4), "cameras", 24)
+    with pytest.raises(InvalidInputError, match="array of numbers"):
+        as_conditioned([[1.0], [1.0, 2.0]], (3, 3, 4), "cameras", 24)
+
+
+def camera_at(rng, centre):
+    """A random camera whose optical centre is (centre, 1)."""
+    return rng.normal(size=(3, 3)) @ np.concatenate([np.eye(3), -centre[:, None]], axis=1)
+
+
+@pytest.mark.parametrize("shape", [(), (6,)])
+def test_coincidence_on_collinear_triples_only_as_before(rng, shape):
+    # pairs of centres apart by 1e-13 .. 1e-7 relative: both sides of COINCIDENT_TOL
+    for _ in range(30):
+        items = []
+        for _ in range(int(np.prod(shape))):
+            c = rng.normal(size=(3, 3))
+            gap = 10.0 ** rng.uniform(-13, -7)
+            c[2] = c[1] + gap * rng.normal(size=3)
+            if rng.uniform() < 0.3:
+                c[0] = c[1] + (1.0 + rng.uniform()) * (c[2] - c[1]) / gap   # collinear
+            items.append(np.stack([camera_at(rng, x) for x in c]))
+        P = np.array(items).reshape(shape + (3, 3, 4))
+        P = P * 10.0 ** rng.uniform(-120, 120, size=shape + (3, 1, 1))
+        got, ref = trifocal_from_cameras(P), reference_three_views(P)
+        np.testing.assert_array_equal(got.coincident, ref["coincident"])
+        np.testing.assert_array_equal(got.collinear, ref["collinear"])
+        assert np.all(got.collinear[..., None] | ~got.coincident)
+        compare_three(got, ref, skip_pairs=("23",))
+
+
+def test_small_path_with_or_without_the_conditioned_cameras(rng):
+    for shape in ((), (1,), (5,)):
+        P = rng.normal(size=shape + (3, 3, 4)) * 10.0 ** rng.uniform(-120, 120)
+        raw, conditioned = as_conditioned(P, (3, 3, 4), "cameras", 24)
+        a, b = _three_views_small(raw, 2, conditioned), _three_views_small(raw, 2)
+        np.testing.assert_array_equal(a.tensor, b.tensor)
+        np.testing.assert_array_equal(a.condition, b.condition)
+        np.testing.assert_array_equal(a.coincident, b.coincident)
+        np.testing.assert_array_equal(a.collinear, b.collinear)
+        assert a.condition.dtype == np.float64 and a.collinear.dtype == bool
+        assert a.condition.shape == shape + (3,) and a.collinear.shape == shape
+
+
+def test_single_item_diagnostics_are_the_reference_values(rng):
+    for n in range(50):
+        scale = 10.0 ** rng.uniform(-120, 120, size=(3, 1, 1))
+        P = rng.normal(size=(3, 3, 4)) * scale
+        given = P.tolist() if n % 2 else P
+        cond = three_views(given).diagnostics.condition
+        s = validate_cameras(as_array(P, (3, 3, 4), "c"), "c", with_singular_values=True)[1]
+        assert cond == {f"camera_{k + 1}": float(s[k, 0] / s[k, 2]) for k in range(3)}
+        assert all(type(v) is float for v in cond.values())
+        ref = reference_two_views(P[:2])
+        cond = two_views(P[:2].tolist() if n % 2 else P[:2]).diagnostics.condition
+        assert cond == {"camera_1": float(ref["condition"][0]),
+                        "camera_2": float(ref["condition"][1])}
+        assert all(type(v) is float for v in cond.values())
