@@ -11,7 +11,7 @@ import numpy as np
 
 from ._arrays import Array, as_array, condition, unit
 from .errors import RankDeficientCameraError
-from .lines import INNER, centre_of_rows, meet
+from .lines import INNER, centre_of_rows, meet, minor_index
 
 # Row pairs of the projection rays: Lambda^Theta, Theta^Gamma, Gamma^Lambda.
 PAIRS = ((1, 2), (2, 0), (0, 1))
@@ -81,12 +81,22 @@ for _c, _terms in enumerate((((1, 5, 1.0), (2, 4, -1.0), (3, 3, 1.0)),
 _CENTRE_FROM_MINORS.setflags(write=False)
 
 
-def centres_from_minors(P: Array, s01: Array) -> Array:
-    """``optical_centre(P)`` from the join minors s01 (..., 6) of the rows Gamma, Lambda of
-    each camera P (..., 3, 4), already at hand in the small-batch paths: two numpy calls."""
-    r = P[..., 2, :]
-    out: Array = (r[..., :, None] * s01[..., None, :]).reshape(r.shape[:-1] + (24,)) \
-        @ _CENTRE_FROM_MINORS
+def centre_index(p: int, q: int) -> list[tuple[int, int, int, int]]:
+    """Positions (a, b, c, d) for ``minors_at`` of the 4x4 matrix S, row-major, with
+    ``optical_centre = r S`` (r the third row) from the first two rows of a camera at positions
+    p, q of a flat item: S[col, c] is the signed join minor of ``_CENTRE_FROM_MINORS`` (a sign
+    swaps the two products, which is exact) and zero, as (p, q, p, q), where it has none."""
+    joins = minor_index(p, q, "join")
+    out = []
+    for col in range(4):
+        for c in range(4):
+            terms = _CENTRE_FROM_MINORS[6 * col:6 * col + 6, c]
+            ks = np.flatnonzero(terms)
+            if not ks.size:
+                out.append((p, q, p, q))
+                continue
+            a, b, x, y = joins[int(ks[0])]
+            out.append((a, b, x, y) if terms[ks[0]] > 0 else (x, y, a, b))
     return out
 
 

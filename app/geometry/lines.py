@@ -5,6 +5,8 @@ Order of the six coordinates: (L12, L13, L14, L23, L24, L34), 0-based pairs PLUC
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ._arrays import Array, norm
@@ -60,11 +62,20 @@ def minor_index(p: int, q: int, kind: str) -> list[tuple[int, int, int, int]]:
 
 
 def minors_at(flat: Array, index: Array) -> Array:
-    """``x[a] x[b] - x[c] x[d]`` for the columns (a, b, c, d) of index (4, K), on each item of
-    flat (M, N): many join and meet coordinates of small items in a few numpy calls."""
-    x = flat.take(index, axis=1)                  # (M, 4, K); take is cheaper than x[:, index]
-    products = x[:, ::2] * x[:, 1::2]
-    out: Array = products[:, 0] - products[:, 1]
+    """``x[a] x[b] - x[c] x[d]`` for the columns (a, b, c, d) of index (4, K), or of the same
+    index shaped ``((a, b), (c, d))`` as (2, 2, K) (``minors_index``, one numpy call fewer), on
+    each item of flat (M, N): many join and meet coordinates of small items in three numpy
+    calls (one product and one difference per minor, as written)."""
+    if index.ndim == 2:
+        index = minors_index(index)
+    x = flat.take(index, axis=1)              # (M, 2, 2, K); take is cheaper than x[:, index]
+    out: Array = np.subtract.reduce(np.multiply.reduce(x, axis=2), axis=1)
+    return out
+
+
+def minors_index(columns: Any) -> Array:
+    """The columns (a, b, c, d) (4, K) of ``minors_at`` shaped (2, 2, K), as it reads them."""
+    out: Array = np.asarray(columns).reshape((2, 2, -1))
     return out
 
 

@@ -25,13 +25,13 @@ from ._arrays import (
 from .camera import (
     PAIRS,
     RANK_TOL,
-    centres_from_minors,
+    centre_index,
     optical_centre,
     projection_rays,
     validate_cameras,
 )
 from .errors import InvalidInputError, RankDeficientCameraError
-from .lines import INNER, meet, minor_index, minors_at
+from .lines import INNER, meet, minor_index, minors_at, minors_index
 from .two_view import COINCIDENT_TOL, fundamental_from_cameras, points_coincide
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
@@ -136,8 +136,9 @@ def _triple_index(view: int) -> Array:
     """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in five blocks: the join
     minors of the row pairs of P_i (3, 6) and the meets of the P_j[u] with the P_k[v] (6, 9),
     whose product is T (eq. 22); for each F_ab the join minors of the row pairs of P_b (3, 3, 6)
-    and the meets of those of P_a (3, 6, 3), whose products are the F_ab (eq. 15); and the join
-    minors of the rows Gamma, Lambda of each camera (3, 6)."""
+    and the meets of those of P_a (3, 6, 3), whose products are the F_ab (eq. 15); and the
+    matrices S of each camera (3, 4, 4) whose product with its third row is its centre
+    (``camera.centre_index``)."""
     i, j, k = VIEW_ORDERS[view]
 
     def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
@@ -150,15 +151,15 @@ def _triple_index(view: int) -> Array:
     f_left = [x for _, b in _PAIR_CAMERAS for n in range(3) for x in pair(b, n, "join")]
     f_right = [pair(a, n, "meet")[t] for a, _ in _PAIR_CAMERAS for t in range(6)
                for n in range(3)]
-    first_rows = [x for c in range(3) for x in minor_index(_camera_rows(c, 0),
-                                                           _camera_rows(c, 1), "join")]
-    return np.array(rays_i + lines + f_left + f_right + first_rows).T
+    centres = [x for c in range(3) for x in centre_index(_camera_rows(c, 0),
+                                                         _camera_rows(c, 1))]
+    return minors_index(np.array(rays_i + lines + f_left + f_right + centres).T)
 
 
 _TRIPLE_INDEX = {view: _triple_index(view) for view in VIEW_ORDERS}
 # The joins of the unit centres of the pairs (1, 2), (1, 3), (2, 3), from the flat (12,).
-_CENTRE_JOINS = np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
-                          for x in minor_index(4 * a, 4 * b, "join")]).T
+_CENTRE_JOINS = minors_index(np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
+                                      for x in minor_index(4 * a, 4 * b, "join")]).T)
 # The flat outputs of _three_views_small, (93,): the tensor (27), F_12, F_13,
 # F_23 (9 each), the images P_a C_b as [a][b] (3 each) and the centres (4 each): 16 items,
 # normalised by np.add.reduceat over _STARTS (row by row, so a batch equals a loop) and the
@@ -166,7 +167,7 @@ _CENTRE_JOINS = np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
 _CENTRES_AT = 81
 _STARTS = np.array([0, 27, 36, 45] + list(range(54, 81, 3)) + list(range(81, 93, 4)))
 _ITEM_OF = np.searchsorted(_STARTS, np.arange(93), side="right") - 1
-_EPIPOLE_AT = {key: (..., int(key[0]) - 1, int(key[1]) - 1, slice(None)) for key in EPIPOLE_KEYS}
+_IMAGE_OF = {key: 3 * int(key[0]) + int(key[1]) - 4 for key in EPIPOLE_KEYS}
 _FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
                    for n, key in enumerate(FUNDAMENTAL_KEYS)}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
@@ -200,8 +201,8 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     M = minors_at(P.reshape((m, 36)), _TRIPLE_INDEX[view])
     T = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:72].reshape((m, 6, 9))         # eq. 22
     F = M[:, 72:126].reshape((m, 3, 3, 6)) @ M[:, 126:180].reshape((m, 3, 6, 3))  # eq. 15
-    C = centres_from_minors(P, M[:, 180:].reshape((m, 3, 6)))                # (m, 3, 4)
-    E = C[:, None, :, :] @ P.mT                                         # [m, a, b]: P_a C_b
+    C = P[:, :, 2:, :] @ M[:, 180:].reshape((m, 3, 4, 4))                # (m, 3, 1, 4)
+    E = C.reshape((m, 1, 3, 4)) @ P.mT                                  # [m, a, b]: P_a C_b
     out = np.concatenate([T.reshape((m, 27)), F.reshape((m, 27)), E.reshape((m, 27)),
                           C.reshape((m, 12))], axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
@@ -217,18 +218,20 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     collinear = [b[3] for b in below]
     if any(collinear):
         joins = minors_at(Cu, _CENTRE_JOINS).reshape((m, 3, 6))
-        coincident = norm(joins) <= COINCIDENT_TOL
+        coincident = (norm(joins) <= COINCIDENT_TOL).reshape(batch + (3,))
     else:
-        coincident = np.zeros((m, 3), dtype=bool)
+        coincident = np.zeros(batch + (3,), dtype=bool)
     i, j, k = VIEW_ORDERS[view]
-    images = out[:, 54:81].reshape(batch + (3, 3, 3))                  # [a, b]: e_ab
+    # the nine images P_a C_b, [a][b] with b fastest, each of shape batch + (3,)
+    images = list(out[:, 54:81].reshape((m, 9, 3)).transpose(1, 0, 2).reshape(
+        (9,) + batch + (3,)))
     Fs = out[:, 27:54].reshape(batch + (3, 3, 3))
     return ThreeViews(
         tensor=np.ascontiguousarray(out[:, :27]).reshape(batch + (3, 3, 3)),
         views=(i + 1, j + 1, k + 1),
-        epipoles={key: images[at] for key, at in _EPIPOLE_AT.items()},
+        epipoles={key: images[at] for key, at in _IMAGE_OF.items()},
         fundamentals={key: Fs[at] for key, at in _FUNDAMENTAL_AT.items()},
-        coincident=coincident.reshape(batch + (3,)),
+        coincident=coincident,
         collinear=np.array(collinear, dtype=bool).reshape(batch),
         condition=np.array([[x[0] / x[2] for x in item[:3]] for item in s],
                            dtype=np.float64).reshape(batch + (3,)))

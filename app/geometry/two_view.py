@@ -11,13 +11,13 @@ from ._arrays import Array, condition, norm, unit
 from .camera import (
     PAIRS,
     RANK_TOL,
-    centres_from_minors,
+    centre_index,
     optical_centre,
     project_points,
     projection_rays,
     validate_cameras,
 )
-from .lines import INNER, join, minor_index, minors_at
+from .lines import INNER, join, minor_index, minors_at, minors_index
 
 COINCIDENT_TOL = 1e-10
 
@@ -45,20 +45,20 @@ class CameraPair(NamedTuple):
 
 def _pair_index() -> Array:
     """Columns of ``minors_at`` for a flat camera pair (24,): the join minors of the row pairs
-    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the join minors of the
-    rows Gamma, Lambda of each camera (2, 6)."""
+    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the matrices S of each
+    camera (2, 4, 4) whose product with its third row is its centre (``camera.centre_index``)."""
     def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
         a, b = PAIRS[n]
         return minor_index(12 * c + 4 * a, 12 * c + 4 * b, kind)
 
     left = [x for n in range(3) for x in pair(1, n, "join")]
     right = [pair(0, n, "meet")[t] for t in range(6) for n in range(3)]
-    first_rows = [x for c in range(2) for x in minor_index(12 * c, 12 * c + 4, "join")]
-    return np.array(left + right + first_rows).T
+    centres = [x for c in range(2) for x in centre_index(12 * c, 12 * c + 4)]
+    return minors_index(np.array(left + right + centres).T)
 
 
 _PAIR_INDEX = _pair_index()
-_CENTRE_JOIN = np.array(minor_index(0, 4, "join")).T
+_CENTRE_JOIN = minors_index(np.array(minor_index(0, 4, "join")).T)
 # The flat outputs of camera_pairs, (45,): F (9), e_12, e_21 (3 each), the centres (4 each),
 # the join of the centres (6), the focal planes Theta (4 each) and their first three
 # coordinates (3 each): 10 items, whose norms np.add.reduceat over _PAIR_STARTS gives row by
@@ -89,7 +89,7 @@ def camera_pairs(raw: Array, name: str = "cameras",
          if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
     M = minors_at(P.reshape((m, 24)), _PAIR_INDEX)
     F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
-    C = centres_from_minors(P, M[:, 36:].reshape((m, 2, 6))).reshape((m, 8))
+    C = (P[:, :, 2:, :] @ M[:, 36:].reshape((m, 2, 4, 4))).reshape((m, 8))
     e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
     theta = P[:, :, 2, :]
     out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,

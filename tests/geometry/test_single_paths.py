@@ -21,7 +21,7 @@ from app.geometry import (
 from app.geometry import camera as cam
 from app.geometry._arrays import as_array, condition, unit, validated_unit
 from app.geometry.camera import (
-    centres_from_minors,
+    centre_index,
     optical_centre,
     project_line,
     projection_rays,
@@ -276,11 +276,14 @@ def test_minor_index_gives_join_and_meet(rng):
     assert len(PLUCKER_PAIRS) == 6
 
 
-def test_centres_from_minors_is_the_optical_centre(rng):
-    P = rng.normal(size=(7, 3, 4))
-    s01 = join(P[:, 0], P[:, 1])
-    np.testing.assert_allclose(centres_from_minors(P, s01), optical_centre(P),
-                               rtol=1e-12, atol=1e-14)
+def test_centre_index_gives_the_optical_centre(rng):
+    P = rng.normal(size=(7, 3, 4)) * 10.0 ** rng.uniform(-100, 100, size=(7, 1, 1))
+    S = minors_at(P.reshape((7, 12)), np.array(centre_index(0, 4)).T).reshape((7, 4, 4))
+    C = (P[:, 2:, :] @ S)[:, 0]
+    ref = optical_centre(P)
+    for c, r in zip(C, ref, strict=True):
+        np.testing.assert_allclose(c, r, rtol=1e-12, atol=1e-13 * np.abs(r).max())
+    assert np.array_equal(np.diagonal(S, axis1=1, axis2=2), np.zeros((7, 4)))
 
 
 def test_validated_unit_direct_is_the_careful_path_bit_for_bit(rng):
