@@ -151,6 +151,28 @@ def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
+def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, Array] | None:
+    """``validated_unit`` of two inputs of one shape (a request's two vectors) in one pass, or
+    None when anything is off (different shapes, not numbers, the careful path needed): the
+    caller then validates them one by one, which raises the errors. Each item is computed by
+    the same operations as ``_validated_unit_direct``, so the result is the same bit for bit."""
+    try:
+        x = np.asarray((a, b), dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    k = len(core)
+    if (x.ndim < k + 1 or x.shape[x.ndim - k:] != core
+            or not 0 < x.size < 2 * _FAST_ITEMS * math.prod(core)):
+        return None
+    # as there: no square overflows below 1e140, and a NaN fails the comparison
+    if np.maximum.reduce(np.abs(x), axis=None) < 1e140:
+        n2 = np.add.reduce(x * x, axis=tuple(range(x.ndim - k, x.ndim)), keepdims=True)
+        if 1e-280 < np.minimum.reduce(n2, axis=None):
+            out = x / np.sqrt(n2)
+            return out[0], out[1]
+    return None
+
+
 def norm(a: Array, ncore: int = 1) -> Array:
     # np.add.reduce is what np.sum calls, without the wrapper's cost on tiny arrays
     axes = tuple(range(a.ndim - ncore, a.ndim))

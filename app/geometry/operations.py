@@ -15,7 +15,15 @@ import numpy as np
 from . import _kernels as _k
 from . import camera as cam
 from . import lines as pl
-from ._arrays import Array, as_array, as_conditioned, condition, norm, unit
+from ._arrays import (
+    Array,
+    as_array,
+    as_conditioned,
+    condition,
+    norm,
+    unit,
+    validated_unit_pair,
+)
 from .camera import optical_centre
 from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
@@ -283,7 +291,7 @@ def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
                                                                             axis=None))
                                if t.conditioning.size else 1.0},
                     warnings=list(t.warnings))
-    if not t.codes.any():                      # the usual case: nothing to name
+    if not np.logical_or.reduce(t.codes, axis=None):   # the usual case: nothing to name
         return d
     codes = t.degeneracies()
     for code in sorted({c for c in codes if c is not None}):
@@ -293,6 +301,9 @@ def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
 
 def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Array, Array]:
     """Two parallel batches of unit 3-vectors with the same number of items."""
+    both = validated_unit_pair(a, b, (3,))
+    if both is not None:                       # the usual case, validated in one pass
+        return both
     x, y = validate_vectors(a, names[0]), validate_vectors(b, names[1])
     if x.shape != y.shape:
         raise InvalidInputError(f"{names[0]} and {names[1]} must have the same number of items "

@@ -7,6 +7,7 @@ returned as small integers indexing TRANSFER_CODES (0: none).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,8 +51,11 @@ def _epipoles_and_warnings(T: Array) -> tuple[Array, Array, list[str]]:
     of T that no tensor with these epipoles explains (an upper bound of the distance to the
     manifold, zero for a trifocal tensor) exceeds NOT_TRIFOCAL_TOL."""
     e21, e31 = epipoles_from_tensor(T)
-    gap = norm(residual(T, e21, e31), 3)
-    worst = float(np.maximum.reduce(gap, axis=None)) if gap.size else 0.0
+    r = residual(T, e21, e31)
+    # the largest Frobenius norm, as the square root of the largest sum of squares (the same
+    # value: the square root is correctly rounded and increasing)
+    worst = (math.sqrt(np.maximum.reduce(np.add.reduce(r * r, axis=(-3, -2, -1)), axis=None))
+             if r.size else 0.0)
     if worst > NOT_TRIFOCAL_TOL:
         return e21, e31, [
             f"the tensor is not trifocal (at least {worst:.3g} of it, relative, is off the "
@@ -89,6 +93,11 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     size = norm(li)
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
+    if not np.logical_or.reduce(zero, axis=None):
+        # the usual case: every transfer defined (size > tol > 0), unit(li) from the size
+        return Transfer(values=li / size[..., None], defined=~zero,
+                        codes=np.zeros(zero.shape, dtype=np.int8), conditioning=size,
+                        warnings=warnings)
     codes = np.zeros(zero.shape, dtype=np.int8)
     if zero.any():
         P = canonical_cameras(T, e21, e31)

@@ -6,11 +6,13 @@ triple, and the diagnostics read in plain Python against the array reductions.""
 import numpy as np
 import pytest
 
-from app.geometry import InvalidInputError, three_views, two_views
-from app.geometry._arrays import as_array, as_conditioned, condition
+from app.geometry import InvalidInputError, lines_transfer, three_views, two_views
+from app.geometry._arrays import as_array, as_conditioned, condition, validated_unit_pair
 from app.geometry.camera import validate_cameras
+from app.geometry.errors import GeometryError
 from app.geometry.trifocal import _three_views_small, trifocal_from_cameras
 from tests.geometry.test_single_paths import (
+    careful_unit,
     compare_three,
     reference_three_views,
     reference_two_views,
@@ -110,3 +112,62 @@ def test_single_item_diagnostics_are_the_reference_values(rng):
         assert cond == {"camera_1": float(ref["condition"][0]),
                         "camera_2": float(ref["condition"][1])}
         assert all(type(v) is float for v in cond.values())
+
+
+def test_validated_unit_pair_is_one_by_one_bit_for_bit(rng):
+    for n in range(2000):
+        batch = [(1,), (), (3,), (2, 2)][n % 4]
+        exponents = rng.uniform(-160, 160, size=(2,) + batch + (1,))
+        x = rng.normal(size=(2,) + batch + (3,)) * 10.0 ** exponents
+        a, b = (x[0].tolist(), x[1].tolist()) if n % 3 else (x[0], x[1].tolist())
+        got = validated_unit_pair(a, b, (3,))
+        far = bool(np.all(np.abs(x) < 1e140)) and bool(
+            np.all(np.sum(x * x, axis=-1) > 1e-280))
+        assert (got is not None) == far
+        if got is not None:
+            np.testing.assert_array_equal(got[0], careful_unit(a, (3,), "a"))
+            np.testing.assert_array_equal(got[1], careful_unit(b, (3,), "b"))
+
+
+def test_validated_unit_pair_leaves_the_rest_to_one_by_one():
+    line = [[1.0, 2.0, 3.0]]
+    for a, b in ((line, [[1.0, 2.0, 3.0], [1.0, 0.0, 0.0]]), (line, [1.0, 2.0, 3.0]),
+                 (line, [[0.0, 0.0, 0.0]]), (line, [[1.0, float("nan"), 0.0]]),
+                 (line, [[1.0, "a", 0.0]]), (line, [[1.0, 2.0]]), ([], []),
+                 (line, [[1e300, 0.0, 0.0]])):
+        assert validated_unit_pair(a, b, (3,)) is None
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_line_transfer_errors_as_before(case):
+    T = np.arange(27.0).reshape((3, 3, 3)) + 1.0
+    good = [[1.0, 2.0, 3.0]]
+    a, b = [(good, [[1.0, 2.0, 3.0], [0.0, 1.0, 0.0]]), ([[0.0, 0.0, 0.0]], good),
+            (good, [[np.inf, 0.0, 0.0]]), (good, [[1.0, 2.0]]), ([[1.0, "x", 0.0]], good),
+            (good, [[0.0, 0.0, 0.0]])][case]
+    with pytest.raises(GeometryError) as new:
+        lines_transfer(T, a, b)
+    with pytest.raises(GeometryError) as old:
+        x, y = careful_unit(a, (3,), "lines_j"), careful_unit(b, (3,), "lines_k")
+        if x.shape != y.shape:
+            raise InvalidInputError(f"lines_j and lines_k must have the same number of items "
+                                    f"({x.shape[0]} != {y.shape[0]})", field="lines_k")
+    assert type(new.value) is type(old.value)
+    assert str(new.value) == str(old.value)
+    assert new.value.field == old.value.field and new.value.index == old.value.index
+
+
+def test_not_trifocal_warning_as_before(rng):
+    from app.geometry._arrays import norm, unit
+    from app.geometry.decompose import epipoles_from_tensor
+    from app.geometry.manifold import residual
+    from app.geometry.transfer import _epipoles_and_warnings
+
+    for shape in ((), (1,), (4,)):
+        T = unit(rng.normal(size=shape + (3, 3, 3)), 3)
+        e21, e31 = epipoles_from_tensor(T)
+        worst = float(np.maximum.reduce(norm(residual(T, e21, e31), 3), axis=None))
+        warnings = _epipoles_and_warnings(T)[2]
+        assert len(warnings) == 1 and f"at least {worst:.3g} of it" in warnings[0]
+        out = lines_transfer(T.reshape((-1, 3, 3, 3))[0], [[1.0, 2.0, 3.0]], [[3.0, 1.0, 2.0]])
+        assert out.diagnostics.warnings and out.transfer.warnings == out.diagnostics.warnings
