@@ -184,7 +184,7 @@ def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostic
     # one reduction for the three worst condition numbers, one for the pairs (a few numpy calls
     # matter on a single triple, whose values are read as they are); an empty batch raises
     # ValueError in max() as before
-    cond, coincident = np.asarray(v.condition), np.asarray(v.coincident)
+    cond, coincident = v.condition, v.coincident
     single = cond.ndim == 1
     worst = (cond.tolist() if single
              else np.maximum.reduce(cond.reshape(-1, 3), axis=0).tolist())

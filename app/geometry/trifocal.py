@@ -133,12 +133,12 @@ _PAIR_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_
 
 
 def _triple_index(view: int) -> Array:
-    """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in five blocks: the join
-    minors of the row pairs of P_i (3, 6) and the meets of the P_j[u] with the P_k[v] (6, 9),
-    whose product is T (eq. 22); for each F_ab the join minors of the row pairs of P_b (3, 3, 6)
-    and the meets of those of P_a (3, 6, 3), whose products are the F_ab (eq. 15); and the
-    matrices S of each camera (3, 4, 4) whose product with its third row is its centre
-    (``camera.centre_index``)."""
+    """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in three blocks: the
+    left factors (4, 3, 6), the join minors of the row pairs of P_i and, for each F_ab, of P_b;
+    the right factors (4, 6, 9), the meets of the P_j[u] with the P_k[v] and, for each F_ab,
+    those of the row pairs of P_a padded with six zero columns, so that one product gives T
+    (eq. 22) and the F_ab (eq. 15) as (4, 3, 9); and the matrices S of each camera (3, 4, 4)
+    whose product with its third row is its centre (``camera.centre_index``)."""
     i, j, k = VIEW_ORDERS[view]
 
     def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
@@ -149,24 +149,28 @@ def _triple_index(view: int) -> Array:
     lines = [minor_index(_camera_rows(j, u), _camera_rows(k, v), "meet")[t]
              for t in range(6) for u in range(3) for v in range(3)]
     f_left = [x for _, b in _PAIR_CAMERAS for n in range(3) for x in pair(b, n, "join")]
-    f_right = [pair(a, n, "meet")[t] for a, _ in _PAIR_CAMERAS for t in range(6)
-               for n in range(3)]
+    zero = (0, 0, 0, 0)                                  # x[0] x[0] - x[0] x[0] = 0 exactly
+    f_right = [pair(a, n, "meet")[t] if n < 3 else zero for a, _ in _PAIR_CAMERAS
+               for t in range(6) for n in range(9)]
     centres = [x for c in range(3) for x in centre_index(_camera_rows(c, 0),
                                                          _camera_rows(c, 1))]
-    return minors_index(np.array(rays_i + lines + f_left + f_right + centres).T)
+    return minors_index(np.array(rays_i + f_left + lines + f_right + centres).T)
 
 
 _TRIPLE_INDEX = {view: _triple_index(view) for view in VIEW_ORDERS}
 # The joins of the unit centres of the pairs (1, 2), (1, 3), (2, 3), from the flat (12,).
 _CENTRE_JOINS = minors_index(np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
                                       for x in minor_index(4 * a, 4 * b, "join")]).T)
-# The flat outputs of _three_views_small, (93,): the tensor (27), F_12, F_13,
-# F_23 (9 each), the images P_a C_b as [a][b] (3 each) and the centres (4 each): 16 items,
-# normalised by np.add.reduceat over _STARTS (row by row, so a batch equals a loop) and the
-# sizes spread back by _ITEM_OF.
+# The products of _three_views_small, (147,): the tensor (27), F_12, F_13, F_23 (27 each, as
+# (3, 9) with six zero columns), the images P_a C_b as [a][b] (3 each) and the centres (4
+# each): 16 items, whose norms np.add.reduceat over _STARTS gives (row by row, so a batch
+# equals a loop). _KEEP picks the (93,) outputs without the zero columns, the tensor, the
+# F's (9 each), the images and the centres, and _ITEM_OF spreads the norms over them.
+_STARTS = np.array([0, 27, 54, 81] + list(range(108, 135, 3)) + list(range(135, 147, 4)))
+_KEEP = np.array(list(range(27)) + [27 + 9 * r + v for r in range(9) for v in range(3)]
+                 + list(range(108, 147)))
+_ITEM_OF = np.searchsorted(_STARTS, _KEEP, side="right") - 1
 _CENTRES_AT = 81
-_STARTS = np.array([0, 27, 36, 45] + list(range(54, 81, 3)) + list(range(81, 93, 4)))
-_ITEM_OF = np.searchsorted(_STARTS, np.arange(93), side="right") - 1
 _IMAGE_OF = {key: 3 * int(key[0]) + int(key[1]) - 4 for key in EPIPOLE_KEYS}
 _FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
                    for n, key in enumerate(FUNDAMENTAL_KEYS)}
@@ -199,14 +203,13 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     P = (condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
          if conditioned is None else conditioned.reshape((m, 3, 3, 4)))
     M = minors_at(P.reshape((m, 36)), _TRIPLE_INDEX[view])
-    T = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:72].reshape((m, 6, 9))         # eq. 22
-    F = M[:, 72:126].reshape((m, 3, 3, 6)) @ M[:, 126:180].reshape((m, 3, 6, 3))  # eq. 15
-    C = P[:, :, 2:, :] @ M[:, 180:].reshape((m, 3, 4, 4))                # (m, 3, 1, 4)
+    TF = M[:, :72].reshape((m, 4, 3, 6)) @ M[:, 72:288].reshape((m, 4, 6, 9))  # eqs. 22, 15
+    C = P[:, :, 2:, :] @ M[:, 288:].reshape((m, 3, 4, 4))                # (m, 3, 1, 4)
     E = C.reshape((m, 1, 3, 4)) @ P.mT                                  # [m, a, b]: P_a C_b
-    out = np.concatenate([T.reshape((m, 27)), F.reshape((m, 27)), E.reshape((m, 27)),
-                          C.reshape((m, 12))], axis=1)
+    out = np.concatenate([TF.reshape((m, 108)), E.reshape((m, 27)), C.reshape((m, 12))],
+                         axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
-    out = out / size.take(_ITEM_OF, axis=1)                             # zero items stay zero
+    out = out.take(_KEEP, axis=1) / size.take(_ITEM_OF, axis=1)         # zero items stay zero
     Cu = out[:, _CENTRES_AT:]
     s = np.linalg.svd(np.concatenate([P, Cu.reshape((m, 1, 3, 4))], axis=1),
                       compute_uv=False).tolist()

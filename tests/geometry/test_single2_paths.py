@@ -171,3 +171,13 @@ def test_not_trifocal_warning_as_before(rng):
         assert len(warnings) == 1 and f"at least {worst:.3g} of it" in warnings[0]
         out = lines_transfer(T.reshape((-1, 3, 3, 3))[0], [[1.0, 2.0, 3.0]], [[3.0, 1.0, 2.0]])
         assert out.diagnostics.warnings and out.transfer.warnings == out.diagnostics.warnings
+
+
+def test_single_triple_outputs_stay_c_contiguous(rng):
+    # orjson writes C-contiguous arrays itself; anything else costs the router a fallback
+    v = trifocal_from_cameras(rng.normal(size=(3, 3, 4)).tolist())
+    for x in (v.tensor, *v.epipoles.values(), *v.fundamentals.values()):
+        assert x.flags.c_contiguous and x.dtype == np.float64
+    pair = two_views(rng.normal(size=(2, 3, 4)).tolist())
+    for x in (pair.F, pair.e12, pair.e21):
+        assert x.flags.c_contiguous and x.dtype == np.float64
