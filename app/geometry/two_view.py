@@ -65,6 +65,9 @@ _CENTRE_JOIN = minors_index(np.array(minor_index(0, 4, "join")).T)
 # row (so that a batch equals a loop); _UNIT_OF spreads those of F, e_12, e_21 back.
 _PAIR_STARTS = np.array([0, 9, 12, 15, 19, 23, 29, 33, 37, 40])
 _UNIT_OF = np.array([0] * 9 + [1] * 3 + [2] * 3)
+# Theta of each camera, then its first three coordinates, in the flat camera pair (24,).
+_THETA = np.array([12 * c + 8 + x for c in range(2) for x in range(4)]
+                  + [12 * c + 8 + x for c in range(2) for x in range(3)])
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
@@ -87,25 +90,27 @@ def camera_pairs(raw: Array, name: str = "cameras",
     m = math.prod(batch)
     P = (condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
          if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
-    M = minors_at(P.reshape((m, 24)), _PAIR_INDEX)
+    flat = P.reshape((m, 24))
+    M = minors_at(flat, _PAIR_INDEX)
     F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
     C = (P[:, :, 2:, :] @ M[:, 36:].reshape((m, 2, 4, 4))).reshape((m, 8))
     e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
-    theta = P[:, :, 2, :]
     out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,
-                          minors_at(C, _CENTRE_JOIN), theta.reshape((m, 8)),
-                          theta[:, :, :3].reshape((m, 6))], axis=1)
+                          minors_at(C, _CENTRE_JOIN), flat.take(_THETA, axis=1)], axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), _TINY))
     unit_out = out[:, :15] / size.take(_UNIT_OF, axis=1)               # zero items stay zero
-    coincident = size[:, 5] <= COINCIDENT_TOL * size[:, 3] * size[:, 4]
-    affine = size[:, 8:] <= AFFINE_TOL * size[:, 6:8]
+    # the tests on the sizes, in plain Python (the same IEEE products and comparisons)
+    sizes = size.tolist()
+    coincident = np.array([x[5] <= COINCIDENT_TOL * x[3] * x[4] for x in sizes],
+                          dtype=bool).reshape(batch)
+    affine = np.array([(x[8] <= AFFINE_TOL * x[6], x[9] <= AFFINE_TOL * x[7]) for x in sizes],
+                      dtype=bool).reshape(batch + (2,))
     s = np.linalg.svd(P, compute_uv=False)
     if any(x[2] <= RANK_TOL * x[0] for item in s.tolist() for x in item):
         validate_cameras(raw, name)                           # raises, naming the camera
     return CameraPair(F=unit_out[:, :9].reshape(batch + (3, 3)),
                       epipoles=unit_out[:, 9:].reshape(batch + (2, 3)),
-                      coincident=coincident.reshape(batch), singular=s.reshape(batch + (2, 3)),
-                      affine=affine.reshape(batch + (2,)))
+                      coincident=coincident, singular=s.reshape(batch + (2, 3)), affine=affine)
 
 
 def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:
