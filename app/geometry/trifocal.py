@@ -176,8 +176,8 @@ _FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
                    for n, key in enumerate(FUNDAMENTAL_KEYS)}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
 _SVD_TOL_LIST = (RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL)
-# _three_views_small joins the centres only in collinear triples (see there): this must hold.
-assert COINCIDENT_TOL <= COLLINEAR_TOL
+# _three_views_small joins the centres only in collinear triples, which needs COINCIDENT_TOL
+# <= COLLINEAR_TOL (see there; a test holds it).
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 
 
@@ -191,12 +191,13 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     the same operations whatever the batch, so a batch equals a loop exactly. ``conditioned``
     is ``raw`` conditioned, when the caller has it (``as_conditioned``).
 
-    The centres are joined (the coincidence test) only where a triple is collinear: a pair
+    The centres are joined (the coincidence test) only when a triple is collinear: a pair
     whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the smallest
-    singular value of the matrix of the three unit centres at most sin(angle) / sqrt(2), while
-    its largest is at least 1, so the triple is collinear (s3 <= COLLINEAR_TOL s1, with
-    COLLINEAR_TOL >= COINCIDENT_TOL) by a factor sqrt(2) beyond rounding; elsewhere no pair
-    coincides. The rank flags and the condition numbers of a single triple are read in plain
+    singular value of the matrix of the three unit centres at most
+    sin(angle) / sqrt(1 + cos(angle)^2) (about sin(angle) / sqrt(2) there), while its largest
+    is at least 1, so the triple is collinear (s3 <= COLLINEAR_TOL s1, with COLLINEAR_TOL >=
+    COINCIDENT_TOL) with a margin far beyond rounding; a triple that is not has no coincident
+    pair. The rank flags and the condition numbers of a single triple are read in plain
     Python from the singular values (the same IEEE comparisons and quotients)."""
     batch = raw.shape[:-3]
     m = math.prod(batch)

@@ -10,7 +10,8 @@ from app.geometry import InvalidInputError, lines_transfer, three_views, two_vie
 from app.geometry._arrays import as_array, as_conditioned, condition, validated_unit_pair
 from app.geometry.camera import validate_cameras
 from app.geometry.errors import GeometryError
-from app.geometry.trifocal import _three_views_small, trifocal_from_cameras
+from app.geometry.trifocal import COLLINEAR_TOL, _three_views_small, trifocal_from_cameras
+from app.geometry.two_view import COINCIDENT_TOL
 from tests.geometry.test_single_paths import (
     careful_unit,
     compare_three,
@@ -62,6 +63,11 @@ def test_as_conditioned_leaves_the_rest_to_as_array(rng):
 def camera_at(rng, centre):
     """A random camera whose optical centre is (centre, 1)."""
     return rng.normal(size=(3, 3)) @ np.concatenate([np.eye(3), -centre[:, None]], axis=1)
+
+
+def test_coincident_pairs_make_collinear_triples():
+    # what lets _three_views_small join the centres only in collinear triples
+    assert COINCIDENT_TOL <= COLLINEAR_TOL
 
 
 @pytest.mark.parametrize("shape", [(), (6,)])
