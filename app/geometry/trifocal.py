@@ -172,8 +172,6 @@ _KEEP = np.array(list(range(27)) + [27 + 9 * r + v for r in range(9) for v in ra
 _ITEM_OF = np.searchsorted(_STARTS, _KEEP, side="right") - 1
 _CENTRES_AT = 81
 _IMAGE_OF = {key: 3 * int(key[0]) + int(key[1]) - 4 for key in EPIPOLE_KEYS}
-_FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
-                   for n, key in enumerate(FUNDAMENTAL_KEYS)}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
 _SVD_TOL_LIST = (RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL)
 # _three_views_small joins the centres only in collinear triples, which needs COINCIDENT_TOL
@@ -226,19 +224,27 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     else:
         coincident = np.zeros(batch + (3,), dtype=bool)
     i, j, k = VIEW_ORDERS[view]
-    # the nine images P_a C_b, [a][b] with b fastest, each of shape batch + (3,)
-    images = list(out[:, 54:81].reshape((m, 9, 3)).transpose(1, 0, 2).reshape(
-        (9,) + batch + (3,)))
-    Fs = out[:, 27:54].reshape(batch + (3, 3, 3))
+    images = _side_by_side(out[:, 54:81], batch, 9, (3,))     # P_a C_b, [a][b] with b fastest
+    Fs = _side_by_side(out[:, 27:54], batch, 3, (3, 3))
+    cond = [[x[0] / x[2] for x in item[:3]] for item in s]
     return ThreeViews(
         tensor=np.ascontiguousarray(out[:, :27]).reshape(batch + (3, 3, 3)),
         views=(i + 1, j + 1, k + 1),
         epipoles={key: images[at] for key, at in _IMAGE_OF.items()},
-        fundamentals={key: Fs[at] for key, at in _FUNDAMENTAL_AT.items()},
+        fundamentals=dict(zip(FUNDAMENTAL_KEYS, Fs, strict=True)),
         coincident=coincident,
-        collinear=np.array(collinear, dtype=bool).reshape(batch),
-        condition=np.array([[x[0] / x[2] for x in item[:3]] for item in s],
-                           dtype=np.float64).reshape(batch + (3,)))
+        collinear=(np.array(collinear[0]) if not batch
+                   else np.array(collinear, dtype=bool).reshape(batch)),
+        condition=(np.array(cond[0]) if not batch
+                   else np.array(cond, dtype=np.float64).reshape(batch + (3,))))
+
+
+def _side_by_side(x: Array, batch: tuple[int, ...], n: int, core: tuple[int, ...]) -> list[Array]:
+    """The n items of shape ``core`` laid side by side in each row of x (m, n * size), as n
+    arrays of shape batch + core (views; for one row, contiguous ones)."""
+    if x.shape[0] != 1:
+        x = x.reshape((x.shape[0], n, -1)).transpose(1, 0, 2)
+    return list(x.reshape((n,) + batch + core))
 
 
 _RAYS = np.array([5, 4, 3, 2, 1, 0])              # meet = (s23, -s13, s12, s03, -s02, s01)
