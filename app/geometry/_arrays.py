@@ -77,6 +77,32 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     return out
 
 
+def as_conditioned(x: Any, core: tuple[int, ...], name: str,
+                   items: int) -> tuple[Array, Array | None]:
+    """``as_array(x, core, name)`` and, when it holds fewer than ``items`` items of shape
+    ``core`` (at least one), ``condition(that, len(core) - 1, name, allow_zero=True)``: each
+    sub-item (a camera of a camera pair or triple) scaled by its power of two; None otherwise.
+
+    Made for a request's one item: the largest |entry| of each sub-item, which conditioning
+    needs, also decides finiteness (np.maximum propagates NaN and inf), so the sum and the
+    errstate of ``as_array`` are spared. Anything else (no item, a non-finite entry, a wrong
+    shape, not numbers) takes ``as_array``, which raises its errors.
+    """
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        return as_array(x, core, name), None       # raises
+    k = len(core)
+    if a.ndim >= k and a.shape[a.ndim - k:] == core and 0 < a.size < items * math.prod(core):
+        top = np.maximum.reduce(np.abs(a), axis=tuple(range(a.ndim - k + 1, a.ndim)),
+                                keepdims=True)
+        if math.isfinite(np.maximum.reduce(top, axis=None)):
+            _, e = np.frexp(top)                  # as ``condition``: a zero sub-item stays zero
+            out: Array = np.ldexp(a, -e)
+            return a, out
+    return as_array(a, core, name), None
+
+
 # Batches of at least this many items take the one-pass path of ``validated_unit``.
 _FAST_ITEMS = 24
 
@@ -123,6 +149,28 @@ def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
                 out: Array = a / np.sqrt(n2)
                 return out
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
+def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, Array] | None:
+    """``validated_unit`` of two inputs of one shape (a request's two vectors) in one pass, or
+    None when anything is off (different shapes, not numbers, the careful path needed): the
+    caller then validates them one by one, which raises the errors. Each item is computed by
+    the same operations as ``_validated_unit_direct``, so the result is the same bit for bit."""
+    try:
+        x = np.asarray((a, b), dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    k = len(core)
+    if (x.ndim < k + 1 or x.shape[x.ndim - k:] != core
+            or not 0 < x.size < 2 * _FAST_ITEMS * math.prod(core)):
+        return None
+    # as there: no square overflows below 1e140, and a NaN fails the comparison
+    if np.maximum.reduce(np.abs(x), axis=None) < 1e140:
+        n2 = np.add.reduce(x * x, axis=tuple(range(x.ndim - k, x.ndim)), keepdims=True)
+        if 1e-280 < np.minimum.reduce(n2, axis=None):
+            out = x / np.sqrt(n2)
+            return out[0], out[1]
+    return None
 
 
 def norm(a: Array, ncore: int = 1) -> Array:

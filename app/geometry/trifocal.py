@@ -12,17 +12,26 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, as_array, condition, cross, norm, unit, validated_unit
+from ._arrays import (
+    Array,
+    as_array,
+    as_conditioned,
+    condition,
+    cross,
+    norm,
+    unit,
+    validated_unit,
+)
 from .camera import (
     PAIRS,
     RANK_TOL,
-    centres_from_minors,
+    centre_index,
     optical_centre,
     projection_rays,
     validate_cameras,
 )
 from .errors import InvalidInputError, RankDeficientCameraError
-from .lines import INNER, meet, minor_index, minors_at
+from .lines import INNER, meet, minor_index, minors_at, minors_index
 from .two_view import COINCIDENT_TOL, fundamental_from_cameras, points_coincide
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
@@ -109,10 +118,10 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     """
     if view not in VIEW_ORDERS:
         raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
-    raw = as_array(cameras, (3, 3, 4), "cameras")
+    raw, P = as_conditioned(cameras, (3, 3, 4), "cameras", _k.SMALL)
     if math.prod(raw.shape[:-3]) >= _k.SMALL:
         return _three_views_blocks(raw, view)
-    return _three_views_small(raw, view)
+    return _three_views_small(raw, view, P)
 
 
 def _camera_rows(c: int, u: int) -> int:
@@ -124,11 +133,12 @@ _PAIR_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_
 
 
 def _triple_index(view: int) -> Array:
-    """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in five blocks: the join
-    minors of the row pairs of P_i (3, 6) and the meets of the P_j[u] with the P_k[v] (6, 9),
-    whose product is T (eq. 22); for each F_ab the join minors of the row pairs of P_b (3, 3, 6)
-    and the meets of those of P_a (3, 6, 3), whose products are the F_ab (eq. 15); and the join
-    minors of the rows Gamma, Lambda of each camera (3, 6)."""
+    """Columns (a, b, c, d) of ``minors_at`` for a flat camera triple, in three blocks: the
+    left factors (4, 3, 6), the join minors of the row pairs of P_i and, for each F_ab, of P_b;
+    the right factors (4, 6, 9), the meets of the P_j[u] with the P_k[v] and, for each F_ab,
+    those of the row pairs of P_a padded with six zero columns, so that one product gives T
+    (eq. 22) and the F_ab (eq. 15) as (4, 3, 9); and the matrices S of each camera (3, 4, 4)
+    whose product with its third row is its centre (``camera.centre_index``)."""
     i, j, k = VIEW_ORDERS[view]
 
     def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
@@ -139,69 +149,102 @@ def _triple_index(view: int) -> Array:
     lines = [minor_index(_camera_rows(j, u), _camera_rows(k, v), "meet")[t]
              for t in range(6) for u in range(3) for v in range(3)]
     f_left = [x for _, b in _PAIR_CAMERAS for n in range(3) for x in pair(b, n, "join")]
-    f_right = [pair(a, n, "meet")[t] for a, _ in _PAIR_CAMERAS for t in range(6)
-               for n in range(3)]
-    first_rows = [x for c in range(3) for x in minor_index(_camera_rows(c, 0),
-                                                           _camera_rows(c, 1), "join")]
-    return np.array(rays_i + lines + f_left + f_right + first_rows).T
+    zero = (0, 0, 0, 0)                                  # x[0] x[0] - x[0] x[0] = 0 exactly
+    f_right = [pair(a, n, "meet")[t] if n < 3 else zero for a, _ in _PAIR_CAMERAS
+               for t in range(6) for n in range(9)]
+    centres = [x for c in range(3) for x in centre_index(_camera_rows(c, 0),
+                                                         _camera_rows(c, 1))]
+    return minors_index(np.array(rays_i + f_left + lines + f_right + centres).T)
 
 
 _TRIPLE_INDEX = {view: _triple_index(view) for view in VIEW_ORDERS}
 # The joins of the unit centres of the pairs (1, 2), (1, 3), (2, 3), from the flat (12,).
-_CENTRE_JOINS = np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
-                          for x in minor_index(4 * a, 4 * b, "join")]).T
-# The flat outputs of _three_views_small, (93,): the tensor (27), F_12, F_13,
-# F_23 (9 each), the images P_a C_b as [a][b] (3 each) and the centres (4 each): 16 items,
-# normalised by np.add.reduceat over _STARTS (row by row, so a batch equals a loop) and the
-# sizes spread back by _ITEM_OF.
+_CENTRE_JOINS = minors_index(np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
+                                      for x in minor_index(4 * a, 4 * b, "join")]).T)
+# The products of _three_views_small, (147,): the tensor (27), F_12, F_13, F_23 (27 each, as
+# (3, 9) with six zero columns), the images P_a C_b as [a][b] (3 each) and the centres (4
+# each): 16 items, whose norms np.add.reduceat over _STARTS gives (row by row, so a batch
+# equals a loop). _KEEP picks the (93,) outputs without the zero columns, the tensor, the
+# F's (9 each), the images and the centres, and _ITEM_OF spreads the norms over them.
+_STARTS = np.array([0, 27, 54, 81] + list(range(108, 135, 3)) + list(range(135, 147, 4)))
+_KEEP = np.array(list(range(27)) + [27 + 9 * r + v for r in range(9) for v in range(3)]
+                 + list(range(108, 147)))
+_ITEM_OF = np.searchsorted(_STARTS, _KEEP, side="right") - 1
 _CENTRES_AT = 81
-_STARTS = np.array([0, 27, 36, 45] + list(range(54, 81, 3)) + list(range(81, 93, 4)))
-_ITEM_OF = np.searchsorted(_STARTS, np.arange(93), side="right") - 1
-_EPIPOLE_AT = {key: (..., int(key[0]) - 1, int(key[1]) - 1, slice(None)) for key in EPIPOLE_KEYS}
-_FUNDAMENTAL_AT = {key: (..., n, slice(None), slice(None))
-                   for n, key in enumerate(FUNDAMENTAL_KEYS)}
+_IMAGE_OF = {key: 3 * int(key[0]) + int(key[1]) - 4 for key in EPIPOLE_KEYS}
 # Rank tests on the singular values of the three cameras and of the matrix of unit centres.
-_SVD_TOLS = np.array([RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL])
+_SVD_TOL_LIST = (RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL)
+# _three_views_small joins the centres only in collinear triples, which needs COINCIDENT_TOL
+# <= COLLINEAR_TOL (see there; a test holds it).
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 
 
-def _three_views_small(raw: Array, view: int) -> ThreeViews:
+def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) -> ThreeViews:
     """trifocal_from_cameras below ``_k.SMALL`` triples (a request's one), in few numpy calls:
     every 2x2 minor that the tensor, the F's and the centres need from one ``minors_at``, every
     output normalised in one pass over its segments, one np.linalg.svd for the cameras and the
     matrices of unit centres (collinearity). The same conditioning and tests as the definitions
     it stands for (``tensor_from_cameras``, ``fundamental_from_cameras``, ``optical_centre``,
     ``pairs_coincide``, ``_collinear``), equal to them to rounding; every item is computed by
-    the same operations whatever the batch, so a batch equals a loop exactly."""
+    the same operations whatever the batch, so a batch equals a loop exactly. ``conditioned``
+    is ``raw`` conditioned, when the caller has it (``as_conditioned``).
+
+    The centres are joined (the coincidence test) only when a triple is collinear: a pair
+    whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the smallest
+    singular value of the matrix of the three unit centres at most
+    sin(angle) / sqrt(1 + cos(angle)^2) (about sin(angle) / sqrt(2) there), while its largest
+    is at least 1, so the triple is collinear (s3 <= COLLINEAR_TOL s1, with COLLINEAR_TOL >=
+    COINCIDENT_TOL) with a margin far beyond rounding; a triple that is not has no coincident
+    pair. The rank flags and the condition numbers of a single triple are read in plain
+    Python from the singular values (the same IEEE comparisons and quotients)."""
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    P = condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
+    P = (condition(raw.reshape((m, 3, 3, 4)), 2, "cameras", allow_zero=True)
+         if conditioned is None else conditioned.reshape((m, 3, 3, 4)))
     M = minors_at(P.reshape((m, 36)), _TRIPLE_INDEX[view])
-    T = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:72].reshape((m, 6, 9))         # eq. 22
-    F = M[:, 72:126].reshape((m, 3, 3, 6)) @ M[:, 126:180].reshape((m, 3, 6, 3))  # eq. 15
-    C = centres_from_minors(P, M[:, 180:].reshape((m, 3, 6)))                # (m, 3, 4)
-    E = C[:, None, :, :] @ P.mT                                         # [m, a, b]: P_a C_b
-    out = np.concatenate([T.reshape((m, 27)), F.reshape((m, 27)), E.reshape((m, 27)),
-                          C.reshape((m, 12))], axis=1)
+    TF = M[:, :72].reshape((m, 4, 3, 6)) @ M[:, 72:288].reshape((m, 4, 6, 9))  # eqs. 22, 15
+    C = P[:, :, 2:, :] @ M[:, 288:].reshape((m, 3, 4, 4))                # (m, 3, 1, 4)
+    E = C.reshape((m, 1, 3, 4)) @ P.mT                                  # [m, a, b]: P_a C_b
+    out = np.concatenate([TF.reshape((m, 108)), E.reshape((m, 27)), C.reshape((m, 12))],
+                         axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
-    out = out / size.take(_ITEM_OF, axis=1)                             # zero items stay zero
-    Cu = out[:, _CENTRES_AT:].reshape((m, 3, 4))
-    joins = minors_at(Cu.reshape((m, 12)), _CENTRE_JOINS).reshape((m, 3, 6))
-    coincident = norm(joins) <= COINCIDENT_TOL
-    s = np.linalg.svd(np.concatenate([P, Cu[:, None]], axis=1), compute_uv=False)
-    below = s[:, :, 2] <= _SVD_TOLS * s[:, :, 0]
-    if np.logical_or.reduce(below[:, :3], axis=None):
+    out = out.take(_KEEP, axis=1) / size.take(_ITEM_OF, axis=1)         # zero items stay zero
+    Cu = out[:, _CENTRES_AT:]
+    s = np.linalg.svd(np.concatenate([P, Cu.reshape((m, 1, 3, 4))], axis=1),
+                      compute_uv=False).tolist()
+    # [item][camera 1, 2, 3, centres]: s3 <= tol * s1, and sigma_1 / sigma_3 of each camera
+    below = [[x[2] <= tol * x[0] for x, tol in zip(item, _SVD_TOL_LIST, strict=True)]
+             for item in s]
+    if any(b[0] or b[1] or b[2] for b in below):
         validate_cameras(raw, "cameras")                      # raises, naming the camera
+    collinear = [b[3] for b in below]
+    if any(collinear):
+        joins = minors_at(Cu, _CENTRE_JOINS).reshape((m, 3, 6))
+        coincident = (norm(joins) <= COINCIDENT_TOL).reshape(batch + (3,))
+    else:
+        coincident = np.zeros(batch + (3,), dtype=bool)
     i, j, k = VIEW_ORDERS[view]
-    images = out[:, 54:81].reshape(batch + (3, 3, 3))                  # [a, b]: e_ab
-    Fs = out[:, 27:54].reshape(batch + (3, 3, 3))
+    images = _side_by_side(out[:, 54:81], batch, 9, (3,))     # P_a C_b, [a][b] with b fastest
+    Fs = _side_by_side(out[:, 27:54], batch, 3, (3, 3))
+    cond = [[x[0] / x[2] for x in item[:3]] for item in s]
     return ThreeViews(
         tensor=np.ascontiguousarray(out[:, :27]).reshape(batch + (3, 3, 3)),
         views=(i + 1, j + 1, k + 1),
-        epipoles={key: images[at] for key, at in _EPIPOLE_AT.items()},
-        fundamentals={key: Fs[at] for key, at in _FUNDAMENTAL_AT.items()},
-        coincident=coincident.reshape(batch + (3,)), collinear=below[:, 3].reshape(batch),
-        condition=(s[:, :3, 0] / s[:, :3, 2]).reshape(batch + (3,)))
+        epipoles={key: images[at] for key, at in _IMAGE_OF.items()},
+        fundamentals=dict(zip(FUNDAMENTAL_KEYS, Fs, strict=True)),
+        coincident=coincident,
+        collinear=(np.array(collinear[0]) if not batch
+                   else np.array(collinear, dtype=bool).reshape(batch)),
+        condition=(np.array(cond[0]) if not batch
+                   else np.array(cond, dtype=np.float64).reshape(batch + (3,))))
+
+
+def _side_by_side(x: Array, batch: tuple[int, ...], n: int, core: tuple[int, ...]) -> list[Array]:
+    """The n items of shape ``core`` laid side by side in each row of x (m, n * size), as n
+    arrays of shape batch + core (views; for one row, contiguous ones)."""
+    if x.shape[0] != 1:
+        x = x.reshape((x.shape[0], n, -1)).transpose(1, 0, 2)
+    return list(x.reshape((n,) + batch + core))
 
 
 _RAYS = np.array([5, 4, 3, 2, 1, 0])              # meet = (s23, -s13, s12, s03, -s02, s01)

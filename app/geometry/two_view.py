@@ -11,13 +11,13 @@ from ._arrays import Array, condition, norm, unit
 from .camera import (
     PAIRS,
     RANK_TOL,
-    centres_from_minors,
+    centre_index,
     optical_centre,
     project_points,
     projection_rays,
     validate_cameras,
 )
-from .lines import INNER, join, minor_index, minors_at
+from .lines import INNER, join, minor_index, minors_at, minors_index
 
 COINCIDENT_TOL = 1e-10
 
@@ -45,31 +45,35 @@ class CameraPair(NamedTuple):
 
 def _pair_index() -> Array:
     """Columns of ``minors_at`` for a flat camera pair (24,): the join minors of the row pairs
-    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the join minors of the
-    rows Gamma, Lambda of each camera (2, 6)."""
+    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the matrices S of each
+    camera (2, 4, 4) whose product with its third row is its centre (``camera.centre_index``)."""
     def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
         a, b = PAIRS[n]
         return minor_index(12 * c + 4 * a, 12 * c + 4 * b, kind)
 
     left = [x for n in range(3) for x in pair(1, n, "join")]
     right = [pair(0, n, "meet")[t] for t in range(6) for n in range(3)]
-    first_rows = [x for c in range(2) for x in minor_index(12 * c, 12 * c + 4, "join")]
-    return np.array(left + right + first_rows).T
+    centres = [x for c in range(2) for x in centre_index(12 * c, 12 * c + 4)]
+    return minors_index(np.array(left + right + centres).T)
 
 
 _PAIR_INDEX = _pair_index()
-_CENTRE_JOIN = np.array(minor_index(0, 4, "join")).T
+_CENTRE_JOIN = minors_index(np.array(minor_index(0, 4, "join")).T)
 # The flat outputs of camera_pairs, (45,): F (9), e_12, e_21 (3 each), the centres (4 each),
 # the join of the centres (6), the focal planes Theta (4 each) and their first three
 # coordinates (3 each): 10 items, whose norms np.add.reduceat over _PAIR_STARTS gives row by
 # row (so that a batch equals a loop); _UNIT_OF spreads those of F, e_12, e_21 back.
 _PAIR_STARTS = np.array([0, 9, 12, 15, 19, 23, 29, 33, 37, 40])
 _UNIT_OF = np.array([0] * 9 + [1] * 3 + [2] * 3)
+# Theta of each camera, then its first three coordinates, in the flat camera pair (24,).
+_THETA = np.array([12 * c + 8 + x for c in range(2) for x in range(4)]
+                  + [12 * c + 8 + x for c in range(2) for x in range(3)])
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
 
-def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
+def camera_pairs(raw: Array, name: str = "cameras",
+                 conditioned: Array | None = None) -> CameraPair:
     """F_12, e_12, e_21, the coincidence of the centres and the singular values of camera pairs
     raw (..., 2, 3, 4) (finite, as from ``as_array``), conditioned as ``validate_cameras`` does
     and refused by it when a camera has rank < 3.
@@ -78,30 +82,35 @@ def camera_pairs(raw: Array, name: str = "cameras") -> CameraPair:
     the outputs, of the join of the centres and of the focal planes from one product. Equal,
     to rounding, to ``fundamental_from_cameras``, ``epipoles_from_cameras``,
     ``centres_coincide`` (|C1 v C2| / (|C1| |C2|), which is the join of the unit centres) and
-    ``camera.is_affine`` on the conditioned cameras.
+    ``camera.is_affine`` on the conditioned cameras. ``conditioned`` is
+    ``raw`` conditioned, when the caller has it (``as_conditioned``); the rank test reads the
+    singular values in plain Python (the same IEEE comparisons).
     """
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    P = condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
-    M = minors_at(P.reshape((m, 24)), _PAIR_INDEX)
+    P = (condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
+         if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
+    flat = P.reshape((m, 24))
+    M = minors_at(flat, _PAIR_INDEX)
     F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
-    C = centres_from_minors(P, M[:, 36:].reshape((m, 2, 6))).reshape((m, 8))
+    C = (P[:, :, 2:, :] @ M[:, 36:].reshape((m, 2, 4, 4))).reshape((m, 8))
     e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
-    theta = P[:, :, 2, :]
     out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,
-                          minors_at(C, _CENTRE_JOIN), theta.reshape((m, 8)),
-                          theta[:, :, :3].reshape((m, 6))], axis=1)
+                          minors_at(C, _CENTRE_JOIN), flat.take(_THETA, axis=1)], axis=1)
     size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), _TINY))
     unit_out = out[:, :15] / size.take(_UNIT_OF, axis=1)               # zero items stay zero
-    coincident = size[:, 5] <= COINCIDENT_TOL * size[:, 3] * size[:, 4]
-    affine = size[:, 8:] <= AFFINE_TOL * size[:, 6:8]
+    # the tests on the sizes, in plain Python (the same IEEE products and comparisons)
+    sizes = size.tolist()
+    coincident = np.array([x[5] <= COINCIDENT_TOL * x[3] * x[4] for x in sizes],
+                          dtype=bool).reshape(batch)
+    affine = np.array([(x[8] <= AFFINE_TOL * x[6], x[9] <= AFFINE_TOL * x[7]) for x in sizes],
+                      dtype=bool).reshape(batch + (2,))
     s = np.linalg.svd(P, compute_uv=False)
-    if np.logical_or.reduce(s[:, :, 2] <= RANK_TOL * s[:, :, 0], axis=None):
+    if any(x[2] <= RANK_TOL * x[0] for item in s.tolist() for x in item):
         validate_cameras(raw, name)                           # raises, naming the camera
     return CameraPair(F=unit_out[:, :9].reshape(batch + (3, 3)),
                       epipoles=unit_out[:, 9:].reshape(batch + (2, 3)),
-                      coincident=coincident.reshape(batch), singular=s.reshape(batch + (2, 3)),
-                      affine=affine.reshape(batch + (2,)))
+                      coincident=coincident, singular=s.reshape(batch + (2, 3)), affine=affine)
 
 
 def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:
