@@ -32,7 +32,18 @@ from .camera import (
 )
 from .errors import InvalidInputError, RankDeficientCameraError
 from .lines import INNER, meet, minor_index, minors_at, minors_index
-from .two_view import COINCIDENT_TOL, fundamental_from_cameras, points_coincide
+from .two_view import (
+    COINCIDENT_TOL,
+    PAIR_OFFSETS,
+    centre_of_flat,
+    conditioned_floats,
+    det4,
+    fundamental_from_cameras,
+    image_of_flat,
+    points_coincide,
+    row_minors,
+    size_or_one,
+)
 
 # (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
 VIEW_ORDERS: dict[int, tuple[int, int, int]] = {1: (0, 1, 2), 2: (1, 2, 0), 3: (2, 0, 1)}
@@ -118,6 +129,9 @@ def trifocal_from_cameras(cameras: Any, view: int = 1) -> ThreeViews:
     """
     if view not in VIEW_ORDERS:
         raise InvalidInputError(f"view must be 1, 2 or 3; got {view!r}", field="view")
+    one = _three_views_scalar(cameras, view)         # a request's one triple, nested floats
+    if one is not None:
+        return one
     raw, P = as_conditioned(cameras, (3, 3, 4), "cameras", _k.SMALL)
     if math.prod(raw.shape[:-3]) >= _k.SMALL:
         return _three_views_blocks(raw, view)
@@ -237,6 +251,54 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
                    else np.array(collinear, dtype=bool).reshape(batch)),
         condition=(np.array(cond[0]) if not batch
                    else np.array(cond, dtype=np.float64).reshape(batch + (3,))))
+
+
+_F_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_KEYS)
+_E_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in EPIPOLE_KEYS)
+_CENTRE_PAIRS = ((0, 1), (0, 2), (1, 2))
+
+
+def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
+    """``_three_views_small`` of one triple given as nested Python floats (a request's body),
+    in plain Python but for one np.linalg.svd (the cameras' and the unit centres' singular
+    values): inside the server a numpy call on a tiny array costs 2-3x its micro-benchmark
+    time and plain Python about 1.3x (bench/inflation_bench.py). None for anything else, or
+    when a camera has rank < 3 (the array path then raises, naming it). The same formulas,
+    conditioning and tests; equal to the array path to rounding
+    (tests/geometry/test_three_views_scalar.py)."""
+    P = conditioned_floats(cameras, 3)
+    if P is None:
+        return None
+    i, j, k = VIEW_ORDERS[view]
+    m = [[row_minors(Q, a, Q, b) for a, b in PAIR_OFFSETS] for Q in P]   # rows of P_c but n
+    Pj, Pk, mi = P[j], P[k], m[i]
+    w = [row_minors(Pj, 4 * u, Pk, 4 * v) for u in range(3) for v in range(3)]
+    T = [det4(mi[n], w[uv]) for n in range(3) for uv in range(9)]          # eq. 22
+    # F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15, fundamental_from_cameras)
+    F = [[det4(m[a][y], m[b][x]) for x in range(3) for y in range(3)] for a, b in _F_CAMERAS]
+    C = [centre_of_flat(Q, mq[2]) for Q, mq in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
+    E = [image_of_flat(P[a], C[b]) for a, b in _E_CAMERAS]                 # e_ab = P_a C_b
+    Cu = [[x / size_or_one(c) for x in c] for c in C]
+    s = np.linalg.svd(np.array(P + [[x for c in Cu for x in c]]).reshape(4, 3, 4),
+                      compute_uv=False)
+    sv = s.tolist()
+    if any(x[2] <= RANK_TOL * x[0] for x in sv[:3]):
+        return None
+    collinear = sv[3][2] <= COLLINEAR_TOL * sv[3][0]
+    coincident = ([math.hypot(*row_minors(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
+                   for a, b in _CENTRE_PAIRS] if collinear else [False, False, False])
+    t, fs, es = size_or_one(T), [size_or_one(f) for f in F], [size_or_one(e) for e in E]
+    values = np.array([x / t for x in T]
+                      + [x / n for f, n in zip(F, fs, strict=True) for x in f]
+                      + [x / n for e, n in zip(E, es, strict=True) for x in e])
+    Fs = values[27:54].reshape(3, 3, 3)
+    Es = values[54:].reshape(6, 3)
+    return ThreeViews(
+        tensor=values[:27].reshape(3, 3, 3), views=(i + 1, j + 1, k + 1),
+        epipoles=dict(zip(EPIPOLE_KEYS, Es, strict=True)),
+        fundamentals=dict(zip(FUNDAMENTAL_KEYS, Fs, strict=True)),
+        coincident=np.array(coincident), collinear=np.array(collinear),
+        condition=np.array([x[0] / x[2] for x in sv[:3]]))
 
 
 def _side_by_side(x: Array, batch: tuple[int, ...], n: int, core: tuple[int, ...]) -> list[Array]:

@@ -171,22 +171,25 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 # multiplications, so it is computed here on Python floats with numpy kept for the singular
 # values. Equal to camera_pairs to rounding (tests/geometry/test_two_view_scalar.py).
 
-def _row_minors(p: list[float], i: int, j: int) -> tuple[float, ...]:
-    """The join minors (01, 02, 03, 12, 13, 23) of the rows at offsets i, j of a flat
-    camera."""
+PAIR_OFFSETS = ((4, 8), (8, 0), (0, 4))     # PAIRS as offsets of rows in a flat camera
+
+
+def row_minors(p: list[float], i: int, q: list[float], j: int) -> tuple[float, ...]:
+    """The join minors (01, 02, 03, 12, 13, 23) of the row at offset i of the flat camera p
+    and the row at offset j of q."""
     a0, a1, a2, a3 = p[i:i + 4]
-    b0, b1, b2, b3 = p[j:j + 4]
+    b0, b1, b2, b3 = q[j:j + 4]
     return (a0 * b1 - a1 * b0, a0 * b2 - a2 * b0, a0 * b3 - a3 * b0,
             a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)
 
 
-def _det4(m: tuple[float, ...], w: tuple[float, ...]) -> float:
+def det4(m: tuple[float, ...], w: tuple[float, ...]) -> float:
     """det[a; b; c; d] by Laplace from the minors m of (a, b) and w of (c, d)."""
     return (m[0] * w[5] - m[1] * w[4] + m[2] * w[3] + m[3] * w[2] - m[4] * w[1]
             + m[5] * w[0])
 
 
-def _centre(p: list[float], s: tuple[float, ...]) -> tuple[float, float, float, float]:
+def centre_of_flat(p: list[float], s: tuple[float, ...]) -> tuple[float, float, float, float]:
     """The signed 3x3 minors of a flat camera p from the minors s of its first two rows
     (as ``trifocal._centres_block``): P C = 0."""
     r0, r1, r2, r3 = p[8:12]
@@ -194,17 +197,17 @@ def _centre(p: list[float], s: tuple[float, ...]) -> tuple[float, float, float, 
             r0 * s[4] - r1 * s[2] + r3 * s[0], r1 * s[1] - r0 * s[3] - r2 * s[0])
 
 
-def _image(p: list[float], c: tuple[float, ...]) -> list[float]:
+def image_of_flat(p: list[float], c: tuple[float, ...]) -> list[float]:
     """P c for a flat camera p."""
     c0, c1, c2, c3 = c
     return [p[k] * c0 + p[k + 1] * c1 + p[k + 2] * c2 + p[k + 3] * c3 for k in (0, 4, 8)]
 
 
-def _conditioned_pair(cameras: object) -> list[list[float]] | None:
-    """The two cameras as flat lists of 12 Python floats, each scaled by the power of two
-    ``condition`` uses, when ``cameras`` is a nested list of 2 x 3 x 4 finite floats; None
-    for anything else (or a sum that overflows: the array path then decides)."""
-    if type(cameras) is not list or len(cameras) != 2:
+def conditioned_floats(cameras: object, count: int) -> list[list[float]] | None:
+    """``count`` cameras as flat lists of 12 Python floats, each scaled by the power of two
+    ``condition`` uses, when ``cameras`` is a nested list of count x 3 x 4 finite floats;
+    None for anything else (or a sum that overflows: the array path then decides)."""
+    if type(cameras) is not list or len(cameras) != count:
         return None
     out = []
     for P in cameras:
@@ -222,7 +225,7 @@ def _conditioned_pair(cameras: object) -> list[list[float]] | None:
     return out
 
 
-def _size(v: Any) -> float:
+def size_or_one(v: Any) -> float:
     """|v|, or 1 for zero (so that zero stays zero, as in ``camera_pairs``)."""
     return math.hypot(*v) or 1.0
 
@@ -231,23 +234,22 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
     """``camera_pairs`` of one pair given as nested Python floats (a request's body), in plain
     Python but for one np.linalg.svd; None when ``cameras`` is anything else, or when a camera
     has rank < 3 (``camera_pairs`` then raises, naming it)."""
-    P = _conditioned_pair(cameras)
+    P = conditioned_floats(cameras, 2)
     if P is None:
         return None
     s = np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False)
     if any(x[2] <= RANK_TOL * x[0] for x in s.tolist()):
         return None
     P1, P2 = P
-    rows = ((4, 8), (8, 0), (0, 4))                            # PAIRS, as offsets
-    m1 = [_row_minors(P1, i, j) for i, j in rows]              # rows of P_1 but n
-    m2 = [_row_minors(P2, i, j) for i, j in rows]
-    F = [_det4(m1[b], m2[a]) for a in range(3) for b in range(3)]   # F[a][b] (eq. 15)
-    C1, C2 = _centre(P1, m1[2]), _centre(P2, m2[2])              # PAIRS[2] = (0, 1)
-    e12, e21 = _image(P1, C2), _image(P2, C1)                  # Prop. 14
-    join = _row_minors([*C1, *C2], 0, 4)
+    m1 = [row_minors(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
+    m2 = [row_minors(P2, i, P2, j) for i, j in PAIR_OFFSETS]
+    F = [det4(m1[b], m2[a]) for a in range(3) for b in range(3)]   # F[a][b] (eq. 15)
+    C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])              # PAIRS[2] = (0, 1)
+    e12, e21 = image_of_flat(P1, C2), image_of_flat(P2, C1)                  # Prop. 14
+    join = row_minors([*C1, *C2], 0, [*C1, *C2], 4)
     coincident = math.hypot(*join) <= COINCIDENT_TOL * math.hypot(*C1) * math.hypot(*C2)
     affine = [math.hypot(*Q[8:11]) <= AFFINE_TOL * math.hypot(*Q[8:12]) for Q in P]
-    f, a, b = _size(F), _size(e12), _size(e21)
+    f, a, b = size_or_one(F), size_or_one(e12), size_or_one(e21)
     values = np.array([x / f for x in F] + [x / a for x in e12] + [x / b for x in e21])
     return CameraPair(F=values[:9].reshape(3, 3), epipoles=values[9:].reshape(2, 3),
                       coincident=np.array(coincident), singular=s,
