@@ -738,9 +738,9 @@ def part_npy(cfg: argparse.Namespace) -> dict[str, Any]:
             todo.append(("algebraic", False))
         notes = []
         if len(todo) > 1 and any(n > 10_000 for n in cfg.npy_n):
-            notes.append("above N = 10,000 only the algebraic mode is timed (with the distance "
-                         "the core's time dominates both formats alike, and one JSON request "
-                         "of 100,000 tensors with the distance lasts about half a minute)")
+            notes.append("above N = 10,000 only the algebraic mode is timed: with the "
+                         "distance the core's time dominates both formats alike (at 10,000, "
+                         "see the distance row and §2's breakdown)")
         for n in cfg.npy_n:
             T = realistic_tensors(n)
             big = n > 10_000
