@@ -295,8 +295,10 @@ def single_section(s: dict[str, Any] | None) -> str:
     ip = s.get("in_process")
     if ip:
         out += ["", "The same requests in one process, without HTTP (median µs per call): "
-                "validation of the request, the endpoint (geometry and building the response "
-                "model), and the response's validation and dump_json. The difference between "
+                "validation of the request, the endpoint (the routes: geometry and writing "
+                "their JSON answer with orjson; the echoes: returning the model), and the "
+                "serialisation after it (the echoes: FastAPI's validate and dump_json of the "
+                "model; the routes: none, their Response is final). The difference between "
                 "the server's CPU per request and these totals is the HTTP stack (uvicorn, "
                 "Starlette, middlewares, FastAPI's dependency solving and thread pool).", ""]
         rows = []
@@ -388,8 +390,10 @@ def bulk_section(b: dict[str, Any] | None, sc: dict[str, Any] | None) -> str:
     if rows:
         out += ["", "In-process breakdown of the route (median s): the core's check_tensors "
                 "alone (with the mode's distance setting, and without the distance), "
-                "np.asarray of the validated lists, the endpoint (core + results list + "
-                "model_validate) and FastAPI's response validate + dump_json.", "",
+                "np.asarray of the validated lists, the endpoint (core + the results as "
+                "plain data), and what FastAPI's own path would add to serialise them "
+                "(response validate + dump_json; the route writes them with orjson instead, "
+                "the floor table's last column).", "",
                 table(["mode", "check_tensors", "check_tensors, no distance", "np.asarray",
                        "endpoint", "serialise"], rows)]
     for m in b["modes"]:
