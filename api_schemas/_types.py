@@ -48,7 +48,10 @@ class RequestModel(BaseModel):
 
 
 class ResponseModel(BaseModel):
-    """Output: numbers are checked finite when the model is built, so no NaN ever leaves."""
+    """Output, as the OpenAPI publishes it. The routes write their answers with orjson from
+    the core's arrays (app.routers._translate.answer, which refuses NaN and Infinity);
+    the tests validate every answer against these models, byte for byte. A model that is
+    built checks its numbers finite too."""
 
     model_config = ConfigDict(
         extra="forbid",

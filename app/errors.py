@@ -195,7 +195,8 @@ async def _on_http_error(request: Request, exc: Exception) -> Response:
 
 
 async def _on_response_validation(request: Request, exc: Exception) -> Response:
-    # A response model failed to build inside an endpoint. When every failure is a
+    # A pydantic model failed to build inside an endpoint (the routes now write their
+    # answers with orjson and build none, but the handler stays). When every failure is a
     # non-finite number, the input drove the arithmetic out of double range: a 422 that
     # says so, not a 500 (no response ever carries NaN or Infinity).
     assert isinstance(exc, ValidationError)
