@@ -151,6 +151,35 @@ def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
+def unit_tensor_of_floats(x: Any) -> Array | None:
+    """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
+    (a request's body), checked and normalised in plain Python with two numpy calls; None for
+    anything else, or where the careful path is needed (entries of 1e140 or more, a squared
+    norm of 1e-280 or less), whose errors the caller's validated_unit then raises. Inside the
+    server each numpy call on a tiny array costs 2-3x its micro-benchmark time
+    (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
+    differ from numpy's pairwise sum in the last bit."""
+    if type(x) is not list or len(x) != 3:
+        return None
+    flat: list[float] = []
+    for slab in x:
+        if type(slab) is not list or len(slab) != 3:
+            return None
+        for row in slab:
+            if type(row) is not list or len(row) != 3:
+                return None
+            flat += row
+    if set(map(type, flat)) != {float} or not math.isfinite(sum(flat)):
+        return None                          # a NaN or inf makes the sum so
+    if not max(map(abs, flat)) < 1e140:
+        return None
+    n2 = math.fsum([v * v for v in flat])
+    if not n2 > 1e-280:
+        return None
+    out: Array = np.array(flat).reshape(3, 3, 3) / math.sqrt(n2)
+    return out
+
+
 def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, Array] | None:
     """``validated_unit`` of two inputs of one shape (a request's two vectors) in one pass, or
     None when anything is off (different shapes, not numbers, the careful path needed): the

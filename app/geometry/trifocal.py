@@ -20,6 +20,7 @@ from ._arrays import (
     cross,
     norm,
     unit,
+    unit_tensor_of_floats,
     validated_unit,
 )
 from .camera import (
@@ -419,7 +420,8 @@ def _three_views_blocks(raw: Array, view: int) -> ThreeViews:
 
 def validate_tensor(T: Any, name: str = "tensor") -> Array:
     """Check shape and finiteness, refuse the zero tensor; return T / ||T||_F."""
-    return validated_unit(T, (3, 3, 3), name)
+    one = unit_tensor_of_floats(T)              # a request's one tensor, as nested floats
+    return one if one is not None else validated_unit(T, (3, 3, 3), name)
 
 
 def validate_vectors(v: Any, name: str) -> Array:
