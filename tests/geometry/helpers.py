@@ -36,3 +36,17 @@ def det4_tensor(Pi, Pj, Pk):
     return T
 
 
+
+
+def assert_lists_fail_as_arrays(fn, cameras: np.ndarray) -> BaseException:
+    """fn(cameras as nested lists), a plain-Python path, fails exactly as fn(cameras as an
+    array), the array path: the same exception type and message. Returns that exception."""
+    import pytest
+
+    with pytest.raises(Exception) as from_lists:
+        fn(cameras.tolist())
+    with pytest.raises(Exception) as from_array:
+        fn(cameras)
+    assert type(from_lists.value) is type(from_array.value)
+    assert str(from_lists.value) == str(from_array.value)
+    return from_lists.value

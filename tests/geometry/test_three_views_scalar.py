@@ -11,6 +11,7 @@ import pytest
 from app.geometry import three_views
 from app.geometry.errors import DegenerateConfigurationError, RankDeficientCameraError
 from app.geometry.trifocal import _three_views_scalar, trifocal_from_cameras
+from tests.geometry.helpers import assert_lists_fail_as_arrays
 
 
 def _close(a: Any, b: Any, rel: float = 1e-12) -> None:
@@ -75,18 +76,10 @@ def test_errors_are_those_of_the_array_path() -> None:
     flat = P.copy()
     flat[1, 2] = flat[1, 0] - 2 * flat[1, 1]
     assert _three_views_scalar(flat.tolist(), 1) is None
-    with pytest.raises(RankDeficientCameraError) as e1:
-        three_views(flat.tolist())
-    with pytest.raises(RankDeficientCameraError) as e2:
-        three_views(flat)
-    assert str(e1.value) == str(e2.value)
+    assert isinstance(assert_lists_fail_as_arrays(three_views, flat), RankDeficientCameraError)
     zero = P.copy()
     zero[2] = 0.0
-    with pytest.raises(Exception) as z1:
-        three_views(zero.tolist())
-    with pytest.raises(Exception) as z2:
-        three_views(zero)
-    assert type(z1.value) is type(z2.value) and str(z1.value) == str(z2.value)
+    assert_lists_fail_as_arrays(three_views, zero)
 
 
 @pytest.mark.parametrize("bad", [

@@ -16,6 +16,7 @@ from app.geometry.errors import (
     RankDeficientCameraError,
 )
 from app.geometry.two_view import camera_pair_scalar, camera_pairs
+from tests.geometry.helpers import assert_lists_fail_as_arrays
 
 
 def _pairs(seed: int, n: int) -> list[np.ndarray]:
@@ -92,17 +93,9 @@ def test_errors_are_those_of_the_array_path() -> None:
     flat = P.copy()
     flat[1, 2] = flat[1, 0] + flat[1, 1]                      # rank 2
     assert camera_pair_scalar(flat.tolist()) is None
-    with pytest.raises(RankDeficientCameraError) as e1:
-        two_views(flat.tolist())
-    with pytest.raises(RankDeficientCameraError) as e2:
-        two_views(flat)
-    assert str(e1.value) == str(e2.value)
+    assert isinstance(assert_lists_fail_as_arrays(two_views, flat), RankDeficientCameraError)
     zero = P.copy()
     zero[0] = 0.0
-    with pytest.raises(Exception) as z1:
-        two_views(zero.tolist())
-    with pytest.raises(Exception) as z2:
-        two_views(zero)
-    assert type(z1.value) is type(z2.value) and str(z1.value) == str(z2.value)
+    assert_lists_fail_as_arrays(two_views, zero)
     with pytest.raises(InvalidInputError):
         two_views([[[float("inf")] * 4] * 3] * 2)
