@@ -103,6 +103,13 @@ def as_conditioned(x: Any, core: tuple[int, ...], name: str,
     return as_array(a, core, name), None
 
 
+# The direct paths divide by the norm straight from the input where that is the careful path's
+# quotient: no square overflows below _DIRECT_MAX, and no squared norm above _DIRECT_MIN_SQUARE
+# has lost bits to underflow (a NaN fails both comparisons).
+_DIRECT_MAX = 1e140
+_DIRECT_MIN_SQUARE = 1e-280
+
+
 # Batches of at least this many items take the one-pass path of ``validated_unit``.
 _FAST_ITEMS = 24
 
@@ -124,10 +131,21 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     if a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core:
         flat = a.reshape((-1, k))
         n2 = np.einsum("ij,ij->i", flat, flat)
-        if bool(np.all((n2 > 1e-280) & (n2 < 1e280))):   # False for NaN and inf too
+        if bool(np.all((n2 > _DIRECT_MIN_SQUARE) & (n2 < 1e280))):   # False for NaN, inf
             out: Array = (flat / np.sqrt(n2)[:, None]).reshape(a.shape)
             return out
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
+def _direct_unit(a: Array, ncore: int) -> Array | None:
+    """Each item of a (non-empty) over its last ``ncore`` axes divided by its norm, or None
+    where the careful path is needed."""
+    if np.maximum.reduce(np.abs(a), axis=None) < _DIRECT_MAX:
+        n2 = np.add.reduce(a * a, axis=tuple(range(a.ndim - ncore, a.ndim)), keepdims=True)
+        if _DIRECT_MIN_SQUARE < np.minimum.reduce(n2, axis=None):
+            out: Array = a / np.sqrt(n2)
+            return out
+    return None
 
 
 def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
@@ -140,23 +158,21 @@ def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError):
         a = None
-    if a is not None and a.ndim >= len(core) and a.shape[a.ndim - len(core):] == core:
-        # no square overflows below 1e140, and a NaN fails the comparison
-        if a.size and np.maximum.reduce(np.abs(a), axis=None) < 1e140:
-            n2 = np.add.reduce(a * a, axis=tuple(range(a.ndim - len(core), a.ndim)),
-                               keepdims=True)
-            if 1e-280 < np.minimum.reduce(n2, axis=None):
-                out: Array = a / np.sqrt(n2)
-                return out
+    if (a is not None and a.size and a.ndim >= len(core)
+            and a.shape[a.ndim - len(core):] == core):
+        out = _direct_unit(a, len(core))
+        if out is not None:
+            return out
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
 def unit_tensor_of_floats(x: Any) -> Array | None:
     """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
     (a request's body), checked and normalised in plain Python with two numpy calls; None for
-    anything else, or where the careful path is needed (entries of 1e140 or more, a squared
-    norm of 1e-280 or less), whose errors the caller's validated_unit then raises. Inside the
-    server each numpy call on a tiny array costs 2-3x its micro-benchmark time
+    anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
+    squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
+    then raises. Inside the server each numpy call on a tiny array costs 2-3x its
+    micro-benchmark time
     (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
     differ from numpy's pairwise sum in the last bit."""
     if type(x) is not list or len(x) != 3:
@@ -171,10 +187,10 @@ def unit_tensor_of_floats(x: Any) -> Array | None:
             flat += row
     if set(map(type, flat)) != {float} or not math.isfinite(sum(flat)):
         return None                          # a NaN or inf makes the sum so
-    if not max(map(abs, flat)) < 1e140:
+    if not max(map(abs, flat)) < _DIRECT_MAX:
         return None
     n2 = math.fsum([v * v for v in flat])
-    if not n2 > 1e-280:
+    if not n2 > _DIRECT_MIN_SQUARE:
         return None
     out: Array = np.array(flat).reshape(3, 3, 3) / math.sqrt(n2)
     return out
@@ -193,13 +209,8 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     if (x.ndim < k + 1 or x.shape[x.ndim - k:] != core
             or not 0 < x.size < 2 * _FAST_ITEMS * math.prod(core)):
         return None
-    # as there: no square overflows below 1e140, and a NaN fails the comparison
-    if np.maximum.reduce(np.abs(x), axis=None) < 1e140:
-        n2 = np.add.reduce(x * x, axis=tuple(range(x.ndim - k, x.ndim)), keepdims=True)
-        if 1e-280 < np.minimum.reduce(n2, axis=None):
-            out = x / np.sqrt(n2)
-            return out[0], out[1]
-    return None
+    out = _direct_unit(x, k)
+    return None if out is None else (out[0], out[1])
 
 
 def norm(a: Array, ncore: int = 1) -> Array:
