@@ -60,10 +60,6 @@ class Diagnostics:
                 "warnings": self.warnings}
 
 
-def _cond(x: Array) -> float:
-    return float(np.max(x)) if np.size(x) else 1.0
-
-
 # --- one camera -----------------------------------------------------------------------------
 
 @dataclass(frozen=True)
