@@ -23,3 +23,18 @@ def _examples() -> dict[str, dict[str, Any]]:
 EXAMPLES = _examples()
 GEOMETRY_PATHS = sorted(p for p in EXAMPLES if not p.startswith("/v1/_baseline/"))
 BASELINE_PATHS = sorted(p for p in EXAMPLES if p.startswith("/v1/_baseline/"))
+
+
+def body_numbers(x: Any) -> list[float]:
+    """Every number of a JSON body or answer, in order: booleans and nulls are not numbers,
+    and the scalar options ``view`` and ``tolerance`` are not data."""
+    if isinstance(x, bool) or x is None:
+        return []
+    if isinstance(x, int | float):
+        return [float(x)]
+    if isinstance(x, list):
+        return [n for v in x for n in body_numbers(v)]
+    if isinstance(x, dict):
+        return [n for k, v in x.items() if k not in ("view", "tolerance")
+                for n in body_numbers(v)]
+    return []

@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app import geometry
-from tests.api.api_examples import EXAMPLES, GEOMETRY_PATHS
+from tests.api.api_examples import EXAMPLES, GEOMETRY_PATHS, body_numbers
 from tests.api.conftest import MakeClient
 
 JSON = {"content-type": "application/json"}
@@ -117,7 +117,7 @@ def test_json_with_charset_is_json(client: TestClient) -> None:
 
 def _scaled(body: Any, factor: float) -> Any:
     """Every number of ``body`` times ``factor`` / (largest magnitude in the body)."""
-    numbers = [abs(x) for x in _numbers(body)]
+    numbers = [abs(x) for x in body_numbers(body)]
     top = max(numbers) or 1.0
 
     def walk(x: Any) -> Any:
@@ -134,25 +134,13 @@ def _scaled(body: Any, factor: float) -> Any:
     return walk(body)
 
 
-def _numbers(x: Any) -> list[float]:
-    if isinstance(x, bool) or x is None:
-        return []
-    if isinstance(x, int | float):
-        return [float(x)]
-    if isinstance(x, list):
-        return [n for v in x for n in _numbers(v)]
-    if isinstance(x, dict):
-        return [n for k, v in x.items() if k not in ("view", "tolerance") for n in _numbers(v)]
-    return []
-
-
 @pytest.mark.parametrize("factor", [1e308, -1.7e308, 1e-300, 5e-324])
 @pytest.mark.parametrize("path", GEOMETRY_PATHS)
 def test_extreme_magnitudes_give_a_finite_answer_or_a_clear_422(
     client: TestClient, path: str, factor: float
 ) -> None:
     body = _scaled(EXAMPLES[path], factor)
-    assert all(math.isfinite(x) for x in _numbers(body))
+    assert all(math.isfinite(x) for x in body_numbers(body))
     r = client.post(path, json=body)
     no_non_finite(r.text)
     if r.status_code != 200:
@@ -164,7 +152,7 @@ def test_extreme_magnitudes_give_a_finite_answer_or_a_clear_422(
 
 
 def _close(got: Any, want: Any, sign: bool) -> bool:
-    a, b = np.asarray(_numbers(got)), np.asarray(_numbers(want))
+    a, b = np.asarray(body_numbers(got)), np.asarray(body_numbers(want))
     return a.shape == b.shape and bool(
         np.allclose(np.abs(a), np.abs(b), rtol=1e-6, atol=1e-9) if not sign
         else np.allclose(a, b, rtol=1e-6, atol=1e-9))

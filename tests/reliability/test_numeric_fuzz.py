@@ -38,6 +38,7 @@ from app.geometry.lines import join
 from app.geometry.trifocal import tensor_from_cameras
 from app.main import create_app
 from app.settings import Settings
+from tests.api.api_examples import body_numbers
 from tests.reliability.contract import checked
 
 EXAMPLES = int(os.environ.get("TRIFOCAL_FUZZ_EXAMPLES", "30"))
@@ -370,7 +371,8 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
     path, body = case
     first, out = post(client, path, body, "scale_invariance")
     big = json.loads(json.dumps(body))
-    numbers = _numbers(body)
+    # (its `distance` flag is a boolean, so not counted)
+    numbers = body_numbers(body)
     top = max((abs(x) for x in numbers), default=0.0)
     if top == 0.0 or top > 1e300 or min((abs(x) for x in numbers if x), default=1) < 1e-290:
         return  # scaling would leave the doubles
@@ -383,17 +385,6 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
         assert out2["code"] == out["code"], (out, out2)
 
 
-def _numbers(x: Any) -> list[float]:
-    if isinstance(x, bool):
-        return []
-    if isinstance(x, int | float):
-        return [float(x)]
-    if isinstance(x, list):
-        return [n for v in x for n in _numbers(v)]
-    if isinstance(x, dict):
-        return [n for k, v in x.items() if k not in ("view", "tolerance", "distance")
-                for n in _numbers(v)]
-    return []
 
 
 def _scale(x: Any, f: float) -> Any:
