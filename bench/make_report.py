@@ -89,6 +89,11 @@ def load(results: Path, since: float | None = None) -> dict[str, Any]:
     return out
 
 
+def notes(d: dict[str, Any]) -> list[str]:
+    """A producer's notes, each as a paragraph."""
+    return [line for n in d.get("notes", []) for line in ("", f"Note: {n}")]
+
+
 def missing(key: str) -> str:
     name, cmd = FILES[key]
     return f"_Not measured: bench/results/{name} is missing (run `.venv/bin/python {cmd}`)._"
@@ -314,8 +319,7 @@ def single_section(s: dict[str, Any] | None) -> str:
             out += ["", f"<details><summary>cProfile, {LABELS.get(name, name)} (100 calls "
                     f"in-process; full listing in bench/results/profile_single_{name}.txt)"
                     "</summary>", "", profile_table(prof, 8), "", "</details>"]
-    for n in s.get("notes", []):
-        out += ["", f"Note: {n}"]
+    out += notes(s)
     return "\n".join(out)
 
 
@@ -402,8 +406,7 @@ def bulk_section(b: dict[str, Any] | None, sc: dict[str, Any] | None) -> str:
             out += ["", f"<details><summary>cProfile of the endpoint + serialisation, mode "
                     f"{m['mode']} (bench/results/profile_check_batch_{m['mode']}.txt)"
                     "</summary>", "", profile_table(prof, 12), "", "</details>"]
-    for n in b.get("notes", []):
-        out += ["", f"Note: {n}"]
+    out += notes(b)
     out += ["", "## 3. The distance beside a per-tensor scipy.optimize.least_squares loop (5.2)",
             ""]
     out.append(scipy_section(sc, b))
@@ -462,8 +465,7 @@ def npy_section(npy: dict[str, Any] | None) -> str:
     out.append(table(["N", "mode", "JSON tensors/s", "npy tensors/s", "ratio",
                       "server CPU ratio", "MB in JSON / npy", "MB out JSON / npy", "goal", ""],
                      rows))
-    for n in npy.get("notes", []):
-        out += ["", f"Note: {n}"]
+    out += notes(npy)
     return "\n".join(out)
 
 
