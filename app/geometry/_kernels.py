@@ -51,8 +51,10 @@ STEP_TARGET = 1e-16
 # Flagged for the SVD: s3 / s2 above RHO_MAX, or s2 / s1 below the separation.
 RHO_MAX = 1e-2
 SEPARATION = 1e-4
-# |A|_F^2 below this is treated as zero (the squares of the cofactors would underflow).
-TINY = 1e-140
+# |A|_F^2 below this is flagged for the SVD: the first half step's vector cof^T u, of norm
+# about |A|_F^4 (at least 1e-8 of it where ok), would have a squared norm that underflows (with
+# 1e-140 a slice of norm 1e-60 got zero null lines).
+TINY = 1e-70
 MAX_STEPS = 8
 
 _N1 = (1, 2, 0)

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import _kernels as _k
 from ._arrays import Array, norm, skew, unit
+from ._nulls_one import common_point, slice_null_lines
 from .trifocal import canonical_tensor, tensor_from_cameras
 
 # A T[n] whose second singular value is below this fraction of the first has rank 1 (Remark 1).
@@ -102,6 +103,17 @@ class NullLines:
         self._blocks = []
         shape = self._batch + (3, 3)
         self.left, self.right = left.reshape(shape), right.reshape(shape)
+
+    @classmethod
+    def known(cls, source: Array, left: Array, right: Array) -> NullLines:
+        """Null lines found elsewhere (``_nulls_one``) where the block path's criteria hold,
+        so that no slice has rank 1; left2, right2 and singular, if asked for, come from
+        the block path as for a large batch."""
+        nl = cls(source=source)
+        nl._batch = batch = source.shape[:-3]
+        nl.left, nl.right = left, right
+        nl.rank_one = np.zeros(batch + (3,), dtype=bool)
+        return nl
 
     def pending_for(self, T: Array) -> bool:
         """True when these null lines are still to be computed, from that very array T."""
@@ -203,10 +215,17 @@ def null_lines(T: Array) -> NullLines:
 
     Equal to the last singular vectors of np.linalg.svd, to rounding and up to sign. Over
     batches of at least ``_k.SMALL`` tensors they are read off the cofactors (``_k.Nulls``),
-    on first use, and LAPACK is called only for the tensors where that is not as accurate.
+    on first use, and LAPACK is called only for the tensors where that is not as accurate;
+    one tensor alone takes the same algorithm on Python floats (``_nulls_one``).
     """
     a = np.asarray(T, dtype=np.float64)
     if math.prod(a.shape[:-3]) < _k.SMALL:
+        if a.size == 27:                       # a request's one tensor: on Python floats
+            lines = slice_null_lines(a.reshape(27).tolist())
+            if lines is not None:
+                shape = a.shape[:-3] + (3, 3)
+                return NullLines.known(a, np.array(lines[0]).reshape(shape),
+                                       np.array(lines[1]).reshape(shape))
         return _null_lines_svd(a)
     return NullLines(source=T if isinstance(T, np.ndarray) else a)
 
@@ -275,6 +294,12 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     cameras reproduce T best is kept.
     """
     if not bool(np.logical_or.reduce(nl.rank_one, axis=None)):
+        if T.size == 27:         # one tensor: the common points on Python floats, if ok
+            p21 = common_point(nl.left.reshape(3, 3).tolist())
+            p31 = common_point(nl.right.reshape(3, 3).tolist()) if p21 is not None else None
+            if p21 is not None and p31 is not None:
+                shape = T.shape[:-3] + (3,)
+                return np.array(p21).reshape(shape), np.array(p31).reshape(shape)
         # both sides at once: the smallest eigenvectors of sum_n l_n l_n^T, left and right
         # (..., 2, 3, 3) by concatenate (np.stack's Python layer costs more than the copy on
         # a few tensors)

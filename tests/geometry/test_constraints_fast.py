@@ -22,6 +22,7 @@ from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, valid
 
 NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
+EPS = float(np.finfo(float).eps)
 CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
                              [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
                              [[1, 0, 1], [0, 1, 0], [0, 0, 0]]], dtype=float)
@@ -140,8 +141,10 @@ def test_small_batch_equals_loop(rng):
     for idx in np.ndindex(2, 7):
         one = C.check_algebraic(T[idx])
         for f in C.FAMILIES:
+            # one tensor alone reads its null lines on Python floats (_nulls_one), the batch
+            # by SVD: to rounding, as the block path (test_kernels.test_check_batch_equals_loop)
             np.testing.assert_allclose(batch.residuals[f][idx], one.residuals[f], rtol=1e-12,
-                                       atol=1e-16)
+                                       atol=1e-13)
             assert bool(batch.satisfied[f][idx]) == bool(one.satisfied[f])
         np.testing.assert_array_equal(batch.null_lines_rank_two[idx], one.null_lines_rank_two)
         assert C.theorem_detail(batch, 4, idx) == C.theorem_detail(one, 4)
@@ -184,17 +187,40 @@ def reference_epipoles(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             _common_point(nl.right, nl.right2, ones, zeros))
 
 
+def assert_same_points(got: np.ndarray, want: np.ndarray, lines: np.ndarray) -> None:
+    """Unit points on the triples of lines ``lines`` (..., 3, 3), equal to rounding up to
+    sign where the triple fixes its point (s3 / s2 <= 1e-2); elsewhere (Prop. 27's lines of
+    the identity) any smallest eigenvector of sum l l^T will do, and got must be one."""
+    got, want = got.reshape(-1, 3), want.reshape(-1, 3)
+    M = np.einsum("kni,knj->kij", lines.reshape(-1, 3, 3), lines.reshape(-1, 3, 3))
+    lam = np.linalg.eigvalsh(M)
+    fixed = lam[:, 0] <= 1e-4 * lam[:, 1]             # (s3 / s2)^2
+    np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, rtol=0, atol=4 * EPS)
+    np.testing.assert_allclose(np.einsum("ki,kij,kj->k", got, M, got), lam[:, 0], rtol=0,
+                               atol=16 * EPS)
+    err = np.minimum(np.linalg.norm(got - want, axis=-1), np.linalg.norm(got + want, axis=-1))
+    assert np.all(err[fixed] <= 1e-12)
+
+
 @pytest.mark.parametrize("shape", SHAPES)
 def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(rng, shape):
+    # one tensor alone is read on Python floats (_nulls_one) where the block path's criteria
+    # hold: LAPACK's points to rounding; a batch of a few takes the very same eigh
+    def check(t: np.ndarray, got: tuple[np.ndarray, ...], want: tuple[np.ndarray, ...]) -> None:
+        if t.size == 27:
+            nl = _null_lines_svd(t)
+            for g, w, lines in zip(got, want, (nl.left, nl.right), strict=True):
+                assert_same_points(g, w, lines)
+        else:
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)   # the same eigh, the same input
+
     for noise in (0.0, 1e-6, 1e-1):
         T = tensors(rng, shape, noise)
-        for got, want in zip(epipoles_from_tensor(T), reference_epipoles(T), strict=True):
-            np.testing.assert_array_equal(got, want)        # the same eigh, the same input
+        check(T, epipoles_from_tensor(T), reference_epipoles(T))
     T = special(rng)[3:]                                    # no rank-1 slice
     for t in [T, *T]:
-        for got, want in zip(epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t),
-                             strict=True):
-            np.testing.assert_array_equal(got, want)
+        check(t, epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t))
 
 
 def test_theorem_details_are_the_plain_formatting(rng):

@@ -146,6 +146,20 @@ def test_null_lines_fall_back_for_rank_one_and_random_slices(rng):
         np.testing.assert_array_equal(fast.singular[i], ref.singular[i])
 
 
+@pytest.mark.parametrize("scale", (1e-20, 1e-36, 1e-60, 1e-100))
+def test_null_lines_of_a_tiny_slice_stay_unit(rng, scale):
+    # a unit tensor whose slice 1 is tiny: its null lines are still unit vectors, the SVD's
+    # (the cofactors' half steps underflowed below |T[n]| ~ 1e-37 and gave zero lines)
+    T = tensors(rng, N)
+    T[5, 1] *= scale
+    T = validate_tensor(T)
+    fast, ref = null_lines(T), _null_lines_svd(T)
+    np.testing.assert_allclose(np.linalg.norm(fast.left[5], axis=-1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(fast.right[5], axis=-1), 1.0, atol=1e-15)
+    assert np.max(sign_free(fast.left[5], ref.left[5])) < 1e-11
+    assert np.max(sign_free(fast.right[5], ref.right[5])) < 1e-11
+
+
 def test_null_lines_keep_leading_dimensions(rng):
     T = tensors(rng, 6 * K.SMALL).reshape(2, 3, K.SMALL, 3, 3, 3)
     nl, flat = null_lines(T), null_lines(T.reshape(-1, 3, 3, 3))
