@@ -45,12 +45,13 @@ def answer(payload: dict[str, Any], *numbers: Any,
     response model's construction and validation saves more than the geometry of a single
     item costs.
 
-    orjson writes a non-finite float as ``null``; an answer without the bytes ``null`` had
-    none, so the numbers are looked at one by one only when it has them (a nullable field,
-    or the words "null lines" in a message).
+    orjson writes a non-finite float as the value ``null``, which in its compact output
+    follows ``:``, ``[`` or ``,``; an answer without those three had none, so the numbers
+    are looked at one by one only when it has them (a nullable field; the words "null
+    lines" of a message follow a space and do not count).
     """
     out = orjson.dumps(payload, default=_fallback, option=_NUMPY)
-    if b"null" in out:
+    if b":null" in out or b"[null" in out or b",null" in out:
         for x in numbers:
             if not bool(np.isfinite(x).all()):
                 return non_finite_response()

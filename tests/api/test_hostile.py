@@ -353,3 +353,10 @@ def test_answer_refuses_what_is_not_finite(numbers: tuple[Any, ...],
     # a legitimate null (an undefined transfer, a word in a message) is not a refusal
     fine = answer({"x": [None, [1.0]], "w": "null lines"}, np.ones(1))
     assert fine.status_code == 200 and fine.body == b'{"x":[null,[1.0]],"w":"null lines"}'
+    # a NaN is found wherever orjson writes its null: first in an array, after a comma, as a
+    # field's value, beside the words "null lines"
+    for where in ({"x": [np.nan, 1.0]}, {"x": [1.0, np.nan]}, {"x": np.float64(np.nan)},
+                  {"w": "of null lines", "x": [[1.0], [np.inf]]}):
+        bad = list(where.values())[-1]
+        r = answer(where, np.asarray(bad, dtype=float))
+        assert r.status_code == 422 and b"non_finite_result" in r.body, where
