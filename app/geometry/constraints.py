@@ -403,6 +403,21 @@ def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = 
     return _detail_holding(number, check.tolerance, slices, lines, satisfied)
 
 
+def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, bool, str]:
+    """(satisfied, hypotheses_hold, certified, theorem_detail) of Theorem 4 or 5 for the check
+    of one tensor (no batch dimensions): its numpy scalars read once each, as a request's
+    answer needs them (the same values and words as ``theorem_detail``)."""
+    thm = check.theorem4 if number == 4 else check.theorem5
+    satisfied = bool(thm.satisfied)
+    failing = [(f, float(check.max[f])) for f in _THEOREM_FAMILIES[number]
+               if not check.satisfied[f]]
+    slices = tuple(check.slice_rank_two.tolist())
+    lines = tuple(check.null_lines_rank_two.tolist())
+    detail = (_detail(number, check.tolerance, failing, list(slices), list(lines), satisfied)
+              if failing else _detail_holding(number, check.tolerance, slices, lines, satisfied))
+    return satisfied, bool(thm.hypotheses_hold), bool(thm.certified), detail
+
+
 @functools.lru_cache(maxsize=64)
 def _detail_holding(number: int, tolerance: float, slices: tuple[bool, ...],
                     lines: tuple[bool, ...], satisfied: bool) -> str:

@@ -29,7 +29,7 @@ from api_schemas import (
 )
 from app import geometry
 from app.errors import GEOMETRY_ERRORS, non_finite_response
-from app.geometry.constraints import theorem_details
+from app.geometry.constraints import theorem_details, theorem_summary
 from app.middleware import current_deadline
 
 from . import _bulk as bulk
@@ -59,14 +59,10 @@ async def from_cameras(body: TrifocalFromCamerasRequest) -> Response:
     )
 
 
-def _theorem(check: geometry.operations.TensorCheck, number: int, index: tuple[int, ...],
-             theorem: Any) -> dict[str, Any]:
-    return {
-        "satisfied": bool(theorem.satisfied[index]),
-        "hypotheses_hold": bool(theorem.hypotheses_hold[index]),
-        "certified": bool(theorem.certified[index]),
-        "detail": check.theorem_detail(number, index),
-    }
+def _theorem(check: geometry.operations.TensorCheck, number: int) -> dict[str, Any]:
+    satisfied, hypotheses_hold, certified, detail = theorem_summary(check.algebraic, number)
+    return {"satisfied": satisfied, "hypotheses_hold": hypotheses_hold, "certified": certified,
+            "detail": detail}
 
 
 @router.post("/check", response_model=TensorCheckResponse)
@@ -86,8 +82,8 @@ async def check(body: TensorCheckRequest) -> Response:
                 }
                 for family in alg.residuals
             },
-            "theorem4": _theorem(r, 4, (), alg.theorem4),
-            "theorem5": _theorem(r, 5, (), alg.theorem5),
+            "theorem4": _theorem(r, 4),
+            "theorem5": _theorem(r, 5),
             "distance": float(proj.distance),
             "nearest": {"tensor": proj.nearest, "cameras": proj.cameras},
             "is_trifocal": bool(r.is_trifocal),

@@ -223,6 +223,19 @@ def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(rng, shape):
         check(t, epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t))
 
 
+def test_theorem_summary_of_one_tensor_is_theorem_detail(rng):
+    T = np.concatenate([tensors(rng, (3,), 0.0), tensors(rng, (2,), 1e-6), special(rng)])
+    for tol in (1e-9, 1e-3):
+        for t in T:
+            check = C.check_algebraic(t, tol)
+            for number, thm in ((4, check.theorem4), (5, check.theorem5)):
+                got = C.theorem_summary(check, number)
+                want = (bool(thm.satisfied), bool(thm.hypotheses_hold), bool(thm.certified),
+                        C.theorem_detail(check, number))
+                assert got == want
+                assert all(type(x) is bool for x in got[:3])
+
+
 def test_theorem_details_are_the_plain_formatting(rng):
     T = np.concatenate([tensors(rng, (3,), 0.0), special(rng)])
     check = C.check_algebraic(T)
