@@ -317,6 +317,60 @@ def _negligible_one(step2: float, pred: float, f: float) -> bool:
     return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
 
 
+_LU = tuple[list[list[float]], list[int]]
+
+
+def _lu_one(A: list[list[float]]) -> _LU:
+    """The LU factors of a 6x6 matrix by Gaussian elimination with partial pivoting (what
+    LAPACK's getrf does for so small a matrix): the rows in pivot order with the multipliers
+    below the diagonal, and that order. On Python floats: inside the server a cold LAPACK
+    call costs a request several times its arithmetic. Raises LinAlgError on a zero pivot,
+    as np.linalg.inv and solve do."""
+    a = [row[:] for row in A]
+    order = [0, 1, 2, 3, 4, 5]
+    for k in range(6):
+        p, big = k, abs(a[k][k])
+        for i in range(k + 1, 6):
+            v = abs(a[i][k])
+            if v > big:
+                p, big = i, v
+        if big == 0.0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if p != k:
+            a[k], a[p] = a[p], a[k]
+            order[k], order[p] = order[p], order[k]
+        rk = a[k]
+        pivot = rk[k]
+        rest = range(k + 1, 6)
+        for i in rest:
+            ri = a[i]
+            m = ri[k] / pivot
+            ri[k] = m
+            for j in rest:
+                ri[j] -= m * rk[j]
+    return a, order
+
+
+def _lu_solve_one(factors: _LU, b: list[float]) -> Array:
+    """x with A x = b from ``_lu_one(A)``, as a (6,) array."""
+    lu, order = factors
+    y0, y1, y2, y3, y4, y5 = (b[i] for i in order)
+    r1, r2, r3, r4, r5 = lu[1], lu[2], lu[3], lu[4], lu[5]
+    y1 -= r1[0] * y0
+    y2 -= r2[0] * y0 + r2[1] * y1
+    y3 -= r3[0] * y0 + r3[1] * y1 + r3[2] * y2
+    y4 -= r4[0] * y0 + r4[1] * y1 + r4[2] * y2 + r4[3] * y3
+    y5 -= r5[0] * y0 + r5[1] * y1 + r5[2] * y2 + r5[3] * y3 + r5[4] * y4
+    r0 = lu[0]
+    y5 /= r5[5]
+    y4 = (y4 - r4[5] * y5) / r4[4]
+    y3 = (y3 - r3[4] * y4 - r3[5] * y5) / r3[3]
+    y2 = (y2 - r2[3] * y3 - r2[4] * y4 - r2[5] * y5) / r2[2]
+    y1 = (y1 - r1[2] * y2 - r1[3] * y3 - r1[4] * y4 - r1[5] * y5) / r1[1]
+    y0 = (y0 - r0[1] * y1 - r0[2] * y2 - r0[3] * y3 - r0[4] * y4 - r0[5] * y5) / r0[0]
+    return np.array([y0, y1, y2, y3, y4, y5])
+
+
 def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float | None
                              ) -> tuple[Array, float, bool, int, Array, Array, Array]:
     """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x = (a, b) (6,).
@@ -332,7 +386,7 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
     radius = SWITCH ** 2
     done = f <= 1e-30
     conv, its = False, max_iter
-    chord: Array | None = None
+    chord: _LU | None = None               # factors of the last Newton step's matrix
     for it in range(max_iter + 1):
         if done:
             conv, its = True, it
@@ -344,7 +398,7 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
         g6 = cc @ W
         g = P @ g6
         if chord is not None:
-            d = -(chord @ g)
+            d = -_lu_solve_one(chord, g.tolist())
             step2, gd = float(d @ d), float(g @ d)
             if _negligible_one(step2, 0.5 * (NEWTON_MU * step2 - gd), f):
                 x, done = _retract_one(x, d), True
@@ -361,14 +415,8 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
             s = s6.tolist()
             damp = mu * ((s[0] + s[3] + f) / 2)
         M += _EYE6 * (s6 + damp)
-        A = P @ M @ P + XX
-        inverse: Array | None
-        if newton:
-            inverse = np.linalg.inv(A)
-            d = -(inverse @ g)
-        else:
-            inverse = None
-            d = -np.linalg.solve(A, g)
+        factors = _lu_one((P @ M @ P + XX).tolist())
+        d = -_lu_solve_one(factors, g.tolist())
         step2, gd = float(d @ d), float(g @ d)
         pred = 0.5 * (damp * step2 - gd)
         xn = _retract_one(x, d)
@@ -377,7 +425,7 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
             continue
         state = _at_one(NS, xn)
         if newton and CUBIC * step2 * math.sqrt(step2) <= pred:
-            x, (W, cc, XX, P), chord = xn, state, inverse
+            x, (W, cc, XX, P), chord = xn, state, factors
             continue
         fn = _sum_squares_one(_residual_one(T, state[3]))
         better = fn < f

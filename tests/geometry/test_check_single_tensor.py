@@ -122,3 +122,21 @@ def test_diagnostics_of_one_tensor_as_np_all_gives_them(rng):
         codes = [x["code"] for x in d["degeneracies"]]
         assert codes == ([*(["rank_one_slice"] if rank_one else []),
                           *(["degenerate_null_lines"] if lines else [])])
+
+
+def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
+    # the one-tensor loop solves its 6x6 steps on Python floats (manifold._lu_one)
+    mats = [rng.normal(size=(6, 6)) for _ in range(50)]
+    mats += [np.eye(6)[::-1] * 3.0,                        # every pivot needs a row swap
+             np.diag([1e-8, 1.0, 1e8, 1.0, 1.0, 1.0]) + 1e-3 * rng.normal(size=(6, 6))]
+    for A in mats:
+        b = rng.normal(size=6)
+        x = manifold._lu_solve_one(manifold._lu_one(A.tolist()), b.tolist())
+        want = np.linalg.solve(A, b)
+        cond = np.linalg.cond(A)
+        assert np.max(np.abs(x - want)) <= 1e-14 * cond * np.max(np.abs(want))
+        np.testing.assert_allclose(A @ x, b, atol=1e-13 * np.max(np.abs(A)) * np.max(np.abs(x)))
+    singular = rng.normal(size=(6, 6))
+    singular[3] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        manifold._lu_one(singular.tolist())
