@@ -166,15 +166,45 @@ def _validated_unit_direct(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
-def unit_tensor_of_floats(x: Any) -> Array | None:
-    """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
-    (a request's body), checked and normalised in plain Python with two numpy calls; None for
-    anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
-    squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
-    then raises. Inside the server each numpy call on a tiny array costs 2-3x its
-    micro-benchmark time
-    (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
-    differ from numpy's pairwise sum in the last bit."""
+def unit_floats_of_tensor(x: Any) -> list[float] | None:
+    """``unit_tensor_of_floats`` as the 27 Python floats of the unit tensor ([n][u][v])."""
+    flat = _tensor_floats(x)
+    if flat is None:
+        return None
+    n2 = math.fsum([v * v for v in flat])
+    if not n2 > _DIRECT_MIN_SQUARE:
+        return None
+    s = math.sqrt(n2)
+    return [v / s for v in flat]
+
+
+def unit_floats_of_vectors(x: Any, most: int) -> list[list[float]] | None:
+    """``validated_unit(x, (3,))`` of a list of at most ``most`` 3-vectors given as Python
+    floats (a request's few lines or points), as lists of floats: each vector divided by its
+    norm, summed in numpy's order (the same quotient bit for bit); None for anything else or
+    where the careful path is needed (whose errors the caller's validation then raises)."""
+    if type(x) is not list or not 0 < len(x) <= most:
+        return None
+    out = []
+    for v in x:
+        if type(v) is not list or len(v) != 3:
+            return None
+        a, b, c = v
+        if not (type(a) is float and type(b) is float and type(c) is float):
+            return None
+        if not max(abs(a), abs(b), abs(c)) < _DIRECT_MAX:     # False for NaN
+            return None
+        n2 = a * a + b * b + c * c
+        if not n2 > _DIRECT_MIN_SQUARE:
+            return None
+        n = math.sqrt(n2)
+        out.append([a / n, b / n, c / n])
+    return out
+
+
+def _tensor_floats(x: Any) -> list[float] | None:
+    """The 27 entries of one tensor given as nested lists of finite Python floats, all below
+    _DIRECT_MAX, in order [n][u][v]; None for anything else."""
     if type(x) is not list or len(x) != 3:
         return None
     flat: list[float] = []
@@ -188,6 +218,21 @@ def unit_tensor_of_floats(x: Any) -> Array | None:
     if set(map(type, flat)) != {float} or not math.isfinite(sum(flat)):
         return None                          # a NaN or inf makes the sum so
     if not max(map(abs, flat)) < _DIRECT_MAX:
+        return None
+    return flat
+
+
+def unit_tensor_of_floats(x: Any) -> Array | None:
+    """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
+    (a request's body), checked and normalised in plain Python with two numpy calls; None for
+    anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
+    squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
+    then raises. Inside the server each numpy call on a tiny array costs 2-3x its
+    micro-benchmark time
+    (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
+    differ from numpy's pairwise sum in the last bit."""
+    flat = _tensor_floats(x)
+    if flat is None:
         return None
     n2 = math.fsum([v * v for v in flat])
     if not n2 > _DIRECT_MIN_SQUARE:

@@ -29,7 +29,13 @@ from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, the
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
 from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
 from .manifold import Projection, nearest_trifocal
-from .transfer import Transfer, epipolar_transfer, transfer_lines, transfer_points
+from .transfer import (
+    Transfer,
+    epipolar_transfer,
+    transfer_lines,
+    transfer_lines_scalar,
+    transfer_points,
+)
 from .trifocal import (
     ThreeViews,
     pairs_coincide,
@@ -317,7 +323,10 @@ def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Array, Array]:
 
 def lines_transfer(tensor: Any, lines_j: Any, lines_k: Any) -> TransferResult:
     """l_i from l_j, l_k through the tensor of view i (eq. 21), Theorem 1's cases named."""
-    t = transfer_lines(validate_tensor(tensor), *_pair(lines_j, lines_k, ("lines_j", "lines_k")))
+    t = transfer_lines_scalar(tensor, lines_j, lines_k)   # a request's few lines, as floats
+    if t is None:
+        t = transfer_lines(validate_tensor(tensor),
+                           *_pair(lines_j, lines_k, ("lines_j", "lines_k")))
     return TransferResult(t, _transfer_diagnostics(t, "line transfer(s)"))
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels as _k
-from ._arrays import Array, cross, norm, unit
+from ._arrays import Array, cross, norm, unit, unit_floats_of_tensor, unit_floats_of_vectors
+from ._nulls_one import common_point, slice_null_lines
 from .camera import backproject_line
 from .decompose import canonical_cameras, epipoles_from_tensor
 from .lines import join
@@ -57,11 +58,7 @@ def _epipoles_and_warnings(T: Array) -> tuple[Array, Array, list[str]]:
     worst = (math.sqrt(np.maximum.reduce(np.add.reduce(r * r, axis=(-3, -2, -1)), axis=None))
              if r.size else 0.0)
     if worst > NOT_TRIFOCAL_TOL:
-        return e21, e31, [
-            f"the tensor is not trifocal (at least {worst:.3g} of it, relative, is off the "
-            "form of Definition 1 for its own epipoles); transfers and the names of "
-            "degenerate cases assume a trifocal tensor: see /v1/trifocal/check for the "
-            "nearest one"]
+        return e21, e31, _not_trifocal_warnings(worst)
     return e21, e31, []
 
 
@@ -111,6 +108,89 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     # unit(li) from the size at hand: the same quotient
     values = np.where(zero[..., None], 0.0, li / np.where(size == 0, 1.0, size)[..., None])
     return Transfer(values=values, defined=~zero, codes=codes, conditioning=size,
+                    warnings=warnings)
+
+
+# --- one tensor and a few lines, on Python floats --------------------------------------------
+#
+# A request transfers a line or two through one tensor: inside the server each numpy call on
+# such tiny arrays costs 2-3x its micro-benchmark time, LAPACK's most, and plain Python about
+# 1.3x (bench/inflation_bench.py). The same formulas as transfer_lines for the usual case
+# (every transfer defined, the epipoles read off the cofactors); anything else returns None
+# and takes the array path. Equal to it to rounding (tests/geometry/test_transfer_scalar.py).
+
+SCALAR_LINES = 8
+
+
+def _not_trifocal_floats(T: list[float]) -> tuple[list[str], bool]:
+    """``_epipoles_and_warnings``'s warnings for one unit tensor (27 floats), and whether the
+    epipoles were read here (False: the array path must decide)."""
+    lines = slice_null_lines(T)
+    if lines is None:
+        return [], False
+    a, b = common_point(lines[0]), common_point(lines[1])
+    if a is None or b is None:
+        return [], False
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    f = 0.0
+    for n in range(3):
+        # Q_a T_n Q_b = T_n - a (T_n^T a - c b)^T - (T_n b) b^T, c = a^T T_n b
+        t = T[9 * n:9 * n + 9]
+        x0 = t[0] * b0 + t[1] * b1 + t[2] * b2
+        x1 = t[3] * b0 + t[4] * b1 + t[5] * b2
+        x2 = t[6] * b0 + t[7] * b1 + t[8] * b2
+        c = a0 * x0 + a1 * x1 + a2 * x2
+        y0 = a0 * t[0] + a1 * t[3] + a2 * t[6] - c * b0
+        y1 = a0 * t[1] + a1 * t[4] + a2 * t[7] - c * b1
+        y2 = a0 * t[2] + a1 * t[5] + a2 * t[8] - c * b2
+        for u, (au, xu) in enumerate(((a0, x0), (a1, x1), (a2, x2))):
+            r0 = t[3 * u] - au * y0 - xu * b0
+            r1 = t[3 * u + 1] - au * y1 - xu * b1
+            r2 = t[3 * u + 2] - au * y2 - xu * b2
+            f += r0 * r0 + r1 * r1 + r2 * r2
+    worst = math.sqrt(f)
+    return (_not_trifocal_warnings(worst) if worst > NOT_TRIFOCAL_TOL else []), True
+
+
+def _not_trifocal_warnings(worst: float) -> list[str]:
+    return [f"the tensor is not trifocal (at least {worst:.3g} of it, relative, is off the "
+            "form of Definition 1 for its own epipoles); transfers and the names of "
+            "degenerate cases assume a trifocal tensor: see /v1/trifocal/check for the "
+            "nearest one"]
+
+
+def transfer_lines_scalar(tensor: object, lines_j: object, lines_k: object,
+                          tol: float = TRANSFER_TOL) -> Transfer | None:
+    """``transfer_lines`` of one tensor and at most SCALAR_LINES line pairs given as nested
+    Python floats (a request's body), validated and normalised as the array path does; None
+    for anything else, or where a transfer is undefined or the epipoles need LAPACK."""
+    T = unit_floats_of_tensor(tensor)
+    if T is None:
+        return None
+    lj = unit_floats_of_vectors(lines_j, SCALAR_LINES)
+    lk = unit_floats_of_vectors(lines_k, SCALAR_LINES)
+    if lj is None or lk is None or len(lj) != len(lk):
+        return None
+    values, sizes = [], []
+    for (u0, u1, u2), (v0, v1, v2) in zip(lj, lk, strict=True):
+        li = []
+        for n in range(3):
+            t = T[9 * n:9 * n + 9]
+            li.append(u0 * (t[0] * v0 + t[1] * v1 + t[2] * v2)
+                      + u1 * (t[3] * v0 + t[4] * v1 + t[5] * v2)
+                      + u2 * (t[6] * v0 + t[7] * v1 + t[8] * v2))
+        size = math.sqrt(li[0] * li[0] + li[1] * li[1] + li[2] * li[2])
+        if not size > tol:
+            return None                       # Theorem 1's cases: the array path names them
+        values.append([x / size for x in li])
+        sizes.append(size)
+    warnings, read = _not_trifocal_floats(T)
+    if not read:
+        return None
+    m = len(values)
+    return Transfer(values=np.array(values), defined=np.ones(m, dtype=bool),
+                    codes=np.zeros(m, dtype=np.int8), conditioning=np.array(sizes),
                     warnings=warnings)
 
 

@@ -76,11 +76,10 @@ def transfer_fields(r: geometry.operations.TransferResult, values: str) -> dict[
 
 
 def transfer_answer(r: geometry.operations.TransferResult, values: str) -> Response:
-    """transfer_fields as the route's answer; undefined items are null by design, so the
-    finiteness test is on the defined ones."""
+    """transfer_fields as the route's answer; undefined items are null by design, and zero
+    in ``values``, so the finiteness test of all of them is that of the defined ones."""
     t = r.transfer
-    return answer(transfer_fields(r, values), t.values[t.defined],
-                  condition=r.diagnostics.condition)
+    return answer(transfer_fields(r, values), t.values, condition=r.diagnostics.condition)
 
 
 def _batch_limit(request: Request) -> int:

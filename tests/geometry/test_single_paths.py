@@ -325,11 +325,17 @@ def test_one_line_transfer_as_before(rng):
         li = bilinear(careful_unit(T, (3, 3, 3), "t"), careful_unit(lj[n:n + 1], (3,), "l"),
                       careful_unit(lk[n:n + 1], (3,), "l"))
         size = np.sqrt(np.sum(li * li, axis=-1))
-        np.testing.assert_array_equal(out.transfer.values, li / size[:, None])
-        np.testing.assert_array_equal(out.transfer.conditioning, size)
-        assert out.diagnostics.as_dict() == {
-            "condition": {"min_relative_size": float(size[0])}, "degeneracies": [],
-            "warnings": []}
+        # nested floats take the plain-Python path (transfer_lines_scalar): the same sums in
+        # another order, so equal to rounding
+        np.testing.assert_allclose(out.transfer.values, li / size[:, None], rtol=0,
+                                   atol=4 * np.finfo(float).eps)
+        np.testing.assert_allclose(out.transfer.conditioning, size, rtol=1e-14)
+        d = out.diagnostics.as_dict()
+        assert d["condition"]["min_relative_size"] == pytest.approx(float(size[0]), rel=1e-14)
+        assert d["degeneracies"] == [] and d["warnings"] == []
+        arrays = lines_transfer(T, lj[n:n + 1], lk[n:n + 1])      # the array path, as before
+        np.testing.assert_array_equal(arrays.transfer.values, li / size[:, None])
+        np.testing.assert_array_equal(arrays.transfer.conditioning, size)
 
 
 def test_one_degenerate_line_transfer_as_before(rng):
