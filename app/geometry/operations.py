@@ -30,6 +30,7 @@ from .decompose import Decomposition, decompose, null_lines, tensors_of_other_vi
 from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
 from .manifold import Projection, nearest_trifocal
 from .transfer import (
+    SCALAR_LINES,
     Transfer,
     epipolar_transfer,
     transfer_lines,
@@ -297,11 +298,15 @@ class TransferResult:
 
 
 def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
-    d = Diagnostics(condition={"min_relative_size": float(np.minimum.reduce(t.conditioning,
-                                                                            axis=None))
-                               if t.conditioning.size else 1.0},
-                    warnings=list(t.warnings))
-    if not np.logical_or.reduce(t.codes, axis=None):   # the usual case: nothing to name
+    size = t.conditioning.size
+    if 0 < size <= SCALAR_LINES:   # a request's few items: two lists, no reductions
+        smallest = min(t.conditioning.reshape(-1).tolist())
+        named = any(t.codes.reshape(-1).tolist())
+    else:
+        smallest = float(np.minimum.reduce(t.conditioning, axis=None)) if size else 1.0
+        named = bool(np.logical_or.reduce(t.codes, axis=None))
+    d = Diagnostics(condition={"min_relative_size": smallest}, warnings=list(t.warnings))
+    if not named:                  # the usual case: nothing to name
         return d
     codes = t.degeneracies()
     for code in sorted({c for c in codes if c is not None}):

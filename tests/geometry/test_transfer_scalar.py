@@ -110,3 +110,21 @@ def test_errors_are_the_array_paths(rng, bad):
                        np.array(body["lines_k"]))
     assert type(from_lists.value) is type(from_arrays.value)
     assert str(from_lists.value) == str(from_arrays.value)
+
+
+@pytest.mark.parametrize("shape", [(1,), (2, 2), (SCALAR_LINES,), (SCALAR_LINES + 1,), (3, 3)])
+def test_diagnostics_of_few_and_many_items_alike(rng, shape):
+    # a few items read their sizes and codes as lists, more by reductions: the same verdicts
+    from app.geometry.operations import _transfer_diagnostics
+    from app.geometry.transfer import Transfer
+
+    sizes = rng.uniform(0.1, 1.0, size=shape)
+    for codes in (np.zeros(shape, dtype=np.int8), np.eye(1, sizes.size, dtype=np.int8)
+                  .reshape(shape) * 2):
+        t = Transfer(values=np.zeros(shape + (3,)), defined=codes == 0, codes=codes,
+                     conditioning=sizes, warnings=["w"])
+        d = _transfer_diagnostics(t, "line transfer(s)")
+        assert d.condition == {"min_relative_size": float(sizes.min())}
+        assert d.warnings == ["w"]
+        named = [x["code"] for x in d.as_dict()["degeneracies"]]
+        assert named == ([] if not codes.any() else ["epipolar_lines_of_view_i"])
