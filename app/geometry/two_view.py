@@ -8,6 +8,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ._arrays import Array, condition, norm, unit
+from ._singular import singular_values
 from .camera import (
     PAIRS,
     RANK_TOL,
@@ -168,8 +169,9 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 # --- one pair in plain Python ----------------------------------------------------------------
 # Inside the server a numpy call on a tiny array costs 2-3x its micro-benchmark time, plain
 # Python arithmetic about 1.3x (bench/inflation_bench.py); a request's one pair is some 400
-# multiplications, so it is computed here on Python floats with numpy kept for the singular
-# values. Equal to camera_pairs to rounding (tests/geometry/test_two_view_scalar.py).
+# multiplications, so it is computed here on Python floats, the singular values too
+# (``_singular``) but where np.linalg.svd's might differ. Equal to camera_pairs to rounding
+# (tests/geometry/test_two_view_scalar.py).
 
 PAIR_OFFSETS = ((4, 8), (8, 0), (0, 4))     # PAIRS as offsets of rows in a flat camera
 
@@ -232,19 +234,22 @@ def size_or_one(v: Any) -> float:
 
 def camera_pair_scalar(cameras: object) -> CameraPair | None:
     """``camera_pairs`` of one pair given as nested Python floats (a request's body), in plain
-    Python but for one np.linalg.svd; None when ``cameras`` is anything else, or when a camera
-    has rank < 3 (``camera_pairs`` then raises, naming it)."""
+    Python (np.linalg.svd only where ``_singular.singular_values`` leaves the singular values
+    to it); None when ``cameras`` is anything else, or when a camera has rank < 3
+    (``camera_pairs`` then raises, naming it)."""
     P = conditioned_floats(cameras, 2)
     if P is None:
-        return None
-    s = np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False)
-    if any(x[2] <= RANK_TOL * x[0] for x in s.tolist()):
         return None
     P1, P2 = P
     m1 = [row_minors(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
     m2 = [row_minors(P2, i, P2, j) for i, j in PAIR_OFFSETS]
-    F = [det4(m1[b], m2[a]) for a in range(3) for b in range(3)]   # F[a][b] (eq. 15)
     C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])              # PAIRS[2] = (0, 1)
+    fast = [singular_values(P1, m1, C1), singular_values(P2, m2, C2)]
+    sv: list[Any] = (fast if None not in fast        # else LAPACK's, as camera_pairs has them
+                     else np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False).tolist())
+    if any(x[2] <= RANK_TOL * x[0] for x in sv):
+        return None
+    F = [det4(m1[b], m2[a]) for a in range(3) for b in range(3)]   # F[a][b] (eq. 15)
     e12, e21 = image_of_flat(P1, C2), image_of_flat(P2, C1)                  # Prop. 14
     join = row_minors([*C1, *C2], 0, [*C1, *C2], 4)
     coincident = math.hypot(*join) <= COINCIDENT_TOL * math.hypot(*C1) * math.hypot(*C2)
@@ -252,5 +257,5 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
     f, a, b = size_or_one(F), size_or_one(e12), size_or_one(e21)
     values = np.array([x / f for x in F] + [x / a for x in e12] + [x / b for x in e21])
     return CameraPair(F=values[:9].reshape(3, 3), epipoles=values[9:].reshape(2, 3),
-                      coincident=np.array(coincident), singular=s,
+                      coincident=np.array(coincident), singular=np.array(sv),
                       affine=np.array(affine))
