@@ -23,6 +23,7 @@ from ._arrays import (
     unit_tensor_of_floats,
     validated_unit,
 )
+from ._singular import singular_values
 from .camera import (
     PAIRS,
     RANK_TOL,
@@ -259,33 +260,59 @@ _E_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in EPIPOLE_KEYS)
 _CENTRE_PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
+# c0 = det(Cu Cu^T) of three unit centres above this makes them certainly not collinear
+# (``_not_collinear``): sigma_3 / sigma_1 above 1e3 COLLINEAR_TOL
+_NOT_COLLINEAR_C0 = 7.0 * (1e3 * COLLINEAR_TOL) ** 2
+
+
+def _not_collinear(Cu: list[list[float]]) -> bool:
+    """True when the three unit centres Cu (rows of a 3x4 matrix) are certainly not collinear
+    (``_collinear``: s3 <= COLLINEAR_TOL s1), with a margin beyond the error of either side;
+    False when np.linalg.svd must decide.
+
+    Of the squared singular values, l1 l2 <= (c2 / 2)^2 and l1 <= c2 = |Cu|_F^2 <= 3 (1 + 6u),
+    so l3 / l1 = c0 / (l1^2 l2) >= 4 c0 / c2^3 >= 4 c0 / 27.000001 with c0 = l1 l2 l3, the sum
+    of the squares of the four 3x3 minors. Above _NOT_COLLINEAR_C0 that makes s3 / s1 >
+    1.01e3 COLLINEAR_TOL (given that c0 errs by less than 1e-8 relative there: its minors,
+    of size at least 2.6e-7, err by less than 8u), and np.linalg.svd's s3, within 16u s1 of
+    the exact one, far above COLLINEAR_TOL s1 too."""
+    flat = Cu[0] + Cu[1] + Cu[2]
+    w0, w1, w2, w3 = centre_of_flat(flat, row_minors(flat, 0, flat, 4))
+    return (w0 * w0 + w1 * w1) + (w2 * w2 + w3 * w3) > _NOT_COLLINEAR_C0
+
+
 def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
     """``_three_views_small`` of one triple given as nested Python floats (a request's body),
-    in plain Python but for one np.linalg.svd (the cameras' and the unit centres' singular
-    values): inside the server a numpy call on a tiny array costs 2-3x its micro-benchmark
-    time and plain Python about 1.3x (bench/inflation_bench.py). None for anything else, or
-    when a camera has rank < 3 (the array path then raises, naming it). The same formulas,
-    conditioning and tests; equal to the array path to rounding
+    in plain Python, the singular values too but where np.linalg.svd's might differ
+    (``_singular.singular_values``, ``_not_collinear``; then one np.linalg.svd, the cameras'
+    and the unit centres'): inside the server a numpy call on a tiny array costs 2-3x its
+    micro-benchmark time and plain Python about 1.3x (bench/inflation_bench.py). None for
+    anything else, or when a camera has rank < 3 (the array path then raises, naming it).
+    The same formulas, conditioning and tests; equal to the array path to rounding
     (tests/geometry/test_three_views_scalar.py)."""
     P = conditioned_floats(cameras, 3)
     if P is None:
         return None
     i, j, k = VIEW_ORDERS[view]
     m = [[row_minors(Q, a, Q, b) for a, b in PAIR_OFFSETS] for Q in P]   # rows of P_c but n
+    C = [centre_of_flat(Q, mq[2]) for Q, mq in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
+    Cu = [[x / size_or_one(c) for x in c] for c in C]
+    fast = [singular_values(Q, mq, c) for Q, mq, c in zip(P, m, C, strict=True)]
+    if None not in fast and _not_collinear(Cu):
+        sv: list[Any] = fast
+        collinear = False
+    else:                                     # LAPACK's, as _three_views_small has them
+        sv = np.linalg.svd(np.array(P + [[x for c in Cu for x in c]]).reshape(4, 3, 4),
+                           compute_uv=False).tolist()
+        collinear = sv[3][2] <= COLLINEAR_TOL * sv[3][0]
+    if any(x[2] <= RANK_TOL * x[0] for x in sv[:3]):
+        return None
     Pj, Pk, mi = P[j], P[k], m[i]
     w = [row_minors(Pj, 4 * u, Pk, 4 * v) for u in range(3) for v in range(3)]
     T = [det4(mi[n], w[uv]) for n in range(3) for uv in range(9)]          # eq. 22
     # F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15, fundamental_from_cameras)
     F = [[det4(m[a][y], m[b][x]) for x in range(3) for y in range(3)] for a, b in _F_CAMERAS]
-    C = [centre_of_flat(Q, mq[2]) for Q, mq in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
     E = [image_of_flat(P[a], C[b]) for a, b in _E_CAMERAS]                 # e_ab = P_a C_b
-    Cu = [[x / size_or_one(c) for x in c] for c in C]
-    s = np.linalg.svd(np.array(P + [[x for c in Cu for x in c]]).reshape(4, 3, 4),
-                      compute_uv=False)
-    sv = s.tolist()
-    if any(x[2] <= RANK_TOL * x[0] for x in sv[:3]):
-        return None
-    collinear = sv[3][2] <= COLLINEAR_TOL * sv[3][0]
     coincident = ([math.hypot(*row_minors(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
                    for a, b in _CENTRE_PAIRS] if collinear else [False, False, False])
     t, fs, es = size_or_one(T), [size_or_one(f) for f in F], [size_or_one(e) for e in E]
