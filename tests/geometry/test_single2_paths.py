@@ -111,12 +111,14 @@ def test_single_item_diagnostics_are_the_reference_values(rng):
         given = P.tolist() if n % 2 else P
         cond = three_views(given).diagnostics.condition
         s = validate_cameras(as_array(P, (3, 3, 4), "c"), "c", with_singular_values=True)[1]
-        assert cond == {f"camera_{k + 1}": float(s[k, 0] / s[k, 2]) for k in range(3)}
+        want = {f"camera_{k + 1}": float(s[k, 0] / s[k, 2]) for k in range(3)}
+        # lists: the singular values in plain Python (_singular), within 1e-13 of LAPACK's
+        assert cond == (pytest.approx(want, rel=1e-12, abs=0.0) if n % 2 else want)
         assert all(type(v) is float for v in cond.values())
         ref = reference_two_views(P[:2])
         cond = two_views(P[:2].tolist() if n % 2 else P[:2]).diagnostics.condition
-        assert cond == {"camera_1": float(ref["condition"][0]),
-                        "camera_2": float(ref["condition"][1])}
+        want = {"camera_1": float(ref["condition"][0]), "camera_2": float(ref["condition"][1])}
+        assert cond == (pytest.approx(want, rel=1e-12, abs=0.0) if n % 2 else want)
         assert all(type(v) is float for v in cond.values())
 
 
