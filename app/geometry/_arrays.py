@@ -258,6 +258,29 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     return None if out is None else (out[0], out[1])
 
 
+# Flags of at most this many items are read as a list: over a request's few flags a ufunc
+# reduction costs several times more (cold in the server's caches: about 22 us against 9).
+_FEW_FLAGS = 64
+
+
+def every(flags: Any) -> bool:
+    """np.all of an array of booleans (or a numpy bool) over every axis."""
+    if flags.size > _FEW_FLAGS:
+        return bool(np.logical_and.reduce(flags, axis=None))
+    if flags.ndim == 0:
+        return bool(flags)
+    return all(flags.tolist() if flags.ndim == 1 else flags.reshape(-1).tolist())
+
+
+def some(flags: Any) -> bool:
+    """np.any of an array of booleans (or a numpy bool) over every axis."""
+    if flags.size > _FEW_FLAGS:
+        return bool(np.logical_or.reduce(flags, axis=None))
+    if flags.ndim == 0:
+        return bool(flags)
+    return any(flags.tolist() if flags.ndim == 1 else flags.reshape(-1).tolist())
+
+
 def norm(a: Array, ncore: int = 1) -> Array:
     # np.add.reduce is what np.sum calls, without the wrapper's cost on tiny arrays
     axes = tuple(range(a.ndim - ncore, a.ndim))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, cross, det3, det3_cols, norm, unit
+from ._arrays import Array, cross, det3, det3_cols, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, _null_lines_svd, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -189,8 +189,11 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
     residuals, mx, lines_two = _residuals(T, nl)
     ok = {k: v <= tolerance for k, v in mx.items()}
     slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
-    hyp = np.asarray(np.logical_and.reduce(slice_two, axis=-1)
-                     & np.logical_and.reduce(lines_two, axis=-1))
+    if slice_two.ndim == 1:         # one tensor: its five flags as lists
+        hyp = np.asarray(every(slice_two) and every(lines_two))
+    else:
+        hyp = np.asarray(np.logical_and.reduce(slice_two, axis=-1)
+                         & np.logical_and.reduce(lines_two, axis=-1))
     eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
     eq5 = ok["extended_rank"] & ok["epipolar"]
     return AlgebraicCheck(residuals=residuals, max=mx, satisfied=ok, slice_rank_two=slice_two,
@@ -267,7 +270,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     batch = T.shape[:-3]
     m = math.prod(batch)
     left, right = nl.left, nl.right
-    rank_one = bool(np.logical_or.reduce(nl.rank_one, axis=None))
+    rank_one = some(nl.rank_one)
     if rank_one:
         left = _settle_rank_one(left, nl.left2, nl.rank_one)
         right = _settle_rank_one(right, nl.right2, nl.rank_one)
@@ -290,8 +293,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     else:
         dots = d[:, 137:]
         yes, no = _k.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
-        if (not bool(np.logical_and.reduce(yes, axis=None))
-                and not bool(np.logical_and.reduce(yes | no, axis=None))):
+        if not every(yes) and not every(yes | no):
             yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
         lines_two = yes.reshape(batch + (2,))
     R = R.reshape(batch + (42,))

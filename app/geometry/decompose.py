@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, norm, skew, unit
+from ._arrays import Array, norm, skew, some, unit
 from ._nulls_one import common_point, slice_null_lines
 from .trifocal import canonical_tensor, tensor_from_cameras
 
@@ -293,7 +293,7 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     (the other way round). For such slices both readings are tried and the one whose canonical
     cameras reproduce T best is kept.
     """
-    if not bool(np.logical_or.reduce(nl.rank_one, axis=None)):
+    if not some(nl.rank_one):
         if T.size == 27:         # one tensor: the common points on Python floats, if ok
             p21 = common_point(nl.left.reshape(3, 3).tolist())
             p31 = common_point(nl.right.reshape(3, 3).tolist()) if p21 is not None else None

@@ -20,7 +20,9 @@ from ._arrays import (
     as_array,
     as_conditioned,
     condition,
+    every,
     norm,
+    some,
     unit,
     validated_unit_pair,
 )
@@ -160,7 +162,7 @@ def two_views(cameras: Any) -> TwoViews:
     if pair is None:
         raw, P = as_conditioned(cameras, (2, 3, 4), "cameras", _k.SMALL)
         pair = camera_pairs(raw, conditioned=P)
-    if np.logical_or.reduce(pair.coincident, axis=None):
+    if some(pair.coincident):
         raise DegenerateConfigurationError(
             "the optical centres of the two cameras coincide: F vanishes and there are no "
             "epipoles", code="coincident_centres", field="cameras")
@@ -170,7 +172,7 @@ def two_views(cameras: Any) -> TwoViews:
     else:
         ks = pair.singular[..., 0] / pair.singular[..., 2]
         d = Diagnostics(condition={"camera_1": float(ks[0]), "camera_2": float(ks[1])})
-    if np.logical_and.reduce(pair.affine, axis=None):
+    if every(pair.affine):
         d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
                           "2x2 block)")
     return TwoViews(F=pair.F, e12=pair.epipoles[..., 0, :], e21=pair.epipoles[..., 1, :],
@@ -229,11 +231,6 @@ class TensorCheck:
         return theorem_detail(self.algebraic, number, index)
 
 
-def _every(flags: Any) -> bool:
-    """All of an array of booleans, over every axis."""
-    return bool(np.logical_and.reduce(flags, axis=None))
-
-
 def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                   with_distance: bool = True, deadline: float | None = None,
                   name: str = "tensor") -> TensorCheck:
@@ -250,14 +247,14 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     d = Diagnostics()
     # each verdict over the whole batch in one ufunc reduction (np.all's wrappers cost more
     # than the reduction on one tensor)
-    if proj is not None and not _every(proj.converged):
+    if proj is not None and not every(proj.converged):
         n = int(np.sum(~proj.converged))
         d.warnings.append(f"the distance optimiser did not converge for {n} tensor(s) within "
                           "its iteration limit; the distance is an upper bound there")
-    if not _every(alg.slice_rank_two):
+    if not every(alg.slice_rank_two):
         d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not apply "
                      "(the distance still decides)")
-    if not _every(alg.null_lines_rank_two):
+    if not every(alg.null_lines_rank_two):
         d.degenerate("degenerate_null_lines", "a triple of null lines of rank below 2 "
                      "(Proposition 20): Theorems 4 and 5 do not apply")
     return TensorCheck(algebraic=alg, projection=proj, is_trifocal=is_tri, tolerance=tolerance,

@@ -14,7 +14,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels as _k
-from ._arrays import Array, cross, norm, unit, unit_floats_of_tensor, unit_floats_of_vectors
+from ._arrays import (
+    Array,
+    cross,
+    norm,
+    some,
+    unit,
+    unit_floats_of_tensor,
+    unit_floats_of_vectors,
+)
 from ._nulls_one import common_point, slice_null_lines
 from .camera import backproject_line
 from .decompose import canonical_cameras, epipoles_from_tensor
@@ -90,7 +98,7 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     size = norm(li)
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
-    if not np.logical_or.reduce(zero, axis=None):
+    if not some(zero):
         # the usual case: every transfer defined (size > tol > 0), unit(li) from the size
         return Transfer(values=li / size[..., None], defined=~zero,
                         codes=np.zeros(zero.shape, dtype=np.int8), conditioning=size,
