@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -263,22 +264,22 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
 _FEW_FLAGS = 64
 
 
-def every(flags: Any) -> bool:
-    """np.all of an array of booleans (or a numpy bool) over every axis."""
+def _over_flags(flags: Any, ufunc: np.ufunc, python: Callable[[Iterable[bool]], bool]) -> bool:
     if flags.size > _FEW_FLAGS:
-        return bool(np.logical_and.reduce(flags, axis=None))
+        return bool(ufunc.reduce(flags, axis=None))
     if flags.ndim == 0:
         return bool(flags)
-    return all(flags.tolist() if flags.ndim == 1 else flags.reshape(-1).tolist())
+    return python(flags.tolist() if flags.ndim == 1 else flags.reshape(-1).tolist())
+
+
+def every(flags: Any) -> bool:
+    """np.all of an array of booleans (or a numpy bool) over every axis."""
+    return _over_flags(flags, np.logical_and, all)
 
 
 def some(flags: Any) -> bool:
     """np.any of an array of booleans (or a numpy bool) over every axis."""
-    if flags.size > _FEW_FLAGS:
-        return bool(np.logical_or.reduce(flags, axis=None))
-    if flags.ndim == 0:
-        return bool(flags)
-    return any(flags.tolist() if flags.ndim == 1 else flags.reshape(-1).tolist())
+    return _over_flags(flags, np.logical_or, any)
 
 
 def norm(a: Array, ncore: int = 1) -> Array:
