@@ -225,20 +225,17 @@ def _tensor_floats(x: Any) -> list[float] | None:
 
 def unit_tensor_of_floats(x: Any) -> Array | None:
     """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
-    (a request's body), checked and normalised in plain Python with two numpy calls; None for
+    (a request's body), checked and normalised in plain Python with one numpy call; None for
     anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
     squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
     then raises. Inside the server each numpy call on a tiny array costs 2-3x its
     micro-benchmark time
     (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
     differ from numpy's pairwise sum in the last bit."""
-    flat = _tensor_floats(x)
+    flat = unit_floats_of_tensor(x)
     if flat is None:
         return None
-    n2 = math.fsum([v * v for v in flat])
-    if not n2 > _DIRECT_MIN_SQUARE:
-        return None
-    out: Array = np.array(flat).reshape(3, 3, 3) / math.sqrt(n2)
+    out: Array = np.array(flat).reshape(3, 3, 3)
     return out
 
 
