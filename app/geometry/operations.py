@@ -245,8 +245,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     proj = nearest_trifocal(T, deadline=deadline, nl=nl) if with_distance else None
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
     d = Diagnostics()
-    # each verdict over the whole batch in one ufunc reduction (np.all's wrappers cost more
-    # than the reduction on one tensor)
+    # each verdict over the whole batch at once (every(): one ufunc reduction over a batch,
+    # a list over one tensor's few flags)
     if proj is not None and not every(proj.converged):
         n = int(np.sum(~proj.converged))
         d.warnings.append(f"the distance optimiser did not converge for {n} tensor(s) within "
