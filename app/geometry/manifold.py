@@ -307,10 +307,20 @@ def _sum_squares_one(R: Array) -> float:
     return float(r @ r)
 
 
-def _retract_one(x: Array, d: Array) -> Array:
-    y = x + d
-    out: Array = y / np.sqrt((y * y) @ _BLOCKS)
-    return out
+def _retract_one(x: Array, d: list[float]) -> Array:
+    """``_retract`` of one x by the step d, on Python floats."""
+    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x.tolist(), d, strict=True))
+    na = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    nb = math.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
+    return np.array([y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb])
+
+
+def _step_one(factors: _LU, g: Array) -> tuple[list[float], float, float]:
+    """The step d = -A^-1 g from A's factors, |d|^2 and g . d, on Python floats."""
+    gl = g.tolist()
+    d = [-v for v in _lu_solve_one(factors, gl)]
+    return (d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + d[3] * d[3] + d[4] * d[4] + d[5] * d[5],
+            sum([u * v for u, v in zip(gl, d, strict=True)]))
 
 
 def _negligible_one(step2: float, pred: float, f: float) -> bool:
@@ -351,8 +361,8 @@ def _lu_one(A: list[list[float]]) -> _LU:
     return a, order
 
 
-def _lu_solve_one(factors: _LU, b: list[float]) -> Array:
-    """x with A x = b from ``_lu_one(A)``, as a (6,) array."""
+def _lu_solve_one(factors: _LU, b: list[float]) -> list[float]:
+    """x with A x = b from ``_lu_one(A)``."""
     lu, order = factors
     y0, y1, y2, y3, y4, y5 = (b[i] for i in order)
     r1, r2, r3, r4, r5 = lu[1], lu[2], lu[3], lu[4], lu[5]
@@ -368,7 +378,7 @@ def _lu_solve_one(factors: _LU, b: list[float]) -> Array:
     y2 = (y2 - r2[3] * y3 - r2[4] * y4 - r2[5] * y5) / r2[2]
     y1 = (y1 - r1[2] * y2 - r1[3] * y3 - r1[4] * y4 - r1[5] * y5) / r1[1]
     y0 = (y0 - r0[1] * y1 - r0[2] * y2 - r0[3] * y3 - r0[4] * y4 - r0[5] * y5) / r0[0]
-    return np.array([y0, y1, y2, y3, y4, y5])
+    return [y0, y1, y2, y3, y4, y5]
 
 
 def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float | None
@@ -398,8 +408,7 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
         g6 = cc @ W
         g = P @ g6
         if chord is not None:
-            d = -_lu_solve_one(chord, g.tolist())
-            step2, gd = float(d @ d), float(g @ d)
+            d, step2, gd = _step_one(chord, g)
             if _negligible_one(step2, 0.5 * (NEWTON_MU * step2 - gd), f):
                 x, done = _retract_one(x, d), True
                 continue
@@ -416,8 +425,7 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
             damp = mu * ((s[0] + s[3] + f) / 2)
         M += _EYE6 * (s6 + damp)
         factors = _lu_one((P @ M @ P + XX).tolist())
-        d = -_lu_solve_one(factors, g.tolist())
-        step2, gd = float(d @ d), float(g @ d)
+        d, step2, gd = _step_one(factors, g)
         pred = 0.5 * (damp * step2 - gd)
         xn = _retract_one(x, d)
         if _negligible_one(step2, pred, f):

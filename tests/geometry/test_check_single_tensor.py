@@ -131,7 +131,7 @@ def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
              np.diag([1e-8, 1.0, 1e8, 1.0, 1.0, 1.0]) + 1e-3 * rng.normal(size=(6, 6))]
     for A in mats:
         b = rng.normal(size=6)
-        x = manifold._lu_solve_one(manifold._lu_one(A.tolist()), b.tolist())
+        x = np.array(manifold._lu_solve_one(manifold._lu_one(A.tolist()), b.tolist()))
         want = np.linalg.solve(A, b)
         cond = np.linalg.cond(A)
         assert np.max(np.abs(x - want)) <= 1e-14 * cond * np.max(np.abs(want))
