@@ -60,6 +60,7 @@ class NullLines:
         self._svd: tuple[Array, Array, Array] | None = None
         self._blocks: list[tuple[int, Array, Array]] = []   # lines of each block, until used
         self._batch: tuple[int, ...] = ()
+        self._floats: tuple[list[list[float]], list[list[float]]] | None = None
         if source is None:       # the trailing-axis path: everything is known
             if left is not None and right is not None:
                 self.left, self.right = left, right
@@ -105,14 +106,18 @@ class NullLines:
         self.left, self.right = left.reshape(shape), right.reshape(shape)
 
     @classmethod
-    def known(cls, source: Array, left: Array, right: Array) -> NullLines:
-        """Null lines found elsewhere (``_nulls_one``) where the block path's criteria hold,
-        so that no slice has rank 1; left2, right2 and singular, if asked for, come from
-        the block path as for a large batch."""
+    def of_one(cls, source: Array, left: list[list[float]], right: list[list[float]]
+               ) -> NullLines:
+        """The null lines of one tensor found on Python floats (``_nulls_one``) where the
+        block path's criteria hold, so that no slice has rank 1, kept as floats too (for
+        ``common_points_one``); left2, right2 and singular, if asked for, come from the
+        block path as for a large batch."""
         nl = cls(source=source)
         nl._batch = batch = source.shape[:-3]
-        nl.left, nl.right = left, right
+        shape = batch + (3, 3)
+        nl.left, nl.right = np.array(left).reshape(shape), np.array(right).reshape(shape)
         nl.rank_one = np.zeros(batch + (3,), dtype=bool)
+        nl._floats = (left, right)
         return nl
 
     def pending_for(self, T: Array) -> bool:
@@ -223,9 +228,7 @@ def null_lines(T: Array) -> NullLines:
         if a.size == 27:                       # a request's one tensor: on Python floats
             lines = slice_null_lines(a.reshape(27).tolist())
             if lines is not None:
-                shape = a.shape[:-3] + (3, 3)
-                return NullLines.known(a, np.array(lines[0]).reshape(shape),
-                                       np.array(lines[1]).reshape(shape))
+                return NullLines.of_one(a, *lines)
         return _null_lines_svd(a)
     return NullLines(source=T if isinstance(T, np.ndarray) else a)
 
@@ -295,11 +298,10 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     """
     if not some(nl.rank_one):
         if T.size == 27:         # one tensor: the common points on Python floats, if ok
-            p21 = common_point(nl.left.reshape(3, 3).tolist())
-            p31 = common_point(nl.right.reshape(3, 3).tolist()) if p21 is not None else None
-            if p21 is not None and p31 is not None:
+            both = common_points_one(nl)
+            if both is not None:
                 shape = T.shape[:-3] + (3,)
-                return np.array(p21).reshape(shape), np.array(p31).reshape(shape)
+                return np.array(both[:3]).reshape(shape), np.array(both[3:]).reshape(shape)
         # both sides at once: the smallest eigenvectors of sum_n l_n l_n^T, left and right
         # (..., 2, 3, 3) by concatenate (np.stack's Python layer costs more than the copy on
         # a few tensors)
@@ -323,6 +325,16 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
         e31 = np.where(better[..., None], b, e31)
         best = np.minimum(err, best)
     return e21, e31
+
+
+def common_points_one(nl: NullLines) -> list[float] | None:
+    """(e21, e31) of one tensor without rank-1 slices as six floats, read off the cofactors
+    of its null lines (``_nulls_one.common_point``); None where eigh must decide."""
+    left, right = nl._floats if nl._floats is not None else (
+        nl.left.reshape(3, 3).tolist(), nl.right.reshape(3, 3).tolist())
+    a = common_point(left)
+    b = common_point(right) if a is not None else None
+    return None if a is None or b is None else a + b
 
 
 def epipoles_from_null_lines(T: Array, nl: NullLines) -> tuple[Array, Array]:

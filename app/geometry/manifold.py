@@ -42,8 +42,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import Array
-from .decompose import NullLines, canonical_cameras, epipoles_from_null_lines, epipoles_from_tensor
+from ._arrays import Array, some
+from .decompose import (
+    NullLines,
+    canonical_cameras,
+    common_points_one,
+    epipoles_from_null_lines,
+    epipoles_from_tensor,
+)
 from .errors import DeadlineExceeded
 
 MAX_ITERATIONS = 100
@@ -475,10 +481,14 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
-    e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
+    start = (common_points_one(nl) if flat.shape[0] == 1 and nl is not None
+             and not some(nl.rank_one) else None)
+    if start is None:
+        e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
     if flat.shape[0] == 1:
-        x1, f1, c1, i1, R1, W1, P1 = _levenberg_marquardt_one(
-            flat[0], np.concatenate((e21.reshape(3), e31.reshape(3))), max_iter, deadline)
+        x0 = (np.array(start) if start is not None
+              else np.concatenate((e21.reshape(3), e31.reshape(3))))
+        x1, f1, c1, i1, R1, W1, P1 = _levenberg_marquardt_one(flat[0], x0, max_iter, deadline)
         if f1 <= restart_above ** 2:
             nearest1, cams1 = flat[0] - R1, _cameras_one(x1, W1, P1)
             e21, e31 = x1[:3], x1[3:]
