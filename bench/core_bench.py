@@ -16,11 +16,19 @@ bench/make_report.py can set them side by side (issue 5, items 4 and 5):
     .venv/bin/python bench/core_bench.py [--n 1 100 10000 100000] [--quick]
 
 Writes bench/results/core.json (seconds per pass: median of repetitions; per_item_ns).
+
+construct and check are also timed in turns with the C floor (bench/build/trifocal_floor,
+built by bench/native_bench.py; skipped when it is missing): after each numpy repetition one
+C repetition of the same operation and N, so that both sides see the same moment of a shared
+machine. Their rows carry ``paired``: the C medians and the median of the per-repetition
+ratios numpy / C, which bench/make_report.py uses for 5.4.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -39,6 +47,22 @@ from app.geometry.decompose import epipoles_from_tensor, fundamentals_from_tenso
 from app.geometry.trifocal import tensor_from_cameras, validate_tensor  # noqa: E402
 
 OUT = RESULTS / "core.json"
+C_FLOOR = Path(__file__).resolve().parent / "build" / "trifocal_floor"
+# numpy op -> the C floor's op that does the same work
+PAIRED = {"construct": "construct", "check": "check"}
+
+
+def c_once(op: str, n: int) -> float | None:
+    """One repetition of the C floor's op over n items, ns per item (None: no binary)."""
+    if not C_FLOOR.exists():
+        return None
+    out = subprocess.run([str(C_FLOOR), "bench", "--reps", "1", str(n)], capture_output=True,
+                         text=True, timeout=120, check=True).stdout
+    for line in out.splitlines():
+        row = json.loads(line)
+        if row.get("op") == op:
+            return float(row["per_item_ns"])
+    raise RuntimeError(f"the C floor printed no {op} row for n={n}")
 
 
 def workloads(n: int, rng: np.random.Generator) -> dict[str, Callable[[], object]]:
@@ -85,20 +109,29 @@ def main(argv: list[str] | None = None) -> int:
             fn()
             one = max(time.perf_counter() - t0, 1e-7)
             passes = max(1, min(10_000, int(0.02 / one)))
-            times = []
+            times, c_ns = [], []
             budget = time.perf_counter() + 15.0
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
                 for _ in range(passes):
                     fn()
                 times.append((time.perf_counter() - t0) / passes)
+                if op in PAIRED and (c := c_once(PAIRED[op], n)) is not None:
+                    c_ns.append(c)
                 if time.perf_counter() > budget:
                     break
             sec = median(times)
-            rows.append({"impl": "numpy", "op": op, "n": n, "seconds": sec,
-                         "best_seconds": min(times), "per_item_ns": sec / n * 1e9,
-                         "reps": len(times), "passes_per_rep": passes})
-            print(f"numpy {op:30s} n={n:6d}: {sec / n * 1e9:12.1f} ns/item", flush=True)
+            row: dict[str, Any] = {"impl": "numpy", "op": op, "n": n, "seconds": sec,
+                                   "best_seconds": min(times), "per_item_ns": sec / n * 1e9,
+                                   "reps": len(times), "passes_per_rep": passes}
+            if c_ns:
+                ratios = [t / n * 1e9 / c for t, c in zip(times, c_ns, strict=True)]
+                row["paired"] = {"impl": "c", "op": PAIRED[op], "per_item_ns": median(c_ns),
+                                 "ratio": median(ratios), "ratios": ratios}
+            rows.append(row)
+            paired = (f"   C in turns {row['paired']['per_item_ns']:8.1f} ns/item, ratio "
+                      f"{row['paired']['ratio']:.2f}" if c_ns else "")
+            print(f"numpy {op:30s} n={n:6d}: {sec / n * 1e9:12.1f} ns/item{paired}", flush=True)
     data = {"date": date, "command": " ".join([".venv/bin/python", "bench/core_bench.py",
                                                *(argv if argv is not None else sys.argv[1:])]),
             "machine": mach, "results": rows, "seconds_total": time.perf_counter() - t_start}

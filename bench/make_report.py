@@ -186,6 +186,17 @@ def _per_item(rows: list[dict[str, Any]], impl: str, op: str, n: int) -> float |
     return None
 
 
+def _paired(rows: list[dict[str, Any]], op: str, n: int) -> tuple[float, float, float] | None:
+    """(median of the per-repetition ratios numpy / C, numpy ns, C ns per item) of the numpy
+    op timed in turns with the C floor's same op at n, or None."""
+    for r in rows:
+        p = r.get("paired")
+        if r.get("impl") == "numpy" and r.get("op") == op and r.get("n") == n and p:
+            if p.get("impl") == "c" and p.get("op") == op:
+                return float(p["ratio"]), float(r["per_item_ns"]), float(p["per_item_ns"])
+    return None
+
+
 def native_goals(d: dict[str, Any]) -> list[list[Any]]:
     """Goals 5.4 and 5.5 at N = 100,000; a quick run without that N falls back on the largest
     N both sides measured, and says so."""
@@ -198,6 +209,13 @@ def native_goals(d: dict[str, Any]) -> list[list[Any]]:
     at = f"N = {n:,}" + ("" if n == 100_000 else " (this run has no N = 100,000: the goal's "
                                                   "N)")
     for item, label, np_ops, impl, c_op, target in NATIVE_PAIRS:
+        paired = _paired(core_rows, c_op, n) if impl == "c" else None
+        if paired is not None:      # numpy and C timed in turns (core_bench): their ratio
+            ratio, ours, theirs = paired
+            out.append([item, f"{label}, {at}",
+                        f"{f(ratio)}× (numpy `{c_op}` and C in turns: {f(ours)} / "
+                        f"{f(theirs)} ns per item)", "≤ 10×", met(ratio <= 10), "§6"])
+            continue
         found = [(v, op) for op in np_ops
                  if (v := _per_item(core_rows, "numpy", op, n)) is not None]
         ours, np_op = min(found) if found else (None, np_ops[0])
@@ -584,7 +602,17 @@ def native_section(d: dict[str, Any]) -> str:
         out += [""] + [f"- native: {n}" for n in nat["notes"]]
     if nat and nat.get("machine") and core and core.get("date") and nat.get("date"):
         out += ["", f"Measured at {nat['date']} (native) and {core['date']} (numpy), on the "
-                "same machine; the ratios of §0 divide these medians."]
+                "same machine; the ratios of §0 for BoofCV divide these medians."]
+    paired = [r for r in (core or {}).get("results", []) if r.get("paired")]
+    if paired:
+        out += ["", "In turns with the C floor (5.4): bench/core_bench.py runs one C repetition "
+                "of the same operation and N after each numpy repetition, so that a busy "
+                "moment of the shared machine slows both sides; **ratio** is the median of "
+                "the per-repetition ratios, which §0 uses for 5.4.", "",
+                table(["op", "N", "numpy ns/item", "C ns/item (in turns)", "ratio",
+                       "repetitions"],
+                      [[r["op"], r["n"], r["per_item_ns"], r["paired"]["per_item_ns"],
+                        r["paired"]["ratio"], len(r["paired"]["ratios"])] for r in paired])]
     return "\n".join(out)
 
 
