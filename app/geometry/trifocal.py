@@ -37,6 +37,7 @@ from .lines import INNER, meet, minor_index, minors_at, minors_index
 from .two_view import (
     COINCIDENT_TOL,
     PAIR_OFFSETS,
+    SMALLEST_SUBNORMAL,
     centre_of_flat,
     conditioned_floats,
     det4,
@@ -174,8 +175,10 @@ def _triple_index(view: int) -> Array:
 
 
 _TRIPLE_INDEX = {view: _triple_index(view) for view in VIEW_ORDERS}
-# The joins of the unit centres of the pairs (1, 2), (1, 3), (2, 3), from the flat (12,).
-_CENTRE_JOINS = minors_index(np.array([x for a, b in ((0, 1), (0, 2), (1, 2))
+# The pairs (1, 2), (1, 3), (2, 3) of centres, and the joins of their unit centres from the
+# flat (12,).
+_CENTRE_PAIRS = ((0, 1), (0, 2), (1, 2))
+_CENTRE_JOINS = minors_index(np.array([x for a, b in _CENTRE_PAIRS
                                       for x in minor_index(4 * a, 4 * b, "join")]).T)
 # The products of _three_views_small, (147,): the tensor (27), F_12, F_13, F_23 (27 each, as
 # (3, 9) with six zero columns), the images P_a C_b as [a][b] (3 each) and the centres (4
@@ -192,7 +195,6 @@ _IMAGE_OF = {key: 3 * int(key[0]) + int(key[1]) - 4 for key in EPIPOLE_KEYS}
 _SVD_TOL_LIST = (RANK_TOL, RANK_TOL, RANK_TOL, COLLINEAR_TOL)
 # _three_views_small joins the centres only in collinear triples, which needs COINCIDENT_TOL
 # <= COLLINEAR_TOL (see there; a test holds it).
-_TINY = float(np.finfo(np.float64).smallest_subnormal)
 
 
 def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) -> ThreeViews:
@@ -223,7 +225,7 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
     E = C.reshape((m, 1, 3, 4)) @ P.mT                                  # [m, a, b]: P_a C_b
     out = np.concatenate([TF.reshape((m, 108)), E.reshape((m, 27)), C.reshape((m, 12))],
                          axis=1)
-    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), _TINY))
+    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _STARTS, axis=1), SMALLEST_SUBNORMAL))
     out = out.take(_KEEP, axis=1) / size.take(_ITEM_OF, axis=1)         # zero items stay zero
     Cu = out[:, _CENTRES_AT:]
     s = np.linalg.svd(np.concatenate([P, Cu.reshape((m, 1, 3, 4))], axis=1),
@@ -255,9 +257,7 @@ def _three_views_small(raw: Array, view: int, conditioned: Array | None = None) 
                    else np.array(cond, dtype=np.float64).reshape(batch + (3,))))
 
 
-_F_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_KEYS)
 _E_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in EPIPOLE_KEYS)
-_CENTRE_PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
 # c0 = det(Cu Cu^T) of three unit centres above this makes them certainly not collinear
@@ -311,7 +311,7 @@ def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
     w = [row_minors(Pj, 4 * u, Pk, 4 * v) for u in range(3) for v in range(3)]
     T = [det4(mi[n], w[uv]) for n in range(3) for uv in range(9)]          # eq. 22
     # F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15, fundamental_from_cameras)
-    F = [[det4(m[a][y], m[b][x]) for x in range(3) for y in range(3)] for a, b in _F_CAMERAS]
+    F = [[det4(m[a][y], m[b][x]) for x in range(3) for y in range(3)] for a, b in _PAIR_CAMERAS]
     E = [image_of_flat(P[a], C[b]) for a, b in _E_CAMERAS]                 # e_ab = P_a C_b
     coincident = ([math.hypot(*row_minors(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
                    for a, b in _CENTRE_PAIRS] if collinear else [False, False, False])

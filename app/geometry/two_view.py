@@ -69,7 +69,7 @@ _UNIT_OF = np.array([0] * 9 + [1] * 3 + [2] * 3)
 # Theta of each camera, then its first three coordinates, in the flat camera pair (24,).
 _THETA = np.array([12 * c + 8 + x for c in range(2) for x in range(4)]
                   + [12 * c + 8 + x for c in range(2) for x in range(3)])
-_TINY = float(np.finfo(np.float64).smallest_subnormal)
+SMALLEST_SUBNORMAL = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
 
@@ -98,7 +98,7 @@ def camera_pairs(raw: Array, name: str = "cameras",
     e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
     out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,
                           minors_at(C, _CENTRE_JOIN), flat.take(_THETA, axis=1)], axis=1)
-    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), _TINY))
+    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), SMALLEST_SUBNORMAL))
     unit_out = out[:, :15] / size.take(_UNIT_OF, axis=1)               # zero items stay zero
     # the tests on the sizes, in plain Python (the same IEEE products and comparisons)
     sizes = size.tolist()
@@ -173,7 +173,7 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 # (``_singular``) but where np.linalg.svd's might differ. Equal to camera_pairs to rounding
 # (tests/geometry/test_two_view_scalar.py).
 
-PAIR_OFFSETS = ((4, 8), (8, 0), (0, 4))     # PAIRS as offsets of rows in a flat camera
+PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets in a flat camera
 
 
 def row_minors(p: list[float], i: int, q: list[float], j: int) -> tuple[float, ...]:
