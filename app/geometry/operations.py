@@ -204,7 +204,7 @@ def _triple_diagnostics(v: ThreeViews, *, refuse_coincident: bool) -> Diagnostic
                 f"the optical centres of the pair {pair} coincide: the general viewpoint "
                 "assumption of section 5.1 fails and the epipoles of that pair are undefined",
                 code="coincident_centres", field="cameras")
-    if bool(v.collinear) if single else np.asarray(v.collinear).any():
+    if some(v.collinear):
         d.degenerate("collinear_centres", "the three optical centres are collinear: the tensor "
                      "is still trifocal, but there is no trifocal plane and epipolar transfer "
                      "always fails")
@@ -296,14 +296,12 @@ class TransferResult:
 
 def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
     size = t.conditioning.size
-    if 0 < size <= SCALAR_LINES:   # a request's few items: two lists, no reductions
+    if 0 < size <= SCALAR_LINES:   # a request's few items: a list, no reduction
         smallest = min(t.conditioning.reshape(-1).tolist())
-        named = any(t.codes.reshape(-1).tolist())
     else:
         smallest = float(np.minimum.reduce(t.conditioning, axis=None)) if size else 1.0
-        named = bool(np.logical_or.reduce(t.codes, axis=None))
     d = Diagnostics(condition={"min_relative_size": smallest}, warnings=list(t.warnings))
-    if not named:                  # the usual case: nothing to name
+    if not some(t.codes):          # the usual case: nothing to name
         return d
     codes = t.degeneracies()
     for code in sorted({c for c in codes if c is not None}):
