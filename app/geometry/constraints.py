@@ -397,12 +397,10 @@ def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = 
     thm = check.theorem4 if number == 4 else check.theorem5
     failing = [(f, float(check.max[f][index])) for f in _THEOREM_FAMILIES[number]
                if not bool(check.satisfied[f][index])]
-    slices = tuple(np.asarray(check.slice_rank_two[index]).tolist())
-    lines = tuple(np.asarray(check.null_lines_rank_two[index]).tolist())
-    satisfied = bool(thm.satisfied[index])
-    if failing:
-        return _detail(number, check.tolerance, failing, list(slices), list(lines), satisfied)
-    return _detail_holding(number, check.tolerance, slices, lines, satisfied)
+    return _words(number, check.tolerance, failing,
+                  np.asarray(check.slice_rank_two[index]).tolist(),
+                  np.asarray(check.null_lines_rank_two[index]).tolist(),
+                  bool(thm.satisfied[index]))
 
 
 def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, bool, str]:
@@ -413,17 +411,22 @@ def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, boo
     satisfied = bool(thm.satisfied)
     failing = [(f, float(check.max[f])) for f in _THEOREM_FAMILIES[number]
                if not check.satisfied[f]]
-    slices = tuple(check.slice_rank_two.tolist())
-    lines = tuple(check.null_lines_rank_two.tolist())
-    detail = (_detail(number, check.tolerance, failing, list(slices), list(lines), satisfied)
-              if failing else _detail_holding(number, check.tolerance, slices, lines, satisfied))
+    detail = _words(number, check.tolerance, failing, check.slice_rank_two.tolist(),
+                    check.null_lines_rank_two.tolist(), satisfied)
     return satisfied, bool(thm.hypotheses_hold), bool(thm.certified), detail
+
+
+def _words(number: int, tolerance: float, failing: list[tuple[str, float]],
+           slices: list[bool], lines: list[bool], satisfied: bool) -> str:
+    """``_detail``, cached when no family fails (a few strings, the same for most tensors)."""
+    if failing:
+        return _detail(number, tolerance, failing, slices, lines, satisfied)
+    return _detail_holding(number, tolerance, tuple(slices), tuple(lines), satisfied)
 
 
 @functools.lru_cache(maxsize=64)
 def _detail_holding(number: int, tolerance: float, slices: tuple[bool, ...],
                     lines: tuple[bool, ...], satisfied: bool) -> str:
-    """_detail when no family fails: a few strings, the same for most tensors."""
     return _detail(number, tolerance, [], list(slices), list(lines), satisfied)
 
 
@@ -441,9 +444,5 @@ def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
     out = []
     for i, sat in enumerate(satisfied):
         failing = [(f, mx[f][i]) for f in families if not ok[f][i]]
-        if failing:
-            out.append(_detail(number, check.tolerance, failing, slices[i], lines[i], sat))
-        else:
-            out.append(_detail_holding(number, check.tolerance, tuple(slices[i]),
-                                       tuple(lines[i]), sat))
+        out.append(_words(number, check.tolerance, failing, slices[i], lines[i], sat))
     return out
