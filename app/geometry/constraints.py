@@ -152,7 +152,10 @@ def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Arr
     read every determinant off one gather (``_small_residuals``), large ones go block by
     block (``_fast_residuals``)."""
     nl = null_lines(T) if nl is None else nl
-    return _residuals(np.asarray(T, dtype=np.float64), nl)[0]
+    T = np.asarray(T, dtype=np.float64)
+    if math.prod(T.shape[:-3]) >= _k.SMALL:      # without the maxima and rank-2 tests
+        return _fast_residuals(T, nl, summary=False)[0]
+    return _small_residuals(T, nl)[0]
 
 
 @dataclass(frozen=True)
@@ -310,11 +313,12 @@ _OFFSETS = np.cumsum([0] + [FAMILY_SIZES[f] for f in FAMILIES])
 _FAMILY_SLICES = [(f, int(_OFFSETS[i]), int(_OFFSETS[i + 1])) for i, f in enumerate(FAMILIES)]
 
 
-def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
-                                                        Array]:
+def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
+                    ) -> tuple[dict[str, Array], dict[str, Array], Array]:
     """constraint_residuals, their maxima and the null lines' rank-2 test, block by block
     in the component-major layout (``_kernels``), in the same pass as the null lines when
-    they are still to be computed; equal to the trailing-axis code to rounding."""
+    they are still to be computed; equal to the trailing-axis code to rounding. Without
+    ``summary`` only the residuals are computed (the maxima and the test come back empty)."""
     batch = T.shape[:-3]
     m = math.prod(batch)
     # component-major results: the families are views of R's rows, transposed
@@ -330,6 +334,8 @@ def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str
         out[3] = _k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2])
         out[4] = _k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2])
         np.abs(out, out=out)
+        if not summary:
+            return
         for i in range(len(FAMILIES)):
             np.max(out[_OFFSETS[i]:_OFFSETS[i + 1]], axis=0, out=MX[i, start:stop])
         for side, lines in enumerate((Lb, Rb)):
@@ -348,16 +354,19 @@ def _fast_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str
         snl = _null_lines_svd(sub)
         epi = np.abs(epipolar_residuals(sub, snl))
         R[_OFFSETS[1]:_OFFSETS[2], redo] = epi.T
-        MX[1, redo] = np.max(epi, axis=-1)
-        two[:, redo] = (_ratios(snl) > HYPOTHESIS_TOL).T
-        unsure[redo] = False
+        if summary:
+            MX[1, redo] = np.max(epi, axis=-1)
+            two[:, redo] = (_ratios(snl) > HYPOTHESIS_TOL).T
+            unsure[redo] = False
+    residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))
+                 for i, f in enumerate(FAMILIES)}
+    if not summary:
+        return residuals, {}, two
     sure = np.flatnonzero(unsure)
     if sure.size:
         left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
         s = np.linalg.svd(np.stack([left[sure], right[sure]], axis=-3), compute_uv=False)
         two[:, sure] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > HYPOTHESIS_TOL).T
-    residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))
-                 for i, f in enumerate(FAMILIES)}
     mxd = {f: MX[i].reshape(batch) for i, f in enumerate(FAMILIES)}
     return residuals, mxd, two.T.reshape(batch + (2,))
 
