@@ -38,11 +38,13 @@ import numpy as np
 
 from ._arrays import Array
 
-# Items per block. Larger blocks mean fewer numpy calls per item; the tables of the degree-six
-# residuals (54 numbers per item each) are built TABLE_BLOCK items at a time, to stay in a
-# 2 MB L2 cache.
-CHUNK = 8192
-TABLE_BLOCK = 1024
+# Items per block. Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
+# temporaries in the 2 MB L2 cache: against 8192, 2048 made the 42 constraints about 10%
+# faster and the construction about 20% at N = 100,000 (in-process A/B, calls alternating).
+# The tables of the degree-six residuals (54 numbers per item each) are built TABLE_BLOCK
+# items at a time.
+CHUNK = 2048
+TABLE_BLOCK = 2048
 # Batches of fewer items than this keep the trailing-axis code.
 SMALL = 24
 
@@ -441,8 +443,8 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
     family the columns of U[u] = T[:, u, :] (columns of cof(U[u])). The extended rank
     constraints, the coefficients of det(l1 T[0] + l2 T[1] + l3 T[2]), come from the
     multilinearity of det in the rows: the coefficient of l_a^2 l_b is sum_t det(T[a] with
-    row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of l0 l1 l2 sums
-    det[T[a][0]; T[b][1]; T[c][2]] over the permutations (a, b, c).
+    row t replaced by T[b][t]) = sum_t E_col[b, t, a, t], and that of l0 l1 l2 is
+    det(T[0] + T[1] + T[2]) less the other nine (their sum at l = (1, 1, 1)).
     """
     b = X.shape[3]
     res: Array = np.empty((40, b)) if out is None else out
@@ -453,14 +455,11 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
         _tables_block(X[..., sl], cofS[..., sl], cof_pairs[..., sl], res[:, sl], work)
     np.einsum("njb,njb->nb", X[:, 0], cofS[:3, 0], out=res[0:3])     # det T[n]
     res[30:33] = res[0:3]
-    # l0 l1 l2: sum over a of T[a][0] . (T[b][1] x T[c][2] + T[c][1] x T[b][2]), (b, c) the
-    # other two slices; the rows T[n][r] are X[n, r] (3, B)
-    total = np.zeros(X.shape[3:])
-    for a, b_, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        w = cross0(X[b_, 1], X[c, 2])
-        w += cross0(X[c, 1], X[b_, 2])
-        total += dot0(X[a, 0], w)
-    res[39] = total
+    # l0 l1 l2: det(T[0] + T[1] + T[2]) is the sum of all ten coefficients (l = (1, 1, 1)),
+    # so this one is that determinant less the other nine (rounding: a few eps |T|^3)
+    S = X[0] + X[1]
+    S += X[2]
+    np.subtract(det0(S[0], S[1], S[2]), np.add.reduce(res[30:39], axis=0), out=res[39])
     return res
 
 
