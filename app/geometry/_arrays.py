@@ -133,9 +133,29 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
         flat = a.reshape((-1, k))
         n2 = np.einsum("ij,ij->i", flat, flat)
         if bool(np.all((n2 > _DIRECT_MIN_SQUARE) & (n2 < 1e280))):   # False for NaN, inf
-            out: Array = (flat / np.sqrt(n2)[:, None]).reshape(a.shape)
-            return out
+            return _divide_rows(flat, np.sqrt(n2)).reshape(a.shape)
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
+
+
+# Rows of at least this many entries are divided _ROWS_STEP rows at a time by a repeated
+# divisor: numpy's broadcast of one divisor per row runs its inner loop over each row, which
+# for the 27 entries of a tensor took 1.6 times as long (the same quotients).
+_WIDE_ROWS = 16
+_ROWS_STEP = 4096
+
+
+def _divide_rows(flat: Array, s: Array) -> Array:
+    """flat[i] / s[i] for every row i of a 2D array."""
+    m, k = flat.shape
+    if k < _WIDE_ROWS:
+        out: Array = flat / s[:, None]
+        return out
+    out = np.empty_like(flat)
+    for start in range(0, m, _ROWS_STEP):
+        stop = min(start + _ROWS_STEP, m)
+        np.divide(flat[start:stop], np.repeat(s[start:stop], k).reshape(stop - start, k),
+                  out=out[start:stop])
+    return out
 
 
 def _direct_unit(a: Array, ncore: int) -> Array | None:
