@@ -249,3 +249,17 @@ def test_theorem_details_are_the_plain_formatting(rng):
                              [bool(x) for x in check.null_lines_rank_two[i]],
                              bool(thm.satisfied[i]))
             assert C.theorem_detail(check, number, (i,)) == want
+
+
+def test_large_batch_residuals_alone_equal_the_reference_and_the_check(rng):
+    # constraint_residuals over a large batch skips the maxima and rank-2 tests: its
+    # residuals must still be the SPEC formulas', special tensors (rank-1 slices, SVD
+    # fallbacks) included, and the same numbers as the full check's
+    T = np.concatenate([tensors(rng, (40,), noise) for noise in NOISES] + [special(rng)] * 5)
+    assert len(T) >= K.SMALL and null_lines(T).rank_one.any()
+    got, want = C.constraint_residuals(T), reference_residuals(T)
+    for f in C.FAMILIES:     # the block path's tolerance (the null lines: cofactors vs SVD)
+        np.testing.assert_allclose(got[f], want[f], rtol=1e-10, atol=1e-13, err_msg=f)
+    full = C.check_algebraic(T).residuals
+    for f in C.FAMILIES:
+        np.testing.assert_array_equal(got[f], full[f])

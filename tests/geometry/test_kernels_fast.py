@@ -107,3 +107,14 @@ def test_slice_flags_of_the_block_path_equal_the_svd(rng):
     np.testing.assert_array_equal(two, ref.singular[..., 1]
                                   > C.HYPOTHESIS_TOL * ref.singular[..., 0])
     np.testing.assert_array_equal(two.all(-1), np.all(np.array(two), axis=-1))
+
+
+@pytest.mark.parametrize("k", (3, 27))
+def test_divide_rows_is_the_broadcast_quotient_bit_for_bit(rng, k):
+    from app.geometry import _arrays as A
+    m = 2 * A._ROWS_STEP + 17                  # several steps and a short last one
+    flat = rng.normal(size=(m, k)) * np.exp(rng.normal(scale=20, size=(m, 1)))
+    s = np.sqrt(np.einsum("ij,ij->i", flat, flat))
+    got = A._divide_rows(flat, s)
+    np.testing.assert_array_equal(got, flat / s[:, None])
+    assert not np.shares_memory(got, flat)
