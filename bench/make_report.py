@@ -484,7 +484,32 @@ def npy_section(npy: dict[str, Any] | None) -> str:
                       "server CPU ratio", "MB in JSON / npy", "MB out JSON / npy", "goal", ""],
                      rows))
     out += notes(npy)
+    bound = distance_bound(npy["rows"])
+    if bound:
+        out += ["", bound]
     return "\n".join(out)
+
+
+def distance_bound(rows: list[dict[str, Any]]) -> str | None:
+    """What the distance row's 5x would need, from the same N's two modes: with per-tensor
+    times J, N (JSON, npy, algebraic) and the distance's extra D in both formats, the ratio
+    is (J + D) / (N + D), at least 5 only for D <= (J - 5 N) / 4."""
+    by = {(r["n"], r["mode"]): r for r in rows}
+    for (n, mode), r in sorted(by.items()):
+        alg = by.get((n, "algebraic"))
+        if mode != "distance" or alg is None:
+            continue
+        j, q = 1e6 / alg["json_tensors_per_s"], 1e6 / alg["npy_tensors_per_s"]
+        d = 1e6 / r["npy_tensors_per_s"] - q
+        dj = 1e6 / r["json_tensors_per_s"] - j
+        most = (j - 5 * q) / 4
+        return (f"Bound (N = {n:,}, from the rows above): without the distance a tensor costs "
+                f"{f(j)} µs in JSON and {f(q)} µs in npy. The distance adds a time D of its own "
+                f"to both formats ({f(d)} µs per tensor in npy here, {f(dj)} in JSON), so "
+                f"(JSON + D) / (npy + D) ≥ 5 needs D ≤ (JSON − 5 npy) / 4 = {f(most)} µs, "
+                f"{f(d / most) if most > 0 else '–'}× less than it takes: no wire format "
+                "gives 5× while the optimiser's time dominates both.")
+    return None
 
 
 def scaling_section(s: dict[str, Any] | None) -> str:

@@ -361,7 +361,7 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
     residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))
                  for i, f in enumerate(FAMILIES)}
     if not summary:
-        return residuals, {}, two
+        return residuals, {}, np.zeros(batch + (0,), dtype=bool)
     sure = np.flatnonzero(unsure)
     if sure.size:
         left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))

@@ -1,0 +1,36 @@
+"""bench/make_report.py states what 5.3's distance row would need: with per-tensor times
+J (JSON) and Q (npy) of the algebraic check and D of the distance, (J + D) / (Q + D) >= 5
+only for D <= (J - 5 Q) / 4."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import make_report  # noqa: E402
+
+
+def _row(mode: str, json_us: float, npy_us: float) -> dict[str, object]:
+    return {"n": 10_000, "mode": mode, "json_tensors_per_s": 1e6 / json_us,
+            "npy_tensors_per_s": 1e6 / npy_us}
+
+
+def test_bound_is_the_largest_distance_time_that_gives_five():
+    # J = 30, Q = 4: D <= (30 - 20) / 4 = 2.5 us; the distance takes 34 - 4 = 30 us
+    text = make_report.distance_bound([_row("algebraic", 30.0, 4.0),
+                                       _row("distance", 55.0, 34.0)])
+    assert text is not None
+    assert "= 2.50 µs" in text and "(30.0 µs per tensor in npy" in text
+    assert "12.0× less" in text
+    # at D = 2.5 the ratio is exactly 5: the bound is tight
+    assert (30.0 + 2.5) / (4.0 + 2.5) == 5.0
+    assert re.search(r"here, 25\.0 in JSON", text)
+
+
+def test_no_bound_without_both_modes_at_one_n():
+    assert make_report.distance_bound([_row("distance", 55.0, 34.0)]) is None
+    assert make_report.distance_bound([_row("algebraic", 30.0, 4.0)]) is None
