@@ -322,12 +322,12 @@ def _q_tables(index: Callable[[int, int, int, int], int]) -> Array:
     return idx
 
 
-_QI = _q_tables(_pair_index)
-_QI36 = _q_tables(_pair_index36)
+_QI = tuple(tuple(int(i) for i in row) for row in _q_tables(_pair_index).T)
+_QI36 = tuple(tuple(int(i) for i in row) for row in _q_tables(_pair_index36).T)
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
 # det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
-_TRACE = np.array([[_pair_index(b, t, a, t) for a, b in _SQ] for t in range(3)])
+_TRACE = tuple(tuple(_pair_index(b, t, a, t) for t in range(3)) for a, b in _SQ)
 
 
 def _pairs(Wx: Array, axis: int) -> Array:
@@ -355,7 +355,7 @@ class _Tables:
     def __init__(self, size: int) -> None:
         self.E = np.empty((2, 3, 3, 3, size))
         self.E36 = np.empty((2, 3, 2, 3, size))
-        self.g = np.empty((4, 9, size))
+        self.tmp = np.empty(size)
         self.V = np.empty((5, 3, 3, size))
         self.W = np.empty((5, 5, 3, size))
         self.C = np.empty((3, 3, 3, size))
@@ -392,11 +392,16 @@ class _Tables:
         np.einsum("stcb,ksjtcb->ksjtb", V, self.W_pairs[..., :b], out=E)
         self._q(E.reshape((36, b)), _QI36, res, b)
 
-    def _q(self, E: Array, index: Array, res: Array, b: int) -> None:
-        g = np.take(E, index, axis=0, out=self.g[..., :b], mode="clip")   # (4, 9, b)
-        np.multiply(g[0], g[1], out=res)
-        np.multiply(g[2], g[3], out=g[2])
-        res -= g[2]
+    def _q(self, E: Array, index: tuple[tuple[int, int, int, int], ...], res: Array,
+           b: int) -> None:
+        """res[c] = E[i0] E[i1] - E[i2] E[i3] for the rows (i0, i1, i2, i3) = index[c]: row
+        by row, without gathering the four factors first (a copy of 36 rows that took
+        longer than the products)."""
+        tmp = self.tmp[:b]
+        for r, (i0, i1, i2, i3) in zip(res, index, strict=True):
+            np.multiply(E[i0], E[i1], out=r)
+            np.multiply(E[i2], E[i3], out=tmp)
+            r -= tmp
 
     def extend_W(self, b: int) -> None:
         """W[s', m] for s', m in 0..4 from its entries 0..2, cyclically."""
@@ -414,9 +419,9 @@ def _tables_block(X: Array, cofS: Array, cof_pairs: Array, res: Array, work: _Ta
     b = X.shape[3]
     V, W, C = work.V[..., :b], work.W[..., :b], work.C[..., :b]
     E = work.family(X, cof_pairs, res[21:30], b)
-    tr = np.take(E, _TRACE, axis=0, mode="clip")
-    np.add(tr[0], tr[1], out=res[33:39])
-    res[33:39] += tr[2]
+    for r, (i0, i1, i2) in zip(res[33:39], _TRACE, strict=True):
+        np.add(E[i0], E[i1], out=r)
+        r += E[i2]
     np.copyto(V[:3], X.transpose(0, 2, 1, 3))        # V[n, v, u] = T[n, u, v]
     V[3:] = V[:2]
     np.copyto(W[:3, :3], cofS[:3].transpose(0, 2, 1, 3))
