@@ -322,8 +322,16 @@ def _q_tables(index: Callable[[int, int, int, int], int]) -> Array:
     return idx
 
 
-_QI = tuple(tuple(int(i) for i in row) for row in _q_tables(_pair_index).T)
-_QI36 = tuple(tuple(int(i) for i in row) for row in _q_tables(_pair_index36).T)
+Rows4 = tuple[tuple[int, int, int, int], ...]
+
+
+def _q_rows(index: Callable[[int, int, int, int], int]) -> Rows4:
+    """``_q_tables`` as the four row indices of each residual."""
+    return tuple((int(a), int(b), int(c), int(d)) for a, b, c, d in _q_tables(index).T)
+
+
+_QI = _q_rows(_pair_index)
+_QI36 = _q_rows(_pair_index36)
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
 # det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
@@ -392,8 +400,7 @@ class _Tables:
         np.einsum("stcb,ksjtcb->ksjtb", V, self.W_pairs[..., :b], out=E)
         self._q(E.reshape((36, b)), _QI36, res, b)
 
-    def _q(self, E: Array, index: tuple[tuple[int, int, int, int], ...], res: Array,
-           b: int) -> None:
+    def _q(self, E: Array, index: Rows4, res: Array, b: int) -> None:
         """res[c] = E[i0] E[i1] - E[i2] E[i3] for the rows (i0, i1, i2, i3) = index[c]: row
         by row, without gathering the four factors first (a copy of 36 rows that took
         longer than the products)."""
