@@ -30,6 +30,7 @@ or with s2 / s1 below a separation (where the cofactors lose relative accuracy),
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -332,10 +333,21 @@ def _q_rows(index: Callable[[int, int, int, int], int]) -> Rows4:
 
 _QI = _q_rows(_pair_index)
 _QI36 = _q_rows(_pair_index36)
+# Table blocks of at least this many items take their products row by row (``_Tables._q``),
+# smaller ones from one gather: against the gather, row by row took 0.90x the time of the
+# 42 constraints at N = 10,000 and 1.09-1.13x at N = 30-100 (27 numpy calls for 4).
+ROW_WISE = 512
+
+
+@functools.cache
+def _gather_index(index: Rows4) -> Array:
+    """The rows of ``index`` as the (4, 9) array of a gather, slot first."""
+    return np.array(index, dtype=np.intp).T
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
 # det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
 _TRACE = tuple(tuple(_pair_index(b, t, a, t) for t in range(3)) for a, b in _SQ)
+_TRACE_T = np.array(_TRACE, dtype=np.intp).T                # (3, 6) for one gather
 
 
 def _pairs(Wx: Array, axis: int) -> Array:
@@ -401,9 +413,17 @@ class _Tables:
         self._q(E.reshape((36, b)), _QI36, res, b)
 
     def _q(self, E: Array, index: Rows4, res: Array, b: int) -> None:
-        """res[c] = E[i0] E[i1] - E[i2] E[i3] for the rows (i0, i1, i2, i3) = index[c]: row
-        by row, without gathering the four factors first (a copy of 36 rows that took
-        longer than the products)."""
+        """res[c] = E[i0] E[i1] - E[i2] E[i3] for the rows (i0, i1, i2, i3) = index[c].
+
+        Over blocks of at least ROW_WISE items row by row, without gathering the four factors
+        first (a copy of 36 rows that took longer than the products there); over fewer, where
+        the number of numpy calls matters more, from one gather."""
+        if b < ROW_WISE:
+            g = np.take(E, _gather_index(index), axis=0, mode="clip")     # (4, 9, b)
+            np.multiply(g[0], g[1], out=res)
+            np.multiply(g[2], g[3], out=g[2])
+            res -= g[2]
+            return
         tmp = self.tmp[:b]
         for r, (i0, i1, i2, i3) in zip(res, index, strict=True):
             np.multiply(E[i0], E[i1], out=r)
@@ -426,9 +446,14 @@ def _tables_block(X: Array, cofS: Array, cof_pairs: Array, res: Array, work: _Ta
     b = X.shape[3]
     V, W, C = work.V[..., :b], work.W[..., :b], work.C[..., :b]
     E = work.family(X, cof_pairs, res[21:30], b)
-    for r, (i0, i1, i2) in zip(res[33:39], _TRACE, strict=True):
-        np.add(E[i0], E[i1], out=r)
-        r += E[i2]
+    if b < ROW_WISE:
+        tr = np.take(E, _TRACE_T, axis=0, mode="clip")
+        np.add(tr[0], tr[1], out=res[33:39])
+        res[33:39] += tr[2]
+    else:
+        for r, (i0, i1, i2) in zip(res[33:39], _TRACE, strict=True):
+            np.add(E[i0], E[i1], out=r)
+            r += E[i2]
     np.copyto(V[:3], X.transpose(0, 2, 1, 3))        # V[n, v, u] = T[n, u, v]
     V[3:] = V[:2]
     np.copyto(W[:3, :3], cofS[:3].transpose(0, 2, 1, 3))
