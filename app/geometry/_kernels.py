@@ -201,13 +201,25 @@ class Nulls:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             # p = s1 s2 solves p^2 = |cof|_F^2 - s3^2 (|A|_F^2 - s3^2) with s3 = |det| / p;
             # from p = |cof|_F the relative error shrinks by about rho^2 per iteration
+            # in place: over a block each temporary is a pass through memory
             p = np.sqrt(cof2)
-            s3 = adet / p
-            p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
-            s3 = adet / p
+            s3 = np.divide(adet, p)
+            t = np.multiply(s3, s3)
+            q = np.subtract(frob2, t)
+            np.multiply(t, q, out=t)
+            np.subtract(cof2, t, out=t)
+            np.maximum(t, 0.0, out=t)
+            np.sqrt(t, out=p)
+            np.divide(adet, p, out=s3)
             # an upper bound of rho = s3 / s2 = s3 s1 / p (s1 <= |A|_F), within sqrt(2)
-            rho = s3 * np.sqrt(frob2 - s3 * s3) / p
-            ok = (frob2 > TINY) & (p > separation * frob2) & (rho <= RHO_MAX)
+            rho = np.multiply(s3, s3, out=t)
+            np.subtract(frob2, rho, out=rho)
+            np.sqrt(rho, out=rho)
+            rho *= s3
+            rho /= p
+            ok = np.greater(frob2, TINY)
+            ok &= np.greater(p, np.multiply(frob2, separation, out=q))
+            ok &= np.less_equal(rho, RHO_MAX)
             r = float(np.max(rho, where=ok, initial=0.0))
             n = 1
             while n < 1 + MAX_STEPS and r ** (2 * (n + 1)) > STEP_TARGET:
