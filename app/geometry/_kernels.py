@@ -355,6 +355,8 @@ ROW_WISE = 512
 def _gather_index(index: Rows4) -> Array:
     """The rows of ``index`` as the (4, 9) array of a gather, slot first."""
     return np.array(index, dtype=np.intp).T
+
+
 # E_col[b, t, a, t] summed over t is the coefficient of l_a^2 l_b (a != b) of
 # det(l1 T[0] + l2 T[1] + l3 T[2]), in the order of the extended rank residuals.
 _SQ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
@@ -505,7 +507,8 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
     np.einsum("njb,njb->nb", X[:, 0], cofS[:3, 0], out=res[0:3])     # det T[n]
     res[30:33] = res[0:3]
     # l0 l1 l2: det(T[0] + T[1] + T[2]) is the sum of all ten coefficients (l = (1, 1, 1)),
-    # so this one is that determinant less the other nine (rounding: a few eps |T|^3)
+    # so this one is that determinant less the other nine (its rounding error is of order
+    # eps |T[0] + T[1] + T[2]|^3, as the six mixed determinants' sum it replaces was of eps |T|^3)
     S = X[0] + X[1]
     S += X[2]
     np.subtract(det0(S[0], S[1], S[2]), np.add.reduce(res[30:39], axis=0), out=res[39])
