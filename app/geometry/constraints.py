@@ -152,10 +152,7 @@ def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Arr
     read every determinant off one gather (``_small_residuals``), large ones go block by
     block (``_fast_residuals``)."""
     nl = null_lines(T) if nl is None else nl
-    T = np.asarray(T, dtype=np.float64)
-    if math.prod(T.shape[:-3]) >= _k.SMALL:      # without the maxima and rank-2 tests
-        return _fast_residuals(T, nl, summary=False)[0]
-    return _small_residuals(T, nl)[0]
+    return _residuals(np.asarray(T, dtype=np.float64), nl, summary=False)[0]
 
 
 @dataclass(frozen=True)
@@ -205,11 +202,14 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                           theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
 
 
-def _residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array], Array]:
+def _residuals(T: Array, nl: NullLines, summary: bool = True
+               ) -> tuple[dict[str, Array], dict[str, Array], Array]:
     """The residuals by family, their maxima by family, and the null lines' rank-2 test
-    (..., 2): block by block over large batches, from one gather over small ones."""
+    (..., 2): block by block over large batches, from one gather over small ones. Without
+    ``summary`` the large batches skip the maxima and the test (``_fast_residuals``); the
+    gather gives them at no extra cost."""
     if math.prod(T.shape[:-3]) >= _k.SMALL:
-        return _fast_residuals(T, nl)
+        return _fast_residuals(T, nl, summary)
     return _small_residuals(T, nl)
 
 
