@@ -31,6 +31,18 @@ def _unit(x: float, y: float, z: float) -> Vec:
     return [x, y, z]
 
 
+def _right_step(c: Vec, u: Vec) -> Vec:
+    """The half step v = cof^T u / |.| (c: cof row-major)."""
+    return _unit(c[0] * u[0] + c[3] * u[1] + c[6] * u[2], c[1] * u[0] + c[4] * u[1] + c[7] * u[2],
+                 c[2] * u[0] + c[5] * u[1] + c[8] * u[2])
+
+
+def _left_step(c: Vec, v: Vec) -> Vec:
+    """The half step u = cof v / |.|."""
+    return _unit(c[0] * v[0] + c[1] * v[1] + c[2] * v[2], c[3] * v[0] + c[4] * v[1] + c[5] * v[2],
+                 c[6] * v[0] + c[7] * v[1] + c[8] * v[2])
+
+
 def null_vectors(A: Vec, separation: float = SEPARATION) -> tuple[Vec, Vec] | None:
     """(u3, v3), the unit left and right null vectors of the 3x3 matrix A (row-major, nine
     floats, of norm at most about 1 as the kernels' are: a slice of a unit tensor, three unit
@@ -75,19 +87,16 @@ def null_vectors(A: Vec, separation: float = SEPARATION) -> tuple[Vec, Vec] | No
         u = [c1, c4, c7]
     else:
         u = [c0, c3, c6]
-    v = _unit(c0 * u[0] + c3 * u[1] + c6 * u[2], c1 * u[0] + c4 * u[1] + c7 * u[2],
-              c2 * u[0] + c5 * u[1] + c8 * u[2])
-    u = _unit(c0 * v[0] + c1 * v[1] + c2 * v[2], c3 * v[0] + c4 * v[1] + c5 * v[2],
-              c6 * v[0] + c7 * v[1] + c8 * v[2])
+    c = [c0, c1, c2, c3, c4, c5, c6, c7, c8]
+    v = _right_step(c, u)
+    u = _left_step(c, v)
     if rho > 0 and _SQRT3 * rho * rho > STEP_TARGET:
         need = math.ceil(math.log(STEP_TARGET / _SQRT3) / math.log(rho))
         for step in range(2, min(need, MAX_STEPS)):
             if step % 2:
-                u = _unit(c0 * v[0] + c1 * v[1] + c2 * v[2], c3 * v[0] + c4 * v[1] + c5 * v[2],
-                          c6 * v[0] + c7 * v[1] + c8 * v[2])
+                u = _left_step(c, v)
             else:
-                v = _unit(c0 * u[0] + c3 * u[1] + c6 * u[2], c1 * u[0] + c4 * u[1] + c7 * u[2],
-                          c2 * u[0] + c5 * u[1] + c8 * u[2])
+                v = _right_step(c, u)
     return u, v
 
 
