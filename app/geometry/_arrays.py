@@ -249,9 +249,8 @@ def unit_tensor_of_floats(x: Any) -> Array | None:
     anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
     squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
     then raises. Inside the server each numpy call on a tiny array costs 2-3x its
-    micro-benchmark time
-    (bench/inflation_bench.py). The norm is math.fsum's, correctly rounded, so the result may
-    differ from numpy's pairwise sum in the last bit."""
+    micro-benchmark time (bench/inflation_bench.py). The norm is math.fsum's, correctly
+    rounded, so the result may differ from numpy's pairwise sum in the last bit."""
     flat = unit_floats_of_tensor(x)
     if flat is None:
         return None
