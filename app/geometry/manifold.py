@@ -37,6 +37,7 @@ takes two iterations.
 from __future__ import annotations
 
 import math
+import operator
 import time
 from dataclasses import dataclass
 
@@ -76,12 +77,6 @@ _EYE = np.eye(3)
 _EYE6 = np.eye(6)
 _BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))                           # the a and b blocks
 _GAUSS_NEWTON = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.ones((3, 3)))
-_EYE34 = np.eye(3, 4)
-# S_n of ``_moments`` for one tensor as one scatter: entry (u, v) of T[n] (source u * 3 + v)
-# goes to (u, 3 + v) and to (3 + v, u) of the 6x6 matrix (flat index).
-_S_SRC = np.array([u * 3 + v for u in range(3) for v in range(3)] * 2, dtype=np.intp)
-_S_DST = np.array([u * 6 + 3 + v for u in range(3) for v in range(3)]
-                  + [(3 + v) * 6 + u for u in range(3) for v in range(3)], dtype=np.intp)
 
 
 @dataclass(frozen=True)
@@ -276,77 +271,213 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
 # --- one tensor ---------------------------------------------------------------------------
 #
 # A request checks one tensor, and over one tensor each numpy call costs more than its
-# arithmetic: the loop below is ``_levenberg_marquardt`` for K = 1 with the masks, gathers and
-# per-item bookkeeping replaced by Python floats and branches, (6,) and (4, 6) arrays in place
-# of (K, 6) and (K, 4, 6), and matmul in place of einsum. It takes the same steps (a test
-# compares it with the batched loop on every kind of tensor).
+# arithmetic (inside the server several times more: its caches are the HTTP stack's). The
+# loop below is ``_levenberg_marquardt`` for K = 1 on Python floats: the same quantities
+# (A, B, Z_n = (T_n b, T_n^T a), c_n, the Newton and Gauss-Newton matrices) written out for
+# 3-vectors and 3x3 blocks, the masks and gathers replaced by branches, and each step's 6x6
+# system P (M + D) P + XX solved in the 4-dimensional tangent space it acts on (``_StepOne``).
+# It takes the same steps (a test compares it with the batched loop on every kind of tensor).
 
-def _moments_one(T: Array) -> tuple[Array, Array]:
-    """NS (4, 6, 6) of ``_moments`` for one tensor T (3, 3, 3), and its (4, 36) view; N from
-    ``sum_n S_n S_n = blockdiag(A, B)``."""
-    flat = np.zeros((4, 36))
-    flat[1:, _S_DST] = T.reshape(3, 9)[:, _S_SRC]
-    NS = flat.reshape(4, 6, 6)
-    S = NS[1:]
-    NS[0] = -np.add.reduce(S @ S)
-    return NS, flat
+_Vec = list[float]
+_Mat = list[list[float]]
 
 
-def _at_one(NS: Array, x: Array) -> tuple[Array, Array, Array, Array]:
-    """``_at`` for one tensor, W (4, 6) and cc (4,), with XX = blockdiag(a a^T, b b^T) and
-    the tangent projector P = I - XX (6, 6) at x."""
-    W: Array = NS @ x
-    cc: Array = W[:, :3] @ x[:3]
-    cc[0] = 1.0
-    XX: Array = np.multiply.outer(x, x) * _BLOCKS
-    return W, cc, XX, _EYE6 - XX
+def _dot3(x: _Vec, y: _Vec) -> float:
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 
 
-def _residual_one(T: Array, P: Array) -> Array:
-    """``residual`` for one tensor from the projector P at x: Q_a T[n] Q_b, (3, 3, 3)."""
-    out: Array = P[:3, :3] @ T @ P[3:, 3:]
+class _TensorOne:
+    """One tensor as Python floats: t (27, [n][u][v]), its rows T_n[u] and columns
+    T_n[:, v] as 9 triples each (index 3 n + u, 3 n + v), and A = sum_n T_n T_n^T,
+    B = sum_n T_n^T T_n as 3x3 lists."""
+
+    __slots__ = ("A", "B", "cols", "rows", "t")
+
+    def __init__(self, T: Array) -> None:
+        t: _Vec = T.reshape(27).tolist()
+        self.t = t
+        self.rows = [(t[k], t[k + 1], t[k + 2]) for k in range(0, 27, 3)]
+        self.cols = [(t[k], t[k + 3], t[k + 6]) for k in (0, 1, 2, 9, 10, 11, 18, 19, 20)]
+        # A[u][w] sums T[n][u][v] T[n][w][v] over (n, v), B[v][w] T[n][u][v] T[n][u][w]
+        # over (n, u): dot products of 9-vectors
+        au = [t[3 * u:3 * u + 3] + t[9 + 3 * u:12 + 3 * u] + t[18 + 3 * u:21 + 3 * u]
+              for u in range(3)]
+        bv = [t[v::3] for v in range(3)]
+        self.A = _gram(au)
+        self.B = _gram(bv)
+
+
+def _gram(v: list[_Vec]) -> _Mat:
+    """The 3x3 matrix of dot products of three vectors."""
+    d01 = sum(map(operator.mul, v[0], v[1]))
+    d02 = sum(map(operator.mul, v[0], v[2]))
+    d12 = sum(map(operator.mul, v[1], v[2]))
+    return [[sum(map(operator.mul, v[0], v[0])), d01, d02],
+            [d01, sum(map(operator.mul, v[1], v[1])), d12],
+            [d02, d12, sum(map(operator.mul, v[2], v[2]))]]
+
+
+class _PointOne:
+    """The state of the one-tensor loop at x = (a, b): tb[3 n + u] = (T_n b)[u],
+    ta[3 n + v] = (T_n^T a)[v], c[n] = a . T_n b, and half the gradient
+    g6 = N x + sum_n c_n Z_n, by sphere."""
+
+    __slots__ = ("a", "b", "c", "g6a", "g6b", "ta", "tb")
+
+    def __init__(self, ten: _TensorOne, x: _Vec) -> None:
+        a0, a1, a2, b0, b1, b2 = x
+        tb = [r0 * b0 + r1 * b1 + r2 * b2 for r0, r1, r2 in ten.rows]
+        ta = [a0 * r0 + a1 * r1 + a2 * r2 for r0, r1, r2 in ten.cols]
+        c0 = a0 * tb[0] + a1 * tb[1] + a2 * tb[2]
+        c1 = a0 * tb[3] + a1 * tb[4] + a2 * tb[5]
+        c2 = a0 * tb[6] + a1 * tb[7] + a2 * tb[8]
+        (A00, A01, A02), (A10, A11, A12), (A20, A21, A22) = ten.A
+        (B00, B01, B02), (B10, B11, B12), (B20, B21, B22) = ten.B
+        self.g6a = [c0 * tb[0] + c1 * tb[3] + c2 * tb[6] - (A00 * a0 + A01 * a1 + A02 * a2),
+                    c0 * tb[1] + c1 * tb[4] + c2 * tb[7] - (A10 * a0 + A11 * a1 + A12 * a2),
+                    c0 * tb[2] + c1 * tb[5] + c2 * tb[8] - (A20 * a0 + A21 * a1 + A22 * a2)]
+        self.g6b = [c0 * ta[0] + c1 * ta[3] + c2 * ta[6] - (B00 * b0 + B01 * b1 + B02 * b2),
+                    c0 * ta[1] + c1 * ta[4] + c2 * ta[7] - (B10 * b0 + B11 * b1 + B12 * b2),
+                    c0 * ta[2] + c1 * ta[5] + c2 * ta[8] - (B20 * b0 + B21 * b1 + B22 * b2)]
+        self.a, self.b, self.tb, self.ta, self.c = [a0, a1, a2], [b0, b1, b2], tb, ta, [c0, c1, c2]
+
+    def residual(self, t: _Vec) -> _Vec:
+        """``_residual_at``: Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T, flat."""
+        a0, a1, a2 = self.a
+        b0, b1, b2 = self.b
+        ta, tb = self.ta, self.tb
+        out: _Vec = []
+        for n in range(3):
+            cn, k = self.c[n], 3 * n
+            w0, w1, w2 = ta[k] - cn * b0, ta[k + 1] - cn * b1, ta[k + 2] - cn * b2
+            q0, q1, q2 = tb[k], tb[k + 1], tb[k + 2]
+            i = 9 * n
+            out += [t[i] - a0 * w0 - q0 * b0, t[i + 1] - a0 * w1 - q0 * b1,
+                    t[i + 2] - a0 * w2 - q0 * b2, t[i + 3] - a1 * w0 - q1 * b0,
+                    t[i + 4] - a1 * w1 - q1 * b1, t[i + 5] - a1 * w2 - q1 * b2,
+                    t[i + 6] - a2 * w0 - q2 * b0, t[i + 7] - a2 * w1 - q2 * b1,
+                    t[i + 8] - a2 * w2 - q2 * b2]
+        return out
+
+    def gradient(self) -> _Vec:
+        """g = P g6, the tangent part of half the gradient."""
+        a, b, ga, gb = self.a, self.b, self.g6a, self.g6b
+        pa, pb = _dot3(a, ga), _dot3(b, gb)
+        return [ga[0] - a[0] * pa, ga[1] - a[1] * pa, ga[2] - a[2] * pa,
+                gb[0] - b[0] * pb, gb[1] - b[1] * pb, gb[2] - b[2] * pb]
+
+    def cameras(self) -> list[_Mat]:
+        """``_cameras_one``: P1 = [I|0], P2 = [T_n b | a], P3 = [-Q_b T_n^T a | b]."""
+        a, b, tb, ta, c = self.a, self.b, self.tb, self.ta, self.c
+        return [[[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
+                [[tb[u], tb[3 + u], tb[6 + u], a[u]] for u in range(3)],
+                [[b[v] * c[0] - ta[v], b[v] * c[1] - ta[3 + v], b[v] * c[2] - ta[6 + v], b[v]]
+                 for v in range(3)]]
+
+
+def _sum_squares_floats(r: _Vec) -> float:
+    out: float = sum(map(operator.mul, r, r))
     return out
 
 
-def _sum_squares_one(R: Array) -> float:
-    r = R.reshape(27)
-    return float(r @ r)
+def _tangent_basis(x: _Vec) -> tuple[_Vec, _Vec]:
+    """Two unit vectors p, q with (x, p, q) orthonormal, for unit x: p = unit(x x e_k) for
+    the axis e_k of x's smallest entry (|x x e_k|^2 = 1 - x_k^2 >= 2/3), q = x x p."""
+    x0, x1, x2 = x
+    ax0, ax1, ax2 = abs(x0), abs(x1), abs(x2)
+    if ax0 <= ax1 and ax0 <= ax2:
+        p0, p1, p2 = 0.0, x2, -x1
+    elif ax1 <= ax2:
+        p0, p1, p2 = -x2, 0.0, x0
+    else:
+        p0, p1, p2 = x1, -x0, 0.0
+    n = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    p0, p1, p2 = p0 / n, p1 / n, p2 / n
+    return [p0, p1, p2], [x1 * p2 - x2 * p1, x2 * p0 - x0 * p2, x0 * p1 - x1 * p0]
 
 
-def _retract_one(x: Array, d: list[float]) -> Array:
-    """``_retract`` of one x by the step d, on Python floats."""
-    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x.tolist(), d, strict=True))
-    na = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
-    nb = math.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
-    return np.array([y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb])
+def _form(X: _Mat, u: _Vec, v: _Vec) -> float:
+    """u^T X v for 3x3 X."""
+    return (u[0] * (X[0][0] * v[0] + X[0][1] * v[1] + X[0][2] * v[2])
+            + u[1] * (X[1][0] * v[0] + X[1][1] * v[1] + X[1][2] * v[2])
+            + u[2] * (X[2][0] * v[0] + X[2][1] * v[1] + X[2][2] * v[2]))
 
 
-def _step_one(factors: _LU, g: Array) -> tuple[list[float], float, float]:
-    """The step d = -A^-1 g from A's factors, |d|^2 and g . d, on Python floats."""
-    gl = g.tolist()
-    d = [-v for v in _lu_solve_one(factors, gl)]
-    return (d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + d[3] * d[3] + d[4] * d[4] + d[5] * d[5],
-            sum([u * v for u, v in zip(gl, d, strict=True)]))
+class _StepOne:
+    """The 4x4 matrix of a step in the tangent space at x, H = E^T (M + diag(s + damp)) E,
+    for E = blockdiag([p q], [r s]) orthonormal tangent bases at a and at b, and its LU
+    factors. Since P = E E^T, (P (M + D) P + XX)^-1 = E H^-1 E^T + XX: the 6x6 system of
+    ``_levenberg_marquardt`` solved in the four dimensions it acts on."""
 
+    __slots__ = ("a", "b", "factors", "p", "q", "r", "s")
 
-def _negligible_one(step2: float, pred: float, f: float) -> bool:
-    return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
+    def __init__(self, pt: _PointOne, ten: _TensorOne, newton: bool, diag_a: float,
+                 diag_b: float) -> None:
+        a, b = pt.a, pt.b
+        p, q = _tangent_basis(a)
+        r, s = _tangent_basis(b)
+        tb, ta = pt.tb, pt.ta
+        # the tangent coordinates of the Z_n = (T_n b, T_n^T a)
+        zp = [p[0] * tb[k] + p[1] * tb[k + 1] + p[2] * tb[k + 2] for k in (0, 3, 6)]
+        zq = [q[0] * tb[k] + q[1] * tb[k + 1] + q[2] * tb[k + 2] for k in (0, 3, 6)]
+        zr = [r[0] * ta[k] + r[1] * ta[k + 1] + r[2] * ta[k + 2] for k in (0, 3, 6)]
+        zs = [s[0] * ta[k] + s[1] * ta[k + 1] + s[2] * ta[k + 2] for k in (0, 3, 6)]
+        dot = _dot3
+        A, B = ten.A, ten.B
+        # sum_n Z_n Z_n^T, and N = -blockdiag(A, B), in the basis
+        zpp, zpq, zqq = dot(zp, zp), dot(zp, zq), dot(zq, zq)
+        zrr, zrs, zss = dot(zr, zr), dot(zr, zs), dot(zs, zs)
+        zpr, zps, zqr, zqs = dot(zp, zr), dot(zp, zs), dot(zq, zr), dot(zq, zs)
+        app, apq, aqq = _form(A, p, p), _form(A, p, q), _form(A, q, q)
+        brr, brs, bss = _form(B, r, r), _form(B, r, s), _form(B, s, s)
+        if newton:      # N + sum_n (Z_n Z_n^T + c_n S_n), S_n's block C = sum_n c_n T_n
+            c0, c1, c2 = pt.c
+            rows = ten.rows
+            C = [[c0 * x + c1 * y + c2 * z for x, y, z in zip(*r3, strict=True)]
+                 for r3 in zip(rows[0:3], rows[3:6], rows[6:9], strict=True)]
+            haa = [zpp - app, zpq - apq, zqq - aqq]
+            hbb = [zrr - brr, zrs - brs, zss - bss]
+            hab = [zpr + _form(C, p, r), zps + _form(C, p, s), zqr + _form(C, q, r),
+                   zqs + _form(C, q, s)]
+        else:           # N + sum_n Z_n Z_n^T with its diagonal blocks negated
+            haa = [app - zpp, apq - zpq, aqq - zqq]
+            hbb = [brr - zrr, brs - zrs, bss - zss]
+            hab = [zpr, zps, zqr, zqs]
+        H = [[haa[0] + diag_a, haa[1], hab[0], hab[1]],
+             [haa[1], haa[2] + diag_a, hab[2], hab[3]],
+             [hab[0], hab[2], hbb[0] + diag_b, hbb[1]],
+             [hab[1], hab[3], hbb[1], hbb[2] + diag_b]]
+        self.factors = _lu_one(H)
+        self.a, self.b, self.p, self.q, self.r, self.s = a, b, p, q, r, s
+
+    def solve(self, g: _Vec) -> tuple[_Vec, float, float]:
+        """d = -(E H^-1 E^T + XX) g (XX g = 0 for g tangent at this x), |d|^2 and g . d."""
+        a, b, p, q, r, s = self.a, self.b, self.p, self.q, self.r, self.s
+        ga, gb = g[:3], g[3:]
+        y0, y1, y2, y3 = _lu_solve_one(self.factors, [_dot3(p, ga), _dot3(q, ga),
+                                                      _dot3(r, gb), _dot3(s, gb)])
+        ka, kb = _dot3(a, ga), _dot3(b, gb)
+        d = [-(y0 * p[i] + y1 * q[i] + ka * a[i]) for i in range(3)]
+        d += [-(y2 * r[i] + y3 * s[i] + kb * b[i]) for i in range(3)]
+        return (d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + d[3] * d[3] + d[4] * d[4]
+                + d[5] * d[5], sum(map(operator.mul, g, d)))
 
 
 _LU = tuple[list[list[float]], list[int]]
 
 
 def _lu_one(A: list[list[float]]) -> _LU:
-    """The LU factors of a 6x6 matrix by Gaussian elimination with partial pivoting (what
-    LAPACK's getrf does for so small a matrix): the rows in pivot order with the multipliers
-    below the diagonal, and that order. On Python floats: inside the server a cold LAPACK
-    call costs a request several times its arithmetic. Raises LinAlgError on a zero pivot,
-    as np.linalg.inv and solve do."""
+    """The LU factors of a small square matrix by Gaussian elimination with partial pivoting
+    (what LAPACK's getrf does for so small a matrix; the first of equal pivots): the rows in
+    pivot order with the multipliers below the diagonal, and that order. On Python floats:
+    inside the server a cold LAPACK call costs a request several times its arithmetic.
+    Raises LinAlgError on a zero pivot, as np.linalg.inv and solve do."""
+    size = len(A)
     a = [row[:] for row in A]
-    order = [0, 1, 2, 3, 4, 5]
-    for k in range(6):
+    order = list(range(size))
+    for k in range(size):
         p, big = k, abs(a[k][k])
-        for i in range(k + 1, 6):
+        for i in range(k + 1, size):
             v = abs(a[i][k])
             if v > big:
                 p, big = i, v
@@ -357,7 +488,7 @@ def _lu_one(A: list[list[float]]) -> _LU:
             order[k], order[p] = order[p], order[k]
         rk = a[k]
         pivot = rk[k]
-        rest = range(k + 1, 6)
+        rest = range(k + 1, size)
         for i in rest:
             ri = a[i]
             m = ri[k] / pivot
@@ -368,41 +499,49 @@ def _lu_one(A: list[list[float]]) -> _LU:
 
 
 def _lu_solve_one(factors: _LU, b: list[float]) -> list[float]:
-    """x with A x = b from ``_lu_one(A)``."""
-    lu, order = factors
-    y0, y1, y2, y3, y4, y5 = (b[i] for i in order)
-    r1, r2, r3, r4, r5 = lu[1], lu[2], lu[3], lu[4], lu[5]
+    """x with A x = b from ``_lu_one(A)`` of a 4x4 A."""
+    (r0, r1, r2, r3), order = factors
+    y0, y1, y2, y3 = [b[i] for i in order]
     y1 -= r1[0] * y0
     y2 -= r2[0] * y0 + r2[1] * y1
     y3 -= r3[0] * y0 + r3[1] * y1 + r3[2] * y2
-    y4 -= r4[0] * y0 + r4[1] * y1 + r4[2] * y2 + r4[3] * y3
-    y5 -= r5[0] * y0 + r5[1] * y1 + r5[2] * y2 + r5[3] * y3 + r5[4] * y4
-    r0 = lu[0]
-    y5 /= r5[5]
-    y4 = (y4 - r4[5] * y5) / r4[4]
-    y3 = (y3 - r3[4] * y4 - r3[5] * y5) / r3[3]
-    y2 = (y2 - r2[3] * y3 - r2[4] * y4 - r2[5] * y5) / r2[2]
-    y1 = (y1 - r1[2] * y2 - r1[3] * y3 - r1[4] * y4 - r1[5] * y5) / r1[1]
-    y0 = (y0 - r0[1] * y1 - r0[2] * y2 - r0[3] * y3 - r0[4] * y4 - r0[5] * y5) / r0[0]
-    return [y0, y1, y2, y3, y4, y5]
+    y3 /= r3[3]
+    y2 = (y2 - r2[3] * y3) / r2[2]
+    y1 = (y1 - r1[2] * y2 - r1[3] * y3) / r1[1]
+    y0 = (y0 - r0[1] * y1 - r0[2] * y2 - r0[3] * y3) / r0[0]
+    return [y0, y1, y2, y3]
 
 
-def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float | None
-                             ) -> tuple[Array, float, bool, int, Array, Array, Array]:
-    """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x = (a, b) (6,).
+def _retract_one(x: _Vec, d: _Vec) -> _Vec:
+    """``_retract`` of one x by the step d, on Python floats."""
+    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x, d, strict=True))
+    na = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    nb = math.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
+    return [y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb]
 
-    Returns x, f, converged, iterations, and at x the residual R (3, 3, 3), W (4, 6) and the
-    projector P (6, 6).
+
+def _negligible_one(step2: float, pred: float, f: float) -> bool:
+    return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
+
+
+def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float | None
+                             ) -> tuple[_Vec, float, bool, int, _Vec, list[_Mat]]:
+    """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x0 = (a, b) (six floats).
+
+    Returns x, f, converged, iterations, and at x the residual R (27 floats, [n][u][v]) and
+    the canonical cameras of T - R (``_cameras_one``'s, as nested lists (3, 3, 4)).
     """
-    NS, NS36 = _moments_one(T)
-    W, cc, XX, P = _at_one(NS, x)
-    f = _sum_squares_one(_residual_one(T, P))
+    ten = _TensorOne(T)
+    t = ten.t
+    x = list(x0)
+    pt = _PointOne(ten, x)
+    f = _sum_squares_floats(pt.residual(t))
     mu = 1e-3
     newton = f <= NEAR
     radius = SWITCH ** 2
     done = f <= 1e-30
     conv, its = False, max_iter
-    chord: _LU | None = None               # factors of the last Newton step's matrix
+    chord: _StepOne | None = None          # the last Newton step's matrix, factored
     for it in range(max_iter + 1):
         if done:
             conv, its = True, it
@@ -411,40 +550,32 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
             break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        g6 = cc @ W
-        g = P @ g6
+        g = pt.gradient()
         if chord is not None:
-            d, step2, gd = _step_one(chord, g)
+            d, step2, gd = chord.solve(g)
             if _negligible_one(step2, 0.5 * (NEWTON_MU * step2 - gd), f):
                 x, done = _retract_one(x, d), True
                 continue
             chord = None
-        s6 = -(g6 * x) @ _BLOCKS
-        Z = W[1:]
-        ZZ = Z.T @ Z
-        if newton:
-            M = (cc @ NS36).reshape(6, 6) + ZZ
-            damp = NEWTON_MU
-        else:
-            M = (NS[0] + ZZ) * _GAUSS_NEWTON
-            s = s6.tolist()
-            damp = mu * ((s[0] + s[3] + f) / 2)
-        M += _EYE6 * (s6 + damp)
-        factors = _lu_one((P @ M @ P + XX).tolist())
-        d, step2, gd = _step_one(factors, g)
+        a, b = pt.a, pt.b
+        sa = -(pt.g6a[0] * a[0] + pt.g6a[1] * a[1] + pt.g6a[2] * a[2])
+        sb = -(pt.g6b[0] * b[0] + pt.g6b[1] * b[1] + pt.g6b[2] * b[2])
+        damp = NEWTON_MU if newton else mu * ((sa + sb + f) / 2)
+        step = _StepOne(pt, ten, newton, sa + damp, sb + damp)
+        d, step2, gd = step.solve(g)
         pred = 0.5 * (damp * step2 - gd)
         xn = _retract_one(x, d)
         if _negligible_one(step2, pred, f):
             x, done = xn, True
             continue
-        state = _at_one(NS, xn)
+        state = _PointOne(ten, xn)
         if newton and CUBIC * step2 * math.sqrt(step2) <= pred:
-            x, (W, cc, XX, P), chord = xn, state, factors
+            x, pt, chord = xn, state, step
             continue
-        fn = _sum_squares_one(_residual_one(T, state[3]))
+        fn = _sum_squares_floats(state.residual(t))
         better = fn < f
         if better:
-            x, (W, cc, XX, P), f = xn, state, fn
+            x, pt, f = xn, state, fn
         elif newton:
             # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
             radius *= 1e-2
@@ -452,21 +583,10 @@ def _levenberg_marquardt_one(T: Array, x: Array, max_iter: int, deadline: float 
             mu = max(mu / 3, 1e-12) if better else mu * 4
         newton = better and (newton or step2 <= radius)
         done = f <= 1e-30 or mu > 1e12
-    W, _, _, P = _at_one(NS, x)
-    R = _residual_one(T, P)
-    return x, _sum_squares_one(R), conv, its, R, W, P
-
-
-def _cameras_one(x: Array, W: Array, P: Array) -> Array:
-    """``canonical_cameras(T - R, a, b)`` at the end x of the optimiser, from W and P there:
-    the columns T*[n] b = T[n] b and T*[n]^T a = T[n]^T a (R b = 0, R^T a = 0), and
-    b b^T - I = -Q_b, (3, 3, 4)."""
-    cams = np.empty((3, 3, 4))
-    cams[0] = _EYE34
-    cams[1:, :, 3] = x.reshape(2, 3)
-    cams[1, :, :3] = W[1:, :3].T
-    cams[2, :, :3] = -(P[3:, 3:] @ W[1:, 3:].T)
-    return cams
+    if pt.a + pt.b != x:
+        pt = _PointOne(ten, x)
+    R = pt.residual(t)
+    return x, _sum_squares_floats(R), conv, its, R, pt.cameras()
 
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
@@ -486,23 +606,20 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     if start is None:
         e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
     if flat.shape[0] == 1:
-        x0 = (np.array(start) if start is not None
-              else np.concatenate((e21.reshape(3), e31.reshape(3))))
-        x1, f1, c1, i1, R1, W1, P1 = _levenberg_marquardt_one(flat[0], x0, max_iter, deadline)
+        x0 = start if start is not None else e21.reshape(3).tolist() + e31.reshape(3).tolist()
+        x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(flat[0], x0, max_iter, deadline)
+        R1a = np.array(R1).reshape(3, 3, 3)
         if f1 <= restart_above ** 2:
-            nearest1, cams1 = flat[0] - R1, _cameras_one(x1, W1, P1)
-            e21, e31 = x1[:3], x1[3:]
-            dist1, conv1 = np.array(math.sqrt(min(f1, 1.0))), np.array(c1)
-            its1 = np.array(i1, dtype=np.int64)
-            if batch:
-                dist1, conv1 = dist1.reshape(batch), conv1.reshape(batch)
-                its1 = its1.reshape(batch)
-                nearest1, cams1 = nearest1.reshape(T.shape), cams1.reshape(batch + (3, 3, 4))
-                e21, e31 = e21.reshape(batch + (3,)), e31.reshape(batch + (3,))
-            return Projection(distance=dist1, nearest=nearest1, cameras=cams1,
-                              epipoles=(e21, e31), converged=conv1, iterations=its1)
+            shape = batch + (3,)
+            return Projection(distance=np.array(math.sqrt(min(f1, 1.0))).reshape(batch),
+                              nearest=(flat[0] - R1a).reshape(T.shape),
+                              cameras=np.array(cams_one).reshape(batch + (3, 3, 4)),
+                              epipoles=(np.array(x1[:3]).reshape(shape),
+                                        np.array(x1[3:]).reshape(shape)),
+                              converged=np.array(c1).reshape(batch),
+                              iterations=np.array(i1, dtype=np.int64).reshape(batch))
         # far: the restarts below compare their f with this one, both summed by einsum
-        a, b, R = x1[None, :3].copy(), x1[None, 3:].copy(), R1[None]
+        a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
         f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
     else:
         a, b, f, conv, its, R = _levenberg_marquardt(flat, e21.reshape(-1, 3),

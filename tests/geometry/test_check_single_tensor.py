@@ -46,27 +46,64 @@ def test_one_tensor_loop_equals_the_batched_loop(rng):
     for n in range(len(T)):
         a, b, f, conv, its, R = manifold._levenberg_marquardt(T[n:n + 1], a0[n:n + 1],
                                                               b0[n:n + 1], 100, None)
-        x, f1, conv1, its1, R1, W1, P1 = manifold._levenberg_marquardt_one(
-            T[n], np.concatenate([a0[n], b0[n]]), 100, None)
+        x, f1, conv1, its1, R1, cams1 = manifold._levenberg_marquardt_one(
+            T[n], np.concatenate([a0[n], b0[n]]).tolist(), 100, None)
+        assert all(type(v) is float for v in [*x, *R1, f1])
         assert f1 == pytest.approx(f[0], rel=1e-9, abs=1e-22)   # f of R to rounding
+        R1 = np.array(R1).reshape(3, 3, 3)
         np.testing.assert_allclose(R1, R[0], atol=1e-12)
-        assert_proportional(x[:3], a[0], tol=1e-7)
-        assert_proportional(x[3:], b[0], tol=1e-7)
+        assert_proportional(np.array(x[:3]), a[0], tol=1e-7)
+        assert_proportional(np.array(x[3:]), b[0], tol=1e-7)
         assert conv1 == bool(conv[0])
         assert its1 == its[0]
-        # what the loop hands on for the cameras is at its end point
-        W, cc = manifold._at(manifold._moments(T[n:n + 1]), x[None])
-        np.testing.assert_allclose(W1, W[0], atol=1e-14)
-        np.testing.assert_allclose(P1, np.eye(6) - np.kron(np.eye(2), np.ones((3, 3)))
-                                   * np.outer(x, x), atol=1e-15)
+        # the cameras it hands on are the canonical cameras of T - R at its end point
+        want = canonical_cameras((T[n] - R1)[None], np.array([x[:3]]), np.array([x[3:]]))[0]
+        np.testing.assert_allclose(np.array(cams1), want, atol=1e-13)
 
 
-def test_moments_of_one_tensor(rng):
-    T = unit(rng.normal(size=(5, 3, 3, 3)))
+def test_state_of_one_tensor_equals_the_batched_state(rng):
+    """The one-tensor loop's gradient, matrices and residual at a point are the batched
+    loop's (``_at``, ``_newton_matrix``, the Gauss-Newton matrix, ``_residual_at``)."""
+    T = unit(rng.normal(size=(6, 3, 3, 3)))
+    blocks = np.kron(np.eye(2), np.ones((3, 3)))
     for t in T:
-        NS, flat = manifold._moments_one(t)
-        np.testing.assert_allclose(NS, manifold._moments(t[None])[0], rtol=1e-14, atol=1e-15)
-        assert np.shares_memory(NS, flat) and flat.shape == (4, 36)
+        x = rng.normal(size=(2, 3))
+        x = (x / np.linalg.norm(x, axis=1, keepdims=True)).reshape(6)
+        NS = manifold._moments(t[None])
+        W, cc = manifold._at(NS, x[None])
+        ten = manifold._TensorOne(t)
+        A, B = ten.A, ten.B
+        np.testing.assert_allclose(A, -NS[0, 0, :3, :3], atol=1e-15)
+        np.testing.assert_allclose(B, -NS[0, 0, 3:, 3:], atol=1e-15)
+        pt = manifold._PointOne(ten, x.tolist())
+        np.testing.assert_allclose(pt.c, cc[0, 1:], atol=1e-15)
+        g6 = cc[0] @ W[0]
+        np.testing.assert_allclose(pt.g6a + pt.g6b, g6, atol=1e-14)
+        XX = blocks * np.outer(x, x)
+        P = np.eye(6) - XX
+        np.testing.assert_allclose(pt.gradient(), P @ g6, atol=1e-14)
+        R = np.array(pt.residual(t.reshape(27).tolist())).reshape(3, 3, 3)
+        np.testing.assert_allclose(R, manifold._residual_at(t[None], x[None], W, cc)[0],
+                                   atol=1e-14)
+        Z = W[0, 1:]
+        ZZ = Z.T @ Z
+        s6 = -(g6 * x) @ blocks
+        for newton, damp in ((True, 1e-12), (False, 0.37)):
+            M = (manifold._newton_matrix(NS, cc, ZZ[None])[0] if newton
+                 else (NS[0, 0] + ZZ) * manifold._GAUSS_NEWTON)
+            full = P @ (M + np.diag(s6 + damp)) @ P + XX    # the batched loop's 6x6 system
+            step = manifold._StepOne(pt, ten, newton, s6[0] + damp, s6[3] + damp)
+            E = np.zeros((6, 4))
+            E[:3, 0], E[:3, 1], E[3:, 2], E[3:, 3] = step.p, step.q, step.r, step.s
+            np.testing.assert_allclose(E.T @ E, np.eye(4), atol=1e-15)
+            np.testing.assert_allclose(E @ E.T, P, atol=1e-15)
+            # any g, tangent or not (the chord applies a factored step at the next point)
+            for v in (P @ g6, rng.normal(size=6)):
+                d, step2, gd = step.solve(v.tolist())
+                want = -np.linalg.solve(full, v)
+                np.testing.assert_allclose(d, want, rtol=1e-10, atol=1e-13)
+                assert step2 == pytest.approx(want @ want, rel=1e-10)
+                assert gd == pytest.approx(v @ want, rel=1e-10, abs=1e-15)
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (1, 1)])
@@ -125,18 +162,20 @@ def test_diagnostics_of_one_tensor_as_np_all_gives_them(rng):
 
 
 def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
-    # the one-tensor loop solves its 6x6 steps on Python floats (manifold._lu_one)
-    mats = [rng.normal(size=(6, 6)) for _ in range(50)]
-    mats += [np.eye(6)[::-1] * 3.0,                        # every pivot needs a row swap
-             np.diag([1e-8, 1.0, 1e8, 1.0, 1.0, 1.0]) + 1e-3 * rng.normal(size=(6, 6))]
+    # the one-tensor loop solves its 4x4 tangent steps on Python floats (manifold._lu_one)
+    mats = [rng.normal(size=(4, 4)) for _ in range(50)]
+    mats += [np.eye(4)[::-1] * 3.0,                        # every pivot needs a row swap
+             np.diag([1e-8, 1.0, 1e8, 1.0]) + 1e-3 * rng.normal(size=(4, 4)),
+             np.array([[1.0, 2.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0],     # indefinite, as a
+                       [0.0, 0.0, -1.0, 0.5], [0.0, 0.0, 0.5, 2.0]])]  # Newton matrix can be
     for A in mats:
-        b = rng.normal(size=6)
+        b = rng.normal(size=4)
         x = np.array(manifold._lu_solve_one(manifold._lu_one(A.tolist()), b.tolist()))
         want = np.linalg.solve(A, b)
         cond = np.linalg.cond(A)
         assert np.max(np.abs(x - want)) <= 1e-14 * cond * np.max(np.abs(want))
         np.testing.assert_allclose(A @ x, b, atol=1e-13 * np.max(np.abs(A)) * np.max(np.abs(x)))
-    singular = rng.normal(size=(6, 6))
+    singular = rng.normal(size=(4, 4))
     singular[3] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
         manifold._lu_one(singular.tolist())
