@@ -367,7 +367,9 @@ class _PointOne:
                 gb[0] - b[0] * pb, gb[1] - b[1] * pb, gb[2] - b[2] * pb]
 
     def cameras(self) -> list[_Mat]:
-        """``_cameras_one``: P1 = [I|0], P2 = [T_n b | a], P3 = [-Q_b T_n^T a | b]."""
+        """The canonical cameras of T - R at x, as nested lists (3, 3, 4): P1 = [I|0],
+        P2 = [T_n b | a], P3 = [-Q_b T_n^T a | b] (the columns of T* = T - R are those of T,
+        as R b = 0 and R^T a = 0)."""
         a, b, tb, ta, c = self.a, self.b, self.tb, self.ta, self.c
         return [[[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
                 [[tb[u], tb[3 + u], tb[6 + u], a[u]] for u in range(3)],
@@ -529,7 +531,7 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x0 = (a, b) (six floats).
 
     Returns x, f, converged, iterations, and at x the residual R (27 floats, [n][u][v]) and
-    the canonical cameras of T - R (``_cameras_one``'s, as nested lists (3, 3, 4)).
+    the canonical cameras of T - R (``_PointOne.cameras``).
     """
     ten = _TensorOne(T)
     t = ten.t
