@@ -327,13 +327,17 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
     two = np.empty((2, m), dtype=bool)
     unsure = np.zeros(m, dtype=bool)
 
+    # a block's 42 residuals, computed where they stay in cache, then written into R once
+    # (by their absolute value): R's rows are far apart in memory
+    scratch = np.empty((42, min(m, _k.CHUNK)))
+
     def each(start: int, stop: int, X: Array, cofS: Array, Lb: Array, Rb: Array) -> None:
-        out = R[:, start:stop]
+        out = scratch[:, :stop - start]
         poly = _k.polynomial_residuals(X, cofS, out=out[2:])     # rows 2..41, then
         out[0:3] = poly[0:3]                                       # the rank ones first
         out[3] = _k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2])
         out[4] = _k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2])
-        np.abs(out, out=out)
+        out = np.abs(out, out=R[:, start:stop])
         if not summary:
             return
         for i in range(len(FAMILIES)):
