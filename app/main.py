@@ -16,7 +16,7 @@ from starlette.types import ASGIApp
 
 from api_schemas import Problem
 
-from . import __version__
+from . import __version__, allocator
 from .errors import install_error_handlers
 from .middleware import (
     ApiKeyMiddleware,
@@ -110,6 +110,7 @@ class TrifocalAPI(FastAPI):
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service, configured by ``settings`` (default: the TRIFOCAL_* environment)."""
     settings = settings or get_settings()
+    allocator.tune()            # each worker builds its app: its malloc keeps numpy's blocks
     app = TrifocalAPI(
         title="Trifocal service",
         version=__version__,

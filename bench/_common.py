@@ -30,6 +30,11 @@ PYTHON = sys.executable
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from app import allocator  # noqa: E402
+
+# In-process timings see malloc as the service's workers set it (app/allocator.py).
+MALLOC_TUNED = allocator.tune()
+
 HOST = "127.0.0.1"
 MIB = 1024 * 1024
 
@@ -127,6 +132,8 @@ def machine() -> dict[str, Any]:
         "system": platform.platform(),
         "loadavg_at_start": load,
         "versions": versions,
+        "malloc_thresholds": ({"mmap": allocator.MMAP_THRESHOLD, "trim": allocator.TRIM_THRESHOLD}
+                              if MALLOC_TUNED else "glibc defaults"),
     }
 
 

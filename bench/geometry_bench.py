@@ -22,11 +22,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from app import allocator  # noqa: E402
 from app.geometry import check_tensors, lines_transfer, three_views  # noqa: E402
 from app.geometry.camera import project_line  # noqa: E402
 from app.geometry.lines import join  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "geometry.json"
+# malloc as the service's workers set it (app/allocator.py)
+MALLOC_TUNED = allocator.tune()
 
 
 def median_seconds(fn: Callable[[], object], repeat: int, budget: float = 20.0) -> float:
@@ -85,7 +88,7 @@ def main() -> None:
             print(f"{name:22s} {n:7d} {n / tb:16.0f} {n / tl:14.0f} {tl / tb:8.1f}x")
     meta = {"machine": platform.machine(), "processor": platform.processor(),
             "python": platform.python_version(), "numpy": np.__version__,
-            "cpus": __import__("os").cpu_count(),
+            "cpus": __import__("os").cpu_count(), "malloc_tuned": MALLOC_TUNED,
             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
             "command": "python bench/geometry_bench.py " + " ".join(sys.argv[1:])}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
