@@ -40,11 +40,15 @@ import numpy as np
 from ._arrays import Array
 
 # Items per block. Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
-# temporaries in the 2 MB L2 cache: against 8192, 2048 made the 42 constraints about 10%
-# faster and the construction about 20% at N = 100,000 (in-process A/B, calls alternating).
+# temporaries in the 2 MB L2 cache. In-process A/B, calls alternating, with malloc as the
+# service sets it (app/allocator.py): against 2048, 4096 took 0.93-0.98x the time at
+# N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles and F's 0.930) and
+# 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192, 2048 had been about
+# 10% faster for the constraints and 20% for the construction. With glibc's default
+# thresholds 4096 was 5-40% slower at 10,000: its blocks were faulted in again each time.
 # The tables of the degree-six residuals (54 numbers per item each) are built TABLE_BLOCK
-# items at a time.
-CHUNK = 2048
+# items at a time (4096 there: 1.05x).
+CHUNK = 4096
 TABLE_BLOCK = 2048
 # Batches of fewer items than this keep the trailing-axis code.
 SMALL = 24

@@ -178,6 +178,24 @@ def test_null_lines_across_blocks(rng, monkeypatch):
     assert np.array_equal(fast.rank_one, ref.rank_one)
 
 
+@pytest.mark.parametrize("chunk, table", [(32, 2048), (40, 16)])
+def test_residuals_across_blocks(rng, monkeypatch, chunk, table):
+    """Blocks of ``chunk`` items (the last one short), each in table blocks of ``table``:
+    the residuals and maxima of the block path are the one-tensor path's."""
+    monkeypatch.setattr(K, "CHUNK", chunk)
+    monkeypatch.setattr(K, "TABLE_BLOCK", table)
+    T = tensors(rng, 100, 1e-6)
+    T[40] = rank_one_slice(rng)
+    batch = C.check_algebraic(T)
+    alone = C.constraint_residuals(T)
+    for i, one in enumerate(loop_check(T)):
+        for f in C.FAMILIES:
+            np.testing.assert_allclose(batch.residuals[f][i], one.residuals[f], rtol=1e-10,
+                                       atol=1e-13)
+            np.testing.assert_allclose(alone[f][i], one.residuals[f], rtol=1e-10, atol=1e-13)
+            np.testing.assert_allclose(batch.max[f][i], one.max[f], rtol=1e-10, atol=1e-13)
+
+
 # --- the algebraic check --------------------------------------------------------------------
 
 def loop_check(T: np.ndarray, tol: float = C.DEFAULT_TOLERANCE) -> list[C.AlgebraicCheck]:
