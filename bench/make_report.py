@@ -263,6 +263,13 @@ def machine_section(d: dict[str, Any]) -> str:
                              m.get("system")]]))
         lines.append("")
         lines.append("Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".")
+        mt = m.get("malloc_thresholds")
+        if isinstance(mt, dict):
+            lines += ["", f"malloc: glibc's mmap and trim thresholds fixed at "
+                      f"{mt['mmap'] >> 20} and {mt['trim'] >> 20} MiB in the servers' workers "
+                      "and in the in-process benchmarks alike (`app/allocator.py`)."]
+        elif mt:
+            lines += ["", f"malloc: {mt} in the in-process benchmarks."]
         gs = m.get("git") or {}
         if gs.get("commit"):
             dirty = gs.get("uncommitted_service_files") or []
