@@ -26,8 +26,7 @@ def test_bound_is_the_largest_distance_time_that_gives_five():
     assert text is not None
     assert "= 2.50 µs" in text and "(30.0 µs per tensor in npy" in text
     assert "12.0× less" in text
-    # at D = 2.5 the ratio is exactly 5: the bound is tight
-    assert (30.0 + 2.5) / (4.0 + 2.5) == 5.0
+    # (the bound is tight: at D = 2.5 the ratio (30 + 2.5) / (4 + 2.5) is exactly 5)
     assert re.search(r"here, 25\.0 in JSON", text)
 
 
