@@ -69,14 +69,17 @@ NEWTON_MU = 1e-12
 # tensor (f is a trigonometric polynomial of degree 4 along great circles, with values in
 # [0, 1]); a Newton step with CUBIC |d|^3 <= its predicted decrease is taken unevaluated.
 CUBIC = 100.0
-# Batches of at most this many items keep the inverse of a short Newton step's matrix, to test
-# convergence at the next point without building the Hessian again.
-CHORD_ITEMS = 24
+# The batched loop hands its last items to the one-tensor loop once at most this many iterate
+# (and a batch this small goes there whole): an iteration of the batched loop over a few items
+# costs about 150 us, one of the one-tensor loop about 30 (near tensors take three).
+HAND_OFF = 6
+# Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
+LU_ITEMS = 128
+# Tensors farther than this from the manifold at their starting epipoles are restarted from
+# more starts in the same batch as their first run (nearest_trifocal).
+EARLY_RESTART = 0.1
 
 _EYE = np.eye(3)
-_EYE6 = np.eye(6)
-_BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))                           # the a and b blocks
-_GAUSS_NEWTON = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.ones((3, 3)))
 
 
 @dataclass(frozen=True)
@@ -108,51 +111,234 @@ def _more_starts(T: Array) -> tuple[Array, Array]:
     return U[..., ::-1, :], V[..., ::-1, :]
 
 
-def _moments(T: Array) -> Array:
-    """NS (K, 4, 6, 6): NS[:, 0] = N = -blockdiag(A, B) and NS[:, 1 + n] = S_n."""
-    NS = np.zeros((T.shape[0], 4, 6, 6))
-    NS[:, 1:, :3, 3:] = T
-    NS[:, 1:, 3:, :3] = T.swapaxes(-1, -2)
-    NS[:, 0, :3, :3] = -np.einsum("knuv,knwv->kuw", T, T)
-    NS[:, 0, 3:, 3:] = -np.einsum("knuv,knuw->kvw", T, T)
-    return NS
-
-
-def _at(NS: Array, x: Array) -> tuple[Array, Array]:
-    """W (K, 4, 6) with W[:, 0] = N x and W[:, 1 + n] = Z_n, and cc (K, 4) = (1, c)."""
-    W: Array = (NS @ x[:, None, :, None])[..., 0]
-    cc: Array = (W[:, :, :3] @ x[:, :3, None])[..., 0]
-    cc[:, 0] = 1.0
-    return W, cc
-
-
-def _newton_matrix(NS: Array, cc: Array, ZZ: Array) -> Array:
-    """Half the Hessian of f in R^6, ``N + sum_n (Z_n Z_n^T + c_n S_n)`` (K, 6, 6), from
-    ``ZZ = sum_n Z_n Z_n^T``."""
-    k = NS.shape[0]
-    out: Array = (cc[:, None, :] @ NS.reshape(k, 4, 36)).reshape(k, 6, 6) + ZZ
-    return out
-
-
-def _residual_at(T: Array, x: Array, W: Array, cc: Array) -> Array:
-    """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` from W and cc, (K, 3, 3, 3)."""
-    a, b = x[:, None, :3], x[:, None, 3:]
-    out: Array = (T - a[..., :, None] * (W[:, 1:, None, 3:] - cc[:, 1:, None, None]
-                                         * b[..., None, :])
-                  - W[:, 1:, :3, None] * b[..., None, :])
-    return out
-
-
 def _sum_squares(R: Array) -> Array:
     out: Array = np.einsum("knuv,knuv->k", R, R)
     return out
 
 
-def _retract(x: Array, d: Array) -> Array:
-    """(unit(a + d_a), unit(b + d_b))."""
-    y = x + d
-    out: Array = y / np.sqrt((y * y) @ _BLOCKS)
+# --- many tensors -------------------------------------------------------------------------
+#
+# The batched loop keeps the items on the last axis of every array (T as (3, 3, 3, K), the
+# point x = (a, b) as (2, 3, K)), so that each numpy call runs over K contiguous items and the
+# 3-vectors and 3x3 blocks are its leading axes (with the items first, numpy's inner loops ran
+# over 3 or 6 entries, and an iteration cost 2.4 us per item at K = 10,000, against 0.6 us
+# now). It computes the quantities of the one-tensor loop below, and solves each step's
+# system P (M + D) P + XX in the 4-dimensional tangent space it acts on, as that loop does:
+# with E = blockdiag([p q], [r s]) orthonormal tangent bases at a and b, P = E E^T and the
+# inverse is E H^-1 E^T + XX, H = E^T (M + D) E (``_Step``).
+
+
+class _Point:
+    """The state at x (2, 3, K): Z (2, 3, 3, K) with Z[0, n] = T_n b and Z[1, n] = T_n^T a
+    (the a and b parts of Z_n), c (3, K) with c_n = a . T_n b, and half the gradient
+    g6 (2, 3, K) = N x + sum_n c_n Z_n, by sphere."""
+
+    __slots__ = ("Z", "c", "g6", "x")
+
+    def __init__(self, T: Array, AB: Array, x: Array) -> None:
+        Z = np.empty((2,) + T.shape[:2] + T.shape[3:])
+        np.einsum("nuvk,vk->nuk", T, x[1], out=Z[0])
+        np.einsum("nuvk,uk->nvk", T, x[0], out=Z[1])
+        c: Array = np.einsum("nuk,uk->nk", Z[0], x[0])
+        self.g6: Array = np.einsum("nk,snuk->suk", c, Z) - np.einsum("suwk,swk->suk", AB, x)
+        self.x, self.Z, self.c = x, Z, c
+
+    def residual(self, T: Array) -> Array:
+        """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` (3, 3, 3, K)."""
+        a, b = self.x
+        w = self.Z[1] - self.c[:, None] * b
+        out: Array = T - a[:, None] * w[:, None] - self.Z[0][:, :, None] * b
+        return out
+
+    def take(self, keep: Array) -> None:
+        self.x, self.Z, self.c, self.g6 = (_compress(keep, v) for v in (self.x, self.Z,
+                                                                        self.c, self.g6))
+
+    def merge(self, take: Array, other: _Point) -> None:
+        """This point where take is false, other's where it is true."""
+        self.x, self.Z, self.c, self.g6 = (np.where(take, u, v) for u, v in zip(
+            (other.x, other.Z, other.c, other.g6), (self.x, self.Z, self.c, self.g6),
+            strict=True))
+
+
+def _compress(keep: Array, v: Array) -> Array:
+    """The items of v (..., K) where keep (K,) is true, C-contiguous (``v[..., keep]`` puts
+    the items first in memory)."""
+    out: Array = np.compress(keep, v, axis=-1)
     return out
+
+
+def _sum_squares_items(R: Array) -> Array:
+    out: Array = np.einsum("nuvk,nuvk->k", R, R)
+    return out
+
+
+_AXES_12 = np.eye(3)[1:, :, None]          # e_1, e_2 as (2, 3, 1)
+
+
+def _tangent_bases(x: Array) -> Array:
+    """E (2, 2, 3, K): for each unit vector x[s] (x (2, 3, K)) two unit vectors E[s, 0],
+    E[s, 1] with (x[s], E[s, 0], E[s, 1]) orthonormal, as ``_tangent_basis``: the columns
+    e_1 - h x_1 / (1 + |x_0|) and e_2 - h x_2 / (1 + |x_0|), h = x + sign(x_0) e_0."""
+    x0 = x[:, 0]
+    h = x.copy()
+    h[:, 0] += np.copysign(1.0, x0)
+    xw = x[:, 1:] / (1.0 + np.abs(x0))[:, None]
+    out: Array = _AXES_12 - xw[:, :, None] * h[:, None]
+    return out
+
+
+_Factors = tuple[Array, tuple[Array, Array] | None]
+
+
+def _lu(H: Array) -> _Factors:
+    """LU factors of each H[..., k] (4, 4, K): the rows in pivot order with the multipliers
+    below the diagonal, and (the items whose rows were exchanged, their order (4, len)), or
+    None where none were.
+
+    Without row exchanges where every pivot that gives is positive: then H is positive
+    definite (its pivots are ratios of its leading minors) and elimination is stable without
+    them, the usual case for Gauss-Newton matrices and for Newton matrices near a minimum.
+    The other items with partial pivoting, as ``_lu_one`` (the first of equal pivots).
+    Raises LinAlgError on a zero pivot, as np.linalg.solve did over a batch.
+    """
+    size = H.shape[0]
+    a = H.copy()
+    with np.errstate(divide="ignore", invalid="ignore"):    # items with a zero pivot:
+        for k in range(size - 1):                           # pivoted below
+            m = a[k + 1:, k] / a[k, k]
+            a[k + 1:, k] = m
+            a[k + 1:, k + 1:] -= m[:, None] * a[k, k + 1:]
+    definite = np.all(a.reshape((size * size,) + a.shape[2:])[::size + 1] > 0, axis=0)
+    if np.all(definite):
+        return a, None
+    other = np.flatnonzero(~definite)
+    a[..., other], order = _lu_pivoted(np.take(H, other, axis=-1))
+    return a, (other, order)
+
+
+def _lu_pivoted(H: Array) -> tuple[Array, Array]:
+    """``_lu`` with partial pivoting for every item."""
+    a = H
+    size, K = a.shape[0], a.shape[-1]
+    order = np.broadcast_to(np.arange(size)[:, None], (size, K))
+    items = np.arange(K)
+    for k in range(size - 1):
+        p = np.argmax(np.abs(a[k:, k]), axis=0)
+        if p.any():
+            perm = np.broadcast_to(np.arange(size)[:, None], (size, K)).copy()
+            perm[k] = p + k
+            perm[p + k, items] = k
+            a = np.take_along_axis(a, perm[:, None], axis=0)
+            order = np.take_along_axis(order, perm, axis=0)
+        if not np.all(a[k, k]):
+            raise np.linalg.LinAlgError("Singular matrix")
+        m = a[k + 1:, k] / a[k, k]
+        a[k + 1:, k] = m
+        a[k + 1:, k + 1:] -= m[:, None] * a[k, k + 1:]
+    if not np.all(a[-1, -1]):
+        raise np.linalg.LinAlgError("Singular matrix")
+    return a, order
+
+
+def _lu_solve(factors: _Factors, y: Array) -> Array:
+    """x (4, K) with H x = y (4, K) from ``_lu(H)``."""
+    r, pivoted = factors
+    if pivoted is not None:
+        other, order = pivoted
+        y = y.copy()
+        y[:, other] = np.take_along_axis(y[:, other], order, axis=0)
+    y0, y1, y2, y3 = y
+    y1 = y1 - r[1, 0] * y0
+    y2 = y2 - (r[2, 0] * y0 + r[2, 1] * y1)
+    y3 = (y3 - (r[3, 0] * y0 + r[3, 1] * y1 + r[3, 2] * y2)) / r[3, 3]
+    y2 = (y2 - r[2, 3] * y3) / r[2, 2]
+    y1 = (y1 - r[1, 2] * y2 - r[1, 3] * y3) / r[1, 1]
+    y0 = (y0 - r[0, 1] * y1 - r[0, 2] * y2 - r[0, 3] * y3) / r[0, 0]
+    return np.stack([y0, y1, y2, y3])
+
+
+class _Step:
+    """The 4x4 matrix H = E^T (M + diag(s + damp)) E of each item's step in the tangent
+    space at x (``_StepOne``), factored. newton (K,) picks the Newton matrix
+    ``N + sum_n (Z_n Z_n^T + c_n S_n)``, otherwise Gauss-Newton's ``N + sum_n Z_n Z_n^T``
+    with its diagonal blocks negated; diag (2, K) is s + damp for each sphere."""
+
+    __slots__ = ("E", "H", "factors", "x")
+
+    def __init__(self, pt: _Point, T: Array, AB: Array, newton: Array, diag: Array) -> None:
+        x = pt.x
+        E = _tangent_bases(x)
+        K = x.shape[-1]
+        # the tangent coordinates of the Z_n, z (4, 3, K), and their Gram matrix
+        z = np.einsum("snuk,siuk->sink", pt.Z, E).reshape((4, 3, K))
+        H = np.einsum("ink,jnk->ijk", z, z)
+        # N = -blockdiag(A, B) in the bases: the forms E[s]^T AB[s] E[s] (2, 2, 2, K)
+        F = np.einsum("siuk,suwk,sjwk->sijk", E, AB, E, optimize=False)
+        sign = np.where(newton, 1.0, -1.0)
+        H[:2, :2] -= F[0]
+        H[2:, 2:] -= F[1]
+        H[:2, :2] *= sign
+        H[2:, 2:] *= sign
+        if newton.any():            # S_n's block sum_n c_n T_n, in the bases
+            C = np.einsum("nk,nuvk->uvk", pt.c, T)
+            FC = np.einsum("iuk,uvk,jvk->ijk", E[0], C, E[1], optimize=False)
+            FC *= newton
+            H[:2, 2:] += FC
+            H[2:, :2] += FC.swapaxes(0, 1)
+        flat = H.reshape((16, K))
+        flat[0:6:5] += diag[0]
+        flat[10:16:5] += diag[1]
+        # over few items one LAPACK call costs less than the numpy calls of _lu
+        self.factors = _lu(H) if K >= LU_ITEMS else None
+        self.x, self.E, self.H = x, E, H
+
+    def _solve(self, rhs: Array) -> Array:
+        """H^-1 rhs (4, K)."""
+        if self.factors is None:
+            out: Array = np.linalg.solve(self.H.transpose(2, 0, 1), rhs.T[..., None])[..., 0].T
+            return out
+        return _lu_solve(self.factors, rhs)
+
+    def step(self, g6: Array) -> tuple[Array, Array, Array]:
+        """At its own x: d = -E H^-1 E^T g6 (2, 3, K) (E^T g6 = E^T P g6), |d|^2 and P g6 . d
+        (K,), the last two from the tangent coordinates y = -H^-1 E^T g6 (E orthonormal)."""
+        K = g6.shape[-1]
+        rhs = np.einsum("siuk,suk->sik", self.E, g6).reshape((4, K))
+        y = self._solve(rhs)
+        d = np.einsum("sik,siuk->suk", y.reshape((2, 2, K)), self.E)
+        np.negative(d, out=d)
+        return d, np.einsum("ik,ik->k", y, y), -np.einsum("ik,ik->k", rhs, y)
+
+    def solve(self, g: Array) -> tuple[Array, Array, Array]:
+        """d = -(E H^-1 E^T + XX) g (2, 3, K) for any g (2, 3, K), |d|^2 and g . d (K,): the
+        chord, this step's matrix at the next point."""
+        x, E = self.x, self.E
+        K = x.shape[-1]
+        y = self._solve(np.einsum("siuk,suk->sik", E, g).reshape((4, K)))
+        d = np.einsum("sik,siuk->suk", y.reshape((2, 2, K)), E)
+        d += np.einsum("suk,suk->sk", x, g)[:, None] * x
+        np.negative(d, out=d)
+        dd = d.reshape((6, K))
+        return d, np.einsum("ik,ik->k", dd, dd), np.einsum("ik,ik->k", g.reshape((6, K)), dd)
+
+    def take(self, keep: Array) -> None:
+        self.x, self.E, self.H = (_compress(keep, v) for v in (self.x, self.E, self.H))
+        if self.factors is not None:
+            r, pivoted = self.factors
+            if pivoted is not None:
+                # the pivoted items that stay, renumbered among the items that stay
+                other, order = pivoted
+                stays = keep[other]
+                pivoted = (np.cumsum(keep) - 1)[other[stays]], order[:, stays]
+            self.factors = (_compress(keep, r), pivoted)
+
+
+def _retract(x: Array, d: Array) -> Array:
+    """(unit(a + d_a), unit(b + d_b)) for x, d (2, 3, K)."""
+    y = x + d
+    y /= np.sqrt(np.einsum("suk,suk->sk", y, y))[:, None]
+    return y
 
 
 def _negligible(step2: Array, pred: Array, f: Array) -> Array:
@@ -160,112 +346,112 @@ def _negligible(step2: Array, pred: Array, f: Array) -> Array:
     return out
 
 
-def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None
+def _levenberg_marquardt_few(T: Array, a: Array, b: Array, max_iter: int,
+                             deadline: float | None
+                             ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """``_levenberg_marquardt`` of a few items, each by the one-tensor loop."""
+    ends = [_levenberg_marquardt_one(t, [*u, *v], max_iter, deadline)
+            for t, u, v in zip(T, a.tolist(), b.tolist(), strict=True)]
+    x = np.array([e[0] for e in ends]).reshape((-1, 2, 3))
+    R = np.array([e[4] for e in ends]).reshape((-1, 3, 3, 3))
+    return (x[:, 0], x[:, 1], _sum_squares(R), np.array([e[2] for e in ends], dtype=bool),
+            np.array([e[3] for e in ends], dtype=np.int64), R)
+
+
+def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
+                         hand_off: int = HAND_OFF
                          ) -> tuple[Array, Array, Array, Array, Array, Array]:
     """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
 
-    Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b), with
-    ``f = |R|^2``.
+    Once at most ``hand_off`` items iterate (and no chord step is pending) each goes on in
+    the one-tensor loop from its state. Returns a, b, f, converged, iterations and the
+    residual R (K, 3, 3, 3) at (a, b), with ``f = |R|^2``.
     """
     K = T.shape[0]
-    NS = NS_all = _moments(T)
-    T_all = T
-    x_out = np.concatenate([a, b], axis=-1)
+    if K <= hand_off:
+        return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
+    T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
+    # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
+    AB = AB_all = np.stack([np.einsum("nuvk,nwvk->uwk", T, T),
+                            np.einsum("nuvk,nuwk->vwk", T, T)])
+    x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
     conv_out = np.zeros(K, dtype=bool)
     its_out = np.zeros(K, dtype=np.int64)
-    # the items still iterating, and their state at their current point x
+    # the items still iterating, and their state at their current point
     idx: Array = np.arange(K)
-    x = x_out
-    W, cc = _at(NS, x)
-    f = _sum_squares(_residual_at(T, x, W, cc))
+    pt = _Point(T, AB, x_out)
+    f = _sum_squares_items(pt.residual(T))
     mu = np.full(K, 1e-3)                  # Levenberg-Marquardt damping of Gauss-Newton steps
     newton: Array = f <= NEAR              # the next step is a Newton step
     radius = np.full(K, SWITCH ** 2)       # squared Gauss-Newton step that switches to Newton
     done = f <= 1e-30
-    chord: Array | None = None             # inverse of the last step's matrix, while valid
+    chord: _Step | None = None             # the last step's factored matrix, while valid
     for it in range(max_iter + 1):
         ndone = np.count_nonzero(done)
         if ndone == idx.size:
-            x_out[idx], conv_out[idx], its_out[idx] = x, True, it
+            x_out[..., idx], conv_out[idx], its_out[idx] = pt.x, True, it
             break
         if ndone:
             di = idx[done]
-            x_out[di], conv_out[di], its_out[di] = x[done], True, it
+            x_out[..., di], conv_out[di], its_out[di] = pt.x[..., done], True, it
             keep = ~done
-            idx, NS, T, x, W, cc, f, mu, newton, radius = (
-                v[keep] for v in (idx, NS, T, x, W, cc, f, mu, newton, radius))
+            idx, T, AB, f, mu, newton, radius = (
+                _compress(keep, v) for v in (idx, T, AB, f, mu, newton, radius))
+            pt.take(keep)
+            if chord is not None:
+                chord.take(keep)
         if it == max_iter:
-            x_out[idx], its_out[idx] = x, it
+            x_out[..., idx], its_out[idx] = pt.x, it
+            break
+        if idx.size <= hand_off and chord is None:
+            for j, i in enumerate(idx.tolist()):
+                xj, _, conv_out[i], its_out[i], _, _ = _levenberg_marquardt_one(
+                    T[..., j], pt.x[..., j].ravel().tolist(), max_iter, deadline,
+                    (float(mu[j]), bool(newton[j]), float(radius[j])), it)
+                x_out[..., i] = np.reshape(xj, (2, 3))
             break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
         k = idx.size
-        g6 = (cc[:, None, :] @ W)[:, 0]
-        XX = x[:, :, None] * x[:, None, :] * _BLOCKS
-        P = _EYE6 - XX
-        g = (P @ g6[..., None])[..., 0]
+        s = -np.einsum("suk,suk->sk", pt.g6, pt.x)          # (s_a, s_b)
         if chord is not None:
             # every item's last step was a short Newton step: the Hessian has hardly changed
-            d = -(chord @ g[..., None])[..., 0]
-            step2 = np.einsum("ks,ks->k", d, d)
-            final = _negligible(step2, 0.5 * (NEWTON_MU * step2 - np.einsum("ks,ks->k", g, d)),
-                                f)
+            d, step2, gd = chord.solve(pt.g6 + s[:, None] * pt.x)     # P g6
+            final = _negligible(step2, 0.5 * (NEWTON_MU * step2 - gd), f)
             if np.count_nonzero(final) == k:
-                x, done = _retract(x, d), final
+                pt.x, done = _retract(pt.x, d), final
                 continue
             chord = None
-        s6 = -(g6 * x) @ _BLOCKS           # (s_a, s_a, s_a, s_b, s_b, s_b)
-        Z = W[:, 1:]
-        ZZ = Z.swapaxes(1, 2) @ Z
-        nnewton = np.count_nonzero(newton)
-        damp: Array | float
-        if nnewton == k:
-            M = _newton_matrix(NS, cc, ZZ)
-            damp = NEWTON_MU
-        else:
-            M = (NS[:, 0] + ZZ) * _GAUSS_NEWTON
-            if nnewton:
-                M = np.where(newton[:, None, None], _newton_matrix(NS, cc, ZZ), M)
-            # mu times trace(J^T J) / 4 = (s_a + s_b + f) / 2, as the optimiser always did
-            damp = np.where(newton, NEWTON_MU, mu * ((s6[:, 0] + s6[:, 3] + f) / 2))[:, None]
-        M.reshape(k, 36)[:, ::7] += s6 + damp
-        # P (M + D) P on the tangent space, the identity on its complement
-        if nnewton == k and k <= CHORD_ITEMS:
-            inverse = np.linalg.inv(P @ M @ P + XX)
-            d = -(inverse @ g[..., None])[..., 0]
-        else:
-            inverse = None
-            d = -np.linalg.solve(P @ M @ P + XX, g[..., None])[..., 0]
-        step2 = np.einsum("ks,ks->k", d, d)
+        # mu times trace(J^T J) / 4 = (s_a + s_b + f) / 2, as the optimiser always did
+        damp = np.where(newton, NEWTON_MU, mu * ((s[0] + s[1] + f) / 2))
+        step = _Step(pt, T, AB, newton, s + damp)
+        d, step2, gd = step.step(pt.g6)
         # the decrease of f/2 the model predicts: -(g.d + d^T H d / 2), H d = -g - damp d
-        pred = 0.5 * (np.ravel(damp) * step2 - np.einsum("ks,ks->k", g, d))
+        pred = 0.5 * (damp * step2 - gd)
         final = _negligible(step2, pred, f)
-        xn = _retract(x, d)
+        xn = _retract(pt.x, d)
         if np.count_nonzero(final) == k:
-            x, done = xn, final
+            pt.x, done = xn, final
             continue
         blind = final | (newton & (CUBIC * step2 * np.sqrt(step2) <= pred))
-        Wn, ccn = _at(NS, xn)
+        ptn = _Point(T, AB, xn)
         if np.count_nonzero(blind) == k:
-            x, W, cc, done = xn, Wn, ccn, final
+            pt, done = ptn, final
             if not np.count_nonzero(final):
-                chord = inverse
+                chord = step
             continue
-        fn = _sum_squares(_residual_at(T, xn, Wn, ccn))
+        fn = _sum_squares_items(ptn.residual(T))
         better = fn < f
         take = better | blind
-        x = np.where(take[:, None], xn, x)
-        W = np.where(take[:, None, None], Wn, W)
-        cc = np.where(take[:, None], ccn, cc)
+        pt.merge(take, ptn)
         f = np.where(take, fn, f)
         mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
         # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
         radius = np.where(newton & ~take, radius * 1e-2, radius)
         newton = take & (newton | (step2 <= radius))
         done = final | (f <= 1e-30) | (mu > 1e12)
-    W, cc = _at(NS_all, x_out)
-    R = _residual_at(T_all, x_out, W, cc)
-    return x_out[:, :3], x_out[:, 3:], _sum_squares(R), conv_out, its_out, R
+    R = np.moveaxis(_Point(T_all, AB_all, x_out).residual(T_all), -1, 0)
+    return x_out[0].T, x_out[1].T, _sum_squares(R), conv_out, its_out, R
 
 
 # --- one tensor ---------------------------------------------------------------------------
@@ -273,10 +459,10 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
 # A request checks one tensor, and over one tensor each numpy call costs more than its
 # arithmetic (inside the server several times more: its caches are the HTTP stack's). The
 # loop below is ``_levenberg_marquardt`` for K = 1 on Python floats: the same quantities
-# (A, B, Z_n = (T_n b, T_n^T a), c_n, the Newton and Gauss-Newton matrices) written out for
-# 3-vectors and 3x3 blocks, the masks and gathers replaced by branches, and each step's 6x6
-# system P (M + D) P + XX solved in the 4-dimensional tangent space it acts on (``_StepOne``).
-# It takes the same steps (a test compares it with the batched loop on every kind of tensor).
+# (A, B, Z_n = (T_n b, T_n^T a), c_n, the Newton and Gauss-Newton matrices in the tangent
+# bases) written out for 3-vectors and 3x3 blocks, and the masks and gathers replaced by
+# branches. It takes the same steps (a test compares it with the batched loop on every kind of
+# tensor), and the batched loop hands it its last few items.
 
 _Vec = list[float]
 _Mat = list[list[float]]
@@ -383,19 +569,14 @@ def _sum_squares_floats(r: _Vec) -> float:
 
 
 def _tangent_basis(x: _Vec) -> tuple[_Vec, _Vec]:
-    """Two unit vectors p, q with (x, p, q) orthonormal, for unit x: p = unit(x x e_k) for
-    the axis e_k of x's smallest entry (|x x e_k|^2 = 1 - x_k^2 >= 2/3), q = x x p."""
+    """Two unit vectors p, q with (x, p, q) orthonormal, for unit x: the second and third
+    columns of the Householder reflection I - h h^T / (1 + |x_0|), h = x + sign(x_0) e_0,
+    which maps e_0 to -sign(x_0) x (1 + |x_0| >= 1: no cancellation)."""
     x0, x1, x2 = x
-    ax0, ax1, ax2 = abs(x0), abs(x1), abs(x2)
-    if ax0 <= ax1 and ax0 <= ax2:
-        p0, p1, p2 = 0.0, x2, -x1
-    elif ax1 <= ax2:
-        p0, p1, p2 = -x2, 0.0, x0
-    else:
-        p0, p1, p2 = x1, -x0, 0.0
-    n = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-    p0, p1, p2 = p0 / n, p1 / n, p2 / n
-    return [p0, p1, p2], [x1 * p2 - x2 * p1, x2 * p0 - x0 * p2, x0 * p1 - x1 * p0]
+    w = 1.0 / (1.0 + abs(x0))
+    h0w = (x0 + math.copysign(1.0, x0)) * w
+    w1, w2 = x1 * w, x2 * w
+    return [-h0w * x1, 1.0 - x1 * w1, -x2 * w1], [-h0w * x2, -x2 * w1, 1.0 - x2 * w2]
 
 
 def _form(X: _Mat, u: _Vec, v: _Vec) -> float:
@@ -526,9 +707,12 @@ def _negligible_one(step2: float, pred: float, f: float) -> bool:
     return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
 
 
-def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float | None
+def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float | None,
+                             damping: tuple[float, bool, float] | None = None, start: int = 0
                              ) -> tuple[_Vec, float, bool, int, _Vec, list[_Mat]]:
-    """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x0 = (a, b) (six floats).
+    """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x0 = (a, b) (six floats);
+    from iteration ``start`` with the damping state (mu, newton, radius) the batched loop
+    hands on, or from the beginning.
 
     Returns x, f, converged, iterations, and at x the residual R (27 floats, [n][u][v]) and
     the canonical cameras of T - R (``_PointOne.cameras``).
@@ -538,13 +722,11 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     x = list(x0)
     pt = _PointOne(ten, x)
     f = _sum_squares_floats(pt.residual(t))
-    mu = 1e-3
-    newton = f <= NEAR
-    radius = SWITCH ** 2
+    mu, newton, radius = (1e-3, f <= NEAR, SWITCH ** 2) if damping is None else damping
     done = f <= 1e-30
     conv, its = False, max_iter
     chord: _StepOne | None = None          # the last Newton step's matrix, factored
-    for it in range(max_iter + 1):
+    for it in range(start, max_iter + 1):
         if done:
             conv, its = True, it
             break
@@ -591,6 +773,37 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     return x, _sum_squares_floats(R), conv, its, R, pt.cameras()
 
 
+def _objective_estimate(T: Array, a: Array, b: Array) -> Array:
+    """f = |Q_a T_n Q_b|^2 summed over n, for T (K, 3, 3, 3), unit a, b (K, 3), as
+    ``|T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2)`` with c_n = a . T_n b: cheaper than the
+    residual, with an absolute error of order eps |T|^2 (enough to compare with a threshold,
+    not to measure a small f)."""
+    Tb = (T @ b[:, None, :, None])[..., 0]                 # (K, n, u)
+    Ta = (a[:, None, None, :] @ T)[..., 0, :]              # (K, n, v)
+    c = np.einsum("knu,ku->kn", Tb, a)
+    out: Array = (np.einsum("knuv,knuv->k", T, T) - np.einsum("knu,knu->k", Tb, Tb)
+                  - np.einsum("knv,knv->k", Ta, Ta) + np.einsum("kn,kn->k", c, c))
+    return out
+
+
+def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, far: Array,
+               runs: tuple[Array, Array, Array, Array, Array, Array]) -> None:
+    """Replace the ends of the items far by the best of their restarts' (runs, S per item in
+    turn), where it is lower."""
+    if not far.size:
+        return
+    ra, rb, rf, rc, ri, rR = runs
+    rf = rf.reshape(far.size, -1)
+    S = rf.shape[1]
+    best = np.argmin(rf, axis=-1)
+    pick = np.arange(far.size) * S + best
+    better = rf[np.arange(far.size), best] < f[far]
+    take = far[better]
+    a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
+    conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
+    R[take] = rR[pick][better]
+
+
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                      deadline: float | None = None, nl: NullLines | None = None,
                      restart_above: float = RESTART_ABOVE) -> Projection:
@@ -623,24 +836,34 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         # far: the restarts below compare their f with this one, both summed by einsum
         a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
         f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
+        late = np.array([0])
     else:
-        a, b, f, conv, its, R = _levenberg_marquardt(flat, e21.reshape(-1, 3),
-                                                     e31.reshape(-1, 3), max_iter, deadline)
-    far = np.flatnonzero(f > restart_above ** 2)
-    if far.size:
-        ua, vb = _more_starts(flat[far])
-        S = ua.shape[-2]
-        ra, rb, rf, rc, ri, rR = _levenberg_marquardt(
-            np.repeat(flat[far], S, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
-            max_iter, deadline)
-        rf = rf.reshape(-1, S)
-        best = np.argmin(rf, axis=-1)
-        pick = np.arange(far.size) * S + best
-        better = rf[np.arange(far.size), best] < f[far]
-        take = far[better]
-        a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
-        conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
-        R[take] = rR[pick][better]
+        K = flat.shape[0]
+        a0, b0 = e21.reshape(-1, 3), e31.reshape(-1, 3)
+        # a tensor this far from the manifold at its start will be restarted whatever its
+        # first run ends at (if that is near, its restarts are not used): its restarts join
+        # the first runs, and the batch has one tail of slow items, not two
+        early = np.flatnonzero(_objective_estimate(flat, a0, b0) > EARLY_RESTART ** 2)
+        if early.size:
+            ua, vb = _more_starts(flat[early])
+            ends = _levenberg_marquardt(
+                np.concatenate([flat, np.repeat(flat[early], ua.shape[-2], axis=0)]),
+                np.concatenate([a0, ua.reshape(-1, 3)]), np.concatenate([b0, vb.reshape(-1, 3)]),
+                max_iter, deadline)
+        else:
+            ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
+        a, b, f, conv, its, R = (v[:K] for v in ends)
+        if early.size:
+            used = f[early] > restart_above ** 2
+            ra, rb, rf, rc, ri, rR = (v[K:].reshape((early.size, -1) + v.shape[1:])[used]
+                                      .reshape((-1,) + v.shape[1:]) for v in ends)
+            _keep_best(a, b, f, conv, its, R, early[used], (ra, rb, rf, rc, ri, rR))
+        late = np.setdiff1d(np.flatnonzero(f > restart_above ** 2), early, assume_unique=True)
+    if late.size:
+        ua, vb = _more_starts(flat[late])
+        _keep_best(a, b, f, conv, its, R, late, _levenberg_marquardt(
+            np.repeat(flat[late], ua.shape[-2], axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
+            max_iter, deadline))
     dist = np.sqrt(np.minimum(f, 1.0))
     nearest = flat - R
     cameras = canonical_cameras(nearest, a, b)

@@ -8,19 +8,22 @@ import pytest
 from app.geometry import check_tensors, manifold
 from app.geometry.decompose import canonical_cameras, epipoles_from_tensor, rebuild_error
 from app.geometry.manifold import nearest_trifocal
+from tests.geometry import manifold_model as model
 from tests.geometry.helpers import assert_proportional
-from tests.geometry.test_manifold_newton import mixed, unit
+from tests.geometry.test_manifold_newton import mixed, noisy, unit
 
 
 def batched_reference(T):
-    """nearest_trifocal of one tensor (3, 3, 3) through the batched loop (K = 1), as before."""
+    """nearest_trifocal of one tensor (3, 3, 3) through the batched loop (K = 1, not handed on
+    to the one-tensor loop), as before."""
     flat = T.reshape(1, 3, 3, 3)
     a0, b0 = epipoles_from_tensor(flat)
-    a, b, f, conv, its, R = manifold._levenberg_marquardt(flat, a0, b0, 100, None)
+    a, b, f, conv, its, R = manifold._levenberg_marquardt(flat, a0, b0, 100, None, hand_off=0)
     if f[0] > manifold.RESTART_ABOVE ** 2:
         ua, vb = manifold._more_starts(flat)
         ra, rb, rf, rc, _, rR = manifold._levenberg_marquardt(
-            np.repeat(flat, 3, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None)
+            np.repeat(flat, 3, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None,
+            hand_off=0)
         k = int(np.argmin(rf))
         if rf[k] < f[0]:
             a, b, f, R, conv = ra[k:k + 1], rb[k:k + 1], rf[k:k + 1], rR[k:k + 1], rc[k:k + 1]
@@ -44,8 +47,8 @@ def test_one_tensor_loop_equals_the_batched_loop(rng):
     T = mixed(rng)
     a0, b0 = epipoles_from_tensor(T)
     for n in range(len(T)):
-        a, b, f, conv, its, R = manifold._levenberg_marquardt(T[n:n + 1], a0[n:n + 1],
-                                                              b0[n:n + 1], 100, None)
+        a, b, f, conv, its, R = manifold._levenberg_marquardt(
+            T[n:n + 1], a0[n:n + 1], b0[n:n + 1], 100, None, hand_off=0)
         x, f1, conv1, its1, R1, cams1 = manifold._levenberg_marquardt_one(
             T[n], np.concatenate([a0[n], b0[n]]).tolist(), 100, None)
         assert all(type(v) is float for v in [*x, *R1, f1])
@@ -61,49 +64,134 @@ def test_one_tensor_loop_equals_the_batched_loop(rng):
         np.testing.assert_allclose(np.array(cams1), want, atol=1e-13)
 
 
-def test_state_of_one_tensor_equals_the_batched_state(rng):
-    """The one-tensor loop's gradient, matrices and residual at a point are the batched
-    loop's (``_at``, ``_newton_matrix``, the Gauss-Newton matrix, ``_residual_at``)."""
+def test_state_of_one_tensor_equals_the_model(rng):
+    """The one-tensor loop's gradient, matrices, steps and residual at a point are the model's
+    in R^6 (tests/geometry/manifold_model.py)."""
     T = unit(rng.normal(size=(6, 3, 3, 3)))
-    blocks = np.kron(np.eye(2), np.ones((3, 3)))
+    P6 = np.eye(6)
     for t in T:
         x = rng.normal(size=(2, 3))
         x = (x / np.linalg.norm(x, axis=1, keepdims=True)).reshape(6)
-        NS = manifold._moments(t[None])
-        W, cc = manifold._at(NS, x[None])
+        NS = model.moments(t[None])
+        W, cc = model.at(NS, x[None])
         ten = manifold._TensorOne(t)
-        A, B = ten.A, ten.B
-        np.testing.assert_allclose(A, -NS[0, 0, :3, :3], atol=1e-15)
-        np.testing.assert_allclose(B, -NS[0, 0, 3:, 3:], atol=1e-15)
+        np.testing.assert_allclose(ten.A, -NS[0, 0, :3, :3], atol=1e-15)
+        np.testing.assert_allclose(ten.B, -NS[0, 0, 3:, 3:], atol=1e-15)
         pt = manifold._PointOne(ten, x.tolist())
         np.testing.assert_allclose(pt.c, cc[0, 1:], atol=1e-15)
-        g6 = cc[0] @ W[0]
-        np.testing.assert_allclose(pt.g6a + pt.g6b, g6, atol=1e-14)
-        XX = blocks * np.outer(x, x)
-        P = np.eye(6) - XX
-        np.testing.assert_allclose(pt.gradient(), P @ g6, atol=1e-14)
         R = np.array(pt.residual(t.reshape(27).tolist())).reshape(3, 3, 3)
-        np.testing.assert_allclose(R, manifold._residual_at(t[None], x[None], W, cc)[0],
-                                   atol=1e-14)
-        Z = W[0, 1:]
-        ZZ = Z.T @ Z
-        s6 = -(g6 * x) @ blocks
-        for newton, damp in ((True, 1e-12), (False, 0.37)):
-            M = (manifold._newton_matrix(NS, cc, ZZ[None])[0] if newton
-                 else (NS[0, 0] + ZZ) * manifold._GAUSS_NEWTON)
-            full = P @ (M + np.diag(s6 + damp)) @ P + XX    # the batched loop's 6x6 system
-            step = manifold._StepOne(pt, ten, newton, s6[0] + damp, s6[3] + damp)
+        np.testing.assert_allclose(R, model.residual_at(t[None], x[None], W, cc)[0], atol=1e-14)
+        for kind, damp in (("newton", 1e-12), ("gauss-newton", 0.37)):
+            g6, g, M, s6 = (v[0] for v in model.tangent_model(t[None], x[None], kind))
+            np.testing.assert_allclose(pt.g6a + pt.g6b, g6, atol=1e-14)
+            np.testing.assert_allclose(pt.gradient(), g, atol=1e-14)
+            full = model.step_system(x[None], M[None], s6[None], damp)[0]
+            step = manifold._StepOne(pt, ten, kind == "newton", s6[0] + damp, s6[3] + damp)
             E = np.zeros((6, 4))
             E[:3, 0], E[:3, 1], E[3:, 2], E[3:, 3] = step.p, step.q, step.r, step.s
             np.testing.assert_allclose(E.T @ E, np.eye(4), atol=1e-15)
-            np.testing.assert_allclose(E @ E.T, P, atol=1e-15)
+            np.testing.assert_allclose(E @ E.T, P6 - model.BLOCKS * np.outer(x, x), atol=1e-15)
             # any g, tangent or not (the chord applies a factored step at the next point)
-            for v in (P @ g6, rng.normal(size=6)):
+            for v in (g, rng.normal(size=6)):
                 d, step2, gd = step.solve(v.tolist())
                 want = -np.linalg.solve(full, v)
                 np.testing.assert_allclose(d, want, rtol=1e-10, atol=1e-13)
                 assert step2 == pytest.approx(want @ want, rel=1e-10)
                 assert gd == pytest.approx(v @ want, rel=1e-10, abs=1e-15)
+
+
+def to_items(v):
+    """(K, ...) to the batched loop's layout, items last."""
+    return np.ascontiguousarray(np.moveaxis(v, 0, -1))
+
+
+@pytest.mark.parametrize("K", [7, manifold.LU_ITEMS + 3])
+def test_state_of_the_batched_loop_equals_the_model(rng, K):
+    """The batched loop's state and steps (items on the last axis: ``_Point``, ``_Step`` with
+    LAPACK under LU_ITEMS items and ``_lu`` from there) are the model's, for a mix of Newton and
+    Gauss-Newton items, and for indefinite Newton matrices (pivoted in ``_lu``)."""
+    T = unit(rng.normal(size=(K, 3, 3, 3)))
+    T[:K // 2] = noisy(rng, K // 2, 1e-3)
+    x = rng.normal(size=(K, 2, 3))
+    x = (x / np.linalg.norm(x, axis=-1, keepdims=True)).reshape(K, 6)
+    Ts = to_items(T)
+    AB = np.stack([np.einsum("nuvk,nwvk->uwk", Ts, Ts), np.einsum("nuvk,nuwk->vwk", Ts, Ts)])
+    xs = to_items(x.reshape(K, 2, 3))
+    pt = manifold._Point(Ts, AB, xs)
+    NS = model.moments(T)
+    W, cc = model.at(NS, x)
+    np.testing.assert_allclose(np.moveaxis(pt.residual(Ts), -1, 0),
+                               model.residual_at(T, x, W, cc), atol=1e-14)
+    np.testing.assert_allclose(np.moveaxis(pt.c, -1, 0), cc[:, 1:], atol=1e-15)
+    newton = rng.random(K) < 0.5
+    gn = model.tangent_model(T, x, "gauss-newton")
+    nt = model.tangent_model(T, x, "newton")
+    g6, g, _, s6 = nt
+    np.testing.assert_allclose(np.moveaxis(pt.g6, -1, 0).reshape(K, 6), g6, atol=1e-14)
+    M = np.where(newton[:, None, None], nt[2], gn[2])
+    damp = np.where(newton, 1e-12, 0.37 * rng.random(K))
+    full = model.step_system(x, M, s6, damp)
+    s = np.stack([s6[:, 0], s6[:, 3]])
+    step = manifold._Step(pt, Ts, AB, newton, s + damp)
+    assert (step.factors is None) == (K < manifold.LU_ITEMS)
+    if step.factors is not None:
+        # some Newton matrices at these points are indefinite: those items were pivoted
+        _, pivoted = step.factors
+        assert pivoted is not None
+        other, order = pivoted
+        assert np.all(newton[other])                     # Gauss-Newton matrices are definite
+        assert np.any(np.any(order != np.arange(4)[:, None], axis=0))
+    E = np.moveaxis(step.E, -1, 0)                      # (K, 2, 2, 3)
+    np.testing.assert_allclose(np.einsum("ksiu,ksju->ksij", E, E),
+                               np.broadcast_to(np.eye(2), (K, 2, 2, 2)), atol=1e-15)
+    np.testing.assert_allclose(np.einsum("ksiu,ksu->ksi", E, x.reshape(K, 2, 3)), 0.0,
+                               atol=1e-15)
+    want = -np.linalg.solve(full, g[..., None])[..., 0]
+    d, step2, gd = step.step(pt.g6)
+    d = np.moveaxis(d, -1, 0).reshape(K, 6)
+    scale = np.max(np.abs(want), axis=-1, keepdims=True)
+    cond = np.linalg.cond(full)[:, None]
+    assert np.all(np.abs(d - want) <= 1e-13 * cond * scale)
+    np.testing.assert_allclose(step2, np.sum(want * want, -1), rtol=1e-9 * np.max(cond))
+    np.testing.assert_allclose(gd, np.sum(g * want, -1), rtol=1e-9 * np.max(cond), atol=1e-15)
+    # the chord: this step's matrix applied to any g at another point
+    v = rng.normal(size=(K, 6))
+    want = -np.linalg.solve(full, v[..., None])[..., 0]
+    d, step2, gd = step.solve(to_items(v.reshape(K, 2, 3)))
+    d = np.moveaxis(d, -1, 0).reshape(K, 6)
+    scale = np.max(np.abs(want), axis=-1, keepdims=True)
+    assert np.all(np.abs(d - want) <= 1e-13 * cond * scale)
+    # the items that stay when others end (pivoted ones among both) keep their factors
+    keep = rng.random(K) < 0.6
+    step.take(keep)
+    d, _, _ = step.solve(to_items(v[keep].reshape(-1, 2, 3)))
+    d = np.moveaxis(d, -1, 0).reshape(-1, 6)
+    assert np.all(np.abs(d - want[keep]) <= 1e-13 * cond[keep] * scale[keep])
+
+
+def test_lu_across_items_solves_as_lapack(rng):
+    """``_lu`` over the items' last axis: without pivots for positive definite matrices, with
+    partial pivoting for the others (a zero leading entry among them), as LAPACK solves."""
+    K = 40
+    A = rng.normal(size=(K, 4, 4))
+    H = A @ A.swapaxes(1, 2) + 0.1 * np.eye(4)              # positive definite
+    H[::3] = A[::3] + A[::3].swapaxes(1, 2)                # indefinite
+    H[1, 0, 0] = 0.0
+    H[1, 0, 1:] = H[1, 1:, 0] = 1.0
+    y = rng.normal(size=(K, 4))
+    factors = manifold._lu(to_items(H))
+    assert set(factors[1][0]) == {k for k in range(K) if np.linalg.eigvalsh(H[k])[0] <= 0}
+    x = np.moveaxis(manifold._lu_solve(factors, to_items(y)), -1, 0)
+    want = np.linalg.solve(H, y[..., None])[..., 0]
+    cond = np.linalg.cond(H)[:, None]
+    assert np.all(np.abs(x - want) <= 1e-14 * cond * np.max(np.abs(want), -1, keepdims=True))
+    pd = to_items(H[np.linalg.eigvalsh(H)[:, 0] > 0])
+    r, pivoted = manifold._lu(pd)
+    assert pivoted is None                                 # no row exchanges
+    singular = to_items(H.copy())
+    singular[3, :, 5] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        manifold._lu(singular)
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (1, 1)])

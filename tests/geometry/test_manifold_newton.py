@@ -1,8 +1,9 @@
 """The closed-form derivatives and the step kinds of the distance optimiser (manifold.py).
 
 The optimiser takes Gauss-Newton steps far from a minimum and Newton steps near one, some
-without evaluating f, and for few items a chord step at the end; each path is compared here
-with an independent computation or with another path.
+without evaluating f, and a chord step at the end; each path is compared here with an
+independent computation (the model in R^6 of tests/geometry/manifold_model.py) or with another
+path.
 """
 
 import numpy as np
@@ -10,9 +11,10 @@ import pytest
 from scipy.optimize import least_squares
 
 from app.geometry import manifold
-from app.geometry.decompose import rebuild_error
+from app.geometry.decompose import epipoles_from_tensor, rebuild_error
 from app.geometry.manifold import nearest_trifocal, residual
 from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
+from tests.geometry import manifold_model as model
 from tests.geometry.helpers import assert_proportional
 
 
@@ -61,24 +63,15 @@ def retract(x, d):
 
 def tangent_model(T, x, kind):
     """Half the gradient and half the Hessian (Newton or Gauss-Newton) of f on S^2 x S^2, in
-    R^6, as the optimiser assembles them."""
-    NS = manifold._moments(T)
-    W, cc = manifold._at(NS, x)
-    g6 = (cc[:, None, :] @ W)[:, 0]
-    Z = W[:, 1:]
-    ZZ = Z.swapaxes(1, 2) @ Z
-    if kind == "newton":
-        M = manifold._newton_matrix(NS, cc, ZZ)
-    else:
-        M = (NS[:, 0] + ZZ) * manifold._GAUSS_NEWTON
-    M = M + np.eye(6) * (-(g6 * x) @ manifold._BLOCKS)[:, None, :]
-    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    R^6 (the reference model, tests/geometry/manifold_model.py)."""
+    _, g, M, s6 = model.tangent_model(T, x, kind)
+    XX = x[:, :, None] * x[:, None, :] * model.BLOCKS
     P = np.eye(6) - XX
-    return (P @ g6[..., None])[..., 0], P @ M @ P
+    return g, P @ (M + np.eye(6) * s6[:, None, :]) @ P
 
 
 def tangent_directions(rng, x):
-    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    XX = x[:, :, None] * x[:, None, :] * model.BLOCKS
     d = ((np.eye(6) - XX) @ rng.normal(size=x.shape + (1,)))[..., 0]
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
@@ -100,7 +93,7 @@ def test_gauss_newton_matrix_is_jtj_of_the_residual(rng):
     x = unit_pair(rng, 5)
     _, H = tangent_model(T, x, "gauss-newton")
     for k in range(5):
-        XX = np.outer(x[k], x[k]) * manifold._BLOCKS
+        XX = np.outer(x[k], x[k]) * model.BLOCKS
         basis = np.linalg.eigh(np.eye(6) - XX)[1][:, 2:]      # the tangent space, 6 x 4
         h = 1e-6
         J = np.stack([(residual(T[k], *np.split(retract(x[k], h * e), 2))
@@ -122,12 +115,21 @@ def test_cubic_remainder_bound_behind_unevaluated_steps(rng, length):
     assert manifold.CUBIC >= 16 * 6
 
 
-def test_single_tensor_path_equals_the_batched_path(rng):
-    """One tensor at a time takes the lean path (inverse kept, chord step at the end); a batch
-    larger than CHORD_ITEMS solves, and mixes Newton and Gauss-Newton items."""
+@pytest.mark.parametrize("extra", [0, manifold.LU_ITEMS])
+def test_single_tensor_path_equals_the_batched_path(rng, extra):
+    """One tensor at a time takes the one-tensor loop on floats; a batch iterates across its
+    items (LAPACK steps under LU_ITEMS items, ``_lu`` from there), hands its last few items on
+    to the one-tensor loop, mixes Newton and Gauss-Newton items, and restarts the tensors far
+    at their start in the same run as their first starts (the others after it)."""
     T = mixed(rng)
-    assert len(T) > manifold.CHORD_ITEMS
+    if extra:
+        T = np.concatenate([T, noisy(rng, extra, 1e-4)])
+    a0, b0 = epipoles_from_tensor(T)
+    start = manifold._objective_estimate(T, a0, b0) > manifold.EARLY_RESTART ** 2
     batch = nearest_trifocal(T)
+    late = ~start & (batch.distance > manifold.RESTART_ABOVE)
+    assert np.any(start) and np.any(late)             # both ways of restarting are taken
+    assert len(T) > manifold.HAND_OFF
     for n in range(len(T)):
         one = nearest_trifocal(T[n])
         assert one.distance == pytest.approx(batch.distance[n], rel=1e-10, abs=1e-14)
@@ -140,11 +142,22 @@ def test_single_tensor_path_equals_the_batched_path(rng):
         assert bool(one.converged) == bool(batch.converged[n])
 
 
-def test_small_batches_equal_single_tensors(rng):
-    T = noisy(rng, manifold.CHORD_ITEMS, 1e-6)
+@pytest.mark.parametrize("n", [2, manifold.HAND_OFF, manifold.HAND_OFF + 1, 24])
+def test_small_batches_equal_single_tensors(rng, n):
+    T = np.concatenate([noisy(rng, n - 1, 1e-6), unit(rng.normal(size=(1, 3, 3, 3)))])
     batch = nearest_trifocal(T)
     single = np.array([float(nearest_trifocal(t).distance) for t in T])
     np.testing.assert_allclose(single, batch.distance, rtol=1e-10, atol=1e-14)
+
+
+def test_objective_estimate_is_the_residual_norm(rng):
+    T = mixed(rng)
+    x = unit_pair(rng, len(T))
+    est = manifold._objective_estimate(T, x[:, :3], x[:, 3:])
+    np.testing.assert_allclose(est, objective(T, x), rtol=1e-12, atol=1e-14)
+    a0, b0 = epipoles_from_tensor(T)
+    np.testing.assert_allclose(manifold._objective_estimate(T, a0, b0),
+                               objective(T, np.concatenate([a0, b0], axis=-1)), atol=1e-14)
 
 
 def ab_residual(y, T):
@@ -156,8 +169,6 @@ def ab_residual(y, T):
 def test_newton_end_equals_a_tightly_converged_reference(rng, noise):
     """Near the manifold two or three iterations reach the minimum scipy's LM reaches from the
     same start with tolerances at machine precision."""
-    from app.geometry.decompose import epipoles_from_tensor
-
     T = noisy(rng, 20, noise)
     p = nearest_trifocal(T)
     assert np.all(p.converged)
@@ -177,7 +188,7 @@ def test_the_end_is_a_local_minimum(rng):
     x = np.concatenate(p.epipoles, axis=-1)
     g, H = tangent_model(T, x, "newton")
     assert np.max(np.linalg.norm(g, axis=-1)) < 1e-7
-    XX = x[:, :, None] * x[:, None, :] * manifold._BLOCKS
+    XX = x[:, :, None] * x[:, None, :] * model.BLOCKS
     assert np.min(np.linalg.eigvalsh(H + XX)) > -1e-9
 
 

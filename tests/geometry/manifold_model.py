@@ -1,0 +1,66 @@
+"""The distance optimiser's model in R^6, as its batched loop assembled it before it moved to
+the tangent space: an independent reference for the derivatives and the steps of manifold.py.
+
+For unit a, b and x = (a, b): ``S_n = [[0, T_n], [T_n^T, 0]]``, ``Z_n = S_n x``,
+``c_n = a^T T_n b``, ``N = -blockdiag(A, B)``; half the gradient of f is
+``g6 = N x + sum_n c_n Z_n``, half the Hessian ``N + sum_n (Z_n Z_n^T + c_n S_n)``, and the
+Gauss-Newton matrix ``N + sum_n Z_n Z_n^T`` with its diagonal blocks negated; on S^2 x S^2
+they act through the projector P plus ``diag(s_a I, s_b I)``, ``s = -x . g6`` per sphere.
+"""
+
+import numpy as np
+
+BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))                           # the a and b blocks
+GAUSS_NEWTON = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.ones((3, 3)))
+
+
+def moments(T):
+    """NS (K, 4, 6, 6): NS[:, 0] = N and NS[:, 1 + n] = S_n."""
+    NS = np.zeros((T.shape[0], 4, 6, 6))
+    NS[:, 1:, :3, 3:] = T
+    NS[:, 1:, 3:, :3] = T.swapaxes(-1, -2)
+    NS[:, 0, :3, :3] = -np.einsum("knuv,knwv->kuw", T, T)
+    NS[:, 0, 3:, 3:] = -np.einsum("knuv,knuw->kvw", T, T)
+    return NS
+
+
+def at(NS, x):
+    """W (K, 4, 6) with W[:, 0] = N x and W[:, 1 + n] = Z_n, and cc (K, 4) = (1, c)."""
+    W = (NS @ x[:, None, :, None])[..., 0]
+    cc = (W[:, :, :3] @ x[:, :3, None])[..., 0]
+    cc[:, 0] = 1.0
+    return W, cc
+
+
+def residual_at(T, x, W, cc):
+    """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` from W and cc."""
+    a, b = x[:, None, :3], x[:, None, 3:]
+    return (T - a[..., :, None] * (W[:, 1:, None, 3:] - cc[:, 1:, None, None] * b[..., None, :])
+            - W[:, 1:, :3, None] * b[..., None, :])
+
+
+def tangent_model(T, x, kind):
+    """Half the gradient g6 in R^6, the tangent gradient P g6, the matrix M of the step
+    (``"newton"`` or ``"gauss-newton"``, without the s terms) and s6 = (s_a, s_a, s_a, s_b,
+    s_b, s_b)."""
+    NS = moments(T)
+    W, cc = at(NS, x)
+    g6 = (cc[:, None, :] @ W)[:, 0]
+    Z = W[:, 1:]
+    ZZ = Z.swapaxes(1, 2) @ Z
+    if kind == "newton":
+        k = NS.shape[0]
+        M = (cc[:, None, :] @ NS.reshape(k, 4, 36)).reshape(k, 6, 6) + ZZ
+    else:
+        M = (NS[:, 0] + ZZ) * GAUSS_NEWTON
+    s6 = -(g6 * x) @ BLOCKS
+    P = np.eye(6) - x[:, :, None] * x[:, None, :] * BLOCKS
+    return g6, (P @ g6[..., None])[..., 0], M, s6
+
+
+def step_system(x, M, s6, damp):
+    """The 6x6 system of a step, ``P (M + diag(s6 + damp)) P + XX`` (K, 6, 6)."""
+    XX = x[:, :, None] * x[:, None, :] * BLOCKS
+    P = np.eye(6) - XX
+    D = np.eye(6) * (s6 + np.reshape(damp, (-1, 1)))[:, None, :]
+    return P @ (M + D) @ P + XX
