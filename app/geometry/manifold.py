@@ -78,6 +78,8 @@ LU_ITEMS = 128
 # Tensors farther than this from the manifold at their starting epipoles are restarted from
 # more starts in the same batch as their first run (nearest_trifocal).
 EARLY_RESTART = 0.1
+# The batched loop evaluates f from its closed form when f is over this for every item.
+CLOSED_FORM_ABOVE = 1e-3
 
 _EYE = np.eye(3)
 
@@ -149,6 +151,17 @@ class _Point:
         w = self.Z[1] - self.c[:, None] * b
         out: Array = T - a[:, None] * w[:, None] - self.Z[0][:, :, None] * b
         return out
+
+    def objective(self, T: Array, T2: Array) -> Array:
+        """f = |R|^2 (K,), for T2 = |T|^2: from the closed form
+        ``|T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2)`` when it is over CLOSED_FORM_ABOVE
+        for every item (its absolute error, of order eps |T|^2, is then at most 1e-12 f),
+        otherwise from the residual, which keeps the relative accuracy of a small f."""
+        f: Array = (T2 - np.einsum("snuk,snuk->k", self.Z, self.Z)
+                    + np.einsum("nk,nk->k", self.c, self.c))
+        if np.all(f > CLOSED_FORM_ABOVE):
+            return f
+        return _sum_squares_items(self.residual(T))
 
     def take(self, keep: Array) -> None:
         self.x, self.Z, self.c, self.g6 = (_compress(keep, v) for v in (self.x, self.Z,
@@ -380,7 +393,8 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
     # the items still iterating, and their state at their current point
     idx: Array = np.arange(K)
     pt = _Point(T, AB, x_out)
-    f = _sum_squares_items(pt.residual(T))
+    T2 = np.einsum("nuvk,nuvk->k", T, T)
+    f = pt.objective(T, T2)
     mu = np.full(K, 1e-3)                  # Levenberg-Marquardt damping of Gauss-Newton steps
     newton: Array = f <= NEAR              # the next step is a Newton step
     radius = np.full(K, SWITCH ** 2)       # squared Gauss-Newton step that switches to Newton
@@ -395,8 +409,8 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
             di = idx[done]
             x_out[..., di], conv_out[di], its_out[di] = pt.x[..., done], True, it
             keep = ~done
-            idx, T, AB, f, mu, newton, radius = (
-                _compress(keep, v) for v in (idx, T, AB, f, mu, newton, radius))
+            idx, T, T2, AB, f, mu, newton, radius = (
+                _compress(keep, v) for v in (idx, T, T2, AB, f, mu, newton, radius))
             pt.take(keep)
             if chord is not None:
                 chord.take(keep)
@@ -440,7 +454,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
             if not np.count_nonzero(final):
                 chord = step
             continue
-        fn = _sum_squares_items(ptn.residual(T))
+        fn = ptn.objective(T, T2)
         better = fn < f
         take = better | blind
         pt.merge(take, ptn)
