@@ -826,7 +826,9 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
     ``restart_above`` from the manifold is restarted from three more pairs and the best end
-    kept. Raises DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
+    kept (in a batch, the restarts of the tensors farther than EARLY_RESTART at their start
+    run beside the first starts). Raises DeadlineExceeded when ``time.monotonic()`` passes
+    ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
