@@ -457,8 +457,11 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
         fn = ptn.objective(T, T2)
         better = fn < f
         take = better | blind
-        pt.merge(take, ptn)
-        f = np.where(take, fn, f)
+        if np.count_nonzero(take) == k:
+            pt, f = ptn, fn
+        else:
+            pt.merge(take, ptn)
+            f = np.where(take, fn, f)
         mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
         # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
         radius = np.where(newton & ~take, radius * 1e-2, radius)
