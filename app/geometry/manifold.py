@@ -335,18 +335,6 @@ class _Step:
         dd = d.reshape((6, K))
         return d, np.einsum("ik,ik->k", dd, dd), np.einsum("ik,ik->k", g.reshape((6, K)), dd)
 
-    def take(self, keep: Array) -> None:
-        self.x, self.E, self.H = (_compress(keep, v) for v in (self.x, self.E, self.H))
-        if self.factors is not None:
-            r, pivoted = self.factors
-            if pivoted is not None:
-                # the pivoted items that stay, renumbered among the items that stay
-                other, order = pivoted
-                stays = keep[other]
-                pivoted = (np.cumsum(keep) - 1)[other[stays]], order[:, stays]
-            self.factors = (_compress(keep, r), pivoted)
-
-
 def _retract(x: Array, d: Array) -> Array:
     """(unit(a + d_a), unit(b + d_b)) for x, d (2, 3, K)."""
     y = x + d
@@ -411,9 +399,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
             keep = ~done
             idx, T, T2, AB, f, mu, newton, radius = (
                 _compress(keep, v) for v in (idx, T, T2, AB, f, mu, newton, radius))
-            pt.take(keep)
-            if chord is not None:
-                chord.take(keep)
+            pt.take(keep)               # (a pending chord means that no item ended)
         if it == max_iter:
             x_out[..., idx], its_out[idx] = pt.x, it
             break

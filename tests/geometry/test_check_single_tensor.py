@@ -161,12 +161,6 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     d = np.moveaxis(d, -1, 0).reshape(K, 6)
     scale = np.max(np.abs(want), axis=-1, keepdims=True)
     assert np.all(np.abs(d - want) <= 1e-13 * cond * scale)
-    # the items that stay when others end (pivoted ones among both) keep their factors
-    keep = rng.random(K) < 0.6
-    step.take(keep)
-    d, _, _ = step.solve(to_items(v[keep].reshape(-1, 2, 3)))
-    d = np.moveaxis(d, -1, 0).reshape(-1, 6)
-    assert np.all(np.abs(d - want[keep]) <= 1e-13 * cond[keep] * scale[keep])
 
 
 def test_lu_across_items_solves_as_lapack(rng):

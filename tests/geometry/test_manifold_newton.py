@@ -150,6 +150,23 @@ def test_small_batches_equal_single_tensors(rng, n):
     np.testing.assert_allclose(single, batch.distance, rtol=1e-10, atol=1e-14)
 
 
+@pytest.mark.parametrize("max_iter", [1, 3])
+def test_iteration_limit_stops_batch_and_single_tensors_alike(rng, max_iter):
+    """With few iterations allowed, far tensors stop unconverged where the one-tensor loop
+    stops them, in the batched loop itself (more items than HAND_OFF still iterating)."""
+    T = mixed(rng)
+    batch = nearest_trifocal(T, max_iter=max_iter)
+    far = ~batch.converged
+    assert np.count_nonzero(far) > manifold.HAND_OFF
+    for n in range(len(T)):
+        one = nearest_trifocal(T[n], max_iter=max_iter)
+        assert bool(one.converged) == bool(batch.converged[n])
+        assert one.distance == pytest.approx(batch.distance[n], rel=1e-9, abs=1e-14)
+    # stopped at the limit, and restarted: the first run's iterations, and the best
+    # restart's where that one is kept
+    assert np.all((batch.iterations[far] == max_iter) | (batch.iterations[far] == 2 * max_iter))
+
+
 def test_objective_estimate_is_the_residual_norm(rng):
     T = mixed(rng)
     x = unit_pair(rng, len(T))
