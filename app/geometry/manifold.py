@@ -71,7 +71,7 @@ NEWTON_MU = 1e-12
 CUBIC = 100.0
 # The batched loop hands its last items to the one-tensor loop once at most this many iterate
 # (and a batch this small goes there whole): an iteration of the batched loop over a few items
-# costs about 150 us, one of the one-tensor loop about 30 (near tensors take three).
+# costs 110-150 us, one of the one-tensor loop about 30 (near tensors take two or three).
 HAND_OFF = 6
 # Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
 LU_ITEMS = 128
