@@ -123,6 +123,23 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     np.testing.assert_allclose(np.moveaxis(pt.residual(Ts), -1, 0),
                                model.residual_at(T, x, W, cc), atol=1e-14)
     np.testing.assert_allclose(np.moveaxis(pt.c, -1, 0), cc[:, 1:], atol=1e-15)
+    # f from the residual when an item is near (the closed form would keep only about 1e-4
+    # of a relative accuracy there), and from the closed form when all are far
+    f = np.sum(model.residual_at(T, x, W, cc) ** 2, axis=(1, 2, 3))
+    T2 = np.einsum("nuvk,nuvk->k", Ts, Ts)
+    near = noisy(rng, 1, 1e-6)[0]
+    Tn = Ts.copy()
+    Tn[..., 0] = near
+    a0, b0 = epipoles_from_tensor(near)
+    xn = xs.copy()
+    xn[0, :, 0], xn[1, :, 0] = a0, b0
+    ABn = np.stack([np.einsum("nuvk,nwvk->uwk", Tn, Tn), np.einsum("nuvk,nuwk->vwk", Tn, Tn)])
+    ptn = manifold._Point(Tn, ABn, xn)
+    fn = ptn.objective(Tn, np.einsum("nuvk,nuvk->k", Tn, Tn))
+    assert fn[0] < 1e-10 and fn[0] == pytest.approx(
+        np.sum(np.moveaxis(ptn.residual(Tn), -1, 0)[0] ** 2), rel=1e-12, abs=0)
+    assert np.all(f > manifold.CLOSED_FORM_ABOVE)         # random points: the closed form
+    np.testing.assert_allclose(pt.objective(Ts, T2), f, rtol=1e-12)
     newton = rng.random(K) < 0.5
     gn = model.tangent_model(T, x, "gauss-newton")
     nt = model.tangent_model(T, x, "newton")
