@@ -75,8 +75,8 @@ CUBIC = 100.0
 HAND_OFF = 6
 # Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
 LU_ITEMS = 128
-# Tensors farther than this from the manifold at their starting epipoles are restarted from
-# more starts in the same batch as their first run (nearest_trifocal).
+# Tensors farther than this from the manifold at their starting epipoles (|residual| there)
+# are restarted from more starts in the same batch as their first run (nearest_trifocal).
 EARLY_RESTART = 0.1
 # The batched loop evaluates f from its closed form when f is over this for every item.
 CLOSED_FORM_ABOVE = 1e-3
@@ -776,19 +776,6 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     return x, _sum_squares_floats(R), conv, its, R, pt.cameras()
 
 
-def _objective_estimate(T: Array, a: Array, b: Array) -> Array:
-    """f = |Q_a T_n Q_b|^2 summed over n, for T (K, 3, 3, 3), unit a, b (K, 3), as
-    ``|T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2)`` with c_n = a . T_n b: cheaper than the
-    residual, with an absolute error of order eps |T|^2 (enough to compare with a threshold,
-    not to measure a small f)."""
-    Tb = (T @ b[:, None, :, None])[..., 0]                 # (K, n, u)
-    Ta = (a[:, None, None, :] @ T)[..., 0, :]              # (K, n, v)
-    c = np.einsum("knu,ku->kn", Tb, a)
-    out: Array = (np.einsum("knuv,knuv->k", T, T) - np.einsum("knu,knu->k", Tb, Tb)
-                  - np.einsum("knv,knv->k", Ta, Ta) + np.einsum("kn,kn->k", c, c))
-    return out
-
-
 def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, far: Array,
                runs: tuple[Array, Array, Array, Array, Array, Array]) -> None:
     """Replace the ends of the items far by the best of their restarts' (runs, S per item in
@@ -848,7 +835,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         # a tensor this far from the manifold at its start will be restarted whatever its
         # first run ends at (if that is near, its restarts are not used): its restarts join
         # the first runs, and the batch has one tail of slow items, not two
-        early = np.flatnonzero(_objective_estimate(flat, a0, b0) > EARLY_RESTART ** 2)
+        early = np.flatnonzero(_sum_squares(residual(flat, a0, b0)) > EARLY_RESTART ** 2)
         if early.size:
             ua, vb = _more_starts(flat[early])
             ends = _levenberg_marquardt(

@@ -125,7 +125,7 @@ def test_single_tensor_path_equals_the_batched_path(rng, extra):
     if extra:
         T = np.concatenate([T, noisy(rng, extra, 1e-4)])
     a0, b0 = epipoles_from_tensor(T)
-    start = manifold._objective_estimate(T, a0, b0) > manifold.EARLY_RESTART ** 2
+    start = objective(T, np.concatenate([a0, b0], axis=-1)) > manifold.EARLY_RESTART ** 2
     batch = nearest_trifocal(T)
     late = ~start & (batch.distance > manifold.RESTART_ABOVE)
     assert np.any(start) and np.any(late)             # both ways of restarting are taken
@@ -165,16 +165,6 @@ def test_iteration_limit_stops_batch_and_single_tensors_alike(rng, max_iter):
     # stopped at the limit, and restarted: the first run's iterations, and the best
     # restart's where that one is kept
     assert np.all((batch.iterations[far] == max_iter) | (batch.iterations[far] == 2 * max_iter))
-
-
-def test_objective_estimate_is_the_residual_norm(rng):
-    T = mixed(rng)
-    x = unit_pair(rng, len(T))
-    est = manifold._objective_estimate(T, x[:, :3], x[:, 3:])
-    np.testing.assert_allclose(est, objective(T, x), rtol=1e-12, atol=1e-14)
-    a0, b0 = epipoles_from_tensor(T)
-    np.testing.assert_allclose(manifold._objective_estimate(T, a0, b0),
-                               objective(T, np.concatenate([a0, b0], axis=-1)), atol=1e-14)
 
 
 def ab_residual(y, T):
