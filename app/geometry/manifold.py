@@ -531,7 +531,7 @@ class _PointOne:
         self.a, self.b, self.tb, self.ta, self.c = [a0, a1, a2], [b0, b1, b2], tb, ta, [c0, c1, c2]
 
     def residual(self, t: _Vec) -> _Vec:
-        """``_residual_at``: Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T, flat."""
+        """``_Point.residual``: Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T, flat."""
         a0, a1, a2 = self.a
         b0, b1, b2 = self.b
         ta, tb = self.ta, self.tb
@@ -592,8 +592,8 @@ def _form(X: _Mat, u: _Vec, v: _Vec) -> float:
 class _StepOne:
     """The 4x4 matrix of a step in the tangent space at x, H = E^T (M + diag(s + damp)) E,
     for E = blockdiag([p q], [r s]) orthonormal tangent bases at a and at b, and its LU
-    factors. Since P = E E^T, (P (M + D) P + XX)^-1 = E H^-1 E^T + XX: the 6x6 system of
-    ``_levenberg_marquardt`` solved in the four dimensions it acts on."""
+    factors, as ``_Step`` for one item. Since P = E E^T, (P (M + D) P + XX)^-1 =
+    E H^-1 E^T + XX: the 6x6 system of a step solved in the four dimensions it acts on."""
 
     __slots__ = ("a", "b", "factors", "p", "q", "r", "s")
 
