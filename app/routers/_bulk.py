@@ -90,29 +90,55 @@ class MalformedNpy(Exception):
     """A body sent as application/x-npy that is not an .npy file (answered 400)."""
 
 
+def _npy_header(stream: io.BytesIO) -> tuple[tuple[int, ...], bool, np.dtype[Any]]:
+    """Shape, Fortran order and dtype from an .npy header (any version), read by numpy's
+    own header parser, which evaluates no code and caps the header's size."""
+    version = np.lib.format.read_magic(stream)
+    if version == (1, 0):
+        return np.lib.format.read_array_header_1_0(stream)
+    if version in ((2, 0), (3, 0)):  # 3.0 differs from 2.0 only in allowing utf-8 text,
+        return np.lib.format.read_array_header_2_0(stream)   # which no number dtype has
+    raise ValueError(f"unsupported .npy version {version[0]}.{version[1]}")
+
+
 def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
     """The (N, 3, 3, 3) float64 array of an .npy body; MalformedNpy when it is not an .npy
-    file, RequestValidationError when it is one of the wrong kind."""
+    file, RequestValidationError when it is one of the wrong kind.
+
+    The header is checked before any array is made, and the data must be exactly as long
+    as the header says: ``np.load`` would allocate whatever shape a header names (a few
+    bytes claiming 10^11 tensors asked for 20 TiB) and ignore bytes after the data."""
     def invalid(msg: str) -> RequestValidationError:
         return RequestValidationError([{"type": "value_error", "loc": ("body",), "msg": msg,
                                         "input": None}])
     if not raw.startswith(b"\x93NUMPY"):
         raise MalformedNpy("The body is not an .npy file (numpy.save format, starting with "
                            "the bytes \\x93NUMPY).")
+    stream = io.BytesIO(raw)
     try:
-        array = np.load(io.BytesIO(raw), allow_pickle=False)
+        shape, fortran, dtype = _npy_header(stream)
     except (ValueError, OSError, EOFError) as exc:
         raise MalformedNpy(f"The .npy body cannot be read: {exc}") from None
-    if not isinstance(array, np.ndarray) or array.dtype.kind not in "fiu":
+    if dtype.hasobject:
+        raise MalformedNpy("The .npy body cannot be read: it holds Python objects, which "
+                           "this service never unpickles")
+    if dtype.kind not in "fiu" or dtype.shape:
         raise invalid("the .npy array must hold real numbers (float or integer dtype)")
-    if array.ndim != 4 or array.shape[1:] != (3, 3, 3) or array.shape[0] < 1:
-        raise invalid(f"the .npy array must have shape (N, 3, 3, 3) with N >= 1; got "
-                      f"{array.shape}")
-    if array.shape[0] > limit:
-        raise RequestLimitError(f"tensors has {array.shape[0]} items; this service accepts at "
-                                f"most {limit}", field="tensors")
+    if len(shape) != 4 or shape[1:] != (3, 3, 3) or shape[0] < 1:
+        raise invalid(f"the .npy array must have shape (N, 3, 3, 3) with N >= 1; got {shape}")
+    offset = stream.tell()
+    expected = shape[0] * 27 * dtype.itemsize
+    if len(raw) - offset != expected:
+        raise MalformedNpy(f"The .npy body cannot be read: its header describes {expected} "
+                           f"bytes of data ({shape[0]} tensors of {dtype.str}), and "
+                           f"{len(raw) - offset} follow it")
+    if shape[0] > limit:
+        raise RequestLimitError(f"tensors has {shape[0]} items; this service accepts at most "
+                                f"{limit}", field="tensors")
+    array = np.frombuffer(raw, dtype=dtype, count=shape[0] * 27, offset=offset)
+    array = array.reshape(shape[::-1]).transpose() if fortran else array.reshape(shape)
     with np.errstate(over="ignore"):  # past float64: inf, refused as non-finite by the core
-        return np.ascontiguousarray(array, dtype=np.float64)
+        return np.array(array, dtype=np.float64, order="C")   # a copy: raw is read-only
 
 
 def encode_results(r: Any) -> bytes:

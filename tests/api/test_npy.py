@@ -73,6 +73,39 @@ def test_bad_npy_bodies_are_problems(client, body, status, words):
     assert words in r.json()["detail"]
 
 
+def _claiming(n: int) -> bytes:
+    """An .npy body of one tensor whose header says it holds n."""
+    body = npy(np.ones((1, 3, 3, 3)))
+    return body.replace(b"(1, 3, 3, 3)", f"({n}, 3, 3, 3)".encode().ljust(12))
+
+
+@pytest.mark.parametrize("body, what", [
+    (_claiming(10**11), "a header claiming 10^11 tensors over the data of one"),
+    (_claiming(10**4), "a header claiming 10,000 tensors over the data of one"),
+    (npy(np.ones((2, 3, 3, 3)))[:-8], "data cut short"),
+    (npy(np.ones((2, 3, 3, 3))) + b"\0" * 8, "bytes after the data"),
+])
+def test_npy_data_must_match_its_header(client, body, what):
+    r = client.post(URL, content=body, headers={"content-type": NPY})
+    assert r.status_code == 400, what
+    assert r.json()["code"] == "malformed_npy"
+    assert "bytes of data" in r.json()["detail"]
+
+
+def test_npy_layouts_and_dtypes_read_as_the_same_tensors(client, tensors):
+    """Fortran order, big-endian, float32 and the 2.0 header all give the C-order float64
+    answer (float32 with its own rounding)."""
+    want = client.post(URL, content=npy(tensors), headers={"content-type": NPY}).json()
+    v2 = io.BytesIO()
+    np.lib.format.write_array(v2, tensors, version=(2, 0))
+    for body in (npy(np.asfortranarray(tensors)), npy(tensors.astype(">f8")), v2.getvalue()):
+        r = client.post(URL, content=body, headers={"content-type": NPY})
+        assert r.status_code == 200 and r.json() == want
+    r = client.post(URL, content=npy(tensors.astype(np.float32)), headers={"content-type": NPY})
+    t32 = tensors.astype(np.float32).astype(np.float64)
+    assert r.json() == client.post(URL, json={"tensors": t32.tolist()}).json()
+
+
 def test_object_arrays_are_never_unpickled(client):
     r = client.post(URL, content=npy(np.array([{"x": 1}], dtype=object)),
                     headers={"content-type": NPY})
