@@ -465,7 +465,11 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
 # (A, B, Z_n = (T_n b, T_n^T a), c_n, the Newton and Gauss-Newton matrices in the tangent
 # bases) written out for 3-vectors and 3x3 blocks, and the masks and gathers replaced by
 # branches. It takes the same steps (a test compares it with the batched loop on every kind of
-# tensor), and the batched loop hands it its last few items.
+# tensor), and the batched loop hands it its last few items. One difference: after a step
+# taken unevaluated it goes on with that step's factored matrix (a chord) while the chord's
+# steps stay as short, where the batched loop, whose chord must hold for every item at once,
+# makes a new matrix; near the manifold this saves the second of two Newton matrices (one
+# tensor with noise 1e-6: 75-81 us against 99-103 for the loop).
 
 _Vec = list[float]
 _Mat = list[list[float]]
@@ -729,6 +733,7 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     done = f <= 1e-30
     conv, its = False, max_iter
     chord: _StepOne | None = None          # the last Newton step's matrix, factored
+    reach = 0.0                            # the steps' lengths since it was (its error)
     for it in range(start, max_iter + 1):
         if done:
             conv, its = True, it
@@ -740,8 +745,18 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
         g = pt.gradient()
         if chord is not None:
             d, step2, gd = chord.solve(g)
-            if _negligible_one(step2, 0.5 * (NEWTON_MU * step2 - gd), f):
+            pred = 0.5 * (NEWTON_MU * step2 - gd)
+            if _negligible_one(step2, pred, f):
                 x, done = _retract_one(x, d), True
+                continue
+            # the chord's matrix is that of a point ``reach`` away: along the steps since, the
+            # Hessian moved by at most about 32 reach (the bound on the third derivative
+            # behind CUBIC), and the step is taken unevaluated if that error and the cubic
+            # remainder cannot undo its predicted decrease
+            length = math.sqrt(step2)
+            if CUBIC * step2 * (length + reach) <= pred:
+                x, reach = _retract_one(x, d), reach + length
+                pt = _PointOne(ten, x)
                 continue
             chord = None
         a, b = pt.a, pt.b
@@ -757,7 +772,7 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
             continue
         state = _PointOne(ten, xn)
         if newton and CUBIC * step2 * math.sqrt(step2) <= pred:
-            x, pt, chord = xn, state, step
+            x, pt, chord, reach = xn, state, step, math.sqrt(step2)
             continue
         fn = _sum_squares_floats(state.residual(t))
         better = fn < f

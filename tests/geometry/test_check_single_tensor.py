@@ -64,6 +64,45 @@ def test_one_tensor_loop_equals_the_batched_loop(rng):
         np.testing.assert_allclose(np.array(cams1), want, atol=1e-13)
 
 
+def _matrices_and_end(T, monkeypatch):
+    """The number of step matrices the one-tensor loop makes from the decomposition's
+    epipoles, and its x, f, converged."""
+    made = []
+    init = manifold._StepOne.__init__
+
+    def counted(self, *args):
+        made.append(1)
+        init(self, *args)
+
+    monkeypatch.setattr(manifold._StepOne, "__init__", counted)
+    a0, b0 = epipoles_from_tensor(T)
+    x, f, conv, _, _, _ = manifold._levenberg_marquardt_one(
+        T, np.concatenate([a0, b0]).tolist(), 100, None)
+    monkeypatch.undo()
+    return len(made), x, f, conv
+
+
+def test_one_tensor_loop_goes_on_with_its_chord(rng, monkeypatch):
+    """Near the manifold one Newton matrix takes the loop to the end: the steps after the
+    first reuse it (a chord), and the end is the minimum a tightly converged scipy LM reaches
+    from the same start. With CUBIC too large for any step to go unevaluated, the chord is
+    never reused and the loop needs more matrices for the same end."""
+    from scipy.optimize import least_squares
+
+    from tests.geometry.test_manifold_newton import ab_residual
+    for T in noisy(rng, 12, 1e-6):
+        made, x, f, conv = _matrices_and_end(T, monkeypatch)
+        assert made == 1 and conv
+        a0, b0 = epipoles_from_tensor(T)
+        ref = least_squares(ab_residual, np.concatenate([a0, b0]), args=(T,), method="lm",
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        assert np.sqrt(f) == pytest.approx(np.linalg.norm(ref.fun), rel=1e-9)
+        monkeypatch.setattr(manifold, "CUBIC", 1e30)
+        made_fresh, _, f_fresh, conv_fresh = _matrices_and_end(T, monkeypatch)
+        assert made_fresh > 1 and conv_fresh
+        assert f_fresh == pytest.approx(f, rel=1e-9)
+
+
 def test_state_of_one_tensor_equals_the_model(rng):
     """The one-tensor loop's gradient, matrices, steps and residual at a point are the model's
     in R^6 (tests/geometry/manifold_model.py)."""
