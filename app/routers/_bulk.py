@@ -57,8 +57,29 @@ def _is_json(media: str) -> bool:
                                            and media.endswith("+json"))
 
 
+def _quality(part: str) -> float:
+    """The q of one Accept entry (1 when absent or unreadable)."""
+    for param in part.split(";")[1:]:
+        name, _, value = param.partition("=")
+        if name.strip().lower() == "q":
+            try:
+                return float(value.strip())
+            except ValueError:
+                return 1.0
+    return 1.0
+
+
 def _wants_npy(request: Request) -> bool:
-    return any(_media(part) == NPY for part in request.headers.get("accept", "").split(","))
+    """Whether Accept asks for .npy: listed with q > 0 and not below application/json's q
+    (wildcards never outrank the type named; as before, naming both at the same q is .npy)."""
+    npy = json = 0.0
+    for part in request.headers.get("accept", "").split(","):
+        media = _media(part)
+        if media == NPY:
+            npy = max(npy, _quality(part))
+        elif media == "application/json":
+            json = max(json, _quality(part))
+    return npy > 0 and npy >= json
 
 
 _paused = 0

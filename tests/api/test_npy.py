@@ -106,6 +106,23 @@ def test_npy_layouts_and_dtypes_read_as_the_same_tensors(client, tensors):
     assert r.json() == client.post(URL, json={"tensors": t32.tolist()}).json()
 
 
+@pytest.mark.parametrize("accept, answer", [
+    (NPY, NPY),
+    (f"{NPY}, */*", NPY),
+    (f"application/json, {NPY}", NPY),
+    (f"{NPY};q=0.5, application/json", "application/json"),
+    (f"application/json;q=0.9, {NPY};q=1.0", NPY),
+    (f"{NPY};q=0", "application/json"),
+    (f"{NPY};q=0, */*", "application/json"),
+    (f"{NPY};q=oops", NPY),
+    ("*/*", "application/json"),
+    ("", "application/json"),
+])
+def test_accept_chooses_the_answer_format(client, tensors, accept, answer):
+    r = client.post(URL, content=npy(tensors), headers={"content-type": NPY, "accept": accept})
+    assert r.status_code == 200 and r.headers["content-type"] == answer
+
+
 def test_object_arrays_are_never_unpickled(client):
     r = client.post(URL, content=npy(np.array([{"x": 1}], dtype=object)),
                     headers={"content-type": NPY})
