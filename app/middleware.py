@@ -134,6 +134,9 @@ class BodyLimitMiddleware:
 
     The app sees an overflow or a timeout as a client disconnect; whatever it then tries to
     answer is replaced by the 413 or 408 problem.
+
+    A body with a Content-Encoding (gzip, ...) is refused with 415 before it is read: no
+    route decodes one, and read as it is it would be answered as malformed JSON.
     """
 
     def __init__(self, app: ASGIApp, max_bytes: int, timeout_s: float) -> None:
@@ -154,6 +157,13 @@ class BodyLimitMiddleware:
                 if declared > self.max_bytes:
                     await send_problem(send, "body_too_large", self._too_large(), _CLOSE)
                     return
+            elif name == b"content-encoding" and value.strip().lower() not in (b"", b"identity"):
+                await send_problem(
+                    send, "unsupported_media_type",
+                    f"Content-Encoding {value.decode('latin-1')} is not accepted: send the "
+                    "body uncompressed (for bulk tensors, application/x-npy is the compact "
+                    "format).", ((b"accept-encoding", b"identity"), *_CLOSE))
+                return
         refusal: tuple[str, str] | None = None
         received = 0
         ends_at: float | None = None

@@ -109,6 +109,26 @@ def test_body_not_sent_as_json_is_415(client: TestClient, content_type: str | No
     assert "application/json" in got["detail"]
 
 
+@pytest.mark.parametrize("path, content_type", [("/v1/cameras/analyze", "application/json"),
+                                                ("/v1/trifocal/check/batch", "application/x-npy")])
+def test_compressed_bodies_are_415_not_malformed(client: TestClient, path: str,
+                                                 content_type: str) -> None:
+    """A gzip body is refused for its encoding, not answered as malformed JSON or .npy."""
+    import gzip
+    r = client.post(path, content=gzip.compress(CAMERA.encode()),
+                    headers={"content-type": content_type, "content-encoding": "gzip"})
+    got = problem(r, 415, "unsupported_media_type")
+    assert "Content-Encoding gzip" in got["detail"]
+    assert r.headers["accept-encoding"] == "identity"
+
+
+def test_identity_encoding_is_read(client: TestClient) -> None:
+    r = client.post("/v1/cameras/analyze", content=CAMERA,
+                    headers={"content-type": "application/json",
+                             "content-encoding": "identity"})
+    assert r.status_code == 200
+
+
 def test_json_with_charset_is_json(client: TestClient) -> None:
     r = client.post("/v1/cameras/analyze", content=CAMERA,
                     headers={"content-type": "application/json; charset=utf-8"})
