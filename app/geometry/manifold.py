@@ -80,6 +80,8 @@ LU_ITEMS = 128
 EARLY_RESTART = 0.1
 # The batched loop evaluates f from its closed form when f is over this for every item.
 CLOSED_FORM_ABOVE = 1e-3
+# nearest_trifocal runs the optimiser over blocks of at most this many tensors.
+DISTANCE_BLOCK = 32768
 
 _EYE = np.eye(3)
 
@@ -809,6 +811,48 @@ def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, 
     R[take] = rR[pick][better]
 
 
+_Ends = tuple[Array, Array, Array, Array, Array, Array]
+
+
+def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
+             deadline: float | None) -> None:
+    """Restart the items ``late`` of ``ends`` (a, b, f, conv, its, R of the tensors flat)
+    from the further starts, keeping the best end of each."""
+    if late.size:
+        ua, vb = _more_starts(flat[late])
+        _keep_best(*ends, late, _levenberg_marquardt(
+            np.repeat(flat[late], ua.shape[-2], axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
+            max_iter, deadline))
+
+
+def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
+          restart_above: float) -> _Ends:
+    """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
+    the restarts of those left farther than restart_above."""
+    K = flat.shape[0]
+    # a tensor this far from the manifold at its start will be restarted whatever its first
+    # run ends at (if that is near, its restarts are not used): its restarts join the first
+    # runs, and the batch has one tail of slow items, not two
+    early = np.flatnonzero(_sum_squares(residual(flat, a0, b0)) > EARLY_RESTART ** 2)
+    if early.size:
+        ua, vb = _more_starts(flat[early])
+        ends = _levenberg_marquardt(
+            np.concatenate([flat, np.repeat(flat[early], ua.shape[-2], axis=0)]),
+            np.concatenate([a0, ua.reshape(-1, 3)]), np.concatenate([b0, vb.reshape(-1, 3)]),
+            max_iter, deadline)
+    else:
+        ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
+    a, b, f, conv, its, R = (v[:K] for v in ends)
+    if early.size:
+        used = f[early] > restart_above ** 2
+        ra, rb, rf, rc, ri, rR = (v[K:].reshape((early.size, -1) + v.shape[1:])[used]
+                                  .reshape((-1,) + v.shape[1:]) for v in ends)
+        _keep_best(a, b, f, conv, its, R, early[used], (ra, rb, rf, rc, ri, rR))
+    late = np.setdiff1d(np.flatnonzero(f > restart_above ** 2), early, assume_unique=True)
+    _restart(flat, (a, b, f, conv, its, R), late, max_iter, deadline)
+    return a, b, f, conv, its, R
+
+
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                      deadline: float | None = None, nl: NullLines | None = None,
                      restart_above: float = RESTART_ABOVE) -> Projection:
@@ -843,34 +887,19 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         # far: the restarts below compare their f with this one, both summed by einsum
         a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
         f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
-        late = np.array([0])
+        ends = (a, b, f, conv, its, R)
+        _restart(flat, ends, np.array([0]), max_iter, deadline)
     else:
-        K = flat.shape[0]
         a0, b0 = e21.reshape(-1, 3), e31.reshape(-1, 3)
-        # a tensor this far from the manifold at its start will be restarted whatever its
-        # first run ends at (if that is near, its restarts are not used): its restarts join
-        # the first runs, and the batch has one tail of slow items, not two
-        early = np.flatnonzero(_sum_squares(residual(flat, a0, b0)) > EARLY_RESTART ** 2)
-        if early.size:
-            ua, vb = _more_starts(flat[early])
-            ends = _levenberg_marquardt(
-                np.concatenate([flat, np.repeat(flat[early], ua.shape[-2], axis=0)]),
-                np.concatenate([a0, ua.reshape(-1, 3)]), np.concatenate([b0, vb.reshape(-1, 3)]),
-                max_iter, deadline)
-        else:
-            ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
-        a, b, f, conv, its, R = (v[:K] for v in ends)
-        if early.size:
-            used = f[early] > restart_above ** 2
-            ra, rb, rf, rc, ri, rR = (v[K:].reshape((early.size, -1) + v.shape[1:])[used]
-                                      .reshape((-1,) + v.shape[1:]) for v in ends)
-            _keep_best(a, b, f, conv, its, R, early[used], (ra, rb, rf, rc, ri, rR))
-        late = np.setdiff1d(np.flatnonzero(f > restart_above ** 2), early, assume_unique=True)
-    if late.size:
-        ua, vb = _more_starts(flat[late])
-        _keep_best(a, b, f, conv, its, R, late, _levenberg_marquardt(
-            np.repeat(flat[late], ua.shape[-2], axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
-            max_iter, deadline))
+        K = flat.shape[0]
+        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and their
+        # restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
+        n = max(1, -(-K // DISTANCE_BLOCK))
+        cuts = [K * i // n for i in range(n + 1)]
+        blocks = [_runs(flat[i:j], a0[i:j], b0[i:j], max_iter, deadline, restart_above)
+                  for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
+        a, b, f, conv, its, R = (blocks[0][n] if len(blocks) == 1
+                                 else np.concatenate([e[n] for e in blocks]) for n in range(6))
     dist = np.sqrt(np.minimum(f, 1.0))
     nearest = flat - R
     cameras = canonical_cameras(nearest, a, b)

@@ -150,6 +150,30 @@ def test_small_batches_equal_single_tensors(rng, n):
     np.testing.assert_allclose(single, batch.distance, rtol=1e-10, atol=1e-14)
 
 
+@pytest.mark.parametrize("block", [1, 7, 20])
+def test_blocks_of_a_large_batch_equal_the_whole(rng, monkeypatch, block):
+    """A batch over DISTANCE_BLOCK tensors runs in balanced blocks, each with its own
+    restarts (mixed(): the random and far tensors are in the later blocks): the same ends as
+    one block."""
+    T = mixed(rng)
+    whole = nearest_trifocal(T)
+    monkeypatch.setattr(manifold, "DISTANCE_BLOCK", block)
+    calls = []
+    runs = manifold._runs
+
+    def counted(flat, *args):
+        calls.append(len(flat))
+        return runs(flat, *args)
+
+    monkeypatch.setattr(manifold, "_runs", counted)
+    parts = nearest_trifocal(T)
+    assert sum(calls) == len(T) and max(calls) <= block and max(calls) - min(calls) <= 1
+    np.testing.assert_allclose(parts.distance, whole.distance, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(parts.nearest, whole.nearest, atol=1e-10)
+    np.testing.assert_array_equal(parts.converged, whole.converged)
+    assert rebuild_error(unit(parts.nearest), parts.cameras).max() < 1e-9
+
+
 @pytest.mark.parametrize("max_iter", [1, 3])
 def test_iteration_limit_stops_batch_and_single_tensors_alike(rng, max_iter):
     """With few iterations allowed, far tensors stop unconverged where the one-tensor loop
