@@ -894,12 +894,12 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         K = flat.shape[0]
         # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and their
         # restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
-        n = max(1, -(-K // DISTANCE_BLOCK))
-        cuts = [K * i // n for i in range(n + 1)]
+        parts = max(1, -(-K // DISTANCE_BLOCK))
+        cuts = [K * i // parts for i in range(parts + 1)]
         blocks = [_runs(flat[i:j], a0[i:j], b0[i:j], max_iter, deadline, restart_above)
                   for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
-        a, b, f, conv, its, R = (blocks[0][n] if len(blocks) == 1
-                                 else np.concatenate([e[n] for e in blocks]) for n in range(6))
+        a, b, f, conv, its, R = (blocks[0][v] if parts == 1
+                                 else np.concatenate([e[v] for e in blocks]) for v in range(6))
     dist = np.sqrt(np.minimum(f, 1.0))
     nearest = flat - R
     cameras = canonical_cameras(nearest, a, b)
