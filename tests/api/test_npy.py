@@ -74,9 +74,11 @@ def test_bad_npy_bodies_are_problems(client, body, status, words):
 
 
 def _claiming(n: int) -> bytes:
-    """An .npy body of one tensor whose header says it holds n."""
-    body = npy(np.ones((1, 3, 3, 3)))
-    return body.replace(b"(1, 3, 3, 3)", f"({n}, 3, 3, 3)".encode().ljust(12))
+    """An .npy body with one tensor's data under a header (numpy's own) that says n."""
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (n, 3, 3, 3)})
+    return buffer.getvalue() + np.ones((1, 3, 3, 3)).tobytes()
 
 
 @pytest.mark.parametrize("body, what", [

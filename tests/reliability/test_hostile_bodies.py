@@ -42,6 +42,14 @@ def npy(array: Any) -> bytes:
 
 T1 = np.array(TENSOR, dtype=float)[None]
 
+
+def claiming(n: int) -> bytes:
+    """T1's data under an .npy header (numpy's own) that says it holds n tensors."""
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (n, 3, 3, 3)})
+    return buffer.getvalue() + T1.tobytes()
+
 # (name, body, content-type, accept, query, status, code)
 CASES: list[tuple[str, bytes, str | None, str | None, str, int, str | None]] = [
     ("npy float64", npy(T1), NPY, None, "", 200, None),
@@ -66,6 +74,11 @@ CASES: list[tuple[str, bytes, str | None, str | None, str, int, str | None]] = [
     ("npy structured", npy(np.zeros((1, 3, 3, 3), [("a", "f8")])), NPY, None, "", 422,
      "invalid_input"),
     ("npy truncated", npy(T1)[:-8], NPY, None, "", 400, "malformed_npy"),
+    ("npy bytes after the data", npy(T1) + b"\0" * 216, NPY, None, "", 400, "malformed_npy"),
+    ("npy header claiming 10^11 tensors", claiming(10**11), NPY, None, "", 400,
+     "malformed_npy"),
+    ("npy header claiming the item limit", claiming(100_000), NPY, None, "", 400,
+     "malformed_npy"),
     ("npy magic only", b"\x93NUMPY", NPY, None, "", 400, "malformed_npy"),
     ("npy bad header", b"\x93NUMPY\x03\x00\x10\x00\x00\x00{'descr': 1}    \n", NPY, None, "",
      400, "malformed_npy"),
