@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _kernels as _k
 from ._arrays import Array, cross, det3, det3_cols, every, norm, some, unit
-from .decompose import NullLines, _line_blocks, _null_lines_svd, null_lines
+from .decompose import NullLines, _line_blocks, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -178,6 +178,23 @@ def _ratios(nl: NullLines) -> Array:
     """Second-to-first singular value of the left and right null-line triples, (..., 2)."""
     s = np.linalg.svd(np.stack([nl.left, nl.right], axis=-3), compute_uv=False)
     out: Array = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
+    return out
+
+
+def _rank_two(nl: NullLines) -> Array:
+    """(2, K): whether the left and the right triple of null lines of each item of a
+    trailing-axis NullLines (K, 3, 3) have rank 2 (s2 > HYPOTHESIS_TOL s1), as ``_ratios``
+    says: from the bounds of ``_k.lines_rank_two`` where they decide, which costs a few
+    products, and from the singular values elsewhere."""
+    out = np.empty((2,) + nl.left.shape[:-2], dtype=bool)
+    for side, lines in enumerate((nl.left, nl.right)):
+        yes, no = _k.lines_rank_two(lines.transpose(2, 1, 0), HYPOTHESIS_TOL)
+        out[side] = yes
+        undecided = np.flatnonzero(~(yes | no))
+        if undecided.size:
+            s = np.linalg.svd(lines[undecided], compute_uv=False)
+            out[side, undecided] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
+                                    > HYPOTHESIS_TOL)
     return out
 
 
@@ -354,13 +371,12 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
     redo = np.flatnonzero(np.any(nl.rank_one.reshape((m, 3)), axis=-1))
     redo = np.union1d(redo, fallback)
     if redo.size:
-        sub = flat[redo]
-        snl = _null_lines_svd(sub)
-        epi = np.abs(epipolar_residuals(sub, snl))
+        snl = nl.svd_lines(flat, redo)
+        epi = np.abs(epipolar_residuals(flat[redo], snl))
         R[_OFFSETS[1]:_OFFSETS[2], redo] = epi.T
         if summary:
             MX[1, redo] = np.max(epi, axis=-1)
-            two[:, redo] = (_ratios(snl) > HYPOTHESIS_TOL).T
+            two[:, redo] = _rank_two(snl)
             unsure[redo] = False
     residuals = {f: R[_OFFSETS[i]:_OFFSETS[i + 1]].T.reshape(batch + (FAMILY_SIZES[f],))
                  for i, f in enumerate(FAMILIES)}

@@ -156,6 +156,22 @@ class NullLines:
         self._fallback, self._blocks = fallback, blocks
         self.rank_one = _slice_flags(rank_one, batch)
 
+    def svd_lines(self, flat: Array, items: Array) -> NullLines:
+        """The null lines of the tensors ``flat[items]`` (sorted flat indices) as
+        ``_null_lines_svd`` gives them, reusing the SVD ``run`` made of its fallback items
+        (every item with a rank-1 slice is one) and calling LAPACK for the others only."""
+        fallback, svd = self._fallback, self._svd
+        if svd is None or fallback is None or not items.size:
+            return _null_lines_svd(flat[items])
+        at = np.minimum(np.searchsorted(fallback, items), fallback.size - 1)
+        have = fallback[at] == items
+        if np.all(have):
+            return _lines_of_svd(*(v[at] for v in svd))
+        parts = tuple(v[at] for v in svd)          # the rows of the others replaced below
+        for part, new in zip(parts, np.linalg.svd(flat[items[~have]]), strict=True):
+            part[~have] = new
+        return _lines_of_svd(*parts)
+
     # --- what the checks do not need ---------------------------------------------------
     def _complete(self) -> None:
         """Singular values and second vectors over the block path: the same blocks again,
@@ -208,11 +224,14 @@ def _slice_flags(flags: Array, batch: tuple[int, ...]) -> Array:
     return out
 
 
-def _null_lines_svd(T: Array) -> NullLines:
-    u, s, vt = np.linalg.svd(T)
+def _lines_of_svd(u: Array, s: Array, vt: Array) -> NullLines:
     rank_one = s[..., 1] <= RANK_ONE_TOL * s[..., 0]
     return NullLines(left=u[..., :, :, 2], right=vt[..., :, 2, :], left2=u[..., :, :, 1],
                      right2=vt[..., :, 1, :], singular=s, rank_one=rank_one)
+
+
+def _null_lines_svd(T: Array) -> NullLines:
+    return _lines_of_svd(*np.linalg.svd(T))
 
 
 def null_lines(T: Array) -> NullLines:
@@ -283,8 +302,8 @@ def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
 
     redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
     if redo.size:
-        sub = np.asarray(T, dtype=np.float64).reshape((m, 3, 3, 3))[redo]
-        e21[redo], e31[redo] = _epipoles_small(sub, _null_lines_svd(sub))
+        flat = np.asarray(T, dtype=np.float64).reshape((m, 3, 3, 3))
+        e21[redo], e31[redo] = _epipoles_small(flat[redo], nl.svd_lines(flat, redo))
     return e21.reshape(batch + (3,)), e31.reshape(batch + (3,))
 
 
@@ -431,8 +450,8 @@ def decompose(T: Array) -> Decomposition:
 
     redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
     if redo.size:
-        sub = T.reshape((m, 3, 3, 3))[redo]
-        d = _decompose_small(sub, _null_lines_svd(sub))
+        flat = T.reshape((m, 3, 3, 3))
+        d = _decompose_small(flat[redo], nl.svd_lines(flat, redo))
         e21[redo], e31[redo], F12[redo], F13[redo] = d.e21, d.e31, d.F12, d.F13
         P[redo], err[redo] = d.cameras, d.rebuild_error
     return Decomposition(e21=e21.reshape(batch + (3,)), e31=e31.reshape(batch + (3,)),

@@ -526,3 +526,58 @@ def test_check_tensors_with_distance_reuses_the_null_lines(rng):
         np.testing.assert_allclose(batch.projection.distance[i], one.projection.distance,
                                    rtol=1e-6, atol=1e-12)
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
+
+
+def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
+    """The items the trailing-axis code redoes get np.linalg.svd's null lines, bit for bit,
+    without a second LAPACK call for the items the block path already gave to LAPACK (the
+    random tensors here), and with one call over only the others."""
+    T = np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
+                        rng.normal(size=(30, 3, 3, 3))])[rng.permutation(70)]
+    nl = null_lines(T)
+    fallback = nl.fallback()
+    assert fallback.size >= 30
+    others = np.setdiff1d(np.arange(70), fallback)[:5]
+    calls = []
+    svd = np.linalg.svd
+
+    def counted(a, *args, **kwargs):
+        calls.append(a.shape[0])
+        return svd(a, *args, **kwargs)
+
+    for items, lapack in ((fallback, []), (fallback[::3], []),
+                          (np.union1d(fallback[:7], others), [others.size])):
+        want = _null_lines_svd(T[items])
+        monkeypatch.setattr(np.linalg, "svd", counted)
+        got = nl.svd_lines(T, items)
+        monkeypatch.undo()
+        assert calls == lapack
+        calls.clear()
+        for field in ("left", "right", "left2", "right2", "singular", "rank_one"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+
+
+def test_rank_two_of_null_line_triples_equals_the_singular_values(rng):
+    """constraints._rank_two decides by cheap bounds where they are certain and by the SVD
+    elsewhere: the same verdicts as s2 > HYPOTHESIS_TOL s1 from np.linalg.svd, on triples of
+    rank 3 and 2 and on near-rank-1 triples around the tolerance."""
+    from app.geometry.decompose import NullLines
+
+    def unit_rows(x):
+        return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+    base = unit_rows(rng.normal(size=(400, 1, 3)))
+    eps = 10.0 ** rng.uniform(-9, -3, size=(400, 1, 1))
+    near_one = unit_rows(base + eps * rng.normal(size=(400, 3, 3)))
+    ab = unit_rows(rng.normal(size=(200, 2, 3)))
+    plane = unit_rows(ab[:, :1] * rng.normal(size=(200, 1, 1)) + ab[:, 1:] * rng.normal(
+        size=(200, 1, 1)))
+    L = np.concatenate([unit_rows(rng.normal(size=(200, 3, 3))), near_one,
+                        np.concatenate([ab, plane], axis=1)])
+    R = L[rng.permutation(len(L))]
+    nl = NullLines(left=L, right=R)
+    want = C._ratios(nl).T > C.HYPOTHESIS_TOL
+    assert want.any() and (~want).any()              # both verdicts occur
+    yes, no = K.lines_rank_two(L.transpose(2, 1, 0), C.HYPOTHESIS_TOL)
+    assert np.any(yes) and np.any(no) and np.any(~(yes | no))   # bounds, and the SVD too
+    np.testing.assert_array_equal(C._rank_two(nl), want)
