@@ -159,9 +159,11 @@ class NullLines:
     def svd_lines(self, flat: Array, items: Array) -> NullLines:
         """The null lines of the tensors ``flat[items]`` (sorted flat indices) as
         ``_null_lines_svd`` gives them, reusing the SVD ``run`` made of its fallback items
-        (every item with a rank-1 slice is one) and calling LAPACK for the others only."""
+        (every item with a rank-1 slice is one) and calling LAPACK for the others only.
+        ``flat`` (M, 3, 3, 3) must be the very array these null lines were computed from for
+        anything to be reused; another array's items all go to LAPACK."""
         fallback, svd = self._fallback, self._svd
-        if svd is None or fallback is None or not items.size:
+        if svd is None or fallback is None or not items.size or not self._is_source(flat):
             return _null_lines_svd(flat[items])
         at = np.minimum(np.searchsorted(fallback, items), fallback.size - 1)
         have = fallback[at] == items
@@ -171,6 +173,15 @@ class NullLines:
         for part, new in zip(parts, np.linalg.svd(flat[items[~have]]), strict=True):
             part[~have] = new
         return _lines_of_svd(*parts)
+
+    def _is_source(self, flat: Array) -> bool:
+        """Whether ``flat`` is this batch's source array itself, as ``run`` read it (the same
+        memory, shape and strides)."""
+        if self._source is None:
+            return False
+        src = np.asarray(self._source, dtype=np.float64).reshape((-1, 3, 3, 3))
+        return bool(src.shape == flat.shape and src.strides == flat.strides
+                    and src.ctypes.data == flat.ctypes.data)
 
     # --- what the checks do not need ---------------------------------------------------
     def _complete(self) -> None:

@@ -555,6 +555,14 @@ def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
         calls.clear()
         for field in ("left", "right", "left2", "right2", "singular", "rank_one"):
             np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+    # another array (here a copy): nothing is reused, whatever its values
+    other = T.copy()
+    other[fallback[0]] += 1.0
+    monkeypatch.setattr(np.linalg, "svd", counted)
+    got = nl.svd_lines(other, fallback)
+    monkeypatch.undo()
+    assert calls == [fallback.size]
+    np.testing.assert_array_equal(got.left, _null_lines_svd(other[fallback]).left)
 
 
 def test_rank_two_of_null_line_triples_equals_the_singular_values(rng):
