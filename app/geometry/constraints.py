@@ -174,11 +174,16 @@ class AlgebraicCheck:
     tolerance: float
 
 
-def _ratios(nl: NullLines) -> Array:
-    """Second-to-first singular value of the left and right null-line triples, (..., 2)."""
-    s = np.linalg.svd(np.stack([nl.left, nl.right], axis=-3), compute_uv=False)
+def _second_ratio(M: Array) -> Array:
+    """s2 / s1 of each 3x3 matrix M (..., 3, 3) (0 for a zero matrix)."""
+    s = np.linalg.svd(M, compute_uv=False)
     out: Array = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
     return out
+
+
+def _ratios(nl: NullLines) -> Array:
+    """Second-to-first singular value of the left and right null-line triples, (..., 2)."""
+    return _second_ratio(np.stack([nl.left, nl.right], axis=-3))
 
 
 def _rank_two(nl: NullLines) -> Array:
@@ -192,9 +197,7 @@ def _rank_two(nl: NullLines) -> Array:
         out[side] = yes
         undecided = np.flatnonzero(~(yes | no))
         if undecided.size:
-            s = np.linalg.svd(lines[undecided], compute_uv=False)
-            out[side, undecided] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0])
-                                    > HYPOTHESIS_TOL)
+            out[side, undecided] = _second_ratio(lines[undecided]) > HYPOTHESIS_TOL
     return out
 
 
@@ -385,8 +388,8 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
     sure = np.flatnonzero(unsure)
     if sure.size:
         left, right = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
-        s = np.linalg.svd(np.stack([left[sure], right[sure]], axis=-3), compute_uv=False)
-        two[:, sure] = (s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > HYPOTHESIS_TOL).T
+        two[:, sure] = (_second_ratio(np.stack([left[sure], right[sure]], axis=-3))
+                        > HYPOTHESIS_TOL).T
     mxd = {f: MX[i].reshape(batch) for i, f in enumerate(FAMILIES)}
     return residuals, mxd, two.T.reshape(batch + (2,))
 

@@ -383,7 +383,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
     # the items still iterating, and their state at their current point
     idx: Array = np.arange(K)
     pt = _Point(T, AB, x_out)
-    T2 = np.einsum("nuvk,nuvk->k", T, T)
+    T2 = _sum_squares_items(T)
     f = pt.objective(T, T2)
     mu = np.full(K, 1e-3)                  # Levenberg-Marquardt damping of Gauss-Newton steps
     newton: Array = f <= NEAR              # the next step is a Newton step
