@@ -17,9 +17,10 @@ fresh interpreters with and without ``tune()``, alternating (6-8 pairs; ns per i
 With fixed thresholds every allocation below MMAP_THRESHOLD comes from the heap, and the heap
 shrinks only when TRIM_THRESHOLD is free at its top: a worker keeps that much freed memory and
 more (what lies below live blocks) for its next request. Measured: a 1-worker server's RSS,
-65 MiB idle, was 167-168 MiB after each of three check/batch requests of 100,000 tensors
-(npy, algebraic), against 69-70 MiB with the trim threshold left at 128 KiB by the
-environment. A trim threshold of 32 MiB kept 126 MiB but lost the gain at 100,000 (0.996x).
+65 MiB idle, was 170-240 MiB after check/batch requests of 100,000 tensors in .npy, with and
+without the distance, against 155 MiB with the trim threshold left at 128 KiB by the
+environment (README.md has the other cases). A trim threshold of 32 MiB had kept 126 MiB
+but lost the gain at 100,000 (0.996x).
 Arrays of MMAP_THRESHOLD or more (a bulk request's largest) are still mapped, and returned
 to the system when freed.
 
