@@ -143,7 +143,7 @@ def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
     if dtype.hasobject:
         raise MalformedNpy("The .npy body cannot be read: it holds Python objects, which "
                            "this service never unpickles")
-    if dtype.kind not in "fiu" or dtype.shape:
+    if dtype.kind not in "fiu":               # (a subarray or structured dtype is "V")
         raise invalid("the .npy array must hold real numbers (float or integer dtype)")
     if len(shape) != 4 or shape[1:] != (3, 3, 3) or shape[0] < 1:
         raise invalid(f"the .npy array must have shape (N, 3, 3, 3) with N >= 1; got {shape}")
