@@ -48,7 +48,6 @@ TAGS = [
     {"name": "fundamental", "description": "Two cameras (section 4)."},
     {"name": "trifocal", "description": "Three cameras and the trifocal tensor (sections 5-6)."},
     {"name": "epipolar", "description": "Epipolar transfer (section 5.1)."},
-    {"name": "baseline", "description": "For benchmarks only: validate a body and echo it."},
 ]
 
 # Paths open without the API key: probes, and the documentation (it serves no data).
@@ -122,8 +121,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     install_error_handlers(app)
-    for module in (health, cameras, lines, fundamental, trifocal, epipolar, baseline):
+    for module in (health, cameras, lines, fundamental, trifocal, epipolar):
         app.include_router(module.router)
+    if settings.benchmark_routes:
+        app.include_router(baseline.router)
     _offline_docs(app)
 
     # Each add_middleware wraps the previous ones: the last added runs first.

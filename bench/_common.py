@@ -149,7 +149,7 @@ def server_settings() -> dict[str, Any]:
                 if k.startswith("TRIFOCAL_") and k not in ("TRIFOCAL_PORT", "TRIFOCAL_WORKERS")}
         s = Settings(**{k: v for k, v in keys.items() if k in Settings.model_fields})
         return {k: getattr(s, k) for k in ("http", "max_body_bytes", "request_timeout_s",
-                                            "keep_alive_s") if hasattr(s, k)}
+                                            "keep_alive_s", "benchmark_routes") if hasattr(s, k)}
     except Exception as exc:  # noqa: BLE001 - informative only
         return {"error": repr(exc)}
 
@@ -248,6 +248,7 @@ BENCH_ENV = {
     "TRIFOCAL_LOG_LEVEL": "warning",
     "TRIFOCAL_API_KEY": "",
     "TRIFOCAL_CORS_ORIGINS": "",
+    "TRIFOCAL_BENCHMARK_ROUTES": "1",      # the /v1/_baseline echo routes
 }
 
 

@@ -160,7 +160,7 @@ def in_process_app() -> Any:
     from app.main import create_app
     from app.settings import Settings
 
-    return create_app(Settings(max_batch_items=100_000, api_key=None))
+    return create_app(Settings(max_batch_items=100_000, api_key=None, benchmark_routes=True))
 
 
 def _routes(routes: Any, depth: int = 0) -> Any:

@@ -4,6 +4,9 @@ For benchmarks only: the cost of HTTP, JSON and validation without any geometry,
 beside the real routes with the same bodies. Each echo runs as its route does (on the event
 loop for the fixed-size routes, in the thread pool for transfer), so that the comparison does
 not credit a route for how FastAPI schedules it.
+
+The service mounts them only with TRIFOCAL_BENCHMARK_ROUTES=1 (bench/ starts its servers so),
+and never lists them in the OpenAPI: clients generated from it have no echo methods.
 """
 
 from __future__ import annotations
@@ -18,7 +21,17 @@ from api_schemas import (
 )
 from app.errors import GEOMETRY_ERRORS
 
-router = APIRouter(prefix="/v1/_baseline", tags=["baseline"], responses=GEOMETRY_ERRORS)
+PREFIX = "/v1/_baseline"
+router = APIRouter(prefix=PREFIX, tags=["baseline"], responses=GEOMETRY_ERRORS,
+                   include_in_schema=False)
+
+# echo route -> the route whose request model it validates and echoes
+ECHOES = {
+    f"{PREFIX}/echo-check": "/v1/trifocal/check",
+    f"{PREFIX}/echo-from-cameras": "/v1/trifocal/from-cameras",
+    f"{PREFIX}/echo-fundamental": "/v1/fundamental/from-cameras",
+    f"{PREFIX}/echo-transfer-lines": "/v1/trifocal/transfer/lines",
+}
 
 
 @router.post("/echo-check")

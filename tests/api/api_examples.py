@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from app.main import create_app
+from app.routers.baseline import ECHOES
 from app.settings import Settings
 
 
@@ -19,10 +20,11 @@ def _examples() -> dict[str, dict[str, Any]]:
     return out
 
 
-# path -> example body, for every POST route
+# path -> example body, for every POST route of the OpenAPI
 EXAMPLES = _examples()
-GEOMETRY_PATHS = sorted(p for p in EXAMPLES if not p.startswith("/v1/_baseline/"))
-BASELINE_PATHS = sorted(p for p in EXAMPLES if p.startswith("/v1/_baseline/"))
+GEOMETRY_PATHS = sorted(EXAMPLES)
+# the benchmark's echo routes (not in the OpenAPI), with the example of the route each echoes
+BASELINE_EXAMPLES = {echo: EXAMPLES[route] for echo, route in sorted(ECHOES.items())}
 
 
 def body_numbers(x: Any) -> list[float]:

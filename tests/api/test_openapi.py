@@ -88,7 +88,7 @@ def test_operation_ids_and_problem_responses() -> None:
     assert doc["security"] == [{"bearerAuth": []}, {"apiKeyHeader": []}, {}]
     assert len(ids) == len(set(ids))
     assert {"trifocal:check", "cameras:analyze", "health:healthz", "trifocal:check_batch",
-            "epipolar:transfer", "baseline:echo_check"} <= set(ids)
+            "epipolar:transfer"} <= set(ids)
 
 
 def test_request_models_carry_examples_and_descriptions() -> None:

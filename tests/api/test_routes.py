@@ -10,7 +10,8 @@ from fastapi.testclient import TestClient
 
 import api_schemas as s
 from app import geometry
-from tests.api.api_examples import BASELINE_PATHS, EXAMPLES, GEOMETRY_PATHS
+from tests.api.api_examples import BASELINE_EXAMPLES, EXAMPLES, GEOMETRY_PATHS
+from tests.api.conftest import MakeClient
 
 RESPONSE_MODELS: dict[str, type[Any]] = {
     "/v1/cameras/analyze": s.CameraAnalyzeResponse,
@@ -60,14 +61,31 @@ def test_example_works_and_matches_the_response_schema(client: TestClient, path:
     assert r.json()["diagnostics"]["degeneracies"] == []
 
 
-@pytest.mark.parametrize("path", BASELINE_PATHS)
-def test_baseline_echoes_its_body(client: TestClient, path: str) -> None:
-    body = post(client, path, EXAMPLES[path])
-    want = dict(EXAMPLES[path])
+@pytest.mark.parametrize("path", sorted(BASELINE_EXAMPLES))
+def test_baseline_echoes_its_body(make_client: MakeClient, path: str) -> None:
+    client = make_client(benchmark_routes=True)
+    body = post(client, path, BASELINE_EXAMPLES[path])
+    want = dict(BASELINE_EXAMPLES[path])
     for key, value in body.items():
         if key not in want:  # defaults are filled in
             want[key] = value
     assert body == want
+    # the same request model as its route: what the route refuses, the echo refuses
+    bad = {**BASELINE_EXAMPLES[path], "unknown_field": 1}
+    assert client.post(path, json=bad).status_code == 422
+
+
+@pytest.mark.parametrize("path", sorted(BASELINE_EXAMPLES))
+def test_baseline_routes_are_off_by_default(client: TestClient, path: str) -> None:
+    assert client.post(path, json=BASELINE_EXAMPLES[path]).status_code == 404
+
+
+def test_baseline_routes_are_never_in_the_openapi(make_client: MakeClient) -> None:
+    on = make_client(benchmark_routes=True).get("/openapi.json").json()
+    off = make_client().get("/openapi.json").json()
+    assert on == off
+    assert not [p for p in on["paths"] if p.startswith("/v1/_baseline")]
+    assert "baseline" not in {t["name"] for t in on.get("tags", [])}
 
 
 def test_healthz(client: TestClient) -> None:

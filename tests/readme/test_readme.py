@@ -31,7 +31,7 @@ def server():
 def test_every_route_has_an_example():
     from app.main import create_app
 
-    paths = {p for p in create_app().openapi()["paths"] if not p.startswith("/v1/_baseline")}
+    paths = set(create_app().openapi()["paths"])
     shown = {m for ex in EXAMPLES for m in re.findall(r"127\.0\.0\.1:8000(/[\w/.-]*)",
                                                        ex.command)}
     assert paths - {"/docs", "/openapi.json"} <= shown, sorted(paths - shown)

@@ -27,6 +27,8 @@ from tests.reliability.servers import ROOT, running_service
 
 CONFIG_FILE = ROOT / "tests" / "reliability" / "schemathesis.toml"
 OPENAPI = ROOT / "openapi.json"
+# every operation of the committed document (the benchmark's echo routes are not in it)
+OPERATIONS = sum(len(ops) for ops in json.loads(OPENAPI.read_text())["paths"].values())
 
 # Settings given in full, so that no TRIFOCAL_* variable of the machine changes the run.
 SETTINGS = Settings(api_key=None, cors_origins=[], request_timeout_s=30.0)
@@ -74,11 +76,11 @@ def test_cli_against_a_live_server(tmp_path: Path) -> None:
         result = st_run(service.url, tmp_path / "st.json", "--max-examples", "10")
     summary = result["stdout"][-4000:]
     assert result["returncode"] == 0, summary
-    assert result["operations"]["tested"] == result["operations"]["total"] == 17, summary
+    assert result["operations"]["tested"] == result["operations"]["total"] == OPERATIONS, summary
     assert result["test_cases"]["with_failures"] == 0, summary
     assert result["test_cases"]["errored"] == 0, summary
     assert result["errors"] == [], summary
-    assert result["test_cases"]["generated"] > 17 * 10
+    assert result["test_cases"]["generated"] > OPERATIONS * 10
 
 
 @pytest.mark.parametrize(("check", "status", "media_type", "body"), [
