@@ -17,6 +17,7 @@ requests each test sent.
 from __future__ import annotations
 
 import json
+import math
 import os
 import warnings
 from collections import Counter
@@ -90,17 +91,21 @@ number = st.one_of(
               min_value=-1e-300, max_value=1e-300),
     st.integers(min_value=-(2**63), max_value=2**63),
 )
+# numbers within 40 orders of magnitude of each other: bodies that a scale by 1e-300 or
+# 1e300 keeps in the normal doubles (``number``'s extremes side by side rarely are)
+tame = st.one_of(st.sampled_from([0.0, -0.0, 1.0, -1.0]),
+                 st.floats(min_value=-1e20, max_value=1e20).filter(lambda x: abs(x) >= 1e-20))
 
 
-def arrays(*shape: int) -> st.SearchStrategy[Any]:
-    strategy: st.SearchStrategy[Any] = number
+def arrays(*shape: int, num: st.SearchStrategy[Any] = number) -> st.SearchStrategy[Any]:
+    strategy: st.SearchStrategy[Any] = num
     for n in reversed(shape):
         strategy = st.lists(strategy, min_size=n, max_size=n)
     return strategy
 
 
-def batch(n: int, *shape: int) -> st.SearchStrategy[Any]:
-    return st.lists(arrays(*shape), min_size=n, max_size=n)
+def batch(n: int, *shape: int, num: st.SearchStrategy[Any] = number) -> st.SearchStrategy[Any]:
+    return st.lists(arrays(*shape, num=num), min_size=n, max_size=n)
 
 
 tolerance = st.one_of(st.sampled_from([5e-324, 1e-300, 1e-8, 0.5, 1.0]),
@@ -108,37 +113,39 @@ tolerance = st.one_of(st.sampled_from([5e-324, 1e-300, 1e-8, 0.5, 1.0]),
 
 
 @st.composite
-def bodies(draw: st.DrawFn, path: str | None = None) -> tuple[str, dict[str, Any]]:
+def bodies(draw: st.DrawFn, path: str | None = None, num: st.SearchStrategy[Any] = number
+           ) -> tuple[str, dict[str, Any]]:
     """A body of the right shapes for ``path`` (drawn when None), every number an arbitrary
-    finite double."""
+    finite double (or one of ``num``)."""
     path = path or draw(st.sampled_from(ROUTES))
     n = draw(st.integers(1, 3))
     if path == "/v1/cameras/analyze":
-        body = {"camera": draw(arrays(3, 4))}
+        body = {"camera": draw(arrays(3, 4, num=num))}
     elif path in ("/v1/lines/join", "/v1/lines/meet"):
-        body = {"a": draw(arrays(4)), "b": draw(arrays(4))}
+        body = {"a": draw(arrays(4, num=num)), "b": draw(arrays(4, num=num))}
     elif path == "/v1/lines/inner":
-        body = {"a": draw(arrays(6)), "b": draw(arrays(6))}
+        body = {"a": draw(arrays(6, num=num)), "b": draw(arrays(6, num=num))}
     elif path == "/v1/fundamental/from-cameras":
-        body = {"cameras": draw(batch(2, 3, 4))}
+        body = {"cameras": draw(batch(2, 3, 4, num=num))}
     elif path == "/v1/trifocal/from-cameras":
-        body = {"cameras": draw(batch(3, 3, 4)), "view": draw(st.sampled_from([1, 2, 3]))}
+        body = {"cameras": draw(batch(3, 3, 4, num=num)),
+                "view": draw(st.sampled_from([1, 2, 3]))}
     elif path == "/v1/trifocal/check":
-        body = {"tensor": draw(arrays(3, 3, 3)), "tolerance": draw(tolerance)}
+        body = {"tensor": draw(arrays(3, 3, 3, num=num)), "tolerance": draw(tolerance)}
     elif path == "/v1/trifocal/check/batch":
-        body = {"tensors": draw(batch(n, 3, 3, 3)), "tolerance": draw(tolerance),
+        body = {"tensors": draw(batch(n, 3, 3, 3, num=num)), "tolerance": draw(tolerance),
                 "distance": draw(st.booleans())}
     elif path == "/v1/trifocal/decompose":
-        body = {"tensor": draw(arrays(3, 3, 3))}
+        body = {"tensor": draw(arrays(3, 3, 3, num=num))}
     elif path == "/v1/trifocal/transfer/lines":
-        body = {"tensor": draw(arrays(3, 3, 3)), "lines_j": draw(batch(n, 3)),
-                "lines_k": draw(batch(n, 3))}
+        body = {"tensor": draw(arrays(3, 3, 3, num=num)), "lines_j": draw(batch(n, 3, num=num)),
+                "lines_k": draw(batch(n, 3, num=num))}
     elif path == "/v1/trifocal/transfer/points":
-        body = {"tensor": draw(arrays(3, 3, 3)), "points_i": draw(batch(n, 3)),
-                "points_j": draw(batch(n, 3))}
+        body = {"tensor": draw(arrays(3, 3, 3, num=num)),
+                "points_i": draw(batch(n, 3, num=num)), "points_j": draw(batch(n, 3, num=num))}
     else:
-        body = {"cameras": draw(batch(3, 3, 4)), "points_1": draw(batch(n, 3)),
-                "points_2": draw(batch(n, 3))}
+        body = {"cameras": draw(batch(3, 3, 4, num=num)),
+                "points_1": draw(batch(n, 3, num=num)), "points_2": draw(batch(n, 3, num=num))}
     return path, body
 
 
@@ -363,7 +370,8 @@ def test_tensors_of_near_degenerate_cameras(client: TestClient, seed: int, eps: 
 
 
 @FUZZ
-@given(case=bodies(), factor=st.sampled_from([1e-300, 1e300, -1.0, 1e-150]))
+@given(case=st.one_of(bodies(), bodies(num=tame)),
+       factor=st.sampled_from([1e-300, 1e300, -1.0, 1e-150]))
 def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str, dict[str, Any]],
                                             factor: float) -> None:
     """Homogeneous inputs: a body and the same body times a factor get the same status (and
@@ -374,11 +382,20 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
     # (its `distance` flag is a boolean, so not counted)
     numbers = body_numbers(body)
     top = max((abs(x) for x in numbers), default=0.0)
-    if top == 0.0 or top > 1e300 or min((abs(x) for x in numbers if x), default=1) < 1e-290:
-        return  # scaling would leave the doubles
+    least = min((abs(x) for x in numbers if x), default=top)
+    if top == 0.0:
+        return
+    # x / top * size for every x: the largest becomes size (|factor|, or as near it as keeps
+    # the least non-zero one a normal double: below, its digits would be lost, and that is
+    # another input). size / top itself is not formed: it can overflow or underflow.
+    span = top / least
+    size = min(max(abs(factor), 1e-290 * span), 1e300)
+    if size < 1e-290 * span:
+        return  # no scale keeps every number a normal double
+    size = math.copysign(size, factor)
     for key, value in big.items():
         if key not in ("view", "tolerance", "distance"):
-            big[key] = _scale(value, factor / top)
+            big[key] = _scale(value, top, size)
     again, out2 = post(client, path, big, "scale_invariance")
     assert again.status_code == first.status_code, (out, out2)
     if first.status_code == 422:
@@ -387,10 +404,10 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
 
 
 
-def _scale(x: Any, f: float) -> Any:
+def _scale(x: Any, top: float, size: float) -> Any:
     if isinstance(x, list):
-        return [_scale(v, f) for v in x]
-    return float(x) * f
+        return [_scale(v, top, size) for v in x]
+    return float(x) / top * size
 
 
 # ---------------------------------------------------------------------------- round trips
