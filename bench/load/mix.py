@@ -46,7 +46,7 @@ def examples() -> dict[str, bytes]:
     out: dict[str, bytes] = {}
     for path, operations in doc["paths"].items():
         post = operations.get("post")
-        if post is None or path.startswith("/v1/_baseline/"):
+        if post is None:
             continue
         ref = post["requestBody"]["content"]["application/json"]["schema"]["$ref"]
         out[path] = _dump(schemas[ref.rsplit("/", 1)[1]]["examples"][0])
