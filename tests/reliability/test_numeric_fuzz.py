@@ -385,17 +385,18 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
     least = min((abs(x) for x in numbers if x), default=top)
     if top == 0.0:
         return
-    # x / top * size for every x: the largest becomes size (|factor|, or as near it as keeps
-    # the least non-zero one a normal double: below, its digits would be lost, and that is
-    # another input). size / top itself is not formed: it can overflow or underflow.
+    # every x times a power of two 2^e (exact: the same projective objects), and by the
+    # sign of factor: the largest becomes about |factor|, or as near it as keeps the least
+    # non-zero one a normal double (below, its digits would be lost: another input).
+    # 2^e is applied by ldexp, so that no intermediate factor overflows or underflows.
     span = top / least
     size = min(max(abs(factor), 1e-290 * span), 1e300)
     if size < 1e-290 * span:
         return  # no scale keeps every number a normal double
-    size = math.copysign(size, factor)
+    e = math.frexp(size)[1] - math.frexp(top)[1]
     for key, value in big.items():
         if key not in ("view", "tolerance", "distance"):
-            big[key] = _scale(value, top, size)
+            big[key] = _scale(value, e, math.copysign(1.0, factor))
     again, out2 = post(client, path, big, "scale_invariance")
     assert again.status_code == first.status_code, (out, out2)
     if first.status_code == 422:
@@ -404,10 +405,10 @@ def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str,
 
 
 
-def _scale(x: Any, top: float, size: float) -> Any:
+def _scale(x: Any, e: int, sign: float) -> Any:
     if isinstance(x, list):
-        return [_scale(v, top, size) for v in x]
-    return float(x) / top * size
+        return [_scale(v, e, sign) for v in x]
+    return sign * math.ldexp(float(x), e)
 
 
 # ---------------------------------------------------------------------------- round trips
