@@ -2,8 +2,8 @@
 
 For benchmarks only: the cost of HTTP, JSON and validation without any geometry, to set
 beside the real routes with the same bodies. Each echo runs as its route does (on the event
-loop for the fixed-size routes, in the thread pool for transfer), so that the comparison does
-not credit a route for how FastAPI schedules it.
+loop for the fixed-size routes, in the thread pool and with the collector paused for
+transfer), so that the comparison does not credit a route for how FastAPI schedules it.
 
 The service mounts them only with TRIFOCAL_BENCHMARK_ROUTES=1 (bench/ starts its servers so),
 and never lists them in the OpenAPI: clients generated from it have no echo methods.
@@ -20,6 +20,8 @@ from api_schemas import (
     TrifocalFromCamerasRequest,
 )
 from app.errors import GEOMETRY_ERRORS
+
+from ._bulk import PausedGcRoute
 
 PREFIX = "/v1/_baseline"
 router = APIRouter(prefix=PREFIX, tags=["baseline"], responses=GEOMETRY_ERRORS,
@@ -52,7 +54,11 @@ async def echo_fundamental(body: FundamentalFromCamerasRequest) -> FundamentalFr
     return body
 
 
-@router.post("/echo-transfer-lines")
 def echo_transfer_lines(body: LineTransferRequest) -> LineTransferRequest:
     """For benchmarks: the body of /v1/trifocal/transfer/lines, validated and echoed."""
     return body
+
+
+# with the collector paused, as its route
+router.add_api_route("/echo-transfer-lines", echo_transfer_lines, methods=["POST"],
+                     route_class_override=PausedGcRoute)

@@ -8,9 +8,12 @@ from api_schemas import EpipolarPointTransferResponse, EpipolarTransferRequest
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
+from ._bulk import PausedGcRoute
 from ._translate import BatchLimit, limit_batch, transfer_answer
 
-router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS)
+# Its one route's body is lists of points, parsed with the collector paused.
+router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS,
+                   route_class=PausedGcRoute)
 
 
 @router.post("/transfer", response_model=EpipolarPointTransferResponse)

@@ -174,7 +174,6 @@ async def decompose(body: TensorDecomposeRequest) -> Response:
     )
 
 
-@router.post("/transfer/lines", response_model=LineTransferResponse)
 def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
@@ -182,10 +181,18 @@ def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
     return transfer_answer(r, "lines_i")
 
 
-@router.post("/transfer/points", response_model=PointTransferResponse)
 def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
     return transfer_answer(r, "points_k")
+
+
+# By hand, as check/batch: their bodies are lists of items, parsed with the collector paused.
+router.add_api_route("/transfer/lines", transfer_lines, methods=["POST"],
+                     response_model=LineTransferResponse,
+                     route_class_override=bulk.PausedGcRoute)
+router.add_api_route("/transfer/points", transfer_points, methods=["POST"],
+                     response_model=PointTransferResponse,
+                     route_class_override=bulk.PausedGcRoute)

@@ -1,16 +1,82 @@
-"""check/batch holds off the cyclic collector while it works, and always resumes it."""
+"""The routes whose bodies are lists of items (check/batch, the transfers) hold off the
+cyclic collector while they work, and always resume it."""
 
 from __future__ import annotations
 
 import gc
 import threading
+from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 
+from app import geometry
+from app.routers import _bulk
 from app.routers._bulk import paused_gc
-from tests.api.api_examples import EXAMPLES
+from tests.api.api_examples import BASELINE_EXAMPLES, EXAMPLES
+from tests.api.conftest import MakeClient
 
 BATCH = "/v1/trifocal/check/batch"
+# route -> the core function it calls
+LIST_ROUTES = {BATCH: "run_check_batch", "/v1/trifocal/transfer/lines": "lines_transfer",
+               "/v1/trifocal/transfer/points": "points_transfer",
+               "/v1/epipolar/transfer": "points_epipolar_transfer"}
+
+
+@pytest.mark.parametrize("path", sorted(LIST_ROUTES))
+def test_list_routes_work_with_the_collector_paused(client: TestClient, path: str,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[bool] = []
+    name = LIST_ROUTES[path]
+    if path == BATCH:
+        from app.routers import trifocal as where
+    else:
+        where = geometry  # type: ignore[assignment]
+    real = getattr(where, name)
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(gc.isenabled())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(where, name, spy)
+    assert gc.isenabled()
+    assert client.post(path, json=EXAMPLES[path]).status_code == 200
+    assert seen == [False]
+    assert gc.isenabled()
+
+
+def test_the_single_item_routes_leave_the_collector_alone(client: TestClient,
+                                                          monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    seen: list[bool] = []
+    real = geometry.check_tensors
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(gc.isenabled())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(geometry, "check_tensors", spy)
+    assert client.post("/v1/trifocal/check", json=EXAMPLES["/v1/trifocal/check"]
+                       ).status_code == 200
+    assert seen == [True]
+
+
+def test_the_transfer_echo_pauses_as_its_route(make_client: MakeClient,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    real = _bulk.paused_gc
+
+    def counting() -> Any:
+        calls.append(1)
+        return real()
+
+    monkeypatch.setattr(_bulk, "paused_gc", counting)
+    client = make_client(benchmark_routes=True)
+    echo = "/v1/_baseline/echo-transfer-lines"
+    assert client.post(echo, json=BASELINE_EXAMPLES[echo]).status_code == 200
+    assert client.post("/v1/trifocal/transfer/lines",
+                       json=EXAMPLES["/v1/trifocal/transfer/lines"]).status_code == 200
+    assert len(calls) == 2
 
 
 def test_collector_runs_again_after_answers_and_errors(client: TestClient) -> None:
@@ -53,3 +119,18 @@ def test_an_exception_inside_resumes_the_collector() -> None:
     except RuntimeError:
         pass
     assert gc.isenabled()
+
+
+def test_requests_that_keep_overlapping_still_collect(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Past PAUSE_LIMIT_S of pause, a request that ends while others still hold the pause
+    collects once, and the pause goes on until the last one ends."""
+    collected: list[int] = []
+    monkeypatch.setattr(_bulk.gc, "collect", lambda *a: collected.append(1) or 0)
+    monkeypatch.setattr(_bulk, "PAUSE_LIMIT_S", 0.0)
+    with paused_gc():
+        with paused_gc():
+            pass
+        assert collected == [1]
+        assert not gc.isenabled()
+    assert gc.isenabled()
+    assert collected == [1]        # the last one to end resumes the collector instead
