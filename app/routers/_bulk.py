@@ -98,7 +98,7 @@ def paused_gc() -> Iterator[None]:
     objects: 10,000 tensors are some 130,000 nested lists in and 60,000 dicts out, all freed
     by reference counting, and the collector's passes over them cost a third of the JSON
     path (measured: 351 -> 223 ms for the algebraic check of 10,000; 10,000 points to
-    transfer, 98 -> 48 ms). Counted, so that overlapping requests resume it only when the
+    transfer, 98 -> 38-48 ms). Counted, so that overlapping requests resume it only when the
     last one ends."""
     global _paused, _paused_since
     with _paused_lock:
