@@ -2,8 +2,9 @@
 
 For benchmarks only: the cost of HTTP, JSON and validation without any geometry, to set
 beside the real routes with the same bodies. Each echo runs as its route does (on the event
-loop for the fixed-size routes, in the thread pool and with the collector paused for
-transfer), so that the comparison does not credit a route for how FastAPI schedules it.
+loop for the fixed-size routes; for transfer in the thread pool, its body parsed by orjson
+with the collector paused), so that the comparison does not credit a route for how FastAPI
+schedules and parses it.
 
 The service mounts them only with TRIFOCAL_BENCHMARK_ROUTES=1 (bench/ starts its servers so),
 and never lists them in the OpenAPI: clients generated from it have no echo methods.
@@ -21,7 +22,7 @@ from api_schemas import (
 )
 from app.errors import GEOMETRY_ERRORS
 
-from ._bulk import PausedGcRoute
+from ._bulk import BulkRoute
 
 PREFIX = "/v1/_baseline"
 router = APIRouter(prefix=PREFIX, tags=["baseline"], responses=GEOMETRY_ERRORS,
@@ -59,6 +60,6 @@ def echo_transfer_lines(body: LineTransferRequest) -> LineTransferRequest:
     return body
 
 
-# with the collector paused, as its route
+# parsed as its route is (BulkRoute)
 router.add_api_route("/echo-transfer-lines", echo_transfer_lines, methods=["POST"],
-                     route_class_override=PausedGcRoute)
+                     route_class_override=BulkRoute)

@@ -8,12 +8,13 @@ from api_schemas import EpipolarPointTransferResponse, EpipolarTransferRequest
 from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
-from ._bulk import PausedGcRoute
+from ._bulk import BulkRoute
 from ._translate import BatchLimit, limit_batch, transfer_answer
 
-# Its one route's body is lists of points, parsed with the collector paused.
+# Its one route's body is lists of points (BulkRoute: parsed by orjson, with the collector
+# paused).
 router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS,
-                   route_class=PausedGcRoute)
+                   route_class=BulkRoute)
 
 
 @router.post("/transfer", response_model=EpipolarPointTransferResponse)

@@ -189,10 +189,11 @@ def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
     return transfer_answer(r, "points_k")
 
 
-# By hand, as check/batch: their bodies are lists of items, parsed with the collector paused.
+# By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
+# the collector paused).
 router.add_api_route("/transfer/lines", transfer_lines, methods=["POST"],
                      response_model=LineTransferResponse,
-                     route_class_override=bulk.PausedGcRoute)
+                     route_class_override=bulk.BulkRoute)
 router.add_api_route("/transfer/points", transfer_points, methods=["POST"],
                      response_model=PointTransferResponse,
-                     route_class_override=bulk.PausedGcRoute)
+                     route_class_override=bulk.BulkRoute)
