@@ -258,14 +258,23 @@ def _big_call() -> Call:
                 json.dumps(body).encode())
 
 
-def both_workers_answer(service: Service, call: Call, repeat: int = 60,
+def both_workers_answer(service: Service, call: Call, repeat: int = 60, rounds: int = 5,
                         ) -> tuple[bool, set[bytes], dict[int, int]]:
     """True when every worker read at least one copy of ``call``'s body while it was sent
-    ``repeat`` times on fresh connections (8 at a time)."""
+    ``repeat`` times on fresh connections (8 at a time), in up to ``rounds`` rounds: which
+    worker accepts a connection is the kernel's choice, and the faster the requests, the
+    likelier one worker takes a whole round."""
     assert call.body is not None
-    got, read = answers_per_worker(service, call, repeat)
-    return all(n >= len(call.body) for n in read.values()) and len(read) == service.workers, \
-        got, read
+    got: set[bytes] = set()
+    read: dict[int, int] = {}
+    for _ in range(rounds):
+        more, just = answers_per_worker(service, call, repeat)
+        got |= more
+        for pid, n in just.items():
+            read[pid] = read.get(pid, 0) + n
+        if all(n >= len(call.body) for n in read.values()) and len(read) == service.workers:
+            return True, got, read
+    return False, got, read
 
 
 def fault_worker(seconds: float = 12, connections: int = 16, restart_within_s: float = 20,
