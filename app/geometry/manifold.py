@@ -793,8 +793,12 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
     return x, _sum_squares_floats(R), conv, its, R, pt.cameras()
 
 
+# the optimiser's ends for a batch: a, b, f, conv, its, R
+_Ends = tuple[Array, Array, Array, Array, Array, Array]
+
+
 def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, far: Array,
-               runs: tuple[Array, Array, Array, Array, Array, Array]) -> None:
+               runs: _Ends) -> None:
     """Replace the ends of the items far by the best of their restarts' (runs, S per item in
     turn), where it is lower."""
     if not far.size:
@@ -809,9 +813,6 @@ def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, 
     a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
     conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
     R[take] = rR[pick][better]
-
-
-_Ends = tuple[Array, Array, Array, Array, Array, Array]
 
 
 def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,

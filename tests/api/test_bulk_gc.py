@@ -11,34 +11,36 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app import geometry
-from app.routers import _bulk
+from app.routers import _bulk, trifocal
 from app.routers._bulk import paused_gc
 from tests.api.api_examples import BASELINE_EXAMPLES, EXAMPLES
 from tests.api.conftest import MakeClient
 
 BATCH = "/v1/trifocal/check/batch"
-# route -> the core function it calls
-LIST_ROUTES = {BATCH: "run_check_batch", "/v1/trifocal/transfer/lines": "lines_transfer",
-               "/v1/trifocal/transfer/points": "points_transfer",
-               "/v1/epipolar/transfer": "points_epipolar_transfer"}
+# route -> where the function it calls is looked up, and its name
+LIST_ROUTES = {BATCH: (trifocal, "run_check_batch"),
+               "/v1/trifocal/transfer/lines": (geometry, "lines_transfer"),
+               "/v1/trifocal/transfer/points": (geometry, "points_transfer"),
+               "/v1/epipolar/transfer": (geometry, "points_epipolar_transfer")}
 
 
-@pytest.mark.parametrize("path", sorted(LIST_ROUTES))
-def test_list_routes_work_with_the_collector_paused(client: TestClient, path: str,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+def collector_at_calls(monkeypatch: pytest.MonkeyPatch, module: Any, name: str) -> list[bool]:
+    """Whether the collector was on at each call of ``module.name`` from now on."""
     seen: list[bool] = []
-    name = LIST_ROUTES[path]
-    if path == BATCH:
-        from app.routers import trifocal as where
-    else:
-        where = geometry  # type: ignore[assignment]
-    real = getattr(where, name)
+    real = getattr(module, name)
 
     def spy(*args: Any, **kwargs: Any) -> Any:
         seen.append(gc.isenabled())
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(where, name, spy)
+    monkeypatch.setattr(module, name, spy)
+    return seen
+
+
+@pytest.mark.parametrize("path", sorted(LIST_ROUTES))
+def test_list_routes_work_with_the_collector_paused(client: TestClient, path: str,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    seen = collector_at_calls(monkeypatch, *LIST_ROUTES[path])
     assert gc.isenabled()
     assert client.post(path, json=EXAMPLES[path]).status_code == 200
     assert seen == [False]
@@ -48,14 +50,7 @@ def test_list_routes_work_with_the_collector_paused(client: TestClient, path: st
 def test_the_single_item_routes_leave_the_collector_alone(client: TestClient,
                                                           monkeypatch: pytest.MonkeyPatch
                                                           ) -> None:
-    seen: list[bool] = []
-    real = geometry.check_tensors
-
-    def spy(*args: Any, **kwargs: Any) -> Any:
-        seen.append(gc.isenabled())
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(geometry, "check_tensors", spy)
+    seen = collector_at_calls(monkeypatch, geometry, "check_tensors")
     assert client.post("/v1/trifocal/check", json=EXAMPLES["/v1/trifocal/check"]
                        ).status_code == 200
     assert seen == [True]
