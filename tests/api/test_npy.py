@@ -9,6 +9,7 @@ import pytest
 
 from app.geometry import check_tensors
 from app.geometry.trifocal import trifocal_from_cameras
+from tests.api.npy_bodies import claiming
 
 NPY = "application/x-npy"
 URL = "/v1/trifocal/check/batch"
@@ -73,17 +74,11 @@ def test_bad_npy_bodies_are_problems(client, body, status, words):
     assert words in r.json()["detail"]
 
 
-def _claiming(n: int) -> bytes:
-    """An .npy body with one tensor's data under a header (numpy's own) that says n."""
-    buffer = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
-                                                  "shape": (n, 3, 3, 3)})
-    return buffer.getvalue() + np.ones((1, 3, 3, 3)).tobytes()
-
-
 @pytest.mark.parametrize("body, what", [
-    (_claiming(10**11), "a header claiming 10^11 tensors over the data of one"),
-    (_claiming(10**4), "a header claiming 10,000 tensors over the data of one"),
+    (claiming(10**11, np.ones((1, 3, 3, 3))),
+     "a header claiming 10^11 tensors over the data of one"),
+    (claiming(10**4, np.ones((1, 3, 3, 3))),
+     "a header claiming 10,000 tensors over the data of one"),
     (npy(np.ones((2, 3, 3, 3)))[:-8], "data cut short"),
     (npy(np.ones((2, 3, 3, 3))) + b"\0" * 8, "bytes after the data"),
 ])

@@ -18,6 +18,7 @@ with warnings.catch_warnings():
 
 from app.main import create_app
 from app.settings import Settings
+from tests.api.npy_bodies import claiming as npy_claiming
 from tests.reliability.contract import openapi, parse_finite, validator
 
 BATCH = "/v1/trifocal/check/batch"
@@ -44,11 +45,8 @@ T1 = np.array(TENSOR, dtype=float)[None]
 
 
 def claiming(n: int) -> bytes:
-    """T1's data under an .npy header (numpy's own) that says it holds n tensors."""
-    buffer = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
-                                                  "shape": (n, 3, 3, 3)})
-    return buffer.getvalue() + T1.tobytes()
+    """T1's data under an .npy header that says it holds n tensors."""
+    return npy_claiming(n, T1)
 
 # (name, body, content-type, accept, query, status, code)
 CASES: list[tuple[str, bytes, str | None, str | None, str, int, str | None]] = [

@@ -1,0 +1,16 @@
+""".npy bodies whose header lies about their data, for the API and reliability suites."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+
+def claiming(n: int, tensors: np.ndarray) -> bytes:
+    """The float64 data of ``tensors`` under an .npy header (numpy's own) that says it holds
+    n tensors."""
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (n, 3, 3, 3)})
+    return buffer.getvalue() + np.asarray(tensors, dtype="<f8").tobytes()
