@@ -71,8 +71,10 @@ OPTIONAL_KEY: list[dict[str, list[str]]] = [{"bearerAuth": []}, {"apiKeyHeader":
 
 
 def _operation_id(route: APIRoute) -> str:
-    """Stable ``tag:name`` ids, e.g. ``trifocal:check``, for generated clients."""
-    return f"{route.tags[0]}:{route.name}" if route.tags else route.name
+    """Stable ``tag_name`` ids, e.g. ``trifocal_check``, for generated clients: every
+    generator keeps the word break at ``_`` (openapi-python-client drops a ':', which made
+    the module ``trifocalcheck``)."""
+    return f"{route.tags[0]}_{route.name}" if route.tags else route.name
 
 
 class TrifocalAPI(FastAPI):

@@ -71,7 +71,7 @@ def test_operation_ids_and_problem_responses() -> None:
         for method, op in operations.items():
             tag = op["tags"][0]
             ids.append(op["operationId"])
-            assert op["operationId"].startswith(f"{tag}:"), (method, path)
+            assert op["operationId"].startswith(f"{tag}_"), (method, path)
             codes = set(op["responses"]) - {"200"}
             want = {"500"} if path == "/healthz" else {"400", "401", "408", "413", "415", "422",
                                                        "500", "503"}
@@ -87,8 +87,8 @@ def test_operation_ids_and_problem_responses() -> None:
                 assert "security" not in op  # the document's top-level optional key applies
     assert doc["security"] == [{"bearerAuth": []}, {"apiKeyHeader": []}, {}]
     assert len(ids) == len(set(ids))
-    assert {"trifocal:check", "cameras:analyze", "health:healthz", "trifocal:check_batch",
-            "epipolar:transfer"} <= set(ids)
+    assert {"trifocal_check", "cameras_analyze", "health_healthz", "trifocal_check_batch",
+            "epipolar_transfer"} <= set(ids)
 
 
 def test_request_models_carry_examples_and_descriptions() -> None:

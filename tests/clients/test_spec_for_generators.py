@@ -1,9 +1,5 @@
-"""What the four generators need from openapi.json, checked on the document itself (no build).
-
-The two expected failures are spec problems the generated clients show today; each reason says
-what to change. When one is fixed the test passes, and strict xfail turns that into a failure:
-then remove its mark (and the workaround the reason names).
-"""
+"""What the four generators need from openapi.json, checked on the document itself (no build):
+each test names the generator behaviour that a document without its property runs into."""
 
 from __future__ import annotations
 
@@ -12,7 +8,6 @@ import re
 from typing import Any
 
 import jsonschema
-import pytest
 from referencing import Registry, Resource
 from referencing.jsonschema import DRAFT202012
 
@@ -48,14 +43,7 @@ def test_no_schema_has_the_go_name_of_an_operations_response_wrapper() -> None:
     assert sorted(wrappers & set(SCHEMAS)) == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="openapi-python-client keeps only letters, digits and '. _-' of an operationId, so "
-    "'trifocal:from_cameras' becomes the module trifocalfrom_cameras (healthhealthz, "
-    "camerasanalyze, ...). With 'tag.name' (or 'tag_name') it is trifocal_from_cameras, and Go "
-    "and Java names do not change (TrifocalFromCameras, trifocalFromCameras). Change "
-    "app.main._operation_id and tests/api/test_openapi.py, then the Python demo's imports and "
-    "the python-call block of tests/clients/README-section.md.",
-)
 def test_operation_ids_keep_their_word_breaks_in_python() -> None:
+    """openapi-python-client keeps only letters, digits and '. _-' of an operationId: with
+    'tag:name' the module of trifocal/from-cameras was trifocalfrom_cameras."""
     assert [op for op in OPERATION_IDS if re.search(r"[^0-9A-Za-z._ -]", op)] == []

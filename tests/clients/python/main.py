@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from trifocal_client import AuthenticatedClient
-from trifocal_client.api.trifocal import trifocalfrom_cameras, trifocaltransfer_lines
+from trifocal_client.api.trifocal import trifocal_from_cameras, trifocal_transfer_lines
 from trifocal_client.models import (
     LineTransferRequest,
     LineTransferResponse,
@@ -29,11 +29,11 @@ def check_tensor(
 ) -> TensorCheckResponse:
     # README excerpt begin
     from trifocal_client import AuthenticatedClient
-    from trifocal_client.api.trifocal import trifocalcheck
+    from trifocal_client.api.trifocal import trifocal_check
     from trifocal_client.models import TensorCheckRequest, TensorCheckResponse
 
     client = AuthenticatedClient(base_url=base_url, token=api_key)
-    answer = trifocalcheck.sync(client=client, body=TensorCheckRequest(tensor=tensor))
+    answer = trifocal_check.sync(client=client, body=TensorCheckRequest(tensor=tensor))
     assert isinstance(answer, TensorCheckResponse), answer  # a Problem otherwise
     print(answer.is_trifocal, answer.distance, answer.nearest.tensor[0][0])
     # README excerpt end
@@ -46,21 +46,21 @@ def main() -> None:
     client = AuthenticatedClient(base_url=base_url, token=api_key)
     out: dict[str, Any] = {}
 
-    cameras = trifocalfrom_cameras.sync(
+    cameras = trifocal_from_cameras.sync(
         client=client, body=TrifocalFromCamerasRequest.from_dict(cases["from_cameras"]))
     assert isinstance(cameras, TensorFromCamerasResponse), cameras
     out["from_cameras"] = cameras.to_dict()
 
     out["check"] = check_tensor(base_url, api_key, cases["check"]["tensor"]).to_dict()
 
-    lines = trifocaltransfer_lines.sync(
+    lines = trifocal_transfer_lines.sync(
         client=client, body=LineTransferRequest.from_dict(cases["transfer_lines"]))
     assert isinstance(lines, LineTransferResponse), lines
     # lines_i is list[list[float] | None]: the undefined transfer is None, not [] or a float.
     assert any(item is None for item in lines.lines_i), lines.lines_i
     out["transfer_lines"] = lines.to_dict()
 
-    invalid = trifocalfrom_cameras.sync_detailed(
+    invalid = trifocal_from_cameras.sync_detailed(
         client=client, body=TrifocalFromCamerasRequest.from_dict(cases["invalid_from_cameras"]))
     # The 422 comes back typed: the generated Problem model, not a dict or bytes.
     assert isinstance(invalid.parsed, Problem), invalid
