@@ -10,6 +10,7 @@ import argparse
 
 import uvicorn
 
+from .accepting import board_for_workers
 from .settings import get_settings
 
 
@@ -21,6 +22,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=settings.workers)
     parser.add_argument("--log-level", default=settings.log_level)
     args = parser.parse_args(argv)
+    # several workers share the listening socket; the board spreads connections over them
+    board = board_for_workers(args.workers)
     uvicorn.run(
         "app.main:create_app",
         factory=True,
@@ -29,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
         workers=args.workers,
         log_level=args.log_level,
         http=settings.http,
-        loop="uvloop",
+        loop="uvloop" if board is None else "app.accepting:new_event_loop",
         server_header=False,
         timeout_keep_alive=settings.keep_alive_s,
         # SIGTERM: stop accepting, let in-flight requests finish (they are bounded by the

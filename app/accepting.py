@@ -1,0 +1,282 @@
+"""Load-aware accepting for several workers (``python -m app --workers N``, N > 1).
+
+uvicorn's workers share one listening socket. When a connection arrives, every worker's event
+loop wakes, and the first one accepts every connection pending by then: two clients that
+connect at the same moment often land on the same worker while the other one idles, and each
+keeps its worker for as long as it keeps its connection. For a service that is called in
+bulk over a few keep-alive connections that halves the throughput of two workers (measured
+before this module: of two clients sending check/batch of 10,000 tensors, both were served by
+one worker in about half of the trials).
+
+Here each worker accepts one connection at a time through its own reader on the shared
+socket, and publishes how many connections it holds on a board (a small file that
+``python -m app`` creates and that every worker maps). A worker that holds more connections
+than the least loaded of the others leaves a pending connection alone for ``DEFER_S``, so
+that a less loaded worker takes it; if none does, it takes it itself after that. The
+service's behaviour otherwise is uvicorn's: its protocol classes serve the accepted sockets,
+and closing the server stops the accepting (uvicorn then waits for the connections).
+
+With one worker, or without the board (another launcher), uvicorn's own accepting is used.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import atexit
+import contextlib
+import fcntl
+import logging
+import mmap
+import os
+import socket
+import ssl as ssl_module
+import tempfile
+from collections.abc import Callable
+from typing import Any
+
+import uvloop
+
+BOARD_ENV = "TRIFOCAL_ACCEPT_BOARD"
+SLOTS = 64                       # workers a board can hold; more run without balancing
+_SIZE = SLOTS * 2 * 8            # per slot: pid, open connections (int64 each)
+# How long a busier worker leaves a pending connection to the others (a waiting worker is
+# woken by the same connection within microseconds when its loop is free).
+DEFER_S = 0.005
+# After accept() fails for lack of resources (EMFILE and the like), as asyncio waits.
+RETRY_S = 1.0
+
+logger = logging.getLogger("uvicorn.error")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:      # someone else's process has taken the pid: not ours
+        return False
+    return True
+
+
+class Board:
+    """The shared table of (pid, open connections), one slot per worker."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        fd = os.open(path, os.O_RDWR)
+        try:
+            self._map = mmap.mmap(fd, _SIZE)
+        finally:
+            os.close(fd)
+        self._cells = memoryview(self._map).cast("q")
+
+    @classmethod
+    def create(cls) -> Board:
+        """A new, empty board in shared memory (/dev/shm when there is one)."""
+        where = "/dev/shm" if os.path.isdir("/dev/shm") else None
+        fd, path = tempfile.mkstemp(prefix="trifocal-accept-", dir=where)
+        try:
+            os.ftruncate(fd, _SIZE)
+        finally:
+            os.close(fd)
+        return cls(path)
+
+    def claim(self, pid: int) -> int | None:
+        """A free slot (never used, or left by a process that is gone) for ``pid``."""
+        with open(self.path, "rb") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            for slot in range(SLOTS):
+                owner = self._cells[2 * slot]
+                if owner == 0 or not _alive(owner):
+                    self._cells[2 * slot + 1] = 0
+                    self._cells[2 * slot] = pid
+                    return slot
+        return None
+
+    def release(self, slot: int) -> None:
+        self._cells[2 * slot + 1] = 0
+        self._cells[2 * slot] = 0
+
+    def publish(self, slot: int, count: int) -> None:
+        self._cells[2 * slot + 1] = count
+
+    def least_other(self, slot: int, below: int) -> int | None:
+        """The fewest connections held by another live worker, if fewer than ``below``."""
+        least: int | None = None
+        for other in range(SLOTS):
+            owner = self._cells[2 * other]
+            if other == slot or owner == 0:
+                continue
+            count = self._cells[2 * other + 1]
+            if count < below and (least is None or count < least) and _alive(owner):
+                least = count
+        return least
+
+    def counts(self) -> dict[int, int]:
+        """pid -> open connections, of the slots in use (for tests and diagnostics)."""
+        return {self._cells[2 * s]: self._cells[2 * s + 1] for s in range(SLOTS)
+                if self._cells[2 * s] != 0}
+
+    def unlink(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+
+
+class _Seat:
+    """One accepted connection's place in its worker's count, given back once."""
+
+    __slots__ = ("server", "taken")
+
+    def __init__(self, server: BalancedServer) -> None:
+        self.server, self.taken = server, True
+
+    def leave(self) -> None:
+        if self.taken:
+            self.taken = False
+            self.server._left()
+
+
+class BalancedServer:
+    """What uvicorn needs of an ``asyncio.Server`` (close, wait_closed), accepting on a shared
+    listening socket by the rule of the module docstring."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, factory: Callable[[], Any],
+                 sock: socket.socket, board: Board, slot: int,
+                 ssl: ssl_module.SSLContext | None, backlog: int) -> None:
+        self._loop, self._factory, self._sock = loop, factory, sock
+        self._board, self._slot, self._ssl = board, slot, ssl
+        self._fd = sock.fileno()
+        self._open = 0
+        self._timer: asyncio.TimerHandle | None = None
+        self._closed = False
+        sock.setblocking(False)
+        sock.listen(backlog)         # the supervisor only binds it; each worker listens
+        board.publish(slot, 0)
+        loop.add_reader(self._fd, self._ready)
+
+    @property
+    def sockets(self) -> tuple[socket.socket, ...]:
+        return (self._sock,)
+
+    def is_serving(self) -> bool:
+        return not self._closed
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._loop.remove_reader(self._fd)
+        if self._timer is not None:
+            self._timer.cancel()
+        self._board.release(self._slot)
+
+    async def wait_closed(self) -> None:
+        return None
+
+    # --- accepting ------------------------------------------------------------------------
+
+    def _ready(self) -> None:
+        if self._open and self._board.least_other(self._slot, self._open) is not None:
+            self._pause(DEFER_S, self._after_defer)
+            return
+        self._accept_one()
+
+    def _pause(self, seconds: float, then: Callable[[], None]) -> None:
+        self._loop.remove_reader(self._fd)
+        self._timer = self._loop.call_later(seconds, then)
+
+    def _after_defer(self) -> None:
+        """Take the connection no other worker took meanwhile, if any; then listen again."""
+        self._timer = None
+        if self._closed:
+            return
+        self._loop.add_reader(self._fd, self._ready)
+        self._accept_one()
+
+    def _resume(self) -> None:
+        self._timer = None
+        if not self._closed:
+            self._loop.add_reader(self._fd, self._ready)
+
+    def _accept_one(self) -> None:
+        try:
+            conn, _ = self._sock.accept()
+        except (BlockingIOError, InterruptedError, ConnectionAbortedError):
+            return                       # another worker took it
+        except OSError as exc:           # out of descriptors or buffers: wait, then retry
+            logger.error("accepting a connection failed (%s); retrying in %.0f s", exc, RETRY_S)
+            self._pause(RETRY_S, self._resume)
+            return
+        conn.setblocking(False)
+        self._open += 1
+        self._board.publish(self._slot, self._open)
+        seat = _Seat(self)
+        self._loop.create_task(self._serve(conn, seat))
+
+    async def _serve(self, conn: socket.socket, seat: _Seat) -> None:
+        def protocol() -> Any:
+            proto = self._factory()
+            lost = proto.connection_lost
+
+            def connection_lost(exc: Exception | None) -> None:
+                try:
+                    lost(exc)
+                finally:
+                    seat.leave()
+
+            proto.connection_lost = connection_lost
+            return proto
+
+        try:
+            await self._loop.connect_accepted_socket(protocol, conn, ssl=self._ssl)
+        except Exception:  # noqa: BLE001 - a connection that fails to start is dropped
+            conn.close()
+            seat.leave()
+
+    def _left(self) -> None:
+        self._open -= 1
+        if not self._closed:
+            self._board.publish(self._slot, self._open)
+
+
+class BalancedLoop(uvloop.Loop):
+    """uvloop, with ``create_server(sock=...)`` (how uvicorn serves from several workers)
+    accepting through a ``BalancedServer`` when the board is set."""
+
+    # one signature for the stubs' overloads: the ones uvicorn uses are host/port or sock=
+    async def create_server(  # type: ignore[override]
+            self, protocol_factory: Any, host: Any = None, port: Any = None,
+            *args: Any, sock: socket.socket | None = None,
+            ssl: ssl_module.SSLContext | None = None, backlog: int = 100,
+            **kwargs: Any) -> Any:
+        path = os.environ.get(BOARD_ENV)
+        if (sock is not None and path and not args and not kwargs and host is None
+                and port is None):
+            board = Board(path)
+            slot = board.claim(os.getpid())
+            if slot is not None:
+                return BalancedServer(self, protocol_factory, sock, board, slot, ssl, backlog)
+            logger.warning("the accept board is full; this worker accepts as uvicorn does")
+        return await super().create_server(protocol_factory, host, port, *args, sock=sock,
+                                           ssl=ssl, backlog=backlog, **kwargs)
+
+
+def new_event_loop() -> asyncio.AbstractEventLoop:
+    """The loop factory of ``python -m app`` (uvicorn's ``loop`` setting)."""
+    return BalancedLoop()
+
+
+def board_for_workers(workers: int) -> Board | None:
+    """For several workers, a board, named in the environment the workers inherit and
+    removed when this process exits; None for one worker, or when no board can be made
+    (no writable shared memory or temporary directory: uvicorn's own accepting then)."""
+    if workers <= 1:
+        return None
+    try:
+        board = Board.create()
+    except OSError as exc:
+        logger.warning("no accept board (%s): connections go to whichever worker wakes", exc)
+        return None
+    os.environ[BOARD_ENV] = board.path
+    atexit.register(board.unlink)
+    return board
