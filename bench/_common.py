@@ -236,6 +236,27 @@ class Server:
     def cpu(self) -> float:
         return tree_cpu_seconds(self.pid)
 
+    def worker_cpu(self) -> dict[int, float]:
+        """CPU seconds so far of each process that serves requests: the server itself with
+        one worker, else its spawned workers (not multiprocessing's resource tracker)."""
+        if self.workers == 1:
+            st = _stat(self.pid)
+            return {} if st is None else {self.pid: st[1]}
+        out = {}
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit():
+                continue
+            st = _stat(int(d.name))
+            if st is None or st[0] != self.pid:
+                continue
+            try:
+                cmd = (d / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"spawn_main" in cmd:
+                out[int(d.name)] = st[1]
+        return out
+
 
 # Generous limits: the benchmark sends up to 100,000 tensors (about 58 MB of JSON) and waits
 # for the distance on all of them.

@@ -875,7 +875,13 @@ def part_scaling(cfg: argparse.Namespace) -> dict[str, Any]:
     clients (the concurrent cells up to ``--concurrent-max-n``). A cell that fails is kept with
     its error; with 2 workers, one request of 100,000 tensors checks that a worker survives a
     long request (uvicorn's supervisor kills a worker that does not answer its ping within
-    timeout_worker_healthcheck, 5 s by default)."""
+    timeout_worker_healthcheck, 5 s by default).
+
+    Every cell opens its own connections and closes them at its end, so that in a 2-client
+    cell the two clients' connections are the only ones open: the workers place connections
+    by how many each holds (app/accepting.py), and an idle connection of the benchmark's own
+    would count. Each cell records how much CPU each worker spent, so that the table can say
+    whether both workers served it."""
     import httpx
 
     rows: list[dict[str, Any]] = []
@@ -883,9 +889,10 @@ def part_scaling(cfg: argparse.Namespace) -> dict[str, Any]:
     configs = [(w, c) for w in cfg.workers for c in ((1, 2) if w == 1 else (2,))]
     bodies_cache: dict[int, dict[str, tuple[bytes, dict[str, str]]]] = {}
     for workers in cfg.workers:
-        with server(workers) as srv, httpx.Client(timeout=HTTP_TIMEOUT) as client:
+        with server(workers) as srv:
             url = srv.url
-            flag = distance_flag(openapi(client, url), CHECK_BATCH)
+            with httpx.Client(timeout=HTTP_TIMEOUT) as client:
+                flag = distance_flag(openapi(client, url), CHECK_BATCH)
             for n in cfg.scaling_n:
                 if n not in bodies_cache:
                     bodies_cache[n] = scaling_bodies(n, flag)
@@ -894,32 +901,38 @@ def part_scaling(cfg: argparse.Namespace) -> dict[str, Any]:
                     for w, clients in configs:
                         if w != workers or (clients > 1 and n > cfg.concurrent_max_n):
                             continue
-                        rows.append(scaling_cell(srv, client, path, route, n, workers,
-                                                 clients, body, params, cfg))
+                        rows.append(scaling_cell(srv, path, route, n, workers, clients, body,
+                                                 params, cfg))
             if workers > 1 and not cfg.quick:
-                for _ in range(2):
-                    probes.append(big_batch_probe(srv, client, flag, workers))
+                with httpx.Client(timeout=HTTP_TIMEOUT) as client:
+                    for _ in range(2):
+                        probes.append(big_batch_probe(srv, client, flag, workers))
     return {"rows": rows, "ns": cfg.scaling_n, "configs": configs,
             "concurrent_max_n": cfg.concurrent_max_n, "probes": probes}
 
 
-def scaling_cell(srv: Any, client: Any, path: str, route: str, n: int, workers: int,
-                 clients: int, body: bytes, params: dict[str, str],
-                 cfg: argparse.Namespace) -> dict[str, Any]:
+def scaling_cell(srv: Any, path: str, route: str, n: int, workers: int, clients: int,
+                 body: bytes, params: dict[str, str], cfg: argparse.Namespace
+                 ) -> dict[str, Any]:
+    import httpx
+
     row: dict[str, Any] = {"route": route, "n": n, "workers": workers, "clients": clients,
                            "request_bytes": len(body)}
     reps = _reps_for(n, cfg.scaling_reps)
     try:
-        if n <= 10_000 and clients == 1:
-            post(client, path, body, params=params)  # warm-up
-        c0 = srv.cpu()
+        c0, w0 = srv.cpu(), srv.worker_cpu()
         if clients == 1:
-            lat = timed(lambda: post(client, path, body, params=params), reps, cfg.budget,
-                        warmup=0)
+            with httpx.Client(timeout=HTTP_TIMEOUT) as client:
+                if n <= 10_000:
+                    post(client, path, body, params=params)  # warm-up
+                    c0, w0 = srv.cpu(), srv.worker_cpu()
+                lat = timed(lambda: post(client, path, body, params=params), reps,
+                            cfg.budget, warmup=0)
             wall = sum(lat)
         else:
             wall, lat = concurrent(path, body, params, clients, reps)
         cpu = srv.cpu() - c0
+        per_worker = sorted(srv.worker_cpu().get(pid, 0.0) - t for pid, t in w0.items())
     except Exception as exc:  # noqa: BLE001 - the cell records it, the others still run
         row["error"] = repr(exc)[:300]
         print(f"  scaling w={workers} c={clients} {route:22s} n={n:6d}: FAILED {exc!r}",
@@ -930,6 +943,7 @@ def scaling_cell(srv: Any, client: Any, path: str, route: str, n: int, workers: 
                 # /proc counts CPU in 10 ms ticks: below ~50 ms in all it is noise
                 "server_cpu_s": cpu,
                 "server_cpu_us_per_item": cpu / (done * n) * 1e6 if cpu >= 0.05 else None,
+                "wall_s": wall, "worker_cpu_s": per_worker,
                 "items_per_s": done * n / wall})
     print(f"  scaling w={workers} c={clients} {route:22s} n={n:6d}: "
           f"{row['median_s'] * 1e3:9.2f} ms, {row['us_per_item']:8.2f} us/item, "

@@ -522,6 +522,21 @@ def distance_bound(rows: list[dict[str, Any]]) -> str | None:
     return None
 
 
+def _cores_busy(one: dict[str, Any], two: dict[str, Any]) -> str:
+    """Server CPU / wall of a 1-worker and a 2-worker cell of 2 clients, and the busiest
+    worker's share of the 2-worker cell's CPU (when the cell recorded it)."""
+    def busy(r: dict[str, Any]) -> float | None:
+        wall = r.get("wall_s") or (r["requests"] * r["n"] / r["items_per_s"])
+        cpu = r.get("server_cpu_s")
+        return cpu / wall if cpu is not None and cpu >= 0.05 and wall > 0 else None
+
+    text = f"{f(busy(one))} / {f(busy(two))}"
+    per = two.get("worker_cpu_s") or []
+    if len(per) >= 2 and sum(per) >= 0.05:
+        text += f" ({max(per) / sum(per):.0%})"
+    return text
+
+
 def scaling_section(s: dict[str, Any] | None) -> str:
     if not s:
         return missing("scaling")
@@ -532,7 +547,10 @@ def scaling_section(s: dict[str, Any] | None) -> str:
            "(each client on its own connection). The fixed cost per request is the time at "
            "N = 1; the per-item cost is the slope between the two largest N; the bend is the "
            "N where the two are equal (fixed / per-item), below which a request pays "
-           "mostly for HTTP and the per-request work.", ""]
+           "mostly for HTTP and the per-request work. **cores busy** is the server's CPU time "
+           "over the wall time of the 2-client cells (up to 2 on this machine, whose 2 cores "
+           "the clients share), and in brackets the busiest worker's share of the 2-worker "
+           "cell's CPU (50% when both served alike, 100% when one did it all).", ""]
     routes = list(dict.fromkeys(r["route"] for r in rows_all))
     bends = []
     for route in routes:
@@ -559,11 +577,13 @@ def scaling_section(s: dict[str, Any] | None) -> str:
             speed = (c2["items_per_s"] / b2["items_per_s"]) if ok and b2 and c2 else None
             rows.append([n, val(a, "median_s", 1e3), val(a, "us_per_item"),
                          val(a, "server_cpu_us_per_item"), val(b2, "items_per_s"),
-                         val(c2, "items_per_s"), speed])
+                         val(c2, "items_per_s"), speed,
+                         _cores_busy(b2, c2) if ok and b2 and c2 else "–"])
         out += [f"**{route}**", "", table(
             ["N", "ms / request", "µs / item", "server CPU µs / item (– under 50 ms in all)",
              "items/s, 1 worker 2 clients", "items/s, 2 workers 2 clients",
-             "2 workers / 1 worker"], rows), ""]
+             "2 workers / 1 worker", "cores busy, 1 / 2 workers (busiest worker)"], rows),
+            ""]
         good = {n: r for n in s["ns"] if (r := cell(n, 1, 1)) and "error" not in r}
         ns = sorted(good)
         if len(ns) >= 3:
