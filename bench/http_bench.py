@@ -825,15 +825,21 @@ SCALING_PATHS = {"check_batch_distance": CHECK_BATCH, "check_batch_algebraic": C
                  "transfer_points": "/v1/trifocal/transfer/points"}
 
 
+# A 2-client cell lasts at least this long: 10 requests of 3 ms measured thread start-up
+# and scheduling (2 workers / 1 worker came out at 0.6-1.5 for N <= 100).
+CONCURRENT_MIN_S = 1.0
+
+
 def _reps_for(n: int, base: int) -> int:
     return base if n <= 1000 else max(1, base // 2) if n <= 10_000 else 1
 
 
 def concurrent(url: str, body: bytes, params: dict[str, str], clients: int,
-               per_client: int) -> tuple[float, list[float]]:
+               per_client: int, min_s: float = 0.0) -> tuple[float, list[float]]:
     """``clients`` threads, each with its own open connection, each sending ``per_client``
-    requests after a common start; returns (seconds from the first start to the last
-    answer, latencies)."""
+    requests after a common start, and more until ``min_s`` seconds have passed (so that a
+    cell of small requests is not a measurement of thread start-up); returns (seconds from
+    the first start to the last answer, latencies)."""
     import httpx
 
     lat: list[float] = []
@@ -848,7 +854,9 @@ def concurrent(url: str, body: bytes, params: dict[str, str], clients: int,
                 c.get(url.rsplit("/v1/", 1)[0] + "/healthz")   # open the connection
                 barrier.wait(timeout=60)
                 start = time.perf_counter()
-                for _ in range(per_client):
+                sent = 0
+                while sent < per_client or time.perf_counter() - start < min_s:
+                    sent += 1
                     t0 = time.perf_counter()
                     post(c, url, body, params=params)
                     with lock:
@@ -908,7 +916,8 @@ def part_scaling(cfg: argparse.Namespace) -> dict[str, Any]:
                     for _ in range(2):
                         probes.append(big_batch_probe(srv, client, flag, workers))
     return {"rows": rows, "ns": cfg.scaling_n, "configs": configs,
-            "concurrent_max_n": cfg.concurrent_max_n, "probes": probes}
+            "concurrent_max_n": cfg.concurrent_max_n, "concurrent_min_s": CONCURRENT_MIN_S,
+            "probes": probes}
 
 
 def scaling_cell(srv: Any, path: str, route: str, n: int, workers: int, clients: int,
@@ -930,7 +939,8 @@ def scaling_cell(srv: Any, path: str, route: str, n: int, workers: int, clients:
                             cfg.budget, warmup=0)
             wall = sum(lat)
         else:
-            wall, lat = concurrent(path, body, params, clients, reps)
+            wall, lat = concurrent(path, body, params, clients, reps,
+                                   min_s=CONCURRENT_MIN_S)
         cpu = srv.cpu() - c0
         per_worker = sorted(srv.worker_cpu().get(pid, 0.0) - t for pid, t in w0.items())
     except Exception as exc:  # noqa: BLE001 - the cell records it, the others still run

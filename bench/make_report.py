@@ -544,7 +544,10 @@ def scaling_section(s: dict[str, Any] | None) -> str:
     out = ["Each cell: median end-to-end time of one request (1 worker, 1 client, requests "
            "one after another), cost per item (that time / N), the server's CPU per item, and "
            "throughput in items/s with 2 concurrent clients against 1 and against 2 workers "
-           "(each client on its own connection). The fixed cost per request is the time at "
+           "(each client on its own connection"
+           + (f", sending requests for at least {f(float(s['concurrent_min_s']))} s"
+              if s.get("concurrent_min_s") else "")
+           + "). The fixed cost per request is the time at "
            "N = 1; the per-item cost is the slope between the two largest N; the bend is the "
            "N where the two are equal (fixed / per-item), below which a request pays "
            "mostly for HTTP and the per-request work. **cores busy** is the server's CPU time "
