@@ -149,6 +149,7 @@ class BalancedServer:
         self._open = 0
         self._timer: asyncio.TimerHandle | None = None
         self._closed = False
+        self._starting: set[asyncio.Task[None]] = set()   # the loop keeps weak references
         sock.setblocking(False)
         sock.listen(backlog)         # the supervisor only binds it; each worker listens
         board.publish(slot, 0)
@@ -210,8 +211,9 @@ class BalancedServer:
         conn.setblocking(False)
         self._open += 1
         self._board.publish(self._slot, self._open)
-        seat = _Seat(self)
-        self._loop.create_task(self._serve(conn, seat))
+        task = self._loop.create_task(self._serve(conn, _Seat(self)))
+        self._starting.add(task)
+        task.add_done_callback(self._starting.discard)
 
     async def _serve(self, conn: socket.socket, seat: _Seat) -> None:
         def protocol() -> Any:
