@@ -276,6 +276,25 @@ def test_runs_unprivileged_on_a_read_only_root(service: Service) -> None:
     assert out["tests"] is False and out["pip"] is False and out["secrets"] is False
 
 
+def test_both_workers_are_on_the_accept_board(service: Service) -> None:
+    """On the read-only root the supervisor still makes the board that spreads connections
+    over the 2 workers (app/accepting.py), and each worker has taken a slot on it."""
+    probe = (
+        "import glob, json, os\n"
+        "from app.accepting import Board\n"
+        "paths = glob.glob('/dev/shm/trifocal-accept-*') + glob.glob('/tmp/trifocal-accept-*')\n"
+        "print(json.dumps({'paths': paths,"
+        " 'pids': sorted(Board(paths[0]).counts()) if paths else []}))\n"
+    )
+    proc = _run(
+        ["podman", *service.runtime, "exec", service.name, "python", "-c", probe], timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert len(out["paths"]) == 1, out
+    assert len(out["pids"]) == 2, out
+
+
 def test_healthz(service: Service) -> None:
     status, headers, body = _request(service.port, "GET", "/healthz")
     assert status == 200
