@@ -127,6 +127,18 @@ def test_two_servers_on_one_socket_take_one_connection_each(board: Board) -> Non
     asyncio.run(run())
 
 
+class _Watched(BalancedServer):
+    """A BalancedServer that records each pause of its accepting."""
+
+    def __init__(self, *args: object) -> None:
+        self.pauses: list[float] = []
+        super().__init__(*args)  # type: ignore[arg-type]
+
+    def _pause(self, seconds: float, then: object) -> None:
+        self.pauses.append(seconds)
+        super()._pause(seconds, then)  # type: ignore[arg-type]
+
+
 def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
     """Another live worker holds fewer connections but does not accept (busy, or stuck):
     the connection is taken after the deferral, not left waiting."""
@@ -136,15 +148,15 @@ def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
         slot = board.claim(os.getpid())
         quiet = board.claim(os.getpid())            # a worker that never accepts
         assert slot is not None and quiet is not None
-        server = BalancedServer(loop, _Held, sock, board, slot, None, 16)
+        server = _Watched(loop, _Held, sock, board, slot, None, 16)
         port = sock.getsockname()[1]
         try:
             first = socket.create_connection(("127.0.0.1", port))
             assert await _wait_for(lambda: _counts(board, [slot]) == [1])
-            t0 = time.monotonic()
+            assert server.pauses == []                       # it held none: no waiting
             second = socket.create_connection(("127.0.0.1", port))
             assert await _wait_for(lambda: _counts(board, [slot]) == [2])
-            assert time.monotonic() - t0 >= accepting.DEFER_S * 0.9   # it waited its turn
+            assert server.pauses == [accepting.DEFER_S]      # it waited its turn, once
             first.close()
             second.close()
         finally:
