@@ -8,11 +8,14 @@ bulk over a few keep-alive connections that halves the throughput of two workers
 before this module: of two clients sending check/batch of 10,000 tensors, both were served by
 one worker in about half of the trials).
 
-Here each worker accepts one connection at a time through its own reader on the shared
-socket, and publishes how many connections it holds on a board (a small file that
-``python -m app`` creates and that every worker maps). A worker that holds more connections
-than the least loaded of the others leaves a pending connection alone for ``DEFER_S``, so
-that a less loaded worker takes it; if none does, it takes it itself after that. The
+Here each worker accepts through its own reader on the shared socket, one connection at a
+time, and publishes how many connections it holds on a board (a small file that
+``python -m app`` creates and that every worker maps). A worker that holds a connection
+while another worker holds none leaves a pending connection alone for ``DEFER_S``, so that
+the idle worker, whose event loop has nothing else to do, takes it; if it does not, the busy
+one takes it after that. When no worker is idle, a worker accepts what is pending at once,
+as uvicorn does. (Deferring to any worker that merely holds fewer connections made every
+worker wait under load with a connection per request: 500 requests/s against 2,000.) The
 service's behaviour otherwise is uvicorn's: its protocol classes serve the accepted sockets,
 and closing the server stops the accepting (uvicorn then waits for the connections).
 
@@ -39,9 +42,12 @@ import uvloop
 BOARD_ENV = "TRIFOCAL_ACCEPT_BOARD"
 SLOTS = 64                       # workers a board can hold; more run without balancing
 _SIZE = SLOTS * 2 * 8            # per slot: pid, open connections (int64 each)
-# How long a busier worker leaves a pending connection to the others (a waiting worker is
-# woken by the same connection within microseconds when its loop is free).
+# How long a busy worker leaves a pending connection to an idle one (which is woken by the
+# same connection, and takes it within microseconds when its loop is free).
 DEFER_S = 0.005
+# Connections accepted per wake-up at most (asyncio takes up to its backlog), so that a
+# burst does not hold the loop.
+BATCH = 16
 # After accept() fails for lack of resources (EMFILE and the like), as asyncio waits.
 RETRY_S = 1.0
 
@@ -100,17 +106,14 @@ class Board:
     def publish(self, slot: int, count: int) -> None:
         self._cells[2 * slot + 1] = count
 
-    def least_other(self, slot: int, below: int) -> int | None:
-        """The fewest connections held by another live worker, if fewer than ``below``."""
-        least: int | None = None
+    def idle_other(self, slot: int) -> bool:
+        """Whether another live worker holds no connection."""
         for other in range(SLOTS):
             owner = self._cells[2 * other]
-            if other == slot or owner == 0:
-                continue
-            count = self._cells[2 * other + 1]
-            if count < below and (least is None or count < least) and _alive(owner):
-                least = count
-        return least
+            if (other != slot and owner != 0 and self._cells[2 * other + 1] == 0
+                    and _alive(owner)):
+                return True
+        return False
 
     def counts(self) -> dict[int, int]:
         """pid -> open connections, of the slots in use (for tests and diagnostics)."""
@@ -177,10 +180,15 @@ class BalancedServer:
     # --- accepting ------------------------------------------------------------------------
 
     def _ready(self) -> None:
-        if self._open and self._board.least_other(self._slot, self._open) is not None:
+        """The socket is readable: a connection is pending (or was, until a worker took it)."""
+        if self._open and self._board.idle_other(self._slot):
             self._pause(DEFER_S, self._after_defer)
             return
-        self._accept_one()
+        for _ in range(BATCH):
+            # after each one, stop when the next is for an idle worker (if one is pending,
+            # the reader fires again, and defers)
+            if not self._accept_one() or self._board.idle_other(self._slot):
+                return
 
     def _pause(self, seconds: float, then: Callable[[], None]) -> None:
         self._loop.remove_reader(self._fd)
@@ -199,21 +207,23 @@ class BalancedServer:
         if not self._closed:
             self._loop.add_reader(self._fd, self._ready)
 
-    def _accept_one(self) -> None:
+    def _accept_one(self) -> bool:
+        """Accept one pending connection; False when there was none (or accept failed)."""
         try:
             conn, _ = self._sock.accept()
         except (BlockingIOError, InterruptedError, ConnectionAbortedError):
-            return                       # another worker took it
+            return False                 # none pending, or another worker took it
         except OSError as exc:           # out of descriptors or buffers: wait, then retry
             logger.error("accepting a connection failed (%s); retrying in %.0f s", exc, RETRY_S)
             self._pause(RETRY_S, self._resume)
-            return
+            return False
         conn.setblocking(False)
         self._open += 1
         self._board.publish(self._slot, self._open)
         task = self._loop.create_task(self._serve(conn, _Seat(self)))
         self._starting.add(task)
         task.add_done_callback(self._starting.discard)
+        return True
 
     async def _serve(self, conn: socket.socket, seat: _Seat) -> None:
         def protocol() -> Any:

@@ -41,13 +41,15 @@ def test_board_claims_publishes_and_releases(board: Board) -> None:
     me = os.getpid()
     a, b = board.claim(me), board.claim(me)
     assert a is not None and b is not None and a != b
+    assert board.idle_other(a) and board.idle_other(b)      # both hold none yet
     board.publish(a, 3)
+    assert board.idle_other(a) and not board.idle_other(b)  # b is idle, a is not
     board.publish(b, 1)
-    assert board.least_other(a, 3) == 1          # b holds fewer than a
-    assert board.least_other(b, 1) is None       # nobody holds fewer than b
+    assert not board.idle_other(a)
+    board.publish(b, 0)
     board.release(b)
-    assert board.least_other(a, 3) is None
-    assert board.claim(me) == b                  # a released slot is taken again
+    assert not board.idle_other(a)                          # a released slot is nobody
+    assert board.claim(me) == b                             # and is taken again
 
 
 def test_board_ignores_and_reuses_the_slots_of_dead_workers(board: Board) -> None:
@@ -56,7 +58,7 @@ def test_board_ignores_and_reuses_the_slots_of_dead_workers(board: Board) -> Non
     assert mine is not None and gone is not None and mine != gone
     board.publish(gone, 0)
     board.publish(mine, 5)
-    assert board.least_other(mine, 5) is None    # a dead worker's 0 does not count
+    assert not board.idle_other(mine)            # a dead worker's 0 does not count
     assert board.claim(os.getpid()) == gone      # its slot goes to the next claimant
 
 
@@ -140,8 +142,8 @@ class _Watched(BalancedServer):
 
 
 def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
-    """Another live worker holds fewer connections but does not accept (busy, or stuck):
-    the connection is taken after the deferral, not left waiting."""
+    """Another live worker holds no connection but does not accept (stuck): the connection
+    is taken after the deferral, not left waiting."""
     async def run() -> None:
         loop = asyncio.get_running_loop()
         sock = _listening()
