@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--log-level", default=settings.log_level)
     args = parser.parse_args(argv)
     # several workers share the listening socket; the board spreads connections over them
-    board = board_for_workers(args.workers)
+    board = board_for_workers(args.workers) if settings.balance_connections else None
     uvicorn.run(
         "app.main:create_app",
         factory=True,

@@ -8,16 +8,21 @@ bulk over a few keep-alive connections that halves the throughput of two workers
 before this module: of two clients sending check/batch of 10,000 tensors, both were served by
 one worker in about half of the trials).
 
-Here each worker accepts through its own reader on the shared socket, one connection at a
-time, and publishes how many connections it holds on a board (a small file that
-``python -m app`` creates and that every worker maps). A worker that holds a connection
-while another worker holds none leaves a pending connection alone for ``DEFER_S``, so that
-the idle worker, whose event loop has nothing else to do, takes it; if it does not, the busy
-one takes it after that. When no worker is idle, a worker accepts what is pending at once,
-as uvicorn does. (Deferring to any worker that merely holds fewer connections made every
-worker wait under load with a connection per request: 500 requests/s against 2,000.) The
-service's behaviour otherwise is uvicorn's: its protocol classes serve the accepted sockets,
-and closing the server stops the accepting (uvicorn then waits for the connections).
+Here each worker accepts through its own reader on the shared socket, and publishes on a
+board (a small file that ``python -m app`` creates and that every worker maps) how many
+connections it holds. A worker that holds some while another holds none, or that holds
+``MARGIN`` more than another, leaves a pending connection to it: it stops listening, looks
+again every ``LOOK_S`` until the connection is gone, and takes it itself if the other has
+not after ``DEFER_S`` (the other's loop may be stuck). Two workers can never both leave a
+connection to each other, so the socket is always served; two clients that connect together
+get a worker each, and a burst of connections stays near even. Otherwise a worker accepts
+what is pending at once, as uvicorn does. (Rules measured and dropped: leaving it to any
+worker holding fewer made both wait in turns, 500 requests/s against 2,000 under load with
+a connection per request; leaving it only to an idle worker let one take 15 of wrk's 16
+keep-alive connections; handing each connection to the worker holding the fewest cost 0.70
+times the requests/s under that load.) The service's behaviour otherwise is uvicorn's: its
+protocol classes serve the accepted sockets, and closing the server stops the accepting
+(uvicorn then waits for the connections).
 
 With one worker, or without the board (another launcher), uvicorn's own accepting is used.
 """
@@ -31,6 +36,7 @@ import fcntl
 import logging
 import mmap
 import os
+import select
 import socket
 import ssl as ssl_module
 import tempfile
@@ -41,10 +47,18 @@ import uvloop
 
 BOARD_ENV = "TRIFOCAL_ACCEPT_BOARD"
 SLOTS = 64                       # workers a board can hold; more run without balancing
-_SIZE = SLOTS * 2 * 8            # per slot: pid, open connections (int64 each)
-# How long a busy worker leaves a pending connection to an idle one (which is woken by the
-# same connection, and takes it within microseconds when its loop is free).
+_CELLS = 2                       # per slot: pid, open connections (int64 each)
+_SIZE = SLOTS * _CELLS * 8
+# How long a worker leaves a pending connection to a lighter one (which takes it within
+# microseconds when its loop is free; a loop waiting for the GIL can take longer), and how
+# often it looks meanwhile (libuv's timers count milliseconds; looking at every turn of the
+# loop spent the CPU that the requests needed).
 DEFER_S = 0.005
+LOOK_S = 0.001
+# A worker leaves a new connection to another that holds this many fewer (or none while it
+# holds some): with 1, two workers with nearly equal counts under load deferred to each other
+# by turns; 2 keeps a burst within about one connection of even.
+MARGIN = 2
 # Connections accepted per wake-up at most (asyncio takes up to its backlog), so that a
 # burst does not hold the loop.
 BATCH = 16
@@ -88,37 +102,44 @@ class Board:
         return cls(path)
 
     def claim(self, pid: int) -> int | None:
-        """A free slot (never used, or left by a process that is gone) for ``pid``."""
+        """A free slot (never used, or left by a process that is gone) for ``pid``, holding
+        no connection."""
+        c = self._cells
         with open(self.path, "rb") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             for slot in range(SLOTS):
-                owner = self._cells[2 * slot]
+                owner = c[_CELLS * slot]
                 if owner == 0 or not _alive(owner):
-                    self._cells[2 * slot + 1] = 0
-                    self._cells[2 * slot] = pid
+                    c[_CELLS * slot + 1] = 0
+                    c[_CELLS * slot] = pid
                     return slot
         return None
 
     def release(self, slot: int) -> None:
-        self._cells[2 * slot + 1] = 0
-        self._cells[2 * slot] = 0
+        self._cells[_CELLS * slot + 1] = 0
+        self._cells[_CELLS * slot] = 0
 
     def publish(self, slot: int, count: int) -> None:
-        self._cells[2 * slot + 1] = count
+        self._cells[_CELLS * slot + 1] = count
 
-    def idle_other(self, slot: int) -> bool:
-        """Whether another live worker holds no connection."""
+    def lighter_other(self, slot: int, count: int) -> bool:
+        """Whether another live worker is idle while this one holds ``count`` connections, or
+        holds at least ``MARGIN`` fewer."""
+        c = self._cells
         for other in range(SLOTS):
-            owner = self._cells[2 * other]
-            if (other != slot and owner != 0 and self._cells[2 * other + 1] == 0
-                    and _alive(owner)):
+            i = _CELLS * other
+            owner = c[i]
+            if owner == 0 or other == slot:
+                continue
+            theirs = c[i + 1]
+            if (theirs == 0 < count or theirs <= count - MARGIN) and _alive(owner):
                 return True
         return False
 
     def counts(self) -> dict[int, int]:
         """pid -> open connections, of the slots in use (for tests and diagnostics)."""
-        return {self._cells[2 * s]: self._cells[2 * s + 1] for s in range(SLOTS)
-                if self._cells[2 * s] != 0}
+        c = self._cells
+        return {c[_CELLS * s]: c[_CELLS * s + 1] for s in range(SLOTS) if c[_CELLS * s] != 0}
 
     def unlink(self) -> None:
         with contextlib.suppress(FileNotFoundError):
@@ -156,6 +177,9 @@ class BalancedServer:
         sock.setblocking(False)
         sock.listen(backlog)         # the supervisor only binds it; each worker listens
         board.publish(slot, 0)
+        self._poller = select.poll()
+        self._poller.register(self._fd, select.POLLIN)
+        self._deadline = 0.0
         loop.add_reader(self._fd, self._ready)
 
     @property
@@ -181,26 +205,37 @@ class BalancedServer:
 
     def _ready(self) -> None:
         """The socket is readable: a connection is pending (or was, until a worker took it)."""
-        if self._open and self._board.idle_other(self._slot):
-            self._pause(DEFER_S, self._after_defer)
-            return
         for _ in range(BATCH):
-            # after each one, stop when the next is for an idle worker (if one is pending,
-            # the reader fires again, and defers)
-            if not self._accept_one() or self._board.idle_other(self._slot):
+            if self._board.lighter_other(self._slot, self._open):
+                if self._poller.poll(0):         # still pending: a lighter worker's
+                    self._wait()
                 return
+            if not self._accept_one():
+                return
+
+    def _wait(self) -> None:
+        """Leave the pending connection to a lighter worker: stop listening, look again."""
+        self._loop.remove_reader(self._fd)
+        self._deadline = self._loop.time() + DEFER_S
+        self._timer = self._loop.call_later(LOOK_S, self._look)
+
+    def _look(self) -> None:
+        self._timer = None
+        if self._closed:
+            return
+        if not self._poller.poll(0):             # taken: listen again
+            self._loop.add_reader(self._fd, self._ready)
+            return
+        if (not self._board.lighter_other(self._slot, self._open)
+                or self._loop.time() >= self._deadline):
+            self._loop.add_reader(self._fd, self._ready)
+            self._accept_one()
+            return
+        self._timer = self._loop.call_later(LOOK_S, self._look)
 
     def _pause(self, seconds: float, then: Callable[[], None]) -> None:
         self._loop.remove_reader(self._fd)
         self._timer = self._loop.call_later(seconds, then)
-
-    def _after_defer(self) -> None:
-        """Take the connection no other worker took meanwhile, if any; then listen again."""
-        self._timer = None
-        if self._closed:
-            return
-        self._loop.add_reader(self._fd, self._ready)
-        self._accept_one()
 
     def _resume(self) -> None:
         self._timer = None

@@ -33,6 +33,9 @@ class Settings(BaseSettings):
     # uvicorn's HTTP/1.1 parser. httptools drops the body of a request that asks for an h2c
     # upgrade (the JDK HttpClient's default on http://; uvicorn#2722), h11 answers it.
     http: Literal["h11", "httptools"] = "h11"
+    # With several workers, spread new connections by load (app/accepting.py); off: each
+    # goes to whichever worker wakes first, as uvicorn alone does.
+    balance_connections: bool = True
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False
 

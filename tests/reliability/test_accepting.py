@@ -41,15 +41,26 @@ def test_board_claims_publishes_and_releases(board: Board) -> None:
     me = os.getpid()
     a, b = board.claim(me), board.claim(me)
     assert a is not None and b is not None and a != b
-    assert board.idle_other(a) and board.idle_other(b)      # both hold none yet
-    board.publish(a, 3)
-    assert board.idle_other(a) and not board.idle_other(b)  # b is idle, a is not
+    assert not board.lighter_other(a, 0)                  # both idle: nobody is lighter
+    assert board.lighter_other(a, 1)                      # b idle while a holds one
     board.publish(b, 1)
-    assert not board.idle_other(a)
-    board.publish(b, 0)
+    assert not board.lighter_other(a, 1) and not board.lighter_other(a, 2)
+    assert board.lighter_other(a, 1 + accepting.MARGIN)   # b holds MARGIN fewer
+    board.publish(a, 1 + accepting.MARGIN)
+    assert not board.lighter_other(b, 1)
     board.release(b)
-    assert not board.idle_other(a)                          # a released slot is nobody
-    assert board.claim(me) == b                             # and is taken again
+    assert not board.lighter_other(a, 5)                  # a released slot is nobody
+    assert board.claim(me) == b                           # and is taken again
+
+
+def test_no_two_workers_leave_a_connection_to_each_other(board: Board) -> None:
+    a, b = board.claim(os.getpid()), board.claim(os.getpid())
+    assert a is not None and b is not None
+    for x in range(8):
+        for y in range(8):
+            board.publish(a, x)
+            board.publish(b, y)
+            assert not (board.lighter_other(a, x) and board.lighter_other(b, y)), (x, y)
 
 
 def test_board_ignores_and_reuses_the_slots_of_dead_workers(board: Board) -> None:
@@ -57,8 +68,7 @@ def test_board_ignores_and_reuses_the_slots_of_dead_workers(board: Board) -> Non
     gone = board.claim(_dead_pid())
     assert mine is not None and gone is not None and mine != gone
     board.publish(gone, 0)
-    board.publish(mine, 5)
-    assert not board.idle_other(mine)            # a dead worker's 0 does not count
+    assert not board.lighter_other(mine, 5)      # a dead worker's 0 does not count
     assert board.claim(os.getpid()) == gone      # its slot goes to the next claimant
 
 
@@ -77,7 +87,7 @@ class _Held(asyncio.Protocol):
 
 
 def _counts(board: Board, slots: list[int]) -> list[int]:
-    return [board._cells[2 * s + 1] for s in slots]
+    return [board._cells[accepting._CELLS * s + 1] for s in slots]
 
 
 async def _wait_for(predicate: object, timeout: float = 2.0) -> bool:
@@ -95,10 +105,11 @@ def _listening() -> socket.socket:
     return sock
 
 
-def test_two_servers_on_one_socket_take_one_connection_each(board: Board) -> None:
-    """Two acceptors on one listening socket (as two workers' are): the second connection
-    goes to the one that holds none, whichever of them wakes first; closing a connection
-    gives its seat back."""
+def test_two_servers_on_one_socket_share_the_connections(board: Board) -> None:
+    """Two acceptors on one listening socket (as two workers' are), connections opened one
+    after another: the second goes to the other one, and the counts stay within MARGIN,
+    whichever of them wakes first (the loop always wakes the same one first, which alone
+    would take them all); closing a connection gives its seat back."""
     async def run() -> None:
         loop = asyncio.get_running_loop()
         sock = _listening()
@@ -109,13 +120,15 @@ def test_two_servers_on_one_socket_take_one_connection_each(board: Board) -> Non
                    for s, slot in zip((sock, dup), slots, strict=True)]
         port = sock.getsockname()[1]
         try:
-            for trial in range(10):
+            for trial in range(5):
                 clients = []
-                for k in range(2):
+                for k in range(6):
                     c = socket.create_connection(("127.0.0.1", port))
                     clients.append(c)
                     assert await _wait_for(lambda k=k: sum(_counts(board, slots)) == k + 1)
-                assert sorted(_counts(board, slots)) == [1, 1], f"trial {trial}"
+                    counts = _counts(board, slots)
+                    assert min(counts) > 0 or k == 0, (trial, k, counts)   # both serve
+                    assert max(counts) - min(counts) <= accepting.MARGIN, (trial, k, counts)
                 for c in clients:
                     c.close()
                 assert await _wait_for(lambda: _counts(board, slots) == [0, 0])
@@ -130,20 +143,20 @@ def test_two_servers_on_one_socket_take_one_connection_each(board: Board) -> Non
 
 
 class _Watched(BalancedServer):
-    """A BalancedServer that records each pause of its accepting."""
+    """A BalancedServer that records each time it leaves a connection to another worker."""
 
     def __init__(self, *args: object) -> None:
-        self.pauses: list[float] = []
+        self.waits = 0
         super().__init__(*args)  # type: ignore[arg-type]
 
-    def _pause(self, seconds: float, then: object) -> None:
-        self.pauses.append(seconds)
-        super()._pause(seconds, then)  # type: ignore[arg-type]
+    def _wait(self) -> None:
+        self.waits += 1
+        super()._wait()
 
 
 def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
-    """Another live worker holds no connection but does not accept (stuck): the connection
-    is taken after the deferral, not left waiting."""
+    """Another live worker is idle but does not accept (its loop is stuck): the connection is
+    taken after the deferral, not left waiting."""
     async def run() -> None:
         loop = asyncio.get_running_loop()
         sock = _listening()
@@ -155,12 +168,16 @@ def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
         try:
             first = socket.create_connection(("127.0.0.1", port))
             assert await _wait_for(lambda: _counts(board, [slot]) == [1])
-            assert server.pauses == []                       # it held none: no waiting
+            assert server.waits == 0                         # it held none: no waiting
             second = socket.create_connection(("127.0.0.1", port))
             assert await _wait_for(lambda: _counts(board, [slot]) == [2])
-            assert server.pauses == [accepting.DEFER_S]      # it waited its turn, once
-            first.close()
-            second.close()
+            assert server.waits == 1                         # it waited its turn, once
+            board.release(quiet)                             # the other is gone: then
+            third = socket.create_connection(("127.0.0.1", port))   # no waiting
+            assert await _wait_for(lambda: _counts(board, [slot]) == [3])
+            assert server.waits == 1
+            for c in (first, second, third):
+                c.close()
         finally:
             server.close()
             sock.close()
