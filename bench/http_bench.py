@@ -1071,8 +1071,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--concurrent-max-n", type=int, default=10_000,
                     help="largest N of the 2-client cells")
     ap.add_argument("--placement-n", type=int, default=10_000)
-    ap.add_argument("--placement-trials", type=int, default=None, help="(6)")
-    ap.add_argument("--placement-turns", type=int, default=None, help="(2)")
+    ap.add_argument("--placement-trials", type=int, default=None, help="(4)")
+    ap.add_argument("--placement-turns", type=int, default=None, help="(4)")
     ap.add_argument("--budget", type=float, default=None,
                     help="seconds after which a cell's repetitions stop (60)")
     args = ap.parse_args(argv)
@@ -1082,7 +1082,7 @@ def main(argv: list[str] | None = None) -> int:
                 "npy_n": [10_000] if q else [10_000, 100_000],
                 "scaling_n": [1, 100, 10_000] if q else [1, 10, 100, 1000, 10_000, 100_000],
                 "scaling_reps": 2 if q else 5, "budget": 15.0 if q else 60.0,
-                "placement_trials": 2 if q else 6, "placement_turns": 1 if q else 2}
+                "placement_trials": 2 if q else 4, "placement_turns": 1 if q else 4}
     for k, v in defaults.items():
         if getattr(args, k) is None:
             setattr(args, k, v)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ FILES = {
     "bulk": ("http_bulk.json", "bench/http_bench.py --parts bulk"),
     "npy": ("http_npy.json", "bench/http_bench.py --parts npy"),
     "scaling": ("http_scaling.json", "bench/http_bench.py --parts scaling"),
+    "placement": ("http_placement.json", "bench/http_bench.py --parts placement"),
     "scipy": ("scipy_baseline.json", "bench/scipy_baseline.py"),
     "core": ("core.json", "bench/core_bench.py"),
     "native": ("native.json", "bench/native_bench.py"),
@@ -537,6 +539,45 @@ def _cores_busy(one: dict[str, Any], two: dict[str, Any]) -> str:
     return text
 
 
+def placement_section(p: dict[str, Any] | None) -> str:
+    if not p:
+        return missing("placement")
+    rows = p["rows"]
+    modes = list(p.get("modes", {}))
+    out = [f"The service's placement (app/accepting.py) against uvicorn's own "
+           f"(TRIFOCAL_BALANCE_CONNECTIONS=0), {p['turns']} turns with the order alternating, a "
+           f"new 2-worker server each. **bulk**: in each of {p['trials']} trials per turn, 2 "
+           f"clients open their connections at the same moment and send check/batch of "
+           f"{p['n']:,} tensors (distance false) twice each; a trial is served by both when "
+           f"each worker spent at least a quarter of the CPU. **churn**: wrk on "
+           f"from-cameras, {p['connections']} connections, {p['duration_s']:g} s per run, "
+           "with a new connection per request (Connection: close) and with keep-alive: the "
+           "accepting itself, where it runs most often.", ""]
+
+    def med(xs: list[float]) -> float | None:
+        return statistics.median(xs) if xs else None
+
+    table_rows = []
+    stats: dict[str, dict[str, float | None]] = {}
+    for mode in modes:
+        bulk = [r for r in rows if r["kind"] == "bulk" and r["mode"] == mode]
+        churn = {c: [r["rps"] for r in rows if r["kind"] == "churn" and r["mode"] == mode
+                     and r["connection"] == c] for c in ("close", "keep-alive")}
+        stats[mode] = {"bulk": med([r["items_per_s"] for r in bulk]),
+                       "close": med(churn["close"]), "keep-alive": med(churn["keep-alive"])}
+        table_rows.append([mode, f"{sum(r['spread'] for r in bulk)} of {len(bulk)}",
+                           stats[mode]["bulk"], stats[mode]["close"],
+                           stats[mode]["keep-alive"]])
+    if {"balanced", "uvicorn"} <= set(stats):
+        a, b = stats["balanced"], stats["uvicorn"]
+        table_rows.append(["balanced / uvicorn", "–"] + [
+            (a[k] / b[k]) if a[k] and b[k] else None for k in ("bulk", "close", "keep-alive")])
+    out.append(table(["placement", "bulk trials served by both workers",
+                      "bulk items/s (median)", "churn req/s, Connection: close (median)",
+                      "churn req/s, keep-alive (median)"], table_rows))
+    return "\n".join(out)
+
+
 def scaling_section(s: dict[str, Any] | None) -> str:
     if not s:
         return missing("scaling")
@@ -732,6 +773,10 @@ def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> 
         "## 5. Scaling with N and workers (5.6)",
         "",
         scaling_section(d.get("scaling")),
+        "",
+        "### Connection placement over 2 workers",
+        "",
+        placement_section(d.get("placement")),
         "",
         "## 6. Compiled floor (C) and peer (BoofCV) beside the numpy core (5.4, 5.5)",
         "",
