@@ -56,8 +56,9 @@ _SIZE = SLOTS * _CELLS * 8
 DEFER_S = 0.005
 LOOK_S = 0.001
 # A worker leaves a new connection to another that holds this many fewer (or none while it
-# holds some): with 1, two workers with nearly equal counts under load deferred to each other
-# by turns; 2 keeps a burst within about one connection of even.
+# holds some). 1 was the first of the dropped rules above, under which the workers, their
+# counts changing by one all the time under load, waited for each other in turns; with 2 a
+# burst ends within 2 of even (wrk's 16 keep-alive connections: 8/8 or 9/7).
 MARGIN = 2
 # Connections accepted per wake-up at most (asyncio takes up to its backlog), so that a
 # burst does not hold the loop.
