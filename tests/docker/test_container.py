@@ -36,6 +36,7 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -250,6 +251,15 @@ def test_image_config(image: str) -> None:
     assert health and "/healthz" in " ".join(health["Test"]), info.keys()
 
 
+def _exec_python(service: Service, probe: str) -> Any:
+    """What ``probe``, run by the container's python, printed as JSON."""
+    proc = _run(
+        ["podman", *service.runtime, "exec", service.name, "python", "-c", probe], timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
 def test_runs_unprivileged_on_a_read_only_root(service: Service) -> None:
     probe = (
         "import os, json, errno, importlib.util\n"
@@ -265,11 +275,7 @@ def test_runs_unprivileged_on_a_read_only_root(service: Service) -> None:
         "out['secrets'] = os.path.exists('/run/secrets/pip_ca')\n"
         "print(json.dumps(out))\n"
     )
-    proc = _run(
-        ["podman", *service.runtime, "exec", service.name, "python", "-c", probe], timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+    out = _exec_python(service, probe)
     assert out["uid"] == 10001 and out["gid"] == 10001
     for path in ("/srv/trifocal/x", "/opt/venv/x", "/x", "/var/tmp/x"):
         assert out[path] == "EROFS", (path, out[path])
@@ -286,11 +292,7 @@ def test_both_workers_are_on_the_accept_board(service: Service) -> None:
         "print(json.dumps({'paths': paths,"
         " 'pids': sorted(Board(paths[0]).counts()) if paths else []}))\n"
     )
-    proc = _run(
-        ["podman", *service.runtime, "exec", service.name, "python", "-c", probe], timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+    out = _exec_python(service, probe)
     assert len(out["paths"]) == 1, out
     assert len(out["pids"]) == 2, out
 
