@@ -181,14 +181,7 @@ class BalancedServer:
         self._poller = select.poll()
         self._poller.register(self._fd, select.POLLIN)
         self._deadline = 0.0
-        loop.add_reader(self._fd, self._ready)
-
-    @property
-    def sockets(self) -> tuple[socket.socket, ...]:
-        return (self._sock,)
-
-    def is_serving(self) -> bool:
-        return not self._closed
+        self._listen()
 
     def close(self) -> None:
         if self._closed:
@@ -216,32 +209,33 @@ class BalancedServer:
 
     def _wait(self) -> None:
         """Leave the pending connection to a lighter worker: stop listening, look again."""
-        self._loop.remove_reader(self._fd)
         self._deadline = self._loop.time() + DEFER_S
-        self._timer = self._loop.call_later(LOOK_S, self._look)
+        self._pause(LOOK_S, self._look)
 
     def _look(self) -> None:
         self._timer = None
         if self._closed:
             return
         if not self._poller.poll(0):             # taken: listen again
-            self._loop.add_reader(self._fd, self._ready)
-            return
-        if (not self._board.lighter_other(self._slot, self._open)
+            self._listen()
+        elif (not self._board.lighter_other(self._slot, self._open)
                 or self._loop.time() >= self._deadline):
-            self._loop.add_reader(self._fd, self._ready)
+            self._listen()
             self._accept_one()
-            return
-        self._timer = self._loop.call_later(LOOK_S, self._look)
+        else:
+            self._timer = self._loop.call_later(LOOK_S, self._look)
 
     def _pause(self, seconds: float, then: Callable[[], None]) -> None:
         self._loop.remove_reader(self._fd)
         self._timer = self._loop.call_later(seconds, then)
 
+    def _listen(self) -> None:
+        self._loop.add_reader(self._fd, self._ready)
+
     def _resume(self) -> None:
         self._timer = None
         if not self._closed:
-            self._loop.add_reader(self._fd, self._ready)
+            self._listen()
 
     def _accept_one(self) -> bool:
         """Accept one pending connection; False when there was none (or accept failed)."""
