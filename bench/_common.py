@@ -237,25 +237,17 @@ class Server:
         return tree_cpu_seconds(self.pid)
 
     def worker_cpu(self) -> dict[int, float]:
-        """CPU seconds so far of each process that serves requests: the server itself with
-        one worker, else its spawned workers (not multiprocessing's resource tracker)."""
-        if self.workers == 1:
-            st = _stat(self.pid)
-            return {} if st is None else {self.pid: st[1]}
-        out = {}
-        for d in Path("/proc").iterdir():
-            if not d.name.isdigit():
-                continue
-            st = _stat(int(d.name))
-            if st is None or st[0] != self.pid:
-                continue
-            try:
-                cmd = (d / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if b"spawn_main" in cmd:
-                out[int(d.name)] = st[1]
-        return out
+        """CPU seconds so far of each process that serves requests (``worker_pids``)."""
+        from bench.load.service import worker_pids
+
+        return {pid: st[1] for pid in worker_pids(self.pid, self.workers)
+                if (st := _stat(pid)) is not None}
+
+    def worker_cpu_since(self, before: dict[int, float]) -> list[float]:
+        """CPU seconds each of the workers in ``before`` (a ``worker_cpu``) has used since,
+        smallest first."""
+        now = self.worker_cpu()
+        return sorted(now.get(pid, t) - t for pid, t in before.items())
 
 
 # Generous limits: the benchmark sends up to 100,000 tensors (about 58 MB of JSON) and waits

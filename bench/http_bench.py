@@ -949,7 +949,7 @@ def scaling_cell(srv: Any, path: str, route: str, n: int, workers: int, clients:
             wall, lat = concurrent(path, body, params, clients, reps,
                                    min_s=CONCURRENT_MIN_S)
         cpu = srv.cpu() - c0
-        per_worker = sorted(srv.worker_cpu().get(pid, 0.0) - t for pid, t in w0.items())
+        per_worker = srv.worker_cpu_since(w0)
     except Exception as exc:  # noqa: BLE001 - the cell records it, the others still run
         row["error"] = repr(exc)[:300]
         print(f"  scaling w={workers} c={clients} {route:22s} n={n:6d}: FAILED {exc!r}",
@@ -982,6 +982,8 @@ def part_placement(cfg: argparse.Namespace) -> dict[str, Any]:
            least a quarter of the CPU, and items/s is over the trial's wall time
     churn  wrk on from-cameras, once with a new connection per request (Connection: close),
            once with keep-alive: what the accepting costs where it runs most often."""
+    import httpx
+
     n, trials = cfg.placement_n, cfg.placement_trials
     T = realistic_tensors(n)
     bodies = single_bodies()
@@ -992,8 +994,6 @@ def part_placement(cfg: argparse.Namespace) -> dict[str, Any]:
         order = list(PLACEMENT_MODES) if turn % 2 == 0 else list(PLACEMENT_MODES)[::-1]
         for mode in order:
             with server(2, extra_env=PLACEMENT_MODES[mode]) as srv:
-                import httpx
-
                 with httpx.Client(timeout=HTTP_TIMEOUT) as client:
                     flag = distance_flag(openapi(client, srv.url), CHECK_BATCH)
                 body, params = with_flag({"tensors": T}, flag, distance=False)
@@ -1001,20 +1001,20 @@ def part_placement(cfg: argparse.Namespace) -> dict[str, Any]:
                 for trial in range(trials):
                     w0 = srv.worker_cpu()
                     wall, lat = concurrent(srv.url + CHECK_BATCH, raw, params, 2, 2)
-                    per = [srv.worker_cpu().get(pid, 0.0) - t for pid, t in w0.items()]
+                    per = srv.worker_cpu_since(w0)
                     spread = len(per) == 2 and min(per) >= 0.25 * sum(per) > 0
                     rows.append({"kind": "bulk", "mode": mode, "turn": turn, "trial": trial,
                                  "n": n, "wall_s": wall, "items_per_s": len(lat) * n / wall,
-                                 "worker_cpu_s": sorted(per), "spread": spread})
+                                 "worker_cpu_s": per, "spread": spread})
                     print(f"  placement {mode:8s} bulk trial {trial}: "
                           f"{len(lat) * n / wall:9.0f} items/s, worker CPU "
-                          f"{', '.join(f'{x:.2f}' for x in sorted(per))} s", flush=True)
+                          f"{', '.join(f'{x:.2f}' for x in per)} s", flush=True)
                 url = srv.url + "/v1/trifocal/from-cameras"
                 wrk.run(url, script, cfg.warmup)
                 for name, headers in (("close", ("Connection: close",)), ("keep-alive", ())):
                     w0 = srv.worker_cpu()
                     r = wrk.run(url, script, cfg.duration, headers)
-                    per = sorted(srv.worker_cpu().get(pid, 0.0) - t for pid, t in w0.items())
+                    per = srv.worker_cpu_since(w0)
                     rows.append({"kind": "churn", "mode": mode, "turn": turn,
                                  "connection": name, "rps": r["rps"], "p50_us": r["p50_us"],
                                  "worker_cpu_s": per})

@@ -595,8 +595,9 @@ def scaling_section(s: dict[str, Any] | None) -> str:
            "over the wall time of the 2-client cells (up to 2 on this machine, whose 2 cores "
            "the clients share), and in brackets the busiest worker's share of the 2-worker "
            "cell's CPU (50% when both served alike, 100% when one did it all). With 2 workers "
-           "a new connection goes to the worker that holds fewer (app/accepting.py); a "
-           "keep-alive connection stays with the worker that accepted it.", ""]
+           "a worker leaves a new connection to one that is idle or holds 2 fewer "
+           "(app/accepting.py); a keep-alive connection stays with the worker that accepted "
+           "it.", ""]
     routes = list(dict.fromkeys(r["route"] for r in rows_all))
     bends = []
     for route in routes:

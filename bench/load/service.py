@@ -52,6 +52,15 @@ def cmdline(pid: int) -> str:
     return _read(f"/proc/{pid}/cmdline").replace("\0", " ")
 
 
+def worker_pids(pid: int, workers: int) -> list[int]:
+    """The processes that serve requests of the ``python -m app`` whose process is ``pid``:
+    its spawned children (not multiprocessing's resource tracker), or the process itself when
+    there is one worker (uvicorn then runs no supervisor)."""
+    if workers == 1:
+        return [pid] if alive(pid) else []
+    return [p for p in children(pid) if "spawn_main" in cmdline(p) and alive(p)]
+
+
 def rss_kib(pid: int) -> int | None:
     """Resident set size of ``pid`` in KiB (VmRSS of /proc/<pid>/status), None if gone."""
     for line in _read(f"/proc/{pid}/status").splitlines():
@@ -110,11 +119,8 @@ class Service:
         return self.process.pid
 
     def worker_pids(self) -> list[int]:
-        """The processes that serve requests: the spawned children of the supervisor, or
-        the process itself when there is one worker (uvicorn then runs no supervisor)."""
-        if self.workers == 1:
-            return [self.pid] if alive(self.pid) else []
-        return [p for p in children(self.pid) if "spawn_main" in cmdline(p) and alive(p)]
+        """The processes that serve requests (``worker_pids``)."""
+        return worker_pids(self.pid, self.workers)
 
     def rss(self) -> dict[int, int | None]:
         return {pid: rss_kib(pid) for pid in self.worker_pids()}
