@@ -185,17 +185,6 @@ def test_a_busier_server_still_accepts_when_no_other_does(board: Board) -> None:
     asyncio.run(run())
 
 
-def _send_body(port: int, path: str, body: bytes) -> int:
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-    try:
-        conn.request("POST", path, body=body, headers={"Content-Type": "application/json"})
-        response = conn.getresponse()
-        response.read()
-        return response.status
-    finally:
-        conn.close()
-
-
 def test_two_clients_of_two_workers_are_served_by_both() -> None:
     """Two connections opened one after the other to a 2-worker service: each worker reads
     one request body, in every trial (uvicorn alone put both on one worker in about half of
