@@ -40,9 +40,7 @@ from .two_view import (
     SMALLEST_SUBNORMAL,
     centre_of_flat,
     conditioned_floats,
-    det4,
     fundamental_from_cameras,
-    image_of_flat,
     points_coincide,
     row_minors,
     size_or_one,
@@ -289,7 +287,13 @@ def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
     micro-benchmark time and plain Python about 1.3x (bench/inflation_bench.py). None for
     anything else, or when a camera has rank < 3 (the array path then raises, naming it).
     The same formulas, conditioning and tests; equal to the array path to rounding
-    (tests/geometry/test_three_views_scalar.py)."""
+    (tests/geometry/test_three_views_scalar.py).
+
+    Written out (with a helper call per 4x4 determinant it took 1.15x the time, 69 against
+    60 us back to back): T[n][u][v] = q . P_k[v] with q the point where the planes of the
+    rows (a, b) = P_i[PAIRS[n]] and c = P_j[u] meet (the cofactors of det[a; b; c; x] along
+    x, from the minors of a and b, as ``_kernels.tensor_block``), and F_ab[x][y] =
+    det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] by Laplace from the minors of the two row pairs."""
     P = conditioned_floats(cameras, 3)
     if P is None:
         return None
@@ -307,12 +311,24 @@ def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
         collinear = sv[3][2] <= COLLINEAR_TOL * sv[3][0]
     if any(x[2] <= RANK_TOL * x[0] for x in sv[:3]):
         return None
-    Pj, Pk, mi = P[j], P[k], m[i]
-    w = [row_minors(Pj, 4 * u, Pk, 4 * v) for u in range(3) for v in range(3)]
-    T = [det4(mi[n], w[uv]) for n in range(3) for uv in range(9)]          # eq. 22
-    # F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15, fundamental_from_cameras)
-    F = [[det4(m[a][y], m[b][x]) for x in range(3) for y in range(3)] for a, b in _PAIR_CAMERAS]
-    E = [image_of_flat(P[a], C[b]) for a, b in _E_CAMERAS]                 # e_ab = P_a C_b
+    Pj, Pk = P[j], P[k]
+    rows_j = (Pj[0:4], Pj[4:8], Pj[8:12])
+    rows_k = (Pk[0:4], Pk[4:8], Pk[8:12])
+    q = [(m4 * c2 - m3 * c3 - m5 * c1, m1 * c3 - m2 * c2 + m5 * c0,
+          m2 * c1 - m0 * c3 - m4 * c0, m0 * c2 - m1 * c1 + m3 * c0)
+         for m0, m1, m2, m3, m4, m5 in m[i] for c0, c1, c2, c3 in rows_j]
+    T = [q0 * x0 + q1 * x1 + q2 * x2 + q3 * x3
+         for q0, q1, q2, q3 in q for x0, x1, x2, x3 in rows_k]                     # eq. 22
+    # F_ab[x][y] (eq. 15, fundamental_from_cameras), by Laplace from the minors y, x
+    F = [[y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
+          for x0, x1, x2, x3, x4, x5 in m[b] for y0, y1, y2, y3, y4, y5 in m[a]]
+         for a, b in _PAIR_CAMERAS]
+    E: list[list[float]] = []
+    for a, b in _E_CAMERAS:                   # e_ab = P_a C_b
+        p, (c0, c1, c2, c3) = P[a], C[b]
+        E.append([p[0] * c0 + p[1] * c1 + p[2] * c2 + p[3] * c3,
+                  p[4] * c0 + p[5] * c1 + p[6] * c2 + p[7] * c3,
+                  p[8] * c0 + p[9] * c1 + p[10] * c2 + p[11] * c3])
     coincident = ([math.hypot(*row_minors(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
                    for a, b in _CENTRE_PAIRS] if collinear else [False, False, False])
     t, fs, es = size_or_one(T), [size_or_one(f) for f in F], [size_or_one(e) for e in E]

@@ -185,12 +185,6 @@ def row_minors(p: list[float], i: int, q: list[float], j: int) -> tuple[float, .
             a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)
 
 
-def det4(m: tuple[float, ...], w: tuple[float, ...]) -> float:
-    """det[a; b; c; d] by Laplace from the minors m of (a, b) and w of (c, d)."""
-    return (m[0] * w[5] - m[1] * w[4] + m[2] * w[3] + m[3] * w[2] - m[4] * w[1]
-            + m[5] * w[0])
-
-
 def centre_of_flat(p: list[float], s: tuple[float, ...]) -> tuple[float, float, float, float]:
     """The signed 3x3 minors of a flat camera p from the minors s of its first two rows
     (as ``trifocal._centres_block``): P C = 0."""
@@ -249,7 +243,10 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
                      else np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False).tolist())
     if any(x[2] <= RANK_TOL * x[0] for x in sv):
         return None
-    F = [det4(m1[b], m2[a]) for a in range(3) for b in range(3)]   # F[a][b] (eq. 15)
+    # F[a][b] = det[P_1[PAIRS[b]]; P_2[PAIRS[a]]] (eq. 15), by Laplace from the minors y of
+    # P_1's row pair and x of P_2's
+    F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
+         for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
     e12, e21 = image_of_flat(P1, C2), image_of_flat(P2, C1)                  # Prop. 14
     join = row_minors([*C1, *C2], 0, [*C1, *C2], 4)
     coincident = math.hypot(*join) <= COINCIDENT_TOL * math.hypot(*C1) * math.hypot(*C2)
