@@ -528,7 +528,7 @@ def _cores_busy(one: dict[str, Any], two: dict[str, Any]) -> str:
     """Server CPU / wall of a 1-worker and a 2-worker cell of 2 clients, and the busiest
     worker's share of the 2-worker cell's CPU (when the cell recorded it)."""
     def busy(r: dict[str, Any]) -> float | None:
-        wall = r.get("wall_s") or (r["requests"] * r["n"] / r["items_per_s"])
+        wall = r["wall_s"]
         cpu = r.get("server_cpu_s")
         return cpu / wall if cpu is not None and cpu >= 0.05 and wall > 0 else None
 
