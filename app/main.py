@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Any
 
 import swagger_ui_bundle
@@ -16,7 +18,7 @@ from starlette.types import ASGIApp
 
 from api_schemas import Problem
 
-from . import __version__, allocator
+from . import __version__, allocator, collector
 from .errors import install_error_handlers
 from .middleware import (
     ApiKeyMiddleware,
@@ -108,11 +110,26 @@ class TrifocalAPI(FastAPI):
         return self.openapi_schema
 
 
+def _lifespan(settings: Settings) -> Any:
+    """Start-up and shutdown of a worker: with ``settle_gc``, the collector is settled when
+    it starts serving and released when it stops (app/collector.py)."""
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settled = collector.settle() if settings.settle_gc else None
+        try:
+            yield
+        finally:
+            if settled is not None:
+                collector.release(settled)
+    return lifespan
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service, configured by ``settings`` (default: the TRIFOCAL_* environment)."""
     settings = settings or get_settings()
     allocator.tune()            # each worker builds its app: its malloc keeps numpy's blocks
     app = TrifocalAPI(
+        lifespan=_lifespan(settings),
         title="Trifocal service",
         version=__version__,
         description=DESCRIPTION,

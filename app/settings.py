@@ -36,6 +36,9 @@ class Settings(BaseSettings):
     # With several workers, spread new connections by load (app/accepting.py); off: each
     # goes to whichever worker wakes first, as uvicorn alone does.
     balance_connections: bool = True
+    # Freeze the worker's start-up objects out of the garbage collector's passes and collect
+    # its youngest generation less often (app/collector.py); off: CPython's defaults.
+    settle_gc: bool = True
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False
 
