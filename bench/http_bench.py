@@ -17,8 +17,12 @@ Parts (``--parts``, default all), each writing bench/results/http_<part>.json:
   placement  connection placement over 2 workers, the service's (app/accepting.py) against
            uvicorn's own, in turns: how often 2 bulk clients get a worker each, and wrk
            req/s with a new connection per request and with keep-alive.
+  collector  single-item routes on 1 worker with the collector settled (app/collector.py)
+           and with CPython's defaults (TRIFOCAL_SETTLE_GC=0), in turns: wrk req/s and the
+           50th and 99th percentile latencies.
 
-    .venv/bin/python bench/http_bench.py [--parts single bulk npy scaling placement] [--quick]
+    .venv/bin/python bench/http_bench.py [--parts single bulk npy scaling placement collector]
+                                         [--quick]
 
 Needs wrk (installed with apt-get when missing and running as root). The servers use the
 service's default HTTP parser (TRIFOCAL_HTTP); BENCH_HTTP=httptools or h11 overrides it. Every
@@ -64,7 +68,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 
-PARTS = ("single", "bulk", "npy", "scaling", "placement")
+PARTS = ("single", "bulk", "npy", "scaling", "placement", "collector")
 CHECK_BATCH = "/v1/trifocal/check/batch"
 NPY = "application/x-npy"
 HTTP_TIMEOUT = 900.0
@@ -1025,6 +1029,38 @@ def part_placement(cfg: argparse.Namespace) -> dict[str, Any]:
             "duration_s": cfg.duration}
 
 
+COLLECTOR_MODES = {"settled": {}, "cpython": {"TRIFOCAL_SETTLE_GC": "0"}}
+COLLECTOR_ROUTES = ("from_cameras", "check")
+
+
+def part_collector(cfg: argparse.Namespace) -> dict[str, Any]:
+    """The collector settled (app/collector.py) against CPython's defaults
+    (TRIFOCAL_SETTLE_GC=0), in turns with the order alternating, on a new 1-worker server per
+    turn: wrk on the lightest and the heaviest single-item routes, req/s and latency
+    percentiles (the collector's full passes show in the 99th)."""
+    bodies = single_bodies()
+    wrk = Wrk(Path(tempfile.mkdtemp(prefix="collector-")), cfg.wrk_threads, cfg.connections)
+    scripts = {name: wrk.script(name, dumps(bodies[name]["body"])) for name in COLLECTOR_ROUTES}
+    rows: list[dict[str, Any]] = []
+    for turn in range(cfg.collector_turns):
+        order = list(COLLECTOR_MODES) if turn % 2 == 0 else list(COLLECTOR_MODES)[::-1]
+        for mode in order:
+            with server(1, extra_env=COLLECTOR_MODES[mode]) as srv:
+                for name in COLLECTOR_ROUTES:
+                    url = srv.url + bodies[name]["route"]
+                    wrk.run(url, scripts[name], cfg.warmup)
+                    r = wrk.run(url, scripts[name], cfg.duration)
+                    rows.append({"mode": mode, "turn": turn, "pair": name,
+                                 "route": bodies[name]["route"], "rps": r["rps"],
+                                 "p50_us": r["p50_us"], "p90_us": r["p90_us"],
+                                 "p99_us": r["p99_us"]})
+                    print(f"  collector {mode:8s} {name:14s}: {r['rps']:8.0f} req/s, p50 "
+                          f"{r['p50_us'] / 1e3:.2f} ms, p99 {r['p99_us'] / 1e3:.2f} ms",
+                          flush=True)
+    return {"rows": rows, "turns": cfg.collector_turns, "modes": COLLECTOR_MODES,
+            "connections": cfg.connections, "duration_s": cfg.duration}
+
+
 def big_batch_probe(srv: Any, client: Any, flag: dict[str, str] | None,
                     workers: int, n: int = 100_000) -> dict[str, Any]:
     """One check/batch of ``n`` tensors (distance false when possible) to ``workers``
@@ -1073,6 +1109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--placement-n", type=int, default=10_000)
     ap.add_argument("--placement-trials", type=int, default=None, help="(4)")
     ap.add_argument("--placement-turns", type=int, default=None, help="(4)")
+    ap.add_argument("--collector-turns", type=int, default=None, help="(4)")
     ap.add_argument("--budget", type=float, default=None,
                     help="seconds after which a cell's repetitions stop (60)")
     args = ap.parse_args(argv)
@@ -1082,11 +1119,12 @@ def main(argv: list[str] | None = None) -> int:
                 "npy_n": [10_000] if q else [10_000, 100_000],
                 "scaling_n": [1, 100, 10_000] if q else [1, 10, 100, 1000, 10_000, 100_000],
                 "scaling_reps": 2 if q else 5, "budget": 15.0 if q else 60.0,
-                "placement_trials": 2 if q else 4, "placement_turns": 1 if q else 4}
+                "placement_trials": 2 if q else 4, "placement_turns": 1 if q else 4,
+                "collector_turns": 1 if q else 4}
     for k, v in defaults.items():
         if getattr(args, k) is None:
             setattr(args, k, v)
-    if {"single", "placement"} & set(args.parts):
+    if {"single", "placement", "collector"} & set(args.parts):
         ensure_tool("wrk")
     command = " ".join([".venv/bin/python", "bench/http_bench.py", *argv])
     for part in args.parts:

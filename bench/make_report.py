@@ -28,6 +28,7 @@ FILES = {
     "npy": ("http_npy.json", "bench/http_bench.py --parts npy"),
     "scaling": ("http_scaling.json", "bench/http_bench.py --parts scaling"),
     "placement": ("http_placement.json", "bench/http_bench.py --parts placement"),
+    "collector": ("http_collector.json", "bench/http_bench.py --parts collector"),
     "scipy": ("scipy_baseline.json", "bench/scipy_baseline.py"),
     "core": ("core.json", "bench/core_bench.py"),
     "native": ("native.json", "bench/native_bench.py"),
@@ -578,6 +579,35 @@ def placement_section(p: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
+def collector_section(c: dict[str, Any] | None) -> str:
+    if not c:
+        return missing("collector")
+    rows = c["rows"]
+    out = [f"The worker's collector settled (app/collector.py: start-up objects frozen, "
+           f"first-generation threshold raised) against CPython's defaults "
+           f"(TRIFOCAL_SETTLE_GC=0), {c['turns']} turns with the order alternating, a new "
+           f"1-worker server each; wrk, {c['connections']} connections, "
+           f"{c['duration_s']:g} s per run. Medians over the turns; the 99th percentile is "
+           "where the collector's full passes over the start-up objects show.", ""]
+    body = []
+    for pair in dict.fromkeys(r["pair"] for r in rows):
+        med = {m: {k: statistics.median([r[k] for r in rows if r["pair"] == pair
+                                         and r["mode"] == m])
+                   for k in ("rps", "p50_us", "p99_us")}
+               for m in ("settled", "cpython") if any(r["pair"] == pair and r["mode"] == m
+                                                      for r in rows)}
+        if len(med) < 2:
+            continue
+        a, b = med["settled"], med["cpython"]
+        body.append([LABELS.get(pair, pair), a["rps"], b["rps"], a["rps"] / b["rps"],
+                     a["p50_us"] / 1e3, b["p50_us"] / 1e3, a["p99_us"] / 1e3,
+                     b["p99_us"] / 1e3, a["p99_us"] / b["p99_us"]])
+    out.append(table(["route", "req/s settled", "req/s CPython", "ratio",
+                      "p50 ms settled", "p50 ms CPython", "p99 ms settled", "p99 ms CPython",
+                      "p99 ratio"], body))
+    return "\n".join(out)
+
+
 def scaling_section(s: dict[str, Any] | None) -> str:
     if not s:
         return missing("scaling")
@@ -762,6 +792,10 @@ def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> 
         "### Where a single item's time goes in the server",
         "",
         inflation_section(d.get("inflation")),
+        "",
+        "### The garbage collector and the latency of single items",
+        "",
+        collector_section(d.get("collector")),
         "",
         "## 2. Bulk check/batch beside the parse + serialise floor (5.2)",
         "",
