@@ -237,13 +237,13 @@ def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     also declare an application/json body, which these responses never have).
     """
     descriptions = {
-        400: "Malformed JSON (on check/batch also a malformed .npy body).",
+        400: "Malformed JSON (on the batch routes also a malformed .npy body).",
         401: "Missing or wrong API key (only when the service has one).",
         404: "Unknown route.",
         405: "Method not allowed on this route.",
         408: "The request body did not arrive in time.",
         413: "Request body over the configured limit.",
-        415: "Content-Type is not application/json (nor, on check/batch, application/x-npy), "
+        415: "Content-Type is not application/json (nor, on the batch routes, application/x-npy), "
         "or the body has a Content-Encoding.",
         422: "Well-formed but invalid input: wrong shape, non-finite number, zero vector, "
         "rank-deficient camera, too many items, or a result out of double range.",

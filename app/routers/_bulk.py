@@ -1,20 +1,29 @@
-"""``application/x-npy`` for check/batch: numpy's own format, for bulk clients.
+"""``application/x-npy`` for the batch routes: numpy's own format, for bulk clients.
 
-A request body may be an .npy file holding a real array of shape (N, 3, 3, 3) (N tensors,
-T[n][u][v] each); its options then come from the query (``tolerance``, ``distance``). A
-request with ``Accept: application/x-npy`` (JSON or .npy body) gets its verdicts back as a
-structured .npy array, one record per tensor (RESULT_FIELDS). Only translation lives here:
-the verdicts are the core's, as for JSON.
+check/batch: a request body may be an .npy file holding a real array of shape (N, 3, 3, 3)
+(N tensors, T[n][u][v] each); its options then come from the query (``tolerance``,
+``distance``). A request with ``Accept: application/x-npy`` (JSON or .npy body) gets its
+verdicts back as a structured .npy array, one record per tensor (RESULT_FIELDS).
+
+The transfers (trifocal lines and points, epipolar points): an .npy body holds two arrays, as
+``np.save`` writes them one after the other to one file: the tensor (or the three cameras),
+then the pairs of image vectors (N, 2, 3). With ``Accept: application/x-npy`` the answer is a
+structured array of the transferred vectors, their flags and degeneracy codes
+(``TransferNpy``).
+
+Only translation lives here: the answers are the core's, as for JSON.
 """
 
 from __future__ import annotations
 
 import gc
 import io
+import math
 import threading
 import time
 from collections.abc import Callable, Coroutine, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +36,8 @@ from starlette.concurrency import run_in_threadpool
 
 from api_schemas import TensorCheckBatchRequest
 from app.errors import RequestLimitError, non_finite_response, problem_response
+
+from ._translate import transfer_answer
 
 NPY = "application/x-npy"
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -71,8 +82,10 @@ def _quality(part: str) -> float:
 
 
 def _wants_npy(request: Request) -> bool:
-    """Whether Accept asks for .npy: listed with q > 0 and not below application/json's q
-    (wildcards never outrank the type named; as before, naming both at the same q is .npy)."""
+    """Whether Accept asks for .npy: listed with q > 0 and above application/json's q
+    (wildcards never outrank the type named). Naming both at the same q is JSON: the clients
+    generated from the OpenAPI (openapi-generator's Java client) list every type a route
+    produces, and read the answer as JSON."""
     npy = json = 0.0
     for part in request.headers.get("accept", "").split(","):
         media = _media(part)
@@ -80,7 +93,7 @@ def _wants_npy(request: Request) -> bool:
             npy = max(npy, _quality(part))
         elif media == "application/json":
             json = max(json, _quality(part))
-    return npy > 0 and npy >= json
+    return npy > 0 and npy > json
 
 
 _paused = 0
@@ -168,20 +181,26 @@ def _npy_header(stream: io.BytesIO) -> tuple[tuple[int, ...], bool, np.dtype[Any
     raise ValueError(f"unsupported .npy version {version[0]}.{version[1]}")
 
 
-def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
-    """The (N, 3, 3, 3) float64 array of an .npy body; MalformedNpy when it is not an .npy
-    file, RequestValidationError when it is one of the wrong kind.
+def _invalid(msg: str, loc: tuple[str, ...] = ("body",)) -> RequestValidationError:
+    return RequestValidationError([{"type": "value_error", "loc": loc, "msg": msg,
+                                    "input": None}])
 
-    The header is checked before any array is made, and the data must be exactly as long
-    as the header says: ``np.load`` would allocate whatever shape a header names (a few
-    bytes claiming 10^11 tensors asked for 20 TiB) and ignore bytes after the data."""
-    def invalid(msg: str) -> RequestValidationError:
-        return RequestValidationError([{"type": "value_error", "loc": ("body",), "msg": msg,
-                                        "input": None}])
-    if not raw.startswith(b"\x93NUMPY"):
+
+_MAGIC = b"\x93NUMPY"
+
+
+def _require_magic(raw: bytes, start: int = 0) -> None:
+    if not raw.startswith(_MAGIC, start):
         raise MalformedNpy("The body is not an .npy file (numpy.save format, starting with "
                            "the bytes \\x93NUMPY).")
+
+
+def _header_at(raw: bytes, start: int) -> tuple[tuple[int, ...], bool, np.dtype[Any], int]:
+    """Shape, Fortran order, dtype and data offset of the .npy array whose header begins at
+    ``start``; MalformedNpy when none does, RequestValidationError when it holds no real
+    numbers."""
     stream = io.BytesIO(raw)
+    stream.seek(start)
     try:
         shape, fortran, dtype = _npy_header(stream)
     except (ValueError, OSError, EOFError) as exc:
@@ -190,22 +209,49 @@ def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
         raise MalformedNpy("The .npy body cannot be read: it holds Python objects, which "
                            "this service never unpickles")
     if dtype.kind not in "fiu":               # (a subarray or structured dtype is "V")
-        raise invalid("the .npy array must hold real numbers (float or integer dtype)")
-    if len(shape) != 4 or shape[1:] != (3, 3, 3) or shape[0] < 1:
-        raise invalid(f"the .npy array must have shape (N, 3, 3, 3) with N >= 1; got {shape}")
-    offset = stream.tell()
-    expected = shape[0] * 27 * dtype.itemsize
-    if len(raw) - offset != expected:
-        raise MalformedNpy(f"The .npy body cannot be read: its header describes {expected} "
-                           f"bytes of data ({shape[0]} tensors of {dtype.str}), and "
-                           f"{len(raw) - offset} follow it")
-    if shape[0] > limit:
-        raise RequestLimitError(f"tensors has {shape[0]} items; this service accepts at most "
-                                f"{limit}", field="tensors")
-    array = np.frombuffer(raw, dtype=dtype, count=shape[0] * 27, offset=offset)
+        raise _invalid("the .npy array must hold real numbers (float or integer dtype)")
+    return shape, fortran, dtype, stream.tell()
+
+
+def _data(raw: bytes, offset: int, shape: tuple[int, ...], fortran: bool,
+          dtype: np.dtype[Any]) -> np.ndarray:
+    """The array a checked header describes, as C-ordered float64 (a copy: raw is
+    read-only)."""
+    array = np.frombuffer(raw, dtype=dtype, count=math.prod(shape), offset=offset)
     array = array.reshape(shape[::-1]).transpose() if fortran else array.reshape(shape)
     with np.errstate(over="ignore"):  # past float64: inf, refused as non-finite by the core
-        return np.array(array, dtype=np.float64, order="C")   # a copy: raw is read-only
+        return np.array(array, dtype=np.float64, order="C")
+
+
+def parse_array(raw: bytes, core: tuple[int, ...], limit: int, field: str, items: str,
+                start: int = 0) -> np.ndarray:
+    """The (N, *core) float64 array of an .npy body from byte ``start`` on; MalformedNpy when
+    it is not an .npy file, RequestValidationError when it is one of the wrong kind,
+    RequestLimitError past ``limit`` items (``field`` names them in that error, ``items``
+    in the others).
+
+    The header is checked before any array is made, and the data must be exactly as long
+    as the header says: ``np.load`` would allocate whatever shape a header names (a few
+    bytes claiming 10^11 tensors asked for 20 TiB) and ignore bytes after the data."""
+    _require_magic(raw, start)
+    shape, fortran, dtype, offset = _header_at(raw, start)
+    if len(shape) != 1 + len(core) or shape[1:] != core or shape[0] < 1:
+        wanted = ", ".join(["N", *map(str, core)])
+        raise _invalid(f"the .npy array must have shape ({wanted}) with N >= 1; got {shape}")
+    expected = shape[0] * math.prod(core) * dtype.itemsize
+    if len(raw) - offset != expected:
+        raise MalformedNpy(f"The .npy body cannot be read: its header describes {expected} "
+                           f"bytes of data ({shape[0]} {items} of {dtype.str}), and "
+                           f"{len(raw) - offset} follow it")
+    if shape[0] > limit:
+        raise RequestLimitError(f"{field} has {shape[0]} items; this service accepts at most "
+                                f"{limit}", field=field)
+    return _data(raw, offset, shape, fortran, dtype)
+
+
+def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
+    """The (N, 3, 3, 3) float64 array of check/batch's .npy body (``parse_array``)."""
+    return parse_array(raw, (3, 3, 3), limit, "tensors", "tensors")
 
 
 def encode_results(r: Any) -> bytes:
@@ -313,3 +359,138 @@ CHECK_BATCH_OPENAPI: dict[str, Any] = {
         "tensor and the fields " + ", ".join(n for n, _ in RESULT_FIELDS) + " (distance "
         "absent when not computed); the theorems' details in words are JSON only.")}}},
 }
+
+
+# --- the transfers: one tensor (or three cameras) and N pairs of image vectors -------------
+
+@dataclass(frozen=True)
+class TransferNpy:
+    """How one transfer route speaks .npy: its fixed part, the first array of the body
+    (``fixed``, ``fixed_shape``), the names of its two item lists and of its answer, its
+    request model (for a JSON body answered in .npy) and the core operation."""
+
+    fixed: str                       # "tensor" or "cameras"
+    fixed_shape: tuple[int, ...]     # (3, 3, 3) or (3, 3, 4)
+    fixed_words: str                 # how the OpenAPI names the fixed part
+    inputs: tuple[str, str]          # ("lines_j", "lines_k"), ...
+    output: str                      # "lines_i", ...
+    model: type[BaseModel]
+    compute: Callable[[Any, Any, Any], Any]     # (fixed, first, second) -> TransferResult
+
+    @property
+    def result_dtype(self) -> np.dtype[Any]:
+        return np.dtype([(self.output, "<f8", (3,)), ("defined", "?"),
+                         ("degeneracy", f"S{_CODE_BYTES}")])
+
+
+def _codes() -> np.ndarray:
+    from app.geometry.transfer import TRANSFER_CODES
+
+    return np.array([(c or "").encode() for c in TRANSFER_CODES])
+
+
+_CODE_TABLE = _codes()
+_CODE_BYTES = _CODE_TABLE.dtype.itemsize
+
+
+def parse_transfer(raw: bytes, spec: TransferNpy, limit: int) -> tuple[np.ndarray, np.ndarray]:
+    """The two arrays of a transfer's .npy body, one after the other as ``np.save`` writes
+    them to one file: ``spec.fixed`` (the tensor (3, 3, 3) or the cameras (3, 3, 4)), then the
+    pairs (N, 2, 3). Checked as ``parse_array`` checks one array; the core checks the values
+    (a zero tensor, a camera of rank < 3, a zero vector), as for JSON."""
+    _require_magic(raw)
+    shape, fortran, dtype, offset = _header_at(raw, 0)
+    if shape != spec.fixed_shape:
+        raise _invalid(f"the first .npy array must be the {spec.fixed}, of shape "
+                       f"{spec.fixed_shape}; got {shape}")
+    end = offset + math.prod(shape) * dtype.itemsize
+    if end >= len(raw) or not raw.startswith(_MAGIC, end):
+        raise MalformedNpy(f"The .npy body cannot be read: after the {spec.fixed} "
+                           f"({math.prod(shape) * dtype.itemsize} bytes of data) it must hold "
+                           f"a second .npy array, the pairs (N, 2, 3), and "
+                           f"{max(len(raw) - end, 0)} bytes follow, not starting one")
+    fixed = _data(raw, offset, shape, fortran, dtype)
+    return fixed, parse_array(raw, (2, 3), limit, spec.inputs[0], "pairs", start=end)
+
+
+def encode_transfer(r: Any, spec: TransferNpy) -> bytes:
+    """The structured .npy array of a transfer's answer: per item the vector (zero where
+    undefined), whether it is defined, and its degeneracy code (empty where defined)."""
+    t = r.transfer
+    out = np.empty(t.defined.shape, dtype=spec.result_dtype)
+    out[spec.output] = t.values
+    out["defined"] = t.defined
+    out["degeneracy"] = _CODE_TABLE[t.codes]
+    buffer = io.BytesIO()
+    np.save(buffer, out, allow_pickle=False)
+    return buffer.getvalue()
+
+
+def transfer_route(spec: TransferNpy) -> type[APIRoute]:
+    """A BulkRoute that also takes an .npy body (``parse_transfer``) and answers in .npy when
+    Accept asks for it (``encode_transfer``). JSON in and JSON out stays BulkRoute's
+    (FastAPI's handler)."""
+
+    class TransferRoute(BulkRoute):
+        def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+            json_handler = super().get_route_handler()
+
+            async def handler(request: Request) -> Response:
+                media = _media(request.headers.get("content-type"))
+                if media != NPY and not _wants_npy(request):
+                    return await json_handler(request)
+                with paused_gc():
+                    return await npy(request, media)
+
+            async def npy(request: Request, media: str) -> Response:
+                raw = await request.body()
+                if media != NPY and (not _is_json(media) or raw.lstrip()[:1] != b"{"):
+                    return await json_handler(request)     # 415, empty, not an object, ...
+                limit: int = request.app.state.settings.max_batch_items
+                if media == NPY:
+                    try:
+                        fixed, pairs = parse_transfer(raw, spec, limit)
+                    except MalformedNpy as exc:
+                        return problem_response("malformed_npy", str(exc))
+                    args = (fixed, pairs[:, 0], pairs[:, 1])
+                else:
+                    try:
+                        body = spec.model.model_validate_json(raw)
+                    except ValidationError as exc:
+                        raise RequestValidationError(
+                            [{**e, "loc": ("body", *e["loc"])} for e in exc.errors()],
+                            body=None) from None
+                    first, second = (getattr(body, name) for name in spec.inputs)
+                    for name, items in zip(spec.inputs, (first, second), strict=True):
+                        if len(items) > limit:
+                            raise RequestLimitError(f"{name} has {len(items)} items; this "
+                                                    f"service accepts at most {limit}",
+                                                    field=name)
+                    args = (getattr(body, spec.fixed), first, second)
+                result = await run_in_threadpool(spec.compute, *args)
+                if not _wants_npy(request):
+                    return transfer_answer(result, spec.output)   # the JSON route's answer
+                return Response(await run_in_threadpool(encode_transfer, result, spec),
+                                media_type=NPY)
+
+            return handler
+
+    TransferRoute.__name__ = TransferRoute.__qualname__ = f"TransferRoute_{spec.output}"
+    return TransferRoute
+
+
+def transfer_openapi(spec: TransferNpy) -> dict[str, Any]:
+    """The .npy content types of a transfer route (no parameter: the body holds it all, so
+    that the clients generated for JSON keep their signatures)."""
+    a, b = spec.inputs
+    return {
+        "requestBody": {"content": {NPY: _binary(
+            f"Two .npy arrays one after the other, as numpy.save writes them to one file: "
+            f"{spec.fixed_words}, a real array of shape {spec.fixed_shape}; then the pairs, a "
+            f"real array of shape (N, 2, 3) whose item i is ({a}[i], {b}[i]).")}},
+        "responses": {"200": {"content": {NPY: _binary(
+            f"With Accept: application/x-npy, a structured .npy array with one record per "
+            f"item and the fields {spec.output} (3 float64, zero where undefined), defined "
+            f"(bool) and degeneracy (bytes: the code, empty where defined); the "
+            f"diagnostics are JSON only.")}}},
+    }

@@ -175,7 +175,10 @@ async def decompose(body: TensorDecomposeRequest) -> Response:
 
 
 def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
-    """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined."""
+    """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined.
+
+    Also takes and gives `application/x-npy`: the pairs (l_j, l_k) as a float64 array of
+    shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     r = geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k)
     return transfer_answer(r, "lines_i")
@@ -183,17 +186,32 @@ def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
 
 def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
-    line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined."""
+    line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined.
+
+    Also takes and gives `application/x-npy`: the pairs (m_i, m_j) as a float64 array of
+    shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
     return transfer_answer(r, "points_k")
 
 
+_TENSOR_WORDS = "the tensor T[n][u][v]"
+LINES_NPY = bulk.TransferNpy(
+    fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
+    inputs=("lines_j", "lines_k"), output="lines_i", model=LineTransferRequest,
+    compute=lambda T, a, b: geometry.lines_transfer(T, a, b))
+POINTS_NPY = bulk.TransferNpy(
+    fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
+    inputs=("points_i", "points_j"), output="points_k", model=PointTransferRequest,
+    compute=lambda T, a, b: geometry.points_transfer(T, a, b))
+
 # By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
-# the collector paused).
+# the collector paused), or .npy arrays of them.
 router.add_api_route("/transfer/lines", transfer_lines, methods=["POST"],
                      response_model=LineTransferResponse,
-                     route_class_override=bulk.BulkRoute)
+                     route_class_override=bulk.transfer_route(LINES_NPY),
+                     openapi_extra=bulk.transfer_openapi(LINES_NPY))
 router.add_api_route("/transfer/points", transfer_points, methods=["POST"],
                      response_model=PointTransferResponse,
-                     route_class_override=bulk.BulkRoute)
+                     route_class_override=bulk.transfer_route(POINTS_NPY),
+                     openapi_extra=bulk.transfer_openapi(POINTS_NPY))

@@ -7,10 +7,10 @@ import io
 import numpy as np
 
 
-def claiming(n: int, tensors: np.ndarray) -> bytes:
+def claiming(n: int, tensors: np.ndarray, core: tuple[int, ...] = (3, 3, 3)) -> bytes:
     """The float64 data of ``tensors`` under an .npy header (numpy's own) that says it holds
-    n tensors."""
+    n items of shape ``core`` (tensors by default)."""
     buffer = io.BytesIO()
     np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
-                                                  "shape": (n, 3, 3, 3)})
+                                                  "shape": (n, *core)})
     return buffer.getvalue() + np.asarray(tensors, dtype="<f8").tobytes()

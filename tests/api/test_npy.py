@@ -106,7 +106,8 @@ def test_npy_layouts_and_dtypes_read_as_the_same_tensors(client, tensors):
 @pytest.mark.parametrize("accept, answer", [
     (NPY, NPY),
     (f"{NPY}, */*", NPY),
-    (f"application/json, {NPY}", NPY),
+    (f"application/json, {NPY}", "application/json"),     # as generated clients send it
+    (f"{NPY}, application/json", "application/json"),
     (f"{NPY};q=0.5, application/json", "application/json"),
     (f"application/json;q=0.9, {NPY};q=1.0", NPY),
     (f"{NPY};q=0", "application/json"),

@@ -39,7 +39,7 @@ function env(name: string): string {
 
 async function checkTensor(baseUrl: string, apiKey: string, tensor: number[][][]) {
   // README excerpt begin
-  const client = createClient<paths>({ baseUrl, headers: { Authorization: `Bearer ${apiKey}` } });
+  const client = createClient<paths, `application/${string}json`>({ baseUrl, headers: { Authorization: `Bearer ${apiKey}` } });
   const { data, error } = await client.POST("/v1/trifocal/check", { body: { tensor } });
   if (error) throw new Error(`${error.status} ${error.code}: ${error.detail}`);
   console.log(data.is_trifocal, data.distance, data.nearest.tensor[0]?.[0]?.[0]);
@@ -51,7 +51,7 @@ async function main(): Promise<void> {
   const cases = JSON.parse(readFileSync("cases.json", "utf8")) as Cases;
   const baseUrl = env("TRIFOCAL_URL");
   const apiKey = env("TRIFOCAL_API_KEY");
-  const client = createClient<paths>({ baseUrl, headers: { Authorization: `Bearer ${apiKey}` } });
+  const client = createClient<paths, `application/${string}json`>({ baseUrl, headers: { Authorization: `Bearer ${apiKey}` } });
   const out: Record<string, unknown> = {};
 
   const cameras = await client.POST("/v1/trifocal/from-cameras", { body: cases.from_cameras });
