@@ -324,14 +324,18 @@ class CheckBatchRoute(APIRoute):
                     raise RequestLimitError(f"tensors has {len(body.tensors)} items; this "
                                             f"service accepts at most {limit}", field="tensors")
                 tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
-            result = await run_in_threadpool(run_check_batch, tensors, tolerance, distance)
-            if _wants_npy(request):
-                return Response(await run_in_threadpool(encode_results, result),
-                                media_type=NPY)
-            answer = await run_in_threadpool(batch_results, result)
-            if answer is None:
-                return non_finite_response()
-            return Response(orjson.dumps(answer), media_type="application/json")
+            wants_npy = _wants_npy(request)
+
+            def answer() -> Response:         # one trip to the thread pool, not two
+                result = run_check_batch(tensors, tolerance, distance)
+                if wants_npy:
+                    return Response(encode_results(result), media_type=NPY)
+                plain = batch_results(result)
+                if plain is None:
+                    return non_finite_response()
+                return Response(orjson.dumps(plain), media_type="application/json")
+
+            return await run_in_threadpool(answer)
 
         return handler
 
@@ -380,17 +384,19 @@ class TransferNpy:
     @property
     def result_dtype(self) -> np.dtype[Any]:
         return np.dtype([(self.output, "<f8", (3,)), ("defined", "?"),
-                         ("degeneracy", f"S{_CODE_BYTES}")])
+                         ("degeneracy", "u1")])
 
 
-def _codes() -> np.ndarray:
+def _code_words() -> str:
+    """The degeneracy codes of the .npy answers as the OpenAPI states them."""
     from app.geometry.transfer import TRANSFER_CODES
 
-    return np.array([(c or "").encode() for c in TRANSFER_CODES])
+    return ", ".join(f"{i} {c or 'none (defined)'}" for i, c in enumerate(TRANSFER_CODES))
 
 
-_CODE_TABLE = _codes()
-_CODE_BYTES = _CODE_TABLE.dtype.itemsize
+# One byte per item: the code's index, in the order of TRANSFER_CODES (the names as bytes
+# took 28 of the 53 bytes of a record, more than the vector).
+CODE_WORDS = _code_words()
 
 
 def parse_transfer(raw: bytes, spec: TransferNpy, limit: int) -> tuple[np.ndarray, np.ndarray]:
@@ -415,12 +421,12 @@ def parse_transfer(raw: bytes, spec: TransferNpy, limit: int) -> tuple[np.ndarra
 
 def encode_transfer(r: Any, spec: TransferNpy) -> bytes:
     """The structured .npy array of a transfer's answer: per item the vector (zero where
-    undefined), whether it is defined, and its degeneracy code (empty where defined)."""
+    undefined), whether it is defined, and its degeneracy code's index (0 where defined)."""
     t = r.transfer
     out = np.empty(t.defined.shape, dtype=spec.result_dtype)
     out[spec.output] = t.values
     out["defined"] = t.defined
-    out["degeneracy"] = _CODE_TABLE[t.codes]
+    out["degeneracy"] = t.codes
     buffer = io.BytesIO()
     np.save(buffer, out, allow_pickle=False)
     return buffer.getvalue()
@@ -467,11 +473,15 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                                                     f"service accepts at most {limit}",
                                                     field=name)
                     args = (getattr(body, spec.fixed), first, second)
-                result = await run_in_threadpool(spec.compute, *args)
-                if not _wants_npy(request):
-                    return transfer_answer(result, spec.output)   # the JSON route's answer
-                return Response(await run_in_threadpool(encode_transfer, result, spec),
-                                media_type=NPY)
+                wants_npy = _wants_npy(request)
+
+                def answer() -> Response:     # one trip to the thread pool, not two
+                    result = spec.compute(*args)
+                    if not wants_npy:
+                        return transfer_answer(result, spec.output)   # the JSON route's
+                    return Response(encode_transfer(result, spec), media_type=NPY)
+
+                return await run_in_threadpool(answer)
 
             return handler
 
@@ -491,6 +501,6 @@ def transfer_openapi(spec: TransferNpy) -> dict[str, Any]:
         "responses": {"200": {"content": {NPY: _binary(
             f"With Accept: application/x-npy, a structured .npy array with one record per "
             f"item and the fields {spec.output} (3 float64, zero where undefined), defined "
-            f"(bool) and degeneracy (bytes: the code, empty where defined); the "
+            f"(bool) and degeneracy (uint8, the code's number: {CODE_WORDS}); the "
             f"diagnostics are JSON only.")}}},
     }

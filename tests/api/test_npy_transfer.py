@@ -97,17 +97,19 @@ def test_npy_answer_equals_the_json_answer(client, scene, route):
         np.testing.assert_array_equal(out["defined"], defined)
         want = np.array([v if v is not None else [0.0, 0.0, 0.0] for v in ref[name]])
         np.testing.assert_allclose(out[name], want, rtol=0, atol=1e-13)
-        assert [c.decode() or None for c in out["degeneracy"].tolist()] == ref["degeneracies"]
+        assert [TRANSFER_CODES[c] for c in out["degeneracy"].tolist()] == ref["degeneracies"]
 
 
 def test_npy_lines_name_the_theorem_case(client, scene):
-    """The pair made of epipolar lines of view i comes back undefined, with its code."""
+    """The pair made of epipolar lines of view i comes back undefined, with its code's
+    number."""
     r = client.post(LINES, content=_body(LINES, scene),
                     headers={"content-type": NPY, "accept": NPY})
     out = load(r.content)
     assert out["defined"].tolist() == [True, True, False, True, True, True]
-    assert out["degeneracy"][2].decode() == "epipolar_lines_of_view_i"
-    assert out["degeneracy"][2].decode() in TRANSFER_CODES
+    assert out["degeneracy"].dtype == np.uint8
+    assert out["degeneracy"].tolist() == [0, 0, 2, 0, 0, 0]
+    assert TRANSFER_CODES[2] == "epipolar_lines_of_view_i"     # as the OpenAPI lists them
     np.testing.assert_array_equal(out["lines_i"][2], [0.0, 0.0, 0.0])
 
 
@@ -204,3 +206,11 @@ def test_integer_and_fortran_arrays_are_read_as_numbers(client, scene):
     assert c.status_code == d.status_code == 200
     np.testing.assert_allclose(load(c.content)["points_k"], load(d.content)["points_k"],
                                rtol=0, atol=1e-13)
+
+
+def test_the_openapi_lists_the_code_numbers(client):
+    spec = client.get("/openapi.json").json()
+    text = spec["paths"][LINES]["post"]["responses"]["200"]["content"][NPY]["schema"][
+        "description"]
+    for i, code in enumerate(TRANSFER_CODES):
+        assert f"{i} {code or 'none (defined)'}" in text
