@@ -10,7 +10,8 @@ Parts (``--parts``, default all), each writing bench/results/http_<part>.json:
            app's own parse, request validation and response serialisation of the same bodies
            in this process; the time per step in-process, and cProfile of the route.
   npy      tensors/s of check/batch with JSON and with application/x-npy bodies (N = 10,000
-           and 100,000); skipped with a message while the route does not take npy.
+           and 100,000), and items/s of transfer/lines and transfer/points the same way;
+           skipped with a message while check/batch does not take npy.
   scaling  time against N (1 ... 100,000) for check/batch (with, and without the distance when
            the route can skip it), transfer/lines and transfer/points; 1 worker with 1 and 2
            clients, 2 workers with 2 clients.
@@ -777,30 +778,75 @@ def part_npy(cfg: argparse.Namespace) -> dict[str, Any]:
                              if NPY in resp.headers.get("content-type", "") else None)
                     if count is not None and count != n:
                         raise RuntimeError(f"{kind}: {count} results for {n} tensors")
-                wall: dict[str, list[float]] = {"json": [], "npy": []}
-                cpu: dict[str, list[float]] = {"json": [], "npy": []}
-                start = time.perf_counter()
-                for rep in range(reps):                      # in turns
-                    for kind, raw, ct, acc, params in (kinds if rep % 2 == 0 else kinds[::-1]):
-                        c0, t0 = srv.cpu(), time.perf_counter()
-                        resp = post(client, url + CHECK_BATCH, raw, ct, acc, params)
-                        wall[kind].append(time.perf_counter() - t0)
-                        cpu[kind].append(srv.cpu() - c0)
-                        res[f"{kind}_response_bytes"] = len(resp.content)
-                    if time.perf_counter() - start > cfg.budget:
-                        break
-                for kind in ("json", "npy"):
-                    res[f"{kind}_seconds"] = median(wall[kind])
-                    res[f"{kind}_tensors_per_s"] = n / median(wall[kind])
-                    res[f"{kind}_server_cpu_s"] = median(cpu[kind])
-                res["cpu_ratio"] = (res["json_server_cpu_s"] / res["npy_server_cpu_s"]
-                                    if res["npy_server_cpu_s"] > 0 else None)
-                res["ratio"] = res["npy_tensors_per_s"] / res["json_tensors_per_s"]
-                res["goal"], res["met"] = 5.0, res["ratio"] >= 5.0
+                in_turns(srv, client, url + CHECK_BATCH, kinds, reps, cfg.budget, n, res,
+                         "tensors")
                 rows.append(res)
                 print(f"  npy n={n} {mode}: json {res['json_tensors_per_s']:.0f}/s, npy "
                       f"{res['npy_tensors_per_s']:.0f}/s: {res['ratio']:.2f}x", flush=True)
-    return {"rows": rows, "response_format": fmt, "flag": flag, "notes": notes}
+        transfers = npy_transfers(cfg, srv, client)
+    return {"rows": rows, "response_format": fmt, "flag": flag, "notes": notes,
+            "transfer_rows": transfers}
+
+
+# route -> path, the two item fields, the answer field
+NPY_TRANSFERS = {"transfer_lines": ("/v1/trifocal/transfer/lines", "lines_j", "lines_k",
+                                    "lines_i"),
+                 "transfer_points": ("/v1/trifocal/transfer/points", "points_i", "points_j",
+                                     "points_k")}
+
+
+def in_turns(srv: Any, client: Any, url: str, kinds: tuple[tuple[Any, ...], ...], reps: int,
+             budget: float, n: int, res: dict[str, Any], items: str) -> None:
+    """POST each of ``kinds`` (name, body, content type, accept, params) in turns, ``reps``
+    times or until ``budget`` s; medians of wall and server CPU, items/s and the ratios
+    npy / JSON into ``res``."""
+    wall: dict[str, list[float]] = {"json": [], "npy": []}
+    cpu: dict[str, list[float]] = {"json": [], "npy": []}
+    start = time.perf_counter()
+    for rep in range(reps):
+        for kind, raw, ct, acc, params in (kinds if rep % 2 == 0 else kinds[::-1]):
+            c0, t0 = srv.cpu(), time.perf_counter()
+            resp = post(client, url, raw, ct, acc, params)
+            wall[kind].append(time.perf_counter() - t0)
+            cpu[kind].append(srv.cpu() - c0)
+            res[f"{kind}_response_bytes"] = len(resp.content)
+        if time.perf_counter() - start > budget:
+            break
+    for kind in ("json", "npy"):
+        res[f"{kind}_seconds"] = median(wall[kind])
+        res[f"{kind}_{items}_per_s"] = n / median(wall[kind])
+        res[f"{kind}_server_cpu_s"] = median(cpu[kind])
+    res["cpu_ratio"] = (res["json_server_cpu_s"] / res["npy_server_cpu_s"]
+                        if res["npy_server_cpu_s"] > 0 else None)
+    res["ratio"] = res[f"npy_{items}_per_s"] / res[f"json_{items}_per_s"]
+    res["goal"], res["met"] = 5.0, res["ratio"] >= 5.0
+
+
+def npy_transfers(cfg: argparse.Namespace, srv: Any, client: Any) -> list[dict[str, Any]]:
+    """transfer/lines and transfer/points with N pairs, JSON against .npy (the tensor, then
+    the (N, 2, 3) pairs, in one body; a structured array back), in turns."""
+    rows: list[dict[str, Any]] = []
+    for n in cfg.npy_n:
+        tw = transfer_workload(n)
+        reps = cfg.bulk_reps if n <= 10_000 else max(1, min(cfg.bulk_reps, 3))
+        for route, (path, a, b, out) in NPY_TRANSFERS.items():
+            jraw = dumps({"tensor": tw["tensor"], a: tw[a], b: tw[b]})
+            nraw = npy_bytes(np.array(tw["tensor"])) + npy_bytes(np.stack([tw[a], tw[b]], 1))
+            res: dict[str, Any] = {"route": route, "n": n, "json_bytes": len(jraw),
+                                   "npy_bytes": len(nraw)}
+            kinds = (("json", jraw, "application/json", "application/json", None),
+                     ("npy", nraw, NPY, NPY, None))
+            for kind, raw, ct, acc, params in kinds:          # warm-up; counts checked
+                resp = post(client, srv.url + path, raw, ct, acc, params)
+                count = (len(orjson.loads(resp.content)[out]) if kind == "json"
+                         else len(np.load(io.BytesIO(resp.content), allow_pickle=False)))
+                if count != n:
+                    raise RuntimeError(f"{route} {kind}: {count} answers for {n} pairs")
+            in_turns(srv, client, srv.url + path, kinds, reps, cfg.budget, n, res, "items")
+            rows.append(res)
+            print(f"  npy n={n} {route}: json {res['json_items_per_s']:.0f}/s, npy "
+                  f"{res['npy_items_per_s']:.0f}/s: {res['ratio']:.2f}x", flush=True)
+    return rows
 
 
 def describe_npy(raw: bytes) -> str:

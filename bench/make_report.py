@@ -500,6 +500,23 @@ def npy_section(npy: dict[str, Any] | None) -> str:
     bound = distance_bound(npy["rows"])
     if bound:
         out += ["", bound]
+    transfers = npy.get("transfer_rows")
+    if transfers:
+        out += ["", "The transfers, on the same server: one exact tensor and N pairs of image "
+                "lines (points) of its cameras; JSON against an .npy body holding the tensor "
+                "(3, 3, 3) and then the pairs (N, 2, 3), answered by a structured array (the "
+                "vector, defined, the degeneracy's number); items/s = N / median end-to-end "
+                "time, in turns. 5.3 sets its 5× on the tensors/s of check/batch; these rows "
+                "hold the other batch routes to the same mark, and are not among §0's goals.",
+                "",
+                table(["route", "N", "JSON items/s", "npy items/s", "ratio", "server CPU ratio",
+                       "MB in JSON / npy", "MB out JSON / npy", "5× mark", ""],
+                      [[r["route"].replace("_", "/"), r["n"], r["json_items_per_s"],
+                        r["npy_items_per_s"], f"**{f(r['ratio'])}**", r.get("cpu_ratio"),
+                        f"{f(r['json_bytes'] / 1e6)} / {f(r['npy_bytes'] / 1e6)}",
+                        f"{f(r['json_response_bytes'] / 1e6)} / "
+                        f"{f(r['npy_response_bytes'] / 1e6)}", "≥ 5", met(r["ratio"] >= 5)]
+                       for r in transfers])]
     return "\n".join(out)
 
 
