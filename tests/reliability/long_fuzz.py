@@ -30,7 +30,7 @@ from bench.load.service import ROOT, running_service
 
 CONFIG = ROOT / "tests" / "reliability" / "schemathesis.toml"
 HOSTILE = ["tests/api/test_hostile.py", "tests/api/test_live.py", "tests/api/test_access.py",
-           "tests/api/test_deadline.py", "tests/api/test_npy.py",
+           "tests/api/test_deadline.py", "tests/api/test_npy.py", "tests/api/test_npy_transfer.py",
            "tests/reliability/test_hostile_bodies.py"]
 
 
