@@ -14,9 +14,9 @@ for start-up objects is what they need) and raises the first generation's thresh
 that the objects of the requests in flight are examined less often; most of what a request
 allocates is freed by reference counting before any collection comes. Measured the same
 way (bench/http_bench.py's collector part, in turns with CPython's defaults), the 99th
-percentile of from-cameras fell to 9-14 ms, that of check from 27-42 ms to 13-29 ms. ``release()`` undoes both at shutdown, so that an
-app started and stopped inside another program (the tests' TestClient) leaves nothing
-frozen.
+percentile of from-cameras fell to 9-14 ms, that of check from 27-42 ms to 13-29 ms.
+``release()`` undoes both at shutdown, so that an app started and stopped inside another
+program (the tests' TestClient) leaves nothing frozen.
 
 The bulk routes hold the collector off while they build and drop their objects
 (``app.routers._bulk.paused_gc``); that is independent of these settings.

@@ -36,6 +36,7 @@ from starlette.concurrency import run_in_threadpool
 
 from api_schemas import TensorCheckBatchRequest
 from app.errors import RequestLimitError, non_finite_response, problem_response
+from app.geometry.transfer import TRANSFER_CODES
 
 from ._translate import transfer_answer
 
@@ -389,8 +390,6 @@ class TransferNpy:
 
 def _code_words() -> str:
     """The degeneracy codes of the .npy answers as the OpenAPI states them."""
-    from app.geometry.transfer import TRANSFER_CODES
-
     return ", ".join(f"{i} {c or 'none (defined)'}" for i, c in enumerate(TRANSFER_CODES))
 
 
