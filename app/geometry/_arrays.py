@@ -262,16 +262,24 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     """``validated_unit`` of two inputs of one shape (a request's two vectors) in one pass, or
     None when anything is off (different shapes, not numbers, the careful path needed): the
     caller then validates them one by one, which raises the errors. Each item is computed by
-    the same operations as ``_validated_unit_direct``, so the result is the same bit for bit."""
+    the same operations as ``_validated_unit_direct``, so the result is the same bit for bit.
+    A batch too long for it is told by its length, before any copy (over 10,000 lines the
+    copy of both cost about 100 us, only to be dropped)."""
+    k = math.prod(core)
+    for v in (a, b):
+        items = v.size if isinstance(v, np.ndarray) else len(v) * k if isinstance(
+            v, (list, tuple)) else 0
+        if items >= _FAST_ITEMS * k:
+            return None
     try:
         x = np.asarray((a, b), dtype=np.float64)
     except (TypeError, ValueError):
         return None
-    k = len(core)
-    if (x.ndim < k + 1 or x.shape[x.ndim - k:] != core
-            or not 0 < x.size < 2 * _FAST_ITEMS * math.prod(core)):
+    axes = len(core)
+    if (x.ndim < axes + 1 or x.shape[x.ndim - axes:] != core
+            or not 0 < x.size < 2 * _FAST_ITEMS * k):
         return None
-    out = _direct_unit(x, k)
+    out = _direct_unit(x, axes)
     return None if out is None else (out[0], out[1])
 
 

@@ -86,21 +86,21 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     T, lj, lk = np.asarray(T), np.asarray(lj), np.asarray(lk)
     one = _one_tensor(T, lj, lk)
     if one is not None:
-        # l_i[n] = sum_{u,v} l_j[u] l_k[v] T[n, u, v]: one product with T as a 9 x 3 matrix
         T0, batch = one
         a = np.broadcast_to(lj, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
         b = np.broadcast_to(lk, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
-        li = ((a[:, :, None] * b[:, None, :]).reshape((-1, 9))
-              @ T0.reshape((3, 9)).T).reshape(batch + (3,))
+        unit_li, size = _lines_one_tensor(T0, a, b)
+        unit_li, size = unit_li.reshape(batch + (3,)), size.reshape(batch)
         lj, lk = a.reshape(batch + (3,)), b.reshape(batch + (3,))
     else:
         li = bilinear(T, lj, lk)
-    size = norm(li)
+        size = norm(li)
+        unit_li = li / np.where(size == 0, 1.0, size)[..., None]
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
     if not some(zero):
-        # the usual case: every transfer defined (size > tol > 0), unit(li) from the size
-        return Transfer(values=li / size[..., None], defined=~zero,
+        # the usual case: every transfer defined (size > tol > 0)
+        return Transfer(values=unit_li, defined=~zero,
                         codes=np.zeros(zero.shape, dtype=np.int8), conditioning=size,
                         warnings=warnings)
     codes = np.zeros(zero.shape, dtype=np.int8)
@@ -113,8 +113,7 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
         corresponding = planes_apart <= np.maximum(off_epipoles, 1e-6)
         codes = np.where(zero, np.where(corresponding, _CODE["corresponding_epipolar_lines"],
                                         _CODE["epipolar_lines_of_view_i"]), 0).astype(np.int8)
-    # unit(li) from the size at hand: the same quotient
-    values = np.where(zero[..., None], 0.0, li / np.where(size == 0, 1.0, size)[..., None])
+    values = np.where(zero[..., None], 0.0, unit_li)
     return Transfer(values=values, defined=~zero, codes=codes, conditioning=size,
                     warnings=warnings)
 
@@ -225,6 +224,25 @@ def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | No
 
 # Items per block in the one-tensor transfers (a few vectors of 3 numbers each).
 _BLOCK = 16384
+
+
+def _lines_one_tensor(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
+    """l_i / |l_i| (zero where l_i is) and |l_i| for one tensor T (3, 3, 3) and lines (M, 3),
+    block by block with the components first: l_i[n] = sum_{u,v} T[n, u, v] l_j[u] l_k[v] is
+    one product of T as a 3 x 9 matrix with the 9 products l_j[u] l_k[v]. With the batch axis
+    last every step is a plain array operation; with it first, the products and the norms
+    broadcast over rows of 3 and took 0.47 ms of 0.62 over 10,000 lines."""
+    m = lj.shape[0]
+    T9 = T.reshape((3, 9))                                     # T9[n, 3 u + v]
+    values, size = np.empty((m, 3)), np.empty(m)
+    for start, stop in _k.chunks(m, _BLOCK):
+        x = _k.to_cm(lj, start, stop, (3,))
+        y = _k.to_cm(lk, start, stop, (3,))
+        li = T9 @ (x[:, None] * y[None, :]).reshape((9, -1))
+        s = np.sqrt(_k.dot0(li, li))
+        size[start:stop] = s
+        _k.from_cm(values, start, li / np.where(s == 0, 1.0, s))
+    return values, size
 
 
 def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,
