@@ -5,8 +5,8 @@ pydantic's validators, numpy, uvicorn). With the collector's defaults, a full co
 walks all of them: measured in a 1-worker server under wrk (16 connections) on
 /v1/trifocal/from-cameras, one full collection every 1,900 requests or so, each 20-25 ms,
 with the young generations collected every 14 requests: about 20 us of collector per
-request, and a 99th-percentile latency of 23-31 ms set by those pauses, against a median of
-7-9 ms.
+request, and a 99th-percentile latency of 24-32 ms set by those pauses, against a median of
+8 ms.
 
 ``settle()``, when the worker starts serving, collects once, moves every object then alive
 out of the collector's reach (``gc.freeze``: they are never examined or freed again, which
@@ -14,7 +14,7 @@ for start-up objects is what they need) and raises the first generation's thresh
 that the objects of the requests in flight are examined less often; most of what a request
 allocates is freed by reference counting before any collection comes. Measured the same
 way (bench/http_bench.py's collector part, in turns with CPython's defaults), the 99th
-percentile of from-cameras fell to 9-14 ms, that of check from 27-42 ms to 13-29 ms.
+percentile of from-cameras fell to 9-15 ms, that of check from 27-37 ms to 13-20 ms.
 ``release()`` undoes both at shutdown, so that an app started and stopped inside another
 program (the tests' TestClient) leaves nothing frozen.
 
