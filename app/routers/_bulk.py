@@ -38,7 +38,7 @@ from api_schemas import TensorCheckBatchRequest
 from app.errors import RequestLimitError, non_finite_response, problem_response
 from app.geometry.transfer import TRANSFER_CODES
 
-from ._translate import transfer_answer
+from ._translate import computed, transfer_answer
 
 NPY = "application/x-npy"
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -474,13 +474,13 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                     args = (getattr(body, spec.fixed), first, second)
                 wants_npy = _wants_npy(request)
 
-                def answer() -> Response:     # one trip to the thread pool, not two
+                def answer() -> Response:     # one trip to the thread pool at most
                     result = spec.compute(*args)
                     if not wants_npy:
                         return transfer_answer(result, spec.output)   # the JSON route's
                     return Response(encode_transfer(result, spec), media_type=NPY)
 
-                return await run_in_threadpool(answer)
+                return await computed(len(args[1]), answer)
 
             return handler
 

@@ -7,11 +7,13 @@ the request limits that depend on the settings.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from collections.abc import Callable
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
 import orjson
 from fastapi import Depends, Request, Response
+from starlette.concurrency import run_in_threadpool
 
 from app import geometry
 from app.errors import RequestLimitError, non_finite_response
@@ -99,3 +101,19 @@ def limit_batch(limit: int, **batches: list[Any]) -> None:
                 f"{field} has {len(items)} items; this service accepts at most {limit}",
                 field=field,
             )
+
+
+# A batch of at most this many items is computed on the event loop, a larger one in the thread
+# pool so that it does not hold up other requests. Measured in a 1-worker server: the hop to
+# the pool cost about 0.25-0.4 ms of the 1.55 ms a transfer of one line took end to end, while
+# 256 items take 0.2-0.37 ms to transfer (lines, points, epipolar).
+INLINE_ITEMS = 256
+
+R = TypeVar("R")
+
+
+async def computed(items: int, work: Callable[[], R]) -> R:
+    """``work()`` for a batch of ``items`` items: here for a few, in the thread pool for more."""
+    if items <= INLINE_ITEMS:
+        return work()
+    return await run_in_threadpool(work)

@@ -2,9 +2,9 @@
 
 For benchmarks only: the cost of HTTP, JSON and validation without any geometry, to set
 beside the real routes with the same bodies. Each echo runs as its route does (on the event
-loop for the fixed-size routes; for transfer in the thread pool, its body parsed by orjson
-with the collector paused), so that the comparison does not credit a route for how FastAPI
-schedules and parses it.
+loop for the fixed-size routes; for transfer on the event loop for a few lines and in the
+thread pool for more, its body parsed by orjson with the collector paused), so that the
+comparison does not credit a route for how FastAPI schedules and parses it.
 
 The service mounts them only with TRIFOCAL_BENCHMARK_ROUTES=1 (bench/ starts its servers so),
 and never lists them in the OpenAPI: clients generated from it have no echo methods.
@@ -23,6 +23,7 @@ from api_schemas import (
 from app.errors import GEOMETRY_ERRORS
 
 from ._bulk import BulkRoute
+from ._translate import computed
 
 PREFIX = "/v1/_baseline"
 router = APIRouter(prefix=PREFIX, tags=["baseline"], responses=GEOMETRY_ERRORS,
@@ -55,9 +56,10 @@ async def echo_fundamental(body: FundamentalFromCamerasRequest) -> FundamentalFr
     return body
 
 
-def echo_transfer_lines(body: LineTransferRequest) -> LineTransferRequest:
-    """For benchmarks: the body of /v1/trifocal/transfer/lines, validated and echoed."""
-    return body
+async def echo_transfer_lines(body: LineTransferRequest) -> LineTransferRequest:
+    """For benchmarks: the body of /v1/trifocal/transfer/lines, validated and echoed (here or
+    in the thread pool, by the route's rule)."""
+    return await computed(len(body.lines_j), lambda: body)
 
 
 # parsed as its route is (BulkRoute)

@@ -9,7 +9,7 @@ from app import geometry
 from app.errors import GEOMETRY_ERRORS
 
 from . import _bulk as bulk
-from ._translate import BatchLimit, limit_batch, transfer_answer
+from ._translate import BatchLimit, computed, limit_batch, transfer_answer
 
 router = APIRouter(prefix="/v1/epipolar", tags=["epipolar"], responses=GEOMETRY_ERRORS)
 
@@ -20,15 +20,16 @@ TRANSFER_NPY = bulk.TransferNpy(
     compute=lambda P, a, b: geometry.points_epipolar_transfer(P, a, b))
 
 
-def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> Response:
+async def transfer(body: EpipolarTransferRequest, limit: BatchLimit) -> Response:
     """m_3 = (F13 m_1) x (F23 m_2) per item; null with `trifocal_plane` or
     `collinear_centres` where undefined.
 
     Also takes and gives `application/x-npy`: the pairs (m_1, m_2) as a float64 array of
     shape (N, 2, 3) after the cameras, and a structured array out."""
     limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
-    r = geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2)
-    return transfer_answer(r, "points_3")
+    return await computed(len(body.points_1), lambda: transfer_answer(
+        geometry.points_epipolar_transfer(body.cameras, body.points_1, body.points_2),
+        "points_3"))
 
 
 # By hand: its body is lists of points (BulkRoute: parsed by orjson, with the collector

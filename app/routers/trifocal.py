@@ -3,7 +3,9 @@
 Routes of fixed-size input (from-cameras, check, decompose) are ``async``: their computation is
 bounded (well under a millisecond, the check's optimiser by its iteration cap) and running it
 on the event loop saves the thread-pool hop, which cost more than the geometry (measured:
-from-cameras 560-640 -> 900-1,080 requests/s on one worker). Batch routes stay in the pool.
+from-cameras 560-640 -> 900-1,080 requests/s on one worker). The batch routes compute a
+few items the same way and go to the pool for more (``_translate.computed``); check/batch
+always goes, its distance having no such bound per tensor.
 """
 
 from __future__ import annotations
@@ -33,7 +35,14 @@ from app.geometry.constraints import theorem_details, theorem_summary
 from app.middleware import current_deadline
 
 from . import _bulk as bulk
-from ._translate import BatchLimit, answer, diagnostics, limit_batch, transfer_answer
+from ._translate import (
+    BatchLimit,
+    answer,
+    computed,
+    diagnostics,
+    limit_batch,
+    transfer_answer,
+)
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
@@ -174,25 +183,25 @@ async def decompose(body: TensorDecomposeRequest) -> Response:
     )
 
 
-def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
+async def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined.
 
     Also takes and gives `application/x-npy`: the pairs (l_j, l_k) as a float64 array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
-    r = geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k)
-    return transfer_answer(r, "lines_i")
+    return await computed(len(body.lines_j), lambda: transfer_answer(
+        geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k), "lines_i"))
 
 
-def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
+async def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined.
 
     Also takes and gives `application/x-npy`: the pairs (m_i, m_j) as a float64 array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
-    r = geometry.points_transfer(body.tensor, body.points_i, body.points_j)
-    return transfer_answer(r, "points_k")
+    return await computed(len(body.points_i), lambda: transfer_answer(
+        geometry.points_transfer(body.tensor, body.points_i, body.points_j), "points_k"))
 
 
 _TENSOR_WORDS = "the tensor T[n][u][v]"

@@ -1,0 +1,64 @@
+"""The batch routes compute a few items on the event loop and more in the thread pool
+(app/routers/_translate.py, ``computed``), for JSON and .npy bodies alike."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+
+import numpy as np
+import pytest
+
+from app import geometry
+from app.routers._translate import INLINE_ITEMS
+
+URL = "/v1/trifocal/transfer/lines"
+
+
+def _where() -> str:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return "pool"
+    return "loop"
+
+
+@pytest.fixture
+def seen(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    calls: list[str] = []
+    real = geometry.lines_transfer
+
+    def spy(*args: object) -> object:
+        calls.append(_where())
+        return real(*args)
+
+    monkeypatch.setattr(geometry, "lines_transfer", spy)
+    return calls
+
+
+def _body(n: int) -> tuple[list, np.ndarray]:
+    rng = np.random.default_rng(n)
+    T = rng.normal(size=(3, 3, 3))
+    return T.tolist(), rng.normal(size=(n, 2, 3))
+
+
+@pytest.mark.parametrize("n, where", [(1, "loop"), (INLINE_ITEMS, "loop"),
+                                      (INLINE_ITEMS + 1, "pool")])
+def test_json_batches(client, seen, n, where):
+    T, pairs = _body(n)
+    r = client.post(URL, json={"tensor": T, "lines_j": pairs[:, 0].tolist(),
+                               "lines_k": pairs[:, 1].tolist()})
+    assert r.status_code == 200 and len(r.json()["lines_i"]) == n
+    assert seen == [where]
+
+
+@pytest.mark.parametrize("n, where", [(1, "loop"), (INLINE_ITEMS + 1, "pool")])
+def test_npy_batches(client, seen, n, where):
+    T, pairs = _body(n)
+    buffer = io.BytesIO()
+    np.save(buffer, np.array(T))
+    np.save(buffer, pairs)
+    r = client.post(URL, content=buffer.getvalue(),
+                    headers={"content-type": "application/x-npy", "accept": "application/x-npy"})
+    assert r.status_code == 200
+    assert seen == [where]
