@@ -84,12 +84,15 @@ def transfer_answer(r: geometry.operations.TransferResult, values: str) -> Respo
     return answer(transfer_fields(r, values), t.values, condition=r.diagnostics.condition)
 
 
-def _batch_limit(request: Request) -> int:
+async def _batch_limit(request: Request) -> int:
     limit: int = request.app.state.settings.max_batch_items
     return limit
 
 
-# The configured TRIFOCAL_MAX_BATCH_ITEMS, as a dependency of the batch routes.
+# The configured TRIFOCAL_MAX_BATCH_ITEMS, as a dependency of the batch routes. ``async``:
+# FastAPI runs a plain function dependency in the thread pool, a hop that cost more than the
+# transfer of a few lines (measured in the server's profile: 4 thread-pool calls per one-line
+# transfer with it plain, against none for its echo).
 BatchLimit = Annotated[int, Depends(_batch_limit)]
 
 

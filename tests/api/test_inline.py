@@ -62,3 +62,25 @@ def test_npy_batches(client, seen, n, where):
                     headers={"content-type": "application/x-npy", "accept": "application/x-npy"})
     assert r.status_code == 200
     assert seen == [where]
+
+
+def test_a_few_lines_make_no_trip_to_the_thread_pool(client, monkeypatch):
+    """Not for the transfer and not for the batch limit either: FastAPI runs a plain
+    function dependency in the thread pool, so the limit's dependency is ``async``."""
+    import anyio.to_thread
+
+    trips: list[object] = []
+    real = anyio.to_thread.run_sync
+
+    async def counting(func, *args, **kwargs):  # type: ignore[no-untyped-def]
+        trips.append(func)
+        return await real(func, *args, **kwargs)
+
+    monkeypatch.setattr(anyio.to_thread, "run_sync", counting)
+    for n, expected in ((1, 0), (INLINE_ITEMS + 1, 1)):
+        trips.clear()
+        T, pairs = _body(n)
+        r = client.post(URL, json={"tensor": T, "lines_j": pairs[:, 0].tolist(),
+                                   "lines_k": pairs[:, 1].tolist()})
+        assert r.status_code == 200
+        assert len(trips) == expected, trips
