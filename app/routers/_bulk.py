@@ -82,7 +82,7 @@ def _quality(part: str) -> float:
     return 1.0
 
 
-def _wants_npy(request: Request) -> bool:
+def wants_npy(request: Request) -> bool:
     """Whether Accept asks for .npy: listed with q > 0 and above application/json's q
     (wildcards never outrank the type named). Naming both at the same q is JSON: the clients
     generated from the OpenAPI (openapi-generator's Java client) list every type a route
@@ -325,11 +325,11 @@ class CheckBatchRoute(APIRoute):
                     raise RequestLimitError(f"tensors has {len(body.tensors)} items; this "
                                             f"service accepts at most {limit}", field="tensors")
                 tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
-            wants_npy = _wants_npy(request)
+            npy = wants_npy(request)
 
             def answer() -> Response:         # one trip to the thread pool, not two
                 result = run_check_batch(tensors, tolerance, distance)
-                if wants_npy:
+                if npy:
                     return Response(encode_results(result), media_type=NPY)
                 plain = batch_results(result)
                 if plain is None:
@@ -371,15 +371,14 @@ CHECK_BATCH_OPENAPI: dict[str, Any] = {
 @dataclass(frozen=True)
 class TransferNpy:
     """How one transfer route speaks .npy: its fixed part, the first array of the body
-    (``fixed``, ``fixed_shape``), the names of its two item lists and of its answer, its
-    request model (for a JSON body answered in .npy) and the core operation."""
+    (``fixed``, ``fixed_shape``), the names of its two item lists and of its answer, and the
+    core operation."""
 
     fixed: str                       # "tensor" or "cameras"
     fixed_shape: tuple[int, ...]     # (3, 3, 3) or (3, 3, 4)
     fixed_words: str                 # how the OpenAPI names the fixed part
     inputs: tuple[str, str]          # ("lines_j", "lines_k"), ...
     output: str                      # "lines_i", ...
-    model: type[BaseModel]
     compute: Callable[[Any, Any, Any], Any]     # (fixed, first, second) -> TransferResult
 
     @property
@@ -431,56 +430,35 @@ def encode_transfer(r: Any, spec: TransferNpy) -> bytes:
     return buffer.getvalue()
 
 
+def transfer_reply(spec: TransferNpy, result: Any, npy: bool) -> Response:
+    """A transfer's answer: the JSON route's, or with ``npy`` the structured .npy array."""
+    if npy:
+        return Response(encode_transfer(result, spec), media_type=NPY)
+    return transfer_answer(result, spec.output)
+
+
 def transfer_route(spec: TransferNpy) -> type[APIRoute]:
-    """A BulkRoute that also takes an .npy body (``parse_transfer``) and answers in .npy when
-    Accept asks for it (``encode_transfer``). JSON in and JSON out stays BulkRoute's
-    (FastAPI's handler)."""
+    """A BulkRoute that also takes an .npy body (``parse_transfer``). Every other body is
+    FastAPI's (BulkRoute's handler), whose endpoint answers in .npy when Accept asks for it
+    (``transfer_reply``)."""
 
     class TransferRoute(BulkRoute):
         def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
             json_handler = super().get_route_handler()
 
             async def handler(request: Request) -> Response:
-                media = _media(request.headers.get("content-type"))
-                if media != NPY and not _wants_npy(request):
+                if _media(request.headers.get("content-type")) != NPY:
                     return await json_handler(request)
                 with paused_gc():
-                    return await npy(request, media)
-
-            async def npy(request: Request, media: str) -> Response:
-                raw = await request.body()
-                if media != NPY and (not _is_json(media) or raw.lstrip()[:1] != b"{"):
-                    return await json_handler(request)     # 415, empty, not an object, ...
-                limit: int = request.app.state.settings.max_batch_items
-                if media == NPY:
+                    raw = await request.body()
+                    limit: int = request.app.state.settings.max_batch_items
                     try:
                         fixed, pairs = parse_transfer(raw, spec, limit)
                     except MalformedNpy as exc:
                         return problem_response("malformed_npy", str(exc))
-                    args = (fixed, pairs[:, 0], pairs[:, 1])
-                else:
-                    try:
-                        body = spec.model.model_validate_json(raw)
-                    except ValidationError as exc:
-                        raise RequestValidationError(
-                            [{**e, "loc": ("body", *e["loc"])} for e in exc.errors()],
-                            body=None) from None
-                    first, second = (getattr(body, name) for name in spec.inputs)
-                    for name, items in zip(spec.inputs, (first, second), strict=True):
-                        if len(items) > limit:
-                            raise RequestLimitError(f"{name} has {len(items)} items; this "
-                                                    f"service accepts at most {limit}",
-                                                    field=name)
-                    args = (getattr(body, spec.fixed), first, second)
-                wants_npy = _wants_npy(request)
-
-                def answer() -> Response:     # one trip to the thread pool at most
-                    result = spec.compute(*args)
-                    if not wants_npy:
-                        return transfer_answer(result, spec.output)   # the JSON route's
-                    return Response(encode_transfer(result, spec), media_type=NPY)
-
-                return await computed(len(args[1]), answer)
+                    npy = wants_npy(request)
+                    return await computed(len(pairs), lambda: transfer_reply(
+                        spec, spec.compute(fixed, pairs[:, 0], pairs[:, 1]), npy))
 
             return handler
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 
 from api_schemas import (
     LineTransferRequest,
@@ -41,7 +41,6 @@ from ._translate import (
     computed,
     diagnostics,
     limit_batch,
-    transfer_answer,
 )
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
@@ -183,35 +182,39 @@ async def decompose(body: TensorDecomposeRequest) -> Response:
     )
 
 
-async def transfer_lines(body: LineTransferRequest, limit: BatchLimit) -> Response:
+async def transfer_lines(body: LineTransferRequest, limit: BatchLimit,
+                         request: Request) -> Response:
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined.
 
     Also takes and gives `application/x-npy`: the pairs (l_j, l_k) as a float64 array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
-    return await computed(len(body.lines_j), lambda: transfer_answer(
-        geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k), "lines_i"))
+    npy = bulk.wants_npy(request)
+    return await computed(len(body.lines_j), lambda: bulk.transfer_reply(
+        LINES_NPY, geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k), npy))
 
 
-async def transfer_points(body: PointTransferRequest, limit: BatchLimit) -> Response:
+async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
+                          request: Request) -> Response:
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined.
 
     Also takes and gives `application/x-npy`: the pairs (m_i, m_j) as a float64 array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
-    return await computed(len(body.points_i), lambda: transfer_answer(
-        geometry.points_transfer(body.tensor, body.points_i, body.points_j), "points_k"))
+    npy = bulk.wants_npy(request)
+    return await computed(len(body.points_i), lambda: bulk.transfer_reply(
+        POINTS_NPY, geometry.points_transfer(body.tensor, body.points_i, body.points_j), npy))
 
 
 _TENSOR_WORDS = "the tensor T[n][u][v]"
 LINES_NPY = bulk.TransferNpy(
     fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
-    inputs=("lines_j", "lines_k"), output="lines_i", model=LineTransferRequest,
+    inputs=("lines_j", "lines_k"), output="lines_i",
     compute=lambda T, a, b: geometry.lines_transfer(T, a, b))
 POINTS_NPY = bulk.TransferNpy(
     fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
-    inputs=("points_i", "points_j"), output="points_k", model=PointTransferRequest,
+    inputs=("points_i", "points_j"), output="points_k",
     compute=lambda T, a, b: geometry.points_transfer(T, a, b))
 
 # By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
