@@ -1,10 +1,18 @@
-""".npy bodies whose header lies about their data, for the API and reliability suites."""
+""".npy bodies for the API and reliability suites: as numpy writes them, and with a header that
+lies about their data."""
 
 from __future__ import annotations
 
 import io
 
 import numpy as np
+
+
+def npy(array: np.ndarray) -> bytes:
+    """``array`` as numpy.save writes it (object arrays too: the service must refuse them)."""
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
 
 
 def claiming(n: int, tensors: np.ndarray, core: tuple[int, ...] = (3, 3, 3)) -> bytes:

@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import asyncio
-import io
 
 import numpy as np
 import pytest
 
 from app import geometry
 from app.routers._translate import INLINE_ITEMS
+from tests.api.npy_bodies import npy
 
 URL = "/v1/trifocal/transfer/lines"
 
@@ -55,10 +55,7 @@ def test_json_batches(client, seen, n, where):
 @pytest.mark.parametrize("n, where", [(1, "loop"), (INLINE_ITEMS + 1, "pool")])
 def test_npy_batches(client, seen, n, where):
     T, pairs = _body(n)
-    buffer = io.BytesIO()
-    np.save(buffer, np.array(T))
-    np.save(buffer, pairs)
-    r = client.post(URL, content=buffer.getvalue(),
+    r = client.post(URL, content=npy(np.array(T)) + npy(pairs),
                     headers={"content-type": "application/x-npy", "accept": "application/x-npy"})
     assert r.status_code == 200
     assert seen == [where]

@@ -9,16 +9,10 @@ import pytest
 
 from app.geometry import check_tensors
 from app.geometry.trifocal import trifocal_from_cameras
-from tests.api.npy_bodies import claiming
+from tests.api.npy_bodies import claiming, npy
 
 NPY = "application/x-npy"
 URL = "/v1/trifocal/check/batch"
-
-
-def npy(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, array)
-    return buffer.getvalue()
 
 
 @pytest.fixture

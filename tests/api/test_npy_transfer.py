@@ -12,17 +12,11 @@ from app.geometry import three_views
 from app.geometry.camera import project_line, project_points
 from app.geometry.lines import join
 from app.geometry.transfer import TRANSFER_CODES
-from tests.api.npy_bodies import claiming
+from tests.api.npy_bodies import claiming, npy
 
 NPY = "application/x-npy"
 LINES, POINTS, EPIPOLAR = ("/v1/trifocal/transfer/lines", "/v1/trifocal/transfer/points",
                            "/v1/epipolar/transfer")
-
-
-def npy(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, array)
-    return buffer.getvalue()
 
 
 def load(content: bytes) -> np.ndarray:
