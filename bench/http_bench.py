@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 import orjson
+from starlette.requests import Request
 from starlette.responses import Response
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -220,6 +221,10 @@ class Pipeline:
                 kwargs[p] = model
             elif p == "limit":
                 kwargs[p] = 100_000
+            elif p == "request":            # what a JSON client sends: JSON answers
+                kwargs[p] = Request({"type": "http", "method": "POST", "path": self.route.path,
+                                     "headers": [(b"accept", b"application/json")],
+                                     "query_string": b""})
             else:
                 raise LookupError(f"endpoint parameter {p!r} has no in-process value")
         result = self.route.endpoint(**kwargs)
