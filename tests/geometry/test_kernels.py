@@ -279,6 +279,19 @@ def test_tensor_block_equals_4x4_determinants(rng):
     np.testing.assert_allclose(got, loop, rtol=0, atol=1e-13 * np.max(np.abs(loop)))
 
 
+def test_the_skew_matrix_of_the_rows_is_that_of_their_minors(rng):
+    P = np.ascontiguousarray(rng.normal(size=(3, 4, N)))          # [row, col, B]
+    M = K._skew_of_rows(P)
+    assert np.array_equal(M, K._skew_of_minors(K.row_minors(P)))
+    assert np.array_equal(M, -M.transpose(0, 2, 1, 3))
+    # M[n] c is the point common to the planes of rows PAIRS[n] and c: on all three
+    c = rng.normal(size=(4, N))
+    w = np.einsum("ncdb,db->ncb", M, c)
+    for n, (a, b) in enumerate(zip(K._RA, K._RB, strict=True)):
+        for plane in (P[a], P[b], c):
+            assert np.max(np.abs(np.einsum("cb,cb->b", plane, w[n]))) < 1e-12
+
+
 def test_tensor_from_cameras_broadcasts(rng):
     P = rng.normal(size=(2, K.SMALL, 3, 4))
     P1 = np.eye(3, 4)                                            # one camera for all
