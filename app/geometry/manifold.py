@@ -826,6 +826,21 @@ def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
             max_iter, deadline))
 
 
+def _objective_at(flat: Array, a: Array, b: Array) -> Array:
+    """f = |Q_a T Q_b|^2 (K,) of tensors flat (K, 3, 3, 3) at unit a, b (K, 3), from the
+    closed form of ``_Point.objective`` over the items as the last axis: its absolute error,
+    of order eps |T|^2, does not matter against EARLY_RESTART^2 (the residual itself, by
+    3x3 products over items first, took 17% of the optimiser's time on near tensors)."""
+    T = np.ascontiguousarray(np.moveaxis(flat, 0, -1))            # (3, 3, 3, K)
+    at, bt = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T)
+    Tb = np.einsum("nuvk,vk->nuk", T, bt)
+    Ta = np.einsum("nuvk,uk->nvk", T, at)
+    c = np.einsum("nuk,uk->nk", Tb, at)
+    out: Array = (_sum_squares_items(T) - np.einsum("nuk,nuk->k", Tb, Tb)
+                  - np.einsum("nvk,nvk->k", Ta, Ta) + np.einsum("nk,nk->k", c, c))
+    return out
+
+
 def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
           restart_above: float) -> _Ends:
     """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
@@ -834,7 +849,7 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
     # a tensor this far from the manifold at its start will be restarted whatever its first
     # run ends at (if that is near, its restarts are not used): its restarts join the first
     # runs, and the batch has one tail of slow items, not two
-    early = np.flatnonzero(_sum_squares(residual(flat, a0, b0)) > EARLY_RESTART ** 2)
+    early = np.flatnonzero(_objective_at(flat, a0, b0) > EARLY_RESTART ** 2)
     if early.size:
         ua, vb = _more_starts(flat[early])
         ends = _levenberg_marquardt(

@@ -108,3 +108,16 @@ def test_restarting_every_tensor_finds_nothing_better(rng, noise):
     staged = nearest_trifocal(noisy).distance
     always = nearest_trifocal(noisy, restart_above=0.0).distance
     assert np.all(staged <= always + 1e-12)
+
+
+def test_the_objective_at_the_starts_is_the_residuals_squared_norm(rng):
+    # the closed form that decides which tensors restart early, against |Q_a T[n] Q_b|^2
+    from app.geometry.manifold import _objective_at, residual
+
+    T = unit(np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
+                             rng.normal(size=(40, 3, 3, 3))]))
+    a, b = (x / np.linalg.norm(x, axis=1)[:, None] for x in rng.normal(size=(2, 80, 3)))
+    R = residual(T, a, b)
+    want = np.einsum("knuv,knuv->k", R, R)
+    assert np.max(np.abs(_objective_at(T, a, b) - want)) < 1e-14
+    assert np.ptp(want) > 0.1                    # the starts are good and poor alike
