@@ -7,6 +7,9 @@ commands address http://127.0.0.1:8000; here they are sent to a server started o
 
     .venv/bin/python scripts/readme_examples.py          # check: exit 1 on any difference
     .venv/bin/python scripts/readme_examples.py --write  # rewrite the outputs in README.md
+
+Numbers are compared to rounding (``same_output``), and --write leaves an output that is the
+same to rounding as it is.
 """
 
 from __future__ import annotations
@@ -80,6 +83,24 @@ class Server:
             self.process.kill()
 
 
+# A JSON number, or a Python float as numpy prints it
+NUMBER = re.compile(r"-?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+# Numbers within this of each other (relative to the larger, or absolutely below 1) are the
+# same: another CPU or BLAS rounds the optimiser's last bits differently (a distance of
+# 1.97e-16 on one host, 1.67e-16 on another; the nearest tensor's entries to 1e-15).
+ROUNDING = 1e-12
+
+
+def same_output(got: str, shown: str) -> bool:
+    """The same text between the numbers, and the numbers equal to ROUNDING."""
+    if NUMBER.split(got) != NUMBER.split(shown):
+        return False
+    a, b = NUMBER.findall(got), NUMBER.findall(shown)
+    return len(a) == len(b) and all(
+        abs(float(x) - float(y)) <= ROUNDING * max(1.0, abs(float(x)), abs(float(y)))
+        for x, y in zip(a, b, strict=True))
+
+
 def run(example: Example, address: str) -> tuple[int, str]:
     command = example.command.replace(ADDRESS, address)
     done = subprocess.run(["bash", "-o", "pipefail", "-c", command], capture_output=True,
@@ -100,9 +121,10 @@ def main() -> int:
             code, out = run(ex, server.address)
             if code != 0:
                 failures.append(f"{ex.name}: the command failed with exit code {code}")
-            elif out != ex.output:
+            elif not same_output(out, ex.output):
                 failures.append(f"{ex.name}: the output differs from README.md")
-            pieces += [text[last:ex.span[0]], out if args.write and code == 0 else ex.output]
+            new = args.write and code == 0 and not same_output(out, ex.output)
+            pieces += [text[last:ex.span[0]], out if new else ex.output]
             last = ex.span[1]
     finally:
         server.stop()

@@ -41,5 +41,17 @@ def test_every_route_has_an_example():
 def test_example_prints_what_the_readme_shows(server, example):
     code, out = readme_examples.run(example, server.address)
     assert code == 0, f"{example.name} failed"
-    assert out == example.output, (f"{example.name}: README.md shows another output; run "
-                                   "scripts/readme_examples.py --write and review the diff")
+    assert readme_examples.same_output(out, example.output), (
+        f"{example.name}: README.md shows another output; run "
+        "scripts/readme_examples.py --write and review the diff")
+
+
+def test_outputs_are_the_same_to_rounding_only():
+    shown = '{"distance":1.9724042404289787e-16,"x":[0.01513943157215364,0.0],"n":3}'
+    assert readme_examples.same_output(
+        '{"distance":1.6653345369377348e-16,"x":[0.015139431572153658,-5.5e-17],"n":3}', shown)
+    for other in ('{"distance":1.9724042404289787e-16,"x":[0.01513943157215364,0.0],"n":4}',
+                  '{"distance":1.9724042404289787e-16,"x":[0.0151394316,0.0],"n":3}',
+                  '{"distance":1.9724042404289787e-16,"y":[0.01513943157215364,0.0],"n":3}',
+                  '{"distance":1.9724042404289787e-16,"x":[0.01513943157215364],"n":3}'):
+        assert not readme_examples.same_output(other, shown)
