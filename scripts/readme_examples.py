@@ -103,8 +103,10 @@ def same_output(got: str, shown: str) -> bool:
 
 def run(example: Example, address: str) -> tuple[int, str]:
     command = example.command.replace(ADDRESS, address)
+    # the examples' python3 (numpy's .npy bodies) is this interpreter's, as in an activated venv
+    path = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
     done = subprocess.run(["bash", "-o", "pipefail", "-c", command], capture_output=True,
-                          text=True, timeout=60, cwd=ROOT)
+                          text=True, timeout=60, cwd=ROOT, env={**os.environ, "PATH": path})
     return done.returncode, done.stdout
 
 
