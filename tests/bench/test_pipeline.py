@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import orjson
 import pytest
@@ -19,13 +20,13 @@ PAIRS = http_bench.single_bodies()
 
 
 @pytest.fixture(scope="module")
-def app():  # type: ignore[no-untyped-def]
+def app() -> Any:
     return http_bench.in_process_app()
 
 
 @pytest.mark.parametrize("name", sorted(PAIRS))
 @pytest.mark.parametrize("which", ["route", "baseline"])
-def test_the_steps_in_process_give_the_answer_over_http(app, name: str, which: str) -> None:  # type: ignore[no-untyped-def]
+def test_the_steps_in_process_give_the_answer_over_http(app: Any, name: str, which: str) -> None:
     pair = PAIRS[name]
     raw = orjson.dumps(pair["body"])
     pipe = http_bench.Pipeline(app, pair[which])
