@@ -553,12 +553,17 @@ _RA, _RB = [1, 2, 0], [2, 0, 1]          # PAIRS: the rows of the n-th projectio
 def row_minors(P: Array) -> Array:
     """s[n, k, B]: the 2x2 minors s_cd = a_c b_d - a_d b_c, (c, d) in the order
     (01, 02, 03, 12, 13, 23), of the rows (a, b) = PAIRS[n] of cameras P[row, col, B]."""
-    A, Bm = P[_RA], P[_RB]
     s = np.empty((3, 6) + P.shape[2:])
-    for k, (c, d) in enumerate(_MINOR_PAIRS):
-        np.multiply(A[:, c], Bm[:, d], out=s[:, k])
-        s[:, k] -= A[:, d] * Bm[:, c]
+    _minors_into(P, [s[:, k] for k in range(6)])
     return s
+
+
+def _minors_into(P: Array, out: list[Array]) -> None:
+    """Write the k-th row minor of ``row_minors`` into out[k] (3, B)."""
+    A, Bm = P[_RA], P[_RB]
+    for m, (c, d) in zip(out, _MINOR_PAIRS, strict=True):
+        np.multiply(A[:, c], Bm[:, d], out=m)
+        m -= A[:, d] * Bm[:, c]
 
 
 def tensor_block(Pi: Array, Pj: Array, Pk: Array, s: Array | None = None) -> Array:
@@ -578,27 +583,26 @@ def tensor_block(Pi: Array, Pj: Array, Pk: Array, s: Array | None = None) -> Arr
 def _skew_of_minors(s: Array) -> Array:
     """M[n, r, c, B]: the skew matrices of the row minors s[n, k, B] (``row_minors``)."""
     M = np.empty((3, 4, 4) + s.shape[2:])
-    for r in range(4):
-        M[:, r, r] = 0.0
     for k, (r, c) in enumerate(_SKEW_AT):
         M[:, r, c] = s[:, k]
-        np.negative(s[:, k], out=M[:, c, r])
-    return M
+    return _skewed(M)
 
 
 def _skew_of_rows(P: Array) -> Array:
     """``_skew_of_minors(row_minors(P))``, each minor computed in its place in M (0.81-0.83x
     the time of the construction of 100,000 tensors, in turns: no array of minors, and half
     as many copies)."""
-    A, Bm = P[_RA], P[_RB]
     M = np.empty((3, 4, 4) + P.shape[2:])
+    _minors_into(P, [M[:, r, c] for r, c in _SKEW_AT])
+    return _skewed(M)
+
+
+def _skewed(M: Array) -> Array:
+    """M with its diagonal zeroed and the negatives of its _SKEW_AT entries transposed."""
     for r in range(4):
         M[:, r, r] = 0.0
-    for (c, d), (r, e) in zip(_MINOR_PAIRS, _SKEW_AT, strict=True):
-        m = M[:, r, e]
-        np.multiply(A[:, c], Bm[:, d], out=m)
-        m -= A[:, d] * Bm[:, c]
-        np.negative(m, out=M[:, e, r])
+    for r, c in _SKEW_AT:
+        np.negative(M[:, r, c], out=M[:, c, r])
     return M
 
 
