@@ -140,10 +140,7 @@ class _Point:
     __slots__ = ("Z", "c", "g6", "x")
 
     def __init__(self, T: Array, AB: Array, x: Array) -> None:
-        Z = np.empty((2,) + T.shape[:2] + T.shape[3:])
-        np.einsum("nuvk,vk->nuk", T, x[1], out=Z[0])
-        np.einsum("nuvk,uk->nvk", T, x[0], out=Z[1])
-        c: Array = np.einsum("nuk,uk->nk", Z[0], x[0])
+        Z, c = _contractions(T, x)
         self.g6: Array = np.einsum("nk,snuk->suk", c, Z) - np.einsum("suwk,swk->suk", AB, x)
         self.x, self.Z, self.c = x, Z, c
 
@@ -159,8 +156,7 @@ class _Point:
         ``|T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2)`` when it is over CLOSED_FORM_ABOVE
         for every item (its absolute error, of order eps |T|^2, is then at most 1e-12 f),
         otherwise from the residual, which keeps the relative accuracy of a small f."""
-        f: Array = (T2 - np.einsum("snuk,snuk->k", self.Z, self.Z)
-                    + np.einsum("nk,nk->k", self.c, self.c))
+        f = _closed_form(T2, self.Z, self.c)
         if np.all(f > CLOSED_FORM_ABOVE):
             return f
         return _sum_squares_items(self.residual(T))
@@ -174,6 +170,23 @@ class _Point:
         self.x, self.Z, self.c, self.g6 = (np.where(take, u, v) for u, v in zip(
             (other.x, other.Z, other.c, other.g6), (self.x, self.Z, self.c, self.g6),
             strict=True))
+
+
+def _contractions(T: Array, x: Array) -> tuple[Array, Array]:
+    """Z (2, 3, 3, K) with Z[0, n] = T_n b and Z[1, n] = T_n^T a, and c (3, K) with
+    c_n = a . T_n b, for T (3, 3, 3, K) at x = (a, b) (2, 3, K)."""
+    Z = np.empty((2,) + T.shape[:2] + T.shape[3:])
+    np.einsum("nuvk,vk->nuk", T, x[1], out=Z[0])
+    np.einsum("nuvk,uk->nvk", T, x[0], out=Z[1])
+    c: Array = np.einsum("nuk,uk->nk", Z[0], x[0])
+    return Z, c
+
+
+def _closed_form(T2: Array, Z: Array, c: Array) -> Array:
+    """f = |T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2) (K,), for T2 = |T|^2 and Z, c
+    of ``_contractions``: |Q_a T Q_b|^2 to an absolute error of order eps |T|^2."""
+    out: Array = T2 - np.einsum("snuk,snuk->k", Z, Z) + np.einsum("nk,nk->k", c, c)
+    return out
 
 
 def _compress(keep: Array, v: Array) -> Array:
@@ -827,18 +840,13 @@ def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
 
 
 def _objective_at(flat: Array, a: Array, b: Array) -> Array:
-    """f = |Q_a T Q_b|^2 (K,) of tensors flat (K, 3, 3, 3) at unit a, b (K, 3), from the
-    closed form of ``_Point.objective`` over the items as the last axis: its absolute error,
-    of order eps |T|^2, does not matter against EARLY_RESTART^2 (the residual itself, by
-    3x3 products over items first, took 17% of the optimiser's time on near tensors)."""
+    """f = |Q_a T Q_b|^2 (K,) of tensors flat (K, 3, 3, 3) at unit a, b (K, 3), by
+    ``_closed_form`` over the items as the last axis: its absolute error, of order eps |T|^2,
+    does not matter against EARLY_RESTART^2 (the residual itself, by 3x3 products over items
+    first, took 17% of the optimiser's time on near tensors)."""
     T = np.ascontiguousarray(np.moveaxis(flat, 0, -1))            # (3, 3, 3, K)
-    at, bt = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T)
-    Tb = np.einsum("nuvk,vk->nuk", T, bt)
-    Ta = np.einsum("nuvk,uk->nvk", T, at)
-    c = np.einsum("nuk,uk->nk", Tb, at)
-    out: Array = (_sum_squares_items(T) - np.einsum("nuk,nuk->k", Tb, Tb)
-                  - np.einsum("nvk,nvk->k", Ta, Ta) + np.einsum("nk,nk->k", c, c))
-    return out
+    Z, c = _contractions(T, np.stack([a.T, b.T]))
+    return _closed_form(_sum_squares_items(T), Z, c)
 
 
 def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
