@@ -845,7 +845,7 @@ def _objective_at(flat: Array, a: Array, b: Array) -> Array:
     does not matter against EARLY_RESTART^2 (the residual itself, by 3x3 products over items
     first, took 17% of the optimiser's time on near tensors)."""
     T = np.ascontiguousarray(np.moveaxis(flat, 0, -1))            # (3, 3, 3, K)
-    Z, c = _contractions(T, np.stack([a.T, b.T]))
+    Z, c = _contractions(T, np.ascontiguousarray(np.stack([a.T, b.T])))   # items last
     return _closed_form(_sum_squares_items(T), Z, c)
 
 
