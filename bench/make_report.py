@@ -523,7 +523,8 @@ def npy_section(npy: dict[str, Any] | None) -> str:
 def distance_bound(rows: list[dict[str, Any]]) -> str | None:
     """What the distance row's 5x would need, from the same N's two modes: with per-tensor
     times J, N (JSON, npy, algebraic) and the distance's extra D in both formats, the ratio
-    is (J + D) / (N + D), at least 5 only for D <= (J - 5 N) / 4."""
+    is (J + D) / (N + D), at least 5 only for D <= (J - 5 N) / 4; with N = 0 it is
+    (J + D) / D, what a wire format that cost nothing would reach."""
     by = {(r["n"], r["mode"]): r for r in rows}
     for (n, mode), r in sorted(by.items()):
         alg = by.get((n, "algebraic"))
@@ -538,7 +539,9 @@ def distance_bound(rows: list[dict[str, Any]]) -> str | None:
                 f"to both formats ({f(d)} µs per tensor in npy here, {f(dj)} in JSON), so "
                 f"(JSON + D) / (npy + D) ≥ 5 needs D ≤ (JSON − 5 npy) / 4 = {f(most)} µs, "
                 f"{f(d / most) if most > 0 else '–'}× less than it takes: no wire format "
-                "gives 5× while the optimiser's time dominates both.")
+                "gives 5× while the optimiser's time dominates both. Even an npy path that "
+                f"cost nothing but the distance would give (JSON + D) / D = {f((j + d) / d)}×"
+                f"{'' if (j + d) / d >= 5 else ', under 5×'}.")
     return None
 
 

@@ -28,6 +28,16 @@ def test_bound_is_the_largest_distance_time_that_gives_five():
     assert "12.0× less" in text
     # (the bound is tight: at D = 2.5 the ratio (30 + 2.5) / (4 + 2.5) is exactly 5)
     assert re.search(r"here, 25\.0 in JSON", text)
+    # a free npy path: (30 + 30) / 30 = 2
+    assert "(JSON + D) / D = 2.00×, under 5×" in text
+
+
+def test_free_wire_format_reaches_five_when_the_distance_is_cheap():
+    # J = 30, Q = 4, D = 5 - 4 = 1: (30 + 1) / 1 = 31, no "under"
+    text = make_report.distance_bound([_row("algebraic", 30.0, 4.0),
+                                       _row("distance", 40.0, 5.0)])
+    assert text is not None
+    assert "(JSON + D) / D = 31.0×." in text
 
 
 def test_no_bound_without_both_modes_at_one_n():
