@@ -534,14 +534,15 @@ def distance_bound(rows: list[dict[str, Any]]) -> str | None:
         d = 1e6 / r["npy_tensors_per_s"] - q
         dj = 1e6 / r["json_tensors_per_s"] - j
         most = (j - 5 * q) / 4
+        free = (j + d) / d                  # the ratio were the npy path to cost nothing
         return (f"Bound (N = {n:,}, from the rows above): without the distance a tensor costs "
                 f"{f(j)} µs in JSON and {f(q)} µs in npy. The distance adds a time D of its own "
                 f"to both formats ({f(d)} µs per tensor in npy here, {f(dj)} in JSON), so "
                 f"(JSON + D) / (npy + D) ≥ 5 needs D ≤ (JSON − 5 npy) / 4 = {f(most)} µs, "
                 f"{f(d / most) if most > 0 else '–'}× less than it takes: no wire format "
                 "gives 5× while the optimiser's time dominates both. Even an npy path that "
-                f"cost nothing but the distance would give (JSON + D) / D = {f((j + d) / d)}×"
-                f"{'' if (j + d) / d >= 5 else ', under 5×'}.")
+                f"cost nothing but the distance would give (JSON + D) / D = {f(free)}×"
+                f"{'' if free >= 5 else ', under 5×'}.")
     return None
 
 

@@ -96,9 +96,8 @@ def same_output(got: str, shown: str) -> bool:
     if NUMBER.split(got) != NUMBER.split(shown):
         return False
     a, b = NUMBER.findall(got), NUMBER.findall(shown)
-    return len(a) == len(b) and all(
-        abs(float(x) - float(y)) <= ROUNDING * max(1.0, abs(float(x)), abs(float(y)))
-        for x, y in zip(a, b, strict=True))
+    return all(abs(float(x) - float(y)) <= ROUNDING * max(1.0, abs(float(x)), abs(float(y)))
+               for x, y in zip(a, b, strict=True))     # as many: the texts between agree
 
 
 def run(example: Example, address: str) -> tuple[int, str]:
