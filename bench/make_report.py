@@ -451,9 +451,10 @@ def scipy_section(sc: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
     out = [f"The same 27 residuals (Q_a T[n] Q_b, 6 parameters a, b unnormalised) minimised "
            f"per tensor by `least_squares(method='lm')`, ftol = xtol = gtol = "
            f"{sc['tolerances']['ftol']:g}, from the core's starting points (the "
-           "decomposition's epipoles; and the core's three further pairs, keeping the best, "
-           f"when the first run ends above the core's restart threshold "
-           f"{sc['restart_above']:g}), computed outside the timed loop; {n:,} tensors of the "
+           "decomposition's epipoles; and the core's two further pairs from its grid, keeping "
+           f"the best, when the first run ends above the core's restart threshold "
+           f"{sc['restart_above']:g}, or alone for a tensor far at the decomposition's "
+           f"epipoles), computed outside the timed loop; {n:,} tensors of the "
            f"bulk workload timed, scaled to {big:,}. Both variants must give the core's "
            "distances: the disagreements over 1e-8 are counted.", ""]
     dist = None

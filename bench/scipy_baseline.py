@@ -5,8 +5,10 @@ Q_b|^2`` with ``Q_x = I - x x^T`` (app/geometry/manifold.py). Here the same 27 r
 minimised per tensor by ``scipy.optimize.least_squares``, parametrised by unnormalised a, b
 (6 parameters, ``Q_x = I - x x^T / |x|^2``), from the core's own starting points: the
 decomposition's epipoles (``epipoles_from_tensor``), and, when that run ends farther than the
-core's restart threshold, the core's three further pairs (``manifold._more_starts``), keeping
-the best, as ``nearest_trifocal`` does. Starting points are computed outside the timed loop.
+core's restart threshold, the core's two further pairs (``manifold._grid_starts``), keeping
+the best; a tensor farther than the core's EARLY_RESTART at the decomposition's epipoles runs
+from the two further pairs alone, as ``nearest_trifocal`` does. Starting points are computed
+outside the timed loop.
 
 Two variants are timed: ``lm_fd`` (method="lm", finite-difference Jacobian: what a user
 writes first) and ``lm_jac`` (method="lm" with the analytic Jacobian: the strongest form of
@@ -33,7 +35,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, machine, median, now, realistic_tensors, write_json  # noqa: E402
 
 from app.geometry.decompose import epipoles_from_tensor  # noqa: E402
-from app.geometry.manifold import RESTART_ABOVE, _more_starts, nearest_trifocal  # noqa: E402
+from app.geometry.manifold import (  # noqa: E402
+    EARLY_RESTART,
+    RESTART_ABOVE,
+    _grid_starts,
+    _objective_at,
+    nearest_trifocal,
+)
 
 OUT = RESULTS / "scipy_baseline.json"
 TOL = 1e-10
@@ -87,8 +95,10 @@ def scipy_distances(T: np.ndarray, starts: dict[str, np.ndarray],
         warnings.simplefilter("ignore")
         t0, c0 = time.perf_counter(), time.process_time()
         for i in range(n):
-            fi, ev = _solve(T[i], starts["a0"][i], starts["b0"][i], analytic)
-            nfev += ev
+            fi = np.inf
+            if not starts["far"][i]:
+                fi, ev = _solve(T[i], starts["a0"][i], starts["b0"][i], analytic)
+                nfev += ev
             if fi > RESTART_ABOVE ** 2:
                 restarted += 1
                 for k in range(starts["ua"].shape[1]):
@@ -105,8 +115,9 @@ def scipy_distances(T: np.ndarray, starts: dict[str, np.ndarray],
 
 def core_starts(T: np.ndarray) -> dict[str, np.ndarray]:
     a0, b0 = epipoles_from_tensor(T)
-    ua, vb = _more_starts(T)
-    return {"a0": a0, "b0": b0, "ua": ua, "vb": vb}
+    ua, vb = _grid_starts(T)
+    far = _objective_at(T, a0, b0) > EARLY_RESTART ** 2
+    return {"a0": a0, "b0": b0, "ua": ua, "vb": vb, "far": far}
 
 
 def run(n: int, scale_to: int, repeat: int, seed: int) -> dict[str, Any]:

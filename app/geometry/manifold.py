@@ -107,12 +107,79 @@ def residual(T: Array, a: Array, b: Array) -> Array:
     return out
 
 
-def _more_starts(T: Array) -> tuple[Array, Array]:
-    """Further starting epipoles, (K, 3, 3) each: pairs of singular vectors of the unfoldings
-    of T along the u index (view j, where e21 lives) and the v index (view k, e31)."""
-    U = np.linalg.svd(np.moveaxis(T, -2, -1).reshape(T.shape[:-3] + (9, 3)))[2]
-    V = np.linalg.svd(T.reshape(T.shape[:-3] + (9, 3)))[2]
-    return U[..., ::-1, :], V[..., ::-1, :]
+def _hemisphere(count: int) -> Array:
+    """count unit vectors (count, 3) spread evenly over the half sphere z > 0 (a Fibonacci
+    lattice: equal areas, no clusters), which is every direction up to sign."""
+    i = np.arange(count) + 0.5
+    z = i / count
+    phi = i * (math.pi * (3.0 - math.sqrt(5.0)))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+
+
+# The further starts of a far tensor come from the distance minimised over a for each b of a
+# grid (``_grid_starts``): GRID_POINTS directions, and a second start at least
+# acos(GRID_APART) = 26 degrees from the first (on 2,000 random tensors against a reference
+# from 3,000 directions and 8 runs each: 2 poorer minima with these, 9 with the three pairs of
+# singular vectors of the unfoldings used before, and a run takes 9 iterations against 16).
+GRID_POINTS = 60
+GRID_APART = 0.9
+_GRID = _hemisphere(GRID_POINTS)
+_GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 degrees
+# the grid's arrays for this many tensors at a time stay in cache (G x 9 floats per tensor)
+GRID_ITEMS = 1024
+
+
+def _lambda_max(c00: Array, c11: Array, c22: Array, c01: Array, c02: Array,
+                c12: Array) -> Array:
+    """The largest eigenvalue of each symmetric 3x3 matrix of entries c (closed form: the
+    trigonometric solution of its characteristic cubic)."""
+    q = (c00 + c11 + c22) / 3.0
+    d0, d1, d2 = c00 - q, c11 - q, c22 - q
+    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12))
+                / 6.0)
+    det = d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02)
+    r = det / (2.0 * np.maximum(p, 1e-100) ** 3)
+    np.clip(r, -1.0, 1.0, out=r)
+    out: Array = q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
+    return out
+
+
+def _grid_starts(T: Array) -> tuple[Array, Array]:
+    """Two starting pairs (a, b) for each tensor T (K, 3, 3, 3), as (K, 2, 3) each.
+
+    For fixed unit b, ``sum_n |Q_a T_n Q_b|^2 = tr C - a^T C a`` with
+    ``C = sum_n T_n Q_b T_n^T = A - sum_n (T_n b)(T_n b)^T``, least, tr C - lambda_max(C), at
+    the top eigenvector of C: so the objective minimised over a is a function of b alone, on
+    directions up to sign. It is evaluated on the grid ``_GRID``; the starts are its least
+    direction, and the least one at least acos(GRID_APART) from it, each with its best a.
+    """
+    K = T.shape[0]
+    G = GRID_POINTS
+    pick = np.empty((2, K), dtype=np.int64)
+    C = np.empty((2, K, 3, 3))
+    for lo in range(0, K, GRID_ITEMS):
+        hi = min(K, lo + GRID_ITEMS)
+        n = hi - lo
+        X = np.ascontiguousarray(T[lo:hi].transpose(3, 1, 2, 0)).reshape(3, 9 * n)
+        w = (_GRID @ X).reshape(G, 3, 3, n)          # w[g, n, u, k] = (T_n b_g)[u]
+        A = np.einsum("vnuk,vnwk->uwk", X.reshape(3, 3, 3, n), X.reshape(3, 3, 3, n))
+        c = {}
+        for u, v in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+            c[u, v] = A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
+        entries = [c[0, 0], c[1, 1], c[2, 2], c[0, 1], c[0, 2], c[1, 2]]
+        g = entries[0] + entries[1] + entries[2] - _lambda_max(*entries)     # (G, n)
+        first = np.argmin(g, axis=0)
+        second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)
+        items = np.arange(n)
+        for s, at in enumerate((first, second)):
+            pick[s, lo:hi] = at
+            e = [v[at, items] for v in entries]
+            C[s, lo:hi] = np.stack([e[0], e[3], e[4], e[3], e[1], e[5], e[4], e[5], e[2]],
+                                   axis=-1).reshape(n, 3, 3)
+    a = np.linalg.eigh(C)[1][..., -1]                   # (2, K, 3)
+    b = _GRID[pick]
+    return np.ascontiguousarray(a.swapaxes(0, 1)), np.ascontiguousarray(b.swapaxes(0, 1))
 
 
 def _sum_squares(R: Array) -> Array:
@@ -730,20 +797,25 @@ def _negligible_one(step2: float, pred: float, f: float) -> bool:
 
 
 def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float | None,
-                             damping: tuple[float, bool, float] | None = None, start: int = 0
+                             damping: tuple[float, bool, float] | None = None, start: int = 0,
+                             far_above: float = math.inf
                              ) -> tuple[_Vec, float, bool, int, _Vec, list[_Mat]]:
     """``_levenberg_marquardt`` for one tensor T (3, 3, 3) from x0 = (a, b) (six floats);
     from iteration ``start`` with the damping state (mu, newton, radius) the batched loop
     hands on, or from the beginning.
 
     Returns x, f, converged, iterations, and at x the residual R (27 floats, [n][u][v]) and
-    the canonical cameras of T - R (``_PointOne.cameras``).
+    the canonical cameras of T - R (``_PointOne.cameras``). When f at x0 is over far_above
+    it returns there at once: x0, that f, not converged, 0 iterations, its R and no cameras.
     """
     ten = _TensorOne(T)
     t = ten.t
     x = list(x0)
     pt = _PointOne(ten, x)
-    f = _sum_squares_floats(pt.residual(t))
+    R0 = pt.residual(t)
+    f = _sum_squares_floats(R0)
+    if f > far_above:
+        return x, f, False, 0, R0, []
     mu, newton, radius = (1e-3, f <= NEAR, SWITCH ** 2) if damping is None else damping
     done = f <= 1e-30
     conv, its = False, max_iter
@@ -810,33 +882,40 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
 _Ends = tuple[Array, Array, Array, Array, Array, Array]
 
 
-def _keep_best(a: Array, b: Array, f: Array, conv: Array, its: Array, R: Array, far: Array,
-               runs: _Ends) -> None:
-    """Replace the ends of the items far by the best of their restarts' (runs, S per item in
-    turn), where it is lower."""
-    if not far.size:
-        return
-    ra, rb, rf, rc, ri, rR = runs
-    rf = rf.reshape(far.size, -1)
-    S = rf.shape[1]
-    best = np.argmin(rf, axis=-1)
-    pick = np.arange(far.size) * S + best
-    better = rf[np.arange(far.size), best] < f[far]
-    take = far[better]
-    a[take], b[take], f[take] = ra[pick][better], rb[pick][better], rf.min(-1)[better]
-    conv[take], its[take] = rc[pick][better], its[take] + ri[pick][better]
-    R[take] = rR[pick][better]
+def _best_of(runs: _Ends, starts: int) -> _Ends:
+    """The ends of the best of each item's runs (``starts`` consecutive runs per item)."""
+    f = runs[2]
+    pick = np.arange(f.size // starts) * starts + np.argmin(f.reshape(-1, starts), axis=1)
+    a, b, f, conv, its, R = (v[pick] for v in runs)
+    return a, b, f, conv, its, R
+
+
+def _keep_better(ends: _Ends, items: Array, other: _Ends) -> None:
+    """Replace the ends of the items by other's (one per item) where other's f is lower;
+    the iterations add up."""
+    a, b, f, conv, its, R = ends
+    oa, ob, of, oc, oi, oR = other
+    better = of < f[items]
+    take = items[better]
+    a[take], b[take], f[take] = oa[better], ob[better], of[better]
+    conv[take], its[take] = oc[better], its[take] + oi[better]
+    R[take] = oR[better]
+
+
+def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> _Ends:
+    """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
+    ua, vb = _grid_starts(flat)
+    return _best_of(_levenberg_marquardt(np.repeat(flat, ua.shape[1], axis=0),
+                                         ua.reshape(-1, 3), vb.reshape(-1, 3), max_iter,
+                                         deadline), ua.shape[1])
 
 
 def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
              deadline: float | None) -> None:
     """Restart the items ``late`` of ``ends`` (a, b, f, conv, its, R of the tensors flat)
-    from the further starts, keeping the best end of each."""
+    from the grid's starts, keeping the best end of each."""
     if late.size:
-        ua, vb = _more_starts(flat[late])
-        _keep_best(*ends, late, _levenberg_marquardt(
-            np.repeat(flat[late], ua.shape[-2], axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3),
-            max_iter, deadline))
+        _keep_better(ends, late, _from_grid(flat[late], max_iter, deadline))
 
 
 def _objective_at(flat: Array, a: Array, b: Array) -> Array:
@@ -854,27 +933,30 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
     """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
     the restarts of those left farther than restart_above."""
     K = flat.shape[0]
-    # a tensor this far from the manifold at its start will be restarted whatever its first
-    # run ends at (if that is near, its restarts are not used): its restarts join the first
-    # runs, and the batch has one tail of slow items, not two
-    early = np.flatnonzero(_objective_at(flat, a0, b0) > EARLY_RESTART ** 2)
-    if early.size:
-        ua, vb = _more_starts(flat[early])
-        ends = _levenberg_marquardt(
-            np.concatenate([flat, np.repeat(flat[early], ua.shape[-2], axis=0)]),
-            np.concatenate([a0, ua.reshape(-1, 3)]), np.concatenate([b0, vb.reshape(-1, 3)]),
-            max_iter, deadline)
-    else:
+    # a tensor this far from the manifold at its start runs from the grid's starts instead
+    # (``_grid_starts``), in the same batch as the others: the batch has one tail of slow
+    # items, not two
+    early = _objective_at(flat, a0, b0) > EARLY_RESTART ** 2
+    if not early.any():
         ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
-    a, b, f, conv, its, R = (v[:K] for v in ends)
-    if early.size:
-        used = f[early] > restart_above ** 2
-        ra, rb, rf, rc, ri, rR = (v[K:].reshape((early.size, -1) + v.shape[1:])[used]
-                                  .reshape((-1,) + v.shape[1:]) for v in ends)
-        _keep_best(a, b, f, conv, its, R, early[used], (ra, rb, rf, rc, ri, rR))
-    late = np.setdiff1d(np.flatnonzero(f > restart_above ** 2), early, assume_unique=True)
-    _restart(flat, (a, b, f, conv, its, R), late, max_iter, deadline)
-    return a, b, f, conv, its, R
+    else:
+        rest, far = np.flatnonzero(~early), np.flatnonzero(early)
+        ua, vb = _grid_starts(flat[far])
+        S = ua.shape[1]
+        runs = _levenberg_marquardt(
+            np.concatenate([flat[rest], np.repeat(flat[far], S, axis=0)]),
+            np.concatenate([a0[rest], ua.reshape(-1, 3)]),
+            np.concatenate([b0[rest], vb.reshape(-1, 3)]), max_iter, deadline)
+        m = rest.size
+        ra, rb, rf, rc, ri, rR = runs
+        best = _best_of((ra[m:], rb[m:], rf[m:], rc[m:], ri[m:], rR[m:]), S)
+        a, b, f, conv, its, R = (np.empty((K,) + v.shape[1:], dtype=v.dtype) for v in runs)
+        for out, first, other in zip((a, b, f, conv, its, R), runs, best, strict=True):
+            out[rest], out[far] = first[:m], other
+        ends = a, b, f, conv, its, R
+    late = np.flatnonzero(~early & (ends[2] > restart_above ** 2))
+    _restart(flat, ends, late, max_iter, deadline)
+    return ends
 
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
@@ -884,10 +966,10 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
-    ``restart_above`` from the manifold is restarted from three more pairs and the best end
-    kept (in a batch, the restarts of the tensors farther than EARLY_RESTART at their start
-    run beside the first starts). Raises DeadlineExceeded when ``time.monotonic()`` passes
-    ``deadline``.
+    ``restart_above`` from the manifold is restarted from the two starts of ``_grid_starts``
+    and the best end kept, and one farther than EARLY_RESTART at its start runs from those
+    two alone (in a batch, beside the other tensors' first runs). Raises DeadlineExceeded
+    when ``time.monotonic()`` passes ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
@@ -897,9 +979,12 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
     if flat.shape[0] == 1:
         x0 = start if start is not None else e21.reshape(3).tolist() + e31.reshape(3).tolist()
-        x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(flat[0], x0, max_iter, deadline)
+        x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(
+            flat[0], x0, max_iter, deadline, far_above=EARLY_RESTART ** 2)
         R1a = np.array(R1).reshape(3, 3, 3)
-        if f1 <= restart_above ** 2:
+        if f1 > EARLY_RESTART ** 2:         # far at its start: from the grid's starts alone
+            a, b, f, conv, its, R = _from_grid(flat, max_iter, deadline)
+        elif f1 <= restart_above ** 2:
             shape = batch + (3,)
             return Projection(distance=np.array(math.sqrt(min(f1, 1.0))).reshape(batch),
                               nearest=(flat[0] - R1a).reshape(T.shape),
@@ -908,11 +993,11 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                                         np.array(x1[3:]).reshape(shape)),
                               converged=np.array(c1).reshape(batch),
                               iterations=np.array(i1, dtype=np.int64).reshape(batch))
-        # far: the restarts below compare their f with this one, both summed by einsum
-        a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
-        f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
-        ends = (a, b, f, conv, its, R)
-        _restart(flat, ends, np.array([0]), max_iter, deadline)
+        else:
+            # far: the restarts below compare their f with this one, both summed by einsum
+            a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
+            f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
+            _restart(flat, (a, b, f, conv, its, R), np.array([0]), max_iter, deadline)
     else:
         a0, b0 = e21.reshape(-1, 3), e31.reshape(-1, 3)
         K = flat.shape[0]

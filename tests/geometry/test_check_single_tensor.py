@@ -15,18 +15,22 @@ from tests.geometry.test_manifold_newton import mixed, noisy, unit
 
 def batched_reference(T):
     """nearest_trifocal of one tensor (3, 3, 3) through the batched loop (K = 1, not handed on
-    to the one-tensor loop), as before."""
+    to the one-tensor loop), as before: from the grid's two starts alone when it is far at
+    the decomposition's epipoles, otherwise from those, restarted from the grid's starts
+    when it ends far."""
     flat = T.reshape(1, 3, 3, 3)
     a0, b0 = epipoles_from_tensor(flat)
-    a, b, f, conv, its, R = manifold._levenberg_marquardt(flat, a0, b0, 100, None, hand_off=0)
-    if f[0] > manifold.RESTART_ABOVE ** 2:
-        ua, vb = manifold._more_starts(flat)
-        ra, rb, rf, rc, _, rR = manifold._levenberg_marquardt(
-            np.repeat(flat, 3, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None,
-            hand_off=0)
-        k = int(np.argmin(rf))
-        if rf[k] < f[0]:
-            a, b, f, R, conv = ra[k:k + 1], rb[k:k + 1], rf[k:k + 1], rR[k:k + 1], rc[k:k + 1]
+    runs = []
+    if manifold._objective_at(flat, a0, b0)[0] <= manifold.EARLY_RESTART ** 2:
+        runs.append(manifold._levenberg_marquardt(flat, a0, b0, 100, None, hand_off=0))
+    if not runs or runs[0][2][0] > manifold.RESTART_ABOVE ** 2:
+        ua, vb = manifold._grid_starts(flat)
+        runs.append(manifold._levenberg_marquardt(
+            np.repeat(flat, 2, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None,
+            hand_off=0))
+    a, b, f, conv, _, R = min(((e[0][k:k + 1], e[1][k:k + 1], e[2][k:k + 1], e[3][k:k + 1],
+                                None, e[5][k:k + 1]) for e in runs for k in range(len(e[2]))),
+                              key=lambda e: float(e[2][0]))
     nearest = flat - R
     return (np.sqrt(np.minimum(f, 1.0))[0], nearest[0], canonical_cameras(nearest, a, b)[0],
             a[0], b[0], bool(conv[0]))
