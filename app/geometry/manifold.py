@@ -90,7 +90,7 @@ _EYE = np.eye(3)
 class Projection:
     distance: Array     # (...): |T - T*| for the unit tensor T: the sine of the angle
     nearest: Array      # (..., 3, 3, 3): T*, the nearest trifocal tensor at the scale of T
-    cameras: Array      # (..., 3, 3, 4): canonical witness cameras of T*
+    cameras: Array | None   # (..., 3, 3, 4): canonical witness cameras of T* (or not asked)
     epipoles: tuple[Array, Array]  # (e21, e31) of T*
     converged: Array    # (...)
     iterations: Array   # (...)
@@ -961,15 +961,17 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                      deadline: float | None = None, nl: NullLines | None = None,
-                     restart_above: float = RESTART_ABOVE) -> Projection:
+                     restart_above: float = RESTART_ABOVE, witnesses: bool = True
+                     ) -> Projection:
     """The trifocal tensor nearest to each unit tensor T (..., 3, 3, 3), with its distance.
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
     ``restart_above`` from the manifold is restarted from the two starts of ``_grid_starts``
     and the best end kept, and one farther than EARLY_RESTART at its start runs from those
-    two alone (in a batch, beside the other tensors' first runs). Raises DeadlineExceeded
-    when ``time.monotonic()`` passes ``deadline``.
+    two alone (in a batch, beside the other tensors' first runs). Without ``witnesses`` the
+    cameras are not computed (None). Raises DeadlineExceeded when ``time.monotonic()``
+    passes ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
@@ -988,7 +990,8 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             shape = batch + (3,)
             return Projection(distance=np.array(math.sqrt(min(f1, 1.0))).reshape(batch),
                               nearest=(flat[0] - R1a).reshape(T.shape),
-                              cameras=np.array(cams_one).reshape(batch + (3, 3, 4)),
+                              cameras=(np.array(cams_one).reshape(batch + (3, 3, 4))
+                                       if witnesses else None),
                               epipoles=(np.array(x1[:3]).reshape(shape),
                                         np.array(x1[3:]).reshape(shape)),
                               converged=np.array(c1).reshape(batch),
@@ -1011,8 +1014,8 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                                  else np.concatenate([e[v] for e in blocks]) for v in range(6))
     dist = np.sqrt(np.minimum(f, 1.0))
     nearest = flat - R
-    cameras = canonical_cameras(nearest, a, b)
+    cameras = canonical_cameras(nearest, a, b).reshape(batch + (3, 3, 4)) if witnesses else None
     return Projection(distance=dist.reshape(batch), nearest=nearest.reshape(batch + (3, 3, 3)),
-                      cameras=cameras.reshape(batch + (3, 3, 4)),
+                      cameras=cameras,
                       epipoles=(a.reshape(batch + (3,)), b.reshape(batch + (3,))),
                       converged=conv.reshape(batch), iterations=its.reshape(batch))

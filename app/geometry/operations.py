@@ -233,16 +233,18 @@ class TensorCheck:
 
 def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                   with_distance: bool = True, deadline: float | None = None,
-                  name: str = "tensor") -> TensorCheck:
+                  name: str = "tensor", witnesses: bool = True) -> TensorCheck:
     """The 42 residuals, Theorems 4 and 5, and the distance to the manifold, batched.
 
     ``is_trifocal`` is ``distance <= tolerance``; without the distance it falls back on
-    Theorem 4 certified (equations and hypotheses).
+    Theorem 4 certified (equations and hypotheses). Without ``witnesses`` the projection has
+    no cameras (check/batch reports none: 0.5-0.9 us of a tensor's 10).
     """
     T = validate_tensor(tensors, name)
     nl = null_lines(T)
     alg = check_algebraic(T, tolerance, nl)
-    proj = nearest_trifocal(T, deadline=deadline, nl=nl) if with_distance else None
+    proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)
+            if with_distance else None)
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
     d = Diagnostics()
     # each verdict over the whole batch at once (every(): one ufunc reduction over a batch,

@@ -79,7 +79,7 @@ async def check(body: TensorCheckRequest) -> Response:
     nearest trifocal tensor and witness cameras."""
     r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline())
     alg, proj = r.algebraic, r.projection
-    assert proj is not None  # with_distance=True
+    assert proj is not None and proj.cameras is not None  # with_distance, witnesses
     return answer(
         {
             "constraints": {
@@ -144,7 +144,7 @@ def batch_results(r: geometry.operations.TensorCheck) -> dict[str, Any] | None:
 
 def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
     return geometry.check_tensors(tensors, tolerance, with_distance=distance,
-                                  deadline=current_deadline(), name="tensors")
+                                  deadline=current_deadline(), name="tensors", witnesses=False)
 
 
 def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:

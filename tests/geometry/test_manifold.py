@@ -121,3 +121,19 @@ def test_the_objective_at_the_starts_is_the_residuals_squared_norm(rng):
     want = np.einsum("knuv,knuv->k", R, R)
     assert np.max(np.abs(_objective_at(T, a, b) - want)) < 1e-14
     assert np.ptp(want) > 0.1                    # the starts are good and poor alike
+
+
+@pytest.mark.parametrize("count", [1, 12])
+def test_without_witnesses_the_same_distances_and_no_cameras(rng, count):
+    """check/batch asks for no cameras: the rest of the projection is the same, bit for bit."""
+    T = unit(np.concatenate([trifocal_from_cameras(rng.normal(size=(count, 3, 3, 4))).tensor,
+                             rng.normal(size=(count, 3, 3, 3))]))[count - 1:]
+    for X in (T, T[0]):
+        full, bare = nearest_trifocal(X), nearest_trifocal(X, witnesses=False)
+        assert full.cameras is not None and full.cameras.shape == X.shape[:-3] + (3, 3, 4)
+        assert bare.cameras is None
+        np.testing.assert_array_equal(bare.distance, full.distance)
+        np.testing.assert_array_equal(bare.nearest, full.nearest)
+    r = check_tensors(T, witnesses=False)
+    assert r.projection is not None and r.projection.cameras is None
+    np.testing.assert_array_equal(r.projection.distance, check_tensors(T).projection.distance)
