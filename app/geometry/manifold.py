@@ -11,8 +11,10 @@ and
 a nonlinear least-squares problem in the four degrees of freedom of the epipoles, the other 14
 of the 18-dimensional manifold (X, Y up to gauge, and scale) being eliminated exactly (variable
 projection). It is solved by a damped Newton method on the two spheres, batched over tensors
-and over several starting points (the decomposition's epipoles, and pairs built from the
-singular vectors of the tensor's unfoldings) so that it does not stop in a poor local minimum.
+and over several starting points so that it does not stop in a poor local minimum: the
+decomposition's epipoles, and for tensors far from the manifold two pairs from a search over
+a grid of directions b, for each of which the least objective over a is known in closed form
+(``_grid_starts``).
 
 The derivatives come in closed form from 3x3 quantities. For unit a, b,
 ``f = |T|^2 - a^T A a - b^T B b + sum_n c_n^2`` with ``A = sum_n T_n T_n^T``,
@@ -76,7 +78,8 @@ HAND_OFF = 6
 # Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
 LU_ITEMS = 128
 # Tensors farther than this from the manifold at their starting epipoles (|residual| there)
-# are restarted from more starts in the same batch as their first run (nearest_trifocal).
+# run from the grid's starts instead, in the same batch as the others' first runs
+# (nearest_trifocal).
 EARLY_RESTART = 0.1
 # The batched loop evaluates f from its closed form when f is over this for every item.
 CLOSED_FORM_ABOVE = 1e-3
