@@ -158,7 +158,7 @@ def _grid_starts(T: Array) -> tuple[Array, Array]:
     direction, and the least one at least acos(GRID_APART) from it, each with its best a.
     """
     K = T.shape[0]
-    G = GRID_POINTS
+    G = _GRID.shape[0]
     pick = np.empty((2, K), dtype=np.int64)
     C = np.empty((2, K, 3, 3))
     for lo in range(0, K, GRID_ITEMS):
@@ -167,10 +167,9 @@ def _grid_starts(T: Array) -> tuple[Array, Array]:
         X = np.ascontiguousarray(T[lo:hi].transpose(3, 1, 2, 0)).reshape(3, 9 * n)
         w = (_GRID @ X).reshape(G, 3, 3, n)          # w[g, n, u, k] = (T_n b_g)[u]
         A = np.einsum("vnuk,vnwk->uwk", X.reshape(3, 3, 3, n), X.reshape(3, 3, 3, n))
-        c = {}
-        for u, v in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
-            c[u, v] = A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
-        entries = [c[0, 0], c[1, 1], c[2, 2], c[0, 1], c[0, 2], c[1, 2]]
+        # the entries c00, c11, c22, c01, c02, c12 of C at each grid direction, (G, n) each
+        entries = [A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
+                   for u, v in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
         g = entries[0] + entries[1] + entries[2] - _lambda_max(*entries)     # (G, n)
         first = np.argmin(g, axis=0)
         second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)

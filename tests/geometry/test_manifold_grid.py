@@ -29,8 +29,8 @@ def test_hemisphere_is_unit_and_covers_every_direction_up_to_sign(rng):
     assert H.shape == (manifold.GRID_POINTS, 3)
     np.testing.assert_allclose(np.linalg.norm(H, axis=1), 1.0, atol=1e-15)
     assert np.all(H[:, 2] > 0)
-    # every direction within 18 degrees of a grid point or its opposite (60 caps of area
-    # 2 pi / 60 each would give 15 degrees)
+    # every direction within 18 degrees of a grid point or its opposite (measured: 15.1 on
+    # 400,000 directions; 60 equal caps tiling the half sphere would have a radius of 10.5)
     d = unit(rng.normal(size=(20000, 3, 1, 1)))[:, :, 0, 0]
     assert np.min(np.max(np.abs(d @ H.T), axis=1)) > np.cos(np.radians(18))
 
