@@ -536,14 +536,19 @@ def distance_bound(rows: list[dict[str, Any]]) -> str | None:
         dj = 1e6 / r["json_tensors_per_s"] - j
         most = (j - 5 * q) / 4
         free = (j + d) / d                  # the ratio were the npy path to cost nothing
-        return (f"Bound (N = {n:,}, from the rows above): without the distance a tensor costs "
+        head = (f"Bound (N = {n:,}, from the rows above): without the distance a tensor costs "
                 f"{f(j)} µs in JSON and {f(q)} µs in npy. The distance adds a time D of its own "
                 f"to both formats ({f(d)} µs per tensor in npy here, {f(dj)} in JSON), so "
-                f"(JSON + D) / (npy + D) ≥ 5 needs D ≤ (JSON − 5 npy) / 4 = {f(most)} µs, "
-                f"{f(d / most) if most > 0 else '–'}× less than it takes: no wire format "
-                "gives 5× while the optimiser's time dominates both. Even an npy path that "
-                f"cost nothing but the distance would give (JSON + D) / D = {f(free)}×"
-                f"{'' if free >= 5 else ', under 5×'}.")
+                f"(JSON + D) / (npy + D) ≥ 5 needs D ≤ (JSON − 5 npy) / 4 = {f(most)} µs")
+        if d <= most:
+            return f"{head}, and it takes {f(d)}."
+        head += f", {f(d / most) if most > 0 else '–'}× less than it takes"
+        if free < 5:
+            return (f"{head}: no wire format gives 5× while the optimiser's time dominates "
+                    "both. Even an npy path that cost nothing but the distance would give "
+                    f"(JSON + D) / D = {f(free)}×, under 5×.")
+        return (f"{head}. Only an npy path that cost nothing but the distance would give 5×: "
+                f"(JSON + D) / D = {f(free)}×.")
     return None
 
 

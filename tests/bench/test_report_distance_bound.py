@@ -33,11 +33,22 @@ def test_bound_is_the_largest_distance_time_that_gives_five():
 
 
 def test_free_wire_format_reaches_five_when_the_distance_is_cheap():
-    # J = 30, Q = 4, D = 5 - 4 = 1: (30 + 1) / 1 = 31, no "under"
+    # J = 30, Q = 4, D = 7.5 - 4 = 3.5 > 2.5: (30 + 3.5) / 3.5 = 9.57, no "under", and no
+    # claim that no wire format would do
+    text = make_report.distance_bound([_row("algebraic", 30.0, 4.0),
+                                       _row("distance", 40.0, 7.5)])
+    assert text is not None
+    assert "Only an npy path that cost nothing but the distance would give 5×: " in text
+    assert "(JSON + D) / D = 9.57×." in text
+    assert "no wire format" not in text and "under 5×" not in text
+
+
+def test_a_distance_within_the_bound_is_said_to_be():
+    # J = 30, Q = 4, D = 5 - 4 = 1 <= 2.5: the row meets 5x, nothing is out of reach
     text = make_report.distance_bound([_row("algebraic", 30.0, 4.0),
                                        _row("distance", 40.0, 5.0)])
     assert text is not None
-    assert "(JSON + D) / D = 31.0×." in text
+    assert text.endswith("= 2.50 µs, and it takes 1.00.")
 
 
 def test_no_bound_without_both_modes_at_one_n():
