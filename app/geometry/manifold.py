@@ -985,10 +985,10 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         x0 = start if start is not None else e21.reshape(3).tolist() + e31.reshape(3).tolist()
         x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(
             flat[0], x0, max_iter, deadline, far_above=EARLY_RESTART ** 2)
-        R1a = np.array(R1).reshape(3, 3, 3)
         if f1 > EARLY_RESTART ** 2:         # far at its start: from the grid's starts alone
             a, b, f, conv, its, R = _from_grid(flat, max_iter, deadline)
         elif f1 <= restart_above ** 2:
+            R1a = np.array(R1).reshape(3, 3, 3)
             shape = batch + (3,)
             return Projection(distance=np.array(math.sqrt(min(f1, 1.0))).reshape(batch),
                               nearest=(flat[0] - R1a).reshape(T.shape),
@@ -1000,7 +1000,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                               iterations=np.array(i1, dtype=np.int64).reshape(batch))
         else:
             # far: the restarts below compare their f with this one, both summed by einsum
-            a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), R1a[None]
+            a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), np.array(R1).reshape(1, 3, 3, 3)
             f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
             _restart(flat, (a, b, f, conv, its, R), np.array([0]), max_iter, deadline)
     else:
