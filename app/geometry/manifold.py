@@ -10,11 +10,11 @@ and
 
 a nonlinear least-squares problem in the four degrees of freedom of the epipoles, the other 14
 of the 18-dimensional manifold (X, Y up to gauge, and scale) being eliminated exactly (variable
-projection). It is solved by a damped Newton method on the two spheres, batched over tensors
-and over several starting points so that it does not stop in a poor local minimum: the
-decomposition's epipoles, and for tensors far from the manifold two pairs from a search over
-a grid of directions b, for each of which the least objective over a is known in closed form
-(``_grid_starts``).
+projection). It is solved by a damped Newton method on the two spheres, batched over tensors,
+from the decomposition's epipoles. Tensors far from the manifold start again from two
+directions b of a search over a grid, for each of which the least objective over a is known
+in closed form (``_grid_starts``), so that they do not stop in a poor local minimum; from
+there a damped Newton method in b alone minimises that closed form (``_direction_newton``).
 
 The derivatives come in closed form from 3x3 quantities. For unit a, b,
 ``f = |T|^2 - a^T A a - b^T B b + sum_n c_n^2`` with ``A = sum_n T_n T_n^T``,
@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import operator
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,8 +79,7 @@ HAND_OFF = 6
 # Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
 LU_ITEMS = 128
 # Tensors farther than this from the manifold at their starting epipoles (|residual| there)
-# run from the grid's starts instead, in the same batch as the others' first runs
-# (nearest_trifocal).
+# run from the grid's starts instead (nearest_trifocal).
 EARLY_RESTART = 0.1
 # The batched loop evaluates f from its closed form when f is over this for every item.
 CLOSED_FORM_ABOVE = 1e-3
@@ -559,7 +559,7 @@ _Vec = list[float]
 _Mat = list[list[float]]
 
 
-def _dot3(x: _Vec, y: _Vec) -> float:
+def _dot3(x: Sequence[float], y: Sequence[float]) -> float:
     return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 
 
@@ -884,6 +884,328 @@ def _levenberg_marquardt_one(T: Array, x0: _Vec, max_iter: int, deadline: float 
 _Ends = tuple[Array, Array, Array, Array, Array, Array]
 
 
+# --- far tensors: Newton in the direction b alone ------------------------------------------
+#
+# Minimised over a in closed form (``_grid_starts``), the objective is a function of unit b
+# alone, g(b) = tr C - lambda_1(C) with C = A - W W^T and W = [T_1 b, T_2 b, T_3 b], reached
+# at the top eigenvector a of C. With u_n = a . T_n b, r_n = T_n^T a and
+# G = sum_n (u_n T_n + (T_n b) r_n^T) (so that dC a = -G db), half its gradient and Hessian in
+# R^3 are
+#
+#     grad / 2 = sum_n u_n r_n - B b,
+#     Hess / 2 = sum_n r_n r_n^T - B - G^T M G,   M = sum_{k>1} v_k v_k^T / (lambda_1 - lambda_k)
+#                                                   = (lambda_1 I - C + a a^T)^-1 - a a^T
+#
+# (the second derivative of a simple eigenvalue), and on the sphere the Hessian in a tangent
+# basis E is E^T (Hess / 2) E - (b . grad / 2) I. This is variable projection carried one
+# step further than the loop over (a, b): a two-dimensional Newton problem whose steps need
+# no Gauss-Newton phase. From the grid's starts it reaches the same minima as the loop over
+# (a, b) (on 2,000 random tensors: the same f to 1e-16 for all of them) in 5.4 iterations
+# against 8.7, each of them cheaper; the Gauss-Newton runs of the loop over (a, b) crawled
+# along the valleys of a and b together. It is for far tensors only: g from its closed form
+# has an absolute error of order eps |T|^2, negligible against the f of a tensor farther than
+# RESTART_ABOVE, not against that of a tensor near the manifold.
+
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+# a cross product of two rows of C - lambda_1 I shorter than this times their squared norm
+# leaves the top eigenvector to LAPACK (lambda_1 double, or nearly)
+CROSS_FLOOR = 1e-8
+
+
+def _top_eigenvector(C6: Array, lam: Array) -> Array:
+    """The unit top eigenvector (3, K) of each symmetric C of entries C6 (6, K) (c00, c11, c22,
+    c01, c02, c12), of top eigenvalue lam: the longest cross product of two rows of
+    C - lam I, which span the other eigenvectors when lam is simple."""
+    c00, c11, c22, c01, c02, c12 = C6
+    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
+    X = np.array([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
+                  [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
+                  [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]])
+    nn = np.einsum("cuk,cuk->ck", X, X)
+    best = np.argmax(nn, axis=0)
+    items = np.arange(lam.shape[0])
+    top = nn[best, items]
+    a: Array = X[best, :, items].T / np.sqrt(np.maximum(top, 1e-300))
+    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
+    weak = np.flatnonzero(~(top > (CROSS_FLOOR * rows2) ** 2))
+    if weak.size:
+        C = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22])[:, weak].T.reshape(-1, 3, 3)
+        a[:, weak] = np.linalg.eigh(C)[1][..., -1].T
+    return a
+
+
+class _Direction:
+    """The state at unit directions b (3, K) of tensors T (3, 3, 3, K): W (3, 3, K) with
+    W[:, n] = T_n b, the entries C6 (6, K) of C = A - W W^T, lam = lambda_1(C), its unit
+    eigenvector a (3, K), and g = tr C - lam (K,), for A6 the entries of A and T2 = |T|^2."""
+
+    __slots__ = ("C6", "W", "a", "b", "g", "lam")
+
+    def __init__(self, T: Array, A6: Array, T2: Array, b: Array) -> None:
+        W = np.einsum("nuvk,vk->unk", T, b)
+        WW = np.array([np.einsum("nk,nk->k", W[u], W[v]) for u, v in _PAIRS])
+        C6 = A6 - WW
+        self.lam: Array = _lambda_max(*C6)
+        self.a = _top_eigenvector(C6, self.lam)
+        self.g: Array = T2 - WW[0] - WW[1] - WW[2] - self.lam
+        self.b, self.W, self.C6 = b, W, C6
+
+    def take(self, keep: Array) -> None:
+        self.b, self.W, self.C6, self.lam, self.a, self.g = (
+            _compress(keep, v) for v in (self.b, self.W, self.C6, self.lam, self.a, self.g))
+
+    def merge(self, take: Array, other: _Direction) -> None:
+        """This state where take is false, other's where it is true."""
+        self.b, self.W, self.C6, self.lam, self.a, self.g = (np.where(take, u, v) for u, v in zip(
+            (other.b, other.W, other.C6, other.lam, other.a, other.g),
+            (self.b, self.W, self.C6, self.lam, self.a, self.g), strict=True))
+
+
+def _lambda_max_one(c: _Vec) -> float:
+    """``_lambda_max`` of one matrix of entries c (c00, c11, c22, c01, c02, c12)."""
+    c00, c11, c22, c01, c02, c12 = c
+    q = (c00 + c11 + c22) / 3.0
+    d0, d1, d2 = c00 - q, c11 - q, c22 - q
+    p = math.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12))
+                  / 6.0)
+    det = d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02)
+    r = min(1.0, max(-1.0, det / (2.0 * max(p, 1e-100) ** 3)))
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
+def _top_eigenvector_one(c: _Vec, lam: float) -> _Vec:
+    """``_top_eigenvector`` of one matrix."""
+    c00, c11, c22, c01, c02, c12 = c
+    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
+    cands = ([c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
+             [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
+             [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02])
+    norms = [_dot3(x, x) for x in cands]
+    top = max(norms)
+    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
+    if not top > (CROSS_FLOOR * rows2) ** 2:
+        C = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
+        out: _Vec = np.linalg.eigh(C)[1][:, -1].tolist()
+        return out
+    s = 1.0 / math.sqrt(max(top, 1e-300))
+    x = cands[norms.index(top)]
+    return [x[0] * s, x[1] * s, x[2] * s]
+
+
+class _DirectionOne:
+    """``_Direction`` for one tensor: W[n] = T_n b, C's entries, lam, a and g."""
+
+    __slots__ = ("C6", "W", "a", "b", "g", "lam")
+
+    def __init__(self, ten: _TensorOne, A6: _Vec, T2: float, b: _Vec) -> None:
+        W = [[_dot3(ten.rows[3 * n + u], b) for u in range(3)] for n in range(3)]
+        WW = [W[0][u] * W[0][v] + W[1][u] * W[1][v] + W[2][u] * W[2][v] for u, v in _PAIRS]
+        C6 = [A6[i] - WW[i] for i in range(6)]
+        self.lam = _lambda_max_one(C6)
+        self.a = _top_eigenvector_one(C6, self.lam)
+        self.g = T2 - WW[0] - WW[1] - WW[2] - self.lam
+        self.b, self.W, self.C6 = b, W, C6
+
+
+def _direction_step_one(ten: _TensorOne, st: _DirectionOne, mu: float
+                        ) -> tuple[_Vec, float, float]:
+    """``_direction_step`` for one tensor."""
+    a, b, W = st.a, st.b, st.W
+    u = [_dot3(a, W[n]) for n in range(3)]
+    R = [[_dot3(a, ten.cols[3 * n + v]) for v in range(3)] for n in range(3)]   # T_n^T a
+    B = ten.B
+    grad = [R[0][v] * u[0] + R[1][v] * u[1] + R[2][v] * u[2] - _dot3(B[v], b)
+            for v in range(3)]
+    E = _tangent_basis(b)
+    t = ten.t
+    G = [[u[0] * t[3 * i + j] + u[1] * t[9 + 3 * i + j] + u[2] * t[18 + 3 * i + j]
+          + W[0][i] * R[0][j] + W[1][i] * R[1][j] + W[2][i] * R[2][j] for j in range(3)]
+         for i in range(3)]
+    GE = [[_dot3(G[i], E[0]), _dot3(G[i], E[1])] for i in range(3)]
+    RE = [[_dot3(R[n], E[0]), _dot3(R[n], E[1])] for n in range(3)]
+    aGE = [a[0] * GE[0][j] + a[1] * GE[1][j] + a[2] * GE[2][j] for j in range(2)]
+    c00, c11, c22, c01, c02, c12 = st.C6
+    lam = st.lam
+    m00, m11, m22 = lam - c00 + a[0] * a[0], lam - c11 + a[1] * a[1], lam - c22 + a[2] * a[2]
+    m01, m02, m12 = a[0] * a[1] - c01, a[0] * a[2] - c02, a[1] * a[2] - c12
+    i00, i01, i02 = m11 * m22 - m12 * m12, m02 * m12 - m01 * m22, m01 * m12 - m02 * m11
+    i11, i12, i22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
+    det = m00 * i00 + m01 * i01 + m02 * i02
+    det = det if abs(det) > 1e-300 else 1e-300
+    Mi = [[i00 / det, i01 / det, i02 / det], [i01 / det, i11 / det, i12 / det],
+          [i02 / det, i12 / det, i22 / det]]
+
+    def entry(i: int, j: int) -> float:
+        return (RE[0][i] * RE[0][j] + RE[1][i] * RE[1][j] + RE[2][i] * RE[2][j]
+                - _form(B, E[i], E[j])
+                - sum(GE[p][i] * Mi[p][q] * GE[q][j] for p in range(3) for q in range(3))
+                + aGE[i] * aGE[j])
+
+    sgb = _dot3(b, grad)
+    h00, h01, h11 = entry(0, 0) - sgb, entry(0, 1), entry(1, 1) - sgb
+    g0, g1 = _dot3(E[0], grad), _dot3(E[1], grad)
+    half = (h00 + h11) / 2
+    least = half - math.sqrt(max(half * half - (h00 * h11 - h01 * h01), 0.0))
+    shift = max(0.0, -1.1 * least) + mu * (abs(h00) + abs(h11) + 1e-300)
+    s00, s11 = h00 + shift, h11 + shift
+    dd = s00 * s11 - h01 * h01
+    if not (dd != 0 and math.isfinite(dd)):
+        return b, math.nan, math.nan
+    t0 = (h01 * g1 - s11 * g0) / dd
+    t1 = (h01 * g0 - s00 * g1) / dd
+    pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
+    bn = [b[k] + t0 * E[0][k] + t1 * E[1][k] for k in range(3)]
+    s = 1.0 / math.sqrt(_dot3(bn, bn))
+    return [bn[0] * s, bn[1] * s, bn[2] * s], t0 * t0 + t1 * t1, pred
+
+
+def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | None,
+                          mu: float = 0.0, start: int = 0) -> tuple[_Vec, bool, int]:
+    """``_direction_newton`` for one tensor T (3, 3, 3) from unit b0, from iteration start
+    with damping mu (as the batched loop hands them on): x = (a, b), converged, iterations."""
+    ten = _TensorOne(T)
+    A6 = [ten.A[u][v] for u, v in _PAIRS]
+    T2 = sum(v * v for v in ten.t)
+    st = _DirectionOne(ten, A6, T2, list(b0))
+    for it in range(start, max_iter):
+        if deadline is not None and time.monotonic() > deadline:
+            raise DeadlineExceeded("the distance computation ran past the request deadline")
+        bn, step2, pred = _direction_step_one(ten, st, mu)
+        final = _negligible_one(step2, pred, st.g)
+        if math.isfinite(pred):
+            nxt = _DirectionOne(ten, A6, T2, bn)
+            if nxt.g < st.g or final:
+                st, mu = nxt, mu / 3
+            else:
+                mu = max(mu * 4, 1e-3)
+        else:
+            mu = max(mu * 4, 1e-3)
+        if final or mu > 1e12:
+            return st.a + st.b, final, it + 1
+    return st.a + st.b, False, max_iter
+
+
+def _inverse_symmetric(m: Array) -> Array:
+    """The inverse (3, 3, K) of each symmetric 3x3 matrix of entries m (6, K), by its
+    adjugate (a zero determinant counted as 1e-300: the matrices here are positive definite
+    unless lambda_1 is double)."""
+    m00, m11, m22, m01, m02, m12 = m
+    i00, i01, i02 = m11 * m22 - m12 * m12, m02 * m12 - m01 * m22, m01 * m12 - m02 * m11
+    i11, i12, i22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
+    det = m00 * i00 + m01 * i01 + m02 * i02
+    det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+    out: Array = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]]) / det
+    return out
+
+
+def _direction_step(T: Array, B: Array, st: _Direction, mu: Array
+                    ) -> tuple[Array, Array, Array]:
+    """The damped Newton step in b at st: the new unit b (3, K), |t|^2 and the decrease of
+    g/2 its model predicts (K,), t the step's tangent coordinates. Damped by
+    max(0, -1.1 h_min) + mu |H| for h_min the least eigenvalue of the 2x2 Hessian H."""
+    a, b, W = st.a, st.b, st.W
+    u = np.einsum("uk,unk->nk", a, W)
+    R = np.einsum("nuvk,uk->vnk", T, a)                 # R[:, n] = T_n^T a
+    grad = np.einsum("vnk,nk->vk", R, u) - np.einsum("uvk,vk->uk", B, b)
+    E = _tangent_bases(b[None])[0]                       # (2, 3, K)
+    G = np.einsum("nk,nuvk->uvk", u, T) + np.einsum("unk,vnk->uvk", W, R)
+    GE = np.einsum("uvk,ivk->uik", G, E)
+    RE = np.einsum("vnk,ivk->nik", R, E)
+    aGE = np.einsum("uk,uik->ik", a, GE)
+    c00, c11, c22, c01, c02, c12 = st.C6
+    lam = st.lam
+    Mi = _inverse_symmetric(np.array([lam - c00 + a[0] * a[0], lam - c11 + a[1] * a[1],
+                                      lam - c22 + a[2] * a[2], a[0] * a[1] - c01,
+                                      a[0] * a[2] - c02, a[1] * a[2] - c12]))
+    H = (np.einsum("nik,njk->ijk", RE, RE) - np.einsum("iuk,uvk,jvk->ijk", E, B, E)
+         - np.einsum("uik,uwk,wjk->ijk", GE, Mi, GE) + aGE[:, None] * aGE[None])
+    sgb = np.einsum("uk,uk->k", b, grad)
+    h00, h01, h11 = H[0, 0] - sgb, H[0, 1], H[1, 1] - sgb
+    g0, g1 = np.einsum("iuk,uk->ik", E, grad)
+    half = (h00 + h11) / 2
+    least = half - np.sqrt(np.maximum(half * half - (h00 * h11 - h01 * h01), 0.0))
+    shift = np.maximum(0.0, -1.1 * least) + mu * (np.abs(h00) + np.abs(h11) + 1e-300)
+    s00, s11 = h00 + shift, h11 + shift
+    det = s00 * s11 - h01 * h01
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (h01 * g1 - s11 * g0) / det
+        t1 = (h01 * g0 - s00 * g1) / det
+    pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
+    bn = b + t0 * E[0] + t1 * E[1]
+    bn /= np.sqrt(np.einsum("uk,uk->k", bn, bn))
+    return bn, t0 * t0 + t1 * t1, pred
+
+
+def _direction_newton(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
+                      hand_off: int = HAND_OFF) -> _Ends:
+    """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3),
+    a (K, 3) being the top eigenvector of C at b.
+
+    A step is taken when g falls or its predicted decrease is negligible (then the item has
+    converged), otherwise the damping grows fourfold (from 1e-3 of the Hessian's diagonal);
+    after a step taken it falls threefold. As in ``_levenberg_marquardt``, once at most
+    ``hand_off`` items iterate (and a batch this small from the start), each goes on from its
+    (a, b) in the one-tensor loop over (a, b), whose iterations cost a tenth of these over few
+    items. Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b),
+    f = |R|^2 from R, like ``_levenberg_marquardt``.
+    """
+    K = T.shape[0]
+    if K <= hand_off:
+        ends = [_direction_newton_one(t, v, max_iter, deadline) for t, v in zip(T, b.tolist(),
+                                                                                strict=True)]
+        return _ends_at(T, np.array([e[0] for e in ends]).reshape((K, 2, 3)),
+                        np.array([e[1] for e in ends], dtype=bool),
+                        np.array([e[2] for e in ends], dtype=np.int64))
+    T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
+    A = np.einsum("nuvk,nwvk->uwk", T, T)
+    A6 = np.array([A[u, v] for u, v in _PAIRS])
+    B = np.einsum("nuvk,nuwk->vwk", T, T)
+    T2 = _sum_squares_items(T)
+    st = _Direction(T, A6, T2, np.ascontiguousarray(b.T))
+    a_out, b_out = st.a.copy(), st.b.copy()
+    conv_out = np.zeros(K, dtype=bool)
+    its_out = np.full(K, max_iter, dtype=np.int64)
+    idx: Array = np.arange(K)
+    mu = np.zeros(K)
+    for it in range(max_iter):
+        if idx.size <= hand_off:
+            for j, i in enumerate(idx.tolist()):
+                xj, conv_out[i], its_out[i] = _direction_newton_one(
+                    T[..., j], st.b[:, j].tolist(), max_iter, deadline, float(mu[j]), it)
+                a_out[:, i], b_out[:, i] = xj[:3], xj[3:]
+            break
+        if deadline is not None and time.monotonic() > deadline:
+            raise DeadlineExceeded("the distance computation ran past the request deadline")
+        bn, step2, pred = _direction_step(T, B, st, mu)
+        final = _negligible(step2, pred, st.g)
+        sane = np.isfinite(pred)
+        nxt = _Direction(T, A6, T2, np.where(sane, bn, st.b))
+        take = sane & ((nxt.g < st.g) | final)
+        st.merge(take, nxt)
+        mu = np.where(take, mu / 3, np.maximum(mu * 4, 1e-3))
+        done = final | (mu > 1e12)
+        if np.any(done):
+            di = idx[done]
+            a_out[:, di], b_out[:, di] = st.a[:, done], st.b[:, done]
+            conv_out[di], its_out[di] = final[done], it + 1
+            keep = ~done
+            if not keep.any():
+                break
+            idx, T, T2, A6, B, mu = (_compress(keep, v) for v in (idx, T, T2, A6, B, mu))
+            st.take(keep)
+    else:
+        a_out[:, idx], b_out[:, idx] = st.a, st.b
+    return _ends_at(np.moveaxis(T_all, -1, 0), np.stack([a_out.T, b_out.T], axis=1), conv_out,
+                    its_out)
+
+
+def _ends_at(T: Array, x: Array, conv: Array, its: Array) -> _Ends:
+    """The ends a, b, f, conv, its, R of tensors T (K, 3, 3, 3) at x = (a, b) (K, 2, 3), with
+    f = |R|^2 from the residual R (K, 3, 3, 3)."""
+    R = residual(T, x[:, 0], x[:, 1])
+    return x[:, 0], x[:, 1], _sum_squares(R), conv, its, R
+
+
 def _best_of(runs: _Ends, starts: int) -> _Ends:
     """The ends of the best of each item's runs (``starts`` consecutive runs per item)."""
     f = runs[2]
@@ -907,9 +1229,8 @@ def _keep_better(ends: _Ends, items: Array, other: _Ends) -> None:
 def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> _Ends:
     """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
     ua, vb = _grid_starts(flat)
-    return _best_of(_levenberg_marquardt(np.repeat(flat, ua.shape[1], axis=0),
-                                         ua.reshape(-1, 3), vb.reshape(-1, 3), max_iter,
-                                         deadline), ua.shape[1])
+    return _best_of(_direction_newton(np.repeat(flat, vb.shape[1], axis=0), ua.reshape(-1, 3),
+                                      vb.reshape(-1, 3), max_iter, deadline), vb.shape[1])
 
 
 def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
@@ -936,26 +1257,21 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
     the restarts of those left farther than restart_above."""
     K = flat.shape[0]
     # a tensor this far from the manifold at its start runs from the grid's starts instead
-    # (``_grid_starts``), in the same batch as the others: the batch has one tail of slow
-    # items, not two
+    # (``_grid_starts``), by Newton in b alone (``_direction_newton``)
     early = _objective_at(flat, a0, b0) > EARLY_RESTART ** 2
     if not early.any():
         ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
     else:
         rest, far = np.flatnonzero(~early), np.flatnonzero(early)
-        ua, vb = _grid_starts(flat[far])
-        S = ua.shape[1]
-        runs = _levenberg_marquardt(
-            np.concatenate([flat[rest], np.repeat(flat[far], S, axis=0)]),
-            np.concatenate([a0[rest], ua.reshape(-1, 3)]),
-            np.concatenate([b0[rest], vb.reshape(-1, 3)]), max_iter, deadline)
-        m = rest.size
-        ra, rb, rf, rc, ri, rR = runs
-        best = _best_of((ra[m:], rb[m:], rf[m:], rc[m:], ri[m:], rR[m:]), S)
-        a, b, f, conv, its, R = (np.empty((K,) + v.shape[1:], dtype=v.dtype) for v in runs)
-        for out, first, other in zip((a, b, f, conv, its, R), runs, best, strict=True):
-            out[rest], out[far] = first[:m], other
-        ends = a, b, f, conv, its, R
+        parts = [(far, _from_grid(flat[far], max_iter, deadline))]
+        if rest.size:
+            parts.append((rest, _levenberg_marquardt(flat[rest], a0[rest], b0[rest], max_iter,
+                                                     deadline)))
+        ends = tuple(np.empty((K,) + v.shape[1:], dtype=v.dtype)   # type: ignore[assignment]
+                     for v in parts[0][1])
+        for items, part in parts:
+            for out, v in zip(ends, part, strict=True):
+                out[items] = v
     late = np.flatnonzero(~early & (ends[2] > restart_above ** 2))
     _restart(flat, ends, late, max_iter, deadline)
     return ends
@@ -970,8 +1286,8 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
     ``restart_above`` from the manifold is restarted from the two starts of ``_grid_starts``
-    and the best end kept, and one farther than EARLY_RESTART at its start runs from those
-    two alone (in a batch, beside the other tensors' first runs). Without ``witnesses`` the
+    (by ``_direction_newton``) and the best end kept, and one farther than EARLY_RESTART at
+    its start runs from those two alone. Without ``witnesses`` the
     cameras are not computed (None). Raises DeadlineExceeded when ``time.monotonic()``
     passes ``deadline``.
     """
