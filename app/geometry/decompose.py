@@ -156,6 +156,16 @@ class NullLines:
         self._fallback, self._blocks = fallback, blocks
         self.rank_one = _slice_flags(rank_one, batch)
 
+    def off_rank_two(self) -> tuple[Array, Array]:
+        """The items (flat indices) whose null lines came from the SVD, and for each the sum
+        over its slices of sigma_3(T_n)^2: the squared distance from T to the tensors whose
+        slices all have rank at most 2, so a lower bound on that to the trifocal ones."""
+        fallback = self.fallback()
+        if self._svd is None or not fallback.size:
+            return fallback, np.zeros(0)
+        out: Array = np.einsum("fn,fn->f", self._svd[1][..., 2], self._svd[1][..., 2])
+        return fallback, out
+
     def svd_lines(self, flat: Array, items: Array) -> NullLines:
         """The null lines of the tensors ``flat[items]`` (sorted flat indices) as
         ``_null_lines_svd`` gives them, reusing the SVD ``run`` made of its fallback items
@@ -296,8 +306,9 @@ def _redo(nl: NullLines, m: int, unsure: Array, fallback: Array) -> Array:
     return np.flatnonzero(unsure | np.any(nl.rank_one.reshape((m, 3)), axis=-1))
 
 
-def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
-    """(e21, e31) from the null lines (the trailing-axis code below over small batches)."""
+def _epipoles(T: Array, nl: NullLines, skip: Array | None = None) -> tuple[Array, Array]:
+    """(e21, e31) from the null lines (the trailing-axis code below over small batches); the
+    items skip (flat indices, over large batches only) get (0, 0, 1) for both."""
     if not isinstance(T, np.ndarray) or T.size < 27 * _k.SMALL:
         return _epipoles_small(T, nl)
     batch = T.shape[:-3]
@@ -312,6 +323,9 @@ def _epipoles(T: Array, nl: NullLines) -> tuple[Array, Array]:
         unsure[start:stop] = ~np.all(ok, axis=0)
 
     redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
+    if skip is not None and skip.size:
+        e21[skip] = e31[skip] = (0.0, 0.0, 1.0)
+        redo = np.setdiff1d(redo, skip, assume_unique=True)
     if redo.size:
         flat = np.asarray(T, dtype=np.float64).reshape((m, 3, 3, 3))
         e21[redo], e31[redo] = _epipoles_small(flat[redo], nl.svd_lines(flat, redo))
@@ -367,9 +381,11 @@ def common_points_one(nl: NullLines) -> list[float] | None:
     return None if a is None or b is None else a + b
 
 
-def epipoles_from_null_lines(T: Array, nl: NullLines) -> tuple[Array, Array]:
-    """(e21, e31) from null lines already computed for T."""
-    return _epipoles(T, nl)
+def epipoles_from_null_lines(T: Array, nl: NullLines, skip: Array | None = None
+                             ) -> tuple[Array, Array]:
+    """(e21, e31) from null lines already computed for T; over a large batch, the items skip
+    (flat indices) are not computed, and get (0, 0, 1)."""
+    return _epipoles(T, nl, skip)
 
 
 def epipoles_from_tensor(T: Array) -> tuple[Array, Array]:

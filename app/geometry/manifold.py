@@ -131,6 +131,8 @@ _GRID = _hemisphere(GRID_POINTS)
 _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 degrees
 # the grid's arrays for this many tensors at a time stay in cache (G x 9 floats per tensor)
 GRID_ITEMS = 1024
+# the entries c00, c11, c22, c01, c02, c12 of a symmetric 3x3 matrix
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
 def _lambda_max(c00: Array, c11: Array, c22: Array, c01: Array, c02: Array,
@@ -157,10 +159,24 @@ def _grid_starts(T: Array) -> tuple[Array, Array]:
     directions up to sign. It is evaluated on the grid ``_GRID``; the starts are its least
     direction, and the least one at least acos(GRID_APART) from it, each with its best a.
     """
+    b, C = _grid_search(T, True)
+    a = np.linalg.eigh(C)[1][..., -1]                   # (2, K, 3)
+    return np.ascontiguousarray(a.swapaxes(0, 1)), b
+
+
+def _grid_directions(T: Array) -> Array:
+    """The directions b (K, 2, 3) of ``_grid_starts`` alone (``_direction_newton`` finds its
+    own a)."""
+    return _grid_search(T, False)[0]
+
+
+def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
+    """The directions b (K, 2, 3) of ``_grid_starts`` and, if with_c, C at each (2, K, 3, 3)
+    (otherwise an empty array)."""
     K = T.shape[0]
     G = _GRID.shape[0]
     pick = np.empty((2, K), dtype=np.int64)
-    C = np.empty((2, K, 3, 3))
+    C = np.empty((2, K, 3, 3) if with_c else (0,))
     for lo in range(0, K, GRID_ITEMS):
         hi = min(K, lo + GRID_ITEMS)
         n = hi - lo
@@ -169,19 +185,18 @@ def _grid_starts(T: Array) -> tuple[Array, Array]:
         A = np.einsum("vnuk,vnwk->uwk", X.reshape(3, 3, 3, n), X.reshape(3, 3, 3, n))
         # the entries c00, c11, c22, c01, c02, c12 of C at each grid direction, (G, n) each
         entries = [A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
-                   for u, v in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
+                   for u, v in _PAIRS]
         g = entries[0] + entries[1] + entries[2] - _lambda_max(*entries)     # (G, n)
         first = np.argmin(g, axis=0)
         second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)
-        items = np.arange(n)
-        for s, at in enumerate((first, second)):
-            pick[s, lo:hi] = at
-            e = [v[at, items] for v in entries]
-            C[s, lo:hi] = np.stack([e[0], e[3], e[4], e[3], e[1], e[5], e[4], e[5], e[2]],
-                                   axis=-1).reshape(n, 3, 3)
-    a = np.linalg.eigh(C)[1][..., -1]                   # (2, K, 3)
-    b = _GRID[pick]
-    return np.ascontiguousarray(a.swapaxes(0, 1)), np.ascontiguousarray(b.swapaxes(0, 1))
+        pick[0, lo:hi], pick[1, lo:hi] = first, second
+        if with_c:
+            items = np.arange(n)
+            for s, at in enumerate((first, second)):
+                e = [v[at, items] for v in entries]
+                C[s, lo:hi] = np.stack([e[0], e[3], e[4], e[3], e[1], e[5], e[4], e[5], e[2]],
+                                       axis=-1).reshape(n, 3, 3)
+    return np.ascontiguousarray(_GRID[pick].swapaxes(0, 1)), C
 
 
 def _sum_squares(R: Array) -> Array:
@@ -906,10 +921,10 @@ _Ends = tuple[Array, Array, Array, Array, Array, Array]
 # has an absolute error of order eps |T|^2, negligible against the f of a tensor farther than
 # RESTART_ABOVE, not against that of a tensor near the manifold.
 
-_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 # a cross product of two rows of C - lambda_1 I shorter than this times their squared norm
 # leaves the top eigenvector to LAPACK (lambda_1 double, or nearly)
 CROSS_FLOOR = 1e-8
+MAX_TURN = 0.5
 
 
 def _top_eigenvector(C6: Array, lam: Array) -> Array:
@@ -1007,7 +1022,7 @@ class _DirectionOne:
         self.b, self.W, self.C6 = b, W, C6
 
 
-def _direction_step_one(ten: _TensorOne, st: _DirectionOne, mu: float
+def _direction_step_one(ten: _TensorOne, st: _DirectionOne, radius: float
                         ) -> tuple[_Vec, float, float]:
     """``_direction_step`` for one tensor."""
     a, b, W = st.a, st.b, st.W
@@ -1046,13 +1061,16 @@ def _direction_step_one(ten: _TensorOne, st: _DirectionOne, mu: float
     g0, g1 = _dot3(E[0], grad), _dot3(E[1], grad)
     half = (h00 + h11) / 2
     least = half - math.sqrt(max(half * half - (h00 * h11 - h01 * h01), 0.0))
-    shift = max(0.0, -1.1 * least) + mu * (abs(h00) + abs(h11) + 1e-300)
+    shift = max(0.0, -1.1 * least) + 1e-12 * (abs(h00) + abs(h11))
     s00, s11 = h00 + shift, h11 + shift
     dd = s00 * s11 - h01 * h01
     if not (dd != 0 and math.isfinite(dd)):
         return b, math.nan, math.nan
     t0 = (h01 * g1 - s11 * g0) / dd
     t1 = (h01 * g0 - s00 * g1) / dd
+    length = math.sqrt(t0 * t0 + t1 * t1)
+    if length > radius:
+        t0, t1 = t0 * (radius / length), t1 * (radius / length)
     pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
     bn = [b[k] + t0 * E[0][k] + t1 * E[1][k] for k in range(3)]
     s = 1.0 / math.sqrt(_dot3(bn, bn))
@@ -1060,9 +1078,10 @@ def _direction_step_one(ten: _TensorOne, st: _DirectionOne, mu: float
 
 
 def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | None,
-                          mu: float = 0.0, start: int = 0) -> tuple[_Vec, bool, int]:
+                          radius: float = MAX_TURN, start: int = 0) -> tuple[_Vec, bool, int]:
     """``_direction_newton`` for one tensor T (3, 3, 3) from unit b0, from iteration start
-    with damping mu (as the batched loop hands them on): x = (a, b), converged, iterations."""
+    with the step's bound radius (as the batched loop hands them on): x = (a, b), converged,
+    iterations."""
     ten = _TensorOne(T)
     A6 = [ten.A[u][v] for u, v in _PAIRS]
     T2 = sum(v * v for v in ten.t)
@@ -1070,17 +1089,17 @@ def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | N
     for it in range(start, max_iter):
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        bn, step2, pred = _direction_step_one(ten, st, mu)
+        bn, step2, pred = _direction_step_one(ten, st, radius)
         final = _negligible_one(step2, pred, st.g)
         if math.isfinite(pred):
             nxt = _DirectionOne(ten, A6, T2, bn)
             if nxt.g < st.g or final:
-                st, mu = nxt, mu / 3
+                st, radius = nxt, MAX_TURN
             else:
-                mu = max(mu * 4, 1e-3)
+                radius = math.sqrt(step2) / 4
         else:
-            mu = max(mu * 4, 1e-3)
-        if final or mu > 1e12:
+            radius /= 4
+        if final or radius < 1e-12:
             return st.a + st.b, final, it + 1
     return st.a + st.b, False, max_iter
 
@@ -1098,7 +1117,7 @@ def _inverse_symmetric(m: Array) -> Array:
     return out
 
 
-def _direction_step(T: Array, B: Array, st: _Direction, mu: Array
+def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
                     ) -> tuple[Array, Array, Array]:
     """The damped Newton step in b at st: the new unit b (3, K), |t|^2 and the decrease of
     g/2 its model predicts (K,), t the step's tangent coordinates. Damped by
@@ -1124,22 +1143,24 @@ def _direction_step(T: Array, B: Array, st: _Direction, mu: Array
     g0, g1 = np.einsum("iuk,uk->ik", E, grad)
     half = (h00 + h11) / 2
     least = half - np.sqrt(np.maximum(half * half - (h00 * h11 - h01 * h01), 0.0))
-    shift = np.maximum(0.0, -1.1 * least) + mu * (np.abs(h00) + np.abs(h11) + 1e-300)
+    shift = np.maximum(0.0, -1.1 * least) + 1e-12 * (np.abs(h00) + np.abs(h11))
     s00, s11 = h00 + shift, h11 + shift
     det = s00 * s11 - h01 * h01
     with np.errstate(divide="ignore", invalid="ignore"):
         t0 = (h01 * g1 - s11 * g0) / det
         t1 = (h01 * g0 - s00 * g1) / det
+        cut = np.minimum(1.0, radius / np.sqrt(t0 * t0 + t1 * t1))
+    t0 *= cut
+    t1 *= cut
     pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
     bn = b + t0 * E[0] + t1 * E[1]
     bn /= np.sqrt(np.einsum("uk,uk->k", bn, bn))
     return bn, t0 * t0 + t1 * t1, pred
 
 
-def _direction_newton(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
+def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
                       hand_off: int = HAND_OFF) -> _Ends:
-    """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3),
-    a (K, 3) being the top eigenvector of C at b.
+    """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3).
 
     A step is taken when g falls or its predicted decrease is negligible (then the item has
     converged), otherwise the damping grows fourfold (from 1e-3 of the Hessian's diagonal);
@@ -1166,24 +1187,24 @@ def _direction_newton(T: Array, a: Array, b: Array, max_iter: int, deadline: flo
     conv_out = np.zeros(K, dtype=bool)
     its_out = np.full(K, max_iter, dtype=np.int64)
     idx: Array = np.arange(K)
-    mu = np.zeros(K)
+    radius = np.full(K, MAX_TURN)
     for it in range(max_iter):
         if idx.size <= hand_off:
             for j, i in enumerate(idx.tolist()):
                 xj, conv_out[i], its_out[i] = _direction_newton_one(
-                    T[..., j], st.b[:, j].tolist(), max_iter, deadline, float(mu[j]), it)
+                    T[..., j], st.b[:, j].tolist(), max_iter, deadline, float(radius[j]), it)
                 a_out[:, i], b_out[:, i] = xj[:3], xj[3:]
             break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        bn, step2, pred = _direction_step(T, B, st, mu)
+        bn, step2, pred = _direction_step(T, B, st, radius)
         final = _negligible(step2, pred, st.g)
         sane = np.isfinite(pred)
         nxt = _Direction(T, A6, T2, np.where(sane, bn, st.b))
         take = sane & ((nxt.g < st.g) | final)
         st.merge(take, nxt)
-        mu = np.where(take, mu / 3, np.maximum(mu * 4, 1e-3))
-        done = final | (mu > 1e12)
+        radius = np.where(take, MAX_TURN, np.where(sane, np.sqrt(step2), radius) / 4)
+        done = final | (radius < 1e-12)
         if np.any(done):
             di = idx[done]
             a_out[:, di], b_out[:, di] = st.a[:, done], st.b[:, done]
@@ -1191,7 +1212,8 @@ def _direction_newton(T: Array, a: Array, b: Array, max_iter: int, deadline: flo
             keep = ~done
             if not keep.any():
                 break
-            idx, T, T2, A6, B, mu = (_compress(keep, v) for v in (idx, T, T2, A6, B, mu))
+            idx, T, T2, A6, B, radius = (_compress(keep, v)
+                                         for v in (idx, T, T2, A6, B, radius))
             st.take(keep)
     else:
         a_out[:, idx], b_out[:, idx] = st.a, st.b
@@ -1228,9 +1250,9 @@ def _keep_better(ends: _Ends, items: Array, other: _Ends) -> None:
 
 def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> _Ends:
     """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
-    ua, vb = _grid_starts(flat)
-    return _best_of(_direction_newton(np.repeat(flat, vb.shape[1], axis=0), ua.reshape(-1, 3),
-                                      vb.reshape(-1, 3), max_iter, deadline), vb.shape[1])
+    vb = _grid_directions(flat)
+    return _best_of(_direction_newton(np.repeat(flat, vb.shape[1], axis=0), vb.reshape(-1, 3),
+                                      max_iter, deadline), vb.shape[1])
 
 
 def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
@@ -1252,18 +1274,19 @@ def _objective_at(flat: Array, a: Array, b: Array) -> Array:
 
 
 def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
-          restart_above: float) -> _Ends:
+          restart_above: float, far: Array) -> _Ends:
     """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
-    the restarts of those left farther than restart_above."""
+    the restarts of those left farther than restart_above; far (K,) marks tensors known to be
+    farther than EARLY_RESTART from the manifold (their a0, b0 are not read)."""
     K = flat.shape[0]
     # a tensor this far from the manifold at its start runs from the grid's starts instead
     # (``_grid_starts``), by Newton in b alone (``_direction_newton``)
-    early = _objective_at(flat, a0, b0) > EARLY_RESTART ** 2
+    early = far | (_objective_at(flat, a0, b0) > EARLY_RESTART ** 2)
     if not early.any():
         ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
     else:
-        rest, far = np.flatnonzero(~early), np.flatnonzero(early)
-        parts = [(far, _from_grid(flat[far], max_iter, deadline))]
+        rest, away = np.flatnonzero(~early), np.flatnonzero(early)
+        parts = [(away, _from_grid(flat[away], max_iter, deadline))]
         if rest.size:
             parts.append((rest, _levenberg_marquardt(flat[rest], a0[rest], b0[rest], max_iter,
                                                      deadline)))
@@ -1295,8 +1318,16 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     flat = T.reshape((-1, 3, 3, 3))
     start = (common_points_one(nl) if flat.shape[0] == 1 and nl is not None
              and not some(nl.rank_one) else None)
-    if start is None:
-        e21, e31 = epipoles_from_tensor(flat) if nl is None else epipoles_from_null_lines(T, nl)
+    # tensors whose slices are farther from rank 2 than EARLY_RESTART are at least as far from
+    # the manifold: they run from the grid's starts without the epipoles
+    far = np.zeros(flat.shape[0], dtype=bool)
+    if start is None and nl is None:
+        e21, e31 = epipoles_from_tensor(flat)
+    elif start is None and nl is not None:
+        if flat.shape[0] > 1:
+            items, bound = nl.off_rank_two()
+            far[items[bound > EARLY_RESTART ** 2]] = True
+        e21, e31 = epipoles_from_null_lines(T, nl, np.flatnonzero(far))
     if flat.shape[0] == 1:
         x0 = start if start is not None else e21.reshape(3).tolist() + e31.reshape(3).tolist()
         x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(
@@ -1326,8 +1357,8 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         # restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
         parts = max(1, -(-K // DISTANCE_BLOCK))
         cuts = [K * i // parts for i in range(parts + 1)]
-        blocks = [_runs(flat[i:j], a0[i:j], b0[i:j], max_iter, deadline, restart_above)
-                  for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
+        blocks = [_runs(flat[i:j], a0[i:j], b0[i:j], max_iter, deadline, restart_above,
+                        far[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
         a, b, f, conv, its, R = (blocks[0][v] if parts == 1
                                  else np.concatenate([e[v] for e in blocks]) for v in range(6))
     dist = np.sqrt(np.minimum(f, 1.0))

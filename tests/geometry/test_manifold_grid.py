@@ -118,8 +118,9 @@ def test_near_tensors_do_not_run_from_the_grid(rng, monkeypatch):
     near = trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor
     near = unit(near + 1e-6 * rng.normal(size=near.shape))
     seen = []
-    starts = manifold._grid_starts
-    monkeypatch.setattr(manifold, "_grid_starts", lambda T: seen.append(len(T)) or starts(T))
+    search = manifold._grid_search
+    monkeypatch.setattr(manifold, "_grid_search",
+                        lambda T, with_c: seen.append(len(T)) or search(T, with_c))
     nearest_trifocal(near)
     assert seen == []
     nearest_trifocal(np.concatenate([near, unit(rng.normal(size=(1, 3, 3, 3)))]))
