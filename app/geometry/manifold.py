@@ -924,6 +924,9 @@ _Ends = tuple[Array, Array, Array, Array, Array, Array]
 # a cross product of two rows of C - lambda_1 I shorter than this times their squared norm
 # leaves the top eigenvector to LAPACK (lambda_1 double, or nearly)
 CROSS_FLOOR = 1e-8
+# the longest step in b (radians; the grid's points are 15 degrees apart): full Newton steps
+# from the grid's starts were up to 7 radians long, and each one rejected cost an iteration
+# (4.2 iterations a run with this bound, 5.1 without)
 MAX_TURN = 0.5
 
 
@@ -1024,7 +1027,8 @@ class _DirectionOne:
 
 def _direction_step_one(ten: _TensorOne, st: _DirectionOne, radius: float
                         ) -> tuple[_Vec, float, float]:
-    """``_direction_step`` for one tensor."""
+    """``_direction_step`` for one tensor (b itself and NaN where the shifted H is
+    singular)."""
     a, b, W = st.a, st.b, st.W
     u = [_dot3(a, W[n]) for n in range(3)]
     R = [[_dot3(a, ten.cols[3 * n + v]) for v in range(3)] for n in range(3)]   # T_n^T a
@@ -1117,11 +1121,10 @@ def _inverse_symmetric(m: Array) -> Array:
     return out
 
 
-def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
-                    ) -> tuple[Array, Array, Array]:
-    """The damped Newton step in b at st: the new unit b (3, K), |t|^2 and the decrease of
-    g/2 its model predicts (K,), t the step's tangent coordinates. Damped by
-    max(0, -1.1 h_min) + mu |H| for h_min the least eigenvalue of the 2x2 Hessian H."""
+def _direction_model(T: Array, B: Array, st: _Direction) -> tuple[Array, Array, Array]:
+    """The quadratic model of g/2 at st in the tangent basis E (2, 3, K) of ``_tangent_bases``
+    at b: E, the gradient's coordinates (2, K) and the Hessian's entries h00, h01, h11
+    (3, K), for T (3, 3, 3, K) and B = sum_n T_n^T T_n (3, 3, K)."""
     a, b, W = st.a, st.b, st.W
     u = np.einsum("uk,unk->nk", a, W)
     R = np.einsum("nuvk,uk->vnk", T, a)                 # R[:, n] = T_n^T a
@@ -1139,8 +1142,18 @@ def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
     H = (np.einsum("nik,njk->ijk", RE, RE) - np.einsum("iuk,uvk,jvk->ijk", E, B, E)
          - np.einsum("uik,uwk,wjk->ijk", GE, Mi, GE) + aGE[:, None] * aGE[None])
     sgb = np.einsum("uk,uk->k", b, grad)
-    h00, h01, h11 = H[0, 0] - sgb, H[0, 1], H[1, 1] - sgb
-    g0, g1 = np.einsum("iuk,uk->ik", E, grad)
+    return E, np.einsum("iuk,uk->ik", E, grad), np.stack([H[0, 0] - sgb, H[0, 1], H[1, 1] - sgb])
+
+
+def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
+                    ) -> tuple[Array, Array, Array]:
+    """The Newton step in b at st (``_direction_model``), shifted by
+    max(0, -1.1 h_min) + 1e-12 |H| for h_min the least eigenvalue of the 2x2 Hessian H, and
+    shortened to at most radius (K,): the new unit b (3, K), |t|^2 and the decrease of g/2 the
+    model predicts (K,), t the step's tangent coordinates (NaN where the shifted H is
+    singular)."""
+    E, (g0, g1), (h00, h01, h11) = _direction_model(T, B, st)
+    b = st.b
     half = (h00 + h11) / 2
     least = half - np.sqrt(np.maximum(half * half - (h00 * h11 - h01 * h01), 0.0))
     shift = np.maximum(0.0, -1.1 * least) + 1e-12 * (np.abs(h00) + np.abs(h11))
@@ -1163,11 +1176,12 @@ def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
     """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3).
 
     A step is taken when g falls or its predicted decrease is negligible (then the item has
-    converged), otherwise the damping grows fourfold (from 1e-3 of the Hessian's diagonal);
-    after a step taken it falls threefold. As in ``_levenberg_marquardt``, once at most
-    ``hand_off`` items iterate (and a batch this small from the start), each goes on from its
-    (a, b) in the one-tensor loop over (a, b), whose iterations cost a tenth of these over few
-    items. Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b),
+    converged); the steps are at most MAX_TURN long, and after a step not taken at most a
+    quarter of its length, until one shorter than 1e-12 ends the item unconverged. As in
+    ``_levenberg_marquardt``, once at most ``hand_off`` items iterate (and a batch this small
+    from the start) each goes on from its state in the same loop on Python floats
+    (``_direction_newton_one``), whose iterations cost a fifth of these over few items.
+    Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b),
     f = |R|^2 from R, like ``_levenberg_marquardt``.
     """
     K = T.shape[0]
