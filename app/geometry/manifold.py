@@ -229,11 +229,8 @@ class _Point:
         self.x, self.Z, self.c = x, Z, c
 
     def residual(self, T: Array) -> Array:
-        """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` (3, 3, 3, K)."""
-        a, b = self.x
-        w = self.Z[1] - self.c[:, None] * b
-        out: Array = T - a[:, None] * w[:, None] - self.Z[0][:, :, None] * b
-        return out
+        """``Q_a T_n Q_b`` (3, 3, 3, K) (``_residual_items``)."""
+        return _residual_items(T, self.x, self.Z, self.c)
 
     def objective(self, T: Array, T2: Array) -> Array:
         """f = |R|^2 (K,), for T2 = |T|^2: from the closed form
@@ -254,6 +251,17 @@ class _Point:
         self.x, self.Z, self.c, self.g6 = (np.where(take, u, v) for u, v in zip(
             (other.x, other.Z, other.c, other.g6), (self.x, self.Z, self.c, self.g6),
             strict=True))
+
+
+def _residual_items(T: Array, x: Array, Z: Array, c: Array) -> Array:
+    """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` (3, 3, 3, K) for T
+    (3, 3, 3, K) at x = (a, b) (2, 3, K), with Z, c of ``_contractions``."""
+    a, b = x
+    w = Z[1] - c[:, None] * b
+    out: Array = a[:, None] * w[:, None]            # two temporaries of T's size, not four
+    np.subtract(T, out, out=out)
+    out -= Z[0][:, :, None] * b
+    return out
 
 
 def _contractions(T: Array, x: Array) -> tuple[Array, Array]:
@@ -472,7 +480,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
         return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
     T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
     # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
-    AB = AB_all = np.stack([np.einsum("nuvk,nwvk->uwk", T, T),
+    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T),
                             np.einsum("nuvk,nuwk->vwk", T, T)])
     x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
     conv_out = np.zeros(K, dtype=bool)
@@ -552,7 +560,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
         radius = np.where(newton & ~take, radius * 1e-2, radius)
         newton = take & (newton | (step2 <= radius))
         done = final | (f <= 1e-30) | (mu > 1e12)
-    R = np.moveaxis(_Point(T_all, AB_all, x_out).residual(T_all), -1, 0)
+    R = np.moveaxis(_residual_items(T_all, x_out, *_contractions(T_all, x_out)), -1, 0)
     return x_out[0].T, x_out[1].T, _sum_squares(R), conv_out, its_out, R
 
 
@@ -939,11 +947,11 @@ def _top_eigenvector(C6: Array, lam: Array) -> Array:
     X = np.array([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
                   [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
                   [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]])
-    nn = np.einsum("cuk,cuk->ck", X, X)
-    best = np.argmax(nn, axis=0)
-    items = np.arange(lam.shape[0])
-    top = nn[best, items]
-    a: Array = X[best, :, items].T / np.sqrt(np.maximum(top, 1e-300))
+    n0, n1, n2 = np.einsum("cuk,cuk->ck", X, X)
+    first = (n0 >= n1) & (n0 >= n2)
+    top = np.where(first, n0, np.maximum(n1, n2))
+    a: Array = np.where(first, X[0], np.where(n1 >= n2, X[1], X[2]))
+    a /= np.sqrt(np.maximum(top, 1e-300))
     rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
     weak = np.flatnonzero(~(top > (CROSS_FLOOR * rows2) ** 2))
     if weak.size:
@@ -961,7 +969,7 @@ class _Direction:
 
     def __init__(self, T: Array, A6: Array, T2: Array, b: Array) -> None:
         W = np.einsum("nuvk,vk->unk", T, b)
-        WW = np.array([np.einsum("nk,nk->k", W[u], W[v]) for u, v in _PAIRS])
+        WW = np.einsum("unk,vnk->uvk", W, W).reshape((9, -1))[[0, 4, 8, 1, 2, 5]]
         C6 = A6 - WW
         self.lam: Array = _lambda_max(*C6)
         self.a = _top_eigenvector(C6, self.lam)
@@ -1237,8 +1245,11 @@ def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
 
 def _ends_at(T: Array, x: Array, conv: Array, its: Array) -> _Ends:
     """The ends a, b, f, conv, its, R of tensors T (K, 3, 3, 3) at x = (a, b) (K, 2, 3), with
-    f = |R|^2 from the residual R (K, 3, 3, 3)."""
-    R = residual(T, x[:, 0], x[:, 1])
+    f = |R|^2 from the residual R (K, 3, 3, 3) (``_Point.residual``, items last)."""
+    X = np.ascontiguousarray(np.moveaxis(T, 0, -1))
+    xs = np.ascontiguousarray(np.moveaxis(x, 0, -1))               # (2, 3, K)
+    Z, c = _contractions(X, xs)
+    R = np.moveaxis(_residual_items(X, xs, Z, c), -1, 0)
     return x[:, 0], x[:, 1], _sum_squares(R), conv, its, R
 
 
