@@ -16,10 +16,13 @@ import numpy as np
 from . import _kernels as _k
 from ._arrays import Array, norm, skew, some, unit
 from ._nulls_one import common_point, slice_null_lines
+from ._sym3 import svd3
 from .trifocal import canonical_tensor, tensor_from_cameras
 
 # A T[n] whose second singular value is below this fraction of the first has rank 1 (Remark 1).
 RANK_ONE_TOL = 1e-8
+# the SVDs of at least this many 3x3 matrices at once are by the closed form (``_svd``)
+SVD3_ITEMS = 16
 
 
 # Per block of a large batch: (start, stop, X[n, u, v, b], cofactors of the slices
@@ -125,7 +128,7 @@ class NullLines:
         return self._source is T and "rank_one" not in self.__dict__
 
     def fallback(self) -> Array:
-        """Flat indices of the items whose null lines came from np.linalg.svd."""
+        """Flat indices of the items whose null lines came from the SVD (``_svd``)."""
         if "rank_one" not in self.__dict__:
             self.run()
         return np.zeros(0, dtype=np.intp) if self._fallback is None else self._fallback
@@ -151,7 +154,7 @@ class NullLines:
         fallback = np.flatnonzero(~ok)
         rank_one = np.zeros((3, m), dtype=bool)     # slice-major: see _slice_flags
         if fallback.size:
-            _, s, _ = self._svd = np.linalg.svd(flat[fallback])
+            _, s, _ = self._svd = _svd(flat[fallback])
             rank_one[:, fallback] = (s[..., 1] <= RANK_ONE_TOL * s[..., 0]).T
         self._fallback, self._blocks = fallback, blocks
         self.rank_one = _slice_flags(rank_one, batch)
@@ -180,7 +183,7 @@ class NullLines:
         if np.all(have):
             return _lines_of_svd(*(v[at] for v in svd))
         parts = tuple(v[at] for v in svd)          # the rows of the others replaced below
-        for part, new in zip(parts, np.linalg.svd(flat[items[~have]]), strict=True):
+        for part, new in zip(parts, _svd(flat[items[~have]]), strict=True):
             part[~have] = new
         return _lines_of_svd(*parts)
 
@@ -251,8 +254,20 @@ def _lines_of_svd(u: Array, s: Array, vt: Array) -> NullLines:
                      right2=vt[..., :, 1, :], singular=s, rank_one=rank_one)
 
 
+def _svd(M: Array) -> tuple[Array, Array, Array]:
+    """np.linalg.svd of the 3x3 matrices M (..., 3, 3): over at least SVD3_ITEMS of them by
+    ``_sym3.svd3`` (equal to LAPACK's to rounding and up to sign, at a fifth of the time),
+    over fewer by LAPACK (one tensor: svd3's numpy calls would cost more than LAPACK's)."""
+    if M[..., 0, 0].size < SVD3_ITEMS:
+        u, s, vt = np.linalg.svd(M)
+        return u, s, vt
+    u, s, vt = svd3(M.reshape((-1, 3, 3)))
+    shape = M.shape[:-2]
+    return u.reshape(shape + (3, 3)), s.reshape(shape + (3,)), vt.reshape(shape + (3, 3))
+
+
 def _null_lines_svd(T: Array) -> NullLines:
-    return _lines_of_svd(*np.linalg.svd(T))
+    return _lines_of_svd(*_svd(T))
 
 
 def null_lines(T: Array) -> NullLines:

@@ -47,6 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import Array, some
+from ._sym3 import PAIRS as _PAIRS
+from ._sym3 import eigenvector, largest_eigenvalue
 from .decompose import (
     NullLines,
     canonical_cameras,
@@ -131,23 +133,6 @@ _GRID = _hemisphere(GRID_POINTS)
 _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 degrees
 # the grid's arrays for this many tensors at a time stay in cache (G x 9 floats per tensor)
 GRID_ITEMS = 1024
-# the entries c00, c11, c22, c01, c02, c12 of a symmetric 3x3 matrix
-_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
-
-
-def _lambda_max(c00: Array, c11: Array, c22: Array, c01: Array, c02: Array,
-                c12: Array) -> Array:
-    """The largest eigenvalue of each symmetric 3x3 matrix of entries c (closed form: the
-    trigonometric solution of its characteristic cubic)."""
-    q = (c00 + c11 + c22) / 3.0
-    d0, d1, d2 = c00 - q, c11 - q, c22 - q
-    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12))
-                / 6.0)
-    det = d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02)
-    r = det / (2.0 * np.maximum(p, 1e-100) ** 3)
-    np.clip(r, -1.0, 1.0, out=r)
-    out: Array = q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
-    return out
 
 
 def _grid_starts(T: Array) -> tuple[Array, Array]:
@@ -186,7 +171,7 @@ def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
         # the entries c00, c11, c22, c01, c02, c12 of C at each grid direction, (G, n) each
         entries = [A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
                    for u, v in _PAIRS]
-        g = entries[0] + entries[1] + entries[2] - _lambda_max(*entries)     # (G, n)
+        g = entries[0] + entries[1] + entries[2] - largest_eigenvalue(entries)   # (G, n)
         first = np.argmin(g, axis=0)
         second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)
         pick[0, lo:hi], pick[1, lo:hi] = first, second
@@ -940,21 +925,12 @@ MAX_TURN = 0.5
 
 def _top_eigenvector(C6: Array, lam: Array) -> Array:
     """The unit top eigenvector (3, K) of each symmetric C of entries C6 (6, K) (c00, c11, c22,
-    c01, c02, c12), of top eigenvalue lam: the longest cross product of two rows of
-    C - lam I, which span the other eigenvectors when lam is simple."""
-    c00, c11, c22, c01, c02, c12 = C6
-    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
-    X = np.array([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
-                  [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
-                  [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]])
-    n0, n1, n2 = np.einsum("cuk,cuk->ck", X, X)
-    first = (n0 >= n1) & (n0 >= n2)
-    top = np.where(first, n0, np.maximum(n1, n2))
-    a: Array = np.where(first, X[0], np.where(n1 >= n2, X[1], X[2]))
-    a /= np.sqrt(np.maximum(top, 1e-300))
-    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
+    c01, c02, c12), of top eigenvalue lam (``_sym3.eigenvector``; LAPACK's where lam is
+    double, or nearly)."""
+    a, top, rows2 = eigenvector(C6, lam)
     weak = np.flatnonzero(~(top > (CROSS_FLOOR * rows2) ** 2))
     if weak.size:
+        c00, c11, c22, c01, c02, c12 = C6
         C = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22])[:, weak].T.reshape(-1, 3, 3)
         a[:, weak] = np.linalg.eigh(C)[1][..., -1].T
     return a
@@ -971,7 +947,7 @@ class _Direction:
         W = np.einsum("nuvk,vk->unk", T, b)
         WW = np.einsum("unk,vnk->uvk", W, W).reshape((9, -1))[[0, 4, 8, 1, 2, 5]]
         C6 = A6 - WW
-        self.lam: Array = _lambda_max(*C6)
+        self.lam: Array = largest_eigenvalue(C6)
         self.a = _top_eigenvector(C6, self.lam)
         self.g: Array = T2 - WW[0] - WW[1] - WW[2] - self.lam
         self.b, self.W, self.C6 = b, W, C6
@@ -988,7 +964,8 @@ class _Direction:
 
 
 def _lambda_max_one(c: _Vec) -> float:
-    """``_lambda_max`` of one matrix of entries c (c00, c11, c22, c01, c02, c12)."""
+    """``_sym3.largest_eigenvalue`` of one matrix of entries c (c00, c11, c22, c01, c02,
+    c12)."""
     c00, c11, c22, c01, c02, c12 = c
     q = (c00 + c11 + c22) / 3.0
     d0, d1, d2 = c00 - q, c11 - q, c22 - q

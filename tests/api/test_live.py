@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import socket
 import threading
@@ -143,11 +144,14 @@ def test_live_api_key_cors_and_deadline(live_locked: LiveServer) -> None:
                                                             "Origin": ORIGIN})
         assert ok.status_code == 200
         assert ok.headers["access-control-allow-origin"] == ORIGIN
-        # 0.3 s deadline: a batch that takes seconds gets a 503 on time.
-        tensors = np.random.default_rng(9).normal(size=(4000, 3, 3, 3)).tolist()
+        # 0.3 s deadline: a batch that takes seconds (40,000 random tensors, each restarted
+        # from the grid: about 30 us apiece) gets a 503 on time. In npy, so that the request
+        # itself costs little.
+        body = io.BytesIO()
+        np.save(body, np.random.default_rng(9).normal(size=(40_000, 3, 3, 3)))
         start = time.monotonic()
-        slow = http.post("/v1/trifocal/check/batch", json={"tensors": tensors},
-                         headers={"X-API-Key": API_KEY})
+        slow = http.post("/v1/trifocal/check/batch", content=body.getvalue(),
+                         headers={"X-API-Key": API_KEY, "Content-Type": "application/x-npy"})
         problem(slow, 503, "deadline_exceeded")
         assert time.monotonic() - start < 3
         again = http.post(path, json=EXAMPLES[path], headers={"X-API-Key": API_KEY})

@@ -12,6 +12,7 @@ import pytest
 
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
+from app.geometry import decompose as D
 from app.geometry.decompose import _null_lines_svd, null_lines
 from app.geometry.trifocal import (
     canonical_tensor,
@@ -138,12 +139,16 @@ def test_null_lines_fall_back_for_rank_one_and_random_slices(rng):
     T[7] = validate_tensor(rng.normal(size=(3, 3, 3)))
     fast, ref = null_lines(T), _null_lines_svd(T)
     assert fast.rank_one[3, 0] and not fast.rank_one[7].any()
-    # the SVD's own vectors where the cofactors cannot serve, bit for bit
-    for i in (3, 7):
-        np.testing.assert_array_equal(fast.left[i], ref.left[i])
-        np.testing.assert_array_equal(fast.right[i], ref.right[i])
-        np.testing.assert_array_equal(fast.left2[i], ref.left2[i])
-        np.testing.assert_array_equal(fast.singular[i], ref.singular[i])
+    # where the cofactors cannot serve: LAPACK's own vectors, bit for bit, for the rank-1 slice
+    # (_sym3.svd3 leaves close singular values to LAPACK), and svd3's closed form, equal to them
+    # to rounding and up to sign, for the random one (singular values well apart)
+    np.testing.assert_array_equal(fast.left[3], ref.left[3])
+    np.testing.assert_array_equal(fast.right[3], ref.right[3])
+    np.testing.assert_array_equal(fast.left2[3], ref.left2[3])
+    np.testing.assert_array_equal(fast.singular[3], ref.singular[3])
+    for got, want in ((fast.left, ref.left), (fast.right, ref.right), (fast.left2, ref.left2)):
+        assert np.max(sign_free(got[7], want[7])) < 1e-12
+    np.testing.assert_allclose(fast.singular[7], ref.singular[7], rtol=1e-14)
 
 
 @pytest.mark.parametrize("scale", (1e-20, 1e-36, 1e-60, 1e-100))
@@ -542,9 +547,9 @@ def test_check_tensors_with_distance_reuses_the_null_lines(rng):
 
 
 def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
-    """The items the trailing-axis code redoes get np.linalg.svd's null lines, bit for bit,
-    without a second LAPACK call for the items the block path already gave to LAPACK (the
-    random tensors here), and with one call over only the others."""
+    """The items the trailing-axis code redoes get the null lines of ``_null_lines_svd``, bit
+    for bit, without a second SVD for the items the block path already gave to it (the
+    random tensors here), and with one over only the others."""
     T = np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
                         rng.normal(size=(30, 3, 3, 3))])[rng.permutation(70)]
     nl = null_lines(T)
@@ -552,16 +557,16 @@ def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
     assert fallback.size >= 30
     others = np.setdiff1d(np.arange(70), fallback)[:5]
     calls = []
-    svd = np.linalg.svd
+    svd = D._svd
 
-    def counted(a, *args, **kwargs):
+    def counted(a):
         calls.append(a.shape[0])
-        return svd(a, *args, **kwargs)
+        return svd(a)
 
     for items, lapack in ((fallback, []), (fallback[::3], []),
                           (np.union1d(fallback[:7], others), [others.size])):
         want = _null_lines_svd(T[items])
-        monkeypatch.setattr(np.linalg, "svd", counted)
+        monkeypatch.setattr(D, "_svd", counted)
         got = nl.svd_lines(T, items)
         monkeypatch.undo()
         assert calls == lapack
@@ -571,7 +576,7 @@ def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
     # another array (here a copy): nothing is reused, whatever its values
     other = T.copy()
     other[fallback[0]] += 1.0
-    monkeypatch.setattr(np.linalg, "svd", counted)
+    monkeypatch.setattr(D, "_svd", counted)
     got = nl.svd_lines(other, fallback)
     monkeypatch.undo()
     assert calls == [fallback.size]

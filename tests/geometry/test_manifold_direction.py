@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from app.geometry import check_tensors, manifold
+from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.decompose import null_lines
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
@@ -136,7 +137,7 @@ def test_top_eigenvector(rng, top):
          "triple": np.tile([1.5, 1.5, 1.5], (K, 1))}[top]
     C = np.einsum("kij,kj,klj->kil", Q, w, Q)
     C6 = np.array([C[:, u, v] for u, v in manifold._PAIRS])
-    lam = manifold._lambda_max(*C6)
+    lam = largest_eigenvalue(C6)
     a = manifold._top_eigenvector(C6, lam)
     np.testing.assert_allclose(np.linalg.norm(a, axis=0), 1.0, atol=1e-12)
     resid = np.einsum("kuv,vk->uk", C, a) - lam * a

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from app.geometry import manifold
+from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
 from tests.geometry.test_manifold import unit
@@ -46,8 +47,8 @@ def test_lambda_max_is_the_largest_eigenvalue(rng, case):
         w = {"repeated": [1.0, 1.0, 2.0], "scalar": [3.0, 3.0, 3.0], "rank_one": [0.0, 0.0, 1.0],
              "zero": [0.0, 0.0, 0.0]}[case]
         C = np.einsum("kij,j,klj->kil", Q, np.array(w), Q)
-    got = manifold._lambda_max(C[:, 0, 0], C[:, 1, 1], C[:, 2, 2], C[:, 0, 1], C[:, 0, 2],
-                               C[:, 1, 2])
+    got = largest_eigenvalue([C[:, 0, 0], C[:, 1, 1], C[:, 2, 2], C[:, 0, 1], C[:, 0, 2],
+                              C[:, 1, 2]])
     want = np.linalg.eigvalsh(C)[:, -1]
     scale = np.max(np.abs(np.linalg.eigvalsh(C)), axis=1) + 1e-300
     assert np.all(np.isfinite(got))
