@@ -908,9 +908,10 @@ _Ends = tuple[Array, Array, Array, Array, Array, Array]
 # basis E is E^T (Hess / 2) E - (b . grad / 2) I. This is variable projection carried one
 # step further than the loop over (a, b): a two-dimensional Newton problem whose steps need
 # no Gauss-Newton phase. From the grid's starts it reaches the same minima as the loop over
-# (a, b) (on 2,000 random tensors: the same f to 1e-16 for all of them) in 5.4 iterations
-# against 8.7, each of them cheaper; the Gauss-Newton runs of the loop over (a, b) crawled
-# along the valleys of a and b together. It is for far tensors only: g from its closed form
+# (a, b) (on the benchmark's 1,000 random tensors and 2,000 others: the same f to 1e-15 for
+# every one) in 4.2 iterations against 9.4, each of them cheaper (the runs of 1,000 tensors:
+# 9.9 ms against 37); the Gauss-Newton runs of the loop over (a, b) crawled along the valleys
+# of a and b together. It is for far tensors only: g from its closed form
 # has an absolute error of order eps |T|^2, negligible against the f of a tensor farther than
 # RESTART_ABOVE, not against that of a tensor near the manifold.
 
