@@ -21,7 +21,10 @@ construct and check are also timed in turns with the C floor (bench/build/trifoc
 built by bench/native_bench.py; skipped when it is missing): after each numpy repetition one
 C repetition of the same operation and N, so that both sides see the same moment of a shared
 machine. Their rows carry ``paired``: the C medians and the median of the per-repetition
-ratios numpy / C, which bench/make_report.py uses for 5.4.
+ratios numpy / C, which bench/make_report.py uses for 5.4. Each paired numpy repetition
+follows one untimed pass, as the C floor times its passes after a warming one: otherwise
+numpy's inputs come to each repetition out of the caches that the C run just filled with its
+own (at N = 100,000, construct: 410-425 ns per item against 270-320 warm, in turns).
 """
 
 from __future__ import annotations
@@ -111,7 +114,9 @@ def main(argv: list[str] | None = None) -> int:
             passes = max(1, min(10_000, int(0.02 / one)))
             times, c_ns = [], []
             budget = time.perf_counter() + 15.0
-            for _ in range(args.repeat):
+            for rep in range(args.repeat):
+                if rep and op in PAIRED:
+                    fn()            # warm again after the C run, as the C floor warms its own
                 t0 = time.perf_counter()
                 for _ in range(passes):
                     fn()

@@ -766,8 +766,11 @@ def native_section(d: dict[str, Any]) -> str:
     if paired:
         out += ["", "In turns with the C floor (5.4): bench/core_bench.py runs one C repetition "
                 "of the same operation and N after each numpy repetition, so that a busy "
-                "moment of the shared machine slows both sides; **ratio** is the median of "
-                "the per-repetition ratios, which §0 uses for 5.4.", "",
+                "moment of the shared machine slows both sides, and one untimed numpy pass "
+                "before each timed one, as the C floor times its passes after a warming one "
+                "(without it numpy's inputs came to each repetition out of caches the C run "
+                "had just filled); **ratio** is the median of the per-repetition ratios, "
+                "which §0 uses for 5.4.", "",
                 table(["op", "N", "numpy ns/item", "C ns/item (in turns)", "ratio",
                        "repetitions"],
                       [[r["op"], r["n"], r["per_item_ns"], r["paired"]["per_item_ns"],
