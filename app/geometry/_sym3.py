@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -36,14 +37,21 @@ GAP = 1e-2
 FLOOR = 1e-8
 
 
-def _cubic(C6: Entries) -> tuple[Array, Array, Array]:
-    """q, p and acos(r) / 3 of the trigonometric form (above)."""
+def _invariants(C6: Entries | Sequence[float]) -> tuple[Any, Any, Any]:
+    """q, p^2 and det(C - q I) of the trigonometric form, by arithmetic alone (for arrays of
+    entries and for six floats alike)."""
     c00, c11, c22, c01, c02, c12 = C6
     q = (c00 + c11 + c22) / 3.0
     d0, d1, d2 = c00 - q, c11 - q, c22 - q
-    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12))
-                / 6.0)
+    p2 = (d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)) / 6.0
     det = d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02)
+    return q, p2, det
+
+
+def _cubic(C6: Entries) -> tuple[Array, Array, Array]:
+    """q, p and acos(r) / 3 of the trigonometric form (above)."""
+    q, p2, det = _invariants(C6)
+    p = np.sqrt(p2)
     pm = np.maximum(p, 1e-100)
     r = det / (2.0 * pm * pm * pm)
     np.clip(r, -1.0, 1.0, out=r)
@@ -57,6 +65,14 @@ def largest_eigenvalue(C6: Entries) -> Array:
     return out
 
 
+def largest_eigenvalue_one(c: Sequence[float]) -> float:
+    """``largest_eigenvalue`` of one matrix of entries c (six floats)."""
+    q, p2, det = _invariants(c)
+    p = math.sqrt(p2)
+    r = min(1.0, max(-1.0, det / (2.0 * max(p, 1e-100) ** 3)))
+    return float(q + 2.0 * p * math.cos(math.acos(r) / 3.0))
+
+
 def eigenvalues(C6: Entries) -> tuple[Array, Array, Array]:
     """The eigenvalues l1 >= l2 >= l3, (K,) each, of each symmetric matrix of entries C6."""
     q, p, phi = _cubic(C6)
@@ -65,23 +81,41 @@ def eigenvalues(C6: Entries) -> tuple[Array, Array, Array]:
     return l1, 3.0 * q - l1 - l3, l3
 
 
+def _row_crosses(C6: Entries | Sequence[float], lam: Any) -> tuple[list[list[Any]], Any]:
+    """The cross products of the pairs of rows (0, 1), (0, 2), (1, 2) of C - lam I and
+    |C - lam I|_F^2, by arithmetic alone (arrays or floats)."""
+    c00, c11, c22, c01, c02, c12 = C6
+    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
+    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
+    return ([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
+             [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
+             [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]], rows2)
+
+
 def eigenvector(C6: Entries, lam: Array) -> tuple[Array, Array, Array]:
     """For eigenvalues lam (K,) of the matrices C6: the unit eigenvectors (3, K) as the longest
     cross product of two rows of C - lam I, that product's squared length and the squared
     norm |C - lam I|_F^2 (K,): where the first is not well above the second squared (lam
     double, or nearly) the vector is not determined by the rows, and the caller must decide."""
-    c00, c11, c22, c01, c02, c12 = C6
-    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
-    X = np.array([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
-                  [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
-                  [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]])
+    crosses, rows2 = _row_crosses(C6, lam)
+    X = np.array(crosses)
     n0, n1, n2 = np.einsum("cuk,cuk->ck", X, X)
     first = (n0 >= n1) & (n0 >= n2)
     top = np.where(first, n0, np.maximum(n1, n2))
     v: Array = np.where(first, X[0], np.where(n1 >= n2, X[1], X[2]))
     v /= np.sqrt(np.maximum(top, 1e-300))
-    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
     return v, top, rows2
+
+
+def eigenvector_one(c: Sequence[float], lam: float) -> tuple[list[float], float, float]:
+    """``eigenvector`` of one matrix of entries c (the first of equal longest products, as
+    ``eigenvector``'s order of comparisons picks)."""
+    crosses, rows2 = _row_crosses(c, lam)
+    norms = [x[0] * x[0] + x[1] * x[1] + x[2] * x[2] for x in crosses]
+    top = max(norms)
+    x = crosses[norms.index(top)]
+    s = 1.0 / math.sqrt(max(top, 1e-300))
+    return [x[0] * s, x[1] * s, x[2] * s], top, rows2
 
 
 def _cross(x: Array, y: Array) -> Array:

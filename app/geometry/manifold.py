@@ -48,7 +48,7 @@ import numpy as np
 
 from ._arrays import Array, some
 from ._sym3 import PAIRS as _PAIRS
-from ._sym3 import eigenvector, largest_eigenvalue
+from ._sym3 import eigenvector, eigenvector_one, largest_eigenvalue, largest_eigenvalue_one
 from .decompose import (
     NullLines,
     canonical_cameras,
@@ -465,8 +465,7 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
         return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
     T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
     # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
-    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T),
-                            np.einsum("nuvk,nuwk->vwk", T, T)])
+    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T), np.einsum("nuvk,nuwk->vwk", T, T)])
     x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
     conv_out = np.zeros(K, dtype=bool)
     its_out = np.zeros(K, dtype=np.int64)
@@ -964,36 +963,15 @@ class _Direction:
             (self.b, self.W, self.C6, self.lam, self.a, self.g), strict=True))
 
 
-def _lambda_max_one(c: _Vec) -> float:
-    """``_sym3.largest_eigenvalue`` of one matrix of entries c (c00, c11, c22, c01, c02,
-    c12)."""
-    c00, c11, c22, c01, c02, c12 = c
-    q = (c00 + c11 + c22) / 3.0
-    d0, d1, d2 = c00 - q, c11 - q, c22 - q
-    p = math.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12))
-                  / 6.0)
-    det = d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02)
-    r = min(1.0, max(-1.0, det / (2.0 * max(p, 1e-100) ** 3)))
-    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
-
-
 def _top_eigenvector_one(c: _Vec, lam: float) -> _Vec:
     """``_top_eigenvector`` of one matrix."""
-    c00, c11, c22, c01, c02, c12 = c
-    d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
-    cands = ([c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
-             [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
-             [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02])
-    norms = [_dot3(x, x) for x in cands]
-    top = max(norms)
-    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
+    a, top, rows2 = eigenvector_one(c, lam)
     if not top > (CROSS_FLOOR * rows2) ** 2:
+        c00, c11, c22, c01, c02, c12 = c
         C = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
         out: _Vec = np.linalg.eigh(C)[1][:, -1].tolist()
         return out
-    s = 1.0 / math.sqrt(max(top, 1e-300))
-    x = cands[norms.index(top)]
-    return [x[0] * s, x[1] * s, x[2] * s]
+    return a
 
 
 class _DirectionOne:
@@ -1005,7 +983,7 @@ class _DirectionOne:
         W = [[_dot3(ten.rows[3 * n + u], b) for u in range(3)] for n in range(3)]
         WW = [W[0][u] * W[0][v] + W[1][u] * W[1][v] + W[2][u] * W[2][v] for u, v in _PAIRS]
         C6 = [A6[i] - WW[i] for i in range(6)]
-        self.lam = _lambda_max_one(C6)
+        self.lam = largest_eigenvalue_one(C6)
         self.a = _top_eigenvector_one(C6, self.lam)
         self.g = T2 - WW[0] - WW[1] - WW[2] - self.lam
         self.b, self.W, self.C6 = b, W, C6
@@ -1293,8 +1271,9 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
         if rest.size:
             parts.append((rest, _levenberg_marquardt(flat[rest], a0[rest], b0[rest], max_iter,
                                                      deadline)))
-        ends = tuple(np.empty((K,) + v.shape[1:], dtype=v.dtype)   # type: ignore[assignment]
-                     for v in parts[0][1])
+        a, b, f, conv, its, R = (np.empty((K,) + v.shape[1:], dtype=v.dtype)
+                                 for v in parts[0][1])
+        ends = a, b, f, conv, its, R
         for items, part in parts:
             for out, v in zip(ends, part, strict=True):
                 out[items] = v

@@ -82,3 +82,19 @@ def test_a_batch_mixes_both_and_each_item_is_its_own(rng):
         np.testing.assert_array_equal(si[0], s[i])
         np.testing.assert_array_equal(vti[0], vt[i])
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(s)) and np.all(np.isfinite(vt))
+
+
+def test_the_one_matrix_forms_equal_the_batched_ones(rng):
+    """largest_eigenvalue_one and eigenvector_one on floats: the batched forms' values."""
+    M = rng.normal(size=(200, 3, 3))
+    C = M + M.swapaxes(1, 2)
+    C6 = entries(C)
+    lam = _sym3.largest_eigenvalue(C6)
+    v, top, rows2 = _sym3.eigenvector(C6, lam)
+    for k in range(200):
+        c = C6[:, k].tolist()
+        lk = _sym3.largest_eigenvalue_one(c)
+        assert lk == pytest.approx(lam[k], rel=1e-14, abs=1e-14)
+        vk, tk, rk = _sym3.eigenvector_one(c, float(lam[k]))
+        np.testing.assert_allclose(vk, v[:, k], rtol=0, atol=1e-14)
+        assert tk == pytest.approx(top[k], rel=1e-14) and rk == pytest.approx(rows2[k], rel=1e-14)
