@@ -231,6 +231,13 @@ class _Point:
         self.x, self.Z, self.c, self.g6 = (_compress(keep, v) for v in (self.x, self.Z,
                                                                         self.c, self.g6))
 
+    def subset(self, keep: Array) -> _Point:
+        """A new point of the items where keep (K,) is true."""
+        out = object.__new__(_Point)
+        out.x, out.Z, out.c, out.g6 = (_compress(keep, v) for v in (self.x, self.Z, self.c,
+                                                                     self.g6))
+        return out
+
     def merge(self, take: Array, other: _Point) -> None:
         """This point where take is false, other's where it is true."""
         self.x, self.Z, self.c, self.g6 = (np.where(take, u, v) for u, v in zip(
@@ -398,6 +405,28 @@ class _Step:
         self.factors = _lu(H) if K >= LU_ITEMS else None
         self.x, self.E, self.H = x, E, H
 
+    def take(self, keep: Array) -> None:
+        """Only the items where keep (K,) is true, as ``_Point.take``."""
+        self.x, self.E, self.H, self.factors = self._kept(keep)
+
+    def subset(self, keep: Array) -> _Step:
+        """A new step of the items where keep (K,) is true."""
+        out = object.__new__(_Step)
+        out.x, out.E, out.H, out.factors = self._kept(keep)
+        return out
+
+    def _kept(self, keep: Array) -> tuple[Array, Array, Array, _Factors | None]:
+        x, E, H = (_compress(keep, v) for v in (self.x, self.E, self.H))
+        if self.factors is None:
+            return x, E, H, None
+        r, pivoted = self.factors
+        if pivoted is not None:
+            other, order = pivoted
+            kept = keep[other]
+            place = np.cumsum(keep) - 1              # the kept items' new indices
+            pivoted = (place[other[kept]], order[:, kept]) if kept.any() else None
+        return x, E, H, (_compress(keep, r), pivoted)
+
     def _solve(self, rhs: Array) -> Array:
         """H^-1 rhs (4, K)."""
         if self.factors is None:
@@ -451,68 +480,110 @@ def _levenberg_marquardt_few(T: Array, a: Array, b: Array, max_iter: int,
             np.array([e[3] for e in ends], dtype=np.int64), R)
 
 
-def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
-                         hand_off: int = HAND_OFF
-                         ) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
+class _Run:
+    """The batched loop's items and their state: indices idx into the outputs, the tensors T
+    (3, 3, 3, K), |T|^2, AB, f, the damping (mu, newton, radius), the point pt, done, and the
+    chord (the factored matrix of the last step, taken unevaluated) with the length of the
+    steps since it was made (reach)."""
 
-    Once at most ``hand_off`` items iterate (and no chord step is pending) each goes on in
-    the one-tensor loop from its state. Returns a, b, f, converged, iterations and the
-    residual R (K, 3, 3, 3) at (a, b), with ``f = |R|^2``.
-    """
-    K = T.shape[0]
-    if K <= hand_off:
-        return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
-    T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
-    # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
-    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T), np.einsum("nuvk,nuwk->vwk", T, T)])
-    x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
-    conv_out = np.zeros(K, dtype=bool)
-    its_out = np.zeros(K, dtype=np.int64)
-    # the items still iterating, and their state at their current point
-    idx: Array = np.arange(K)
-    pt = _Point(T, AB, x_out)
-    T2 = _sum_squares_items(T)
-    f = pt.objective(T, T2)
-    mu = np.full(K, 1e-3)                  # Levenberg-Marquardt damping of Gauss-Newton steps
-    newton: Array = f <= NEAR              # the next step is a Newton step
-    radius = np.full(K, SWITCH ** 2)       # squared Gauss-Newton step that switches to Newton
-    done = f <= 1e-30
-    chord: _Step | None = None             # the last step's factored matrix, while valid
-    for it in range(max_iter + 1):
+    __slots__ = ("AB", "T", "T2", "chord", "done", "f", "idx", "mu", "newton", "pt", "radius",
+                 "reach")
+
+    def __init__(self, idx: Array, T: Array, T2: Array, AB: Array, f: Array, mu: Array,
+                 newton: Array, radius: Array, pt: _Point, done: Array,
+                 chord: _Step | None, reach: Array) -> None:
+        self.idx, self.T, self.T2, self.AB, self.f = idx, T, T2, AB, f
+        self.mu, self.newton, self.radius, self.pt, self.done = mu, newton, radius, pt, done
+        self.chord, self.reach = chord, reach
+
+    def keep(self, keep: Array) -> None:
+        """Only the items where keep (K,) is true from now on."""
+        self.idx, self.T, self.T2, self.AB, self.f, self.mu, self.newton, self.radius, \
+            self.done, self.reach = (_compress(keep, v) for v in (
+                self.idx, self.T, self.T2, self.AB, self.f, self.mu, self.newton, self.radius,
+                self.done, self.reach))
+        self.pt.take(keep)
+        if self.chord is not None:
+            self.chord.take(keep)
+
+    def split(self, part: Array, pt: _Point, done: Array, chord: _Step | None,
+              reach: Array) -> _Run:
+        """A run of the items where part (K,) is true, at pt, done, chord and reach given for
+        those items; this run keeps the others."""
+        idx, T, T2, AB, f, mu, newton, radius = (
+            _compress(part, v) for v in (self.idx, self.T, self.T2, self.AB, self.f, self.mu,
+                                         self.newton, self.radius))
+        sub = _Run(idx, T, T2, AB, f, mu, newton, radius, pt, done, chord, reach)
+        self.keep(~part)
+        return sub
+
+
+def _lm_loop(run: _Run, start: int, out: tuple[Array, Array, Array], max_iter: int,
+             deadline: float | None, hand_off: int) -> None:
+    """The iterations of ``_levenberg_marquardt`` from ``start`` for the items of run, each
+    written to out = (x, converged, iterations) as it ends.
+
+    As in the one-tensor loop, an item whose Newton step was taken unevaluated goes on with
+    that step's matrix (a chord) while the chord's steps stay short enough, and makes a new
+    one in the iteration where they do not: the items that part ways with the others go on in
+    a loop of their own (near the manifold one matrix then serves most tensors to the end,
+    where a batch that had to agree made two or three)."""
+    x_out, conv_out, its_out = out
+    for it in range(start, max_iter + 1):
+        pt, done = run.pt, run.done
         ndone = np.count_nonzero(done)
-        if ndone == idx.size:
-            x_out[..., idx], conv_out[idx], its_out[idx] = pt.x, True, it
-            break
+        if ndone == run.idx.size:
+            x_out[..., run.idx], conv_out[run.idx], its_out[run.idx] = pt.x, True, it
+            return
         if ndone:
-            di = idx[done]
+            di = run.idx[done]
             x_out[..., di], conv_out[di], its_out[di] = pt.x[..., done], True, it
-            keep = ~done
-            idx, T, T2, AB, f, mu, newton, radius = (
-                _compress(keep, v) for v in (idx, T, T2, AB, f, mu, newton, radius))
-            pt.take(keep)               # (a pending chord means that no item ended)
+            run.keep(~done)
+            pt = run.pt
+        idx, T, T2, AB, f = run.idx, run.T, run.T2, run.AB, run.f
+        mu, newton, radius = run.mu, run.newton, run.radius
         if it == max_iter:
             x_out[..., idx], its_out[idx] = pt.x, it
-            break
-        if idx.size <= hand_off and chord is None:
+            return
+        if idx.size <= hand_off and run.chord is None:
             for j, i in enumerate(idx.tolist()):
                 xj, _, conv_out[i], its_out[i], _, _ = _levenberg_marquardt_one(
                     T[..., j], pt.x[..., j].ravel().tolist(), max_iter, deadline,
                     (float(mu[j]), bool(newton[j]), float(radius[j])), it)
                 x_out[..., i] = np.reshape(xj, (2, 3))
-            break
+            return
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
         k = idx.size
         s = -np.einsum("suk,suk->sk", pt.g6, pt.x)          # (s_a, s_b)
+        chord = run.chord
         if chord is not None:
-            # every item's last step was a short Newton step: the Hessian has hardly changed
+            # the last step was a short Newton step taken unevaluated: the Hessian has hardly
+            # changed. The chord's step is taken unevaluated too where the Hessian's change
+            # along the steps since (about 32 reach) and the cubic remainder cannot undo its
+            # predicted decrease, as in the one-tensor loop
             d, step2, gd = chord.solve(pt.g6 + s[:, None] * pt.x)     # P g6
-            final = _negligible(step2, 0.5 * (NEWTON_MU * step2 - gd), f)
-            if np.count_nonzero(final) == k:
-                pt.x, done = _retract(pt.x, d), final
-                continue
-            chord = None
+            pred = 0.5 * (NEWTON_MU * step2 - gd)
+            final = _negligible(step2, pred, f)
+            length = np.sqrt(step2)
+            go = final | (CUBIC * step2 * (length + run.reach) <= pred)
+            ngo = np.count_nonzero(go)
+            if ngo < k:
+                # the others make a new matrix, in this iteration, in a loop of their own
+                rest = ~go
+                sub = run.split(rest, run.pt.subset(rest), np.zeros(k - ngo, dtype=bool), None,
+                                np.zeros(k - ngo))
+                _lm_loop(sub, it, out, max_iter, deadline, hand_off)
+                if not ngo:
+                    return
+                d, final, length = _compress(go, d), final[go], length[go]
+                pt = run.pt
+            xn = _retract(pt.x, d)
+            if np.count_nonzero(final) == ngo:
+                pt.x, run.done = xn, final
+            else:
+                run.pt, run.done, run.reach = _Point(run.T, run.AB, xn), final, run.reach + length
+            continue
         # mu times trace(J^T J) / 4 = (s_a + s_b + f) / 2, as the optimiser always did
         damp = np.where(newton, NEWTON_MU, mu * ((s[0] + s[1] + f) / 2))
         step = _Step(pt, T, AB, newton, s + damp)
@@ -521,31 +592,70 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
         pred = 0.5 * (damp * step2 - gd)
         final = _negligible(step2, pred, f)
         xn = _retract(pt.x, d)
-        if np.count_nonzero(final) == k:
-            pt.x, done = xn, final
+        nfinal = np.count_nonzero(final)
+        if nfinal == k:
+            pt.x, run.done = xn, final
             continue
         blind = final | (newton & (CUBIC * step2 * np.sqrt(step2) <= pred))
         ptn = _Point(T, AB, xn)
-        if np.count_nonzero(blind) == k:
-            pt, done = ptn, final
-            if not np.count_nonzero(final):
-                chord = step
+        nblind = np.count_nonzero(blind)
+        if nblind == k:
+            run.pt, run.done = ptn, final
+            run.chord, run.reach = step, np.sqrt(step2)
             continue
+        ride = blind & ~final
+        if ride.any():
+            # taken unevaluated: these go on with this step's matrix, in a loop of their own
+            sub = run.split(ride, ptn.subset(ride), np.zeros(np.count_nonzero(ride), bool),
+                            step.subset(ride), np.sqrt(step2[ride]))
+            _lm_loop(sub, it + 1, out, max_iter, deadline, hand_off)
+            keep = ~ride
+            ptn.take(keep)
+            step2, final, blind = step2[keep], final[keep], blind[keep]
+            idx, T, T2, AB, f = run.idx, run.T, run.T2, run.AB, run.f
+            mu, newton, radius, pt = run.mu, run.newton, run.radius, run.pt
         fn = ptn.objective(T, T2)
         better = fn < f
         take = better | blind
-        if np.count_nonzero(take) == k:
-            pt, f = ptn, fn
+        if np.all(take):
+            run.pt, run.f = ptn, fn
         else:
             pt.merge(take, ptn)
-            f = np.where(take, fn, f)
-        mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
+            run.f = np.where(take, fn, f)
+        run.mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
         # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
-        radius = np.where(newton & ~take, radius * 1e-2, radius)
-        newton = take & (newton | (step2 <= radius))
-        done = final | (f <= 1e-30) | (mu > 1e12)
-    R = np.moveaxis(_residual_items(T_all, x_out, *_contractions(T_all, x_out)), -1, 0)
-    return x_out[0].T, x_out[1].T, _sum_squares(R), conv_out, its_out, R
+        run.radius = np.where(newton & ~take, radius * 1e-2, radius)
+        run.newton = take & (newton | (step2 <= radius))
+        run.done = final | (run.f <= 1e-30) | (run.mu > 1e12)
+
+
+def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
+                         hand_off: int = HAND_OFF
+                         ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
+
+    Once at most ``hand_off`` items iterate (and no chord step is pending) each goes on in
+    the one-tensor loop from its state (``_lm_loop``). Returns a, b, f, converged, iterations
+    and the residual R (K, 3, 3, 3) at (a, b), with ``f = |R|^2``.
+    """
+    K = T.shape[0]
+    if K <= hand_off:
+        return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
+    T = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
+    # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
+    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T), np.einsum("nuvk,nuwk->vwk", T, T)])
+    x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
+    out = (x_out, np.zeros(K, dtype=bool), np.zeros(K, dtype=np.int64))
+    pt = _Point(T, AB, x_out.copy())
+    T2 = _sum_squares_items(T)
+    f = pt.objective(T, T2)
+    # mu: Levenberg-Marquardt damping of Gauss-Newton steps; newton: the next step is a
+    # Newton step; radius: the squared Gauss-Newton step that switches to Newton
+    run = _Run(np.arange(K), T, T2, AB, f, np.full(K, 1e-3), f <= NEAR, np.full(K, SWITCH ** 2),
+               pt, f <= 1e-30, None, np.zeros(K))
+    _lm_loop(run, 0, out, max_iter, deadline, hand_off)
+    R = np.moveaxis(_residual_items(T, x_out, *_contractions(T, x_out)), -1, 0)
+    return x_out[0].T, x_out[1].T, _sum_squares(R), out[1], out[2], R
 
 
 # --- one tensor ---------------------------------------------------------------------------
@@ -556,11 +666,9 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
 # (A, B, Z_n = (T_n b, T_n^T a), c_n, the Newton and Gauss-Newton matrices in the tangent
 # bases) written out for 3-vectors and 3x3 blocks, and the masks and gathers replaced by
 # branches. It takes the same steps (a test compares it with the batched loop on every kind of
-# tensor), and the batched loop hands it its last few items. One difference: after a step
-# taken unevaluated it goes on with that step's factored matrix (a chord) while the chord's
-# steps stay as short, where the batched loop, whose chord must hold for every item at once,
-# makes a new matrix; near the manifold this saves the second of two Newton matrices (one
-# tensor with noise 1e-6: 75-81 us against 99-103 for the loop).
+# tensor), and the batched loop hands it its last few items. After a step taken unevaluated
+# both go on with that step's factored matrix (a chord) while the chord's steps stay as short
+# (one tensor with noise 1e-6: 75-81 us against 99-103 with a second matrix).
 
 _Vec = list[float]
 _Mat = list[list[float]]

@@ -231,3 +231,31 @@ def test_deadline_is_checked_on_every_path(rng, n):
 
     with pytest.raises(DeadlineExceeded, match="ran past the request deadline"):
         nearest_trifocal(noisy(rng, n, 1e-6), deadline=time.monotonic() - 1)
+
+
+@pytest.mark.parametrize("noise", [1e-8, 1e-6, 1e-4])
+def test_batched_chords_part_ways_as_the_one_tensor_loop(rng, noise, monkeypatch):
+    """An item whose Newton step was taken unevaluated goes on with that step's matrix while
+    its chord steps stay short, in the batched loop as in the one-tensor loop, whatever the
+    other items do: the same iterations item by item, and near the manifold one Newton matrix
+    per tensor, not the two or three that a batch made when its chord had to hold for all."""
+    T = noisy(rng, 400, noise)
+    e21, e31 = epipoles_from_tensor(T)
+    built = []
+    make = manifold._Step.__init__
+
+    def counted(self, pt, *args):
+        built.append(pt.x.shape[-1])
+        make(self, pt, *args)
+
+    monkeypatch.setattr(manifold._Step, "__init__", counted)
+    batch = manifold._levenberg_marquardt(T, e21, e31, 100, None, hand_off=0)
+    monkeypatch.undo()
+    one = manifold._levenberg_marquardt_few(T, e21, e31, 100, None)
+    np.testing.assert_array_equal(batch[4], one[4])
+    np.testing.assert_array_equal(batch[3], one[3])
+    # the distances to rounding on the scale of |T| = 1 (f itself is tiny, and its rounding
+    # relative to it is not)
+    np.testing.assert_allclose(np.sqrt(batch[2]), np.sqrt(one[2]), rtol=1e-9, atol=1e-15)
+    if noise <= 1e-6:
+        assert sum(built) <= 1.2 * len(T)
