@@ -98,3 +98,18 @@ def test_the_one_matrix_forms_equal_the_batched_ones(rng):
         vk, tk, rk = _sym3.eigenvector_one(c, float(lam[k]))
         np.testing.assert_allclose(vk, v[:, k], rtol=0, atol=1e-14)
         assert tk == pytest.approx(top[k], rel=1e-14) and rk == pytest.approx(rows2[k], rel=1e-14)
+
+
+def test_eigenvector_takes_the_longest_cross_product(rng):
+    """A top eigenvector within 1e-7 of e0 makes the first row of C - lambda I tiny, and with
+    it the two cross products that use it; the third, long one gives the vector to rounding
+    (a short one would carry its rounding, about eps / 1e-7, into the vector)."""
+    K = 200
+    w = rng.normal(scale=1e-7, size=(K, 3))
+    Q = np.linalg.qr(np.eye(3) + np.array([[0, -1, 1], [1, 0, -1], [-1, 1, 0]]) * w[:, :1, None]
+                     + rng.normal(scale=1e-7, size=(K, 3, 3)))[0]
+    C = np.einsum("kij,j,klj->kil", Q, np.array([3.0, 1.0, 0.5]), Q)
+    C6 = entries(C)
+    v, _, _ = _sym3.eigenvector(C6, _sym3.largest_eigenvalue(C6))
+    want = np.linalg.eigh(C)[1][..., -1]
+    assert aligned_error(v.T, want) < 1e-12
