@@ -172,7 +172,7 @@ def cofactors(A: Array, out: Array | None = None) -> Array:
     return cof
 
 
-def _largest(M: Array, norms: Array) -> Array:
+def largest_column(M: Array, norms: Array) -> Array:
     """Of the columns M[:, j] (3, ...) of 3x3 matrices M[i, j, ...], with squared norms
     norms[j], the largest one (the first of equal ones): M times the indicator of that
     column, one einsum (multiplying by 0 and 1 is exact, and faster than np.where here)."""
@@ -244,7 +244,7 @@ class Nulls:
         # v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by sqrt(3) rho^3, and so on:
         # half steps alternate until the last two are within STEP_TARGET, all items taking
         # two (enough for rho < 1e-8) and the rest taking theirs on the subset that needs them.
-        u = _largest(cof, cols)
+        u = largest_column(cof, cols)
         v = unit0(np.einsum("ij...,i...->j...", cof, u))
         u = unit0(np.einsum("ij...,j...->i...", cof, v))
         if r > 0 and np.sqrt(3.0) * r * r > STEP_TARGET:
@@ -303,7 +303,7 @@ class Nulls:
         M2 = Km + (0.5 * D) * (v[:, None] * v[None, :])
         for j in range(3):
             M2[j, j] -= 0.5 * D
-        v2 = unit0(_largest(M2, np.abs(np.einsum("jj...->j...", M2))))
+        v2 = unit0(largest_column(M2, np.abs(np.einsum("jj...->j...", M2))))
         # u2 = +-(u3 x u1) with u1 = A v1 / s1, v1 = v2 x v3, signed so that A v2 = s2 u2
         # (A v2 / s2 itself would lose a factor s1 / s2 in accuracy)
         u1 = unit0(np.einsum("ij...,j...->i...", A, cross0(v2, v)))

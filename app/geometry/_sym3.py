@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _kernels as _k
 from ._arrays import Array
 
 # the entries C6 (6, K), or six arrays (K,)
@@ -81,52 +82,43 @@ def eigenvalues(C6: Entries) -> tuple[Array, Array, Array]:
     return l1, 3.0 * q - l1 - l3, l3
 
 
-def _row_crosses(C6: Entries | Sequence[float], lam: Any) -> tuple[list[list[Any]], Any]:
-    """The cross products of the pairs of rows (0, 1), (0, 2), (1, 2) of C - lam I and
-    |C - lam I|_F^2, by arithmetic alone (arrays or floats)."""
+def _shifted_norm2(C6: Entries | Sequence[float], lam: Any) -> Any:
+    """|C - lam I|_F^2, by arithmetic alone (arrays or floats)."""
     c00, c11, c22, c01, c02, c12 = C6
     d0, d1, d2 = c00 - lam, c11 - lam, c22 - lam
-    rows2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
-    return ([[c01 * c12 - c02 * d1, c02 * c01 - d0 * c12, d0 * d1 - c01 * c01],
-             [c01 * d2 - c02 * c12, c02 * c02 - d0 * d2, d0 * c12 - c01 * c02],
-             [d1 * d2 - c12 * c12, c12 * c02 - c01 * d2, c01 * c12 - d1 * c02]], rows2)
+    return d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (c01 * c01 + c02 * c02 + c12 * c12)
 
 
 def eigenvector(C6: Entries, lam: Array) -> tuple[Array, Array, Array]:
     """For eigenvalues lam (K,) of the matrices C6: the unit eigenvectors (3, K) as the longest
-    cross product of two rows of C - lam I, that product's squared length and the squared
-    norm |C - lam I|_F^2 (K,): where the first is not well above the second squared (lam
-    double, or nearly) the vector is not determined by the rows, and the caller must decide."""
-    crosses, rows2 = _row_crosses(C6, lam)
-    X = np.array(crosses)
-    n0, n1, n2 = np.einsum("cuk,cuk->ck", X, X)
-    first = (n0 >= n1) & (n0 >= n2)
-    top = np.where(first, n0, np.maximum(n1, n2))
-    v: Array = np.where(first, X[0], np.where(n1 >= n2, X[1], X[2]))
+    column of the cofactor matrix of C - lam I (``_kernels.cofactors``: the cross products of
+    pairs of its rows, which span the other eigenvectors when lam is simple), that column's
+    squared length and |C - lam I|_F^2 (K,): where the first is not well above the second
+    squared (lam double, or nearly) the vector is not determined by the rows, and the caller
+    must decide."""
+    c00, c11, c22, c01, c02, c12 = C6
+    D = np.array([[c00 - lam, c01, c02], [c01, c11 - lam, c12], [c02, c12, c22 - lam]])
+    cof = _k.cofactors(D)
+    cols = np.einsum("ij...,ij...->j...", cof, cof)
+    top = np.max(cols, axis=0)
+    v = _k.largest_column(cof, cols)
     v /= np.sqrt(np.maximum(top, 1e-300))
-    return v, top, rows2
+    return v, top, _shifted_norm2(C6, lam)
 
 
 def eigenvector_one(c: Sequence[float], lam: float) -> tuple[list[float], float, float]:
-    """``eigenvector`` of one matrix of entries c (the first of equal longest products, as
-    ``eigenvector``'s order of comparisons picks)."""
-    crosses, rows2 = _row_crosses(c, lam)
-    norms = [x[0] * x[0] + x[1] * x[1] + x[2] * x[2] for x in crosses]
+    """``eigenvector`` of one matrix of entries c, on floats: the same cofactors, and the
+    first of equal longest columns, as ``_kernels.largest_column`` picks."""
+    c00, c11, c22, c01, c02, c12 = c
+    D = ((c00 - lam, c01, c02), (c01, c11 - lam, c12), (c02, c12, c22 - lam))
+    cols = [[D[(i + 1) % 3][(j + 1) % 3] * D[(i + 2) % 3][(j + 2) % 3]
+             - D[(i + 1) % 3][(j + 2) % 3] * D[(i + 2) % 3][(j + 1) % 3] for i in range(3)]
+            for j in range(3)]
+    norms = [x[0] * x[0] + x[1] * x[1] + x[2] * x[2] for x in cols]
     top = max(norms)
-    x = crosses[norms.index(top)]
+    x = cols[norms.index(top)]
     s = 1.0 / math.sqrt(max(top, 1e-300))
-    return [x[0] * s, x[1] * s, x[2] * s], top, rows2
-
-
-def _cross(x: Array, y: Array) -> Array:
-    """x x y for x, y (3, K)."""
-    return np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
-                     x[0] * y[1] - x[1] * y[0]])
-
-
-def _unit(x: Array) -> Array:
-    out: Array = x / np.sqrt(np.einsum("uk,uk->k", x, x))
-    return out
+    return [x[0] * s, x[1] * s, x[2] * s], top, float(_shifted_norm2(c, lam))
 
 
 def svd3(M: Array) -> tuple[Array, Array, Array]:
@@ -154,13 +146,13 @@ def svd3(M: Array) -> tuple[Array, Array, Array]:
         l1, l2, l3 = eigenvalues(G)
         v1, t1, r1 = eigenvector(G, l1)
         v3, t3, r3 = eigenvector(G, l3)
-        v2 = _unit(_cross(v3, v1))
-        v3 = _cross(v1, v2)
+        v2 = _k.unit0(_k.cross0(v3, v1))
+        v3 = _k.cross0(v1, v2)
         w1, w2, w3 = (np.einsum("ijf,jf->if", X, v) for v in (v1, v2, v3))
         s1 = np.sqrt(np.einsum("if,if->f", w1, w1))
         s2 = np.sqrt(np.einsum("if,if->f", w2, w2))
         u1, u2 = w1 / s1, w2 / s2
-        u3 = _cross(u1, u2)
+        u3 = _k.cross0(u1, u2)
         s3 = np.einsum("if,if->f", u3, w3)
         sign = np.where(s3 < 0, -1.0, 1.0)
         u3 *= sign

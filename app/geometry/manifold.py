@@ -46,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels as _k
 from ._arrays import Array, some
 from ._sym3 import PAIRS as _PAIRS
 from ._sym3 import eigenvector, eigenvector_one, largest_eigenvalue, largest_eigenvalue_one
@@ -1182,14 +1183,13 @@ def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | N
 
 def _inverse_symmetric(m: Array) -> Array:
     """The inverse (3, 3, K) of each symmetric 3x3 matrix of entries m (6, K), by its
-    adjugate (a zero determinant counted as 1e-300: the matrices here are positive definite
-    unless lambda_1 is double)."""
+    cofactors (``_kernels.cofactors``; a zero determinant counted as 1e-300: the matrices here
+    are positive definite unless lambda_1 is double)."""
     m00, m11, m22, m01, m02, m12 = m
-    i00, i01, i02 = m11 * m22 - m12 * m12, m02 * m12 - m01 * m22, m01 * m12 - m02 * m11
-    i11, i12, i22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
-    det = m00 * i00 + m01 * i01 + m02 * i02
-    det = np.where(np.abs(det) > 1e-300, det, 1e-300)
-    out: Array = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]]) / det
+    M = np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
+    cof = _k.cofactors(M)                    # symmetric, as M: the inverse is cof / det
+    det = _k.dot0(M[0], cof[0])
+    out: Array = cof / np.where(np.abs(det) > 1e-300, det, 1e-300)
     return out
 
 

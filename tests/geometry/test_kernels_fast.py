@@ -47,7 +47,7 @@ def test_largest_column_is_the_first_of_largest_norm(rng):
     M[:, 1, 0, :5] = M[:, 0, 0, :5]                    # ties: the first one
     M[:, 2, 1, :5] = M[:, 1, 1, :5]
     norms = np.einsum("ij...,ij...->j...", M, M)
-    got = K._largest(M, norms)
+    got = K.largest_column(M, norms)
     pick = np.argmax(norms, axis=0)                    # first maximum, as the kernel
     want = np.take_along_axis(M, pick[None, None], axis=1)[:, 0]
     np.testing.assert_array_equal(got, want)
