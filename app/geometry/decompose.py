@@ -297,10 +297,17 @@ def _common_point(last: Array, second: Array, w_last: Array, w_second: Array) ->
     return out
 
 
-def _line_blocks(T: Array, nl: NullLines, each: BlockFn) -> Array:
+# what ``_line_blocks`` passes for a block's tensors and cofactors to a callback that reads
+# only the lines, when the null lines are already known
+_UNREAD = np.empty(0)
+
+
+def _line_blocks(T: Array, nl: NullLines, each: BlockFn, tensors: bool = True) -> Array:
     """Call ``each`` on every block of T with its null lines, in the same pass as the null
     lines themselves when they are still to be computed; returns the items whose lines
-    came from the SVD (the block's lines for them are not the final ones)."""
+    came from the SVD (the block's lines for them are not the final ones). With ``tensors``
+    false ``each`` reads only the lines: when the null lines are known it gets ``_UNREAD``
+    for the block's tensors and cofactors, which are not made (1 ms over 10,000 tensors)."""
     if nl.pending_for(T):
         nl.run(each)
         return nl.fallback()
@@ -308,9 +315,9 @@ def _line_blocks(T: Array, nl: NullLines, each: BlockFn) -> Array:
     m = flat.shape[0]
     L, R = nl.left.reshape((m, 3, 3)), nl.right.reshape((m, 3, 3))
     for start, stop in _k.chunks(m):
-        X = _k.tensors_block(flat, start, stop)
-        each(start, stop, X, _k.slice_cofactors(X), _k.to_cm(L, start, stop, (3, 3), (1, 0)),
-             _k.to_cm(R, start, stop, (3, 3), (1, 0)))
+        X = _k.tensors_block(flat, start, stop) if tensors else _UNREAD
+        each(start, stop, X, _k.slice_cofactors(X) if tensors else _UNREAD,
+             _k.to_cm(L, start, stop, (3, 3), (1, 0)), _k.to_cm(R, start, stop, (3, 3), (1, 0)))
     return nl.fallback()
 
 
@@ -337,7 +344,7 @@ def _epipoles(T: Array, nl: NullLines, skip: Array | None = None) -> tuple[Array
         _k.from_cm(e31, start, b)
         unsure[start:stop] = ~np.all(ok, axis=0)
 
-    redo = _redo(nl, m, unsure, _line_blocks(T, nl, each))
+    redo = _redo(nl, m, unsure, _line_blocks(T, nl, each, tensors=False))
     if skip is not None and skip.size:
         e21[skip] = e31[skip] = (0.0, 0.0, 1.0)
         redo = np.setdiff1d(redo, skip, assume_unique=True)
