@@ -53,7 +53,8 @@ def _cubic(C6: Entries) -> tuple[Array, Array, Array]:
     """q, p and acos(r) / 3 of the trigonometric form (above)."""
     q, p2, det = _invariants(C6)
     p = np.sqrt(p2)
-    pm = np.maximum(p, 1e-100)
+    # (p = 0: C = q I, r taken as 0; the floor's cube stays a normal number in either type)
+    pm = np.maximum(p, 1e-100 if p.dtype != np.float32 else 1e-12)
     r = det / (2.0 * pm * pm * pm)
     np.clip(r, -1.0, 1.0, out=r)
     return q, p, np.arccos(r) / 3.0

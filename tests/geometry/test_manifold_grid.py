@@ -57,6 +57,22 @@ def test_lambda_max_is_the_largest_eigenvalue(rng, case):
     assert np.max(np.abs(got - want) / scale) < (1e-7 if case == "scalar" else 1e-12)
 
 
+@pytest.mark.parametrize("case", ["random", "scalar", "zero"])
+def test_lambda_max_in_float32_as_the_grid_ranks(rng, case):
+    # the grid's values are float32 (manifold._GRID32): a scalar or zero matrix has p = 0,
+    # where a floor of 1e-100 would be 0 in float32 and make the cubic 0 / 0
+    K = 300
+    M = rng.normal(size=(K, 3, 3))
+    C = {"random": M + M.swapaxes(1, 2), "scalar": np.broadcast_to(2.5 * np.eye(3), (K, 3, 3)),
+         "zero": np.zeros((K, 3, 3))}[case]
+    entries = [C[:, 0, 0], C[:, 1, 1], C[:, 2, 2], C[:, 0, 1], C[:, 0, 2], C[:, 1, 2]]
+    got = largest_eigenvalue([e.astype(np.float32) for e in entries])
+    assert got.dtype == np.float32 and np.all(np.isfinite(got))
+    want = np.linalg.eigvalsh(C)[:, -1]
+    scale = np.max(np.abs(np.linalg.eigvalsh(C)), axis=1) + 1.0
+    assert np.max(np.abs(got - want) / scale) < 1e-5
+
+
 def test_starts_minimise_over_a_and_over_the_grid(rng):
     T = unit(rng.normal(size=(200, 3, 3, 3)))
     a, b = manifold._grid_starts(T)
