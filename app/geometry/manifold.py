@@ -132,9 +132,10 @@ GRID_POINTS = 60
 GRID_APART = 0.9
 _GRID = _hemisphere(GRID_POINTS)
 _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 degrees
-# The grid is ranked in float32: its values g = tr C - lambda_max(C) are O(1e-3) and more
-# apart, and float32 leaves them within some 1e-7 (on 3,000 random tensors: the same two
-# starts for every one, in 9.8 ms against 17.5)
+# The grid is ranked in float32: float32 leaves its values g = tr C - lambda_max(C) within
+# some 1e-7 of float64's, and a coarse grid's values differ by far more than that (on 3,000
+# random tensors: the same two starts for every one, in 9.8 ms against 17.5); where two are
+# that close, either is as good a start for the Newton steps, which run in float64
 _GRID32 = _GRID.astype(np.float32)
 # the grid's arrays for this many tensors at a time stay in cache (G x 9 floats per tensor)
 GRID_ITEMS = 1024
