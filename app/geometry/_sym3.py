@@ -83,6 +83,14 @@ def eigenvalues(C6: Entries) -> tuple[Array, Array, Array]:
     return l1, 3.0 * q - l1 - l3, l3
 
 
+def symmetric(C6: Entries | Sequence[float]) -> Array:
+    """The symmetric matrices (3, 3, ...) of entries C6 (six arrays of one shape, or six
+    floats: then (3, 3))."""
+    c00, c11, c22, c01, c02, c12 = C6
+    out: Array = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
+    return out
+
+
 def _shifted_norm2(C6: Entries | Sequence[float], lam: Any) -> Any:
     """|C - lam I|_F^2, by arithmetic alone (arrays or floats)."""
     c00, c11, c22, c01, c02, c12 = C6

@@ -49,7 +49,13 @@ import numpy as np
 from . import _kernels as _k
 from ._arrays import Array, some
 from ._sym3 import PAIRS as _PAIRS
-from ._sym3 import eigenvector, eigenvector_one, largest_eigenvalue, largest_eigenvalue_one
+from ._sym3 import (
+    eigenvector,
+    eigenvector_one,
+    largest_eigenvalue,
+    largest_eigenvalue_one,
+    symmetric,
+)
 from .decompose import (
     NullLines,
     canonical_cameras,
@@ -185,9 +191,7 @@ def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
         if with_c:
             items = np.arange(n)
             for s, at in enumerate((first, second)):
-                e = [v[at, items] for v in entries]
-                C[s, lo:hi] = np.stack([e[0], e[3], e[4], e[3], e[1], e[5], e[4], e[5], e[2]],
-                                       axis=-1).reshape(n, 3, 3)
+                C[s, lo:hi] = np.moveaxis(symmetric([v[at, items] for v in entries]), -1, 0)
     return np.ascontiguousarray(_GRID[pick].swapaxes(0, 1)), C
 
 
@@ -1045,8 +1049,7 @@ def _top_eigenvector(C6: Array, lam: Array) -> Array:
     a, top, rows2 = eigenvector(C6, lam)
     weak = np.flatnonzero(~(top > (CROSS_FLOOR * rows2) ** 2))
     if weak.size:
-        c00, c11, c22, c01, c02, c12 = C6
-        C = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22])[:, weak].T.reshape(-1, 3, 3)
+        C = np.moveaxis(symmetric([c[weak] for c in C6]), -1, 0)
         a[:, weak] = np.linalg.eigh(C)[1][..., -1].T
     return a
 
@@ -1082,9 +1085,7 @@ def _top_eigenvector_one(c: _Vec, lam: float) -> _Vec:
     """``_top_eigenvector`` of one matrix."""
     a, top, rows2 = eigenvector_one(c, lam)
     if not top > (CROSS_FLOOR * rows2) ** 2:
-        c00, c11, c22, c01, c02, c12 = c
-        C = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
-        out: _Vec = np.linalg.eigh(C)[1][:, -1].tolist()
+        out: _Vec = np.linalg.eigh(symmetric(c))[1][:, -1].tolist()
         return out
     return a
 
@@ -1191,8 +1192,7 @@ def _inverse_symmetric(m: Array) -> Array:
     """The inverse (3, 3, K) of each symmetric 3x3 matrix of entries m (6, K), by its
     cofactors (``_kernels.cofactors``; a zero determinant counted as 1e-300: the matrices here
     are positive definite unless lambda_1 is double)."""
-    m00, m11, m22, m01, m02, m12 = m
-    M = np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
+    M = symmetric(m)
     cof = _k.cofactors(M)                    # symmetric, as M: the inverse is cof / det
     det = _k.dot0(M[0], cof[0])
     out: Array = cof / np.where(np.abs(det) > 1e-300, det, 1e-300)
