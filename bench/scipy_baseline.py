@@ -1,11 +1,11 @@
 """The distance to the trifocal manifold by a per-tensor scipy.optimize.least_squares loop.
 
 The baseline of issue 5.2: the core's distance is ``min over unit a, b of sum_n |Q_a T[n]
-Q_b|^2`` with ``Q_x = I - x x^T`` (app/geometry/manifold.py). Here the same 27 residuals are
+Q_b|^2`` with ``Q_x = I - x x^T`` (app/geometry/manifold/). Here the same 27 residuals are
 minimised per tensor by ``scipy.optimize.least_squares``, parametrised by unnormalised a, b
 (6 parameters, ``Q_x = I - x x^T / |x|^2``), from the core's own starting points: the
 decomposition's epipoles (``epipoles_from_tensor``), and, when that run ends farther than the
-core's restart threshold, the core's two further pairs (``manifold._grid_starts``), keeping
+core's restart threshold, the core's two further pairs (``manifold.grid._grid_starts``), keeping
 the best; a tensor farther than the core's EARLY_RESTART at the decomposition's epipoles runs
 from the two further pairs alone, as ``nearest_trifocal`` does. Starting points are computed
 outside the timed loop.
@@ -35,13 +35,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, machine, median, now, realistic_tensors, write_json  # noqa: E402
 
 from app.geometry.decompose import epipoles_from_tensor  # noqa: E402
-from app.geometry.manifold import (  # noqa: E402
-    EARLY_RESTART,
-    RESTART_ABOVE,
-    _grid_starts,
-    _objective_at,
-    nearest_trifocal,
-)
+from app.geometry.manifold import EARLY_RESTART, RESTART_ABOVE, nearest_trifocal  # noqa: E402
+from app.geometry.manifold.grid import _grid_starts  # noqa: E402
+from app.geometry.manifold.objective import _objective_at  # noqa: E402
 
 OUT = RESULTS / "scipy_baseline.json"
 TOL = 1e-10

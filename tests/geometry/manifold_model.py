@@ -1,5 +1,6 @@
 """The distance optimiser's model in R^6, as its batched loop assembled it before it moved to
-the tangent space: an independent reference for the derivatives and the steps of manifold.py.
+the tangent space: an independent reference for the derivatives and the steps of
+app/geometry/manifold/.
 
 For unit a, b and x = (a, b): ``S_n = [[0, T_n], [T_n^T, 0]]``, ``Z_n = S_n x``,
 ``c_n = a^T T_n b``, ``N = -blockdiag(A, B)``; half the gradient of f is

@@ -1,4 +1,4 @@
-"""The one-tensor path of the distance (manifold._levenberg_marquardt_one and its cameras)
+"""The one-tensor path of the distance (manifold.lm_one._levenberg_marquardt_one and its cameras)
 against the batched loop it replaces for K = 1, and check_tensors on one tensor against a
 batch, on exact, near, far, random and rank-1-slice tensors."""
 
@@ -21,11 +21,11 @@ def batched_reference(T):
     flat = T.reshape(1, 3, 3, 3)
     a0, b0 = epipoles_from_tensor(flat)
     runs = []
-    if manifold._objective_at(flat, a0, b0)[0] <= manifold.EARLY_RESTART ** 2:
-        runs.append(manifold._levenberg_marquardt(flat, a0, b0, 100, None, hand_off=0))
+    if manifold.objective._objective_at(flat, a0, b0)[0] <= manifold.EARLY_RESTART ** 2:
+        runs.append(manifold.lm._levenberg_marquardt(flat, a0, b0, 100, None, hand_off=0))
     if not runs or runs[0][2][0] > manifold.RESTART_ABOVE ** 2:
-        ua, vb = manifold._grid_starts(flat)
-        runs.append(manifold._levenberg_marquardt(
+        ua, vb = manifold.grid._grid_starts(flat)
+        runs.append(manifold.lm._levenberg_marquardt(
             np.repeat(flat, 2, axis=0), ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None,
             hand_off=0))
     a, b, f, conv, _, R = min(((e[0][k:k + 1], e[1][k:k + 1], e[2][k:k + 1], e[3][k:k + 1],
@@ -51,9 +51,9 @@ def test_one_tensor_loop_equals_the_batched_loop(rng):
     T = mixed(rng)
     a0, b0 = epipoles_from_tensor(T)
     for n in range(len(T)):
-        a, b, f, conv, its, R = manifold._levenberg_marquardt(
+        a, b, f, conv, its, R = manifold.lm._levenberg_marquardt(
             T[n:n + 1], a0[n:n + 1], b0[n:n + 1], 100, None, hand_off=0)
-        x, f1, conv1, its1, R1, cams1 = manifold._levenberg_marquardt_one(
+        x, f1, conv1, its1, R1, cams1 = manifold.lm_one._levenberg_marquardt_one(
             T[n], np.concatenate([a0[n], b0[n]]).tolist(), 100, None)
         assert all(type(v) is float for v in [*x, *R1, f1])
         assert f1 == pytest.approx(f[0], rel=1e-9, abs=1e-22)   # f of R to rounding
@@ -72,15 +72,15 @@ def _matrices_and_end(T, monkeypatch):
     """The number of step matrices the one-tensor loop makes from the decomposition's
     epipoles, and its x, f, converged."""
     made = []
-    init = manifold._StepOne.__init__
+    init = manifold.lm_one._StepOne.__init__
 
     def counted(self, *args):
         made.append(1)
         init(self, *args)
 
-    monkeypatch.setattr(manifold._StepOne, "__init__", counted)
+    monkeypatch.setattr(manifold.lm_one._StepOne, "__init__", counted)
     a0, b0 = epipoles_from_tensor(T)
-    x, f, conv, _, _, _ = manifold._levenberg_marquardt_one(
+    x, f, conv, _, _, _ = manifold.lm_one._levenberg_marquardt_one(
         T, np.concatenate([a0, b0]).tolist(), 100, None)
     monkeypatch.undo()
     return len(made), x, f, conv
@@ -101,7 +101,7 @@ def test_one_tensor_loop_goes_on_with_its_chord(rng, monkeypatch):
         ref = least_squares(ab_residual, np.concatenate([a0, b0]), args=(T,), method="lm",
                             xtol=1e-15, ftol=1e-15, gtol=1e-15)
         assert np.sqrt(f) == pytest.approx(np.linalg.norm(ref.fun), rel=1e-9)
-        monkeypatch.setattr(manifold, "CUBIC", 1e30)
+        monkeypatch.setattr(manifold.lm_one, "CUBIC", 1e30)
         made_fresh, _, f_fresh, conv_fresh = _matrices_and_end(T, monkeypatch)
         assert made_fresh > 1 and conv_fresh
         assert f_fresh == pytest.approx(f, rel=1e-9)
@@ -117,10 +117,10 @@ def test_state_of_one_tensor_equals_the_model(rng):
         x = (x / np.linalg.norm(x, axis=1, keepdims=True)).reshape(6)
         NS = model.moments(t[None])
         W, cc = model.at(NS, x[None])
-        ten = manifold._TensorOne(t)
+        ten = manifold.objective._TensorOne(t)
         np.testing.assert_allclose(ten.A, -NS[0, 0, :3, :3], atol=1e-15)
         np.testing.assert_allclose(ten.B, -NS[0, 0, 3:, 3:], atol=1e-15)
-        pt = manifold._PointOne(ten, x.tolist())
+        pt = manifold.lm_one._PointOne(ten, x.tolist())
         np.testing.assert_allclose(pt.c, cc[0, 1:], atol=1e-15)
         R = np.array(pt.residual(t.reshape(27).tolist())).reshape(3, 3, 3)
         np.testing.assert_allclose(R, model.residual_at(t[None], x[None], W, cc)[0], atol=1e-14)
@@ -129,7 +129,7 @@ def test_state_of_one_tensor_equals_the_model(rng):
             np.testing.assert_allclose(pt.g6a + pt.g6b, g6, atol=1e-14)
             np.testing.assert_allclose(pt.gradient(), g, atol=1e-14)
             full = model.step_system(x[None], M[None], s6[None], damp)[0]
-            step = manifold._StepOne(pt, ten, kind == "newton", s6[0] + damp, s6[3] + damp)
+            step = manifold.lm_one._StepOne(pt, ten, kind == "newton", s6[0] + damp, s6[3] + damp)
             E = np.zeros((6, 4))
             E[:3, 0], E[:3, 1], E[3:, 2], E[3:, 3] = step.p, step.q, step.r, step.s
             np.testing.assert_allclose(E.T @ E, np.eye(4), atol=1e-15)
@@ -148,7 +148,7 @@ def to_items(v):
     return np.ascontiguousarray(np.moveaxis(v, 0, -1))
 
 
-@pytest.mark.parametrize("K", [7, manifold.LU_ITEMS + 3])
+@pytest.mark.parametrize("K", [7, manifold.lm.LU_ITEMS + 3])
 def test_state_of_the_batched_loop_equals_the_model(rng, K):
     """The batched loop's state and steps (items on the last axis: ``_Point``, ``_Step`` with
     LAPACK under LU_ITEMS items and ``_lu`` from there) are the model's, for a mix of Newton and
@@ -160,7 +160,7 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     Ts = to_items(T)
     AB = np.stack([np.einsum("nuvk,nwvk->uwk", Ts, Ts), np.einsum("nuvk,nuwk->vwk", Ts, Ts)])
     xs = to_items(x.reshape(K, 2, 3))
-    pt = manifold._Point(Ts, AB, xs)
+    pt = manifold.lm._Point(Ts, AB, xs)
     NS = model.moments(T)
     W, cc = model.at(NS, x)
     np.testing.assert_allclose(np.moveaxis(pt.residual(Ts), -1, 0),
@@ -177,11 +177,11 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     xn = xs.copy()
     xn[0, :, 0], xn[1, :, 0] = a0, b0
     ABn = np.stack([np.einsum("nuvk,nwvk->uwk", Tn, Tn), np.einsum("nuvk,nuwk->vwk", Tn, Tn)])
-    ptn = manifold._Point(Tn, ABn, xn)
+    ptn = manifold.lm._Point(Tn, ABn, xn)
     fn = ptn.objective(Tn, np.einsum("nuvk,nuvk->k", Tn, Tn))
     assert fn[0] < 1e-10 and fn[0] == pytest.approx(
         np.sum(np.moveaxis(ptn.residual(Tn), -1, 0)[0] ** 2), rel=1e-12, abs=0)
-    assert np.all(f > manifold.CLOSED_FORM_ABOVE)         # random points: the closed form
+    assert np.all(f > manifold.lm.CLOSED_FORM_ABOVE)         # random points: the closed form
     np.testing.assert_allclose(pt.objective(Ts, T2), f, rtol=1e-12)
     newton = rng.random(K) < 0.5
     gn = model.tangent_model(T, x, "gauss-newton")
@@ -192,8 +192,8 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     damp = np.where(newton, 1e-12, 0.37 * rng.random(K))
     full = model.step_system(x, M, s6, damp)
     s = np.stack([s6[:, 0], s6[:, 3]])
-    step = manifold._Step(pt, Ts, AB, newton, s + damp)
-    assert (step.factors is None) == (K < manifold.LU_ITEMS)
+    step = manifold.lm._Step(pt, Ts, AB, newton, s + damp)
+    assert (step.factors is None) == (K < manifold.lm.LU_ITEMS)
     if step.factors is not None:
         # some Newton matrices at these points are indefinite: those items were pivoted
         _, pivoted = step.factors
@@ -233,19 +233,19 @@ def test_lu_across_items_solves_as_lapack(rng):
     H[1, 0, 0] = 0.0
     H[1, 0, 1:] = H[1, 1:, 0] = 1.0
     y = rng.normal(size=(K, 4))
-    factors = manifold._lu(to_items(H))
+    factors = manifold.solve._lu(to_items(H))
     assert set(factors[1][0]) == {k for k in range(K) if np.linalg.eigvalsh(H[k])[0] <= 0}
-    x = np.moveaxis(manifold._lu_solve(factors, to_items(y)), -1, 0)
+    x = np.moveaxis(manifold.solve._lu_solve(factors, to_items(y)), -1, 0)
     want = np.linalg.solve(H, y[..., None])[..., 0]
     cond = np.linalg.cond(H)[:, None]
     assert np.all(np.abs(x - want) <= 1e-14 * cond * np.max(np.abs(want), -1, keepdims=True))
     pd = to_items(H[np.linalg.eigvalsh(H)[:, 0] > 0])
-    r, pivoted = manifold._lu(pd)
+    r, pivoted = manifold.solve._lu(pd)
     assert pivoted is None                                 # no row exchanges
     singular = to_items(H.copy())
     singular[3, :, 5] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
-        manifold._lu(singular)
+        manifold.solve._lu(singular)
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (1, 1)])
@@ -304,7 +304,7 @@ def test_diagnostics_of_one_tensor_as_np_all_gives_them(rng):
 
 
 def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
-    # the one-tensor loop solves its 4x4 tangent steps on Python floats (manifold._lu_one)
+    # the one-tensor loop solves its 4x4 tangent steps on Python floats (manifold.solve._lu_one)
     mats = [rng.normal(size=(4, 4)) for _ in range(50)]
     mats += [np.eye(4)[::-1] * 3.0,                        # every pivot needs a row swap
              np.diag([1e-8, 1.0, 1e8, 1.0]) + 1e-3 * rng.normal(size=(4, 4)),
@@ -312,7 +312,7 @@ def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
                        [0.0, 0.0, -1.0, 0.5], [0.0, 0.0, 0.5, 2.0]])]  # Newton matrix can be
     for A in mats:
         b = rng.normal(size=4)
-        x = np.array(manifold._lu_solve_one(manifold._lu_one(A.tolist()), b.tolist()))
+        x = np.array(manifold.solve._lu_solve_one(manifold.solve._lu_one(A.tolist()), b.tolist()))
         want = np.linalg.solve(A, b)
         cond = np.linalg.cond(A)
         assert np.max(np.abs(x - want)) <= 1e-14 * cond * np.max(np.abs(want))
@@ -320,4 +320,4 @@ def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
     singular = rng.normal(size=(4, 4))
     singular[3] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
-        manifold._lu_one(singular.tolist())
+        manifold.solve._lu_one(singular.tolist())

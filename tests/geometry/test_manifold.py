@@ -112,7 +112,8 @@ def test_restarting_every_tensor_finds_nothing_better(rng, noise):
 
 def test_the_objective_at_the_starts_is_the_residuals_squared_norm(rng):
     # the closed form that decides which tensors restart early, against |Q_a T[n] Q_b|^2
-    from app.geometry.manifold import _objective_at, residual
+    from app.geometry.manifold import residual
+    from app.geometry.manifold.objective import _objective_at
 
     T = unit(np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
                              rng.normal(size=(40, 3, 3, 3))]))

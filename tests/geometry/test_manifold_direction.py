@@ -1,7 +1,7 @@
-"""Newton in the direction b alone (manifold._direction_newton), which far tensors run from the
-grid's directions: the closed form g(b) = tr C - lambda_1(C) of the objective minimised over
-a, its derivatives, the top eigenvector, the batched and one-tensor loops, and the lower bound
-by which tensors far from rank 2 skip the epipoles."""
+"""Newton in the direction b alone (manifold.direction._direction_newton), which far tensors
+run from the grid's directions: the closed form g(b) = tr C - lambda_1(C) of the objective
+minimised over a, its derivatives, the top eigenvector, the batched and one-tensor loops, and
+the lower bound by which tensors far from rank 2 skip the epipoles."""
 
 import numpy as np
 import pytest
@@ -23,10 +23,10 @@ def state(T, b):
     """(T items last, B, the _Direction at unit b (K, 3)) for tensors T (K, 3, 3, 3)."""
     X = items_last(T)
     A = np.einsum("nuvk,nwvk->uwk", X, X)
-    A6 = np.array([A[u, v] for u, v in manifold._PAIRS])
+    A6 = np.array([A[u, v] for u, v in manifold.direction._PAIRS])
     B = np.einsum("nuvk,nuwk->vwk", X, X)
     T2 = np.einsum("nuvk,nuvk->k", X, X)
-    return X, B, manifold._Direction(X, A6, T2, np.ascontiguousarray(b.T))
+    return X, B, manifold.direction._Direction(X, A6, T2, np.ascontiguousarray(b.T))
 
 
 def random_units(rng, shape):
@@ -53,8 +53,8 @@ def test_closed_form_loses_a_near_tensor_distance(rng):
     near = unit(unit(near) + 1e-8 * rng.normal(size=near.shape))
     far = unit(rng.normal(size=(200, 3, 3, 3)))
     for T, worst in ((near, None), (far, 1e-10)):
-        b = manifold._grid_directions(T)[:, 0]
-        bn = manifold._direction_newton(T, b, 100, None)[1]
+        b = manifold.grid._grid_directions(T)[:, 0]
+        bn = manifold.direction._direction_newton(T, b, 100, None)[1]
         _, _, st = state(T, bn)
         f = objective(T, st.a.T, bn)
         err = np.max(np.abs(st.g - f) / f)
@@ -90,7 +90,7 @@ def test_gradient_and_hessian_match_finite_differences(rng):
     T = unit(rng.normal(size=(12, 3, 3, 3)))
     b = random_units(rng, (12,))
     X, B, st = state(T, b)
-    E, grad, H = manifold._direction_model(X, B, st)
+    E, grad, H = manifold.direction._direction_model(X, B, st)
     for k in range(12):
         want_g, want_H = numeric_model(T[k], b[k], E[..., k], 1e-3)
         scale = np.abs(want_H).max()
@@ -102,7 +102,7 @@ def test_gradient_and_hessian_match_finite_differences(rng):
 def model_error(T, b, d, t):
     """|g/2 - its quadratic model at b| at unit(b + t (d0 E0 + d1 E1)), (K,)."""
     X, B, st = state(T, b)
-    E, grad, H = manifold._direction_model(X, B, st)
+    E, grad, H = manifold.direction._direction_model(X, B, st)
     x = b.T + t * (d[:, 0] * E[0] + d[:, 1] * E[1])
     x = (x / np.linalg.norm(x, axis=0)).T
     model = st.g / 2 + t * (grad[0] * d[:, 0] + grad[1] * d[:, 1]) + 0.5 * t * t * (
@@ -136,9 +136,9 @@ def test_top_eigenvector(rng, top):
     w = {"simple": rng.normal(size=(K, 3)), "double": np.tile([0.5, 2.0, 2.0], (K, 1)),
          "triple": np.tile([1.5, 1.5, 1.5], (K, 1))}[top]
     C = np.einsum("kij,kj,klj->kil", Q, w, Q)
-    C6 = np.array([C[:, u, v] for u, v in manifold._PAIRS])
+    C6 = np.array([C[:, u, v] for u, v in manifold.direction._PAIRS])
     lam = largest_eigenvalue(C6)
-    a = manifold._top_eigenvector(C6, lam)
+    a = manifold.direction._top_eigenvector(C6, lam)
     np.testing.assert_allclose(np.linalg.norm(a, axis=0), 1.0, atol=1e-12)
     resid = np.einsum("kuv,vk->uk", C, a) - lam * a
     tol = 1e-12 if top == "simple" else 1e-6       # lambda_max itself: sqrt(eps) there
@@ -153,13 +153,13 @@ def test_batched_loop_equals_the_one_tensor_loop(rng, max_iter):
     """The batched loop (no hand-off) and the loop on floats take the same steps: the same
     ends, convergence and iterations, also when stopped at the limit."""
     T = np.repeat(unit(rng.normal(size=(150, 3, 3, 3))), 2, axis=0)
-    b = manifold._grid_directions(T[::2]).reshape(-1, 3)
-    batch = manifold._direction_newton(T, b, max_iter, None, hand_off=0)
-    floats = manifold._direction_newton(T, b, max_iter, None, hand_off=10 ** 9)
+    b = manifold.grid._grid_directions(T[::2]).reshape(-1, 3)
+    batch = manifold.direction._direction_newton(T, b, max_iter, None, hand_off=0)
+    floats = manifold.direction._direction_newton(T, b, max_iter, None, hand_off=10 ** 9)
     np.testing.assert_allclose(batch[2], floats[2], rtol=1e-10, atol=1e-14)
     np.testing.assert_array_equal(batch[3], floats[3])
     np.testing.assert_array_equal(batch[4], floats[4])
-    mixed = manifold._direction_newton(T, b, max_iter, None)        # with the hand-off
+    mixed = manifold.direction._direction_newton(T, b, max_iter, None)        # with the hand-off
     np.testing.assert_allclose(mixed[2], floats[2], rtol=1e-10, atol=1e-14)
     np.testing.assert_array_equal(mixed[4], floats[4])
     if max_iter == 100:
@@ -172,14 +172,14 @@ def test_steps_are_bounded(rng):
     b = random_units(rng, (300,))
     X, B, st = state(T, b)
     radius = rng.uniform(1e-3, 1.0, size=300)
-    bn, step2, _ = manifold._direction_step(X, B, st, radius)
+    bn, step2, _ = manifold.direction._direction_step(X, B, st, radius)
     ok = np.isfinite(step2)
     assert ok.mean() > 0.99
     assert np.all(np.sqrt(step2[ok]) <= radius[ok] * (1 + 1e-12))
     turn = np.arctan(np.sqrt(step2[ok]))          # b + t E normalised: |t| = tan(turn)
     np.testing.assert_allclose(np.arccos(np.clip(np.abs(np.einsum("uk,uk->k", bn, b.T))[ok],
                                                  0, 1)), turn, atol=1e-6)
-    free, free2, _ = manifold._direction_step(X, B, st, np.full(300, np.inf))
+    free, free2, _ = manifold.direction._direction_step(X, B, st, np.full(300, np.inf))
     short = ok & (free2 < 0.99 * radius ** 2)
     long = ok & (free2 > 1.01 * radius ** 2)
     assert short.sum() > 30 and long.sum() > 30
@@ -193,14 +193,14 @@ def test_ends_are_minima_over_a_and_b_and_those_of_the_loop_over_both(rng):
     1.5x), and the loop over (a, b) started at its ends does not improve them."""
     K = 300
     T = unit(rng.normal(size=(K, 3, 3, 3)))
-    ua, vb = manifold._grid_starts(T)
+    ua, vb = manifold.grid._grid_starts(T)
     T2 = np.repeat(T, 2, axis=0)
-    ours = manifold._direction_newton(T2, vb.reshape(-1, 3), 100, None)
-    loop = manifold._levenberg_marquardt(T2, ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None)
+    ours = manifold.direction._direction_newton(T2, vb.reshape(-1, 3), 100, None)
+    loop = manifold.lm._levenberg_marquardt(T2, ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None)
     f, g = ours[2].reshape(K, 2).min(axis=1), loop[2].reshape(K, 2).min(axis=1)
     assert np.sum(np.abs(f - g) > 1e-10 * g) <= K // 100
     assert np.all(f <= 1.5 * g + 1e-12)
-    again = manifold._levenberg_marquardt(T2, ours[0], ours[1], 100, None)
+    again = manifold.lm._levenberg_marquardt(T2, ours[0], ours[1], 100, None)
     assert np.all(again[2] >= ours[2] * (1 - 1e-10))
     assert ours[3].all()
 
@@ -234,8 +234,8 @@ def test_a_double_top_eigenvalue_gives_a_finite_distance(rng):
     with np.errstate(all="raise"):
         batch = nearest_trifocal(T)
         one = nearest_trifocal(eye[0])
-    ua, vb = manifold._grid_starts(eye)
-    ref = manifold._levenberg_marquardt(np.repeat(eye, 2, axis=0), ua[0], vb[0], 100, None)[2]
+    ua, vb = manifold.grid._grid_starts(eye)
+    ref = manifold.lm._levenberg_marquardt(np.repeat(eye, 2, axis=0), ua[0], vb[0], 100, None)[2]
     for d in (batch.distance[0], batch.distance[-1], one.distance):
         assert np.isfinite(d) and 0 <= d <= 1
         assert d ** 2 <= ref.min() + 1e-12

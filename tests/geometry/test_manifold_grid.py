@@ -1,4 +1,4 @@
-"""The starts of far tensors (manifold._grid_starts): the distance minimised over a in closed
+"""The starts of far tensors (manifold.grid._grid_starts): the distance minimised over a in closed
 form for each b of a grid of directions, its two least directions apart, and what they find."""
 
 import numpy as np
@@ -26,8 +26,8 @@ def least_over_a(T, b):
 
 
 def test_hemisphere_is_unit_and_covers_every_direction_up_to_sign(rng):
-    H = manifold._hemisphere(manifold.GRID_POINTS)
-    assert H.shape == (manifold.GRID_POINTS, 3)
+    H = manifold.grid._hemisphere(manifold.grid.GRID_POINTS)
+    assert H.shape == (manifold.grid.GRID_POINTS, 3)
     np.testing.assert_allclose(np.linalg.norm(H, axis=1), 1.0, atol=1e-15)
     assert np.all(H[:, 2] > 0)
     # every direction within 18 degrees of a grid point or its opposite (measured: 15.1 on
@@ -59,7 +59,7 @@ def test_lambda_max_is_the_largest_eigenvalue(rng, case):
 
 @pytest.mark.parametrize("case", ["random", "scalar", "zero"])
 def test_lambda_max_in_float32_as_the_grid_ranks(rng, case):
-    # the grid's values are float32 (manifold._GRID32): a scalar or zero matrix has p = 0,
+    # the grid's values are float32 (manifold.grid._GRID32): a scalar or zero matrix has p = 0,
     # where a floor of 1e-100 would be 0 in float32 and make the cubic 0 / 0
     K = 300
     M = rng.normal(size=(K, 3, 3))
@@ -75,10 +75,10 @@ def test_lambda_max_in_float32_as_the_grid_ranks(rng, case):
 
 def test_starts_minimise_over_a_and_over_the_grid(rng):
     T = unit(rng.normal(size=(200, 3, 3, 3)))
-    a, b = manifold._grid_starts(T)
+    a, b = manifold.grid._grid_starts(T)
     assert a.shape == b.shape == (200, 2, 3)
     np.testing.assert_allclose(np.linalg.norm(a, axis=-1), 1.0, atol=1e-14)
-    G = manifold._hemisphere(manifold.GRID_POINTS)
+    G = manifold.grid._hemisphere(manifold.grid.GRID_POINTS)
     # the least over a, per grid direction, by LAPACK: (200, G)
     g = np.stack([least_over_a(T, np.broadcast_to(v, (200, 3))) for v in G], axis=1)
     for s in range(2):
@@ -91,8 +91,8 @@ def test_starts_minimise_over_a_and_over_the_grid(rng):
         assert np.max(np.min(np.abs(b[:, s] @ G.T - 1.0), axis=1)) < 1e-15
     # the first start is the grid's least direction; the second the least one apart from it
     np.testing.assert_allclose(objective(T, a[:, 0], b[:, 0]), g.min(axis=1), rtol=1e-9)
-    close = np.abs(np.einsum("ku,gu->kg", b[:, 0], G)) >= manifold.GRID_APART
-    assert np.all(np.abs(np.sum(b[:, 0] * b[:, 1], axis=1)) < manifold.GRID_APART)
+    close = np.abs(np.einsum("ku,gu->kg", b[:, 0], G)) >= manifold.grid.GRID_APART
+    assert np.all(np.abs(np.sum(b[:, 0] * b[:, 1], axis=1)) < manifold.grid.GRID_APART)
     np.testing.assert_allclose(objective(T, a[:, 1], b[:, 1]),
                                np.where(close, np.inf, g).min(axis=1), rtol=1e-9)
 
@@ -105,7 +105,7 @@ def test_far_tensors_reach_the_best_of_many_starts(rng):
     K = 300
     T = unit(rng.normal(size=(K, 3, 3, 3)))
     ours = nearest_trifocal(T).distance ** 2
-    fine = manifold._hemisphere(1000)
+    fine = manifold.grid._hemisphere(1000)
     a0, b0 = (np.empty((K, 12, 3)) for _ in range(2))
     for k in range(K):
         b = fine[np.argsort(least_over_a(np.broadcast_to(T[k], (1000, 3, 3, 3)), fine))]
@@ -113,7 +113,7 @@ def test_far_tensors_reach_the_best_of_many_starts(rng):
         for v in b[1:]:
             if len(picked) == 6:
                 break
-            if np.all(np.abs(np.array(picked) @ v) < manifold.GRID_APART):
+            if np.all(np.abs(np.array(picked) @ v) < manifold.grid.GRID_APART):
                 picked.append(v)
         b0[k, :6] = picked
     b0[:, 6:] = unit(rng.normal(size=(K, 6, 3, 1, 1)))[..., 0, 0]
@@ -121,7 +121,7 @@ def test_far_tensors_reach_the_best_of_many_starts(rng):
     C = np.einsum("knuv,knwv->kuw", T, T)[:, None] - np.einsum("ksnu,ksnw->ksuw", w, w)
     a0 = np.linalg.eigh(C)[1][..., -1]
     a0[:, 6:] = unit(rng.normal(size=(K, 6, 3, 1, 1)))[..., 0, 0]
-    runs = manifold._levenberg_marquardt(np.repeat(T, 12, axis=0), a0.reshape(-1, 3),
+    runs = manifold.lm._levenberg_marquardt(np.repeat(T, 12, axis=0), a0.reshape(-1, 3),
                                          b0.reshape(-1, 3), 100, None)
     best = runs[2].reshape(K, 12).min(axis=1)
     poorer = ours > best + 1e-9
@@ -135,8 +135,8 @@ def test_near_tensors_do_not_run_from_the_grid(rng, monkeypatch):
     near = trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor
     near = unit(near + 1e-6 * rng.normal(size=near.shape))
     seen = []
-    search = manifold._grid_search
-    monkeypatch.setattr(manifold, "_grid_search",
+    search = manifold.grid._grid_search
+    monkeypatch.setattr(manifold.grid, "_grid_search",
                         lambda T, with_c: seen.append(len(T)) or search(T, with_c))
     nearest_trifocal(near)
     assert seen == []

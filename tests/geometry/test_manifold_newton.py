@@ -1,4 +1,4 @@
-"""The closed-form derivatives and the step kinds of the distance optimiser (manifold.py).
+"""The closed-form derivatives and the step kinds of the distance optimiser (geometry/manifold/).
 
 The optimiser takes Gauss-Newton steps far from a minimum and Newton steps near one, some
 without evaluating f, and a chord step at the end; each path is compared here with an
@@ -112,10 +112,10 @@ def test_cubic_remainder_bound_behind_unevaluated_steps(rng, length):
     d = length * tangent_directions(rng, x)
     model = objective(T, x) + 2 * np.sum(g * d, -1) + np.einsum("ks,kst,kt->k", d, H, d)
     assert np.max(np.abs(objective(T, retract(x, d)) - model)) <= 6 * length ** 3
-    assert manifold.CUBIC >= 16 * 6
+    assert manifold.lm_one.CUBIC >= 16 * 6
 
 
-@pytest.mark.parametrize("extra", [0, manifold.LU_ITEMS])
+@pytest.mark.parametrize("extra", [0, manifold.lm.LU_ITEMS])
 def test_single_tensor_path_equals_the_batched_path(rng, extra):
     """One tensor at a time takes the one-tensor loop on floats; a batch iterates across its
     items (LAPACK steps under LU_ITEMS items, ``_lu`` from there), hands its last few items on
@@ -129,7 +129,7 @@ def test_single_tensor_path_equals_the_batched_path(rng, extra):
     batch = nearest_trifocal(T)
     late = ~start & (batch.distance > manifold.RESTART_ABOVE)
     assert np.any(start) and np.any(late)             # both ways of restarting are taken
-    assert len(T) > manifold.HAND_OFF
+    assert len(T) > manifold.lm_one.HAND_OFF
     for n in range(len(T)):
         one = nearest_trifocal(T[n])
         assert one.distance == pytest.approx(batch.distance[n], rel=1e-10, abs=1e-14)
@@ -142,7 +142,7 @@ def test_single_tensor_path_equals_the_batched_path(rng, extra):
         assert bool(one.converged) == bool(batch.converged[n])
 
 
-@pytest.mark.parametrize("n", [2, manifold.HAND_OFF, manifold.HAND_OFF + 1, 24])
+@pytest.mark.parametrize("n", [2, manifold.lm_one.HAND_OFF, manifold.lm_one.HAND_OFF + 1, 24])
 def test_small_batches_equal_single_tensors(rng, n):
     T = np.concatenate([noisy(rng, n - 1, 1e-6), unit(rng.normal(size=(1, 3, 3, 3)))])
     batch = nearest_trifocal(T)
@@ -157,15 +157,15 @@ def test_blocks_of_a_large_batch_equal_the_whole(rng, monkeypatch, block):
     one block."""
     T = mixed(rng)
     whole = nearest_trifocal(T)
-    monkeypatch.setattr(manifold, "DISTANCE_BLOCK", block)
+    monkeypatch.setattr(manifold.driver, "DISTANCE_BLOCK", block)
     calls = []
-    runs = manifold._runs
+    runs = manifold.driver._runs
 
     def counted(flat, *args):
         calls.append(len(flat))
         return runs(flat, *args)
 
-    monkeypatch.setattr(manifold, "_runs", counted)
+    monkeypatch.setattr(manifold.driver, "_runs", counted)
     parts = nearest_trifocal(T)
     assert sum(calls) == len(T) and max(calls) <= block and max(calls) - min(calls) <= 1
     np.testing.assert_allclose(parts.distance, whole.distance, rtol=1e-10, atol=1e-14)
@@ -181,7 +181,7 @@ def test_iteration_limit_stops_batch_and_single_tensors_alike(rng, max_iter):
     T = mixed(rng)
     batch = nearest_trifocal(T, max_iter=max_iter)
     far = ~batch.converged
-    assert np.count_nonzero(far) > manifold.HAND_OFF
+    assert np.count_nonzero(far) > manifold.lm_one.HAND_OFF
     for n in range(len(T)):
         one = nearest_trifocal(T[n], max_iter=max_iter)
         assert bool(one.converged) == bool(batch.converged[n])
@@ -242,16 +242,16 @@ def test_batched_chords_part_ways_as_the_one_tensor_loop(rng, noise, monkeypatch
     T = noisy(rng, 400, noise)
     e21, e31 = epipoles_from_tensor(T)
     built = []
-    make = manifold._Step.__init__
+    make = manifold.lm._Step.__init__
 
     def counted(self, pt, *args):
         built.append(pt.x.shape[-1])
         make(self, pt, *args)
 
-    monkeypatch.setattr(manifold._Step, "__init__", counted)
-    batch = manifold._levenberg_marquardt(T, e21, e31, 100, None, hand_off=0)
+    monkeypatch.setattr(manifold.lm._Step, "__init__", counted)
+    batch = manifold.lm._levenberg_marquardt(T, e21, e31, 100, None, hand_off=0)
     monkeypatch.undo()
-    one = manifold._levenberg_marquardt_few(T, e21, e31, 100, None)
+    one = manifold.lm._levenberg_marquardt_few(T, e21, e31, 100, None)
     np.testing.assert_array_equal(batch[4], one[4])
     np.testing.assert_array_equal(batch[3], one[3])
     # the distances to rounding on the scale of |T| = 1 (f itself is tiny, and its rounding
