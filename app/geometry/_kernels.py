@@ -150,9 +150,13 @@ def det0(a: Array, b: Array, c: Array) -> Array:
     return dot0(a, cross0(b, c))
 
 
-def unit0(v: Array) -> Array:
-    """v / |v| over the first axis; zero vectors stay zero."""
-    n = np.sqrt(np.einsum("i...,i...->...", v, v))
+_NORM_SPEC = {1: "i...,i...->...", 2: "ij...,ij...->...", 3: "ijk...,ijk...->..."}
+
+
+def unit0(v: Array, axes: int = 1) -> Array:
+    """v / |v| over the first ``axes`` axes (the core's items last; ``_arrays.unit`` over the
+    last axes, items first); zero items stay zero."""
+    n = np.sqrt(np.einsum(_NORM_SPEC[axes], v, v))
     out: Array = v / np.where(n > 0, n, 1.0)
     return out
 
@@ -629,18 +633,13 @@ def common_points(L: Array, R: Array) -> tuple[Array, Array, Array]:
     return nulls.right[:, 0], nulls.right[:, 1], nulls.ok
 
 
-def _unit9(F: Array) -> Array:
-    n = np.sqrt(np.einsum("ij...,ij...->...", F, F))
-    out: Array = F / np.where(n > 0, n, 1.0)
-    return out
-
 
 def fundamentals_block(X: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array, Array]:
     """F12 = [e21]x [T[n] e31]_n, F13 = [e31]x [T[n]^T e21]_n (unit, [row, column, B]), and
     the columns Xc = [T[n] e31]_n, Yt = [T[n]^T e21]_n, for X[n, u, v, B]."""
     Xc = np.einsum("nuvb,vb->unb", X, e31)
     Yt = np.einsum("nuvb,ub->vnb", X, e21)
-    return _unit9(cross0(e21[:, None], Xc)), _unit9(cross0(e31[:, None], Yt)), Xc, Yt
+    return unit0(cross0(e21[:, None], Xc), 2), unit0(cross0(e31[:, None], Yt), 2), Xc, Yt
 
 
 def cameras_block(e21: Array, e31: Array, Xc: Array, Yt: Array) -> tuple[Array, Array]:
@@ -661,17 +660,12 @@ def rebuild_block(X: Array, e21: Array, e31: Array, Xc: Array, Y: Array) -> Arra
     Rt = (Xc.transpose(1, 0, 2)[:, :, None] * e31[None, None]
           - e21[None, :, None] * Y.transpose(1, 0, 2)[:, None, :])
     t = X / np.sqrt(np.einsum("nuvb,nuvb->b", X, X))
-    r = _unit27(Rt)
+    r = unit0(Rt, 3)
     c = np.einsum("nuvb,nuvb->b", t, r)
     d = t - c * r
     out: Array = np.sqrt(np.einsum("nuvb,nuvb->b", d, d))
     return out
 
-
-def _unit27(X: Array) -> Array:
-    n = np.sqrt(np.einsum("nuvb,nuvb->b", X, X))
-    out: Array = X / np.where(n > 0, n, 1.0)
-    return out
 
 
 # --- cameras ----------------------------------------------------------------------------

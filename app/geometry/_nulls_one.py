@@ -43,7 +43,7 @@ def _left_step(c: Vec, v: Vec) -> Vec:
                  c[6] * v[0] + c[7] * v[1] + c[8] * v[2])
 
 
-def null_vectors(A: Vec, separation: float = SEPARATION) -> tuple[Vec, Vec] | None:
+def left_right_nulls(A: Vec, separation: float = SEPARATION) -> tuple[Vec, Vec] | None:
     """(u3, v3), the unit left and right null vectors of the 3x3 matrix A (row-major, nine
     floats, of norm at most about 1 as the kernels' are: a slice of a unit tensor, three unit
     lines) read off its cofactors as ``_kernels.Nulls`` does; None where Nulls would flag
@@ -105,7 +105,7 @@ def slice_null_lines(T: Vec) -> tuple[list[Vec], list[Vec]] | None:
     rows n, as ``null_lines`` gives them (up to sign); None when a slice is not ok."""
     left, right = [], []
     for n in range(3):
-        r = null_vectors(T[9 * n:9 * n + 9])
+        r = left_right_nulls(T[9 * n:9 * n + 9])
         if r is None:
             return None
         left.append(r[0])
@@ -116,5 +116,5 @@ def slice_null_lines(T: Vec) -> tuple[list[Vec], list[Vec]] | None:
 def common_point(lines: list[Vec]) -> Vec | None:
     """The unit point on three lines (rows), as ``_kernels.common_points`` reads it (the
     smallest eigenvector of sum l l^T to rounding, up to sign); None where it is not ok."""
-    r = null_vectors([x for line in lines for x in line], COMMON_SEPARATION)
+    r = left_right_nulls([x for line in lines for x in line], COMMON_SEPARATION)
     return None if r is None else r[1]

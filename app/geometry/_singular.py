@@ -41,7 +41,7 @@ def singular_values(p: list[float], minors: Sequence[tuple[float, ...]],
                     ) -> tuple[float, float, float] | None:
     """(s1, s2, s3), largest first, of the flat camera p (12 floats, rows Gamma, Lambda,
     Theta; conditioned, as ``two_view.conditioned_floats`` gives), from the join minors of its
-    three row pairs (``two_view.row_minors``, three sextuples) and its centre (the signed 3x3
+    three row pairs (``two_view.join_minors_flat``, three sextuples) and its centre (the signed 3x3
     minors, ``two_view.centre_of_flat`` on the minors of its first two rows); None where
     these might differ from np.linalg.svd's by more than AGREEMENT (relative)."""
     a0, a1, a2, a3, b0, b1, b2, b3, r0, r1, r2, r3 = p

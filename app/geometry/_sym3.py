@@ -30,7 +30,7 @@ from ._arrays import Array
 # the entries C6 (6, K), or six arrays (K,)
 Entries = Array | Sequence[Array]
 # the pairs (i, j) of the entries C6, in order
-PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+ENTRIES = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 _THIRD = 2.0 * math.pi / 3.0
 # svd3 keeps its closed form where the squared singular values are apart by at least GAP
 # times the largest and the least is at least FLOOR times it; LAPACK has the others

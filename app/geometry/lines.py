@@ -122,7 +122,7 @@ def meet_line_plane(line: Array, plane: Array) -> Array:
     return out
 
 
-def meet_planes(p: Array, q: Array, r: Array) -> Array:
+def point_of_planes(p: Array, q: Array, r: Array) -> Array:
     """Point common to three planes: the signed 3x3 minors of the matrix of rows p, q, r.
 
     ``X_c = (-1)^c det(rows without column c)`` (Prop. 7), so p.X = q.X = r.X = 0.

@@ -41,8 +41,8 @@ from .two_view import (
     centre_of_flat,
     conditioned_floats,
     fundamental_from_cameras,
+    join_minors_flat,
     points_coincide,
-    row_minors,
     size_or_one,
 )
 
@@ -275,7 +275,7 @@ def _not_collinear(Cu: list[list[float]]) -> bool:
     of size at least 2.6e-7, err by less than 8u), and np.linalg.svd's s3, within 16u s1 of
     the exact one, far above COLLINEAR_TOL s1 too."""
     flat = Cu[0] + Cu[1] + Cu[2]
-    w0, w1, w2, w3 = centre_of_flat(flat, row_minors(flat, 0, flat, 4))
+    w0, w1, w2, w3 = centre_of_flat(flat, join_minors_flat(flat, 0, flat, 4))
     return (w0 * w0 + w1 * w1) + (w2 * w2 + w3 * w3) > _NOT_COLLINEAR_C0
 
 
@@ -298,7 +298,7 @@ def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
     if P is None:
         return None
     i, j, k = VIEW_ORDERS[view]
-    m = [[row_minors(Q, a, Q, b) for a, b in PAIR_OFFSETS] for Q in P]   # rows of P_c but n
+    m = [[join_minors_flat(Q, a, Q, b) for a, b in PAIR_OFFSETS] for Q in P]   # rows of P_c but n
     C = [centre_of_flat(Q, mq[2]) for Q, mq in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
     Cu = [[x / size_or_one(c) for x in c] for c in C]
     fast = [singular_values(Q, mq, c) for Q, mq, c in zip(P, m, C, strict=True)]
@@ -329,7 +329,7 @@ def _three_views_scalar(cameras: object, view: int) -> ThreeViews | None:
         E.append([p[0] * c0 + p[1] * c1 + p[2] * c2 + p[3] * c3,
                   p[4] * c0 + p[5] * c1 + p[6] * c2 + p[7] * c3,
                   p[8] * c0 + p[9] * c1 + p[10] * c2 + p[11] * c3])
-    coincident = ([math.hypot(*row_minors(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
+    coincident = ([math.hypot(*join_minors_flat(Cu[a], 0, Cu[b], 0)) <= COINCIDENT_TOL
                    for a, b in _CENTRE_PAIRS] if collinear else [False, False, False])
     t, fs, es = size_or_one(T), [size_or_one(f) for f in F], [size_or_one(e) for e in E]
     values = np.array([x / t for x in T]
@@ -369,15 +369,6 @@ def _centres_block(r: Array, s: Array) -> Array:
     return C
 
 
-_NORM_SPEC = {1: "i...,i...->...", 2: "ij...,ij...->...", 3: "ijk...,ijk...->..."}
-
-
-def _unit_first(v: Array, axes: int = 1) -> Array:
-    """v divided by its norm over the first ``axes`` axes; zero stays zero."""
-    n = np.sqrt(np.einsum(_NORM_SPEC[axes], v, v))
-    out: Array = v / np.where(n > 0, n, 1.0)
-    return out
-
 
 def _three_views_blocks(raw: Array, view: int) -> ThreeViews:
     """trifocal_from_cameras over a large batch, block by block with the batch last: the
@@ -409,20 +400,20 @@ def _three_views_blocks(raw: Array, view: int) -> ThreeViews:
         cond[start:stop] = (s1 / np.where(ok, s3, 1.0)).T
         svd_cams[start:stop] = ~ok.T
         X = _k.tensor_block(Pb[i], Pb[j], Pb[k], s=minors[:, :, i])
-        _k.from_cm(T, start, _unit_first(X, 3))
+        _k.from_cm(T, start, _k.unit0(X, 3))
         for key in EPIPOLE_KEYS:
             a, b = int(key[0]) - 1, int(key[1]) - 1
             _k.from_cm(epipoles[key], start,
-                       _unit_first(np.einsum("rcb,cb->rb", Pb[a], C[:, b])))
+                       _k.unit0(np.einsum("rcb,cb->rb", Pb[a], C[:, b])))
         rays = minors[:, _RAYS] * _RAY_SIGN                     # [n, 6, camera, b]
         for key in FUNDAMENTAL_KEYS:                             # F_ab = rays_b W rays_a^T
             a, b = int(key[0]) - 1, int(key[1]) - 1
             f = np.einsum("ukb,vkb->uvb", minors[:, :, b], rays[:, :, a])
-            _k.from_cm(F[key], start, _unit_first(f, 2))
+            _k.from_cm(F[key], start, _k.unit0(f, 2))
         # centres: coincident pairs and collinear triples (the joins of the unit centres give
         # both; s3 / s1 of the 3x4 matrix of unit centres lies in [|plane| / sqrt(3 e2),
         # sqrt(3) |plane| / sqrt(e2)] with e2 the sum of the squared joins)
-        Cu = _unit_first(C)
+        Cu = _k.unit0(C)
         joins = []
         for pair, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
             jn = np.stack([Cu[x, a] * Cu[y, b] - Cu[y, a] * Cu[x, b] for x, y in _JOIN])

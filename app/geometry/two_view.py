@@ -44,7 +44,7 @@ class CameraPair(NamedTuple):
     affine: Array       # (..., 2) Theta proportional to (0, 0, 0, 1) (``camera.is_affine``)
 
 
-def _pair_index() -> Array:
+def _pair_columns() -> Array:
     """Columns of ``minors_at`` for a flat camera pair (24,): the join minors of the row pairs
     of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the matrices S of each
     camera (2, 4, 4) whose product with its third row is its centre (``camera.centre_index``)."""
@@ -58,7 +58,7 @@ def _pair_index() -> Array:
     return minors_index(np.array(left + right + centres).T)
 
 
-_PAIR_INDEX = _pair_index()
+_PAIR_COLUMNS = _pair_columns()
 _CENTRE_JOIN = minors_index(np.array(minor_index(0, 4, "join")).T)
 # The flat outputs of camera_pairs, (45,): F (9), e_12, e_21 (3 each), the centres (4 each),
 # the join of the centres (6), the focal planes Theta (4 each) and their first three
@@ -92,7 +92,7 @@ def camera_pairs(raw: Array, name: str = "cameras",
     P = (condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
          if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
     flat = P.reshape((m, 24))
-    M = minors_at(flat, _PAIR_INDEX)
+    M = minors_at(flat, _PAIR_COLUMNS)
     F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
     C = (P[:, :, 2:, :] @ M[:, 36:].reshape((m, 2, 4, 4))).reshape((m, 8))
     e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
@@ -176,7 +176,7 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets in a flat camera
 
 
-def row_minors(p: list[float], i: int, q: list[float], j: int) -> tuple[float, ...]:
+def join_minors_flat(p: list[float], i: int, q: list[float], j: int) -> tuple[float, ...]:
     """The join minors (01, 02, 03, 12, 13, 23) of the row at offset i of the flat camera p
     and the row at offset j of q."""
     a0, a1, a2, a3 = p[i:i + 4]
@@ -235,8 +235,8 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
     if P is None:
         return None
     P1, P2 = P
-    m1 = [row_minors(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
-    m2 = [row_minors(P2, i, P2, j) for i, j in PAIR_OFFSETS]
+    m1 = [join_minors_flat(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
+    m2 = [join_minors_flat(P2, i, P2, j) for i, j in PAIR_OFFSETS]
     C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])              # PAIRS[2] = (0, 1)
     fast = [singular_values(P1, m1, C1), singular_values(P2, m2, C2)]
     sv: list[Any] = (fast if None not in fast        # else LAPACK's, as camera_pairs has them
@@ -248,7 +248,7 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
     F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
          for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
     e12, e21 = image_of_flat(P1, C2), image_of_flat(P2, C1)                  # Prop. 14
-    join = row_minors([*C1, *C2], 0, [*C1, *C2], 4)
+    join = join_minors_flat([*C1, *C2], 0, [*C1, *C2], 4)
     coincident = math.hypot(*join) <= COINCIDENT_TOL * math.hypot(*C1) * math.hypot(*C2)
     affine = [math.hypot(*Q[8:11]) <= AFFINE_TOL * math.hypot(*Q[8:12]) for Q in P]
     f, a, b = size_or_one(F), size_or_one(e12), size_or_one(e21)

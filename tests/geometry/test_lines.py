@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from app.geometry import lines as pl
-from app.geometry.lines import centre_of_rows, inner, join, meet, meet_line_plane, meet_planes
+from app.geometry.lines import centre_of_rows, inner, join, meet, meet_line_plane, point_of_planes
 
 
 def det4(*rows):
@@ -64,7 +64,7 @@ def test_meet_line_plane_zero_when_line_in_plane(rng):
 
 def test_meet_of_three_planes_lies_on_all(rng):
     P, Q, R = rng.normal(size=(3, 30, 4))
-    X = meet_planes(P, Q, R)
+    X = point_of_planes(P, Q, R)
     for plane in (P, Q, R):
         np.testing.assert_allclose(np.sum(X * plane, -1), 0, atol=1e-12)
     assert np.all(np.linalg.norm(X, axis=-1) > 1e-6)

@@ -23,7 +23,7 @@ def state(T, b):
     """(T items last, B, the _Direction at unit b (K, 3)) for tensors T (K, 3, 3, 3)."""
     X = items_last(T)
     A = np.einsum("nuvk,nwvk->uwk", X, X)
-    A6 = np.array([A[u, v] for u, v in manifold.direction._PAIRS])
+    A6 = np.array([A[u, v] for u, v in manifold.direction.ENTRIES])
     B = np.einsum("nuvk,nuwk->vwk", X, X)
     T2 = np.einsum("nuvk,nuvk->k", X, X)
     return X, B, manifold.direction._Direction(X, A6, T2, np.ascontiguousarray(b.T))
@@ -136,7 +136,7 @@ def test_top_eigenvector(rng, top):
     w = {"simple": rng.normal(size=(K, 3)), "double": np.tile([0.5, 2.0, 2.0], (K, 1)),
          "triple": np.tile([1.5, 1.5, 1.5], (K, 1))}[top]
     C = np.einsum("kij,kj,klj->kil", Q, w, Q)
-    C6 = np.array([C[:, u, v] for u, v in manifold.direction._PAIRS])
+    C6 = np.array([C[:, u, v] for u, v in manifold.direction.ENTRIES])
     lam = largest_eigenvalue(C6)
     a = manifold.direction._top_eigenvector(C6, lam)
     np.testing.assert_allclose(np.linalg.norm(a, axis=0), 1.0, atol=1e-12)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.geometry import _kernels as K
-from app.geometry._nulls_one import common_point, null_vectors, slice_null_lines
+from app.geometry._nulls_one import common_point, left_right_nulls, slice_null_lines
 from app.geometry.decompose import (
     NullLines,
     _null_lines_svd,
@@ -44,7 +44,7 @@ def matrices(rng: np.random.Generator) -> np.ndarray:
     return np.concatenate(out)
 
 
-def test_null_vectors_are_the_block_paths(rng):
+def test_left_right_nulls_are_the_block_paths(rng):
     A = matrices(rng)
     nulls = K.Nulls(np.moveaxis(A, 0, -1))                # A[i, j, item]
     ok = nulls.ok.tolist()
@@ -52,7 +52,7 @@ def test_null_vectors_are_the_block_paths(rng):
     u_svd, s, vt = np.linalg.svd(A)
     cond = s[:, 0] / np.where(s[:, 1] > s[:, 2], s[:, 1] - s[:, 2], 1.0)
     for i, a in enumerate(A):
-        got = null_vectors(a.reshape(9).tolist())
+        got = left_right_nulls(a.reshape(9).tolist())
         assert (got is not None) == ok[i], i
         if got is None:
             continue
@@ -64,11 +64,11 @@ def test_null_vectors_are_the_block_paths(rng):
         assert sign_free(u, u_svd[i, :, 2]) <= 100 * EPS * cond[i]
 
 
-def test_null_vectors_refuse_what_the_block_path_refuses():
-    assert null_vectors([0.0] * 9) is None
-    assert null_vectors([1.0, 2.0, 3.0, 2.0, 4.0, 6.0, -1.0, -2.0, -3.0]) is None   # rank 1
-    assert null_vectors([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]) is None      # rank 3
-    got = null_vectors([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])               # rank 2
+def test_left_right_nulls_refuse_what_the_block_path_refuses():
+    assert left_right_nulls([0.0] * 9) is None
+    assert left_right_nulls([1.0, 2.0, 3.0, 2.0, 4.0, 6.0, -1.0, -2.0, -3.0]) is None   # rank 1
+    assert left_right_nulls([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]) is None      # rank 3
+    got = left_right_nulls([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])               # rank 2
     assert got is not None
     assert sign_free(np.array(got[1]), np.array([0.0, 0.0, 1.0])) == 0.0
     assert sign_free(np.array(got[0]), np.array([0.0, 0.0, 1.0])) == 0.0

@@ -31,7 +31,7 @@ from app.geometry.two_view import (
     camera_pairs,
     centre_of_flat,
     conditioned_floats,
-    row_minors,
+    join_minors_flat,
     size_or_one,
 )
 
@@ -41,7 +41,7 @@ def _fast(P: np.ndarray) -> tuple[float, float, float] | None:
     conditioned = conditioned_floats([P.tolist()], 1)
     assert conditioned is not None
     p = conditioned[0]
-    m = [row_minors(p, i, p, j) for i, j in PAIR_OFFSETS]
+    m = [join_minors_flat(p, i, p, j) for i, j in PAIR_OFFSETS]
     return singular_values(p, m, centre_of_flat(p, m[2]))
 
 
@@ -217,7 +217,7 @@ def _unit_centres(P: np.ndarray) -> list[list[float]]:
     assert flat is not None
     out = []
     for Q in flat:
-        c = centre_of_flat(Q, row_minors(Q, 0, Q, 4))
+        c = centre_of_flat(Q, join_minors_flat(Q, 0, Q, 4))
         out.append([x / size_or_one(c) for x in c])
     return out
 

@@ -8,7 +8,7 @@ from app.geometry import _sym3
 
 
 def entries(C):
-    return np.array([C[:, u, v] for u, v in _sym3.PAIRS])
+    return np.array([C[:, u, v] for u, v in _sym3.ENTRIES])
 
 
 def aligned_error(got, want):

@@ -31,8 +31,8 @@ import numpy as np
 
 from .. import _kernels as _k
 from .._arrays import Array
-from .._sym3 import PAIRS as _PAIRS
 from .._sym3 import (
+    ENTRIES,
     eigenvector,
     eigenvector_one,
     largest_eigenvalue,
@@ -120,7 +120,7 @@ class _DirectionOne:
 
     def __init__(self, ten: _TensorOne, A6: _Vec, T2: float, b: _Vec) -> None:
         W = [[_dot3(ten.rows[3 * n + u], b) for u in range(3)] for n in range(3)]
-        WW = [W[0][u] * W[0][v] + W[1][u] * W[1][v] + W[2][u] * W[2][v] for u, v in _PAIRS]
+        WW = [W[0][u] * W[0][v] + W[1][u] * W[1][v] + W[2][u] * W[2][v] for u, v in ENTRIES]
         C6 = [A6[i] - WW[i] for i in range(6)]
         self.lam = largest_eigenvalue_one(C6)
         self.a = _top_eigenvector_one(C6, self.lam)
@@ -190,7 +190,7 @@ def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | N
     with the step's bound radius (as the batched loop hands them on): x = (a, b), converged,
     iterations."""
     ten = _TensorOne(T)
-    A6 = [ten.A[u][v] for u, v in _PAIRS]
+    A6 = [ten.A[u][v] for u, v in ENTRIES]
     T2 = sum(v * v for v in ten.t)
     st = _DirectionOne(ten, A6, T2, list(b0))
     for it in range(start, max_iter):
@@ -294,7 +294,7 @@ def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
                         np.array([e[2] for e in ends], dtype=np.int64))
     T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
     A = np.einsum("nuvk,nwvk->uwk", T, T)
-    A6 = np.array([A[u, v] for u, v in _PAIRS])
+    A6 = np.array([A[u, v] for u, v in ENTRIES])
     B = np.einsum("nuvk,nuwk->vwk", T, T)
     T2 = _sum_squares_items(T)
     st = _Direction(T, A6, T2, np.ascontiguousarray(b.T))

@@ -7,8 +7,7 @@ import math
 import numpy as np
 
 from .._arrays import Array
-from .._sym3 import PAIRS as _PAIRS
-from .._sym3 import largest_eigenvalue, symmetric
+from .._sym3 import ENTRIES, largest_eigenvalue, symmetric
 
 
 def _hemisphere(count: int) -> Array:
@@ -75,7 +74,7 @@ def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
         A = np.einsum("vnuk,vnwk->uwk", X.reshape(3, 3, 3, n), X.reshape(3, 3, 3, n))
         # the entries c00, c11, c22, c01, c02, c12 of C at each grid direction, (G, n) each
         entries = [A[u, v] - np.einsum("gnk,gnk->gk", w[:, :, u], w[:, :, v])
-                   for u, v in _PAIRS]
+                   for u, v in ENTRIES]
         g = entries[0] + entries[1] + entries[2] - largest_eigenvalue(entries)   # (G, n)
         first = np.argmin(g, axis=0)
         second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)
