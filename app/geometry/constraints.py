@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as _k
-from ._arrays import Array, cross, det3, det3_cols, every, norm, some, unit
+from ._arrays import Array, cross, det3, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -29,18 +29,6 @@ EXTENDED_MONOMIALS = ((0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 0, 1), (0, 0, 2), (1,
 # this fraction of its first (the hypotheses of Theorems 4 and 5).
 HYPOTHESIS_TOL = 1e-6
 DEFAULT_TOLERANCE = 1e-8
-
-
-def q_expression(l1: Array, l2: Array, l3: Array, l4: Array) -> Array:
-    """``Q = d(l1,l3,l4) d(l1,l2,l4) - d(l2,l3,l4) d(l1,l2,l3)`` (eqs. 24-25)."""
-    out: Array = (det3_cols(l1, l3, l4) * det3_cols(l1, l2, l4)
-                  - det3_cols(l2, l3, l4) * det3_cols(l1, l2, l3))
-    return out
-
-
-def rank_residuals(T: Array) -> Array:
-    """``det T[n]``, n = 0, 1, 2 (Prop. 21). (..., 3, 3, 3) -> (..., 3)."""
-    return det3(T)
 
 
 def _settle_rank_one(last: Array, second: Array, rank_one: Array) -> Array:
@@ -96,28 +84,6 @@ _Q_MATRICES = np.transpose(np.stack(_Q_INDEX)[[[0, 2, 3], [0, 1, 3], [1, 2, 3], 
                            (0, 2, 3, 1))
 
 
-def _degree_six(T: Array) -> Array:
-    """The vertical, row and column residuals, (..., 27), in that order (eqs. 24-27)."""
-    d = det3(T.reshape(T.shape[:-3] + (27,))[..., _Q_MATRICES])
-    out: Array = d[..., 0, :] * d[..., 1, :] - d[..., 2, :] * d[..., 3, :]
-    return out
-
-
-def vertical_residuals(T: Array) -> Array:
-    """For (k2,l2), (k3,l3) in UNORDERED: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3])."""
-    return _degree_six(T)[..., :9]
-
-
-def row_residuals(T: Array) -> Array:
-    """For (k1,l1), (k3,l3): Q(T[k1,:,k3], T[l1,:,k3], T[k1,:,l3], T[l1,:,l3]) (Theorem 3)."""
-    return _degree_six(T)[..., 9:18]
-
-
-def column_residuals(T: Array) -> Array:
-    """For (k1,l1), (k2,l2): Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (Theorem 3)."""
-    return _degree_six(T)[..., 18:]
-
-
 def _extended_matrix() -> Array:
     """(10, 27): row m sums D[a, b, c] over the distinct orderings of monomial m's factors."""
     m = np.zeros((10, 27))
@@ -131,24 +97,10 @@ def _extended_matrix() -> Array:
 _EXTENDED = _extended_matrix()
 
 
-def extended_rank_residuals(T: Array) -> Array:
-    """The 10 coefficients of ``det(l1 T[0] + l2 T[1] + l3 T[2])`` (Prop. 22, eqs. 29-35).
-
-    The determinant is multilinear in the columns, so with D[a,b,c] = d(T[a][:,0], T[b][:,1],
-    T[c][:,2]) the coefficient of a monomial is the sum of D over the distinct orderings of
-    its factors.
-    """
-    c0, c1, c2 = T[..., :, :, 0], T[..., :, :, 1], T[..., :, :, 2]   # (..., 3 [n], 3)
-    D = det3_cols(c0[..., :, None, None, :], c1[..., None, :, None, :],
-                  c2[..., None, None, :, :])                          # (..., 3, 3, 3)
-    out: Array = D.reshape(D.shape[:-3] + (27,)) @ _EXTENDED.T
-    return out
-
-
 def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
     """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3).
 
-    They equal the family functions above (the SPEC formulas) to rounding; small batches
+    They equal the SPEC formulas (tests/reference.py) to rounding; small batches
     read every determinant off one gather (``_small_residuals``), large ones go block by
     block (``_fast_residuals``)."""
     nl = null_lines(T) if nl is None else nl

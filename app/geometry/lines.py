@@ -122,15 +122,6 @@ def meet_line_plane(line: Array, plane: Array) -> Array:
     return out
 
 
-def point_of_planes(p: Array, q: Array, r: Array) -> Array:
-    """Point common to three planes: the signed 3x3 minors of the matrix of rows p, q, r.
-
-    ``X_c = (-1)^c det(rows without column c)`` (Prop. 7), so p.X = q.X = r.X = 0.
-    Shapes (..., 4) each -> (..., 4); zero when the planes share a line.
-    """
-    return centre_of_rows(np.stack(np.broadcast_arrays(p, q, r), axis=-2))
-
-
 _KEEP = np.array([(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)])
 _ALTERNATE = np.array([1.0, -1.0, 1.0, -1.0])
 

@@ -475,14 +475,6 @@ def contract_point(T: Array, mi: Array) -> Array:
     return out
 
 
-def trilinearities(T: Array, mi: Array, mj: Array, mk: Array) -> Array:
-    """``[m_j]x (sum_n m_i[n] T[n]) [m_k]x``, zero for corresponding points, (..., 3, 3)."""
-    from ._arrays import skew
-
-    out: Array = skew(mj) @ contract_point(T, mi) @ skew(mk)
-    return out
-
-
 def epipolar_transfer_points(P: Array, m1: Array, m2: Array) -> tuple[Array, Array]:
     """``m_3 = (F13 m_1) x (F23 m_2)`` (section 5.1) and the relative size of the product.
 

@@ -13,8 +13,6 @@ from .camera import (
     PAIRS,
     RANK_TOL,
     centre_index,
-    optical_centre,
-    project_points,
     projection_rays,
     validate_cameras,
 )
@@ -114,29 +112,9 @@ def camera_pairs(raw: Array, name: str = "cameras",
                       coincident=coincident, singular=s.reshape(batch + (2, 3)), affine=affine)
 
 
-def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:
-    """(e, e'): ``e_a = det[P[a]; P']`` = P C' and ``e'_a = det[P'[a]; P]`` = P' C (Prop. 14).
-
-    For P = P_1, P' = P_2 these are e_12 (F e = 0) and e_21 (F^T e' = 0).
-    """
-    return project_points(P, optical_centre(Pp)), project_points(Pp, optical_centre(P))
-
-
-def centres_coincide(P: Array, Pp: Array, tol: float = COINCIDENT_TOL) -> Array:
-    """True where the optical centres coincide: their join vanishes relative to |C||C'|."""
-    return points_coincide(optical_centre(P), optical_centre(Pp), tol)
-
-
 def points_coincide(c: Array, cp: Array, tol: float = COINCIDENT_TOL) -> Array:
     """True where two points of P^3 coincide: their join vanishes relative to |c||c'|."""
     out: Array = norm(join(unit(c), unit(cp))) <= tol
-    return out
-
-
-def is_affine_form(F: Array, tol: float = 1e-12) -> Array:
-    """Prop. 15: the top-left 2x2 block of F is zero for two affine cameras."""
-    f = unit(F, 2)
-    out: Array = np.max(np.abs(f[..., :2, :2]), axis=(-1, -2)) <= tol
     return out
 
 

@@ -6,14 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.geometry import check_tensors
-from app.geometry.constraints import (
-    FAMILY_SIZES,
-    constraint_residuals,
-    extended_rank_residuals,
-    q_expression,
-)
+from app.geometry.constraints import FAMILY_SIZES, UNORDERED, constraint_residuals
 from app.geometry.decompose import null_lines
 from app.geometry.trifocal import trifocal_from_cameras
+from tests.reference import extended_rank_residuals, q_expression
 
 CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
                              [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
@@ -52,22 +48,18 @@ def test_none_vanish_on_random_tensors(rng):
 
 
 def test_degree_six_families_follow_the_spec_definitions(rng):
-    from app.geometry.constraints import (
-        UNORDERED,
-        column_residuals,
-        row_residuals,
-        vertical_residuals,
-    )
     T = rng.normal(size=(3, 3, 3))
+    T /= np.linalg.norm(T)
     vertical = [q_expression(T[:, k2, k3], T[:, l2, k3], T[:, k2, l3], T[:, l2, l3])
                 for k2, l2 in UNORDERED for k3, l3 in UNORDERED]
     row = [q_expression(T[k1, :, k3], T[l1, :, k3], T[k1, :, l3], T[l1, :, l3])
            for k1, l1 in UNORDERED for k3, l3 in UNORDERED]
     column = [q_expression(T[k1, k2, :], T[l1, k2, :], T[k1, l2, :], T[l1, l2, :])
               for k1, l1 in UNORDERED for k2, l2 in UNORDERED]
-    np.testing.assert_allclose(vertical_residuals(T), vertical, rtol=1e-12)
-    np.testing.assert_allclose(row_residuals(T), row, rtol=1e-12)
-    np.testing.assert_allclose(column_residuals(T), column, rtol=1e-12)
+    got = constraint_residuals(T)
+    np.testing.assert_allclose(got["vertical"], np.abs(vertical), rtol=1e-12)
+    np.testing.assert_allclose(got["row"], np.abs(row), rtol=1e-12)
+    np.testing.assert_allclose(got["column"], np.abs(column), rtol=1e-12)
 
 
 def test_vertical_check_value_of_the_paper():

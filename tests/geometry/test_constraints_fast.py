@@ -19,6 +19,7 @@ from app.geometry.decompose import (
     null_lines,
 )
 from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, validate_tensor
+from tests import reference as R
 
 NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
@@ -57,13 +58,7 @@ def special(rng: np.random.Generator) -> np.ndarray:
 
 def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
     """The 42 residuals by the trailing-axis formulas of SPEC section 2."""
-    nl = _null_lines_svd(T)
-    return {"rank": np.abs(C.rank_residuals(T)),
-            "epipolar": np.abs(C.epipolar_residuals(T, nl)),
-            "vertical": np.abs(C.vertical_residuals(T)),
-            "row": np.abs(C.row_residuals(T)),
-            "column": np.abs(C.column_residuals(T)),
-            "extended_rank": np.abs(C.extended_rank_residuals(T))}
+    return R.all_residuals(T, _null_lines_svd(T))
 
 
 def assert_residuals_equal(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:

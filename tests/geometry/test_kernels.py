@@ -21,6 +21,7 @@ from app.geometry.trifocal import (
     validate_tensor,
     validate_vectors,
 )
+from tests import reference as R
 
 N = 4 * K.SMALL + 5
 NOISES = (0.0, 1e-12, 1e-8, 1e-5, 1e-3, 1e-1, 1.0)
@@ -238,8 +239,8 @@ def test_polynomial_residuals_equal_the_spec_formulas(rng):
     T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3), rng.normal(size=(40, 3, 3, 3))])
     X = K.tensors_block(T, 0, len(T))
     got = K.polynomial_residuals(X, K.slice_cofactors(X)).T
-    want = np.concatenate([C.rank_residuals(T), C.vertical_residuals(T), C.row_residuals(T),
-                           C.column_residuals(T), C.extended_rank_residuals(T)], axis=-1)
+    want = np.concatenate([R.rank_residuals(T), R.vertical_residuals(T), R.row_residuals(T),
+                           R.column_residuals(T), R.extended_rank_residuals(T)], axis=-1)
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert np.max(np.abs(got - want) / scale) < 1e-13

@@ -10,11 +10,12 @@ import pytest
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
 from app.geometry.trifocal import trifocal_from_cameras, validate_tensor
+from tests import reference as R
 
 
 def spec_polynomials(T: np.ndarray) -> np.ndarray:
-    return np.concatenate([C.rank_residuals(T), C.vertical_residuals(T), C.row_residuals(T),
-                           C.column_residuals(T), C.extended_rank_residuals(T)], axis=-1)
+    return np.concatenate([R.rank_residuals(T), R.vertical_residuals(T), R.row_residuals(T),
+                           R.column_residuals(T), R.extended_rank_residuals(T)], axis=-1)
 
 
 @pytest.mark.parametrize("table_block", (16, 37, 1024))

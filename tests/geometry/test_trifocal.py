@@ -18,9 +18,9 @@ from app.geometry.trifocal import (
     canonical_tensor,
     tensor_from_cameras,
     trifocal_from_cameras,
-    trilinearities,
 )
 from tests.geometry.helpers import assert_proportional, det4_tensor, proportional_error
+from tests.reference import trilinearities
 
 
 def test_eq22_equals_brute_force_determinants(rng):

@@ -7,11 +7,10 @@ from app.geometry import DegenerateConfigurationError, two_views
 from app.geometry.camera import optical_centre, project_points
 from app.geometry.two_view import (
     compatibility_residuals,
-    epipoles_from_cameras,
     fundamental_from_cameras,
-    is_affine_form,
 )
 from tests.geometry.helpers import assert_proportional
+from tests.reference import epipoles_from_cameras, is_affine_form
 
 
 def test_epipolar_constraint_holds_for_corresponding_points(rng):

@@ -1,0 +1,127 @@
+"""Plain formulas of SPEC and the paper, as a reference for the tests: each written the
+obvious way, for (..., core) arrays, with no care for speed. The service computes the same
+quantities by its own (faster) routes; tests compare the two."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.geometry._arrays import cross, det3, det3_cols, norm, unit
+from app.geometry.camera import optical_centre, project_points
+from app.geometry.constraints import EXTENDED_MONOMIALS, UNORDERED
+from app.geometry.decompose import NullLines, null_lines
+
+Array = np.ndarray
+
+
+# --- the 42 constraints, family by family (SPEC §2) ----------------------------------------
+
+def q_expression(l1: Array, l2: Array, l3: Array, l4: Array) -> Array:
+    """``Q = d(l1,l3,l4) d(l1,l2,l4) - d(l2,l3,l4) d(l1,l2,l3)`` (eqs. 24-25)."""
+    return (det3_cols(l1, l3, l4) * det3_cols(l1, l2, l4)
+            - det3_cols(l2, l3, l4) * det3_cols(l1, l2, l3))
+
+
+def rank_residuals(T: Array) -> Array:
+    """``det T[n]``, n = 0, 1, 2 (Prop. 21). (..., 3, 3, 3) -> (..., 3)."""
+    return det3(T)
+
+
+def epipolar_residuals(T: Array, nl: NullLines | None = None) -> Array:
+    """d of the three unit left null vectors, then of the three right ones (Prop. 21); a
+    rank-1 slice's null line is the one of its null plane through the point where the other
+    two null lines meet (Remark 1)."""
+    nl = null_lines(T) if nl is None else nl
+    sides = []
+    for last, second in ((nl.left, nl.left2), (nl.right, nl.right2)):
+        lines = last.copy()
+        for n in range(3):
+            p = cross(last[..., (n + 1) % 3, :], last[..., (n + 2) % 3, :])
+            v = (np.einsum("...i,...i->...", p, second[..., n, :])[..., None] * last[..., n, :]
+                 - np.einsum("...i,...i->...", p, last[..., n, :])[..., None] * second[..., n, :])
+            use = nl.rank_one[..., n] & (norm(v) > 1e-12 * np.maximum(norm(p), 1e-300))
+            lines[..., n, :] = np.where(use[..., None], unit(v), last[..., n, :])
+        sides.append(det3(lines))
+    return np.stack(sides, axis=-1)
+
+
+def _family(T: Array, fixed_axis: int) -> Array:
+    """The nine Q expressions of a family (..., 9): the vectors run along ``fixed_axis`` (0
+    vertical, 1 row, 2 column), the pairs over the other two axes, first pair outer."""
+    Tm = np.moveaxis(T, -3 + fixed_axis, -1)        # (..., x, y, 3): the vectors last
+    out = [q_expression(Tm[..., k, k2, :], Tm[..., l_, k2, :], Tm[..., k, l2, :],
+                        Tm[..., l_, l2, :])
+           for k, l_ in UNORDERED for k2, l2 in UNORDERED]
+    return np.stack(out, axis=-1)
+
+
+def vertical_residuals(T: Array) -> Array:
+    """For (k2,l2), (k3,l3) in UNORDERED: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3])."""
+    return _family(T, 0)
+
+
+def row_residuals(T: Array) -> Array:
+    """For (k1,l1), (k3,l3): Q(T[k1,:,k3], T[l1,:,k3], T[k1,:,l3], T[l1,:,l3]) (Theorem 3)."""
+    return _family(T, 1)
+
+
+def column_residuals(T: Array) -> Array:
+    """For (k1,l1), (k2,l2): Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (Theorem 3)."""
+    return _family(T, 2)
+
+
+def extended_rank_residuals(T: Array) -> Array:
+    """The 10 coefficients of ``det(l1 T[0] + l2 T[1] + l3 T[2])`` (Prop. 22, eqs. 29-35), in
+    the order of EXTENDED_MONOMIALS: the determinant is multilinear in the columns, so the
+    coefficient of a monomial is the sum of D[a, b, c] = d(T[a][:,0], T[b][:,1], T[c][:,2])
+    over the distinct orderings of its factors."""
+    out = []
+    for mono in EXTENDED_MONOMIALS:
+        orders = {(mono[p[0]], mono[p[1]], mono[p[2]]) for p in
+                  ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))}
+        out.append(sum(det3_cols(T[..., a, :, 0], T[..., b, :, 1], T[..., c, :, 2])
+                       for a, b, c in sorted(orders)))
+    return np.stack(out, axis=-1)
+
+
+def all_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
+    """The 42 residuals by family, as absolute values (``constraint_residuals``' form)."""
+    return {"rank": np.abs(rank_residuals(T)), "epipolar": np.abs(epipolar_residuals(T, nl)),
+            "vertical": np.abs(vertical_residuals(T)), "row": np.abs(row_residuals(T)),
+            "column": np.abs(column_residuals(T)),
+            "extended_rank": np.abs(extended_rank_residuals(T))}
+
+
+# --- two and three views --------------------------------------------------------------------
+
+def epipoles_from_cameras(P: Array, Pp: Array) -> tuple[Array, Array]:
+    """(e, e'): ``e = P C'`` and ``e' = P' C`` (Prop. 14); for P = P_1, P' = P_2 these are
+    e_12 (F e = 0) and e_21 (F^T e' = 0)."""
+    return project_points(P, optical_centre(Pp)), project_points(Pp, optical_centre(P))
+
+
+def is_affine_form(F: Array, tol: float = 1e-12) -> Array:
+    """Prop. 15: the top-left 2x2 block of F is zero for two affine cameras."""
+    f = unit(F, 2)
+    return np.max(np.abs(f[..., :2, :2]), axis=(-1, -2)) <= tol
+
+
+def skew(v: Array) -> Array:
+    """[v]x (..., 3, 3): [v]x w = v x w."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def trilinearities(T: Array, mi: Array, mj: Array, mk: Array) -> Array:
+    """``[m_j]x (sum_n m_i[n] T[n]) [m_k]x``, zero for corresponding points, (..., 3, 3)."""
+    return skew(mj) @ np.einsum("...n,...nuv->...uv", mi, T) @ skew(mk)
+
+
+def point_of_planes(p: Array, q: Array, r: Array) -> Array:
+    """The point common to three planes (..., 4): ``X_c = (-1)^c det(rows without column c)``
+    (Prop. 7), zero when the planes share a line."""
+    m = np.stack(np.broadcast_arrays(p, q, r), axis=-2)
+    cols = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]
+    return np.stack([(-1) ** c * np.linalg.det(m[..., :, cols[c]]) for c in range(4)], -1)
