@@ -210,7 +210,7 @@ def _gather_table() -> Array:
     """Indices into the source, (3 factors, 6 terms, 143): in order d of the left and of the
     right null lines (2); the four determinants of the 27 degree-six residuals in blocks of
     27, d(l1,l3,l4), d(l1,l2,l4), d(l2,l3,l4), d(l1,l2,l3) (as ``_Q_MATRICES``);
-    D[a, b, c] = d(T[a][:, 0], T[b][:, 1], T[c][:, 2]) (27, as ``extended_rank_residuals``);
+    D[a, b, c] = d(T[a][:, 0], T[b][:, 1], T[c][:, 2]) (27, as in tests/reference.py);
     and l_i . l_j (i < j) of the left, then the right null lines (6)."""
     def line(side: int, n: int) -> list[int]:
         return [27 + 9 * side + 3 * n + i for i in range(3)]

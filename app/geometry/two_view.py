@@ -37,7 +37,7 @@ class CameraPair(NamedTuple):
 
     F: Array            # (..., 3, 3): F_12 (eq. 15)
     epipoles: Array     # (..., 2, 3): e_12 = P_1 C_2, e_21 = P_2 C_1 (Prop. 14)
-    coincident: Array   # (...) the centres coincide (``centres_coincide``)
+    coincident: Array   # (...) the centres coincide (``points_coincide`` of the centres)
     singular: Array     # (..., 2, 3) singular values of each conditioned camera
     affine: Array       # (..., 2) Theta proportional to (0, 0, 0, 1) (``camera.is_affine``)
 
@@ -79,8 +79,8 @@ def camera_pairs(raw: Array, name: str = "cameras",
 
     Made for a request's one pair: every 2x2 minor from one ``minors_at``, and the norms of
     the outputs, of the join of the centres and of the focal planes from one product. Equal,
-    to rounding, to ``fundamental_from_cameras``, ``epipoles_from_cameras``,
-    ``centres_coincide`` (|C1 v C2| / (|C1| |C2|), which is the join of the unit centres) and
+    to rounding, to ``fundamental_from_cameras``, the epipoles P C' and P' C (Prop. 14),
+    ``points_coincide`` of the centres (|C1 v C2| / (|C1| |C2|), the join of the unit centres) and
     ``camera.is_affine`` on the conditioned cameras. ``conditioned`` is
     ``raw`` conditioned, when the caller has it (``as_conditioned``); the rank test reads the
     singular values in plain Python (the same IEEE comparisons).
