@@ -6,10 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.geometry._arrays import cross, det3, det3_cols, norm, unit
-from app.geometry.camera import optical_centre, project_points
+from app.geometry import camera as cam
+from app.geometry._arrays import as_array, condition, cross, det3, det3_cols, norm, unit
+from app.geometry.camera import optical_centre, project_points, projection_rays, validate_cameras
 from app.geometry.constraints import EXTENDED_MONOMIALS, UNORDERED
 from app.geometry.decompose import NullLines, null_lines
+from app.geometry.lines import INNER, meet
+from app.geometry.manifold import residual
+from app.geometry.trifocal import (
+    EPIPOLE_KEYS,
+    FUNDAMENTAL_KEYS,
+    VIEW_ORDERS,
+    _collinear,
+    pairs_coincide,
+)
+from app.geometry.two_view import fundamental_from_cameras, points_coincide
 
 Array = np.ndarray
 
@@ -125,3 +136,67 @@ def point_of_planes(p: Array, q: Array, r: Array) -> Array:
     m = np.stack(np.broadcast_arrays(p, q, r), axis=-2)
     cols = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]
     return np.stack([(-1) ** c * np.linalg.det(m[..., :, cols[c]]) for c in range(4)], -1)
+
+
+# --- the distance's objective --------------------------------------------------------------
+
+def least_over_a(T, b):
+    """min over unit a of the objective at b, (K,): the two smallest eigenvalues of
+    sum_n T_n Q_b T_n^T, by LAPACK."""
+    Qb = np.eye(3) - b[:, :, None] * b[:, None, :]
+    C = np.einsum("knuv,kvw,knxw->kux", T, Qb, T)
+    return np.linalg.eigvalsh(C)[:, :2].sum(axis=1)
+
+
+def objective_ab(T, a, b):
+    """|Q_a T[n] Q_b|^2 summed, by 3x3 products: (K,) for T (K, 3, 3, 3), a, b (K, 3)."""
+    R = residual(T, a, b)
+    return np.einsum("knuv,knuv->k", R, R)
+
+
+def ab_residual(y, T):
+    a, b = y[:3] / np.linalg.norm(y[:3]), y[3:] / np.linalg.norm(y[3:])
+    return residual(T, a, b).ravel()
+
+
+# --- vectors up to sign -------------------------------------------------------------------
+
+def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min(|a - b|, |a + b|) over the last axis: vectors equal up to sign."""
+    return np.minimum(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+# --- the previous trailing-axis implementations of the one-request paths ----------------
+
+def reference_three_views(cameras, view=1):
+    P, s = validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras",
+                            with_singular_values=True)
+    i, j, k = VIEW_ORDERS[view]
+    rays = projection_rays(P)
+    lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])
+    RW = rays @ INNER
+    T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
+    C = optical_centre(P)
+    images = unit(np.einsum("...aij,...bj->...abi", P, C))
+    epipoles = {key: images[..., int(key[0]) - 1, int(key[1]) - 1, :] for key in EPIPOLE_KEYS}
+    Fs = unit(np.einsum("...bua,...cva->...cbuv", RW, rays), 2)
+    fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
+                    for key in FUNDAMENTAL_KEYS}
+    return dict(tensor=T, epipoles=epipoles, fundamentals=fundamentals,
+                coincident=pairs_coincide(C), collinear=_collinear(C),
+                condition=s[..., 0] / s[..., 2])
+
+
+def reference_two_views(cameras):
+    P, s = validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
+                            with_singular_values=True)
+    C = optical_centre(P)
+    coincident = points_coincide(C[..., 0, :], C[..., 1, :])
+    e = unit(np.einsum("...aij,...aj->...ai", P, C[..., ::-1, :]))
+    F = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 1, :, :]), 2)
+    return dict(F=F, e12=e[..., 0, :], e21=e[..., 1, :], coincident=coincident,
+                condition=s[..., 0] / s[..., 2], affine=cam.is_affine(P))
+
+
+def careful_unit(x, core, name):
+    return unit(condition(as_array(x, core, name), len(core), name), len(core))

@@ -6,7 +6,7 @@ import pytest
 
 from tests.api.api_examples import EXAMPLES, GEOMETRY_PATHS
 from tests.api.conftest import MakeClient
-from tests.api.test_hostile import problem
+from tests.api.problems import problem
 
 KEY = "s3cret-key"
 BODY = EXAMPLES["/v1/cameras/analyze"]

@@ -12,7 +12,7 @@ import pytest
 from app import geometry
 from tests.api.api_examples import EXAMPLES
 from tests.api.conftest import MakeClient
-from tests.api.test_hostile import problem
+from tests.api.problems import problem
 
 
 def test_core_deadline_gives_503(make_client: MakeClient) -> None:

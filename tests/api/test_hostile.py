@@ -13,21 +13,10 @@ from fastapi.testclient import TestClient
 from app import geometry
 from tests.api.api_examples import EXAMPLES, GEOMETRY_PATHS, body_numbers
 from tests.api.conftest import MakeClient
+from tests.api.problems import problem
 
 JSON = {"content-type": "application/json"}
 CAMERA = json.dumps(EXAMPLES["/v1/cameras/analyze"])  # its first number is 1.0
-
-
-def problem(r: Any, status: int, code: str | None = None) -> dict[str, Any]:
-    assert r.status_code == status, r.text
-    assert r.headers["content-type"] == "application/problem+json"
-    body: dict[str, Any] = r.json()
-    assert body["status"] == status
-    assert {"type", "title", "status", "detail", "code"} <= set(body)
-    assert body["type"] == "https://trifocal.dev/problems/" + body["code"]
-    if code is not None:
-        assert body["code"] == code
-    return body
 
 
 def no_non_finite(text: str) -> None:

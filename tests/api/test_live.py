@@ -16,7 +16,7 @@ import pytest
 
 from tests.api.api_examples import EXAMPLES, GEOMETRY_PATHS
 from tests.api.conftest import API_KEY, ORIGIN, LiveServer
-from tests.api.test_hostile import problem
+from tests.api.problems import problem
 
 
 def raw_exchange(server: LiveServer, head: bytes, body_parts: Sequence[bytes] = (),

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.geometry.trifocal import EPIPOLE_KEYS, FUNDAMENTAL_KEYS
+
 
 def proportional_error(a: np.ndarray, b: np.ndarray, ncore: int = 1) -> np.ndarray:
     """min over s of |a/|a| - s b/|b||, per item: 0 when a and b are proportional."""
@@ -50,3 +52,23 @@ def assert_lists_fail_as_arrays(fn, cameras: np.ndarray) -> BaseException:
     assert type(from_lists.value) is type(from_array.value)
     assert str(from_lists.value) == str(from_array.value)
     return from_lists.value
+
+
+def assert_close(a, b, rtol=1e-12):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    scale = max(float(np.max(np.abs(b))) if b.size else 0.0, 1e-300)
+    assert float(np.max(np.abs(a - b))) <= rtol * scale if a.size else True
+
+
+def compare_three(got, ref, skip_pairs=()):
+    assert_close(got.tensor, ref["tensor"])
+    assert_close(got.condition, ref["condition"])
+    np.testing.assert_array_equal(got.coincident, ref["coincident"])
+    np.testing.assert_array_equal(got.collinear, ref["collinear"])
+    for key in EPIPOLE_KEYS:
+        if not any(set(key) == set(p) for p in skip_pairs):
+            assert_close(got.epipoles[key], ref["epipoles"][key])
+    for key in FUNDAMENTAL_KEYS:
+        if key not in skip_pairs:
+            assert_close(got.fundamentals[key], ref["fundamentals"][key])

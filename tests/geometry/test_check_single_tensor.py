@@ -10,7 +10,7 @@ from app.geometry.decompose import canonical_cameras, epipoles_from_tensor, rebu
 from app.geometry.manifold import nearest_trifocal
 from tests.geometry import manifold_model as model
 from tests.geometry.helpers import assert_proportional
-from tests.geometry.test_manifold_newton import mixed, noisy, unit
+from tests.geometry.scenes import mixed, noisy, unit
 
 
 def batched_reference(T):
@@ -93,7 +93,7 @@ def test_one_tensor_loop_goes_on_with_its_chord(rng, monkeypatch):
     never reused and the loop needs more matrices for the same end."""
     from scipy.optimize import least_squares
 
-    from tests.geometry.test_manifold_newton import ab_residual
+    from tests.reference import ab_residual
     for T in noisy(rng, 12, 1e-6):
         made, x, f, conv = _matrices_and_end(T, monkeypatch)
         assert made == 1 and conv

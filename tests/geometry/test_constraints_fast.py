@@ -18,44 +18,12 @@ from app.geometry.decompose import (
     epipoles_from_tensor,
     null_lines,
 )
-from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras, validate_tensor
 from tests import reference as R
+from tests.geometry.scenes import special, tensors
 
 NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
 EPS = float(np.finfo(float).eps)
-CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
-                             [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
-                             [[1, 0, 1], [0, 1, 0], [0, 0, 0]]], dtype=float)
-
-
-def tensors(rng: np.random.Generator, shape: tuple[int, ...], noise: float) -> np.ndarray:
-    T = trifocal_from_cameras(rng.normal(size=shape + (3, 3, 4))).tensor
-    return validate_tensor(T + noise * rng.normal(size=T.shape)) if noise else T
-
-
-def rank_one_slice(rng: np.random.Generator, n: int = 0) -> np.ndarray:
-    """Remark 1: canonical cameras with X[:, n] = e21 make T[n] of rank 1."""
-    X, Y = rng.normal(size=(2, 3, 3))
-    e21, e31 = rng.normal(size=(2, 3))
-    X[:, n] = e21
-    return validate_tensor(canonical_tensor(X, e21, Y, e31))
-
-
-def special(rng: np.random.Generator) -> np.ndarray:
-    """Rank-1 slices (Remark 1) on each side, random tensors, Prop. 27 as corrected (null
-    lines of the identity), and a tensor with two equal slices (degenerate null lines)."""
-    X, Y = rng.normal(size=(2, 3, 3))
-    e21, e31 = rng.normal(size=(2, 3))
-    Y[:, 2] = e31                                     # T[2] of rank 1 read on the right
-    equal = tensors(rng, (), 0.0)
-    equal[1] = equal[0]
-    return np.stack([rank_one_slice(rng, 0), rank_one_slice(rng, 1),
-                     validate_tensor(canonical_tensor(X, e21, Y, e31)),
-                     validate_tensor(rng.normal(size=(3, 3, 3))),
-                     validate_tensor(CORRECTED_PROP27), validate_tensor(equal)])
-
-
 def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
     """The 42 residuals by the trailing-axis formulas of SPEC section 2."""
     return R.all_residuals(T, _null_lines_svd(T))

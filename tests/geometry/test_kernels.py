@@ -22,14 +22,10 @@ from app.geometry.trifocal import (
     validate_vectors,
 )
 from tests import reference as R
+from tests.reference import sign_free
 
 N = 4 * K.SMALL + 5
 NOISES = (0.0, 1e-12, 1e-8, 1e-5, 1e-3, 1e-1, 1.0)
-
-
-def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """min(|a - b|, |a + b|) over the last axis: vectors equal up to sign."""
-    return np.minimum(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
 
 
 def tensors(rng: np.random.Generator, n: int, noise: float = 0.0) -> np.ndarray:

@@ -11,10 +11,7 @@ from app.geometry.constraints import constraint_residuals
 from app.geometry.decompose import rebuild_error
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
-
-
-def unit(T):
-    return T / np.linalg.norm(T.reshape(T.shape[:-3] + (-1,)), axis=-1)[..., None, None, None]
+from tests.geometry.scenes import unit
 
 
 def test_distance_is_zero_for_exact_tensors(rng):

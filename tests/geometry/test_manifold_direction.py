@@ -11,8 +11,9 @@ from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.decompose import null_lines
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
-from tests.geometry.test_manifold import unit
-from tests.geometry.test_manifold_grid import least_over_a, objective
+from tests.geometry.scenes import unit
+from tests.reference import least_over_a
+from tests.reference import objective_ab as objective
 
 
 def items_last(T):

@@ -8,21 +8,9 @@ from app.geometry import manifold
 from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
-from tests.geometry.test_manifold import unit
-
-
-def objective(T, a, b):
-    """|Q_a T[n] Q_b|^2 summed, by 3x3 products: (K,) for T (K, 3, 3, 3), a, b (K, 3)."""
-    R = manifold.residual(T, a, b)
-    return np.einsum("knuv,knuv->k", R, R)
-
-
-def least_over_a(T, b):
-    """min over unit a of the objective at b, (K,): the two smallest eigenvalues of
-    sum_n T_n Q_b T_n^T, by LAPACK."""
-    Qb = np.eye(3) - b[:, :, None] * b[:, None, :]
-    C = np.einsum("knuv,kvw,knxw->kux", T, Qb, T)
-    return np.linalg.eigvalsh(C)[:, :2].sum(axis=1)
+from tests.geometry.scenes import unit
+from tests.reference import least_over_a
+from tests.reference import objective_ab as objective
 
 
 def test_hemisphere_is_unit_and_covers_every_direction_up_to_sign(rng):

@@ -13,37 +13,10 @@ from scipy.optimize import least_squares
 from app.geometry import manifold
 from app.geometry.decompose import epipoles_from_tensor, rebuild_error
 from app.geometry.manifold import nearest_trifocal, residual
-from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
 from tests.geometry import manifold_model as model
 from tests.geometry.helpers import assert_proportional
-
-
-def unit(T):
-    return T / np.linalg.norm(T.reshape(T.shape[:-3] + (-1,)), axis=-1)[..., None, None, None]
-
-
-def noisy(rng, n, noise):
-    T = unit(trifocal_from_cameras(rng.normal(size=(n, 3, 3, 4))).tensor)
-    N = rng.normal(size=T.shape)
-    return unit(T + noise * N / np.linalg.norm(N.reshape(n, -1), axis=1)[:, None, None, None])
-
-
-def rank_one_slice(rng):
-    """Remark 1: X[:, 0] = e21 makes T[0] = e21 (e31 - Y[:, 0])^T of rank 1."""
-    X, Y = rng.normal(size=(2, 3, 3))
-    e21, e31 = rng.normal(size=(2, 3))
-    X[:, 0] = e21
-    return unit(canonical_tensor(X, e21, Y, e31))
-
-
-def mixed(rng):
-    """Exact, near, far and random tensors, and one with a rank-1 slice, 7 of each kind."""
-    parts = [unit(trifocal_from_cameras(rng.normal(size=(7, 3, 3, 4))).tensor)]
-    parts += [noisy(rng, 7, noise) for noise in (1e-9, 1e-6, 1e-3, 3e-2)]
-    parts += [unit(rng.normal(size=(7, 3, 3, 3)))]
-    parts += [np.stack([unit(rank_one_slice(rng) + 1e-6 * rng.normal(size=(3, 3, 3)))
-                        for _ in range(7)])]
-    return np.concatenate(parts)
+from tests.geometry.scenes import mixed, noisy, unit
+from tests.reference import ab_residual
 
 
 def unit_pair(rng, n):
@@ -189,11 +162,6 @@ def test_iteration_limit_stops_batch_and_single_tensors_alike(rng, max_iter):
     # stopped at the limit, and restarted: the first run's iterations, and the best
     # restart's where that one is kept
     assert np.all((batch.iterations[far] == max_iter) | (batch.iterations[far] == 2 * max_iter))
-
-
-def ab_residual(y, T):
-    a, b = y[:3] / np.linalg.norm(y[:3]), y[3:] / np.linalg.norm(y[3:])
-    return residual(T, a, b).ravel()
 
 
 @pytest.mark.parametrize("noise", [1e-8, 1e-6, 1e-4])

@@ -17,8 +17,8 @@ from app.geometry.decompose import (
     null_lines,
 )
 from app.geometry.trifocal import trifocal_from_cameras, validate_tensor
-from tests.geometry.test_constraints_fast import rank_one_slice, special
-from tests.geometry.test_kernels import sign_free
+from tests.geometry.scenes import rank_one_slice, special
+from tests.reference import sign_free
 
 EPS = float(np.finfo(float).eps)
 

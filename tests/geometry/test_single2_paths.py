@@ -12,12 +12,8 @@ from app.geometry.camera import validate_cameras
 from app.geometry.errors import GeometryError
 from app.geometry.trifocal import COLLINEAR_TOL, _three_views_small, trifocal_from_cameras
 from app.geometry.two_view import COINCIDENT_TOL
-from tests.geometry.test_single_paths import (
-    careful_unit,
-    compare_three,
-    reference_three_views,
-    reference_two_views,
-)
+from tests.geometry.helpers import compare_three
+from tests.reference import careful_unit, reference_three_views, reference_two_views
 
 
 @pytest.mark.parametrize("core", [(3, 3, 4), (2, 3, 4)])

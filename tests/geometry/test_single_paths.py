@@ -18,88 +18,32 @@ from app.geometry import (
     three_views,
     two_views,
 )
-from app.geometry import camera as cam
-from app.geometry._arrays import as_array, condition, unit, validated_unit
+from app.geometry._arrays import as_array, validated_unit
 from app.geometry.camera import (
     centre_index,
     optical_centre,
     project_line,
-    projection_rays,
     validate_cameras,
 )
-from app.geometry.lines import INNER, PLUCKER_PAIRS, join, meet, minor_index, minors_at
+from app.geometry.lines import PLUCKER_PAIRS, join, meet, minor_index, minors_at
 from app.geometry.trifocal import (
     EPIPOLE_KEYS,
     FUNDAMENTAL_KEYS,
     VIEW_ORDERS,
-    _collinear,
     _three_views_blocks,
     _three_views_small,
     bilinear,
-    pairs_coincide,
     trifocal_from_cameras,
 )
-from app.geometry.two_view import camera_pairs, fundamental_from_cameras, points_coincide
-from tests.geometry.test_trifocal import collinear_cameras
+from app.geometry.two_view import camera_pairs
+from tests.geometry.helpers import assert_close, compare_three
+from tests.geometry.scenes import collinear_cameras
+from tests.reference import careful_unit, reference_three_views, reference_two_views
 
 SHAPES = [(), (1,), (5,), (2, 3)]
 
 
 # --- the previous implementations -------------------------------------------------------------
-
-def reference_three_views(cameras, view=1):
-    P, s = validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras",
-                            with_singular_values=True)
-    i, j, k = VIEW_ORDERS[view]
-    rays = projection_rays(P)
-    lines = meet(P[..., j, :, None, :], P[..., k, None, :, :])
-    RW = rays @ INNER
-    T = unit(np.einsum("...na,...uva->...nuv", RW[..., i, :, :], lines), 3)
-    C = optical_centre(P)
-    images = unit(np.einsum("...aij,...bj->...abi", P, C))
-    epipoles = {key: images[..., int(key[0]) - 1, int(key[1]) - 1, :] for key in EPIPOLE_KEYS}
-    Fs = unit(np.einsum("...bua,...cva->...cbuv", RW, rays), 2)
-    fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
-                    for key in FUNDAMENTAL_KEYS}
-    return dict(tensor=T, epipoles=epipoles, fundamentals=fundamentals,
-                coincident=pairs_coincide(C), collinear=_collinear(C),
-                condition=s[..., 0] / s[..., 2])
-
-
-def reference_two_views(cameras):
-    P, s = validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
-                            with_singular_values=True)
-    C = optical_centre(P)
-    coincident = points_coincide(C[..., 0, :], C[..., 1, :])
-    e = unit(np.einsum("...aij,...aj->...ai", P, C[..., ::-1, :]))
-    F = unit(fundamental_from_cameras(P[..., 0, :, :], P[..., 1, :, :]), 2)
-    return dict(F=F, e12=e[..., 0, :], e21=e[..., 1, :], coincident=coincident,
-                condition=s[..., 0] / s[..., 2], affine=cam.is_affine(P))
-
-
-def careful_unit(x, core, name):
-    return unit(condition(as_array(x, core, name), len(core), name), len(core))
-
-
-def assert_close(a, b, rtol=1e-12):
-    a, b = np.asarray(a), np.asarray(b)
-    assert a.shape == b.shape
-    scale = max(float(np.max(np.abs(b))) if b.size else 0.0, 1e-300)
-    assert float(np.max(np.abs(a - b))) <= rtol * scale if a.size else True
-
-
-def compare_three(got, ref, skip_pairs=()):
-    assert_close(got.tensor, ref["tensor"])
-    assert_close(got.condition, ref["condition"])
-    np.testing.assert_array_equal(got.coincident, ref["coincident"])
-    np.testing.assert_array_equal(got.collinear, ref["collinear"])
-    for key in EPIPOLE_KEYS:
-        if not any(set(key) == set(p) for p in skip_pairs):
-            assert_close(got.epipoles[key], ref["epipoles"][key])
-    for key in FUNDAMENTAL_KEYS:
-        if key not in skip_pairs:
-            assert_close(got.fundamentals[key], ref["fundamentals"][key])
-
 
 def scaled_cameras(rng, shape, views=3):
     P = rng.normal(size=shape + (views, 3, 4))

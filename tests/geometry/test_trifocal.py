@@ -20,6 +20,7 @@ from app.geometry.trifocal import (
     trifocal_from_cameras,
 )
 from tests.geometry.helpers import assert_proportional, det4_tensor, proportional_error
+from tests.geometry.scenes import collinear_cameras
 from tests.reference import trilinearities
 
 
@@ -134,16 +135,6 @@ def test_points_on_the_trifocal_plane_fail_epipolar_transfer_by_name(rng):
     pt = points_transfer(T, m1, m2)
     assert pt.transfer.degeneracies() == [None, None, None]
     assert_proportional(pt.transfer.values, project_points(P[2], M))
-
-
-def collinear_cameras(rng):
-    P = rng.normal(size=(3, 3, 4))
-    C = optical_centre(P[:2])
-    target = 0.3 * C[0] + 0.7 * C[1]          # a point on the line C1 C2
-    # move camera 3 so that its centre is target: P3' = P3 with the 4th column adjusted
-    A = P[2, :, :3]
-    P[2, :, 3] = -A @ (target[:3] / target[3])
-    return P
 
 
 def test_collinear_centres_the_tensor_is_trifocal_epipolar_transfer_always_fails(rng):
