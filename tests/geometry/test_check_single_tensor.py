@@ -148,11 +148,11 @@ def to_items(v):
     return np.ascontiguousarray(np.moveaxis(v, 0, -1))
 
 
-@pytest.mark.parametrize("K", [7, manifold.lm.LU_ITEMS + 3])
+@pytest.mark.parametrize("K", [7, 131])
 def test_state_of_the_batched_loop_equals_the_model(rng, K):
-    """The batched loop's state and steps (items on the last axis: ``_Point``, ``_Step`` with
-    LAPACK under LU_ITEMS items and ``_lu`` from there) are the model's, for a mix of Newton and
-    Gauss-Newton items, and for indefinite Newton matrices (pivoted in ``_lu``)."""
+    """The batched loop's state and steps (items on the last axis: ``_Point``, ``_Step``) are
+    the model's, for a mix of Newton and Gauss-Newton items, and for indefinite Newton
+    matrices (left to LAPACK by ``solve.factor4``)."""
     T = unit(rng.normal(size=(K, 3, 3, 3)))
     T[:K // 2] = noisy(rng, K // 2, 1e-3)
     x = rng.normal(size=(K, 2, 3))
@@ -193,14 +193,8 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     full = model.step_system(x, M, s6, damp)
     s = np.stack([s6[:, 0], s6[:, 3]])
     step = manifold.lm._Step(pt, Ts, AB, newton, s + damp)
-    assert (step.factors is None) == (K < manifold.lm.LU_ITEMS)
-    if step.factors is not None:
-        # some Newton matrices at these points are indefinite: those items were pivoted
-        _, pivoted = step.factors
-        assert pivoted is not None
-        other, order = pivoted
-        assert np.all(newton[other])                     # Gauss-Newton matrices are definite
-        assert np.any(np.any(order != np.arange(4)[:, None], axis=0))
+    # some Newton matrices at these points are indefinite: those items go to LAPACK
+    assert not np.all(step.ok) and np.all(newton[~step.ok])  # Gauss-Newton's are definite
     E = np.moveaxis(step.E, -1, 0)                      # (K, 2, 2, 3)
     np.testing.assert_allclose(np.einsum("ksiu,ksju->ksij", E, E),
                                np.broadcast_to(np.eye(2), (K, 2, 2, 2)), atol=1e-15)
@@ -223,9 +217,12 @@ def test_state_of_the_batched_loop_equals_the_model(rng, K):
     assert np.all(np.abs(d - want) <= 1e-13 * cond * scale)
 
 
-def test_lu_across_items_solves_as_lapack(rng):
-    """``_lu`` over the items' last axis: without pivots for positive definite matrices, with
-    partial pivoting for the others (a zero leading entry among them), as LAPACK solves."""
+def test_factor4_solves_as_lapack_on_floats_and_across_items(rng):
+    """``solve.factor4`` and ``solve4``, one formula for the four lanes of one matrix (floats)
+    and of many (arrays over the items, last): without row exchanges they solve every positive
+    definite matrix as LAPACK does, bit for bit the same on floats and on arrays, and flag
+    (``ok`` False) exactly the matrices with a non-positive pivot, which the steps leave to
+    LAPACK."""
     K = 40
     A = rng.normal(size=(K, 4, 4))
     H = A @ A.swapaxes(1, 2) + 0.1 * np.eye(4)              # positive definite
@@ -233,19 +230,24 @@ def test_lu_across_items_solves_as_lapack(rng):
     H[1, 0, 0] = 0.0
     H[1, 0, 1:] = H[1, 1:, 0] = 1.0
     y = rng.normal(size=(K, 4))
-    factors = manifold.solve._lu(to_items(H))
-    assert set(factors[1][0]) == {k for k in range(K) if np.linalg.eigvalsh(H[k])[0] <= 0}
-    x = np.moveaxis(manifold.solve._lu_solve(factors, to_items(y)), -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r, ok = manifold.solve.factor4(to_items(H))
+        x = np.stack(manifold.solve.solve4(r, to_items(y)), axis=-1)
+    definite = np.linalg.eigvalsh(H)[:, 0] > 0
+    np.testing.assert_array_equal(ok, definite)
     want = np.linalg.solve(H, y[..., None])[..., 0]
     cond = np.linalg.cond(H)[:, None]
-    assert np.all(np.abs(x - want) <= 1e-14 * cond * np.max(np.abs(want), -1, keepdims=True))
-    pd = to_items(H[np.linalg.eigvalsh(H)[:, 0] > 0])
-    r, pivoted = manifold.solve._lu(pd)
-    assert pivoted is None                                 # no row exchanges
-    singular = to_items(H.copy())
-    singular[3, :, 5] = 0.0
-    with pytest.raises(np.linalg.LinAlgError):
-        manifold.solve._lu(singular)
+    scale = np.max(np.abs(want), -1, keepdims=True)
+    assert np.all(np.abs(x - want)[definite] <= (1e-14 * cond * scale)[definite])
+    for k in range(K):
+        if k == 1:
+            with pytest.raises(ZeroDivisionError):             # a zero pivot on floats
+                manifold.solve.factor4(H[k].tolist())
+            continue
+        rk, okk = manifold.solve.factor4(H[k].tolist())
+        assert okk == definite[k]
+        if okk:
+            assert list(manifold.solve.solve4(rk, y[k].tolist())) == x[k].tolist()
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (1, 1)])
@@ -301,23 +303,3 @@ def test_diagnostics_of_one_tensor_as_np_all_gives_them(rng):
         codes = [x["code"] for x in d["degeneracies"]]
         assert codes == ([*(["rank_one_slice"] if rank_one else []),
                           *(["degenerate_null_lines"] if lines else [])])
-
-
-def test_lu_of_the_one_tensor_loop_solves_as_lapack(rng):
-    # the one-tensor loop solves its 4x4 tangent steps on Python floats (manifold.solve._lu_one)
-    mats = [rng.normal(size=(4, 4)) for _ in range(50)]
-    mats += [np.eye(4)[::-1] * 3.0,                        # every pivot needs a row swap
-             np.diag([1e-8, 1.0, 1e8, 1.0]) + 1e-3 * rng.normal(size=(4, 4)),
-             np.array([[1.0, 2.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0],     # indefinite, as a
-                       [0.0, 0.0, -1.0, 0.5], [0.0, 0.0, 0.5, 2.0]])]  # Newton matrix can be
-    for A in mats:
-        b = rng.normal(size=4)
-        x = np.array(manifold.solve._lu_solve_one(manifold.solve._lu_one(A.tolist()), b.tolist()))
-        want = np.linalg.solve(A, b)
-        cond = np.linalg.cond(A)
-        assert np.max(np.abs(x - want)) <= 1e-14 * cond * np.max(np.abs(want))
-        np.testing.assert_allclose(A @ x, b, atol=1e-13 * np.max(np.abs(A)) * np.max(np.abs(x)))
-    singular = rng.normal(size=(4, 4))
-    singular[3] = 0.0
-    with pytest.raises(np.linalg.LinAlgError):
-        manifold.solve._lu_one(singular.tolist())

@@ -88,10 +88,10 @@ def test_cubic_remainder_bound_behind_unevaluated_steps(rng, length):
     assert manifold.lm_one.CUBIC >= 16 * 6
 
 
-@pytest.mark.parametrize("extra", [0, manifold.lm.LU_ITEMS])
+@pytest.mark.parametrize("extra", [0, 128])
 def test_single_tensor_path_equals_the_batched_path(rng, extra):
     """One tensor at a time takes the one-tensor loop on floats; a batch iterates across its
-    items (LAPACK steps under LU_ITEMS items, ``_lu`` from there), hands its last few items on
+    items (``solve.factor4`` over arrays, LAPACK for the indefinite), hands its last few items on
     to the one-tensor loop, mixes Newton and Gauss-Newton items, and restarts the tensors far
     at their start in the same run as their first starts (the others after it)."""
     T = mixed(rng)

@@ -30,10 +30,8 @@ from .objective import (
     _sum_squares_items,
     _tangent_bases,
 )
-from .solve import _Factors, _lu, _lu_solve
+from .solve import factor4, solve4
 
-# Steps over at least this many items are solved by ``_lu`` across the items, fewer by LAPACK.
-LU_ITEMS = 128
 # The batched loop evaluates f from its closed form when f is over this for every item.
 CLOSED_FORM_ABOVE = 1e-3
 
@@ -88,7 +86,7 @@ class _Step:
     ``N + sum_n (Z_n Z_n^T + c_n S_n)``, otherwise Gauss-Newton's ``N + sum_n Z_n Z_n^T``
     with its diagonal blocks negated; diag (2, K) is s + damp for each sphere."""
 
-    __slots__ = ("E", "H", "factors", "x")
+    __slots__ = ("E", "H", "ok", "r", "x")
 
     def __init__(self, pt: _Point, T: Array, AB: Array, newton: Array, diag: Array) -> None:
         x = pt.x
@@ -113,38 +111,34 @@ class _Step:
         flat = H.reshape((16, K))
         flat[0:6:5] += diag[0]
         flat[10:16:5] += diag[1]
-        # over few items one LAPACK call costs less than the numpy calls of _lu
-        self.factors = _lu(H) if K >= LU_ITEMS else None
+        with np.errstate(divide="ignore", invalid="ignore"):   # where not ok: LAPACK's
+            r, ok = factor4(H)
+        self.r: Array = np.array(r)
+        self.ok: Array = ok
         self.x, self.E, self.H = x, E, H
 
     def take(self, keep: Array) -> None:
         """Only the items where keep (K,) is true, as ``_Point.take``."""
-        self.x, self.E, self.H, self.factors = self._kept(keep)
+        self.x, self.E, self.H, self.r, self.ok = self._kept(keep)
 
     def subset(self, keep: Array) -> _Step:
         """A new step of the items where keep (K,) is true."""
         out = object.__new__(_Step)
-        out.x, out.E, out.H, out.factors = self._kept(keep)
+        out.x, out.E, out.H, out.r, out.ok = self._kept(keep)
         return out
 
-    def _kept(self, keep: Array) -> tuple[Array, Array, Array, _Factors | None]:
-        x, E, H = (_compress(keep, v) for v in (self.x, self.E, self.H))
-        if self.factors is None:
-            return x, E, H, None
-        r, pivoted = self.factors
-        if pivoted is not None:
-            other, order = pivoted
-            kept = keep[other]
-            place = np.cumsum(keep) - 1              # the kept items' new indices
-            pivoted = (place[other[kept]], order[:, kept]) if kept.any() else None
-        return x, E, H, (_compress(keep, r), pivoted)
+    def _kept(self, keep: Array) -> tuple[Array, ...]:
+        return tuple(_compress(keep, v) for v in (self.x, self.E, self.H, self.r, self.ok))
 
     def _solve(self, rhs: Array) -> Array:
-        """H^-1 rhs (4, K)."""
-        if self.factors is None:
-            out: Array = np.linalg.solve(self.H.transpose(2, 0, 1), rhs.T[..., None])[..., 0].T
-            return out
-        return _lu_solve(self.factors, rhs)
+        """H^-1 rhs (4, K): from the factors, by LAPACK where they are not ok."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = np.stack(solve4(self.r, rhs))
+        bad = np.flatnonzero(~self.ok)
+        if bad.size:
+            y[:, bad] = np.linalg.solve(np.take(self.H, bad, axis=-1).transpose(2, 0, 1),
+                                        rhs[:, bad].T[..., None])[..., 0].T
+        return y
 
     def step(self, g6: Array) -> tuple[Array, Array, Array]:
         """At its own x: d = -E H^-1 E^T g6 (2, 3, K) (E^T g6 = E^T P g6), |d|^2 and P g6 . d

@@ -15,6 +15,8 @@ import math
 import operator
 import time
 
+import numpy as np
+
 from .._arrays import Array
 from ..errors import DeadlineExceeded
 from .objective import (
@@ -28,7 +30,7 @@ from .objective import (
     _TensorOne,
     _Vec,
 )
-from .solve import _lu_one, _lu_solve_one
+from .solve import Factors, factor4, solve4
 
 # Newton steps from the start for f <= NEAR, otherwise after a Gauss-Newton step shorter than
 # SWITCH (larger values reach other, sometimes poorer, minima from far starts).
@@ -123,7 +125,7 @@ class _StepOne:
     factors, as ``_Step`` for one item. Since P = E E^T, (P (M + D) P + XX)^-1 =
     E H^-1 E^T + XX: the 6x6 system of a step solved in the four dimensions it acts on."""
 
-    __slots__ = ("a", "b", "factors", "p", "q", "r", "s")
+    __slots__ = ("H", "a", "b", "factors", "p", "q", "r", "s")
 
     def __init__(self, pt: _PointOne, ten: _TensorOne, newton: bool, diag_a: float,
                  diag_b: float) -> None:
@@ -161,15 +163,22 @@ class _StepOne:
              [haa[1], haa[2] + diag_a, hab[2], hab[3]],
              [hab[0], hab[2], hbb[0] + diag_b, hbb[1]],
              [hab[1], hab[3], hbb[1], hbb[2] + diag_b]]
-        self.factors = _lu_one(H)
+        try:
+            self.factors: Factors | None = factor4(H)
+        except ZeroDivisionError:
+            self.factors = None
+        self.H = H
         self.a, self.b, self.p, self.q, self.r, self.s = a, b, p, q, r, s
 
     def solve(self, g: _Vec) -> tuple[_Vec, float, float]:
         """d = -(E H^-1 E^T + XX) g (XX g = 0 for g tangent at this x), |d|^2 and g . d."""
         a, b, p, q, r, s = self.a, self.b, self.p, self.q, self.r, self.s
         ga, gb = g[:3], g[3:]
-        y0, y1, y2, y3 = _lu_solve_one(self.factors, [_dot3(p, ga), _dot3(q, ga),
-                                                      _dot3(r, gb), _dot3(s, gb)])
+        rhs = [_dot3(p, ga), _dot3(q, ga), _dot3(r, gb), _dot3(s, gb)]
+        if self.factors is not None and self.factors[1]:
+            y0, y1, y2, y3 = solve4(self.factors[0], rhs)
+        else:                       # not positive definite: LAPACK's, as over a batch
+            y0, y1, y2, y3 = np.linalg.solve(np.array(self.H), np.array(rhs)).tolist()
         ka, kb = _dot3(a, ga), _dot3(b, gb)
         d = [-(y0 * p[i] + y1 * q[i] + ka * a[i]) for i in range(3)]
         d += [-(y2 * r[i] + y3 * s[i] + kb * b[i]) for i in range(3)]

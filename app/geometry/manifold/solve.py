@@ -1,127 +1,52 @@
-"""Small linear solves of the optimiser's 4x4 tangent steps: across the items (``_lu``) and
-on Python floats (``_lu_one``), both Gaussian elimination with partial pivoting where it is
-needed."""
+"""The 4x4 solves of the optimiser's tangent steps, one formula for one item and for many.
+
+The matrices H of the steps (``lm._Step``, ``lm_one._StepOne``) are Gauss-Newton matrices
+plus a damping, or Newton matrices near a minimum: positive definite in all but a few cases.
+``factor4`` eliminates without row exchanges, in straight-line arithmetic on lanes (the 16
+entries as Python floats for one matrix, or as arrays over the items for many), and reports
+where every pivot is positive: then H is positive definite (its pivots are ratios of its
+leading minors) and elimination without pivoting is stable. The other matrices are solved by
+LAPACK (``solve4``'s caller passes them on), which raises LinAlgError on a singular one.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
-from .._arrays import Array
-
-_Factors = tuple[Array, tuple[Array, Array] | None]
-
-
-def _lu(H: Array) -> _Factors:
-    """LU factors of each H[..., k] (4, 4, K): the rows in pivot order with the multipliers
-    below the diagonal, and (the items whose rows were exchanged, their order (4, len)), or
-    None where none were.
-
-    Without row exchanges where every pivot that gives is positive: then H is positive
-    definite (its pivots are ratios of its leading minors) and elimination is stable without
-    them, the usual case for Gauss-Newton matrices and for Newton matrices near a minimum.
-    The other items with partial pivoting, as ``_lu_one`` (the first of equal pivots).
-    Raises LinAlgError on a zero pivot, as np.linalg.solve did over a batch.
-    """
-    size = H.shape[0]
-    a = H.copy()
-    with np.errstate(divide="ignore", invalid="ignore"):    # items with a zero pivot:
-        for k in range(size - 1):                           # pivoted below
-            m = a[k + 1:, k] / a[k, k]
-            a[k + 1:, k] = m
-            a[k + 1:, k + 1:] -= m[:, None] * a[k, k + 1:]
-    definite = np.all(a.reshape((size * size,) + a.shape[2:])[::size + 1] > 0, axis=0)
-    if np.all(definite):
-        return a, None
-    other = np.flatnonzero(~definite)
-    a[..., other], order = _lu_pivoted(np.take(H, other, axis=-1))
-    return a, (other, order)
+# The factors of ``factor4``: the 16 entries, row by row, with the multipliers below the
+# diagonal, and ``ok`` (every pivot positive), as floats or as arrays over the items.
+Factors = tuple[tuple[Any, ...], Any]
 
 
-def _lu_pivoted(H: Array) -> tuple[Array, Array]:
-    """``_lu`` with partial pivoting for every item."""
-    a = H
-    size, K = a.shape[0], a.shape[-1]
-    order = np.broadcast_to(np.arange(size)[:, None], (size, K))
-    items = np.arange(K)
-    for k in range(size - 1):
-        p = np.argmax(np.abs(a[k:, k]), axis=0)
-        if p.any():
-            perm = np.broadcast_to(np.arange(size)[:, None], (size, K)).copy()
-            perm[k] = p + k
-            perm[p + k, items] = k
-            a = np.take_along_axis(a, perm[:, None], axis=0)
-            order = np.take_along_axis(order, perm, axis=0)
-        if not np.all(a[k, k]):
-            raise np.linalg.LinAlgError("Singular matrix")
-        m = a[k + 1:, k] / a[k, k]
-        a[k + 1:, k] = m
-        a[k + 1:, k + 1:] -= m[:, None] * a[k, k + 1:]
-    if not np.all(a[-1, -1]):
-        raise np.linalg.LinAlgError("Singular matrix")
-    return a, order
+def factor4(H: Any) -> Factors:
+    """LU factors of the 4x4 matrix H (rows of lanes) without row exchanges, and ``ok``.
+
+    For floats a zero pivot raises ZeroDivisionError (the caller then leaves H to LAPACK);
+    for arrays it gives inf or NaN where ``ok`` is False (call under np.errstate)."""
+    (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23), \
+        (a30, a31, a32, a33) = H
+    m10, m20, m30 = a10 / a00, a20 / a00, a30 / a00
+    a11, a12, a13 = a11 - m10 * a01, a12 - m10 * a02, a13 - m10 * a03
+    a21, a22, a23 = a21 - m20 * a01, a22 - m20 * a02, a23 - m20 * a03
+    a31, a32, a33 = a31 - m30 * a01, a32 - m30 * a02, a33 - m30 * a03
+    m21, m31 = a21 / a11, a31 / a11
+    a22, a23 = a22 - m21 * a12, a23 - m21 * a13
+    a32, a33 = a32 - m31 * a12, a33 - m31 * a13
+    m32 = a32 / a22
+    a33 = a33 - m32 * a23
+    ok = (a00 > 0) & (a11 > 0) & (a22 > 0) & (a33 > 0)          # False for NaN
+    return (a00, a01, a02, a03, m10, a11, a12, a13, m20, m21, a22, a23, m30, m31, m32,
+            a33), ok
 
 
-def _lu_solve(factors: _Factors, y: Array) -> Array:
-    """x (4, K) with H x = y (4, K) from ``_lu(H)``."""
-    r, pivoted = factors
-    if pivoted is not None:
-        other, order = pivoted
-        y = y.copy()
-        y[:, other] = np.take_along_axis(y[:, other], order, axis=0)
+def solve4(r: Any, y: Any) -> tuple[Any, Any, Any, Any]:
+    """x with H x = y from the entries r of ``factor4(H)`` (where ok), y four lanes."""
+    r00, r01, r02, r03, r10, r11, r12, r13, r20, r21, r22, r23, r30, r31, r32, r33 = r
     y0, y1, y2, y3 = y
-    y1 = y1 - r[1, 0] * y0
-    y2 = y2 - (r[2, 0] * y0 + r[2, 1] * y1)
-    y3 = (y3 - (r[3, 0] * y0 + r[3, 1] * y1 + r[3, 2] * y2)) / r[3, 3]
-    y2 = (y2 - r[2, 3] * y3) / r[2, 2]
-    y1 = (y1 - r[1, 2] * y2 - r[1, 3] * y3) / r[1, 1]
-    y0 = (y0 - r[0, 1] * y1 - r[0, 2] * y2 - r[0, 3] * y3) / r[0, 0]
-    return np.stack([y0, y1, y2, y3])
-
-
-_LU = tuple[list[list[float]], list[int]]
-
-
-def _lu_one(A: list[list[float]]) -> _LU:
-    """The LU factors of a small square matrix by Gaussian elimination with partial pivoting
-    (what LAPACK's getrf does for so small a matrix; the first of equal pivots): the rows in
-    pivot order with the multipliers below the diagonal, and that order. On Python floats:
-    inside the server a cold LAPACK call costs a request several times its arithmetic.
-    Raises LinAlgError on a zero pivot, as np.linalg.inv and solve do."""
-    size = len(A)
-    a = [row[:] for row in A]
-    order = list(range(size))
-    for k in range(size):
-        p, big = k, abs(a[k][k])
-        for i in range(k + 1, size):
-            v = abs(a[i][k])
-            if v > big:
-                p, big = i, v
-        if big == 0.0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        if p != k:
-            a[k], a[p] = a[p], a[k]
-            order[k], order[p] = order[p], order[k]
-        rk = a[k]
-        pivot = rk[k]
-        rest = range(k + 1, size)
-        for i in rest:
-            ri = a[i]
-            m = ri[k] / pivot
-            ri[k] = m
-            for j in rest:
-                ri[j] -= m * rk[j]
-    return a, order
-
-
-def _lu_solve_one(factors: _LU, b: list[float]) -> list[float]:
-    """x with A x = b from ``_lu_one(A)`` of a 4x4 A."""
-    (r0, r1, r2, r3), order = factors
-    y0, y1, y2, y3 = [b[i] for i in order]
-    y1 -= r1[0] * y0
-    y2 -= r2[0] * y0 + r2[1] * y1
-    y3 -= r3[0] * y0 + r3[1] * y1 + r3[2] * y2
-    y3 /= r3[3]
-    y2 = (y2 - r2[3] * y3) / r2[2]
-    y1 = (y1 - r1[2] * y2 - r1[3] * y3) / r1[1]
-    y0 = (y0 - r0[1] * y1 - r0[2] * y2 - r0[3] * y3) / r0[0]
-    return [y0, y1, y2, y3]
+    y1 = y1 - r10 * y0
+    y2 = y2 - (r20 * y0 + r21 * y1)
+    y3 = (y3 - (r30 * y0 + r31 * y1 + r32 * y2)) / r33
+    y2 = (y2 - r23 * y3) / r22
+    y1 = (y1 - r12 * y2 - r13 * y3) / r11
+    y0 = (y0 - r01 * y1 - r02 * y2 - r03 * y3) / r00
+    return y0, y1, y2, y3
