@@ -111,8 +111,11 @@ _DIRECT_MAX = 1e140
 _DIRECT_MIN_SQUARE = 1e-280
 
 
-# Batches of at least this many items take the one-pass path of ``validated_unit``.
-_FAST_ITEMS = 24
+# The one size threshold between a request's few items and a batch: under SMALL items the
+# core keeps its trailing-axis code (few numpy calls over tiny arrays), from SMALL on the
+# items-last kernels of ``_kernels`` (long loops over the items) and the one-pass path of
+# ``validated_unit`` (which had its own threshold of the same value).
+SMALL = 24
 
 
 def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
@@ -125,7 +128,7 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     non-finite entry, a zero item, magnitudes near the ends of the exponent range) takes the
     careful path, which also raises the errors.
     """
-    if not isinstance(x, np.ndarray) or x.size < _FAST_ITEMS * math.prod(core):
+    if not isinstance(x, np.ndarray) or x.size < SMALL * math.prod(core):
         return _validated_unit_direct(x, core, name)
     a = np.asarray(x, dtype=np.float64)
     k = math.prod(core)
@@ -269,7 +272,7 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     for v in (a, b):
         items = v.size if isinstance(v, np.ndarray) else len(v) * k if isinstance(
             v, (list, tuple)) else 0
-        if items >= _FAST_ITEMS * k:
+        if items >= SMALL * k:
             return None
     try:
         x = np.asarray((a, b), dtype=np.float64)
@@ -277,7 +280,7 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
         return None
     axes = len(core)
     if (x.ndim < axes + 1 or x.shape[x.ndim - axes:] != core
-            or not 0 < x.size < 2 * _FAST_ITEMS * k):
+            or not 0 < x.size < 2 * SMALL * k):
         return None
     out = _direct_unit(x, axes)
     return None if out is None else (out[0], out[1])

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from ._arrays import SMALL as SMALL  # the threshold of _arrays, which callers read here
 from ._arrays import Array
 
 # Items per block. Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
@@ -55,8 +56,6 @@ from ._arrays import Array
 # items at a time (4096 there: 1.05x).
 CHUNK = 4096
 TABLE_BLOCK = 2048
-# Batches of fewer items than this keep the trailing-axis code.
-SMALL = 24
 
 # Half power steps are taken until sqrt(3) rho ** h <= STEP_TARGET for every item.
 STEP_TARGET = 1e-16
