@@ -1,0 +1,117 @@
+"""The registry of the core's remaining size switches: each public function at the sizes
+where it changes path (one item as nested floats, just below, at and just above each
+threshold), with every batch equal to a loop of one-item calls (which take the floats paths).
+
+A new threshold in the core is added to THRESHOLDS; a test fails when one changes value
+without the registry knowing (the sizes below are computed from the values)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.geometry import _kernels as K
+from app.geometry import (
+    check_tensors,
+    lines_transfer,
+    points_transfer,
+    three_views,
+    transfer,
+    two_views,
+)
+from app.geometry.manifold import lm_one, nearest_trifocal
+from app.geometry.two_view import camera_pairs
+from tests.geometry.scenes import mixed, unit
+
+# name -> (value, what switches there)
+THRESHOLDS = {
+    "SMALL": (K.SMALL, "trailing-axis code below, items-last kernels from there on"),
+    "HAND_OFF": (lm_one.HAND_OFF, "the distance's loops go on in floats for this few items"),
+    "SCALAR_LINES": (transfer.SCALAR_LINES, "line transfer of a request's few lines in floats"),
+}
+
+
+def around(value: int) -> list[int]:
+    return sorted({1, max(1, value - 1), value, value + 1})
+
+
+def test_the_registry_knows_every_threshold():
+    assert {k: v[0] for k, v in THRESHOLDS.items()} == {"SMALL": 24, "HAND_OFF": 6,
+                                                        "SCALAR_LINES": 8}
+
+
+def close(a, b, rtol=1e-12, atol=1e-14):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=atol)
+
+
+@pytest.mark.parametrize("n", around(K.SMALL))
+def test_three_views_at_the_switch(rng, n):
+    P = rng.normal(size=(n, 3, 3, 4))
+    batch = three_views(P).views
+    for i in range(n):
+        one = three_views(P[i].tolist()).views              # nested floats: the scalar path
+        close(batch.tensor[i], one.tensor)
+        for key, e in one.epipoles.items():
+            close(batch.epipoles[key][i], e)
+        for key, f in one.fundamentals.items():
+            close(batch.fundamentals[key][i], f)
+        np.testing.assert_array_equal(batch.collinear[i], one.collinear)
+
+
+@pytest.mark.parametrize("n", around(K.SMALL))
+def test_two_views_at_the_switch(rng, n):
+    # (operations.two_views reports one pair's diagnostics: the batch is camera_pairs')
+    P = rng.normal(size=(n, 2, 3, 4))
+    batch = camera_pairs(P)
+    for i in range(n):
+        one = two_views(P[i].tolist())
+        close(batch.F[i], one.F)
+        close(batch.epipoles[i, 0], one.e12)
+        close(batch.epipoles[i, 1], one.e21)
+
+
+@pytest.mark.parametrize("n", sorted(set(around(K.SMALL) + around(lm_one.HAND_OFF))))
+def test_check_with_the_distance_at_the_switches(rng, n):
+    T = mixed(rng)[:n] if n <= 42 else unit(rng.normal(size=(n, 3, 3, 3)))
+    batch = check_tensors(T)
+    for i in range(n):
+        one = check_tensors(T[i].tolist())
+        close(batch.projection.distance[i], one.projection.distance, rtol=1e-10)
+        close(batch.projection.nearest[i], one.projection.nearest, rtol=0, atol=1e-10)
+        for family, r in one.algebraic.residuals.items():
+            close(batch.algebraic.residuals[family][i], r, rtol=1e-9, atol=1e-15)
+        assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
+
+
+@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + [3 * K.SMALL - 1,
+                                                                          3 * K.SMALL])))
+def test_line_transfer_at_the_switches(rng, n):
+    T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
+    lj, lk = rng.normal(size=(2, n, 3))
+    batch = lines_transfer(T.tolist(), lj.tolist(), lk.tolist()).transfer
+    arrays = lines_transfer(T, lj, lk).transfer
+    for i in range(n):
+        one = lines_transfer(T.tolist(), lj[i:i + 1].tolist(), lk[i:i + 1].tolist()).transfer
+        close(batch.values[i], one.values[0])
+        close(arrays.values[i], one.values[0])
+    assert batch.warnings == arrays.warnings
+
+
+@pytest.mark.parametrize("n", [3 * K.SMALL - 1, 3 * K.SMALL])
+def test_point_transfer_at_the_switch(rng, n):
+    T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
+    mi, mj = rng.normal(size=(2, n, 3))
+    batch = points_transfer(T, mi, mj).transfer
+    for i in range(n):
+        one = points_transfer(T, mi[i:i + 1], mj[i:i + 1]).transfer
+        close(batch.values[i], one.values[0], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", around(lm_one.HAND_OFF))
+def test_nearest_trifocal_at_the_hand_off(rng, n):
+    T = mixed(rng)[::7][:n]
+    batch = nearest_trifocal(T)
+    for i in range(len(T)):
+        one = nearest_trifocal(T[i])
+        close(batch.distance[i], one.distance, rtol=1e-10)
+        close(batch.nearest[i], one.nearest, rtol=0, atol=1e-10)
