@@ -42,9 +42,9 @@ from .._sym3 import (
 from ..errors import DeadlineExceeded
 from .lm_one import HAND_OFF
 from .objective import (
+    Ends,
     _compress,
     _dot3,
-    _Ends,
     _ends_at,
     _form,
     _negligible,
@@ -273,7 +273,7 @@ def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
 
 
 def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
-                      hand_off: int = HAND_OFF) -> _Ends:
+                      hand_off: int = HAND_OFF) -> Ends:
     """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3).
 
     A step is taken when g falls or its predicted decrease is negligible (then the item has

@@ -19,7 +19,7 @@ from .direction import _direction_newton
 from .grid import _grid_directions
 from .lm import _levenberg_marquardt
 from .lm_one import _levenberg_marquardt_one
-from .objective import _Ends, _objective_at, _sum_squares
+from .objective import Ends, _objective_at, _sum_squares
 
 MAX_ITERATIONS = 100
 # Tensors this close to the manifold converge from the decomposition's epipoles; farther ones
@@ -43,15 +43,15 @@ class Projection:
     iterations: Array   # (...)
 
 
-def _best_of(runs: _Ends, starts: int) -> _Ends:
+def _best_of(runs: Ends, starts: int) -> Ends:
     """The ends of the best of each item's runs (``starts`` consecutive runs per item)."""
     f = runs[2]
     pick = np.arange(f.size // starts) * starts + np.argmin(f.reshape(-1, starts), axis=1)
     a, b, f, conv, its, R = (v[pick] for v in runs)
-    return a, b, f, conv, its, R
+    return Ends(a, b, f, conv, its, R)
 
 
-def _keep_better(ends: _Ends, items: Array, other: _Ends) -> None:
+def _keep_better(ends: Ends, items: Array, other: Ends) -> None:
     """Replace the ends of the items by other's (one per item) where other's f is lower;
     the iterations add up."""
     a, b, f, conv, its, R = ends
@@ -63,14 +63,14 @@ def _keep_better(ends: _Ends, items: Array, other: _Ends) -> None:
     R[take] = oR[better]
 
 
-def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> _Ends:
+def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> Ends:
     """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
     vb = _grid_directions(flat)
     return _best_of(_direction_newton(np.repeat(flat, vb.shape[1], axis=0), vb.reshape(-1, 3),
                                       max_iter, deadline), vb.shape[1])
 
 
-def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
+def _restart(flat: Array, ends: Ends, late: Array, max_iter: int,
              deadline: float | None) -> None:
     """Restart the items ``late`` of ``ends`` (a, b, f, conv, its, R of the tensors flat)
     from the grid's starts, keeping the best end of each."""
@@ -79,7 +79,7 @@ def _restart(flat: Array, ends: _Ends, late: Array, max_iter: int,
 
 
 def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
-          restart_above: float, far: Array) -> _Ends:
+          restart_above: float, far: Array) -> Ends:
     """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
     the restarts of those left farther than restart_above; far (K,) marks tensors known to be
     farther than EARLY_RESTART from the manifold (their a0, b0 are not read)."""
@@ -97,7 +97,7 @@ def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | No
                                                      deadline)))
         a, b, f, conv, its, R = (np.empty((K,) + v.shape[1:], dtype=v.dtype)
                                  for v in parts[0][1])
-        ends = a, b, f, conv, its, R
+        ends = Ends(a, b, f, conv, its, R)
         for items, part in parts:
             for out, v in zip(ends, part, strict=True):
                 out[items] = v
@@ -155,7 +155,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             # far: the restarts below compare their f with this one, both summed by einsum
             a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), np.array(R1).reshape(1, 3, 3, 3)
             f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
-            _restart(flat, (a, b, f, conv, its, R), np.array([0]), max_iter, deadline)
+            _restart(flat, Ends(a, b, f, conv, its, R), np.array([0]), max_iter, deadline)
     else:
         a0, b0 = e21.reshape(-1, 3), e31.reshape(-1, 3)
         K = flat.shape[0]

@@ -20,6 +20,7 @@ from .._arrays import Array
 from ..errors import DeadlineExceeded
 from .lm_one import CUBIC, HAND_OFF, NEAR, NEWTON_MU, SWITCH, _levenberg_marquardt_one
 from .objective import (
+    Ends,
     _closed_form,
     _compress,
     _contractions,
@@ -165,14 +166,14 @@ class _Step:
 
 def _levenberg_marquardt_few(T: Array, a: Array, b: Array, max_iter: int,
                              deadline: float | None
-                             ) -> tuple[Array, Array, Array, Array, Array, Array]:
+                             ) -> Ends:
     """``_levenberg_marquardt`` of a few items, each by the one-tensor loop."""
     ends = [_levenberg_marquardt_one(t, [*u, *v], max_iter, deadline)
             for t, u, v in zip(T, a.tolist(), b.tolist(), strict=True)]
     x = np.array([e[0] for e in ends]).reshape((-1, 2, 3))
     R = np.array([e[4] for e in ends]).reshape((-1, 3, 3, 3))
-    return (x[:, 0], x[:, 1], _sum_squares(R), np.array([e[2] for e in ends], dtype=bool),
-            np.array([e[3] for e in ends], dtype=np.int64), R)
+    return Ends(x[:, 0], x[:, 1], _sum_squares(R), np.array([e[2] for e in ends], dtype=bool),
+                np.array([e[3] for e in ends], dtype=np.int64), R)
 
 
 class _Run:
@@ -326,7 +327,7 @@ def _lm_loop(run: _Run, start: int, out: tuple[Array, Array, Array], max_iter: i
 
 def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
                          hand_off: int = HAND_OFF
-                         ) -> tuple[Array, Array, Array, Array, Array, Array]:
+                         ) -> Ends:
     """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
 
     Once at most ``hand_off`` items iterate (and no chord step is pending) each goes on in
@@ -350,4 +351,4 @@ def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: 
                pt, f <= 1e-30, None, np.zeros(K))
     _lm_loop(run, 0, out, max_iter, deadline, hand_off)
     R = np.moveaxis(_residual_items(T, x_out, *_contractions(T, x_out)), -1, 0)
-    return x_out[0].T, x_out[1].T, _sum_squares(R), out[1], out[2], R
+    return Ends(x_out[0].T, x_out[1].T, _sum_squares(R), out[1], out[2], R)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,8 +34,17 @@ _EYE = np.eye(3)
 
 _Vec = list[float]
 _Mat = list[list[float]]
-# the optimiser's ends for a batch: a, b, f, conv, its, R
-_Ends = tuple[Array, Array, Array, Array, Array, Array]
+
+
+class Ends(NamedTuple):
+    """Where the runs of a batch of K tensors ended."""
+
+    a: Array            # (K, 3) unit e21
+    b: Array            # (K, 3) unit e31
+    f: Array            # (K,) |R|^2
+    conv: Array         # (K,) converged
+    its: Array          # (K,) iterations
+    R: Array            # (K, 3, 3, 3) the residual Q_a T Q_b at (a, b)
 
 
 def _projector(x: Array) -> Array:
@@ -120,14 +130,14 @@ def _negligible(step2: Array, pred: Array, f: Array) -> Array:
     return out
 
 
-def _ends_at(T: Array, x: Array, conv: Array, its: Array) -> _Ends:
+def _ends_at(T: Array, x: Array, conv: Array, its: Array) -> Ends:
     """The ends a, b, f, conv, its, R of tensors T (K, 3, 3, 3) at x = (a, b) (K, 2, 3), with
     f = |R|^2 from the residual R (K, 3, 3, 3) (``_Point.residual``, items last)."""
     X = np.ascontiguousarray(np.moveaxis(T, 0, -1))
     xs = np.ascontiguousarray(np.moveaxis(x, 0, -1))               # (2, 3, K)
     Z, c = _contractions(X, xs)
     R = np.moveaxis(_residual_items(X, xs, Z, c), -1, 0)
-    return x[:, 0], x[:, 1], _sum_squares(R), conv, its, R
+    return Ends(x[:, 0], x[:, 1], _sum_squares(R), conv, its, R)
 
 
 def _objective_at(flat: Array, a: Array, b: Array) -> Array:
