@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _constraint_kernels as _ck
 from . import _kernels as _k
 from ._arrays import Array, cross, det3, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, null_lines
@@ -141,11 +142,11 @@ def _ratios(nl: NullLines) -> Array:
 def _rank_two(nl: NullLines) -> Array:
     """(2, K): whether the left and the right triple of null lines of each item of a
     trailing-axis NullLines (K, 3, 3) have rank 2 (s2 > HYPOTHESIS_TOL s1), as ``_ratios``
-    says: from the bounds of ``_k.lines_rank_two`` where they decide, which costs a few
+    says: from the bounds of ``_ck.lines_rank_two`` where they decide, which costs a few
     products, and from the singular values elsewhere."""
     out = np.empty((2,) + nl.left.shape[:-2], dtype=bool)
     for side, lines in enumerate((nl.left, nl.right)):
-        yes, no = _k.lines_rank_two(lines.transpose(2, 1, 0), HYPOTHESIS_TOL)
+        yes, no = _ck.lines_rank_two(lines.transpose(2, 1, 0), HYPOTHESIS_TOL)
         out[side] = yes
         undecided = np.flatnonzero(~(yes | no))
         if undecided.size:
@@ -267,7 +268,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
         lines_two = _ratios(nl) > HYPOTHESIS_TOL
     else:
         dots = d[:, 137:]
-        yes, no = _k.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
+        yes, no = _ck.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
         if not every(yes) and not every(yes | no):
             yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
         lines_two = yes.reshape(batch + (2,))
@@ -305,7 +306,7 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
 
     def each(start: int, stop: int, X: Array, cofS: Array, Lb: Array, Rb: Array) -> None:
         out = scratch[:, :stop - start]
-        poly = _k.polynomial_residuals(X, cofS, out=out[2:])     # rows 2..41, then
+        poly = _ck.polynomial_residuals(X, cofS, out=out[2:])     # rows 2..41, then
         out[0:3] = poly[0:3]                                       # the rank ones first
         out[3] = _k.det0(Lb[:, 0], Lb[:, 1], Lb[:, 2])
         out[4] = _k.det0(Rb[:, 0], Rb[:, 1], Rb[:, 2])
@@ -315,7 +316,7 @@ def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
         for i in range(len(FAMILIES)):
             np.max(out[_OFFSETS[i]:_OFFSETS[i + 1]], axis=0, out=MX[i, start:stop])
         for side, lines in enumerate((Lb, Rb)):
-            yes, no = _k.lines_rank_two(lines, HYPOTHESIS_TOL)
+            yes, no = _ck.lines_rank_two(lines, HYPOTHESIS_TOL)
             two[side, start:stop] = yes
             unsure[start:stop] |= ~(yes | no)
 

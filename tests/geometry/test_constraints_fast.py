@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.geometry import _constraint_kernels as CK
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
 from app.geometry.decompose import (
@@ -138,7 +139,7 @@ def test_null_lines_rank_two_near_the_threshold_on_the_small_path(rng):
     s = np.linalg.svd(left, compute_uv=False)
     np.testing.assert_array_equal(got[:, 0], s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL)
     assert got[:, 0].any() and not got[:, 0].all()
-    yes, no = K.rank_two_bounds(np.sum(np.triu(left @ np.swapaxes(left, -1, -2), 1) ** 2,
+    yes, no = CK.rank_two_bounds(np.sum(np.triu(left @ np.swapaxes(left, -1, -2), 1) ** 2,
                                        axis=(-1, -2)), C.HYPOTHESIS_TOL)
     assert np.any(~(yes | no))              # some items went to the SVD
 

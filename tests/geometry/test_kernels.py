@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.geometry import _constraint_kernels as CK
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
 from app.geometry import decompose as D
@@ -234,7 +235,7 @@ def test_check_verdicts_equal_the_loop_near_the_tolerance(rng):
 def test_polynomial_residuals_equal_the_spec_formulas(rng):
     T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3), rng.normal(size=(40, 3, 3, 3))])
     X = K.tensors_block(T, 0, len(T))
-    got = K.polynomial_residuals(X, K.slice_cofactors(X)).T
+    got = CK.polynomial_residuals(X, K.slice_cofactors(X)).T
     want = np.concatenate([R.rank_residuals(T), R.vertical_residuals(T), R.row_residuals(T),
                            R.column_residuals(T), R.extended_rank_residuals(T)], axis=-1)
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
@@ -251,7 +252,7 @@ def test_null_lines_rank_two_near_the_threshold(rng):
     lines = d[:, None, :] + angle[:, None, None] * rng.normal(size=(n, 3, 3))
     lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
     L = np.moveaxis(lines, 0, -1).transpose(1, 0, 2)          # [component, n, b]
-    yes, no = K.lines_rank_two(L, C.HYPOTHESIS_TOL)
+    yes, no = CK.lines_rank_two(L, C.HYPOTHESIS_TOL)
     s = np.linalg.svd(lines, compute_uv=False)
     truth = s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL
     assert not np.any(yes & no)
@@ -601,6 +602,6 @@ def test_rank_two_of_null_line_triples_equals_the_singular_values(rng):
     nl = NullLines(left=L, right=R)
     want = C._ratios(nl).T > C.HYPOTHESIS_TOL
     assert want.any() and (~want).any()              # both verdicts occur
-    yes, no = K.lines_rank_two(L.transpose(2, 1, 0), C.HYPOTHESIS_TOL)
+    yes, no = CK.lines_rank_two(L.transpose(2, 1, 0), C.HYPOTHESIS_TOL)
     assert np.any(yes) and np.any(no) and np.any(~(yes | no))   # bounds, and the SVD too
     np.testing.assert_array_equal(C._rank_two(nl), want)

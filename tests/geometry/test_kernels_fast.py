@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.geometry import _constraint_kernels as CK
 from app.geometry import _kernels as K
 from app.geometry import constraints as C
 from app.geometry.trifocal import trifocal_from_cameras, validate_tensor
@@ -25,14 +26,14 @@ def test_polynomial_residuals_over_several_table_blocks(rng, monkeypatch, table_
     T = np.concatenate([T, validate_tensor(T + 1e-4 * rng.normal(size=T.shape)),
                         rng.normal(size=(41, 3, 3, 3))])
     X = K.tensors_block(T, 0, len(T))
-    got = K.polynomial_residuals(X, K.slice_cofactors(X)).T
+    got = CK.polynomial_residuals(X, K.slice_cofactors(X)).T
     want = spec_polynomials(T)
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert np.max(np.abs(got - want) / scale) < 1e-13
     # the same numbers whatever the blocks
     monkeypatch.setattr(K, "TABLE_BLOCK", 1024)
-    np.testing.assert_array_equal(got, K.polynomial_residuals(X, K.slice_cofactors(X)).T)
+    np.testing.assert_array_equal(got, CK.polynomial_residuals(X, K.slice_cofactors(X)).T)
 
 
 def test_slice_cofactors_repeat_the_first_two_slices(rng):
@@ -84,7 +85,7 @@ def test_rank_two_bounds_are_certain(rng):
     s = np.linalg.svd(L, compute_uv=False)
     for tol in (1e-6, 1e-3):
         truth = s[:, 1] / s[:, 0] > tol
-        yes, no = K.rank_two_bounds(squares, tol)
+        yes, no = CK.rank_two_bounds(squares, tol)
         assert not np.any(yes & no)
         assert np.all(truth[yes]) and not np.any(truth[no])
         assert np.mean(yes | no) > 0.9
