@@ -30,6 +30,8 @@ PYTHON = sys.executable
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from _host import cpu_model  # noqa: E402
+
 from app import allocator  # noqa: E402
 
 # In-process timings see malloc as the service's workers set it (app/allocator.py).
@@ -98,14 +100,7 @@ def timed(fn: Any, repeat: int, budget_s: float, warmup: int = 1) -> list[float]
 
 def machine() -> dict[str, Any]:
     """nproc, CPU model, memory, load, versions: what a reader needs to weigh the numbers."""
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model(platform.processor() or "unknown")
     mem_kib = None
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():

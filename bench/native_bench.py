@@ -32,6 +32,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from _host import cpu_model  # bench/ is this script's directory, first on sys.path
+
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "bench" / "native"
 BUILD = ROOT / "bench" / "build"
@@ -168,14 +170,7 @@ def check_mapping() -> dict[str, Any]:
 
 
 def machine() -> dict[str, Any]:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model(platform.processor())
     return {"host": platform.node(), "system": platform.platform(), "cpu": cpu,
             "cores": os.cpu_count(), "python": platform.python_version()}
 
