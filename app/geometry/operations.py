@@ -169,9 +169,10 @@ def two_views(cameras: Any) -> TwoViews:
     if pair.singular.shape == (2, 3):      # one pair: its values as they are
         k = [x[0] / x[2] for x in pair.singular.tolist()]
         d = Diagnostics(condition={"camera_1": k[0], "camera_2": k[1]})
-    else:
-        ks = pair.singular[..., 0] / pair.singular[..., 2]
-        d = Diagnostics(condition={"camera_1": float(ks[0]), "camera_2": float(ks[1])})
+    else:                                  # a batch: the worst of each camera, as three_views
+        ks = (pair.singular[..., 0] / pair.singular[..., 2]).reshape(-1, 2)
+        worst = np.maximum.reduce(ks, axis=0).tolist()
+        d = Diagnostics(condition={"camera_1": worst[0], "camera_2": worst[1]})
     if every(pair.affine):
         d.warnings.append("both cameras are affine: F has the form of Prop. 15 (zero top-left "
                           "2x2 block)")

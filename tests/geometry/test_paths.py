@@ -20,7 +20,6 @@ from app.geometry import (
     two_views,
 )
 from app.geometry.manifold import lm_one, nearest_trifocal
-from app.geometry.two_view import camera_pairs
 from tests.geometry.scenes import mixed, unit
 
 # name -> (value, what switches there)
@@ -60,14 +59,19 @@ def test_three_views_at_the_switch(rng, n):
 
 @pytest.mark.parametrize("n", around(K.SMALL))
 def test_two_views_at_the_switch(rng, n):
-    # (operations.two_views reports one pair's diagnostics: the batch is camera_pairs')
     P = rng.normal(size=(n, 2, 3, 4))
-    batch = camera_pairs(P)
+    batch = two_views(P)
+    worst = [0.0, 0.0]
     for i in range(n):
         one = two_views(P[i].tolist())
         close(batch.F[i], one.F)
-        close(batch.epipoles[i, 0], one.e12)
-        close(batch.epipoles[i, 1], one.e21)
+        close(batch.e12[i], one.e12)
+        close(batch.e21[i], one.e21)
+        worst = [max(w, one.diagnostics.condition[f"camera_{c + 1}"]) for c, w in
+                 enumerate(worst)]
+    # a batch reports the worst condition of each camera, as three_views does
+    close([batch.diagnostics.condition["camera_1"], batch.diagnostics.condition["camera_2"]],
+          worst, rtol=1e-12)
 
 
 @pytest.mark.parametrize("n", sorted(set(around(K.SMALL) + around(lm_one.HAND_OFF))))
