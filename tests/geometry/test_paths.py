@@ -87,8 +87,7 @@ def test_check_with_the_distance_at_the_switches(rng, n):
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
 
 
-@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + [3 * K.SMALL - 1,
-                                                                          3 * K.SMALL])))
+@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + around(K.SMALL))))
 def test_line_transfer_at_the_switches(rng, n):
     T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
     lj, lk = rng.normal(size=(2, n, 3))
@@ -101,7 +100,7 @@ def test_line_transfer_at_the_switches(rng, n):
     assert batch.warnings == arrays.warnings
 
 
-@pytest.mark.parametrize("n", [3 * K.SMALL - 1, 3 * K.SMALL])
+@pytest.mark.parametrize("n", around(K.SMALL))
 def test_point_transfer_at_the_switch(rng, n):
     T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
     mi, mj = rng.normal(size=(2, n, 3))
