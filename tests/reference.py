@@ -11,7 +11,7 @@ from app.geometry._arrays import as_array, condition, cross, det3, det3_cols, no
 from app.geometry.camera import optical_centre, project_points, projection_rays, validate_cameras
 from app.geometry.constraints import EXTENDED_MONOMIALS, UNORDERED
 from app.geometry.decompose import NullLines, null_lines
-from app.geometry.lines import INNER, meet
+from app.geometry.lines import INNER, PLUCKER_PAIRS, meet
 from app.geometry.manifold import residual
 from app.geometry.trifocal import (
     EPIPOLE_KEYS,
@@ -101,6 +101,30 @@ def all_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
             "vertical": np.abs(vertical_residuals(T)), "row": np.abs(row_residuals(T)),
             "column": np.abs(column_residuals(T)),
             "extended_rank": np.abs(extended_rank_residuals(T))}
+
+
+# --- one camera, lines of P^3 ---------------------------------------------------------------
+
+def optical_ray(P: Array, m: Array) -> Array:
+    """Optical ray of pixel m: ``x Lambda^Theta + y Theta^Gamma + z Gamma^Lambda`` (Prop. 8)."""
+    return np.einsum("...i,...ij->...j", m, projection_rays(P))
+
+
+def line_matrix(line: Array) -> Array:
+    """The 4x4 skew matrix ``A B^T - B A^T`` of the line ``A v B``, from its coordinates."""
+    line = np.asarray(line, float)
+    m = np.zeros(line.shape[:-1] + (4, 4))
+    for k, (i, j) in enumerate(PLUCKER_PAIRS):
+        m[..., i, j], m[..., j, i] = line[..., k], -line[..., k]
+    return m
+
+
+def meet_line_plane(line: Array, plane: Array) -> Array:
+    """Point where a line meets a plane: ``(B.p) A - (A.p) B`` for the line ``A v B``.
+
+    line : (..., 6); plane : (..., 4); returns (..., 4), zero when the line lies in the plane.
+    """
+    return np.einsum("...ij,...j->...i", line_matrix(line), np.asarray(plane, float))
 
 
 # --- two and three views --------------------------------------------------------------------

@@ -100,11 +100,6 @@ def centre_index(p: int, q: int) -> list[tuple[int, int, int, int]]:
     return out
 
 
-def projection_planes(P: Array) -> Array:
-    """The rows Gamma, Lambda, Theta as planes, shape (..., 3, 4)."""
-    return np.asarray(P, float).copy()
-
-
 def projection_rays(P: Array) -> Array:
     """Projection rays Lambda^Theta, Theta^Gamma, Gamma^Lambda, shape (..., 3, 6)."""
     P = np.asarray(P, float)
@@ -126,12 +121,6 @@ def project_points(P: Array, M: Array) -> Array:
 def project_line(P: Array, L: Array) -> Array:
     """Image of a space line: ``l_n = [ray_n | L]`` (eq. 12). L (..., 6) -> (..., 3)."""
     out: Array = np.einsum("...ij,...j->...i", line_projection_matrix(P), L)
-    return out
-
-
-def optical_ray(P: Array, m: Array) -> Array:
-    """Optical ray of pixel m: ``x Lambda^Theta + y Theta^Gamma + z Gamma^Lambda`` (Prop. 8)."""
-    out: Array = np.einsum("...i,...ij->...j", m, projection_rays(P))
     return out
 
 

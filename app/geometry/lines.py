@@ -104,24 +104,6 @@ def coplanar(l1: Array, l2: Array, tol: float = 1e-10) -> Array:
     return result
 
 
-def line_matrix(line: Array) -> Array:
-    """The 4x4 skew matrix ``A B^T - B A^T`` of the line ``A v B``, from its coordinates."""
-    line = np.asarray(line, float)
-    m = np.zeros(line.shape[:-1] + (4, 4))
-    m[..., _I, _J] = line
-    m[..., _J, _I] = -line
-    return m
-
-
-def meet_line_plane(line: Array, plane: Array) -> Array:
-    """Point where a line meets a plane: ``(B.p) A - (A.p) B`` for the line ``A v B``.
-
-    line : (..., 6); plane : (..., 4); returns (..., 4), zero when the line lies in the plane.
-    """
-    out: Array = np.einsum("...ij,...j->...i", line_matrix(line), np.asarray(plane, float))
-    return out
-
-
 _KEEP = np.array([(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)])
 _ALTERNATE = np.array([1.0, -1.0, 1.0, -1.0])
 

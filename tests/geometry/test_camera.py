@@ -5,8 +5,9 @@ import pytest
 
 from app.geometry import RankDeficientCameraError, analyze_camera
 from app.geometry import camera as cam
-from app.geometry.lines import join, meet_line_plane
+from app.geometry.lines import join
 from tests.geometry.helpers import assert_proportional
+from tests.reference import meet_line_plane, optical_ray
 
 
 @pytest.fixture
@@ -41,7 +42,7 @@ def test_line_projection_matches_cross_product_of_projected_points(P, rng):
 def test_optical_ray_contains_centre_and_space_point(P, rng):
     M = rng.normal(size=(20, 4))
     m = cam.project_points(P, M)
-    ray = cam.optical_ray(P, m)
+    ray = optical_ray(P, m)
     assert_proportional(ray, join(cam.optical_centre(P), M))
 
 

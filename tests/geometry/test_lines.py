@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from app.geometry import lines as pl
-from app.geometry.lines import centre_of_rows, inner, join, meet, meet_line_plane
-from tests.reference import point_of_planes
+from app.geometry.lines import centre_of_rows, inner, join, meet
+from tests.reference import meet_line_plane, point_of_planes
 
 
 def det4(*rows):
