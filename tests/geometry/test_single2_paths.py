@@ -1,4 +1,4 @@
-"""The second round of the single-item paths (fewer numpy calls) against what they replaced:
+"""The single-item paths' validation, coincidence test and diagnostics against the general ones:
 ``as_conditioned`` against ``as_array`` then ``condition``, the coincidence test that
 ``_three_views_small`` runs only on collinear triples against ``pairs_coincide`` on every
 triple, and the diagnostics read in plain Python against the array reductions."""

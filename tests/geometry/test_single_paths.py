@@ -1,9 +1,9 @@
 """The paths made for one request's item (a camera triple, a camera pair, one tensor and line)
 against the code they replaced, on seeded random configurations and the degenerate ones.
 
-The references below are the previous trailing-axis implementations, kept here verbatim in
-substance: ``trifocal_from_cameras`` and ``two_views`` composed from the public definitions,
-and the careful path of ``validated_unit``.
+The references are in tests/reference.py (the previous trailing-axis implementations:
+``trifocal_from_cameras`` and ``two_views`` composed from the public definitions, and the
+careful path of ``validated_unit``).
 """
 
 import numpy as np
