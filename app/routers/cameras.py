@@ -13,7 +13,8 @@ from ._translate import answer, diagnostics
 router = APIRouter(prefix="/v1/cameras", tags=["cameras"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/analyze", response_model=CameraAnalyzeResponse)
+@router.post("/analyze", response_model=CameraAnalyzeResponse,
+             summary="Optical centre, projection planes and rays of one camera")
 def analyze(body: CameraAnalyzeRequest) -> Response:
     """Optical centre, projection planes and rays, line projection matrix, affinity.
 

@@ -37,6 +37,7 @@ async def transfer(body: EpipolarTransferRequest, limit: BatchLimit,
 # By hand: its body is lists of points (BulkRoute: parsed by orjson, with the collector
 # paused), or an .npy array of them, and the route class is not a keyword of the decorators.
 router.add_api_route("/transfer", transfer, methods=["POST"],
+                     summary="Points of view 3 from views 1 and 2 by epipolar transfer",
                      response_model=EpipolarPointTransferResponse,
                      route_class_override=bulk.transfer_route(TRANSFER_NPY),
                      openapi_extra=bulk.transfer_openapi(TRANSFER_NPY))

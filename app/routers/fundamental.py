@@ -13,7 +13,8 @@ from ._translate import answer, diagnostics
 router = APIRouter(prefix="/v1/fundamental", tags=["fundamental"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/from-cameras", response_model=FundamentalMatrixFromCamerasResponse)
+@router.post("/from-cameras", response_model=FundamentalMatrixFromCamerasResponse,
+             summary="Fundamental matrix and epipoles of two cameras")
 async def from_cameras(body: FundamentalFromCamerasRequest) -> Response:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14), each with unit norm.
 

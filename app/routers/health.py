@@ -10,7 +10,8 @@ from app.errors import problem_responses
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", responses=problem_responses(500))
+@router.get("/healthz", responses=problem_responses(500),
+            summary="Liveness of the service")
 def healthz() -> Health:
     """Answers {"status": "ok"} while the process serves requests."""
     return Health(status="ok")

@@ -24,19 +24,22 @@ def _line(r: geometry.operations.LineResult) -> Response:
                   condition=r.diagnostics.condition)
 
 
-@router.post("/join", response_model=LineResponse)
+@router.post("/join", response_model=LineResponse,
+             summary="Plücker line through two points of P³")
 async def join(body: LineJoinRequest) -> Response:
     """The line through two points of P^3, with unit norm; 422 when they coincide."""
     return _line(geometry.join_points(body.a, body.b))
 
 
-@router.post("/meet", response_model=LineResponse)
+@router.post("/meet", response_model=LineResponse,
+             summary="Plücker line common to two planes of P³")
 async def meet(body: LineMeetRequest) -> Response:
     """The line common to two planes, with unit norm; 422 when they coincide."""
     return _line(geometry.meet_planes(body.a, body.b))
 
 
-@router.post("/inner", response_model=LineInnerResponse)
+@router.post("/inner", response_model=LineInnerResponse,
+             summary="Inner product of two Plücker 6-vectors: coplanarity and line tests")
 async def inner(body: LineInnerRequest) -> Response:
     """The inner product [a|b] of eq. 4 on unit vectors, coplanarity and Prop. 1 for each."""
     r = geometry.inner_product(body.a, body.b)

@@ -46,7 +46,8 @@ from ._translate import (
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/from-cameras", response_model=TensorFromCamerasResponse)
+@router.post("/from-cameras", response_model=TensorFromCamerasResponse,
+             summary="Trifocal tensor, epipoles and fundamental matrices of three cameras")
 async def from_cameras(body: TrifocalFromCamerasRequest) -> Response:
     """The tensor of view i (eq. 22) with the six epipoles and three F's, each unit norm.
 
@@ -73,7 +74,8 @@ def _theorem(check: geometry.operations.TensorCheck, number: int) -> dict[str, A
             "detail": detail}
 
 
-@router.post("/check", response_model=TensorCheckResponse)
+@router.post("/check", response_model=TensorCheckResponse,
+             summary="Whether a tensor is trifocal: its constraints and nearest tensor")
 async def check(body: TensorCheckRequest) -> Response:
     """Every constraint family, Theorems 4 and 5, and the distance to the manifold with the
     nearest trifocal tensor and witness cameras."""
@@ -161,12 +163,14 @@ def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
 # Registered by hand: the route class that also speaks application/x-npy is not a keyword of
 # the decorators.
 router.add_api_route("/check/batch", check_batch, methods=["POST"],
+                     summary="Whether each of many tensors is trifocal: verdicts and distances",
                      response_model=TensorCheckBatchResponse,
                      route_class_override=bulk.CheckBatchRoute,
                      openapi_extra=bulk.CHECK_BATCH_OPENAPI)
 
 
-@router.post("/decompose", response_model=TensorDecomposeResponse)
+@router.post("/decompose", response_model=TensorDecomposeResponse,
+             summary="Epipoles, fundamental matrices and cameras of a trifocal tensor")
 async def decompose(body: TensorDecomposeRequest) -> Response:
     """Epipoles e_21, e_31, F_12, F_13 and canonical cameras (Props. 18-19, H&Z Alg. 15.1)."""
     r = geometry.decompose_tensor(body.tensor)
@@ -220,10 +224,12 @@ POINTS_NPY = bulk.TransferNpy(
 # By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
 # the collector paused), or .npy arrays of them.
 router.add_api_route("/transfer/lines", transfer_lines, methods=["POST"],
+                     summary="Lines of view i from lines of views j and k through a tensor",
                      response_model=LineTransferResponse,
                      route_class_override=bulk.transfer_route(LINES_NPY),
                      openapi_extra=bulk.transfer_openapi(LINES_NPY))
 router.add_api_route("/transfer/points", transfer_points, methods=["POST"],
+                     summary="Points of view k from points of views i and j through a tensor",
                      response_model=PointTransferResponse,
                      route_class_override=bulk.transfer_route(POINTS_NPY),
                      openapi_extra=bulk.transfer_openapi(POINTS_NPY))

@@ -129,3 +129,18 @@ def test_gen_openapi_writes_the_committed_text(tmp_path: Path) -> None:
     subprocess.run([str(ROOT / "scripts" / "gen_openapi"), str(out)], check=True,
                    capture_output=True)
     assert out.read_text(encoding="utf-8") == COMMITTED.read_text(encoding="utf-8")
+
+
+def test_every_operation_has_a_distinct_summary_that_says_what_it_computes() -> None:
+    """/docs lists operations by summary: FastAPI's default is the function name in title case
+    ("From Cameras" twice, "Check", "Transfer"), which says nothing of what is computed."""
+    summaries: dict[str, str] = {}
+    for path, operations in committed()["paths"].items():
+        for method, operation in operations.items():
+            where = f"{method.upper()} {path}"
+            summary = operation.get("summary", "")
+            bare = " ".join(w.capitalize() for w in operation["operationId"].split("_")[1:])
+            assert summary and summary != bare, f"{where} has the bare summary {summary!r}"
+            assert len(summary.split()) >= 4, f"{where}: {summary!r} is too short to say much"
+            assert summary not in summaries, f"{where} and {summaries[summary]}: {summary!r}"
+            summaries[summary] = where
