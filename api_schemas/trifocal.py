@@ -23,6 +23,9 @@ from ._types import (
 from .diagnostics import Diagnostics, TransferDegeneracy
 from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
 
+# Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k).
+Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)]
+
 # Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
 # tensors, and bound on each normalised residual.
 DEFAULT_TOLERANCE = 1e-8
@@ -94,7 +97,7 @@ class TensorFromCamerasResponse(ResponseModel):
     """The tensor of the chosen view, with the two-view objects of the three cameras."""
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION + " Computed by eq. 22.")
-    views: Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)] = Field(
+    views: Views = Field(
         description="[i, j, k]: the tensor is for view i with views (j, k), 1-based."
     )
     epipoles: TrifocalEpipoles
@@ -245,33 +248,58 @@ class TensorCheckBatchResponse(ResponseModel):
 class TensorDecomposeRequest(RequestModel):
     """A trifocal tensor to decompose into epipoles, F's and canonical cameras."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"tensor": TENSOR}, {"tensor": TENSOR,
+                                                              "views": [2, 3, 1]}]}
+    )
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+    views: Views = Field(
+        default=[1, 2, 3],
+        description="[i, j, k]: the views the tensor is for, as from-cameras returns them "
+        "(the tensor of view i with views (j, k)). Only the labels of the answer depend on "
+        "it: for [2, 3, 1] the epipoles are e_32 and e_12 and the F's F_23 and F_21.",
+    )
+
+    @field_validator("views", mode="before")
+    @classmethod
+    def _integer_views(cls, value: object) -> object:
+        # A Literal takes True and 1.0 for 1 (they compare equal); the contract says integers.
+        if isinstance(value, list) and any(type(v) is not int for v in value):
+            raise ValueError("views must be three integers among 1, 2, 3")
+        return value
+
+    @field_validator("views")
+    @classmethod
+    def _a_permutation(cls, value: list[int]) -> list[int]:
+        if sorted(value) != [1, 2, 3]:
+            raise ValueError(f"views must be a permutation of [1, 2, 3]; got {value}")
+        return value
 
 
-class DecomposeEpipoles(ResponseModel):
-    """The epipoles read off the tensor (Props. 18-19)."""
-
-    e21: Vec3 = Field(alias="21", description="e_21: common point of the left null lines.")
-    e31: Vec3 = Field(alias="31", description="e_31: common point of the right null lines.")
-
-
-class DecomposeFundamentals(ResponseModel):
-    """Fundamental matrices recovered from the tensor (they satisfy eq. 17)."""
-
-    F12: Matrix3x3 = Field(alias="12", description="F_12, 3x3 row-major: m_2^T F_12 m_1 = 0.")
-    F13: Matrix3x3 = Field(alias="13", description="F_13, 3x3 row-major: m_3^T F_13 m_1 = 0.")
+# The answer's keys are view numbers "ab" (labels, not fields): two of the six pairs.
+PAIR_KEY = {"pattern": "^(12|13|21|23|31|32)$"}
 
 
 class TensorDecomposeResponse(ResponseModel):
-    """Epipoles, fundamental matrices and canonical cameras of the tensor."""
+    """Epipoles, fundamental matrices and canonical cameras of the tensor of views [i, j, k]."""
 
-    epipoles: DecomposeEpipoles
-    fundamentals: DecomposeFundamentals
+    views: Views = Field(description="[i, j, k], as in the request: the labels below use them.")
+    epipoles: Annotated[dict[str, Vec3], Field(json_schema_extra={"propertyNames": PAIR_KEY})] = (
+        Field(description="The two epipoles read off the tensor (Props. 18-19), keyed \"ab\" "
+              "for e_ab, the image in view a of the centre of view b: e_ji, the common point "
+              "of the left null lines, and e_ki, that of the right null lines (\"21\" and "
+              "\"31\" for views [1, 2, 3]).")
+    )
+    fundamentals: Annotated[dict[str, Matrix3x3],
+                            Field(json_schema_extra={"propertyNames": PAIR_KEY})] = Field(
+        description="The two fundamental matrices recovered from the tensor (they satisfy eq. "
+        "17), keyed \"ab\" for F_ab, 3x3 row-major with m_b^T F_ab m_a = 0: F_ij and F_ik "
+        "(\"12\" and \"13\" for views [1, 2, 3])."
+    )
     cameras: ThreeCameras = Field(
-        description="Canonical cameras P_1 = [I|0], P_2, P_3 (Hartley & Zisserman, Algorithm "
-        "15.1), each 3x4 row-major; their tensor is the input up to scale."
+        description="Canonical cameras [P_i, P_j, P_k] with P_i = [I|0] (Hartley & Zisserman, "
+        "Algorithm 15.1), each 3x4 row-major; their tensor is the input up to scale."
     )
     diagnostics: Diagnostics
 

@@ -172,13 +172,16 @@ router.add_api_route("/check/batch", check_batch, methods=["POST"],
 @router.post("/decompose", response_model=TensorDecomposeResponse,
              summary="Epipoles, fundamental matrices and cameras of a trifocal tensor")
 async def decompose(body: TensorDecomposeRequest) -> Response:
-    """Epipoles e_21, e_31, F_12, F_13 and canonical cameras (Props. 18-19, H&Z Alg. 15.1)."""
+    """Epipoles e_ji, e_ki, F_ij, F_ik and canonical cameras (Props. 18-19, H&Z Alg. 15.1)
+    of the tensor of views [i, j, k] (default [1, 2, 3]: e_21, e_31, F_12, F_13)."""
     r = geometry.decompose_tensor(body.tensor)
     d = r.decomposition
+    i, j, k = body.views        # labels only: the core reads off the tensor's own roles
     return answer(
         {
-            "epipoles": {"21": d.e21, "31": d.e31},
-            "fundamentals": {"12": d.F12, "13": d.F13},
+            "views": body.views,
+            "epipoles": {f"{j}{i}": d.e21, f"{k}{i}": d.e31},
+            "fundamentals": {f"{i}{j}": d.F12, f"{i}{k}": d.F13},
             "cameras": d.cameras,
             "diagnostics": diagnostics(r.diagnostics),
         },

@@ -60,8 +60,14 @@ def test_every_object_is_a_named_component() -> None:
     for name, schema in committed()["components"]["schemas"].items():
         for where, node in _walk(schema.get("properties", {}), name):
             if isinstance(node, dict) and node.get("type") == "object":
-                # Only maps (condition numbers) are inline objects.
-                assert set(node.get("additionalProperties", {})) == {"type", "format"}, where
+                # Only maps are inline objects: of numbers (condition numbers), or of fixed-size
+                # arrays of numbers keyed by view pair (decompose's epipoles and F's), which
+                # every generator types as a map of lists of doubles.
+                values = node.get("additionalProperties", {})
+                while values.get("type") == "array":
+                    assert {"minItems", "maxItems"} <= set(values), where
+                    values = values["items"]
+                assert values == {"type": "number", "format": "double"}, where
 
 
 def test_operation_ids_and_problem_responses() -> None:
