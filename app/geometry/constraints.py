@@ -398,12 +398,12 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-_THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
+THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
 
 
 def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
             slices: list[bool], lines: list[bool], satisfied: bool) -> str:
-    names = " + ".join(f.replace("_", " ") for f in _THEOREM_FAMILIES[number])
+    names = " + ".join(f.replace("_", " ") for f in THEOREM_FAMILIES[number])
     problems = []
     rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
     if rank_one:
@@ -427,7 +427,7 @@ def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
 def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = ()) -> str:
     """Plain words for the verdict of Theorem 4 or 5 on one item of a check."""
     thm = check.theorem4 if number == 4 else check.theorem5
-    failing = [(f, float(check.max[f][index])) for f in _THEOREM_FAMILIES[number]
+    failing = [(f, float(check.max[f][index])) for f in THEOREM_FAMILIES[number]
                if not bool(check.satisfied[f][index])]
     return _words(number, check.tolerance, failing,
                   np.asarray(check.slice_rank_two[index]).tolist(),
@@ -441,7 +441,7 @@ def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, boo
     answer needs them (the same values and words as ``theorem_detail``)."""
     thm = check.theorem4 if number == 4 else check.theorem5
     satisfied = bool(thm.satisfied)
-    failing = [(f, float(check.max[f])) for f in _THEOREM_FAMILIES[number]
+    failing = [(f, float(check.max[f])) for f in THEOREM_FAMILIES[number]
                if not check.satisfied[f]]
     detail = _words(number, check.tolerance, failing, check.slice_rank_two.tolist(),
                     check.null_lines_rank_two.tolist(), satisfied)
@@ -467,7 +467,7 @@ def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
     same verdicts and no failing family share one string, so a batch of trifocal tensors
     costs one formatting."""
     thm = check.theorem4 if number == 4 else check.theorem5
-    families = _THEOREM_FAMILIES[number]
+    families = THEOREM_FAMILIES[number]
     ok = {f: np.asarray(check.satisfied[f]).reshape(-1).tolist() for f in families}
     mx = {f: np.asarray(check.max[f]).reshape(-1).tolist() for f in families}
     slices = np.asarray(check.slice_rank_two).reshape(-1, 3).tolist()

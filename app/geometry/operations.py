@@ -27,7 +27,13 @@ from ._arrays import (
     validated_unit_pair,
 )
 from .camera import optical_centre
-from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
+from .constraints import (
+    DEFAULT_TOLERANCE,
+    THEOREM_FAMILIES,
+    AlgebraicCheck,
+    check_algebraic,
+    theorem_detail,
+)
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
 from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
 from .manifold import Projection, nearest_trifocal
@@ -253,6 +259,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
         n = int(np.sum(~proj.converged))
         d.warnings.append(f"the distance optimiser did not converge for {n} tensor(s) within "
                           "its iteration limit; the distance is an upper bound there")
+    if proj is not None:
+        d.warnings.extend(verdicts_disagree(alg, proj.distance, is_tri, tolerance))
     if not every(alg.slice_rank_two):
         d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not apply "
                      "(the distance still decides)")
@@ -261,6 +269,47 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                      "(Proposition 20): Theorems 4 and 5 do not apply")
     return TensorCheck(algebraic=alg, projection=proj, is_trifocal=is_tri, tolerance=tolerance,
                        diagnostics=d)
+
+
+_MEASURES = (
+    "is_trifocal says whether the distance to the manifold (the relative Frobenius distance "
+    "from T/||T|| to the nearest trifocal tensor) is at most the tolerance; a theorem says "
+    "whether each algebraic residual of its families (polynomials of degree 3 and 6 in "
+    "T/||T||) is at most the same tolerance. A residual is not a distance: near a slice of "
+    "rank 1 or nearly coincident null lines it can be much larger than the distance, and "
+    "where the polynomials are flat much smaller. The distance is the geometric verdict; "
+    "docs/api.md says how to choose a tolerance for each."
+)
+
+
+def verdicts_disagree(alg: AlgebraicCheck, distance: Array, is_tri: Array,
+                      tolerance: float) -> list[str]:
+    """A warning when ``is_trifocal`` (distance <= tolerance) differs from Theorem 4's or 5's
+    ``satisfied`` (each residual of its families <= tolerance) for some tensor: the two
+    verdicts measure different things, and an answer that gives both without a word
+    misleads. Nothing to say (one comparison per theorem) in the usual case."""
+    differ = {number: np.asarray(is_tri) != np.asarray(thm.satisfied)
+              for number, thm in ((4, alg.theorem4), (5, alg.theorem5))}
+    numbers = [n for n, mask in differ.items() if some(mask)]
+    if not numbers:
+        return []
+    which = " and ".join(map(str, numbers))
+    theorems = f"Theorem{'s' if len(numbers) > 1 else ''} {which}"
+    mask = np.logical_or(differ[4], differ[5])
+    if mask.ndim == 0:                   # one tensor: the numbers that disagree
+        largest = []
+        for number in numbers:
+            worst = max(THEOREM_FAMILIES[number], key=lambda f: float(alg.max[f]))
+            largest.append(f"Theorem {number}'s {worst.replace('_', ' ')} "
+                           f"{float(alg.max[worst]):.3g}")
+        side = "at most" if bool(is_tri) else "above"
+        return [f"is_trifocal and {theorems} disagree: the distance {float(distance):.3g} is "
+                f"{side} the tolerance {tolerance:.3g}, and the largest residual is "
+                + " and ".join(largest) + ". " + _MEASURES]
+    first = tuple(int(x) for x in np.argwhere(mask)[0])
+    where = first[0] if len(first) == 1 else first
+    return [f"is_trifocal and {theorems} disagree for {int(np.sum(mask))} tensor(s) (the "
+            f"first at index {where}). " + _MEASURES]
 
 
 # --- decomposition --------------------------------------------------------------------------

@@ -241,7 +241,7 @@ def test_theorem_details_are_the_plain_formatting(rng):
     check = C.check_algebraic(T)
     for number in (4, 5):
         for i in range(len(T)):
-            fams = C._THEOREM_FAMILIES[number]
+            fams = C.THEOREM_FAMILIES[number]
             failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
             thm = check.theorem4 if number == 4 else check.theorem5
             want = C._detail(number, check.tolerance, failing,
