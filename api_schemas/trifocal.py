@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import ConfigDict, Field, field_validator
 
@@ -46,6 +46,39 @@ Tolerance = Annotated[
         "normalised residual (residuals are evaluated on T / ||T||_F).",
     ),
 ]
+
+
+ImageSize = Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False,
+                                                  json_schema_extra={"format": "double"})]],
+                      Field(min_length=2, max_length=2)]
+CONDITIONING_NOTE = (
+    "Use it for tensors in pixel coordinates: there the entries multiplied by the large "
+    "coordinates dominate the Frobenius norm, and with it the distance and the residuals "
+    "(docs/api.md, conditioned coordinates). Leave both out for coordinates already "
+    "normalised."
+)
+ImageSizes = Annotated[list[ImageSize], Field(min_length=3, max_length=3)]
+Normalisations = Annotated[list[Matrix3x3], Field(min_length=3, max_length=3)]
+
+
+def image_sizes_field() -> Any:
+    return Field(
+        default=None,
+        description="[[width, height], ...] in pixels of the images of views (i, j, k), in the "
+        "order of the tensor's indices. The tensor, and the vectors, are then measured and "
+        "computed in conditioned coordinates (per view, centre at the origin and scale "
+        "sqrt(24 / (w^2 + h^2)): an RMS distance sqrt(2) for points spread over the image), "
+        "and every result is given back in the caller's coordinates. " + CONDITIONING_NOTE,
+    )
+
+
+def normalisations_field() -> Any:
+    return Field(
+        default=None,
+        description="Instead of image_sizes: the normalising homography H_a of each view "
+        "(i, j, k), 3x3 row-major, mapping the caller's image points m to conditioned ones "
+        "H_a m (lines by H_a^-T), for example Hartley's normalisation of the points.",
+    )
 
 
 # ---------------------------------------------------------------- from-cameras
@@ -115,6 +148,8 @@ class TensorCheckRequest(RequestModel):
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     tolerance: Tolerance = DEFAULT_TOLERANCE
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class ConstraintFamily(ResponseModel):
@@ -198,6 +233,8 @@ class TensorCheckBatchRequest(RequestModel):
         "tensor). false: only the algebraic constraints, much faster; `distance` is then null "
         "and `is_trifocal` is Theorem 4's certified verdict.",
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class ConstraintSummary(ResponseModel):
@@ -323,6 +360,8 @@ class LineTransferRequest(RequestModel):
     lines_k: ImageVectors = Field(
         description="Image lines of view k, parallel to lines_j (same length)."
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class LineTransferResponse(ResponseModel):
@@ -353,6 +392,8 @@ class PointTransferRequest(RequestModel):
     points_j: ImageVectors = Field(
         description="Corresponding image points of view j, parallel to points_i."
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class PointTransferResponse(ResponseModel):

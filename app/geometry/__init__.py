@@ -35,10 +35,12 @@ from .operations import (
                      points_transfer,
                      three_views,
                      two_views,
+                     view_conditioning,
 )
 
 __all__ = ["DEGENERACY_NAMES", "DeadlineExceeded", "DegenerateConfigurationError",
            "Diagnostics", "GeometryError", "InvalidInputError", "RankDeficientCameraError",
            "ZeroVectorError", "analyze_camera", "check_tensors", "decompose_tensor",
            "inner_product", "join_points", "lines_transfer", "meet_planes",
-           "points_epipolar_transfer", "points_transfer", "three_views", "two_views"]
+           "points_epipolar_transfer", "points_transfer", "three_views", "two_views",
+           "view_conditioning"]

@@ -7,13 +7,14 @@ that the HTTP layer only translates.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from . import _kernels as _k
 from . import camera as cam
+from . import conditioning as cond
 from . import lines as pl
 from ._arrays import (
     Array,
@@ -237,20 +238,62 @@ class TensorCheck:
         return theorem_detail(self.algebraic, number, index)
 
 
+def view_conditioning(image_sizes: Any = None, normalisations: Any = None) -> Array | None:
+    """The three views' normalising homographies (3, 3, 3) from their image sizes (3, 2) or
+    given as they are (3, 3, 3); None when neither is given (the caller's coordinates)."""
+    if image_sizes is not None and normalisations is not None:
+        raise InvalidInputError("give image_sizes or normalisations, not both",
+                                field="normalisations")
+    if image_sizes is not None:
+        H = cond.from_image_sizes(image_sizes)
+        name = "image_sizes"
+    elif normalisations is not None:
+        H = cond.validate_transforms(normalisations)
+        name = "normalisations"
+    else:
+        return None
+    if H.shape != (3, 3, 3):
+        raise InvalidInputError(f"{name} must have one item per view (3); got "
+                                f"{H.shape[0] if H.ndim == 3 else H.shape}", field=name)
+    return H
+
+
+def _to_caller(T: Array, proj: Projection, H: Array) -> Projection:
+    """The projection computed on conditioned tensors, in the caller's coordinates: the
+    nearest tensor mapped back by the inverse transforms and scaled as the orthogonal
+    projection of the caller's unit tensor T on its line (``(T·N) N`` for unit N), the
+    witness cameras ``H_a^-1 P_a'`` (a tensor of the manifold stays on it: the manifold is
+    invariant under the images' homographies)."""
+    back = cond.inverse(H)
+    N = unit(cond.transform_tensor(proj.nearest, back), 3)
+    N = N * np.einsum("...nuv,...nuv->...", T, N)[..., None, None, None]
+    cams = None if proj.cameras is None else cond.transform_cameras(proj.cameras, back)
+    return replace(proj, nearest=N, cameras=cams)
+
+
 def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                   with_distance: bool = True, deadline: float | None = None,
-                  name: str = "tensor", witnesses: bool = True) -> TensorCheck:
+                  name: str = "tensor", witnesses: bool = True,
+                  conditioning: Array | None = None) -> TensorCheck:
     """The 42 residuals, Theorems 4 and 5, and the distance to the manifold, batched.
 
     ``is_trifocal`` is ``distance <= tolerance``; without the distance it falls back on
     Theorem 4 certified (equations and hypotheses). Without ``witnesses`` the projection has
-    no cameras (check/batch reports none: 0.5-0.9 us of a tensor's 10).
+    no cameras (check/batch reports none: 0.5-0.9 us of a tensor's 10). With
+    ``conditioning`` (the views' normalising homographies, ``view_conditioning``) the
+    residuals and the distance are those of the tensor in conditioned coordinates, and the
+    nearest tensor and cameras are given back in the caller's.
     """
     T = validate_tensor(tensors, name)
+    caller = T
+    if conditioning is not None:
+        T = unit(cond.transform_tensor(T, conditioning), 3)
     nl = null_lines(T)
     alg = check_algebraic(T, tolerance, nl)
     proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)
             if with_distance else None)
+    if proj is not None and conditioning is not None:
+        proj = _to_caller(caller, proj, conditioning)
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified
     d = Diagnostics()
     # each verdict over the whole batch at once (every(): one ufunc reduction over a batch,
@@ -372,19 +415,50 @@ def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Array, Array]:
     return x, y
 
 
-def lines_transfer(tensor: Any, lines_j: Any, lines_k: Any) -> TransferResult:
-    """l_i from l_j, l_k through the tensor of view i (eq. 21), Theorem 1's cases named."""
-    t = transfer_lines_scalar(tensor, lines_j, lines_k)   # a request's few lines, as floats
-    if t is None:
-        t = transfer_lines(validate_tensor(tensor),
-                           *_pair(lines_j, lines_k, ("lines_j", "lines_k")))
+def _back(t: Transfer, values: Array) -> Transfer:
+    """A transfer computed in conditioned coordinates, with its vectors in the caller's:
+    unit where defined, zero where not (the flags and codes are the conditioned ones)."""
+    return replace(t, values=np.where(t.defined[..., None], unit(values), 0.0))
+
+
+def lines_transfer(tensor: Any, lines_j: Any, lines_k: Any,
+                   conditioning: Array | None = None) -> TransferResult:
+    """l_i from l_j, l_k through the tensor of view i (eq. 21), Theorem 1's cases named.
+
+    With ``conditioning`` (``view_conditioning``), computed in conditioned coordinates
+    (where the tests of Theorem 1's cases compare sizes that mean the same in every image)
+    and given back in the caller's."""
+    if conditioning is None:
+        t = transfer_lines_scalar(tensor, lines_j, lines_k)   # a request's few lines
+        if t is None:
+            t = transfer_lines(validate_tensor(tensor),
+                               *_pair(lines_j, lines_k, ("lines_j", "lines_k")))
+        return TransferResult(t, _transfer_diagnostics(t, "line transfer(s)"))
+    H = conditioning
+    T = unit(cond.transform_tensor(validate_tensor(tensor), H), 3)
+    lj, lk = _pair(lines_j, lines_k, ("lines_j", "lines_k"))
+    t = transfer_lines(T, unit(cond.transform_lines(lj, H[1])),
+                       unit(cond.transform_lines(lk, H[2])))
+    t = _back(t, cond.transform_lines(t.values, cond.inverse(H[0])))
     return TransferResult(t, _transfer_diagnostics(t, "line transfer(s)"))
 
 
-def points_transfer(tensor: Any, points_i: Any, points_j: Any) -> TransferResult:
-    """m_k from m_i, m_j through the tensor (SPEC §1 point transfer)."""
-    t = transfer_points(validate_tensor(tensor),
-                        *_pair(points_i, points_j, ("points_i", "points_j")))
+def points_transfer(tensor: Any, points_i: Any, points_j: Any,
+                    conditioning: Array | None = None) -> TransferResult:
+    """m_k from m_i, m_j through the tensor (docs/conventions.md §1 point transfer).
+
+    With ``conditioning``, computed in conditioned coordinates (the line of view j through
+    m_j is perpendicular to the epipolar line there, a choice that depends on coordinates)
+    and given back in the caller's."""
+    mi, mj = _pair(points_i, points_j, ("points_i", "points_j"))
+    if conditioning is None:
+        t = transfer_points(validate_tensor(tensor), mi, mj)
+        return TransferResult(t, _transfer_diagnostics(t, "point transfer(s)"))
+    H = conditioning
+    T = unit(cond.transform_tensor(validate_tensor(tensor), H), 3)
+    t = transfer_points(T, unit(cond.transform_points(mi, H[0])),
+                        unit(cond.transform_points(mj, H[1])))
+    t = _back(t, cond.transform_points(t.values, cond.inverse(H[2])))
     return TransferResult(t, _transfer_diagnostics(t, "point transfer(s)"))
 
 

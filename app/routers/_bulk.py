@@ -314,6 +314,7 @@ class CheckBatchRoute(APIRoute):
                 except MalformedNpy as exc:
                     return problem_response("malformed_npy", str(exc))
                 tolerance, distance = options.tolerance, options.distance
+                conditioning: tuple[Any, Any] = (None, None)   # JSON bodies only
             else:
                 try:
                     body = TensorCheckBatchRequest.model_validate_json(raw)
@@ -325,10 +326,11 @@ class CheckBatchRoute(APIRoute):
                     raise RequestLimitError(f"tensors has {len(body.tensors)} items; this "
                                             f"service accepts at most {limit}", field="tensors")
                 tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
+                conditioning = (body.image_sizes, body.normalisations)
             npy = wants_npy(request)
 
             def answer() -> Response:         # one trip to the thread pool, not two
-                result = run_check_batch(tensors, tolerance, distance)
+                result = run_check_batch(tensors, tolerance, distance, *conditioning)
                 if npy:
                     return Response(encode_results(result), media_type=NPY)
                 plain = batch_results(result)

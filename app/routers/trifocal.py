@@ -79,7 +79,9 @@ def _theorem(check: geometry.operations.TensorCheck, number: int) -> dict[str, A
 async def check(body: TensorCheckRequest) -> Response:
     """Every constraint family, Theorems 4 and 5, and the distance to the manifold with the
     nearest trifocal tensor and witness cameras."""
-    r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline())
+    H = geometry.view_conditioning(body.image_sizes, body.normalisations)
+    r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline(),
+                               conditioning=H)
     alg, proj = r.algebraic, r.projection
     assert proj is not None and proj.cameras is not None  # with_distance, witnesses
     return answer(
@@ -144,9 +146,12 @@ def batch_results(r: geometry.operations.TensorCheck) -> dict[str, Any] | None:
                                                 "warnings": d.warnings}}
 
 
-def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
+def run_check_batch(tensors: Any, tolerance: float, distance: bool,
+                    image_sizes: Any = None, normalisations: Any = None) -> Any:
+    H = geometry.view_conditioning(image_sizes, normalisations)
     return geometry.check_tensors(tensors, tolerance, with_distance=distance,
-                                  deadline=current_deadline(), name="tensors", witnesses=False)
+                                  deadline=current_deadline(), name="tensors", witnesses=False,
+                                  conditioning=H)
 
 
 def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
@@ -156,7 +161,8 @@ def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
     Also takes and gives `application/x-npy` (see the request and response content types):
     a float64 array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
     limit_batch(limit, tensors=body.tensors)
-    results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
+    results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance,
+                                            body.image_sizes, body.normalisations))
     return non_finite_response() if results is None else results
 
 
@@ -198,7 +204,9 @@ async def transfer_lines(body: LineTransferRequest, limit: BatchLimit,
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     npy = bulk.wants_npy(request)
     return await computed(len(body.lines_j), lambda: bulk.transfer_reply(
-        LINES_NPY, geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k), npy))
+        LINES_NPY, geometry.lines_transfer(
+            body.tensor, body.lines_j, body.lines_k,
+            geometry.view_conditioning(body.image_sizes, body.normalisations)), npy))
 
 
 async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
@@ -211,7 +219,9 @@ async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     npy = bulk.wants_npy(request)
     return await computed(len(body.points_i), lambda: bulk.transfer_reply(
-        POINTS_NPY, geometry.points_transfer(body.tensor, body.points_i, body.points_j), npy))
+        POINTS_NPY, geometry.points_transfer(
+            body.tensor, body.points_i, body.points_j,
+            geometry.view_conditioning(body.image_sizes, body.normalisations)), npy))
 
 
 _TENSOR_WORDS = "the tensor T[n][u][v]"
