@@ -1,4 +1,5 @@
-"""Pydantic v2 models of the v1 wire contract (SPEC §3), shared by the service and clients."""
+"""Pydantic v2 models of the v1 wire contract (docs/conventions.md §3), shared by the service
+and clients."""
 
 from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse

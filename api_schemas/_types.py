@@ -1,4 +1,4 @@
-"""Shared building blocks of the wire schemas (SPEC §1 conventions).
+"""Shared building blocks of the wire schemas (docs/conventions.md §1 conventions).
 
 Every number is a finite IEEE double (``format: double``); every fixed-size array states its
 length in the JSON Schema with ``minItems``/``maxItems`` (not ``prefixItems``, which client

@@ -1,4 +1,4 @@
-"""The ``diagnostics`` object carried by every geometric response (SPEC §3)."""
+"""The ``diagnostics`` object carried by every geometric response (docs/conventions.md §3)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class Diagnostics(ResponseModel):
 
 
 class TransferDegeneracy(StrEnum):
-    """Why a transferred item is undefined (SPEC §3)."""
+    """Why a transferred item is undefined (docs/conventions.md §3)."""
 
     corresponding_epipolar_lines = "corresponding_epipolar_lines"
     epipolar_lines_of_view_i = "epipolar_lines_of_view_i"

@@ -1,4 +1,5 @@
-"""POST /v1/trifocal/*: three cameras and their trifocal tensor (sections 5-6, SPEC §2)."""
+"""POST /v1/trifocal/*: three cameras and their trifocal tensor (sections 5-6; the conventions
+and constraint families of docs/conventions.md §1-2)."""
 
 from __future__ import annotations
 
@@ -153,18 +154,19 @@ class TensorCheckRequest(RequestModel):
 
 
 class ConstraintFamily(ResponseModel):
-    """One family of polynomial constraints of SPEC §2, evaluated on T / ||T||_F."""
+    """One family of polynomial constraints of docs/conventions.md §2, evaluated on T / ||T||_F."""
 
     residuals: list[Double] = Field(
         description="Normalised residual of each constraint of the family, in the order of "
-        "SPEC §2 (rank 3, epipolar 2, vertical 9, row 9, column 9, extended_rank 10)."
+        "docs/conventions.md §2 (rank 3, epipolar 2, vertical 9, row 9, column 9, "
+        "extended_rank 10)."
     )
     max: Double = Field(description="Largest absolute residual.")
     satisfied: bool = Field(description="max <= tolerance.")
 
 
 class Constraints(ResponseModel):
-    """Every family of constraints (SPEC §2)."""
+    """Every family of constraints (docs/conventions.md §2)."""
 
     rank: ConstraintFamily = Field(description="det T[n], 3 constraints of degree 3.")
     epipolar: ConstraintFamily = Field(
@@ -245,7 +247,7 @@ class ConstraintSummary(ResponseModel):
 
 
 class ConstraintSummaries(ResponseModel):
-    """Each family's maximum and verdict (SPEC §2)."""
+    """Each family's maximum and verdict (docs/conventions.md §2)."""
 
     rank: ConstraintSummary
     epipolar: ConstraintSummary

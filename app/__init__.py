@@ -1,4 +1,4 @@
-"""Trifocal-tensor geometry as an HTTP service (see SPEC.md)."""
+"""Trifocal-tensor geometry as an HTTP service (see docs/conventions.md)."""
 
 import os
 

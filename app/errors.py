@@ -1,4 +1,4 @@
-"""Every error as RFC 9457 ``application/problem+json`` (SPEC §3).
+"""Every error as RFC 9457 ``application/problem+json`` (docs/conventions.md §3).
 
 One table (``PROBLEMS``) names each kind of problem; the handlers below map FastAPI's,
 Starlette's and the geometry core's exceptions onto it, and the ASGI middlewares use

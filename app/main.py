@@ -34,10 +34,10 @@ Geometry of one, two and three pinhole cameras in the Grassmann-Cayley algebra (
 Papadopoulo, INRIA RR-3225): optical centres and rays, Plücker lines, fundamental matrices,
 trifocal tensors, their membership test, decomposition and transfer.
 
-Conventions (SPEC §1): cameras are 3x4 row-major with rows Gamma, Lambda, Theta; space lines
-are Plücker 6-vectors (L12, L13, L14, L23, L24, L34); tensors are indexed T[n][u][v] = entry
-(u, v) of the paper's G^(n+1). Every object is homogeneous, and results are returned with
-unit norm. Errors are RFC 9457 `application/problem+json`.
+Conventions (docs/conventions.md in the repository, §1): cameras are 3x4 row-major with rows Gamma,
+Lambda, Theta; space lines are Plücker 6-vectors (L12, L13, L14, L23, L24, L34); tensors are indexed
+T[n][u][v] = entry (u, v) of the paper's G^(n+1). Every object is homogeneous, and results are
+returned with unit norm. Errors are RFC 9457 `application/problem+json`.
 
 When the service has an API key (TRIFOCAL_API_KEY), every route but /healthz and these
 docs requires `Authorization: Bearer <key>` or `X-API-Key: <key>`.

@@ -10,7 +10,7 @@ bench/make_report.py can set them side by side (issue 5, items 4 and 5):
   check              constraint_residuals(validate_tensor(T)): the 42 residuals on T/|T|
                      (what the C floor computes)
   check_full         check_tensors(..., with_distance=False): + Theorems 4, 5 and verdicts
-  transfer_points    operations.points_transfer: one tensor, N point pairs (SPEC's transfer)
+  transfer_points    operations.points_transfer: one tensor, N point pairs (the service's transfer)
   extract_epipoles_fundamentals   e21, e31 and F12, F13 of N tensors (decompose module)
 
     .venv/bin/python bench/core_bench.py [--n 1 100 10000 100000] [--quick]

@@ -238,7 +238,7 @@ def native_goals(d: dict[str, Any]) -> list[list[Any]]:
         ok = ratio <= 10 if target == "le10" else ratio > 1
         out.append([item, f"{label}, {at}", f"{f(ratio)}× (numpy `{np_op}`)", goal, met(ok),
                     "§6"])
-    # The same work as SPEC's transfer, for information: BoofCV's transfer_1_to_3 also moves
+    # The same work as the service's transfer, for information: BoofCV's transfer_1_to_3 also moves
     # both points onto their epipolar lines first.
     ours = _per_item(core_rows, "numpy", "transfer_points", n)
     same = _per_item(nat_rows, "boofcv", "transfer_points_perpendicular", n)

@@ -10,11 +10,11 @@ BoofCV java and mvn; nothing from the Python environment but the standard librar
 core, when importable, is only used for one more agreement check).
 
 Ops, and what each times per item:
-  c       construct  tensor of a camera triple (SPEC eq. 22)
-  c       check      the 42 constraints of SPEC section 2 on T / ||T||_F
+  c       construct  tensor of a camera triple (eq. 22 of docs/conventions.md)
+  c       check      the 42 constraints of docs/conventions.md §2 on T / ||T||_F
   boofcv  construct  MultiViewOps.createTrifocal(P1, P2, P3)
   boofcv  transfer_points                 TrifocalTransfer.transfer_1_to_3, one tensor
-  boofcv  transfer_points_perpendicular   SPEC's transfer built from BoofCV's pieces
+  boofcv  transfer_points_perpendicular   the service's transfer built from BoofCV's pieces
   boofcv  extract_epipoles_fundamentals   e2, e3, F21, F31 of a tensor (one extractor)
   boofcv  extract_epipoles_fundamentals_static   the same through MultiViewOps' statics
 """
@@ -238,7 +238,7 @@ def bench(ns: list[int], quick: bool, skip_java: bool, argv: list[str]) -> dict[
             "the SVD's near the manifold, not far from it)",
             "boofcv transfer_points moves both points onto their epipolar lines "
             "(Hartley-Sturm) before transferring; transfer_points_perpendicular does what "
-            "SPEC's transfer does",
+            "the service's transfer does",
         ],
     }
 

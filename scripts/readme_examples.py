@@ -1,12 +1,14 @@
-"""Run every curl example of README.md against a live server and check (or rewrite) the output
-shown under it.
+"""Run every example of README.md and docs/*.md against a live server and check (or rewrite)
+the output shown under it.
 
-An example in README.md is a ```sh block whose command starts with `curl`, directly followed by
-a ```json block with its output, the pair preceded by an `<!-- example: NAME -->` line. The
-commands address http://127.0.0.1:8000; here they are sent to a server started on a free port.
+An example is a ```sh block (a curl command, possibly with numpy's .npy made and read by
+.venv/bin/python around it), directly followed by a ```json block with its output, the pair
+preceded by an `<!-- example: NAME -->` line; names are unique across the files. The commands
+address http://127.0.0.1:8000; here they are sent to a server started on a free port, run by
+bash from the repository's root with the caller's PATH, as a reader would paste them.
 
     .venv/bin/python scripts/readme_examples.py          # check: exit 1 on any difference
-    .venv/bin/python scripts/readme_examples.py --write  # rewrite the outputs in README.md
+    .venv/bin/python scripts/readme_examples.py --write  # rewrite the outputs in the files
 
 Numbers are compared to rounding (``same_output``), and --write leaves an output that is the
 same to rounding as it is.
@@ -26,6 +28,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+
+
+def documents() -> list[Path]:
+    """The files whose examples are run: README.md, then docs/*.md in name order."""
+    return [README, *sorted((ROOT / "docs").glob("*.md"))]
 ADDRESS = "http://127.0.0.1:8000"
 EXAMPLE = re.compile(
     r"<!-- example: (?P<name>[\w./-]+) -->\n```sh\n(?P<command>.*?)\n```\n"
@@ -102,40 +109,45 @@ def same_output(got: str, shown: str) -> bool:
 
 def run(example: Example, address: str) -> tuple[int, str]:
     command = example.command.replace(ADDRESS, address)
-    # the examples' python3 (numpy's .npy bodies) is this interpreter's, as in an activated venv
-    path = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
+    # The caller's PATH, unchanged: an example that needs numpy must say which interpreter
+    # has it (.venv/bin/python), as a reader's shell would not find it in the system python3.
     done = subprocess.run(["bash", "-o", "pipefail", "-c", command], capture_output=True,
-                          text=True, timeout=60, cwd=ROOT, env={**os.environ, "PATH": path})
+                          text=True, timeout=60, cwd=ROOT)
     return done.returncode, done.stdout
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--write", action="store_true", help="rewrite the outputs in README.md")
+    ap.add_argument("--write", action="store_true", help="rewrite the outputs in the files")
     args = ap.parse_args()
-    text = README.read_text()
-    found = examples(text)
     server = Server()
-    failures, pieces, last = [], [], 0
+    failures, count = [], 0
     try:
-        for ex in found:
-            code, out = run(ex, server.address)
-            if code != 0:
-                failures.append(f"{ex.name}: the command failed with exit code {code}")
-            elif not same_output(out, ex.output):
-                failures.append(f"{ex.name}: the output differs from README.md")
-            new = args.write and code == 0 and not same_output(out, ex.output)
-            pieces += [text[last:ex.span[0]], out if new else ex.output]
-            last = ex.span[1]
+        for path in documents():
+            text = path.read_text()
+            found = examples(text)
+            count += len(found)
+            pieces, last = [], 0
+            for ex in found:
+                code, out = run(ex, server.address)
+                where = f"{path.relative_to(ROOT)}: {ex.name}"
+                if code != 0:
+                    failures.append(f"{where}: the command failed with exit code {code}")
+                elif not same_output(out, ex.output):
+                    failures.append(f"{where}: the output differs from the one shown")
+                new = args.write and code == 0 and not same_output(out, ex.output)
+                pieces += [text[last:ex.span[0]], out if new else ex.output]
+                last = ex.span[1]
+            if args.write:
+                path.write_text("".join(pieces) + text[last:])
     finally:
         server.stop()
     if args.write:
-        README.write_text("".join(pieces) + text[last:])
-        print(f"rewrote the outputs of {len(found)} examples")
+        print(f"rewrote the outputs of {count} examples")
         return 0
     for f in failures:
         print(f)
-    print(f"{len(found)} examples, {len(failures)} differ"
+    print(f"{count} examples, {len(failures)} differ"
           + ("; run scripts/readme_examples.py --write after checking them" if failures else ""))
     return 1 if failures else 0
 

@@ -1,7 +1,7 @@
 """Geometry of one, two and three cameras in the Grassmann-Cayley algebra (pure numpy).
 
-Conventions are those of SPEC.md §1-2. Every function takes leading batch dimensions. The
-service calls the entry points of ``operations``; the modules below hold the mathematics:
+Conventions are those of docs/conventions.md §1-2. Every function takes leading batch dimensions.
+The service calls the entry points of ``operations``; the modules below hold the mathematics:
 
 - ``lines``: Plücker lines of P^3 (join, meet, inner product)     paper section 2
 - ``camera``: one camera                                            section 3

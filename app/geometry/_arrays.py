@@ -345,6 +345,6 @@ def det3(m: Array) -> Array:
 
 
 def det3_cols(a: Array, b: Array, c: Array) -> Array:
-    """d(a, b, c): the determinant of the matrix with columns a, b, c (SPEC §2)."""
+    """d(a, b, c): the determinant of the matrix with columns a, b, c (docs/conventions.md §2)."""
     out: Array = np.sum(a * cross(b, c), axis=-1)
     return out

@@ -313,7 +313,7 @@ class Nulls:
         return np.stack([s1, s2, s3]), v2, u2
 
 
-# --- the polynomial constraints of SPEC section 2 -------------------------------------------
+# --- the polynomial constraints of docs/conventions.md §2 ------------------------------------
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 
@@ -332,7 +332,8 @@ def _pair_index36(s: int, t: int, s2: int, m: int) -> int:
 
 def _q_tables(index: Callable[[int, int, int, int], int]) -> Array:
     """Flat indices (4, 9) into a pair table of the four dot products of each degree-six
-    residual of a family, in SPEC order (pairs (k, l) over s outer, (k', l') over t inner):
+    residual of a family, in the order of docs/conventions.md §2 (pairs (k, l) over s outer,
+    (k', l') over t inner):
     d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m], b.Z = E[l, k', k, m],
     with m the index not in (k', l') (so m != t always)."""
     idx = np.empty((4, 9), dtype=np.intp)
@@ -545,7 +546,7 @@ def rank_two_bounds(squares: Array, tol: float) -> tuple[Array, Array]:
     return squares < 3.0 - surely, squares >= 3.0 - never
 
 
-# --- construction (SPEC eq. 22) -------------------------------------------------------------
+# --- construction (eq. 22 of docs/conventions.md) --------------------------------------------
 
 _RA, _RB = [1, 2, 0], [2, 0, 1]          # PAIRS: the rows of the n-th projection ray
 

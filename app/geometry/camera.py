@@ -1,4 +1,4 @@
-"""One camera (paper section 3, Props. 6-12; SPEC §1).
+"""One camera (paper section 3, Props. 6-12; docs/conventions.md §1).
 
 A camera is a (..., 3, 4) array whose rows are the projection planes Gamma, Lambda, Theta.
 """

@@ -1,4 +1,5 @@
-"""The algebraic equations of the manifold of trifocal tensors (paper 5.4-5.5; SPEC §2).
+"""The algebraic equations of the manifold of trifocal tensors (paper 5.4-5.5;
+docs/conventions.md §2).
 
 Every family is evaluated on T / ||T||_F, and reported as absolute values, so that a verdict
 does not change when T is multiplied by any non-zero number (the degree-3 families change
@@ -84,7 +85,8 @@ def _q_indices(fixed_axis: int) -> tuple[Array, ...]:
 
 
 # vertical: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3]); row: Q(T[k1,:,k3], ...);
-# column: Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (SPEC §2), all 27 gathered at once.
+# column: Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (docs/conventions.md §2), all 27
+# gathered at once.
 _Q_INDEX = tuple(np.concatenate(parts) for parts in zip(*(_q_indices(a) for a in range(3)),
                                                          strict=True))
 
@@ -148,8 +150,8 @@ def extended_rank_residuals(T: Array) -> Array:
 def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
     """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3).
 
-    They equal the family functions above (the SPEC formulas) to rounding; small batches
-    read every determinant off one gather (``_small_residuals``), large ones go block by
+    They equal the family functions above (the formulas of docs/conventions.md) to rounding; small
+    batches read every determinant off one gather (``_small_residuals``), large ones go block by
     block (``_fast_residuals``)."""
     nl = null_lines(T) if nl is None else nl
     return _residuals(np.asarray(T, dtype=np.float64), nl, summary=False)[0]

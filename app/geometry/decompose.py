@@ -1,4 +1,5 @@
-"""Decomposition of a trifocal tensor (Props. 18-20; SPEC §1, Hartley & Zisserman Alg. 15.1).
+"""Decomposition of a trifocal tensor (Props. 18-20; docs/conventions.md §1, Hartley & Zisserman
+Alg. 15.1).
 
 For the tensor of view i with views (j, k) = (2, 3) when i = 1: the left null vectors of the
 T[n] are lines of view j through e_ji = e21, the right null vectors lines of view k through

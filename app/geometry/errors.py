@@ -1,4 +1,5 @@
-"""Errors raised by the geometry core, and the names of the degenerate cases (SPEC §3).
+"""Errors raised by the geometry core, and the names of the degenerate cases
+(docs/conventions.md §3).
 
 Every error carries a stable machine-readable ``code`` and, for batched inputs, the index of the
 first offending item, so that the HTTP layer can name the field without knowing the mathematics.
@@ -66,13 +67,14 @@ class ZeroVectorError(GeometryError):
 
 
 class RankDeficientCameraError(GeometryError):
-    """A 3x4 matrix of rank < 3 is not a camera (SPEC §1)."""
+    """A 3x4 matrix of rank < 3 is not a camera (docs/conventions.md §1)."""
 
     code = "rank_deficient_camera"
 
 
 class DegenerateConfigurationError(GeometryError):
-    """A configuration for which the requested object is undefined (code from SPEC §3)."""
+    """A configuration for which the requested object is undefined (codes: docs/conventions.md
+    §3)."""
 
     code = "degenerate_configuration"
 

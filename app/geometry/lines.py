@@ -1,4 +1,4 @@
-"""Lines of P^3 in Plücker coordinates (paper section 2, Props. 1-5; SPEC §1).
+"""Lines of P^3 in Plücker coordinates (paper section 2, Props. 1-5; docs/conventions.md §1).
 
 Order of the six coordinates: (L12, L13, L14, L23, L24, L34), 0-based pairs PLUCKER_PAIRS.
 """
@@ -40,7 +40,7 @@ def join(a: Array, b: Array) -> Array:
 
 
 def meet(p: Array, q: Array) -> Array:
-    """Line of intersection of planes p, q (SPEC §1 convention, so Prop. 4 holds exactly).
+    """Line of intersection of planes p, q (docs/conventions.md §1, so Prop. 4 holds exactly).
 
     p, q : shape (..., 4); returns shape (..., 6). Zero when the planes coincide.
     """

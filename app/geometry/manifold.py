@@ -1,10 +1,10 @@
 """Distance to the manifold of trifocal tensors, and the nearest trifocal tensor.
 
-Every tensor of the form ``T[n] = X[:, n] b^T - a Y[:, n]^T`` is trifocal (Definition 1, SPEC
-sign), so for fixed epipoles (a, b) = (e21, e31) the trifocal tensors form a linear space whose
-orthogonal complement is ``{N : a^T N[n] = 0, N[n] b = 0}``. The least-squares residual of a
-unit tensor against that space is therefore ``R[n] = Q_a T[n] Q_b`` with ``Q_x = I - x x^T``,
-and
+Every tensor of the form ``T[n] = X[:, n] b^T - a Y[:, n]^T`` is trifocal (Definition 1, with
+the sign of docs/conventions.md §1), so for fixed epipoles (a, b) = (e21, e31) the trifocal
+tensors form a linear space whose orthogonal complement is ``{N : a^T N[n] = 0, N[n] b = 0}``.
+The least-squares residual of a unit tensor against that space is therefore
+``R[n] = Q_a T[n] Q_b`` with ``Q_x = I - x x^T``, and
 
     distance(T)^2 = min over unit a, b of  sum_n |Q_a T[n] Q_b|^2,
 

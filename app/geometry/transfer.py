@@ -1,5 +1,5 @@
 """Transfer of lines and points through a tensor, and epipolar transfer, with each degenerate
-case of Theorem 1 and section 5.1 detected and named (SPEC §3 codes).
+case of Theorem 1 and section 5.1 detected and named (docs/conventions.md §3 codes).
 
 Every function broadcasts: a tensor (..., 3, 3, 3) against vectors (..., 3). Degeneracies are
 returned as small integers indexing TRANSFER_CODES (0: none).
@@ -292,7 +292,7 @@ def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,
 
 def transfer_points(T: Array, mi: Array, mj: Array, tol: float = TRANSFER_TOL) -> Transfer:
     """``m_k = (sum_n m_i[n] T[n])^T l_j``, l_j through m_j perpendicular to the epipolar line
-    of m_i in view j (SPEC §1). Unit tensors, unit points.
+    of m_i in view j (docs/conventions.md §1). Unit tensors, unit points.
 
     ``point_on_epipolar_line`` where m_i is the epipole e_ij (its epipolar line vanishes) or
     the chosen l_j is the epipolar line of m_i (the result vanishes).

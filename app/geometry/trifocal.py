@@ -1,4 +1,4 @@
-"""Three cameras: the trifocal tensor and its uses (paper section 5; SPEC §1).
+"""Three cameras: the trifocal tensor and its uses (paper section 5; docs/conventions.md §1).
 
 A tensor is a (..., 3, 3, 3) array with ``T[n][u][v]`` = entry (u, v) of the paper's G^(n+1).
 """
@@ -46,7 +46,7 @@ from .two_view import (
     size_or_one,
 )
 
-# (i, j, k), 0-based, for the tensor of each view (SPEC: cyclic orders).
+# (i, j, k), 0-based, for the tensor of each view (docs/conventions.md §1: cyclic orders).
 VIEW_ORDERS: dict[int, tuple[int, int, int]] = {1: (0, 1, 2), 2: (1, 2, 0), 3: (2, 0, 1)}
 COLLINEAR_TOL = 1e-10
 EPIPOLE_KEYS = ("12", "13", "21", "23", "31", "32")
@@ -77,7 +77,8 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
 
 
 def canonical_tensor(X: Array, e21: Array, Y: Array, e31: Array) -> Array:
-    """Hartley's form (Prop. 16, SPEC sign): ``T[n] = X[:, n] e31^T - e21 Y[:, n]^T``.
+    """Hartley's form (Prop. 16, sign of docs/conventions.md):
+    ``T[n] = X[:, n] e31^T - e21 Y[:, n]^T``.
 
     This is eq. 22 for P1 = [I|0], P2 = [X|e21], P3 = [Y|e31]. X, Y (..., 3, 3); e (..., 3).
     """

@@ -1,4 +1,4 @@
-"""Two cameras (paper section 4, Props. 13-15; SPEC §1 naming of F_ab and e_ab)."""
+"""Two cameras (paper section 4, Props. 13-15; docs/conventions.md §1 naming of F_ab and e_ab)."""
 
 from __future__ import annotations
 

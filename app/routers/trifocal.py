@@ -1,4 +1,4 @@
-"""POST /v1/trifocal/*: the trifocal tensor (paper sections 5-6, SPEC §2).
+"""POST /v1/trifocal/*: the trifocal tensor (paper sections 5-6, docs/conventions.md §2).
 
 Routes of fixed-size input (from-cameras, check, decompose) are ``async``: their computation is
 bounded (well under a millisecond, the check's optimiser by its iteration cap) and running it

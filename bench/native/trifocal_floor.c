@@ -1,9 +1,9 @@
 /*
  * trifocal_floor: the compiled floor for the geometry core's two bulk operations.
  *
- *   construct  the trifocal tensor of three cameras, SPEC.md section 1, eq. 22:
+ *   construct  the trifocal tensor of three cameras, docs/conventions.md §1, eq. 22:
  *              T[n][u][v] = det[P_i[PAIRS[n]]; P_j[u]; P_k[v]], PAIRS = [(1,2), (2,0), (0,1)]
- *   check      the 42 algebraic constraints of SPEC.md section 2 on T / ||T||_F, in this order:
+ *   check      the 42 algebraic constraints of docs/conventions.md §2 on T / ||T||_F, in this order:
  *              rank 3, epipolar 2, vertical 9, row 9, column 9, extended rank 10
  *
  * Plain C11 with libc and libm, no intrinsics, no threads: per-item code written once, with

@@ -177,7 +177,7 @@ def test_trifocal_check(client: TestClient) -> None:
 
 
 def test_trifocal_check_tolerance_and_a_non_trifocal_tensor(client: TestClient) -> None:
-    # SPEC §2 erratum: satisfies extended rank and vertical, but is not trifocal.
+    # docs/conventions.md §2 erratum: satisfies extended rank and vertical, but is not trifocal.
     tensor = [[[0, 0, 0], [1, 1, 0], [1, 0, 1]], [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
               [[1, 0, 1], [0, 1, 0], [0, 0, 0]]]
     got = post(client, "/v1/trifocal/check", {"tensor": tensor, "tolerance": 1e-6})

@@ -1,7 +1,8 @@
 """The C floor of bench/native computes what the numpy core computes.
 
 A benchmark against a floor means something only if the floor does the same work: the same
-tensor (SPEC eq. 22) and the same 42 residuals (SPEC §2, on T / ||T||_F, in the core's order).
+tensor (eq. 22 of docs/conventions.md) and the same 42 residuals (docs/conventions.md §2, on
+T / ||T||_F, in the core's order).
 The program is built with the command the benchmark uses, into a temporary directory.
 """
 
@@ -21,7 +22,8 @@ from app.geometry.trifocal import tensor_from_cameras, validate_tensor
 
 ROOT = Path(__file__).resolve().parents[2]
 EPIPOLAR = slice(3, 5)  # the two epipolar residuals among the 42, in FAMILIES order
-# Prop. 27's counterexample as corrected in SPEC §2: not trifocal, epipolar residual 1.
+# Prop. 27's counterexample as corrected in docs/conventions.md (errata): not trifocal, epipolar
+# residual 1.
 COUNTEREXAMPLE = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
                            [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
                            [[1, 0, 1], [0, 1, 0], [0, 0, 0]]], float)

@@ -1,4 +1,4 @@
-"""The README's generated-client examples are the ones the client tests run.
+"""The generated-client examples of docs/clients.md are the ones the client tests run.
 
 The tests run each ``<lang>-build`` block of README-section.md as it is written (harness.py), and
 each ``<lang>-call`` block must be, verbatim, the excerpt of the demo program the build runs.
@@ -37,12 +37,10 @@ def test_the_client_test_runs_the_build_block(language: str) -> None:
     assert re.search(rf'run_build_block\(\s*"{language}"', source), TEST_MODULES[language]
 
 
-def test_readme_carries_the_section_verbatim() -> None:
-    readme = (ROOT / "README.md").read_text()
-    heading = SECTION.read_text().splitlines()[0]
-    if heading not in readme.splitlines():
-        pytest.skip(f"README.md has no {heading!r} yet: paste tests/clients/README-section.md")
-    assert SECTION.read_text() in readme, (
-        "README.md's generated-clients section differs from tests/clients/README-section.md, "
-        "whose blocks the client tests run: edit that file and paste it again"
+def test_docs_carry_the_section_verbatim() -> None:
+    docs = (ROOT / "docs" / "clients.md").read_text()
+    assert SECTION.read_text() in docs, (
+        "docs/clients.md's generated-clients section differs from "
+        "tests/clients/README-section.md, whose blocks the client tests run: edit that file "
+        "and paste it again"
     )

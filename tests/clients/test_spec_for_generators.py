@@ -13,9 +13,9 @@ from referencing.jsonschema import DRAFT202012
 
 from tests.clients.harness import OPENAPI
 
-SPEC: dict[str, Any] = json.loads(OPENAPI.read_text())
-SCHEMAS: dict[str, Any] = SPEC["components"]["schemas"]
-OPERATION_IDS = sorted(op["operationId"] for ops in SPEC["paths"].values() for op in ops.values())
+DOC: dict[str, Any] = json.loads(OPENAPI.read_text())
+SCHEMAS: dict[str, Any] = DOC["components"]["schemas"]
+OPERATION_IDS = sorted(op["operationId"] for ops in DOC["paths"].values() for op in ops.values())
 
 
 def _go_name(operation_id: str) -> str:
@@ -24,7 +24,7 @@ def _go_name(operation_id: str) -> str:
 
 
 def test_every_example_validates_against_its_schema() -> None:
-    registry = Registry().with_resource("urn:openapi", Resource(SPEC, DRAFT202012))
+    registry = Registry().with_resource("urn:openapi", Resource(DOC, DRAFT202012))
     checked = 0
     for name, schema in SCHEMAS.items():
         validator = jsonschema.Draft202012Validator(

@@ -1,4 +1,5 @@
-"""The 42 constraints (SPEC §2), Theorems 4 and 5 with their hypotheses, and invariances."""
+"""The 42 constraints (docs/conventions.md §2), Theorems 4 and 5 with their hypotheses, and
+invariances."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
 """The gather path of the algebraic check for one tensor and small batches (fewer than
-``_kernels.SMALL``) against the SPEC formulas it replaced: the family functions of
+``_kernels.SMALL``) against the formulas of docs/conventions.md it replaced: the family functions of
 ``constraints``, np.max, the SVD ratio of the null lines, and the eigh of the epipoles.
 """
 
@@ -56,7 +56,7 @@ def special(rng: np.random.Generator) -> np.ndarray:
 
 
 def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
-    """The 42 residuals by the trailing-axis formulas of SPEC section 2."""
+    """The 42 residuals by the trailing-axis formulas of docs/conventions.md §2."""
     nl = _null_lines_svd(T)
     return {"rank": np.abs(C.rank_residuals(T)),
             "epipolar": np.abs(C.epipolar_residuals(T, nl)),
@@ -253,8 +253,8 @@ def test_theorem_details_are_the_plain_formatting(rng):
 
 def test_large_batch_residuals_alone_equal_the_reference_and_the_check(rng):
     # constraint_residuals over a large batch skips the maxima and rank-2 tests: its
-    # residuals must still be the SPEC formulas', special tensors (rank-1 slices, SVD
-    # fallbacks) included, and the same numbers as the full check's
+    # residuals must still be the formulas of docs/conventions.md, special tensors (rank-1
+    # slices, SVD fallbacks) included, and the same numbers as the full check's
     T = np.concatenate([tensors(rng, (40,), noise) for noise in NOISES] + [special(rng)] * 5)
     assert len(T) >= K.SMALL and null_lines(T).rank_one.any()
     got, want = C.constraint_residuals(T), reference_residuals(T)

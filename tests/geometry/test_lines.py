@@ -1,4 +1,5 @@
-"""Plücker lines of P^3: the identities of Props. 1, 4 and 5, and the meets (SPEC §1)."""
+"""Plücker lines of P^3: the identities of Props. 1, 4 and 5, and the meets
+(docs/conventions.md §1)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Distance to the manifold of trifocal tensors and the nearest tensor (SPEC §2)."""
+"""Distance to the manifold of trifocal tensors and the nearest tensor (docs/conventions.md §2)."""
 
 import time
 

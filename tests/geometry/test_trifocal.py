@@ -1,5 +1,5 @@
-"""Three cameras (section 5): eq. 22 in the SPEC's orders, Hartley's form, transfer (eq. 21),
-point transfer, trilinearities, epipolar transfer, and the degenerate cases by name."""
+"""Three cameras (section 5): eq. 22 in the orders of docs/conventions.md, Hartley's form, transfer
+(eq. 21), point transfer, trilinearities, epipolar transfer, and the degenerate cases by name."""
 
 import numpy as np
 import pytest

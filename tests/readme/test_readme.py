@@ -1,4 +1,5 @@
-"""Every curl example in README.md runs against the real server and prints what is shown."""
+"""Every example of README.md and docs/*.md runs against the real server and prints what is
+shown; every route has one; the README stays a page, its links lead somewhere."""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ readme_examples = importlib.util.module_from_spec(spec)
 sys.modules["readme_examples"] = readme_examples  # dataclasses look their module up there
 spec.loader.exec_module(readme_examples)
 
-TEXT = (ROOT / "README.md").read_text()
-EXAMPLES = readme_examples.examples(TEXT)
+DOCUMENTS = readme_examples.documents()
+EXAMPLES = [ex for path in DOCUMENTS for ex in readme_examples.examples(path.read_text())]
+README = (ROOT / "README.md").read_text()
 
 
 @pytest.fixture(scope="module")
@@ -26,6 +28,29 @@ def server():
     s = readme_examples.Server()
     yield s
     s.stop()
+
+
+def test_the_documents_are_the_readme_and_docs():
+    names = [p.relative_to(ROOT).as_posix() for p in DOCUMENTS]
+    assert names[0] == "README.md"
+    assert {"docs/api.md", "docs/conventions.md", "docs/operations.md"} <= set(names)
+    assert len({ex.name for ex in EXAMPLES}) == len(EXAMPLES), "two examples share a name"
+
+
+def test_readme_is_a_page_with_five_examples():
+    assert len(README.splitlines()) <= 200
+    assert len(readme_examples.examples(README)) == 5
+    for command in ("./scripts/serve", "./scripts/test"):
+        assert f"\n{command} " in README, command
+
+
+def test_examples_say_which_python_has_numpy():
+    """A reader's python3 is the system's, without numpy: an example that needs numpy runs
+    the project's .venv/bin/python (the examples run with the caller's PATH, unchanged)."""
+    for ex in EXAMPLES:
+        for call in re.findall(r"(\S+) -c '([^']*)'", ex.command):
+            if "numpy" in call[1]:
+                assert call[0] == ".venv/bin/python", f"{ex.name}: {call[0]} -c ... numpy"
 
 
 def test_every_route_has_an_example():

@@ -1,5 +1,5 @@
-"""Every setting of app/settings.py has its row in the README's table of TRIFOCAL_* variables,
-and every row of that table is a setting."""
+"""Every setting of app/settings.py has its row in docs/operations.md's table of TRIFOCAL_*
+variables, and every row of that table is a setting."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from pathlib import Path
 
 from app.settings import Settings
 
-README = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+OPERATIONS = (Path(__file__).resolve().parents[2] / "docs" / "operations.md").read_text()
 
 
-def test_every_setting_has_a_readme_row_and_every_row_a_setting() -> None:
-    rows = set(re.findall(r"^\| `TRIFOCAL_([A-Z_]+)` \|", README, re.M))
+def test_every_setting_has_a_row_and_every_row_a_setting() -> None:
+    rows = set(re.findall(r"^\| `TRIFOCAL_([A-Z_]+)` \|", OPERATIONS, re.M))
     fields = {name.upper() for name in Settings.model_fields}
-    assert fields - rows == set(), "settings missing from the README's table"
-    assert rows - fields == set(), "README rows that are no setting"
+    assert fields - rows == set(), "settings missing from docs/operations.md's table"
+    assert rows - fields == set(), "docs/operations.md rows that are no setting"

@@ -1,5 +1,5 @@
 """The wire contract as a checker: every response against the component schemas of the
-committed openapi.json (jsonschema, draft 2020-12), and SPEC §3's promises.
+committed openapi.json (jsonschema, draft 2020-12), and docs/conventions.md §3's promises.
 
 ``checked(path, response)`` asserts: the status is 200 or 422 (never a 5xx, and never
 another refusal for a well-formed body); no NaN or Infinity in the body; the body valid

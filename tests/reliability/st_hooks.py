@@ -1,7 +1,7 @@
 """Schemathesis checks of our own, loaded by the pytest runs and by the CLI (``hooks`` in
 tests/reliability/schemathesis.toml).
 
-The built-in checks say nothing about three promises of SPEC §3, so these add them:
+The built-in checks say nothing about three promises of docs/conventions.md §3, so these add them:
 
 * ``finite_json_only``: no body ever carries NaN or Infinity (Python's json would parse them,
   and the built-in schema check would let them through as numbers).
@@ -38,7 +38,8 @@ from app.geometry.errors import DEGENERACY_NAMES
 PROBLEM_TYPE_BASE = "https://trifocal.dev/problems/"
 
 # Codes by which the service refuses input that its schema accepts: what the mathematics
-# cannot take (SPEC §1 and §3). Everything else a schema-valid request gets must be a 2xx.
+# cannot take (docs/conventions.md §1 and §3). Everything else a schema-valid request gets must
+# be a 2xx.
 GEOMETRIC_CODES = frozenset(
     {"zero_vector", "rank_deficient_camera", "degenerate_configuration", "non_finite_result"}
     | set(DEGENERACY_NAMES)

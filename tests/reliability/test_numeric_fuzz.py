@@ -6,8 +6,8 @@ and almost collinear centres, points almost on the trifocal plane, lines almost 
 epipoles, points almost at an epipole. Each case is sent at scales from 1e-300 to 1e300
 (every input is homogeneous). Always: a 200 or a geometric 422, never a 5xx; no NaN or
 Infinity in a body; every body valid against its response schema in openapi.json
-(tests/reliability/contract.py). Exactly degenerate cases must be reported by their SPEC
-code; near-degenerate ones either by that code or by a finite, correct answer.
+(tests/reliability/contract.py). Exactly degenerate cases must be reported by their code
+(docs/conventions.md §3); near-degenerate ones either by that code or by a finite, correct answer.
 
 Bounded for CI: derandomized, TRIFOCAL_FUZZ_EXAMPLES examples per test (default 30).
 scripts/fuzz runs more, and TRIFOCAL_FUZZ_COUNTS=<file> makes the module write how many

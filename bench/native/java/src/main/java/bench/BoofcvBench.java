@@ -35,8 +35,8 @@ import org.ejml.data.DMatrixRMaj;
  * extract_epipoles_fundamentals_static).
  *
  * <p>Extra op, for a like-for-like transfer: TrifocalTransfer first moves both points onto
- * their epipolar lines (EpipolarMinimizeGeometricError, Hartley-Sturm), which SPEC's transfer
- * does not; transfer_points_perpendicular does only what SPEC does, with BoofCV's pieces: the
+ * their epipolar lines (EpipolarMinimizeGeometricError, Hartley-Sturm), which the service's transfer
+ * does not; transfer_points_perpendicular does only what the service does, with BoofCV's pieces: the
  * line through m2 perpendicular to the epipolar line F21 m1, then
  * MultiViewOps.transfer_1_to_3(T, m1, l2).
  *
@@ -141,7 +141,7 @@ public final class BoofcvBench {
 
     static final int[][] PAIRS = {{1, 2}, {2, 0}, {0, 1}};
 
-    /** SPEC eq. 22: T[n][u][v] = det[Pi[PAIRS[n]]; Pj[u]; Pk[v]], flattened as 9n + 3u + v. */
+    /** eq. 22 of docs/conventions.md: T[n][u][v] = det[Pi[PAIRS[n]]; Pj[u]; Pk[v]], flattened as 9n + 3u + v. */
     static double[] specTensor(DMatrixRMaj Pi, DMatrixRMaj Pj, DMatrixRMaj Pk) {
         double[] T = new double[27];
         for (int n = 0; n < 3; n++)
