@@ -19,7 +19,7 @@ shrinks only when TRIM_THRESHOLD is free at its top: a worker keeps that much fr
 more (what lies below live blocks) for its next request. Measured: a 1-worker server's RSS,
 65 MiB idle, was 170-240 MiB after check/batch requests of 100,000 tensors in .npy, with and
 without the distance, against 155 MiB with the trim threshold left at 128 KiB by the
-environment (README.md has the other cases). A trim threshold of 32 MiB had kept 126 MiB
+environment (docs/performance.md has the other cases). A trim threshold of 32 MiB had kept 126 MiB
 but lost the gain at 100,000 (0.996x).
 Arrays of MMAP_THRESHOLD or more (a bulk request's largest) are still mapped, and returned
 to the system when freed.
