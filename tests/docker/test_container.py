@@ -1,25 +1,19 @@
-"""Build the service's image from docker/Dockerfile and run it as a read-only, non-root container.
+"""Build the service's image and run it as a read-only, non-root container, with exactly the
+commands of docker/README.md.
 
-How it runs on a machine with no Docker engine and no reachable image registry (as CI's):
+Each ``<!-- container: NAME -->`` block of docker/README.md is run as written, by bash from the
+repository's root, after three substitutions that let runs at the same time coexist: the
+image ``localhost/trifocal:latest`` becomes a tag of this run's own, the container ``trifocal``
+a name of its own, and port 8000 a free loopback port. Nothing else of the text changes, so a
+flag the README lacks (podman's ``--ulimit`` and ``--health-interval disable`` on these
+machines) fails this test as it would fail a reader.
 
-1. ``scripts/build_base_image`` makes the base image, a debootstrapped Debian bookworm with its
-   Python 3.11, in podman's local storage (``localhost/trifocal-base:bookworm``; it installs
-   debootstrap, buildah, podman and runc with apt-get when missing). Made once per machine:
-   later runs find it there.
-2. ``buildah bud --isolation chroot --layers`` builds docker/Dockerfile with
-   ``--build-arg BASE_IMAGE=<that image>``, the host's CA bundle handed to pip as the build secret
-   ``pip_ca`` (this machine's HTTPS goes through an intercepting proxy). Layer caching makes a
-   rebuild with an unchanged lock take seconds.
-3. ``podman --runtime runc run --read-only`` starts it: no capability, no new privileges, a tmpfs
-   on /tmp only, the image's non-root user, the container's port 8000 published on a loopback
-   port of the host. runc rather than podman's default crun, which refuses the hybrid cgroup
-   v1/v2 layout of these machines; explicit ulimits, because podman's own defaults exceed what
-   the process may set here (no CAP_SYS_RESOURCE); ``--health-interval disable``, since podman
-   schedules health checks with systemd timers and there is no systemd here (the image's
-   HEALTHCHECK is run with ``podman healthcheck run`` instead). If publishing a port fails, the
-   container is run in the host's network namespace on that loopback port instead.
-
-The test skips only when buildah cannot be installed or used; anything else failing fails it.
+Where there is no Docker daemon (this project's machines and CI) the podman/buildah blocks
+run, and the Docker blocks are skipped, saying so; where a daemon answers, the Docker blocks
+run too. The podman path skips only when buildah cannot be installed or used (not root, or
+``scripts/build_base_image`` exits 3); anything else failing fails it. The test removes the
+container and the image it made (the README's last block); the base image stays, made once
+per machine.
 """
 
 from __future__ import annotations
@@ -27,7 +21,7 @@ from __future__ import annotations
 import http.client
 import json
 import os
-import resource
+import re
 import shutil
 import socket
 import subprocess
@@ -44,12 +38,36 @@ import pytest
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]
 
 REPO = Path(__file__).resolve().parents[2]
-IMAGE_REPO = "localhost/trifocal"
-CA_CANDIDATES = (
-    os.environ.get("PIP_CERT", ""),
-    os.environ.get("SSL_CERT_FILE", ""),
-    "/etc/ssl/certs/ca-certificates.crt",
-)
+README = REPO / "docker" / "README.md"
+BLOCK = re.compile(r"<!-- container: (?P<name>[\w-]+) -->\n```sh\n(?P<command>.*?)\n```\n", re.S)
+IMAGE = "localhost/trifocal:latest"
+BASE_IMAGE = "localhost/trifocal-base:bookworm"
+
+
+def blocks() -> dict[str, str]:
+    """``name -> command`` of every marked block of docker/README.md."""
+    found: dict[str, str] = {}
+    for m in BLOCK.finditer(README.read_text()):
+        assert m["name"] not in found, f"two blocks named {m['name']}"
+        found[m["name"]] = m["command"]
+    return found
+
+
+@dataclass(frozen=True)
+class Names:
+    """This run's own image tag, container name and host port."""
+
+    image: str
+    container: str
+    port: int
+
+
+def personal(command: str, names: Names) -> str:
+    """The README's command with this run's image, container and port."""
+    command = command.replace(IMAGE, names.image)
+    command = re.sub(r"(?<=\s)trifocal(?=\s|$)", names.container, command)
+    command = command.replace("127.0.0.1:8000", f"127.0.0.1:{names.port}")
+    return command.replace("TRIFOCAL_PORT=8000", f"TRIFOCAL_PORT={names.port}")
 
 
 def _report(config: pytest.Config, line: str) -> None:
@@ -67,8 +85,51 @@ def _run(cmd: list[str], timeout: float, **kw: object) -> subprocess.CompletedPr
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload, no-any-return]
 
 
+def run_block(name: str, names: Names, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """Run the README's block ``name`` as written (after ``personal``)."""
+    return _run(["bash", "-euo", "pipefail", "-c", personal(blocks()[name], names)],
+                timeout=timeout, cwd=REPO)
+
+
 def _tail(text: str, n: int = 40) -> str:
     return "\n".join(text.splitlines()[-n:])
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def names() -> Names:
+    run = uuid.uuid4().hex[:12]
+    return Names(image=f"localhost/trifocal:test-{run}", container=f"trifocal-test-{run}",
+                 port=_free_port())
+
+
+def test_the_readme_blocks_are_the_ones_run() -> None:
+    """Every block this test runs is in the README, and the substitutions take: a block that
+    stopped naming the image, the container or the port would run against the reader's."""
+    found = blocks()
+    assert set(found) == {"docker-build", "docker-run", "docker-check", "docker-stop",
+                          "podman-base", "podman-build", "podman-run",
+                          "podman-run-host-network", "podman-check", "podman-healthcheck",
+                          "podman-stop", "podman-remove"}
+    names = Names(image="IMG", container="CTR", port=1)
+    for block in ("docker-build", "docker-run", "podman-build", "podman-run",
+                  "podman-run-host-network", "podman-remove"):
+        assert "IMG" in personal(found[block], names), block
+    for block in ("docker-run", "docker-stop", "podman-run", "podman-run-host-network",
+                  "podman-healthcheck", "podman-stop", "podman-remove"):
+        assert "CTR" in personal(found[block], names), block
+    for block in ("docker-run", "docker-check", "podman-run", "podman-run-host-network",
+                  "podman-check"):
+        assert "127.0.0.1:1" in personal(found[block], names) or "PORT=1" in personal(
+            found[block], names), block
+    assert f"BASE_IMAGE={BASE_IMAGE}" in found["podman-build"]
+    for flag in ("--ulimit nproc=32768", "--health-interval disable", "--read-only"):
+        assert flag in found["podman-run"] and flag in found["podman-run-host-network"]
 
 
 @pytest.fixture(scope="module")
@@ -78,50 +139,30 @@ def base_image(request: pytest.FixtureRequest) -> str:
         _report(request.config, f"SKIP: {reason}")
         pytest.skip(reason)
     start = time.monotonic()
-    proc = _run([str(REPO / "scripts" / "build_base_image")], timeout=1200)
+    proc = _run(["bash", "-euo", "pipefail", "-c", blocks()["podman-base"]], timeout=1200,
+                cwd=REPO)
     if proc.returncode == 3:
         reason = f"buildah cannot be installed or used here: {_tail(proc.stderr, 5)}"
         _report(request.config, f"SKIP: {reason}")
         pytest.skip(reason)
     assert proc.returncode == 0, f"scripts/build_base_image failed:\n{_tail(proc.stderr)}"
     name = proc.stdout.strip().splitlines()[-1]
+    assert name == BASE_IMAGE, "the base image is not the one podman-build names"
     _report(request.config, f"base image {name}: {time.monotonic() - start:.1f} s")
     return name
 
 
 @pytest.fixture(scope="module")
-def image(request: pytest.FixtureRequest, base_image: str) -> Iterator[str]:
-    # A tag of this run's own, so that runs at the same time do not race; the layers stay
-    # cached in local storage for the next run.
-    tag = f"{IMAGE_REPO}:test-{uuid.uuid4().hex[:12]}"
-    cmd = [
-        "buildah",
-        "bud",
-        "--isolation",
-        "chroot",
-        "--format",
-        "docker",
-        "--layers",
-        # Remove the intermediate containers of a failed build too.
-        "--force-rm",
-        "-f",
-        str(REPO / "docker" / "Dockerfile"),
-        "--build-arg",
-        f"BASE_IMAGE={base_image}",
-        "-t",
-        tag,
-    ]
-    ca = next((c for c in CA_CANDIDATES if c and Path(c).is_file()), None)
-    if ca:
-        cmd += ["--secret", f"id=pip_ca,src={ca}"]
+def image(request: pytest.FixtureRequest, base_image: str, names: Names) -> Iterator[str]:
     start = time.monotonic()
-    proc = _run([*cmd, str(REPO)], timeout=1200)
+    proc = run_block("podman-build", names, timeout=1200)
     assert proc.returncode == 0, f"buildah bud failed:\n{_tail(proc.stdout + proc.stderr, 60)}"
-    _report(request.config, f"image {tag} built in {time.monotonic() - start:.1f} s")
+    _report(request.config, f"image {names.image} built in {time.monotonic() - start:.1f} s")
     try:
-        yield tag
-    finally:
-        _run(["buildah", "rmi", tag], timeout=120)
+        yield names.image
+    finally:   # whatever failed: the README's last block removes them when it runs
+        _run(["podman", "rm", "-f", names.container], timeout=120)
+        _run(["podman", "rmi", "-f", names.image], timeout=120)
 
 
 @dataclass
@@ -129,21 +170,9 @@ class Service:
     name: str
     port: int
     how: str
-    runtime: list[str]
 
     def url(self, path: str) -> str:
         return f"http://127.0.0.1:{self.port}{path}"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _limit(kind: int, cap: int) -> int:
-    hard = resource.getrlimit(kind)[1]
-    return cap if hard == resource.RLIM_INFINITY else min(hard, cap)
 
 
 def _request(
@@ -160,81 +189,31 @@ def _request(
         conn.close()
 
 
-def _logs(runtime: list[str], name: str) -> str:
-    proc = _run(["podman", *runtime, "logs", "--tail", "60", name], timeout=30)
+def _logs(name: str) -> str:
+    proc = _run(["podman", "logs", "--tail", "60", name], timeout=30)
     return proc.stdout + proc.stderr
 
 
 @pytest.fixture(scope="module")
-def service(request: pytest.FixtureRequest, image: str) -> Iterator[Service]:
-    runc = shutil.which("runc")
-    runtime = ["--runtime", runc] if runc else []
-    name = f"trifocal-test-{uuid.uuid4().hex[:12]}"
-    port = _free_port()
-    common = [
-        "--name",
-        name,
-        "--read-only",
-        "--read-only-tmpfs=false",
-        "--tmpfs",
-        "/tmp:rw,size=64m,mode=1777",
-        "--cap-drop",
-        "ALL",
-        "--security-opt",
-        "no-new-privileges",
-        "--health-interval",
-        "disable",
-        "--ulimit",
-        f"nofile={_limit(resource.RLIMIT_NOFILE, 1 << 20)}",
-        "--ulimit",
-        f"nproc={_limit(resource.RLIMIT_NPROC, 32768)}",
-        "-e",
-        "TRIFOCAL_WORKERS=2",
-    ]
-    attempts = [
-        (f"podman bridge network, -p 127.0.0.1:{port}:8000", ["-p", f"127.0.0.1:{port}:8000"]),
-        (
-            f"podman host network, service on 127.0.0.1:{port}",
-            ["--network", "host", "-e", "TRIFOCAL_HOST=127.0.0.1", "-e", f"TRIFOCAL_PORT={port}"],
-        ),
-    ]
-    errors = []
-    how = None
-    for desc, extra in attempts:
-        proc = _run(["podman", *runtime, "run", "-d", *common, *extra, image], timeout=120)
-        if proc.returncode == 0:
-            how = desc
-            break
-        errors.append(f"{desc}: {_tail(proc.stderr, 5)}")
-        _run(["podman", *runtime, "rm", "-f", name], timeout=60)
-    assert how is not None, "podman could not start the container:\n" + "\n".join(errors)
-    for err in errors:
-        _report(request.config, f"fell back: {err}")
-    svc = Service(name=name, port=port, how=how, runtime=runtime)
-    try:
-        start = time.monotonic()
-        deadline = start + 90
-        while True:
-            state = _run(
-                ["podman", *runtime, "inspect", "-f", "{{.State.Running}}", name], timeout=30
-            ).stdout.strip()
-            assert state == "true", f"container exited:\n{_logs(runtime, name)}"
-            try:
-                status, _, _ = _request(port, "GET", "/healthz", timeout=2)
-                if status == 200:
-                    break
-            except OSError:
-                pass
-            assert time.monotonic() < deadline, f"no /healthz in 90 s:\n{_logs(runtime, name)}"
-            time.sleep(0.3)
-        _report(
-            request.config,
-            f"container {name} ({' '.join(runtime) or 'default runtime'}, {how}) "
-            f"serving after {time.monotonic() - start:.1f} s",
-        )
-        yield svc
-    finally:
-        _run(["podman", *runtime, "rm", "-f", "-t", "5", name], timeout=120)
+def service(request: pytest.FixtureRequest, image: str, names: Names) -> Iterator[Service]:
+    start = time.monotonic()
+    how = "podman-run (-p 127.0.0.1:PORT:8000)"
+    proc = run_block("podman-run", names)
+    if proc.returncode != 0:
+        _report(request.config, f"podman-run failed, trying podman-run-host-network: "
+                                f"{_tail(proc.stderr, 3)}")
+        _run(["podman", "rm", "-f", names.container], timeout=60)
+        how = "podman-run-host-network"
+        first = proc.stderr
+        proc = run_block("podman-run-host-network", names)
+        assert proc.returncode == 0, (f"podman could not start the container:\n{first}\n"
+                                      f"{proc.stderr}")
+    check = run_block("podman-check", names, timeout=90)
+    assert check.returncode == 0, f"no /healthz:\n{_logs(names.container)}"
+    assert json.loads(check.stdout) == {"status": "ok"}
+    _report(request.config, f"container {names.container} ({how}) serving after "
+                            f"{time.monotonic() - start:.1f} s")
+    yield Service(name=names.container, port=names.port, how=how)
 
 
 def test_image_config(image: str) -> None:
@@ -253,9 +232,7 @@ def test_image_config(image: str) -> None:
 
 def _exec_python(service: Service, probe: str) -> Any:
     """What ``probe``, run by the container's python, printed as JSON."""
-    proc = _run(
-        ["podman", *service.runtime, "exec", service.name, "python", "-c", probe], timeout=60
-    )
+    proc = _run(["podman", "exec", service.name, "python", "-c", probe], timeout=60)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -304,8 +281,8 @@ def test_healthz(service: Service) -> None:
     assert json.loads(body) == {"status": "ok"}
 
 
-def test_image_healthcheck_command(service: Service) -> None:
-    proc = _run(["podman", *service.runtime, "healthcheck", "run", service.name], timeout=60)
+def test_image_healthcheck_command(service: Service, names: Names) -> None:
+    proc = run_block("podman-healthcheck", names, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
@@ -349,16 +326,43 @@ def test_fundamental_from_cameras(service: Service) -> None:
     assert cosine > 1 - 1e-12, "epipole 12 is not the image of the second centre"
 
 
-def test_sigterm_stops_the_service_cleanly(service: Service) -> None:
-    # Last in this module: podman stop sends SIGTERM; uvicorn drains and exits 0 well within
-    # the grace period (no SIGKILL).
+def test_sigterm_stops_the_service_cleanly(service: Service, names: Names) -> None:
+    # After the other tests of the service: podman stop sends SIGTERM; uvicorn drains and
+    # exits 0 well within the grace period (no SIGKILL).
     start = time.monotonic()
-    proc = _run(["podman", *service.runtime, "stop", "-t", "30", service.name], timeout=90)
+    proc = run_block("podman-stop", names, timeout=90)
     took = time.monotonic() - start
     assert proc.returncode == 0, proc.stderr
-    code = _run(
-        ["podman", *service.runtime, "inspect", "-f", "{{.State.ExitCode}}", service.name],
-        timeout=30,
-    ).stdout.strip()
+    code = _run(["podman", "inspect", "-f", "{{.State.ExitCode}}", service.name],
+                timeout=30).stdout.strip()
     assert took < 25, f"stop took {took:.1f} s"
-    assert code == "0", f"exit code {code}:\n{_logs(service.runtime, service.name)}"
+    assert code == "0", f"exit code {code}:\n{_logs(service.name)}"
+
+
+def test_remove_leaves_neither_container_nor_image(service: Service, names: Names) -> None:
+    proc = run_block("podman-remove", names, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert _run(["podman", "container", "exists", names.container], timeout=30).returncode == 1
+    assert _run(["podman", "image", "exists", names.image], timeout=30).returncode == 1
+
+
+@pytest.fixture(scope="module")
+def docker_daemon() -> None:
+    if shutil.which("docker") is None:
+        pytest.skip("docker is not installed here (the podman blocks ran instead)")
+    if _run(["docker", "info"], timeout=60).returncode != 0:
+        pytest.skip("no Docker daemon answers here (the podman blocks ran instead)")
+
+
+def test_docker_blocks(docker_daemon: None, names: Names) -> None:
+    docker = Names(image=names.image + "-docker", container=names.container + "-docker",
+                   port=_free_port())
+    try:
+        for block in ("docker-build", "docker-run", "docker-check", "docker-stop"):
+            proc = run_block(block, docker, timeout=1200)
+            assert proc.returncode == 0, f"{block}:\n{_tail(proc.stdout + proc.stderr)}"
+            if block == "docker-check":
+                assert json.loads(proc.stdout) == {"status": "ok"}
+    finally:
+        _run(["docker", "rm", "-f", docker.container], timeout=120)
+        _run(["docker", "rmi", "-f", docker.image], timeout=120)
