@@ -19,6 +19,8 @@ from typing import Any
 import pytest
 import yaml
 
+from bench.load.service import MissingTool, ensure_tool
+
 REPO = Path(__file__).resolve().parents[2]
 DOCKER = REPO / "docker"
 DOCKERFILE = DOCKER / "Dockerfile"
@@ -207,11 +209,13 @@ def test_compose_file_is_valid_for_docker_compose_v2() -> None:
 
 
 def test_nginx_config_is_accepted_by_nginx(tmp_path: Path) -> None:
-    nginx = shutil.which("nginx") or next(
-        (p for p in ("/usr/sbin/nginx",) if os.access(p, os.X_OK)), None
-    )
-    if nginx is None:
-        pytest.skip("nginx is not installed here (the compose file runs it from its image)")
+    # Installed here when missing (as root), as the failover test installs it: skipped on a
+    # first run and run on the second, once tests/reliability had installed it, the result
+    # depended on what an earlier run had left.
+    try:
+        nginx = ensure_tool("nginx")
+    except MissingTool as exc:
+        pytest.skip(f"{exc} (the compose file runs nginx from its image)")
     (tmp_path / "logs").mkdir()
     proc = subprocess.run(
         [nginx, "-t", "-q", "-p", str(tmp_path), "-e", "/dev/stderr", "-c", str(NGINX_CONF)],
