@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, JsonValue, field_validator, model_validator
 
 from ._types import (
     BATCH_NOTE,
@@ -25,7 +25,8 @@ from .diagnostics import Diagnostics, TransferDegeneracy
 from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
 
 # Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k).
-Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)]
+Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3,
+                                                json_schema_extra={"uniqueItems": True})]
 
 # Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
 # tensors, and bound on each normalised residual.
@@ -80,6 +81,21 @@ def normalisations_field() -> Any:
         "(i, j, k), 3x3 row-major, mapping the caller's image points m to conditioned ones "
         "H_a m (lines by H_a^-T), for example Hartley's normalisation of the points.",
     )
+
+
+# Both conditioning fields at once are refused: stated in the schema too, so that generators
+# and fuzzers see it.
+NOT_BOTH: dict[str, JsonValue] = {"not": {"required": ["image_sizes", "normalisations"]}}
+
+
+class ConditionedRequest(RequestModel):
+    """A request that may carry image_sizes or normalisations (never both)."""
+
+    @model_validator(mode="after")
+    def _one_conditioning(self) -> ConditionedRequest:
+        if {"image_sizes", "normalisations"} <= self.model_fields_set:
+            raise ValueError("give image_sizes or normalisations, not both")
+        return self
 
 
 # ---------------------------------------------------------------- from-cameras
@@ -142,10 +158,10 @@ class TensorFromCamerasResponse(ResponseModel):
 # ---------------------------------------------------------------- check
 
 
-class TensorCheckRequest(RequestModel):
+class TensorCheckRequest(ConditionedRequest):
     """A 3x3x3 array to test for membership of the manifold of trifocal tensors."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}], **NOT_BOTH})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     tolerance: Tolerance = DEFAULT_TOLERANCE
@@ -218,11 +234,12 @@ class TensorCheckResponse(ResponseModel):
     diagnostics: Diagnostics
 
 
-class TensorCheckBatchRequest(RequestModel):
+class TensorCheckBatchRequest(ConditionedRequest):
     """Many tensors to check with one tolerance; results keep the order."""
 
     model_config = ConfigDict(
-        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}]}
+        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}],
+                           **NOT_BOTH}
     )
 
     tensors: Annotated[list[Tensor3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)] = Field(
@@ -346,12 +363,13 @@ class TensorDecomposeResponse(ResponseModel):
 # ---------------------------------------------------------------- transfer
 
 
-class LineTransferRequest(RequestModel):
+class LineTransferRequest(ConditionedRequest):
     """Lines l_j, l_k seen in views j and k, to transfer to view i (eq. 21)."""
 
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}]
+            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}],
+            **NOT_BOTH,
         }
     )
 
@@ -378,12 +396,13 @@ class LineTransferResponse(ResponseModel):
     diagnostics: Diagnostics
 
 
-class PointTransferRequest(RequestModel):
+class PointTransferRequest(ConditionedRequest):
     """Corresponding points of views i and j, to transfer to view k."""
 
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}]
+            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}],
+            **NOT_BOTH,
         }
     )
 

@@ -34,14 +34,15 @@ from typing import Any
 import numpy as np
 
 from ._arrays import Array
-from .errors import InvalidInputError
+from .errors import DegenerateConfigurationError, InvalidInputError
 
 # A normalising transform with sigma_1 / sigma_3 above this loses the digits it should save.
 MAX_CONDITION = 1e12
 
 
 def from_image_sizes(sizes: Any, name: str = "image_sizes") -> Array:
-    """The normalising homographies of images of the given sizes.
+    """The normalising homographies of images of the given sizes, each scaled to unit
+    Frobenius norm (a homography is homogeneous: this keeps every size's entries finite).
 
     sizes : array_like, shape (..., 2), (width, height) in pixels, each > 0.
     Returns H, shape (..., 3, 3).
@@ -53,30 +54,37 @@ def from_image_sizes(sizes: Any, name: str = "image_sizes") -> Array:
     if not np.all(np.isfinite(wh)) or not np.all(wh > 0):
         raise InvalidInputError(f"{name}: widths and heights must be finite and > 0",
                                 field=name)
-    w, h = wh[..., 0], wh[..., 1]
-    s = np.sqrt(24.0 / (w * w + h * h))
+    # [[s, 0, -s w/2], [0, s, -s h/2], [0, 0, 1]] divided by s c, with 1/s = hypot(w, h) /
+    # sqrt(24) and c = max(w, h, 1): every entry at most 1, whatever the sizes
+    c = np.maximum(np.max(wh, axis=-1), 1.0)
+    w, h = wh[..., 0] / c, wh[..., 1] / c
     H = np.zeros((*wh.shape[:-1], 3, 3))
-    H[..., 0, 0] = H[..., 1, 1] = s
-    H[..., 0, 2] = -s * w / 2
-    H[..., 1, 2] = -s * h / 2
-    H[..., 2, 2] = 1.0
-    return H
+    H[..., 0, 0] = H[..., 1, 1] = 1.0 / c
+    H[..., 0, 2] = -w / 2
+    H[..., 1, 2] = -h / 2
+    H[..., 2, 2] = np.hypot(w, h) / np.sqrt(24.0)
+    return validate_transforms(H, name)
 
 
 def validate_transforms(H: Any, name: str = "normalisations") -> Array:
-    """Finite, well-conditioned 3x3 homographies, shape (..., 3, 3), as float64."""
+    """Finite, well-conditioned 3x3 homographies, shape (..., 3, 3), scaled to unit Frobenius
+    norm (the same transforms, entries of moderate size whatever the caller's scale)."""
     M = np.asarray(H, dtype=np.float64)
     if M.ndim < 2 or M.shape[-2:] != (3, 3):
         raise InvalidInputError(f"{name} must hold 3x3 matrices; got shape {M.shape}",
                                 field=name)
     if not np.all(np.isfinite(M)):
         raise InvalidInputError(f"{name} must hold finite numbers", field=name)
+    top = np.max(np.abs(M), axis=(-2, -1), keepdims=True)
+    M = M / np.where(top > 0, top, 1.0)            # no overflow in the norm below
+    M = M / np.sqrt(np.sum(M * M, axis=(-2, -1), keepdims=True) + (top == 0))
     s = np.linalg.svd(M, compute_uv=False)
-    if not np.all(s[..., 2] > s[..., 0] / MAX_CONDITION):
-        raise InvalidInputError(f"{name}: a transform is singular or nearly so (sigma_1 / "
-                                f"sigma_3 above {MAX_CONDITION:.0e}); it must be invertible",
-                                field=name)
-    return M
+    if not np.all(s[..., 2] > s[..., 0] * (1 / MAX_CONDITION)):
+        raise DegenerateConfigurationError(
+            f"{name}: a transform is singular or nearly so (sigma_1 / sigma_3 above "
+            f"{MAX_CONDITION:.0e}); it must be invertible", field=name)
+    out: Array = M
+    return out
 
 
 def transform_tensor(T: Array, H: Array) -> Array:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.geometry import conditioning as cond
-from app.geometry.errors import InvalidInputError
+from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
 from app.geometry.transfer import transfer_lines
 from app.geometry.trifocal import trifocal_from_cameras
 from tests.geometry.helpers import assert_proportional, det4_tensor, proportional_error
@@ -78,7 +78,7 @@ def test_image_size_transform_centres_and_scales() -> None:
     (H,) = cond.from_image_sizes([[w, h]])
     x, y = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     m = cond.transform_points(np.stack([x, y, np.ones_like(x)], axis=-1).reshape(-1, 3), H)
-    assert np.allclose(m[:, 2], 1)
+    m = m / m[:, 2:]                      # H is scaled to unit norm: the same homography
     np.testing.assert_allclose(m[:, :2].mean(axis=0), 0, atol=1e-12)
     rms = np.sqrt(np.mean(np.sum(m[:, :2] ** 2, axis=1)))
     assert rms == pytest.approx(np.sqrt(2), rel=1e-5)
@@ -95,8 +95,22 @@ def test_bad_sizes_are_refused(sizes: list[list[float]], words: str) -> None:
 
 def test_singular_transforms_are_refused() -> None:
     H = np.stack([np.eye(3), np.eye(3), np.diag([1.0, 1.0, 0.0])])
-    with pytest.raises(InvalidInputError, match="singular or nearly so"):
+    with pytest.raises(DegenerateConfigurationError, match="singular or nearly so"):
         cond.validate_transforms(H)
+    with pytest.raises(DegenerateConfigurationError, match="singular or nearly so"):
+        cond.validate_transforms(np.zeros((3, 3)))
+    # absurd sizes give a transform too ill-conditioned to help: refused, never inf or NaN
+    with pytest.raises(DegenerateConfigurationError, match="singular or nearly so"):
+        cond.from_image_sizes([[1e308, 1.0]])
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1.0, 1e300])
+def test_any_scale_of_a_transform_is_the_same_transform(scale: float) -> None:
+    H = random_homographies(np.random.default_rng(8), 1)[0]
+    np.testing.assert_allclose(cond.validate_transforms(scale * H),
+                               cond.validate_transforms(H), rtol=1e-12)
+    sizes = cond.from_image_sizes([[640.0, 480.0], [1e-3, 2e-3], [1e9, 1e9]])
+    assert np.all(np.isfinite(sizes))
     with pytest.raises(InvalidInputError, match="3x3 matrices"):
         cond.validate_transforms(np.eye(4))
     with pytest.raises(InvalidInputError, match="finite"):
