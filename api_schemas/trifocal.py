@@ -24,9 +24,10 @@ from ._types import (
 from .diagnostics import Diagnostics, TransferDegeneracy
 from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
 
-# Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k).
-Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3,
-                                                json_schema_extra={"uniqueItems": True})]
+# Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k). Not
+# `uniqueItems` in the schema: openapi-generator's Java client then makes a Set of the enum
+# that does not compile; the request validator refuses a repeated view.
+Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)]
 
 # Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
 # tensors, and bound on each normalised residual.

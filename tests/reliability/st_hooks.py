@@ -102,6 +102,15 @@ def _lengths_differ(case: Any) -> bool:
     return len(body[fields[0]]) != len(body[fields[1]])
 
 
+def _views_repeat(case: Any) -> bool:
+    """decompose's views with a view twice: the schema cannot say "a permutation" in a way
+    every client generator takes (uniqueItems breaks the Java client), the service refuses it."""
+    body = case.body if isinstance(case.body, dict) else {}
+    views = body.get("views")
+    return (case.path == "/v1/trifocal/decompose" and isinstance(views, list)
+            and len(set(map(str, views))) != len(views))
+
+
 @schemathesis.check
 def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> bool | None:
     """A 422 to schema-valid data names a geometric reason (or unequal parallel batches)."""
@@ -112,7 +121,7 @@ def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> 
     code = body.get("code")
     if code in GEOMETRIC_CODES:
         return None
-    if code == "invalid_input" and _lengths_differ(case):
+    if code == "invalid_input" and (_lengths_differ(case) or _views_repeat(case)):
         return None
     raise AssertionError(
         f"schema-valid data refused with 422 {code!r} (not a geometric reason): "
