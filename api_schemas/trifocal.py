@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, JsonValue, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from ._types import (
     BATCH_NOTE,
@@ -84,17 +84,16 @@ def normalisations_field() -> Any:
     )
 
 
-# Both conditioning fields at once are refused: stated in the schema too, so that generators
-# and fuzzers see it.
-NOT_BOTH: dict[str, JsonValue] = {"not": {"required": ["image_sizes", "normalisations"]}}
-
-
 class ConditionedRequest(RequestModel):
-    """A request that may carry image_sizes or normalisations (never both)."""
+    """A request that may carry image_sizes or normalisations, not both (null is absent:
+    generated clients send every nullable field, as null when unset). Not stated in the
+    schema: a `not` of both non-null is more than client generators should be asked to read."""
 
     @model_validator(mode="after")
     def _one_conditioning(self) -> ConditionedRequest:
-        if {"image_sizes", "normalisations"} <= self.model_fields_set:
+        # (the fields are the subclasses', each declared where its order in the schema is)
+        if getattr(self, "image_sizes", None) is not None and getattr(
+                self, "normalisations", None) is not None:
             raise ValueError("give image_sizes or normalisations, not both")
         return self
 
@@ -162,7 +161,7 @@ class TensorFromCamerasResponse(ResponseModel):
 class TensorCheckRequest(ConditionedRequest):
     """A 3x3x3 array to test for membership of the manifold of trifocal tensors."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}], **NOT_BOTH})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     tolerance: Tolerance = DEFAULT_TOLERANCE
@@ -239,8 +238,7 @@ class TensorCheckBatchRequest(ConditionedRequest):
     """Many tensors to check with one tolerance; results keep the order."""
 
     model_config = ConfigDict(
-        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}],
-                           **NOT_BOTH}
+        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}]}
     )
 
     tensors: Annotated[list[Tensor3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)] = Field(
@@ -370,7 +368,6 @@ class LineTransferRequest(ConditionedRequest):
     model_config = ConfigDict(
         json_schema_extra={
             "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}],
-            **NOT_BOTH,
         }
     )
 
@@ -403,7 +400,6 @@ class PointTransferRequest(ConditionedRequest):
     model_config = ConfigDict(
         json_schema_extra={
             "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}],
-            **NOT_BOTH,
         }
     )
 

@@ -109,6 +109,13 @@ def test_normalisations_are_the_same_as_the_sizes_they_come_from(
     both = client.post("/v1/trifocal/check",
                        json={**body, "image_sizes": SIZES, "normalisations": H})
     assert both.status_code == 422 and "not both" in both.text
+    # null is absent: generated clients (Go's) send every nullable field, null when unset
+    nulls = client.post("/v1/trifocal/check",
+                        json={**body, "image_sizes": None, "normalisations": None})
+    assert nulls.status_code == 200, nulls.text
+    one = client.post("/v1/trifocal/check",
+                      json={**body, "image_sizes": SIZES, "normalisations": None}).json()
+    assert one["distance"] == pytest.approx(by_size["distance"], rel=1e-12)
 
 
 def test_check_batch_conditioned(client: TestClient, house: dict[str, Any]) -> None:

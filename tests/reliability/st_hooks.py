@@ -111,6 +111,13 @@ def _views_repeat(case: Any) -> bool:
             and len(set(map(str, views))) != len(views))
 
 
+def _both_conditionings(case: Any) -> bool:
+    """image_sizes and normalisations both given: one or the other, says the service (a schema
+    `not` of both non-null is more than the client generators should be asked to read)."""
+    body = case.body if isinstance(case.body, dict) else {}
+    return body.get("image_sizes") is not None and body.get("normalisations") is not None
+
+
 @schemathesis.check
 def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> bool | None:
     """A 422 to schema-valid data names a geometric reason (or unequal parallel batches)."""
@@ -121,7 +128,8 @@ def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> 
     code = body.get("code")
     if code in GEOMETRIC_CODES:
         return None
-    if code == "invalid_input" and (_lengths_differ(case) or _views_repeat(case)):
+    if code == "invalid_input" and (_lengths_differ(case) or _views_repeat(case)
+                                    or _both_conditionings(case)):
         return None
     raise AssertionError(
         f"schema-valid data refused with 422 {code!r} (not a geometric reason): "
