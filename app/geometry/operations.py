@@ -331,6 +331,9 @@ def verdicts_disagree(alg: AlgebraicCheck, distance: Array, is_tri: Array,
     ``satisfied`` (each residual of its families <= tolerance) for some tensor: the two
     verdicts measure different things, and an answer that gives both without a word
     misleads. Nothing to say (one comparison per theorem) in the usual case."""
+    if np.ndim(is_tri) == 0 and bool(is_tri) == bool(alg.theorem4.satisfied) == bool(
+            alg.theorem5.satisfied):
+        return []                        # one tensor whose verdicts agree: as floats, 1 us
     differ = {number: np.asarray(is_tri) != np.asarray(thm.satisfied)
               for number, thm in ((4, alg.theorem4), (5, alg.theorem5))}
     numbers = [n for n, mask in differ.items() if some(mask)]
