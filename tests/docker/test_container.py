@@ -113,6 +113,7 @@ def test_the_readme_blocks_are_the_ones_run() -> None:
     stopped naming the image, the container or the port would run against the reader's."""
     found = blocks()
     assert set(found) == {"docker-build", "docker-run", "docker-check", "docker-stop",
+                          "docker-compose-up", "docker-compose-check", "docker-compose-down",
                           "podman-base", "podman-build", "podman-run",
                           "podman-run-host-network", "podman-check", "podman-healthcheck",
                           "podman-stop", "podman-remove"}
@@ -121,10 +122,11 @@ def test_the_readme_blocks_are_the_ones_run() -> None:
                   "podman-run-host-network", "podman-remove"):
         assert "IMG" in personal(found[block], names), block
     for block in ("docker-run", "docker-stop", "podman-run", "podman-run-host-network",
-                  "podman-healthcheck", "podman-stop", "podman-remove"):
+                  "podman-healthcheck", "podman-stop", "podman-remove", "docker-compose-up",
+                  "docker-compose-down"):      # the compose project is named as a container
         assert "CTR" in personal(found[block], names), block
     for block in ("docker-run", "docker-check", "podman-run", "podman-run-host-network",
-                  "podman-check"):
+                  "podman-check", "docker-compose-up", "docker-compose-check"):
         assert "127.0.0.1:1" in personal(found[block], names) or "PORT=1" in personal(
             found[block], names), block
     assert f"BASE_IMAGE={BASE_IMAGE}" in found["podman-build"]
@@ -358,11 +360,14 @@ def test_docker_blocks(docker_daemon: None, names: Names) -> None:
     docker = Names(image=names.image + "-docker", container=names.container + "-docker",
                    port=_free_port())
     try:
-        for block in ("docker-build", "docker-run", "docker-check", "docker-stop"):
+        for block in ("docker-build", "docker-run", "docker-check", "docker-stop",
+                      "docker-compose-up", "docker-compose-check", "docker-compose-down"):
             proc = run_block(block, docker, timeout=1200)
             assert proc.returncode == 0, f"{block}:\n{_tail(proc.stdout + proc.stderr)}"
-            if block == "docker-check":
+            if block.endswith("-check"):
                 assert json.loads(proc.stdout) == {"status": "ok"}
     finally:
         _run(["docker", "rm", "-f", docker.container], timeout=120)
         _run(["docker", "rmi", "-f", docker.image], timeout=120)
+        _run(["bash", "-c", personal(blocks()["docker-compose-down"], docker)], timeout=300,
+             cwd=REPO)
