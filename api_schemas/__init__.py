@@ -1,4 +1,5 @@
-"""Pydantic v2 models of the v1 wire contract (SPEC §3), shared by the service and clients."""
+"""Pydantic v2 models of the v1 wire contract (docs/conventions.md §3), shared by the service
+and clients."""
 
 from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse
@@ -25,8 +26,6 @@ from .trifocal import (
     Constraints,
     ConstraintSummaries,
     ConstraintSummary,
-    DecomposeEpipoles,
-    DecomposeFundamentals,
     LineTransferRequest,
     LineTransferResponse,
     NearestTensor,
@@ -57,8 +56,6 @@ __all__ = [
     "ConstraintSummaries",
     "ConstraintSummary",
     "Constraints",
-    "DecomposeEpipoles",
-    "DecomposeFundamentals",
     "Degeneracy",
     "Diagnostics",
     "EpipolarTransferRequest",

@@ -1,10 +1,11 @@
-"""POST /v1/trifocal/*: three cameras and their trifocal tensor (sections 5-6, SPEC §2)."""
+"""POST /v1/trifocal/*: three cameras and their trifocal tensor (sections 5-6; the conventions
+and constraint families of docs/conventions.md §1-2)."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from ._types import (
     BATCH_NOTE,
@@ -22,6 +23,11 @@ from ._types import (
 )
 from .diagnostics import Diagnostics, TransferDegeneracy
 from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
+
+# Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k). Not
+# `uniqueItems` in the schema: openapi-generator's Java client then makes a Set of the enum
+# that does not compile; the request validator refuses a repeated view.
+Views = Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)]
 
 # Default of `tolerance` on the check routes: sin of the angle to the manifold of trifocal
 # tensors, and bound on each normalised residual.
@@ -43,6 +49,53 @@ Tolerance = Annotated[
         "normalised residual (residuals are evaluated on T / ||T||_F).",
     ),
 ]
+
+
+ImageSize = Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False,
+                                                  json_schema_extra={"format": "double"})]],
+                      Field(min_length=2, max_length=2)]
+CONDITIONING_NOTE = (
+    "Use it for tensors in pixel coordinates: there the entries multiplied by the large "
+    "coordinates dominate the Frobenius norm, and with it the distance and the residuals "
+    "(docs/api.md, conditioned coordinates). Leave both out for coordinates already "
+    "normalised."
+)
+ImageSizes = Annotated[list[ImageSize], Field(min_length=3, max_length=3)]
+Normalisations = Annotated[list[Matrix3x3], Field(min_length=3, max_length=3)]
+
+
+def image_sizes_field() -> Any:
+    return Field(
+        default=None,
+        description="[[width, height], ...] in pixels of the images of views (i, j, k), in the "
+        "order of the tensor's indices. The tensor, and the vectors, are then measured and "
+        "computed in conditioned coordinates (per view, centre at the origin and scale "
+        "sqrt(24 / (w^2 + h^2)): an RMS distance sqrt(2) for points spread over the image), "
+        "and every result is given back in the caller's coordinates. " + CONDITIONING_NOTE,
+    )
+
+
+def normalisations_field() -> Any:
+    return Field(
+        default=None,
+        description="Instead of image_sizes: the normalising homography H_a of each view "
+        "(i, j, k), 3x3 row-major, mapping the caller's image points m to conditioned ones "
+        "H_a m (lines by H_a^-T), for example Hartley's normalisation of the points.",
+    )
+
+
+class ConditionedRequest(RequestModel):
+    """A request that may carry image_sizes or normalisations, not both (null is absent:
+    generated clients send every nullable field, as null when unset). Not stated in the
+    schema: a `not` of both non-null is more than client generators should be asked to read."""
+
+    @model_validator(mode="after")
+    def _one_conditioning(self) -> ConditionedRequest:
+        # (the fields are the subclasses', each declared where its order in the schema is)
+        if getattr(self, "image_sizes", None) is not None and getattr(
+                self, "normalisations", None) is not None:
+            raise ValueError("give image_sizes or normalisations, not both")
+        return self
 
 
 # ---------------------------------------------------------------- from-cameras
@@ -94,7 +147,7 @@ class TensorFromCamerasResponse(ResponseModel):
     """The tensor of the chosen view, with the two-view objects of the three cameras."""
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION + " Computed by eq. 22.")
-    views: Annotated[list[Literal[1, 2, 3]], Field(min_length=3, max_length=3)] = Field(
+    views: Views = Field(
         description="[i, j, k]: the tensor is for view i with views (j, k), 1-based."
     )
     epipoles: TrifocalEpipoles
@@ -105,28 +158,31 @@ class TensorFromCamerasResponse(ResponseModel):
 # ---------------------------------------------------------------- check
 
 
-class TensorCheckRequest(RequestModel):
+class TensorCheckRequest(ConditionedRequest):
     """A 3x3x3 array to test for membership of the manifold of trifocal tensors."""
 
     model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     tolerance: Tolerance = DEFAULT_TOLERANCE
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class ConstraintFamily(ResponseModel):
-    """One family of polynomial constraints of SPEC §2, evaluated on T / ||T||_F."""
+    """One family of polynomial constraints of docs/conventions.md §2, evaluated on T / ||T||_F."""
 
     residuals: list[Double] = Field(
         description="Normalised residual of each constraint of the family, in the order of "
-        "SPEC §2 (rank 3, epipolar 2, vertical 9, row 9, column 9, extended_rank 10)."
+        "docs/conventions.md §2 (rank 3, epipolar 2, vertical 9, row 9, column 9, "
+        "extended_rank 10)."
     )
     max: Double = Field(description="Largest absolute residual.")
     satisfied: bool = Field(description="max <= tolerance.")
 
 
 class Constraints(ResponseModel):
-    """Every family of constraints (SPEC §2)."""
+    """Every family of constraints (docs/conventions.md §2)."""
 
     rank: ConstraintFamily = Field(description="det T[n], 3 constraints of degree 3.")
     epipolar: ConstraintFamily = Field(
@@ -178,7 +234,7 @@ class TensorCheckResponse(ResponseModel):
     diagnostics: Diagnostics
 
 
-class TensorCheckBatchRequest(RequestModel):
+class TensorCheckBatchRequest(ConditionedRequest):
     """Many tensors to check with one tolerance; results keep the order."""
 
     model_config = ConfigDict(
@@ -195,6 +251,8 @@ class TensorCheckBatchRequest(RequestModel):
         "tensor). false: only the algebraic constraints, much faster; `distance` is then null "
         "and `is_trifocal` is Theorem 4's certified verdict.",
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class ConstraintSummary(ResponseModel):
@@ -205,7 +263,7 @@ class ConstraintSummary(ResponseModel):
 
 
 class ConstraintSummaries(ResponseModel):
-    """Each family's maximum and verdict (SPEC §2)."""
+    """Each family's maximum and verdict (docs/conventions.md §2)."""
 
     rank: ConstraintSummary
     epipolar: ConstraintSummary
@@ -245,33 +303,58 @@ class TensorCheckBatchResponse(ResponseModel):
 class TensorDecomposeRequest(RequestModel):
     """A trifocal tensor to decompose into epipoles, F's and canonical cameras."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"tensor": TENSOR}, {"tensor": TENSOR,
+                                                              "views": [2, 3, 1]}]}
+    )
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
+    views: Views = Field(
+        default=[1, 2, 3],
+        description="[i, j, k]: the views the tensor is for, as from-cameras returns them "
+        "(the tensor of view i with views (j, k)). Only the labels of the answer depend on "
+        "it: for [2, 3, 1] the epipoles are e_32 and e_12 and the F's F_23 and F_21.",
+    )
+
+    @field_validator("views", mode="before")
+    @classmethod
+    def _integer_views(cls, value: object) -> object:
+        # A Literal takes True and 1.0 for 1 (they compare equal); the contract says integers.
+        if isinstance(value, list) and any(type(v) is not int for v in value):
+            raise ValueError("views must be three integers among 1, 2, 3")
+        return value
+
+    @field_validator("views")
+    @classmethod
+    def _a_permutation(cls, value: list[int]) -> list[int]:
+        if sorted(value) != [1, 2, 3]:
+            raise ValueError(f"views must be a permutation of [1, 2, 3]; got {value}")
+        return value
 
 
-class DecomposeEpipoles(ResponseModel):
-    """The epipoles read off the tensor (Props. 18-19)."""
-
-    e21: Vec3 = Field(alias="21", description="e_21: common point of the left null lines.")
-    e31: Vec3 = Field(alias="31", description="e_31: common point of the right null lines.")
-
-
-class DecomposeFundamentals(ResponseModel):
-    """Fundamental matrices recovered from the tensor (they satisfy eq. 17)."""
-
-    F12: Matrix3x3 = Field(alias="12", description="F_12, 3x3 row-major: m_2^T F_12 m_1 = 0.")
-    F13: Matrix3x3 = Field(alias="13", description="F_13, 3x3 row-major: m_3^T F_13 m_1 = 0.")
+# The answer's keys are view numbers "ab" (labels, not fields): two of the six pairs.
+PAIR_KEY = {"pattern": "^(12|13|21|23|31|32)$"}
 
 
 class TensorDecomposeResponse(ResponseModel):
-    """Epipoles, fundamental matrices and canonical cameras of the tensor."""
+    """Epipoles, fundamental matrices and canonical cameras of the tensor of views [i, j, k]."""
 
-    epipoles: DecomposeEpipoles
-    fundamentals: DecomposeFundamentals
+    views: Views = Field(description="[i, j, k], as in the request: the labels below use them.")
+    epipoles: Annotated[dict[str, Vec3], Field(json_schema_extra={"propertyNames": PAIR_KEY})] = (
+        Field(description="The two epipoles read off the tensor (Props. 18-19), keyed \"ab\" "
+              "for e_ab, the image in view a of the centre of view b: e_ji, the common point "
+              "of the left null lines, and e_ki, that of the right null lines (\"21\" and "
+              "\"31\" for views [1, 2, 3]).")
+    )
+    fundamentals: Annotated[dict[str, Matrix3x3],
+                            Field(json_schema_extra={"propertyNames": PAIR_KEY})] = Field(
+        description="The two fundamental matrices recovered from the tensor (they satisfy eq. "
+        "17), keyed \"ab\" for F_ab, 3x3 row-major with m_b^T F_ab m_a = 0: F_ij and F_ik "
+        "(\"12\" and \"13\" for views [1, 2, 3])."
+    )
     cameras: ThreeCameras = Field(
-        description="Canonical cameras P_1 = [I|0], P_2, P_3 (Hartley & Zisserman, Algorithm "
-        "15.1), each 3x4 row-major; their tensor is the input up to scale."
+        description="Canonical cameras [P_i, P_j, P_k] with P_i = [I|0] (Hartley & Zisserman, "
+        "Algorithm 15.1), each 3x4 row-major; their tensor is the input up to scale."
     )
     diagnostics: Diagnostics
 
@@ -279,12 +362,12 @@ class TensorDecomposeResponse(ResponseModel):
 # ---------------------------------------------------------------- transfer
 
 
-class LineTransferRequest(RequestModel):
+class LineTransferRequest(ConditionedRequest):
     """Lines l_j, l_k seen in views j and k, to transfer to view i (eq. 21)."""
 
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}]
+            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}],
         }
     )
 
@@ -295,6 +378,8 @@ class LineTransferRequest(RequestModel):
     lines_k: ImageVectors = Field(
         description="Image lines of view k, parallel to lines_j (same length)."
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class LineTransferResponse(ResponseModel):
@@ -309,12 +394,12 @@ class LineTransferResponse(ResponseModel):
     diagnostics: Diagnostics
 
 
-class PointTransferRequest(RequestModel):
+class PointTransferRequest(ConditionedRequest):
     """Corresponding points of views i and j, to transfer to view k."""
 
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}]
+            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}],
         }
     )
 
@@ -325,6 +410,8 @@ class PointTransferRequest(RequestModel):
     points_j: ImageVectors = Field(
         description="Corresponding image points of view j, parallel to points_i."
     )
+    image_sizes: ImageSizes | None = image_sizes_field()
+    normalisations: Normalisations | None = normalisations_field()
 
 
 class PointTransferResponse(ResponseModel):

@@ -1,6 +1,6 @@
-"""Plain formulas of SPEC and the paper, as a reference for the tests: each written the
-obvious way, for (..., core) arrays, with no care for speed. The service computes the same
-quantities by its own (faster) routes; tests compare the two."""
+"""Plain formulas of docs/conventions.md and the paper, as a reference for the tests: each
+written the obvious way, for (..., core) arrays, with no care for speed. The service computes
+the same quantities by its own (faster) routes; tests compare the two."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from app.geometry.two_view import fundamental_from_cameras, points_coincide
 Array = np.ndarray
 
 
-# --- the 42 constraints, family by family (SPEC §2) ----------------------------------------
+# --- the 42 constraints, family by family (docs/conventions.md §2) --------------------------
 
 def q_expression(l1: Array, l2: Array, l3: Array, l4: Array) -> Array:
     """``Q = d(l1,l3,l4) d(l1,l2,l4) - d(l2,l3,l4) d(l1,l2,l3)`` (eqs. 24-25)."""

@@ -1,7 +1,7 @@
-"""The 42 residuals of SPEC section 2 over blocks of tensors in the component-major layout of
-``_kernels`` (the core dimensions first, the items last): the degree-six families from tables
-of pair products, the degree-three ones from the cofactors of the slices, and the rank-2 tests
-of the null lines by bounds (``constraints`` walks a batch block by block and calls them)."""
+"""The 42 residuals of docs/conventions.md §2 over blocks of tensors in the component-major
+layout of ``_kernels`` (the core dimensions first, the items last): the degree-six families from
+tables of pair products, the degree-three ones from the cofactors of the slices, and the rank-2
+tests of the null lines by bounds (``constraints`` walks a batch block by block and calls them)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,8 @@ def _pair_index36(s: int, t: int, s2: int, m: int) -> int:
 
 def _q_tables(index: Callable[[int, int, int, int], int]) -> Array:
     """Flat indices (4, 9) into a pair table of the four dot products of each degree-six
-    residual of a family, in SPEC order (pairs (k, l) over s outer, (k', l') over t inner):
+    residual of a family, in the order of docs/conventions.md §2 (pairs (k, l) over s outer,
+    (k', l') over t inner):
     d.Z = E[l, l', k, m], a.W = E[k, k', l, m], c.W = E[k, l', l, m], b.Z = E[l, k', k, m],
     with m the index not in (k', l') (so m != t always)."""
     idx = np.empty((4, 9), dtype=np.intp)

@@ -314,7 +314,7 @@ class Nulls:
         return np.stack([s1, s2, s3]), v2, u2
 
 
-# --- construction (SPEC eq. 22) -------------------------------------------------------------
+# --- construction (eq. 22, docs/conventions.md) ----------------------------------------------
 
 _RA, _RB = [1, 2, 0], [2, 0, 1]          # PAIRS: the rows of the n-th projection ray
 

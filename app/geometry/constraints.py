@@ -1,4 +1,5 @@
-"""The algebraic equations of the manifold of trifocal tensors (paper 5.4-5.5; SPEC §2).
+"""The algebraic equations of the manifold of trifocal tensors (paper 5.4-5.5;
+docs/conventions.md §2).
 
 Every family is evaluated on T / ||T||_F, and reported as absolute values, so that a verdict
 does not change when T is multiplied by any non-zero number (the degree-3 families change
@@ -73,7 +74,8 @@ def _q_indices(fixed_axis: int) -> tuple[Array, ...]:
 
 
 # vertical: Q(T[:,k2,k3], T[:,l2,k3], T[:,k2,l3], T[:,l2,l3]); row: Q(T[k1,:,k3], ...);
-# column: Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (SPEC §2), all 27 gathered at once.
+# column: Q(T[k1,k2,:], T[l1,k2,:], T[k1,l2,:], T[l1,l2,:]) (docs/conventions.md §2), all 27
+# gathered at once.
 _Q_INDEX = tuple(np.concatenate(parts) for parts in zip(*(_q_indices(a) for a in range(3)),
                                                          strict=True))
 
@@ -101,7 +103,7 @@ _EXTENDED = _extended_matrix()
 def constraint_residuals(T: Array, nl: NullLines | None = None) -> dict[str, Array]:
     """All 42 residuals, by family, as absolute values on a unit tensor (..., 3, 3, 3).
 
-    They equal the SPEC formulas (tests/reference.py) to rounding; small batches
+    They equal the formulas of docs/conventions.md (tests/reference.py) to rounding; small batches
     read every determinant off one gather (``_small_residuals``), large ones go block by
     block (``_fast_residuals``)."""
     nl = null_lines(T) if nl is None else nl
@@ -351,12 +353,12 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-_THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
+THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
 
 
 def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
             slices: list[bool], lines: list[bool], satisfied: bool) -> str:
-    names = " + ".join(f.replace("_", " ") for f in _THEOREM_FAMILIES[number])
+    names = " + ".join(f.replace("_", " ") for f in THEOREM_FAMILIES[number])
     problems = []
     rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
     if rank_one:
@@ -380,7 +382,7 @@ def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
 def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = ()) -> str:
     """Plain words for the verdict of Theorem 4 or 5 on one item of a check."""
     thm = check.theorem4 if number == 4 else check.theorem5
-    failing = [(f, float(check.max[f][index])) for f in _THEOREM_FAMILIES[number]
+    failing = [(f, float(check.max[f][index])) for f in THEOREM_FAMILIES[number]
                if not bool(check.satisfied[f][index])]
     return _words(number, check.tolerance, failing,
                   np.asarray(check.slice_rank_two[index]).tolist(),
@@ -394,7 +396,7 @@ def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, boo
     answer needs them (the same values and words as ``theorem_detail``)."""
     thm = check.theorem4 if number == 4 else check.theorem5
     satisfied = bool(thm.satisfied)
-    failing = [(f, float(check.max[f])) for f in _THEOREM_FAMILIES[number]
+    failing = [(f, float(check.max[f])) for f in THEOREM_FAMILIES[number]
                if not check.satisfied[f]]
     detail = _words(number, check.tolerance, failing, check.slice_rank_two.tolist(),
                     check.null_lines_rank_two.tolist(), satisfied)
@@ -420,7 +422,7 @@ def theorem_details(check: AlgebraicCheck, number: int) -> list[str]:
     same verdicts and no failing family share one string, so a batch of trifocal tensors
     costs one formatting."""
     thm = check.theorem4 if number == 4 else check.theorem5
-    families = _THEOREM_FAMILIES[number]
+    families = THEOREM_FAMILIES[number]
     ok = {f: np.asarray(check.satisfied[f]).reshape(-1).tolist() for f in families}
     mx = {f: np.asarray(check.max[f]).reshape(-1).tolist() for f in families}
     slices = np.asarray(check.slice_rank_two).reshape(-1, 3).tolist()

@@ -1,4 +1,4 @@
-"""POST /v1/trifocal/*: the trifocal tensor (paper sections 5-6, SPEC §2).
+"""POST /v1/trifocal/*: the trifocal tensor (paper sections 5-6, docs/conventions.md §2).
 
 Routes of fixed-size input (from-cameras, check, decompose) are ``async``: their computation is
 bounded (well under a millisecond, the check's optimiser by its iteration cap) and running it
@@ -46,7 +46,8 @@ from ._translate import (
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
 
-@router.post("/from-cameras", response_model=TensorFromCamerasResponse)
+@router.post("/from-cameras", response_model=TensorFromCamerasResponse,
+             summary="Trifocal tensor, epipoles and fundamental matrices of three cameras")
 async def from_cameras(body: TrifocalFromCamerasRequest) -> Response:
     """The tensor of view i (eq. 22) with the six epipoles and three F's, each unit norm.
 
@@ -73,11 +74,14 @@ def _theorem(check: geometry.operations.TensorCheck, number: int) -> dict[str, A
             "detail": detail}
 
 
-@router.post("/check", response_model=TensorCheckResponse)
+@router.post("/check", response_model=TensorCheckResponse,
+             summary="Whether a tensor is trifocal: its constraints and nearest tensor")
 async def check(body: TensorCheckRequest) -> Response:
     """Every constraint family, Theorems 4 and 5, and the distance to the manifold with the
     nearest trifocal tensor and witness cameras."""
-    r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline())
+    H = geometry.view_conditioning(body.image_sizes, body.normalisations)
+    r = geometry.check_tensors(body.tensor, body.tolerance, deadline=current_deadline(),
+                               conditioning=H)
     alg, proj = r.algebraic, r.projection
     assert proj is not None and proj.cameras is not None  # with_distance, witnesses
     return answer(
@@ -142,9 +146,12 @@ def batch_results(r: geometry.operations.TensorCheck) -> dict[str, Any] | None:
                                                 "warnings": d.warnings}}
 
 
-def run_check_batch(tensors: Any, tolerance: float, distance: bool) -> Any:
+def run_check_batch(tensors: Any, tolerance: float, distance: bool,
+                    image_sizes: Any = None, normalisations: Any = None) -> Any:
+    H = geometry.view_conditioning(image_sizes, normalisations)
     return geometry.check_tensors(tensors, tolerance, with_distance=distance,
-                                  deadline=current_deadline(), name="tensors", witnesses=False)
+                                  deadline=current_deadline(), name="tensors", witnesses=False,
+                                  conditioning=H)
 
 
 def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
@@ -154,27 +161,33 @@ def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
     Also takes and gives `application/x-npy` (see the request and response content types):
     a float64 array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
     limit_batch(limit, tensors=body.tensors)
-    results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
+    results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance,
+                                            body.image_sizes, body.normalisations))
     return non_finite_response() if results is None else results
 
 
 # Registered by hand: the route class that also speaks application/x-npy is not a keyword of
 # the decorators.
 router.add_api_route("/check/batch", check_batch, methods=["POST"],
+                     summary="Whether each of many tensors is trifocal: verdicts and distances",
                      response_model=TensorCheckBatchResponse,
                      route_class_override=bulk.CheckBatchRoute,
                      openapi_extra=bulk.CHECK_BATCH_OPENAPI)
 
 
-@router.post("/decompose", response_model=TensorDecomposeResponse)
+@router.post("/decompose", response_model=TensorDecomposeResponse,
+             summary="Epipoles, fundamental matrices and cameras of a trifocal tensor")
 async def decompose(body: TensorDecomposeRequest) -> Response:
-    """Epipoles e_21, e_31, F_12, F_13 and canonical cameras (Props. 18-19, H&Z Alg. 15.1)."""
+    """Epipoles e_ji, e_ki, F_ij, F_ik and canonical cameras (Props. 18-19, H&Z Alg. 15.1)
+    of the tensor of views [i, j, k] (default [1, 2, 3]: e_21, e_31, F_12, F_13)."""
     r = geometry.decompose_tensor(body.tensor)
     d = r.decomposition
+    i, j, k = body.views        # labels only: the core reads off the tensor's own roles
     return answer(
         {
-            "epipoles": {"21": d.e21, "31": d.e31},
-            "fundamentals": {"12": d.F12, "13": d.F13},
+            "views": body.views,
+            "epipoles": {f"{j}{i}": d.e21, f"{k}{i}": d.e31},
+            "fundamentals": {f"{i}{j}": d.F12, f"{i}{k}": d.F13},
             "cameras": d.cameras,
             "diagnostics": diagnostics(r.diagnostics),
         },
@@ -191,7 +204,9 @@ async def transfer_lines(body: LineTransferRequest, limit: BatchLimit,
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     npy = bulk.wants_npy(request)
     return await computed(len(body.lines_j), lambda: bulk.transfer_reply(
-        LINES_NPY, geometry.lines_transfer(body.tensor, body.lines_j, body.lines_k), npy))
+        LINES_NPY, geometry.lines_transfer(
+            body.tensor, body.lines_j, body.lines_k,
+            geometry.view_conditioning(body.image_sizes, body.normalisations)), npy))
 
 
 async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
@@ -204,7 +219,9 @@ async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     npy = bulk.wants_npy(request)
     return await computed(len(body.points_i), lambda: bulk.transfer_reply(
-        POINTS_NPY, geometry.points_transfer(body.tensor, body.points_i, body.points_j), npy))
+        POINTS_NPY, geometry.points_transfer(
+            body.tensor, body.points_i, body.points_j,
+            geometry.view_conditioning(body.image_sizes, body.normalisations)), npy))
 
 
 _TENSOR_WORDS = "the tensor T[n][u][v]"
@@ -220,10 +237,12 @@ POINTS_NPY = bulk.TransferNpy(
 # By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
 # the collector paused), or .npy arrays of them.
 router.add_api_route("/transfer/lines", transfer_lines, methods=["POST"],
+                     summary="Lines of view i from lines of views j and k through a tensor",
                      response_model=LineTransferResponse,
                      route_class_override=bulk.transfer_route(LINES_NPY),
                      openapi_extra=bulk.transfer_openapi(LINES_NPY))
 router.add_api_route("/transfer/points", transfer_points, methods=["POST"],
+                     summary="Points of view k from points of views i and j through a tensor",
                      response_model=PointTransferResponse,
                      route_class_override=bulk.transfer_route(POINTS_NPY),
                      openapi_extra=bulk.transfer_openapi(POINTS_NPY))

@@ -1,5 +1,5 @@
 """The gather path of the algebraic check for one tensor and small batches (fewer than
-``_kernels.SMALL``) against the SPEC formulas it replaced: the family functions of
+``_kernels.SMALL``) against the formulas of docs/conventions.md it replaced: the family functions of
 ``constraints``, np.max, the SVD ratio of the null lines, and the eigh of the epipoles.
 """
 
@@ -26,7 +26,7 @@ NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
 EPS = float(np.finfo(float).eps)
 def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
-    """The 42 residuals by the trailing-axis formulas of SPEC section 2."""
+    """The 42 residuals by the trailing-axis formulas of docs/conventions.md §2."""
     return R.all_residuals(T, _null_lines_svd(T))
 
 
@@ -205,7 +205,7 @@ def test_theorem_details_are_the_plain_formatting(rng):
     check = C.check_algebraic(T)
     for number in (4, 5):
         for i in range(len(T)):
-            fams = C._THEOREM_FAMILIES[number]
+            fams = C.THEOREM_FAMILIES[number]
             failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
             thm = check.theorem4 if number == 4 else check.theorem5
             want = C._detail(number, check.tolerance, failing,
@@ -217,8 +217,8 @@ def test_theorem_details_are_the_plain_formatting(rng):
 
 def test_large_batch_residuals_alone_equal_the_reference_and_the_check(rng):
     # constraint_residuals over a large batch skips the maxima and rank-2 tests: its
-    # residuals must still be the SPEC formulas', special tensors (rank-1 slices, SVD
-    # fallbacks) included, and the same numbers as the full check's
+    # residuals must still be the formulas of docs/conventions.md, special tensors (rank-1
+    # slices, SVD fallbacks) included, and the same numbers as the full check's
     T = np.concatenate([tensors(rng, (40,), noise) for noise in NOISES] + [special(rng)] * 5)
     assert len(T) >= K.SMALL and null_lines(T).rank_one.any()
     got, want = C.constraint_residuals(T), reference_residuals(T)

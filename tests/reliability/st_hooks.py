@@ -1,7 +1,7 @@
 """Schemathesis checks of our own, loaded by the pytest runs and by the CLI (``hooks`` in
 tests/reliability/schemathesis.toml).
 
-The built-in checks say nothing about three promises of SPEC §3, so these add them:
+The built-in checks say nothing about three promises of docs/conventions.md §3, so these add them:
 
 * ``finite_json_only``: no body ever carries NaN or Infinity (Python's json would parse them,
   and the built-in schema check would let them through as numbers).
@@ -38,7 +38,8 @@ from app.geometry.errors import DEGENERACY_NAMES
 PROBLEM_TYPE_BASE = "https://trifocal.dev/problems/"
 
 # Codes by which the service refuses input that its schema accepts: what the mathematics
-# cannot take (SPEC §1 and §3). Everything else a schema-valid request gets must be a 2xx.
+# cannot take (docs/conventions.md §1 and §3). Everything else a schema-valid request gets must
+# be a 2xx.
 GEOMETRIC_CODES = frozenset(
     {"zero_vector", "rank_deficient_camera", "degenerate_configuration", "non_finite_result"}
     | set(DEGENERACY_NAMES)
@@ -101,6 +102,22 @@ def _lengths_differ(case: Any) -> bool:
     return len(body[fields[0]]) != len(body[fields[1]])
 
 
+def _views_repeat(case: Any) -> bool:
+    """decompose's views with a view twice: the schema cannot say "a permutation" in a way
+    every client generator takes (uniqueItems breaks the Java client), the service refuses it."""
+    body = case.body if isinstance(case.body, dict) else {}
+    views = body.get("views")
+    return (case.path == "/v1/trifocal/decompose" and isinstance(views, list)
+            and len(set(map(str, views))) != len(views))
+
+
+def _both_conditionings(case: Any) -> bool:
+    """image_sizes and normalisations both given: one or the other, says the service (a schema
+    `not` of both non-null is more than the client generators should be asked to read)."""
+    body = case.body if isinstance(case.body, dict) else {}
+    return body.get("image_sizes") is not None and body.get("normalisations") is not None
+
+
 @schemathesis.check
 def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> bool | None:
     """A 422 to schema-valid data names a geometric reason (or unequal parallel batches)."""
@@ -111,7 +128,8 @@ def refusals_of_valid_data_are_geometric(ctx: Any, response: Any, case: Any) -> 
     code = body.get("code")
     if code in GEOMETRIC_CODES:
         return None
-    if code == "invalid_input" and _lengths_differ(case):
+    if code == "invalid_input" and (_lengths_differ(case) or _views_repeat(case)
+                                    or _both_conditionings(case)):
         return None
     raise AssertionError(
         f"schema-valid data refused with 422 {code!r} (not a geometric reason): "
