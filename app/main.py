@@ -26,7 +26,7 @@ from .middleware import (
     DeadlineMiddleware,
     SecurityHeadersMiddleware,
 )
-from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal
+from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal, viewer
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -52,8 +52,8 @@ TAGS = [
     {"name": "epipolar", "description": "Epipolar transfer (section 5.1)."},
 ]
 
-# Paths open without the API key: probes, and the documentation (it serves no data).
-PUBLIC_PATHS = ("/healthz", "/docs", "/openapi.json")
+# Paths open without the API key: probes, the documentation and the viewer (no data).
+PUBLIC_PATHS = ("/healthz", "/docs", "/openapi.json", "/viewer")
 DOCS_ASSETS = "/docs/assets"
 SECURITY_SCHEMES = {
     "bearerAuth": {
@@ -140,7 +140,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     install_error_handlers(app)
-    for module in (health, cameras, lines, fundamental, trifocal, epipolar):
+    for module in (health, cameras, lines, fundamental, trifocal, epipolar, viewer):
         app.include_router(module.router)
     if settings.benchmark_routes:
         app.include_router(baseline.router)
@@ -158,7 +158,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             ApiKeyMiddleware,
             key=settings.api_key.get_secret_value(),
             public_paths=PUBLIC_PATHS,
-            public_prefixes=(DOCS_ASSETS + "/",),
+            public_prefixes=(DOCS_ASSETS + "/", viewer.ASSETS_PREFIX),
         )
     if settings.cors_origins:
         # Outside the key check: browsers send preflights without credentials.
