@@ -158,29 +158,26 @@ async function lineResults(lines) {
 
 // ---------------------------------------------------------------------------- drawing
 
+// The frame of a view: the image (sizes), else the extent of the data (an estimate's
+// correspondences), else a square about the origin that holds the view's finite epipoles.
 function frameOf(view) {
   const size = scene.sizes?.[view - 1];
   if (size) return [0, 0, size[0], size[1]];
-  const xs = [], ys = [];
-  const add = ([x, y]) => { xs.push(x); ys.push(y); };
   const body = scene.body;
-  if (scene.kind === "estimate") {
-    for (const p of body.points ?? []) add(p[view - 1]);
-    for (const seg of body.segments ?? []) { add(seg[view - 1].slice(0, 2)); add(seg[view - 1].slice(2)); }
+  const seen = scene.kind !== "estimate" ? [] : [
+    ...(body.points ?? []).map((p) => p[view - 1]),
+    ...(body.segments ?? []).flatMap((seg) => [seg[view - 1].slice(0, 2), seg[view - 1].slice(2)]),
+  ];
+  if (seen.length) {
+    const xs = seen.map((p) => p[0]), ys = seen.map((p) => p[1]);
+    const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+    const margin = 0.05 * Math.max(x1 - x0, y1 - y0, 1);
+    return [x0 - margin, y0 - margin, x1 + margin, y1 + margin];
   }
-  if (!xs.length) {
-    for (const b of others(view)) {
-      const e = affine(scene.epipoles[`${view}${b}`]);
-      if (e && Math.hypot(...e) < 1e6) add(e);
-    }
-  }
-  if (!xs.length) add([0, 0]);
-  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
-  const half = Math.max((x1 - x0) / 2 * 1.3, (y1 - y0) / 2 * 1.3, 1);
-  const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
-  const hx = Math.max((x1 - x0) / 2 * 1.08, half / 2), hy = Math.max((y1 - y0) / 2 * 1.08, half / 2);
-  return scene.kind === "estimate" ? [cx - hx, cy - hy, cx + hx, cy + hy]
-    : [cx - half, cy - half, cx + half, cy + half];
+  const epipoles = others(view).map((b) => affine(scene.epipoles[`${view}${b}`]))
+    .filter((e) => e && Math.hypot(...e) < 1e6);
+  const half = 1.3 * Math.max(1, ...epipoles.flat().map(Math.abs));
+  return [-half, -half, half, half];
 }
 
 function note(text, cls = "") { return h("li", { class: cls }, text); }
@@ -196,6 +193,12 @@ function diagnosticNotes(what, diagnostics) {
 }
 
 function drawEpipoles(view, t, layer, notes) {
+  const labels = [];            // where labels went: two epipoles may share a place
+  const place = (x, y) => {
+    while (labels.some(([u, v]) => Math.abs(u - x) < 24 && Math.abs(v - y) < 12)) y += 13;
+    labels.push([x, y]);
+    return { x, y };
+  };
   for (const b of others(view)) {
     const name = `${view}${b}`;
     const e = scene.epipoles[name];
@@ -205,7 +208,7 @@ function drawEpipoles(view, t, layer, notes) {
       const [cx, cy] = t.toScreen(at);
       layer.append(s("circle", { class: "epipole", "data-name": name, cx, cy, r: 5 },
         s("title", {}, `${label}, the image of centre ${b}: ${fmt(at)}`)),
-        s("text", { class: "label", x: cx + 7, y: cy - 7 }, label));
+        s("text", { class: "label", ...place(cx + 7, cy - 7) }, label));
       continue;
     }
     // Outside the frame or at infinity: an arrow on the border, pointing to it.
@@ -217,8 +220,8 @@ function drawEpipoles(view, t, layer, notes) {
       "data-direction": `${dir[0]},${dir[1]}`, transform: `translate(${u},${v}) rotate(${angle})` },
     s("path", { d: "M 0 0 L -12 -6 L -12 6 Z" }),
     s("title", {}, at ? `${label} at ${fmt(at)}` : `${label} at infinity`)));
-    layer.append(s("text", { class: "label", x: Math.min(Math.max(u - 10, 4), t.width - 40),
-      y: Math.min(Math.max(v + (v < 20 ? 18 : -8), 12), t.height - 4) }, label));
+    layer.append(s("text", { class: "label", ...place(Math.min(Math.max(u - 10, 4), t.width - 40),
+      Math.min(Math.max(v + (v < 20 ? 18 : -8), 12), t.height - 4)) }, label));
     notes.append(note(at ? `${label} (the image of centre ${b}) lies outside the frame, at ${fmt(at)}`
       : `${label} (the image of centre ${b}) is at infinity, in the direction ${fmt([e[0], e[1]])}`,
     "epipole-note"));
@@ -318,21 +321,23 @@ function renderPicks(results) {
         }
       }
       notes.append(...diagnosticNotes(what, tr.diagnostics));
-      readout.push(h("li", {}, `${tr.route} into view ${view}: `,
+      const marker = { "trifocal/transfer/points": "● ", "epipolar/transfer": "○ " }[tr.route] ?? "";
+      readout.push(h("li", { class: "transfer-readout" }, marker, `${tr.route} into view ${view}: `,
         h("code", {}, fmt(tr.point ?? tr.line)), tr.code ? ` (${tr.code})` : ""));
     }
     picks.points.filter((p) => p.view === view).forEach((p) => {
       const [cx, cy] = t.toScreen(p.at);
-      layer.append(s("circle", { class: "picked", "data-view": view, cx, cy, r: 4,
+      layer.append(s("circle", { class: "picked", "data-view": view, "data-at": p.at, cx, cy, r: 4,
         fill: PICK_COLOURS[picks.points.indexOf(p)] }));
     });
   }
-  for (const p of picks.points) readout.unshift(h("li", {}, `point in view ${p.view}: `,
-    h("code", {}, fmt(p.at)), "; epipolar lines ", ...results.epipolar
-      .filter((e) => e.from === p.view).map((e) => h("code", {}, `l${e.view} = ${fmt(e.line)} `))));
-  for (const l of picks.lines) readout.unshift(h("li", {}, `line in view ${l.view}: `,
-    h("code", {}, fmt(l.line))));
-  $("picks").replaceChildren(h("ul", {}, readout));
+  const placed = [
+    ...picks.points.map((p) => h("li", {}, `point in view ${p.view}: `, h("code", {}, fmt(p.at)),
+      "; its epipolar lines ", ...results.epipolar.filter((e) => e.from === p.view)
+        .map((e) => h("code", {}, `l${e.view} = ${fmt(e.line)}`)))),
+    ...picks.lines.map((l) => h("li", {}, `line in view ${l.view}: `, h("code", {}, fmt(l.line)))),
+  ];
+  $("picks").replaceChildren(h("ul", {}, placed, readout));
 }
 
 function barChart(check) {
@@ -340,7 +345,7 @@ function barChart(check) {
     .map((value, index) => ({ family, index, value })));
   const largest = Math.max(1, ...residuals.map((r) => r.value));
   const logMax = Math.ceil(Math.log10(largest)), logMin = -17;
-  const [left, top, bottom, barWidth, gap] = [46, 12, 190, 13, 16];
+  const [left, top, bottom, barWidth, gap] = [58, 12, 190, 13, 16];
   const y = (value) => bottom - (Math.max(Math.log10(value), logMin) - logMin) / (logMax - logMin)
     * (bottom - top);
   const svg = s("svg", { id: "bars-svg", width: left + 42 * (barWidth + 2) + 7 * gap + 130, height: 232,
@@ -370,8 +375,10 @@ function barChart(check) {
   }
   const ty = y(scene.tolerance);
   svg.append(s("line", { class: "tolerance", x1: left, x2: x, y1: ty, y2: ty,
-    "data-tolerance": scene.tolerance }), s("text", { class: "tolerance-label", x: x - 4,
-    y: ty - 4 }, `tolerance ${fmt(scene.tolerance)}`));
+    "data-tolerance": scene.tolerance }), s("text", { class: "tolerance-label", x: x + 2,
+    y: ty + 3 }, `tolerance ${fmt(scene.tolerance)}`),
+  s("text", { class: "axis-title", x: 8, y: (top + bottom) / 2,
+    transform: `rotate(-90 8 ${(top + bottom) / 2})` }, "normalised residual (log)"));
   return svg;
 }
 
@@ -432,8 +439,11 @@ function renderInputNotes() {
 
 // ---------------------------------------------------------------------------- state, events
 
+// data-state (idle, busy, ready, problem) and data-done (answers drawn so far) let a test
+// wait for the page.
 function setState(name, text = "") {
   document.body.dataset.state = name;
+  if (name !== "busy") document.body.dataset.done = Number(document.body.dataset.done ?? 0) + 1;
   $("status").textContent = text;
 }
 
@@ -459,6 +469,11 @@ async function show() {
   $("problem").hidden = true;
   setState("busy", "computing…");
   picks = { points: [], lines: [] };
+  scene = null;                 // nothing of an earlier input stays on the page
+  for (const id of ["views", "picks", "input-notes", "bars", "verdicts", "check-notes"]) {
+    $(id).replaceChildren();
+  }
+  $("check-panel").hidden = $("estimate-panel").hidden = true;
   try {
     scene = await computeScene(readInput($("input").value));
     renderInputNotes();
