@@ -21,7 +21,6 @@ _TYPES = {
     ".js": "text/javascript; charset=utf-8",
     ".css": "text/css; charset=utf-8",
     ".svg": "image/svg+xml",
-    ".txt": "text/plain; charset=utf-8",
 }
 # Everything the page may load comes from the service: scripts, styles, API calls alike.
 _HEADERS = {
