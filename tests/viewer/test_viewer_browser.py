@@ -330,6 +330,18 @@ def test_an_estimate_shows_its_inliers_and_outliers(viewer: Viewer):
             assert (d["data-inlier"] == "true") == inliers[index]
             at = viewer.to_image(view, float(d["cx"]), float(d["cy"]))
             np.testing.assert_allclose(at, body["points"][index][view - 1], atol=1e-9)
+    # each point's residual vector in view 3 ends at its transfer from views 1 and 2
+    transferred = viewer.api("/v1/trifocal/transfer/points", {
+        "tensor": estimate["tensor"], "points_i": [[*p[0], 1] for p in body["points"]],
+        "points_j": [[*p[1], 1] for p in body["points"]]})["points_k"]
+    vectors = viewer.attrs('svg.view[data-view="3"] line.residual-vector', "data-index", "x1",
+                           "y1", "x2", "y2")
+    assert len(vectors) == sum(p is not None for p in transferred)
+    for vector in vectors:
+        start, end = viewer.line_in_image(3, vector)
+        index = int(vector["data-index"])
+        np.testing.assert_allclose(start, body["points"][index][2], atol=1e-9)
+        np.testing.assert_allclose(end, affine(transferred[index]), rtol=1e-9, atol=1e-9)
     colours = viewer.page.eval_on_selector_all(
         "circle.corr", "els => [...new Set(els.map(e => getComputedStyle(e).fill + "
         "'|' + e.dataset.inlier))]")

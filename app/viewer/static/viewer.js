@@ -97,8 +97,21 @@ async function computeScene({ kind, body, sizes }) {
   const tensors = { 1: tensor ?? estimate?.tensor ?? threeViews[0].tensor,
     2: threeViews[1].tensor, 3: threeViews[2].tensor };
   check = await post("/v1/trifocal/check", { tensor: tensors[1], tolerance });
+  const transferred = estimate && body.points?.length ? await transferEach(body.points, tensors)
+    : null;
   return { kind, body, sizes, cameras, tensors, epipoles: threeViews[0].epipoles, check,
-    estimate, tolerance, notes, fundamentals: new Map() };
+    estimate, transferred, tolerance, notes, fundamentals: new Map() };
+}
+
+// Each point triplet's residual vectors: in each view k, from the observed point to the
+// transfer of its two other points through the estimate's tensors (trifocal/transfer/points).
+async function transferEach(points, tensors) {
+  const answers = await Promise.all(VIEWS.map((k) => {
+    const i = next(k), j = next(i);
+    return post("/v1/trifocal/transfer/points", { tensor: tensors[i],
+      points_i: points.map((p) => [...p[i - 1], 1]), points_j: points.map((p) => [...p[j - 1], 1]) });
+  }));
+  return Object.fromEntries(answers.map((answer, n) => [VIEWS[n], answer]));
 }
 
 async function fundamental(a, b) {
@@ -235,6 +248,11 @@ function drawCorrespondences(view, t, layer) {
   (body.points ?? []).forEach((p, index) => {
     const inlier = est.inliers?.points?.[index] ?? true;
     const [cx, cy] = t.toScreen(p[view - 1]);
+    const to = scene.transferred?.[view].points_k[index];
+    if (to && affine(to)) {
+      const [x2, y2] = t.toScreen(affine(to));
+      layer.append(s("line", { class: "residual-vector", "data-index": index, x1: cx, y1: cy, x2, y2 }));
+    }
     layer.append(s("circle", { class: `corr ${inlier ? "inlier" : "outlier"}`, "data-index": index,
       "data-inlier": inlier, cx, cy, r: 3 },
     s("title", {}, `point ${index}: residual ${fmt(est.residuals?.points?.[index])} px`)));
@@ -414,23 +432,34 @@ function renderEstimate() {
     ` on ${inliers} inliers of ${total}; distance to the manifold ${fmt(est.distance)}; `
     + `${est.iterations} iterations, ${est.converged ? "converged" : "not converged"}. `,
     h("span", { class: "key inlier" }, "● inlier"), " ", h("span", { class: "key outlier" }, "● outlier"));
-  $("estimate-notes").replaceChildren(...diagnosticNotes("estimate", est.diagnostics));
+  $("estimate-notes").replaceChildren(...diagnosticNotes("estimate", est.diagnostics),
+    ...VIEWS.flatMap((k) => diagnosticNotes(`transfers into view ${k}`,
+      scene.transferred?.[k].diagnostics)));
   const rows = [];
-  const residual = (r) => (Array.isArray(r) ? fmt(r, 3) : fmt(r, 3));
+  // The length of each residual vector drawn (observed point to its transfer), per view.
+  const vector = (p, index) => VIEWS.map((k) => {
+    const to = scene.transferred?.[k].points_k[index];
+    const at = to && affine(to);
+    return at ? Math.hypot(at[0] - p[k - 1][0], at[1] - p[k - 1][1]) : null;
+  });
   (body.points ?? []).forEach((p, index) => {
     const inlier = est.inliers?.points?.[index] ?? true;
     rows.push(h("tr", { class: inlier ? "inlier" : "outlier", "data-index": index },
       h("td", {}, `point ${index}`), ...p.map((xy) => h("td", {}, fmt(xy, 5))),
-      h("td", {}, residual(est.residuals?.points?.[index])), h("td", {}, inlier ? "inlier" : "outlier")));
+      h("td", {}, fmt(est.residuals?.points?.[index], 3)),
+      h("td", {}, scene.transferred ? fmt(vector(p, index), 3) : "—"),
+      h("td", {}, inlier ? "inlier" : "outlier")));
   });
   (body.segments ?? body.lines ?? []).forEach((l, index) => {
     const inlier = est.inliers?.lines?.[index] ?? true;
     rows.push(h("tr", { class: inlier ? "inlier" : "outlier", "data-line-index": index },
       h("td", {}, `line ${index}`), ...l.map((v) => h("td", {}, fmt(v, 4))),
-      h("td", {}, residual(est.residuals?.lines?.[index])), h("td", {}, inlier ? "inlier" : "outlier")));
+      h("td", {}, fmt(est.residuals?.lines?.[index], 3)), h("td", {}, "—"),
+      h("td", {}, inlier ? "inlier" : "outlier")));
   });
   $("correspondences").replaceChildren(h("thead", {}, h("tr", {}, ...["", "view 1", "view 2",
-    "view 3", "residual (px)", ""].map((c) => h("th", {}, c)))), h("tbody", {}, rows));
+    "view 3", "residual (px)", "to its transfers (px)", ""].map((c) => h("th", {}, c)))),
+  h("tbody", {}, rows));
 }
 
 function renderInputNotes() {
