@@ -245,8 +245,9 @@ def test_the_residual_bars_are_check_s_numbers(viewer: Viewer):
     for bar in bars:
         value = float(bar["data-value"])
         shown.setdefault(bar["data-family"], []).append(value)
-        height = (max(math.log10(value), log_min) - log_min) / (log_max - log_min) * (
-            bottom - top)
+        decade = max(math.log10(value), log_min) if value > 0 else log_min
+        # (at the floor, 0 included: a 1 px stub)
+        height = max((decade - log_min) / (log_max - log_min) * (bottom - top), 1.0)
         assert float(bar["height"]) == pytest.approx(height, abs=1e-6)
         assert ("ok" in bar["class"].split()) == (value <= 1e-6)
     assert shown == {family: c["residuals"] for family, c in check["constraints"].items()}

@@ -47,7 +47,9 @@ def test_the_page_is_html_with_the_security_headers(client: TestClient):
 
 @pytest.mark.parametrize(("name", "media_type"), [
     ("viewer.js", "text/javascript; charset=utf-8"), ("api.js", "text/javascript; charset=utf-8"),
-    ("draw.js", "text/javascript; charset=utf-8"), ("viewer.css", "text/css; charset=utf-8"),
+    ("draw.js", "text/javascript; charset=utf-8"), ("scene.js", "text/javascript; charset=utf-8"),
+    ("views.js", "text/javascript; charset=utf-8"), ("panels.js", "text/javascript; charset=utf-8"),
+    ("viewer.css", "text/css; charset=utf-8"),
     ("favicon.svg", "image/svg+xml")])
 def test_each_asset_has_its_type(client: TestClient, name: str, media_type: str):
     answer = client.get(f"/viewer/static/{name}")

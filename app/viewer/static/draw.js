@@ -82,3 +82,16 @@ export function borderPoint([dx, dy], [x0, y0, x1, y1], inset = 0) {
   const t = Math.min(dx ? hx / Math.abs(dx) : Infinity, dy ? hy / Math.abs(dy) : Infinity);
   return [cx + t * dx, cy + t * dy];
 }
+
+export function note(text, cls = "") { return h("li", { class: cls }, text); }
+
+// A service's diagnostics in words, each degeneracy by its name, code and detail.
+export function diagnosticNotes(what, diagnostics) {
+  const items = [];
+  for (const d of diagnostics?.degeneracies ?? []) {
+    items.push(h("li", { class: "degeneracy", "data-code": d.code },
+      h("b", {}, `${what}: ${d.name}`), ` (${d.code}) — ${d.detail}`));
+  }
+  for (const w of diagnostics?.warnings ?? []) items.push(note(`${what}: ${w}`, "warning"));
+  return items;
+}
