@@ -39,6 +39,8 @@ PROBLEMS: dict[str, tuple[int, str]] = {
     "zero_vector": (422, "Zero vector"),
     "rank_deficient_camera": (422, "Rank-deficient camera"),
     "degenerate_configuration": (422, "Degenerate configuration"),
+    "too_few_correspondences": (422, "Too few correspondences"),
+    "no_consensus": (422, "No consensus"),
     "internal_error": (500, "Internal server error"),
     "deadline_exceeded": (503, "Deadline exceeded"),
 }

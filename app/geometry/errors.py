@@ -79,3 +79,31 @@ class DegenerateConfigurationError(GeometryError):
 
 class DeadlineExceeded(Exception):
     """The computation ran past the caller's deadline (time.monotonic() value)."""
+
+
+class TooFewCorrespondencesError(GeometryError):
+    """Fewer equations than the linear estimation needs (SPEC §4: 4 per point triplet, 2 per
+    line or segment triplet, 26 in all); ``given`` and ``needed`` count them."""
+
+    code = "too_few_correspondences"
+
+    def __init__(self, message: str, *, given: dict[str, int], needed: int,
+                 field: str | None = None) -> None:
+        super().__init__(message, field=field)
+        self.given = given
+        self.needed = needed
+
+
+class DegenerateCorrespondencesError(DegenerateConfigurationError):
+    """Correspondences whose linear system leaves more than a one-dimensional null space
+    (SPEC §4); ``reason`` says which configuration in words."""
+
+    def __init__(self, message: str, *, reason: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+class NoConsensusError(GeometryError):
+    """A robust fit whose best hypothesis has fewer inliers than a minimal set (SPEC §4)."""
+
+    code = "no_consensus"

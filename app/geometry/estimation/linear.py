@@ -1,0 +1,302 @@
+"""The normalised linear estimate of the trifocal tensor (Hartley & Zisserman, alg. 16.1).
+
+Every correspondence gives equations linear in the 27 entries of T, all of one form. A point x
+of view 1, a line a of view 2 and a line b of view 3 that are images of one point and two
+lines through it satisfy the point-line-line incidence (SPEC §1, line transfer and
+trilinearities)
+
+    sum_{n,u,v} x[n] a[u] b[v] T[n][u][v] = 0,
+
+so each equation is the row ``x ⊗ a ⊗ b`` of a matrix A with ``A t = 0``:
+
+- a point triplet (m1, m2, m3): x = m1, a one of two lines through m2, b one of two through m3
+  (the rows x = const and y = const of [m2]x and [m3]x): 4 independent equations;
+- a line triplet (l1, l2, l3): x one of two points of l1, a = l2, b = l3: 2 equations (the two
+  points span l1's points, since l1 = (l2^T T[n] l3)_n must vanish on them);
+- a segment triplet: the same with x its two end points in view 1 and a, b the lines through
+  its end points in views 2 and 3.
+
+Points are taken in Hartley's normalised coordinates (``_normalise``), so that A's entries are
+of order one; t is the right singular vector of A of the smallest singular value. The system
+fixes T when its null space has dimension one: 26 independent equations are needed (7 points,
+13 lines or segments, or a mix) and the next singular value must stay away from zero; the
+ratio of the largest singular value to it is the system's condition number.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._arrays import Array, as_array, condition
+from ..errors import (
+    DegenerateCorrespondencesError,
+    InvalidInputError,
+    TooFewCorrespondencesError,
+)
+from ._normalise import Normalisation, normalisation
+
+NEEDED_EQUATIONS = 26
+EQUATIONS_PER_POINT = 4
+EQUATIONS_PER_LINE = 2
+# sigma_25 / sigma_0 at or below this: the null space has dimension above one. Exact data of a
+# degenerate configuration leaves it at rounding level (1e-16..1e-14); exact data of a general
+# one far above (1e-3 and more in normalised coordinates).
+NULL_TOL = 1e-10
+# Two point triplets closer than this (normalised units, each view) are the same point.
+REPEAT_TOL = 1e-9
+# Points whose spread about their best line or plane (relative) is below this lie on it.
+FLAT_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Correspondences:
+    """Validated measurements of one problem, in pixels: ``points`` (N, 3, 2), ``lines``
+    (M, 3, 3) homogeneous, ``segments`` (K, 3, 4) end points; empty arrays when absent."""
+
+    points: Array
+    lines: Array
+    segments: Array
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return {"points": len(self.points), "lines": len(self.lines),
+                "segments": len(self.segments)}
+
+    @property
+    def equations(self) -> int:
+        return (EQUATIONS_PER_POINT * len(self.points)
+                + EQUATIONS_PER_LINE * (len(self.lines) + len(self.segments)))
+
+
+@dataclass(frozen=True)
+class Normalised:
+    """The same measurements in normalised coordinates, as the equations use them: points
+    homogeneous (N, 3, 3); lines (M, 3, 3) of unit norm; segments' end points homogeneous
+    (K, 3, 2, 3) and their lines (K, 3, 3) of unit norm."""
+
+    nm: Normalisation
+    points: Array
+    lines: Array
+    ends: Array
+    segment_lines: Array
+
+
+def normalise(c: Correspondences) -> Normalised:
+    nm = normalisation(points=c.points, lines=c.lines, segments=c.segments)
+    pts = nm.points_h(c.points) if len(c.points) else np.empty((0, 3, 3))
+    lines = nm.lines(c.lines) if len(c.lines) else np.empty((0, 3, 3))
+    if len(c.segments):
+        s = nm.segments(c.segments)
+        one = np.ones(s.shape[:-1] + (1,))
+        ends = np.stack([np.concatenate([s[..., :2], one], -1),
+                         np.concatenate([s[..., 2:], one], -1)], axis=-2)
+        seg_lines = np.cross(ends[..., 0, :], ends[..., 1, :])
+        seg_lines /= np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))[..., None]
+    else:
+        ends, seg_lines = np.empty((0, 3, 2, 3)), np.empty((0, 3, 3))
+    return Normalised(nm=nm, points=pts, lines=lines, ends=ends, segment_lines=seg_lines)
+
+
+def correspondences(points: object = None, lines: object = None,
+                    segments: object = None) -> Correspondences:
+    """Validate the measurements of one problem (shapes, finite numbers, non-zero lines,
+    segments of non-zero length in every view) and return them as float64 arrays."""
+    def take(x: object, core: tuple[int, ...], name: str) -> Array:
+        if x is None:
+            return np.empty((0,) + core)
+        a = as_array(x, core, name)
+        if a.ndim != len(core) + 1:
+            raise InvalidInputError(
+                f"{name} must have shape (N, {', '.join(map(str, core))}); got {a.shape}",
+                field=name)
+        return a
+
+    pts = take(points, (3, 2), "points")
+    lns = take(lines, (3, 3), "lines")
+    seg = take(segments, (3, 4), "segments")
+    if len(lns):
+        condition(lns, 1, "lines")                   # raises ZeroVectorError on a zero line
+        at_infinity = (lns[..., 0] == 0) & (lns[..., 1] == 0)
+        if at_infinity.any():
+            i, v = (int(k) for k in np.argwhere(at_infinity)[0])
+            raise InvalidInputError(f"lines[{i}][{v}] is the line at infinity, which no "
+                                    "image shows", field="lines", index=(i, v))
+    if len(seg):
+        d = seg[..., 2:] - seg[..., :2]
+        zero = (d[..., 0] == 0) & (d[..., 1] == 0)
+        if zero.any():
+            i, v = (int(k) for k in np.argwhere(zero)[0])
+            raise InvalidInputError(f"segments[{i}][{v}] has zero length: its end points "
+                                    "coincide, so it gives no line", field="segments",
+                                    index=(i, v))
+    return Correspondences(points=pts, lines=lns, segments=seg)
+
+
+def _outer(x: Array, a: Array, b: Array) -> Array:
+    """Rows x ⊗ a ⊗ b of shape (..., 27) from (..., 3) factors."""
+    prod = x[..., :, None, None] * a[..., None, :, None] * b[..., None, None, :]
+    out: Array = prod.reshape(prod.shape[:-3] + (27,))
+    return out
+
+
+def _lines_through(m: Array) -> Array:
+    """The two lines x = m_x and y = m_y through finite points m (..., 3) with m_z = 1:
+    rows 1 and 0 of [m]x, up to sign, shape (..., 2, 3)."""
+    z, o = np.zeros(m.shape[:-1]), np.ones(m.shape[:-1])
+    return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
+
+
+def _points_of(l: Array) -> Array:  # noqa: E741
+    """Two orthonormal points (..., 2, 3) spanning the points of each unit line l (..., 3)."""
+    k = np.argmin(np.abs(l), axis=-1)
+    axis = np.eye(3)[k]
+    p = np.cross(l, axis)
+    p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
+    q = np.cross(l, p)
+    q /= np.sqrt(np.einsum("...a,...a->...", q, q))[..., None]
+    return np.stack([p, q], axis=-2)
+
+
+def point_rows(pts: Array) -> Array:
+    """The 4 equations of each point triplet (..., 3, 3) -> (..., 4, 27)."""
+    a = _lines_through(pts[..., 1, :])
+    b = _lines_through(pts[..., 2, :])
+    x = pts[..., 0, None, None, :]
+    return _outer(x, a[..., :, None, :], b[..., None, :, :]).reshape(
+        pts.shape[:-2] + (4, 27))
+
+
+def line_rows(lines: Array) -> Array:
+    """The 2 equations of each line triplet (..., 3, 3) of unit lines -> (..., 2, 27)."""
+    x = _points_of(lines[..., 0, :])
+    return _outer(x, lines[..., None, 1, :], lines[..., None, 2, :])
+
+
+def segment_rows(ends: Array, seg_lines: Array) -> Array:
+    """The 2 equations of each segment triplet: end points (..., 3, 2, 3) of view 1 with the
+    lines (..., 3, 3) of views 2 and 3 -> (..., 2, 27)."""
+    return _outer(ends[..., 0, :, :], seg_lines[..., None, 1, :], seg_lines[..., None, 2, :])
+
+
+def system(n: Normalised) -> Array:
+    """The whole matrix A (K, 27) of one problem."""
+    parts = [point_rows(n.points).reshape(-1, 27), line_rows(n.lines).reshape(-1, 27),
+             segment_rows(n.ends, n.segment_lines).reshape(-1, 27)]
+    return np.concatenate(parts, axis=0)
+
+
+def check_count(c: Correspondences) -> None:
+    """Raise TooFewCorrespondencesError when the counting rule of SPEC §4 fails."""
+    if c.equations >= NEEDED_EQUATIONS:
+        return
+    counts = c.counts
+    raise TooFewCorrespondencesError(
+        f"{counts['points']} point, {counts['lines']} line and {counts['segments']} segment "
+        f"triplets give {c.equations} linear equations (4 per point, 2 per line or segment); "
+        f"{NEEDED_EQUATIONS} are needed: 7 points, 13 lines or segments, or a mix such as "
+        "6 points and 1 line", given=counts, needed=NEEDED_EQUATIONS)
+
+
+@dataclass(frozen=True)
+class LinearSolution:
+    """The linear estimate in normalised coordinates: ``tensor`` (3, 3, 3) of unit norm,
+    the singular values of A (27,) and the condition number sigma_0 / sigma_25."""
+
+    tensor: Array
+    singular_values: Array
+    condition: float
+    system: Array = field(repr=False)
+
+
+def solve(A: Array) -> LinearSolution:
+    """The unit null vector of A (K, 27) with K >= 26, as a tensor, and its conditioning."""
+    if A.shape[0] < 27:
+        A = np.concatenate([A, np.zeros((27 - A.shape[0], 27))], axis=0)
+    # the right singular vectors of A are those of R (A = QR): the SVD of a 27x27 matrix
+    R = np.asarray(np.linalg.qr(A, mode="r")) if A.shape[0] > 2 * 27 else A
+    _, s, vt = np.linalg.svd(R)
+    cond = float(s[0] / s[-2]) if s[-2] > 0 else math.inf
+    return LinearSolution(tensor=vt[-1].reshape(3, 3, 3), singular_values=s, condition=cond,
+                          system=A)
+
+
+def null_dimension_exceeded(s: Array) -> bool:
+    return bool(s[-2] <= NULL_TOL * s[0])
+
+
+def degeneracy_reason(n: Normalised) -> str:
+    """Why the system of these measurements leaves a null space of dimension above one."""
+    pts = n.points
+    lines = len(n.lines) + len(n.ends)
+    if len(pts):
+        flat = pts[..., :2].reshape(len(pts), 6)
+        distinct = _distinct(flat)
+        if distinct < len(pts) and 4 * distinct + 2 * lines < NEEDED_EQUATIONS:
+            return (f"repeated points: only {distinct} of the {len(pts)} point triplets are "
+                    "distinct")
+        for v in range(3):
+            if _collinear(pts[:, v, :2]):
+                return f"all points lie on one line in view {v + 1}"
+        if lines == 0 and _planar(pts):
+            return ("all points lie on one plane and there are no lines: the views are "
+                    "related by homographies, which leave the tensor undetermined")
+    return ("the equations leave a null space of dimension above one: the correspondences "
+            "do not determine the tensor (e.g. all lines in one plane or through one point)")
+
+
+def _distinct(flat: Array) -> int:
+    scale = max(float(np.abs(flat).max()), 1.0)
+    keys = np.round(flat / (REPEAT_TOL * scale))
+    return int(np.unique(keys, axis=0).shape[0])
+
+
+def _collinear(xy: Array) -> bool:
+    if len(xy) < 3:
+        return True
+    s = np.linalg.svd(xy - xy.mean(axis=0), compute_uv=False)
+    return bool(s[-1] <= FLAT_TOL * max(float(s[0]), 1e-300))
+
+
+def _planar(pts: Array) -> bool:
+    """True when views 2 and 3 are images of view 1 by homographies (DLT, normalised)."""
+    for v in (1, 2):
+        x, y = pts[:, 0], pts[:, v]
+        z = np.zeros_like(x)
+        rows = np.concatenate([
+            np.concatenate([z, -y[:, 2:3] * x, y[:, 1:2] * x], axis=1),
+            np.concatenate([y[:, 2:3] * x, z, -y[:, 0:1] * x], axis=1)], axis=0)
+        s = np.linalg.svd(rows, compute_uv=False)
+        if len(s) < 9 or s[-1] > FLAT_TOL * s[0]:
+            return False
+    return True
+
+
+def linear_solution(c: Correspondences, n: Normalised | None = None) -> LinearSolution:
+    """The normalised linear estimate of one problem, in normalised coordinates.
+
+    Raises TooFewCorrespondencesError (counting rule) or DegenerateCorrespondencesError (null
+    space of dimension above one, with the reason in words).
+    """
+    check_count(c)
+    n = n if n is not None else normalise(c)
+    sol = solve(system(n))
+    if null_dimension_exceeded(sol.singular_values):
+        reason = degeneracy_reason(n)
+        raise DegenerateCorrespondencesError(
+            f"degenerate configuration: {reason}", reason=reason)
+    return sol
+
+
+def line_transfer_residuals(T: Array, lines: Array) -> Array:
+    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under a
+    tensor T (3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and the
+    transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes."""
+    t = np.einsum("mu,nuv,mv->mn", lines[:, 1], T, lines[:, 2])
+    tn = np.sqrt(np.einsum("mn,mn->m", t, t))
+    c = np.cross(lines[:, 0], t)
+    s = np.sqrt(np.einsum("mn,mn->m", c, c))
+    out: Array = np.where(tn > 0, s / np.where(tn > 0, tn, 1.0), 1.0)
+    return out
