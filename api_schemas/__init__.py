@@ -4,6 +4,15 @@ from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse
 from .diagnostics import Degeneracy, Diagnostics, TransferDegeneracy
 from .epipolar import EpipolarPointTransferResponse, EpipolarTransferRequest
+from .estimation import (
+    CompatibleRequest,
+    CompatibleResponse,
+    EstimateInliers,
+    EstimateRequest,
+    EstimateResiduals,
+    EstimateResponse,
+    RobustOptions,
+)
 from .fundamental import (
     FundamentalEpipoles,
     FundamentalFromCamerasRequest,
@@ -53,6 +62,8 @@ __all__ = [
     "PROBLEM_TYPE_BASE",
     "CameraAnalyzeRequest",
     "CameraAnalyzeResponse",
+    "CompatibleRequest",
+    "CompatibleResponse",
     "ConstraintFamily",
     "ConstraintSummaries",
     "ConstraintSummary",
@@ -62,6 +73,10 @@ __all__ = [
     "Degeneracy",
     "Diagnostics",
     "EpipolarTransferRequest",
+    "EstimateInliers",
+    "EstimateRequest",
+    "EstimateResiduals",
+    "EstimateResponse",
     "EpipolarPointTransferResponse",
     "FundamentalEpipoles",
     "FundamentalFromCamerasRequest",
@@ -80,6 +95,7 @@ __all__ = [
     "PointTransferResponse",
     "Problem",
     "ProblemItem",
+    "RobustOptions",
     "TensorCheckBatchRequest",
     "TensorCheckBatchResponse",
     "TensorCheckRequest",

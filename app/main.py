@@ -26,7 +26,16 @@ from .middleware import (
     DeadlineMiddleware,
     SecurityHeadersMiddleware,
 )
-from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal
+from .routers import (
+    baseline,
+    cameras,
+    epipolar,
+    estimation,
+    fundamental,
+    health,
+    lines,
+    trifocal,
+)
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -140,7 +149,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     install_error_handlers(app)
-    for module in (health, cameras, lines, fundamental, trifocal, epipolar):
+    for module in (health, cameras, lines, fundamental, trifocal, estimation, epipolar):
         app.include_router(module.router)
     if settings.benchmark_routes:
         app.include_router(baseline.router)

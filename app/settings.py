@@ -23,6 +23,9 @@ class Settings(BaseSettings):
     log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = "info"
     max_body_bytes: Annotated[int, Field(ge=1)] = 64 * MIB
     max_batch_items: Annotated[int, Field(ge=1)] = 100_000
+    # Points, lines and segments of one estimation together: its work grows with their number
+    # (the robust sampler's scoring, the gold-standard fit), so it has its own, lower cap.
+    max_correspondences: Annotated[int, Field(ge=1)] = 20_000
     # An empty list keeps CORS closed: no Access-Control-* header is ever sent.
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
     api_key: SecretStr | None = None
