@@ -1,0 +1,578 @@
+"""The measures of SPEC §4: optimal triangulation of point triplets and of segment triplets,
+and the residuals in pixels that the routes report, robust scoring uses and the benchmarks
+compare.
+
+**Points.** For cameras P_v and an observed point x_v in each view, the optimal 3D point is
+
+    X* = argmin over X in P^3 of  sum_v |pi(P_v X) - x_v|^2,   pi(w) = (w_0 / w_2, w_1 / w_2),
+
+the maximum-likelihood point under isotropic Gaussian pixel noise; the point residual is
+``sqrt(sum_v |pi(P_v X*) - x_v|^2 / 3)`` (RMS over the views, of distances in pixels).
+
+*Conditioning.* Each view is moved by Hartley's similarity ``H_v`` (``_normalise``): a point to
+``s_v x + t_v``, a camera to ``H_v P_v`` (then divided by its norm: the scale of a camera is
+no parameter). A similarity scales distances by ``s_v``, so the residual in pixels is the
+normalised one divided by ``s_v``: every residual below is ``r_v = (pi(P'_v X) - x'_v) / s_v``,
+the exact pixel residual computed from conditioned numbers. The world frame is not changed.
+
+*Start (DLT).* The rows ``x P_v[2] - P_v[0]`` and ``y P_v[2] - P_v[1]`` of the six linear
+equations give the normal matrix ``N = A^T A`` (4x4). Its adjugate is
+``sum_k (prod_{j != k} lambda_j) v_k v_k^T``: where the least eigenvalue is well apart from the
+others, every non-zero column of adj(N) is along the least eigenvector, the DLT solution. A
+column of the adjugate is the generalised cross product of the other three columns of N (the
+signed 3x3 minors), straight-line arithmetic over lanes; the longest of the four is taken.
+When all four vanish relative to |N|^3, N has rank <= 2: the rays of the three views are one
+line (collinear centres and a point on their line) and the point is not determined.
+
+*Refinement.* Gauss-Newton with Levenberg's damping on X, on the unit sphere of R^4. With
+``w = P_v X`` and ``a_v = 1 / (s_v w_2)``, the Jacobian of the two residuals of view v is
+
+    J_v = a_v [P_v[0] - pi_0 P_v[2] ; P_v[1] - pi_1 P_v[2]]       (2x4),
+
+and ``J_v X = 0`` (the residual is homogeneous of degree 0 in X). Hence with ``V = sum J_v^T
+J_v`` and ``g = sum J_v^T r_v`` (both orthogonal to X), the damped step of the 3 parameters of
+the tangent space, ``delta = -B (B^T V B + mu I)^-1 B^T g`` for an orthonormal basis B of X's
+complement, equals ``-(V + mu I + tau X X^T)^-1 g`` for any tau > 0: X is an eigenvector of
+that matrix and g is orthogonal to it, so the solution is too. The 4x4 positive definite
+system is solved by Cholesky over lanes (``spd_solve``); the point is retracted as
+``unit(X + delta)``. Each lane (point) keeps its own mu: divided by 10 after a step that
+lowers its cost, multiplied by 10 and the step refused otherwise. A lane has converged when
+a step lowers its cost by at most ``REL_TOL`` times it, or the cost is below ``ABS_TOL``
+(squared pixels); the loop ends when every lane has.
+
+**Segments.** For end points e_{v,1}, e_{v,2} (homogeneous, pixels) of the segment in view v
+and a 3D line L with image ``l_v`` in view v, the distance of e to the image line is
+``d = e . l_v / |(l_v0, l_v1)|``; the optimal line minimises ``sum_{v,e} d^2`` and the
+segment residual is ``sqrt(sum_{v,e} d^2 / 6)``.
+
+*Image of a line.* With L's antisymmetric 4x4 matrix ``M`` (``M_ij = L_ij``, M = A B^T - B A^T
+for L the join of A, B), ``l_v[n] = P_r^T M P_s`` for the rows (r, s) = PAIRS[n], i.e.
+``l = (P A) x (P B)``, linear in L: ``l_v = R_v L`` with ``R_v`` the 2x2 row minors of P_v
+(``_kernels.row_minors``, eq. 12-14). ``d(l.e/|l|)/dl = (e - d (l_0, l_1, 0) / rho) / rho``,
+rho = |(l_0, l_1)|; with respect to the camera, ``dd/dP = [g]_x P M`` (g = dd/dl): from
+``dl = (dP A) x (P B) + (P A) x (dP B)``.
+
+*Parametrisation* (Bartoli & Sturm's orthonormal representation). L = (m, d) with the moment
+m = (L23, -L13, L12) and the direction d = (L14, L24, L34) (for points (a, 1), (b, 1):
+m = a x b, d = a - b); ``[m d] = U diag(w1, w2)`` up to scale with U in SO(3) and
+(w1, w2) unit. The update ``U <- U R(theta)``, ``(w1, w2) <- R(phi) (w1, w2)`` has exactly
+the 4 degrees of freedom of a line and no singular configuration. At theta = phi = 0:
+
+    dm = w1 (theta_3 u2 - theta_2 u3) - w2 phi u1,    dd = w2 (theta_1 u3 - theta_3 u1) + w1 phi u2.
+
+Rotations are applied by Cayley's formula (exactly orthogonal, no trigonometry); its first
+order is the above. *Start:* each segment's image line back-projects to the plane
+``P_v^T l_v``; the line that best lies in the three planes is spanned by the two least right
+singular vectors of the 3x4 matrix of the planes (one LAPACK call over all lines). When its
+second singular value vanishes the three planes are one: the line is not determined.
+Refinement as for points, with 4x4 blocks and no null direction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _kernels as _k
+from .._arrays import Array, as_array
+from ..camera import validate_cameras
+from ..errors import DegenerateConfigurationError, InvalidInputError
+from ._normalise import normalisation
+
+# Gauss-Newton steps of the triangulations; converged when a step lowers the cost by at most
+# REL_TOL of it (or the cost is below ABS_TOL squared pixels)
+MAX_ITERATIONS = 10
+REL_TOL = 1e-12
+ABS_TOL = 1e-26
+MU_START = 1e-6          # times tr(V) / 4
+# the adjugate's longest column over |N|^3 below this: N has rank <= 2
+RANK_TOL = 1e-13
+# a segment's three back-projected planes with sigma_2 / sigma_1 below this are one plane
+PLANES_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class PointFit:
+    """Optimal triangulation of point triplets."""
+
+    points3d: Array     # (..., N, 4), unit
+    reprojected: Array  # (..., N, 3, 2), pixels
+    residuals: Array    # (..., N), RMS over the three views, pixels
+
+
+@dataclass(frozen=True)
+class SegmentFit:
+    """Optimal 3D lines of segment triplets."""
+
+    lines3d: Array      # (..., M, 6), Plücker (SPEC §1 order), unit
+    image_lines: Array  # (..., M, 3, 3), the reprojected lines in pixels, unit
+    residuals: Array    # (..., M), RMS of the six end-point distances, pixels
+
+
+# --- arithmetic over lanes (component axes first, lanes last) -------------------------------
+
+
+def spd_solve(A: Array, B: Array) -> Array:
+    """Solve ``A x = B`` for symmetric positive definite A (k, k, *lanes), B (k, ..., *lanes),
+    by Cholesky over the lanes: straight-line arithmetic, one numpy call per entry. A pivot
+    that is not positive (A singular to rounding) is replaced by a tiny positive one, so the
+    answer stays finite; callers decide degeneracy elsewhere."""
+    k = A.shape[0]
+    tail = B.ndim - 1 - (A.ndim - 2)       # right-hand-side axes between k and the lanes
+    R: list[list[Any]] = [[None] * k for _ in range(k)]
+    inv: list[Any] = [None] * k
+    scale = sum(A[i, i] for i in range(k)) * 1e-300 + 1e-300
+    for j in range(k):
+        s = A[j, j] - sum((R[j][p] * R[j][p] for p in range(j)), start=np.zeros(()))
+        d = np.sqrt(np.maximum(s, scale))
+        inv[j] = 1.0 / d
+        for i in range(j + 1, k):
+            R[i][j] = (A[i, j] - sum((R[i][p] * R[j][p] for p in range(j)),
+                                     start=np.zeros(()))) * inv[j]
+    expand = (slice(None),) + (None,) * tail     # lane arrays broadcast over B's extra axes
+    y: list[Any] = [None] * k
+    for i in range(k):
+        t = B[i]
+        for p in range(i):
+            t = t - R[i][p][expand[1:]] * y[p]
+        y[i] = t * inv[i][expand[1:]]
+    x: list[Any] = [None] * k
+    for i in reversed(range(k)):
+        t = y[i]
+        for p in range(i + 1, k):
+            t = t - R[p][i][expand[1:]] * x[p]
+        x[i] = t * inv[i][expand[1:]]
+    return np.stack(x)
+
+
+def unit_lanes(v: Array) -> Array:
+    """v (k, *lanes) divided by its norm over the first axis."""
+    out: Array = v / np.sqrt(np.einsum("k...,k...->...", v, v))
+    return out
+
+
+def _cross(a: Array, b: Array) -> Array:
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _null_of_rows(a: Array, b: Array, c: Array) -> Array:
+    """The generalised cross product n (4, ...) of 4-vectors a, b, c (4, ...): n . a = n . b =
+    n . c = 0, n_i = (-1)^i det of [a; b; c] without column i, by the 2x2 minors of (b, c)."""
+    m01, m02, m03 = b[0] * c[1] - b[1] * c[0], b[0] * c[2] - b[2] * c[0], b[0] * c[3] - b[3] * c[0]
+    m12, m13, m23 = b[1] * c[2] - b[2] * c[1], b[1] * c[3] - b[3] * c[1], b[2] * c[3] - b[3] * c[2]
+    return np.stack([a[1] * m23 - a[2] * m13 + a[3] * m12,
+                     -(a[0] * m23 - a[2] * m03 + a[3] * m02),
+                     a[0] * m13 - a[1] * m03 + a[3] * m01,
+                     -(a[0] * m12 - a[1] * m02 + a[2] * m01)])
+
+
+_OTHERS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+
+
+def _least_eigenvector4(N: Array) -> tuple[Array, Array]:
+    """For symmetric N (4, 4, *lanes): the longest column of adj(N), as a unit vector
+    (4, *lanes), and its length over |N|_F^3 (*lanes) (0 when N has rank <= 2)."""
+    rows = N[_OTHERS]                                   # (4 candidates, 3, 4, *lanes)
+    cand = _null_of_rows(*(np.moveaxis(rows[:, t], 1, 0) for t in range(3)))  # (4, 4, ...)
+    n2 = np.einsum("ic...,ic...->c...", cand, cand)      # (4 candidates, *lanes)
+    best = np.argmax(n2, axis=0)
+    v = np.take_along_axis(cand, best[None, None], axis=1)[:, 0]
+    top = np.take_along_axis(n2, best[None], axis=0)[0]
+    size = np.einsum("ij...,ij...->...", N, N)           # |N|_F^2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.sqrt(top) / np.maximum(size, 1e-300) ** 1.5
+        out = v / np.sqrt(np.where(top > 0, top, 1.0))
+    return out, np.where(np.isfinite(rel), rel, 0.0)
+
+
+# --- the point terms (also the gold standard's) ----------------------------------------------
+
+
+def point_terms(P: Array, X: Array, x: Array, wv: Array) -> tuple[Array, Array, Array]:
+    """Residuals in pixels and their Jacobian with respect to X.
+
+    P: cameras (3, 3, 4, *lanes) (lane axes of size 1 where shared), conditioned; X (4, *lanes);
+    x: conditioned observations (3, 2, *lanes); wv = 1 / s_v (3, *lanes) (broadcasting).
+    Returns r (3, 2, *lanes) = (pi(P_v X) - x_v) / s_v, J (3, 2, 4, *lanes) = dr/dX (module
+    docstring) and a = 1 / (s_v w_2) (3, *lanes). A projection on the line at infinity
+    (w_2 = 0) is given a tiny w_2, so the numbers stay finite; callers check it."""
+    w = np.einsum("vrc...,c...->vr...", P, X)
+    w2 = w[:, 2]
+    w2 = np.where(np.abs(w2) > 1e-300, w2, 1e-300)
+    inv = 1.0 / w2
+    proj = w[:, :2] * inv[:, None]
+    r = (proj - x) * wv[:, None]
+    a = wv * inv
+    J = (P[:, :2] - proj[:, :, None] * P[:, 2:3]) * a[:, None, None]
+    return r, J, a
+
+
+def _sum_squares(r: Array) -> Array:
+    """sum over the first two axes of r^2, (*lanes)."""
+    out: Array = np.einsum("vk...,vk...->...", r, r)
+    return out
+
+
+# --- the line terms (also the gold standard's) ------------------------------------------------
+
+
+def plucker(U: Array, w: Array) -> Array:
+    """The Plücker vector (6, *lanes), SPEC order, of the orthonormal representation U
+    (3, 3, *lanes) (columns u1, u2, u3), w (2, *lanes): m = w1 u1, d = w2 u2."""
+    m, d = w[0] * U[:, 0], w[1] * U[:, 1]
+    return np.stack([m[2], -m[1], d[0], m[0], d[1], d[2]])
+
+
+def line_matrix_lanes(L: Array) -> Array:
+    """The antisymmetric M (4, 4, *lanes) with M_ij = L_ij of Plücker vectors L (6, *lanes)."""
+    z = np.zeros_like(L[0])
+    l01, l02, l03, l12, l13, l23 = L
+    return np.stack([np.stack([z, l01, l02, l03]), np.stack([-l01, z, l12, l13]),
+                     np.stack([-l02, -l12, z, l23]), np.stack([-l03, -l13, -l23, z])])
+
+
+def plucker_tangent(U: Array, w: Array) -> Array:
+    """dL/d(theta_1, theta_2, theta_3, phi) (6, 4, *lanes), SPEC order (module docstring)."""
+    u1, u2, u3 = U[:, 0], U[:, 1], U[:, 2]
+    w1, w2 = w
+    z = np.zeros_like(u1)
+    dm = np.stack([z, -w1 * u3, w1 * u2, -w2 * u1], axis=1)      # (3, 4, *lanes)
+    dd = np.stack([w2 * u3, z, -w2 * u1, w1 * u2], axis=1)
+    return np.stack([dm[2], -dm[1], dd[0], dm[0], dd[1], dd[2]])
+
+
+def line_terms(R: Array, L: Array, e: Array, wv: Array) -> tuple[Array, Array, Array]:
+    """End-point distances in pixels and their derivative with respect to the image lines.
+
+    R: line projections (3 views, 3, 6, *lanes) (``_kernels.row_minors`` of the conditioned
+    cameras); L (6, *lanes); e: conditioned homogeneous end points (3, 2, 3, *lanes);
+    wv = 1 / s_v (3, *lanes). Returns r (3, 2, *lanes), G = dr/dl (3, 2, 3, *lanes) and the
+    image lines l (3, 3, *lanes)."""
+    l = np.einsum("vnj...,j...->vn...", R, L)  # noqa: E741
+    rho2 = l[:, 0] * l[:, 0] + l[:, 1] * l[:, 1]
+    rho = np.sqrt(np.where(rho2 > 1e-300, rho2, 1e-300))
+    inv = 1.0 / rho
+    d = np.einsum("vek...,vk...->ve...", e, l) * inv[:, None]
+    r = d * wv[:, None]
+    foot = l[:, :2] * inv[:, None]                              # (3, 2, *lanes)
+    G = np.array(np.broadcast_to(e, e.shape[:3] + d.shape[2:]))
+    G[:, :, :2] -= d[:, :, None] * foot[:, None]
+    G *= (inv * wv)[:, None, None]
+    return r, G, l
+
+
+def cayley(t: Array) -> Array:
+    """The rotation (3, 3, *lanes) of Cayley's formula for t (3, *lanes): first order
+    I + [t]_x, exactly orthogonal: I + 2 ([h]_x + [h]_x^2) / (1 + |h|^2), h = t / 2."""
+    h = t * 0.5
+    K = _skew(h)
+    K2 = np.einsum("ij...,jk...->ik...", K, K)
+    c = 2.0 / (1.0 + np.einsum("i...,i...->...", h, h))
+    out: Array = np.eye(3).reshape((3, 3) + (1,) * (t.ndim - 1)) + c * (K + K2)
+    return out
+
+
+def _skew(v: Array) -> Array:
+    z = np.zeros_like(v[0])
+    return np.stack([np.stack([z, -v[2], v[1]]), np.stack([v[2], z, -v[0]]),
+                     np.stack([-v[1], v[0], z])])
+
+
+def rotate_line(U: Array, w: Array, step: Array) -> tuple[Array, Array]:
+    """The orthonormal representation moved by step (4, *lanes) = (theta, phi)."""
+    Un = np.einsum("ij...,jk...->ik...", U, cayley(step[:3]))
+    t = step[3] * 0.5
+    c, s = (1.0 - t * t) / (1.0 + t * t), 2.0 * t / (1.0 + t * t)
+    wn = np.stack([c * w[0] - s * w[1], s * w[0] + c * w[1]])
+    return Un, wn
+
+
+def _perpendicular(u: Array) -> Array:
+    """A unit vector (3, *lanes) orthogonal to each unit u (3, *lanes)."""
+    cand = np.stack([_cross(u, np.broadcast_to(np.eye(3)[i].reshape((3,) + (1,) * (u.ndim - 1)),
+                                               u.shape)) for i in range(3)])
+    n2 = np.einsum("ci...,ci...->c...", cand, cand)
+    best = np.argmax(n2, axis=0)
+    v = np.take_along_axis(cand, best[None, None], axis=0)[0]
+    return unit_lanes(v)
+
+
+def orthonormal(L: Array) -> tuple[Array, Array]:
+    """The orthonormal representation (U (3, 3, *lanes), w (2, *lanes)) of lines L (6, *lanes):
+    the QR factors of [m d], with any completion where m or d vanishes."""
+    m = np.stack([L[3], -L[1], L[0]])
+    d = np.stack([L[2], L[4], L[5]])
+    nm, nd = np.sqrt(np.einsum("i...,i...->...", m, m)), np.sqrt(np.einsum("i...,i...->...", d, d))
+    big = np.where(nd >= nm, nd, nm)
+    first = np.where(nd >= nm, d, m) / big                 # the longer of the two, unit
+    other = np.where(nd >= nm, m, d)
+    other = other - np.einsum("i...,i...->...", other, first) * first
+    no = np.sqrt(np.einsum("i...,i...->...", other, other))
+    second = np.where(no > 1e-12 * big, other / np.where(no > 0, no, 1.0), _perpendicular(first))
+    u1 = np.where(nd >= nm, second, first)
+    u2 = np.where(nd >= nm, first, second)
+    # w1 u1 = m and w2 u2 = d (m, d orthogonal for a line): signs kept positive
+    w = unit_lanes(np.stack([np.einsum("i...,i...->...", m, u1),
+                             np.einsum("i...,i...->...", d, u2)]))
+    U = np.stack([u1, u2, _cross(u1, u2)], axis=1)
+    return U, w
+
+
+# --- the refinement loop over lanes ----------------------------------------------------------
+
+
+def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple[Array, Array]],
+            move: Callable[[tuple[Array, ...], Array], tuple[Array, ...]],
+            null: Callable[[tuple[Array, ...]], Array | None],
+            max_iterations: int) -> tuple[tuple[Array, ...], Array]:
+    """Levenberg-Marquardt over independent lanes (module docstring): state is a tuple of
+    arrays (k_i, *lanes), terms(state) -> (r (a, b, *lanes), J (a, b, p, *lanes)),
+    move(state, step (p, *lanes)) -> state, null(state) -> a direction (p, *lanes) along which
+    J vanishes, or None. Returns the final state and the residuals r."""
+    r, J = terms(state)
+    f = _sum_squares(r)
+    p = J.shape[2]
+    eye = np.eye(p).reshape((p, p) + (1,) * (f.ndim))
+    mu: Array | None = None
+    done = f <= ABS_TOL
+    for _ in range(max_iterations):
+        if done.all():
+            break
+        V = np.einsum("vkp...,vkq...->pq...", J, J)
+        g = np.einsum("vkp...,vk...->p...", J, r)
+        trace = np.einsum("pp...->...", V)
+        if mu is None:
+            mu = MU_START * trace / p
+        A = V + mu * eye
+        n = null(state)
+        if n is not None:
+            A = A + trace * (n[:, None] * n[None, :])
+        step = -spd_solve(A, g)
+        # the decrease of f = |r|^2 its model predicts: -2 g.d - d.V d = -g.d + mu |d|^2
+        pred = np.einsum("p...,p...->...", step, mu * step - g)
+        trial = move(state, step)
+        rt, Jt = terms(trial)
+        ft = _sum_squares(rt)
+        better = (ft < f) & ~done
+        done = (done | (pred <= REL_TOL * f) | (better & (f - ft <= REL_TOL * f))
+                | (ft <= ABS_TOL))
+        state = tuple(np.where(better, b, a) for a, b in zip(state, trial, strict=True))
+        r = np.where(better, rt, r)
+        J = np.where(better, Jt, J)
+        f = np.where(better, ft, f)
+        mu = np.where(better, mu * 0.1, mu * 10.0)
+    return state, r
+
+
+# --- conditioning and layout ------------------------------------------------------------------
+
+
+def _layout(cameras: Any, obs: Any, core: tuple[int, int], name: str
+            ) -> tuple[Array, Array, Array, tuple[int, ...], Array, Array]:
+    """Validate and condition: the cameras' rows for the lanes (3, 3, 4, B, 1), the conditioned
+    observations (3, core[1], B', K) (B' = 1 when shared), wv = 1 / s_v (3, B', 1), the batch
+    shape, the pixel observations (B', K, 3, core[1]) and Hartley's similarities
+    (B', 3, 3, 3)."""
+    P = validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras")
+    m = as_array(obs, core, name)
+    if m.ndim < 3:
+        raise InvalidInputError(f"{name} must have shape (..., K, {core[0]}, {core[1]}); got "
+                                f"{m.shape}", field=name)
+    batch = np.broadcast_shapes(P.shape[:-3], m.shape[:-3])
+    B = int(np.prod(batch)) if batch else 1
+    P = np.broadcast_to(P, batch + (3, 3, 4)).reshape(B, 3, 3, 4)
+    shared = m.ndim == 3
+    mm = m[None] if shared else np.broadcast_to(m, batch + m.shape[-3:]).reshape(
+        (B,) + m.shape[-3:])
+    H = np.empty((mm.shape[0], 3, 3, 3))
+    s = np.empty((mm.shape[0], 3))
+    for b in range(mm.shape[0]):
+        nz = (normalisation(points=mm[b]) if core[1] == 2 else normalisation(segments=mm[b]))
+        H[b], s[b] = nz.H, nz.scale
+    Hb = H if not shared else np.broadcast_to(H, (B, 3, 3, 3))
+    Pn = np.einsum("bvij,bvjk->bvik", Hb, P)
+    Pn = Pn / np.sqrt(np.einsum("bvij,bvij->bv", Pn, Pn))[..., None, None]
+    ends = mm.reshape(mm.shape[:-1] + (core[1] // 2, 2))         # (B', K, 3, e, 2)
+    xn = ends * s[:, None, :, None, None] + H[:, None, :, None, :2, 2]
+    xn = xn.reshape(mm.shape)
+    return (np.ascontiguousarray(Pn.transpose(1, 2, 3, 0)[..., None]),
+            np.ascontiguousarray(np.moveaxis(xn, (0, 1), (-2, -1))),
+            (1.0 / s).T[:, :, None], batch, mm, H)
+
+
+# --- points -----------------------------------------------------------------------------------
+
+
+def _dlt(P: Array, x: Array) -> tuple[Array, Array]:
+    """The DLT start (4, *lanes) and its rank measure (*lanes) (module docstring)."""
+    rows = x[:, :, None] * P[:, 2:3] - P[:, :2]                   # (3, 2, 4, *lanes)
+    N = np.einsum("vkp...,vkq...->pq...", rows, rows)
+    return _least_eigenvector4(N)
+
+
+def _triangulate(P: Array, x: Array, wv: Array, max_iterations: int) -> tuple[Array, Array]:
+    """X (4, *lanes) and the residuals (3, 2, *lanes) in pixels, for conditioned cameras P
+    (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
+    X0, rank = _dlt(P, x)
+    bad = rank <= RANK_TOL
+    if bad.any():
+        i = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise DegenerateConfigurationError(
+            f"point {i[-1]} cannot be triangulated: its rays in the three views are one line "
+            "(collinear centres and a point on their line)", field="points", index=i)
+
+    def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
+        r, J, _ = point_terms(P, st[0], x, wv)
+        return r, J
+
+    (X,), r = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),
+                      lambda st: st[0], max_iterations)
+    # the triangulated point must project to a finite point in every view
+    w2 = np.einsum("vc...,c...->v...", P[:, 2], X)
+    if (np.abs(w2) <= 1e-12).any() or not np.isfinite(r).all():
+        i = tuple(int(v) for v in np.argwhere((np.abs(w2) <= 1e-12).any(axis=0)
+                                              | ~np.isfinite(r).all(axis=(0, 1)))[0])
+        raise DegenerateConfigurationError(
+            f"point {i[-1]} triangulates onto a focal plane: it has no image in some view",
+            field="points", index=i)
+    return X, r
+
+
+def point_fit(cameras: Any, points: Any, *, max_iterations: int = MAX_ITERATIONS) -> PointFit:
+    """Optimal triangulation (least reprojection error in pixels) of point triplets.
+
+    Parameters
+    ----------
+    cameras : array_like, shape (..., 3, 3, 4)
+        P_1, P_2, P_3 in pixels.
+    points : array_like, shape (..., N, 3, 2)
+        The observed points x_v (pixels) of each triplet; batch dimensions broadcast with the
+        cameras' (shared points are conditioned once).
+    """
+    P, x, wv, batch, pix, _ = _layout(cameras, points, (3, 2), "points")
+    N = pix.shape[-3]
+    B = P.shape[-2]
+    if N == 0:
+        return PointFit(np.empty(batch + (0, 4)), np.empty(batch + (0, 3, 2)),
+                        np.empty(batch + (0,)))
+    X, r = _triangulate(P, x, wv, max_iterations)                  # (4, B, N), (3, 2, B, N)
+    X = np.broadcast_to(X, (4, B, N))
+    r = np.broadcast_to(r, (3, 2, B, N))
+    res = np.sqrt(_sum_squares(r) / 3.0)
+    reproj = np.moveaxis(r, (0, 1), (-2, -1)) + pix             # pixels: x + r
+    return PointFit(np.moveaxis(X, 0, -1).reshape(batch + (N, 4)),
+                    np.broadcast_to(reproj, (B, N, 3, 2)).reshape(batch + (N, 3, 2)),
+                    res.reshape(batch + (N,)))
+
+
+def triangulate_points(cameras: Any, points: Any, *,
+                       max_iterations: int = MAX_ITERATIONS) -> Array:
+    """The optimal 3D points (..., N, 4), unit, of point triplets (``point_fit``)."""
+    return point_fit(cameras, points, max_iterations=max_iterations).points3d
+
+
+def point_residuals(cameras: Any, points: Any) -> Array:
+    """SPEC §4's point residual (..., N): RMS over the three views of the pixel distance from
+    each observed point to the reprojection of its optimal 3D point."""
+    return point_fit(cameras, points).residuals
+
+
+# --- segments ---------------------------------------------------------------------------------
+
+
+def segment_points(e: Array) -> Array:
+    """Homogeneous end points (3, 2, 3, *lanes) of conditioned segments (3, 4, *lanes)."""
+    one = np.ones_like(e[:, 0])
+    return np.stack([np.stack([e[:, 0], e[:, 1], one], axis=1),
+                     np.stack([e[:, 2], e[:, 3], one], axis=1)], axis=1)
+
+
+def _line_start(P: Array, e: Array) -> Array:
+    """The start L (6, *lanes) of each segment triplet (module docstring)."""
+    l = _cross(np.moveaxis(e[:, 0], 1, 0), np.moveaxis(e[:, 1], 1, 0))  # noqa: E741  (3, 3v, ...)
+    size = np.sqrt(l[0] * l[0] + l[1] * l[1])
+    if (size <= 1e-12).any():
+        i = tuple(int(v) for v in np.argwhere((size <= 1e-12).any(axis=0))[0])
+        raise DegenerateConfigurationError(
+            f"segment {i[-1]} has zero length in some view: it defines no line",
+            field="segments", index=i)
+    l = l / size                                                  # noqa: E741
+    planes = np.einsum("vrc...,rv...->vc...", P, l)                # (3, 4, *lanes): P_v^T l_v
+    planes = np.broadcast_to(planes, planes.shape[:2] + e.shape[3:])
+    items = np.moveaxis(planes, (0, 1), (-2, -1))                # (*lanes, 3, 4)
+    _, sv, vt = np.linalg.svd(items)
+    if (sv[..., 1] <= PLANES_TOL * sv[..., 0]).any():
+        i = tuple(int(v) for v in np.argwhere(sv[..., 1] <= PLANES_TOL * sv[..., 0])[0])
+        raise DegenerateConfigurationError(
+            f"segment {i[-1]} cannot be triangulated: its three back-projected planes are one "
+            "plane", field="segments", index=i)
+    A, Bv = np.moveaxis(vt[..., 2, :], -1, 0), np.moveaxis(vt[..., 3, :], -1, 0)
+    L = np.stack([A[i] * Bv[j] - A[j] * Bv[i]
+                  for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))])
+    return unit_lanes(L)
+
+
+def _fit_lines(P: Array, e: Array, wv: Array, max_iterations: int
+               ) -> tuple[Array, Array, Array]:
+    """L (6, *lanes), residuals (3, 2, *lanes) and image lines (3, 3, *lanes) for conditioned
+    cameras P (3, 3, 4, *lanes) and homogeneous end points e (3, 2, 3, *lanes)."""
+    R = np.stack([_k.row_minors(P[v]) for v in range(3)])          # (3, 3, 6, *lanes)
+    U0, w0 = orthonormal(_line_start(P, e))
+
+    def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
+        U, w = st
+        r, G, _ = line_terms(R, plucker(U, w), e, wv)
+        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, plucker_tangent(U, w))
+        return r, J
+
+    (U, w), r = _refine((U0, w0), terms, lambda st, d: rotate_line(st[0], st[1], d),
+                        lambda st: None, max_iterations)
+    L = plucker(U, w)
+    _, _, lines = line_terms(R, L, e, wv)
+    return L, r, lines
+
+
+def segment_fit(cameras: Any, segments: Any, *,
+                max_iterations: int = MAX_ITERATIONS) -> SegmentFit:
+    """Optimal 3D lines of segment triplets: least sum of squared orthogonal distances (pixels)
+    of the end points to the lines' images.
+
+    Parameters
+    ----------
+    cameras : array_like, shape (..., 3, 3, 4)
+    segments : array_like, shape (..., M, 3, 4)
+        End points (x, y, x', y') in pixels of each segment in views 1, 2, 3.
+    """
+    P, s, wv, batch, pix, H = _layout(cameras, segments, (3, 4), "segments")
+    M = pix.shape[-3]
+    B = P.shape[-2]
+    if M == 0:
+        return SegmentFit(np.empty(batch + (0, 6)), np.empty(batch + (0, 3, 3)),
+                          np.empty(batch + (0,)))
+    e = segment_points(s)
+    L, r, lines = _fit_lines(P, e, wv, max_iterations)
+    L = np.broadcast_to(L, (6, B, M))
+    r = np.broadcast_to(r, (3, 2, B, M))
+    res = np.sqrt(_sum_squares(r) / 6.0)
+    # image lines back in pixels: l_pix = H_v^T l_norm (incidence kept), unit
+    lp = np.einsum("bvij,vibm->bmvj", np.broadcast_to(H, (B, 3, 3, 3)),
+                   np.broadcast_to(lines, (3, 3, B, M)))
+    lp = lp / np.sqrt(np.einsum("...j,...j->...", lp, lp))[..., None]
+    return SegmentFit(np.moveaxis(L, 0, -1).reshape(batch + (M, 6)),
+                      lp.reshape(batch + (M, 3, 3)), res.reshape(batch + (M,)))
+
+
+def optimal_lines(cameras: Any, segments: Any, *,
+                  max_iterations: int = MAX_ITERATIONS) -> Array:
+    """The optimal 3D lines (..., M, 6), unit Plücker vectors (``segment_fit``)."""
+    return segment_fit(cameras, segments, max_iterations=max_iterations).lines3d
+
+
+def segment_residuals(cameras: Any, segments: Any) -> Array:
+    """SPEC §4's segment residual (..., M): RMS of the six orthogonal distances (pixels) of
+    the end points to the projections of the optimal 3D line."""
+    return segment_fit(cameras, segments).residuals
