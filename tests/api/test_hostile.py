@@ -135,6 +135,10 @@ def test_json_with_charset_is_json(client: TestClient) -> None:
     assert r.status_code == 200
 
 
+# Routes whose inputs are pixels, not homogeneous vectors: scaling them changes the answer.
+PIXEL_INPUTS = ("/v1/trifocal/estimate",)
+
+
 def _scaled(body: Any, factor: float) -> Any:
     """Every number of ``body`` times ``factor`` / (largest magnitude in the body)."""
     numbers = [abs(x) for x in body_numbers(body)]
@@ -165,7 +169,7 @@ def test_extreme_magnitudes_give_a_finite_answer_or_a_clear_422(
     no_non_finite(r.text)
     if r.status_code != 200:
         problem(r, 422)
-    elif abs(factor) > 1e-300:
+    elif abs(factor) > 1e-300 and path not in PIXEL_INPUTS:
         # Homogeneous inputs: the answer is the one of the unscaled example.
         want = client.post(path, json=EXAMPLES[path]).json()
         assert _close(r.json(), want, sign=factor > 0), path

@@ -32,7 +32,10 @@ def test_every_route_has_an_example():
     from app.main import create_app
 
     paths = set(create_app().openapi()["paths"])
-    shown = {m for ex in EXAMPLES for m in re.findall(r"127\.0\.0\.1:8000(/[\w/.-]*)",
+    # the pages of docs/ have their own examples (tests/readme/test_docs_*.py runs them)
+    pages = [e for doc in sorted((ROOT / "docs").glob("*.md"))
+             for e in readme_examples.examples(doc.read_text())]
+    shown = {m for ex in EXAMPLES + pages for m in re.findall(r"127\.0\.0\.1:8000(/[\w/.-]*)",
                                                        ex.command)}
     assert paths - {"/docs", "/openapi.json"} <= shown, sorted(paths - shown)
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._arrays import Array, as_array, condition, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
-from ..errors import InvalidInputError
+from ..errors import GeometryError, InvalidInputError
 from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
@@ -189,6 +189,10 @@ def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = Non
         fit_c = _subset(c, p_in, l_in)
         fit_n = normalise(fit_c)
     fit = _fit(fit_c, fit_n, method, d, deadline)
+    if not (np.isfinite(fit.cameras).all() and np.isfinite(fit.tensor).all()):
+        raise GeometryError(
+            "the estimate in the input's pixel coordinates is out of floating-point range "
+            "(coordinates too near the ends of the exponent range)", code="non_finite_result")
     pr, sr, lr = _residuals(c, n, fit)
     if robust is not None:
         # the final inliers are those of the refitted cameras, by the reprojection error

@@ -116,12 +116,21 @@ def _similarity(xy: Array) -> tuple[Array, Array, float]:
     """Hartley's similarity of one view from its positions, shape (K, 2); identity if none."""
     if xy.shape[0] == 0:
         return np.eye(3), np.eye(3), 1.0
-    c = xy.mean(axis=0)
-    d = float(np.sqrt(((xy - c) ** 2).sum(axis=1)).mean())
-    # all positions at one place: only the translation is defined, keep the scale
-    s = SQRT2 / d if d > 0 and math.isfinite(SQRT2 / d) else 1.0
-    H = np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
-    Hi = np.array([[1 / s, 0.0, c[0]], [0.0, 1 / s, c[1]], [0.0, 0.0, 1.0]])
+    # positions near the ends of the exponent range: centroid and spread of the positions
+    # scaled by a power of two (exact), so that neither the sums nor the squares overflow
+    top = float(np.abs(xy).max())
+    f = math.ldexp(1.0, -math.frexp(top)[1]) if top > 0 else 1.0
+    xs = xy * f
+    c = xs.mean(axis=0)
+    d = float(np.sqrt(((xs - c) ** 2).sum(axis=1)).mean())
+    if not d > 0:
+        # all positions at one place: only the translation is defined, keep the scale
+        f, d = 1.0, SQRT2
+        c = xy.mean(axis=0)
+    # s = SQRT2 / (d / f): the map of a pixel p is (p f - c) SQRT2 / d
+    s = SQRT2 * f / d
+    H = np.array([[s, 0.0, -SQRT2 * c[0] / d], [0.0, s, -SQRT2 * c[1] / d], [0.0, 0.0, 1.0]])
+    Hi = np.array([[1 / s, 0.0, c[0] / f], [0.0, 1 / s, c[1] / f], [0.0, 0.0, 1.0]])
     return H, Hi, s
 
 
