@@ -26,7 +26,17 @@ from .middleware import (
     DeadlineMiddleware,
     SecurityHeadersMiddleware,
 )
-from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal, viewer
+from .routers import (
+    baseline,
+    cameras,
+    epipolar,
+    estimation,
+    fundamental,
+    health,
+    lines,
+    trifocal,
+    viewer,
+)
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -140,7 +150,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     install_error_handlers(app)
-    for module in (health, cameras, lines, fundamental, trifocal, epipolar, viewer):
+    for module in (health, cameras, lines, fundamental, trifocal, estimation, epipolar, viewer):
         app.include_router(module.router)
     if settings.benchmark_routes:
         app.include_router(baseline.router)
