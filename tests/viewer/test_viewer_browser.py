@@ -306,7 +306,9 @@ def _model_house(n_points: int, n_outliers: int) -> dict[str, Any]:
     _, points, _ = load.load_triplet("Model-House", (0, 1, 2), root=str(data))
     chosen = points[np.random.default_rng(3).choice(len(points), n_points, replace=False)]
     chosen[:n_outliers, 2] += [45.0, -35.0]      # moved in view 3: no longer a triplet
-    return {"points": chosen.tolist(), "robust": {"threshold": 2.0, "seed": 1},
+    # (the algebraic fit: the page draws what any method answers, and this one is fast)
+    return {"points": chosen.tolist(), "method": "algebraic",
+            "robust": {"threshold": 2.0, "seed": 1},
             "sizes": [[768, 576]] * 3}
 
 

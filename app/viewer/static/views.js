@@ -79,7 +79,7 @@ function drawCorrespondences(scene, view, t, layer) {
       layer.append(s("line", { class: "residual-vector", "data-index": index, x1: cx, y1: cy, x2, y2 }));
     }
     layer.append(s("circle", { class: `corr ${inlier ? "inlier" : "outlier"}`, "data-index": index,
-      "data-inlier": inlier, cx, cy, r: 3 },
+      "data-inlier": String(inlier), cx, cy, r: 3 },
     s("title", {}, `point ${index}: residual ${fmt(est.residuals?.points?.[index])} px`)));
   });
   (body.segments ?? []).forEach((seg, index) => {
@@ -87,7 +87,7 @@ function drawCorrespondences(scene, view, t, layer) {
     const [x1, y1] = t.toScreen(seg[view - 1].slice(0, 2));
     const [x2, y2] = t.toScreen(seg[view - 1].slice(2));
     layer.append(s("line", { class: `corr-line ${inlier ? "inlier" : "outlier"}`, "data-index": index,
-      "data-inlier": inlier, x1, y1, x2, y2 },
+      "data-inlier": String(inlier), x1, y1, x2, y2 },
     s("title", {}, `segment ${index}: residual ${fmt(est.residuals?.lines?.[index])} px`)));
   });
 }
