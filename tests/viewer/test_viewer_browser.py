@@ -376,6 +376,40 @@ def test_bad_input_shows_the_service_s_problem(viewer: Viewer):
     viewer.assert_offline()
 
 
+def drop_file(viewer: Viewer, name: str, text: str) -> None:
+    """Drops a file holding ``text`` on the input box, as a person would from a file manager."""
+    transfer = viewer.page.evaluate_handle(
+        "([name, text]) => { const t = new DataTransfer();"
+        " t.items.add(new File([text], name)); return t; }", [name, text])
+    viewer.settled(lambda: viewer.page.dispatch_event("#input", "drop",
+                                                      {"dataTransfer": transfer}))
+
+
+def test_a_dropped_file_is_read(viewer: Viewer):
+    drop_file(viewer, "cameras.json", json.dumps({"cameras": README_CAMERAS}))
+    assert viewer.state() == "ready"
+    assert viewer.page.locator("circle.epipole").count() == 4
+    assert json.loads(viewer.page.input_value("#input")) == {"cameras": README_CAMERAS}
+
+    # Rows of six numbers (x1 y1 x2 y2 x3 y3) are point triplets for the estimate route.
+    rows = [[10, 20, 11, 21, 12, 22.5], [30, 40, 31, 41, 32, 42]]
+    sent: list[Any] = []
+    viewer.page.on("request", lambda r: sent.append(r.post_data_json)
+                   if r.url.endswith("/v1/trifocal/estimate") else None)
+    drop_file(viewer, "matches.txt", "\n".join(" ".join(map(str, r)) for r in rows) + "\n")
+    assert sent == [{"points": [[r[0:2], r[2:4], r[4:6]] for r in rows]}]
+    # two triplets are too few: the service's own problem says how many it needs
+    assert viewer.state() == "problem"
+    assert "too_few_correspondences" in (viewer.page.locator("#problem").text_content() or "")
+
+
+def test_bad_sizes_are_refused_by_the_page(viewer: Viewer):
+    viewer.show({"cameras": README_CAMERAS, "sizes": [[640, 480]]})
+    assert viewer.state() == "problem"
+    assert "three [width, height] pairs" in viewer.page.locator("#problem").inner_text()
+    assert not any("/v1/" in u for u in viewer.requests)
+
+
 def test_with_an_api_key_the_page_sends_the_one_typed_in(
         browser: Any, locked_server: LiveServer, screenshots: Path):
     context = browser.new_context(viewport={"width": 1300, "height": 1000})

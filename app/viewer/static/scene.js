@@ -52,8 +52,15 @@ export function readInput(text) {
       "the page");
   }
   const { sizes, ...body } = data;
+  const isSize = (wh) => Array.isArray(wh) && wh.length === 2
+    && wh.every((v) => Number.isFinite(v) && v > 0);
+  if (sizes !== undefined && !(Array.isArray(sizes) && sizes.length === 3 && sizes.every(isSize))) {
+    throw new Problem({ title: "Sizes are three [width, height] pairs",
+      detail: `"sizes" must be [[w1, h1], [w2, h2], [w3, h3]] with positive numbers; it is ${
+        JSON.stringify(sizes)}.` }, "the page");
+  }
   const kind = "cameras" in body ? "cameras" : "tensor" in body ? "tensor" : "estimate";
-  return { kind, body, sizes: Array.isArray(sizes) ? sizes : null };
+  return { kind, body, sizes: sizes ?? null };
 }
 
 // The scene of an input (readInput), with the check at `tolerance`.
