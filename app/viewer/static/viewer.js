@@ -20,9 +20,11 @@ const PROP27_TENSOR = {
     [[1, 0, 1], [0, 1, 0], [0, 0, 0]]],
 };
 
-// scene: what the input gave and the service computed; picks: what the user placed.
+// scene: what the input gave and the service computed; picks: what the user placed;
+// generation: bumped by each request for answers, so that a late answer is dropped.
 let scene = null;
 let picks = { points: [], lines: [] };
+let generation = 0;
 
 // data-state (idle, busy, ready, problem) and data-done (answers drawn so far) let a test
 // wait for the page.
@@ -41,9 +43,12 @@ async function show() {
     $(id).replaceChildren();
   }
   $("check-panel").hidden = $("estimate-panel").hidden = true;
+  const mine = ++generation;
   try {
     const tolerance = Number($("tolerance").value) || 1e-8;
-    scene = await computeScene(readInput($("input").value), tolerance);
+    const computed = await computeScene(readInput($("input").value), tolerance);
+    if (mine !== generation) return;
+    scene = computed;
     renderInputNotes(scene);
     renderViews(scene, $("views"), addPick);
     renderPicks(scene, picks, { epipolar: [], transfers: [] }, $("picks"));
@@ -51,6 +56,7 @@ async function show() {
     renderEstimate(scene);
     setState("ready", "");
   } catch (error) {
+    if (mine !== generation) return;
     showProblem(error);
     setState("problem", "");
   }
@@ -59,10 +65,14 @@ async function show() {
 async function updatePicks() {
   $("problem").hidden = true;
   setState("busy", "computing…");
+  const mine = ++generation;
   try {
-    renderPicks(scene, picks, await pickResults(scene, picks), $("picks"));
+    const results = await pickResults(scene, picks);
+    if (mine !== generation) return;
+    renderPicks(scene, picks, results, $("picks"));
     setState("ready", "");
   } catch (error) {
+    if (mine !== generation) return;
     showProblem(error);
     setState("problem", "");
   }
