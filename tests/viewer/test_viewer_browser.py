@@ -303,11 +303,13 @@ def _model_house(n_points: int, n_outliers: int) -> dict[str, Any]:
     assert spec and spec.loader
     load = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(load)
-    _, points, _ = load.load_triplet("Model-House", (0, 1, 2), root=str(data))
+    _, points, segments = load.load_triplet("Model-House", (0, 1, 2), root=str(data))
     chosen = points[np.random.default_rng(3).choice(len(points), n_points, replace=False)]
     chosen[:n_outliers, 2] += [45.0, -35.0]      # moved in view 3: no longer a triplet
+    segments = segments[:8].copy()
+    segments[0, 2] += 30.0                       # this one too
     # (the algebraic fit: the page draws what any method answers, and this one is fast)
-    return {"points": chosen.tolist(), "method": "algebraic",
+    return {"points": chosen.tolist(), "segments": segments.tolist(), "method": "algebraic",
             "robust": {"threshold": 2.0, "seed": 1},
             "sizes": [[768, 576]] * 3}
 
@@ -323,6 +325,8 @@ def test_an_estimate_shows_its_inliers_and_outliers(viewer: Viewer):
     estimate = probe.json()
     inliers = estimate["inliers"]["points"]
     assert not all(inliers[:4]) and all(inliers[4:]), inliers   # the data behaves as meant
+    line_inliers = estimate["inliers"]["lines"]
+    assert not line_inliers[0] and all(line_inliers[1:]), line_inliers
     viewer.show(body)
     for view in (1, 2, 3):
         drawn = viewer.attrs(f'svg.view[data-view="{view}"] circle.corr', "data-index",
@@ -345,12 +349,20 @@ def test_an_estimate_shows_its_inliers_and_outliers(viewer: Viewer):
         index = int(vector["data-index"])
         np.testing.assert_allclose(start, body["points"][index][2], atol=1e-9)
         np.testing.assert_allclose(end, affine(transferred[index]), rtol=1e-9, atol=1e-9)
+    for view in (1, 2, 3):
+        drawn = viewer.attrs(f'svg.view[data-view="{view}"] line.corr-line', "data-index",
+                             "data-inlier", "x1", "y1", "x2", "y2")
+        assert [d["data-inlier"] == "true" for d in drawn] == line_inliers
+        for d in drawn:
+            ends = np.concatenate(viewer.line_in_image(view, d))
+            np.testing.assert_allclose(ends, body["segments"][int(d["data-index"])][view - 1],
+                                       atol=1e-9)
     colours = viewer.page.eval_on_selector_all(
         "circle.corr", "els => [...new Set(els.map(e => getComputedStyle(e).fill + "
         "'|' + e.dataset.inlier))]")
     assert len(colours) == 2 and len({c.split("|")[0] for c in colours}) == 2, colours
-    rows = viewer.attrs("#correspondences tbody tr", "class", "data-index")
-    assert [r["class"] == "inlier" for r in rows] == inliers
+    rows = viewer.attrs("#correspondences tbody tr", "class")
+    assert [r["class"] == "inlier" for r in rows] == inliers + line_inliers
     assert float(viewer.page.get_attribute("#rms", "data-rms") or "nan") == estimate["rms"]
     viewer.assert_offline()
     viewer.screenshot("6-estimate")

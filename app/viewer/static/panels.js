@@ -101,10 +101,13 @@ export function renderEstimate(scene) {
       h("td", {}, scene.transferred ? fmt(vector(p, index), 3) : "—"),
       h("td", {}, inlier ? "inlier" : "outlier")));
   });
-  (body.segments ?? body.lines ?? []).forEach((l, index) => {
+  // The estimate lists the lines, then the segments, in inliers.lines and residuals.lines.
+  const lineRows = [...(body.lines ?? []).map((l) => ["line", l]),
+    ...(body.segments ?? []).map((l) => ["segment", l])];
+  lineRows.forEach(([kind, l], index) => {
     const inlier = est.inliers?.lines?.[index] ?? true;
     rows.push(h("tr", { class: inlier ? "inlier" : "outlier", "data-line-index": index },
-      h("td", {}, `line ${index}`), ...l.map((v) => h("td", {}, fmt(v, 4))),
+      h("td", {}, `${kind} ${index}`), ...l.map((v) => h("td", {}, fmt(v, 4))),
       h("td", {}, fmt(est.residuals?.lines?.[index], 3)), h("td", {}, "—"),
       h("td", {}, inlier ? "inlier" : "outlier")));
   });

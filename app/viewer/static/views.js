@@ -82,13 +82,14 @@ function drawCorrespondences(scene, view, t, layer) {
       "data-inlier": String(inlier), cx, cy, r: 3 },
     s("title", {}, `point ${index}: residual ${fmt(est.residuals?.points?.[index])} px`)));
   });
+  const lines = body.lines?.length ?? 0;   // the estimate lists the lines, then the segments
   (body.segments ?? []).forEach((seg, index) => {
-    const inlier = est.inliers?.lines?.[index] ?? true;
+    const inlier = est.inliers?.lines?.[lines + index] ?? true;
     const [x1, y1] = t.toScreen(seg[view - 1].slice(0, 2));
     const [x2, y2] = t.toScreen(seg[view - 1].slice(2));
     layer.append(s("line", { class: `corr-line ${inlier ? "inlier" : "outlier"}`, "data-index": index,
       "data-inlier": String(inlier), x1, y1, x2, y2 },
-    s("title", {}, `segment ${index}: residual ${fmt(est.residuals?.lines?.[index])} px`)));
+    s("title", {}, `segment ${index}: residual ${fmt(est.residuals?.lines?.[lines + index])} px`)));
   });
 }
 
