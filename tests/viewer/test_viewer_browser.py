@@ -50,7 +50,10 @@ class Viewer:
         self.page, self.server, self.shots = page, server, shots
         self.requests: list[str] = []
         self.errors: list[str] = []
+        self.failed_gets: list[str] = []
         page.on("request", lambda request: self.requests.append(request.url))
+        page.on("response", lambda r: self.failed_gets.append(f"{r.status} {r.url}")
+                if r.request.method == "GET" and r.status != 200 else None)
         page.on("pageerror", lambda error: self.errors.append(str(error)))
         # The browser logs each 4xx the page gets; those are the problems it shows, not bugs.
         page.on("console", lambda m: self.errors.append(m.text) if m.type == "error"
@@ -118,6 +121,7 @@ class Viewer:
     def assert_offline(self) -> None:
         outside = [url for url in self.requests if not url.startswith(self.server.url + "/")]
         assert not outside, f"requests left the service: {outside}"
+        assert not self.failed_gets, self.failed_gets      # the page and all its assets
         assert not self.errors, self.errors
 
 
