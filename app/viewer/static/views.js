@@ -193,6 +193,7 @@ function listen(svg, view, t, onPick) {
     return [event.clientX - box.left, event.clientY - box.top];
   };
   svg.addEventListener("pointerdown", (event) => {
+    event.preventDefault();     // a drag draws a line; it selects no text
     start = local(event);
     svg.setPointerCapture(event.pointerId);
   });
