@@ -96,3 +96,13 @@ def test_with_a_key_the_page_is_public_and_the_api_is_not(locked: TestClient):
     for path in ("/viewer/static/../../v1/fundamental/from-cameras", "/viewerx",
                  "/viewer/staticx"):
         assert locked.post(path, json=body).status_code in (401, 404, 405), path
+
+
+def test_the_page_writes_text_as_text():
+    # What the service answers (a problem's detail, a degeneracy's name) reaches the page as
+    # text nodes: no HTML parsing of strings, no eval (the CSP forbids it too).
+    for script in STATIC.glob("*.js"):
+        code = script.read_text()
+        for unsafe in ("innerHTML", "outerHTML", "insertAdjacentHTML", "document.write",
+                       "eval(", "new Function"):
+            assert unsafe not in code, f"{script.name} uses {unsafe}"
