@@ -7,6 +7,7 @@ tests/api/test_docs_browser.py installs from Debian's packages when missing.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -21,7 +22,8 @@ from tests.api.conftest import LiveServer, start_live_server, stop_live_server
 from tests.api.test_docs_browser import chromium
 
 ROOT = Path(__file__).resolve().parents[2]
-SCREENSHOTS = ROOT / "build" / "viewer-screenshots"   # not committed (/build/ is ignored)
+# A screenshot of each state the tests reach, to look at; not committed (.gitignore).
+SCREENSHOTS = Path(os.environ.get("VIEWER_SCREENSHOTS", ROOT / "build" / "viewer-screenshots"))
 API_KEY = "viewer-key-81d2"
 
 
