@@ -98,6 +98,7 @@ function setUp() {
   $("example-cameras").addEventListener("click", () => loadExample(README_CAMERAS));
   $("example-tensor").addEventListener("click", () => loadExample(PROP27_TENSOR));
   const input = $("input");
+  input.value ||= JSON.stringify(README_CAMERAS);    // something to show at once
   input.addEventListener("dragover", (event) => event.preventDefault());
   input.addEventListener("drop", async (event) => {
     event.preventDefault();
