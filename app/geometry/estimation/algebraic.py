@@ -30,35 +30,44 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import Array
+from .._arrays import Array, cross
 from ..decompose import epipoles_from_tensor
 from ..errors import DeadlineExceeded
 
 MAX_ITERATIONS = 50
 STEP = 1e-7                 # forward-difference step on the unit sphere
-TOLERANCE = 1e-14           # relative decrease of |r|^2 (and step) at which LM stops
+# LM stops when |r|^2 decreases by less than this fraction (the epipoles are then within about
+# its square root, relatively, of the minimum's; the gold standard refines them further), or
+# when |r|^2 is at rounding level of |R|^2 (exact data).
+TOLERANCE = 1e-10
+EXACT = 1e-28
 
 
 def _tangent(e: Array) -> Array:
     """Orthonormal bases (..., 3, 2) of the planes orthogonal to the unit vectors e (..., 3)."""
-    k = np.argmin(np.abs(e), axis=-1)
-    axis = np.eye(3)[k]
-    p = np.cross(e, axis)
+    axis = np.zeros(e.shape)
+    np.put_along_axis(axis, np.argmin(np.abs(e), axis=-1)[..., None], 1.0, axis=-1)
+    p = cross(e, axis)
     p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = np.cross(e, p)
+    q = cross(e, p)
     return np.stack([p, q], axis=-1)
 
 
 def basis(e21: Array, e31: Array) -> Array:
-    """The orthonormal 27x15 matrices E (..., 27, 15) of the tensors with these epipoles."""
-    batch = e21.shape[:-1]
-    B = _tangent(e21)                                          # (..., 3, 2)
-    eye = np.eye(3)
-    # X part: T[n][u][v] = B[u, k] e31[v], column (n, k)
-    xs = np.einsum("nm,...uk,...v->...nuvmk", eye, B, e31).reshape(batch + (27, 6))
-    # Y part: T[n][u][v] = -e21[u] f_j[v], column (n, j)
-    ys = -np.einsum("nm,...u,vj->...nuvmj", eye, e21, eye).reshape(batch + (27, 9))
-    return np.concatenate([xs, ys], axis=-1)
+    """The orthonormal 27x15 matrices E (B, 27, 15) of the tensors with these epipoles (B, 3).
+
+    Slice n of the tensor holds the block n of each part: ``B[:, k] e31^T`` for the 6 columns
+    of X, ``-e21 f_j^T`` for the 9 of Y, in the order (n, k) and (n, j).
+    """
+    b = e21.shape[0]
+    B = _tangent(e21)                                               # (b, 3, 2)
+    xs = (B[:, :, None, :] * e31[:, None, :, None]).reshape(b, 9, 2)  # [(u, v), k]
+    ys = -(e21[:, :, None, None] * np.eye(3)[None, None]).reshape(b, 9, 3)  # [(u, v), j]
+    E = np.zeros((b, 27, 15))
+    for n in range(3):
+        E[:, 9 * n:9 * n + 9, 2 * n:2 * n + 2] = xs
+        E[:, 9 * n:9 * n + 9, 6 + 3 * n:9 + 3 * n] = ys
+    return E
 
 
 @dataclass(frozen=True)
@@ -85,6 +94,23 @@ def _evaluate(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array]:
     return r, x, E
 
 
+def _with_jacobian(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array, Array]:
+    """r (27,), x (15,), E (27, 15) at the epipoles and the forward-difference Jacobian
+    (27, 4) of r over the tangent steps of e21 then e31, from one batch of 5 evaluations."""
+    B21, B31 = _tangent(e21), _tangent(e31)
+    steps = np.zeros((5, 4))
+    steps[1:] = STEP * np.eye(4)
+    a = e21[None] + steps[:, :2] @ B21.T
+    b = e31[None] + steps[:, 2:] @ B31.T
+    a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
+    b /= np.sqrt(np.einsum("ij,ij->i", b, b))[:, None]
+    rd, xd, Ed = _evaluate(R, a, b)
+    # the sign of each singular vector is free: align the displaced ones with the first
+    sign = np.where(xd[1:] @ xd[0] < 0, -1.0, 1.0)
+    J = (rd[1:] * sign[:, None] - rd[0]).T / STEP
+    return rd[0], xd[0], Ed[0], J
+
+
 def _moved(e: Array, Bt: Array, d: Array) -> Array:
     out = e + Bt @ d
     res: Array = out / math.sqrt(float(out @ out))
@@ -109,35 +135,29 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
     e21, e31 = epipoles_from_tensor(T0)
     e21, e31 = np.asarray(e21, dtype=np.float64), np.asarray(e31, dtype=np.float64)
     mu = 1e-3
-    r, x, E = _evaluate(R, e21[None], e31[None])
-    f = float(r[0] @ r[0])
+    scale = float(np.sum(R * R))
+    r, x, E, J = _with_jacobian(R, e21, e31)
+    f = float(r @ r)
     converged = False
     it = 0
     for it in range(1, max_iterations + 1):  # noqa: B007
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("algebraic estimation")
         B21, B31 = _tangent(e21), _tangent(e31)
-        # the 4 displaced epipole pairs, evaluated as one batch (lanes)
-        steps = STEP * np.eye(4)
-        a = e21[None] + steps[:, :2] @ B21.T
-        b = e31[None] + steps[:, 2:] @ B31.T
-        a /= np.linalg.norm(a, axis=1, keepdims=True)
-        b /= np.linalg.norm(b, axis=1, keepdims=True)
-        rd, xd, _ = _evaluate(R, a, b)
-        # the sign of each singular vector is free: align it with the current one
-        sign = np.where(xd @ x[0] < 0, -1.0, 1.0)
-        J = ((rd * sign[:, None]) - r[0]).T / STEP              # (27, 4)
-        g = J.T @ r[0]
+        g = J.T @ r
         H = J.T @ J
         accepted = False
         while mu < 1e16:
             d = np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-300), -g)
             na, nb = _moved(e21, B21, d[:2]), _moved(e31, B31, d[2:])
-            rn, xn, En = _evaluate(R, na[None], nb[None])
-            fn = float(rn[0] @ rn[0])
+            # the trial point and the displaced points of its Jacobian in one batch: when the
+            # step is taken (the usual case) the next iteration needs no other evaluation
+            rn, xn, En, Jn = _with_jacobian(R, na, nb)
+            fn = float(rn @ rn)
             if fn <= f:
-                small = f - fn <= TOLERANCE * f or float(d @ d) < TOLERANCE
-                e21, e31, r, x, E, f = na, nb, rn, xn, En, fn
+                small = (f - fn <= TOLERANCE * f or float(d @ d) < 1e-20
+                         or fn <= EXACT * scale)
+                e21, e31, r, x, E, J, f = na, nb, rn, xn, En, Jn, fn
                 mu = max(mu / 10, 1e-12)
                 accepted = True
                 converged = small
@@ -146,9 +166,9 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
         if not accepted or converged or f == 0.0:
             converged = True
             break
-    t = (E[0] @ x[0]).reshape(3, 3, 3)
-    X = _tangent(e21) @ x[0, :6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
-    Y = x[0, 6:].reshape(3, 3).T                                 # Y[:, n] = sum_j x[n, j] f_j
+    t = (E @ x).reshape(3, 3, 3)
+    X = _tangent(e21) @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
+    Y = x[6:].reshape(3, 3).T                                 # Y[:, n] = sum_j x[n, j] f_j
     P = np.stack([np.eye(3, 4), np.column_stack([X, e21]), np.column_stack([Y, e31])])
     return AlgebraicSolution(tensor=t, cameras=P, e21=e21, e31=e31, error=math.sqrt(f),
                              iterations=it, converged=converged)

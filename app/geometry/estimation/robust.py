@@ -46,7 +46,12 @@ from .linear import (
     solve,
 )
 
-BATCH = 128
+# Hypotheses per batch: the first small (easy data stop after a few samples), then larger, so
+# that the epipoles of a batch come from one call of the core (8 us a tensor at 1,000, 30 at
+# 64); their null vectors and scores are computed CHUNK at a time, whose arrays stay in cache.
+FIRST_BATCH = 64
+BATCH = 256
+CHUNK = 64
 SUBSET = 48           # points on which every hypothesis of a batch is scored first
 FULL = 4              # hypotheses of each batch then scored on every point
 RIDGE = 1e-12         # relative shift of the normal matrix (keeps Cholesky positive definite)
@@ -232,17 +237,19 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     while samples < min(needed, opts.max_iterations):
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("robust estimation")
-        b = min(BATCH, opts.max_iterations - samples)
+        b = min(FIRST_BATCH if samples == 0 else BATCH, opts.max_iterations - samples)
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
-        T = null_vectors(A).reshape(b, 3, 3, 3)
+        T = np.concatenate([null_vectors(A[i:i + CHUNK])
+                            for i in range(0, b, CHUNK)]).reshape(b, 3, 3, 3)
         e21, e31 = epipoles_from_tensor(T)
         P = canonical_cameras(T, e21, e31)
         samples += b
         if N:
-            part = point_errors(P, pts[subset], scale)
-            cost = np.minimum(part ** 2, t2).sum(axis=1)
+            cost = np.concatenate([
+                np.minimum(point_errors(P[i:i + CHUNK], pts[subset], scale) ** 2, t2).sum(axis=1)
+                for i in range(0, b, CHUNK)])
             top = np.argsort(cost)[:FULL]
         else:
             top = np.arange(b)
