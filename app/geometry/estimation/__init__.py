@@ -24,7 +24,7 @@ import numpy as np
 
 from .._arrays import Array, as_array, condition, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
-from ..errors import GeometryError, InvalidInputError
+from ..errors import GeometryError, InvalidInputError, NoConsensusError
 from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
@@ -48,6 +48,9 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
+# A robust fit refits on the inliers of its own cameras at most this many times (until the
+# inlier set no longer changes).
+REFITS = 3
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
 COLLINEAR_EPIPOLES = 1e-8
 
@@ -127,6 +130,22 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                 gs.converged)
 
 
+def _consensus(p_in: Array, l_in: Array, robust: RobustOptions) -> None:
+    if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
+        raise NoConsensusError(
+            f"no consensus: the refitted estimate has {int(p_in.sum())} point and "
+            f"{int(l_in.sum())} line inliers at {robust.threshold:g} px, fewer than a "
+            "minimal set (7 points, 13 lines, or a mix worth 26 equations)")
+
+
+def _checked(fit: _Fit) -> _Fit:
+    if not (np.isfinite(fit.cameras).all() and np.isfinite(fit.tensor).all()):
+        raise GeometryError(
+            "the estimate in the input's pixel coordinates is out of floating-point range "
+            "(coordinates too near the ends of the exponent range)", code="non_finite_result")
+    return fit
+
+
 def _tensor_of(P: Array) -> Array:
     return unit(tensor_from_cameras(P[0], P[1], P[2]), 3)
 
@@ -181,24 +200,31 @@ def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = Non
     d = Diagnostics()
     p_in = np.ones(len(c.points), dtype=bool)
     l_in = np.ones(len(c.lines) + len(c.segments), dtype=bool)
-    fit_c, fit_n = c, n
-    if robust is not None:
+    if robust is None:
+        fit = _checked(_fit(c, n, method, d, deadline))
+        pr, sr, lr = _residuals(c, n, fit)
+    else:
         found = robust_inliers(c, n, robust, deadline=deadline)
         p_in, l_in = found.point_inliers, found.line_inliers
-        d.condition["robust_samples"] = float(found.samples)
-        fit_c = _subset(c, p_in, l_in)
-        fit_n = normalise(fit_c)
-    fit = _fit(fit_c, fit_n, method, d, deadline)
-    if not (np.isfinite(fit.cameras).all() and np.isfinite(fit.tensor).all()):
-        raise GeometryError(
-            "the estimate in the input's pixel coordinates is out of floating-point range "
-            "(coordinates too near the ends of the exponent range)", code="non_finite_result")
-    pr, sr, lr = _residuals(c, n, fit)
-    if robust is not None:
-        # the final inliers are those of the refitted cameras, by the reprojection error
-        p_in = pr <= robust.threshold
-        s_in = sr <= robust.threshold
-        l_in = np.concatenate([l_in[:len(c.lines)], s_in])
+        for _ in range(REFITS):
+            _consensus(p_in, l_in, robust)
+            sub = _subset(c, p_in, l_in)
+            fit_d = Diagnostics()
+            fit = _checked(_fit(sub, normalise(sub), method, fit_d, deadline))
+            pr, sr, lr = _residuals(c, n, fit)
+            # the inliers of the refitted cameras, by the reprojection error (lines without
+            # end points: their transfer residual read as a distance in view 1, as sampled)
+            new_p = pr <= robust.threshold
+            new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0],
+                                    sr <= robust.threshold])
+            same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
+            p_in, l_in = new_p, new_l
+            if same:
+                break
+        _consensus(p_in, l_in, robust)
+        d.condition.update(fit_d.condition)
+        d.degeneracies += fit_d.degeneracies
+        d.warnings += fit_d.warnings
         d.warnings.append(
             f"robust fit: {int(p_in.sum())} of {len(p_in)} point and "
             f"{int(l_in.sum())} of {len(l_in)} line triplets are inliers at "
