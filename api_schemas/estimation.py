@@ -113,8 +113,9 @@ class EstimateResiduals(ResponseModel):
 class EstimateInliers(ResponseModel):
     """Whether each correspondence is an inlier (all are, without `robust`)."""
 
-    points: list[bool]
-    lines: list[bool] = Field(description="First the `lines`, then the `segments`.")
+    points: list[bool] = Field(description="Per point triplet, in the order of `points`.")
+    lines: list[bool] = Field(description="Per line triplet: first the `lines`, then the "
+                              "`segments`.")
 
 
 class EstimateResponse(ResponseModel):
@@ -136,8 +137,10 @@ class EstimateResponse(ResponseModel):
     inliers: EstimateInliers
     iterations: int = Field(description="Iterations of the optimisers (algebraic, then gold "
                             "standard); 0 for `linear`.")
-    converged: bool
-    method: Literal["linear", "algebraic", "gold_standard"]
+    converged: bool = Field(description="Whether the last optimiser met its convergence test "
+                            "within its iteration limit (true for `linear`).")
+    method: Literal["linear", "algebraic", "gold_standard"] = Field(
+        description="The method of the request.")
     diagnostics: Diagnostics
 
 

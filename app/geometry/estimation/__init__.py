@@ -24,7 +24,12 @@ import numpy as np
 
 from .._arrays import Array, as_array, condition, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
-from ..errors import GeometryError, InvalidInputError, NoConsensusError
+from ..errors import (
+    DegenerateConfigurationError,
+    GeometryError,
+    InvalidInputError,
+    NoConsensusError,
+)
 from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
@@ -191,6 +196,18 @@ def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = Non
     Raises TooFewCorrespondencesError, DegenerateCorrespondencesError, NoConsensusError,
     InvalidInputError.
     """
+    try:
+        return _estimate(points, lines, segments, method, robust, deadline)
+    except np.linalg.LinAlgError as exc:
+        # LAPACK refusing a matrix (an SVD that does not converge on a configuration at the
+        # edge of degeneracy) is a property of the input, not a failure of the service
+        raise DegenerateConfigurationError(
+            f"degenerate configuration: the linear algebra of the estimation failed ({exc}); "
+            "the correspondences are numerically degenerate") from exc
+
+
+def _estimate(points: Any, lines: Any, segments: Any, method: str,
+              robust: RobustOptions | None, deadline: float | None) -> EstimateResult:
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {', '.join(METHODS)}; got {method!r}",
                                 field="method")

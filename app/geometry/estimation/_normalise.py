@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._arrays import Array
+from ..errors import InvalidInputError
 
 SQRT2 = math.sqrt(2.0)
 
@@ -118,9 +119,12 @@ def _similarity(xy: Array) -> tuple[Array, Array, float]:
         return np.eye(3), np.eye(3), 1.0
     # positions near the ends of the exponent range: centroid and spread of the positions
     # scaled by a power of two (exact), so that neither the sums nor the squares overflow
-    top = float(np.abs(xy).max())
-    f = math.ldexp(1.0, -math.frexp(top)[1]) if top > 0 else 1.0
-    xs = xy * f
+    _, exponent = np.frexp(np.abs(xy).max())
+    xs = np.ldexp(xy, -int(exponent))
+    try:
+        f = math.ldexp(1.0, -int(exponent))
+    except OverflowError:              # positions of at most 2^-1024: 1 / f is not finite
+        f = math.inf
     c = xs.mean(axis=0)
     d = float(np.sqrt(((xs - c) ** 2).sum(axis=1)).mean())
     if not d > 0:
@@ -171,6 +175,11 @@ def normalisation(points: Array | None = None, lines: Array | None = None,
         feet = _line_feet(np.asarray(lines, dtype=np.float64))
         per_view = [f[np.isfinite(f).all(axis=1)] for f in feet.transpose(1, 0, 2)]
     sims = [_similarity(xy) for xy in per_view]
+    for v, (H, Hi, s) in enumerate(sims):
+        if not (math.isfinite(s) and np.isfinite(H).all() and np.isfinite(Hi).all()):
+            raise InvalidInputError(
+                f"the coordinates of view {v + 1} are too near the ends of the floating-point "
+                "range to be normalised (Hartley's similarity overflows)")
     return Normalisation(H=np.stack([h for h, _, _ in sims]),
                          H_inv=np.stack([hi for _, hi, _ in sims]),
                          scale=np.array([s for _, _, s in sims]))
