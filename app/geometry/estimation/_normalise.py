@@ -175,8 +175,8 @@ def normalisation(points: Array | None = None, lines: Array | None = None,
         feet = _line_feet(np.asarray(lines, dtype=np.float64))
         per_view = [f[np.isfinite(f).all(axis=1)] for f in feet.transpose(1, 0, 2)]
     sims = [_similarity(xy) for xy in per_view]
-    for v, (H, Hi, s) in enumerate(sims):
-        if not (math.isfinite(s) and np.isfinite(H).all() and np.isfinite(Hi).all()):
+    for v, (H, Hi, sv) in enumerate(sims):
+        if not (math.isfinite(sv) and np.isfinite(H).all() and np.isfinite(Hi).all()):
             raise InvalidInputError(
                 f"the coordinates of view {v + 1} are too near the ends of the floating-point "
                 "range to be normalised (Hartley's similarity overflows)")
