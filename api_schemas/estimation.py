@@ -56,7 +56,10 @@ class RobustOptions(RequestModel):
 
     threshold: float = Field(default=1.0, gt=0, allow_inf_nan=False,
                              json_schema_extra={"format": "double"},
-                             description="Inlier threshold on the reprojection error, px.")
+                             description="Inlier threshold on the reprojection error, px "
+                             "(points: RMS over the views; segments: RMS of the end points' "
+                             "distances; lines without end points: their transfer residual "
+                             "read as a distance in view 1, against 10 times this).")
     confidence: float = Field(default=0.999, gt=0, lt=1, allow_inf_nan=False,
                               json_schema_extra={"format": "double"},
                               description="Sampling stops when a sample of inliers only has "

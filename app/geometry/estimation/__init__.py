@@ -45,7 +45,7 @@ from .linear import (
     linear_solution,
     normalise,
 )
-from .robust import RobustOptions, robust_inliers
+from .robust import LINE_SLACK, RobustOptions, robust_inliers
 
 METHODS = ("linear", "algebraic", "gold_standard")
 # Fewer equations than this many times the 26 needed: say the estimate is barely constrained.
@@ -232,7 +232,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
             # the inliers of the refitted cameras, by the reprojection error (lines without
             # end points: their transfer residual read as a distance in view 1, as sampled)
             new_p = pr <= robust.threshold
-            new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0],
+            new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
                                     sr <= robust.threshold])
             same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
             p_in, l_in = new_p, new_l

@@ -55,6 +55,10 @@ CHUNK = 64
 SUBSET = 48           # points on which every hypothesis of a batch is scored first
 FULL = 4              # hypotheses of each batch then scored on every point
 RIDGE = 1e-12         # relative shift of the normal matrix (keeps Cholesky positive definite)
+# A line's transfer into view 1 magnifies the noise of its images in views 2 and 3 (up to some
+# tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
+# its transfer residual, read as a distance in view 1, divided by this before the threshold.
+LINE_SLACK = 10.0
 _ROTATION = np.linalg.qr(np.random.default_rng(27).normal(size=(27, 27)))[0]
 
 
@@ -164,13 +168,14 @@ def point_errors(P: Array, m: Array, scale: Array) -> Array:
 
 def line_errors(T: Array, lines: Array, scale: float) -> Array:
     """Transfer residuals of unit normalised line triplets (M, 3, 3) under tensors T (H, 3, 3,
-    3), read as a distance in px of view 1 (a sine in normalised units over its scale)."""
+    3), read as a distance in px of view 1 (a sine in normalised units over its scale) and
+    divided by LINE_SLACK, so that the point threshold applies."""
     t = np.einsum("mu,hnuv,mv->hmn", lines[:, 1], T, lines[:, 2])
     tn = np.sqrt(np.einsum("hmn,hmn->hm", t, t))
     c = np.cross(lines[None, :, 0], t)
     s = np.sqrt(np.einsum("hmn,hmn->hm", c, c))
     with np.errstate(divide="ignore", invalid="ignore"):
-        out: Array = s / tn / scale
+        out: Array = s / tn / (scale * LINE_SLACK)
     return np.where(np.isfinite(out), out, np.inf)
 
 
