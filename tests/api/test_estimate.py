@@ -206,3 +206,21 @@ def test_compatible_for_three_cameras_and_not_with_one_perturbed(client: TestCli
     assert not got["compatible"] and got["tensor"] is None and got["cameras"] is None
     r = client.post(COMPATIBLE, json={**body, "F12": [[0, 0, 0], [0, 0, 0], [0, 0, 0]]})
     assert r.status_code == 422 and r.json()["code"] == "zero_vector"
+
+
+@pytest.mark.parametrize("method", ["linear", "algebraic", "gold_standard"])
+def test_a_rigid_motion_of_one_view_moves_the_answer_by_that_map(client: TestClient,
+                                                                  method: str) -> None:
+    # a similarity of one view's pixels maps the tensor by that similarity (T[n] -> S T[n] for
+    # view 2); with scale 1 the gold standard's cost is unchanged too, so its optimum moves
+    rng = np.random.default_rng(13)
+    sc = scene(rng, 30, 0, noise=0.7)
+    got = _ok(client, ESTIMATE, {"points": sc.points.tolist(), "method": method})
+    a = 0.6
+    S = np.array([[np.cos(a), -np.sin(a), 250.0], [np.sin(a), np.cos(a), -40.0], [0, 0, 1]])
+    moved = sc.points.copy()
+    moved[:, 1] = (np.c_[moved[:, 1], np.ones(30)] @ S.T)[:, :2]
+    again = _ok(client, ESTIMATE, {"points": moved.tolist(), "method": method})
+    expected = np.einsum("ua,nav->nuv", S, np.array(got["tensor"]))
+    assert proportional_error(np.array(again["tensor"]).ravel(), expected.ravel()) < 1e-7
+    assert abs(again["rms"] - got["rms"]) < 1e-7 * got["rms"]

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from app.geometry.errors import NoConsensusError
+from app.geometry.estimation import estimate_trifocal
 from app.geometry.estimation import linear as L
 from app.geometry.estimation.robust import (
     RobustOptions,
@@ -78,3 +79,14 @@ def test_options_are_checked():
         RobustOptions(threshold=0)
     with pytest.raises(ValueError, match="confidence"):
         RobustOptions(confidence=1.0)
+
+
+def test_lines_alone_are_sampled_and_their_outliers_found(rng):
+    sc = scene(rng, 0, 40, noise=0.2)
+    sc.segments[:5, 2] += rng.uniform(60, 100, size=(5, 4))
+    # the sampler scores segments as lines (loosely); the fit classifies them by the distances
+    # of their end points to the reprojected optimal lines
+    r = estimate_trifocal(segments=sc.segments, method="algebraic",
+                          robust=RobustOptions(threshold=2.0))
+    assert not r.line_inliers[:5].any() and r.line_inliers[5:].mean() > 0.9
+    assert r.distance < 1e-12
