@@ -224,3 +224,15 @@ def test_a_rigid_motion_of_one_view_moves_the_answer_by_that_map(client: TestCli
     expected = np.einsum("ua,nav->nuv", S, np.array(got["tensor"]))
     assert proportional_error(np.array(again["tensor"]).ravel(), expected.ravel()) < 1e-7
     assert abs(again["rms"] - got["rms"]) < 1e-7 * got["rms"]
+
+
+def test_robust_estimation_stops_at_the_request_deadline(make_client: MakeClient) -> None:
+    import time
+    client = make_client(request_timeout_s=0.05)
+    rng = np.random.default_rng(14)
+    pts = rng.uniform(0, 1000, size=(3000, 3, 2))          # no consensus: it would sample on
+    start = time.monotonic()
+    r = client.post(ESTIMATE, json={"points": pts.tolist(), "method": "algebraic",
+                                    "robust": {"max_iterations": 1_000_000, "threshold": 0.1}})
+    assert r.status_code == 503 and r.json()["code"] == "deadline_exceeded", r.text
+    assert time.monotonic() - start < 5

@@ -90,3 +90,14 @@ def test_lines_alone_are_sampled_and_their_outliers_found(rng):
                           robust=RobustOptions(threshold=2.0))
     assert not r.line_inliers[:5].any() and r.line_inliers[5:].mean() > 0.9
     assert r.distance < 1e-12
+
+
+def test_a_passed_deadline_stops_the_sampler_and_the_optimiser(rng):
+    import time
+
+    from app.geometry.errors import DeadlineExceeded
+    sc = scene(rng, 50, 0, noise=0.5)
+    past = time.monotonic() - 1.0
+    for kw in ({"method": "algebraic"}, {"method": "linear", "robust": RobustOptions()}):
+        with pytest.raises(DeadlineExceeded):
+            estimate_trifocal(sc.points, deadline=past, **kw)
