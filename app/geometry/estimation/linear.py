@@ -203,7 +203,8 @@ def check_count(c: Correspondences) -> None:
 @dataclass(frozen=True)
 class LinearSolution:
     """The linear estimate in normalised coordinates: ``tensor`` (3, 3, 3) of unit norm,
-    the singular values of A (27,) and the condition number sigma_0 / sigma_25."""
+    the singular values of A (27,), the condition number sigma_0 / sigma_25, and ``system``:
+    A, or its triangular factor R (A = QR, |A t| = |R t|) when A is tall."""
 
     tensor: Array
     singular_values: Array
@@ -220,7 +221,7 @@ def solve(A: Array) -> LinearSolution:
     _, s, vt = np.linalg.svd(R)
     cond = float(s[0] / s[-2]) if s[-2] > 0 else math.inf
     return LinearSolution(tensor=vt[-1].reshape(3, 3, 3), singular_values=s, condition=cond,
-                          system=A)
+                          system=R)
 
 
 def null_dimension_exceeded(s: Array) -> bool:
