@@ -9,9 +9,9 @@ from app.geometry.estimation import estimate_trifocal
 from app.geometry.estimation import linear as L
 from app.geometry.estimation.robust import (
     RobustOptions,
-    null_vectors,
     point_errors,
     robust_inliers,
+    sample_tensors,
 )
 from tests.geometry.estimation_scenes import scene
 from tests.geometry.helpers import proportional_error
@@ -42,11 +42,11 @@ def test_first_order_error_is_zero_on_exact_points_and_tracks_the_noise(rng):
     assert 0.8 * 0.5 < np.sqrt(np.mean(e ** 2)) < 1.2 * 0.5
 
 
-def test_null_vectors_of_minimal_systems(rng):
+def test_sample_tensors_are_the_null_vectors_of_minimal_systems(rng):
     sc = scene(rng, 7, 0)
     n = L.normalise(L.correspondences(sc.points))
     A = L.point_rows(n.points).reshape(1, 28, 27)
-    t = null_vectors(np.repeat(A, 3, axis=0))
+    t = sample_tensors(np.repeat(A, 3, axis=0))
     Tn = n.nm.tensor_to_normalised(sc.tensor)
     # one step of inverse iteration with the ridge: within ridge / sigma_25^2 of the truth,
     # enough for a hypothesis (the refit on the inliers solves the full system)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition, skew, unit
+from .._arrays import Array, as_array, condition, cross, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
 from ..errors import (
     DegenerateConfigurationError,
@@ -335,7 +335,7 @@ def fundamental_compatible(F12: Any, F23: Any, F31: Any, *,
     if ok:
         e31, _ = null_vectors(Fs[2])             # F31 e31 = 0: e31 in view 3
         _, e32 = null_vectors(Fs[1])             # F23^T e32 = 0: e32 in view 3
-        if float(np.linalg.norm(np.cross(e31, e32))) <= COLLINEAR_EPIPOLES:
+        if float(np.linalg.norm(cross(e31, e32))) <= COLLINEAR_EPIPOLES:
             d.degenerate("collinear_centres", "the epipoles of the three pairs are those of "
                          "collinear centres: the F's do not determine the tensor")
         else:

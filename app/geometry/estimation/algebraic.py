@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import Array, cross
+from .._arrays import Array
 from ..decompose import epipoles_from_tensor
 from ..errors import DeadlineExceeded
+from .linear import complement_basis
 
 MAX_ITERATIONS = 50
 STEP = 1e-7                 # forward-difference step on the unit sphere
@@ -45,12 +46,7 @@ EXACT = 1e-28
 
 def _tangent(e: Array) -> Array:
     """Orthonormal bases (..., 3, 2) of the planes orthogonal to the unit vectors e (..., 3)."""
-    axis = np.zeros(e.shape)
-    np.put_along_axis(axis, np.argmin(np.abs(e), axis=-1)[..., None], 1.0, axis=-1)
-    p = cross(e, axis)
-    p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = cross(e, p)
-    return np.stack([p, q], axis=-1)
+    return np.swapaxes(complement_basis(e), -1, -2)
 
 
 def basis(e21: Array, e31: Array) -> Array:

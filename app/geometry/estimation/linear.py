@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition
+from .._arrays import Array, as_array, condition, cross
 from ..errors import (
     DegenerateCorrespondencesError,
     InvalidInputError,
@@ -93,7 +93,7 @@ def normalise(c: Correspondences) -> Normalised:
         one = np.ones(s.shape[:-1] + (1,))
         ends = np.stack([np.concatenate([s[..., :2], one], -1),
                          np.concatenate([s[..., 2:], one], -1)], axis=-2)
-        seg_lines = np.cross(ends[..., 0, :], ends[..., 1, :])
+        seg_lines = cross(ends[..., 0, :], ends[..., 1, :])
         seg_lines /= np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))[..., None]
     else:
         ends, seg_lines = np.empty((0, 3, 2, 3)), np.empty((0, 3, 3))
@@ -149,14 +149,14 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
-def _points_of(l: Array) -> Array:  # noqa: E741
-    """Two orthonormal points (..., 2, 3) spanning the points of each unit line l (..., 3)."""
-    k = np.argmin(np.abs(l), axis=-1)
-    axis = np.eye(3)[k]
-    p = np.cross(l, axis)
+def complement_basis(v: Array) -> Array:
+    """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
+    points of a line, or the tangent plane of a unit vector (``algebraic``)."""
+    axis = np.zeros(v.shape)
+    np.put_along_axis(axis, np.argmin(np.abs(v), axis=-1)[..., None], 1.0, axis=-1)
+    p = cross(v, axis)
     p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = np.cross(l, p)
-    q /= np.sqrt(np.einsum("...a,...a->...", q, q))[..., None]
+    q = cross(v, p)
     return np.stack([p, q], axis=-2)
 
 
@@ -171,7 +171,7 @@ def point_rows(pts: Array) -> Array:
 
 def line_rows(lines: Array) -> Array:
     """The 2 equations of each line triplet (..., 3, 3) of unit lines -> (..., 2, 27)."""
-    x = _points_of(lines[..., 0, :])
+    x = complement_basis(lines[..., 0, :])
     return _outer(x, lines[..., None, 1, :], lines[..., None, 2, :])
 
 
@@ -297,7 +297,7 @@ def line_transfer_residuals(T: Array, lines: Array) -> Array:
     transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes."""
     t = np.einsum("mu,nuv,mv->mn", lines[:, 1], T, lines[:, 2])
     tn = np.sqrt(np.einsum("mn,mn->m", t, t))
-    c = np.cross(lines[:, 0], t)
+    c = cross(lines[:, 0], t)
     s = np.sqrt(np.einsum("mn,mn->m", c, c))
     out: Array = np.where(tn > 0, s / np.where(tn > 0, tn, 1.0), 1.0)
     return out

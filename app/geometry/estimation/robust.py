@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import Array
+from .._arrays import Array, cross
 from ..decompose import canonical_cameras, epipoles_from_tensor
 from ..errors import DeadlineExceeded, InvalidInputError, NoConsensusError
 from .linear import (
@@ -89,8 +89,9 @@ class RobustFound:
     samples: int
 
 
-def null_vectors(A: Array) -> Array:
-    """Unit approximate null vectors (B, 27) of the systems A (B, K, 27), K >= 26."""
+def sample_tensors(A: Array) -> Array:
+    """The tensors (B, 27) of minimal samples: unit approximate null vectors of their systems
+    A (B, K, 27), K >= 26 (see the module's docstring, step 1)."""
     AQ = A @ _ROTATION
     M = np.matmul(np.swapaxes(AQ, 1, 2), AQ)
     tr = np.trace(M, axis1=1, axis2=2)
@@ -172,7 +173,7 @@ def line_errors(T: Array, lines: Array, scale: float) -> Array:
     divided by LINE_SLACK, so that the point threshold applies."""
     t = np.einsum("mu,hnuv,mv->hmn", lines[:, 1], T, lines[:, 2])
     tn = np.sqrt(np.einsum("hmn,hmn->hm", t, t))
-    c = np.cross(lines[None, :, 0], t)
+    c = cross(lines[None, :, 0], t)
     s = np.sqrt(np.einsum("hmn,hmn->hm", c, c))
     with np.errstate(divide="ignore", invalid="ignore"):
         out: Array = s / tn / (scale * LINE_SLACK)
@@ -246,7 +247,7 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
-        T = np.concatenate([null_vectors(A[i:i + CHUNK])
+        T = np.concatenate([sample_tensors(A[i:i + CHUNK])
                             for i in range(0, b, CHUNK)]).reshape(b, 3, 3, 3)
         e21, e31 = epipoles_from_tensor(T)
         P = canonical_cameras(T, e21, e31)
