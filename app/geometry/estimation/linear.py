@@ -292,12 +292,12 @@ def linear_solution(c: Correspondences, n: Normalised | None = None) -> LinearSo
 
 
 def line_transfer_residuals(T: Array, lines: Array) -> Array:
-    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under a
-    tensor T (3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and the
-    transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes."""
-    t = np.einsum("mu,nuv,mv->mn", lines[:, 1], T, lines[:, 2])
-    tn = np.sqrt(np.einsum("mn,mn->m", t, t))
+    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under
+    tensors T (..., 3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and
+    the transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes; (..., M)."""
+    t = np.einsum("mu,...nuv,mv->...mn", lines[:, 1], T, lines[:, 2])
+    tn = np.sqrt(np.einsum("...mn,...mn->...m", t, t))
     c = cross(lines[:, 0], t)
-    s = np.sqrt(np.einsum("mn,mn->m", c, c))
+    s = np.sqrt(np.einsum("...mn,...mn->...m", c, c))
     out: Array = np.where(tn > 0, s / np.where(tn > 0, tn, 1.0), 1.0)
     return out

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import Array, cross
+from .._arrays import Array
 from ..decompose import canonical_cameras, epipoles_from_tensor
 from ..errors import DeadlineExceeded, InvalidInputError, NoConsensusError
 from .linear import (
@@ -41,6 +41,7 @@ from .linear import (
     Correspondences,
     Normalised,
     line_rows,
+    line_transfer_residuals,
     point_rows,
     segment_rows,
     solve,
@@ -168,15 +169,11 @@ def point_errors(P: Array, m: Array, scale: Array) -> Array:
 
 
 def line_errors(T: Array, lines: Array, scale: float) -> Array:
-    """Transfer residuals of unit normalised line triplets (M, 3, 3) under tensors T (H, 3, 3,
-    3), read as a distance in px of view 1 (a sine in normalised units over its scale) and
-    divided by LINE_SLACK, so that the point threshold applies."""
-    t = np.einsum("mu,hnuv,mv->hmn", lines[:, 1], T, lines[:, 2])
-    tn = np.sqrt(np.einsum("hmn,hmn->hm", t, t))
-    c = cross(lines[None, :, 0], t)
-    s = np.sqrt(np.einsum("hmn,hmn->hm", c, c))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out: Array = s / tn / (scale * LINE_SLACK)
+    """Transfer residuals (H, M) of unit normalised line triplets (M, 3, 3) under tensors T
+    (H, 3, 3, 3), read as a distance in px of view 1 (a sine in normalised units over its
+    scale) and divided by LINE_SLACK, so that the point threshold applies."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        out: Array = line_transfer_residuals(T, lines) / (scale * LINE_SLACK)
     return np.where(np.isfinite(out), out, np.inf)
 
 
