@@ -192,23 +192,30 @@ def _least_eigenvector4(N: Array) -> tuple[Array, Array]:
 # --- the point terms (also the gold standard's) ----------------------------------------------
 
 
-def point_terms(P: Array, X: Array, x: Array, wv: Array) -> tuple[Array, Array, Array]:
-    """Residuals in pixels and their Jacobian with respect to X.
+def project(P: Array, X: Array, x: Array, wv: Array) -> tuple[Array, Array, Array]:
+    """Residuals in pixels of conditioned points.
 
     P: cameras (3, 3, 4, *lanes) (lane axes of size 1 where shared), conditioned; X (4, *lanes);
     x: conditioned observations (3, 2, *lanes); wv = 1 / s_v (3, *lanes) (broadcasting).
-    Returns r (3, 2, *lanes) = (pi(P_v X) - x_v) / s_v, J (3, 2, 4, *lanes) = dr/dX (module
-    docstring) and a = 1 / (s_v w_2) (3, *lanes). A projection on the line at infinity
-    (w_2 = 0) is given a tiny w_2, so the numbers stay finite; callers check it."""
+    Returns r (3, 2, *lanes) = (pi(P_v X) - x_v) / s_v, a = 1 / (s_v w_2) (3, *lanes) and the
+    projections pi (3, 2, *lanes). A projection on the line at infinity (w_2 = 0) is given a
+    tiny w_2, so the numbers stay finite; callers check it."""
     w = np.einsum("vrc...,c...->vr...", P, X)
     w2 = w[:, 2]
     w2 = np.where(np.abs(w2) > 1e-300, w2, 1e-300)
     inv = 1.0 / w2
     proj = w[:, :2] * inv[:, None]
     r = (proj - x) * wv[:, None]
-    a = wv * inv
+    return r, wv * inv, proj
+
+
+def point_terms(P: Array, X: Array, x: Array, wv: Array
+                ) -> tuple[Array, Array, Array, Array]:
+    """``project``'s r, a and pi, and J (3, 2, 4, *lanes) = dr/dX (module docstring), in the
+    order r, J, a, pi."""
+    r, a, proj = project(P, X, x, wv)
     J = (P[:, :2] - proj[:, :, None] * P[:, 2:3]) * a[:, None, None]
-    return r, J, a
+    return r, J, a, proj
 
 
 def _sum_squares(r: Array) -> Array:
@@ -426,7 +433,7 @@ def _triangulate(P: Array, x: Array, wv: Array, max_iterations: int) -> tuple[Ar
             "(collinear centres and a point on their line)", field="points", index=i)
 
     def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
-        r, J, _ = point_terms(P, st[0], x, wv)
+        r, J, _, _ = point_terms(P, st[0], x, wv)
         return r, J
 
     (X,), r = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),

@@ -1,0 +1,442 @@
+"""The gold-standard (maximum-likelihood) fit of three cameras to point and segment triplets
+(Hartley & Zisserman, alg. 16.3, with segments), by sparse Levenberg-Marquardt.
+
+**Objective.** With cameras P_1 = [I|0], P_2, P_3, 3D points X_i and 3D lines L_j,
+
+    f = sum_i sum_v |pi(P_v X_i) - x_iv|^2  +  sum_j sum_v sum_e d(e_jve, image of L_j in v)^2,
+
+every distance in pixels: under isotropic Gaussian noise on the image coordinates (and on the
+segments' end points, measured orthogonally to the line) this is minus twice the
+log-likelihood, so its minimiser is the maximum-likelihood estimate (SPEC §4). The reported
+``rms`` is ``sqrt(f / (3 N + 6 M))``, the RMS over all image points and end points.
+
+**Conditioning.** The work is done in Hartley's normalised coordinates (``_normalise``): view v
+moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world by the
+change that makes the first camera ``[I|0]`` again. A similarity multiplies distances by s_v,
+so each residual is computed in normalised coordinates and divided by s_v: f is exactly the
+pixel objective above (a weighted objective in normalised coordinates), while every number the
+optimiser touches is of order one. At the end the cameras go back by ``H_v^-1 P'_v G``
+(``Normalisation.cameras_to_pixels``, which keeps P_1 = [I|0]), points by G^-1, lines by
+``G^-1 M G^-T`` on their antisymmetric matrices.
+
+**Parameters and gauge.** P_2, P_3 are 24 numbers; points are unit 4-vectors, lines are
+Bartoli & Sturm's orthonormal representations (4 parameters, ``measures``). The objective does
+not change along 6 + N directions of these: the scale of each camera, the scale of each point,
+and the 4-dimensional group of world changes ``G = [[I, 0], [v^T, lam]]`` that keep
+``P_1 = [I|0]`` (P_j -> P_j G, X -> G^-1 X, L likewise), whose tangent at the identity moves
+column c of both cameras by their last column a_j: ``dP_j = [a_j v^T | lam a_j]``. For each
+such direction n, J n = 0 and the gradient is orthogonal to n, so adding ``tau n n^T``
+(tau > 0, n orthonormal) to the normal matrix leaves the Gauss-Newton step unchanged in
+exact arithmetic and makes the matrix positive definite: the step is the one of a minimal
+local parametrisation (22 camera parameters less the 4 of the gauge, 3 per point), with no
+coordinate chosen and no singular chart. The points' scale is handled per point (``measures``:
+``V + mu I + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
+by one QR of a 24x6 matrix. Steps retract by normalising the cameras and points and by
+rotating the lines (Cayley).
+
+**Jacobians** (closed form; r = residual in pixels, w = P_v X, a = 1 / (s_v w_2), pi = w_k/w_2):
+
+- point, with respect to X: ``a [P_v[k] - pi_k P_v[2]]`` (k = 0, 1);
+- point, with respect to P_v (row q, column c): ``a X_c (delta_qk - pi_k delta_q2)``, i.e. the
+  outer product of q_k = e_k - pi_k e_2 with a X;
+- end point e of a segment, with respect to its image line l: ``g = (e - d n) / rho`` with
+  rho = |(l_0, l_1)|, n = (l_0, l_1, 0) / rho; with respect to the line's 4 parameters
+  ``g^T R_v dL/dp`` (R_v the 2x2 row minors of P_v, ``l = R_v L``); with respect to P_v
+  ``[g]_x P_v M`` (M the line's antisymmetric matrix).
+
+**Schur complement.** The normal matrix is ``[[U, W], [W^T, V]]`` with U the 24x24 camera
+block, V block-diagonal (4x4 per point and per line) and W the 24x4 coupling of each point
+and line with the cameras (only views 2 and 3 carry camera parameters). For damping mu, with
+``V_mu = V + mu I (+ tau X X^T)``:
+
+    (U + mu I + tau N N^T - sum W V_mu^-1 W^T) dc = -g_c + sum W V_mu^-1 g_x,
+    dx = -V_mu^-1 (g_x + W^T dc).
+
+The V_mu^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
+(``measures.spd_solve``: arithmetic over lanes, no Python loop over points); the sums are
+tensor contractions (BLAS); the 24x24 system is one LAPACK solve.
+
+**Damping and stopping.** Nielsen's rule: the gain ratio rho = (f - f_new) / pred, with the
+model's predicted decrease ``pred = -g.d + mu |d|^2``; a step is taken when f decreases, and
+then ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``. The
+start is ``mu = MU_START`` times the mean diagonal of the reduced matrix: the start (the
+algebraic solution, points and lines triangulated optimally through it) is close. The fit has
+converged when the predicted decrease of the next step is at most ``REL_TOL f`` while the
+damping is below the mean diagonal (the gradient is small in the metric of J^T J: no step can
+lower f by more), or a step taken lowered f by at most ``REL_TOL f``. The deadline
+(``time.monotonic()`` value) is checked before every iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _kernels as _k
+from .._arrays import Array, as_array
+from ..camera import validate_cameras
+from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInputError
+from . import measures as _m
+from ._normalise import Normalisation, normalisation
+
+MAX_ITERATIONS = 100
+REL_TOL = 1e-10
+MU_START = 1e-6
+
+
+@dataclass(frozen=True)
+class GoldStandard:
+    """The maximum-likelihood cameras and structure, in pixels."""
+
+    cameras: Array            # (3, 3, 4), P_1 = [I|0]
+    points3d: Array           # (N, 4), unit, in the frame of ``cameras``
+    lines3d: Array            # (M, 6), unit Plücker (SPEC §1 order)
+    rms: float                # px, over the 3N image points and 6M end points
+    start_rms: float          # the same at the start (its optimal points and lines)
+    point_residuals: Array    # (N,) px, RMS over the three views
+    segment_residuals: Array  # (M,) px, RMS of the six end-point distances
+    iterations: int
+    converged: bool
+
+
+@dataclass
+class _Data:
+    x: Array     # (3, 2, N) normalised points
+    e: Array     # (3, 2, 3, M) normalised homogeneous end points
+    wv: Array    # (3, 1): 1 / s_v
+
+
+@dataclass
+class _State:
+    P: Array     # (3, 3, 4), P[0] = [I|0], P[1], P[2] unit
+    X: Array     # (4, N)
+    U: Array     # (3, 3, M)
+    w: Array     # (2, M)
+
+
+class _Points:
+    """The points' residuals and blocks at one state (module docstring), with the coupling
+    kept in its product form: the camera block of point i's Jacobian in view v is
+    ``q_k (x) a X_i`` (q_k = e_k - pi_k e_2), so ``W_i = X_i (x) B_i`` with the 6x4
+    ``B_i[v] = a^2 Q P_v`` (Q = sum_k q_k q_k^T), and the reduced matrix's correction
+    ``sum_i W_i V_i^-1 W_i^T`` is ``sum_i (B_i V_i^-1 B_i^T) (x) X_i X_i^T``: one product of a
+    36 x N by an N x 16 matrix, no 24 x 4 block per point."""
+
+    def __init__(self, P: Array, X: Array, d: _Data) -> None:
+        r, JX, a, proj = _m.point_terms(P[..., None], X, d.x, d.wv)
+        N = X.shape[1]
+        pr, J2, a2 = proj[1:], JX[1:], a[1:, None]                # views 2, 3
+        B = np.empty((2, 3, 4, N))
+        B[:, 0] = a2 * J2[:, 0]
+        B[:, 1] = a2 * J2[:, 1]
+        B[:, 2] = -(pr[:, 0, None] * B[:, 0] + pr[:, 1, None] * B[:, 1])
+        self.B = B
+        self.XX = (X[:, None] * X[None]).reshape(16, N)
+        # U_v = sum_i a^2 Q_i (x) X_i X_i^T, g_c[v] = sum_i (sum_k r_k q_k) (x) a X_i
+        aa = a[1:] * a[1:]
+        Q = np.empty((2, 3, 3, N))
+        Q[:, 0, 0] = Q[:, 1, 1] = aa
+        Q[:, 0, 1] = Q[:, 1, 0] = 0.0
+        Q[:, 0, 2] = Q[:, 2, 0] = -aa * pr[:, 0]
+        Q[:, 1, 2] = Q[:, 2, 1] = -aa * pr[:, 1]
+        Q[:, 2, 2] = aa * (pr[:, 0] * pr[:, 0] + pr[:, 1] * pr[:, 1])
+        UQ = np.tensordot(Q.reshape(18, N), self.XX, (1, 1)).reshape(2, 3, 3, 4, 4)
+        self.Uc = np.zeros((24, 24))
+        for v in range(2):
+            self.Uc[12 * v:12 * v + 12, 12 * v:12 * v + 12] = UQ[v].transpose(0, 2, 1, 3
+                                                                              ).reshape(12, 12)
+        rr = r[1:]
+        rho = np.stack([rr[:, 0], rr[:, 1], -(rr[:, 0] * pr[:, 0] + rr[:, 1] * pr[:, 1])], 1)
+        self.gc = np.tensordot((rho * a2).reshape(6, N), X, (1, 1)).reshape(24)
+        self.V = np.einsum("vkpn,vkqn->pqn", JX, JX)
+        self.g = np.einsum("vkpn,vkn->pn", JX, r)
+        self.r, self.X = r, X
+        self.f = float(np.einsum("vkn,vkn->", r, r))
+
+    def reduce(self, mu: float) -> tuple[Array, Array]:
+        """The correction of the reduced matrix and right-hand side for damping mu."""
+        N = self.X.shape[1]
+        tau = np.einsum("ppn->n", self.V)
+        A = self.V + mu * _EYE4 + tau * self.XX.reshape(4, 4, N)
+        self.Vinv = _m.spd_solve(A, _EYE4)
+        B = self.B.reshape(6, 4, N)
+        self.C = np.einsum("rdn,den->ren", B, self.Vinv)            # B V^-1
+        K = np.einsum("ren,sen->rsn", self.C, B).reshape(36, N)
+        S = np.tensordot(K, self.XX, (1, 1)).reshape(2, 3, 2, 3, 4, 4)
+        S = S.transpose(0, 1, 4, 2, 3, 5).reshape(24, 24)
+        Cg = np.einsum("ren,en->rn", self.C, self.g)
+        rhs = np.tensordot(Cg, self.X, (1, 1)).reshape(24)
+        return S, rhs
+
+    def back(self, dc: Array, P: Array) -> Array:
+        """dx = -V^-1 (g + W^T dc), with W^T dc = sum_(v,r) B[v, r] (dP_v X)[r]."""
+        y = np.einsum("vrc,cn->vrn", dc.reshape(2, 3, 4), self.X)
+        t = self.g + np.einsum("vrdn,vrn->dn", self.B, y)
+        out: Array = -np.einsum("den,en->dn", self.Vinv, t)
+        return out
+
+
+class _Lines:
+    """The segments' residuals and blocks at one state, with the 24x4 coupling W of each line
+    formed explicitly (the camera Jacobian ``[g]_x P M`` has no product form)."""
+
+    def __init__(self, P: Array, U: Array, w: Array, d: _Data) -> None:
+        M = U.shape[2]
+        R = np.stack([_k.row_minors(P[v][..., None]) for v in range(3)])     # (3, 3, 6, 1)
+        L = _m.plucker(U, w)
+        r, G, _ = _m.line_terms(R, L, d.e, d.wv)
+        RT = np.einsum("vnj...,jp...->vnp...", R, _m.plucker_tangent(U, w))  # (3, 3, 4, M)
+        JL = np.einsum("venm,vnpm->vepm", G, RT)                            # (3, 2, 4, M)
+        PM = np.einsum("vrc,cdm->vrdm", P[1:], _m.line_matrix_lanes(L))     # (2, 3, 4, M)
+        g0, g1, g2 = (G[1:, :, i, None] for i in range(3))                   # (2, 2, 1, M)
+        y0, y1, y2 = (PM[:, None, i] for i in range(3))                      # (2, 1, 4, M)
+        Jc = np.stack([g1 * y2 - g2 * y1, g2 * y0 - g0 * y2, g0 * y1 - g1 * y0],
+                      axis=2).reshape(2, 2, 12, M)                           # [g]_x P M
+        self.Uc = np.zeros((24, 24))
+        for v in range(2):
+            self.Uc[12 * v:12 * v + 12, 12 * v:12 * v + 12] = np.tensordot(
+                Jc[v], Jc[v], ([0, 2], [0, 2]))
+        self.gc = np.einsum("vejm,vem->vj", Jc, r[1:]).reshape(24)
+        self.W = np.einsum("vejm,vepm->vjpm", Jc, JL[1:]).reshape(24, 4, M)
+        self.V = np.einsum("vepm,veqm->pqm", JL, JL)
+        self.g = np.einsum("vepm,vem->pm", JL, r)
+        self.r = r
+        self.f = float(np.einsum("vkm,vkm->", r, r))
+
+    def reduce(self, mu: float) -> tuple[Array, Array]:
+        A = self.V + mu * _EYE4
+        Y = _m.spd_solve(A, np.concatenate([self.W.transpose(1, 0, 2), self.g[:, None]], 1))
+        self.Y = Y
+        return (np.tensordot(self.W, Y[:, :24], ([1, 2], [0, 2])),
+                np.tensordot(self.W, Y[:, 24], ([1, 2], [0, 1])))
+
+    def back(self, dc: Array, P: Array) -> Array:
+        out: Array = -(self.Y[:, 24] + np.einsum("pjk,j->pk", self.Y[:, :24], dc))
+        return out
+
+
+_EYE4 = np.eye(4)[..., None]
+
+
+@dataclass
+class _Blocks:
+    """Residuals and normal-equation blocks at one state."""
+
+    f: float
+    Uc: Array    # (24, 24)
+    gc: Array    # (24,)
+    points: _Points | None
+    lines: _Lines | None
+
+    @property
+    def parts(self) -> list[_Points | _Lines]:
+        return [p for p in (self.points, self.lines) if p is not None]
+
+
+def _blocks(s: _State, d: _Data) -> _Blocks:
+    pts = _Points(s.P, s.X, d) if s.X.shape[1] else None
+    lns = _Lines(s.P, s.U, s.w, d) if s.U.shape[2] else None
+    parts = [p for p in (pts, lns) if p is not None]
+    return _Blocks(sum(p.f for p in parts), sum((p.Uc for p in parts), np.zeros((24, 24))),
+                   sum((p.gc for p in parts), np.zeros(24)), pts, lns)
+
+
+def _cost(s: _State, d: _Data) -> float:
+    """f alone."""
+    f = 0.0
+    if s.X.shape[1]:
+        rp = _m.project(s.P[..., None], s.X, d.x, d.wv)[0]
+        f += float(np.einsum("vkn,vkn->", rp, rp))
+    if s.U.shape[2]:
+        R = np.stack([_k.row_minors(s.P[v][..., None]) for v in range(3)])
+        rl = _m.line_terms(R, _m.plucker(s.U, s.w), d.e, d.wv)[0]
+        f += float(np.einsum("vkm,vkm->", rl, rl))
+    return f
+
+
+def _null_directions(P: Array) -> Array:
+    """Orthonormal basis (24, 6) of the camera directions along which f is constant: the
+    scales of P_2, P_3 and the 4 world changes that keep P_1 = [I|0]."""
+    n = np.zeros((6, 2, 3, 4))
+    n[0, 0] = P[1]
+    n[1, 1] = P[2]
+    for c in range(4):
+        n[2 + c, 0, :, c] = P[1, :, 3]
+        n[2 + c, 1, :, c] = P[2, :, 3]
+    q: Array = np.linalg.qr(n.reshape(6, 24).T)[0]
+    return q
+
+
+def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
+    """The damped Gauss-Newton step (camera part (24,), the parts of points and lines) and
+    its predicted decrease (module docstring)."""
+    S = b.Uc + mu * np.eye(24)
+    rhs = -b.gc
+    for part in b.parts:
+        dS, drhs = part.reduce(mu)
+        S -= dS
+        rhs += drhs
+    tau = np.trace(S) / 24.0
+    n = _null_directions(s.P)
+    S += tau * (n @ n.T)
+    dc = np.linalg.solve(S, rhs)
+    dxs = [part.back(dc, s.P) for part in b.parts]
+    pred = float(dc @ (mu * dc - b.gc))
+    for dx, part in zip(dxs, b.parts, strict=True):
+        pred += float(np.einsum("pk,pk->", dx, mu * dx - part.g))
+    return dc, dxs, pred
+
+
+def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
+    P = s.P.copy()
+    for v in range(2):
+        Q = s.P[v + 1] + dc[12 * v:12 * v + 12].reshape(3, 4)
+        P[v + 1] = Q / np.sqrt(np.sum(Q * Q))
+    X, U, w = s.X, s.U, s.w
+    i = 0
+    if X.shape[1]:
+        X = _m.unit_lanes(X + dxs[0])
+        i = 1
+    if U.shape[2]:
+        U, w = _m.rotate_line(U, w, dxs[i])
+    return _State(P, X, U, w)
+
+
+def _first_camera_frame(Pn: Array) -> Array:
+    """The world change G (4, 4) with Pn[0] G = [I|0]: the inverse of [P_1; C_1^T]."""
+    C = np.linalg.svd(Pn[0])[2][-1]
+    G: Array = np.linalg.inv(np.vstack([Pn[0], C[None]]))
+    return G
+
+
+def _validated(cameras0: Any, points: Any, segments: Any
+               ) -> tuple[Array, Array, Array]:
+    P = validate_cameras(as_array(cameras0, (3, 3, 4), "cameras0"), "cameras0")
+    if P.shape != (3, 3, 4):
+        raise InvalidInputError(f"cameras0 must have shape (3, 3, 4); got {P.shape}",
+                                field="cameras0")
+    out = []
+    for value, core, name in ((points, (3, 2), "points"), (segments, (3, 4), "segments")):
+        if value is None:
+            out.append(np.zeros((0,) + core))
+            continue
+        a = as_array(value, core, name)
+        if a.ndim != 3:
+            raise InvalidInputError(f"{name} must have shape (K, {core[0]}, {core[1]}); got "
+                                    f"{a.shape}", field=name)
+        out.append(a)
+    if out[0].shape[0] == 0 and out[1].shape[0] == 0:
+        raise InvalidInputError("the gold standard needs points or segments", field="points")
+    return P, out[0], out[1]
+
+
+def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
+    """Cameras (3, 3, 4), points (N, 4) and lines (M, 6) of the pixels' frame."""
+    cams = nz.cameras_to_pixels(s.P)
+    cams[0] = np.hstack([np.eye(3), np.zeros((3, 1))])           # exactly (it is to rounding)
+    Gi = np.zeros((4, 4))                                          # G^-1 = diag(H_1^-1, 1)
+    Gi[:3, :3] = nz.H_inv[0]
+    Gi[3, 3] = 1.0
+    X = (Gi @ s.X).T
+    X /= np.linalg.norm(X, axis=1, keepdims=True)
+    Mn = _m.line_matrix_lanes(_m.plucker(s.U, s.w))                # (4, 4, M)
+    Mp = np.einsum("ab,bcm,dc->adm", Gi, Mn, Gi)
+    L = np.stack([Mp[i, j] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], -1)
+    L /= np.linalg.norm(L, axis=1, keepdims=True)
+    return cams, X, L
+
+
+def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
+                  deadline: float | None = None,
+                  max_iterations: int = MAX_ITERATIONS) -> GoldStandard:
+    """The maximum-likelihood cameras, points and lines (module docstring).
+
+    Parameters
+    ----------
+    cameras0 : array_like, shape (3, 3, 4)
+        Starting cameras in pixels, any projective frame (P_1 of rank 3).
+    points : array_like, shape (N, 3, 2), optional
+        Point triplets, pixels.
+    segments : array_like, shape (M, 3, 4), optional
+        Segment triplets, end points (x, y, x', y') in pixels.
+    deadline : float, optional
+        A ``time.monotonic()`` value; DeadlineExceeded is raised past it (between iterations).
+    """
+    P0, pts, segs = _validated(cameras0, points, segments)
+    nz = normalisation(points=pts if len(pts) else None, segments=segs if len(segs) else None)
+    Pn = np.einsum("vij,vjk->vik", nz.H, P0)
+    Pn = Pn @ _first_camera_frame(Pn)
+    Pn[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    for v in (1, 2):
+        Pn[v] /= np.linalg.norm(Pn[v])
+    d = _Data(x=np.ascontiguousarray(nz.points(pts).transpose(1, 2, 0)),
+              e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
+              wv=(1.0 / nz.scale)[:, None])
+    lanes = Pn[..., None]
+    X0 = (_m._triangulate(lanes, d.x, d.wv, _m.MAX_ITERATIONS)[0] if len(pts)
+          else np.zeros((4, 0)))
+    if len(segs):
+        U0, w0 = _m.orthonormal(_m._fit_lines(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
+    else:
+        U0, w0 = np.zeros((3, 3, 0)), np.zeros((2, 0))
+    s = _State(Pn, X0, U0, w0)
+    count = 3 * len(pts) + 6 * len(segs)
+    b = _blocks(s, d)
+    f_start = b.f
+    mu = -1.0
+    nu = 2.0
+    converged = False
+    iterations = 0
+    while iterations < max_iterations:
+        if deadline is not None and time.monotonic() > deadline:
+            raise DeadlineExceeded("the gold-standard fit ran past the deadline")
+        iterations += 1
+        if mu < 0:
+            mu = MU_START * _reduced_diagonal(b, s)
+        dc, dxs, pred = _step(b, s, mu)
+        if not math.isfinite(pred):
+            raise DegenerateConfigurationError(
+                "the gold-standard fit met a degenerate configuration (its normal equations "
+                "are singular)", field="points")
+        if pred <= REL_TOL * b.f and mu <= _reduced_diagonal(b, s):
+            converged = True
+            break
+        trial = _moved(s, dc, dxs)
+        f_new = _cost(trial, d)
+        if f_new < b.f:
+            decrease = b.f - f_new
+            rho = decrease / pred if pred > 0 else 0.0
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            s = trial
+            b = _blocks(s, d)
+            if decrease <= REL_TOL * (b.f + decrease):
+                converged = True
+                break
+        else:
+            mu *= nu
+            nu *= 2.0
+    cams, X, L = _to_pixels(nz, s)
+    rp = b.points.r if b.points is not None else np.zeros((3, 2, 0))
+    rl = b.lines.r if b.lines is not None else np.zeros((3, 2, 0))
+    return GoldStandard(
+        cameras=cams, points3d=X, lines3d=L,
+        rms=math.sqrt(b.f / count), start_rms=math.sqrt(f_start / count),
+        point_residuals=np.sqrt(np.einsum("vkn,vkn->n", rp, rp) / 3.0),
+        segment_residuals=np.sqrt(np.einsum("vkm,vkm->m", rl, rl) / 6.0),
+        iterations=iterations, converged=converged)
+
+
+def _reduced_diagonal(b: _Blocks, s: _State) -> float:
+    """The mean diagonal entry of the normal matrix over the cameras' and the structure's
+    parameters (the scale of the damping)."""
+    total = float(np.trace(b.Uc))
+    size = 24
+    for part in b.parts:
+        total += float(np.einsum("ppk->", part.V))
+        size += part.V.shape[0] * part.V.shape[2]
+    return total / size
