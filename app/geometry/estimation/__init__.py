@@ -94,6 +94,9 @@ class _Fit:
     tensor: Array            # pixels, unit
     iterations: int
     converged: bool
+    # the gold standard's own residuals of the points and segments it was fitted to (px):
+    # optimal for its cameras at convergence, so the measures need not triangulate again
+    fitted: tuple[Array, Array] | None = None
 
 
 def _subset(c: Correspondences, p: Array, l: Array) -> Correspondences:  # noqa: E741
@@ -132,7 +135,7 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
-                gs.converged)
+                gs.converged, (gs.point_residuals, gs.segment_residuals))
 
 
 def _consensus(p_in: Array, l_in: Array, robust: RobustOptions) -> None:
@@ -155,11 +158,16 @@ def _tensor_of(P: Array) -> Array:
     return unit(tensor_from_cameras(P[0], P[1], P[2]), 3)
 
 
-def _residuals(c: Correspondences, n: Normalised, fit: _Fit) -> tuple[Array, Array, Array]:
-    """Point residuals (N,), segment residuals (K,) px and line residuals (M,)."""
+def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = False
+               ) -> tuple[Array, Array, Array]:
+    """Point residuals (N,), segment residuals (K,) px and line residuals (M,) of every
+    correspondence of c; the fit's own when it was fitted to all of them."""
     from .measures import point_residuals, segment_residuals
-    pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
-    sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
+    if fit.fitted is not None and fit.converged and all_fitted:
+        pr, sr = fit.fitted
+    else:
+        pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
+        sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))
     return np.asarray(pr, dtype=np.float64), np.asarray(sr, dtype=np.float64), lr
@@ -219,7 +227,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
     l_in = np.ones(len(c.lines) + len(c.segments), dtype=bool)
     if robust is None:
         fit = _checked(_fit(c, n, method, d, deadline))
-        pr, sr, lr = _residuals(c, n, fit)
+        pr, sr, lr = _residuals(c, n, fit, all_fitted=True)
     else:
         found = robust_inliers(c, n, robust, deadline=deadline)
         p_in, l_in = found.point_inliers, found.line_inliers
