@@ -90,9 +90,11 @@ def _evaluate(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array]:
     return r, x, E
 
 
-def _with_jacobian(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array, Array]:
-    """r (27,), x (15,), E (27, 15) at the epipoles and the forward-difference Jacobian
-    (27, 4) of r over the tangent steps of e21 then e31, from one batch of 5 evaluations."""
+def _with_jacobian(R: Array, e21: Array, e31: Array
+                   ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """r (27,), x (15,), E (27, 15) at the epipoles, the forward-difference Jacobian (27, 4)
+    of r over the tangent steps of e21 then e31 (one batch of 5 evaluations), and the two
+    tangent bases (3, 2) it stepped along."""
     B21, B31 = _tangent(e21), _tangent(e31)
     steps = np.zeros((5, 4))
     steps[1:] = STEP * np.eye(4)
@@ -104,7 +106,7 @@ def _with_jacobian(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Arra
     # the sign of each singular vector is free: align the displaced ones with the first
     sign = np.where(xd[1:] @ xd[0] < 0, -1.0, 1.0)
     J = (rd[1:] * sign[:, None] - rd[0]).T / STEP
-    return rd[0], xd[0], Ed[0], J
+    return rd[0], xd[0], Ed[0], J, B21, B31
 
 
 def _moved(e: Array, Bt: Array, d: Array) -> Array:
@@ -132,14 +134,13 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
     e21, e31 = np.asarray(e21, dtype=np.float64), np.asarray(e31, dtype=np.float64)
     mu = 1e-3
     scale = float(np.sum(R * R))
-    r, x, E, J = _with_jacobian(R, e21, e31)
+    r, x, E, J, B21, B31 = _with_jacobian(R, e21, e31)
     f = float(r @ r)
     converged = False
     it = 0
     for it in range(1, max_iterations + 1):  # noqa: B007
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("algebraic estimation")
-        B21, B31 = _tangent(e21), _tangent(e31)
         g = J.T @ r
         H = J.T @ J
         accepted = False
@@ -148,12 +149,13 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
             na, nb = _moved(e21, B21, d[:2]), _moved(e31, B31, d[2:])
             # the trial point and the displaced points of its Jacobian in one batch: when the
             # step is taken (the usual case) the next iteration needs no other evaluation
-            rn, xn, En, Jn = _with_jacobian(R, na, nb)
+            rn, xn, En, Jn, Bn21, Bn31 = _with_jacobian(R, na, nb)
             fn = float(rn @ rn)
             if fn <= f:
                 small = (f - fn <= TOLERANCE * f or float(d @ d) < 1e-20
                          or fn <= EXACT * scale)
                 e21, e31, r, x, E, J, f = na, nb, rn, xn, En, Jn, fn
+                B21, B31 = Bn21, Bn31
                 mu = max(mu / 10, 1e-12)
                 accepted = True
                 converged = small
@@ -163,7 +165,7 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
             converged = True
             break
     t = (E @ x).reshape(3, 3, 3)
-    X = _tangent(e21) @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
+    X = B21 @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
     Y = x[6:].reshape(3, 3).T                                 # Y[:, n] = sum_j x[n, j] f_j
     P = np.stack([np.eye(3, 4), np.column_stack([X, e21]), np.column_stack([Y, e31])])
     return AlgebraicSolution(tensor=t, cameras=P, e21=e21, e31=e31, error=math.sqrt(f),

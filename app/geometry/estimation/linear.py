@@ -149,12 +149,13 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
+_EYE3 = np.eye(3)
+
+
 def complement_basis(v: Array) -> Array:
     """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
     points of a line, or the tangent plane of a unit vector (``algebraic``)."""
-    axis = np.zeros(v.shape)
-    np.put_along_axis(axis, np.argmin(np.abs(v), axis=-1)[..., None], 1.0, axis=-1)
-    p = cross(v, axis)
+    p = cross(v, _EYE3[np.argmin(np.abs(v), axis=-1)])
     p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
     q = cross(v, p)
     return np.stack([p, q], axis=-2)
