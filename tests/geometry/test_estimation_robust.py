@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 
 from app.geometry.errors import NoConsensusError
+from app.geometry.estimation import estimate_trifocal
 from app.geometry.estimation import linear as L
 from app.geometry.estimation.robust import (
     RobustOptions,
-    null_vectors,
     point_errors,
     robust_inliers,
+    sample_tensors,
 )
 from tests.geometry.estimation_scenes import scene
 from tests.geometry.helpers import proportional_error
@@ -41,11 +42,11 @@ def test_first_order_error_is_zero_on_exact_points_and_tracks_the_noise(rng):
     assert 0.8 * 0.5 < np.sqrt(np.mean(e ** 2)) < 1.2 * 0.5
 
 
-def test_null_vectors_of_minimal_systems(rng):
+def test_sample_tensors_are_the_null_vectors_of_minimal_systems(rng):
     sc = scene(rng, 7, 0)
     n = L.normalise(L.correspondences(sc.points))
     A = L.point_rows(n.points).reshape(1, 28, 27)
-    t = null_vectors(np.repeat(A, 3, axis=0))
+    t = sample_tensors(np.repeat(A, 3, axis=0))
     Tn = n.nm.tensor_to_normalised(sc.tensor)
     # one step of inverse iteration with the ridge: within ridge / sigma_25^2 of the truth,
     # enough for a hypothesis (the refit on the inliers solves the full system)
@@ -78,3 +79,25 @@ def test_options_are_checked():
         RobustOptions(threshold=0)
     with pytest.raises(ValueError, match="confidence"):
         RobustOptions(confidence=1.0)
+
+
+def test_lines_alone_are_sampled_and_their_outliers_found(rng):
+    sc = scene(rng, 0, 40, noise=0.2)
+    sc.segments[:5, 2] += rng.uniform(60, 100, size=(5, 4))
+    # the sampler scores segments as lines (loosely); the fit classifies them by the distances
+    # of their end points to the reprojected optimal lines
+    r = estimate_trifocal(segments=sc.segments, method="algebraic",
+                          robust=RobustOptions(threshold=2.0))
+    assert not r.line_inliers[:5].any() and r.line_inliers[5:].mean() > 0.9
+    assert r.distance < 1e-12
+
+
+def test_a_passed_deadline_stops_the_sampler_and_the_optimiser(rng):
+    import time
+
+    from app.geometry.errors import DeadlineExceeded
+    sc = scene(rng, 50, 0, noise=0.5)
+    past = time.monotonic() - 1.0
+    for kw in ({"method": "algebraic"}, {"method": "linear", "robust": RobustOptions()}):
+        with pytest.raises(DeadlineExceeded):
+            estimate_trifocal(sc.points, deadline=past, **kw)

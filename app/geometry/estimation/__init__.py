@@ -22,9 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition, skew, unit
+from .._arrays import Array, as_array, condition, cross, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
-from ..errors import GeometryError, InvalidInputError
+from ..errors import (
+    DegenerateConfigurationError,
+    GeometryError,
+    InvalidInputError,
+    NoConsensusError,
+)
 from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
@@ -40,7 +45,7 @@ from .linear import (
     linear_solution,
     normalise,
 )
-from .robust import RobustOptions, robust_inliers
+from .robust import LINE_SLACK, RobustOptions, robust_inliers
 
 METHODS = ("linear", "algebraic", "gold_standard")
 # Fewer equations than this many times the 26 needed: say the estimate is barely constrained.
@@ -48,6 +53,9 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
+# A robust fit refits on the inliers of its own cameras at most this many times (until the
+# inlier set no longer changes).
+REFITS = 3
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
 COLLINEAR_EPIPOLES = 1e-8
 
@@ -86,6 +94,9 @@ class _Fit:
     tensor: Array            # pixels, unit
     iterations: int
     converged: bool
+    # the gold standard's own residuals of the points and segments it was fitted to (px):
+    # optimal for its cameras at convergence, so the measures need not triangulate again
+    fitted: tuple[Array, Array] | None = None
 
 
 def _subset(c: Correspondences, p: Array, l: Array) -> Correspondences:  # noqa: E741
@@ -124,18 +135,39 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
-                gs.converged)
+                gs.converged, (gs.point_residuals, gs.segment_residuals))
+
+
+def _consensus(p_in: Array, l_in: Array, robust: RobustOptions) -> None:
+    if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
+        raise NoConsensusError(
+            f"no consensus: the refitted estimate has {int(p_in.sum())} point and "
+            f"{int(l_in.sum())} line inliers at {robust.threshold:g} px, fewer than a "
+            "minimal set (7 points, 13 lines, or a mix worth 26 equations)")
+
+
+def _checked(fit: _Fit) -> _Fit:
+    if not (np.isfinite(fit.cameras).all() and np.isfinite(fit.tensor).all()):
+        raise GeometryError(
+            "the estimate in the input's pixel coordinates is out of floating-point range "
+            "(coordinates too near the ends of the exponent range)", code="non_finite_result")
+    return fit
 
 
 def _tensor_of(P: Array) -> Array:
     return unit(tensor_from_cameras(P[0], P[1], P[2]), 3)
 
 
-def _residuals(c: Correspondences, n: Normalised, fit: _Fit) -> tuple[Array, Array, Array]:
-    """Point residuals (N,), segment residuals (K,) px and line residuals (M,)."""
+def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = False
+               ) -> tuple[Array, Array, Array]:
+    """Point residuals (N,), segment residuals (K,) px and line residuals (M,) of every
+    correspondence of c; the fit's own when it was fitted to all of them."""
     from .measures import point_residuals, segment_residuals
-    pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
-    sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
+    if fit.fitted is not None and fit.converged and all_fitted:
+        pr, sr = fit.fitted
+    else:
+        pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
+        sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))
     return np.asarray(pr, dtype=np.float64), np.asarray(sr, dtype=np.float64), lr
@@ -172,6 +204,18 @@ def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = Non
     Raises TooFewCorrespondencesError, DegenerateCorrespondencesError, NoConsensusError,
     InvalidInputError.
     """
+    try:
+        return _estimate(points, lines, segments, method, robust, deadline)
+    except np.linalg.LinAlgError as exc:
+        # LAPACK refusing a matrix (an SVD that does not converge on a configuration at the
+        # edge of degeneracy) is a property of the input, not a failure of the service
+        raise DegenerateConfigurationError(
+            f"degenerate configuration: the linear algebra of the estimation failed ({exc}); "
+            "the correspondences are numerically degenerate") from exc
+
+
+def _estimate(points: Any, lines: Any, segments: Any, method: str,
+              robust: RobustOptions | None, deadline: float | None) -> EstimateResult:
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {', '.join(METHODS)}; got {method!r}",
                                 field="method")
@@ -181,24 +225,31 @@ def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = Non
     d = Diagnostics()
     p_in = np.ones(len(c.points), dtype=bool)
     l_in = np.ones(len(c.lines) + len(c.segments), dtype=bool)
-    fit_c, fit_n = c, n
-    if robust is not None:
+    if robust is None:
+        fit = _checked(_fit(c, n, method, d, deadline))
+        pr, sr, lr = _residuals(c, n, fit, all_fitted=True)
+    else:
         found = robust_inliers(c, n, robust, deadline=deadline)
         p_in, l_in = found.point_inliers, found.line_inliers
-        d.condition["robust_samples"] = float(found.samples)
-        fit_c = _subset(c, p_in, l_in)
-        fit_n = normalise(fit_c)
-    fit = _fit(fit_c, fit_n, method, d, deadline)
-    if not (np.isfinite(fit.cameras).all() and np.isfinite(fit.tensor).all()):
-        raise GeometryError(
-            "the estimate in the input's pixel coordinates is out of floating-point range "
-            "(coordinates too near the ends of the exponent range)", code="non_finite_result")
-    pr, sr, lr = _residuals(c, n, fit)
-    if robust is not None:
-        # the final inliers are those of the refitted cameras, by the reprojection error
-        p_in = pr <= robust.threshold
-        s_in = sr <= robust.threshold
-        l_in = np.concatenate([l_in[:len(c.lines)], s_in])
+        for _ in range(REFITS):
+            _consensus(p_in, l_in, robust)
+            sub = _subset(c, p_in, l_in)
+            fit_d = Diagnostics()
+            fit = _checked(_fit(sub, normalise(sub), method, fit_d, deadline))
+            pr, sr, lr = _residuals(c, n, fit)
+            # the inliers of the refitted cameras, by the reprojection error (lines without
+            # end points: their transfer residual read as a distance in view 1, as sampled)
+            new_p = pr <= robust.threshold
+            new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
+                                    sr <= robust.threshold])
+            same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
+            p_in, l_in = new_p, new_l
+            if same:
+                break
+        _consensus(p_in, l_in, robust)
+        d.condition.update(fit_d.condition)
+        d.degeneracies += fit_d.degeneracies
+        d.warnings += fit_d.warnings
         d.warnings.append(
             f"robust fit: {int(p_in.sum())} of {len(p_in)} point and "
             f"{int(l_in.sum())} of {len(l_in)} line triplets are inliers at "
@@ -292,7 +343,7 @@ def fundamental_compatible(F12: Any, F23: Any, F31: Any, *,
     if ok:
         e31, _ = null_vectors(Fs[2])             # F31 e31 = 0: e31 in view 3
         _, e32 = null_vectors(Fs[1])             # F23^T e32 = 0: e32 in view 3
-        if float(np.linalg.norm(np.cross(e31, e32))) <= COLLINEAR_EPIPOLES:
+        if float(np.linalg.norm(cross(e31, e32))) <= COLLINEAR_EPIPOLES:
             d.degenerate("collinear_centres", "the epipoles of the three pairs are those of "
                          "collinear centres: the F's do not determine the tensor")
         else:

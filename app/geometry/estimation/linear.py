@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition
+from .._arrays import Array, as_array, condition, cross
 from ..errors import (
     DegenerateCorrespondencesError,
     InvalidInputError,
@@ -93,7 +93,7 @@ def normalise(c: Correspondences) -> Normalised:
         one = np.ones(s.shape[:-1] + (1,))
         ends = np.stack([np.concatenate([s[..., :2], one], -1),
                          np.concatenate([s[..., 2:], one], -1)], axis=-2)
-        seg_lines = np.cross(ends[..., 0, :], ends[..., 1, :])
+        seg_lines = cross(ends[..., 0, :], ends[..., 1, :])
         seg_lines /= np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))[..., None]
     else:
         ends, seg_lines = np.empty((0, 3, 2, 3)), np.empty((0, 3, 3))
@@ -149,14 +149,15 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
-def _points_of(l: Array) -> Array:  # noqa: E741
-    """Two orthonormal points (..., 2, 3) spanning the points of each unit line l (..., 3)."""
-    k = np.argmin(np.abs(l), axis=-1)
-    axis = np.eye(3)[k]
-    p = np.cross(l, axis)
+_EYE3 = np.eye(3)
+
+
+def complement_basis(v: Array) -> Array:
+    """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
+    points of a line, or the tangent plane of a unit vector (``algebraic``)."""
+    p = cross(v, _EYE3[np.argmin(np.abs(v), axis=-1)])
     p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = np.cross(l, p)
-    q /= np.sqrt(np.einsum("...a,...a->...", q, q))[..., None]
+    q = cross(v, p)
     return np.stack([p, q], axis=-2)
 
 
@@ -171,7 +172,7 @@ def point_rows(pts: Array) -> Array:
 
 def line_rows(lines: Array) -> Array:
     """The 2 equations of each line triplet (..., 3, 3) of unit lines -> (..., 2, 27)."""
-    x = _points_of(lines[..., 0, :])
+    x = complement_basis(lines[..., 0, :])
     return _outer(x, lines[..., None, 1, :], lines[..., None, 2, :])
 
 
@@ -203,7 +204,8 @@ def check_count(c: Correspondences) -> None:
 @dataclass(frozen=True)
 class LinearSolution:
     """The linear estimate in normalised coordinates: ``tensor`` (3, 3, 3) of unit norm,
-    the singular values of A (27,) and the condition number sigma_0 / sigma_25."""
+    the singular values of A (27,), the condition number sigma_0 / sigma_25, and ``system``:
+    A, or its triangular factor R (A = QR, |A t| = |R t|) when A is tall."""
 
     tensor: Array
     singular_values: Array
@@ -220,7 +222,7 @@ def solve(A: Array) -> LinearSolution:
     _, s, vt = np.linalg.svd(R)
     cond = float(s[0] / s[-2]) if s[-2] > 0 else math.inf
     return LinearSolution(tensor=vt[-1].reshape(3, 3, 3), singular_values=s, condition=cond,
-                          system=A)
+                          system=R)
 
 
 def null_dimension_exceeded(s: Array) -> bool:
@@ -291,12 +293,12 @@ def linear_solution(c: Correspondences, n: Normalised | None = None) -> LinearSo
 
 
 def line_transfer_residuals(T: Array, lines: Array) -> Array:
-    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under a
-    tensor T (3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and the
-    transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes."""
-    t = np.einsum("mu,nuv,mv->mn", lines[:, 1], T, lines[:, 2])
-    tn = np.sqrt(np.einsum("mn,mn->m", t, t))
-    c = np.cross(lines[:, 0], t)
-    s = np.sqrt(np.einsum("mn,mn->m", c, c))
+    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under
+    tensors T (..., 3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and
+    the transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes; (..., M)."""
+    t = np.einsum("mu,...nuv,mv->...mn", lines[:, 1], T, lines[:, 2])
+    tn = np.sqrt(np.einsum("...mn,...mn->...m", t, t))
+    c = cross(lines[:, 0], t)
+    s = np.sqrt(np.einsum("...mn,...mn->...m", c, c))
     out: Array = np.where(tn > 0, s / np.where(tn > 0, tn, 1.0), 1.0)
     return out

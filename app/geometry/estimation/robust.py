@@ -41,15 +41,25 @@ from .linear import (
     Correspondences,
     Normalised,
     line_rows,
+    line_transfer_residuals,
     point_rows,
     segment_rows,
     solve,
 )
 
-BATCH = 128
+# Hypotheses per batch: the first small (easy data stop after a few samples), then larger, so
+# that the epipoles of a batch come from one call of the core (8 us a tensor at 1,000, 30 at
+# 64); their null vectors and scores are computed CHUNK at a time, whose arrays stay in cache.
+FIRST_BATCH = 64
+BATCH = 256
+CHUNK = 64
 SUBSET = 48           # points on which every hypothesis of a batch is scored first
 FULL = 4              # hypotheses of each batch then scored on every point
 RIDGE = 1e-12         # relative shift of the normal matrix (keeps Cholesky positive definite)
+# A line's transfer into view 1 magnifies the noise of its images in views 2 and 3 (up to some
+# tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
+# its transfer residual, read as a distance in view 1, divided by this before the threshold.
+LINE_SLACK = 10.0
 _ROTATION = np.linalg.qr(np.random.default_rng(27).normal(size=(27, 27)))[0]
 
 
@@ -80,8 +90,9 @@ class RobustFound:
     samples: int
 
 
-def null_vectors(A: Array) -> Array:
-    """Unit approximate null vectors (B, 27) of the systems A (B, K, 27), K >= 26."""
+def sample_tensors(A: Array) -> Array:
+    """The tensors (B, 27) of minimal samples: unit approximate null vectors of their systems
+    A (B, K, 27), K >= 26 (see the module's docstring, step 1)."""
     AQ = A @ _ROTATION
     M = np.matmul(np.swapaxes(AQ, 1, 2), AQ)
     tr = np.trace(M, axis1=1, axis2=2)
@@ -158,14 +169,11 @@ def point_errors(P: Array, m: Array, scale: Array) -> Array:
 
 
 def line_errors(T: Array, lines: Array, scale: float) -> Array:
-    """Transfer residuals of unit normalised line triplets (M, 3, 3) under tensors T (H, 3, 3,
-    3), read as a distance in px of view 1 (a sine in normalised units over its scale)."""
-    t = np.einsum("mu,hnuv,mv->hmn", lines[:, 1], T, lines[:, 2])
-    tn = np.sqrt(np.einsum("hmn,hmn->hm", t, t))
-    c = np.cross(lines[None, :, 0], t)
-    s = np.sqrt(np.einsum("hmn,hmn->hm", c, c))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out: Array = s / tn / scale
+    """Transfer residuals (H, M) of unit normalised line triplets (M, 3, 3) under tensors T
+    (H, 3, 3, 3), read as a distance in px of view 1 (a sine in normalised units over its
+    scale) and divided by LINE_SLACK, so that the point threshold applies."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        out: Array = line_transfer_residuals(T, lines) / (scale * LINE_SLACK)
     return np.where(np.isfinite(out), out, np.inf)
 
 
@@ -232,17 +240,19 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     while samples < min(needed, opts.max_iterations):
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("robust estimation")
-        b = min(BATCH, opts.max_iterations - samples)
+        b = min(FIRST_BATCH if samples == 0 else BATCH, opts.max_iterations - samples)
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
-        T = null_vectors(A).reshape(b, 3, 3, 3)
+        T = np.concatenate([sample_tensors(A[i:i + CHUNK])
+                            for i in range(0, b, CHUNK)]).reshape(b, 3, 3, 3)
         e21, e31 = epipoles_from_tensor(T)
         P = canonical_cameras(T, e21, e31)
         samples += b
         if N:
-            part = point_errors(P, pts[subset], scale)
-            cost = np.minimum(part ** 2, t2).sum(axis=1)
+            cost = np.concatenate([
+                np.minimum(point_errors(P[i:i + CHUNK], pts[subset], scale) ** 2, t2).sum(axis=1)
+                for i in range(0, b, CHUNK)])
             top = np.argsort(cost)[:FULL]
         else:
             top = np.arange(b)
