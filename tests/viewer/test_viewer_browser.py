@@ -312,8 +312,7 @@ def _model_house(n_points: int, n_outliers: int) -> dict[str, Any]:
     chosen[:n_outliers, 2] += [45.0, -35.0]      # moved in view 3: no longer a triplet
     segments = segments[:8].copy()
     segments[0, 2] += 30.0                       # this one too
-    # (the algebraic fit: the page draws what any method answers, and this one is fast)
-    return {"points": chosen.tolist(), "segments": segments.tolist(), "method": "algebraic",
+    return {"points": chosen.tolist(), "segments": segments.tolist(),   # gold standard
             "robust": {"threshold": 2.0, "seed": 1},
             "sizes": [[768, 576]] * 3}
 
