@@ -418,11 +418,19 @@ def test_a_dropped_file_is_read(viewer: Viewer):
     assert "too_few_correspondences" in (viewer.page.locator("#problem").text_content() or "")
 
 
-def test_bad_sizes_are_refused_by_the_page(viewer: Viewer):
+def test_bad_sizes_and_tolerances_are_refused(viewer: Viewer):
     viewer.show({"cameras": README_CAMERAS, "sizes": [[640, 480]]})
     assert viewer.state() == "problem"
     assert "three [width, height] pairs" in viewer.page.locator("#problem").inner_text()
-    assert not any("/v1/" in u for u in viewer.requests)
+    viewer.page.fill("#tolerance", "small")
+    viewer.show({"cameras": README_CAMERAS})
+    assert "tolerance is not a number" in viewer.page.locator("#problem").inner_text()
+    assert not any("/v1/" in u for u in viewer.requests)     # the page said so itself
+    viewer.page.fill("#tolerance", "-1")                     # a number: the service judges it
+    viewer.show({"cameras": README_CAMERAS})
+    assert viewer.state() == "problem"
+    assert "422" in viewer.page.locator("#problem").inner_text()
+    assert "tolerance" in viewer.page.locator("#problem").inner_text()
 
 
 def test_with_an_api_key_the_page_sends_the_one_typed_in(

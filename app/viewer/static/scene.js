@@ -63,6 +63,16 @@ export function readInput(text) {
   return { kind, body, sizes: sizes ?? null };
 }
 
+// The tolerance field: a number (its range is the service's to check).
+export function readTolerance(text) {
+  const tolerance = Number(text.trim() || "1e-8");
+  if (!Number.isFinite(tolerance)) {
+    throw new Problem({ title: "The tolerance is not a number",
+      detail: `"${text}" is not a number; write one such as 1e-8.` }, "the page");
+  }
+  return tolerance;
+}
+
 // The scene of an input (readInput), with the check at `tolerance`.
 export async function computeScene({ kind, body, sizes }, tolerance) {
   const notes = [];            // [what it concerns, diagnostics]

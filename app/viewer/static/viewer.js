@@ -3,7 +3,7 @@
 
 import { setKey } from "./api.js";
 import { renderCheck, renderEstimate, renderInputNotes, showProblem } from "./panels.js";
-import { computeScene, pickResults, readInput } from "./scene.js";
+import { computeScene, pickResults, readInput, readTolerance } from "./scene.js";
 import { renderPicks, renderViews } from "./views.js";
 
 const $ = (id) => document.getElementById(id);
@@ -45,7 +45,7 @@ async function show() {
   $("check-panel").hidden = $("estimate-panel").hidden = true;
   const mine = ++generation;
   try {
-    const tolerance = Number($("tolerance").value) || 1e-8;
+    const tolerance = readTolerance($("tolerance").value);
     const computed = await computeScene(readInput($("input").value), tolerance);
     if (mine !== generation) return;
     scene = computed;
