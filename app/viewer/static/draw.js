@@ -6,8 +6,7 @@ const SVG_NS = "http://www.w3.org/2000/svg";
 function build(element, attrs, children) {
   for (const [name, value] of Object.entries(attrs || {})) {
     if (value === undefined || value === null || value === false) continue;
-    if (name.startsWith("on")) element.addEventListener(name.slice(2), value);
-    else element.setAttribute(name, value === true ? "" : String(value));
+    element.setAttribute(name, value === true ? "" : String(value));
   }
   for (const child of [children ?? []].flat(Infinity)) {
     if (child === null || child === undefined || child === false) continue;
@@ -76,9 +75,9 @@ export function clipLine([a, b, c], [x0, y0, x1, y1]) {
 }
 
 // Where the ray from the frame's centre in direction (dx, dy) leaves the frame.
-export function borderPoint([dx, dy], [x0, y0, x1, y1], inset = 0) {
+export function borderPoint([dx, dy], [x0, y0, x1, y1]) {
   const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
-  const hx = (x1 - x0) / 2 - inset, hy = (y1 - y0) / 2 - inset;
+  const hx = (x1 - x0) / 2, hy = (y1 - y0) / 2;
   const t = Math.min(dx ? hx / Math.abs(dx) : Infinity, dy ? hy / Math.abs(dy) : Infinity);
   return [cx + t * dx, cy + t * dy];
 }

@@ -52,7 +52,7 @@ function drawEpipoles(scene, view, t, layer, notes) {
     // Outside the frame or at infinity: an arrow on the border, pointing to it.
     const centre = [(t.frame[0] + t.frame[2]) / 2, (t.frame[1] + t.frame[3]) / 2];
     const dir = at ? [at[0] - centre[0], at[1] - centre[1]] : [e[0], e[1]];
-    const [u, v] = t.toScreen(borderPoint(dir, t.frame, 0));
+    const [u, v] = t.toScreen(borderPoint(dir, t.frame));
     const angle = Math.atan2(dir[1], dir[0]) * 180 / Math.PI;
     layer.append(s("g", { class: `epipole ${at ? "outside" : "at-infinity"}`, "data-name": name,
       "data-direction": `${dir[0]},${dir[1]}`, transform: `translate(${u},${v}) rotate(${angle})` },
