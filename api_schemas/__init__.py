@@ -5,6 +5,15 @@ from ._types import MAX_BATCH_ITEMS
 from .cameras import CameraAnalyzeRequest, CameraAnalyzeResponse
 from .diagnostics import Degeneracy, Diagnostics, TransferDegeneracy
 from .epipolar import EpipolarPointTransferResponse, EpipolarTransferRequest
+from .estimation import (
+    CompatibleRequest,
+    CompatibleResponse,
+    EstimateInliers,
+    EstimateRequest,
+    EstimateResiduals,
+    EstimateResponse,
+    RobustOptions,
+)
 from .fundamental import (
     FundamentalEpipoles,
     FundamentalFromCamerasRequest,
@@ -52,6 +61,8 @@ __all__ = [
     "PROBLEM_TYPE_BASE",
     "CameraAnalyzeRequest",
     "CameraAnalyzeResponse",
+    "CompatibleRequest",
+    "CompatibleResponse",
     "ConstraintFamily",
     "ConstraintSummaries",
     "ConstraintSummary",
@@ -59,6 +70,10 @@ __all__ = [
     "Degeneracy",
     "Diagnostics",
     "EpipolarTransferRequest",
+    "EstimateInliers",
+    "EstimateRequest",
+    "EstimateResiduals",
+    "EstimateResponse",
     "EpipolarPointTransferResponse",
     "FundamentalEpipoles",
     "FundamentalFromCamerasRequest",
@@ -77,6 +92,7 @@ __all__ = [
     "PointTransferResponse",
     "Problem",
     "ProblemItem",
+    "RobustOptions",
     "TensorCheckBatchRequest",
     "TensorCheckBatchResponse",
     "TensorCheckRequest",
