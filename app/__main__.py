@@ -11,6 +11,7 @@ import argparse
 import uvicorn
 
 from .accepting import board_for_workers
+from .runtime import configure
 from .settings import get_settings
 
 
@@ -29,19 +30,8 @@ def main(argv: list[str] | None = None) -> None:
         factory=True,
         host=args.host,
         port=args.port,
-        workers=args.workers,
         log_level=args.log_level,
-        http=settings.http,
-        loop="uvloop" if board is None else "app.accepting:new_event_loop",
-        server_header=False,
-        timeout_keep_alive=settings.keep_alive_s,
-        # SIGTERM: stop accepting, let in-flight requests finish (they are bounded by the
-        # request deadline), then exit.
-        timeout_graceful_shutdown=int(settings.request_timeout_s) + 5,
-        # The supervisor pings each worker and kills one that does not answer in time; a
-        # worker inside a long numpy or pydantic call holds the GIL for seconds, so the grace
-        # must cover the longest computation the deadline allows.
-        timeout_worker_healthcheck=int(settings.request_timeout_s) + 5,
+        **configure(settings, workers=args.workers, balance=board is not None),
     )
 
 

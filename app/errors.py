@@ -15,6 +15,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.responses import Response
 
 from api_schemas import PROBLEM_MEDIA_TYPE, PROBLEM_TYPE_BASE, Problem, ProblemItem
@@ -27,12 +28,16 @@ log = logging.getLogger("app.errors")
 PROBLEMS: dict[str, tuple[int, str]] = {
     "malformed_json": (400, "Malformed JSON"),
     "malformed_npy": (400, "Malformed .npy body"),
+    "malformed_request": (400, "Malformed HTTP request"),
+    "bad_request": (400, "Bad request"),
     "unauthorized": (401, "Unauthorized"),
     "not_found": (404, "Not found"),
     "method_not_allowed": (405, "Method not allowed"),
     "body_timeout": (408, "Request body timeout"),
+    "head_timeout": (408, "Request head timeout"),
     "body_too_large": (413, "Request body too large"),
     "unsupported_media_type": (415, "Unsupported media type"),
+    "range_not_satisfiable": (416, "Range not satisfiable"),
     "invalid_input": (422, "Invalid input"),
     "too_many_items": (422, "Too many items"),
     "non_finite_result": (422, "Result out of floating-point range"),
@@ -41,6 +46,7 @@ PROBLEMS: dict[str, tuple[int, str]] = {
     "degenerate_configuration": (422, "Degenerate configuration"),
     "internal_error": (500, "Internal server error"),
     "deadline_exceeded": (503, "Deadline exceeded"),
+    "too_many_connections": (503, "Too many connections"),
 }
 
 # How many offending values a 422 lists; a batch of 100,000 bad items must not make a
@@ -52,7 +58,11 @@ DEADLINE_DETAIL = (
     "(TRIFOCAL_REQUEST_TIMEOUT_S); send smaller batches."
 )
 
-_STATUS_CODES = {status: code for code, (status, _) in PROBLEMS.items() if status != 422}
+# The code an HTTP status gets when nothing more specific is known (the first listed).
+_STATUS_CODES: dict[int, str] = {}
+for _code, (_status, _) in PROBLEMS.items():
+    if _status != 422:
+        _STATUS_CODES.setdefault(_status, _code)
 
 
 def problem_body(
@@ -102,6 +112,27 @@ def _items(errors: Iterable[Mapping[str, Any]]) -> list[ProblemItem]:
     ]
 
 
+def code_for_status(status: int) -> str:
+    """The problem code of an answer known only by its status (a refusal written by a
+    component that does not speak problem+json: CORS, static files)."""
+    return "bad_request" if status == 400 else _STATUS_CODES.get(status, "invalid_input")
+
+
+class CappedValidationError(RequestValidationError):
+    """Validation errors of which only the first MAX_LISTED_ERRORS were built; ``total``
+    counts them all (app.routers._bulk validates batches chunk by chunk)."""
+
+    def __init__(self, errors: Sequence[Any], total: int) -> None:
+        super().__init__(errors)
+        self.total = total
+
+
+def invalid_response(errors: Sequence[Mapping[str, Any]], total: int) -> Response:
+    """The 422 of ``total`` invalid values, listing at most MAX_LISTED_ERRORS of ``errors``
+    (which may hold only those)."""
+    return _invalid(_items(errors[:MAX_LISTED_ERRORS]), total)
+
+
 def _invalid(items: list[ProblemItem], total: int, code: str = "invalid_input") -> Response:
     shown = items[:MAX_LISTED_ERRORS]
     head = "; ".join(f"{_loc_text(i.loc)}: {i.msg}" for i in shown[:3])
@@ -132,11 +163,10 @@ async def _on_validation_error(request: Request, exc: Exception) -> Response:
             "The request needs a JSON object body.",
             errors=[ProblemItem(loc=["body"], msg="A JSON object body is required")],
         )
-    return _invalid(_items(errors), len(errors))
+    return invalid_response(errors, getattr(exc, "total", len(errors)))
 
 
-async def _on_geometry_error(request: Request, exc: Exception) -> Response:
-    assert isinstance(exc, GeometryError)
+def geometry_response(exc: GeometryError) -> Response:
     loc: list[str | int] = ["body"]
     if exc.field:
         loc.append(exc.field)
@@ -144,6 +174,11 @@ async def _on_geometry_error(request: Request, exc: Exception) -> Response:
     return problem_response(
         exc.code, exc.message, status=422, errors=[ProblemItem(loc=loc, msg=exc.message)]
     )
+
+
+async def _on_geometry_error(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, GeometryError)
+    return geometry_response(exc)
 
 
 async def _on_deadline(request: Request, exc: Exception) -> Response:
@@ -166,6 +201,10 @@ class RequestLimitError(Exception):
 
 async def _on_request_limit(request: Request, exc: Exception) -> Response:
     assert isinstance(exc, RequestLimitError)
+    return limit_response(exc)
+
+
+def limit_response(exc: RequestLimitError) -> Response:
     return problem_response(
         exc.code,
         exc.message,
@@ -220,7 +259,17 @@ async def _on_unexpected(request: Request, exc: Exception) -> Response:
     )
 
 
+async def _on_disconnect(request: Request, exc: Exception) -> Response:
+    # The client went away, or the body was refused (over the limit, too slow): whoever
+    # refused it answers (app.middleware, app.runtime.protocol), this answer goes nowhere.
+    # The traceback holds the frames that read the body, and with them its chunks: let
+    # them go now rather than at the collector's next full pass.
+    exc.__traceback__ = None
+    return Response(status_code=400)
+
+
 def install_error_handlers(app: FastAPI) -> None:
+    app.add_exception_handler(ClientDisconnect, _on_disconnect)
     app.add_exception_handler(RequestValidationError, _on_validation_error)
     app.add_exception_handler(GeometryError, _on_geometry_error)
     app.add_exception_handler(RequestLimitError, _on_request_limit)

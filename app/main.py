@@ -23,10 +23,10 @@ from .errors import install_error_handlers
 from .middleware import (
     ApiKeyMiddleware,
     BodyLimitMiddleware,
-    DeadlineMiddleware,
     SecurityHeadersMiddleware,
 )
 from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal
+from .routers._bulk import bulk_paths
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -137,6 +137,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         generate_unique_id_function=_operation_id,
         docs_url=None,
         redoc_url=None,
+        # No trailing-slash redirects: uvicorn would build their Location from the Host
+        # header, a redirect any client can point elsewhere.
+        redirect_slashes=False,
     )
     app.state.settings = settings
     install_error_handlers(app)
@@ -146,12 +149,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(baseline.router)
     _offline_docs(app)
 
-    # Each add_middleware wraps the previous ones: the last added runs first.
-    app.add_middleware(DeadlineMiddleware, timeout_s=settings.request_timeout_s)
+    # Each add_middleware wraps the previous ones: the last added runs first. The request
+    # deadline is no middleware: the batch routes set it and the core checks it.
     app.add_middleware(
         BodyLimitMiddleware,
         max_bytes=settings.max_body_bytes,
-        timeout_s=settings.body_timeout_s,
+        max_single_bytes=settings.max_single_body_bytes,
+        bulk_paths=bulk_paths(app.routes),
     )
     if settings.api_key is not None:
         app.add_middleware(

@@ -1,4 +1,4 @@
-"""Pure ASGI middlewares: security headers, API key, body limits, compute deadline.
+"""Pure ASGI middlewares: security headers, API key, body limits.
 
 Pure ASGI (not BaseHTTPMiddleware) so that a request costs one function call per layer
 and the body is never buffered by a middleware. Each layer answers its own errors as
@@ -8,19 +8,19 @@ problem+json through ``app.errors.problem_body``.
 from __future__ import annotations
 
 import hmac
-import time
 from collections.abc import Iterable
 from contextvars import ContextVar
+from http import HTTPStatus
 
-import anyio
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api_schemas import PROBLEM_MEDIA_TYPE
 
-from .errors import DEADLINE_DETAIL, problem_body
+from .errors import problem_body
 
-# time.monotonic() value after which the current request's computation should stop;
-# routers pass it to the geometry core's ``deadline`` keyword.
+# time.monotonic() value after which the current request's computation should stop, set by
+# the batch routes when they start (app.routers._bulk); routers pass it to the geometry
+# core's ``deadline`` keyword. None elsewhere: a fixed-size computation is bounded.
 REQUEST_DEADLINE: ContextVar[float | None] = ContextVar("request_deadline", default=None)
 
 
@@ -49,10 +49,17 @@ async def send_problem(
 _CLOSE = ((b"connection", b"close"),)
 
 
+NOSNIFF = (b"x-content-type-options", b"nosniff")
+
+
 class SecurityHeadersMiddleware:
-    """Adds ``X-Content-Type-Options: nosniff`` and drops any ``Server`` header.
+    """Adds ``X-Content-Type-Options: nosniff`` to every answer, and makes every error
+    answer problem+json: a refusal written by a component that does not speak it
+    (Starlette's CORS preflight refusal, the static files' Range errors, plain text) is
+    replaced by the problem of its status, its headers kept but the body's.
 
     Installed outermost (see ``app.main``), so that it covers every response, 500s included.
+    A successful answer costs one appended header.
     """
 
     def __init__(self, app: ASGIApp) -> None:
@@ -62,15 +69,51 @@ class SecurityHeadersMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        rewrite: list[Message] = []
 
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                headers = [(k, v) for k, v in message.get("headers", ()) if k.lower() != b"server"]
-                headers.append((b"x-content-type-options", b"nosniff"))
+                headers = [*message.get("headers", ()), NOSNIFF]
+                if message["status"] >= 400 and not _is_problem(headers):
+                    rewrite.append({**message, "headers": headers})
+                    return
                 message = {**message, "headers": headers}
+            elif rewrite:
+                if not message.get("more_body", False):
+                    await _send_as_problem(send, rewrite[0])
+                return
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
+
+
+def _is_problem(headers: Iterable[tuple[bytes, bytes]]) -> bool:
+    for name, value in headers:
+        if name.lower() == b"content-type":
+            media = value.split(b";")[0].strip().lower()
+            return media == PROBLEM_MEDIA_TYPE.encode()
+    return False
+
+
+async def _send_as_problem(send: Send, start: Message) -> None:
+    from .errors import code_for_status
+
+    status = start["status"]
+    keep = [(k, v) for k, v in start["headers"]
+            if k.lower() not in (b"content-type", b"content-length")]
+    try:
+        phrase = HTTPStatus(status).phrase
+    except ValueError:
+        phrase = "Error"
+    detail = {400: "The request was refused (for a CORS preflight: origin, method or headers "
+                   "not allowed).",
+              416: "The requested Range cannot be served from this file."}.get(
+        status, f"{phrase}.")
+    _, body = problem_body(code_for_status(status), detail, status=status)
+    await send({"type": "http.response.start", "status": status,
+                "headers": [(b"content-type", PROBLEM_MEDIA_TYPE.encode()),
+                            (b"content-length", str(len(body)).encode()), *keep]})
+    await send({"type": "http.response.body", "body": body})
 
 
 class ApiKeyMiddleware:
@@ -124,38 +167,46 @@ class ApiKeyMiddleware:
 
 
 class BodyLimitMiddleware:
-    """Refuses bodies over ``max_bytes`` (413) and bodies that take too long to arrive (408).
+    """Refuses bodies over their route's limit (413) and encoded bodies (415).
 
-    A Content-Length over the limit is refused before any byte of the body is read. A body
-    without one (chunked) is counted while it is read, and refused as soon as it passes the
-    limit. Uvicorn has no timeout for a body that never finishes, so the whole body must
-    arrive within ``timeout_s`` of the first read; otherwise the connection is answered 408
-    and closed, and the worker is free.
+    The batch routes (``bulk_paths``) take up to ``max_bytes``; every other route has a
+    fixed-size body of at most a few KB and takes up to ``max_single_bytes``, so that no
+    route parses megabytes of JSON on the event loop. A Content-Length over the limit is
+    refused before any byte of the body is read (the server then delivers no more than
+    the length declared); a body without one (chunked) is counted while it is read and
+    refused as soon as it passes the limit: the app sees a disconnect, and whatever it
+    then answers is replaced by the 413 problem. Nothing else is wrapped: a request with a
+    Content-Length within the limit costs one pass over its headers.
 
-    The app sees an overflow or a timeout as a client disconnect; whatever it then tries to
-    answer is replaced by the 413 or 408 problem.
+    The time a body takes to arrive is bounded by the server's protocol
+    (app.runtime.protocol: TRIFOCAL_BODY_TIMEOUT_S), the computation by the request
+    deadline where the work is (app.routers._bulk, the geometry core).
 
     A body with a Content-Encoding (gzip, ...) is refused with 415 before it is read: no
     route decodes one, and read as it is it would be answered as malformed JSON.
     """
 
-    def __init__(self, app: ASGIApp, max_bytes: int, timeout_s: float) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, max_single_bytes: int,
+                 bulk_paths: Iterable[str] = ()) -> None:
         self.app = app
         self.max_bytes = max_bytes
-        self.timeout_s = timeout_s
+        self.max_single_bytes = max_single_bytes
+        self.bulk_paths = frozenset(bulk_paths)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.max_bytes if scope["path"] in self.bulk_paths else self.max_single_bytes
+        declared = -1
         for name, value in scope["headers"]:
             if name == b"content-length":
                 try:
                     declared = int(value)
                 except ValueError:
                     declared = -1
-                if declared > self.max_bytes:
-                    await send_problem(send, "body_too_large", self._too_large(), _CLOSE)
+                if declared > limit:
+                    await send_problem(send, "body_too_large", _too_large(limit), _CLOSE)
                     return
             elif name == b"content-encoding" and value.strip().lower() not in (b"", b"identity"):
                 await send_problem(
@@ -164,111 +215,43 @@ class BodyLimitMiddleware:
                     "body uncompressed (for bulk tensors, application/x-npy is the compact "
                     "format).", ((b"accept-encoding", b"identity"), *_CLOSE))
                 return
-        refusal: tuple[str, str] | None = None
-        received = 0
-        ends_at: float | None = None
-        sent_problem = False
-
-        body_done = False
-
-        async def limited_receive() -> Message:
-            nonlocal refusal, received, ends_at, body_done
-            if refusal is not None:
-                return {"type": "http.disconnect"}
-            if body_done:
-                # Past the body only a disconnect can come; waiting for it is not stalling.
-                return await receive()
-            if ends_at is None:
-                ends_at = time.monotonic() + self.timeout_s
-            with anyio.move_on_after(max(0.0, ends_at - time.monotonic())):
-                message = await receive()
-                if message["type"] == "http.request":
-                    received += len(message.get("body", b""))
-                    if received > self.max_bytes:
-                        refusal = ("body_too_large", self._too_large())
-                        return {"type": "http.disconnect"}
-                    body_done = not message.get("more_body", False)
-                return message
-            refusal = (
-                "body_timeout",
-                f"The request body did not arrive within {self.timeout_s:g} s.",
-            )
-            return {"type": "http.disconnect"}
-
-        async def guarded_send(message: Message) -> None:
-            nonlocal sent_problem
-            if refusal is None:
-                await send(message)
-            elif not sent_problem:
-                sent_problem = True
-                await send_problem(send, refusal[0], refusal[1], _CLOSE)
-
-        await self.app(scope, limited_receive, guarded_send)
-        if refusal is not None and not sent_problem:
-            sent_problem = True
-            await send_problem(send, refusal[0], refusal[1], _CLOSE)
-
-    def _too_large(self) -> str:
-        return f"The request body is over the limit of {self.max_bytes} bytes."
-
-
-class DeadlineMiddleware:
-    """Answers 503 when a request runs past ``timeout_s``; the worker goes on serving.
-
-    The deadline is published in ``REQUEST_DEADLINE`` so that the geometry core can stop
-    by itself (its ``deadline`` keyword). Should a computation not check it, the client still
-    gets its 503 on time: the endpoint runs in a worker thread, which is left to finish
-    while its late answer is dropped.
-    """
-
-    def __init__(self, app: ASGIApp, timeout_s: float) -> None:
-        self.app = app
-        self.timeout_s = timeout_s
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if declared >= 0 or scope["method"] in ("GET", "HEAD"):
             await self.app(scope, receive, send)
             return
-        started = False
-        expired = False
+        await _counted(self.app, scope, receive, send, limit)
 
-        async def guarded_send(message: Message) -> None:
-            nonlocal started
-            if expired:
-                return
-            if message["type"] == "http.response.start":
-                started = True
+
+def _too_large(limit: int) -> str:
+    return f"The request body is over the limit of {limit} bytes."
+
+
+async def _counted(app: ASGIApp, scope: Scope, receive: Receive, send: Send,
+                   limit: int) -> None:
+    """``app`` with a body of unknown length counted as it is read (BodyLimitMiddleware)."""
+    received = 0
+    refused = False
+    sent_problem = False
+
+    async def limited_receive() -> Message:
+        nonlocal received, refused
+        if refused:
+            return {"type": "http.disconnect"}
+        message = await receive()
+        if message["type"] == "http.request":
+            received += len(message.get("body", b""))
+            if received > limit:
+                refused = True
+                return {"type": "http.disconnect"}   # the chunk is dropped here
+        return message
+
+    async def guarded_send(message: Message) -> None:
+        nonlocal sent_problem
+        if not refused:
             await send(message)
+        elif not sent_problem:
+            sent_problem = True
+            await send_problem(send, "body_too_large", _too_large(limit), _CLOSE)
 
-        done = anyio.Event()
-        error: Exception | None = None
-
-        async def run() -> None:
-            nonlocal error
-            try:
-                await self.app(scope, receive, guarded_send)
-            except Exception as exc:
-                # Re-raised below, outside the task group, so that Starlette's error
-                # handler sees the exception itself and not an ExceptionGroup.
-                if not expired:
-                    error = exc
-            finally:
-                done.set()
-
-        token = REQUEST_DEADLINE.set(time.monotonic() + self.timeout_s)
-        try:
-            async with anyio.create_task_group() as tg:
-                tg.start_soon(run)
-                with anyio.move_on_after(self.timeout_s):
-                    await done.wait()
-                if not done.is_set():
-                    expired = True
-                    if not started:
-                        await send_problem(send, "deadline_exceeded", DEADLINE_DETAIL)
-                    # The endpoint's thread cannot be interrupted; the task group waits for
-                    # it (the core stops at its deadline) while its answer is dropped.
-                    tg.cancel_scope.cancel()
-        finally:
-            REQUEST_DEADLINE.reset(token)
-        if error is not None:
-            raise error
+    await app(scope, limited_receive, guarded_send)
+    if refused and not sent_problem:
+        await send_problem(send, "body_too_large", _too_large(limit), _CLOSE)

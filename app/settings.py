@@ -21,18 +21,22 @@ class Settings(BaseSettings):
     port: Annotated[int, Field(ge=0, le=65535)] = 8000
     workers: Annotated[int, Field(ge=1)] = 1
     log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = "info"
+    # Bodies of the batch routes (check/batch, the transfers); every other route takes a
+    # fixed-size body of a few KB, and at most max_single_body_bytes.
     max_body_bytes: Annotated[int, Field(ge=1)] = 64 * MIB
+    max_single_body_bytes: Annotated[int, Field(ge=1)] = 256 * 1024
     max_batch_items: Annotated[int, Field(ge=1)] = 100_000
     # An empty list keeps CORS closed: no Access-Control-* header is ever sent.
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
     api_key: SecretStr | None = None
     request_timeout_s: Annotated[float, Field(gt=0)] = 30.0
-    # Uvicorn has no timeout for a body that never finishes; the body-limit middleware has.
+    # uvicorn has no timeout for a request's head or body, nor a cap on connections; the
+    # service's protocol has (app/runtime/protocol.py).
+    head_timeout_s: Annotated[float, Field(gt=0)] = 5.0
     body_timeout_s: Annotated[float, Field(gt=0)] = 10.0
     keep_alive_s: Annotated[int, Field(ge=1)] = 5
-    # uvicorn's HTTP/1.1 parser. httptools drops the body of a request that asks for an h2c
-    # upgrade (the JDK HttpClient's default on http://; uvicorn#2722), h11 answers it.
-    http: Literal["h11", "httptools"] = "h11"
+    # open connections per worker; past it a new one is answered 503 and closed
+    max_connections: Annotated[int, Field(ge=1)] = 1000
     # With several workers, spread new connections by load (app/accepting.py); off: each
     # goes to whichever worker wakes first, as uvicorn alone does.
     balance_connections: bool = True

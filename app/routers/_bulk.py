@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import gc
 import io
+import json
 import math
 import threading
 import time
-from collections.abc import Callable, Coroutine, Iterator
+from collections.abc import Callable, Coroutine, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -31,18 +33,36 @@ import orjson
 from fastapi import Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from api_schemas import TensorCheckBatchRequest
-from app.errors import RequestLimitError, non_finite_response, problem_response
+from api_schemas import (
+    EpipolarTransferRequest,
+    LineTransferRequest,
+    PointTransferRequest,
+    TensorCheckBatchRequest,
+)
+from app.errors import (
+    MAX_LISTED_ERRORS,
+    CappedValidationError,
+    RequestLimitError,
+    deadline_response,
+    geometry_response,
+    invalid_response,
+    limit_response,
+    non_finite_response,
+    problem_response,
+)
+from app.geometry.errors import DeadlineExceeded, GeometryError
 from app.geometry.transfer import TRANSFER_CODES
+from app.middleware import REQUEST_DEADLINE
 
 from ._translate import computed, transfer_answer
 
 NPY = "application/x-npy"
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
-# One record per tensor; `distance` is left out when the request asked for no distance.
+# One record per tensor, the same fields whatever the options: `distance` is NaN when the
+# request asked for no distance (null in JSON).
 RESULT_FIELDS: list[tuple[str, str]] = (
     [("is_trifocal", "?"), ("distance", "<f8")]
     + [(f"{f}_{what}", kind) for f in FAMILIES for what, kind in (("max", "<f8"),
@@ -147,6 +167,165 @@ def loads(raw: bytes) -> Any:
         return None
 
 
+# A JSON body up to this size is parsed and validated on the event loop, by FastAPI's own
+# path (a few ms at most, and the errors it can hold are few); a larger one in the thread
+# pool, within the request deadline, with its validation errors capped (validate_bulk).
+INLINE_BYTES = 64 * 1024
+# Items validated per pydantic call: the errors of one chunk are all that is ever built
+# beyond the listed ones (at most 256 x 27 for tensors of strings).
+CHUNK = 256
+
+
+class MalformedJson(Exception):
+    """A body sent as JSON that is not JSON (answered 400 malformed_json)."""
+
+
+def parse_json(raw: bytes) -> Any:
+    """The JSON document ``raw``: by orjson, or where it refuses (NaN literals, numbers past
+    the doubles, ...) by json.loads as FastAPI would; MalformedJson when neither reads it."""
+    doc = loads(raw)
+    if doc is not None or raw.strip() == b"null":
+        return doc
+    try:
+        return json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        where = f" at character {exc.pos}" if isinstance(exc, json.JSONDecodeError) else ""
+        reason = exc.msg if isinstance(exc, json.JSONDecodeError) else "invalid JSON"
+        raise MalformedJson(f"The body is not valid JSON: {reason}{where}.") from None
+
+
+@cache
+def _items_adapter(model: type[BaseModel], field: str) -> TypeAdapter[Any]:
+    """Validates the items of ``model.field`` (a list) as the model does, strict, without
+    the list's own length bounds (the service's limit is TRIFOCAL_MAX_BATCH_ITEMS)."""
+    annotation: Any = model.model_fields[field].annotation
+    return TypeAdapter(annotation, config=ConfigDict(strict=True))
+
+
+def _check_deadline(deadline: float | None) -> None:
+    if deadline is not None and time.monotonic() > deadline:
+        raise DeadlineExceeded("the request ran past its deadline while its body was validated")
+
+
+def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], limit: int,
+                  deadline: float | None) -> Any:
+    """``doc`` (parsed JSON) validated as ``model``, whose ``fields`` are lists of items.
+
+    Each list is first counted (RequestLimitError past ``limit``, before any validation),
+    then validated ``CHUNK`` items at a time: of the errors only the first
+    MAX_LISTED_ERRORS are built, the others counted (CappedValidationError), and the
+    deadline is looked at between chunks. The other fields are validated by the model
+    itself, with each list cut to one item; the model is then assembled from the parts, each
+    validated once. A body of 100,000 tensors whose 2.7 million entries are strings is
+    answered in about as long as a valid one takes to validate, and holds one chunk's
+    errors at a time (before: 2.7 million errors built, 45-75 s, 5 GB)."""
+    if not isinstance(doc, dict):
+        return _whole(model, doc)
+    lists = [f for f in fields if isinstance(doc.get(f), list) and doc[f]]
+    for f in lists:
+        if len(doc[f]) > limit:
+            raise RequestLimitError(f"{f} has {len(doc[f])} items; this service accepts at "
+                                    f"most {limit}", field=f)
+    errors: list[Any] = []
+    total = 0
+    validated: dict[str, list[Any]] = {}
+    for f in lists:
+        adapter = _items_adapter(model, f)
+        items = doc[f]
+        out: list[Any] = []
+        for start in range(0, len(items), CHUNK):
+            _check_deadline(deadline)
+            try:
+                chunk = adapter.validate_python(items[start:start + CHUNK])
+            except ValidationError as exc:
+                total += exc.error_count()
+                room = MAX_LISTED_ERRORS - len(errors)
+                if room > 0:
+                    for e in exc.errors(include_url=False, include_input=False)[:room]:
+                        index = start + int(e["loc"][0])
+                        errors.append({**e, "loc": ("body", f, index, *e["loc"][1:])})
+                continue
+            if not total:
+                out.extend(chunk)
+        validated[f] = out
+    try:
+        small = model.model_validate({**doc, **{f: doc[f][:1] for f in lists}})
+    except ValidationError as exc:
+        total += exc.error_count()
+        room = MAX_LISTED_ERRORS - len(errors)
+        errors += [{**e, "loc": ("body", *e["loc"])}
+                   for e in exc.errors(include_url=False, include_input=False)
+                   if not (e["loc"] and e["loc"][0] in validated and len(e["loc"]) > 1)][:room]
+        small = None
+    if total or small is None:
+        raise CappedValidationError(errors, max(total, len(errors)))
+    values = {name: getattr(small, name) for name in small.model_fields_set}
+    values.update(validated)
+    return model.model_construct(_fields_set=small.model_fields_set, **values)
+
+
+def _whole(model: type[BaseModel], doc: Any) -> Any:
+    """A body that is no object: the model's own (single) error."""
+    try:
+        return model.model_validate(doc)
+    except ValidationError as exc:
+        errors = [{**e, "loc": ("body", *e["loc"])}
+                  for e in exc.errors(include_url=False, include_input=False)]
+        raise CappedValidationError(errors[:MAX_LISTED_ERRORS], exc.error_count()) from None
+
+
+def refusal(exc: Exception) -> Response:
+    """The answer to an exception of the bulk path, built where it was raised (in the
+    thread), so that no exception carrying the body's frames leaves it."""
+    if isinstance(exc, CappedValidationError):
+        return invalid_response(exc.errors(), exc.total)
+    if isinstance(exc, RequestLimitError):
+        return limit_response(exc)
+    if isinstance(exc, DeadlineExceeded):
+        return deadline_response()
+    if isinstance(exc, GeometryError):
+        return geometry_response(exc)
+    if isinstance(exc, MalformedNpy):
+        return problem_response("malformed_npy", str(exc))
+    if isinstance(exc, MalformedJson):
+        return problem_response("malformed_json", str(exc))
+    raise exc
+
+
+REFUSED = (CappedValidationError, RequestLimitError, GeometryError, DeadlineExceeded)
+
+
+async def in_thread(request: Request, started: float, work: Callable[[], Response]
+                    ) -> Response:
+    """``work()`` in the thread pool under the deadline of the request ``started`` then
+    (REQUEST_DEADLINE, which the core reads); the refusals it raises answered there."""
+    timeout: float = request.app.state.settings.request_timeout_s
+    token = REQUEST_DEADLINE.set(started + timeout)
+
+    def guarded() -> Response:
+        try:
+            return work()
+        except (*REFUSED, MalformedNpy, MalformedJson) as exc:
+            return refusal(exc)
+
+    try:
+        return await run_in_threadpool(guarded)
+    finally:
+        REQUEST_DEADLINE.reset(token)
+
+
+def bulk_paths(routes: Iterable[Any], depth: int = 0) -> list[str]:
+    """The paths of the batch routes, which take bodies up to TRIFOCAL_MAX_BODY_BYTES
+    (through FastAPI's included routers, whose effective routes carry the full path)."""
+    found: list[str] = []
+    for r in routes:
+        if isinstance(getattr(r, "original_route", r), BulkRoute | CheckBatchRoute):
+            found.append(r.path)
+        if depth < 5 and hasattr(r, "effective_candidates"):
+            found += bulk_paths(r.effective_candidates(), depth + 1)
+    return found
+
+
 class BulkRoute(APIRoute):
     """A route whose requests carry lists of items (the transfers): ``paused_gc`` around the
     whole request, FastAPI's parse of the body and the answer included, and a JSON body
@@ -179,7 +358,19 @@ def _npy_header(stream: io.BytesIO) -> tuple[tuple[int, ...], bool, np.dtype[Any
         return np.lib.format.read_array_header_1_0(stream)
     if version in ((2, 0), (3, 0)):  # 3.0 differs from 2.0 only in allowing utf-8 text,
         return np.lib.format.read_array_header_2_0(stream)   # which no number dtype has
-    raise ValueError(f"unsupported .npy version {version[0]}.{version[1]}")
+    raise _Unsupported(f"its format version is {version[0]}.{version[1]}; numpy writes 1.0, "
+                       "2.0 or 3.0")
+
+
+class _Unsupported(ValueError):
+    """An .npy version this service does not read."""
+
+
+_BAD_HEADER = (
+    "The .npy body cannot be read: its header is not an .npy header (after the magic "
+    "bytes and version, a length and a Python dict literal with the keys 'descr' (a dtype "
+    "string such as '<f8'), 'fortran_order' (True or False) and 'shape' (a tuple of "
+    "integers), as numpy.save writes it).")
 
 
 def _invalid(msg: str, loc: tuple[str, ...] = ("body",)) -> RequestValidationError:
@@ -204,8 +395,12 @@ def _header_at(raw: bytes, start: int) -> tuple[tuple[int, ...], bool, np.dtype[
     stream.seek(start)
     try:
         shape, fortran, dtype = _npy_header(stream)
-    except (ValueError, OSError, EOFError) as exc:
+    except _Unsupported as exc:
         raise MalformedNpy(f"The .npy body cannot be read: {exc}") from None
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError):
+        # numpy's own messages quote the header's parse (object reprs such as
+        # "<ast.Call object at 0x...>"): say what is expected instead.
+        raise MalformedNpy(_BAD_HEADER) from None
     if dtype.hasobject:
         raise MalformedNpy("The .npy body cannot be read: it holds Python objects, which "
                            "this service never unpickles")
@@ -258,11 +453,9 @@ def parse_tensors(raw: bytes, limit: int) -> np.ndarray:
 def encode_results(r: Any) -> bytes:
     """The structured .npy array of check/batch verdicts."""
     alg, proj = r.algebraic, r.projection
-    fields = [f for f in RESULT_FIELDS if proj is not None or f[0] != "distance"]
-    out = np.zeros(r.is_trifocal.shape, dtype=fields)
+    out = np.zeros(r.is_trifocal.shape, dtype=RESULT_FIELDS)
     out["is_trifocal"] = r.is_trifocal
-    if proj is not None:
-        out["distance"] = proj.distance
+    out["distance"] = proj.distance if proj is not None else np.nan
     for f in FAMILIES:
         out[f"{f}_max"] = alg.max[f]
         out[f"{f}_satisfied"] = alg.satisfied[f]
@@ -278,11 +471,13 @@ def encode_results(r: Any) -> bytes:
 class CheckBatchRoute(APIRoute):
     """check/batch: JSON and .npy bodies, JSON and .npy answers.
 
-    The JSON body is validated straight from its bytes (pydantic's parser, with the same
-    errors as FastAPI's) and the answer written by orjson from the core's arrays: for 10,000
-    tensors FastAPI's own path (json.loads, then the response model) cost more than the
-    check itself. Bodies that are neither JSON nor .npy, and empty ones, go to FastAPI's
-    handling, which answers them as on every other route."""
+    The body is read here and everything else happens in one trip to the thread pool,
+    within the request deadline: the JSON parse (orjson) and its validation capped at the
+    errors listed (``validate_bulk``), or the .npy header checks; the check (the core looks
+    at the deadline between blocks), and the answer written by orjson from the core's
+    arrays (for 10,000 tensors FastAPI's own path, json.loads then the response model, cost
+    more than the check itself). Bodies that are neither JSON nor .npy, and empty ones, go
+    to FastAPI's handling, which answers them as on every other route."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         json_handler = super().get_route_handler()
@@ -292,6 +487,7 @@ class CheckBatchRoute(APIRoute):
                 return await bulk(request)
 
         async def bulk(request: Request) -> Response:
+            started = time.monotonic()
             # The query options are checked whatever the body (a JSON body's own fields win).
             try:
                 options = NpyOptions.model_validate(dict(request.query_params))
@@ -308,27 +504,20 @@ class CheckBatchRoute(APIRoute):
             from .trifocal import batch_results, run_check_batch
 
             limit: int = request.app.state.settings.max_batch_items
-            if npy_body:
-                try:
-                    tensors: Any = parse_tensors(raw, limit)
-                except MalformedNpy as exc:
-                    return problem_response("malformed_npy", str(exc))
-                tolerance, distance = options.tolerance, options.distance
-            else:
-                try:
-                    body = TensorCheckBatchRequest.model_validate_json(raw)
-                except ValidationError as exc:
-                    raise RequestValidationError(
-                        [{**e, "loc": ("body", *e["loc"])} for e in exc.errors()],
-                        body=None) from None
-                if len(body.tensors) > limit:
-                    raise RequestLimitError(f"tensors has {len(body.tensors)} items; this "
-                                            f"service accepts at most {limit}", field="tensors")
-                tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
             npy = wants_npy(request)
+            deadline = started + request.app.state.settings.request_timeout_s
 
-            def answer() -> Response:         # one trip to the thread pool, not two
+            def answer() -> Response:         # one trip to the thread pool
+                tensors: Any
+                if npy_body:
+                    tensors = parse_tensors(raw, limit)
+                    tolerance, distance = options.tolerance, options.distance
+                else:
+                    body = validate_bulk(TensorCheckBatchRequest, parse_json(raw),
+                                         ("tensors",), limit, deadline)
+                    tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
                 result = run_check_batch(tensors, tolerance, distance)
+                del tensors
                 if npy:
                     return Response(encode_results(result), media_type=NPY)
                 plain = batch_results(result)
@@ -336,9 +525,20 @@ class CheckBatchRoute(APIRoute):
                     return non_finite_response()
                 return Response(orjson.dumps(plain), media_type="application/json")
 
-            return await run_in_threadpool(answer)
+            return await in_thread(request, started, answer)
 
         return handler
+
+
+# What an .npy array of the request may be, as parse_array checks it (tests/api/test_npy.py
+# sends each of these).
+NPY_ACCEPTS = (
+    "Accepted: .npy format version 1.0, 2.0 or 3.0 (numpy.save, no pickle); any real "
+    "dtype, that is floats (float16, float32, float64, longdouble) and signed or unsigned "
+    "integers of any width; either byte order (little- or big-endian); C or Fortran order. "
+    "The values are converted to float64; one past float64's range is refused as not "
+    "finite, as NaN and infinities are. Refused: bool, complex, structured and object "
+    "dtypes, other shapes, and data longer or shorter than the header says.")
 
 
 def _binary(description: str) -> dict[str, Any]:
@@ -358,11 +558,12 @@ CHECK_BATCH_OPENAPI: dict[str, Any] = {
     ],
     "requestBody": {"content": {NPY: _binary(
         "An .npy file (numpy.save) of a real array of shape (N, 3, 3, 3): N tensors "
-        "T[n][u][v].")}},
+        "T[n][u][v]. " + NPY_ACCEPTS)}},
     "responses": {"200": {"content": {NPY: _binary(
         "With Accept: application/x-npy, a structured .npy array with one record per "
-        "tensor and the fields " + ", ".join(n for n, _ in RESULT_FIELDS) + " (distance "
-        "absent when not computed); the theorems' details in words are JSON only.")}}},
+        "tensor and the fields " + ", ".join(n for n, _ in RESULT_FIELDS) + ", whatever the "
+        "options: distance is NaN where it was not computed (distance=false; null in JSON). "
+        "The theorems' details in words are JSON only.")}}},
 }
 
 
@@ -437,6 +638,23 @@ def transfer_reply(spec: TransferNpy, result: Any, npy: bool) -> Response:
     return transfer_answer(result, spec.output)
 
 
+# The JSON request model of each transfer, by its answer's field.
+TRANSFER_MODELS: dict[str, type[BaseModel]] = {
+    "lines_i": LineTransferRequest,
+    "points_k": PointTransferRequest,
+    "points_3": EpipolarTransferRequest,
+}
+
+
+def _declared(request: Request) -> int:
+    """The request's Content-Length, -1 without one (chunked)."""
+    value = request.headers.get("content-length")
+    try:
+        return int(value) if value is not None else -1
+    except ValueError:
+        return -1
+
+
 def transfer_route(spec: TransferNpy) -> type[APIRoute]:
     """A BulkRoute that also takes an .npy body (``parse_transfer``). Every other body is
     FastAPI's (BulkRoute's handler), whose endpoint answers in .npy when Accept asks for it
@@ -447,8 +665,11 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
             json_handler = super().get_route_handler()
 
             async def handler(request: Request) -> Response:
-                if _media(request.headers.get("content-type")) != NPY:
-                    return await json_handler(request)
+                media = _media(request.headers.get("content-type"))
+                if media != NPY:
+                    if not _is_json(media) or 0 <= _declared(request) <= INLINE_BYTES:
+                        return await json_handler(request)
+                    return await large_json(request)
                 with paused_gc():
                     raw = await request.body()
                     limit: int = request.app.state.settings.max_batch_items
@@ -459,6 +680,26 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                     npy = wants_npy(request)
                     return await computed(len(pairs), lambda: transfer_reply(
                         spec, spec.compute(fixed, pairs[:, 0], pairs[:, 1]), npy))
+
+            async def large_json(request: Request) -> Response:
+                started = time.monotonic()
+                with paused_gc():
+                    raw = await request.body()
+                    if len(raw) <= INLINE_BYTES or raw.lstrip()[:1] != b"{":
+                        return await json_handler(request)     # it reads the same body
+                    settings = request.app.state.settings
+                    limit: int = settings.max_batch_items
+                    deadline = started + settings.request_timeout_s
+                    npy = wants_npy(request)
+
+                    def work() -> Response:
+                        body = validate_bulk(TRANSFER_MODELS[spec.output], parse_json(raw),
+                                             spec.inputs, limit, deadline)
+                        a, b = (getattr(body, name) for name in spec.inputs)
+                        return transfer_reply(spec, spec.compute(getattr(body, spec.fixed),
+                                                                 a, b), npy)
+
+                    return await in_thread(request, started, work)
 
             return handler
 
@@ -474,7 +715,8 @@ def transfer_openapi(spec: TransferNpy) -> dict[str, Any]:
         "requestBody": {"content": {NPY: _binary(
             f"Two .npy arrays one after the other, as numpy.save writes them to one file: "
             f"{spec.fixed_words}, a real array of shape {spec.fixed_shape}; then the pairs, a "
-            f"real array of shape (N, 2, 3) whose item i is ({a}[i], {b}[i]).")}},
+            f"real array of shape (N, 2, 3) whose item i is ({a}[i], {b}[i]). "
+            + NPY_ACCEPTS)}},
         "responses": {"200": {"content": {NPY: _binary(
             f"With Accept: application/x-npy, a structured .npy array with one record per "
             f"item and the fields {spec.output} (3 float64, zero where undefined), defined "

@@ -25,7 +25,7 @@ async def transfer(body: EpipolarTransferRequest, limit: BatchLimit,
     """m_3 = (F13 m_1) x (F23 m_2) per item; null with `trifocal_plane` or
     `collinear_centres` where undefined.
 
-    Also takes and gives `application/x-npy`: the pairs (m_1, m_2) as a float64 array of
+    Also takes and gives `application/x-npy`: the pairs (m_1, m_2) as a real array of
     shape (N, 2, 3) after the cameras, and a structured array out."""
     limit_batch(limit, points_1=body.points_1, points_2=body.points_2)
     npy = bulk.wants_npy(request)

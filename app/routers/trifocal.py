@@ -152,7 +152,7 @@ def check_batch(body: TensorCheckBatchRequest, limit: BatchLimit) -> Any:
     tensors; results keep the order of `tensors`.
 
     Also takes and gives `application/x-npy` (see the request and response content types):
-    a float64 array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
+    a real array of shape (N, 3, 3, 3) in, a structured array of the same verdicts out."""
     limit_batch(limit, tensors=body.tensors)
     results = batch_results(run_check_batch(body.tensors, body.tolerance, body.distance))
     return non_finite_response() if results is None else results
@@ -186,7 +186,7 @@ async def transfer_lines(body: LineTransferRequest, limit: BatchLimit,
                          request: Request) -> Response:
     """l_i from l_j, l_k per item (eq. 21); null with a Theorem 1 code where undefined.
 
-    Also takes and gives `application/x-npy`: the pairs (l_j, l_k) as a float64 array of
+    Also takes and gives `application/x-npy`: the pairs (l_j, l_k) as a real array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, lines_j=body.lines_j, lines_k=body.lines_k)
     npy = bulk.wants_npy(request)
@@ -199,7 +199,7 @@ async def transfer_points(body: PointTransferRequest, limit: BatchLimit,
     """m_k from m_i, m_j per item, through the line of view j perpendicular to the epipolar
     line of m_i (H&Z 15.3); null with `point_on_epipolar_line` where undefined.
 
-    Also takes and gives `application/x-npy`: the pairs (m_i, m_j) as a float64 array of
+    Also takes and gives `application/x-npy`: the pairs (m_i, m_j) as a real array of
     shape (N, 2, 3) after the tensor, and a structured array out."""
     limit_batch(limit, points_i=body.points_i, points_j=body.points_j)
     npy = bulk.wants_npy(request)

@@ -120,6 +120,7 @@ def stop_live_server(server: LiveServer) -> None:
 # The live servers: short body and keep-alive timeouts so the stall tests run in seconds.
 LIVE_ENV = {
     "TRIFOCAL_MAX_BODY_BYTES": str(1_000_000),
+    "TRIFOCAL_MAX_SINGLE_BODY_BYTES": str(1_000_000),
     "TRIFOCAL_BODY_TIMEOUT_S": "1",
     "TRIFOCAL_KEEP_ALIVE_S": "1",
 }

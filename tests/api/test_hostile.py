@@ -251,12 +251,14 @@ def test_batch_over_the_configured_limit_is_422(make_client: MakeClient) -> None
     assert "at most 3" in got["detail"]
 
 
-def test_batch_over_the_schema_cap_is_422(client: TestClient) -> None:
+def test_batch_over_the_default_limit_is_too_many_items(client: TestClient) -> None:
+    # One limit, one code: the JSON body is counted against TRIFOCAL_MAX_BATCH_ITEMS, as
+    # the .npy one, not refused by the schema's maxItems with another code.
     lines = [[1.0, 2.0, 3.0]] * 100_001
     body = {"tensor": EXAMPLES["/v1/trifocal/check"]["tensor"], "lines_j": lines,
             "lines_k": lines}
-    got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422, "invalid_input")
-    assert ["body", "lines_j"] in [e["loc"] for e in got["errors"]]
+    got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422, "too_many_items")
+    assert got["errors"][0]["loc"] == ["body", "lines_j"]
 
 
 def test_many_invalid_items_list_at_most_100(client: TestClient) -> None:
@@ -299,13 +301,25 @@ def test_wrong_method_is_405_with_allow(client: TestClient) -> None:
 
 
 def test_oversized_body_is_413(make_client: MakeClient) -> None:
-    client = make_client(max_body_bytes=1000)
+    client = make_client(max_single_body_bytes=1000)
     body = {**EXAMPLES["/v1/cameras/analyze"], "pad": "x" * 2000}
     problem(client.post("/v1/cameras/analyze", json=body), 413, "body_too_large")
 
 
+def test_batch_routes_take_the_larger_limit(make_client: MakeClient) -> None:
+    # the fixed-size routes take max_single_body_bytes, the batch routes max_body_bytes
+    client = make_client(max_single_body_bytes=1000, max_body_bytes=100_000)
+    body = {**EXAMPLES["/v1/trifocal/transfer/lines"]}
+    body["lines_j"] = body["lines_j"] * 100
+    body["lines_k"] = body["lines_k"] * 100
+    assert client.post("/v1/trifocal/transfer/lines", json=body).status_code == 200
+    body["lines_j"] = body["lines_j"] * 100
+    body["lines_k"] = body["lines_k"] * 100
+    problem(client.post("/v1/trifocal/transfer/lines", json=body), 413, "body_too_large")
+
+
 def test_oversized_chunked_body_is_413(make_client: MakeClient) -> None:
-    client = make_client(max_body_bytes=1000)
+    client = make_client(max_single_body_bytes=1000)
 
     def chunks() -> Any:
         for _ in range(10):
@@ -316,7 +330,7 @@ def test_oversized_chunked_body_is_413(make_client: MakeClient) -> None:
 
 
 def test_chunked_body_under_the_limit_is_read(make_client: MakeClient) -> None:
-    client = make_client(max_body_bytes=1000)
+    client = make_client(max_single_body_bytes=1000)
     raw = CAMERA.encode()
 
     def chunks() -> Any:

@@ -45,7 +45,10 @@ def test_json_body_with_npy_answer_and_query_options(client, tensors):
     r = client.post(URL + "?distance=false&tolerance=1e-6", content=npy(tensors),
                     headers={"content-type": NPY, "accept": NPY})
     out = np.load(io.BytesIO(r.content))
-    assert "distance" not in out.dtype.names
+    # the same fields with and without the distance: NaN where it was not computed (null
+    # in JSON), as the OpenAPI says
+    assert "distance" in out.dtype.names
+    assert np.isnan(out["distance"]).all()
     np.testing.assert_array_equal(out["is_trifocal"], [True] * 4 + [False] * 3)
     r = client.post(URL, json={"tensors": tensors.tolist(), "distance": False},
                     headers={"accept": NPY})
