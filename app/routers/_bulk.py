@@ -251,11 +251,12 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
     try:
         small = model.model_validate({**doc, **{f: doc[f][:1] for f in lists}})
     except ValidationError as exc:
-        total += exc.error_count()
-        room = MAX_LISTED_ERRORS - len(errors)
-        errors += [{**e, "loc": ("body", *e["loc"])}
-                   for e in exc.errors(include_url=False, include_input=False)
-                   if not (e["loc"] and e["loc"][0] in validated and len(e["loc"]) > 1)][:room]
+        # the lists' items were counted above: only the other fields' errors count here
+        others = [{**e, "loc": ("body", *e["loc"])}
+                  for e in exc.errors(include_url=False, include_input=False)
+                  if not (e["loc"] and e["loc"][0] in validated and len(e["loc"]) > 1)]
+        total += len(others)
+        errors += others[:MAX_LISTED_ERRORS - len(errors)]
         small = None
     if total or small is None:
         raise CappedValidationError(errors, max(total, len(errors)))
