@@ -27,6 +27,7 @@ from .middleware import (
 )
 from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal
 from .routers._bulk import bulk_paths
+from .routers._single import SingleBodyRoute
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -182,7 +183,8 @@ def include_flat(app: FastAPI, router: APIRouter) -> None:
     is matched: measured in process, matching through the service's seven routers took
     about a third of the time of an echo request (8 matches and 18 route tests per request,
     against a bare app's one). Each route keeps its own settings (the routers' prefix, tags
-    and responses are already in them) and takes the app's operation ids."""
+    and responses are already in them) and takes the app's operation ids. A plain route
+    becomes a SingleBodyRoute (app/routers/_single.py)."""
     for route in router.routes:
         if not isinstance(route, APIRoute):
             app.router.routes.append(route)
@@ -195,7 +197,8 @@ def include_flat(app: FastAPI, router: APIRouter) -> None:
             deprecated=route.deprecated, methods=route.methods,
             operation_id=route.operation_id, include_in_schema=route.include_in_schema,
             response_class=route.response_class, name=route.name,
-            route_class_override=type(route), callbacks=route.callbacks,
+            route_class_override=SingleBodyRoute if type(route) is APIRoute else type(route),
+            callbacks=route.callbacks,
             openapi_extra=route.openapi_extra,
             generate_unique_id_function=app.router.generate_unique_id_function)
 
