@@ -24,10 +24,11 @@ but lost the gain at 100,000 (0.996x).
 Arrays of MMAP_THRESHOLD or more (a bulk request's largest) are still mapped, and returned
 to the system when freed.
 
-The service's workers call ``tune()`` when they build the app; the in-process benchmarks call
-it too, so that they time the core as the service runs it. The environment wins: with
-MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_ or a malloc GLIBC_TUNABLES set, nothing is
-changed. Elsewhere than on glibc (musl's mallopt does nothing, macOS has none) it is a no-op.
+The service's workers call ``tune()`` when they start serving (the app's lifespan, with
+TRIFOCAL_TUNE_MALLOC); the in-process benchmarks call it too, so that they time the core as
+the service runs it. The environment wins: with MALLOC_MMAP_THRESHOLD_,
+MALLOC_TRIM_THRESHOLD_ or a malloc GLIBC_TUNABLES set, nothing is changed. Elsewhere than on
+glibc (musl's mallopt does nothing, macOS has none) it is a no-op.
 """
 
 from __future__ import annotations

@@ -112,10 +112,14 @@ class TrifocalAPI(FastAPI):
 
 
 def _lifespan(settings: Settings) -> Any:
-    """Start-up and shutdown of a worker: with ``settle_gc``, the collector is settled when
-    it starts serving and released when it stops (app/collector.py)."""
+    """Start-up and shutdown of a worker, where its process is tuned (not in create_app,
+    which changes nothing): with ``tune_malloc``, glibc's malloc thresholds are fixed when it
+    starts serving (app/allocator.py); with ``settle_gc``, the collector is settled then and
+    released when it stops (app/collector.py)."""
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if settings.tune_malloc:
+            allocator.tune()
         settled = collector.settle() if settings.settle_gc else None
         try:
             yield
@@ -128,7 +132,6 @@ def _lifespan(settings: Settings) -> Any:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service, configured by ``settings`` (default: the TRIFOCAL_* environment)."""
     settings = settings or get_settings()
-    allocator.tune()            # each worker builds its app: its malloc keeps numpy's blocks
     app = TrifocalAPI(
         lifespan=_lifespan(settings),
         title="Trifocal service",

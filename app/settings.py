@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     # Freeze the worker's start-up objects out of the garbage collector's passes and collect
     # its youngest generation less often (app/collector.py); off: CPython's defaults.
     settle_gc: bool = True
+    # Fix glibc's malloc thresholds when a worker starts serving (app/allocator.py); off:
+    # glibc's defaults (or the MALLOC_* environment).
+    tune_malloc: bool = True
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 
 from app import allocator, main
 
@@ -71,11 +72,15 @@ def test_the_environment_wins(env):
     assert r["mapped"] >= 4 << 20          # as glibc's defaults (or the environment's) say
 
 
-def test_every_app_tunes_its_process(monkeypatch):
+def test_a_serving_app_tunes_its_process_and_create_app_does_not(monkeypatch):
     calls = []
     monkeypatch.setattr(allocator, "tune", lambda: calls.append(1) or True)
-    main.create_app()
-    assert calls == [1]
+    app = main.create_app()
+    assert calls == []                      # create_app has no side effect
+    with TestClient(app):                   # the lifespan: a worker starts serving
+        assert calls == [1]
+    with TestClient(main.create_app(main.Settings(tune_malloc=False))):
+        assert calls == [1]
 
 
 def test_no_mallopt_is_no_tuning(monkeypatch):
