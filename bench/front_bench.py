@@ -7,7 +7,9 @@ middleware) validates the same request models with pydantic and returns them. ``
 runs for ``--duration`` seconds on each, in turns (bare, route, service echo, then the
 reverse order), ``--reps`` times per route after an untimed warm-up; the ratio of a repetition
 is the route's requests/s over the bare echo's measured next to it, and the summary gives
-the median and the spread of those ratios. The bodies are bench/http_bench.py's (issue 5).
+the median and the spread of those ratios. The server's CPU per request (user + system from
+/proc, over each run) gives a steadier ratio on a shared machine: bare CPU / route CPU is the
+throughput ratio a dedicated core would give. The bodies are bench/http_bench.py's (issue 5).
 
     .venv/bin/python bench/front_bench.py [--reps 5] [--duration 4] [--tree DIR]
 
@@ -71,7 +73,16 @@ def stop(proc: Any) -> None:
             proc.wait(5)
 
 
-def hey(url: str, body: Path, duration: float, connections: int) -> dict[str, Any]:
+def cpu_s(pid: int) -> float:
+    """User and system CPU seconds of ``pid``, all its threads."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def hey(url: str, body: Path, duration: float, connections: int, pid: int | None = None
+        ) -> dict[str, Any]:
+    """hey's requests/s on ``url``; with ``pid``, the server's CPU µs per request too."""
+    c0 = cpu_s(pid) if pid else 0.0
     out = subprocess.run(
         [shutil.which("hey") or "hey", "-z", f"{duration}s", "-c", str(connections),
          "-m", "POST", "-T", "application/json", "-D", str(body), url],
@@ -82,7 +93,9 @@ def hey(url: str, body: Path, duration: float, connections: int) -> dict[str, An
     if set(codes) != {"200"} or errors:
         detail = errors.group(1)[:300] if errors else ""
         raise RuntimeError(f"{url}: not only 200s: {codes} {detail}")
-    return {"rps": rps, "responses": int(codes["200"])}
+    n = int(codes["200"])
+    cpu = (cpu_s(pid) - c0) * 1e6 / n if pid else None
+    return {"rps": rps, "responses": n, "cpu_us": cpu}
 
 
 def main() -> None:
@@ -125,15 +138,21 @@ def main() -> None:
                 hey(url, body, cfg.warmup, cfg.connections)
             for rep in range(cfg.reps):
                 order = ("bare", "route", "echo") if rep % 2 == 0 else ("echo", "route", "bare")
-                got = {}
+                got: dict[str, float] = {}
                 for which in order:
-                    got[which] = hey(urls[which], body, cfg.duration, cfg.connections)["rps"]
+                    r = hey(urls[which], body, cfg.duration, cfg.connections,
+                            bare.pid if which == "bare" else svc.pid)
+                    got[which], got[which + "_cpu_us"] = r["rps"], r["cpu_us"]
                 cells.append({"pair": name, "rep": rep, **got,
                               "ratio": got["route"] / got["bare"],
-                              "echo_ratio": got["echo"] / got["bare"]})
+                              "echo_ratio": got["echo"] / got["bare"],
+                              "cpu_ratio": got["bare_cpu_us"] / got["route_cpu_us"],
+                              "echo_cpu_ratio": got["bare_cpu_us"] / got["echo_cpu_us"]})
                 print(f"  {name:18s} rep {rep}: bare {got['bare']:7.0f}  route "
                       f"{got['route']:7.0f}  service echo {got['echo']:7.0f} req/s  ratio "
-                      f"{got['route'] / got['bare']:.2f}", flush=True)
+                      f"{got['route'] / got['bare']:.2f}; server CPU us/request bare "
+                      f"{got['bare_cpu_us']:.0f} route {got['route_cpu_us']:.0f} echo "
+                      f"{got['echo_cpu_us']:.0f}", flush=True)
     finally:
         if svc is not None:
             stop(svc)
@@ -154,11 +173,17 @@ def main() -> None:
                         "ratio": median(ratios), "ratio_min": min(ratios),
                         "ratio_max": max(ratios), "echo_ratio": median(echo),
                         "echo_ratio_min": min(echo), "echo_ratio_max": max(echo),
+                        "cpu_ratio": median([c["cpu_ratio"] for c in mine]),
+                        "echo_cpu_ratio": median([c["echo_cpu_ratio"] for c in mine]),
+                        "bare_cpu_us": median([c["bare_cpu_us"] for c in mine]),
+                        "route_cpu_us": median([c["route_cpu_us"] for c in mine]),
+                        "echo_cpu_us": median([c["echo_cpu_us"] for c in mine]),
                         "met": median(ratios) >= GOALS[name], "reps": len(ratios)})
     for s in summary:
         print(f"{s['pair']:18s} {s['ratio']:.2f}x the bare echo (spread {s['ratio_min']:.2f}-"
               f"{s['ratio_max']:.2f}; goal {s['goal']}); the service's echo "
-              f"{s['echo_ratio']:.2f}x")
+              f"{s['echo_ratio']:.2f}x; CPU per request: route {s['cpu_ratio']:.2f}x, "
+              f"service echo {s['echo_cpu_ratio']:.2f}x the bare echo's")
     write_json(cfg.out, {"when": now(), "machine": machine(), "tree": str(cfg.tree),
                          "settings": {k: getattr(cfg, k) for k in
                                       ("reps", "duration", "warmup", "connections")},
