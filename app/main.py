@@ -27,6 +27,7 @@ from .middleware import (
 )
 from .routers import baseline, cameras, epipolar, fundamental, health, lines, trifocal
 from .routers._bulk import bulk_paths
+from .routers._index import use_index
 from .routers._single import SingleBodyRoute
 from .settings import Settings, get_settings
 
@@ -146,6 +147,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redirect_slashes=False,
     )
     app.state.settings = settings
+    use_index(app.router)
     install_error_handlers(app)
     for module in (health, cameras, lines, fundamental, trifocal, epipolar):
         include_flat(app, module.router)

@@ -87,3 +87,13 @@ def test_both_ways_answer_the_same_bytes(both: tuple[TestClient, TestClient],
         b = long.post(path, content=raw, headers=headers)
         assert (a.status_code, a.content) == (b.status_code, b.content), name
         assert a.headers.get("content-type") == b.headers.get("content-type"), name
+
+
+def test_every_route_path_is_looked_up_not_searched() -> None:
+    from app.routers._index import IndexedRouter, index_routes
+
+    app = create_app(Settings())
+    assert isinstance(app.router, IndexedRouter)
+    indexed = set(index_routes(app.router.routes))
+    assert set(create_app(Settings()).openapi()["paths"]) <= indexed
+    assert not any(path.startswith("/docs/assets") for path in indexed)   # the Mount's
