@@ -57,7 +57,7 @@ from app.geometry.errors import DeadlineExceeded, GeometryError
 from app.geometry.transfer import TRANSFER_CODES
 from app.middleware import REQUEST_DEADLINE
 
-from ._translate import computed, transfer_answer
+from ._translate import INLINE_ITEMS, computed, limit_batch, transfer_answer
 
 NPY = "application/x-npy"
 FAMILIES = ("rank", "epipolar", "vertical", "row", "column", "extended_rank")
@@ -668,8 +668,10 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
             async def handler(request: Request) -> Response:
                 media = _media(request.headers.get("content-type"))
                 if media != NPY:
-                    if not _is_json(media) or 0 <= _declared(request) <= INLINE_BYTES:
+                    if not _is_json(media):
                         return await json_handler(request)
+                    if 0 <= _declared(request) <= INLINE_BYTES:
+                        return await small_json(request)
                     return await large_json(request)
                 with paused_gc():
                     raw = await request.body()
@@ -681,6 +683,32 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                     npy = wants_npy(request)
                     return await computed(len(pairs), lambda: transfer_reply(
                         spec, spec.compute(fixed, pairs[:, 0], pairs[:, 1]), npy))
+
+            async def small_json(request: Request) -> Response:
+                # A body of a few items (one line, as most clients send): the model
+                # validated from the bytes and the transfer computed here, as the endpoint
+                # would; a body the model refuses goes FastAPI's way, which words it.
+                model = TRANSFER_MODELS.get(spec.output)
+                raw = await request.body()
+                if model is None or not raw:
+                    return await json_handler(request)
+                try:
+                    body = model.model_validate_json(raw)
+                except ValidationError:
+                    return await json_handler(request)
+                items = {name: getattr(body, name) for name in spec.inputs}
+                limit_batch(request.app.state.settings.max_batch_items, **items)
+                a, b = items.values()
+                npy = wants_npy(request)
+
+                def work() -> Response:
+                    return transfer_reply(spec, spec.compute(getattr(body, spec.fixed), a, b),
+                                          npy)
+
+                if len(a) <= INLINE_ITEMS:         # a few objects: the collector stays on
+                    return work()
+                with paused_gc():
+                    return await computed(len(a), work)
 
             async def large_json(request: Request) -> Response:
                 started = time.monotonic()

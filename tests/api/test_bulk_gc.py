@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 from app import geometry
 from app.routers import _bulk, trifocal
 from app.routers._bulk import paused_gc
-from tests.api.api_examples import BASELINE_EXAMPLES, EXAMPLES
+from tests.api.api_examples import EXAMPLES
 from tests.api.conftest import MakeClient
 
 BATCH = "/v1/trifocal/check/batch"
@@ -42,9 +42,25 @@ def test_list_routes_work_with_the_collector_paused(client: TestClient, path: st
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     seen = collector_at_calls(monkeypatch, *LIST_ROUTES[path])
     assert gc.isenabled()
-    assert client.post(path, json=EXAMPLES[path]).status_code == 200
+    assert client.post(path, json=_many(path)).status_code == 200
     assert seen == [False]
     assert gc.isenabled()
+
+
+def _many(path: str, times: int = 150) -> dict[str, Any]:
+    """The route's example with its lists of items repeated (300 items and more)."""
+    example = EXAMPLES[path]
+    return {k: (v * times if isinstance(v, list) and k not in ("tensor", "cameras") else v)
+            for k, v in example.items()}
+
+
+@pytest.mark.parametrize("path", sorted(set(LIST_ROUTES) - {BATCH}))
+def test_a_transfer_of_a_few_items_leaves_the_collector_alone(
+        client: TestClient, path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a few objects, computed on the event loop: pausing would cost more than it saves
+    seen = collector_at_calls(monkeypatch, *LIST_ROUTES[path])
+    assert client.post(path, json=EXAMPLES[path]).status_code == 200
+    assert seen == [True]
 
 
 def test_the_single_item_routes_leave_the_collector_alone(client: TestClient,
@@ -68,9 +84,9 @@ def test_the_transfer_echo_pauses_as_its_route(make_client: MakeClient,
     monkeypatch.setattr(_bulk, "paused_gc", counting)
     client = make_client(benchmark_routes=True)
     echo = "/v1/_baseline/echo-transfer-lines"
-    assert client.post(echo, json=BASELINE_EXAMPLES[echo]).status_code == 200
-    assert client.post("/v1/trifocal/transfer/lines",
-                       json=EXAMPLES["/v1/trifocal/transfer/lines"]).status_code == 200
+    many = _many("/v1/trifocal/transfer/lines")
+    assert client.post(echo, json=many).status_code == 200
+    assert client.post("/v1/trifocal/transfer/lines", json=many).status_code == 200
     assert len(calls) == 2
 
 
