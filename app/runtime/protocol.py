@@ -17,10 +17,12 @@ closed after 30 s; 20,200 used up the worker's descriptors). Here, per connectio
 - the parser's own refusals (a malformed request line, Content-Length together with
   Transfer-Encoding, RFC 9112 §6.3) are problem+json with the security headers, and close.
 
-Each timer is one ``call_later`` armed and cancelled by the parser's callbacks: a request
-that needs no protection pays two timer handles. The app's own limits (body size, encoding,
-the request deadline) are where the body is read and the work done (app.middleware,
-app.routers._bulk, the geometry core), so that they hold under any ASGI server.
+The parser's callbacks only note the phase of the connection and when it began; one timer
+per worker looks at every connection every SWEEP_S (0.25 s) and ends what is late, so that
+a request that needs no protection pays three attribute stores. A timeout therefore ends
+within SWEEP_S of its value. The app's own limits (body size, encoding, the request
+deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
+the geometry core), so that they hold under any ASGI server.
 
 An ``Upgrade`` header other than websocket (the JDK's HttpClient asks for h2c on every first
 request over http://) is renamed before the parser sees it: llhttp treats any upgrade as
@@ -56,6 +58,36 @@ def problem_bytes(code: str, detail: str, extra: tuple[tuple[bytes, bytes], ...]
     return b"".join(head) + b"\r\n" + body
 
 
+# How often each worker looks at its connections' heads and bodies: a timeout fires between
+# its value and its value plus this.
+SWEEP_S = 0.25
+
+
+class _Sweeper:
+    """One timer per event loop that looks at every connection every SWEEP_S: a request
+    then costs a few attribute stores (``_phase``, ``_since``) instead of timers armed and
+    cancelled (measured: two ``call_later`` and two cancels per request cost about a tenth
+    of a bare echo request's CPU)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, connections: set[Any]) -> None:
+        self.loop = loop
+        self.connections = connections
+        self.now = loop.time()
+        loop.call_later(SWEEP_S, self.sweep)
+
+    def sweep(self) -> None:
+        self.now = now = self.loop.time()
+        for protocol in list(self.connections):
+            if isinstance(protocol, FrontProtocol) and protocol._phase:
+                protocol._look(now)
+        self.loop.call_later(SWEEP_S, self.sweep)
+
+
+_sweepers: dict[int, _Sweeper] = {}
+
+_IDLE, _HEAD, _BODY = 0, 1, 2
+
+
 class FrontProtocol(HttpToolsProtocol):
     """uvicorn's HttpToolsProtocol with head and body timeouts, a connection cap and
     problem+json refusals (module docstring)."""
@@ -68,10 +100,15 @@ class FrontProtocol(HttpToolsProtocol):
         self.head_timeout_s = s.head_timeout_s
         self.body_timeout_s = s.body_timeout_s
         self.max_connections = s.max_connections
-        self._head_timer: asyncio.TimerHandle | None = None
-        self._body_timer: asyncio.TimerHandle | None = None
-        self._in_head = False          # between a request's first byte (or the connection's
-        self._begun = False            # opening) and its complete head; whether a byte came
+        sweeper = _sweepers.get(id(self.loop))
+        if sweeper is None or sweeper.loop is not self.loop:
+            sweeper = _sweepers[id(self.loop)] = _Sweeper(self.loop, self.connections)
+        self._sweeper = sweeper
+        # _HEAD from the connection's opening or a request's first byte to its complete
+        # head, _BODY from there to the body's end, since the sweeper's time _since
+        self._phase = _IDLE
+        self._since = 0.0
+        self._begun = False              # whether a byte of the head came
         self._refused = False
 
     # --- connections ------------------------------------------------------------------
@@ -85,25 +122,16 @@ class FrontProtocol(HttpToolsProtocol):
             transport.write(_BUSY)
             if transport.can_write_eof():
                 transport.write_eof()
-            self._head_timer = self.loop.call_later(1.0, transport.close)
+            self.loop.call_later(1.0, transport.close)
             return
         super().connection_made(transport)
-        self._in_head = True
-        self._head_timer = self.loop.call_later(self.head_timeout_s, self._head_expired)
+        self._phase, self._since = _HEAD, self._sweeper.now
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self._cancel_timers()
+        self._phase = _IDLE
         if self._refused:                # refused in connection_made: uvicorn never saw it
             return
         super().connection_lost(exc)
-
-    def _cancel_timers(self) -> None:
-        if self._head_timer is not None:
-            self._head_timer.cancel()
-            self._head_timer = None
-        if self._body_timer is not None:
-            self._body_timer.cancel()
-            self._body_timer = None
 
     def data_received(self, data: bytes) -> None:
         if self._refused:
@@ -112,47 +140,46 @@ class FrontProtocol(HttpToolsProtocol):
             data = _UPGRADE.sub(b"Ignored", data)
         super().data_received(data)
 
-    # --- the head ---------------------------------------------------------------------
+    # --- the head and the body ----------------------------------------------------------
     def on_message_begin(self) -> None:
         super().on_message_begin()
-        self._in_head = self._begun = True
-        if self._head_timer is None:
-            self._head_timer = self.loop.call_later(self.head_timeout_s, self._head_expired)
+        self._begun = True
+        if self._phase != _HEAD:         # (from the connection's opening it already is)
+            self._phase, self._since = _HEAD, self._sweeper.now
 
     def on_headers_complete(self) -> None:
-        self._in_head = self._begun = False
-        if self._head_timer is not None:
-            self._head_timer.cancel()
-            self._head_timer = None
-        super().on_headers_complete()
         # A body may follow; when none does, llhttp calls on_message_complete at once.
-        self._body_timer = self.loop.call_later(self.body_timeout_s, self._body_expired)
+        self._phase, self._since, self._begun = _BODY, self._sweeper.now, False
+        super().on_headers_complete()
 
     def on_message_complete(self) -> None:
-        if self._body_timer is not None:
-            self._body_timer.cancel()
-            self._body_timer = None
+        self._phase = _IDLE
         super().on_message_complete()
 
-    def _head_expired(self) -> None:
-        self._head_timer = None
+    def _look(self, now: float) -> None:
+        """Called by the sweeper: end a head or a body that is late."""
         if self.transport.is_closing():
-            return
+            self._phase = _IDLE
+        elif self._phase == _HEAD and now - self._since >= self.head_timeout_s:
+            self._head_expired()
+        elif self._phase == _BODY and now - self._since >= self.body_timeout_s:
+            self._body_expired()
+
+    def _head_expired(self) -> None:
         cycle = self.cycle
         if cycle is not None and not cycle.response_complete:
-            # a request is being served (a pipelined head comes after it): look again later
-            self._head_timer = self.loop.call_later(self.head_timeout_s, self._head_expired)
-            return
-        if self._in_head and self._begun:
+            return                       # a request is being served; its head comes after
+        if self._begun:
             self.transport.write(problem_bytes(
                 "head_timeout",
                 f"The request head did not arrive within {self.head_timeout_s:g} s."))
+        self._phase = _IDLE
         self.transport.close()
 
     def _body_expired(self) -> None:
-        self._body_timer = None
+        self._phase = _IDLE
         cycle = self.cycle
-        if cycle is None or self.transport.is_closing() or not cycle.more_body:
+        if cycle is None or not cycle.more_body:
             return
         if cycle.response_complete:      # answered before its body ended (a refusal)
             self.transport.close()

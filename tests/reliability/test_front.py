@@ -5,6 +5,7 @@ and after."""
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Iterator
 from typing import Any
@@ -164,3 +165,17 @@ def test_row11_every_answer_is_a_problem_with_the_headers(
 def test_row12_head_healthz_is_200_without_a_body(front: tuple[Service, int]) -> None:
     got = attack.row12(front[0].port, front[1])
     assert got == {"status": 200, "body_bytes": 0, "nosniff": "nosniff"}
+
+
+def test_an_h2c_upgrade_request_keeps_its_body(front: tuple[Service, int]) -> None:
+    # The JDK's HttpClient asks every first request over http:// to upgrade to h2c; llhttp
+    # then drops the body (uvicorn#2722): the protocol ignores the Upgrade header.
+    body = attack.lines_body(2)
+    head = ("POST /v1/trifocal/transfer/lines HTTP/1.1\r\nHost: t\r\n"
+            "Connection: Upgrade, HTTP2-Settings\r\nUpgrade: h2c\r\nHTTP2-Settings: AAMAAABkAAQ\r\n"
+            f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n"
+            "Connection: close\r\n\r\n").encode()
+    raw, _ = attack.exchange(front[0].port, head + body, timeout=10)
+    status, headers, answer = attack.parse(raw)
+    assert status == 200, answer
+    assert len(json.loads(answer)["lines_i"]) == 2
