@@ -1,7 +1,8 @@
 """openapi-generator (java, native): generate, build with Maven, call a live server over HTTP/1.1.
 
 The second test is the JDK's default HttpClient (HTTP/2 preferred), which sends
-``Upgrade: h2c`` with a POST on http://: uvicorn's httptools protocol then loses the body.
+``Upgrade: h2c`` with a POST on http://: llhttp alone would drop the body; the service's
+protocol (app/runtime/protocol.py) hides the header from it.
 """
 
 from __future__ import annotations
