@@ -286,18 +286,22 @@ def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     also declare an application/json body, which these responses never have).
     """
     descriptions = {
-        400: "Malformed JSON (on the batch routes also a malformed .npy body).",
+        400: "Malformed JSON (on the batch routes also a malformed .npy body), or a request "
+        "that is not valid HTTP/1.1 (`malformed_request`, the connection is then closed).",
         401: "Missing or wrong API key (only when the service has one).",
         404: "Unknown route.",
         405: "Method not allowed on this route.",
-        408: "The request body did not arrive in time.",
+        408: "The request body (`body_timeout`) or head (`head_timeout`) did not arrive in "
+        "time; the connection is closed.",
         413: "Request body over the configured limit.",
         415: "Content-Type is not application/json (nor, on the batch routes, application/x-npy), "
         "or the body has a Content-Encoding.",
         422: "Well-formed but invalid input: wrong shape, non-finite number, zero vector, "
         "rank-deficient camera, too many items, or a result out of double range.",
         500: "Unexpected failure; the body carries no internals.",
-        503: "The computation exceeded the request deadline.",
+        503: "The computation exceeded the request deadline (`deadline_exceeded`), or the "
+        "worker holds the most connections it takes (`too_many_connections`, with "
+        "Retry-After).",
     }
     return {
         s: {
