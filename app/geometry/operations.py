@@ -7,6 +7,7 @@ that the HTTP layer only translates.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,7 +30,12 @@ from ._arrays import (
 from .camera import optical_centre
 from .constraints import DEFAULT_TOLERANCE, AlgebraicCheck, check_algebraic, theorem_detail
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
-from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
+from .errors import (
+    DEGENERACY_NAMES,
+    DeadlineExceeded,
+    DegenerateConfigurationError,
+    InvalidInputError,
+)
 from .manifold import Projection, nearest_trifocal
 from .transfer import (
     SCALAR_LINES,
@@ -243,6 +249,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     T = validate_tensor(tensors, name)
     nl = null_lines(T)
     alg = check_algebraic(T, tolerance, nl)
+    if deadline is not None and time.monotonic() > deadline:   # (100,000 tensors: ~2 s)
+        raise DeadlineExceeded("the algebraic check ran past the request deadline")
     proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)
             if with_distance else None)
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified

@@ -204,7 +204,7 @@ def _items_adapter(model: type[BaseModel], field: str) -> TypeAdapter[Any]:
 
 def _check_deadline(deadline: float | None) -> None:
     if deadline is not None and time.monotonic() > deadline:
-        raise DeadlineExceeded("the request ran past its deadline while its body was validated")
+        raise DeadlineExceeded("the request ran past its deadline")
 
 
 def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], limit: int,
@@ -519,6 +519,7 @@ class CheckBatchRoute(APIRoute):
                     tensors, tolerance, distance = body.tensors, body.tolerance, body.distance
                 result = run_check_batch(tensors, tolerance, distance)
                 del tensors
+                _check_deadline(deadline)     # before the answer is written (seconds at 10^5)
                 if npy:
                     return Response(encode_results(result), media_type=NPY)
                 plain = batch_results(result)
