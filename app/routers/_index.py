@@ -62,3 +62,7 @@ def use_index(router: Any) -> None:
     """Make ``router`` (an app's APIRouter) an IndexedRouter."""
     if type(router) is APIRouter:
         router.__class__ = IndexedRouter
+        # Starlette's Router calls the ``app`` it bound when it was built (its middleware
+        # stack, here none): bind the indexed one.
+        if getattr(router.middleware_stack, "__func__", None) is APIRouter.app:
+            router.middleware_stack = router.app

@@ -94,6 +94,7 @@ def test_every_route_path_is_looked_up_not_searched() -> None:
 
     app = create_app(Settings())
     assert isinstance(app.router, IndexedRouter)
+    assert app.router.middleware_stack.__func__ is IndexedRouter.app     # the one called
     indexed = set(index_routes(app.router.routes))
     assert set(create_app(Settings()).openapi()["paths"]) <= indexed
     assert not any(path.startswith("/docs/assets") for path in indexed)   # the Mount's
