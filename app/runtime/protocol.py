@@ -20,7 +20,7 @@ closed after 30 s; 20,200 used up the worker's descriptors). Here, per connectio
 The parser's callbacks only note the phase of the connection and when it began; one timer
 per worker looks at every connection every SWEEP_S (0.25 s) and ends what is late, so that
 a request that needs no protection pays three attribute stores. A timeout therefore ends
-within SWEEP_S of its value. The app's own limits (body size, encoding, the request
+within SWEEP_S after its value. The app's own limits (body size, encoding, the request
 deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
 the geometry core), so that they hold under any ASGI server.
 
@@ -65,9 +65,9 @@ SWEEP_S = 0.25
 
 class _Sweeper:
     """One timer per event loop that looks at every connection every SWEEP_S: a request
-    then costs a few attribute stores (``_phase``, ``_since``) instead of timers armed and
-    cancelled (measured: two ``call_later`` and two cancels per request cost about a tenth
-    of a bare echo request's CPU)."""
+    then costs a few attribute stores (``_phase``, ``_since``: the loop's clock) instead of
+    timers armed and cancelled (measured: two ``call_later`` and two cancels per request
+    cost about a tenth of a bare echo request's CPU)."""
 
     def __init__(self, loop: asyncio.AbstractEventLoop, connections: set[Any]) -> None:
         self.loop = loop
@@ -125,7 +125,7 @@ class FrontProtocol(HttpToolsProtocol):
             self.loop.call_later(1.0, transport.close)
             return
         super().connection_made(transport)
-        self._phase, self._since = _HEAD, self._sweeper.now
+        self._phase, self._since = _HEAD, self.loop.time()
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._phase = _IDLE
@@ -145,11 +145,11 @@ class FrontProtocol(HttpToolsProtocol):
         super().on_message_begin()
         self._begun = True
         if self._phase != _HEAD:         # (from the connection's opening it already is)
-            self._phase, self._since = _HEAD, self._sweeper.now
+            self._phase, self._since = _HEAD, self.loop.time()
 
     def on_headers_complete(self) -> None:
         # A body may follow; when none does, llhttp calls on_message_complete at once.
-        self._phase, self._since, self._begun = _BODY, self._sweeper.now, False
+        self._phase, self._since, self._begun = _BODY, self.loop.time(), False
         super().on_headers_complete()
 
     def on_message_complete(self) -> None:
