@@ -7,7 +7,7 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 import swagger_ui_bundle
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
@@ -23,7 +23,6 @@ from .errors import install_error_handlers
 from .middleware import (
     ApiKeyMiddleware,
     BodyLimitMiddleware,
-    DeadlineMiddleware,
     SecurityHeadersMiddleware,
 )
 from .routers import (
@@ -37,6 +36,9 @@ from .routers import (
     trifocal,
     viewer,
 )
+from .routers._bulk import bulk_paths
+from .routers._index import use_index
+from .routers._single import SingleBodyRoute
 from .settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -121,10 +123,14 @@ class TrifocalAPI(FastAPI):
 
 
 def _lifespan(settings: Settings) -> Any:
-    """Start-up and shutdown of a worker: with ``settle_gc``, the collector is settled when
-    it starts serving and released when it stops (app/collector.py)."""
+    """Start-up and shutdown of a worker, where its process is tuned (not in create_app,
+    which changes nothing): with ``tune_malloc``, glibc's malloc thresholds are fixed when it
+    starts serving (app/allocator.py); with ``settle_gc``, the collector is settled then and
+    released when it stops (app/collector.py)."""
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if settings.tune_malloc:
+            allocator.tune()
         settled = collector.settle() if settings.settle_gc else None
         try:
             yield
@@ -137,7 +143,6 @@ def _lifespan(settings: Settings) -> Any:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service, configured by ``settings`` (default: the TRIFOCAL_* environment)."""
     settings = settings or get_settings()
-    allocator.tune()            # each worker builds its app: its malloc keeps numpy's blocks
     app = TrifocalAPI(
         lifespan=_lifespan(settings),
         title="Trifocal service",
@@ -147,21 +152,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         generate_unique_id_function=_operation_id,
         docs_url=None,
         redoc_url=None,
+        # No trailing-slash redirects: uvicorn would build their Location from the Host
+        # header, a redirect any client can point elsewhere.
+        redirect_slashes=False,
     )
     app.state.settings = settings
+    use_index(app.router)
     install_error_handlers(app)
     for module in (health, cameras, lines, fundamental, trifocal, estimation, epipolar, viewer):
-        app.include_router(module.router)
+        include_flat(app, module.router)
     if settings.benchmark_routes:
-        app.include_router(baseline.router)
+        include_flat(app, baseline.router)
     _offline_docs(app)
 
-    # Each add_middleware wraps the previous ones: the last added runs first.
-    app.add_middleware(DeadlineMiddleware, timeout_s=settings.request_timeout_s)
+    # Each add_middleware wraps the previous ones: the last added runs first. The request
+    # deadline is no middleware: the batch routes set it and the core checks it.
     app.add_middleware(
         BodyLimitMiddleware,
         max_bytes=settings.max_body_bytes,
-        timeout_s=settings.body_timeout_s,
+        max_single_bytes=settings.max_single_body_bytes,
+        bulk_paths=bulk_paths(app.routes),
     )
     if settings.api_key is not None:
         app.add_middleware(
@@ -180,6 +190,32 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             max_age=600,
         )
     return app
+
+
+def include_flat(app: FastAPI, router: APIRouter) -> None:
+    """The routes of ``router`` as routes of the app itself, what ``include_router`` did up
+    to FastAPI 0.12x. Since then it adds a lazy included router, through which every request
+    is matched: measured in process, matching through the service's seven routers took
+    about a third of the time of an echo request (8 matches and 18 route tests per request,
+    against a bare app's one). Each route keeps its own settings (the routers' prefix, tags
+    and responses are already in them) and takes the app's operation ids. A plain route
+    becomes a SingleBodyRoute (app/routers/_single.py)."""
+    for route in router.routes:
+        if not isinstance(route, APIRoute):
+            app.router.routes.append(route)
+            continue
+        app.router.add_api_route(
+            route.path, route.endpoint, response_model=route.response_model,
+            status_code=route.status_code, tags=route.tags, dependencies=route.dependencies,
+            summary=route.summary, description=route.description,
+            response_description=route.response_description, responses=route.responses,
+            deprecated=route.deprecated, methods=route.methods,
+            operation_id=route.operation_id, include_in_schema=route.include_in_schema,
+            response_class=route.response_class, name=route.name,
+            route_class_override=SingleBodyRoute if type(route) is APIRoute else type(route),
+            callbacks=route.callbacks,
+            openapi_extra=route.openapi_extra,
+            generate_unique_id_function=app.router.generate_unique_id_function)
 
 
 def _offline_docs(app: FastAPI) -> None:

@@ -7,6 +7,7 @@ that the HTTP layer only translates.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -36,7 +37,12 @@ from .constraints import (
     theorem_detail,
 )
 from .decompose import Decomposition, decompose, null_lines, tensors_of_other_views
-from .errors import DEGENERACY_NAMES, DegenerateConfigurationError, InvalidInputError
+from .errors import (
+    DEGENERACY_NAMES,
+    DeadlineExceeded,
+    DegenerateConfigurationError,
+    InvalidInputError,
+)
 from .manifold import Projection, nearest_trifocal
 from .transfer import (
     SCALAR_LINES,
@@ -291,6 +297,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
         T = unit(cond.transform_tensor(T, conditioning), 3)
     nl = null_lines(T)
     alg = check_algebraic(T, tolerance, nl)
+    if deadline is not None and time.monotonic() > deadline:   # (100,000 tensors: ~2 s)
+        raise DeadlineExceeded("the algebraic check ran past the request deadline")
     proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)
             if with_distance else None)
     if proj is not None and conditioning is not None:
