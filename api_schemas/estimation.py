@@ -66,7 +66,7 @@ class RobustOptions(RequestModel):
                               "been drawn with this probability at the best inlier ratio.")
     max_iterations: int = Field(default=10000, ge=1, le=1_000_000,
                                 description="At most this many minimal samples.")
-    seed: int = Field(default=0, ge=0, le=2**63 - 1,
+    seed: int = Field(default=0, ge=0, le=2**31 - 1,
                       description="Seed of the sampler: the same input and seed give the "
                       "same answer.")
 

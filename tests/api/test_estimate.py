@@ -137,7 +137,7 @@ def test_zero_length_segment_is_422(client: TestClient) -> None:
     sc = scene(np.random.default_rng(10), 7, 3)
     seg = sc.segments.tolist()
     seg[1][2][2:] = seg[1][2][:2]
-    got = _problem(client, {"points": sc.points.tolist(), "segments": seg}, "invalid_input")
+    got = _problem(client, {"points": sc.points.tolist(), "segments": seg}, "coincident_points")
     assert got["errors"][0]["loc"] == ["body", "segments", 1, 2]
     assert "zero length" in got["detail"]
 

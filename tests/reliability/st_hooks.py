@@ -40,7 +40,9 @@ PROBLEM_TYPE_BASE = "https://trifocal.dev/problems/"
 # Codes by which the service refuses input that its schema accepts: what the mathematics
 # cannot take (SPEC §1 and §3). Everything else a schema-valid request gets must be a 2xx.
 GEOMETRIC_CODES = frozenset(
-    {"zero_vector", "rank_deficient_camera", "degenerate_configuration", "non_finite_result"}
+    {"zero_vector", "rank_deficient_camera", "degenerate_configuration", "non_finite_result",
+     # estimation (SPEC §4): fewer equations than 26, a robust fit without a minimal set
+     "too_few_correspondences", "no_consensus"}
     | set(DEGENERACY_NAMES)
 )
 assert GEOMETRIC_CODES >= {c for c, (s, _) in PROBLEMS.items() if s == 422} - {

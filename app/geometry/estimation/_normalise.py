@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._arrays import Array
-from ..errors import InvalidInputError
+from ..errors import GeometryError
 
 SQRT2 = math.sqrt(2.0)
 
@@ -177,9 +177,10 @@ def normalisation(points: Array | None = None, lines: Array | None = None,
     sims = [_similarity(xy) for xy in per_view]
     for v, (H, Hi, sv) in enumerate(sims):
         if not (math.isfinite(sv) and np.isfinite(H).all() and np.isfinite(Hi).all()):
-            raise InvalidInputError(
+            raise GeometryError(
                 f"the coordinates of view {v + 1} are too near the ends of the floating-point "
-                "range to be normalised (Hartley's similarity overflows)")
+                "range to be normalised (Hartley's similarity overflows)",
+                code="non_finite_result")
     return Normalisation(H=np.stack([h for h, _, _ in sims]),
                          H_inv=np.stack([hi for _, hi, _ in sims]),
                          scale=np.array([s for _, _, s in sims]))

@@ -32,6 +32,7 @@ import numpy as np
 
 from .._arrays import Array, as_array, condition, cross
 from ..errors import (
+    DegenerateConfigurationError,
     DegenerateCorrespondencesError,
     InvalidInputError,
     TooFewCorrespondencesError,
@@ -105,8 +106,8 @@ def correspondences(points: object = None, lines: object = None,
     """Validate the measurements of one problem (shapes, finite numbers, non-zero lines,
     segments of non-zero length in every view) and return them as float64 arrays."""
     def take(x: object, core: tuple[int, ...], name: str) -> Array:
-        if x is None:
-            return np.empty((0,) + core)
+        if x is None or (isinstance(x, list | tuple) and len(x) == 0):
+            return np.empty((0,) + core)          # none given, or an empty list of them
         a = as_array(x, core, name)
         if a.ndim != len(core) + 1:
             raise InvalidInputError(
@@ -122,16 +123,17 @@ def correspondences(points: object = None, lines: object = None,
         at_infinity = (lns[..., 0] == 0) & (lns[..., 1] == 0)
         if at_infinity.any():
             i, v = (int(k) for k in np.argwhere(at_infinity)[0])
-            raise InvalidInputError(f"lines[{i}][{v}] is the line at infinity, which no "
-                                    "image shows", field="lines", index=(i, v))
+            raise DegenerateConfigurationError(
+                f"lines[{i}][{v}] is the line at infinity, which no image shows",
+                field="lines", index=(i, v))
     if len(seg):
         d = seg[..., 2:] - seg[..., :2]
         zero = (d[..., 0] == 0) & (d[..., 1] == 0)
         if zero.any():
             i, v = (int(k) for k in np.argwhere(zero)[0])
-            raise InvalidInputError(f"segments[{i}][{v}] has zero length: its end points "
-                                    "coincide, so it gives no line", field="segments",
-                                    index=(i, v))
+            raise DegenerateConfigurationError(
+                f"segments[{i}][{v}] has zero length: its end points coincide, so it gives "
+                "no line", field="segments", index=(i, v), code="coincident_points")
     return Correspondences(points=pts, lines=lns, segments=seg)
 
 
