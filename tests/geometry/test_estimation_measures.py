@@ -163,13 +163,13 @@ class TestPointTerms:
         X = m.unit_lanes(rng.normal(size=(4, 5)))
         xn = rng.normal(size=(3, 2, 5))
         wv = np.array([[1.5], [0.7], [2.0]])
-        _, J, _ = m.point_terms(Pn, X, xn, wv)
+        _, J, _, _ = m.point_terms(Pn, X, xn, wv)
         h = 1e-6
         for c in range(4):
             dX = np.zeros((4, 1))
             dX[c] = h
-            rp, _, _ = m.point_terms(Pn, X + dX, xn, wv)
-            rm, _, _ = m.point_terms(Pn, X - dX, xn, wv)
+            rp, _, _, _ = m.point_terms(Pn, X + dX, xn, wv)
+            rm, _, _, _ = m.point_terms(Pn, X - dX, xn, wv)
             num = (rp - rm) / (2 * h)
             assert np.allclose(J[:, :, c], num, rtol=1e-6, atol=1e-6 * np.abs(num).max())
         # homogeneous of degree 0: J X = 0
@@ -266,3 +266,33 @@ class TestLineTerms:
         assert np.allclose(np.abs(np.sum(m.plucker(U, w) * special, 0))
                            / np.linalg.norm(special, axis=0), 1.0)
 
+
+
+class TestRealData:
+    def test_model_house_lines_converge_by_default(self):
+        load = _shared_data_loader()
+        P, points, segments = load.load_triplet("Model-House", (0, 1, 2))
+        fit = m.segment_fit(P, segments)
+        long = m.segment_fit(P, segments, max_iterations=500)
+        assert fit.converged.all()
+        assert np.allclose(fit.residuals, long.residuals, rtol=1e-9, atol=1e-12)
+        pts = m.point_fit(P, points)
+        assert pts.converged.all()
+        # the measurements' own noise level (data README: 0.19-0.51 px with these cameras)
+        assert 0.05 < np.sqrt(np.mean(pts.residuals ** 2)) < 1.0
+
+
+def _shared_data_loader():
+    """The loader of the shared real data (``../shared/data`` beside the repository), or skip."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    for where in (root.parent / "shared" / "data", Path("/work/shared/data")):
+        if (where / "load.py").exists():
+            spec = importlib.util.spec_from_file_location("shared_data_load", where / "load.py")
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            return module
+    pytest.skip("the shared real data is not here")

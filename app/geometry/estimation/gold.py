@@ -86,6 +86,10 @@ from ._normalise import Normalisation, normalisation
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
 MU_START = 1e-6
+# an RMS below this (px) is rounding: noise-free data, nothing left to fit
+FLOOR_RMS = 1e-10
+# the damping at most this times the mean diagonal: beyond, steps no longer move anything
+MU_MAX = 1e16
 
 
 @dataclass(frozen=True)
@@ -377,10 +381,10 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
               e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
               wv=(1.0 / nz.scale)[:, None])
     lanes = Pn[..., None]
-    X0 = (_m._triangulate(lanes, d.x, d.wv, _m.MAX_ITERATIONS)[0] if len(pts)
+    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, _m.MAX_ITERATIONS)[0] if len(pts)
           else np.zeros((4, 0)))
     if len(segs):
-        U0, w0 = _m.orthonormal(_m._fit_lines(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
+        U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
     else:
         U0, w0 = np.zeros((3, 3, 0)), np.zeros((2, 0))
     s = _State(Pn, X0, U0, w0)
@@ -391,18 +395,25 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
     nu = 2.0
     converged = False
     iterations = 0
+    floor = count * FLOOR_RMS * FLOOR_RMS
     while iterations < max_iterations:
+        if b.f <= floor:
+            converged = True
+            break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the gold-standard fit ran past the deadline")
-        iterations += 1
+        diagonal = _reduced_diagonal(b, s)
         if mu < 0:
-            mu = MU_START * _reduced_diagonal(b, s)
+            mu = MU_START * diagonal
+        if mu > MU_MAX * diagonal:
+            break
+        iterations += 1
         dc, dxs, pred = _step(b, s, mu)
         if not math.isfinite(pred):
             raise DegenerateConfigurationError(
                 "the gold-standard fit met a degenerate configuration (its normal equations "
                 "are singular)", field="points")
-        if pred <= REL_TOL * b.f and mu <= _reduced_diagonal(b, s):
+        if pred <= REL_TOL * b.f and mu <= diagonal:
             converged = True
             break
         trial = _moved(s, dc, dxs)

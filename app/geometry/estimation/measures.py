@@ -35,10 +35,11 @@ the tangent space, ``delta = -B (B^T V B + mu I)^-1 B^T g`` for an orthonormal b
 complement, equals ``-(V + mu I + tau X X^T)^-1 g`` for any tau > 0: X is an eigenvector of
 that matrix and g is orthogonal to it, so the solution is too. The 4x4 positive definite
 system is solved by Cholesky over lanes (``spd_solve``); the point is retracted as
-``unit(X + delta)``. Each lane (point) keeps its own mu: divided by 10 after a step that
-lowers its cost, multiplied by 10 and the step refused otherwise. A lane has converged when
-a step lowers its cost by at most ``REL_TOL`` times it, or the cost is below ``ABS_TOL``
-(squared pixels); the loop ends when every lane has.
+``unit(X + delta)``. Each lane (point) keeps its own mu, by Nielsen's rule on the gain ratio
+(actual over predicted decrease; ``gold``'s docstring), and a step that does not lower its
+cost is refused. A lane has converged when the model predicts, or a step taken makes, a
+decrease of at most ``REL_TOL`` times its cost, or the cost is below ``ABS_TOL`` (squared
+pixels); the loop ends when every lane has, or after ``max_iterations``.
 
 **Segments.** For end points e_{v,1}, e_{v,2} (homogeneous, pixels) of the segment in view v
 and a 3D line L with image ``l_v`` in view v, the distance of e to the image line is
@@ -84,7 +85,7 @@ from ._normalise import normalisation
 
 # Gauss-Newton steps of the triangulations; converged when a step lowers the cost by at most
 # REL_TOL of it (or the cost is below ABS_TOL squared pixels)
-MAX_ITERATIONS = 10
+MAX_ITERATIONS = 50
 REL_TOL = 1e-12
 ABS_TOL = 1e-26
 MU_START = 1e-6          # times tr(V) / 4
@@ -101,6 +102,7 @@ class PointFit:
     points3d: Array     # (..., N, 4), unit
     reprojected: Array  # (..., N, 3, 2), pixels
     residuals: Array    # (..., N), RMS over the three views, pixels
+    converged: Array    # (..., N) bools: the point's refinement met its stopping rule
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,7 @@ class SegmentFit:
     lines3d: Array      # (..., M, 6), Plücker (SPEC §1 order), unit
     image_lines: Array  # (..., M, 3, 3), the reprojected lines in pixels, unit
     residuals: Array    # (..., M), RMS of the six end-point distances, pixels
+    converged: Array    # (..., M) bools: the line's refinement met its stopping rule
 
 
 # --- arithmetic over lanes (component axes first, lanes last) -------------------------------
@@ -335,16 +338,18 @@ def orthonormal(L: Array) -> tuple[Array, Array]:
 def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple[Array, Array]],
             move: Callable[[tuple[Array, ...], Array], tuple[Array, ...]],
             null: Callable[[tuple[Array, ...]], Array | None],
-            max_iterations: int) -> tuple[tuple[Array, ...], Array]:
+            max_iterations: int) -> tuple[tuple[Array, ...], Array, Array]:
     """Levenberg-Marquardt over independent lanes (module docstring): state is a tuple of
     arrays (k_i, *lanes), terms(state) -> (r (a, b, *lanes), J (a, b, p, *lanes)),
     move(state, step (p, *lanes)) -> state, null(state) -> a direction (p, *lanes) along which
-    J vanishes, or None. Returns the final state and the residuals r."""
+    J vanishes, or None. Returns the final state, the residuals r and the lanes that
+    converged (*lanes)."""
     r, J = terms(state)
     f = _sum_squares(r)
     p = J.shape[2]
     eye = np.eye(p).reshape((p, p) + (1,) * (f.ndim))
     mu: Array | None = None
+    nu: Array = np.full(f.shape, 2.0)
     done = f <= ABS_TOL
     for _ in range(max_iterations):
         if done.all():
@@ -370,9 +375,14 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
         state = tuple(np.where(better, b, a) for a, b in zip(state, trial, strict=True))
         r = np.where(better, rt, r)
         J = np.where(better, Jt, J)
+        # Nielsen's rule on the gain ratio (the gold standard's, module gold)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            gain = np.where(pred > 0, (f - ft) / pred, 0.0)
+            shrink = np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(gain, 1.0) - 1.0) ** 3)
         f = np.where(better, ft, f)
-        mu = np.where(better, mu * 0.1, mu * 10.0)
-    return state, r
+        mu = np.where(better, mu * shrink, mu * nu)
+        nu = np.where(better, 2.0, nu * 2.0)
+    return state, r, done
 
 
 # --- conditioning and layout ------------------------------------------------------------------
@@ -421,9 +431,10 @@ def _dlt(P: Array, x: Array) -> tuple[Array, Array]:
     return _least_eigenvector4(N)
 
 
-def _triangulate(P: Array, x: Array, wv: Array, max_iterations: int) -> tuple[Array, Array]:
-    """X (4, *lanes) and the residuals (3, 2, *lanes) in pixels, for conditioned cameras P
-    (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
+def triangulate_lanes(P: Array, x: Array, wv: Array, max_iterations: int
+                 ) -> tuple[Array, Array, Array]:
+    """X (4, *lanes), the residuals (3, 2, *lanes) in pixels and the converged lanes, for
+    conditioned cameras P (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
     X0, rank = _dlt(P, x)
     bad = rank <= RANK_TOL
     if bad.any():
@@ -436,7 +447,7 @@ def _triangulate(P: Array, x: Array, wv: Array, max_iterations: int) -> tuple[Ar
         r, J, _, _ = point_terms(P, st[0], x, wv)
         return r, J
 
-    (X,), r = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),
+    (X,), r, done = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),
                       lambda st: st[0], max_iterations)
     # the triangulated point must project to a finite point in every view
     w2 = np.einsum("vc...,c...->v...", P[:, 2], X)
@@ -446,7 +457,7 @@ def _triangulate(P: Array, x: Array, wv: Array, max_iterations: int) -> tuple[Ar
         raise DegenerateConfigurationError(
             f"point {i[-1]} triangulates onto a focal plane: it has no image in some view",
             field="points", index=i)
-    return X, r
+    return X, r, done
 
 
 def point_fit(cameras: Any, points: Any, *, max_iterations: int = MAX_ITERATIONS) -> PointFit:
@@ -465,15 +476,16 @@ def point_fit(cameras: Any, points: Any, *, max_iterations: int = MAX_ITERATIONS
     B = P.shape[-2]
     if N == 0:
         return PointFit(np.empty(batch + (0, 4)), np.empty(batch + (0, 3, 2)),
-                        np.empty(batch + (0,)))
-    X, r = _triangulate(P, x, wv, max_iterations)                  # (4, B, N), (3, 2, B, N)
+                        np.empty(batch + (0,)), np.empty(batch + (0,), dtype=bool))
+    X, r, done = triangulate_lanes(P, x, wv, max_iterations)          # (4, B, N), (3, 2, B, N)
     X = np.broadcast_to(X, (4, B, N))
     r = np.broadcast_to(r, (3, 2, B, N))
     res = np.sqrt(_sum_squares(r) / 3.0)
     reproj = np.moveaxis(r, (0, 1), (-2, -1)) + pix             # pixels: x + r
     return PointFit(np.moveaxis(X, 0, -1).reshape(batch + (N, 4)),
                     np.broadcast_to(reproj, (B, N, 3, 2)).reshape(batch + (N, 3, 2)),
-                    res.reshape(batch + (N,)))
+                    res.reshape(batch + (N,)),
+                    np.broadcast_to(done, (B, N)).reshape(batch + (N,)))
 
 
 def triangulate_points(cameras: Any, points: Any, *,
@@ -523,10 +535,11 @@ def _line_start(P: Array, e: Array) -> Array:
     return unit_lanes(L)
 
 
-def _fit_lines(P: Array, e: Array, wv: Array, max_iterations: int
-               ) -> tuple[Array, Array, Array]:
-    """L (6, *lanes), residuals (3, 2, *lanes) and image lines (3, 3, *lanes) for conditioned
-    cameras P (3, 3, 4, *lanes) and homogeneous end points e (3, 2, 3, *lanes)."""
+def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int
+               ) -> tuple[Array, Array, Array, Array]:
+    """L (6, *lanes), residuals (3, 2, *lanes), image lines (3, 3, *lanes) and the converged
+    lanes, for conditioned cameras P (3, 3, 4, *lanes) and homogeneous end points e
+    (3, 2, 3, *lanes)."""
     R = np.stack([_k.row_minors(P[v]) for v in range(3)])          # (3, 3, 6, *lanes)
     U0, w0 = orthonormal(_line_start(P, e))
 
@@ -536,11 +549,11 @@ def _fit_lines(P: Array, e: Array, wv: Array, max_iterations: int
         J = np.einsum("vek...,vkj...,jp...->vep...", G, R, plucker_tangent(U, w))
         return r, J
 
-    (U, w), r = _refine((U0, w0), terms, lambda st, d: rotate_line(st[0], st[1], d),
+    (U, w), r, done = _refine((U0, w0), terms, lambda st, d: rotate_line(st[0], st[1], d),
                         lambda st: None, max_iterations)
     L = plucker(U, w)
     _, _, lines = line_terms(R, L, e, wv)
-    return L, r, lines
+    return L, r, lines, done
 
 
 def segment_fit(cameras: Any, segments: Any, *,
@@ -559,9 +572,9 @@ def segment_fit(cameras: Any, segments: Any, *,
     B = P.shape[-2]
     if M == 0:
         return SegmentFit(np.empty(batch + (0, 6)), np.empty(batch + (0, 3, 3)),
-                          np.empty(batch + (0,)))
+                          np.empty(batch + (0,)), np.empty(batch + (0,), dtype=bool))
     e = segment_points(s)
-    L, r, lines = _fit_lines(P, e, wv, max_iterations)
+    L, r, lines, done = fit_lines_lanes(P, e, wv, max_iterations)
     L = np.broadcast_to(L, (6, B, M))
     r = np.broadcast_to(r, (3, 2, B, M))
     res = np.sqrt(_sum_squares(r) / 6.0)
@@ -570,7 +583,8 @@ def segment_fit(cameras: Any, segments: Any, *,
                    np.broadcast_to(lines, (3, 3, B, M)))
     lp = lp / np.sqrt(np.einsum("...j,...j->...", lp, lp))[..., None]
     return SegmentFit(np.moveaxis(L, 0, -1).reshape(batch + (M, 6)),
-                      lp.reshape(batch + (M, 3, 3)), res.reshape(batch + (M,)))
+                      lp.reshape(batch + (M, 3, 3)), res.reshape(batch + (M,)),
+                      np.broadcast_to(done, (B, M)).reshape(batch + (M,)))
 
 
 def optimal_lines(cameras: Any, segments: Any, *,
