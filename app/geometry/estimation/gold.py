@@ -310,11 +310,32 @@ def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
     return _State(P, X, U, w)
 
 
-def _first_camera_frame(Pn: Array) -> Array:
-    """The world change G (4, 4) with Pn[0] G = [I|0]: the inverse of [P_1; C_1^T]."""
+def _canonical_frame(Pn: Array) -> Array:
+    """The cameras (3, 3, 4) in the world frame where P_1 = [I|0] and P_2 = [A | a] with
+    ``a^T A = 0`` and ``|a| = |A| / sqrt(3)``, P_2 and P_3 of unit norm.
+
+    The first change is the inverse of [P_1; C_1^T]. The changes that keep P_1 = [I|0] are
+    ``[[I, 0], [v^T, lam]]``: ``A -> A + a v^T``, ``a -> lam a``; v = -A^T a / |a|^2 makes the
+    columns of A orthogonal to a (Hartley & Zisserman's [e']_x F | e' form) and lam balances
+    the two parts. So the frame the fit starts in depends on the start's geometry only, not
+    on the frame it came in: the answer is the same for any projective change of the start,
+    and its conditioning is that of the cameras."""
     C = np.linalg.svd(Pn[0])[2][-1]
-    G: Array = np.linalg.inv(np.vstack([Pn[0], C[None]]))
-    return G
+    Q = Pn @ np.linalg.inv(np.vstack([Pn[0], C[None]]))
+    A, a = Q[1, :, :3], Q[1, :, 3]
+    aa = float(a @ a)
+    if not aa > 1e-24 * float(np.sum(A * A)):
+        raise DegenerateConfigurationError(
+            "the start's first two optical centres coincide: no epipolar geometry to refine",
+            field="cameras0")
+    G = np.eye(4)
+    G[3, :3] = -(A.T @ a) / aa
+    A2 = A + np.outer(a, G[3, :3])
+    G[3, 3] = np.linalg.norm(A2) / math.sqrt(3.0 * aa)
+    out: Array = Q @ G
+    out[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    out[1:] /= np.linalg.norm(out[1:], axis=(1, 2), keepdims=True)
+    return out
 
 
 def _validated(cameras0: Any, points: Any, segments: Any
@@ -372,11 +393,7 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
     """
     P0, pts, segs = _validated(cameras0, points, segments)
     nz = normalisation(points=pts if len(pts) else None, segments=segs if len(segs) else None)
-    Pn = np.einsum("vij,vjk->vik", nz.H, P0)
-    Pn = Pn @ _first_camera_frame(Pn)
-    Pn[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
-    for v in (1, 2):
-        Pn[v] /= np.linalg.norm(Pn[v])
+    Pn = _canonical_frame(np.einsum("vij,vjk->vik", nz.H, P0))
     d = _Data(x=np.ascontiguousarray(nz.points(pts).transpose(1, 2, 0)),
               e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
               wv=(1.0 / nz.scale)[:, None])

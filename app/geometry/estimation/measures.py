@@ -89,6 +89,7 @@ MAX_ITERATIONS = 50
 REL_TOL = 1e-12
 ABS_TOL = 1e-26
 MU_START = 1e-6          # times tr(V) / 4
+MU_MAX = 1e16            # times tr(V): the lane stops
 # the adjugate's longest column over |N|^3 below this: N has rank <= 2
 RANK_TOL = 1e-13
 # a segment's three back-projected planes with sigma_2 / sigma_1 below this are one plane
@@ -380,8 +381,10 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
             gain = np.where(pred > 0, (f - ft) / pred, 0.0)
             shrink = np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(gain, 1.0) - 1.0) ** 3)
         f = np.where(better, ft, f)
-        mu = np.where(better, mu * shrink, mu * nu)
-        nu = np.where(better, 2.0, nu * 2.0)
+        mu = np.where(better, mu * shrink, np.minimum(mu * nu, MU_MAX * trace))
+        nu = np.where(better, 2.0, np.minimum(nu * 2.0, 1e6))
+        # a lane refused again and again: steps of this damping move nothing any more
+        done = done | (mu >= MU_MAX * trace)
     return state, r, done
 
 

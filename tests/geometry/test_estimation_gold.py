@@ -1,0 +1,260 @@
+"""The gold-standard (maximum-likelihood) fit: its blocks against finite differences, its
+answer on noise-free and noisy data against a scipy reference, its invariances, its stops."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+
+from app.geometry.errors import DeadlineExceeded, InvalidInputError
+from app.geometry.estimation import gold
+from app.geometry.estimation import measures as m
+from app.geometry.trifocal import tensor_from_cameras
+from tests.geometry.helpers import proportional_error
+from tests.geometry.julia_scene import cameras, project, scene_segments
+
+IDENTITY = np.hstack([np.eye(3), np.zeros((3, 1))])
+
+
+def canonical(P: np.ndarray) -> np.ndarray:
+    """The same cameras in the frame where P_1 = [I|0], each of unit norm."""
+    G = np.linalg.inv(np.vstack([P[0], np.linalg.svd(P[0])[2][-1]]))
+    Q = P @ G
+    return Q / np.linalg.norm(Q, axis=(1, 2), keepdims=True)
+
+
+def perturbed(rng: np.random.Generator, P: np.ndarray, size: float) -> np.ndarray:
+    Q = canonical(P).copy()
+    Q[1:] += size * np.abs(Q[1:]) * rng.normal(size=(2, 3, 4))
+    return Q
+
+
+def tensor(P: np.ndarray) -> np.ndarray:
+    return tensor_from_cameras(P[0], P[1], P[2])
+
+
+def points_scene(rng: np.random.Generator, n: int, sigma: float):
+    P = cameras()
+    Y = rng.uniform(-200, 200, size=(n, 3))
+    x0 = project(P, Y)
+    return P, x0, x0 + sigma * rng.normal(size=x0.shape)
+
+
+def reference_rms(P: np.ndarray, x: np.ndarray) -> float:
+    """scipy's least_squares over P2, P3 and the points (X = (y, 1)), sparse Jacobian, from
+    the given cameras and their optimal points."""
+    N = len(x)
+    X0 = m.triangulate_points(P, x)
+
+    def res(p: np.ndarray) -> np.ndarray:
+        cams = (P[0], p[:12].reshape(3, 4), p[12:24].reshape(3, 4))
+        Xh = np.hstack([p[24:].reshape(N, 3), np.ones((N, 1))])
+        out = [(Xh @ c.T)[:, :2] / (Xh @ c.T)[:, 2:] for c in cams]
+        return (np.stack(out, 1) - x).ravel()
+
+    sparsity = lil_matrix((6 * N, 24 + 3 * N), dtype=int)
+    for i in range(N):
+        sparsity[6 * i:6 * i + 6, 24 + 3 * i:27 + 3 * i] = 1
+        sparsity[6 * i + 2:6 * i + 4, :12] = 1
+        sparsity[6 * i + 4:6 * i + 6, 12:24] = 1
+    p0 = np.concatenate([P[1].ravel(), P[2].ravel(), (X0[:, :3] / X0[:, 3:]).ravel()])
+    fit = least_squares(res, p0, jac_sparsity=sparsity, x_scale="jac", xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15)
+    return float(np.sqrt(np.mean(np.sum(fit.fun.reshape(N, 3, 2) ** 2, -1))))
+
+
+class TestBlocks:
+    """The closed-form blocks of the normal equations against finite differences of the
+    residual vector (conditioned data, as the fit builds them)."""
+
+    def _data(self, rng, n_points: int, n_lines: int):
+        P, _, x = points_scene(rng, n_points, 1.0)
+        _, _, segs = scene_segments(rng, n_lines)
+        segs = segs + rng.normal(size=segs.shape)
+        Pc = canonical(P)
+        Pc[1:] += 1e-3 * rng.normal(size=(2, 3, 4))
+        d = gold._Data(x=np.ascontiguousarray(x.transpose(1, 2, 0) / 1000.0),
+                       e=m.segment_points(np.ascontiguousarray(segs.transpose(1, 2, 0)) / 1000.0),
+                       wv=np.array([[1000.0], [800.0], [1200.0]]))
+        X = m.triangulate_lanes(Pc[..., None], d.x, d.wv, 50)[0]
+        L = m.fit_lines_lanes(Pc[..., None], d.e, d.wv, 50)[0]
+        U, w = m.orthonormal(L)
+        return gold._State(Pc, X, U, w), d
+
+    def _residuals(self, s: gold._State, d: gold._Data) -> np.ndarray:
+        rp = m.project(s.P[..., None], s.X, d.x, d.wv)[0]
+        R = np.stack([m._k.row_minors(s.P[v][..., None]) for v in range(3)])
+        rl = m.line_terms(R, m.plucker(s.U, s.w), d.e, d.wv)[0]
+        return np.concatenate([rp.ravel(), rl.ravel()])
+
+    def test_camera_blocks_and_gradient(self, rng):
+        s, d = self._data(rng, 6, 4)
+        b = gold._blocks(s, d)
+        r0 = self._residuals(s, d)
+        h = 1e-7
+        J = np.empty((r0.size, 24))
+        for j in range(24):
+            dP = np.zeros(24)
+            dP[j] = h
+            Pp, Pm = s.P.copy(), s.P.copy()
+            Pp[1:] += dP.reshape(2, 3, 4)
+            Pm[1:] -= dP.reshape(2, 3, 4)
+            J[:, j] = (self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
+                       - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h)
+        assert np.allclose(b.gc, J.T @ r0, rtol=1e-5, atol=1e-6 * np.abs(b.gc).max())
+        assert np.allclose(b.Uc, J.T @ J, rtol=1e-5, atol=1e-6 * np.abs(b.Uc).max())
+        assert abs(b.f - r0 @ r0) <= 1e-12 * b.f
+
+    def test_reduced_system_equals_the_dense_schur_complement(self, rng):
+        s, d = self._data(rng, 5, 3)
+        b = gold._blocks(s, d)
+        r0 = self._residuals(s, d)
+        h = 1e-7
+        # dense Jacobian over (P2, P3, X_i (4 each), line parameters (4 each))
+        N, M = s.X.shape[1], s.U.shape[2]
+        cols = []
+        for j in range(24):
+            dP = np.zeros(24)
+            dP[j] = h
+            Pp, Pm = s.P.copy(), s.P.copy()
+            Pp[1:] += dP.reshape(2, 3, 4)
+            Pm[1:] -= dP.reshape(2, 3, 4)
+            cols.append((self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
+                         - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h))
+        for i in range(N):
+            for c in range(4):
+                dX = np.zeros((4, N))
+                dX[c, i] = h
+                cols.append((self._residuals(gold._State(s.P, s.X + dX, s.U, s.w), d)
+                             - self._residuals(gold._State(s.P, s.X - dX, s.U, s.w), d))
+                            / (2 * h))
+        for i in range(M):
+            for c in range(4):
+                step = np.zeros((4, M))
+                step[c, i] = h
+                up, down = m.rotate_line(s.U, s.w, step), m.rotate_line(s.U, s.w, -step)
+                cols.append((self._residuals(gold._State(s.P, s.X, *up), d)
+                             - self._residuals(gold._State(s.P, s.X, *down), d)) / (2 * h))
+        J = np.stack(cols, 1)
+        H = J.T @ J
+        g = J.T @ r0
+        mu = 1e-3 * np.trace(H) / H.shape[0]
+        # the structure blocks as the fit damps them (a point's scale direction augmented)
+        A = H + mu * np.eye(H.shape[0])
+        for i in range(N):
+            sl = slice(24 + 4 * i, 28 + 4 * i)
+            Xi = s.X[:, i]
+            A[sl, sl] += np.trace(H[sl, sl]) * np.outer(Xi, Xi)
+        Ucc, W, V = A[:24, :24], A[:24, 24:], A[24:, 24:]
+        S_dense = Ucc - W @ np.linalg.solve(V, W.T)
+        rhs_dense = -g[:24] + W @ np.linalg.solve(V, g[24:])
+        S = b.Uc + mu * np.eye(24)
+        rhs = -b.gc
+        for part in b.parts:
+            dS, dr = part.reduce(mu)
+            S, rhs = S - dS, rhs + dr
+        assert np.allclose(S, S_dense, rtol=1e-4, atol=1e-5 * np.abs(S_dense).max())
+        assert np.allclose(rhs, rhs_dense, rtol=1e-4, atol=1e-5 * np.abs(rhs_dense).max())
+        # back-substitution: the structure step of the dense system for the same camera step
+        dc = rng.normal(size=24)
+        dx_dense = -np.linalg.solve(V, g[24:] + W.T @ dc)
+        dx = np.concatenate([part.back(dc, s.P).T.ravel() for part in b.parts])
+        assert np.allclose(dx, dx_dense, rtol=1e-4, atol=1e-5 * np.abs(dx_dense).max())
+
+
+class TestGoldStandard:
+    def test_noise_free_gives_the_true_tensor(self, rng):
+        P, x0, _ = points_scene(rng, 12, 1.0)
+        fit = gold.gold_standard(perturbed(rng, P, 1e-3), x0)
+        assert fit.converged
+        assert fit.rms < 1e-8 < fit.start_rms
+        assert proportional_error(tensor(fit.cameras).ravel(), tensor(P).ravel()) < 1e-9
+        assert np.allclose(fit.cameras[0], IDENTITY)
+
+    def test_noise_free_segments_alone_and_mixed(self, rng):
+        P, _, segs = scene_segments(rng, 14)
+        fit = gold.gold_standard(perturbed(rng, P, 1e-4), None, segs)
+        assert fit.converged and fit.rms < 1e-8
+        assert proportional_error(tensor(fit.cameras).ravel(), tensor(P).ravel()) < 1e-9
+        _, x0, _ = points_scene(rng, 4, 1.0)
+        mixed = gold.gold_standard(perturbed(rng, P, 1e-4), x0, segs[:8])
+        assert mixed.converged and mixed.rms < 1e-8
+        assert proportional_error(tensor(mixed.cameras).ravel(), tensor(P).ravel()) < 1e-9
+        assert mixed.point_residuals.shape == (4,) and mixed.segment_residuals.shape == (8,)
+
+    @pytest.mark.parametrize("n", [7, 12, 30])
+    def test_equals_the_scipy_reference_fit(self, rng, n):
+        P, _, x = points_scene(rng, n, 1.0)
+        fit = gold.gold_standard(perturbed(rng, P, 1e-3), x)
+        assert fit.converged
+        assert fit.rms <= fit.start_rms
+        # no worse than scipy from the true cameras, and scipy from ours finds nothing lower
+        assert fit.rms <= reference_rms(canonical(P), x) * (1 + 1e-9)
+        assert reference_rms(canonical(fit.cameras), x) >= fit.rms * (1 - 1e-9)
+        # the reported structure is optimal for the reported cameras (measures agree)
+        assert np.allclose(m.point_residuals(fit.cameras, x), fit.point_residuals, rtol=1e-8)
+
+    def test_true_cameras_are_not_the_optimum(self, rng):
+        P, _, x = points_scene(rng, 20, 1.0)
+        fit = gold.gold_standard(canonical(P), x)
+        truth = np.sqrt(np.mean(m.point_residuals(P, x) ** 2))
+        assert fit.rms < truth * (1 - 1e-3)
+        assert abs(fit.start_rms - truth) <= 1e-9 * truth
+
+    def test_projective_change_of_the_start_frame(self, rng):
+        P, _, x = points_scene(rng, 15, 1.0)
+        start = perturbed(rng, P, 1e-3)
+        one = gold.gold_standard(start, x)
+        G = np.eye(4)
+        G[3] = [0.3, -0.2, 0.5, 1.7]                 # keeps P_1 = [I|0]
+        two = gold.gold_standard(start @ G, x)
+        H = rng.normal(size=(4, 4))                  # any frame (P_1 no longer [I|0])
+        three = gold.gold_standard(start @ H, x)
+        for other in (two, three):
+            assert abs(other.rms - one.rms) <= 1e-9 * one.rms
+            assert proportional_error(tensor(other.cameras).ravel(),
+                                      tensor(one.cameras).ravel()) < 1e-7
+            assert np.allclose(other.cameras[0], IDENTITY)
+
+    def test_rigid_motion_of_one_view_and_similarity_of_all(self, rng):
+        P, _, x = points_scene(rng, 15, 1.0)
+        start = perturbed(rng, P, 1e-3)
+        one = gold.gold_standard(start, x)
+        c, s = np.cos(1.1), np.sin(1.1)
+        for view, k in ((1, 1.0), (2, 1.0), (None, 3.5)):
+            S = np.array([[k * c, -k * s, 250.0], [k * s, k * c, -40.0], [0, 0, 1]])
+            x2, start2 = x.copy(), start.copy()
+            for v in ((view,) if view is not None else (0, 1, 2)):
+                x2[:, v] = x[:, v] @ S[:2, :2].T + S[:2, 2]
+                start2[v] = S @ start[v]
+            two = gold.gold_standard(start2, x2)
+            # the same fit, moved: rms scaled by k, the tensor by the image maps
+            assert abs(two.rms - k * one.rms) <= 1e-9 * k * one.rms
+            back = two.cameras.copy()
+            for v in ((view,) if view is not None else (0, 1, 2)):
+                back[v] = np.linalg.solve(S, two.cameras[v])
+            assert proportional_error(tensor(back).ravel(), tensor(one.cameras).ravel()) < 1e-7
+
+    def test_deadline_raises(self, rng):
+        P, _, x = points_scene(rng, 10, 1.0)
+        with pytest.raises(DeadlineExceeded):
+            gold.gold_standard(perturbed(rng, P, 1e-3), x, deadline=time.monotonic() - 1.0)
+
+    def test_max_iterations_stops_unconverged(self, rng):
+        P, _, x = points_scene(rng, 10, 1.0)
+        fit = gold.gold_standard(perturbed(rng, P, 1e-2), x, max_iterations=1)
+        assert fit.iterations == 1 and not fit.converged
+        assert fit.rms <= fit.start_rms
+
+    def test_bad_input_is_refused(self, rng):
+        P, _, x = points_scene(rng, 10, 1.0)
+        with pytest.raises(InvalidInputError, match="needs points or segments"):
+            gold.gold_standard(P)
+        with pytest.raises(InvalidInputError, match="cameras0"):
+            gold.gold_standard(P[:2], x)
+        with pytest.raises(InvalidInputError, match="points"):
+            gold.gold_standard(P, x[None])
