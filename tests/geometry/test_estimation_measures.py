@@ -8,46 +8,7 @@ from scipy.optimize import least_squares
 
 from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
 from app.geometry.estimation import measures as m
-
-
-def look_at(C: np.ndarray, f: float = 2500.0, pp: tuple[float, float] = (900.0, 600.0)):
-    z = -C / np.linalg.norm(C)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    R = np.stack([x, np.cross(z, x), z])
-    K = np.array([[f, 0, pp[0]], [0, f, pp[1]], [0, 0, 1]])
-    return K @ np.hstack([R, -R @ C[:, None]])
-
-
-def cameras() -> np.ndarray:
-    """Julià & Monasse's synthetic cameras (mm, pixels)."""
-    return np.stack([look_at(np.array(c)) for c in
-                     ([0, -1400, 400.0], [-400, -1000, 0.0], [600, -800, -200.0])])
-
-
-def project(P: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    w = np.einsum("vij,nj->nvi", P, np.hstack([Y, np.ones((len(Y), 1))]))
-    return w[..., :2] / w[..., 2:]
-
-
-def scene_points(rng: np.random.Generator, n: int):
-    P = cameras()
-    Y = rng.uniform(-200, 200, size=(n, 3))
-    return P, Y, project(P, Y)
-
-
-def scene_segments(rng: np.random.Generator, n: int):
-    P = cameras()
-    A, B = rng.uniform(-200, 200, size=(2, n, 3))
-    segs = np.empty((n, 3, 4))
-    for v in range(3):
-        t1, t2 = rng.uniform(0, 0.3, (n, 1)), rng.uniform(0.7, 1, (n, 1))
-        segs[:, v, :2] = project(P, A + t1 * (B - A))[:, v]
-        segs[:, v, 2:] = project(P, A + t2 * (B - A))[:, v]
-    Ah, Bh = np.hstack([A, np.ones((n, 1))]), np.hstack([B, np.ones((n, 1))])
-    L = np.stack([Ah[:, i] * Bh[:, j] - Ah[:, j] * Bh[:, i]
-                  for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], axis=-1)
-    return P, L / np.linalg.norm(L, axis=1, keepdims=True), segs
+from tests.geometry.julia_scene import cameras, scene_points, scene_segments
 
 
 def point_cost(P: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -163,13 +124,13 @@ class TestPointTerms:
         X = m.unit_lanes(rng.normal(size=(4, 5)))
         xn = rng.normal(size=(3, 2, 5))
         wv = np.array([[1.5], [0.7], [2.0]])
-        _, J, _ = m.point_terms(Pn, X, xn, wv)
+        _, J, _, _ = m.point_terms(Pn, X, xn, wv)
         h = 1e-6
         for c in range(4):
             dX = np.zeros((4, 1))
             dX[c] = h
-            rp, _, _ = m.point_terms(Pn, X + dX, xn, wv)
-            rm, _, _ = m.point_terms(Pn, X - dX, xn, wv)
+            rp, _, _, _ = m.point_terms(Pn, X + dX, xn, wv)
+            rm, _, _, _ = m.point_terms(Pn, X - dX, xn, wv)
             num = (rp - rm) / (2 * h)
             assert np.allclose(J[:, :, c], num, rtol=1e-6, atol=1e-6 * np.abs(num).max())
         # homogeneous of degree 0: J X = 0
@@ -266,3 +227,33 @@ class TestLineTerms:
         assert np.allclose(np.abs(np.sum(m.plucker(U, w) * special, 0))
                            / np.linalg.norm(special, axis=0), 1.0)
 
+
+
+class TestRealData:
+    def test_model_house_lines_converge_by_default(self):
+        load = _shared_data_loader()
+        P, points, segments = load.load_triplet("Model-House", (0, 1, 2))
+        fit = m.segment_fit(P, segments)
+        long = m.segment_fit(P, segments, max_iterations=500)
+        assert fit.converged.all()
+        assert np.allclose(fit.residuals, long.residuals, rtol=1e-9, atol=1e-12)
+        pts = m.point_fit(P, points)
+        assert pts.converged.all()
+        # the measurements' own noise level (data README: 0.19-0.51 px with these cameras)
+        assert 0.05 < np.sqrt(np.mean(pts.residuals ** 2)) < 1.0
+
+
+def _shared_data_loader():
+    """The loader of the shared real data (``../shared/data`` beside the repository), or skip."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    for where in (root.parent / "shared" / "data", Path("/work/shared/data")):
+        if (where / "load.py").exists():
+            spec = importlib.util.spec_from_file_location("shared_data_load", where / "load.py")
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            return module
+    pytest.skip("the shared real data is not here")
