@@ -5,24 +5,28 @@ A hypothesis is the linear tensor of a minimal sample: 7 point triplets (28 equa
 Hypotheses are made and scored a batch at a time, every step an array operation over the
 batch (lanes), with no Python loop over hypotheses or correspondences:
 
-1. the samples' systems A (B, K, 27), and their null vectors by one step of inverse iteration:
-   with M = (A Q)^T (A Q) + delta I = L L^T (Cholesky, Q a fixed rotation of the unknowns so
-   that no null vector is orthogonal to the last axis), ``L^T u = e_26`` gives
-   ``M u = L[26, 26] e_26``, which is small exactly when u is close to the null vector;
-2. the cameras of each hypothesis from its tensor's epipoles (``decompose``), in the
-   normalised frame with P1 = [I|0];
-3. the score of MSAC, ``sum min(e^2, t^2)``, with e the reprojection error in pixels (RMS over
-   the three views, SPEC §4) to first order: the space point is started on the ray of m_1 at
-   the depth that best fits views 2 and 3 (linear in the inverse depth), one Gauss-Newton step
-   over (x, y, inverse depth) is taken, and the error is that of the point it reaches (an
-   upper bound of the optimal error, equal to it up to terms of second order in the noise).
-   Lines are scored by the algebraic transfer residual of view 1 read as a distance there.
+1. the samples' systems A (B, K, 27), and their null vectors by one step of inverse iteration
+   from a fixed vector b: ``(A^T A + delta I) t = b`` (one batched LAPACK solve; the shift
+   delta, 1e-12 of the trace, keeps it regular), t then lies within about delta / sigma_25^2
+   of the null vector;
+2. preemption: every hypothesis's algebraic residuals on a fixed random subset of 64
+   correspondences (the largest |row . t| of each, rows of unit norm), and the FULL hypotheses
+   whose residual at the first quartile is smallest go on (no cameras needed so far; the
+   quartile ranks by the inliers as long as a quarter of the subset is);
+3. their cameras from their tensors' epipoles (``decompose``), in the normalised frame with
+   P1 = [I|0], and the score of MSAC over every correspondence, ``sum min(e^2, t^2)``, with
+   e the reprojection error in pixels (RMS over the three views, SPEC §4) to first order:
+   the space point is started on the ray of m_1 at the depth that best fits views 2 and 3
+   (linear in the inverse depth), one Gauss-Newton step over (x, y, inverse depth) is taken,
+   and the error is that of the point it reaches (an upper bound of the optimal error, equal
+   to it up to terms of second order in the noise). Lines are scored by the algebraic
+   transfer residual of view 1 read as a distance there (over LINE_SLACK).
 
-Each batch is first scored on a fixed random subset of the points; the few best of it are
-scored on all. Sampling stops when the number of samples reaches the one that confidence
-asks for at the best inlier ratio so far, ``log(1 - confidence) / log(1 - w^m)``, or
-``max_iterations``. The caller refits on the inliers with the method asked for and reclassifies
-every correspondence by the reprojection measure of its cameras.
+A new best hypothesis is improved by LO-RANSAC's step (the linear tensor of its inliers,
+kept while it scores better). Sampling stops when the number of samples reaches the one that
+confidence asks for at the best inlier ratio so far, ``log(1 - confidence) / log(1 - w^m)``,
+or ``max_iterations``. The caller refits on the inliers with the method asked for and
+reclassifies every correspondence by the reprojection measure of its cameras.
 """
 
 from __future__ import annotations
@@ -47,20 +51,22 @@ from .linear import (
     solve,
 )
 
-# Hypotheses per batch: the first small (easy data stop after a few samples), then larger, so
-# that the epipoles of a batch come from one call of the core (8 us a tensor at 1,000, 30 at
-# 64); their null vectors and scores are computed CHUNK at a time, whose arrays stay in cache.
+# Hypotheses per batch: the first small (easy data stop after a few samples), then larger
+# (fewer numpy calls per hypothesis).
 FIRST_BATCH = 64
 BATCH = 256
-CHUNK = 64
-SUBSET = 48           # points on which every hypothesis of a batch is scored first
+SUBSET = 64           # points (and lines) on which every hypothesis of a batch is ranked
+RANK_QUANTILE = 4     # ranked by the residual at this fraction (1/4) of the subset
 FULL = 4              # hypotheses of each batch then scored on every point
-RIDGE = 1e-12         # relative shift of the normal matrix (keeps Cholesky positive definite)
+RIDGE = 1e-12         # shift of the normal matrix, relative to its trace (keeps it regular)
 # A line's transfer into view 1 magnifies the noise of its images in views 2 and 3 (up to some
 # tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
 # its transfer residual, read as a distance in view 1, divided by this before the threshold.
 LINE_SLACK = 10.0
-_ROTATION = np.linalg.qr(np.random.default_rng(27).normal(size=(27, 27)))[0]
+# The right-hand side of the inverse iteration: fixed, and of no special direction (a null
+# vector orthogonal to it is as likely as to any other fixed vector: never in practice)
+_START = np.random.default_rng(27).normal(size=(27, 1))
+_EYE27 = np.eye(27)
 
 
 @dataclass(frozen=True)
@@ -93,16 +99,10 @@ class RobustFound:
 def sample_tensors(A: Array) -> Array:
     """The tensors (B, 27) of minimal samples: unit approximate null vectors of their systems
     A (B, K, 27), K >= 26 (see the module's docstring, step 1)."""
-    AQ = A @ _ROTATION
-    M = np.matmul(np.swapaxes(AQ, 1, 2), AQ)
+    M = np.matmul(np.swapaxes(A, 1, 2), A)
     tr = np.trace(M, axis1=1, axis2=2)
-    M += (RIDGE * tr + 1e-300)[:, None, None] * np.eye(27)
-    L = np.linalg.cholesky(M)
-    u = np.zeros((A.shape[0], 27))
-    u[:, 26] = 1.0 / L[:, 26, 26]
-    for k in range(25, -1, -1):                 # back substitution in L^T, over the batch
-        u[:, k] = -np.einsum("bj,bj->b", L[:, k + 1:, k], u[:, k + 1:]) / L[:, k, k]
-    t = u @ _ROTATION.T
+    M += (RIDGE * tr + 1e-300)[:, None, None] * _EYE27
+    t = np.linalg.solve(M, np.broadcast_to(_START, (A.shape[0], 27, 1)))[..., 0]
     out: Array = t / np.sqrt(np.einsum("bi,bi->b", t, t))[:, None]
     return out
 
@@ -232,8 +232,15 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     pts = n.points[..., :2]
     scale = n.nm.scale
     t2 = opts.threshold ** 2
-    subset = (np.sort(rng.choice(N, size=SUBSET, replace=False)) if N > SUBSET
-              else np.arange(N))
+    # the rows of a fixed random subset of the correspondences, on which every hypothesis is
+    # ranked by its algebraic residuals (no cameras needed)
+    ps = (np.sort(rng.choice(N, size=SUBSET, replace=False)) if N > SUBSET else np.arange(N))
+    ls = (np.sort(rng.choice(Lc, size=SUBSET, replace=False)) if Lc > SUBSET
+          else np.arange(Lc))
+    ranked = [(r / np.sqrt(np.einsum("sqk,sqk->sq", r, r))[..., None]).reshape(-1, 27)
+              for r, q in ((Ap[ps], 4), (Al[ls], 2)) if len(r)]
+    per_item = [4] * (len(ps) > 0) + [2] * (len(ls) > 0)
+    rank_k = max(1, (len(ps) + len(ls)) // RANK_QUANTILE)
     best_score, best_e = math.inf, None
     samples = 0
     needed = opts.max_iterations
@@ -244,20 +251,21 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
-        T = np.concatenate([sample_tensors(A[i:i + CHUNK])
-                            for i in range(0, b, CHUNK)]).reshape(b, 3, 3, 3)
-        e21, e31 = epipoles_from_tensor(T)
-        P = canonical_cameras(T, e21, e31)
+        t = sample_tensors(A)
         samples += b
-        if N:
-            cost = np.concatenate([
-                np.minimum(point_errors(P[i:i + CHUNK], pts[subset], scale) ** 2, t2).sum(axis=1)
-                for i in range(0, b, CHUNK)])
-            top = np.argsort(cost)[:FULL]
+        # preemption: the hypotheses whose algebraic residuals on the subset are smallest at
+        # the RANK_QUANTILE-th quantile go on to be scored by the reprojection error
+        res = np.concatenate([np.abs(t @ r.T).reshape(b, -1, q).max(axis=2)
+                              for r, q in zip(ranked, per_item, strict=True)], axis=1)
+        if b > FULL:
+            top = np.argsort(np.partition(res, rank_k - 1, axis=1)[:, rank_k - 1])[:FULL]
         else:
             top = np.arange(b)
-        ep = point_errors(P[top], pts, scale) if N else np.zeros((len(top), 0))
-        el = (line_errors(T[top], lines_all, scale[0]) if Lc else np.zeros((len(top), 0)))
+        T = t[top].reshape(-1, 3, 3, 3)
+        e21, e31 = epipoles_from_tensor(T)
+        P = canonical_cameras(T, e21, e31)
+        ep = point_errors(P, pts, scale) if N else np.zeros((len(top), 0))
+        el = (line_errors(T, lines_all, scale[0]) if Lc else np.zeros((len(top), 0)))
         score = np.minimum(ep ** 2, t2).sum(axis=1) + np.minimum(el ** 2, t2).sum(axis=1)
         j = int(np.argmin(score))
         if score[j] < best_score:
