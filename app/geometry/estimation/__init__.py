@@ -53,9 +53,11 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
-# A robust fit refits on the inliers of its own cameras at most this many times (until the
-# inlier set no longer changes).
+# A robust fit refits on the inliers of its own cameras at most this many times, until its
+# inlier set changes by at most SETTLED of its size (a few correspondences at the threshold
+# move the estimate by a small fraction of its own uncertainty).
 REFITS = 3
+SETTLED = 0.01
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
 COLLINEAR_EPIPOLES = 1e-8
 
@@ -242,9 +244,9 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
             new_p = pr <= robust.threshold
             new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
                                     sr <= robust.threshold])
-            same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
+            changed = int((new_p != p_in).sum() + (new_l != l_in).sum())
             p_in, l_in = new_p, new_l
-            if same:
+            if changed <= SETTLED * max(int(p_in.sum() + l_in.sum()), 1):
                 break
         _consensus(p_in, l_in, robust)
         d.condition.update(fit_d.condition)
