@@ -34,6 +34,7 @@ from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
+from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
 from .algebraic import algebraic_solution
 from .linear import (
     NEEDED_EQUATIONS,
@@ -53,6 +54,7 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
+START_TOLERANCE = 1e-4
 # A robust fit refits on the inliers of its own cameras at most this many times, until its
 # inlier set changes by at most SETTLED of its size (a few correspondences at the threshold
 # move the estimate by a small fraction of its own uncertainty).
@@ -119,7 +121,11 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
         e21, e31 = epipoles_from_tensor(lin.tensor)
         cams = nm.cameras_to_pixels(canonical_cameras(lin.tensor, e21, e31))
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
-    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline)
+    # as the gold standard's start the algebraic fit need only be in its basin: it stops at
+    # a looser relative decrease there (the gold standard then polishes the same cameras)
+    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline,
+                             tolerance=(START_TOLERANCE if method == "gold_standard"
+                                        else ALGEBRAIC_TOLERANCE))
     cams = nm.cameras_to_pixels(alg.cameras)
     if method == "algebraic":
         return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)

@@ -116,7 +116,8 @@ def _moved(e: Array, Bt: Array, d: Array) -> Array:
 
 
 def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
-                       max_iterations: int = MAX_ITERATIONS) -> AlgebraicSolution:
+                       max_iterations: int = MAX_ITERATIONS,
+                       tolerance: float = TOLERANCE) -> AlgebraicSolution:
     """Minimise the algebraic error |R t| over trifocal tensors t, from the epipoles of T0.
 
     Parameters
@@ -127,6 +128,8 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
         The linear estimate whose epipoles start the iteration.
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it.
+    tolerance : float
+        LM stops when |r|^2 decreases by less than this fraction in a step.
     """
     if R.shape[0] > 27:
         R = np.asarray(np.linalg.qr(R, mode="r"))
@@ -152,7 +155,7 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
             rn, xn, En, Jn, Bn21, Bn31 = _with_jacobian(R, na, nb)
             fn = float(rn @ rn)
             if fn <= f:
-                small = (f - fn <= TOLERANCE * f or float(d @ d) < 1e-20
+                small = (f - fn <= tolerance * f or float(d @ d) < 1e-20
                          or fn <= EXACT * scale)
                 e21, e31, r, x, E, J, f = na, nb, rn, xn, En, Jn, fn
                 B21, B31 = Bn21, Bn31
