@@ -236,3 +236,14 @@ def test_robust_estimation_stops_at_the_request_deadline(make_client: MakeClient
                                     "robust": {"max_iterations": 1_000_000, "threshold": 0.1}})
     assert r.status_code == 503 and r.json()["code"] == "deadline_exceeded", r.text
     assert time.monotonic() - start < 5
+
+
+def test_lines_without_end_points_fall_back_to_the_algebraic_fit_and_say_so(
+        client: TestClient) -> None:
+    sc = scene(np.random.default_rng(15), 0, 14)
+    got = _ok(client, ESTIMATE, {"lines": sc.lines.tolist()})
+    assert proportional_error(np.array(got["tensor"]).ravel(), sc.tensor.ravel()) < 1e-9
+    assert got["rms"] is None and got["distance"] < 1e-12 and got["method"] == "gold_standard"
+    assert any("lines without end points have no reprojection error" in w
+               for w in got["diagnostics"]["warnings"])
+    assert max(got["residuals"]["lines"]) < 1e-9
