@@ -247,3 +247,20 @@ def test_lines_without_end_points_fall_back_to_the_algebraic_fit_and_say_so(
     assert any("lines without end points have no reprojection error" in w
                for w in got["diagnostics"]["warnings"])
     assert max(got["residuals"]["lines"]) < 1e-9
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=FIXTURE)
+@given(lines=st.lists(st.lists(st.lists(_coord, min_size=3, max_size=3), min_size=3,
+                               max_size=3), max_size=16),
+       segments=st.lists(st.lists(st.lists(_coord, min_size=4, max_size=4), min_size=3,
+                                  max_size=3), max_size=16),
+       method=st.sampled_from(["linear", "algebraic", "gold_standard"]),
+       robust=st.booleans())
+def test_arbitrary_lines_and_segments_never_get_a_5xx(client: TestClient, lines: Any,
+                                                      segments: Any, method: str,
+                                                      robust: bool) -> None:
+    body: dict[str, Any] = {"lines": lines, "segments": segments, "method": method}
+    if robust:
+        body["robust"] = {"max_iterations": 30}
+    r = client.post(ESTIMATE, json=body)
+    assert r.status_code in (200, 422), r.text

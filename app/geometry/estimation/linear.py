@@ -46,6 +46,8 @@ EQUATIONS_PER_LINE = 2
 # degenerate configuration leaves it at rounding level (1e-16..1e-14); exact data of a general
 # one far above (1e-3 and more in normalised coordinates).
 NULL_TOL = 1e-10
+# A segment shorter than this in normalised units (the measurements' spread is about 1.4).
+SHORT_SEGMENT = 1e-12
 # Two point triplets closer than this (normalised units, each view) are the same point.
 REPEAT_TOL = 1e-9
 # Points whose spread about their best line or plane (relative) is below this lie on it.
@@ -95,7 +97,16 @@ def normalise(c: Correspondences) -> Normalised:
         ends = np.stack([np.concatenate([s[..., :2], one], -1),
                          np.concatenate([s[..., 2:], one], -1)], axis=-2)
         seg_lines = cross(ends[..., 0, :], ends[..., 1, :])
-        seg_lines /= np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))[..., None]
+        length = np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))
+        # end points distinct in pixels but not after the normalisation's rounding (a segment
+        # some 1e-16 of the image's extent): no line at this precision
+        short = ~(length > SHORT_SEGMENT)
+        if short.any():
+            i, v = (int(k) for k in np.argwhere(short)[0])
+            raise DegenerateConfigurationError(
+                f"segments[{i}][{v}] is too short, against the spread of the measurements, to "
+                "give a line", field="segments", index=(i, v), code="coincident_points")
+        seg_lines /= length[..., None]
     else:
         ends, seg_lines = np.empty((0, 3, 2, 3)), np.empty((0, 3, 3))
     return Normalised(nm=nm, points=pts, lines=lines, ends=ends, segment_lines=seg_lines)
@@ -119,7 +130,7 @@ def correspondences(points: object = None, lines: object = None,
     lns = take(lines, (3, 3), "lines")
     seg = take(segments, (3, 4), "segments")
     if len(lns):
-        condition(lns, 1, "lines")                   # raises ZeroVectorError on a zero line
+        lns = condition(lns, 1, "lines")     # each line by a power of two; a zero one raises
         at_infinity = (lns[..., 0] == 0) & (lns[..., 1] == 0)
         if at_infinity.any():
             i, v = (int(k) for k in np.argwhere(at_infinity)[0])

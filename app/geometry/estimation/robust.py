@@ -237,8 +237,8 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     ps = (np.sort(rng.choice(N, size=SUBSET, replace=False)) if N > SUBSET else np.arange(N))
     ls = (np.sort(rng.choice(Lc, size=SUBSET, replace=False)) if Lc > SUBSET
           else np.arange(Lc))
-    ranked = [(r / np.sqrt(np.einsum("sqk,sqk->sq", r, r))[..., None]).reshape(-1, 27)
-              for r, q in ((Ap[ps], 4), (Al[ls], 2)) if len(r)]
+    ranked = [(r / np.maximum(np.sqrt(np.einsum("sqk,sqk->sq", r, r)), 1e-300)[..., None]
+               ).reshape(-1, 27) for r in (Ap[ps], Al[ls]) if len(r)]
     per_item = [4] * (len(ps) > 0) + [2] * (len(ls) > 0)
     rank_k = max(1, (len(ps) + len(ls)) // RANK_QUANTILE)
     best_score, best_e = math.inf, None
