@@ -6,9 +6,9 @@ Hypotheses are made and scored a batch at a time, every step an array operation 
 batch (lanes), with no Python loop over hypotheses or correspondences:
 
 1. the samples' systems A (B, K, 27), and their null vectors by one step of inverse iteration
-   from a fixed vector b: ``(A^T A + delta I) t = b`` (one batched LAPACK solve; the shift
-   delta, 1e-12 of the trace, keeps it regular), t then lies within about delta / sigma_25^2
-   of the null vector;
+   from a fixed vector b: ``(A^T A + D) t = b`` (one batched LAPACK solve; the shift D, the
+   diagonal of A^T A times 27e-12, about 1e-12 of the trace, keeps it regular), t then lies
+   within about that shift / sigma_25^2 of the null vector;
 2. preemption: every hypothesis's algebraic residuals on a fixed random subset of 64
    correspondences (the largest |row . t| of each, rows of unit norm), and the FULL hypotheses
    whose residual at the first quartile is smallest go on (no cameras needed so far; the
@@ -66,7 +66,6 @@ LINE_SLACK = 10.0
 # The right-hand side of the inverse iteration: fixed, and of no special direction (a null
 # vector orthogonal to it is as likely as to any other fixed vector: never in practice)
 _START = np.random.default_rng(27).normal(size=(27, 1))
-_EYE27 = np.eye(27)
 
 
 @dataclass(frozen=True)
@@ -100,9 +99,9 @@ def sample_tensors(A: Array) -> Array:
     """The tensors (B, 27) of minimal samples: unit approximate null vectors of their systems
     A (B, K, 27), K >= 26 (see the module's docstring, step 1)."""
     M = np.matmul(np.swapaxes(A, 1, 2), A)
-    tr = np.trace(M, axis1=1, axis2=2)
-    M += (RIDGE * tr + 1e-300)[:, None, None] * _EYE27
-    t = np.linalg.solve(M, np.broadcast_to(_START, (A.shape[0], 27, 1)))[..., 0]
+    diagonal = M.reshape(-1, 729)[:, ::28]                    # a view of each M's diagonal
+    M.reshape(-1, 729)[:, ::28] = diagonal * (1.0 + RIDGE * 27) + 1e-300
+    t = np.linalg.solve(M, np.repeat(_START[None], A.shape[0], axis=0))[..., 0]
     out: Array = t / np.sqrt(np.einsum("bi,bi->b", t, t))[:, None]
     return out
 
