@@ -231,10 +231,11 @@ class DeadlineMiddleware:
             return
         started = False
         expired = False
+        answered = False            # this middleware's 503 went out
 
         async def guarded_send(message: Message) -> None:
             nonlocal started
-            if expired:
+            if answered:
                 return
             if message["type"] == "http.response.start":
                 started = True
@@ -263,11 +264,17 @@ class DeadlineMiddleware:
                     await done.wait()
                 if not done.is_set():
                     expired = True
-                    if not started:
+                    if started:
+                        # the endpoint's answer began just before the deadline (a core that
+                        # stops at the deadline answers its own 503 at that instant): let its
+                        # body follow, which dropping would leave the client without
+                        await done.wait()
+                    else:
+                        answered = True
                         await send_problem(send, "deadline_exceeded", DEADLINE_DETAIL)
-                    # The endpoint's thread cannot be interrupted; the task group waits for
-                    # it (the core stops at its deadline) while its answer is dropped.
-                    tg.cancel_scope.cancel()
+                        # The endpoint's thread cannot be interrupted; the task group waits
+                        # for it (the core stops at its deadline) while its answer is dropped.
+                        tg.cancel_scope.cancel()
         finally:
             REQUEST_DEADLINE.reset(token)
         if error is not None:

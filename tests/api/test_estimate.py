@@ -234,7 +234,9 @@ def test_robust_estimation_stops_at_the_request_deadline(make_client: MakeClient
     start = time.monotonic()
     r = client.post(ESTIMATE, json={"points": pts.tolist(), "method": "algebraic",
                                     "robust": {"max_iterations": 1_000_000, "threshold": 0.1}})
-    assert r.status_code == 503 and r.json()["code"] == "deadline_exceeded", r.text
+    assert r.status_code == 503, (r.status_code, r.headers, r.content[:200])
+    assert r.headers["content-type"] == "application/problem+json", (r.headers, r.content)
+    assert r.json()["code"] == "deadline_exceeded", r.text
     assert time.monotonic() - start < 5
 
 
