@@ -203,7 +203,8 @@ class TestGoldStandard:
         fit = gold.gold_standard(canonical(P), x)
         truth = np.sqrt(np.mean(m.point_residuals(P, x) ** 2))
         assert fit.rms < truth * (1 - 1e-3)
-        assert abs(fit.start_rms - truth) <= 1e-9 * truth
+        # the start's points are the DLT's after one Gauss-Newton step: nearly optimal
+        assert truth <= fit.start_rms <= truth * (1 + 1e-4)
 
     def test_projective_change_of_the_start_frame(self, rng):
         P, _, x = points_scene(rng, 15, 1.0)

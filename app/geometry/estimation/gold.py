@@ -86,6 +86,9 @@ from ._normalise import Normalisation, normalisation
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
 MU_START = 1e-6
+# the start's points: the DLT and this many Gauss-Newton steps of their own (the joint fit
+# refines them further; one step saves a joint iteration, more cost more than they save)
+TRIANGULATION_STEPS = 1
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
 FLOOR_RMS = 1e-10
 # the damping at most this times the mean diagonal: beyond, steps no longer move anything
@@ -100,7 +103,7 @@ class GoldStandard:
     points3d: Array           # (N, 4), unit, in the frame of ``cameras``
     lines3d: Array            # (M, 6), unit Plücker (SPEC §1 order)
     rms: float                # px, over the 3N image points and 6M end points
-    start_rms: float          # the same at the start (its optimal points and lines)
+    start_rms: float          # the same at the start (the DLT points after one GN step)
     point_residuals: Array    # (N,) px, RMS over the three views
     segment_residuals: Array  # (M,) px, RMS of the six end-point distances
     iterations: int
@@ -249,19 +252,6 @@ def _blocks(s: _State, d: _Data) -> _Blocks:
                    sum((p.gc for p in parts), np.zeros(24)), pts, lns)
 
 
-def _cost(s: _State, d: _Data) -> float:
-    """f alone."""
-    f = 0.0
-    if s.X.shape[1]:
-        rp = _m.project(s.P[..., None], s.X, d.x, d.wv)[0]
-        f += float(np.einsum("vkn,vkn->", rp, rp))
-    if s.U.shape[2]:
-        R = np.stack([_k.row_minors(s.P[v][..., None]) for v in range(3)])
-        rl = _m.line_terms(R, _m.plucker(s.U, s.w), d.e, d.wv)[0]
-        f += float(np.einsum("vkm,vkm->", rl, rl))
-    return f
-
-
 def _null_directions(P: Array) -> Array:
     """Orthonormal basis (24, 6) of the camera directions along which f is constant: the
     scales of P_2, P_3 and the 4 world changes that keep P_1 = [I|0]."""
@@ -398,7 +388,7 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
               e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
               wv=(1.0 / nz.scale)[:, None])
     lanes = Pn[..., None]
-    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, _m.MAX_ITERATIONS)[0] if len(pts)
+    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, TRIANGULATION_STEPS)[0] if len(pts)
           else np.zeros((4, 0)))
     if len(segs):
         U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
@@ -433,15 +423,15 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         if pred <= REL_TOL * b.f and mu <= diagonal:
             converged = True
             break
+        # the trial's blocks at once: near the minimum nearly every step is taken
         trial = _moved(s, dc, dxs)
-        f_new = _cost(trial, d)
-        if f_new < b.f:
-            decrease = b.f - f_new
+        tb = _blocks(trial, d)
+        if tb.f < b.f:
+            decrease = b.f - tb.f
             rho = decrease / pred if pred > 0 else 0.0
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
-            s = trial
-            b = _blocks(s, d)
+            s, b = trial, tb
             if decrease <= REL_TOL * (b.f + decrease):
                 converged = True
                 break

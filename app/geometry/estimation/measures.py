@@ -125,30 +125,35 @@ def spd_solve(A: Array, B: Array) -> Array:
     that is not positive (A singular to rounding) is replaced by a tiny positive one, so the
     answer stays finite; callers decide degeneracy elsewhere."""
     k = A.shape[0]
-    tail = B.ndim - 1 - (A.ndim - 2)       # right-hand-side axes between k and the lanes
+    tail = (None,) * (B.ndim - 1 - (A.ndim - 2))    # B's axes between k and the lanes
+    floor = 1e-300 * (1.0 + np.abs(A[0, 0]))
     R: list[list[Any]] = [[None] * k for _ in range(k)]
     inv: list[Any] = [None] * k
-    scale = sum(A[i, i] for i in range(k)) * 1e-300 + 1e-300
     for j in range(k):
-        s = A[j, j] - sum((R[j][p] * R[j][p] for p in range(j)), start=np.zeros(()))
-        d = np.sqrt(np.maximum(s, scale))
-        inv[j] = 1.0 / d
+        s = A[j, j]
+        for p in range(j):
+            s = s - R[j][p] * R[j][p]
+        inv[j] = 1.0 / np.sqrt(np.maximum(s, floor))
         for i in range(j + 1, k):
-            R[i][j] = (A[i, j] - sum((R[i][p] * R[j][p] for p in range(j)),
-                                     start=np.zeros(()))) * inv[j]
-    expand = (slice(None),) + (None,) * tail     # lane arrays broadcast over B's extra axes
+            t = A[i, j]
+            for p in range(j):
+                t = t - R[i][p] * R[j][p]
+            R[i][j] = t * inv[j]
+    if tail:
+        R = [[None if v is None else v[tail] for v in row] for row in R]
+        inv = [v[tail] for v in inv]
     y: list[Any] = [None] * k
     for i in range(k):
         t = B[i]
         for p in range(i):
-            t = t - R[i][p][expand[1:]] * y[p]
-        y[i] = t * inv[i][expand[1:]]
+            t = t - R[i][p] * y[p]
+        y[i] = t * inv[i]
     x: list[Any] = [None] * k
     for i in reversed(range(k)):
         t = y[i]
         for p in range(i + 1, k):
-            t = t - R[p][i][expand[1:]] * x[p]
-        x[i] = t * inv[i][expand[1:]]
+            t = t - R[p][i] * x[p]
+        x[i] = t * inv[i]
     return np.stack(x)
 
 
