@@ -142,17 +142,23 @@ class TestBlocks:
         J = np.stack(cols, 1)
         H = J.T @ J
         g = J.T @ r0
-        mu = 1e-3 * np.trace(H) / H.shape[0]
-        # the structure blocks as the fit damps them (a point's scale direction augmented)
-        A = H + mu * np.eye(H.shape[0])
+        mu = 1e-3
+        # damped as the fit damps: mu times the cameras' mean diagonal, each point's mean
+        # diagonal (its scale direction augmented), each line parameter's own diagonal
+        A = H.copy()
+        A[:24, :24] += mu * np.trace(H[:24, :24]) / 24 * np.eye(24)
         for i in range(N):
             sl = slice(24 + 4 * i, 28 + 4 * i)
             Xi = s.X[:, i]
-            A[sl, sl] += np.trace(H[sl, sl]) * np.outer(Xi, Xi)
+            A[sl, sl] += (mu * np.trace(H[sl, sl]) / 4 * np.eye(4)
+                          + np.trace(H[sl, sl]) * np.outer(Xi, Xi))
+        for i in range(M):
+            sl = slice(24 + 4 * N + 4 * i, 28 + 4 * N + 4 * i)
+            A[sl, sl] += mu * np.diag(np.diag(H[sl, sl]))
         Ucc, W, V = A[:24, :24], A[:24, 24:], A[24:, 24:]
         S_dense = Ucc - W @ np.linalg.solve(V, W.T)
         rhs_dense = -g[:24] + W @ np.linalg.solve(V, g[24:])
-        S = b.Uc + mu * np.eye(24)
+        S = b.Uc + mu * np.trace(b.Uc) / 24 * np.eye(24)
         rhs = -b.gc
         for part in b.parts:
             dS, dr = part.reduce(mu)

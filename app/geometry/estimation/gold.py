@@ -30,7 +30,7 @@ such direction n, J n = 0 and the gradient is orthogonal to n, so adding ``tau n
 exact arithmetic and makes the matrix positive definite: the step is the one of a minimal
 local parametrisation (22 camera parameters less the 4 of the gauge, 3 per point), with no
 coordinate chosen and no singular chart. The points' scale is handled per point (``measures``:
-``V + mu I + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
+``V + D + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
 by one QR of a 24x6 matrix. Steps retract by normalising the cameras and points and by
 rotating the lines (Cayley).
 
@@ -46,25 +46,40 @@ rotating the lines (Cayley).
 
 **Schur complement.** The normal matrix is ``[[U, W], [W^T, V]]`` with U the 24x24 camera
 block, V block-diagonal (4x4 per point and per line) and W the 24x4 coupling of each point
-and line with the cameras (only views 2 and 3 carry camera parameters). For damping mu, with
-``V_mu = V + mu I (+ tau X X^T)``:
+and line with the cameras (only views 2 and 3 carry camera parameters). With the damping
+D (below) and ``V_D = V + D (+ tau X X^T)``:
 
-    (U + mu I + tau N N^T - sum W V_mu^-1 W^T) dc = -g_c + sum W V_mu^-1 g_x,
-    dx = -V_mu^-1 (g_x + W^T dc).
+    (U + D_c + tau N N^T - sum W V_D^-1 W^T) dc = -g_c + sum W V_D^-1 g_x,
+    dx = -V_D^-1 (g_x + W^T dc).
 
-The V_mu^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
+The V_D^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
 (``measures.spd_solve``: arithmetic over lanes, no Python loop over points); the sums are
 tensor contractions (BLAS); the 24x24 system is one LAPACK solve.
 
-**Damping and stopping.** Nielsen's rule: the gain ratio rho = (f - f_new) / pred, with the
-model's predicted decrease ``pred = -g.d + mu |d|^2``; a step is taken when f decreases, and
-then ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``. The
-start is ``mu = MU_START`` times the mean diagonal of the reduced matrix: the start (the
-algebraic solution, points and lines triangulated optimally through it) is close. The fit has
-converged when the predicted decrease of the next step is at most ``REL_TOL f`` while the
-damping is below the mean diagonal (the gradient is small in the metric of J^T J: no step can
-lower f by more), or a step taken lowered f by at most ``REL_TOL f``. The deadline
-(``time.monotonic()`` value) is checked before every iteration.
+**Damping.** One dimensionless mu, scaled per block: the cameras by their mean diagonal
+entry, each point by its own (a multiple of I, so X stays an eigenvector and the scale
+augmentation stays exact), each line parameter by its own diagonal entry (Marquardt: the
+four angles of a line are constrained very differently). The gain ratio
+rho = (f - f_new) / pred, with the model's predicted decrease ``pred = -g.d + d^T D d``,
+drives Nielsen's rule: a step is taken when f decreases, and then
+``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``; from
+``mu = MU_START``: the start (the algebraic solution, its DLT points after one Gauss-Newton
+step, its lines triangulated optimally) is close.
+
+*Lines between steps.* A line seen from three views near its epipolar planes is weakly held
+along some of its four directions, and there the joint quadratic model is poor (steps of
+tenths of a radian, refused again and again on Model-House). After each joint step every
+line is therefore re-fitted to the new cameras by ``LINE_STEPS`` Gauss-Newton steps of its
+own (``measures.fit_lines_lanes``, batched over lines): the objective is then the cameras'
+one with the lines (nearly) eliminated exactly, as in variable projection, and the steps
+are taken (Model-House segments: 17 steps, none refused, against 37 with 12 refused).
+
+**Stopping.** Converged when the predicted decrease of the next step is at most
+``REL_TOL f`` while mu <= 1 (the gradient is small in the metric of J^T J: no step can lower
+f by more), or a step taken lowered f by at most ``REL_TOL f``, or f is rounding
+(``FLOOR_RMS``: noise-free data). Not converged when ``max_iterations`` steps were computed
+or mu passed ``MU_MAX``. The deadline (``time.monotonic()`` value) is checked before every
+iteration.
 """
 
 from __future__ import annotations
@@ -89,9 +104,11 @@ MU_START = 1e-6
 # the start's points: the DLT and this many Gauss-Newton steps of their own (the joint fit
 # refines them further; one step saves a joint iteration, more cost more than they save)
 TRIANGULATION_STEPS = 1
+# Gauss-Newton steps re-fitting every line to the cameras after each joint step (docstring)
+LINE_STEPS = 5
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
 FLOOR_RMS = 1e-10
-# the damping at most this times the mean diagonal: beyond, steps no longer move anything
+# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything
 MU_MAX = 1e16
 
 
@@ -165,10 +182,12 @@ class _Points:
         self.f = float(np.einsum("vkn,vkn->", r, r))
 
     def reduce(self, mu: float) -> tuple[Array, Array]:
-        """The correction of the reduced matrix and right-hand side for damping mu."""
+        """The correction of the reduced matrix and right-hand side for damping mu (times
+        each point's mean diagonal: X stays an eigenvector of the damping)."""
         N = self.X.shape[1]
         tau = np.einsum("ppn->n", self.V)
-        A = self.V + mu * _EYE4 + tau * self.XX.reshape(4, 4, N)
+        self.D = (mu * 0.25) * tau
+        A = self.V + self.D * _EYE4 + tau * self.XX.reshape(4, 4, N)
         self.Vinv = _m.spd_solve(A, _EYE4)
         B = self.B.reshape(6, 4, N)
         self.C = np.einsum("rdn,den->ren", B, self.Vinv)            # B V^-1
@@ -215,7 +234,11 @@ class _Lines:
         self.f = float(np.einsum("vkm,vkm->", r, r))
 
     def reduce(self, mu: float) -> tuple[Array, Array]:
-        A = self.V + mu * _EYE4
+        """As the points', with mu times each line's own diagonal (Marquardt's scaling: the
+        four angles of a line are constrained very differently)."""
+        diag = np.einsum("ppm->pm", self.V)
+        self.D = mu * np.maximum(diag, 1e-12 * diag.max(axis=0))
+        A = self.V + self.D * _EYE4
         Y = _m.spd_solve(A, np.concatenate([self.W.transpose(1, 0, 2), self.g[:, None]], 1))
         self.Y = Y
         return (np.tensordot(self.W, Y[:, :24], ([1, 2], [0, 2])),
@@ -268,7 +291,8 @@ def _null_directions(P: Array) -> Array:
 def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     """The damped Gauss-Newton step (camera part (24,), the parts of points and lines) and
     its predicted decrease (module docstring)."""
-    S = b.Uc + mu * np.eye(24)
+    camera_damping = mu * np.trace(b.Uc) / 24.0
+    S = b.Uc + camera_damping * np.eye(24)
     rhs = -b.gc
     for part in b.parts:
         dS, drhs = part.reduce(mu)
@@ -279,13 +303,13 @@ def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     S += tau * (n @ n.T)
     dc = np.linalg.solve(S, rhs)
     dxs = [part.back(dc, s.P) for part in b.parts]
-    pred = float(dc @ (mu * dc - b.gc))
+    pred = float(dc @ (camera_damping * dc - b.gc))
     for dx, part in zip(dxs, b.parts, strict=True):
-        pred += float(np.einsum("pk,pk->", dx, mu * dx - part.g))
+        pred += float(np.einsum("pk,pk->", dx, part.D * dx - part.g))
     return dc, dxs, pred
 
 
-def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
+def _moved(s: _State, dc: Array, dxs: list[Array], d: _Data) -> _State:
     P = s.P.copy()
     for v in range(2):
         Q = s.P[v + 1] + dc[12 * v:12 * v + 12].reshape(3, 4)
@@ -297,6 +321,9 @@ def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
         i = 1
     if U.shape[2]:
         U, w = _m.rotate_line(U, w, dxs[i])
+        if LINE_STEPS:
+            L = _m.fit_lines_lanes(P[..., None], d.e, d.wv, LINE_STEPS, (U, w))[0]
+            U, w = _m.orthonormal(L)
     return _State(P, X, U, w)
 
 
@@ -409,10 +436,9 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
             break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the gold-standard fit ran past the deadline")
-        diagonal = _reduced_diagonal(b, s)
         if mu < 0:
-            mu = MU_START * diagonal
-        if mu > MU_MAX * diagonal:
+            mu = MU_START
+        if mu > MU_MAX:
             break
         iterations += 1
         dc, dxs, pred = _step(b, s, mu)
@@ -420,11 +446,11 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
             raise DegenerateConfigurationError(
                 "the gold-standard fit met a degenerate configuration (its normal equations "
                 "are singular)", field="points")
-        if pred <= REL_TOL * b.f and mu <= diagonal:
+        if pred <= REL_TOL * b.f and mu <= 1.0:
             converged = True
             break
         # the trial's blocks at once: near the minimum nearly every step is taken
-        trial = _moved(s, dc, dxs)
+        trial = _moved(s, dc, dxs, d)
         tb = _blocks(trial, d)
         if tb.f < b.f:
             decrease = b.f - tb.f
@@ -447,14 +473,3 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         point_residuals=np.sqrt(np.einsum("vkn,vkn->n", rp, rp) / 3.0),
         segment_residuals=np.sqrt(np.einsum("vkm,vkm->m", rl, rl) / 6.0),
         iterations=iterations, converged=converged)
-
-
-def _reduced_diagonal(b: _Blocks, s: _State) -> float:
-    """The mean diagonal entry of the normal matrix over the cameras' and the structure's
-    parameters (the scale of the damping)."""
-    total = float(np.trace(b.Uc))
-    size = 24
-    for part in b.parts:
-        total += float(np.einsum("ppk->", part.V))
-        size += part.V.shape[0] * part.V.shape[2]
-    return total / size

@@ -543,13 +543,15 @@ def _line_start(P: Array, e: Array) -> Array:
     return unit_lanes(L)
 
 
-def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int
-               ) -> tuple[Array, Array, Array, Array]:
+def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int,
+                    start: tuple[Array, Array] | None = None
+                    ) -> tuple[Array, Array, Array, Array]:
     """L (6, *lanes), residuals (3, 2, *lanes), image lines (3, 3, *lanes) and the converged
     lanes, for conditioned cameras P (3, 3, 4, *lanes) and homogeneous end points e
-    (3, 2, 3, *lanes)."""
+    (3, 2, 3, *lanes); from the orthonormal representations ``start`` if given, otherwise
+    from the planes' start (module docstring)."""
     R = np.stack([_k.row_minors(P[v]) for v in range(3)])          # (3, 3, 6, *lanes)
-    U0, w0 = orthonormal(_line_start(P, e))
+    U0, w0 = orthonormal(_line_start(P, e)) if start is None else start
 
     def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
         U, w = st
