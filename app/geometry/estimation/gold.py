@@ -11,23 +11,27 @@ log-likelihood, so its minimiser is the maximum-likelihood estimate (SPEC §4). 
 ``rms`` is ``sqrt(f / (3 N + 6 M))``, the RMS over all image points and end points.
 
 **Conditioning.** The work is done in Hartley's normalised coordinates (``_normalise``): view v
-moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world by the
-change that makes the first camera ``[I|0]`` again. A similarity multiplies distances by s_v,
-so each residual is computed in normalised coordinates and divided by s_v: f is exactly the
-pixel objective above (a weighted objective in normalised coordinates), while every number the
-optimiser touches is of order one. At the end the cameras go back by ``H_v^-1 P'_v G``
-(``Normalisation.cameras_to_pixels``, which keeps P_1 = [I|0]), points by G^-1, lines by
-``G^-1 M G^-T`` on their antisymmetric matrices.
+moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world to a
+canonical frame of the start (``_canonical_frame``: P_1 = [I|0], P_2 = [A|a] with a^T A = 0,
+so the fit does not depend on the frame the start came in). A similarity multiplies
+distances by s_v, so each residual is computed in normalised coordinates and divided by s_v:
+f is exactly the pixel objective above (a weighted objective in normalised coordinates),
+while every number the optimiser touches is of order one. At the end the cameras go back by
+``H_v^-1 P'_v G`` (``Normalisation.cameras_to_pixels``, which keeps P_1 = [I|0]), points by
+G^-1, lines by ``G^-1 M G^-T`` on their antisymmetric matrices.
 
 **Parameters and gauge.** P_2, P_3 are 24 numbers; points are unit 4-vectors, lines are
 Bartoli & Sturm's orthonormal representations (4 parameters, ``measures``). The objective does
 not change along 6 + N directions of these: the scale of each camera, the scale of each point,
 and the 4-dimensional group of world changes ``G = [[I, 0], [v^T, lam]]`` that keep
 ``P_1 = [I|0]`` (P_j -> P_j G, X -> G^-1 X, L likewise), whose tangent at the identity moves
-column c of both cameras by their last column a_j: ``dP_j = [a_j v^T | lam a_j]``. For each
-such direction n, J n = 0 and the gradient is orthogonal to n, so adding ``tau n n^T``
-(tau > 0, n orthonormal) to the normal matrix leaves the Gauss-Newton step unchanged in
-exact arithmetic and makes the matrix positive definite: the step is the one of a minimal
+column c of both cameras by their last column a_j: ``dP_j = [a_j v^T | lam a_j]`` (with
+``dX = -dG X`` for the points). For each such direction, J vanishes on it and the gradient
+is orthogonal to it; after the structure is eliminated (below) its camera part n is a null
+vector of the reduced camera matrix S (the points' part is what eliminating them chooses), so
+adding ``tau n n^T`` (tau > 0, n orthonormal) to S, and ``tau X X^T`` to each point's block,
+leaves the Gauss-Newton step unchanged in exact arithmetic and makes the matrices positive
+definite: the step is the one of a minimal
 local parametrisation (22 camera parameters less the 4 of the gauge, 3 per point), with no
 coordinate chosen and no singular chart. The points' scale is handled per point (``measures``:
 ``V + D + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
