@@ -11,26 +11,30 @@ log-likelihood, so its minimiser is the maximum-likelihood estimate (SPEC §4). 
 ``rms`` is ``sqrt(f / (3 N + 6 M))``, the RMS over all image points and end points.
 
 **Conditioning.** The work is done in Hartley's normalised coordinates (``_normalise``): view v
-moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world by the
-change that makes the first camera ``[I|0]`` again. A similarity multiplies distances by s_v,
-so each residual is computed in normalised coordinates and divided by s_v: f is exactly the
-pixel objective above (a weighted objective in normalised coordinates), while every number the
-optimiser touches is of order one. At the end the cameras go back by ``H_v^-1 P'_v G``
-(``Normalisation.cameras_to_pixels``, which keeps P_1 = [I|0]), points by G^-1, lines by
-``G^-1 M G^-T`` on their antisymmetric matrices.
+moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world to a
+canonical frame of the start (``_canonical_frame``: P_1 = [I|0], P_2 = [A|a] with a^T A = 0,
+so the fit does not depend on the frame the start came in). A similarity multiplies
+distances by s_v, so each residual is computed in normalised coordinates and divided by s_v:
+f is exactly the pixel objective above (a weighted objective in normalised coordinates),
+while every number the optimiser touches is of order one. At the end the cameras go back by
+``H_v^-1 P'_v G`` (``Normalisation.cameras_to_pixels``, which keeps P_1 = [I|0]), points by
+G^-1, lines by ``G^-1 M G^-T`` on their antisymmetric matrices.
 
 **Parameters and gauge.** P_2, P_3 are 24 numbers; points are unit 4-vectors, lines are
 Bartoli & Sturm's orthonormal representations (4 parameters, ``measures``). The objective does
 not change along 6 + N directions of these: the scale of each camera, the scale of each point,
 and the 4-dimensional group of world changes ``G = [[I, 0], [v^T, lam]]`` that keep
 ``P_1 = [I|0]`` (P_j -> P_j G, X -> G^-1 X, L likewise), whose tangent at the identity moves
-column c of both cameras by their last column a_j: ``dP_j = [a_j v^T | lam a_j]``. For each
-such direction n, J n = 0 and the gradient is orthogonal to n, so adding ``tau n n^T``
-(tau > 0, n orthonormal) to the normal matrix leaves the Gauss-Newton step unchanged in
-exact arithmetic and makes the matrix positive definite: the step is the one of a minimal
+column c of both cameras by their last column a_j: ``dP_j = [a_j v^T | lam a_j]`` (with
+``dX = -dG X`` for the points). For each such direction, J vanishes on it and the gradient
+is orthogonal to it; after the structure is eliminated (below) its camera part n is a null
+vector of the reduced camera matrix S (the points' part is what eliminating them chooses), so
+adding ``tau n n^T`` (tau > 0, n orthonormal) to S, and ``tau X X^T`` to each point's block,
+leaves the Gauss-Newton step unchanged in exact arithmetic and makes the matrices positive
+definite: the step is the one of a minimal
 local parametrisation (22 camera parameters less the 4 of the gauge, 3 per point), with no
 coordinate chosen and no singular chart. The points' scale is handled per point (``measures``:
-``V + mu I + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
+``V + D + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
 by one QR of a 24x6 matrix. Steps retract by normalising the cameras and points and by
 rotating the lines (Cayley).
 
@@ -46,25 +50,40 @@ rotating the lines (Cayley).
 
 **Schur complement.** The normal matrix is ``[[U, W], [W^T, V]]`` with U the 24x24 camera
 block, V block-diagonal (4x4 per point and per line) and W the 24x4 coupling of each point
-and line with the cameras (only views 2 and 3 carry camera parameters). For damping mu, with
-``V_mu = V + mu I (+ tau X X^T)``:
+and line with the cameras (only views 2 and 3 carry camera parameters). With the damping
+D (below) and ``V_D = V + D (+ tau X X^T)``:
 
-    (U + mu I + tau N N^T - sum W V_mu^-1 W^T) dc = -g_c + sum W V_mu^-1 g_x,
-    dx = -V_mu^-1 (g_x + W^T dc).
+    (U + D_c + tau N N^T - sum W V_D^-1 W^T) dc = -g_c + sum W V_D^-1 g_x,
+    dx = -V_D^-1 (g_x + W^T dc).
 
-The V_mu^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
+The V_D^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
 (``measures.spd_solve``: arithmetic over lanes, no Python loop over points); the sums are
 tensor contractions (BLAS); the 24x24 system is one LAPACK solve.
 
-**Damping and stopping.** Nielsen's rule: the gain ratio rho = (f - f_new) / pred, with the
-model's predicted decrease ``pred = -g.d + mu |d|^2``; a step is taken when f decreases, and
-then ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``. The
-start is ``mu = MU_START`` times the mean diagonal of the reduced matrix: the start (the
-algebraic solution, points and lines triangulated optimally through it) is close. The fit has
-converged when the predicted decrease of the next step is at most ``REL_TOL f`` while the
-damping is below the mean diagonal (the gradient is small in the metric of J^T J: no step can
-lower f by more), or a step taken lowered f by at most ``REL_TOL f``. The deadline
-(``time.monotonic()`` value) is checked before every iteration.
+**Damping.** One dimensionless mu, scaled per block: the cameras by their mean diagonal
+entry, each point by its own (a multiple of I, so X stays an eigenvector and the scale
+augmentation stays exact), each line parameter by its own diagonal entry (Marquardt: the
+four angles of a line are constrained very differently). The gain ratio
+rho = (f - f_new) / pred, with the model's predicted decrease ``pred = -g.d + d^T D d``,
+drives Nielsen's rule: a step is taken when f decreases, and then
+``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``; from
+``mu = MU_START``: the start (the algebraic solution, its DLT points after one Gauss-Newton
+step, its lines triangulated optimally) is close.
+
+*Lines between steps.* A line seen from three views near its epipolar planes is weakly held
+along some of its four directions, and there the joint quadratic model is poor (steps of
+tenths of a radian, refused again and again on Model-House). After each joint step every
+line is therefore re-fitted to the new cameras by ``LINE_STEPS`` Gauss-Newton steps of its
+own (``measures.fit_lines_lanes``, batched over lines): the objective is then the cameras'
+one with the lines (nearly) eliminated exactly, as in variable projection, and the steps
+are taken (Model-House segments: 17 steps, none refused, against 37 with 12 refused).
+
+**Stopping.** Converged when the predicted decrease of the next step is at most
+``REL_TOL f`` while mu <= 1 (the gradient is small in the metric of J^T J: no step can lower
+f by more), or a step taken lowered f by at most ``REL_TOL f``, or f is rounding
+(``FLOOR_RMS``: noise-free data). Not converged when ``max_iterations`` steps were computed
+or mu passed ``MU_MAX``. The deadline (``time.monotonic()`` value) is checked before every
+iteration.
 """
 
 from __future__ import annotations
@@ -86,9 +105,14 @@ from ._normalise import Normalisation, normalisation
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
 MU_START = 1e-6
+# the start's points: the DLT and this many Gauss-Newton steps of their own (the joint fit
+# refines them further; one step saves a joint iteration, more cost more than they save)
+TRIANGULATION_STEPS = 1
+# Gauss-Newton steps re-fitting every line to the cameras after each joint step (docstring)
+LINE_STEPS = 5
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
 FLOOR_RMS = 1e-10
-# the damping at most this times the mean diagonal: beyond, steps no longer move anything
+# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything
 MU_MAX = 1e16
 
 
@@ -100,7 +124,7 @@ class GoldStandard:
     points3d: Array           # (N, 4), unit, in the frame of ``cameras``
     lines3d: Array            # (M, 6), unit Plücker (SPEC §1 order)
     rms: float                # px, over the 3N image points and 6M end points
-    start_rms: float          # the same at the start (its optimal points and lines)
+    start_rms: float          # the same at the start (the DLT points after one GN step)
     point_residuals: Array    # (N,) px, RMS over the three views
     segment_residuals: Array  # (M,) px, RMS of the six end-point distances
     iterations: int
@@ -162,10 +186,12 @@ class _Points:
         self.f = float(np.einsum("vkn,vkn->", r, r))
 
     def reduce(self, mu: float) -> tuple[Array, Array]:
-        """The correction of the reduced matrix and right-hand side for damping mu."""
+        """The correction of the reduced matrix and right-hand side for damping mu (times
+        each point's mean diagonal: X stays an eigenvector of the damping)."""
         N = self.X.shape[1]
         tau = np.einsum("ppn->n", self.V)
-        A = self.V + mu * _EYE4 + tau * self.XX.reshape(4, 4, N)
+        self.D = (mu * 0.25) * tau
+        A = self.V + self.D * _EYE4 + tau * self.XX.reshape(4, 4, N)
         self.Vinv = _m.spd_solve(A, _EYE4)
         B = self.B.reshape(6, 4, N)
         self.C = np.einsum("rdn,den->ren", B, self.Vinv)            # B V^-1
@@ -212,7 +238,11 @@ class _Lines:
         self.f = float(np.einsum("vkm,vkm->", r, r))
 
     def reduce(self, mu: float) -> tuple[Array, Array]:
-        A = self.V + mu * _EYE4
+        """As the points', with mu times each line's own diagonal (Marquardt's scaling: the
+        four angles of a line are constrained very differently)."""
+        diag = np.einsum("ppm->pm", self.V)
+        self.D = mu * np.maximum(diag, 1e-12 * diag.max(axis=0))
+        A = self.V + self.D * _EYE4
         Y = _m.spd_solve(A, np.concatenate([self.W.transpose(1, 0, 2), self.g[:, None]], 1))
         self.Y = Y
         return (np.tensordot(self.W, Y[:, :24], ([1, 2], [0, 2])),
@@ -249,19 +279,6 @@ def _blocks(s: _State, d: _Data) -> _Blocks:
                    sum((p.gc for p in parts), np.zeros(24)), pts, lns)
 
 
-def _cost(s: _State, d: _Data) -> float:
-    """f alone."""
-    f = 0.0
-    if s.X.shape[1]:
-        rp = _m.project(s.P[..., None], s.X, d.x, d.wv)[0]
-        f += float(np.einsum("vkn,vkn->", rp, rp))
-    if s.U.shape[2]:
-        R = np.stack([_k.row_minors(s.P[v][..., None]) for v in range(3)])
-        rl = _m.line_terms(R, _m.plucker(s.U, s.w), d.e, d.wv)[0]
-        f += float(np.einsum("vkm,vkm->", rl, rl))
-    return f
-
-
 def _null_directions(P: Array) -> Array:
     """Orthonormal basis (24, 6) of the camera directions along which f is constant: the
     scales of P_2, P_3 and the 4 world changes that keep P_1 = [I|0]."""
@@ -278,7 +295,8 @@ def _null_directions(P: Array) -> Array:
 def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     """The damped Gauss-Newton step (camera part (24,), the parts of points and lines) and
     its predicted decrease (module docstring)."""
-    S = b.Uc + mu * np.eye(24)
+    camera_damping = mu * np.trace(b.Uc) / 24.0
+    S = b.Uc + camera_damping * np.eye(24)
     rhs = -b.gc
     for part in b.parts:
         dS, drhs = part.reduce(mu)
@@ -289,13 +307,13 @@ def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     S += tau * (n @ n.T)
     dc = np.linalg.solve(S, rhs)
     dxs = [part.back(dc, s.P) for part in b.parts]
-    pred = float(dc @ (mu * dc - b.gc))
+    pred = float(dc @ (camera_damping * dc - b.gc))
     for dx, part in zip(dxs, b.parts, strict=True):
-        pred += float(np.einsum("pk,pk->", dx, mu * dx - part.g))
+        pred += float(np.einsum("pk,pk->", dx, part.D * dx - part.g))
     return dc, dxs, pred
 
 
-def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
+def _moved(s: _State, dc: Array, dxs: list[Array], d: _Data) -> _State:
     P = s.P.copy()
     for v in range(2):
         Q = s.P[v + 1] + dc[12 * v:12 * v + 12].reshape(3, 4)
@@ -307,6 +325,9 @@ def _moved(s: _State, dc: Array, dxs: list[Array]) -> _State:
         i = 1
     if U.shape[2]:
         U, w = _m.rotate_line(U, w, dxs[i])
+        if LINE_STEPS:
+            L = _m.fit_lines_lanes(P[..., None], d.e, d.wv, LINE_STEPS, (U, w))[0]
+            U, w = _m.orthonormal(L)
     return _State(P, X, U, w)
 
 
@@ -398,7 +419,7 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
               e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
               wv=(1.0 / nz.scale)[:, None])
     lanes = Pn[..., None]
-    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, _m.MAX_ITERATIONS)[0] if len(pts)
+    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, TRIANGULATION_STEPS)[0] if len(pts)
           else np.zeros((4, 0)))
     if len(segs):
         U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
@@ -419,10 +440,9 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
             break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the gold-standard fit ran past the deadline")
-        diagonal = _reduced_diagonal(b, s)
         if mu < 0:
-            mu = MU_START * diagonal
-        if mu > MU_MAX * diagonal:
+            mu = MU_START
+        if mu > MU_MAX:
             break
         iterations += 1
         dc, dxs, pred = _step(b, s, mu)
@@ -430,18 +450,18 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
             raise DegenerateConfigurationError(
                 "the gold-standard fit met a degenerate configuration (its normal equations "
                 "are singular)", field="points")
-        if pred <= REL_TOL * b.f and mu <= diagonal:
+        if pred <= REL_TOL * b.f and mu <= 1.0:
             converged = True
             break
-        trial = _moved(s, dc, dxs)
-        f_new = _cost(trial, d)
-        if f_new < b.f:
-            decrease = b.f - f_new
+        # the trial's blocks at once: near the minimum nearly every step is taken
+        trial = _moved(s, dc, dxs, d)
+        tb = _blocks(trial, d)
+        if tb.f < b.f:
+            decrease = b.f - tb.f
             rho = decrease / pred if pred > 0 else 0.0
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
-            s = trial
-            b = _blocks(s, d)
+            s, b = trial, tb
             if decrease <= REL_TOL * (b.f + decrease):
                 converged = True
                 break
@@ -457,14 +477,3 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         point_residuals=np.sqrt(np.einsum("vkn,vkn->n", rp, rp) / 3.0),
         segment_residuals=np.sqrt(np.einsum("vkm,vkm->m", rl, rl) / 6.0),
         iterations=iterations, converged=converged)
-
-
-def _reduced_diagonal(b: _Blocks, s: _State) -> float:
-    """The mean diagonal entry of the normal matrix over the cameras' and the structure's
-    parameters (the scale of the damping)."""
-    total = float(np.trace(b.Uc))
-    size = 24
-    for part in b.parts:
-        total += float(np.einsum("ppk->", part.V))
-        size += part.V.shape[0] * part.V.shape[2]
-    return total / size
