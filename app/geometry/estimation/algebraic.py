@@ -84,7 +84,7 @@ def _evaluate(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array]:
     """Residuals r (B, 27), coefficients x (B, 15), bases E (B, 27, 15) for B epipole pairs."""
     E = basis(e21, e31)
     RE = R @ E
-    _, _, vt = np.linalg.svd(RE)
+    _, _, vt = np.linalg.svd(RE, full_matrices=False)
     x = vt[:, -1, :]
     r = np.einsum("bij,bj->bi", RE, x)
     return r, x, E
