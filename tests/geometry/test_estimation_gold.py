@@ -172,6 +172,58 @@ class TestBlocks:
         assert np.allclose(dx, dx_dense, rtol=1e-4, atol=1e-5 * np.abs(dx_dense).max())
 
 
+# Julià's scene, N = 7, sigma = 1 (estbench's bench.estimation.scene, seed 7052): the
+# algebraic start leads a single fit to a minimum 42% above the optimum
+OTHER_MINIMUM_P = np.array([[[
+          2.5000000000000000e+03,  8.6537155287674079e+02, -2.4724901510764028e+02,
+          1.3104197800704932e+06],
+        [ 0.0000000000000000e+00, -1.0988845115895128e+02, -2.5686425458404847e+03,
+          8.7361318671366200e+05],
+        [ 0.0000000000000000e+00,  9.6152394764082316e-01, -2.7472112789737807e-01,
+          1.4560219778561036e+03]],
+
+       [[ 2.4894240225117965e+03, -2.6439943720507909e+01, -9.2847669088525936e+02,
+          9.6932966528421070e+05],
+        [-6.3923455970477903e+02,  9.0191360073805220e+02, -2.3211917272131482e+03,
+          6.4621977685614058e+05],
+        [ 3.7139067635410372e-01,  9.2847669088525930e-01,  0.0000000000000000e+00,
+          1.0770329614269008e+03]],
+
+       [[ 1.2469909567512689e+03,  1.6706787243316417e+03,  1.6473755351607460e+03,
+          9.1782351244670129e+05],
+        [ 6.1165159458544781e+02,  1.6844645405527360e+03, -1.8434916702989299e+03,
+          6.1188234163113416e+05],
+        [-5.8834840541455213e-01,  7.8446454055273618e-01,  1.9611613513818404e-01,
+          1.0198039027185570e+03]]])
+OTHER_MINIMUM_x = np.array([[[ 988.0148147953978 ,  478.4664348243877 ],
+        [ 863.0395637485063 ,  526.9372334855831 ],
+        [1164.6972478675807 ,  733.2325442010185 ]],
+
+       [[ 601.3789285279863 ,  788.3344580050872 ],
+        [ 552.5622012356173 , 1150.6860285677649 ],
+        [ 527.5027316642575 ,  884.5398011742539 ]],
+
+       [[1060.8797844071516 ,  480.8492090827032 ],
+        [1061.1896765828812 ,  310.489856895867  ],
+        [1132.961056767214  ,  413.1257931340762 ]],
+
+       [[1125.8465176140344 ,  361.50091985771815],
+        [ 990.2735351755556 ,  287.60922875916674],
+        [1390.2048678146573 ,  587.9459838365451 ]],
+
+       [[ 808.1750419687419 ,  913.376351523061  ],
+        [ 990.8862062880211 , 1028.985435122426  ],
+        [ 489.06156722208993,  832.8408766102319 ]],
+
+       [[ 761.6523660301427 ,  646.8941552334253 ],
+        [ 672.376640818687  ,  881.8167138456918 ],
+        [ 811.1204773435556 ,  858.3016371690143 ]],
+
+       [[ 687.8238793252672 ,  756.0319953640058 ],
+        [ 681.4323915406949 ,  994.4090515454104 ],
+        [ 602.2373954696267 ,  793.793997899457  ]]])
+
+
 class TestGoldStandard:
     def test_noise_free_gives_the_true_tensor(self, rng):
         P, x0, _ = points_scene(rng, 12, 1.0)
@@ -245,6 +297,16 @@ class TestGoldStandard:
             for v in ((view,) if view is not None else (0, 1, 2)):
                 back[v] = np.linalg.solve(S, two.cameras[v])
             assert proportional_error(tensor(back).ravel(), tensor(one.cameras).ravel()) < 1e-7
+
+    def test_restarts_leave_a_poorer_minimum(self):
+        from app.geometry.estimation import estimate_trifocal
+        x = OTHER_MINIMUM_x
+        start = estimate_trifocal(points=x, method="algebraic").cameras
+        single = gold._gold_standard(start, x, None, None, gold.MAX_ITERATIONS)
+        fit = gold.gold_standard(start, x)
+        optimum = reference_rms(canonical(OTHER_MINIMUM_P), x)
+        assert single.rms > 1.2 * optimum                  # the case is what it says
+        assert fit.converged and fit.rms <= optimum * (1 + 1e-6)
 
     def test_deadline_raises(self, rng):
         P, _, x = points_scene(rng, 10, 1.0)

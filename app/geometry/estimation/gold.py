@@ -112,6 +112,12 @@ TRIANGULATION_STEPS = 1
 LINE_STEPS = 5
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
 FLOOR_RMS = 1e-10
+# problems with fewer equations (4 per point, 2 per segment) restart from leaving each one
+# out (``restarts``), with that many iterations for the fit of the others; a restart replaces
+# the fit when it is lower by this fraction
+RESTART_BELOW = 40
+RESTART_ITERATIONS = 30
+RESTART_GAIN = 1e-9
 # mu (relative to the blocks' diagonals) beyond this: steps no longer move anything
 MU_MAX = 1e16
 
@@ -399,7 +405,8 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
 def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
                   deadline: float | None = None,
                   max_iterations: int = MAX_ITERATIONS) -> GoldStandard:
-    """The maximum-likelihood cameras, points and lines (module docstring).
+    """The maximum-likelihood cameras, points and lines (module docstring), with the
+    restarts of a barely constrained problem (``restarts``).
 
     Parameters
     ----------
@@ -412,6 +419,50 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it (between iterations).
     """
+    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations)
+    P0, pts, segs = _validated(cameras0, points, segments)
+    if 4 * len(pts) + 2 * len(segs) < RESTART_BELOW and fit.rms > FLOOR_RMS:
+        fit = restarts(fit, pts, segs, deadline, max_iterations)
+    return fit
+
+
+def restarts(fit: GoldStandard, pts: Array, segs: Array, deadline: float | None,
+             max_iterations: int) -> GoldStandard:
+    """The best of ``fit`` and the fits restarted from leaving each correspondence out.
+
+    With few correspondences (7 points give 42 residuals for 39 parameters) the objective has
+    other minima near the one the algebraic start leads to (Julià's scene, N = 7: about one
+    trial in a hundred ends 40% above the optimum). Leaving one correspondence out and fitting
+    the rest from the first answer moves the cameras to where the others alone pull them; the
+    fit of all correspondences from there reaches the other basins. Each restart costs two
+    short fits (at most ``RESTART_ITERATIONS`` each), and the best one, when it is better, is
+continued to convergence; only problems below ``RESTART_BELOW`` equations take them."""
+    best = fit
+    total = fit.iterations
+    for i in range(len(pts) + len(segs)):
+        keep_p = np.arange(len(pts)) != i
+        keep_s = np.arange(len(segs)) != i - len(pts)
+        try:
+            sub = _gold_standard(fit.cameras, pts[keep_p] if keep_p.any() else None,
+                                 segs[keep_s] if keep_s.any() else None, deadline,
+                                 RESTART_ITERATIONS)
+            again = _gold_standard(sub.cameras, pts if len(pts) else None,
+                                   segs if len(segs) else None, deadline, RESTART_ITERATIONS)
+        except DegenerateConfigurationError:
+            continue                 # that subset is degenerate: no restart from it
+        total += sub.iterations + again.iterations
+        if again.rms < best.rms * (1 - RESTART_GAIN):
+            best = again
+    if best is not fit and not best.converged:
+        best = _gold_standard(best.cameras, pts if len(pts) else None,
+                              segs if len(segs) else None, deadline, max_iterations)
+        total += best.iterations
+    return GoldStandard(best.cameras, best.points3d, best.lines3d, best.rms, fit.start_rms,
+                        best.point_residuals, best.segment_residuals, total, best.converged)
+
+
+def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | None,
+                   max_iterations: int) -> GoldStandard:
     P0, pts, segs = _validated(cameras0, points, segments)
     nz = normalisation(points=pts if len(pts) else None, segments=segs if len(segs) else None)
     Pn = _canonical_frame(np.einsum("vij,vjk->vik", nz.H, P0))
