@@ -420,8 +420,9 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it (between iterations).
     """
     fit = _gold_standard(cameras0, points, segments, deadline, max_iterations)
-    P0, pts, segs = _validated(cameras0, points, segments)
-    if 4 * len(pts) + 2 * len(segs) < RESTART_BELOW and fit.rms > FLOOR_RMS:
+    equations = 4 * len(fit.point_residuals) + 2 * len(fit.segment_residuals)
+    if equations < RESTART_BELOW and fit.rms > FLOOR_RMS:
+        _, pts, segs = _validated(cameras0, points, segments)
         fit = restarts(fit, pts, segs, deadline, max_iterations)
     return fit
 
