@@ -36,6 +36,7 @@ from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
 from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
 from .algebraic import algebraic_solution
+from .gold import gold_standard
 from .linear import (
     NEEDED_EQUATIONS,
     Correspondences,
@@ -46,6 +47,7 @@ from .linear import (
     linear_solution,
     normalise,
 )
+from .measures import point_residuals, segment_residuals
 from .robust import LINE_SLACK, RobustOptions, robust_inliers
 
 METHODS = ("linear", "algebraic", "gold_standard")
@@ -139,7 +141,6 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
-    from .gold import gold_standard
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
@@ -170,7 +171,6 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
                ) -> tuple[Array, Array, Array]:
     """Point residuals (N,), segment residuals (K,) px and line residuals (M,) of every
     correspondence of c; the fit's own when it was fitted to all of them."""
-    from .measures import point_residuals, segment_residuals
     if fit.fitted is not None and fit.converged and all_fitted:
         pr, sr = fit.fitted
     else:
