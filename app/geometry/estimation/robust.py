@@ -58,6 +58,7 @@ BATCH = 256
 SUBSET = 64           # points (and lines) on which every hypothesis of a batch is ranked
 RANK_QUANTILE = 4     # ranked by the residual at this fraction (1/4) of the subset
 FULL = 4              # hypotheses of each batch then scored on every point
+LO_SCHEDULE = (4.0, 2.0, 1.0, 1.0)   # LO's thresholds, in units of the threshold
 RIDGE = 1e-12         # shift of the normal matrix, relative to its trace (keeps it regular)
 # A line's transfer into view 1 magnifies the noise of its images in views 2 and 3 (up to some
 # tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
@@ -194,16 +195,20 @@ def _samples(rng: np.random.Generator, count: int, size: int, k: int) -> Array:
 
 
 def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al: Array,
-                        pts: Array, lines: Array, scale: Array, opts: RobustOptions,
-                        rounds: int = 2) -> tuple[float, tuple[Array, Array]]:
-    """LO-RANSAC's step (Chum, Matas & Kittler 2003): the linear tensor of the inliers of a
-    new best hypothesis, kept while it scores better; the inlier ratio it finds is what the
-    stopping rule then uses (a minimal sample's tensor, noisier, finds fewer)."""
+                        pts: Array, lines: Array, scale: Array, opts: RobustOptions
+                        ) -> tuple[float, tuple[Array, Array]]:
+    """LO-RANSAC's step (Chum, Matas & Kittler 2003; the threshold schedule of Lebeda, Matas
+    & Chum 2012): the linear tensor of the inliers of a new best hypothesis at thresholds
+    going down from LO_SCHEDULE[0] times the threshold to the threshold, each kept when it
+    scores better (MSAC at the threshold). A minimal sample's tensor, noisy, has few inliers
+    at a threshold near the noise level; the wider first sets hold most genuine ones, whose
+    fit then finds them, so the inlier ratio that the stopping rule uses is the real one."""
     t = opts.threshold
-    for _ in range(rounds):
-        p_in, l_in = errors[0] <= t, errors[1] <= t
+    current = errors
+    for factor in LO_SCHEDULE:
+        p_in, l_in = current[0] <= factor * t, current[1] <= factor * t
         if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
-            break
+            continue
         A = np.concatenate([Ap[p_in].reshape(-1, 27), Al[l_in].reshape(-1, 27)])
         T = solve(A).tensor[None]
         e21, e31 = epipoles_from_tensor(T)
@@ -211,9 +216,9 @@ def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al
         ep = point_errors(P, pts, scale)[0] if len(pts) else np.zeros(0)
         el = line_errors(T, lines, scale[0])[0] if len(lines) else np.zeros(0)
         new = float(np.minimum(ep ** 2, t * t).sum() + np.minimum(el ** 2, t * t).sum())
-        if not new < score:
-            break
-        score, errors = new, (ep, el)
+        current = (ep, el)
+        if new < score:
+            score, errors = new, current
     return score, errors
 
 
