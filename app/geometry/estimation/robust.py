@@ -22,11 +22,12 @@ batch (lanes), with no Python loop over hypotheses or correspondences:
    to it up to terms of second order in the noise). Lines are scored by the algebraic
    transfer residual of view 1 read as a distance there (over LINE_SLACK).
 
-A new best hypothesis is improved by LO-RANSAC's step (the linear tensor of its inliers,
-kept while it scores better). Sampling stops when the number of samples reaches the one that
-confidence asks for at the best inlier ratio so far, ``log(1 - confidence) / log(1 - w^m)``,
-or ``max_iterations``. The caller refits on the inliers with the method asked for and
-reclassifies every correspondence by the reprojection measure of its cameras.
+A new best hypothesis is improved by LO-RANSAC's step (the linear tensors of its inliers at
+4, 2 and 1 times the threshold, each kept when it scores better). Sampling stops when the
+number of samples reaches the one that confidence asks for at the best inlier ratio so far,
+``log(1 - confidence) / log(1 - w^m)``, or ``max_iterations``. The caller refits on the
+inliers with the method asked for and reclassifies every correspondence by the reprojection
+measure of its cameras.
 """
 
 from __future__ import annotations
