@@ -33,10 +33,12 @@ adding ``tau n n^T`` (tau > 0, n orthonormal) to S, and ``tau X X^T`` to each po
 leaves the Gauss-Newton step unchanged in exact arithmetic and makes the matrices positive
 definite: the step is the one of a minimal
 local parametrisation (22 camera parameters less the 4 of the gauge, 3 per point), with no
-coordinate chosen and no singular chart. The points' scale is handled per point (``measures``:
-``V + D + tau X X^T``); the 6 camera directions (2 scales, 4 of the gauge) are orthonormalised
-by one QR of a 24x6 matrix. Steps retract by normalising the cameras and points and by
-rotating the lines (Cayley).
+coordinate chosen and no singular chart. The points' scale is handled per point
+(``measures``: ``V + D + tau X X^T``). For the 6 camera directions (2 scales, 4 of the
+gauge) any positive semi-definite term whose range is exactly their span will do (S
+vanishes on that span and the right-hand side has no part in it), so they are only scaled
+to unit length, not orthonormalised. Steps retract by normalising the cameras and points
+and by rotating the lines (Cayley).
 
 **Jacobians** (closed form; r = residual in pixels, w = P_v X, a = 1 / (s_v w_2), pi = w_k/w_2):
 
@@ -178,14 +180,14 @@ class _Points:
         Q[:, 0, 2] = Q[:, 2, 0] = -aa * pr[:, 0]
         Q[:, 1, 2] = Q[:, 2, 1] = -aa * pr[:, 1]
         Q[:, 2, 2] = aa * (pr[:, 0] * pr[:, 0] + pr[:, 1] * pr[:, 1])
-        UQ = np.tensordot(Q.reshape(18, N), self.XX, (1, 1)).reshape(2, 3, 3, 4, 4)
+        UQ = (Q.reshape(18, N) @ self.XX.T).reshape(2, 3, 3, 4, 4)
         self.Uc = np.zeros((24, 24))
         for v in range(2):
             self.Uc[12 * v:12 * v + 12, 12 * v:12 * v + 12] = UQ[v].transpose(0, 2, 1, 3
                                                                               ).reshape(12, 12)
         rr = r[1:]
         rho = np.stack([rr[:, 0], rr[:, 1], -(rr[:, 0] * pr[:, 0] + rr[:, 1] * pr[:, 1])], 1)
-        self.gc = np.tensordot((rho * a2).reshape(6, N), X, (1, 1)).reshape(24)
+        self.gc = ((rho * a2).reshape(6, N) @ X.T).reshape(24)
         self.V = np.einsum("vkpn,vkqn->pqn", JX, JX)
         self.g = np.einsum("vkpn,vkn->pn", JX, r)
         self.r, self.X = r, X
@@ -202,10 +204,10 @@ class _Points:
         B = self.B.reshape(6, 4, N)
         self.C = np.einsum("rdn,den->ren", B, self.Vinv)            # B V^-1
         K = np.einsum("ren,sen->rsn", self.C, B).reshape(36, N)
-        S = np.tensordot(K, self.XX, (1, 1)).reshape(2, 3, 2, 3, 4, 4)
+        S = (K @ self.XX.T).reshape(2, 3, 2, 3, 4, 4)
         S = S.transpose(0, 1, 4, 2, 3, 5).reshape(24, 24)
         Cg = np.einsum("ren,en->rn", self.C, self.g)
-        rhs = np.tensordot(Cg, self.X, (1, 1)).reshape(24)
+        rhs = (Cg @ self.X.T).reshape(24)
         return S, rhs
 
     def back(self, dc: Array, P: Array) -> Array:
@@ -286,7 +288,7 @@ def _blocks(s: _State, d: _Data) -> _Blocks:
 
 
 def _null_directions(P: Array) -> Array:
-    """Orthonormal basis (24, 6) of the camera directions along which f is constant: the
+    """The camera directions (24, 6) along which f is constant, each of unit length: the
     scales of P_2, P_3 and the 4 world changes that keep P_1 = [I|0]."""
     n = np.zeros((6, 2, 3, 4))
     n[0, 0] = P[1]
@@ -294,8 +296,9 @@ def _null_directions(P: Array) -> Array:
     for c in range(4):
         n[2 + c, 0, :, c] = P[1, :, 3]
         n[2 + c, 1, :, c] = P[2, :, 3]
-    q: Array = np.linalg.qr(n.reshape(6, 24).T)[0]
-    return q
+    q = n.reshape(6, 24)
+    out: Array = (q / np.sqrt(np.einsum("kj,kj->k", q, q))[:, None]).T
+    return out
 
 
 def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:

@@ -148,13 +148,13 @@ def spd_solve(A: Array, B: Array) -> Array:
         for p in range(i):
             t = t - R[i][p] * y[p]
         y[i] = t * inv[i]
-    x: list[Any] = [None] * k
+    x = np.empty(np.broadcast_shapes(B.shape, (k,) + y[0].shape))
     for i in reversed(range(k)):
         t = y[i]
         for p in range(i + 1, k):
             t = t - R[p][i] * x[p]
         x[i] = t * inv[i]
-    return np.stack(x)
+    return x
 
 
 def unit_lanes(v: Array) -> Array:
