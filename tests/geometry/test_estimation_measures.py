@@ -180,6 +180,16 @@ class TestSegmentFit:
             one = m.segment_fit(Ps[b], ss[b])
             assert np.allclose(batch.residuals[b], one.residuals, rtol=1e-10, atol=1e-12)
 
+    def test_shared_segments_broadcast_with_batched_cameras(self, rng):
+        P, _, segs = scene_segments(rng, 6)
+        segs = segs + rng.normal(size=segs.shape)
+        Ps = np.stack([P, 1.5 * P, P + 1e-3 * np.abs(P) * rng.normal(size=P.shape)])
+        batch = m.segment_fit(Ps, segs)
+        assert batch.residuals.shape == (3, 6) and batch.image_lines.shape == (3, 6, 3, 3)
+        for b in range(3):
+            one = m.segment_fit(Ps[b], segs)
+            assert np.allclose(batch.residuals[b], one.residuals, rtol=1e-10, atol=1e-12)
+
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, segs = scene_segments(rng, 10)
         Pp = P.copy()

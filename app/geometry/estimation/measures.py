@@ -529,7 +529,8 @@ def _line_start(P: Array, e: Array) -> Array:
             field="segments", index=i)
     l = l / size                                                  # noqa: E741
     planes = np.einsum("vrc...,rv...->vc...", P, l)                # (3, 4, *lanes): P_v^T l_v
-    planes = np.broadcast_to(planes, planes.shape[:2] + e.shape[3:])
+    planes = np.broadcast_to(planes, planes.shape[:2]
+                             + np.broadcast_shapes(planes.shape[2:], e.shape[3:]))
     items = np.moveaxis(planes, (0, 1), (-2, -1))                # (*lanes, 3, 4)
     _, sv, vt = np.linalg.svd(items)
     if (sv[..., 1] <= PLANES_TOL * sv[..., 0]).any():
