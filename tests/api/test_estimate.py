@@ -137,7 +137,7 @@ def test_zero_length_segment_is_422(client: TestClient) -> None:
     sc = scene(np.random.default_rng(10), 7, 3)
     seg = sc.segments.tolist()
     seg[1][2][2:] = seg[1][2][:2]
-    got = _problem(client, {"points": sc.points.tolist(), "segments": seg}, "invalid_input")
+    got = _problem(client, {"points": sc.points.tolist(), "segments": seg}, "coincident_points")
     assert got["errors"][0]["loc"] == ["body", "segments", 1, 2]
     assert "zero length" in got["detail"]
 
@@ -234,5 +234,35 @@ def test_robust_estimation_stops_at_the_request_deadline(make_client: MakeClient
     start = time.monotonic()
     r = client.post(ESTIMATE, json={"points": pts.tolist(), "method": "algebraic",
                                     "robust": {"max_iterations": 1_000_000, "threshold": 0.1}})
-    assert r.status_code == 503 and r.json()["code"] == "deadline_exceeded", r.text
+    assert r.status_code == 503, (r.status_code, r.headers, r.content[:200])
+    assert r.headers["content-type"] == "application/problem+json", (r.headers, r.content)
+    assert r.json()["code"] == "deadline_exceeded", r.text
     assert time.monotonic() - start < 5
+
+
+def test_lines_without_end_points_fall_back_to_the_algebraic_fit_and_say_so(
+        client: TestClient) -> None:
+    sc = scene(np.random.default_rng(15), 0, 14)
+    got = _ok(client, ESTIMATE, {"lines": sc.lines.tolist()})
+    assert proportional_error(np.array(got["tensor"]).ravel(), sc.tensor.ravel()) < 1e-9
+    assert got["rms"] is None and got["distance"] < 1e-12 and got["method"] == "gold_standard"
+    assert any("lines without end points have no reprojection error" in w
+               for w in got["diagnostics"]["warnings"])
+    assert max(got["residuals"]["lines"]) < 1e-9
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=FIXTURE)
+@given(lines=st.lists(st.lists(st.lists(_coord, min_size=3, max_size=3), min_size=3,
+                               max_size=3), max_size=16),
+       segments=st.lists(st.lists(st.lists(_coord, min_size=4, max_size=4), min_size=3,
+                                  max_size=3), max_size=16),
+       method=st.sampled_from(["linear", "algebraic", "gold_standard"]),
+       robust=st.booleans())
+def test_arbitrary_lines_and_segments_never_get_a_5xx(client: TestClient, lines: Any,
+                                                      segments: Any, method: str,
+                                                      robust: bool) -> None:
+    body: dict[str, Any] = {"lines": lines, "segments": segments, "method": method}
+    if robust:
+        body["robust"] = {"max_iterations": 30}
+    r = client.post(ESTIMATE, json=body)
+    assert r.status_code in (200, 422), r.text

@@ -34,7 +34,9 @@ from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
+from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
 from .algebraic import algebraic_solution
+from .gold import gold_standard
 from .linear import (
     NEEDED_EQUATIONS,
     Correspondences,
@@ -45,6 +47,7 @@ from .linear import (
     linear_solution,
     normalise,
 )
+from .measures import point_residuals, segment_residuals
 from .robust import LINE_SLACK, RobustOptions, robust_inliers
 
 METHODS = ("linear", "algebraic", "gold_standard")
@@ -53,9 +56,12 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
-# A robust fit refits on the inliers of its own cameras at most this many times (until the
-# inlier set no longer changes).
+START_TOLERANCE = 1e-4
+# A robust fit refits on the inliers of its own cameras at most this many times, until its
+# inlier set changes by at most SETTLED of its size (a few correspondences at the threshold
+# move the estimate by a small fraction of its own uncertainty).
 REFITS = 3
+SETTLED = 0.01
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
 COLLINEAR_EPIPOLES = 1e-8
 
@@ -117,7 +123,11 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
         e21, e31 = epipoles_from_tensor(lin.tensor)
         cams = nm.cameras_to_pixels(canonical_cameras(lin.tensor, e21, e31))
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
-    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline)
+    # as the gold standard's start the algebraic fit need only be in its basin: it stops at
+    # a looser relative decrease there (the gold standard then polishes the same cameras)
+    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline,
+                             tolerance=(START_TOLERANCE if method == "gold_standard"
+                                        else ALGEBRAIC_TOLERANCE))
     cams = nm.cameras_to_pixels(alg.cameras)
     if method == "algebraic":
         return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
@@ -131,7 +141,6 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
-    from .gold import gold_standard
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
@@ -162,7 +171,6 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
                ) -> tuple[Array, Array, Array]:
     """Point residuals (N,), segment residuals (K,) px and line residuals (M,) of every
     correspondence of c; the fit's own when it was fitted to all of them."""
-    from .measures import point_residuals, segment_residuals
     if fit.fitted is not None and fit.converged and all_fitted:
         pr, sr = fit.fitted
     else:
@@ -242,9 +250,9 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
             new_p = pr <= robust.threshold
             new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
                                     sr <= robust.threshold])
-            same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
+            changed = int((new_p != p_in).sum() + (new_l != l_in).sum())
             p_in, l_in = new_p, new_l
-            if same:
+            if changed <= SETTLED * max(int(p_in.sum() + l_in.sum()), 1):
                 break
         _consensus(p_in, l_in, robust)
         d.condition.update(fit_d.condition)
