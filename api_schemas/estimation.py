@@ -1,4 +1,4 @@
-"""POST /v1/trifocal/estimate and /v1/fundamental/compatible (SPEC §4)."""
+"""POST /v1/trifocal/estimate and /v1/fundamental/compatible (docs/conventions.md §4)."""
 
 from __future__ import annotations
 
@@ -148,7 +148,7 @@ class EstimateResponse(ResponseModel):
 
 
 class CompatibleRequest(RequestModel):
-    """Three fundamental matrices, F_ab with m_b^T F_ab m_a = 0 (SPEC §1)."""
+    """Three fundamental matrices, F_ab with m_b^T F_ab m_a = 0 (docs/conventions.md §1)."""
 
     model_config = ConfigDict(json_schema_extra={"examples": [
         {"F12": EXAMPLE_F12, "F23": EXAMPLE_F23, "F31": EXAMPLE_F31}]})

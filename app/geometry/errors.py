@@ -84,8 +84,8 @@ class DeadlineExceeded(Exception):
 
 
 class TooFewCorrespondencesError(GeometryError):
-    """Fewer equations than the linear estimation needs (SPEC §4: 4 per point triplet, 2 per
-    line or segment triplet, 26 in all); ``given`` and ``needed`` count them."""
+    """Fewer equations than the linear estimation needs (docs/conventions.md §4: 4 per point
+    triplet, 2 per line or segment triplet, 26 in all); ``given`` and ``needed`` count them."""
 
     code = "too_few_correspondences"
 
@@ -98,7 +98,7 @@ class TooFewCorrespondencesError(GeometryError):
 
 class DegenerateCorrespondencesError(DegenerateConfigurationError):
     """Correspondences whose linear system leaves more than a one-dimensional null space
-    (SPEC §4); ``reason`` says which configuration in words."""
+    (docs/conventions.md §4); ``reason`` says which configuration in words."""
 
     def __init__(self, message: str, *, reason: str) -> None:
         super().__init__(message)
@@ -106,6 +106,7 @@ class DegenerateCorrespondencesError(DegenerateConfigurationError):
 
 
 class NoConsensusError(GeometryError):
-    """A robust fit whose best hypothesis has fewer inliers than a minimal set (SPEC §4)."""
+    """A robust fit whose best hypothesis has fewer inliers than a minimal set (docs/conventions.md
+    §4)."""
 
     code = "no_consensus"

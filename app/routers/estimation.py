@@ -1,13 +1,18 @@
-"""POST /v1/trifocal/estimate: the tensor from point, line and segment triplets (SPEC §4).
+"""POST /v1/trifocal/estimate: the tensor from point, line and segment triplets
+(docs/estimation.md).
 
-A plain ``def``: the estimation is CPU-bound and its time grows with the request (the robust
-sampler, the gold-standard fit), so it runs in the thread pool; the optimisers stop at the
-request's deadline.
+A batch route as far as the front is concerned (``EstimateRoute``): its body may be as large
+as TRIFOCAL_MAX_BODY_BYTES, so a JSON body is parsed and validated in the thread pool, its
+lists counted against TRIFOCAL_MAX_CORRESPONDENCES before any item is validated and its
+validation errors capped before they are built (``_bulk.validate_bulk``), all under the
+request's deadline, which the optimisers read between iterations.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
+import time
+from collections.abc import Callable, Coroutine
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Response
 
@@ -16,6 +21,7 @@ from app.errors import GEOMETRY_ERRORS, RequestLimitError
 from app.geometry.estimation import RobustOptions, estimate_trifocal
 from app.middleware import current_deadline
 
+from . import _bulk as bulk
 from ._translate import answer, diagnostics
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
@@ -29,8 +35,37 @@ def _correspondence_limit(request: Request) -> int:
 CorrespondenceLimit = Annotated[int, Depends(_correspondence_limit)]
 
 
-@router.post("/estimate", response_model=EstimateResponse,
-             summary="Trifocal tensor estimated from correspondences")
+FIELDS = ("points", "lines", "segments")
+
+
+class EstimateRoute(bulk.BulkRoute):
+    """A JSON body read whole (up to TRIFOCAL_MAX_BODY_BYTES: the route is in ``bulk_paths``)
+    and handed to the thread pool, where it is parsed, validated with its errors capped, and
+    estimated under the request deadline (``in_thread`` sets it; the optimisers read it).
+    Any other content type goes FastAPI's way, which refuses it in words."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        fallback = super().get_route_handler()
+
+        async def handler(request: Request) -> Response:
+            if not bulk._is_json(bulk._media(request.headers.get("content-type"))):
+                return await fallback(request)
+            started = time.monotonic()
+            raw = await request.body()
+            settings = request.app.state.settings
+            limit: int = settings.max_correspondences
+            deadline = started + settings.request_timeout_s
+
+            def work() -> Response:
+                body = bulk.validate_bulk(EstimateRequest, bulk.parse_json(raw), FIELDS, limit,
+                                          deadline)
+                return estimate(body, limit)
+
+            return await bulk.in_thread(request, started, work)
+
+        return handler
+
+
 def estimate(body: EstimateRequest, limit: CorrespondenceLimit) -> Response:
     """The trifocal tensor of view 1 with (2, 3), its cameras (P1 = [I|0]), epipoles and F's,
     estimated from point, line and segment triplets in pixels by the normalised linear
@@ -76,3 +111,8 @@ def estimate(body: EstimateRequest, limit: CorrespondenceLimit) -> Response:
         r.point_residuals, r.line_residuals, r.rms if r.rms is not None else 0.0,
         condition=d.condition,
     )
+
+
+router.add_api_route("/estimate", estimate, methods=["POST"], response_model=EstimateResponse,
+                     summary="Trifocal tensor estimated from correspondences",
+                     route_class_override=EstimateRoute)

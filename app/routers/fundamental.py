@@ -1,5 +1,5 @@
 """POST /v1/fundamental/from-cameras (paper section 4) and /v1/fundamental/compatible (eq. 17,
-SPEC §4)."""
+docs/conventions.md §4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""POST /v1/trifocal/estimate and /v1/fundamental/compatible through the app (SPEC §4)."""
+"""POST /v1/trifocal/estimate and /v1/fundamental/compatible through the app (docs/conventions.md
+§4)."""
 
 from __future__ import annotations
 
@@ -148,6 +149,28 @@ def test_too_many_correspondences(make_client: MakeClient) -> None:
     r = client.post(ESTIMATE, json={"points": sc.points.tolist()})
     assert r.status_code == 422 and r.json()["code"] == "too_many_items"
     assert "at most 10" in r.json()["detail"]
+
+
+def test_invalid_values_are_counted_not_all_listed(client: TestClient) -> None:
+    # 20,000 triplets whose 120,000 coordinates are strings: the route is a batch route, so its
+    # validation errors are capped before they are built (the first 100 listed, all counted)
+    body = {"points": [[["1", "2"]] * 3] * 20_000}
+    r = client.post(ESTIMATE, json=body)
+    assert r.status_code == 422, r.text
+    got = r.json()
+    assert got["detail"].startswith("120000 invalid values")
+    assert len(got["errors"]) == 100
+    assert got["errors"][0]["loc"] == ["body", "points", 0, 0, 0]
+
+
+def test_a_large_body_is_taken_up_to_the_batch_limit(client: TestClient) -> None:
+    # 3,000 triplets written out with every digit: over TRIFOCAL_MAX_SINGLE_BODY_BYTES, which
+    # bounds the fixed-size routes, and within the batch routes' TRIFOCAL_MAX_BODY_BYTES
+    sc = scene(np.random.default_rng(12), 3_000, noise=1.0)
+    r = client.post(ESTIMATE, json={"points": sc.points.tolist(), "method": "linear"})
+    assert len(r.request.content) > 256 * 1024
+    assert r.status_code == 200, r.text
+    assert len(r.json()["residuals"]["points"]) == 3_000
 
 
 FIXTURE = [HealthCheck.function_scoped_fixture]

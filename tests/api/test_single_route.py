@@ -41,7 +41,8 @@ def both() -> Iterator[tuple[TestClient, TestClient]]:
 
 
 def test_the_fixed_size_routes_go_the_short_way() -> None:
-    assert SHORT == ["/v1/fundamental/from-cameras", "/v1/lines/inner", "/v1/lines/join",
+    assert SHORT == ["/v1/fundamental/compatible", "/v1/fundamental/from-cameras",
+                     "/v1/lines/inner", "/v1/lines/join",
                      "/v1/lines/meet", "/v1/trifocal/check", "/v1/trifocal/decompose",
                      "/v1/trifocal/from-cameras"]
 

@@ -1,5 +1,6 @@
-"""The linear and algebraic estimates (SPEC §4): exact on noise-free data, the counting rule,
-the degenerate configurations by name, invariance to a similarity of one view's pixels."""
+"""The linear and algebraic estimates (docs/conventions.md §4): exact on noise-free data, the
+counting rule, the degenerate configurations by name, invariance to a similarity of one view's
+pixels."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
-"""The measures of SPEC §4: optimal triangulation of points and of segments, and the residuals."""
+"""The measures of docs/conventions.md §4: optimal triangulation of points and of segments, and the
+residuals."""
 
 from __future__ import annotations
 

@@ -69,7 +69,8 @@ def test_tensor_and_cameras_go_to_normalised_coordinates_and_back(rng):
     G1[:3, :3] = nm.H[0]
     mn = project_points(Pn, (Xw @ G1.T)[:, None, :])
     assert np.allclose(mn[..., :2] / mn[..., 2:], nm.points(px), atol=1e-9)
-    # line transfer (SPEC §1) holds in pixels and, with normalised lines, in normalised coords
+    # line transfer (docs/conventions.md §1) holds in pixels and, with normalised lines, in
+    # normalised coords
     h = lambda x: np.concatenate([x, np.ones(x.shape[:-1] + (1,))], -1)  # noqa: E731
     lines = np.cross(h(px[:10]), h(px[10:]))
     assert_proportional(np.einsum("nu,kuv,nv->nk", lines[:, 1], T, lines[:, 2]), lines[:, 0],

@@ -42,7 +42,8 @@ PROBLEM_TYPE_BASE = "https://trifocal.dev/problems/"
 # be a 2xx.
 GEOMETRIC_CODES = frozenset(
     {"zero_vector", "rank_deficient_camera", "degenerate_configuration", "non_finite_result",
-     # estimation (SPEC §4): fewer equations than 26, a robust fit without a minimal set
+     # estimation (docs/conventions.md §4): fewer equations than 26, a robust fit without a
+     # minimal set
      "too_few_correspondences", "no_consensus"}
     | set(DEGENERACY_NAMES)
 )

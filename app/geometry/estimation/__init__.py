@@ -1,4 +1,5 @@
-"""Estimation of the trifocal tensor from point, line and segment correspondences (SPEC §4).
+"""Estimation of the trifocal tensor from point, line and segment correspondences
+(docs/conventions.md §4).
 
 The measurements are pixels of views 1, 2, 3; every estimator works in Hartley's normalised
 coordinates (``_normalise``) and reports back in pixels. The steps, each of its module:
@@ -8,7 +9,7 @@ coordinates (``_normalise``) and reports back in pixels. The steps, each of its 
 - ``algebraic``: the algebraic error minimised over tensors of Hartley's form (alg. 16.2), so on
   the manifold;
 - ``gold``: the maximum-likelihood fit (alg. 16.3), with ``measures`` for the optimal
-  triangulation and the residuals of SPEC §4;
+  triangulation and the residuals of docs/conventions.md §4;
 - ``robust``: MSAC over minimal samples of 7 points, then the chosen method on the inliers.
 
 ``estimate_trifocal`` chains them; ``fundamental_compatible`` tests three F's against eq. 17.
@@ -70,9 +71,9 @@ COLLINEAR_EPIPOLES = 1e-8
 class EstimateResult:
     """An estimated tensor with its cameras and measures, in the input's pixel coordinates.
 
-    ``tensor`` (3, 3, 3) unit, of view 1 with (2, 3) (SPEC §1); ``cameras`` (3, 3, 4) with
-    P1 = [I|0]; ``epipoles`` and ``fundamentals`` as from-cameras gives them; ``distance`` of
-    the tensor to the manifold; ``rms`` (px) over the inliers' image points and segment end
+    ``tensor`` (3, 3, 3) unit, of view 1 with (2, 3) (docs/conventions.md §1); ``cameras`` (3, 3,
+    4) with P1 = [I|0]; ``epipoles`` and ``fundamentals`` as from-cameras gives them; ``distance``
+    of the tensor to the manifold; ``rms`` (px) over the inliers' image points and segment end
     points (None when only homogeneous lines were given); ``point_residuals`` (N,) px;
     ``line_residuals`` (M,): the lines' algebraic residuals, then the segments' in px;
     ``point_inliers`` (N,), ``line_inliers`` (M,) booleans, in the same order.
@@ -192,7 +193,8 @@ def _rms(pr: Array, sr: Array, p_in: Array, s_in: Array) -> float | None:
 def estimate_trifocal(points: Any = None, lines: Any = None, segments: Any = None, *,
                       method: str = "gold_standard", robust: RobustOptions | None = None,
                       deadline: float | None = None) -> EstimateResult:
-    """The trifocal tensor of view 1 with (2, 3) estimated from correspondences (SPEC §4).
+    """The trifocal tensor of view 1 with (2, 3) estimated from correspondences
+    (docs/conventions.md §4).
 
     Parameters
     ----------
@@ -324,8 +326,8 @@ def fundamental_compatible(F12: Any, F23: Any, F31: Any, *,
     """Whether three fundamental matrices come from three cameras (eq. 17), and if so the
     tensor and cameras they determine (P1 = [I|0]).
 
-    F_ab maps a point of view a to its epipolar line in view b (SPEC §1): m_b^T F_ab m_a = 0.
-    Each must have rank 2 (second singular value above ``tolerance`` times the first, third
+    F_ab maps a point of view a to its epipolar line in view b (docs/conventions.md §1): m_b^T F_ab
+    m_a = 0. Each must have rank 2 (second singular value above ``tolerance`` times the first, third
     at most that) and the three residuals of eq. 17 must be at most ``tolerance``. The F's do
     not fix the tensor when the three centres are collinear (the epipoles then coincide in
     pairs): compatible, but no tensor.

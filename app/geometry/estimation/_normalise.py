@@ -3,15 +3,15 @@
 Every estimator works in coordinates where each view's measured points have their centroid at
 the origin and a mean distance of sqrt(2) from it: the linear system's entries are then all of
 order one and its condition number says something about the configuration, not about the
-pixel origin (SPEC §4: any origin and axes). The map of view v is the similarity
+pixel origin (docs/conventions.md §4: any origin and axes). The map of view v is the similarity
 
     H_v = [[s_v, 0, -s_v c_x], [0, s_v, -s_v c_y], [0, 0, 1]],
 
 so a point goes to ``H_v m``, a line to ``H_v^-T l`` (incidence ``l.m = 0`` is kept), and a
 distance in view v's normalised coordinates is ``s_v`` times the distance in pixels.
 
-The tensor follows from the line transfer of SPEC §1, ``l_1[n] = l_2^T T[n] l_3``: with
-``l_v = H_v^T l'_v``,
+The tensor follows from the line transfer of docs/conventions.md §1, ``l_1[n] = l_2^T T[n] l_3``:
+with ``l_v = H_v^T l'_v``,
 
     T'[p] = sum_n (H_1^-T)[p, n] H_2 T[n] H_3^T,      T[n] = sum_p H_1[p, n] H_2^-1 T'[p] H_3^-T.
 

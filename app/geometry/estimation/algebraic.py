@@ -1,8 +1,8 @@
 """The algebraic estimate on the manifold (Hartley & Zisserman, alg. 16.2).
 
 The linear solution t minimises |A t| over all of R^27, so it is in general not a trifocal
-tensor. Hartley's form (Prop. 16, SPEC sign) writes every trifocal tensor with P1 = [I|0],
-P2 = [X|e21], P3 = [Y|e31] as
+tensor. Hartley's form (Prop. 16, the sign of docs/conventions.md) writes every trifocal tensor
+with P1 = [I|0], P2 = [X|e21], P3 = [Y|e31] as
 
     T[n] = X[:, n] e31^T - e21 Y[:, n]^T,
 

@@ -7,8 +7,8 @@
 
 every distance in pixels: under isotropic Gaussian noise on the image coordinates (and on the
 segments' end points, measured orthogonally to the line) this is minus twice the
-log-likelihood, so its minimiser is the maximum-likelihood estimate (SPEC §4). The reported
-``rms`` is ``sqrt(f / (3 N + 6 M))``, the RMS over all image points and end points.
+log-likelihood, so its minimiser is the maximum-likelihood estimate (docs/conventions.md §4). The
+reported ``rms`` is ``sqrt(f / (3 N + 6 M))``, the RMS over all image points and end points.
 
 **Conditioning.** The work is done in Hartley's normalised coordinates (``_normalise``): view v
 moved by the similarity ``H_v`` (scale s_v), the cameras to ``H_v P_v`` and the world to a
@@ -130,7 +130,7 @@ class GoldStandard:
 
     cameras: Array            # (3, 3, 4), P_1 = [I|0]
     points3d: Array           # (N, 4), unit, in the frame of ``cameras``
-    lines3d: Array            # (M, 6), unit Plücker (SPEC §1 order)
+    lines3d: Array            # (M, 6), unit Plücker (the order of docs/conventions.md §1)
     rms: float                # px, over the 3N image points and 6M end points
     start_rms: float          # the same at the start (the DLT points after one GN step)
     point_residuals: Array    # (N,) px, RMS over the three views

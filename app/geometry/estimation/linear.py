@@ -2,7 +2,7 @@
 
 Every correspondence gives equations linear in the 27 entries of T, all of one form. A point x
 of view 1, a line a of view 2 and a line b of view 3 that are images of one point and two
-lines through it satisfy the point-line-line incidence (SPEC §1, line transfer and
+lines through it satisfy the point-line-line incidence (docs/conventions.md §1, line transfer and
 trilinearities)
 
     sum_{n,u,v} x[n] a[u] b[v] T[n][u][v] = 0,
@@ -203,7 +203,7 @@ def system(n: Normalised) -> Array:
 
 
 def check_count(c: Correspondences) -> None:
-    """Raise TooFewCorrespondencesError when the counting rule of SPEC §4 fails."""
+    """Raise TooFewCorrespondencesError when the counting rule of docs/conventions.md §4 fails."""
     if c.equations >= NEEDED_EQUATIONS:
         return
     counts = c.counts
@@ -308,7 +308,8 @@ def linear_solution(c: Correspondences, n: Normalised | None = None) -> LinearSo
 def line_transfer_residuals(T: Array, lines: Array) -> Array:
     """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under
     tensors T (..., 3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and
-    the transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes; (..., M)."""
+    the transferred ``(l_2^T T[n] l_3)_n`` (docs/conventions.md §1), 1 where the transfer
+    vanishes; (..., M)."""
     t = np.einsum("mu,...nuv,mv->...mn", lines[:, 1], T, lines[:, 2])
     tn = np.sqrt(np.einsum("...mn,...mn->...m", t, t))
     c = cross(lines[:, 0], t)

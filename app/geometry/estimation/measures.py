@@ -1,5 +1,5 @@
-"""The measures of SPEC §4: optimal triangulation of point triplets and of segment triplets,
-and the residuals in pixels that the routes report, robust scoring uses and the benchmarks
+"""The measures of docs/conventions.md §4: optimal triangulation of point triplets and of segment
+triplets, and the residuals in pixels that the routes report, robust scoring uses and the benchmarks
 compare.
 
 **Points.** For cameras P_v and an observed point x_v in each view, the optimal 3D point is
@@ -110,7 +110,7 @@ class PointFit:
 class SegmentFit:
     """Optimal 3D lines of segment triplets."""
 
-    lines3d: Array      # (..., M, 6), Plücker (SPEC §1 order), unit
+    lines3d: Array      # (..., M, 6), Plücker (the order of docs/conventions.md §1), unit
     image_lines: Array  # (..., M, 3, 3), the reprojected lines in pixels, unit
     residuals: Array    # (..., M), RMS of the six end-point distances, pixels
     converged: Array    # (..., M) bools: the line's refinement met its stopping rule
@@ -237,8 +237,8 @@ def _sum_squares(r: Array) -> Array:
 
 
 def plucker(U: Array, w: Array) -> Array:
-    """The Plücker vector (6, *lanes), SPEC order, of the orthonormal representation U
-    (3, 3, *lanes) (columns u1, u2, u3), w (2, *lanes): m = w1 u1, d = w2 u2."""
+    """The Plücker vector (6, *lanes), the order of docs/conventions.md §1, of the orthonormal
+    representation U (3, 3, *lanes) (columns u1, u2, u3), w (2, *lanes): m = w1 u1, d = w2 u2."""
     m, d = w[0] * U[:, 0], w[1] * U[:, 1]
     return np.stack([m[2], -m[1], d[0], m[0], d[1], d[2]])
 
@@ -252,7 +252,8 @@ def line_matrix_lanes(L: Array) -> Array:
 
 
 def plucker_tangent(U: Array, w: Array) -> Array:
-    """dL/d(theta_1, theta_2, theta_3, phi) (6, 4, *lanes), SPEC order (module docstring)."""
+    """dL/d(theta_1, theta_2, theta_3, phi) (6, 4, *lanes), the order of docs/conventions.md §1
+    (module docstring)."""
     u1, u2, u3 = U[:, 0], U[:, 1], U[:, 2]
     w1, w2 = w
     z = np.zeros_like(u1)
@@ -503,8 +504,8 @@ def triangulate_points(cameras: Any, points: Any, *,
 
 
 def point_residuals(cameras: Any, points: Any) -> Array:
-    """SPEC §4's point residual (..., N): RMS over the three views of the pixel distance from
-    each observed point to the reprojection of its optimal 3D point."""
+    """docs/conventions.md §4's point residual (..., N): RMS over the three views of the pixel
+    distance from each observed point to the reprojection of its optimal 3D point."""
     return point_fit(cameras, points).residuals
 
 
@@ -605,6 +606,6 @@ def optimal_lines(cameras: Any, segments: Any, *,
 
 
 def segment_residuals(cameras: Any, segments: Any) -> Array:
-    """SPEC §4's segment residual (..., M): RMS of the six orthogonal distances (pixels) of
-    the end points to the projections of the optimal 3D line."""
+    """docs/conventions.md §4's segment residual (..., M): RMS of the six orthogonal distances
+    (pixels) of the end points to the projections of the optimal 3D line."""
     return segment_fit(cameras, segments).residuals

@@ -15,8 +15,8 @@ batch (lanes), with no Python loop over hypotheses or correspondences:
    quartile ranks by the inliers as long as a quarter of the subset is);
 3. their cameras from their tensors' epipoles (``decompose``), in the normalised frame with
    P1 = [I|0], and the score of MSAC over every correspondence, ``sum min(e^2, t^2)``, with
-   e the reprojection error in pixels (RMS over the three views, SPEC §4) to first order:
-   the space point is started on the ray of m_1 at the depth that best fits views 2 and 3
+   e the reprojection error in pixels (RMS over the three views, docs/conventions.md §4) to first
+   order: the space point is started on the ray of m_1 at the depth that best fits views 2 and 3
    (linear in the inverse depth), one Gauss-Newton step over (x, y, inverse depth) is taken,
    and the error is that of the point it reaches (an upper bound of the optimal error, equal
    to it up to terms of second order in the noise). Lines are scored by the algebraic
