@@ -11,7 +11,8 @@ block diagonal (3 unknowns per point, declared sparse), so every point is minimi
 it starts from the normalised linear (DLT) triangulation. Each point is a homogeneous 4-vector
 moved in the 3-dimensional complement of its start, so points near the plane at infinity of a
 projective frame are no special case. Lines are pairs of homogeneous points moved in the
-complement of the plane they span (the 4 degrees of freedom of a line). Images are conditioned
+by their images in two views (angle and offset of each: the 4 degrees of freedom of a line, in
+units of the measurements). Images are conditioned
 by a similarity per view (centroid to the origin, mean distance sqrt 2) and every residual is
 divided by that similarity's scale, so the minimised quantities are pixels.
 """
@@ -88,15 +89,25 @@ class Conditioned:
     x: np.ndarray
     scale: np.ndarray
     H: np.ndarray
+    W: np.ndarray  # world frame of P (conditioned) = W^-1 (frame of the input cameras)
 
 
 def condition(P: np.ndarray, x: np.ndarray, H: np.ndarray | None = None) -> Conditioned:
     if H is None:
         H = conditioners([x[:, v] for v in range(x.shape[1])])
-    Pc = np.einsum("vij,vjk->vik", H, P)
+    Pc, W = balanced(np.einsum("vij,vjk->vik", H, P))
     xc = np.stack([apply_h(H[v], x[:, v]) for v in range(x.shape[1])], axis=1)
-    return Conditioned(P=Pc / np.linalg.norm(Pc, axis=(1, 2), keepdims=True), x=xc,
-                       scale=H[:, 0, 0].copy(), H=H)
+    return Conditioned(P=Pc, x=xc, scale=H[:, 0, 0].copy(), H=H, W=W)
+
+
+def balanced(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cameras in a world frame where their stacked (3V, 4) matrix has orthonormal columns:
+    (P W, W) with W = R^-1 of its QR factorisation. Starts and steps are then the same in
+    every projective frame of the input (up to a rotation), instead of depending on the
+    column scales of, e.g., the frame where P1 = [I|0] in pixels."""
+    R = np.linalg.qr(P.reshape(-1, 4))[1]
+    W = np.linalg.inv(R)
+    return P @ W, W
 
 
 def triangulate_optimal(P: np.ndarray, x: np.ndarray, X0: np.ndarray | None = None,
@@ -105,11 +116,8 @@ def triangulate_optimal(P: np.ndarray, x: np.ndarray, X0: np.ndarray | None = No
     x (N, V, 2) in pixels; homogeneous (N, 4), in the frame of P. X0: optional starts."""
     c = condition(P, x, H)
     n, V = x.shape[:2]
-    if X0 is None:
-        X0 = dlt(c.P, c.x)
+    X0 = dlt(c.P, c.x) if X0 is None else np.linalg.solve(c.W, np.asarray(X0).T).T
     X0 = X0 / np.linalg.norm(X0, axis=1, keepdims=True)
-    # sign: points in front of the first conditioned camera's start does not matter for
-    # the reprojection, but keep w away from flipping between runs
     B = complement(X0)
     target = c.x / c.scale[None, :, None]
     rows = np.arange(n * V * 2).reshape(n, V * 2)
@@ -130,8 +138,7 @@ def triangulate_optimal(P: np.ndarray, x: np.ndarray, X0: np.ndarray | None = No
 
     sol = least_squares(fun, np.zeros(3 * n), jac=jac, method="trf", tr_solver="lsmr",
                         x_scale="jac", ftol=TOL, xtol=TOL, gtol=TOL, max_nfev=200)
-    X = X_of(sol.x)
-    # back to the frame of the unconditioned cameras: P_c = H P / |H P|, same frame
+    X = X_of(sol.x) @ c.W.T  # back to the input cameras' frame
     return X / np.linalg.norm(X, axis=1, keepdims=True)
 
 
@@ -183,11 +190,10 @@ def condition_segments(P: np.ndarray, seg: np.ndarray,
     ends = seg.reshape(seg.shape[0], seg.shape[1], 2, 2)
     if H is None:
         H = conditioners([ends[:, v].reshape(-1, 2) for v in range(seg.shape[1])])
-    Pc = np.einsum("vij,vjk->vik", H, P)
+    Pc, W = balanced(np.einsum("vij,vjk->vik", H, P))
     sc = np.stack([apply_h(H[v], ends[:, v]).reshape(-1, 4) for v in range(seg.shape[1])],
                   axis=1)
-    return Conditioned(P=Pc / np.linalg.norm(Pc, axis=(1, 2), keepdims=True), x=sc,
-                       scale=H[:, 0, 0].copy(), H=H)
+    return Conditioned(P=Pc, x=sc, scale=H[:, 0, 0].copy(), H=H, W=W)
 
 
 def line_start(P: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,30 +221,85 @@ def move_lines(A: np.ndarray, B: np.ndarray, U: np.ndarray, d: np.ndarray) -> tu
             B + np.einsum("mij,mj->mi", U, d[:, 2:]))
 
 
-def triangulate_lines(P: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                                Conditioned]:
-    """The 3D lines (two homogeneous points each, (M, 4) twice, in the conditioned frame of the
-    returned Conditioned) minimising the end-point distances of segments seg (M, V, 4)."""
-    c = condition_segments(P, seg)
-    A0, B0 = line_start(c.P, c.x)
-    U = line_tangent(A0, B0)
-    m = len(seg)
-    V = seg.shape[1]
-    rows = np.arange(m * V * 2).reshape(m, V * 2)
+def _points_of_image_lines(P: np.ndarray, la: np.ndarray, lb: np.ndarray, a: int,
+                           b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two homogeneous points spanning the meet of the planes back-projected from image
+    lines la of view a and lb of view b, (M, 3) each -> (M, 4) twice."""
+    planes = np.stack([la @ P[a], lb @ P[b]], axis=1)
+    V = np.linalg.svd(planes, full_matrices=True)[2]
+    return V[:, 2, :], V[:, 3, :]
 
-    def fun(d: np.ndarray) -> np.ndarray:
-        A, B = move_lines(A0, B0, U, d)
+
+def _angle_offset(lines: np.ndarray) -> np.ndarray:
+    """(M, 3) image lines -> (M, 2): angle of the normal and offset, l = (cos, sin, -offset)."""
+    n = np.linalg.norm(lines[:, :2], axis=1)
+    return np.stack([np.arctan2(lines[:, 1], lines[:, 0]), -lines[:, 2] / n], axis=1)
+
+
+def _line_of(t: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(t[:, 0]), np.sin(t[:, 0]), -t[:, 1]], axis=1)
+
+
+def _refine_lines(c: Conditioned, la: np.ndarray, lb: np.ndarray, a: int, b: int) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt over the 3D lines parametrised by their images in views a and b
+    (angle and offset of each, in conditioned image units: 4 unknowns per line, of the scale
+    of the measurements, so the problem is well conditioned whatever the projective frame);
+    block-diagonal Jacobian by central differences. Returns A, B and each line's sum of
+    squared distances."""
+    m = len(la)
+    V = c.x.shape[1]
+    t0 = np.concatenate([_angle_offset(la), _angle_offset(lb)], axis=1)  # (m, 4)
+    rows = np.arange(m * V * 2).reshape(m, V * 2)
+    jr = np.repeat(rows, 4, axis=1).ravel()
+    jc = np.tile(np.arange(4 * m).reshape(m, 1, 4), (1, V * 2, 1)).ravel()
+
+    def points(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = t.reshape(m, 4)
+        return _points_of_image_lines(c.P, _line_of(t[:, :2]), _line_of(t[:, 2:]), a, b)
+
+    def fun(t: np.ndarray) -> np.ndarray:
+        A, B = points(t)
         return segment_distances(c.P, A, B, c.x, c.scale).ravel()
 
-    sparsity = csr_matrix((np.ones(m * V * 2 * 4),
-                           (np.repeat(rows, 4, axis=1).ravel(),
-                            np.tile(np.arange(4 * m).reshape(m, 1, 4), (1, V * 2, 1)).ravel())),
-                          shape=(m * V * 2, 4 * m))
-    sol = least_squares(fun, np.zeros(4 * m), jac="3-point", jac_sparsity=sparsity,
-                        method="trf", x_scale="jac", ftol=TOL, xtol=TOL, gtol=TOL,
-                        max_nfev=200)
-    A, B = move_lines(A0, B0, U, sol.x)
-    return A, B, c
+    def jac(t: np.ndarray) -> np.ndarray:
+        cols = []
+        h = 1e-6
+        for j in range(4):
+            e = np.zeros((m, 4))
+            e[:, j] = h
+            cols.append((fun(t + e.ravel()) - fun(t - e.ravel())).reshape(m, V * 2) / (2 * h))
+        vals = np.stack(cols, axis=-1)  # (m, 2V, 4)
+        return csr_matrix((vals.ravel(), (jr, jc)), shape=(m * V * 2, 4 * m)).toarray()
+
+    sol = least_squares(fun, t0.ravel(), jac=jac, method="lm", ftol=TOL, xtol=TOL,
+                        gtol=TOL, max_nfev=400)
+    A, B = points(sol.x)
+    r = segment_distances(c.P, A, B, c.x, c.scale)
+    return A, B, (r ** 2).reshape(m, -1).sum(axis=1)
+
+
+def triangulate_lines(P: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                Conditioned]:
+    """The 3D lines (two homogeneous points each, (M, 4) twice, in the balanced frame of the
+    returned Conditioned: world = W @ these) minimising the end-point distances of segments
+    seg (M, V, 4). Levenberg-Marquardt three times, over the images in views (1, 2), (1, 3) and
+    (2, 3), each started from the lines through the segments of those views; the best kept
+    per line (a line in an epipolar plane of one pair is then still well parametrised)."""
+    c = condition_segments(P, seg)
+    ones = np.ones(seg.shape[:2] + (1,))
+    im = np.cross(np.concatenate([c.x[..., :2], ones], -1),
+                  np.concatenate([c.x[..., 2:], ones], -1))
+    best = None
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        A, B, cost = _refine_lines(c, im[:, a], im[:, b], a, b)
+        if best is None:
+            best = [A, B, cost]
+        else:
+            better = cost < best[2]
+            best[0][better], best[1][better], best[2][better] = A[better], B[better], cost[better]
+    assert best is not None
+    return best[0], best[1], c
 
 
 @dataclass(frozen=True)
@@ -262,7 +323,7 @@ def reference_inliers(P: np.ndarray, x: np.ndarray, threshold: float = 1.0) -> n
     coordinate of every view within `threshold` px of the reprojection of the linear
     triangulation through the reference cameras P."""
     c = condition(P, x)
-    X = dlt(c.P, c.x)
+    X = dlt(c.P, c.x) @ c.W.T
     res = reproject(P, X) - x
     return np.asarray((np.abs(res) <= threshold).all(axis=(1, 2)))
 
