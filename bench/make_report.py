@@ -34,6 +34,7 @@ FILES = {
     "native": ("native.json", "bench/native_bench.py"),
     "geometry": ("geometry.json", "bench/geometry_bench.py"),
     "inflation": ("inflation.json", "bench/inflation_bench.py"),
+    "estimation": ("estimation.json", "bench/estimation/run.py"),
 }
 LABELS = {"from_cameras": "trifocal/from-cameras", "fundamental": "fundamental/from-cameras",
           "transfer_lines_1": "trifocal/transfer/lines (1 line)",
@@ -792,6 +793,20 @@ def geometry_section(g: dict[str, Any] | None) -> str:
 
 # --------------------------------------------------------------------------- main
 
+def estimation_section(e: dict[str, Any] | None) -> str:
+    """Issue 27's section, rendered by bench/estimation/report.py (its own goals)."""
+    if e is None:
+        return "## 8. Estimation (issue 27)\n\n" + missing("estimation")
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "estimation_report", ROOT / "bench" / "estimation" / "report.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text: str = module.section(e)
+    return text + ("\n_(not refreshed by this run)_" if e.get("_stale") else "")
+
+
 def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> str:
     g = goals(d)
     n_met = sum(1 for r in g if r[4] == "**met**")  # rows marked info are not goals
@@ -850,6 +865,8 @@ def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> 
         "## 7. Geometry core, batched vs loop",
         "",
         geometry_section(d.get("geometry")),
+        "",
+        estimation_section(d.get("estimation")),
         "",
     ]
     return "\n".join(parts)

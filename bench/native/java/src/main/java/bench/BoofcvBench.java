@@ -24,6 +24,7 @@ import org.ejml.data.DMatrixRMaj;
  * <pre>
  *   java -jar boofcv-harness.jar bench [--rounds R] [--min-ms M] [--warmup-ms W] N [N ...]
  *   java -jar boofcv-harness.jar mapping      cameras and BoofCV's tensors as JSON, to compare
+ *   java -jar boofcv-harness.jar estimate IN OUT [--rounds R] [--warmup-ms W]   (EstimationBench)
  * </pre>
  *
  * <p>Ops: construct = MultiViewOps.createTrifocal(P1, P2, P3); transfer_points =
@@ -442,7 +443,12 @@ public final class BoofcvBench {
         System.out.println(sb.append("]}"));
     }
 
-    public static void main(String[] args) {
+    public static void main(String[] args) throws java.io.IOException {
+        if (args.length >= 3 && args[0].equals("estimate")) {
+            // the estimation benchmark (bench/estimation/boofcv_compare.py)
+            EstimationBench.main(Arrays.copyOfRange(args, 1, args.length));
+            return;
+        }
         if (args.length >= 1 && args[0].equals("mapping")) {
             mapping();
             return;
