@@ -95,6 +95,13 @@ def goals(d: dict[str, Any]) -> list[list[Any]]:
         v = row.get("max_ratio")
         g.append([f"{label}: worst RMS on the true inliers / reference fit on them", "", v,
                   "≤ 1.01", met(None if v is None else v <= 1.01)])
+    for row in (d.get("agreement") or {}).get("rows", []):
+        for kind in ("point", "segment"):
+            v = row.get(f"{kind}_max_abs_diff")
+            if v is not None:
+                g.append([f"app measures = bench measures, {kind}s, {row['case']}",
+                          f"max diff {f(v)} px", None, "≤ 1e-6 px",
+                          met(v <= 1e-6)])
     sp = d.get("speed") or {}
     for key, label, lim in (("gold_standard_n100", "gold_standard N=100", 2e-3),
                             ("gold_standard_n2000", "gold_standard N=2,000", 20e-3),

@@ -2,7 +2,7 @@
 fit, real data (Strecha, Model-House), robustness, speed, and BoofCV 1.2.2 in the same run.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/estimation/run.py [--quick] [--skip-java]
-        [--parts synthetic sweep strecha house robust speed boofcv]
+        [--parts agreement synthetic sweep strecha house robust speed boofcv]
 
 Prints the tables, writes bench/results/estimation.json, and the section of BENCHMARKS.md
 (bench/estimation/report.py renders it from the JSON; bench/make_report.py includes it).
@@ -271,6 +271,48 @@ def robust_strecha(limit: int) -> list[dict[str, Any]]:
     return rows
 
 
+# ---------------------------------------------------------------------------- agreement
+
+def agreement() -> dict[str, Any]:
+    """app/geometry/estimation/measures.py against bench/estimation/measures.py: the largest
+    difference of the per-point and per-segment residuals (px) on the same cameras."""
+    try:
+        from app.geometry.estimation import measures as am
+    except Exception as exc:  # noqa: BLE001
+        return {"error": f"app measures not importable: {exc}"}
+    from bench.estimation.reference import to_first_canonical
+    load = _load_module()
+    cases = []
+    for n, sigma in ((7, 1.0), (100, 1.0), (2000, 1.0), (100, 3.0)):
+        sc = synthetic_scene(n, sigma=sigma, seed=424242 + n)
+        cases.append((f"synthetic N={n} σ={sigma:g}", sc.P, sc.points, None))
+        cases.append((f"synthetic N={n} σ={sigma:g}, P1=[I|0] frame",
+                      to_first_canonical(sc.P)[0], sc.points, None))
+    P, pts, seg = load.load_triplet("Model-House", (0, 1, 2))
+    cases.append(("Model-House (0,1,2)", P, pts, seg))
+    cases.append(("Model-House (0,1,2), P1=[I|0] frame", to_first_canonical(P)[0], pts, seg))
+    P, pts, _ = load.load_triplet("fountain-P11", (4, 5, 6))
+    cases.append(("fountain-P11 (4,5,6) raw, with outliers", P, pts, None))
+    rows = []
+    for label, P, x, sg in cases:
+        row: dict[str, Any] = {"case": label}
+        a = np.asarray(am.point_residuals(P, x))
+        b = m.point_measure(P, x).residuals
+        row["points"] = len(x)
+        row["point_max_abs_diff"] = float(np.abs(a - b).max())
+        row["point_app_above_bench"] = float((a - b).max())
+        if sg is not None:
+            a = np.asarray(am.segment_residuals(P, sg))
+            b = m.segment_measure(P, sg).residuals
+            row["segments"] = len(sg)
+            row["segment_max_abs_diff"] = float(np.abs(a - b).max())
+            row["segment_app_above_bench"] = float((a - b).max())
+            row["segment_worst"] = int(np.argmax(a - b))
+        rows.append(row)
+        print(f"  {row}", flush=True)
+    return {"rows": rows}
+
+
 # ---------------------------------------------------------------------------- speed
 
 def timed(fn: Any, repeat: int) -> dict[str, float]:
@@ -332,8 +374,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="few trials, a few triplets")
     ap.add_argument("--skip-java", action="store_true")
-    ap.add_argument("--parts", nargs="+", default=["synthetic", "sweep", "strecha", "house",
-                                                   "robust", "speed", "boofcv"])
+    ap.add_argument("--parts", nargs="+", default=["agreement", "synthetic", "sweep", "strecha",
+                                                   "house", "robust", "speed", "boofcv"])
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     q = args.quick
@@ -346,13 +388,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.exists():  # parts not run this time keep their last figures
         try:
             old = json.loads(args.out.read_text())
-            for k in ("synthetic", "sweep", "strecha", "house", "robust", "speed", "boofcv"):
+            for k in ("agreement", "synthetic", "sweep", "strecha", "house", "robust", "speed",
+                      "boofcv"):
                 if k in old and k not in args.parts:
                     data[k] = old[k]
                     data.setdefault("stale_parts", []).append(k)
         except (OSError, ValueError):
             pass
     parts = args.parts
+    if "agreement" in parts:
+        print("== app measures against the bench's", flush=True)
+        data["agreement"] = agreement()
     if "synthetic" in parts:
         print("== synthetic, sigma = 1", flush=True)
         data["synthetic"] = synthetic(NS, 10 if q else 100)
