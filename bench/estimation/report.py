@@ -216,16 +216,20 @@ def section(d: dict[str, Any]) -> str:
                      if "outlier_fraction" in r else f"raw {r['dataset']}")
             rows.append([label, r.get("evaluated"), r.get("failures"), r.get("mean_precision"),
                          r.get("min_precision"), r.get("mean_recall"), r.get("min_recall"),
-                         r.get("mean_ratio"), r.get("max_ratio"), r.get("median_seconds")])
+                         r.get("mean_ratio"), r.get("max_ratio"), r.get("median_seconds"),
+                         f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}"])
         out += ["### Robust (threshold 1 px, confidence 0.999, seed per case)", "",
-                "Truth: the reference cameras' 1 px set (as for Strecha above). The synthetic "
-                "scenes have σ = 1/3 px so that the 1 px set holds the genuine matches (at "
-                "σ = 1 a third of them would fall outside it); the Strecha sets' own noise is "
-                "0.19-0.51 px. RMS ratio: ours on the true inliers over the reference fit on "
-                "them.", "",
+                "Truth: the reference cameras' 1 px set, by SPEC §4's point residual (RMS over "
+                "the views, optimal triangulation through the reference cameras) ≤ 1 px, the "
+                "test the estimator applies with its own cameras; beside it (Julià) the mean "
+                "precision and recall against the per-coordinate set of the accuracy protocol. "
+                "The synthetic scenes have σ = 1/3 px so that the 1 px set holds the genuine "
+                "matches (at σ = 1 about 40% of them would fall outside it); the Strecha sets' "
+                "own noise is 0.19-0.51 px. RMS ratio: ours on the true inliers over the "
+                "reference fit on them.", "",
                 table(["case", "evaluated", "failures", "mean precision", "worst precision",
                        "mean recall", "worst recall", "mean RMS ratio", "worst RMS ratio",
-                       "median s"], rows), ""]
+                       "median s", "Julià set: precision / recall"], rows), ""]
     bo = d.get("boofcv")
     if bo:
         rows = [[r["n"], f"{r['ours']} / {r['boofcv']}", r.get("ours_rms"), r.get("boof_rms"),

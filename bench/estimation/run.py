@@ -226,15 +226,20 @@ def robust_synthetic(n: int, fractions: tuple[float, ...], trials: int) -> list[
 
 
 def _robust_case(P: np.ndarray, x: np.ndarray, seed: int) -> dict[str, Any]:
-    truth = m.reference_inliers(P, x, 1.0)
+    """Truth: SPEC §4's point residual through the reference cameras within 1 px (the test
+    the estimator applies with its own cameras); Julià's per-coordinate set beside it."""
+    truth = m.point_measure(P, x).residuals <= 1.0
+    julia = m.reference_inliers(P, x, 1.0)
     ref = reference_fit(P, x[truth])
     out: dict[str, Any] = {"reference": m.point_measure(ref.P, x[truth]).rms,
-                           "n": len(x), "true_inliers": int(truth.sum())}
+                           "n": len(x), "true_inliers": int(truth.sum()),
+                           "julia_inliers": int(julia.sum())}
     r = ours("gold_standard", points=x, robust={"threshold": 1.0, "seed": seed})
     if "error" in r:
         out["error"] = r["error"]
         return out
     out["precision"], out["recall"] = m.precision_recall(r["inliers"], truth)
+    out["julia_precision"], out["julia_recall"] = m.precision_recall(r["inliers"], julia)
     out["rms"] = m.point_measure(r["P"], x[truth]).rms
     out["ratio"] = out["rms"] / out["reference"]
     out["seconds"] = r["seconds"]
@@ -250,6 +255,8 @@ def _robust_summary(head: dict[str, Any], per: list[dict[str, Any]]) -> dict[str
                      "min_recall": min(p["recall"] for p in ok),
                      "mean_precision": mean([p["precision"] for p in ok]),
                      "mean_recall": mean([p["recall"] for p in ok]),
+                     "julia_mean_precision": mean([p["julia_precision"] for p in ok]),
+                     "julia_mean_recall": mean([p["julia_recall"] for p in ok]),
                      "max_ratio": max(p["ratio"] for p in ok),
                      "mean_ratio": mean([p["ratio"] for p in ok]),
                      "median_seconds": statistics.median(p["seconds"] for p in ok)})
