@@ -56,7 +56,10 @@ class RobustOptions(RequestModel):
 
     threshold: float = Field(default=1.0, gt=0, allow_inf_nan=False,
                              json_schema_extra={"format": "double"},
-                             description="Inlier threshold on the reprojection error, px.")
+                             description="Inlier threshold on the reprojection error, px "
+                             "(points: RMS over the views; segments: RMS of the end points' "
+                             "distances; lines without end points: their transfer residual "
+                             "read as a distance in view 1, against 10 times this).")
     confidence: float = Field(default=0.999, gt=0, lt=1, allow_inf_nan=False,
                               json_schema_extra={"format": "double"},
                               description="Sampling stops when a sample of inliers only has "
@@ -113,8 +116,9 @@ class EstimateResiduals(ResponseModel):
 class EstimateInliers(ResponseModel):
     """Whether each correspondence is an inlier (all are, without `robust`)."""
 
-    points: list[bool]
-    lines: list[bool] = Field(description="First the `lines`, then the `segments`.")
+    points: list[bool] = Field(description="Per point triplet, in the order of `points`.")
+    lines: list[bool] = Field(description="Per line triplet: first the `lines`, then the "
+                              "`segments`.")
 
 
 class EstimateResponse(ResponseModel):
@@ -136,8 +140,10 @@ class EstimateResponse(ResponseModel):
     inliers: EstimateInliers
     iterations: int = Field(description="Iterations of the optimisers (algebraic, then gold "
                             "standard); 0 for `linear`.")
-    converged: bool
-    method: Literal["linear", "algebraic", "gold_standard"]
+    converged: bool = Field(description="Whether the last optimiser met its convergence test "
+                            "within its iteration limit (true for `linear`).")
+    method: Literal["linear", "algebraic", "gold_standard"] = Field(
+        description="The method of the request.")
     diagnostics: Diagnostics
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._arrays import Array
+from ..errors import InvalidInputError
 
 SQRT2 = math.sqrt(2.0)
 
@@ -116,12 +117,24 @@ def _similarity(xy: Array) -> tuple[Array, Array, float]:
     """Hartley's similarity of one view from its positions, shape (K, 2); identity if none."""
     if xy.shape[0] == 0:
         return np.eye(3), np.eye(3), 1.0
-    c = xy.mean(axis=0)
-    d = float(np.sqrt(((xy - c) ** 2).sum(axis=1)).mean())
-    # all positions at one place: only the translation is defined, keep the scale
-    s = SQRT2 / d if d > 0 and math.isfinite(SQRT2 / d) else 1.0
-    H = np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
-    Hi = np.array([[1 / s, 0.0, c[0]], [0.0, 1 / s, c[1]], [0.0, 0.0, 1.0]])
+    # positions near the ends of the exponent range: centroid and spread of the positions
+    # scaled by a power of two (exact), so that neither the sums nor the squares overflow
+    _, exponent = np.frexp(np.abs(xy).max())
+    xs = np.ldexp(xy, -int(exponent))
+    try:
+        f = math.ldexp(1.0, -int(exponent))
+    except OverflowError:              # positions of at most 2^-1024: 1 / f is not finite
+        f = math.inf
+    c = xs.mean(axis=0)
+    d = float(np.sqrt(((xs - c) ** 2).sum(axis=1)).mean())
+    if not d > 0:
+        # all positions at one place: only the translation is defined, keep the scale
+        f, d = 1.0, SQRT2
+        c = xy.mean(axis=0)
+    # s = SQRT2 / (d / f): the map of a pixel p is (p f - c) SQRT2 / d
+    s = SQRT2 * f / d
+    H = np.array([[s, 0.0, -SQRT2 * c[0] / d], [0.0, s, -SQRT2 * c[1] / d], [0.0, 0.0, 1.0]])
+    Hi = np.array([[1 / s, 0.0, c[0] / f], [0.0, 1 / s, c[1] / f], [0.0, 0.0, 1.0]])
     return H, Hi, s
 
 
@@ -162,6 +175,11 @@ def normalisation(points: Array | None = None, lines: Array | None = None,
         feet = _line_feet(np.asarray(lines, dtype=np.float64))
         per_view = [f[np.isfinite(f).all(axis=1)] for f in feet.transpose(1, 0, 2)]
     sims = [_similarity(xy) for xy in per_view]
+    for v, (H, Hi, sv) in enumerate(sims):
+        if not (math.isfinite(sv) and np.isfinite(H).all() and np.isfinite(Hi).all()):
+            raise InvalidInputError(
+                f"the coordinates of view {v + 1} are too near the ends of the floating-point "
+                "range to be normalised (Hartley's similarity overflows)")
     return Normalisation(H=np.stack([h for h, _, _ in sims]),
                          H_inv=np.stack([hi for _, hi, _ in sims]),
                          scale=np.array([s for _, _, s in sims]))
