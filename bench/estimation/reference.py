@@ -73,11 +73,24 @@ class Fit:
     status: int
 
 
+JOINT_MAX_POINTS = 150
+
+
 def reference_fit(P0: np.ndarray, points: np.ndarray | None = None,
-                  segments: np.ndarray | None = None) -> Fit:
-    """ML fit of P2, P3, points (N, 3, 2) and segment lines (M, 3, 4), from cameras P0."""
+                  segments: np.ndarray | None = None, *, joint: bool | None = None) -> Fit:
+    """ML fit of P2, P3, points (N, 3, 2) and segment lines (M, 3, 4), from cameras P0.
+
+    joint: all unknowns in one LM (the default up to JOINT_MAX_POINTS points, or with
+    segments); else the points are eliminated by variable projection (the default for more
+    points without segments: the dense joint LM grows as N^3)."""
     pts = np.zeros((0, 3, 2)) if points is None else np.asarray(points, float)
     seg = np.zeros((0, 3, 4)) if segments is None else np.asarray(segments, float)
+    if joint is None:
+        joint = len(seg) > 0 or len(pts) <= JOINT_MAX_POINTS
+    if not joint:
+        if len(seg):
+            raise ValueError("variable projection is written for points only")
+        return _varpro_fit(P0, pts)
     all_xy = [np.concatenate([pts[:, v], seg[:, v, :2], seg[:, v, 2:]]) for v in range(3)]
     H = m.conditioners(all_xy)
     Pc = np.einsum("vij,vjk->vik", H, P0)
@@ -232,3 +245,73 @@ def _solve(P0: np.ndarray, X0: np.ndarray, A0: np.ndarray, B0: np.ndarray, xc: n
                         ftol=TOL, xtol=TOL, gtol=TOL, max_nfev=2000)
     P, X, A, B = unpack(sol.x)
     return P, X, A, B, sol
+
+
+def _varpro_fit(P0: np.ndarray, pts: np.ndarray) -> Fit:
+    """The same optimum with the points eliminated (Golub & Pereyra's variable projection):
+    the residual of the cameras is that of the optimal triangulation through them
+    (measures.triangulate_optimal, warm-started from the last call), its Jacobian the
+    cameras' block projected off the points' (per point, J_c - J_X (J_X^T J_X)^-1 J_X^T J_c),
+    LM over the 18 camera unknowns."""
+    H = m.conditioners([pts[:, v] for v in range(3)])
+    Pc, _ = to_first_canonical(np.einsum("vij,vjk->vik", H, P0))
+    scale = H[:, 0, 0].copy()
+    Hi = np.linalg.inv(H)
+    xc = np.stack([m.apply_h(H[v], pts[:, v]) for v in range(3)], axis=1)
+    target = xc / scale[None, :, None]
+    n = len(pts)
+    nfev = 0
+    status = 0
+    X = m.triangulate_optimal(np.einsum("vij,vjk->vik", Hi, Pc), pts)
+    for _ in range(2):
+        G = gauge_complement(Pc)
+        P_start = Pc.copy()
+        state = {"X": X}
+
+        def cams(z: np.ndarray, P_start: np.ndarray = P_start, G: np.ndarray = G) -> np.ndarray:
+            P = P_start.copy()
+            d = G @ z
+            P[1] = P_start[1] + d[:12].reshape(3, 4)
+            P[2] = P_start[2] + d[12:].reshape(3, 4)
+            return P
+
+        def fun(z: np.ndarray, state: dict[str, np.ndarray] = state) -> np.ndarray:
+            P = cams(z)
+            state["X"] = m.triangulate_optimal(np.einsum("vij,vjk->vik", Hi, P), pts,
+                                               state["X"])
+            r, _ = m.point_jacobian_blocks(P, state["X"], scale)
+            return (r - target).ravel()
+
+        def jac(z: np.ndarray, state: dict[str, np.ndarray] = state,
+                G: np.ndarray = G) -> np.ndarray:
+            P = cams(z)
+            X = state["X"]
+            _, du = m.point_jacobian_blocks(P, X, scale)  # (n, 3, 2, 3)
+            B = m.complement(X)
+            JX = np.einsum("nvab,vbc,ncd->nvad", du, P, B).reshape(n, 6, 3)
+            Jc = np.zeros((n, 3, 2, 18))
+            for v in (1, 2):
+                dP = np.einsum("nab,nc->nabc", du[:, v], X).reshape(n, 2, 12)
+                Jc[:, v] = dP @ G[12 * (v - 1):12 * v]
+            Jc = Jc.reshape(n, 6, 18)
+            proj = np.linalg.solve(np.einsum("nia,nib->nab", JX, JX),
+                                   np.einsum("nia,nic->nac", JX, Jc))
+            return (Jc - JX @ proj).reshape(6 * n, 18)
+
+        sol = least_squares(fun, np.zeros(18), jac=jac, method="lm", ftol=TOL, xtol=TOL,
+                            gtol=TOL, max_nfev=400)
+        fun(sol.x)
+        Pc = cams(sol.x)
+        X = state["X"]
+        nfev += sol.nfev
+        status = sol.status
+    r = _point_res(Pc, X, xc, scale)
+    Pp = np.einsum("vij,vjk->vik", Hi, Pc)
+    D = np.eye(4)
+    D[:3, :3] = H[0]
+    Pp = Pp @ D
+    Pp = Pp / np.linalg.norm(Pp, axis=(1, 2), keepdims=True)
+    Pp[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    rms = float(np.sqrt(np.mean(r ** 2) * 2))
+    return Fit(P=Pp, point_rms=rms, segment_rms=None, rms=float(np.sqrt(np.mean(r ** 2))),
+               nfev=nfev, status=status)

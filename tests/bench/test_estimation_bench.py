@@ -154,3 +154,12 @@ def test_reference_fit_with_segments_reduces_the_end_point_distances() -> None:
     assert m.segment_measure(fit.P, seg).rms == pytest.approx(fit.segment_rms, rel=1e-4)
     only = reference_fit(P, None, seg)
     assert only.segment_rms is not None and only.segment_rms <= fit.segment_rms + 1e-9
+
+
+def test_variable_projection_reaches_the_joint_optimum() -> None:
+    s = synthetic_scene(30, sigma=1.0, seed=13)
+    joint = reference_fit(s.P, s.points, joint=True)
+    varpro = reference_fit(s.P, s.points, joint=False)
+    assert joint.point_rms is not None and varpro.point_rms is not None
+    assert varpro.point_rms == pytest.approx(joint.point_rms, rel=1e-10)
+    assert same_up_to_sign(tensor(varpro.P), tensor(joint.P)) < 1e-6
