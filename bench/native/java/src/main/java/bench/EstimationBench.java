@@ -34,7 +34,8 @@ import org.ejml.data.DMatrixRMaj;
  *   java -jar boofcv-harness.jar estimate IN OUT [--rounds R] [--warmup-ms W]
  * </pre>
  *
- * <p>IN: lines "case ID N ITERATIONS THRESHOLD" then N lines "x1 y1 x2 y2 x3 y3" (pixels).
+ * <p>IN: lines "case ID N ITERATIONS THRESHOLD" then N lines "x1 y1 x2 y2 x3 y3" (pixels); the
+ * cases whose ID starts with "outliers" go to RANSAC only, the others to the three others.
  * OUT: one JSON object per case and method with the median wall seconds of one estimate over R
  * rounds (after W ms of warm-up on every case, so the JIT has compiled it), P2 and P3 (P1 =
  * [I|0]) row-major, and for RANSAC the indices of its inliers. Methods: linear
@@ -160,17 +161,21 @@ final class EstimationBench {
         try (PrintWriter w = new PrintWriter(Files.newBufferedWriter(outPath))) {
             for (int k = 0; k < names.length; k++) {
                 Method method = makers.get(k).get();
+                // RANSAC on the cases with outliers, the others on the clean ones
+                boolean robust = names[k].equals("ransac");
+                List<Case> mine = cases.stream()
+                        .filter(c -> c.id().startsWith("outliers") == robust).toList();
                 long end = System.nanoTime() + (long) (warmMs * 1e6);
                 int passes = 0;
                 while (System.nanoTime() < end || passes < 2) {
-                    for (Case c : cases) {
+                    for (Case c : mine) {
                         Object[] r = method.run(c);
                         if (r != null) BoofcvBench.sink += ((DMatrixRMaj) r[0]).data[0];
                     }
                     passes++;
                     if (passes >= 50) break;
                 }
-                for (Case c : cases) {
+                for (Case c : mine) {
                     double[] t = new double[rounds];
                     Object[] res = null;
                     for (int r = 0; r < rounds; r++) {
