@@ -8,8 +8,8 @@ triple, BoofCV's and ours, is then evaluated by bench/estimation/measures.py. Th
 runs on the same scenes with 30% of the correspondences made gross outliers; their RMS, precision
 and recall are taken on the genuine correspondences (at sigma = 1 px the true cameras' 1 px set
 would drop about half of them). BoofCV's RANSAC draws the samples that 99.9% confidence needs at
-70% inliers, with the threshold sqrt(3) px on its root-sum-square error over the three views
-(ours: 1 px on the RMS over the views, the same test).
+70% inliers, with the threshold 2 sqrt(3) px on its root-sum-square error over the three views
+(ours: 2 px on the RMS over the views, the same test; see THRESHOLD).
 
 Pairs (ours vs BoofCV): linear vs TrifocalLinearPoint7, algebraic vs TrifocalAlgebraicPoint7,
 gold_standard vs algebraic + RefineThreeViewProjectiveGeometric, robust (gold_standard refit)
@@ -36,6 +36,10 @@ PAIRS = {"linear": "linear", "algebraic": "algebraic", "gold_standard": "geometr
          "robust": "ransac"}
 OUTLIERS = 0.3
 CONFIDENCE = 0.999
+# at sigma = 1 px a 1 px threshold on the RMS over the views keeps about 60% of the genuine
+# matches: the sampling of an adaptive RANSAC then sees ~40% inliers and runs to its cap; 2 px
+# keeps 99.3% of them (chi-square, 3 degrees of freedom: 3 (t / sigma)^2 = 12)
+THRESHOLD = 2.0
 
 
 def ransac_iterations(inlier_fraction: float, confidence: float = CONFIDENCE) -> int:
@@ -63,7 +67,8 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
                                           "kind": "outliers", "truth": ~o.outlier}
     out: dict[str, Any] = {"ns": list(ns), "trials": trials, "outlier_fraction": OUTLIERS,
                            "ransac_iterations": ransac_iterations(1 - OUTLIERS),
-                           "ransac_threshold_px": math.sqrt(3.0)}
+                           "threshold_px": THRESHOLD,
+                           "ransac_threshold_px": math.sqrt(3.0) * THRESHOLD}
     boof: dict[tuple[str, str], dict[str, Any]] = {}
     if skip:
         out["boofcv"] = "skipped (--skip-java)"
@@ -76,7 +81,7 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
                 with inp.open("w") as f:
                     for cid, c in cases.items():
                         f.write(f"case {cid} {len(c['points'])} {out['ransac_iterations']} "
-                                f"{math.sqrt(3.0)!r}\n")
+                                f"{math.sqrt(3.0) * THRESHOLD!r}\n")
                         for row in c["points"].reshape(-1, 6):
                             f.write(" ".join(repr(float(v)) for v in row) + "\n")
                 t0 = time.perf_counter()
@@ -102,7 +107,7 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
                 x = c["points"]
                 sel = c["truth"] if kind == "outliers" else np.ones(len(x), bool)
                 if ours_name == "robust":
-                    r = ours("gold_standard", points=x, robust={"threshold": 1.0, "seed": 0})
+                    r = ours("gold_standard", points=x, robust={"threshold": THRESHOLD, "seed": 0})
                 else:
                     r = ours(ours_name, points=x)
                 if "error" in r:
@@ -146,7 +151,7 @@ def _ours_time(ours: Any, name: str, x: np.ndarray, first: float) -> float:
     ts = []
     for _ in range(5):
         if name == "robust":
-            r = ours("gold_standard", points=x, robust={"threshold": 1.0, "seed": 0})
+            r = ours("gold_standard", points=x, robust={"threshold": THRESHOLD, "seed": 0})
         else:
             r = ours(name, points=x)
         ts.append(r.get("seconds", first))

@@ -236,18 +236,24 @@ def section(d: dict[str, Any]) -> str:
                  r.get("rms_ratio"),
                  None if r.get("ours_s") is None else r["ours_s"] * 1e3,
                  None if r.get("boof_s") is None else r["boof_s"] * 1e3, r.get("time_ratio"),
-                 f"{f(r.get('ours_prec'))} / {f(r.get('boof_prec'))}" if r["ours"] == "robust"
+                 f"{f(r.get('ours_prec'))} / {f(r.get('boof_prec'))}; "
+                 f"{f(r.get('ours_rec'))} / {f(r.get('boof_rec'))}" if r["ours"] == "robust"
                  else "", f"{r['failures']['ours']} / {r['failures']['boofcv']}"]
                 for r in bo.get("rows", [])]
         out += ["### BoofCV 1.2.2 on the same inputs", "",
                 f"{bo.get('trials')} scenes per N (σ = 1 px); robust pair on the same kind of "
                 f"scenes with {f(100 * bo.get('outlier_fraction', 0), 2)}% gross outliers, "
-                f"BoofCV's RANSAC {bo.get('ransac_iterations')} samples, threshold √3 px on its "
-                "root-sum-square over the views (= ours, 1 px RMS). Times: median wall time of "
+                f"BoofCV's RANSAC {bo.get('ransac_iterations')} samples, threshold "
+                f"{f(bo.get('ransac_threshold_px'))} px on its root-sum-square over the views "
+                f"(= ours, {f(bo.get('threshold_px'))} px on the RMS over the views; 1 px would "
+                "keep only ~60% of the genuine matches at σ = 1). Precision and recall against "
+                "the genuine matches. Our times include what every answer carries (the "
+                "residuals by optimal triangulation, the distance to the manifold); BoofCV's "
+                "the tensor and its cameras only. Times: median wall time of "
                 "one estimate after warm-up, both in process on one core. "
                 f"{bo.get('boofcv') or ''}", "",
                 table(["N", "ours / BoofCV", "RMS ours", "RMS BoofCV", "ratio", "ms ours",
-                       "ms BoofCV", "time ratio", "precision ours / BoofCV",
+                       "ms BoofCV", "time ratio", "precision; recall, ours / BoofCV",
                        "failures ours / BoofCV"], rows), ""]
     return "\n".join(out)
 
