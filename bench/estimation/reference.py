@@ -157,45 +157,54 @@ def _fit_lines_only(P: np.ndarray, A0: np.ndarray, B0: np.ndarray, sc: np.ndarra
 def _solve(P0: np.ndarray, X0: np.ndarray, A0: np.ndarray, B0: np.ndarray, xc: np.ndarray,
            sc: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                         np.ndarray, object]:
+    """One LM over cameras, points and lines. A line's unknowns are its images in views 1 and
+    2 (angle and offset of each, conditioned units; its 3D line is the meet of the planes they
+    back-project through the current cameras), as in measures.triangulate_lines: a chart of two
+    3D points stalled short of the optimum there."""
     n, k = len(X0), len(A0)
     G = gauge_complement(P0)
     X0 = X0 / np.linalg.norm(X0, axis=1, keepdims=True) if n else X0
     Bp = m.complement(X0) if n else np.zeros((0, 4, 3))
     if k:
-        nA = np.linalg.norm(np.stack([A0, B0], 1), axis=(1, 2))[:, None]
-        A0, B0 = A0 / nA, B0 / nA
-    U = m.line_tangent(A0, B0) if k else np.zeros((0, 4, 2))
+        la = np.cross(np.einsum("ij,mj->mi", P0[0], A0), np.einsum("ij,mj->mi", P0[0], B0))
+        lb = np.cross(np.einsum("ij,mj->mi", P0[1], A0), np.einsum("ij,mj->mi", P0[1], B0))
+        t0 = np.concatenate([m._angle_offset(la), m._angle_offset(lb)], axis=1).ravel()
+    else:
+        t0 = np.zeros(0)
     ncam, npt = 18, 3 * n
     nvar = ncam + npt + 4 * k
     target = xc / scale[None, :, None]
 
-    def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         P = P0.copy()
         d = G @ z[:ncam]
         P[1] = P0[1] + d[:12].reshape(3, 4)
         P[2] = P0[2] + d[12:].reshape(3, 4)
         X = X0 + np.einsum("nij,nj->ni", Bp, z[ncam:ncam + npt].reshape(n, 3)) if n else X0
-        A, B = m.move_lines(A0, B0, U, z[ncam + npt:]) if k else (A0, B0)
-        return P, X, A, B
+        return P, X, z[ncam + npt:].reshape(k, 4)
 
-    def seg_res(P: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    def lines(P: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return m._points_of_image_lines(P, m._line_of(t[:, :2]), m._line_of(t[:, 2:]), 0, 1)
+
+    def seg_res(P: np.ndarray, t: np.ndarray) -> np.ndarray:
+        A, B = lines(P, t)
         return m.segment_distances(P, A, B, sc, scale)  # (k, 3, 2)
 
     def fun(z: np.ndarray) -> np.ndarray:
-        P, X, A, B = unpack(z)
+        P, X, t = unpack(z)
         parts = []
         if n:
             r, _ = m.point_jacobian_blocks(P, X, scale)
             parts.append((r - target).ravel())
         if k:
-            parts.append(seg_res(P, A, B).ravel())
+            parts.append(seg_res(P, t).ravel())
         return np.concatenate(parts)
 
     # sparsity pattern and row/col indices of the point blocks
     pr = np.arange(n * 6).reshape(n, 3, 2)
 
     def jac(z: np.ndarray) -> csr_matrix:
-        P, X, A, B = unpack(z)
+        P, X, t = unpack(z)
         rows, cols, vals = [], [], []
         if n:
             _, du = m.point_jacobian_blocks(P, X, scale)  # (n, 3, 2, 3)
@@ -213,37 +222,35 @@ def _solve(P0: np.ndarray, X0: np.ndarray, A0: np.ndarray, B0: np.ndarray, xc: n
                 vals.append(dc.ravel())
         if k:
             off = 6 * n
-            base = seg_res(P, A, B)
             h = 1e-6
             # cameras: central differences over the 18 directions
             for j in range(ncam):
                 e = np.zeros(nvar)
                 e[j] = h
-                Pp, _, _, _ = unpack(z + e)
-                Pm, _, _, _ = unpack(z - e)
-                col = (seg_res(Pp, A, B) - seg_res(Pm, A, B)).ravel() / (2 * h)
+                Pp, _, _ = unpack(z + e)
+                Pm, _, _ = unpack(z - e)
+                col = (seg_res(Pp, t) - seg_res(Pm, t)).ravel() / (2 * h)
                 rows.append(off + np.arange(6 * k))
                 cols.append(np.full(6 * k, j))
                 vals.append(col)
-            for j in range(4):
+            for j in range(4):  # each line's j-th unknown, all lines at once
                 e = np.zeros((k, 4))
                 e[:, j] = h
-                Ap, Bp_ = m.move_lines(A, B, U, e)
-                Am, Bm = m.move_lines(A, B, U, -e)
-                col = (seg_res(P, Ap, Bp_) - seg_res(P, Am, Bm)).reshape(k, 6) / (2 * h)
+                col = (seg_res(P, t + e) - seg_res(P, t - e)).reshape(k, 6) / (2 * h)
                 rows.append(off + np.arange(6 * k))
                 cols.append(np.repeat(ncam + npt + 4 * np.arange(k) + j, 6))
                 vals.append(col.ravel())
-            del base
         J = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(6 * n + 6 * k, nvar))
         return J.tocsr()
 
     # MINPACK's LM on the densified block Jacobian: trf with lsmr on the sparse one stalled
     # (500 evaluations, cost 8.03 where LM reaches 4.62 in 15, N = 12)
-    sol = least_squares(fun, np.zeros(nvar), jac=lambda z: jac(z).toarray(), method="lm",
+    z0 = np.concatenate([np.zeros(ncam + npt), t0])
+    sol = least_squares(fun, z0, jac=lambda z: jac(z).toarray(), method="lm",
                         ftol=TOL, xtol=TOL, gtol=TOL, max_nfev=2000)
-    P, X, A, B = unpack(sol.x)
+    P, X, t = unpack(sol.x)
+    A, B = lines(P, t) if k else (A0, B0)
     return P, X, A, B, sol
 
 
