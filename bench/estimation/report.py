@@ -141,7 +141,14 @@ def section(d: dict[str, Any]) -> str:
            "cameras, the reference fit's and BoofCV's alike. The reference is "
            "bench/estimation/reference.py: the maximum-likelihood fit over P2, P3 and the 3D "
            "points (and lines) by scipy.optimize.least_squares, started from the true cameras.",
-           "", "### Goals", "", table(["goal", "measured", "ratio", "limit", "status"], g), ""]
+           ""]
+    runs = d.get("part_runs") or {}
+    if runs:
+        out += ["Where each part's figures come from:", "",
+                table(["part", "commit", "date", "command"],
+                      [[k, v.get("commit"), v.get("date"), f"`{v.get('command')}`"
+                        + (" (quick)" if v.get("quick") else "")] for k, v in runs.items()]), ""]
+    out += ["### Goals", "", table(["goal", "measured", "ratio", "limit", "status"], g), ""]
     syn = d.get("synthetic")
     if syn:
         rows = []

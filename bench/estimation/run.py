@@ -400,6 +400,8 @@ def main(argv: list[str] | None = None) -> int:
                 if k in old and k not in args.parts:
                     data[k] = old[k]
                     data.setdefault("stale_parts", []).append(k)
+                    if k in old.get("part_runs", {}):
+                        data.setdefault("part_runs", {})[k] = old["part_runs"][k]
         except (OSError, ValueError):
             pass
     parts = args.parts
@@ -430,6 +432,9 @@ def main(argv: list[str] | None = None) -> int:
         print("== BoofCV", flush=True)
         data["boofcv"] = boofcv((100, 2000), 3 if q else 10, args.skip_java)
     data["seconds_total"] = round(time.perf_counter() - t0, 1)
+    for k in parts:  # which run each part's figures come from
+        data.setdefault("part_runs", {})[k] = {"commit": data["commit"], "date": data["date"],
+                                               "command": command, "quick": q}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(to_json(data), indent=1) + "\n")
