@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition, skew, unit
+from .._arrays import Array, as_array, condition, cross, skew, unit
 from ..decompose import canonical_cameras, epipoles_from_tensor
 from ..errors import (
     DegenerateConfigurationError,
@@ -34,6 +34,7 @@ from ..manifold import nearest_trifocal
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
+from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
 from .algebraic import algebraic_solution
 from .linear import (
     NEEDED_EQUATIONS,
@@ -53,9 +54,12 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
-# A robust fit refits on the inliers of its own cameras at most this many times (until the
-# inlier set no longer changes).
+START_TOLERANCE = 1e-4
+# A robust fit refits on the inliers of its own cameras at most this many times, until its
+# inlier set changes by at most SETTLED of its size (a few correspondences at the threshold
+# move the estimate by a small fraction of its own uncertainty).
 REFITS = 3
+SETTLED = 0.01
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
 COLLINEAR_EPIPOLES = 1e-8
 
@@ -94,6 +98,9 @@ class _Fit:
     tensor: Array            # pixels, unit
     iterations: int
     converged: bool
+    # the gold standard's own residuals of the points and segments it was fitted to (px):
+    # optimal for its cameras at convergence, so the measures need not triangulate again
+    fitted: tuple[Array, Array] | None = None
 
 
 def _subset(c: Correspondences, p: Array, l: Array) -> Correspondences:  # noqa: E741
@@ -114,7 +121,11 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
         e21, e31 = epipoles_from_tensor(lin.tensor)
         cams = nm.cameras_to_pixels(canonical_cameras(lin.tensor, e21, e31))
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
-    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline)
+    # as the gold standard's start the algebraic fit need only be in its basin: it stops at
+    # a looser relative decrease there (the gold standard then polishes the same cameras)
+    alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline,
+                             tolerance=(START_TOLERANCE if method == "gold_standard"
+                                        else ALGEBRAIC_TOLERANCE))
     cams = nm.cameras_to_pixels(alg.cameras)
     if method == "algebraic":
         return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
@@ -132,7 +143,7 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
-                gs.converged)
+                gs.converged, (gs.point_residuals, gs.segment_residuals))
 
 
 def _consensus(p_in: Array, l_in: Array, robust: RobustOptions) -> None:
@@ -155,11 +166,16 @@ def _tensor_of(P: Array) -> Array:
     return unit(tensor_from_cameras(P[0], P[1], P[2]), 3)
 
 
-def _residuals(c: Correspondences, n: Normalised, fit: _Fit) -> tuple[Array, Array, Array]:
-    """Point residuals (N,), segment residuals (K,) px and line residuals (M,)."""
+def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = False
+               ) -> tuple[Array, Array, Array]:
+    """Point residuals (N,), segment residuals (K,) px and line residuals (M,) of every
+    correspondence of c; the fit's own when it was fitted to all of them."""
     from .measures import point_residuals, segment_residuals
-    pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
-    sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
+    if fit.fitted is not None and fit.converged and all_fitted:
+        pr, sr = fit.fitted
+    else:
+        pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
+        sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))
     return np.asarray(pr, dtype=np.float64), np.asarray(sr, dtype=np.float64), lr
@@ -219,7 +235,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
     l_in = np.ones(len(c.lines) + len(c.segments), dtype=bool)
     if robust is None:
         fit = _checked(_fit(c, n, method, d, deadline))
-        pr, sr, lr = _residuals(c, n, fit)
+        pr, sr, lr = _residuals(c, n, fit, all_fitted=True)
     else:
         found = robust_inliers(c, n, robust, deadline=deadline)
         p_in, l_in = found.point_inliers, found.line_inliers
@@ -234,9 +250,9 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
             new_p = pr <= robust.threshold
             new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
                                     sr <= robust.threshold])
-            same = np.array_equal(new_p, p_in) and np.array_equal(new_l, l_in)
+            changed = int((new_p != p_in).sum() + (new_l != l_in).sum())
             p_in, l_in = new_p, new_l
-            if same:
+            if changed <= SETTLED * max(int(p_in.sum() + l_in.sum()), 1):
                 break
         _consensus(p_in, l_in, robust)
         d.condition.update(fit_d.condition)
@@ -335,7 +351,7 @@ def fundamental_compatible(F12: Any, F23: Any, F31: Any, *,
     if ok:
         e31, _ = null_vectors(Fs[2])             # F31 e31 = 0: e31 in view 3
         _, e32 = null_vectors(Fs[1])             # F23^T e32 = 0: e32 in view 3
-        if float(np.linalg.norm(np.cross(e31, e32))) <= COLLINEAR_EPIPOLES:
+        if float(np.linalg.norm(cross(e31, e32))) <= COLLINEAR_EPIPOLES:
             d.degenerate("collinear_centres", "the epipoles of the three pairs are those of "
                          "collinear centres: the F's do not determine the tensor")
         else:

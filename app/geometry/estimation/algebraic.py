@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import Array, cross
+from .._arrays import Array
 from ..decompose import epipoles_from_tensor
 from ..errors import DeadlineExceeded
+from .linear import complement_basis
 
 MAX_ITERATIONS = 50
 STEP = 1e-7                 # forward-difference step on the unit sphere
@@ -45,12 +46,7 @@ EXACT = 1e-28
 
 def _tangent(e: Array) -> Array:
     """Orthonormal bases (..., 3, 2) of the planes orthogonal to the unit vectors e (..., 3)."""
-    axis = np.zeros(e.shape)
-    np.put_along_axis(axis, np.argmin(np.abs(e), axis=-1)[..., None], 1.0, axis=-1)
-    p = cross(e, axis)
-    p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = cross(e, p)
-    return np.stack([p, q], axis=-1)
+    return np.swapaxes(complement_basis(e), -1, -2)
 
 
 def basis(e21: Array, e31: Array) -> Array:
@@ -88,15 +84,17 @@ def _evaluate(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array]:
     """Residuals r (B, 27), coefficients x (B, 15), bases E (B, 27, 15) for B epipole pairs."""
     E = basis(e21, e31)
     RE = R @ E
-    _, _, vt = np.linalg.svd(RE)
+    _, _, vt = np.linalg.svd(RE, full_matrices=False)
     x = vt[:, -1, :]
     r = np.einsum("bij,bj->bi", RE, x)
     return r, x, E
 
 
-def _with_jacobian(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array, Array]:
-    """r (27,), x (15,), E (27, 15) at the epipoles and the forward-difference Jacobian
-    (27, 4) of r over the tangent steps of e21 then e31, from one batch of 5 evaluations."""
+def _with_jacobian(R: Array, e21: Array, e31: Array
+                   ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """r (27,), x (15,), E (27, 15) at the epipoles, the forward-difference Jacobian (27, 4)
+    of r over the tangent steps of e21 then e31 (one batch of 5 evaluations), and the two
+    tangent bases (3, 2) it stepped along."""
     B21, B31 = _tangent(e21), _tangent(e31)
     steps = np.zeros((5, 4))
     steps[1:] = STEP * np.eye(4)
@@ -108,7 +106,7 @@ def _with_jacobian(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Arra
     # the sign of each singular vector is free: align the displaced ones with the first
     sign = np.where(xd[1:] @ xd[0] < 0, -1.0, 1.0)
     J = (rd[1:] * sign[:, None] - rd[0]).T / STEP
-    return rd[0], xd[0], Ed[0], J
+    return rd[0], xd[0], Ed[0], J, B21, B31
 
 
 def _moved(e: Array, Bt: Array, d: Array) -> Array:
@@ -118,7 +116,8 @@ def _moved(e: Array, Bt: Array, d: Array) -> Array:
 
 
 def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
-                       max_iterations: int = MAX_ITERATIONS) -> AlgebraicSolution:
+                       max_iterations: int = MAX_ITERATIONS,
+                       tolerance: float = TOLERANCE) -> AlgebraicSolution:
     """Minimise the algebraic error |R t| over trifocal tensors t, from the epipoles of T0.
 
     Parameters
@@ -129,6 +128,8 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
         The linear estimate whose epipoles start the iteration.
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it.
+    tolerance : float
+        LM stops when |r|^2 decreases by less than this fraction in a step.
     """
     if R.shape[0] > 27:
         R = np.asarray(np.linalg.qr(R, mode="r"))
@@ -136,14 +137,13 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
     e21, e31 = np.asarray(e21, dtype=np.float64), np.asarray(e31, dtype=np.float64)
     mu = 1e-3
     scale = float(np.sum(R * R))
-    r, x, E, J = _with_jacobian(R, e21, e31)
+    r, x, E, J, B21, B31 = _with_jacobian(R, e21, e31)
     f = float(r @ r)
     converged = False
     it = 0
     for it in range(1, max_iterations + 1):  # noqa: B007
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("algebraic estimation")
-        B21, B31 = _tangent(e21), _tangent(e31)
         g = J.T @ r
         H = J.T @ J
         accepted = False
@@ -152,12 +152,13 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
             na, nb = _moved(e21, B21, d[:2]), _moved(e31, B31, d[2:])
             # the trial point and the displaced points of its Jacobian in one batch: when the
             # step is taken (the usual case) the next iteration needs no other evaluation
-            rn, xn, En, Jn = _with_jacobian(R, na, nb)
+            rn, xn, En, Jn, Bn21, Bn31 = _with_jacobian(R, na, nb)
             fn = float(rn @ rn)
             if fn <= f:
-                small = (f - fn <= TOLERANCE * f or float(d @ d) < 1e-20
+                small = (f - fn <= tolerance * f or float(d @ d) < 1e-20
                          or fn <= EXACT * scale)
                 e21, e31, r, x, E, J, f = na, nb, rn, xn, En, Jn, fn
+                B21, B31 = Bn21, Bn31
                 mu = max(mu / 10, 1e-12)
                 accepted = True
                 converged = small
@@ -167,7 +168,7 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
             converged = True
             break
     t = (E @ x).reshape(3, 3, 3)
-    X = _tangent(e21) @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
+    X = B21 @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
     Y = x[6:].reshape(3, 3).T                                 # Y[:, n] = sum_j x[n, j] f_j
     P = np.stack([np.eye(3, 4), np.column_stack([X, e21]), np.column_stack([Y, e31])])
     return AlgebraicSolution(tensor=t, cameras=P, e21=e21, e31=e31, error=math.sqrt(f),

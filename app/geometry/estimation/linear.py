@@ -30,8 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._arrays import Array, as_array, condition
+from .._arrays import Array, as_array, condition, cross
 from ..errors import (
+    DegenerateConfigurationError,
     DegenerateCorrespondencesError,
     InvalidInputError,
     TooFewCorrespondencesError,
@@ -45,6 +46,8 @@ EQUATIONS_PER_LINE = 2
 # degenerate configuration leaves it at rounding level (1e-16..1e-14); exact data of a general
 # one far above (1e-3 and more in normalised coordinates).
 NULL_TOL = 1e-10
+# A segment shorter than this in normalised units (the measurements' spread is about 1.4).
+SHORT_SEGMENT = 1e-12
 # Two point triplets closer than this (normalised units, each view) are the same point.
 REPEAT_TOL = 1e-9
 # Points whose spread about their best line or plane (relative) is below this lie on it.
@@ -93,8 +96,17 @@ def normalise(c: Correspondences) -> Normalised:
         one = np.ones(s.shape[:-1] + (1,))
         ends = np.stack([np.concatenate([s[..., :2], one], -1),
                          np.concatenate([s[..., 2:], one], -1)], axis=-2)
-        seg_lines = np.cross(ends[..., 0, :], ends[..., 1, :])
-        seg_lines /= np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))[..., None]
+        seg_lines = cross(ends[..., 0, :], ends[..., 1, :])
+        length = np.sqrt(np.einsum("...a,...a->...", seg_lines, seg_lines))
+        # end points distinct in pixels but not after the normalisation's rounding (a segment
+        # some 1e-16 of the image's extent): no line at this precision
+        short = ~(length > SHORT_SEGMENT)
+        if short.any():
+            i, v = (int(k) for k in np.argwhere(short)[0])
+            raise DegenerateConfigurationError(
+                f"segments[{i}][{v}] is too short, against the spread of the measurements, to "
+                "give a line", field="segments", index=(i, v), code="coincident_points")
+        seg_lines /= length[..., None]
     else:
         ends, seg_lines = np.empty((0, 3, 2, 3)), np.empty((0, 3, 3))
     return Normalised(nm=nm, points=pts, lines=lines, ends=ends, segment_lines=seg_lines)
@@ -105,8 +117,8 @@ def correspondences(points: object = None, lines: object = None,
     """Validate the measurements of one problem (shapes, finite numbers, non-zero lines,
     segments of non-zero length in every view) and return them as float64 arrays."""
     def take(x: object, core: tuple[int, ...], name: str) -> Array:
-        if x is None:
-            return np.empty((0,) + core)
+        if x is None or (isinstance(x, list | tuple) and len(x) == 0):
+            return np.empty((0,) + core)          # none given, or an empty list of them
         a = as_array(x, core, name)
         if a.ndim != len(core) + 1:
             raise InvalidInputError(
@@ -118,20 +130,21 @@ def correspondences(points: object = None, lines: object = None,
     lns = take(lines, (3, 3), "lines")
     seg = take(segments, (3, 4), "segments")
     if len(lns):
-        condition(lns, 1, "lines")                   # raises ZeroVectorError on a zero line
+        lns = condition(lns, 1, "lines")     # each line by a power of two; a zero one raises
         at_infinity = (lns[..., 0] == 0) & (lns[..., 1] == 0)
         if at_infinity.any():
             i, v = (int(k) for k in np.argwhere(at_infinity)[0])
-            raise InvalidInputError(f"lines[{i}][{v}] is the line at infinity, which no "
-                                    "image shows", field="lines", index=(i, v))
+            raise DegenerateConfigurationError(
+                f"lines[{i}][{v}] is the line at infinity, which no image shows",
+                field="lines", index=(i, v))
     if len(seg):
         d = seg[..., 2:] - seg[..., :2]
         zero = (d[..., 0] == 0) & (d[..., 1] == 0)
         if zero.any():
             i, v = (int(k) for k in np.argwhere(zero)[0])
-            raise InvalidInputError(f"segments[{i}][{v}] has zero length: its end points "
-                                    "coincide, so it gives no line", field="segments",
-                                    index=(i, v))
+            raise DegenerateConfigurationError(
+                f"segments[{i}][{v}] has zero length: its end points coincide, so it gives "
+                "no line", field="segments", index=(i, v), code="coincident_points")
     return Correspondences(points=pts, lines=lns, segments=seg)
 
 
@@ -149,14 +162,15 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
-def _points_of(l: Array) -> Array:  # noqa: E741
-    """Two orthonormal points (..., 2, 3) spanning the points of each unit line l (..., 3)."""
-    k = np.argmin(np.abs(l), axis=-1)
-    axis = np.eye(3)[k]
-    p = np.cross(l, axis)
+_EYE3 = np.eye(3)
+
+
+def complement_basis(v: Array) -> Array:
+    """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
+    points of a line, or the tangent plane of a unit vector (``algebraic``)."""
+    p = cross(v, _EYE3[np.argmin(np.abs(v), axis=-1)])
     p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = np.cross(l, p)
-    q /= np.sqrt(np.einsum("...a,...a->...", q, q))[..., None]
+    q = cross(v, p)
     return np.stack([p, q], axis=-2)
 
 
@@ -171,7 +185,7 @@ def point_rows(pts: Array) -> Array:
 
 def line_rows(lines: Array) -> Array:
     """The 2 equations of each line triplet (..., 3, 3) of unit lines -> (..., 2, 27)."""
-    x = _points_of(lines[..., 0, :])
+    x = complement_basis(lines[..., 0, :])
     return _outer(x, lines[..., None, 1, :], lines[..., None, 2, :])
 
 
@@ -203,7 +217,8 @@ def check_count(c: Correspondences) -> None:
 @dataclass(frozen=True)
 class LinearSolution:
     """The linear estimate in normalised coordinates: ``tensor`` (3, 3, 3) of unit norm,
-    the singular values of A (27,) and the condition number sigma_0 / sigma_25."""
+    the singular values of A (27,), the condition number sigma_0 / sigma_25, and ``system``:
+    A, or its triangular factor R (A = QR, |A t| = |R t|) when A is tall."""
 
     tensor: Array
     singular_values: Array
@@ -220,7 +235,7 @@ def solve(A: Array) -> LinearSolution:
     _, s, vt = np.linalg.svd(R)
     cond = float(s[0] / s[-2]) if s[-2] > 0 else math.inf
     return LinearSolution(tensor=vt[-1].reshape(3, 3, 3), singular_values=s, condition=cond,
-                          system=A)
+                          system=R)
 
 
 def null_dimension_exceeded(s: Array) -> bool:
@@ -291,12 +306,12 @@ def linear_solution(c: Correspondences, n: Normalised | None = None) -> LinearSo
 
 
 def line_transfer_residuals(T: Array, lines: Array) -> Array:
-    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under a
-    tensor T (3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and the
-    transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes."""
-    t = np.einsum("mu,nuv,mv->mn", lines[:, 1], T, lines[:, 2])
-    tn = np.sqrt(np.einsum("mn,mn->m", t, t))
-    c = np.cross(lines[:, 0], t)
-    s = np.sqrt(np.einsum("mn,mn->m", c, c))
+    """The algebraic residual of each line triplet (M, 3, 3) of unit normalised lines under
+    tensors T (..., 3, 3, 3) of normalised coordinates: the sine of the angle between l_1 and
+    the transferred ``(l_2^T T[n] l_3)_n`` (SPEC §1), 1 where the transfer vanishes; (..., M)."""
+    t = np.einsum("mu,...nuv,mv->...mn", lines[:, 1], T, lines[:, 2])
+    tn = np.sqrt(np.einsum("...mn,...mn->...m", t, t))
+    c = cross(lines[:, 0], t)
+    s = np.sqrt(np.einsum("...mn,...mn->...m", c, c))
     out: Array = np.where(tn > 0, s / np.where(tn > 0, tn, 1.0), 1.0)
     return out

@@ -89,6 +89,7 @@ MAX_ITERATIONS = 50
 REL_TOL = 1e-12
 ABS_TOL = 1e-26
 MU_START = 1e-6          # times tr(V) / 4
+MU_MAX = 1e16            # times tr(V): the lane stops
 # the adjugate's longest column over |N|^3 below this: N has rank <= 2
 RANK_TOL = 1e-13
 # a segment's three back-projected planes with sigma_2 / sigma_1 below this are one plane
@@ -124,30 +125,35 @@ def spd_solve(A: Array, B: Array) -> Array:
     that is not positive (A singular to rounding) is replaced by a tiny positive one, so the
     answer stays finite; callers decide degeneracy elsewhere."""
     k = A.shape[0]
-    tail = B.ndim - 1 - (A.ndim - 2)       # right-hand-side axes between k and the lanes
+    tail = (None,) * (B.ndim - 1 - (A.ndim - 2))    # B's axes between k and the lanes
+    floor = 1e-300 * (1.0 + np.abs(A[0, 0]))
     R: list[list[Any]] = [[None] * k for _ in range(k)]
     inv: list[Any] = [None] * k
-    scale = sum(A[i, i] for i in range(k)) * 1e-300 + 1e-300
     for j in range(k):
-        s = A[j, j] - sum((R[j][p] * R[j][p] for p in range(j)), start=np.zeros(()))
-        d = np.sqrt(np.maximum(s, scale))
-        inv[j] = 1.0 / d
+        s = A[j, j]
+        for p in range(j):
+            s = s - R[j][p] * R[j][p]
+        inv[j] = 1.0 / np.sqrt(np.maximum(s, floor))
         for i in range(j + 1, k):
-            R[i][j] = (A[i, j] - sum((R[i][p] * R[j][p] for p in range(j)),
-                                     start=np.zeros(()))) * inv[j]
-    expand = (slice(None),) + (None,) * tail     # lane arrays broadcast over B's extra axes
+            t = A[i, j]
+            for p in range(j):
+                t = t - R[i][p] * R[j][p]
+            R[i][j] = t * inv[j]
+    if tail:
+        R = [[None if v is None else v[tail] for v in row] for row in R]
+        inv = [v[tail] for v in inv]
     y: list[Any] = [None] * k
     for i in range(k):
         t = B[i]
         for p in range(i):
-            t = t - R[i][p][expand[1:]] * y[p]
-        y[i] = t * inv[i][expand[1:]]
+            t = t - R[i][p] * y[p]
+        y[i] = t * inv[i]
     x: list[Any] = [None] * k
     for i in reversed(range(k)):
         t = y[i]
         for p in range(i + 1, k):
-            t = t - R[p][i][expand[1:]] * x[p]
-        x[i] = t * inv[i][expand[1:]]
+            t = t - R[p][i] * x[p]
+        x[i] = t * inv[i]
     return np.stack(x)
 
 
@@ -380,8 +386,10 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
             gain = np.where(pred > 0, (f - ft) / pred, 0.0)
             shrink = np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(gain, 1.0) - 1.0) ** 3)
         f = np.where(better, ft, f)
-        mu = np.where(better, mu * shrink, mu * nu)
-        nu = np.where(better, 2.0, nu * 2.0)
+        mu = np.where(better, mu * shrink, np.minimum(mu * nu, MU_MAX * trace))
+        nu = np.where(better, 2.0, np.minimum(nu * 2.0, 1e6))
+        # a lane refused again and again: steps of this damping move nothing any more
+        done = done | (mu >= MU_MAX * trace)
     return state, r, done
 
 
@@ -535,13 +543,15 @@ def _line_start(P: Array, e: Array) -> Array:
     return unit_lanes(L)
 
 
-def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int
-               ) -> tuple[Array, Array, Array, Array]:
+def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int,
+                    start: tuple[Array, Array] | None = None
+                    ) -> tuple[Array, Array, Array, Array]:
     """L (6, *lanes), residuals (3, 2, *lanes), image lines (3, 3, *lanes) and the converged
     lanes, for conditioned cameras P (3, 3, 4, *lanes) and homogeneous end points e
-    (3, 2, 3, *lanes)."""
+    (3, 2, 3, *lanes); from the orthonormal representations ``start`` if given, otherwise
+    from the planes' start (module docstring)."""
     R = np.stack([_k.row_minors(P[v]) for v in range(3)])          # (3, 3, 6, *lanes)
-    U0, w0 = orthonormal(_line_start(P, e))
+    U0, w0 = orthonormal(_line_start(P, e)) if start is None else start
 
     def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
         U, w = st
