@@ -148,13 +148,13 @@ def spd_solve(A: Array, B: Array) -> Array:
         for p in range(i):
             t = t - R[i][p] * y[p]
         y[i] = t * inv[i]
-    x: list[Any] = [None] * k
+    x = np.empty(np.broadcast_shapes(B.shape, (k,) + y[0].shape))
     for i in reversed(range(k)):
         t = y[i]
         for p in range(i + 1, k):
             t = t - R[p][i] * x[p]
         x[i] = t * inv[i]
-    return np.stack(x)
+    return x
 
 
 def unit_lanes(v: Array) -> Array:
@@ -529,7 +529,8 @@ def _line_start(P: Array, e: Array) -> Array:
             field="segments", index=i)
     l = l / size                                                  # noqa: E741
     planes = np.einsum("vrc...,rv...->vc...", P, l)                # (3, 4, *lanes): P_v^T l_v
-    planes = np.broadcast_to(planes, planes.shape[:2] + e.shape[3:])
+    planes = np.broadcast_to(planes, planes.shape[:2]
+                             + np.broadcast_shapes(planes.shape[2:], e.shape[3:]))
     items = np.moveaxis(planes, (0, 1), (-2, -1))                # (*lanes, 3, 4)
     _, sv, vt = np.linalg.svd(items)
     if (sv[..., 1] <= PLANES_TOL * sv[..., 0]).any():
