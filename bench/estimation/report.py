@@ -107,7 +107,10 @@ def goals(d: dict[str, Any]) -> list[list[Any]]:
                             ("gold_standard_n2000", "gold_standard N=2,000", 20e-3),
                             ("robust_50pct_n1000", "robust, 50% outliers, N=1,000", 50e-3)):
         v = sp.get(key, {}).get("median_s") if isinstance(sp.get(key), dict) else None
-        g.append([f"speed: {label} (median, one core)", f"{f(None if v is None else v * 1e3)} ms",
+        c = sp.get(key, {}).get("cpu_median_s") if isinstance(sp.get(key), dict) else None
+        g.append([f"speed: {label} (median wall, one core; thread CPU in brackets)",
+                  f"{f(None if v is None else v * 1e3)} ms"
+                  + (f" ({f(c * 1e3)} ms CPU)" if c is not None else ""),
                   _ratio(v, lim), f"≤ {lim * 1e3:g} ms", met(None if v is None else v <= lim)])
     for row in (d.get("boofcv") or {}).get("rows", []):
         label = f"BoofCV N={row['n']:,}: {row['ours']} vs {row['boofcv']}"
@@ -237,6 +240,13 @@ def section(d: dict[str, Any]) -> str:
                 table(["case", "evaluated", "failures", "mean precision", "worst precision",
                        "mean recall", "worst recall", "mean RMS ratio", "worst RMS ratio",
                        "median s", "Julià set: precision / recall"], rows), ""]
+    hist = d.get("speed_history") or []
+    if hist:
+        out += ["### Speed in the last runs (median wall ms; the host is shared)", "",
+                table(["date", "commit", "gold N=100", "gold N=2,000", "robust 50%, N=1,000"],
+                      [[h["date"], h["commit"]] + [None if h.get(k) is None else h[k] * 1e3
+                       for k in ("gold_standard_n100", "gold_standard_n2000",
+                                 "robust_50pct_n1000")] for h in hist]), ""]
     bo = d.get("boofcv")
     if bo:
         rows = [[r["n"], f"{r['ours']} / {r['boofcv']}", r.get("ours_rms"), r.get("boof_rms"),

@@ -323,13 +323,17 @@ def agreement() -> dict[str, Any]:
 # ---------------------------------------------------------------------------- speed
 
 def timed(fn: Any, repeat: int) -> dict[str, float]:
+    """Median wall seconds (the figure) and this thread's CPU seconds beside it (on a shared
+    machine they part by the time other processes took the core)."""
     fn()
-    ts = []
+    ts, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return {"median_s": statistics.median(ts), "best_s": min(ts), "repeat": repeat}
+        cpu.append(time.thread_time() - c0)
+    return {"median_s": statistics.median(ts), "best_s": min(ts),
+            "cpu_median_s": statistics.median(cpu), "repeat": repeat}
 
 
 def speed(repeat: int) -> dict[str, Any]:
@@ -392,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     data: dict[str, Any] = {"date": started.isoformat(timespec="seconds"), "command": command,
                             "quick": q, "commit": git_head(), "machine": machine(),
                             "estimator": "available" if ESTIMATE else MISSING}
+    old: dict[str, Any] = {}
     if args.out.exists():  # parts not run this time keep their last figures
         try:
             old = json.loads(args.out.read_text())
@@ -428,6 +433,12 @@ def main(argv: list[str] | None = None) -> int:
     if "speed" in parts:
         print("== speed", flush=True)
         data["speed"] = speed(5 if q else 21)
+        # the host is shared: keep the last runs' medians so the spread is visible
+        hist = [h for h in (old.get("speed_history", []) if args.out.exists() else [])]
+        if not q and "error" not in data["speed"]:
+            hist.append({"date": data["date"], "commit": data["commit"],
+                         **{k: v["median_s"] for k, v in data["speed"].items()}})
+        data["speed_history"] = hist[-8:]
     if "boofcv" in parts:
         print("== BoofCV", flush=True)
         data["boofcv"] = boofcv((100, 2000), 3 if q else 10, args.skip_java)

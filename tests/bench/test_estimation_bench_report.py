@@ -35,9 +35,10 @@ def test_goals_ratios_and_verdicts() -> None:
         == "**met**"
     assert rows["synthetic N=12: gold_standard RMS to the noise-free points / σ√(1+6/N)"][4] \
         == "**not met**"  # 1.3 against 1.2247: 6% off
-    assert rows["speed: gold_standard N=100 (median, one core)"][4] == "**met**"
-    assert rows["speed: gold_standard N=2,000 (median, one core)"][4] == "**not met**"
-    assert rows["speed: robust, 50% outliers, N=1,000 (median, one core)"][4] == "–"
+    speed = "(median wall, one core; thread CPU in brackets)"
+    assert rows[f"speed: gold_standard N=100 {speed}"][4] == "**met**"
+    assert rows[f"speed: gold_standard N=2,000 {speed}"][4] == "**not met**"
+    assert rows[f"speed: robust, 50% outliers, N=1,000 {speed}"][4] == "–"
     assert rows["BoofCV N=100: linear vs linear: RMS ours / BoofCV"][4] == "**met**"
     assert rows["BoofCV N=100: linear vs linear: time ours / BoofCV"][4] == "**not met**"
     text = report.section(d)
