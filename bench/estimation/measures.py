@@ -1,4 +1,5 @@
-"""SPEC §4's measures, computed in bench/ with scipy, independently of app/geometry.
+"""The measures of docs/conventions.md §4, computed in bench/ with scipy, independently of
+app/geometry.
 
 - point residual: the RMS over the three views of the pixel distance from each observed point
   to the reprojection of the 3D point triangulated optimally (least reprojection error)
@@ -158,7 +159,7 @@ class PointMeasure:
 
 def point_measure(P: np.ndarray, x: np.ndarray, x_true: np.ndarray | None = None,
                   X0: np.ndarray | None = None) -> PointMeasure:
-    """SPEC §4's point residuals of cameras P (3, 3, 4) for observations x (N, 3, 2) px."""
+    """§4's point residuals of cameras P (3, 3, 4) for observations x (N, 3, 2) px."""
     X = triangulate_optimal(P, x, X0)
     y = reproject(P, X)
     d2 = ((y - x) ** 2).sum(axis=-1)  # (N, V)
@@ -309,7 +310,7 @@ class SegmentMeasure:
 
 
 def segment_measure(P: np.ndarray, seg: np.ndarray) -> SegmentMeasure:
-    """SPEC §4's segment residuals of cameras P (3, 3, 4) for segments seg (M, 3, 4) px."""
+    """§4's segment residuals of cameras P (3, 3, 4) for segments seg (M, 3, 4) px."""
     A, B, c = triangulate_lines(P, seg)
     d = segment_distances(c.P, A, B, c.x, c.scale)
     return SegmentMeasure(residuals=np.sqrt((d ** 2).reshape(len(seg), -1).mean(axis=1)),

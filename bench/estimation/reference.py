@@ -4,7 +4,7 @@ does not share their code.
 
 Unknowns: P2, P3 (P1 = [I|0]), every 3D point, and every 3D line of the segments. Minimised:
 the squared pixel distances of the observed points to the reprojected points, plus the squared
-distances of the segments' end points to the projected lines (SPEC §4). The fit starts from
+distances of the segments' end points to the projected lines (conventions §4). The fit starts from
 given cameras (the true ones, moved into the frame where P1 = [I|0]) and the optimal
 triangulations through them (bench/estimation/measures.py).
 

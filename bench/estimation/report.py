@@ -229,7 +229,8 @@ def section(d: dict[str, Any]) -> str:
                          r.get("mean_ratio"), r.get("max_ratio"), r.get("median_seconds"),
                          f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}"])
         out += ["### Robust (threshold 1 px, confidence 0.999, seed per case)", "",
-                "Truth: the reference cameras' 1 px set, by SPEC §4's point residual (RMS over "
+                "Truth: the reference cameras' 1 px set, by the point residual of "
+                "docs/conventions.md §4 (RMS over "
                 "the views, optimal triangulation through the reference cameras) ≤ 1 px, the "
                 "test the estimator applies with its own cameras; beside it (Julià) the mean "
                 "precision and recall against the per-coordinate set of the accuracy protocol. "

@@ -226,7 +226,7 @@ def robust_synthetic(n: int, fractions: tuple[float, ...], trials: int) -> list[
 
 
 def _robust_case(P: np.ndarray, x: np.ndarray, seed: int) -> dict[str, Any]:
-    """Truth: SPEC §4's point residual through the reference cameras within 1 px (the test
+    """Truth: §4's point residual through the reference cameras within 1 px (the test
     the estimator applies with its own cameras); Julià's per-coordinate set beside it."""
     truth = m.point_measure(P, x).residuals <= 1.0
     julia = m.reference_inliers(P, x, 1.0)

@@ -16,7 +16,7 @@ from bench.estimation.scene import CENTRES, HEIGHT, WIDTH, calibration, cameras,
 
 
 def tensor(P: np.ndarray) -> np.ndarray:
-    """SPEC eq. 22, written here again so that this file needs nothing from app/."""
+    """Eq. 22, written here again so that this file needs nothing from app/."""
     pairs = [(1, 2), (2, 0), (0, 1)]
     T = np.empty((3, 3, 3))
     for n, (a, b) in enumerate(pairs):
@@ -132,7 +132,7 @@ def test_reference_fit_is_the_optimum_and_beats_the_true_cameras() -> None:
     assert fit.point_rms is not None
     assert ours.rms == pytest.approx(fit.point_rms, rel=1e-7)  # the measure agrees
     assert fit.point_rms < true_rms
-    # about sigma sqrt(1 - 6/N) (SPEC §4): loose, one scene
+    # about sigma sqrt(1 - 6/N) (conventions §4): loose, one scene
     assert 0.6 < fit.point_rms / np.sqrt(1 - 6 / 25) < 1.4
     # from another start, the same optimum
     rng = np.random.default_rng(2)

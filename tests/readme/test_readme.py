@@ -37,9 +37,11 @@ def test_the_documents_are_the_readme_and_docs():
     assert len({ex.name for ex in EXAMPLES}) == len(EXAMPLES), "two examples share a name"
 
 
-def test_readme_is_a_page_with_five_examples():
+def test_readme_is_a_page_with_a_few_examples():
+    # one per first-hour task: cameras to a tensor, its check, a transfer, a batch in .npy,
+    # and an estimate from matches (inline, and from a file); the rest is in docs/
     assert len(README.splitlines()) <= 200
-    assert len(readme_examples.examples(README)) == 5
+    assert len(readme_examples.examples(README)) == 6
     for command in ("./scripts/serve", "./scripts/test"):
         assert f"\n{command} " in README, command
 
