@@ -101,3 +101,15 @@ def test_a_passed_deadline_stops_the_sampler_and_the_optimiser(rng):
     for kw in ({"method": "algebraic"}, {"method": "linear", "robust": RobustOptions()}):
         with pytest.raises(DeadlineExceeded):
             estimate_trifocal(sc.points, deadline=past, **kw)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_the_answer_is_the_fit_of_the_inliers_it_reports(seed):
+    # a threshold near the noise puts many genuine points at the boundary, so the set moves
+    # after a refit: the cameras returned must still be the fit of the set reported
+    rng = np.random.default_rng(seed)
+    sc, _ = _with_outliers(rng, 200, 0.3, noise=0.6)
+    got = estimate_trifocal(sc.points, robust=RobustOptions(threshold=1.0, seed=seed))
+    refit = estimate_trifocal(sc.points[got.point_inliers])
+    assert got.rms == pytest.approx(refit.rms, rel=1e-9)
+    assert np.max(proportional_error(got.tensor, refit.tensor)) < 1e-7

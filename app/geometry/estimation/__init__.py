@@ -58,9 +58,9 @@ BARELY = 1.5
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
 START_TOLERANCE = 1e-4
-# A robust fit refits on the inliers of its own cameras at most this many times, until its
-# inlier set changes by at most SETTLED of its size (a few correspondences at the threshold
-# move the estimate by a small fraction of its own uncertainty).
+# A robust fit refits on the inliers of its own cameras at most this many times after the
+# first, until its inlier set changes by at most SETTLED of its size (a few correspondences at
+# the threshold move the estimate by a small fraction of its own uncertainty).
 REFITS = 3
 SETTLED = 0.01
 # Epipoles e31, e32 (unit) closer than this (|e31 x e32|): the centres are collinear.
@@ -241,22 +241,29 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
     else:
         found = robust_inliers(c, n, robust, deadline=deadline)
         p_in, l_in = found.point_inliers, found.line_inliers
-        for _ in range(REFITS):
+        # refit on the inliers and reclassify, until the set stays the same or has settled
+        # (then one more fit, on the set reported): the answer is always the fit of the
+        # inliers it names (a set reclassified after its last fit gave 0.426 px on Herz-Jesu
+        # (4, 6, 7) where the fit of that same set gave 0.377)
+        last = False
+        for refit in range(REFITS + 1):
             _consensus(p_in, l_in, robust)
             sub = _subset(c, p_in, l_in)
             fit_d = Diagnostics()
             fit = _checked(_fit(sub, normalise(sub), method, fit_d, deadline))
             pr, sr, lr = _residuals(c, n, fit)
+            if last or refit == REFITS:
+                break
             # the inliers of the refitted cameras, by the reprojection error (lines without
             # end points: their transfer residual read as a distance in view 1, as sampled)
             new_p = pr <= robust.threshold
             new_l = np.concatenate([lr <= robust.threshold * n.nm.scale[0] * LINE_SLACK,
                                     sr <= robust.threshold])
             changed = int((new_p != p_in).sum() + (new_l != l_in).sum())
-            p_in, l_in = new_p, new_l
-            if changed <= SETTLED * max(int(p_in.sum() + l_in.sum()), 1):
+            if changed == 0:
                 break
-        _consensus(p_in, l_in, robust)
+            last = changed <= SETTLED * max(int(new_p.sum() + new_l.sum()), 1)
+            p_in, l_in = new_p, new_l
         d.condition.update(fit_d.condition)
         d.degeneracies += fit_d.degeneracies
         d.warnings += fit_d.warnings
