@@ -33,7 +33,7 @@ import orjson
 from fastapi import Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 from starlette.concurrency import run_in_threadpool
 
 from api_schemas import (
@@ -78,6 +78,27 @@ class NpyOptions(BaseModel):
     model_config = ConfigDict(extra="ignore")
     tolerance: float = Field(default=1e-8, gt=0, le=1, allow_inf_nan=False)
     distance: bool = True
+    # "w1,h1,w2,h2,w3,h3": the JSON body's image_sizes, flat, for a body that has no fields
+    image_sizes: str | None = None
+
+    @field_validator("image_sizes")
+    @classmethod
+    def _six_sizes(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        try:
+            sizes = [float(x) for x in v.split(",")]
+        except ValueError:
+            sizes = []
+        if len(sizes) != 6 or not all(math.isfinite(x) and x > 0 for x in sizes):
+            raise ValueError("image_sizes is six positive numbers w1,h1,w2,h2,w3,h3 (pixels)")
+        return v
+
+    def sizes(self) -> list[list[float]] | None:
+        if self.image_sizes is None:
+            return None
+        flat = [float(x) for x in self.image_sizes.split(",")]
+        return [flat[0:2], flat[2:4], flat[4:6]]
 
 
 def _media(value: str | None) -> str:
@@ -510,10 +531,11 @@ class CheckBatchRoute(APIRoute):
 
             def answer() -> Response:         # one trip to the thread pool
                 tensors: Any
-                conditioning: tuple[Any, Any] = (None, None)   # JSON bodies only
+                conditioning: tuple[Any, Any]
                 if npy_body:
                     tensors = parse_tensors(raw, limit)
                     tolerance, distance = options.tolerance, options.distance
+                    conditioning = (options.sizes(), None)
                 else:
                     body = validate_bulk(TensorCheckBatchRequest, parse_json(raw),
                                          ("tensors",), limit, deadline)
@@ -559,6 +581,13 @@ CHECK_BATCH_OPENAPI: dict[str, Any] = {
         {"name": "distance", "in": "query", "required": False,
          "description": "For an application/x-npy body: compute the distance.",
          "schema": {"type": "boolean", "default": True}},
+        {"name": "image_sizes", "in": "query", "required": False,
+         "description": "For an application/x-npy body: the image sizes of views (i, j, k) "
+                        "as w1,h1,w2,h2,w3,h3 in pixels, as a JSON body's image_sizes: the "
+                        "distance and residuals are then those of the tensors in conditioned "
+                        "coordinates (docs/api.md, conditioned coordinates).",
+         "schema": {"type": "string", "pattern": r"^[^,]+(,[^,]+){5}$",
+                    "example": "768,576,768,576,768,576"}},
     ],
     "requestBody": {"content": {NPY: _binary(
         "An .npy file (numpy.save) of a real array of shape (N, 3, 3, 3): N tensors "

@@ -131,6 +131,32 @@ def test_check_batch_conditioned(client: TestClient, house: dict[str, Any]) -> N
     assert [r["is_trifocal"] for r in plain["results"]] == [False, True]
 
 
+def test_check_batch_conditioned_in_npy(client: TestClient, house: dict[str, Any]) -> None:
+    # an .npy body has no fields: the sizes come as a query option, with the same effect
+    import io
+    buf = io.BytesIO()
+    np.save(buf, np.stack([house["estimate"], house["true"]]))
+    flat = ",".join(str(v) for size in SIZES for v in size)
+
+    def batch(query: str) -> Any:
+        r = client.post(f"/v1/trifocal/check/batch?tolerance=1e-3{query}", content=buf.getvalue(),
+                        headers={"Content-Type": "application/x-npy",
+                                 "Accept": "application/x-npy"})
+        assert r.status_code == 200, r.text
+        return np.load(io.BytesIO(r.content))
+
+    json_got = client.post("/v1/trifocal/check/batch", json={
+        "tensors": [house["estimate"].tolist(), house["true"].tolist()], "tolerance": 1e-3,
+        "image_sizes": SIZES}).json()
+    got = batch(f"&image_sizes={flat}")
+    assert list(got["is_trifocal"]) == [True, True]
+    assert got["distance"][0] == pytest.approx(json_got["results"][0]["distance"], rel=1e-9)
+    assert list(batch("")["is_trifocal"]) == [False, True]
+    bad = client.post("/v1/trifocal/check/batch?image_sizes=1,2,3", content=buf.getvalue(),
+                      headers={"Content-Type": "application/x-npy"})
+    assert bad.status_code == 422 and "six positive numbers" in bad.text
+
+
 def test_transfers_conditioned(client: TestClient, house: dict[str, Any]) -> None:
     hom = house["hom"][:40]
     T = house["true"].tolist()
