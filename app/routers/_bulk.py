@@ -20,6 +20,7 @@ import gc
 import io
 import json
 import math
+import re
 import threading
 import time
 from collections.abc import Callable, Coroutine, Iterable, Iterator
@@ -72,6 +73,12 @@ RESULT_FIELDS: list[tuple[str, str]] = (
 )
 
 
+# A positive decimal number below 10^9 (so that every one the pattern admits is a finite,
+# positive float: the OpenAPI states the same pattern), six of them.
+_SIZE = r"(?:0*[1-9][0-9]{0,8}(?:\.[0-9]{1,12})?|0*\.[0-9]{0,11}[1-9][0-9]{0,11})"
+SIX_SIZES = re.compile(f"{_SIZE}(?:,{_SIZE}){{5}}")
+
+
 class NpyOptions(BaseModel):
     """Query options of an .npy request (a JSON body carries them itself)."""
 
@@ -84,14 +91,9 @@ class NpyOptions(BaseModel):
     @field_validator("image_sizes")
     @classmethod
     def _six_sizes(cls, v: str | None) -> str | None:
-        if v is None:
-            return v
-        try:
-            sizes = [float(x) for x in v.split(",")]
-        except ValueError:
-            sizes = []
-        if len(sizes) != 6 or not all(math.isfinite(x) and x > 0 for x in sizes):
-            raise ValueError("image_sizes is six positive numbers w1,h1,w2,h2,w3,h3 (pixels)")
+        if v is not None and not SIX_SIZES.fullmatch(v):
+            raise ValueError("image_sizes is six positive decimal numbers w1,h1,w2,h2,w3,h3 "
+                             "(pixels, below 10^9)")
         return v
 
     def sizes(self) -> list[list[float]] | None:
@@ -586,7 +588,7 @@ CHECK_BATCH_OPENAPI: dict[str, Any] = {
                         "as w1,h1,w2,h2,w3,h3 in pixels, as a JSON body's image_sizes: the "
                         "distance and residuals are then those of the tensors in conditioned "
                         "coordinates (docs/api.md, conditioned coordinates).",
-         "schema": {"type": "string", "pattern": r"^[^,]+(,[^,]+){5}$",
+         "schema": {"type": "string", "pattern": f"^{SIX_SIZES.pattern}$",
                     "example": "768,576,768,576,768,576"}},
     ],
     "requestBody": {"content": {NPY: _binary(

@@ -52,6 +52,10 @@ class EstimateRoute(bulk.BulkRoute):
                 return await fallback(request)
             started = time.monotonic()
             raw = await request.body()
+            if raw.lstrip()[:1] != b"{":
+                # no body, not an object, a byte-order mark: FastAPI's own handling, as on
+                # every other route (it reads the same body, kept on the request)
+                return await fallback(request)
             settings = request.app.state.settings
             limit: int = settings.max_correspondences
             deadline = started + settings.request_timeout_s

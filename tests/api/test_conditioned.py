@@ -154,7 +154,7 @@ def test_check_batch_conditioned_in_npy(client: TestClient, house: dict[str, Any
     assert list(batch("")["is_trifocal"]) == [False, True]
     bad = client.post("/v1/trifocal/check/batch?image_sizes=1,2,3", content=buf.getvalue(),
                       headers={"Content-Type": "application/x-npy"})
-    assert bad.status_code == 422 and "six positive numbers" in bad.text
+    assert bad.status_code == 422 and "six positive decimal numbers" in bad.text
 
 
 def test_transfers_conditioned(client: TestClient, house: dict[str, Any]) -> None:
