@@ -54,6 +54,7 @@ from app.errors import (
     non_finite_response,
     problem_response,
 )
+from app.geometry import view_conditioning
 from app.geometry.errors import DeadlineExceeded, GeometryError
 from app.geometry.transfer import TRANSFER_CODES
 from app.middleware import REQUEST_DEADLINE
@@ -615,7 +616,28 @@ class TransferNpy:
     fixed_words: str                 # how the OpenAPI names the fixed part
     inputs: tuple[str, str]          # ("lines_j", "lines_k"), ...
     output: str                      # "lines_i", ...
-    compute: Callable[[Any, Any, Any], Any]     # (fixed, first, second) -> TransferResult
+    # (fixed, first, second, the views' conditioning or None) -> TransferResult
+    compute: Callable[[Any, Any, Any, Any], Any]
+    conditioned: bool = False        # takes image_sizes / normalisations (the tensor's routes)
+
+    def conditioning(self, body: Any) -> Any:
+        """The views' normalising homographies a JSON body asks for (None: none)."""
+        if not self.conditioned:
+            return None
+        return view_conditioning(getattr(body, "image_sizes", None),
+                                 getattr(body, "normalisations", None))
+
+    def npy_conditioning(self, request: Request) -> Any:
+        """Those an .npy body's query asks for (image_sizes=w1,h1,...,h3), as check/batch."""
+        if not self.conditioned or "image_sizes" not in request.query_params:
+            return None
+        try:
+            sizes = NpyOptions.model_validate(
+                {"image_sizes": request.query_params["image_sizes"]}).sizes()
+        except ValidationError as exc:
+            raise RequestValidationError(
+                [{**e, "loc": ("query", *e["loc"])} for e in exc.errors()]) from None
+        return view_conditioning(sizes)
 
     @property
     def result_dtype(self) -> np.dtype[Any]:
@@ -708,6 +730,7 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                         return await small_json(request)
                     return await large_json(request)
                 with paused_gc():
+                    H = spec.npy_conditioning(request)
                     raw = await request.body()
                     limit: int = request.app.state.settings.max_batch_items
                     try:
@@ -716,7 +739,7 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                         return problem_response("malformed_npy", str(exc))
                     npy = wants_npy(request)
                     return await computed(len(pairs), lambda: transfer_reply(
-                        spec, spec.compute(fixed, pairs[:, 0], pairs[:, 1]), npy))
+                        spec, spec.compute(fixed, pairs[:, 0], pairs[:, 1], H), npy))
 
             async def small_json(request: Request) -> Response:
                 # A body of a few items (one line, as most clients send): the model
@@ -735,9 +758,11 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                 a, b = items.values()
                 npy = wants_npy(request)
 
+                H = spec.conditioning(body)
+
                 def work() -> Response:
-                    return transfer_reply(spec, spec.compute(getattr(body, spec.fixed), a, b),
-                                          npy)
+                    return transfer_reply(
+                        spec, spec.compute(getattr(body, spec.fixed), a, b, H), npy)
 
                 if len(a) <= INLINE_ITEMS:         # a few objects: the collector stays on
                     return work()
@@ -759,8 +784,8 @@ def transfer_route(spec: TransferNpy) -> type[APIRoute]:
                         body = validate_bulk(TRANSFER_MODELS[spec.output], parse_json(raw),
                                              spec.inputs, limit, deadline)
                         a, b = (getattr(body, name) for name in spec.inputs)
-                        return transfer_reply(spec, spec.compute(getattr(body, spec.fixed),
-                                                                 a, b), npy)
+                        return transfer_reply(spec, spec.compute(
+                            getattr(body, spec.fixed), a, b, spec.conditioning(body)), npy)
 
                     return await in_thread(request, started, work)
 

@@ -17,7 +17,7 @@ TRANSFER_NPY = bulk.TransferNpy(
     fixed="cameras", fixed_shape=(3, 3, 4),
     fixed_words="the cameras P1, P2, P3",
     inputs=("points_1", "points_2"), output="points_3",
-    compute=lambda P, a, b: geometry.points_epipolar_transfer(P, a, b))
+    compute=lambda P, a, b, _: geometry.points_epipolar_transfer(P, a, b))
 
 
 async def transfer(body: EpipolarTransferRequest, limit: BatchLimit,

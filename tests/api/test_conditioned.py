@@ -175,3 +175,48 @@ def test_transfers_conditioned(client: TestClient, house: dict[str, Any]) -> Non
         **lines, "image_sizes": SIZES}).json()["lines_i"])
     cos = np.abs(np.sum(plain * conditioned, axis=1))
     np.testing.assert_allclose(cos, 1, atol=1e-9)
+
+
+def test_every_transfer_path_conditions(client: TestClient, house: dict[str, Any]) -> None:
+    # The point transfer goes through the line of view j perpendicular to the epipolar line:
+    # a similarity (image_sizes) keeps it, an anisotropic normalisation does not. So each way
+    # a JSON body can come (a few items validated from the bytes; a large body validated in
+    # the thread pool) must give the conditioned answer, not the plain one; and an .npy body
+    # takes the query's image_sizes as check/batch does.
+    import io
+    hom = house["hom"][:40]
+    T = house["true"].tolist()
+    pi, pj = hom[:, 0].tolist(), hom[:, 1].tolist()
+    H = [np.diag([1 / 400, 1 / 100, 1]).tolist()] * 3
+
+    def unit(m: Any) -> np.ndarray:
+        m = np.asarray(m)[:40]
+        return m / np.linalg.norm(m, axis=1, keepdims=True) * np.sign(m[:, 2:])
+
+    def points(body: dict[str, Any]) -> np.ndarray:
+        r = client.post("/v1/trifocal/transfer/points", json=body)
+        assert r.status_code == 200, r.text
+        return unit(r.json()["points_k"])
+
+    plain = points({"tensor": T, "points_i": pi, "points_j": pj})
+    small = points({"tensor": T, "points_i": pi, "points_j": pj, "normalisations": H})
+    reps = 40   # 1,600 items: well over the 64 KiB of the small path
+    large = points({"tensor": T, "points_i": pi * reps, "points_j": pj * reps,
+                    "normalisations": H})
+    assert np.max(np.abs(small - plain)) > 1e-6       # this conditioning changes the transfer
+    np.testing.assert_allclose(large, small, atol=1e-12)
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(T))
+    np.save(buf, np.stack([hom[:, 0], hom[:, 1]], axis=1))
+    headers = {"Content-Type": "application/x-npy", "Accept": "application/x-npy"}
+    flat = ",".join(str(v) for size in SIZES for v in size)
+    r = client.post(f"/v1/trifocal/transfer/points?image_sizes={flat}", content=buf.getvalue(),
+                    headers=headers)
+    assert r.status_code == 200, r.text
+    sized = points({"tensor": T, "points_i": pi, "points_j": pj, "image_sizes": SIZES})
+    np.testing.assert_allclose(unit(np.load(io.BytesIO(r.content))["points_k"]), sized,
+                               atol=1e-12)
+    bad = client.post("/v1/trifocal/transfer/points?image_sizes=0,1,1,1,1,1",
+                      content=buf.getvalue(), headers=headers)
+    assert bad.status_code == 422 and "six positive decimal numbers" in bad.text
