@@ -804,6 +804,9 @@ def transfer_openapi(spec: TransferNpy) -> dict[str, Any]:
             f"Two .npy arrays one after the other, as numpy.save writes them to one file: "
             f"{spec.fixed_words}, a real array of shape {spec.fixed_shape}; then the pairs, a "
             f"real array of shape (N, 2, 3) whose item i is ({a}[i], {b}[i]). "
+            + (f"The query may add image_sizes=w1,h1,w2,h2,w3,h3 (pixels; the pattern "
+               f"{SIX_SIZES.pattern}), with a JSON body's image_sizes' effect. "
+               if spec.conditioned else "")
             + NPY_ACCEPTS)}},
         "responses": {"200": {"content": {NPY: _binary(
             f"With Accept: application/x-npy, a structured .npy array with one record per "
