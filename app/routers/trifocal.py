@@ -228,11 +228,11 @@ _TENSOR_WORDS = "the tensor T[n][u][v]"
 LINES_NPY = bulk.TransferNpy(
     fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
     inputs=("lines_j", "lines_k"), output="lines_i",
-    compute=geometry.lines_transfer, conditioned=True)
+    compute=lambda T, a, b, H: geometry.lines_transfer(T, a, b, H), conditioned=True)
 POINTS_NPY = bulk.TransferNpy(
     fixed="tensor", fixed_shape=(3, 3, 3), fixed_words=_TENSOR_WORDS,
     inputs=("points_i", "points_j"), output="points_k",
-    compute=geometry.points_transfer, conditioned=True)
+    compute=lambda T, a, b, H: geometry.points_transfer(T, a, b, H), conditioned=True)
 
 # By hand, as check/batch: their bodies are lists of items (BulkRoute: parsed by orjson, with
 # the collector paused), or .npy arrays of them.
