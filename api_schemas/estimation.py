@@ -15,13 +15,15 @@ from ._types import (
     ResponseModel,
     Tensor3,
     ThreeCameras,
+    Vec3,
+    Vec4,
 )
 from .diagnostics import Diagnostics
 from .trifocal import TENSOR_DESCRIPTION, TrifocalEpipoles, TrifocalFundamentals
 
 Pixel2 = Annotated[list[Double], Field(min_length=2, max_length=2)]
-Line3 = Annotated[list[Double], Field(min_length=3, max_length=3)]
-Segment4 = Annotated[list[Double], Field(min_length=4, max_length=4)]
+Line3 = Vec3        # homogeneous (a, b, c): a x + b y + c = 0 in pixels
+Segment4 = Vec4     # end points (x, y, x', y') in pixels
 PointTriplet = Annotated[list[Pixel2], Field(min_length=3, max_length=3)]
 LineTriplet = Annotated[list[Line3], Field(min_length=3, max_length=3)]
 SegmentTriplet = Annotated[list[Segment4], Field(min_length=3, max_length=3)]
