@@ -37,6 +37,18 @@ from . import measures as m
 TOL = 1e-14
 
 
+
+def _to_pixels(Pc: np.ndarray, Hi: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Cameras of the conditioned images (P1 = [I|0] there) back to pixels, in the frame
+    where P1 = [I|0] again (the world moved by H_1), each of unit norm."""
+    Pp = np.einsum("vij,vjk->vik", Hi, Pc)
+    D = np.eye(4)
+    D[:3, :3] = H[0]
+    Pp = Pp @ D
+    Pp = Pp / np.linalg.norm(Pp, axis=(1, 2), keepdims=True)
+    Pp[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    return Pp
+
 def to_first_canonical(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cameras (3, 3, 4) in the frame where the first is [I|0]: (P @ D, D)."""
     M, p = P[0][:, :3], P[0][:, 3]
@@ -118,12 +130,7 @@ def reference_fit(P0: np.ndarray, points: np.ndarray | None = None,
     r_seg = m.segment_distances(Pc, A, B, sc, scale).ravel() if k else np.zeros(0)
     # back to pixels, P1 = [I|0]
     Hi = np.linalg.inv(H)
-    Pp = np.einsum("vij,vjk->vik", Hi, Pc)
-    D = np.eye(4)
-    D[:3, :3] = H[0]
-    Pp = Pp @ D
-    Pp = Pp / np.linalg.norm(Pp, axis=(1, 2), keepdims=True)
-    Pp[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    Pp = _to_pixels(Pc, Hi, H)
     both = np.concatenate([r_pts, r_seg])
     return Fit(P=Pp,
                point_rms=float(np.sqrt(np.mean(r_pts ** 2) * 2)) if n else None,
@@ -313,12 +320,7 @@ def _varpro_fit(P0: np.ndarray, pts: np.ndarray) -> Fit:
         nfev += sol.nfev
         status = sol.status
     r = _point_res(Pc, X, xc, scale)
-    Pp = np.einsum("vij,vjk->vik", Hi, Pc)
-    D = np.eye(4)
-    D[:3, :3] = H[0]
-    Pp = Pp @ D
-    Pp = Pp / np.linalg.norm(Pp, axis=(1, 2), keepdims=True)
-    Pp[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    Pp = _to_pixels(Pc, Hi, H)
     rms = float(np.sqrt(np.mean(r ** 2) * 2))
     return Fit(P=Pp, point_rms=rms, segment_rms=None, rms=float(np.sqrt(np.mean(r ** 2))),
                nfev=nfev, status=status)

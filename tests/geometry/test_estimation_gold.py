@@ -85,6 +85,20 @@ class TestBlocks:
         U, w = m.orthonormal(L)
         return gold._State(Pc, X, U, w), d
 
+    def _camera_columns(self, s: gold._State, d: gold._Data,
+                        h: float = 1e-7) -> list[np.ndarray]:
+        """The residuals' derivatives in the 24 entries of P2, P3, by central differences."""
+        cols = []
+        for j in range(24):
+            dP = np.zeros(24)
+            dP[j] = h
+            Pp, Pm = s.P.copy(), s.P.copy()
+            Pp[1:] += dP.reshape(2, 3, 4)
+            Pm[1:] -= dP.reshape(2, 3, 4)
+            cols.append((self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
+                         - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h))
+        return cols
+
     def _residuals(self, s: gold._State, d: gold._Data) -> np.ndarray:
         rp = m.project(s.P[..., None], s.X, d.x, d.wv)[0]
         R = np.stack([m._k.row_minors(s.P[v][..., None]) for v in range(3)])
@@ -95,16 +109,7 @@ class TestBlocks:
         s, d = self._data(rng, 6, 4)
         b = gold._blocks(s, d)
         r0 = self._residuals(s, d)
-        h = 1e-7
-        J = np.empty((r0.size, 24))
-        for j in range(24):
-            dP = np.zeros(24)
-            dP[j] = h
-            Pp, Pm = s.P.copy(), s.P.copy()
-            Pp[1:] += dP.reshape(2, 3, 4)
-            Pm[1:] -= dP.reshape(2, 3, 4)
-            J[:, j] = (self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
-                       - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h)
+        J = np.stack(self._camera_columns(s, d), axis=1)
         assert np.allclose(b.gc, J.T @ r0, rtol=1e-5, atol=1e-6 * np.abs(b.gc).max())
         assert np.allclose(b.Uc, J.T @ J, rtol=1e-5, atol=1e-6 * np.abs(b.Uc).max())
         assert abs(b.f - r0 @ r0) <= 1e-12 * b.f
@@ -116,15 +121,7 @@ class TestBlocks:
         h = 1e-7
         # dense Jacobian over (P2, P3, X_i (4 each), line parameters (4 each))
         N, M = s.X.shape[1], s.U.shape[2]
-        cols = []
-        for j in range(24):
-            dP = np.zeros(24)
-            dP[j] = h
-            Pp, Pm = s.P.copy(), s.P.copy()
-            Pp[1:] += dP.reshape(2, 3, 4)
-            Pm[1:] -= dP.reshape(2, 3, 4)
-            cols.append((self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
-                         - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h))
+        cols = self._camera_columns(s, d, h)
         for i in range(N):
             for c in range(4):
                 dX = np.zeros((4, N))
