@@ -13,10 +13,12 @@ section with a note saying how to produce it. Only the standard library is used.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import statistics
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -65,10 +67,11 @@ def f(x: Any, digits: int = 3) -> str:
     return f"{x:.{decimals}f}"
 
 
-def table(header: list[str], rows: list[list[Any]]) -> str:
+def table(header: list[str], rows: list[list[Any]], digits: int = 3) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for r in rows:
-        out.append("| " + " | ".join(c if isinstance(c, str) else f(c) for c in r) + " |")
+        out.append("| " + " | ".join(c if isinstance(c, str) else f(c, digits) for c in r)
+                   + " |")
     return "\n".join(out)
 
 
@@ -101,6 +104,20 @@ def notes(d: dict[str, Any]) -> list[str]:
 def missing(key: str) -> str:
     name, cmd = FILES[key]
     return f"_Not measured: bench/results/{name} is missing (run `.venv/bin/python {cmd}`)._"
+
+
+Section = Callable[..., str]
+
+
+def section(key: str) -> Callable[[Section], Section]:
+    """A section's renderer, called with its results file first: the note of how to produce
+    that file instead when it is missing (or empty)."""
+    def wrap(render: Section) -> Section:
+        @functools.wraps(render)
+        def checked(data: dict[str, Any] | None, *rest: Any) -> str:
+            return render(data, *rest) if data else missing(key)
+        return checked
+    return wrap
 
 
 # --------------------------------------------------------------------------- goals
@@ -303,9 +320,8 @@ def machine_section(d: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def single_section(s: dict[str, Any] | None) -> str:
-    if not s:
-        return missing("single")
+@section("single")
+def single_section(s: dict[str, Any]) -> str:
     st = s["settings"]
     out = [f"wrk, {st['connections']} connections on {st['wrk_threads']} threads, "
            f"{st['duration_s']:g} s per cell after {st['warmup_s']:g} s of warm-up per "
@@ -355,9 +371,8 @@ def single_section(s: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
-def inflation_section(inf: dict[str, Any] | None) -> str:
-    if not inf:
-        return missing("inflation")
+@section("inflation")
+def inflation_section(inf: dict[str, Any]) -> str:
     out = ["The geometry of each single route, CPU µs per call: back to back in one process "
            "(micro), and inside a 1-worker server under wrk load, between the HTTP stack's "
            "own work (server; bench/_instrumented_server.py sums each call's thread CPU "
@@ -381,9 +396,8 @@ def profile_table(rows: list[dict[str, Any]], top: int) -> str:
                    f"{100 * r['share']:.1f}%"] for r in rows[:top]])
 
 
-def bulk_section(b: dict[str, Any] | None, sc: dict[str, Any] | None) -> str:
-    if not b:
-        return missing("bulk")
+@section("bulk")
+def bulk_section(b: dict[str, Any], sc: dict[str, Any] | None) -> str:
     fd = b["floor_definition"]
     out = [f"N = {b['n']:,} realistic tensors (those of random cameras with 1e-6 relative "
            "noise, one in ten a random tensor), POSTed as JSON with httpx on one open "
@@ -445,9 +459,8 @@ def bulk_section(b: dict[str, Any] | None, sc: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
-def scipy_section(sc: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
-    if not sc:
-        return missing("scipy")
+@section("scipy")
+def scipy_section(sc: dict[str, Any], b: dict[str, Any] | None) -> str:
     n, big = sc["n_measured"], sc["scale_to"]
     out = [f"The same 27 residuals (Q_a T[n] Q_b, 6 parameters a, b unnormalised) minimised "
            f"per tensor by `least_squares(method='lm')`, ftol = xtol = gtol = "
@@ -482,9 +495,8 @@ def scipy_section(sc: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
-def npy_section(npy: dict[str, Any] | None) -> str:
-    if not npy:
-        return missing("npy")
+@section("npy")
+def npy_section(npy: dict[str, Any]) -> str:
     if npy.get("skipped"):
         return f"_{npy['skipped']}_"
     out = ["Same server (1 worker), same tensors; JSON and npy requests in turns; tensors/s = "
@@ -568,9 +580,8 @@ def _cores_busy(one: dict[str, Any], two: dict[str, Any]) -> str:
     return text
 
 
-def placement_section(p: dict[str, Any] | None) -> str:
-    if not p:
-        return missing("placement")
+@section("placement")
+def placement_section(p: dict[str, Any]) -> str:
     rows = p["rows"]
     modes = list(p.get("modes", {}))
     out = [f"The service's placement (app/accepting.py) against uvicorn's own "
@@ -607,9 +618,8 @@ def placement_section(p: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
-def collector_section(c: dict[str, Any] | None) -> str:
-    if not c:
-        return missing("collector")
+@section("collector")
+def collector_section(c: dict[str, Any]) -> str:
     rows = c["rows"]
     out = [f"The worker's collector settled (app/collector.py: start-up objects frozen, "
            f"first-generation threshold raised) against CPython's defaults "
@@ -636,9 +646,8 @@ def collector_section(c: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
-def scaling_section(s: dict[str, Any] | None) -> str:
-    if not s:
-        return missing("scaling")
+@section("scaling")
+def scaling_section(s: dict[str, Any]) -> str:
     rows_all = s["rows"]
     out = ["Each cell: median end-to-end time of one request (1 worker, 1 client, requests "
            "one after another), cost per item (that time / N), the server's CPU per item, and "
@@ -779,9 +788,8 @@ def native_section(d: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
-def geometry_section(g: dict[str, Any] | None) -> str:
-    if not g:
-        return missing("geometry")
+@section("geometry")
+def geometry_section(g: dict[str, Any]) -> str:
     rows = [[r["operation"], r["n"], r["batched_items_per_s"], r["loop_items_per_s"],
              r["speedup"]] for r in g["rows"]]
     meta = g.get("meta", {})
@@ -840,47 +848,27 @@ def report(d: dict[str, Any], command: str, failed: list[str] | None = None) -> 
         "",
         table(["item", "goal", "measured", "target", "verdict", "details"], g),
         "",
-        "## 1. Single items over HTTP (5.1)",
-        "",
-        single_section(d.get("single")),
-        "",
-        "### Where a single item's time goes in the server",
-        "",
-        inflation_section(d.get("inflation")),
-        "",
-        "### The garbage collector and the latency of single items",
-        "",
-        collector_section(d.get("collector")),
-        "",
-        "## 2. Bulk check/batch beside the parse + serialise floor (5.2)",
-        "",
-        bulk_section(d.get("bulk"), d.get("scipy")),
-        "",
-        "## 4. Binary wire format, application/x-npy (5.3)",
-        "",
-        npy_section(d.get("npy")),
-        "",
-        "## 5. Scaling with N and workers (5.6)",
-        "",
-        scaling_section(d.get("scaling")),
-        "",
-        "### Connection placement over 2 workers",
-        "",
-        placement_section(d.get("placement")),
-        "",
-        "## 6. Compiled floor (C) and peer (BoofCV) beside the numpy core (5.4, 5.5)",
-        "",
-        native_section(d),
-        "",
-        "## 7. Geometry core, batched vs loop",
-        "",
-        geometry_section(d.get("geometry")),
-        "",
-        front_section(),
-        "",
-        estimation_section(d.get("estimation")),
-        "",
     ]
+    # (heading or None when the section writes its own, text)
+    sections = [
+        ("## 1. Single items over HTTP (5.1)", single_section(d.get("single"))),
+        ("### Where a single item's time goes in the server",
+         inflation_section(d.get("inflation"))),
+        ("### The garbage collector and the latency of single items",
+         collector_section(d.get("collector"))),
+        ("## 2. Bulk check/batch beside the parse + serialise floor (5.2)",
+         bulk_section(d.get("bulk"), d.get("scipy"))),
+        ("## 4. Binary wire format, application/x-npy (5.3)", npy_section(d.get("npy"))),
+        ("## 5. Scaling with N and workers (5.6)", scaling_section(d.get("scaling"))),
+        ("### Connection placement over 2 workers", placement_section(d.get("placement"))),
+        ("## 6. Compiled floor (C) and peer (BoofCV) beside the numpy core (5.4, 5.5)",
+         native_section(d)),
+        ("## 7. Geometry core, batched vs loop", geometry_section(d.get("geometry"))),
+        (None, front_section()),
+        (None, estimation_section(d.get("estimation"))),
+    ]
+    for heading, text in sections:
+        parts += ([heading, ""] if heading else []) + [text, ""]
     return "\n".join(parts)
 
 

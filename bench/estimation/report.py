@@ -10,42 +10,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from bench import make_report  # noqa: E402
+from bench.make_report import met  # noqa: E402
+
 RESULTS = ROOT / "bench" / "results" / "estimation.json"
 
 
 def f(x: Any, d: int = 4) -> str:
-    if x is None:
-        return "–"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, int):
-        return f"{x:,}"
-    if isinstance(x, float):
-        if x == 0:
-            return "0"
-        if not math.isfinite(x):
-            return str(x)
-        a = abs(x)
-        if a < 1e-3:
-            return f"{x:.{d - 1}e}"
-        return f"{x:.{max(0, d - 1 - int(math.floor(math.log10(a))))}f}"
-    return str(x)
+    """A number with ``d`` significant digits (bench/make_report.py's formatting)."""
+    return make_report.f(x, d)
 
 
 def table(head: list[str], rows: list[list[Any]]) -> str:
-    out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-    out += ["| " + " | ".join(c if isinstance(c, str) else f(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def met(ok: bool | None) -> str:
-    return "–" if ok is None else ("**met**" if ok else "**not met**")
+    return make_report.table(head, rows, digits=4)
 
 
 def _ratio(a: Any, b: Any) -> float | None:
