@@ -206,10 +206,15 @@ def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al
     fit then finds them, so the inlier ratio that the stopping rule uses is the real one."""
     t = opts.threshold
     current = errors
+    fitted: tuple[Array, Array] | None = None
     for factor in LO_SCHEDULE:
         p_in, l_in = current[0] <= factor * t, current[1] <= factor * t
         if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
             continue
+        if fitted is not None and np.array_equal(p_in, fitted[0]) and np.array_equal(
+                l_in, fitted[1]):
+            continue            # the set just fitted: the same tensor again
+        fitted = (p_in, l_in)
         A = np.concatenate([Ap[p_in].reshape(-1, 27), Al[l_in].reshape(-1, 27)])
         T = solve(A).tensor[None]
         e21, e31 = epipoles_from_tensor(T)
@@ -252,7 +257,10 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     while samples < min(needed, opts.max_iterations):
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("robust estimation")
-        b = min(FIRST_BATCH if samples == 0 else BATCH, opts.max_iterations - samples)
+        # no more than the stopping rule still asks for (at 70% inliers 81 samples: the
+        # first batch and 17 more, not a full batch)
+        b = min(FIRST_BATCH if samples == 0 else BATCH, min(needed, opts.max_iterations)
+                - samples)
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
