@@ -51,6 +51,7 @@ from .linear import (
     segment_rows,
     solve,
 )
+from .measures import segment_residuals
 
 # Hypotheses per batch: the first small (easy data stop after a few samples), then larger
 # (fewer numpy calls per hypothesis).
@@ -65,6 +66,9 @@ RIDGE = 1e-12         # shift of the normal matrix, relative to its trace (keeps
 # tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
 # its transfer residual, read as a distance in view 1, divided by this before the threshold.
 LINE_SLACK = 10.0
+# Point inliers worth at least this many equations (10 points) fix cameras well enough to judge
+# the segments by their reprojection residuals (see robust_inliers)
+CHECK_EQUATIONS = 40
 # The right-hand side of the inverse iteration: fixed, and of no special direction (a null
 # vector orthogonal to it is as likely as to any other fixed vector: never in practice)
 _START = np.random.default_rng(27).normal(size=(27, 1))
@@ -295,6 +299,17 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     assert best_e is not None
     p_in = best_e[0] <= opts.threshold
     l_in = best_e[1] <= opts.threshold
+    if len(c.segments) and 4 * int(p_in.sum()) >= CHECK_EQUATIONS:
+        # a segment's transfer residual is a loose test: a segment moved 30 px nearly along
+        # the epipolar lines passes it, and a fit that takes it in bends to it. The point
+        # inliers alone fix the cameras here, so each segment is judged by its reprojection
+        # residual under the cameras of their linear tensor, which it did not pull
+        T = solve(Ap[p_in].reshape(-1, 27)).tensor[None]
+        e21, e31 = epipoles_from_tensor(T)
+        P = n.nm.cameras_to_pixels(canonical_cameras(T, e21, e31))[0]
+        with np.errstate(all="ignore"):
+            sr = np.asarray(segment_residuals(P, c.segments), dtype=np.float64)
+        l_in[len(n.lines):] = sr <= opts.threshold
     if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
         raise NoConsensusError(
             f"no consensus: the best of {samples} samples has {int(p_in.sum())} point and "
