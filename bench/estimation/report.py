@@ -211,7 +211,11 @@ def section(d: dict[str, Any]) -> str:
             rows.append([label, r.get("evaluated"), r.get("failures"), r.get("mean_precision"),
                          r.get("min_precision"), r.get("mean_recall"), r.get("min_recall"),
                          r.get("mean_ratio"), r.get("max_ratio"), r.get("median_seconds"),
-                         f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}"])
+                         f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}",
+                         f"{f(r.get('min_ceiling_precision'))} / "
+                         f"{f(r.get('min_ceiling_recall'))}",
+                         f"{r['worst_case']}: {f(r.get('worst_case_ceiling'))}"
+                         if r.get("worst_case") else "–"])
         out += ["### Robust (threshold 1 px, confidence 0.999, seed per case)", "",
                 "Truth: the reference cameras' 1 px set, by the point residual of "
                 "docs/conventions.md §4 (RMS over "
@@ -221,10 +225,18 @@ def section(d: dict[str, Any]) -> str:
                 "The synthetic scenes have σ = 1/3 px so that the 1 px set holds the genuine "
                 "matches (at σ = 1 about 40% of them would fall outside it); the Strecha sets' "
                 "own noise is 0.19-0.51 px. RMS ratio: ours on the true inliers over the "
-                "reference fit on them.", "",
+                "reference fit on them. Ceiling: the maximum-likelihood fit of exactly the "
+                "true set (our gold_standard on it), each correspondence then classified by "
+                "its own cameras at 1 px, the test any estimator that classifies by its own "
+                "cameras applies: its cameras are not the reference's, so the points at the "
+                "boundary fall differently and the ceiling's precision and recall are below 1; "
+                "the last column gives the ceiling's precision on the triplet where ours is "
+                "worst.", "",
                 table(["case", "evaluated", "failures", "mean precision", "worst precision",
                        "mean recall", "worst recall", "mean RMS ratio", "worst RMS ratio",
-                       "median s", "Julià set: precision / recall"], rows), ""]
+                       "median s", "Julià set: precision / recall",
+                       "ceiling: worst precision / recall", "our worst triplet: ceiling's "
+                       "precision"], rows), ""]
     hist = d.get("speed_history") or []
     if hist:
         out += ["### Speed in the last runs (median wall ms; the host is shared)", "",

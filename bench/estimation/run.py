@@ -234,6 +234,13 @@ def _robust_case(P: np.ndarray, x: np.ndarray, seed: int) -> dict[str, Any]:
     out: dict[str, Any] = {"reference": m.point_measure(ref.P, x[truth]).rms,
                            "n": len(x), "true_inliers": int(truth.sum()),
                            "julia_inliers": int(julia.sum())}
+    # the ceiling of any estimator that classifies by its own cameras: the maximum-likelihood
+    # fit of exactly the true set, each point then an inlier when within 1 px of it (its
+    # cameras are not the reference's, so the boundary points fall differently)
+    ceiling = ours("gold_standard", points=x[truth])
+    if "error" not in ceiling:
+        own = m.point_measure(ceiling["P"], x).residuals <= 1.0
+        out["ceiling_precision"], out["ceiling_recall"] = m.precision_recall(own, truth)
     r = ours("gold_standard", points=x, robust={"threshold": 1.0, "seed": seed})
     if "error" in r:
         out["error"] = r["error"]
@@ -258,6 +265,12 @@ def _robust_summary(head: dict[str, Any], per: list[dict[str, Any]]) -> dict[str
                      "julia_mean_precision": mean([p["julia_precision"] for p in ok]),
                      "julia_mean_recall": mean([p["julia_recall"] for p in ok]),
                      "max_ratio": max(p["ratio"] for p in ok),
+                     "min_ceiling_precision": min(p.get("ceiling_precision", 1.0) for p in ok),
+                     "min_ceiling_recall": min(p.get("ceiling_recall", 1.0) for p in ok),
+                     # the case of the worst precision, and the ceiling there
+                     "worst_case": min(ok, key=lambda p: p["precision"]).get("case"),
+                     "worst_case_ceiling": min(ok, key=lambda p: p["precision"]).get(
+                         "ceiling_precision"),
                      "mean_ratio": mean([p["ratio"] for p in ok]),
                      "median_seconds": statistics.median(p["seconds"] for p in ok)})
     return head
@@ -272,7 +285,8 @@ def robust_strecha(limit: int) -> list[dict[str, Any]]:
         per = []
         for it, views in enumerate(trip[:limit], start=1):
             info = load.load_triplet_info(name, views)
-            per.append(_robust_case(info["P"], info["points"], seed=it))
+            per.append({"case": str(views), **_robust_case(info["P"], info["points"],
+                                                            seed=it)})
         rows.append(_robust_summary({"dataset": name, "triplets": len(per)}, per))
         print(f"  robust {name}: {rows[-1]}", flush=True)
     return rows
