@@ -150,6 +150,17 @@ class TestEstimateTrifocalRobust:
         clean = estimate_trifocal(chosen[4:], segments=segments[1:])
         assert got.rms == pytest.approx(clean.rms, rel=1e-6)
 
+    @pytest.mark.parametrize("seed", [1, 4])
+    def test_segments_beside_points_on_a_plane_are_kept(self, seed):
+        # points on a plane do not fix the cameras: the segments are not judged by the
+        # cameras of the points alone (which would throw most genuine ones out)
+        sc = scene(np.random.default_rng(seed), 30, 20, noise=0.3, planar=True)
+        sc.segments[:3, 2] += 40.0
+        got = estimate_trifocal(sc.points, segments=sc.segments,
+                                robust=RobustOptions(threshold=1.5, seed=0))
+        assert got.point_inliers.all()
+        assert not got.line_inliers[:3].any() and got.line_inliers[3:].all()
+
     def test_a_passed_deadline_stops_the_sampler_and_the_optimiser(self, rng):
         sc = scene(rng, 50, 0, noise=0.5)
         past = time.monotonic() - 1.0

@@ -69,6 +69,9 @@ LINE_SLACK = 10.0
 # Point inliers worth at least this many equations (10 points) fix cameras well enough to judge
 # the segments by their reprojection residuals (see robust_inliers)
 CHECK_EQUATIONS = 40
+# ... and when their system's second-smallest singular value exceeds the smallest this many
+# times (10-50 for points in general position at 0.3 px of noise, 1-1.5 on a plane)
+DETERMINED = 3.0
 # The right-hand side of the inverse iteration: fixed, and of no special direction (a null
 # vector orthogonal to it is as likely as to any other fixed vector: never in practice)
 _START = np.random.default_rng(27).normal(size=(27, 1))
@@ -232,6 +235,27 @@ def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al
     return score, errors
 
 
+def _judge_segments(c: Correspondences, n: Normalised, Ap: Array, inliers: Array,
+                    threshold: float) -> None:
+    """Segments' inliership (in place, ``inliers`` (K,)) by their reprojection residuals under
+    the cameras of the linear tensor of the point inliers' rows Ap, when those determine it.
+
+    A segment's transfer residual is a loose test: a segment moved 30 px nearly along the
+    epipolar lines passes it, and a fit that takes it in bends to it. Cameras that it did not
+    pull judge it instead, when the points fix them: not when they are (nearly) on a plane, the
+    second-smallest singular value of their system then close to the smallest."""
+    sol = solve(Ap.reshape(-1, 27))
+    s = sol.singular_values
+    if not s[-2] > DETERMINED * s[-1]:
+        return
+    T = sol.tensor[None]
+    e21, e31 = epipoles_from_tensor(T)
+    P = n.nm.cameras_to_pixels(canonical_cameras(T, e21, e31))[0]
+    with np.errstate(all="ignore"):
+        sr = np.asarray(segment_residuals(P, c.segments), dtype=np.float64)
+    inliers[:] = sr <= threshold
+
+
 def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
                    deadline: float | None = None) -> RobustFound:
     """The inliers of the best MSAC hypothesis (see the module's docstring)."""
@@ -300,16 +324,7 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     p_in = best_e[0] <= opts.threshold
     l_in = best_e[1] <= opts.threshold
     if len(c.segments) and 4 * int(p_in.sum()) >= CHECK_EQUATIONS:
-        # a segment's transfer residual is a loose test: a segment moved 30 px nearly along
-        # the epipolar lines passes it, and a fit that takes it in bends to it. The point
-        # inliers alone fix the cameras here, so each segment is judged by its reprojection
-        # residual under the cameras of their linear tensor, which it did not pull
-        T = solve(Ap[p_in].reshape(-1, 27)).tensor[None]
-        e21, e31 = epipoles_from_tensor(T)
-        P = n.nm.cameras_to_pixels(canonical_cameras(T, e21, e31))[0]
-        with np.errstate(all="ignore"):
-            sr = np.asarray(segment_residuals(P, c.segments), dtype=np.float64)
-        l_in[len(n.lines):] = sr <= opts.threshold
+        _judge_segments(c, n, Ap[p_in], l_in[len(n.lines):], opts.threshold)
     if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
         raise NoConsensusError(
             f"no consensus: the best of {samples} samples has {int(p_in.sum())} point and "
