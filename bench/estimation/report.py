@@ -10,42 +10,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from bench import make_report  # noqa: E402
+from bench.make_report import met  # noqa: E402
+
 RESULTS = ROOT / "bench" / "results" / "estimation.json"
 
 
 def f(x: Any, d: int = 4) -> str:
-    if x is None:
-        return "–"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, int):
-        return f"{x:,}"
-    if isinstance(x, float):
-        if x == 0:
-            return "0"
-        if not math.isfinite(x):
-            return str(x)
-        a = abs(x)
-        if a < 1e-3:
-            return f"{x:.{d - 1}e}"
-        return f"{x:.{max(0, d - 1 - int(math.floor(math.log10(a))))}f}"
-    return str(x)
+    """A number with ``d`` significant digits (bench/make_report.py's formatting)."""
+    return make_report.f(x, d)
 
 
 def table(head: list[str], rows: list[list[Any]]) -> str:
-    out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-    out += ["| " + " | ".join(c if isinstance(c, str) else f(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def met(ok: bool | None) -> str:
-    return "–" if ok is None else ("**met**" if ok else "**not met**")
+    return make_report.table(head, rows, digits=4)
 
 
 def _ratio(a: Any, b: Any) -> float | None:
@@ -227,7 +211,11 @@ def section(d: dict[str, Any]) -> str:
             rows.append([label, r.get("evaluated"), r.get("failures"), r.get("mean_precision"),
                          r.get("min_precision"), r.get("mean_recall"), r.get("min_recall"),
                          r.get("mean_ratio"), r.get("max_ratio"), r.get("median_seconds"),
-                         f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}"])
+                         f"{f(r.get('julia_mean_precision'))} / {f(r.get('julia_mean_recall'))}",
+                         f"{f(r.get('min_ceiling_precision'))} / "
+                         f"{f(r.get('min_ceiling_recall'))}",
+                         f"{r['worst_case']}: {f(r.get('worst_case_ceiling'))}"
+                         if r.get("worst_case") else "–"])
         out += ["### Robust (threshold 1 px, confidence 0.999, seed per case)", "",
                 "Truth: the reference cameras' 1 px set, by the point residual of "
                 "docs/conventions.md §4 (RMS over "
@@ -237,10 +225,18 @@ def section(d: dict[str, Any]) -> str:
                 "The synthetic scenes have σ = 1/3 px so that the 1 px set holds the genuine "
                 "matches (at σ = 1 about 40% of them would fall outside it); the Strecha sets' "
                 "own noise is 0.19-0.51 px. RMS ratio: ours on the true inliers over the "
-                "reference fit on them.", "",
+                "reference fit on them. Ceiling: the maximum-likelihood fit of exactly the "
+                "true set (our gold_standard on it), each correspondence then classified by "
+                "its own cameras at 1 px, the test any estimator that classifies by its own "
+                "cameras applies: its cameras are not the reference's, so the points at the "
+                "boundary fall differently and the ceiling's precision and recall are below 1; "
+                "the last column gives the ceiling's precision on the triplet where ours is "
+                "worst.", "",
                 table(["case", "evaluated", "failures", "mean precision", "worst precision",
                        "mean recall", "worst recall", "mean RMS ratio", "worst RMS ratio",
-                       "median s", "Julià set: precision / recall"], rows), ""]
+                       "median s", "Julià set: precision / recall",
+                       "ceiling: worst precision / recall", "our worst triplet: ceiling's "
+                       "precision"], rows), ""]
     hist = d.get("speed_history") or []
     if hist:
         out += ["### Speed in the last runs (median wall ms; the host is shared)", "",

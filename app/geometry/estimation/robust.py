@@ -51,6 +51,7 @@ from .linear import (
     segment_rows,
     solve,
 )
+from .measures import segment_residuals
 
 # Hypotheses per batch: the first small (easy data stop after a few samples), then larger
 # (fewer numpy calls per hypothesis).
@@ -65,6 +66,12 @@ RIDGE = 1e-12         # shift of the normal matrix, relative to its trace (keeps
 # tenfold in the rigs of the tests, at 0.2 px on the end points): a line triplet is scored by
 # its transfer residual, read as a distance in view 1, divided by this before the threshold.
 LINE_SLACK = 10.0
+# Point inliers worth at least this many equations (10 points) fix cameras well enough to judge
+# the segments by their reprojection residuals (see robust_inliers)
+CHECK_EQUATIONS = 40
+# ... and when their system's second-smallest singular value exceeds the smallest this many
+# times (10-50 for points in general position at 0.3 px of noise, 1-1.5 on a plane)
+DETERMINED = 3.0
 # The right-hand side of the inverse iteration: fixed, and of no special direction (a null
 # vector orthogonal to it is as likely as to any other fixed vector: never in practice)
 _START = np.random.default_rng(27).normal(size=(27, 1))
@@ -206,10 +213,15 @@ def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al
     fit then finds them, so the inlier ratio that the stopping rule uses is the real one."""
     t = opts.threshold
     current = errors
+    fitted: tuple[Array, Array] | None = None
     for factor in LO_SCHEDULE:
         p_in, l_in = current[0] <= factor * t, current[1] <= factor * t
         if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
             continue
+        if fitted is not None and np.array_equal(p_in, fitted[0]) and np.array_equal(
+                l_in, fitted[1]):
+            continue            # the set just fitted: the same tensor again
+        fitted = (p_in, l_in)
         A = np.concatenate([Ap[p_in].reshape(-1, 27), Al[l_in].reshape(-1, 27)])
         T = solve(A).tensor[None]
         e21, e31 = epipoles_from_tensor(T)
@@ -221,6 +233,27 @@ def _local_optimisation(score: float, errors: tuple[Array, Array], Ap: Array, Al
         if new < score:
             score, errors = new, current
     return score, errors
+
+
+def _judge_segments(c: Correspondences, n: Normalised, Ap: Array, inliers: Array,
+                    threshold: float) -> None:
+    """Segments' inliership (in place, ``inliers`` (K,)) by their reprojection residuals under
+    the cameras of the linear tensor of the point inliers' rows Ap, when those determine it.
+
+    A segment's transfer residual is a loose test: a segment moved 30 px nearly along the
+    epipolar lines passes it, and a fit that takes it in bends to it. Cameras that it did not
+    pull judge it instead, when the points fix them: not when they are (nearly) on a plane, the
+    second-smallest singular value of their system then close to the smallest."""
+    sol = solve(Ap.reshape(-1, 27))
+    s = sol.singular_values
+    if not s[-2] > DETERMINED * s[-1]:
+        return
+    T = sol.tensor[None]
+    e21, e31 = epipoles_from_tensor(T)
+    P = n.nm.cameras_to_pixels(canonical_cameras(T, e21, e31))[0]
+    with np.errstate(all="ignore"):
+        sr = np.asarray(segment_residuals(P, c.segments), dtype=np.float64)
+    inliers[:] = sr <= threshold
 
 
 def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
@@ -252,7 +285,10 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     while samples < min(needed, opts.max_iterations):
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("robust estimation")
-        b = min(FIRST_BATCH if samples == 0 else BATCH, opts.max_iterations - samples)
+        # no more than the stopping rule still asks for (at 70% inliers 81 samples: the
+        # first batch and 17 more, not a full batch)
+        b = min(FIRST_BATCH if samples == 0 else BATCH, min(needed, opts.max_iterations)
+                - samples)
         ip = _samples(rng, b, N, kp)
         il = _samples(rng, b, Lc, kl)
         A = np.concatenate([Ap[ip].reshape(b, -1, 27), Al[il].reshape(b, -1, 27)], axis=1)
@@ -287,6 +323,8 @@ def robust_inliers(c: Correspondences, n: Normalised, opts: RobustOptions, *,
     assert best_e is not None
     p_in = best_e[0] <= opts.threshold
     l_in = best_e[1] <= opts.threshold
+    if len(c.segments) and 4 * int(p_in.sum()) >= CHECK_EQUATIONS:
+        _judge_segments(c, n, Ap[p_in], l_in[len(n.lines):], opts.threshold)
     if 4 * int(p_in.sum()) + 2 * int(l_in.sum()) < NEEDED_EQUATIONS:
         raise NoConsensusError(
             f"no consensus: the best of {samples} samples has {int(p_in.sum())} point and "
