@@ -311,9 +311,9 @@ def _model_house(n_points: int, n_outliers: int) -> dict[str, Any]:
     chosen = points[np.random.default_rng(3).choice(len(points), n_points, replace=False)]
     chosen[:n_outliers, 2] += [45.0, -35.0]      # moved in view 3: no longer a triplet
     segments = segments[:8].copy()
-    # this one too, 60 px across its (nearly horizontal) direction: a 30 px shift of this
-    # segment, nearly along the epipolar lines, is absorbed by a fit that moves its space line
-    segments[0, 2] += [0.0, 60.0, 0.0, 60.0]
+    # this one too, 30 px across its (nearly horizontal) direction, nearly along the epipolar
+    # lines: judged by the point inliers' cameras, which it did not pull, it is an outlier
+    segments[0, 2] += [0.0, 30.0, 0.0, 30.0]
     return {"points": chosen.tolist(), "segments": segments.tolist(),   # gold standard
             "robust": {"threshold": 2.0, "seed": 1},
             "sizes": [[768, 576]] * 3}
