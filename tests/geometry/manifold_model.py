@@ -65,3 +65,19 @@ def step_system(x, M, s6, damp):
     P = np.eye(6) - XX
     D = np.eye(6) * (s6 + np.reshape(damp, (-1, 1)))[:, None, :]
     return P @ (M + D) @ P + XX
+
+
+def run_lm(T, a, b, max_iter=100):
+    """The optimiser's loop over (a, b) (manifold.lm.levenberg_marquardt) for tensors T
+    (K, 3, 3, 3) from unit a, b (K, 3), on array lanes: a, b, f = |R|^2, converged and
+    iterations at its ends."""
+    from app.geometry.manifold import lm
+    from app.geometry.manifold import objective as ob
+
+    ten = ob.tensor_lanes(np.ascontiguousarray(T))
+    x = tuple(np.concatenate([a, b], axis=1).T.copy())
+    pt = ob.point(ten, x)
+    x, conv, its = lm.levenberg_marquardt(ten, x, pt, lm.objective(ten, x, pt), max_iter, None)
+    f = ob.squares(ob.residual_lanes(ten, x, ob.point(ten, x)))
+    X = np.stack(x).T
+    return X[:, :3], X[:, 3:], f, conv, its

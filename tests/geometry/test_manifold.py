@@ -109,16 +109,25 @@ def test_restarting_every_tensor_finds_nothing_better(rng, noise):
 
 def test_the_objective_at_the_starts_is_the_residuals_squared_norm(rng):
     # the closed form that decides which tensors restart early, against |Q_a T[n] Q_b|^2
-    from app.geometry.manifold import residual
-    from app.geometry.manifold.objective import _objective_at
+    from app.geometry.manifold import objective, residual
 
     T = unit(np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
                              rng.normal(size=(40, 3, 3, 3))]))
     a, b = (x / np.linalg.norm(x, axis=1)[:, None] for x in rng.normal(size=(2, 80, 3)))
     R = residual(T, a, b)
     want = np.einsum("knuv,knuv->k", R, R)
-    assert np.max(np.abs(_objective_at(T, a, b) - want)) < 1e-14
+    ten = objective.tensor_lanes(T)
+    x = tuple(np.concatenate([a, b], axis=1).T.copy())
+    pt = objective.point(ten, x)
+    assert np.max(np.abs(objective.closed_form(ten, pt) - want)) < 1e-14
+    # and the residual's lanes are the residual
+    lanes = np.stack(objective.residual_lanes(ten, x, pt)).T.reshape(R.shape)
+    np.testing.assert_allclose(lanes, R, rtol=0, atol=1e-15)
     assert np.ptp(want) > 0.1                    # the starts are good and poor alike
+    # one tensor's lanes are Python floats, and the same numbers
+    one = objective.point(objective.tensor_lanes(T[3]), tuple(np.stack(x)[:, 3].tolist()))
+    assert all(type(v) is float for v in one)
+    assert list(one) == np.stack(pt)[:, 3].tolist()
 
 
 @pytest.mark.parametrize("count", [1, 12])

@@ -11,6 +11,7 @@ from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.decompose import null_lines
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
+from tests.geometry import manifold_model as model
 from tests.geometry.scenes import unit
 from tests.reference import least_over_a
 from tests.reference import objective_ab as objective
@@ -197,11 +198,11 @@ def test_ends_are_minima_over_a_and_b_and_those_of_the_loop_over_both(rng):
     ua, vb = manifold.grid._grid_starts(T)
     T2 = np.repeat(T, 2, axis=0)
     ours = manifold.direction._direction_newton(T2, vb.reshape(-1, 3), 100, None)
-    loop = manifold.lm._levenberg_marquardt(T2, ua.reshape(-1, 3), vb.reshape(-1, 3), 100, None)
+    loop = model.run_lm(T2, ua.reshape(-1, 3), vb.reshape(-1, 3))
     f, g = ours[2].reshape(K, 2).min(axis=1), loop[2].reshape(K, 2).min(axis=1)
     assert np.sum(np.abs(f - g) > 1e-10 * g) <= K // 100
     assert np.all(f <= 1.5 * g + 1e-12)
-    again = manifold.lm._levenberg_marquardt(T2, ours[0], ours[1], 100, None)
+    again = model.run_lm(T2, ours[0], ours[1])
     assert np.all(again[2] >= ours[2] * (1 - 1e-10))
     assert ours[3].all()
 
@@ -236,7 +237,7 @@ def test_a_double_top_eigenvalue_gives_a_finite_distance(rng):
         batch = nearest_trifocal(T)
         one = nearest_trifocal(eye[0])
     ua, vb = manifold.grid._grid_starts(eye)
-    ref = manifold.lm._levenberg_marquardt(np.repeat(eye, 2, axis=0), ua[0], vb[0], 100, None)[2]
+    ref = model.run_lm(np.repeat(eye, 2, axis=0), ua[0], vb[0])[2]
     for d in (batch.distance[0], batch.distance[-1], one.distance):
         assert np.isfinite(d) and 0 <= d <= 1
         assert d ** 2 <= ref.min() + 1e-12

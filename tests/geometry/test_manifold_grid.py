@@ -8,6 +8,7 @@ from app.geometry import manifold
 from app.geometry._sym3 import largest_eigenvalue
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
+from tests.geometry import manifold_model as model
 from tests.geometry.scenes import unit
 from tests.reference import least_over_a
 from tests.reference import objective_ab as objective
@@ -109,8 +110,7 @@ def test_far_tensors_reach_the_best_of_many_starts(rng):
     C = np.einsum("knuv,knwv->kuw", T, T)[:, None] - np.einsum("ksnu,ksnw->ksuw", w, w)
     a0 = np.linalg.eigh(C)[1][..., -1]
     a0[:, 6:] = unit(rng.normal(size=(K, 6, 3, 1, 1)))[..., 0, 0]
-    runs = manifold.lm._levenberg_marquardt(np.repeat(T, 12, axis=0), a0.reshape(-1, 3),
-                                         b0.reshape(-1, 3), 100, None)
+    runs = model.run_lm(np.repeat(T, 12, axis=0), a0.reshape(-1, 3), b0.reshape(-1, 3))
     best = runs[2].reshape(K, 12).min(axis=1)
     poorer = ours > best + 1e-9
     assert poorer.sum() <= K // 100

@@ -19,13 +19,13 @@ from app.geometry import (
     transfer,
     two_views,
 )
-from app.geometry.manifold import lm_one, nearest_trifocal
+from app.geometry.manifold import lm, nearest_trifocal
 from tests.geometry.scenes import mixed, unit
 
 # name -> (value, what switches there)
 THRESHOLDS = {
     "SMALL": (K.SMALL, "trailing-axis code below, items-last kernels from there on"),
-    "HAND_OFF": (lm_one.HAND_OFF, "the distance's loops go on in floats for this few items"),
+    "HAND_OFF": (lm.HAND_OFF, "the distance's loops go on in floats for this few items"),
     "SCALAR_LINES": (transfer.SCALAR_LINES, "line transfer of a request's few lines in floats"),
 }
 
@@ -74,7 +74,7 @@ def test_two_views_at_the_switch(rng, n):
           worst, rtol=1e-12)
 
 
-@pytest.mark.parametrize("n", sorted(set(around(K.SMALL) + around(lm_one.HAND_OFF))))
+@pytest.mark.parametrize("n", sorted(set(around(K.SMALL) + around(lm.HAND_OFF))))
 def test_check_with_the_distance_at_the_switches(rng, n):
     T = mixed(rng)[:n] if n <= 42 else unit(rng.normal(size=(n, 3, 3, 3)))
     batch = check_tensors(T)
@@ -110,7 +110,7 @@ def test_point_transfer_at_the_switch(rng, n):
         close(batch.values[i], one.values[0], rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("n", around(lm_one.HAND_OFF))
+@pytest.mark.parametrize("n", around(lm.HAND_OFF))
 def test_nearest_trifocal_at_the_hand_off(rng, n):
     T = mixed(rng)[::7][:n]
     batch = nearest_trifocal(T)

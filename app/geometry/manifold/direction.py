@@ -40,7 +40,7 @@ from .._sym3 import (
     symmetric,
 )
 from ..errors import DeadlineExceeded
-from .lm_one import HAND_OFF
+from .lm import HAND_OFF
 from .objective import (
     Ends,
     _compress,

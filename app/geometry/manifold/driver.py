@@ -2,24 +2,33 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .._arrays import Array, some
 from ..decompose import (
     NullLines,
-    canonical_cameras,
     common_points_one,
     epipoles_from_null_lines,
     epipoles_from_tensor,
 )
+from . import lanes as ln
 from .direction import _direction_newton
 from .grid import _grid_directions
-from .lm import _levenberg_marquardt
-from .lm_one import _levenberg_marquardt_one
-from .objective import Ends, _objective_at, _sum_squares
+from .lm import levenberg_marquardt, objective
+from .objective import (
+    Ends,
+    Lanes,
+    Tensor,
+    cameras_lanes,
+    closed_form,
+    point,
+    residual_lanes,
+    squares,
+    tensor_lanes,
+)
 
 MAX_ITERATIONS = 100
 # Tensors this close to the manifold converge from the decomposition's epipoles; farther ones
@@ -51,18 +60,6 @@ def _best_of(runs: Ends, starts: int) -> Ends:
     return Ends(a, b, f, conv, its, R)
 
 
-def _keep_better(ends: Ends, items: Array, other: Ends) -> None:
-    """Replace the ends of the items by other's (one per item) where other's f is lower;
-    the iterations add up."""
-    a, b, f, conv, its, R = ends
-    oa, ob, of, oc, oi, oR = other
-    better = of < f[items]
-    take = items[better]
-    a[take], b[take], f[take] = oa[better], ob[better], of[better]
-    conv[take], its[take] = oc[better], its[take] + oi[better]
-    R[take] = oR[better]
-
-
 def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> Ends:
     """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
     vb = _grid_directions(flat)
@@ -70,39 +67,93 @@ def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> Ends:
                                       max_iter, deadline), vb.shape[1])
 
 
-def _restart(flat: Array, ends: Ends, late: Array, max_iter: int,
-             deadline: float | None) -> None:
-    """Restart the items ``late`` of ``ends`` (a, b, f, conv, its, R of the tensors flat)
-    from the grid's starts, keeping the best end of each."""
-    if late.size:
-        _keep_better(ends, late, _from_grid(flat[late], max_iter, deadline))
+class _Ends(NamedTuple):
+    """Where the runs of tensors ended, lanes all: x, converged, iterations, and at x the
+    point pt, the residual R (27 lanes) and f = |R|^2."""
+
+    x: Lanes
+    conv: Any
+    its: Any
+    pt: Lanes
+    R: Lanes
+    f: Any
 
 
-def _runs(flat: Array, a0: Array, b0: Array, max_iter: int, deadline: float | None,
-          restart_above: float, far: Array) -> Ends:
-    """The optimiser's ends for the tensors flat (K, 3, 3, 3) from the starts a0, b0, with
-    the restarts of those left farther than restart_above; far (K,) marks tensors known to be
-    farther than EARLY_RESTART from the manifold (their a0, b0 are not read)."""
+def _at(ten: Tensor, x: Lanes, conv: Any, its: Any) -> _Ends:
+    pt = point(ten, x)
+    R = residual_lanes(ten, x, pt)
+    return _Ends(x, conv, its, pt, R, squares(R))
+
+
+def _part(keep: Any, ten: Tensor, x: Lanes, pt: Lanes) -> tuple[Tensor, Lanes, Lanes]:
+    """The items where keep (K,) holds of the tensors ten at x and its point pt (arrays)."""
+    v = ln.take(keep, ten.t + ten.A + ten.B + (ten.T2,) + x + pt)
+    return Tensor(v[:27], v[27:33], v[33:39], v[39]), v[40:46], v[46:]
+
+
+def _grid_runs(T: Array, one: bool, max_iter: int, deadline: float | None
+               ) -> tuple[Lanes, Any, Any]:
+    """x, converged and iterations (lanes) of the tensors T (K, 3, 3, 3) from the grid's
+    starts (``_from_grid``), as floats if one."""
+    g = _from_grid(T, max_iter, deadline)
+    x = np.concatenate([g.a, g.b], axis=1).T
+    if one:
+        return tuple(x[:, 0].tolist()), bool(g.conv[0]), int(g.its[0])
+    return tuple(x), g.conv, g.its
+
+
+def _merge(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Lanes of all items from u, those of the items where m (K,) holds, and v, the others'
+    (arrays)."""
+    out = np.empty((len(u), m.size), dtype=np.result_type(*u, *v))
+    out[:, m], out[:, ~m] = np.stack(u), np.stack(v)
+    return tuple(out)
+
+
+def _runs(T: Array, x0: Lanes, max_iter: int, deadline: float | None, restart_above: float,
+          far: Any) -> _Ends:
+    """The optimiser's ends for the tensors T (K, 3, 3, 3), or one tensor (3, 3, 3) on
+    floats, from the starts x0 (6 lanes), with the restarts of those left farther than
+    restart_above; far marks tensors known to be farther than EARLY_RESTART from the manifold
+    (their x0 is not read)."""
+    ten = tensor_lanes(T)
+    one = T.ndim == 3
+    flat = T.reshape(-1, 3, 3, 3)
     K = flat.shape[0]
+    pt0 = point(ten, x0)
     # a tensor this far from the manifold at its start runs from the grid's starts instead
     # (``_grid_starts``), by Newton in b alone (``_direction_newton``)
-    early = far | (_objective_at(flat, a0, b0) > EARLY_RESTART ** 2)
-    if not early.any():
-        ends = _levenberg_marquardt(flat, a0, b0, max_iter, deadline)
+    early = far | (closed_form(ten, pt0) > EARLY_RESTART ** 2)
+    n_early = ln.count(early)
+    if n_early == K:
+        x, conv, its = _grid_runs(flat, one, max_iter, deadline)
+    elif n_early == 0:
+        x, conv, its = levenberg_marquardt(ten, x0, pt0, objective(ten, x0, pt0), max_iter,
+                                           deadline)
     else:
-        rest, away = np.flatnonzero(~early), np.flatnonzero(early)
-        parts = [(away, _from_grid(flat[away], max_iter, deadline))]
-        if rest.size:
-            parts.append((rest, _levenberg_marquardt(flat[rest], a0[rest], b0[rest], max_iter,
-                                                     deadline)))
-        a, b, f, conv, its, R = (np.empty((K,) + v.shape[1:], dtype=v.dtype)
-                                 for v in parts[0][1])
-        ends = Ends(a, b, f, conv, its, R)
-        for items, part in parts:
-            for out, v in zip(ends, part, strict=True):
-                out[items] = v
-    late = np.flatnonzero(~early & (ends[2] > restart_above ** 2))
-    _restart(flat, ends, late, max_iter, deadline)
+        part, xr, pr = _part(~early, ten, x0, pt0)
+        lm = levenberg_marquardt(part, xr, pr, objective(part, xr, pr), max_iter, deadline)
+        grid = _grid_runs(flat[early], one, max_iter, deadline)
+        x = _merge(early, grid[0], lm[0])
+        conv, its = _merge(early, grid[1:], lm[1:])
+        conv = conv.astype(bool)
+    ends = _at(ten, x, conv, its)
+    restart = ln.negate(early) & (ends.f > restart_above ** 2)
+    if ln.count(restart):
+        # restarted from the grid's starts: the best end of each kept, the iterations added
+        late = np.flatnonzero(restart)
+        xg, cg, ig = _grid_runs(flat[late], one, max_iter, deadline)
+        if one:
+            other = _at(ten, xg, cg, its + ig)
+            return other if other.f < ends.f else ends
+        better = _at(_part(restart, ten, x0, pt0)[0], xg, cg, ig).f < ends.f[late]
+        if better.any():
+            take = late[better]
+            X = np.stack(x)
+            X[:, take] = np.stack(xg)[:, better]
+            conv, its = conv.copy(), its.copy()
+            conv[take], its[take] = cg[better], its[take] + ig[better]
+            ends = _at(ten, tuple(X), conv, its)
     return ends
 
 
@@ -116,61 +167,54 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
     ``restart_above`` from the manifold is restarted from the two starts of ``_grid_starts``
     (by ``_direction_newton``) and the best end kept, and one farther than EARLY_RESTART at
-    its start runs from those two alone. Without ``witnesses`` the
-    cameras are not computed (None). Raises DeadlineExceeded when ``time.monotonic()``
-    passes ``deadline``.
+    its start runs from those two alone. One tensor runs on Python floats, many on arrays, by
+    the same code (``lm``). Without ``witnesses`` the cameras are not computed (None). Raises
+    DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
-    start = (common_points_one(nl) if flat.shape[0] == 1 and nl is not None
+    K = flat.shape[0]
+    start = (common_points_one(nl) if K == 1 and nl is not None
              and not some(nl.rank_one) else None)
     # tensors whose slices are farther from rank 2 than EARLY_RESTART are at least as far from
     # the manifold: they run from the grid's starts without the epipoles
-    far = np.zeros(flat.shape[0], dtype=bool)
+    far = np.zeros(K, dtype=bool)
     if start is None and nl is None:
         e21, e31 = epipoles_from_tensor(flat)
     elif start is None and nl is not None:
-        if flat.shape[0] > 1:
+        if K > 1:
             items, bound = nl.off_rank_two()
             far[items[bound > EARLY_RESTART ** 2]] = True
         e21, e31 = epipoles_from_null_lines(T, nl, np.flatnonzero(far))
-    if flat.shape[0] == 1:
-        x0 = start if start is not None else e21.reshape(3).tolist() + e31.reshape(3).tolist()
-        x1, f1, c1, i1, R1, cams_one = _levenberg_marquardt_one(
-            flat[0], x0, max_iter, deadline, far_above=EARLY_RESTART ** 2)
-        if f1 > EARLY_RESTART ** 2:         # far at its start: from the grid's starts alone
-            a, b, f, conv, its, R = _from_grid(flat, max_iter, deadline)
-        elif f1 <= restart_above ** 2:
-            R1a = np.array(R1).reshape(3, 3, 3)
-            shape = batch + (3,)
-            return Projection(distance=np.array(math.sqrt(min(f1, 1.0))).reshape(batch),
-                              nearest=(flat[0] - R1a).reshape(T.shape),
-                              cameras=(np.array(cams_one).reshape(batch + (3, 3, 4))
-                                       if witnesses else None),
-                              epipoles=(np.array(x1[:3]).reshape(shape),
-                                        np.array(x1[3:]).reshape(shape)),
-                              converged=np.array(c1).reshape(batch),
-                              iterations=np.array(i1, dtype=np.int64).reshape(batch))
-        else:
-            # far: the restarts below compare their f with this one, both summed by einsum
-            a, b, R = np.array([x1[:3]]), np.array([x1[3:]]), np.array(R1).reshape(1, 3, 3, 3)
-            f, conv, its = _sum_squares(R), np.array([c1]), np.array([i1], dtype=np.int64)
-            _restart(flat, Ends(a, b, f, conv, its, R), np.array([0]), max_iter, deadline)
+    if K == 1:           # one tensor: lanes of Python floats
+        x0: Lanes = tuple(start if start is not None
+                          else e21.reshape(3).tolist() + e31.reshape(3).tolist())
+        blocks = [_runs(flat[0], x0, max_iter, deadline, restart_above, False)]
+        parts = 1
     else:
-        a0, b0 = e21.reshape(-1, 3), e31.reshape(-1, 3)
-        K = flat.shape[0]
-        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and their
-        # restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
+        x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
+        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and
+        # their restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
         parts = max(1, -(-K // DISTANCE_BLOCK))
         cuts = [K * i // parts for i in range(parts + 1)]
-        blocks = [_runs(flat[i:j], a0[i:j], b0[i:j], max_iter, deadline, restart_above,
-                        far[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
-        a, b, f, conv, its, R = (blocks[0][v] if parts == 1
-                                 else np.concatenate([e[v] for e in blocks]) for v in range(6))
-    dist = np.sqrt(np.minimum(f, 1.0))
-    nearest = flat - R
-    cameras = canonical_cameras(nearest, a, b).reshape(batch + (3, 3, 4)) if witnesses else None
-    return Projection(distance=dist.reshape(batch), nearest=nearest.reshape(batch + (3, 3, 3)),
-                      cameras=cameras,
-                      epipoles=(a.reshape(batch + (3,)), b.reshape(batch + (3,))),
-                      converged=conv.reshape(batch), iterations=its.reshape(batch))
+        blocks = [_runs(flat[i:j], tuple(v[i:j] for v in x0), max_iter, deadline,
+                        restart_above, far[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
+
+    def joined(get: Any) -> Array:
+        if parts == 1:
+            return np.asarray(get(blocks[0]))
+        out: Array = np.concatenate([np.asarray(get(e)) for e in blocks], axis=-1)
+        return out
+
+    f = joined(lambda e: e.f)
+    R = joined(lambda e: e.R).T.reshape(batch + (3, 3, 3))
+    x = joined(lambda e: e.x)
+    cameras = None
+    if witnesses:
+        cams = joined(lambda e: cameras_lanes(e.x, e.pt)).reshape(3, 3, 4, K)
+        cameras = np.moveaxis(cams, -1, 0).reshape(batch + (3, 3, 4))
+    return Projection(distance=np.sqrt(np.minimum(f, 1.0)).reshape(batch),
+                      nearest=T - R, cameras=cameras,
+                      epipoles=(x[:3].T.reshape(batch + (3,)), x[3:].T.reshape(batch + (3,))),
+                      converged=joined(lambda e: e.conv).reshape(batch),
+                      iterations=joined(lambda e: e.its).reshape(batch))

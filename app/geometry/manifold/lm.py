@@ -1,354 +1,368 @@
-"""The Levenberg-Marquardt / Newton loop over (a, b) for many tensors at once.
+"""The Levenberg-Marquardt / Newton loop over (a, b), for one tensor and for many, on lanes.
 
-The batched loop keeps the items on the last axis of every array (T as (3, 3, 3, K), the
-point x = (a, b) as (2, 3, K)), so that each numpy call runs over K contiguous items and the
-3-vectors and 3x3 blocks are its leading axes (with the items first, numpy's inner loops ran
-over 3 or 6 entries, and an iteration cost 2.4 us per item at K = 10,000, against 0.6 us
-now). It computes the quantities of the one-tensor loop below, and solves each step's
-system P (M + D) P + XX in the 4-dimensional tangent space it acts on, as that loop does:
-with E = blockdiag([p q], [r s]) orthonormal tangent bases at a and b, P = E E^T and the
-inverse is E H^-1 E^T + XX, H = E^T (M + D) E (``_Step``).
+Far from a minimum the steps are Levenberg-Marquardt (Gauss-Newton, as the optimiser always
+was, so that it settles in the same minima); once a step is shorter than ``SWITCH`` (or from
+the start when ``f <= NEAR``, a distance below 1e-3) they are Newton steps, which converge
+quadratically. A Newton step too short for the cubic remainder of the model to undo
+its predicted decrease is taken without evaluating f, and so is the last step, whose
+predicted decrease is negligible: from the decomposition's epipoles a tensor with noise 1e-6
+takes two iterations. After a step taken unevaluated an item goes on with that step's
+factored matrix (a chord) while the chord's steps stay as short.
+
+The loop is written once over lanes (``objective``: Python floats for one tensor, arrays (K,)
+over the items of a batch; masks for the choices an item makes). Each step's system
+P (M + D) P + XX is solved in the 4-dimensional tangent space it acts on: with
+E = blockdiag([p q], [r s]) orthonormal tangent bases at a and b, P = E E^T and the inverse is
+E H^-1 E^T + XX, H = E^T (M + D) E (``Step``). Over a batch, the items that part ways with
+the others (a chord that still holds, or one that no longer does) go on in a loop of their own,
+and once at most ``HAND_OFF`` items iterate each goes on in floats: the same loop, the same
+operations, so the hand-off changes no bit of the result.
 """
 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
-from .._arrays import Array
 from ..errors import DeadlineExceeded
-from .lm_one import CUBIC, HAND_OFF, NEAR, NEWTON_MU, SWITCH, _levenberg_marquardt_one
+from . import lanes as ln
 from .objective import (
-    Ends,
-    _closed_form,
-    _compress,
-    _contractions,
-    _negligible,
-    _residual_items,
-    _retract,
-    _sum_squares,
-    _sum_squares_items,
-    _tangent_bases,
+    Lanes,
+    Tensor,
+    closed_form,
+    negligible,
+    point,
+    residual_lanes,
+    retract,
+    squares,
+    tangent_basis,
 )
 from .solve import factor4, solve4
 
-# The batched loop evaluates f from its closed form when f is over this for every item.
+# Newton steps from the start for f <= NEAR, otherwise after a Gauss-Newton step shorter than
+# SWITCH (larger values reach other, sometimes poorer, minima from far starts).
+NEAR = 1e-6
+SWITCH = 1e-2
+NEWTON_MU = 1e-12
+# Along a step d the remainder of the quadratic model of f is below about 6 |d|^3 for a unit
+# tensor (f is a trigonometric polynomial of degree 4 along great circles, with values in
+# [0, 1]); a Newton step with CUBIC |d|^3 <= its predicted decrease is taken unevaluated.
+CUBIC = 100.0
+# f is evaluated from its closed form when it is over this for every item (its absolute
+# error, of order eps |T|^2, is then at most 1e-12 f), otherwise from the residual, which
+# keeps the relative accuracy of a small f.
 CLOSED_FORM_ABOVE = 1e-3
+# Once at most this many items iterate (and no chord step is pending) each goes on in floats:
+# an iteration over arrays of a few items costs a few hundred numpy calls of ~1 us, one over
+# floats about 30 us.
+HAND_OFF = 6
 
 
-class _Point:
-    """The state at x (2, 3, K): Z (2, 3, 3, K) with Z[0, n] = T_n b and Z[1, n] = T_n^T a
-    (the a and b parts of Z_n), c (3, K) with c_n = a . T_n b, and half the gradient
-    g6 (2, 3, K) = N x + sum_n c_n Z_n, by sphere."""
-
-    __slots__ = ("Z", "c", "g6", "x")
-
-    def __init__(self, T: Array, AB: Array, x: Array) -> None:
-        Z, c = _contractions(T, x)
-        self.g6: Array = np.einsum("nk,snuk->suk", c, Z) - np.einsum("suwk,swk->suk", AB, x)
-        self.x, self.Z, self.c = x, Z, c
-
-    def residual(self, T: Array) -> Array:
-        """``Q_a T_n Q_b`` (3, 3, 3, K) (``_residual_items``)."""
-        return _residual_items(T, self.x, self.Z, self.c)
-
-    def objective(self, T: Array, T2: Array) -> Array:
-        """f = |R|^2 (K,), for T2 = |T|^2: from the closed form
-        ``|T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2)`` when it is over CLOSED_FORM_ABOVE
-        for every item (its absolute error, of order eps |T|^2, is then at most 1e-12 f),
-        otherwise from the residual, which keeps the relative accuracy of a small f."""
-        f = _closed_form(T2, self.Z, self.c)
-        if np.all(f > CLOSED_FORM_ABOVE):
-            return f
-        return _sum_squares_items(self.residual(T))
-
-    def take(self, keep: Array) -> None:
-        self.x, self.Z, self.c, self.g6 = (_compress(keep, v) for v in (self.x, self.Z,
-                                                                        self.c, self.g6))
-
-    def subset(self, keep: Array) -> _Point:
-        """A new point of the items where keep (K,) is true."""
-        out = object.__new__(_Point)
-        out.x, out.Z, out.c, out.g6 = (_compress(keep, v) for v in (self.x, self.Z, self.c,
-                                                                     self.g6))
-        return out
-
-    def merge(self, take: Array, other: _Point) -> None:
-        """This point where take is false, other's where it is true."""
-        self.x, self.Z, self.c, self.g6 = (np.where(take, u, v) for u, v in zip(
-            (other.x, other.Z, other.c, other.g6), (self.x, self.Z, self.c, self.g6),
-            strict=True))
+def objective(ten: Tensor, x: Lanes, pt: Lanes) -> Any:
+    """f = |R|^2 at pt: from the closed form when it is over CLOSED_FORM_ABOVE for every
+    item, otherwise from the residual."""
+    f = closed_form(ten, pt)
+    if ln.count(f > CLOSED_FORM_ABOVE) == (1 if ln.floats(f) else f.size):
+        return f
+    return squares(residual_lanes(ten, x, pt))
 
 
-class _Step:
-    """The 4x4 matrix H = E^T (M + diag(s + damp)) E of each item's step in the tangent
-    space at x (``_StepOne``), factored. newton (K,) picks the Newton matrix
+def _dot3(x: Lanes, y: Lanes) -> Any:
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+class Step:
+    """The 4x4 matrix H = E^T (M + diag(s + damp)) E of a step in the tangent space at x,
+    factored (``solve.factor4``; LAPACK where that fails). newton picks the Newton matrix
     ``N + sum_n (Z_n Z_n^T + c_n S_n)``, otherwise Gauss-Newton's ``N + sum_n Z_n Z_n^T``
-    with its diagonal blocks negated; diag (2, K) is s + damp for each sphere."""
+    with its diagonal blocks negated; da, db are s + damp for each sphere."""
 
     __slots__ = ("E", "H", "ok", "r", "x")
 
-    def __init__(self, pt: _Point, T: Array, AB: Array, newton: Array, diag: Array) -> None:
-        x = pt.x
-        E = _tangent_bases(x)
-        K = x.shape[-1]
-        # the tangent coordinates of the Z_n, z (4, 3, K), and their Gram matrix
-        z = np.einsum("snuk,siuk->sink", pt.Z, E).reshape((4, 3, K))
-        H = np.einsum("ink,jnk->ijk", z, z)
-        # N = -blockdiag(A, B) in the bases: the forms E[s]^T AB[s] E[s] (2, 2, 2, K)
-        F = np.einsum("siuk,suwk,sjwk->sijk", E, AB, E, optimize=False)
-        sign = np.where(newton, 1.0, -1.0)
-        H[:2, :2] -= F[0]
-        H[2:, 2:] -= F[1]
-        H[:2, :2] *= sign
-        H[2:, 2:] *= sign
-        if newton.any():            # S_n's block sum_n c_n T_n, in the bases
-            C = np.einsum("nk,nuvk->uvk", pt.c, T)
-            FC = np.einsum("iuk,uvk,jvk->ijk", E[0], C, E[1], optimize=False)
-            FC *= newton
-            H[:2, 2:] += FC
-            H[2:, :2] += FC.swapaxes(0, 1)
-        flat = H.reshape((16, K))
-        flat[0:6:5] += diag[0]
-        flat[10:16:5] += diag[1]
-        with np.errstate(divide="ignore", invalid="ignore"):   # where not ok: LAPACK's
-            r, ok = factor4(H)
-        self.r: Array = np.array(r)
-        self.ok: Array = ok
+    def __init__(self, ten: Tensor, x: Lanes, pt: Lanes, newton: Any, da: Any, db: Any
+                 ) -> None:
+        E = tangent_basis(*x[:3]) + tangent_basis(*x[3:])
+        p0, p1, p2, q0, q1, q2, r0, r1, r2, s0, s1, s2 = E
+        (z0, z1, z2, z3, z4, z5, z6, z7, z8, y0, y1, y2, y3, y4, y5, y6, y7, y8, c0, c1,
+         c2) = pt[:21]
+        # the tangent coordinates of the Z_n = (T_n b, T_n^T a)
+        zp0, zp1, zp2 = z0 * p0 + z1 * p1 + z2 * p2, z3 * p0 + z4 * p1 + z5 * p2, \
+            z6 * p0 + z7 * p1 + z8 * p2
+        zq0, zq1, zq2 = z0 * q0 + z1 * q1 + z2 * q2, z3 * q0 + z4 * q1 + z5 * q2, \
+            z6 * q0 + z7 * q1 + z8 * q2
+        zr0, zr1, zr2 = y0 * r0 + y1 * r1 + y2 * r2, y3 * r0 + y4 * r1 + y5 * r2, \
+            y6 * r0 + y7 * r1 + y8 * r2
+        zs0, zs1, zs2 = y0 * s0 + y1 * s1 + y2 * s2, y3 * s0 + y4 * s1 + y5 * s2, \
+            y6 * s0 + y7 * s1 + y8 * s2
+        # N = -blockdiag(A, B) in the bases: the forms u^T A v = u . (A v)
+        A00, A01, A02, A11, A12, A22 = ten.A
+        Ap0, Ap1, Ap2 = A00 * p0 + A01 * p1 + A02 * p2, A01 * p0 + A11 * p1 + A12 * p2, \
+            A02 * p0 + A12 * p1 + A22 * p2
+        Aq0, Aq1, Aq2 = A00 * q0 + A01 * q1 + A02 * q2, A01 * q0 + A11 * q1 + A12 * q2, \
+            A02 * q0 + A12 * q1 + A22 * q2
+        B00, B01, B02, B11, B12, B22 = ten.B
+        Br0, Br1, Br2 = B00 * r0 + B01 * r1 + B02 * r2, B01 * r0 + B11 * r1 + B12 * r2, \
+            B02 * r0 + B12 * r1 + B22 * r2
+        Bs0, Bs1, Bs2 = B00 * s0 + B01 * s1 + B02 * s2, B01 * s0 + B11 * s1 + B12 * s2, \
+            B02 * s0 + B12 * s1 + B22 * s2
+        sign = ln.where(newton, 1.0, -1.0)
+        # beside sum_n Z_n Z_n^T; the Gauss-Newton matrix has its diagonal blocks negated
+        hpp = (zp0 * zp0 + zp1 * zp1 + zp2 * zp2 - (p0 * Ap0 + p1 * Ap1 + p2 * Ap2)) * sign
+        hpq = (zp0 * zq0 + zp1 * zq1 + zp2 * zq2 - (p0 * Aq0 + p1 * Aq1 + p2 * Aq2)) * sign
+        hqq = (zq0 * zq0 + zq1 * zq1 + zq2 * zq2 - (q0 * Aq0 + q1 * Aq1 + q2 * Aq2)) * sign
+        hrr = (zr0 * zr0 + zr1 * zr1 + zr2 * zr2 - (r0 * Br0 + r1 * Br1 + r2 * Br2)) * sign
+        hrs = (zr0 * zs0 + zr1 * zs1 + zr2 * zs2 - (r0 * Bs0 + r1 * Bs1 + r2 * Bs2)) * sign
+        hss = (zs0 * zs0 + zs1 * zs1 + zs2 * zs2 - (s0 * Bs0 + s1 * Bs1 + s2 * Bs2)) * sign
+        hpr = zp0 * zr0 + zp1 * zr1 + zp2 * zr2
+        hps = zp0 * zs0 + zp1 * zs1 + zp2 * zs2
+        hqr = zq0 * zr0 + zq1 * zr1 + zq2 * zr2
+        hqs = zq0 * zs0 + zq1 * zs1 + zq2 * zs2
+        if ln.count(newton):        # S_n's block C = sum_n c_n T_n, in the bases
+            t = ten.t
+            C = [c0 * t[i] + c1 * t[9 + i] + c2 * t[18 + i] for i in range(9)]
+            Cr0, Cr1, Cr2 = (C[0] * r0 + C[1] * r1 + C[2] * r2, C[3] * r0 + C[4] * r1 + C[5] * r2,
+                             C[6] * r0 + C[7] * r1 + C[8] * r2)
+            Cs0, Cs1, Cs2 = (C[0] * s0 + C[1] * s1 + C[2] * s2, C[3] * s0 + C[4] * s1 + C[5] * s2,
+                             C[6] * s0 + C[7] * s1 + C[8] * s2)
+            hpr = hpr + (p0 * Cr0 + p1 * Cr1 + p2 * Cr2) * newton
+            hps = hps + (p0 * Cs0 + p1 * Cs1 + p2 * Cs2) * newton
+            hqr = hqr + (q0 * Cr0 + q1 * Cr1 + q2 * Cr2) * newton
+            hqs = hqs + (q0 * Cs0 + q1 * Cs1 + q2 * Cs2) * newton
+        H = (hpp + da, hpq, hpr, hps, hpq, hqq + da, hqr, hqs,
+             hpr, hqr, hrr + db, hrs, hps, hqs, hrs, hss + db)
+        rows = (H[0:4], H[4:8], H[8:12], H[12:16])
+        if ln.floats(da):
+            try:
+                self.r, self.ok = factor4(rows)
+            except ZeroDivisionError:
+                self.r, self.ok = (), False
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):   # where not ok: LAPACK's
+                self.r, self.ok = factor4(rows)
         self.x, self.E, self.H = x, E, H
 
-    def take(self, keep: Array) -> None:
-        """Only the items where keep (K,) is true, as ``_Point.take``."""
-        self.x, self.E, self.H, self.r, self.ok = self._kept(keep)
-
-    def subset(self, keep: Array) -> _Step:
-        """A new step of the items where keep (K,) is true."""
-        out = object.__new__(_Step)
-        out.x, out.E, out.H, out.r, out.ok = self._kept(keep)
+    def take(self, keep: Any) -> Step:
+        """A step of the items where keep (K,) holds (arrays)."""
+        out = object.__new__(Step)
+        n = len(self.r)
+        kept = ln.take(keep, self.x + self.E + self.H + self.r + (self.ok,))
+        out.x, out.E, out.H, out.r = kept[:6], kept[6:18], kept[18:34], kept[34:34 + n]
+        out.ok = kept[34 + n].astype(bool)
         return out
 
-    def _kept(self, keep: Array) -> tuple[Array, ...]:
-        return tuple(_compress(keep, v) for v in (self.x, self.E, self.H, self.r, self.ok))
-
-    def _solve(self, rhs: Array) -> Array:
-        """H^-1 rhs (4, K): from the factors, by LAPACK where they are not ok."""
+    def _solve(self, rhs: Lanes) -> Lanes:
+        """H^-1 rhs (4 lanes): from the factors, by LAPACK where they are not ok."""
+        ok = self.ok
+        if ln.floats(ok):
+            if ok:
+                return solve4(self.r, rhs)
+            y: Lanes = tuple(np.linalg.solve(np.reshape(self.H, (4, 4)), np.array(rhs)).tolist())
+            return y
         with np.errstate(divide="ignore", invalid="ignore"):
-            y = np.stack(solve4(self.r, rhs))
-        bad = np.flatnonzero(~self.ok)
+            y = solve4(self.r, rhs)
+        bad = np.flatnonzero(~ok)
         if bad.size:
-            y[:, bad] = np.linalg.solve(np.take(self.H, bad, axis=-1).transpose(2, 0, 1),
-                                        rhs[:, bad].T[..., None])[..., 0].T
+            Y = np.stack(y)
+            H = np.stack(self.H)[:, bad].T.reshape(-1, 4, 4)
+            Y[:, bad] = np.linalg.solve(H, np.stack(rhs)[:, bad].T[..., None])[..., 0].T
+            y = tuple(Y)
         return y
 
-    def step(self, g6: Array) -> tuple[Array, Array, Array]:
-        """At its own x: d = -E H^-1 E^T g6 (2, 3, K) (E^T g6 = E^T P g6), |d|^2 and P g6 . d
-        (K,), the last two from the tangent coordinates y = -H^-1 E^T g6 (E orthonormal)."""
-        K = g6.shape[-1]
-        rhs = np.einsum("siuk,suk->sik", self.E, g6).reshape((4, K))
-        y = self._solve(rhs)
-        d = np.einsum("sik,siuk->suk", y.reshape((2, 2, K)), self.E)
-        np.negative(d, out=d)
-        return d, np.einsum("ik,ik->k", y, y), -np.einsum("ik,ik->k", rhs, y)
+    def step(self, g6: Lanes) -> tuple[Lanes, Any, Any]:
+        """At its own x: d = -E H^-1 E^T g6 (6 lanes) (E^T g6 = E^T P g6), |d|^2 and P g6 . d,
+        the last two from the tangent coordinates y = -H^-1 E^T g6 (E orthonormal)."""
+        E = self.E
+        ga, gb = g6[:3], g6[3:]
+        rhs = (_dot3(E[0:3], ga), _dot3(E[3:6], ga), _dot3(E[6:9], gb), _dot3(E[9:12], gb))
+        y0, y1, y2, y3 = self._solve(rhs)
+        d = tuple(-(y0 * E[u] + y1 * E[3 + u]) for u in range(3)) + tuple(
+            -(y2 * E[6 + v] + y3 * E[9 + v]) for v in range(3))
+        return (d, y0 * y0 + y1 * y1 + y2 * y2 + y3 * y3,
+                -(rhs[0] * y0 + rhs[1] * y1 + rhs[2] * y2 + rhs[3] * y3))
 
-    def solve(self, g: Array) -> tuple[Array, Array, Array]:
-        """d = -(E H^-1 E^T + XX) g (2, 3, K) for any g (2, 3, K), |d|^2 and g . d (K,): the
-        chord, this step's matrix at the next point."""
+    def chord(self, g: Lanes) -> tuple[Lanes, Any, Any]:
+        """d = -(E H^-1 E^T + XX) g (6 lanes) for any g, |d|^2 and g . d: the chord, this
+        step's matrix at a later point."""
         x, E = self.x, self.E
-        K = x.shape[-1]
-        y = self._solve(np.einsum("siuk,suk->sik", E, g).reshape((4, K)))
-        d = np.einsum("sik,siuk->suk", y.reshape((2, 2, K)), E)
-        d += np.einsum("suk,suk->sk", x, g)[:, None] * x
-        np.negative(d, out=d)
-        dd = d.reshape((6, K))
-        return d, np.einsum("ik,ik->k", dd, dd), np.einsum("ik,ik->k", g.reshape((6, K)), dd)
-
-
-def _levenberg_marquardt_few(T: Array, a: Array, b: Array, max_iter: int,
-                             deadline: float | None
-                             ) -> Ends:
-    """``_levenberg_marquardt`` of a few items, each by the one-tensor loop."""
-    ends = [_levenberg_marquardt_one(t, [*u, *v], max_iter, deadline)
-            for t, u, v in zip(T, a.tolist(), b.tolist(), strict=True)]
-    x = np.array([e[0] for e in ends]).reshape((-1, 2, 3))
-    R = np.array([e[4] for e in ends]).reshape((-1, 3, 3, 3))
-    return Ends(x[:, 0], x[:, 1], _sum_squares(R), np.array([e[2] for e in ends], dtype=bool),
-                np.array([e[3] for e in ends], dtype=np.int64), R)
+        ga, gb = g[:3], g[3:]
+        y0, y1, y2, y3 = self._solve((_dot3(E[0:3], ga), _dot3(E[3:6], ga), _dot3(E[6:9], gb),
+                                      _dot3(E[9:12], gb)))
+        ka, kb = _dot3(x[:3], ga), _dot3(x[3:], gb)
+        d = tuple(-(y0 * E[u] + y1 * E[3 + u] + ka * x[u]) for u in range(3)) + tuple(
+            -(y2 * E[6 + v] + y3 * E[9 + v] + kb * x[3 + v]) for v in range(3))
+        return d, squares(d), _dot3(g[:3], d[:3]) + _dot3(g[3:], d[3:])
 
 
 class _Run:
-    """The batched loop's items and their state: indices idx into the outputs, the tensors T
-    (3, 3, 3, K), |T|^2, AB, f, the damping (mu, newton, radius), the point pt, done, and the
-    chord (the factored matrix of the last step, taken unevaluated) with the length of the
-    steps since it was made (reach)."""
+    """The loop's items and their state, lanes all: where they are in the outputs (idx, an
+    array, or an int for one item on floats), the tensors, x, its point pt, f, the damping
+    (mu, newton, radius), done, and the chord (the factored matrix of the last step, taken
+    unevaluated) with the length of the steps since it was made (reach)."""
 
-    __slots__ = ("AB", "T", "T2", "chord", "done", "f", "idx", "mu", "newton", "pt", "radius",
-                 "reach")
+    __slots__ = ("chord", "done", "f", "idx", "mu", "newton", "pt", "radius", "reach", "ten",
+                 "x")
 
-    def __init__(self, idx: Array, T: Array, T2: Array, AB: Array, f: Array, mu: Array,
-                 newton: Array, radius: Array, pt: _Point, done: Array,
-                 chord: _Step | None, reach: Array) -> None:
-        self.idx, self.T, self.T2, self.AB, self.f = idx, T, T2, AB, f
-        self.mu, self.newton, self.radius, self.pt, self.done = mu, newton, radius, pt, done
+    def __init__(self, idx: Any, ten: Tensor, x: Lanes, pt: Lanes, f: Any, mu: Any,
+                 newton: Any, radius: Any, done: Any, chord: Step | None, reach: Any) -> None:
+        self.idx, self.ten, self.x, self.pt, self.f = idx, ten, x, pt, f
+        self.mu, self.newton, self.radius, self.done = mu, newton, radius, done
         self.chord, self.reach = chord, reach
 
-    def keep(self, keep: Array) -> None:
-        """Only the items where keep (K,) is true from now on."""
-        self.idx, self.T, self.T2, self.AB, self.f, self.mu, self.newton, self.radius, \
-            self.done, self.reach = (_compress(keep, v) for v in (
-                self.idx, self.T, self.T2, self.AB, self.f, self.mu, self.newton, self.radius,
-                self.done, self.reach))
-        self.pt.take(keep)
-        if self.chord is not None:
-            self.chord.take(keep)
+    def part(self, keep: Any, chord: bool = True) -> _Run:
+        """A run of the items where keep (K,) holds (arrays), with their chord, or with none
+        (and no reach) if not chord."""
+        ten = self.ten
+        v = ln.take(keep, ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
+                    + (self.f, self.mu, self.newton, self.radius, self.done, self.reach))
+        return _Run(self.idx[keep], Tensor(v[:27], v[27:33], v[33:39], v[39]), v[40:46],
+                    v[46:73], v[73], v[74], v[75].astype(bool), v[76], v[77].astype(bool),
+                    None if self.chord is None or not chord else self.chord.take(keep),
+                    v[78] if chord else 0.0 * v[78])
 
-    def split(self, part: Array, pt: _Point, done: Array, chord: _Step | None,
-              reach: Array) -> _Run:
-        """A run of the items where part (K,) is true, at pt, done, chord and reach given for
-        those items; this run keeps the others."""
-        idx, T, T2, AB, f, mu, newton, radius = (
-            _compress(part, v) for v in (self.idx, self.T, self.T2, self.AB, self.f, self.mu,
-                                         self.newton, self.radius))
-        sub = _Run(idx, T, T2, AB, f, mu, newton, radius, pt, done, chord, reach)
-        self.keep(~part)
-        return sub
+    def item(self, j: int) -> _Run:
+        """Item j (no chord pending) as a run on floats."""
+        ten = self.ten
+        v = np.stack(ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
+                     + (self.f, self.mu, self.radius))[:, j].tolist()
+        return _Run(int(self.idx[j]), Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]),
+                                             v[39]),
+                    tuple(v[40:46]), tuple(v[46:73]), v[73], v[74], bool(self.newton[j]), v[75],
+                    False, None, 0.0)
 
 
-def _lm_loop(run: _Run, start: int, out: tuple[Array, Array, Array], max_iter: int,
-             deadline: float | None, hand_off: int) -> None:
-    """The iterations of ``_levenberg_marquardt`` from ``start`` for the items of run, each
-    written to out = (x, converged, iterations) as it ends.
+Out = tuple[Any, Any, Any]          # x (6, K), converged (K,), iterations (K,)
 
-    As in the one-tensor loop, an item whose Newton step was taken unevaluated goes on with
-    that step's matrix (a chord) while the chord's steps stay short enough, and makes a new
-    one in the iteration where they do not: the items that part ways with the others go on in
-    a loop of their own (near the manifold one matrix then serves most tensors to the end,
-    where a batch that had to agree made two or three)."""
-    x_out, conv_out, its_out = out
+
+def _write(out: Out, idx: Any, x: Lanes, conv: Any, its: int) -> None:
+    if isinstance(out[0], list):             # one tensor's run
+        out[0][0], out[1][0], out[2][0] = x, conv, its
+        return
+    out[0][:, idx] = x if ln.floats(x[0]) else np.stack(x)
+    out[1][idx], out[2][idx] = conv, its
+
+
+def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None) -> None:
+    """The iterations from ``start`` for the items of run, each written to out as it ends."""
     for it in range(start, max_iter + 1):
-        pt, done = run.pt, run.done
-        ndone = np.count_nonzero(done)
-        if ndone == run.idx.size:
-            x_out[..., run.idx], conv_out[run.idx], its_out[run.idx] = pt.x, True, it
+        k = 1 if ln.floats(run.f) else run.f.size
+        ndone = ln.count(run.done)
+        if ndone == k:
+            _write(out, run.idx, run.x, True, it)
             return
         if ndone:
-            di = run.idx[done]
-            x_out[..., di], conv_out[di], its_out[di] = pt.x[..., done], True, it
-            run.keep(~done)
-            pt = run.pt
-        idx, T, T2, AB, f = run.idx, run.T, run.T2, run.AB, run.f
-        mu, newton, radius = run.mu, run.newton, run.radius
+            done = run.done
+            _write(out, run.idx[done], ln.take(done, run.x), True, it)
+            run = run.part(~done)
+            k -= ndone
         if it == max_iter:
-            x_out[..., idx], its_out[idx] = pt.x, it
+            _write(out, run.idx, run.x, False, it)
             return
-        if idx.size <= hand_off and run.chord is None:
-            for j, i in enumerate(idx.tolist()):
-                xj, _, conv_out[i], its_out[i], _, _ = _levenberg_marquardt_one(
-                    T[..., j], pt.x[..., j].ravel().tolist(), max_iter, deadline,
-                    (float(mu[j]), bool(newton[j]), float(radius[j])), it)
-                x_out[..., i] = np.reshape(xj, (2, 3))
+        if k <= HAND_OFF and run.chord is None and not ln.floats(run.f):
+            for j in range(k):
+                _loop(run.item(j), it, out, max_iter, deadline)
             return
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        k = idx.size
-        s = -np.einsum("suk,suk->sk", pt.g6, pt.x)          # (s_a, s_b)
+        ten, x, pt, f = run.ten, run.x, run.pt, run.f
+        g6 = pt[21:27]
+        sa, sb = -_dot3(g6[:3], x[:3]), -_dot3(g6[3:], x[3:])
         chord = run.chord
         if chord is not None:
             # the last step was a short Newton step taken unevaluated: the Hessian has hardly
-            # changed. The chord's step is taken unevaluated too where the Hessian's change
-            # along the steps since (about 32 reach) and the cubic remainder cannot undo its
-            # predicted decrease, as in the one-tensor loop
-            d, step2, gd = chord.solve(pt.g6 + s[:, None] * pt.x)     # P g6
+            # changed. The chord's matrix is that of a point ``reach`` away: along the steps
+            # since, the Hessian moved by at most about 32 reach (the bound on the third
+            # derivative behind CUBIC), and the chord's step is taken unevaluated too where
+            # that error and the cubic remainder cannot undo its predicted decrease
+            d, step2, gd = chord.chord(tuple(g6[u] + sa * x[u] for u in range(3)) + tuple(
+                g6[3 + v] + sb * x[3 + v] for v in range(3)))                  # P g6
             pred = 0.5 * (NEWTON_MU * step2 - gd)
-            final = _negligible(step2, pred, f)
-            length = np.sqrt(step2)
+            final = negligible(step2, pred, f)
+            length = ln.sqrt(step2)
             go = final | (CUBIC * step2 * (length + run.reach) <= pred)
-            ngo = np.count_nonzero(go)
-            if ngo < k:
-                # the others make a new matrix, in this iteration, in a loop of their own
-                rest = ~go
-                sub = run.split(rest, run.pt.subset(rest), np.zeros(k - ngo, dtype=bool), None,
-                                np.zeros(k - ngo))
-                _lm_loop(sub, it, out, max_iter, deadline, hand_off)
-                if not ngo:
-                    return
-                d, final, length = _compress(go, d), final[go], length[go]
-                pt = run.pt
-            xn = _retract(pt.x, d)
-            if np.count_nonzero(final) == ngo:
-                pt.x, run.done = xn, final
+            ngo = ln.count(go)
+            if ngo == 0:
+                run.chord = None            # a new matrix, in this iteration
             else:
-                run.pt, run.done, run.reach = _Point(run.T, run.AB, xn), final, run.reach + length
-            continue
+                if ngo < k:
+                    # the others make a new matrix, in this iteration, in a loop of their own
+                    rest = ~go
+                    _loop(run.part(rest, chord=False), it, out, max_iter, deadline)
+                    run = run.part(go)
+                    d, final, length = ln.take(go, d), final[go], length[go]
+                    x = run.x
+                xn = retract(x, d)
+                if ln.count(final) == ngo:
+                    run.x, run.done = xn, final
+                else:
+                    run.x, run.pt, run.done = xn, point(run.ten, xn), final
+                    run.reach = run.reach + length
+                continue
+        newton, mu, radius = run.newton, run.mu, run.radius
         # mu times trace(J^T J) / 4 = (s_a + s_b + f) / 2, as the optimiser always did
-        damp = np.where(newton, NEWTON_MU, mu * ((s[0] + s[1] + f) / 2))
-        step = _Step(pt, T, AB, newton, s + damp)
-        d, step2, gd = step.step(pt.g6)
+        damp = ln.where(newton, NEWTON_MU, mu * ((sa + sb + f) / 2))
+        step = Step(ten, x, pt, newton, sa + damp, sb + damp)
+        d, step2, gd = step.step(g6)
         # the decrease of f/2 the model predicts: -(g.d + d^T H d / 2), H d = -g - damp d
         pred = 0.5 * (damp * step2 - gd)
-        final = _negligible(step2, pred, f)
-        xn = _retract(pt.x, d)
-        nfinal = np.count_nonzero(final)
-        if nfinal == k:
-            pt.x, run.done = xn, final
+        final = negligible(step2, pred, f)
+        xn = retract(x, d)
+        if ln.count(final) == k:
+            run.x, run.done = xn, final
             continue
-        blind = final | (newton & (CUBIC * step2 * np.sqrt(step2) <= pred))
-        ptn = _Point(T, AB, xn)
-        nblind = np.count_nonzero(blind)
+        length = ln.sqrt(step2)
+        blind = final | (newton & (CUBIC * step2 * length <= pred))
+        ptn = point(ten, xn)
+        nblind = ln.count(blind)
         if nblind == k:
-            run.pt, run.done = ptn, final
-            run.chord, run.reach = step, np.sqrt(step2)
+            run.x, run.pt, run.done, run.chord, run.reach = xn, ptn, final, step, length
             continue
-        ride = blind & ~final
-        if ride.any():
-            # taken unevaluated: these go on with this step's matrix, in a loop of their own
-            sub = run.split(ride, ptn.subset(ride), np.zeros(np.count_nonzero(ride), bool),
-                            step.subset(ride), np.sqrt(step2[ride]))
-            _lm_loop(sub, it + 1, out, max_iter, deadline, hand_off)
-            keep = ~ride
-            ptn.take(keep)
-            step2, final, blind = step2[keep], final[keep], blind[keep]
-            idx, T, T2, AB, f = run.idx, run.T, run.T2, run.AB, run.f
-            mu, newton, radius, pt = run.mu, run.newton, run.radius, run.pt
-        fn = ptn.objective(T, T2)
+        if nblind:
+            ride = blind & ~final
+            if ride.any():
+                # taken unevaluated: these go on with this step's matrix, in a loop of their
+                # own
+                sub = run.part(ride)
+                sub.x, sub.pt, sub.chord = ln.take(ride, xn), ln.take(ride, ptn), step.take(ride)
+                sub.reach = length[ride]
+                _loop(sub, it + 1, out, max_iter, deadline)
+                keep = ~ride
+                run = run.part(keep)
+                ten, x, pt, f = run.ten, run.x, run.pt, run.f
+                newton, mu, radius = run.newton, run.mu, run.radius
+                xn, ptn = ln.take(keep, xn), ln.take(keep, ptn)
+                step2, final, blind = step2[keep], final[keep], blind[keep]
+        fn = objective(ten, xn, ptn)
         better = fn < f
         take = better | blind
-        if np.all(take):
-            run.pt, run.f = ptn, fn
-        else:
-            pt.merge(take, ptn)
+        if ln.count(take) == (1 if ln.floats(f) else f.size):
+            run.x, run.pt, run.f = xn, ptn, fn
+        elif not ln.floats(f):
+            run.x, run.pt = ln.pick(take, xn, x), ln.pick(take, ptn, pt)
             run.f = np.where(take, fn, f)
-        run.mu = np.where(newton, mu, np.where(better, np.maximum(mu / 3, 1e-12), mu * 4))
+        run.mu = ln.where(newton, mu, ln.where(better, ln.maximum(mu / 3, 1e-12), mu * 4))
         # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
-        run.radius = np.where(newton & ~take, radius * 1e-2, radius)
+        run.radius = ln.where(newton & ln.negate(take), radius * 1e-2, radius)
         run.newton = take & (newton | (step2 <= radius))
         run.done = final | (run.f <= 1e-30) | (run.mu > 1e12)
+        run.chord = None
 
 
-def _levenberg_marquardt(T: Array, a: Array, b: Array, max_iter: int, deadline: float | None,
-                         hand_off: int = HAND_OFF
-                         ) -> Ends:
-    """Batched damped Newton over (a, b) on S^2 x S^2. T (K, 3, 3, 3); a, b (K, 3).
-
-    Once at most ``hand_off`` items iterate (and no chord step is pending) each goes on in
-    the one-tensor loop from its state (``_lm_loop``). Returns a, b, f, converged, iterations
-    and the residual R (K, 3, 3, 3) at (a, b), with ``f = |R|^2``.
-    """
-    K = T.shape[0]
-    if K <= hand_off:
-        return _levenberg_marquardt_few(T, a, b, max_iter, deadline)
-    T = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
-    # A = sum_n T_n T_n^T and B = sum_n T_n^T T_n, (2, 3, 3, K)
-    AB = np.stack([np.einsum("nuvk,nwvk->uwk", T, T), np.einsum("nuvk,nuwk->vwk", T, T)])
-    x_out = np.stack([a.T, b.T])                                  # (2, 3, K)
-    out = (x_out, np.zeros(K, dtype=bool), np.zeros(K, dtype=np.int64))
-    pt = _Point(T, AB, x_out.copy())
-    T2 = _sum_squares_items(T)
-    f = pt.objective(T, T2)
+def levenberg_marquardt(ten: Tensor, x: Lanes, pt: Lanes, f: Any, max_iter: int,
+                        deadline: float | None) -> tuple[Lanes, Any, Any]:
+    """Damped Newton over (a, b) on S^2 x S^2 for the tensors of lanes ten, from unit x (with
+    its point pt and f there). Returns x, converged and iterations, lanes of the kind of f."""
+    if ln.floats(f):
+        out: Out = ([x], [False], [0])
+        run = _Run(0, ten, x, pt, f, 1e-3, f <= NEAR, SWITCH ** 2, f <= 1e-30, None, 0.0)
+        _loop(run, 0, out, max_iter, deadline)
+        return out[0][0], out[1][0], out[2][0]
+    K = f.size
+    out = (np.empty((6, K)), np.zeros(K, dtype=bool), np.zeros(K, dtype=np.int64))
     # mu: Levenberg-Marquardt damping of Gauss-Newton steps; newton: the next step is a
     # Newton step; radius: the squared Gauss-Newton step that switches to Newton
-    run = _Run(np.arange(K), T, T2, AB, f, np.full(K, 1e-3), f <= NEAR, np.full(K, SWITCH ** 2),
-               pt, f <= 1e-30, None, np.zeros(K))
-    _lm_loop(run, 0, out, max_iter, deadline, hand_off)
-    R = np.moveaxis(_residual_items(T, x_out, *_contractions(T, x_out)), -1, 0)
-    return Ends(x_out[0].T, x_out[1].T, _sum_squares(R), out[1], out[2], R)
+    run = _Run(np.arange(K), ten, x, pt, f, np.full(K, 1e-3), f <= NEAR,
+               np.full(K, SWITCH ** 2), f <= 1e-30, None, np.zeros(K))
+    _loop(run, 0, out, max_iter, deadline)
+    return tuple(out[0]), out[1], out[2]

@@ -21,11 +21,12 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .._arrays import Array
+from . import lanes
 
 # Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12).
 PRED_TOL = 1e-12
@@ -221,3 +222,192 @@ def _retract_one(x: _Vec, d: _Vec) -> _Vec:
 
 def _negligible_one(step2: float, pred: float, f: float) -> bool:
     return step2 <= 1e-24 or 0 <= pred <= PRED_TOL * f
+
+
+# --- lanes: one formula for one tensor (Python floats) and for many (arrays (K,)) ----------
+#
+# A tensor's lanes are its 27 entries t[9 n + 3 u + v] = T[n][u][v], the entries (00, 01, 02,
+# 11, 12, 22) of A and of B, and |T|^2; a point's are x = (a0, a1, a2, b0, b1, b2) and
+# ``point``'s 27: Z (T_n b at 3 n + u, then T_n^T a at 9 + 3 n + v), c (18 + n) and half the
+# gradient g6 (21 + u for a, 24 + v for b).
+
+Lanes = tuple[Any, ...]
+
+
+class Tensor(NamedTuple):
+    """A tensor's lanes: its entries t (27), A and B (6 each) and T2 = |T|^2."""
+
+    t: Lanes
+    A: Lanes
+    B: Lanes
+    T2: Any
+
+
+def tensor_lanes(T: Array) -> Tensor:
+    """The lanes of tensors T (K, 3, 3, 3): arrays (K,) each, or Python floats for T of shape
+    (3, 3, 3). A = sum_n T_n T_n^T and B = sum_n T_n^T T_n are the Gram matrices of the rows
+    T[n][u] and of the columns T[n][:, v], each 9 entries long."""
+    t: Lanes = (tuple(T.reshape(27).tolist()) if T.ndim == 3
+                else tuple(np.ascontiguousarray(T.reshape(-1, 27).T)))
+    (t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12, t13, t14, t15, t16, t17, t18, t19,
+     t20, t21, t22, t23, t24, t25, t26) = t
+    A00 = (t0 * t0 + t1 * t1 + t2 * t2 + t9 * t9 + t10 * t10 + t11 * t11 + t18 * t18
+           + t19 * t19 + t20 * t20)
+    A01 = (t0 * t3 + t1 * t4 + t2 * t5 + t9 * t12 + t10 * t13 + t11 * t14 + t18 * t21
+           + t19 * t22 + t20 * t23)
+    A02 = (t0 * t6 + t1 * t7 + t2 * t8 + t9 * t15 + t10 * t16 + t11 * t17 + t18 * t24
+           + t19 * t25 + t20 * t26)
+    A11 = (t3 * t3 + t4 * t4 + t5 * t5 + t12 * t12 + t13 * t13 + t14 * t14 + t21 * t21
+           + t22 * t22 + t23 * t23)
+    A12 = (t3 * t6 + t4 * t7 + t5 * t8 + t12 * t15 + t13 * t16 + t14 * t17 + t21 * t24
+           + t22 * t25 + t23 * t26)
+    A22 = (t6 * t6 + t7 * t7 + t8 * t8 + t15 * t15 + t16 * t16 + t17 * t17 + t24 * t24
+           + t25 * t25 + t26 * t26)
+    B00 = (t0 * t0 + t3 * t3 + t6 * t6 + t9 * t9 + t12 * t12 + t15 * t15 + t18 * t18
+           + t21 * t21 + t24 * t24)
+    B01 = (t0 * t1 + t3 * t4 + t6 * t7 + t9 * t10 + t12 * t13 + t15 * t16 + t18 * t19
+           + t21 * t22 + t24 * t25)
+    B02 = (t0 * t2 + t3 * t5 + t6 * t8 + t9 * t11 + t12 * t14 + t15 * t17 + t18 * t20
+           + t21 * t23 + t24 * t26)
+    B11 = (t1 * t1 + t4 * t4 + t7 * t7 + t10 * t10 + t13 * t13 + t16 * t16 + t19 * t19
+           + t22 * t22 + t25 * t25)
+    B12 = (t1 * t2 + t4 * t5 + t7 * t8 + t10 * t11 + t13 * t14 + t16 * t17 + t19 * t20
+           + t22 * t23 + t25 * t26)
+    B22 = (t2 * t2 + t5 * t5 + t8 * t8 + t11 * t11 + t14 * t14 + t17 * t17 + t20 * t20
+           + t23 * t23 + t26 * t26)
+    return Tensor(t, (A00, A01, A02, A11, A12, A22), (B00, B01, B02, B11, B12, B22),
+                  A00 + A11 + A22)
+
+
+def point(ten: Tensor, x: Lanes) -> Lanes:
+    """Z, c and half the gradient g6 = N x + sum_n c_n Z_n at x = (a, b) (27 lanes)."""
+    a0, a1, a2, b0, b1, b2 = x
+    (t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12, t13, t14, t15, t16, t17, t18, t19,
+     t20, t21, t22, t23, t24, t25, t26) = ten.t
+    z0 = t0 * b0 + t1 * b1 + t2 * b2
+    z1 = t3 * b0 + t4 * b1 + t5 * b2
+    z2 = t6 * b0 + t7 * b1 + t8 * b2
+    z3 = t9 * b0 + t10 * b1 + t11 * b2
+    z4 = t12 * b0 + t13 * b1 + t14 * b2
+    z5 = t15 * b0 + t16 * b1 + t17 * b2
+    z6 = t18 * b0 + t19 * b1 + t20 * b2
+    z7 = t21 * b0 + t22 * b1 + t23 * b2
+    z8 = t24 * b0 + t25 * b1 + t26 * b2
+    y0 = a0 * t0 + a1 * t3 + a2 * t6
+    y1 = a0 * t1 + a1 * t4 + a2 * t7
+    y2 = a0 * t2 + a1 * t5 + a2 * t8
+    y3 = a0 * t9 + a1 * t12 + a2 * t15
+    y4 = a0 * t10 + a1 * t13 + a2 * t16
+    y5 = a0 * t11 + a1 * t14 + a2 * t17
+    y6 = a0 * t18 + a1 * t21 + a2 * t24
+    y7 = a0 * t19 + a1 * t22 + a2 * t25
+    y8 = a0 * t20 + a1 * t23 + a2 * t26
+    c0 = a0 * z0 + a1 * z1 + a2 * z2
+    c1 = a0 * z3 + a1 * z4 + a2 * z5
+    c2 = a0 * z6 + a1 * z7 + a2 * z8
+    A00, A01, A02, A11, A12, A22 = ten.A
+    B00, B01, B02, B11, B12, B22 = ten.B
+    return (z0, z1, z2, z3, z4, z5, z6, z7, z8, y0, y1, y2, y3, y4, y5, y6, y7, y8, c0, c1, c2,
+            c0 * z0 + c1 * z3 + c2 * z6 - (A00 * a0 + A01 * a1 + A02 * a2),
+            c0 * z1 + c1 * z4 + c2 * z7 - (A01 * a0 + A11 * a1 + A12 * a2),
+            c0 * z2 + c1 * z5 + c2 * z8 - (A02 * a0 + A12 * a1 + A22 * a2),
+            c0 * y0 + c1 * y3 + c2 * y6 - (B00 * b0 + B01 * b1 + B02 * b2),
+            c0 * y1 + c1 * y4 + c2 * y7 - (B01 * b0 + B11 * b1 + B12 * b2),
+            c0 * y2 + c1 * y5 + c2 * y8 - (B02 * b0 + B12 * b1 + B22 * b2))
+
+
+def residual_lanes(ten: Tensor, x: Lanes, pt: Lanes) -> Lanes:
+    """``Q_a T_n Q_b = T_n - a (T_n^T a - c_n b)^T - (T_n b) b^T`` (27 lanes) at the point pt
+    of x."""
+    a0, a1, a2, b0, b1, b2 = x
+    (t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12, t13, t14, t15, t16, t17, t18, t19,
+     t20, t21, t22, t23, t24, t25, t26) = ten.t
+    (z0, z1, z2, z3, z4, z5, z6, z7, z8, y0, y1, y2, y3, y4, y5, y6, y7, y8, c0, c1,
+     c2) = pt[:21]
+    w0 = y0 - c0 * b0
+    w1 = y1 - c0 * b1
+    w2 = y2 - c0 * b2
+    w3 = y3 - c1 * b0
+    w4 = y4 - c1 * b1
+    w5 = y5 - c1 * b2
+    w6 = y6 - c2 * b0
+    w7 = y7 - c2 * b1
+    w8 = y8 - c2 * b2
+    return (t0 - a0 * w0 - z0 * b0,
+            t1 - a0 * w1 - z0 * b1,
+            t2 - a0 * w2 - z0 * b2,
+            t3 - a1 * w0 - z1 * b0,
+            t4 - a1 * w1 - z1 * b1,
+            t5 - a1 * w2 - z1 * b2,
+            t6 - a2 * w0 - z2 * b0,
+            t7 - a2 * w1 - z2 * b1,
+            t8 - a2 * w2 - z2 * b2,
+            t9 - a0 * w3 - z3 * b0,
+            t10 - a0 * w4 - z3 * b1,
+            t11 - a0 * w5 - z3 * b2,
+            t12 - a1 * w3 - z4 * b0,
+            t13 - a1 * w4 - z4 * b1,
+            t14 - a1 * w5 - z4 * b2,
+            t15 - a2 * w3 - z5 * b0,
+            t16 - a2 * w4 - z5 * b1,
+            t17 - a2 * w5 - z5 * b2,
+            t18 - a0 * w6 - z6 * b0,
+            t19 - a0 * w7 - z6 * b1,
+            t20 - a0 * w8 - z6 * b2,
+            t21 - a1 * w6 - z7 * b0,
+            t22 - a1 * w7 - z7 * b1,
+            t23 - a1 * w8 - z7 * b2,
+            t24 - a2 * w6 - z8 * b0,
+            t25 - a2 * w7 - z8 * b1,
+            t26 - a2 * w8 - z8 * b2)
+
+
+def squares(r: Lanes) -> Any:
+    """The sum of the squares of the lanes r, in order."""
+    s = r[0] * r[0]
+    for v in r[1:]:
+        s = s + v * v
+    return s
+
+
+
+def closed_form(ten: Tensor, pt: Lanes) -> Any:
+    """f = |T|^2 - sum_n (|T_n b|^2 + |T_n^T a|^2 - c_n^2) at pt: |Q_a T Q_b|^2 to an absolute
+    error of order eps |T|^2."""
+    return ten.T2 - squares(pt[:18]) + squares(pt[18:21])
+
+
+def retract(x: Lanes, d: Lanes) -> Lanes:
+    """(unit(a + d_a), unit(b + d_b))."""
+    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x, d, strict=True))
+    na = lanes.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    nb = lanes.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
+    return (y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb)
+
+
+def tangent_basis(x0: Any, x1: Any, x2: Any) -> Lanes:
+    """Two unit vectors p, q (6 lanes) with (x, p, q) orthonormal, for unit x: the second and
+    third columns of the Householder reflection I - h h^T / (1 + |x_0|), h = x + sign(x_0) e_0,
+    which maps e_0 to -sign(x_0) x (1 + |x_0| >= 1: no cancellation)."""
+    h0 = x0 + lanes.copysign(1.0, x0)
+    w = 1.0 + abs(x0)
+    u1, u2 = x1 / w, x2 / w
+    return (-(u1 * h0), 1.0 - u1 * x1, -(u1 * x2), -(u2 * h0), -(u2 * x1), 1.0 - u2 * x2)
+
+
+def negligible(step2: Any, pred: Any, f: Any) -> Any:
+    """Whether a step of squared length step2 and predicted decrease pred of f/2 is the last."""
+    return (step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+
+
+def cameras_lanes(x: Lanes, pt: Lanes) -> list[list[list[Any]]]:
+    """The canonical cameras (3, 3, 4) of T - R at x from its point: P1 = [I|0],
+    P2 = [T_n b | a], P3 = [c_n b - T_n^T a | b] = [-Q_b T_n^T a | b] (the columns of T - R are
+    those of T, as R b = 0 and R^T a = 0)."""
+    a, b = x[:3], x[3:]
+    zero = 0.0 * x[0]
+    one = zero + 1.0
+    return [[[one, zero, zero, zero], [zero, one, zero, zero], [zero, zero, one, zero]],
+            [[pt[u], pt[3 + u], pt[6 + u], a[u]] for u in range(3)],
+            [[b[v] * pt[18] - pt[9 + v], b[v] * pt[19] - pt[12 + v],
+              b[v] * pt[20] - pt[15 + v], b[v]] for v in range(3)]]
