@@ -190,7 +190,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         x0: Lanes = tuple(start if start is not None
                           else e21.reshape(3).tolist() + e31.reshape(3).tolist())
         blocks = [_runs(flat[0], x0, max_iter, deadline, restart_above, False)]
-        parts = 1
+        parts, cuts = 1, [0, 1]
     else:
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
         # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and
@@ -200,21 +200,20 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
         blocks = [_runs(flat[i:j], tuple(v[i:j] for v in x0), max_iter, deadline,
                         restart_above, far[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
 
-    def joined(get: Any) -> Array:
-        if parts == 1:
-            return np.asarray(get(blocks[0]))
-        out: Array = np.concatenate([np.asarray(get(e)) for e in blocks], axis=-1)
-        return out
+    # every output of every item, one row per lane (floats or arrays alike): one conversion
+    def rows(e: _Ends) -> tuple[Any, ...]:
+        cams = tuple(v for P in cameras_lanes(e.x, e.pt) for row in P for v in row) \
+            if witnesses else ()
+        return (ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + e.x + e.R + cams
 
-    f = joined(lambda e: e.f)
-    R = joined(lambda e: e.R).T.reshape(batch + (3, 3, 3))
-    x = joined(lambda e: e.x)
-    cameras = None
-    if witnesses:
-        cams = joined(lambda e: cameras_lanes(e.x, e.pt)).reshape(3, 3, 4, K)
-        cameras = np.moveaxis(cams, -1, 0).reshape(batch + (3, 3, 4))
-    return Projection(distance=np.sqrt(np.minimum(f, 1.0)).reshape(batch),
-                      nearest=T - R, cameras=cameras,
+    if parts == 1:
+        M = np.array(rows(blocks[0])).reshape(-1, K)
+    else:
+        M = np.concatenate([np.array(rows(e)) for e in blocks], axis=1)
+    x = M[3:9]
+    return Projection(distance=M[0].reshape(batch),
+                      nearest=T - M[9:36].T.reshape(batch + (3, 3, 3)),
+                      cameras=M[36:].T.reshape(batch + (3, 3, 4)) if witnesses else None,
                       epipoles=(x[:3].T.reshape(batch + (3,)), x[3:].T.reshape(batch + (3,))),
-                      converged=joined(lambda e: e.conv).reshape(batch),
-                      iterations=joined(lambda e: e.its).reshape(batch))
+                      converged=M[1].astype(bool).reshape(batch),
+                      iterations=M[2].astype(np.int64).reshape(batch))

@@ -16,42 +16,49 @@ from typing import Any
 
 import numpy as np
 
+_ARRAY = np.ndarray
+
 
 def floats(v: Any) -> bool:
     """Whether v is a lane of Python floats (or bools), not of arrays."""
-    return not isinstance(v, np.ndarray)
+    return not isinstance(v, _ARRAY)
 
 
 def sqrt(v: Any) -> Any:
-    return math.sqrt(v) if floats(v) else np.sqrt(v)
+    return np.sqrt(v) if isinstance(v, _ARRAY) else math.sqrt(v)
 
 
 def copysign(v: Any, s: Any) -> Any:
-    return math.copysign(v, s) if floats(s) else np.copysign(v, s)
+    return np.copysign(v, s) if isinstance(s, _ARRAY) else math.copysign(v, s)
 
 
 def where(m: Any, u: Any, v: Any) -> Any:
     """u where the mask m holds, v elsewhere."""
-    if floats(m):
-        return u if m else v
-    return np.where(m, u, v)
+    if isinstance(m, _ARRAY):
+        return np.where(m, u, v)
+    return u if m else v
 
 
 def maximum(u: Any, v: Any) -> Any:
-    return max(u, v) if floats(u) else np.maximum(u, v)
+    return np.maximum(u, v) if isinstance(u, _ARRAY) else max(u, v)
+
+
+def minimum(u: Any, v: Any) -> Any:
+    return np.minimum(u, v) if isinstance(u, _ARRAY) else min(u, v)
 
 
 def negate(m: Any) -> Any:
-    return not m if floats(m) else ~m
+    return ~m if isinstance(m, _ARRAY) else not m
 
 
 def count(m: Any) -> int:
     """How many items the mask m holds for."""
-    return int(m) if floats(m) else int(np.count_nonzero(m))
+    return int(np.count_nonzero(m)) if isinstance(m, _ARRAY) else int(m)
 
 
-def finite(v: Any) -> Any:
-    return math.isfinite(v) if floats(v) else np.isfinite(v)
+def size(v: Any) -> int:
+    """How many items the lane v has."""
+    return v.size if isinstance(v, _ARRAY) else 1
 
 
 def take(m: Any, lanes: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -62,6 +69,6 @@ def take(m: Any, lanes: tuple[Any, ...]) -> tuple[Any, ...]:
 
 def pick(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
     """Lane by lane, u where the mask m holds and v elsewhere."""
-    if floats(m):
-        return u if m else v
-    return tuple(np.where(m, np.stack(u), np.stack(v)))
+    if isinstance(m, _ARRAY):
+        return tuple(np.where(m, np.stack(u), np.stack(v)))
+    return u if m else v

@@ -64,13 +64,9 @@ def objective(ten: Tensor, x: Lanes, pt: Lanes) -> Any:
     """f = |R|^2 at pt: from the closed form when it is over CLOSED_FORM_ABOVE for every
     item, otherwise from the residual."""
     f = closed_form(ten, pt)
-    if ln.count(f > CLOSED_FORM_ABOVE) == (1 if ln.floats(f) else f.size):
+    if ln.count(f > CLOSED_FORM_ABOVE) == ln.size(f):
         return f
     return squares(residual_lanes(ten, x, pt))
-
-
-def _dot3(x: Lanes, y: Lanes) -> Any:
-    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 
 
 class Step:
@@ -173,26 +169,34 @@ class Step:
     def step(self, g6: Lanes) -> tuple[Lanes, Any, Any]:
         """At its own x: d = -E H^-1 E^T g6 (6 lanes) (E^T g6 = E^T P g6), |d|^2 and P g6 . d,
         the last two from the tangent coordinates y = -H^-1 E^T g6 (E orthonormal)."""
-        E = self.E
-        ga, gb = g6[:3], g6[3:]
-        rhs = (_dot3(E[0:3], ga), _dot3(E[3:6], ga), _dot3(E[6:9], gb), _dot3(E[9:12], gb))
+        p0, p1, p2, q0, q1, q2, r0, r1, r2, s0, s1, s2 = self.E
+        ga0, ga1, ga2, gb0, gb1, gb2 = g6
+        rhs = (p0 * ga0 + p1 * ga1 + p2 * ga2, q0 * ga0 + q1 * ga1 + q2 * ga2,
+               r0 * gb0 + r1 * gb1 + r2 * gb2, s0 * gb0 + s1 * gb1 + s2 * gb2)
         y0, y1, y2, y3 = self._solve(rhs)
-        d = tuple(-(y0 * E[u] + y1 * E[3 + u]) for u in range(3)) + tuple(
-            -(y2 * E[6 + v] + y3 * E[9 + v]) for v in range(3))
+        d = (-(y0 * p0 + y1 * q0), -(y0 * p1 + y1 * q1), -(y0 * p2 + y1 * q2),
+             -(y2 * r0 + y3 * s0), -(y2 * r1 + y3 * s1), -(y2 * r2 + y3 * s2))
         return (d, y0 * y0 + y1 * y1 + y2 * y2 + y3 * y3,
                 -(rhs[0] * y0 + rhs[1] * y1 + rhs[2] * y2 + rhs[3] * y3))
 
     def chord(self, g: Lanes) -> tuple[Lanes, Any, Any]:
         """d = -(E H^-1 E^T + XX) g (6 lanes) for any g, |d|^2 and g . d: the chord, this
         step's matrix at a later point."""
-        x, E = self.x, self.E
-        ga, gb = g[:3], g[3:]
-        y0, y1, y2, y3 = self._solve((_dot3(E[0:3], ga), _dot3(E[3:6], ga), _dot3(E[6:9], gb),
-                                      _dot3(E[9:12], gb)))
-        ka, kb = _dot3(x[:3], ga), _dot3(x[3:], gb)
-        d = tuple(-(y0 * E[u] + y1 * E[3 + u] + ka * x[u]) for u in range(3)) + tuple(
-            -(y2 * E[6 + v] + y3 * E[9 + v] + kb * x[3 + v]) for v in range(3))
-        return d, squares(d), _dot3(g[:3], d[:3]) + _dot3(g[3:], d[3:])
+        p0, p1, p2, q0, q1, q2, r0, r1, r2, s0, s1, s2 = self.E
+        a0, a1, a2, b0, b1, b2 = self.x
+        ga0, ga1, ga2, gb0, gb1, gb2 = g
+        y0, y1, y2, y3 = self._solve((p0 * ga0 + p1 * ga1 + p2 * ga2,
+                                      q0 * ga0 + q1 * ga1 + q2 * ga2,
+                                      r0 * gb0 + r1 * gb1 + r2 * gb2,
+                                      s0 * gb0 + s1 * gb1 + s2 * gb2))
+        ka, kb = a0 * ga0 + a1 * ga1 + a2 * ga2, b0 * gb0 + b1 * gb1 + b2 * gb2
+        d0, d1, d2 = (-(y0 * p0 + y1 * q0 + ka * a0), -(y0 * p1 + y1 * q1 + ka * a1),
+                      -(y0 * p2 + y1 * q2 + ka * a2))
+        d3, d4, d5 = (-(y2 * r0 + y3 * s0 + kb * b0), -(y2 * r1 + y3 * s1 + kb * b1),
+                      -(y2 * r2 + y3 * s2 + kb * b2))
+        return ((d0, d1, d2, d3, d4, d5),
+                d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4 + d5 * d5,
+                ga0 * d0 + ga1 * d1 + ga2 * d2 + (gb0 * d3 + gb1 * d4 + gb2 * d5))
 
 
 class _Run:
@@ -246,7 +250,7 @@ def _write(out: Out, idx: Any, x: Lanes, conv: Any, its: int) -> None:
 def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None) -> None:
     """The iterations from ``start`` for the items of run, each written to out as it ends."""
     for it in range(start, max_iter + 1):
-        k = 1 if ln.floats(run.f) else run.f.size
+        k = ln.size(run.f)
         ndone = ln.count(run.done)
         if ndone == k:
             _write(out, run.idx, run.x, True, it)
@@ -267,7 +271,9 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
             raise DeadlineExceeded("the distance computation ran past the request deadline")
         ten, x, pt, f = run.ten, run.x, run.pt, run.f
         g6 = pt[21:27]
-        sa, sb = -_dot3(g6[:3], x[:3]), -_dot3(g6[3:], x[3:])
+        a0, a1, a2, b0, b1, b2 = x
+        ga0, ga1, ga2, gb0, gb1, gb2 = g6
+        sa, sb = -(ga0 * a0 + ga1 * a1 + ga2 * a2), -(gb0 * b0 + gb1 * b1 + gb2 * b2)
         chord = run.chord
         if chord is not None:
             # the last step was a short Newton step taken unevaluated: the Hessian has hardly
@@ -275,8 +281,8 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
             # since, the Hessian moved by at most about 32 reach (the bound on the third
             # derivative behind CUBIC), and the chord's step is taken unevaluated too where
             # that error and the cubic remainder cannot undo its predicted decrease
-            d, step2, gd = chord.chord(tuple(g6[u] + sa * x[u] for u in range(3)) + tuple(
-                g6[3 + v] + sb * x[3 + v] for v in range(3)))                  # P g6
+            d, step2, gd = chord.chord((ga0 + sa * a0, ga1 + sa * a1, ga2 + sa * a2,
+                                        gb0 + sb * b0, gb1 + sb * b1, gb2 + sb * b2))  # P g6
             pred = 0.5 * (NEWTON_MU * step2 - gd)
             final = negligible(step2, pred, f)
             length = ln.sqrt(step2)
@@ -336,7 +342,7 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
         fn = objective(ten, xn, ptn)
         better = fn < f
         take = better | blind
-        if ln.count(take) == (1 if ln.floats(f) else f.size):
+        if ln.count(take) == k:
             run.x, run.pt, run.f = xn, ptn, fn
         elif not ln.floats(f):
             run.x, run.pt = ln.pick(take, xn, x), ln.pick(take, ptn, pt)
