@@ -63,12 +63,14 @@ def size(v: Any) -> int:
 
 def take(m: Any, lanes: tuple[Any, ...]) -> tuple[Any, ...]:
     """The items of each lane where the mask (K,) holds (arrays only: a float lane is one
-    item, which a loop either keeps whole or ends)."""
-    return tuple(np.compress(m, np.stack(lanes), axis=-1))
+    item, which a loop either keeps whole or ends). Lane by lane: stacking them first costs
+    more than the gathers (79 lanes of 90 items: 37 us against 20)."""
+    idx = np.flatnonzero(m)
+    return tuple(v.take(idx) for v in lanes)
 
 
 def pick(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
     """Lane by lane, u where the mask m holds and v elsewhere."""
     if isinstance(m, _ARRAY):
-        return tuple(np.where(m, np.stack(u), np.stack(v)))
+        return tuple(np.where(m, a, b) for a, b in zip(u, v, strict=True))
     return u if m else v

@@ -228,8 +228,8 @@ class _Run:
     def item(self, j: int) -> _Run:
         """Item j (no chord pending) as a run on floats."""
         ten = self.ten
-        v = np.stack(ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
-                     + (self.f, self.mu, self.radius))[:, j].tolist()
+        v = [u.item(j) for u in ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
+             + (self.f, self.mu, self.radius)]
         return _Run(int(self.idx[j]), Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]),
                                              v[39]),
                     tuple(v[40:46]), tuple(v[46:73]), v[73], v[74], bool(self.newton[j]), v[75],
