@@ -5,7 +5,7 @@ Q_b|^2`` with ``Q_x = I - x x^T`` (app/geometry/manifold/). Here the same 27 res
 minimised per tensor by ``scipy.optimize.least_squares``, parametrised by unnormalised a, b
 (6 parameters, ``Q_x = I - x x^T / |x|^2``), from the core's own starting points: the
 decomposition's epipoles (``epipoles_from_tensor``), and, when that run ends farther than the
-core's restart threshold, the core's two further pairs (``manifold.grid._grid_starts``), keeping
+core's restart threshold, the core's two further pairs (``manifold.grid.grid_directions``), keeping
 the best; a tensor farther than the core's EARLY_RESTART at the decomposition's epipoles runs
 from the two further pairs alone, as ``nearest_trifocal`` does. Starting points are computed
 outside the timed loop.
@@ -35,9 +35,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, machine, median, now, realistic_tensors, write_json  # noqa: E402
 
 from app.geometry.decompose import epipoles_from_tensor  # noqa: E402
-from app.geometry.manifold import EARLY_RESTART, RESTART_ABOVE, nearest_trifocal  # noqa: E402
-from app.geometry.manifold.grid import _grid_starts  # noqa: E402
-from app.geometry.manifold.objective import _objective_at  # noqa: E402
+from app.geometry.manifold import (  # noqa: E402
+    EARLY_RESTART,
+    RESTART_ABOVE,
+    nearest_trifocal,
+    residual,
+)
+from app.geometry.manifold.grid import grid_directions  # noqa: E402
 
 OUT = RESULTS / "scipy_baseline.json"
 TOL = 1e-10
@@ -111,8 +115,14 @@ def scipy_distances(T: np.ndarray, starts: dict[str, np.ndarray],
 
 def core_starts(T: np.ndarray) -> dict[str, np.ndarray]:
     a0, b0 = epipoles_from_tensor(T)
-    ua, vb = _grid_starts(T)
-    far = _objective_at(T, a0, b0) > EARLY_RESTART ** 2
+    # the grid's two directions b, each with the a that minimises the objective over a: the
+    # top eigenvector of C = A - sum_n (T_n b)(T_n b)^T
+    vb = grid_directions(T)
+    w = np.einsum("knuv,ksv->ksnu", T, vb)
+    C = np.einsum("knuv,knwv->kuw", T, T)[:, None] - np.einsum("ksnu,ksnw->ksuw", w, w)
+    ua = np.linalg.eigh(C)[1][..., -1]
+    R = residual(T, a0, b0)
+    far = np.einsum("knuv,knuv->k", R, R) > EARLY_RESTART ** 2
     return {"a0": a0, "b0": b0, "ua": ua, "vb": vb, "far": far}
 
 

@@ -81,3 +81,38 @@ def run_lm(T, a, b, max_iter=100):
     f = ob.squares(ob.residual_lanes(ten, x, ob.point(ten, x)))
     X = np.stack(x).T
     return X[:, :3], X[:, 3:], f, conv, its
+
+
+def grid_starts(T):
+    """The grid's two directions b (K, 2, 3) of tensors T (K, 3, 3, 3) and, for each, the a
+    that minimises the objective over a (the top eigenvector of C = A - sum_n (T_n b)(T_n b)^T,
+    by LAPACK): (a, b), (K, 2, 3) each."""
+    from app.geometry.manifold import grid
+
+    b = grid.grid_directions(T)
+    w = np.einsum("knuv,ksv->ksnu", T, b)
+    C = np.einsum("knuv,knwv->kuw", T, T)[:, None] - np.einsum("ksnu,ksnw->ksuw", w, w)
+    return np.linalg.eigh(C)[1][..., -1], b
+
+
+def run_direction(T, b, max_iter=100):
+    """Newton in b alone (manifold.direction.direction_newton) for tensors T (K, 3, 3, 3) from
+    unit b (K, 3), on array lanes: a, b, f = |R|^2, converged and iterations at its ends."""
+    from app.geometry.manifold import direction
+    from app.geometry.manifold import objective as ob
+
+    ten = ob.tensor_lanes(np.ascontiguousarray(T))
+    x, conv, its = direction.direction_newton(ten, tuple(b.T.copy()), max_iter, None)
+    f = ob.squares(ob.residual_lanes(ten, x, ob.point(ten, x)))
+    X = np.stack(x).T
+    return X[:, :3], X[:, 3:], f, conv, its
+
+
+def fibonacci_hemisphere(count):
+    """count unit vectors (count, 3) of a Fibonacci lattice on the half sphere z > 0: z_i =
+    (i + 1/2) / count, longitude i times the golden angle pi (3 - sqrt 5)."""
+    i = np.arange(count) + 0.5
+    z = i / count
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)

@@ -135,13 +135,14 @@ class TestNearestTrifocal:
         whole = nearest_trifocal(T)
         monkeypatch.setattr(manifold.driver, "DISTANCE_BLOCK", block)
         calls = []
-        lanes_of = manifold.driver.tensor_lanes
+        closed = manifold.driver.closed_form          # once per block, at its starts
 
-        def counted(flat):
-            calls.append(len(flat))
-            return lanes_of(flat)
+        def counted(ten, pt):
+            f = closed(ten, pt)
+            calls.append(np.size(f))
+            return f
 
-        monkeypatch.setattr(manifold.driver, "tensor_lanes", counted)
+        monkeypatch.setattr(manifold.driver, "closed_form", counted)
         parts = nearest_trifocal(T)
         assert sum(calls) == len(T) and max(calls) <= block and max(calls) - min(calls) <= 1
         np.testing.assert_allclose(parts.distance, whole.distance, rtol=1e-10, atol=1e-14)
@@ -206,17 +207,26 @@ class TestNearestTrifocal:
 
     @pytest.mark.parametrize("hand_off", [0, 10 ** 9])
     def test_the_hand_off_to_floats_changes_no_bit(self, rng, monkeypatch, hand_off):
-        """The batched loop hands its last few items on to Python floats: the same operations
-        on the other kind of lane, so every item ends where it ends on arrays to the last bit,
-        whether the arrays go on to the end (0) or every item runs on floats (10^9)."""
+        """The batched loops hand their last few items on to Python floats: the same
+        operations on the other kind of lane, so every item the loop over (a, b) takes to its
+        end ends where it ends on arrays to the last bit, whether the arrays go on to the end
+        (0) or every item runs on floats (10^9). The far tensors' runs in b alone differ by
+        rounding: lambda_1 takes ``_sym3``'s float and array spellings, np.cos and math.cos,
+        which may differ in the last bit."""
         T = mixed(rng)
         usual = nearest_trifocal(T)
         monkeypatch.setattr(manifold.lm, "HAND_OFF", hand_off)
         other = nearest_trifocal(T)
-        np.testing.assert_array_equal(other.distance, usual.distance)
-        np.testing.assert_array_equal(other.nearest, usual.nearest)
-        np.testing.assert_array_equal(other.iterations, usual.iterations)
-        np.testing.assert_array_equal(other.cameras, usual.cameras)
+        a0, b0 = epipoles_from_tensor(T)
+        near = (objective_of(T, np.concatenate([a0, b0], axis=-1)) <= manifold.EARLY_RESTART ** 2
+                ) & (usual.distance <= manifold.RESTART_ABOVE)
+        assert near.sum() >= 10 and (~near).sum() >= 10
+        np.testing.assert_array_equal(other.distance[near], usual.distance[near])
+        np.testing.assert_array_equal(other.nearest[near], usual.nearest[near])
+        np.testing.assert_array_equal(other.cameras[near], usual.cameras[near])
+        np.testing.assert_array_equal(other.iterations[near], usual.iterations[near])
+        np.testing.assert_allclose(other.distance, usual.distance, rtol=1e-11, atol=1e-16)
+        np.testing.assert_allclose(other.nearest, usual.nearest, rtol=0, atol=1e-12)
 
 
 class TestLevenbergMarquardt:

@@ -13,8 +13,8 @@ of the 18-dimensional manifold (X, Y up to gauge, and scale) being eliminated ex
 projection). It is solved by a damped Newton method on the two spheres, batched over tensors,
 from the decomposition's epipoles. Tensors far from the manifold start again from two
 directions b of a search over a grid, for each of which the least objective over a is known
-in closed form (``_grid_starts``), so that they do not stop in a poor local minimum; from
-there a damped Newton method in b alone minimises that closed form (``_direction_newton``).
+in closed form (``grid.grid_directions``), so that they do not stop in a poor local minimum; from
+there a damped Newton method in b alone minimises that closed form (``direction.direction_newton``).
 
 The package, by what each part is:
 

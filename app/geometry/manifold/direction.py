@@ -1,6 +1,6 @@
 """Far tensors: damped Newton in the direction b alone.
 
-Minimised over a in closed form (``_grid_starts``), the objective is a function of unit b
+Minimised over a in closed form (``grid.grid_directions``), the objective is a function of unit b
 alone, g(b) = tr C - lambda_1(C) with C = A - W W^T and W = [T_1 b, T_2 b, T_3 b], reached
 at the top eigenvector a of C. With u_n = a . T_n b, r_n = T_n^T a and
 G = sum_n (u_n T_n + (T_n b) r_n^T) (so that dC a = -G db), half its gradient and Hessian in
@@ -20,19 +20,21 @@ every one) in 4.2 iterations against 9.4, each of them cheaper (the runs of 1,00
 of a and b together. It is for far tensors only: g from its closed form
 has an absolute error of order eps |T|^2, negligible against the f of a tensor farther than
 RESTART_ABOVE, not against that of a tensor near the manifold.
+
+Like the loop over (a, b) (``lm``) it is written once over lanes: Python floats for one item,
+arrays (K,) over many, which hand their last few items on to floats (``lm.HAND_OFF``).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .. import _kernels as _k
-from .._arrays import Array
 from .._sym3 import (
-    ENTRIES,
     eigenvector,
     eigenvector_one,
     largest_eigenvalue,
@@ -40,21 +42,9 @@ from .._sym3 import (
     symmetric,
 )
 from ..errors import DeadlineExceeded
-from .lm import HAND_OFF
-from .objective import (
-    Ends,
-    _compress,
-    _dot3,
-    _ends_at,
-    _form,
-    _negligible,
-    _negligible_one,
-    _sum_squares_items,
-    _tangent_bases,
-    _tangent_basis,
-    _TensorOne,
-    _Vec,
-)
+from . import lanes as ln
+from . import lm
+from .objective import Lanes, Tensor, negligible, tangent_basis
 
 # a cross product of two rows of C - lambda_1 I shorter than this times their squared norm
 # leaves the top eigenvector to LAPACK (lambda_1 double, or nearly)
@@ -65,272 +55,206 @@ CROSS_FLOOR = 1e-8
 MAX_TURN = 0.5
 
 
-def _top_eigenvector(C6: Array, lam: Array) -> Array:
-    """The unit top eigenvector (3, K) of each symmetric C of entries C6 (6, K) (c00, c11, c22,
-    c01, c02, c12), of top eigenvalue lam (``_sym3.eigenvector``; LAPACK's where lam is
-    double, or nearly)."""
-    a, top, rows2 = eigenvector(C6, lam)
-    weak = np.flatnonzero(~(top > (CROSS_FLOOR * rows2) ** 2))
+def top_eigenpair(C6: Lanes) -> tuple[Any, Lanes]:
+    """lambda_1 and its unit eigenvector (3 lanes) of each symmetric C of entries C6 (6 lanes:
+    c00, c11, c22, c01, c02, c12) (``_sym3``; LAPACK's vector where lambda_1 is double, or
+    nearly)."""
+    if ln.floats(C6[0]):
+        lam = largest_eigenvalue_one(C6)
+        a, top, rows2 = eigenvector_one(C6, lam)
+        if not top > (CROSS_FLOOR * rows2) ** 2:
+            a = np.linalg.eigh(symmetric(C6))[1][:, -1].tolist()
+        return lam, tuple(a)
+    C = np.array(C6)
+    lams = largest_eigenvalue(C)
+    v, tops, norms = eigenvector(C, lams)
+    weak = np.flatnonzero(~(tops > (CROSS_FLOOR * norms) ** 2))
     if weak.size:
-        C = np.moveaxis(symmetric([c[weak] for c in C6]), -1, 0)
-        a[:, weak] = np.linalg.eigh(C)[1][..., -1].T
-    return a
+        v[:, weak] = np.linalg.eigh(np.moveaxis(symmetric(C[:, weak]), -1, 0))[1][..., -1].T
+    return lams, tuple(v)
 
 
-class _Direction:
-    """The state at unit directions b (3, K) of tensors T (3, 3, 3, K): W (3, 3, K) with
-    W[:, n] = T_n b, the entries C6 (6, K) of C = A - W W^T, lam = lambda_1(C), its unit
-    eigenvector a (3, K), and g = tr C - lam (K,), for A6 the entries of A and T2 = |T|^2."""
+class Direction(NamedTuple):
+    """The state at unit directions b (3 lanes): W (9 lanes, T_n b at 3 n + u), the entries
+    C6 of C = A - W W^T, lam = lambda_1(C), its unit eigenvector a (3 lanes) and
+    g = tr C - lam."""
 
-    __slots__ = ("C6", "W", "a", "b", "g", "lam")
-
-    def __init__(self, T: Array, A6: Array, T2: Array, b: Array) -> None:
-        W = np.einsum("nuvk,vk->unk", T, b)
-        WW = np.einsum("unk,vnk->uvk", W, W).reshape((9, -1))[[0, 4, 8, 1, 2, 5]]
-        C6 = A6 - WW
-        self.lam: Array = largest_eigenvalue(C6)
-        self.a = _top_eigenvector(C6, self.lam)
-        self.g: Array = T2 - WW[0] - WW[1] - WW[2] - self.lam
-        self.b, self.W, self.C6 = b, W, C6
-
-    def take(self, keep: Array) -> None:
-        self.b, self.W, self.C6, self.lam, self.a, self.g = (
-            _compress(keep, v) for v in (self.b, self.W, self.C6, self.lam, self.a, self.g))
-
-    def merge(self, take: Array, other: _Direction) -> None:
-        """This state where take is false, other's where it is true."""
-        self.b, self.W, self.C6, self.lam, self.a, self.g = (np.where(take, u, v) for u, v in zip(
-            (other.b, other.W, other.C6, other.lam, other.a, other.g),
-            (self.b, self.W, self.C6, self.lam, self.a, self.g), strict=True))
+    b: Lanes
+    W: Lanes
+    C6: Lanes
+    lam: Any
+    a: Lanes
+    g: Any
 
 
-def _top_eigenvector_one(c: _Vec, lam: float) -> _Vec:
-    """``_top_eigenvector`` of one matrix."""
-    a, top, rows2 = eigenvector_one(c, lam)
-    if not top > (CROSS_FLOOR * rows2) ** 2:
-        out: _Vec = np.linalg.eigh(symmetric(c))[1][:, -1].tolist()
-        return out
-    return a
-
-
-class _DirectionOne:
-    """``_Direction`` for one tensor: W[n] = T_n b, C's entries, lam, a and g."""
-
-    __slots__ = ("C6", "W", "a", "b", "g", "lam")
-
-    def __init__(self, ten: _TensorOne, A6: _Vec, T2: float, b: _Vec) -> None:
-        W = [[_dot3(ten.rows[3 * n + u], b) for u in range(3)] for n in range(3)]
-        WW = [W[0][u] * W[0][v] + W[1][u] * W[1][v] + W[2][u] * W[2][v] for u, v in ENTRIES]
-        C6 = [A6[i] - WW[i] for i in range(6)]
-        self.lam = largest_eigenvalue_one(C6)
-        self.a = _top_eigenvector_one(C6, self.lam)
-        self.g = T2 - WW[0] - WW[1] - WW[2] - self.lam
-        self.b, self.W, self.C6 = b, W, C6
-
-
-def _direction_step_one(ten: _TensorOne, st: _DirectionOne, radius: float
-                        ) -> tuple[_Vec, float, float]:
-    """``_direction_step`` for one tensor (b itself and NaN where the shifted H is
-    singular)."""
-    a, b, W = st.a, st.b, st.W
-    u = [_dot3(a, W[n]) for n in range(3)]
-    R = [[_dot3(a, ten.cols[3 * n + v]) for v in range(3)] for n in range(3)]   # T_n^T a
-    B = ten.B
-    grad = [R[0][v] * u[0] + R[1][v] * u[1] + R[2][v] * u[2] - _dot3(B[v], b)
-            for v in range(3)]
-    E = _tangent_basis(b)
+def direction(ten: Tensor, b: Lanes) -> Direction:
+    """The state at b of the tensors ten."""
+    b0, b1, b2 = b
     t = ten.t
+    W = tuple(t[k] * b0 + t[k + 1] * b1 + t[k + 2] * b2 for k in range(0, 27, 3))
+    w00 = W[0] * W[0] + W[3] * W[3] + W[6] * W[6]
+    w11 = W[1] * W[1] + W[4] * W[4] + W[7] * W[7]
+    w22 = W[2] * W[2] + W[5] * W[5] + W[8] * W[8]
+    w01 = W[0] * W[1] + W[3] * W[4] + W[6] * W[7]
+    w02 = W[0] * W[2] + W[3] * W[5] + W[6] * W[8]
+    w12 = W[1] * W[2] + W[4] * W[5] + W[7] * W[8]
+    A00, A01, A02, A11, A12, A22 = ten.A
+    C6 = (A00 - w00, A11 - w11, A22 - w22, A01 - w01, A02 - w02, A12 - w12)
+    lam, a = top_eigenpair(C6)
+    return Direction(b, W, C6, lam, a, ten.T2 - w00 - w11 - w22 - lam)
+
+
+def _form(S: Lanes, u: Lanes, v: Lanes) -> Any:
+    """u^T S v for the symmetric S of entries (00, 01, 02, 11, 12, 22)."""
+    s00, s01, s02, s11, s12, s22 = S
+    return (u[0] * (s00 * v[0] + s01 * v[1] + s02 * v[2])
+            + u[1] * (s01 * v[0] + s11 * v[1] + s12 * v[2])
+            + u[2] * (s02 * v[0] + s12 * v[1] + s22 * v[2]))
+
+
+def _dot3(x: Sequence[Any], y: Sequence[Any]) -> Any:
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def direction_model(ten: Tensor, st: Direction) -> tuple[Lanes, Lanes, Lanes]:
+    """The quadratic model of g/2 at st in the tangent basis E (6 lanes: E0, E1) of
+    ``objective.tangent_basis`` at b: E, the gradient's coordinates (g0, g1) and the
+    Hessian's entries (h00, h01, h11)."""
+    a, b, W = st.a, st.b, st.W
+    t = ten.t
+    u = [_dot3(a, W[3 * n:3 * n + 3]) for n in range(3)]
+    # R[n] = T_n^T a
+    R = [tuple(a[0] * t[9 * n + v] + a[1] * t[9 * n + 3 + v] + a[2] * t[9 * n + 6 + v]
+               for v in range(3)) for n in range(3)]
+    B00, B01, B02, B11, B12, B22 = B = ten.B
+    Bb = (B00 * b[0] + B01 * b[1] + B02 * b[2], B01 * b[0] + B11 * b[1] + B12 * b[2],
+          B02 * b[0] + B12 * b[1] + B22 * b[2])
+    grad = tuple(R[0][v] * u[0] + R[1][v] * u[1] + R[2][v] * u[2] - Bb[v] for v in range(3))
+    E = tangent_basis(*b)
+    E0, E1 = E[:3], E[3:]
     G = [[u[0] * t[3 * i + j] + u[1] * t[9 + 3 * i + j] + u[2] * t[18 + 3 * i + j]
-          + W[0][i] * R[0][j] + W[1][i] * R[1][j] + W[2][i] * R[2][j] for j in range(3)]
+          + W[i] * R[0][j] + W[3 + i] * R[1][j] + W[6 + i] * R[2][j] for j in range(3)]
          for i in range(3)]
-    GE = [[_dot3(G[i], E[0]), _dot3(G[i], E[1])] for i in range(3)]
-    RE = [[_dot3(R[n], E[0]), _dot3(R[n], E[1])] for n in range(3)]
+    GE = [(_dot3(G[i], E0), _dot3(G[i], E1)) for i in range(3)]
+    RE = [(_dot3(R[n], E0), _dot3(R[n], E1)) for n in range(3)]
     aGE = [a[0] * GE[0][j] + a[1] * GE[1][j] + a[2] * GE[2][j] for j in range(2)]
     c00, c11, c22, c01, c02, c12 = st.C6
     lam = st.lam
+    # M = (lambda_1 I - C + a a^T)^-1 - a a^T, from the cofactors of its first term
     m00, m11, m22 = lam - c00 + a[0] * a[0], lam - c11 + a[1] * a[1], lam - c22 + a[2] * a[2]
     m01, m02, m12 = a[0] * a[1] - c01, a[0] * a[2] - c02, a[1] * a[2] - c12
     i00, i01, i02 = m11 * m22 - m12 * m12, m02 * m12 - m01 * m22, m01 * m12 - m02 * m11
     i11, i12, i22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
     det = m00 * i00 + m01 * i01 + m02 * i02
-    det = det if abs(det) > 1e-300 else 1e-300
-    Mi = [[i00 / det, i01 / det, i02 / det], [i01 / det, i11 / det, i12 / det],
-          [i02 / det, i12 / det, i22 / det]]
+    det = ln.where(abs(det) > 1e-300, det, 1e-300)
+    Mi = ((i00 / det, i01 / det, i02 / det), (i01 / det, i11 / det, i12 / det),
+          (i02 / det, i12 / det, i22 / det))
 
-    def entry(i: int, j: int) -> float:
+    def entry(i: int, j: int) -> Any:
         return (RE[0][i] * RE[0][j] + RE[1][i] * RE[1][j] + RE[2][i] * RE[2][j]
-                - _form(B, E[i], E[j])
+                - _form(B, E[3 * i:3 * i + 3], E[3 * j:3 * j + 3])
                 - sum(GE[p][i] * Mi[p][q] * GE[q][j] for p in range(3) for q in range(3))
                 + aGE[i] * aGE[j])
 
     sgb = _dot3(b, grad)
-    h00, h01, h11 = entry(0, 0) - sgb, entry(0, 1), entry(1, 1) - sgb
-    g0, g1 = _dot3(E[0], grad), _dot3(E[1], grad)
+    return E, (_dot3(E0, grad), _dot3(E1, grad)), (entry(0, 0) - sgb, entry(0, 1),
+                                                   entry(1, 1) - sgb)
+
+
+def direction_step(ten: Tensor, st: Direction, radius: Any) -> tuple[Lanes, Any, Any]:
+    """The Newton step in b at st (``direction_model``), shifted by
+    max(0, -1.1 h_min) + 1e-12 |H| for h_min the least eigenvalue of the 2x2 Hessian H, and
+    shortened to at most radius: the new unit b (3 lanes), |t|^2 and the decrease of g/2 the
+    model predicts, t the step's tangent coordinates (NaN where the shifted H is singular)."""
+    E, (g0, g1), (h00, h01, h11) = direction_model(ten, st)
+    b, E0, E1 = st.b, E[:3], E[3:]
     half = (h00 + h11) / 2
-    least = half - math.sqrt(max(half * half - (h00 * h11 - h01 * h01), 0.0))
-    shift = max(0.0, -1.1 * least) + 1e-12 * (abs(h00) + abs(h11))
+    least = half - ln.sqrt(ln.maximum(half * half - (h00 * h11 - h01 * h01), 0.0))
+    shift = ln.maximum(-1.1 * least, 0.0) + 1e-12 * (abs(h00) + abs(h11))
     s00, s11 = h00 + shift, h11 + shift
     dd = s00 * s11 - h01 * h01
-    if not (dd != 0 and math.isfinite(dd)):
+    sane = (dd != 0) & ln.finite(dd)
+    dd = ln.where(sane, dd, math.nan)
+    if ln.floats(dd) and not sane:
         return b, math.nan, math.nan
     t0 = (h01 * g1 - s11 * g0) / dd
     t1 = (h01 * g0 - s00 * g1) / dd
-    length = math.sqrt(t0 * t0 + t1 * t1)
-    if length > radius:
-        t0, t1 = t0 * (radius / length), t1 * (radius / length)
+    length = ln.sqrt(t0 * t0 + t1 * t1)
+    long = length > radius
+    cut = ln.where(long, radius / ln.where(long, length, 1.0), 1.0)
+    t0, t1 = t0 * cut, t1 * cut
     pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
-    bn = [b[k] + t0 * E[0][k] + t1 * E[1][k] for k in range(3)]
-    s = 1.0 / math.sqrt(_dot3(bn, bn))
-    return [bn[0] * s, bn[1] * s, bn[2] * s], t0 * t0 + t1 * t1, pred
+    bn = tuple(b[k] + t0 * E0[k] + t1 * E1[k] for k in range(3))
+    s = ln.sqrt(_dot3(bn, bn))
+    return (bn[0] / s, bn[1] / s, bn[2] / s), t0 * t0 + t1 * t1, pred
 
 
-def _direction_newton_one(T: Array, b0: _Vec, max_iter: int, deadline: float | None,
-                          radius: float = MAX_TURN, start: int = 0) -> tuple[_Vec, bool, int]:
-    """``_direction_newton`` for one tensor T (3, 3, 3) from unit b0, from iteration start
-    with the step's bound radius (as the batched loop hands them on): x = (a, b), converged,
-    iterations."""
-    ten = _TensorOne(T)
-    A6 = [ten.A[u][v] for u, v in ENTRIES]
-    T2 = sum(v * v for v in ten.t)
-    st = _DirectionOne(ten, A6, T2, list(b0))
+Out = tuple[Any, Any, Any]          # x (6, K), converged (K,), iterations (K,)
+
+
+def _write(out: Out, idx: Any, st: Direction, conv: Any, its: int) -> None:
+    x = st.a + st.b
+    if isinstance(out[0], list):             # one item's run
+        out[0][0], out[1][0], out[2][0] = x, conv, its
+        return
+    out[0][:, idx] = x if ln.floats(x[0]) else np.stack(x)
+    out[1][idx], out[2][idx] = conv, its
+
+
+def _loop(ten: Tensor, st: Direction, radius: Any, idx: Any, start: int, out: Out,
+          max_iter: int, deadline: float | None) -> None:
+    """The iterations from ``start`` for the items of st, each written to out as it ends."""
     for it in range(start, max_iter):
+        k = ln.size(st.g)
+        if k <= lm.HAND_OFF and not ln.floats(st.g):
+            for j in range(k):
+                v = [u.item(j) for u in ten.t + ten.A + ten.B + (ten.T2,) + st.b + st.W + st.C6
+                     + (st.lam,) + st.a + (st.g, radius)]
+                one = Direction(tuple(v[40:43]), tuple(v[43:52]), tuple(v[52:58]), v[58],
+                                tuple(v[59:62]), v[62])
+                _loop(Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]), v[39]), one,
+                      v[63], int(idx[j]), it, out, max_iter, deadline)
+            return
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
-        bn, step2, pred = _direction_step_one(ten, st, radius)
-        final = _negligible_one(step2, pred, st.g)
-        if math.isfinite(pred):
-            nxt = _DirectionOne(ten, A6, T2, bn)
-            if nxt.g < st.g or final:
-                st, radius = nxt, MAX_TURN
-            else:
-                radius = math.sqrt(step2) / 4
-        else:
-            radius /= 4
-        if final or radius < 1e-12:
-            return st.a + st.b, final, it + 1
-    return st.a + st.b, False, max_iter
+        bn, step2, pred = direction_step(ten, st, radius)
+        final = negligible(step2, pred, st.g)
+        sane = ln.finite(pred)
+        nxt = direction(ten, ln.pick(sane, bn, st.b))
+        take = sane & ((nxt.g < st.g) | final)
+        st = Direction(*(ln.pick(take, u, v) if isinstance(u, tuple) else ln.where(take, u, v)
+                         for u, v in zip(nxt, st, strict=True)))
+        radius = ln.where(take, MAX_TURN, ln.where(sane, ln.sqrt(step2), radius) / 4)
+        done = final | (radius < 1e-12)
+        nd = ln.count(done)
+        if nd == k:
+            _write(out, idx, st, final, it + 1)
+            return
+        if nd:
+            _write(out, idx[done], Direction(*(ln.take(done, v) if isinstance(v, tuple)
+                                              else v[done] for v in st)), final[done], it + 1)
+            keep = ln.negate(done)
+            ten = Tensor(*(ln.take(keep, v) if isinstance(v, tuple) else v[keep] for v in ten))
+            st = Direction(*(ln.take(keep, v) if isinstance(v, tuple) else v[keep] for v in st))
+            radius, idx = radius[keep], idx[keep]
+    _write(out, idx, st, False, max_iter)
 
 
-def _inverse_symmetric(m: Array) -> Array:
-    """The inverse (3, 3, K) of each symmetric 3x3 matrix of entries m (6, K), by its
-    cofactors (``_kernels.cofactors``; a zero determinant counted as 1e-300: the matrices here
-    are positive definite unless lambda_1 is double)."""
-    M = symmetric(m)
-    cof = _k.cofactors(M)                    # symmetric, as M: the inverse is cof / det
-    det = _k.dot0(M[0], cof[0])
-    out: Array = cof / np.where(np.abs(det) > 1e-300, det, 1e-300)
-    return out
-
-
-def _direction_model(T: Array, B: Array, st: _Direction) -> tuple[Array, Array, Array]:
-    """The quadratic model of g/2 at st in the tangent basis E (2, 3, K) of ``_tangent_bases``
-    at b: E, the gradient's coordinates (2, K) and the Hessian's entries h00, h01, h11
-    (3, K), for T (3, 3, 3, K) and B = sum_n T_n^T T_n (3, 3, K)."""
-    a, b, W = st.a, st.b, st.W
-    u = np.einsum("uk,unk->nk", a, W)
-    R = np.einsum("nuvk,uk->vnk", T, a)                 # R[:, n] = T_n^T a
-    grad = np.einsum("vnk,nk->vk", R, u) - np.einsum("uvk,vk->uk", B, b)
-    E = _tangent_bases(b[None])[0]                       # (2, 3, K)
-    G = np.einsum("nk,nuvk->uvk", u, T) + np.einsum("unk,vnk->uvk", W, R)
-    GE = np.einsum("uvk,ivk->uik", G, E)
-    RE = np.einsum("vnk,ivk->nik", R, E)
-    aGE = np.einsum("uk,uik->ik", a, GE)
-    c00, c11, c22, c01, c02, c12 = st.C6
-    lam = st.lam
-    Mi = _inverse_symmetric(np.array([lam - c00 + a[0] * a[0], lam - c11 + a[1] * a[1],
-                                      lam - c22 + a[2] * a[2], a[0] * a[1] - c01,
-                                      a[0] * a[2] - c02, a[1] * a[2] - c12]))
-    H = (np.einsum("nik,njk->ijk", RE, RE) - np.einsum("iuk,uvk,jvk->ijk", E, B, E)
-         - np.einsum("uik,uwk,wjk->ijk", GE, Mi, GE) + aGE[:, None] * aGE[None])
-    sgb = np.einsum("uk,uk->k", b, grad)
-    return E, np.einsum("iuk,uk->ik", E, grad), np.stack([H[0, 0] - sgb, H[0, 1], H[1, 1] - sgb])
-
-
-def _direction_step(T: Array, B: Array, st: _Direction, radius: Array
-                    ) -> tuple[Array, Array, Array]:
-    """The Newton step in b at st (``_direction_model``), shifted by
-    max(0, -1.1 h_min) + 1e-12 |H| for h_min the least eigenvalue of the 2x2 Hessian H, and
-    shortened to at most radius (K,): the new unit b (3, K), |t|^2 and the decrease of g/2 the
-    model predicts (K,), t the step's tangent coordinates (NaN where the shifted H is
-    singular)."""
-    E, (g0, g1), (h00, h01, h11) = _direction_model(T, B, st)
-    b = st.b
-    half = (h00 + h11) / 2
-    least = half - np.sqrt(np.maximum(half * half - (h00 * h11 - h01 * h01), 0.0))
-    shift = np.maximum(0.0, -1.1 * least) + 1e-12 * (np.abs(h00) + np.abs(h11))
-    s00, s11 = h00 + shift, h11 + shift
-    det = s00 * s11 - h01 * h01
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = (h01 * g1 - s11 * g0) / det
-        t1 = (h01 * g0 - s00 * g1) / det
-        cut = np.minimum(1.0, radius / np.sqrt(t0 * t0 + t1 * t1))
-    t0 *= cut
-    t1 *= cut
-    pred = -(g0 * t0 + g1 * t1) - 0.5 * (t0 * (h00 * t0 + h01 * t1) + t1 * (h01 * t0 + h11 * t1))
-    bn = b + t0 * E[0] + t1 * E[1]
-    bn /= np.sqrt(np.einsum("uk,uk->k", bn, bn))
-    return bn, t0 * t0 + t1 * t1, pred
-
-
-def _direction_newton(T: Array, b: Array, max_iter: int, deadline: float | None,
-                      hand_off: int = HAND_OFF) -> Ends:
-    """Damped Newton in b alone (``_Direction``) for tensors T (K, 3, 3, 3) from unit b (K, 3).
+def direction_newton(ten: Tensor, b: Lanes, max_iter: int, deadline: float | None
+                     ) -> tuple[Lanes, Any, Any]:
+    """Damped Newton in b alone (``Direction``) for the tensors of lanes ten from unit b.
 
     A step is taken when g falls or its predicted decrease is negligible (then the item has
     converged); the steps are at most MAX_TURN long, and after a step not taken at most a
-    quarter of its length, until one shorter than 1e-12 ends the item unconverged. As in
-    ``_levenberg_marquardt``, once at most ``hand_off`` items iterate (and a batch this small
-    from the start) each goes on from its state in the same loop on Python floats
-    (``_direction_newton_one``), whose iterations cost a fifth of these over few items.
-    Returns a, b, f, converged, iterations and the residual R (K, 3, 3, 3) at (a, b),
-    f = |R|^2 from R, like ``_levenberg_marquardt``.
+    quarter of its length, until one shorter than 1e-12 ends the item unconverged. Returns
+    x = (a, b), converged and iterations, lanes of the kind of b.
     """
-    K = T.shape[0]
-    if K <= hand_off:
-        ends = [_direction_newton_one(t, v, max_iter, deadline) for t, v in zip(T, b.tolist(),
-                                                                                strict=True)]
-        return _ends_at(T, np.array([e[0] for e in ends]).reshape((K, 2, 3)),
-                        np.array([e[1] for e in ends], dtype=bool),
-                        np.array([e[2] for e in ends], dtype=np.int64))
-    T = T_all = np.ascontiguousarray(np.moveaxis(T, 0, -1))      # (3, 3, 3, K)
-    A = np.einsum("nuvk,nwvk->uwk", T, T)
-    A6 = np.array([A[u, v] for u, v in ENTRIES])
-    B = np.einsum("nuvk,nuwk->vwk", T, T)
-    T2 = _sum_squares_items(T)
-    st = _Direction(T, A6, T2, np.ascontiguousarray(b.T))
-    a_out, b_out = st.a.copy(), st.b.copy()
-    conv_out = np.zeros(K, dtype=bool)
-    its_out = np.full(K, max_iter, dtype=np.int64)
-    idx: Array = np.arange(K)
-    radius = np.full(K, MAX_TURN)
-    for it in range(max_iter):
-        if idx.size <= hand_off:
-            for j, i in enumerate(idx.tolist()):
-                xj, conv_out[i], its_out[i] = _direction_newton_one(
-                    T[..., j], st.b[:, j].tolist(), max_iter, deadline, float(radius[j]), it)
-                a_out[:, i], b_out[:, i] = xj[:3], xj[3:]
-            break
-        if deadline is not None and time.monotonic() > deadline:
-            raise DeadlineExceeded("the distance computation ran past the request deadline")
-        bn, step2, pred = _direction_step(T, B, st, radius)
-        final = _negligible(step2, pred, st.g)
-        sane = np.isfinite(pred)
-        nxt = _Direction(T, A6, T2, np.where(sane, bn, st.b))
-        take = sane & ((nxt.g < st.g) | final)
-        st.merge(take, nxt)
-        radius = np.where(take, MAX_TURN, np.where(sane, np.sqrt(step2), radius) / 4)
-        done = final | (radius < 1e-12)
-        if np.any(done):
-            di = idx[done]
-            a_out[:, di], b_out[:, di] = st.a[:, done], st.b[:, done]
-            conv_out[di], its_out[di] = final[done], it + 1
-            keep = ~done
-            if not keep.any():
-                break
-            idx, T, T2, A6, B, radius = (_compress(keep, v)
-                                         for v in (idx, T, T2, A6, B, radius))
-            st.take(keep)
-    else:
-        a_out[:, idx], b_out[:, idx] = st.a, st.b
-    return _ends_at(np.moveaxis(T_all, -1, 0), np.stack([a_out.T, b_out.T], axis=1), conv_out,
-                    its_out)
+    st = direction(ten, b)
+    if ln.floats(st.g):
+        out: Out = ([st.a + st.b], [False], [max_iter])
+        _loop(ten, st, MAX_TURN, 0, 0, out, max_iter, deadline)
+        return out[0][0], out[1][0], out[2][0]
+    K = st.g.size
+    out = (np.empty((6, K)), np.zeros(K, dtype=bool), np.full(K, max_iter, dtype=np.int64))
+    _loop(ten, st, np.full(K, MAX_TURN), np.arange(K), 0, out, max_iter, deadline)
+    return tuple(out[0]), out[1], out[2]

@@ -15,11 +15,10 @@ from ..decompose import (
     epipoles_from_tensor,
 )
 from . import lanes as ln
-from .direction import _direction_newton
-from .grid import _grid_directions
+from .direction import direction_newton
+from .grid import grid_directions
 from .lm import levenberg_marquardt, objective
 from .objective import (
-    Ends,
     Lanes,
     Tensor,
     cameras_lanes,
@@ -52,21 +51,6 @@ class Projection:
     iterations: Array   # (...)
 
 
-def _best_of(runs: Ends, starts: int) -> Ends:
-    """The ends of the best of each item's runs (``starts`` consecutive runs per item)."""
-    f = runs[2]
-    pick = np.arange(f.size // starts) * starts + np.argmin(f.reshape(-1, starts), axis=1)
-    a, b, f, conv, its, R = (v[pick] for v in runs)
-    return Ends(a, b, f, conv, its, R)
-
-
-def _from_grid(flat: Array, max_iter: int, deadline: float | None) -> Ends:
-    """The best ends of the tensors flat (K, 3, 3, 3) from their two ``_grid_starts``."""
-    vb = _grid_directions(flat)
-    return _best_of(_direction_newton(np.repeat(flat, vb.shape[1], axis=0), vb.reshape(-1, 3),
-                                      max_iter, deadline), vb.shape[1])
-
-
 class _Ends(NamedTuple):
     """Where the runs of tensors ended, lanes all: x, converged, iterations, and at x the
     point pt, the residual R (27 lanes) and f = |R|^2."""
@@ -93,13 +77,18 @@ def _part(keep: Any, ten: Tensor, x: Lanes, pt: Lanes) -> tuple[Tensor, Lanes, L
 
 def _grid_runs(T: Array, one: bool, max_iter: int, deadline: float | None
                ) -> tuple[Lanes, Any, Any]:
-    """x, converged and iterations (lanes) of the tensors T (K, 3, 3, 3) from the grid's
-    starts (``_from_grid``), as floats if one."""
-    g = _from_grid(T, max_iter, deadline)
-    x = np.concatenate([g.a, g.b], axis=1).T
+    """x, converged and iterations (lanes, floats if one) of the tensors T (K, 3, 3, 3) from
+    the two directions of ``grid_directions`` each, by ``direction_newton``: the better end of
+    the two (by f = |R|^2)."""
+    vb = grid_directions(T)                                   # (K, 2, 3)
+    ten = tensor_lanes(np.repeat(T, 2, axis=0))
+    x, conv, its = direction_newton(ten, tuple(vb.reshape(-1, 3).T.copy()), max_iter, deadline)
+    f = _at(ten, x, conv, its).f
+    pick = np.arange(T.shape[0]) * 2 + np.argmin(f.reshape(-1, 2), axis=1)
     if one:
-        return tuple(x[:, 0].tolist()), bool(g.conv[0]), int(g.its[0])
-    return tuple(x), g.conv, g.its
+        j = int(pick[0])
+        return tuple(v.item(j) for v in x), bool(conv[j]), int(its[j])
+    return tuple(v[pick] for v in x), conv[pick], its[pick]
 
 
 def _merge(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -122,7 +111,7 @@ def _runs(T: Array, x0: Lanes, max_iter: int, deadline: float | None, restart_ab
     K = flat.shape[0]
     pt0 = point(ten, x0)
     # a tensor this far from the manifold at its start runs from the grid's starts instead
-    # (``_grid_starts``), by Newton in b alone (``_direction_newton``)
+    # (``grid.grid_starts``), by Newton in b alone (``direction_newton``)
     early = far | (closed_form(ten, pt0) > EARLY_RESTART ** 2)
     n_early = ln.count(early)
     if n_early == K:
@@ -165,8 +154,8 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
     [0, 1]. The optimiser starts from the decomposition's epipoles; a tensor left farther than
-    ``restart_above`` from the manifold is restarted from the two starts of ``_grid_starts``
-    (by ``_direction_newton``) and the best end kept, and one farther than EARLY_RESTART at
+    ``restart_above`` from the manifold is restarted from the two starts of ``grid_starts``
+    (by ``direction_newton``) and the best end kept, and one farther than EARLY_RESTART at
     its start runs from those two alone. One tensor runs on Python floats, many on arrays, by
     the same code (``lm``). Without ``witnesses`` the cameras are not computed (None). Raises
     DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .._arrays import Array
-from .._sym3 import ENTRIES, largest_eigenvalue, symmetric
+from .._sym3 import ENTRIES, largest_eigenvalue
 
 
 def _hemisphere(count: int) -> Array:
@@ -21,7 +21,7 @@ def _hemisphere(count: int) -> Array:
 
 
 # The further starts of a far tensor come from the distance minimised over a for each b of a
-# grid (``_grid_starts``): GRID_POINTS directions, and a second start at least
+# grid (``grid_directions``): GRID_POINTS directions, and a second start at least
 # acos(GRID_APART) = 26 degrees from the first (on 2,000 random tensors against a reference
 # from 3,000 directions and 8 runs each: 2 poorer minima with these, 9 with the three pairs of
 # singular vectors of the unfoldings used before, and a run takes 9 iterations against 16).
@@ -38,33 +38,19 @@ _GRID32 = _GRID.astype(np.float32)
 GRID_ITEMS = 1024
 
 
-def _grid_starts(T: Array) -> tuple[Array, Array]:
-    """Two starting pairs (a, b) for each tensor T (K, 3, 3, 3), as (K, 2, 3) each.
+def grid_directions(T: Array) -> Array:
+    """Two starting directions b (K, 2, 3) for each tensor T (K, 3, 3, 3).
 
     For fixed unit b, ``sum_n |Q_a T_n Q_b|^2 = tr C - a^T C a`` with
     ``C = sum_n T_n Q_b T_n^T = A - sum_n (T_n b)(T_n b)^T``, least, tr C - lambda_max(C), at
     the top eigenvector of C: so the objective minimised over a is a function of b alone, on
-    directions up to sign. It is evaluated on the grid ``_GRID``; the starts are its least
-    direction, and the least one at least acos(GRID_APART) from it, each with its best a.
+    directions up to sign (``direction_newton`` minimises it, and finds its own a). It is
+    evaluated on the grid ``_GRID``; the starts are its least direction, and the least one at
+    least acos(GRID_APART) from it.
     """
-    b, C = _grid_search(T, True)
-    a = np.linalg.eigh(C)[1][..., -1]                   # (2, K, 3)
-    return np.ascontiguousarray(a.swapaxes(0, 1)), b
-
-
-def _grid_directions(T: Array) -> Array:
-    """The directions b (K, 2, 3) of ``_grid_starts`` alone (``_direction_newton`` finds its
-    own a)."""
-    return _grid_search(T, False)[0]
-
-
-def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
-    """The directions b (K, 2, 3) of ``_grid_starts`` and, if with_c, C at each (2, K, 3, 3)
-    (otherwise an empty array), C to float32's precision."""
     K = T.shape[0]
     G = _GRID.shape[0]
     pick = np.empty((2, K), dtype=np.int64)
-    C = np.empty((2, K, 3, 3) if with_c else (0,))
     for lo in range(0, K, GRID_ITEMS):
         hi = min(K, lo + GRID_ITEMS)
         n = hi - lo
@@ -79,8 +65,4 @@ def _grid_search(T: Array, with_c: bool) -> tuple[Array, Array]:
         first = np.argmin(g, axis=0)
         second = np.argmin(np.where(_GRID_CLOSE[first].T, np.inf, g), axis=0)
         pick[0, lo:hi], pick[1, lo:hi] = first, second
-        if with_c:
-            items = np.arange(n)
-            for s, at in enumerate((first, second)):
-                C[s, lo:hi] = np.moveaxis(symmetric([v[at, items] for v in entries]), -1, 0)
-    return np.ascontiguousarray(_GRID[pick].swapaxes(0, 1)), C
+    return np.ascontiguousarray(_GRID[pick].swapaxes(0, 1))

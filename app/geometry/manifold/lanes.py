@@ -56,6 +56,10 @@ def count(m: Any) -> int:
     return int(np.count_nonzero(m)) if isinstance(m, _ARRAY) else int(m)
 
 
+def finite(v: Any) -> Any:
+    return np.isfinite(v) if isinstance(v, _ARRAY) else math.isfinite(v)
+
+
 def size(v: Any) -> int:
     """How many items the lane v has."""
     return v.size if isinstance(v, _ARRAY) else 1
