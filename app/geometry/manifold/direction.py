@@ -104,14 +104,6 @@ def direction(ten: Tensor, b: Lanes) -> Direction:
     return Direction(b, W, C6, lam, a, ten.T2 - w00 - w11 - w22 - lam)
 
 
-def _form(S: Lanes, u: Lanes, v: Lanes) -> Any:
-    """u^T S v for the symmetric S of entries (00, 01, 02, 11, 12, 22)."""
-    s00, s01, s02, s11, s12, s22 = S
-    return (u[0] * (s00 * v[0] + s01 * v[1] + s02 * v[2])
-            + u[1] * (s01 * v[0] + s11 * v[1] + s12 * v[2])
-            + u[2] * (s02 * v[0] + s12 * v[1] + s22 * v[2]))
-
-
 def _dot3(x: Sequence[Any], y: Sequence[Any]) -> Any:
     return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 
@@ -126,7 +118,7 @@ def direction_model(ten: Tensor, st: Direction) -> tuple[Lanes, Lanes, Lanes]:
     # R[n] = T_n^T a
     R = [tuple(a[0] * t[9 * n + v] + a[1] * t[9 * n + 3 + v] + a[2] * t[9 * n + 6 + v]
                for v in range(3)) for n in range(3)]
-    B00, B01, B02, B11, B12, B22 = B = ten.B
+    B00, B01, B02, B11, B12, B22 = ten.B
     Bb = (B00 * b[0] + B01 * b[1] + B02 * b[2], B01 * b[0] + B11 * b[1] + B12 * b[2],
           B02 * b[0] + B12 * b[1] + B22 * b[2])
     grad = tuple(R[0][v] * u[0] + R[1][v] * u[1] + R[2][v] * u[2] - Bb[v] for v in range(3))
@@ -147,13 +139,20 @@ def direction_model(ten: Tensor, st: Direction) -> tuple[Lanes, Lanes, Lanes]:
     i11, i12, i22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
     det = m00 * i00 + m01 * i01 + m02 * i02
     det = ln.where(abs(det) > 1e-300, det, 1e-300)
-    Mi = ((i00 / det, i01 / det, i02 / det), (i01 / det, i11 / det, i12 / det),
-          (i02 / det, i12 / det, i22 / det))
+    n00, n01, n02, n11, n12, n22 = i00 / det, i01 / det, i02 / det, i11 / det, i12 / det, \
+        i22 / det
+    # (M^-1 GE)[:, j] and the forms GE^T M^-1 GE, E^T B E of the Hessian
+    MG = [(n00 * GE[0][j] + n01 * GE[1][j] + n02 * GE[2][j],
+           n01 * GE[0][j] + n11 * GE[1][j] + n12 * GE[2][j],
+           n02 * GE[0][j] + n12 * GE[1][j] + n22 * GE[2][j]) for j in range(2)]
+    BE = [(B00 * Ej[0] + B01 * Ej[1] + B02 * Ej[2], B01 * Ej[0] + B11 * Ej[1] + B12 * Ej[2],
+           B02 * Ej[0] + B12 * Ej[1] + B22 * Ej[2]) for Ej in (E0, E1)]
 
     def entry(i: int, j: int) -> Any:
+        Ei = E0 if i == 0 else E1
         return (RE[0][i] * RE[0][j] + RE[1][i] * RE[1][j] + RE[2][i] * RE[2][j]
-                - _form(B, E[3 * i:3 * i + 3], E[3 * j:3 * j + 3])
-                - sum(GE[p][i] * Mi[p][q] * GE[q][j] for p in range(3) for q in range(3))
+                - _dot3(Ei, BE[j])
+                - (GE[0][i] * MG[j][0] + GE[1][i] * MG[j][1] + GE[2][i] * MG[j][2])
                 + aGE[i] * aGE[j])
 
     sgb = _dot3(b, grad)
@@ -207,13 +206,13 @@ def _loop(ten: Tensor, st: Direction, radius: Any, idx: Any, start: int, out: Ou
     for it in range(start, max_iter):
         k = ln.size(st.g)
         if k <= lm.HAND_OFF and not ln.floats(st.g):
-            for j in range(k):
-                v = [u.item(j) for u in ten.t + ten.A + ten.B + (ten.T2,) + st.b + st.W + st.C6
-                     + (st.lam,) + st.a + (st.g, radius)]
+            # each item on floats (one conversion for all)
+            for v in np.array(ten.t + ten.A + ten.B + (ten.T2,) + st.b + st.W + st.C6
+                              + (st.lam,) + st.a + (st.g, radius, idx)).T.tolist():
                 one = Direction(tuple(v[40:43]), tuple(v[43:52]), tuple(v[52:58]), v[58],
                                 tuple(v[59:62]), v[62])
                 _loop(Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]), v[39]), one,
-                      v[63], int(idx[j]), it, out, max_iter, deadline)
+                      v[63], int(v[64]), it, out, max_iter, deadline)
             return
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
@@ -222,8 +221,12 @@ def _loop(ten: Tensor, st: Direction, radius: Any, idx: Any, start: int, out: Ou
         sane = ln.finite(pred)
         nxt = direction(ten, ln.pick(sane, bn, st.b))
         take = sane & ((nxt.g < st.g) | final)
-        st = Direction(*(ln.pick(take, u, v) if isinstance(u, tuple) else ln.where(take, u, v)
-                         for u, v in zip(nxt, st, strict=True)))
+        ntake = ln.count(take)
+        if ntake == k:
+            st = nxt
+        elif ntake:
+            st = Direction(*(ln.pick(take, u, v) if isinstance(u, tuple)
+                             else np.where(take, u, v) for u, v in zip(nxt, st, strict=True)))
         radius = ln.where(take, MAX_TURN, ln.where(sane, ln.sqrt(step2), radius) / 4)
         done = final | (radius < 1e-12)
         nd = ln.count(done)

@@ -112,12 +112,13 @@ def _runs(T: Array, x0: Lanes, max_iter: int, deadline: float | None, restart_ab
     pt0 = point(ten, x0)
     # a tensor this far from the manifold at its start runs from the grid's starts instead
     # (``grid.grid_starts``), by Newton in b alone (``direction_newton``)
-    early = far | (closed_form(ten, pt0) > EARLY_RESTART ** 2)
+    f0 = closed_form(ten, pt0)
+    early = far | (f0 > EARLY_RESTART ** 2)
     n_early = ln.count(early)
     if n_early == K:
         x, conv, its = _grid_runs(flat, one, max_iter, deadline)
     elif n_early == 0:
-        x, conv, its = levenberg_marquardt(ten, x0, pt0, objective(ten, x0, pt0), max_iter,
+        x, conv, its = levenberg_marquardt(ten, x0, pt0, objective(ten, x0, pt0, f0), max_iter,
                                            deadline)
     else:
         part, xr, pr = _part(~early, ten, x0, pt0)

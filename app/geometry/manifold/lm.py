@@ -60,10 +60,10 @@ CLOSED_FORM_ABOVE = 1e-3
 HAND_OFF = 6
 
 
-def objective(ten: Tensor, x: Lanes, pt: Lanes) -> Any:
-    """f = |R|^2 at pt: from the closed form when it is over CLOSED_FORM_ABOVE for every
-    item, otherwise from the residual."""
-    f = closed_form(ten, pt)
+def objective(ten: Tensor, x: Lanes, pt: Lanes, closed: Any = None) -> Any:
+    """f = |R|^2 at pt: from the closed form (or ``closed``, its value already computed) when
+    it is over CLOSED_FORM_ABOVE for every item, otherwise from the residual."""
+    f = closed_form(ten, pt) if closed is None else closed
     if ln.count(f > CLOSED_FORM_ABOVE) == ln.size(f):
         return f
     return squares(residual_lanes(ten, x, pt))
@@ -225,15 +225,14 @@ class _Run:
                     None if self.chord is None or not chord else self.chord.take(keep),
                     v[78] if chord else 0.0 * v[78])
 
-    def item(self, j: int) -> _Run:
-        """Item j (no chord pending) as a run on floats."""
+    def items(self) -> list[_Run]:
+        """Each item (no chord pending) as a run on floats (one conversion for all)."""
         ten = self.ten
-        v = [u.item(j) for u in ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
-             + (self.f, self.mu, self.radius)]
-        return _Run(int(self.idx[j]), Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]),
-                                             v[39]),
-                    tuple(v[40:46]), tuple(v[46:73]), v[73], v[74], bool(self.newton[j]), v[75],
-                    False, None, 0.0)
+        rows = np.array(ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
+                        + (self.f, self.mu, self.radius, self.newton, self.idx)).T.tolist()
+        return [_Run(int(v[77]), Tensor(tuple(v[:27]), tuple(v[27:33]), tuple(v[33:39]), v[39]),
+                     tuple(v[40:46]), tuple(v[46:73]), v[73], v[74], bool(v[76]), v[75], False,
+                     None, 0.0) for v in rows]
 
 
 Out = tuple[Any, Any, Any]          # x (6, K), converged (K,), iterations (K,)
@@ -264,8 +263,8 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
             _write(out, run.idx, run.x, False, it)
             return
         if k <= HAND_OFF and run.chord is None and not ln.floats(run.f):
-            for j in range(k):
-                _loop(run.item(j), it, out, max_iter, deadline)
+            for one in run.items():
+                _loop(one, it, out, max_iter, deadline)
             return
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
