@@ -176,34 +176,34 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             items, bound = nl.off_rank_two()
             far[items[bound > EARLY_RESTART ** 2]] = True
         e21, e31 = epipoles_from_null_lines(T, nl, np.flatnonzero(far))
-    if K == 1:           # one tensor: lanes of Python floats
-        x0: Lanes = tuple(start if start is not None
-                          else e21.reshape(3).tolist() + e31.reshape(3).tolist())
-        blocks = [_runs(flat[0], x0, max_iter, deadline, restart_above, False)]
-        parts, cuts = 1, [0, 1]
-    else:
-        x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
-        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and
-        # their restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
-        parts = max(1, -(-K // DISTANCE_BLOCK))
-        cuts = [K * i // parts for i in range(parts + 1)]
-        blocks = [_runs(flat[i:j], tuple(v[i:j] for v in x0), max_iter, deadline,
-                        restart_above, far[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
-
-    # every output of every item, one row per lane (floats or arrays alike): one conversion
+    # every output of every item, one column per lane (floats or arrays alike), filled block
+    # by block: the blocks' lanes are freed as they are written
     def rows(e: _Ends) -> tuple[Any, ...]:
         cams = tuple(v for P in cameras_lanes(e.x, e.pt) for row in P for v in row) \
             if witnesses else ()
         return (ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + e.x + e.R + cams
 
-    if parts == 1:
-        M = np.array(rows(blocks[0])).reshape(-1, K)
+    if K == 1:           # one tensor: lanes of Python floats
+        x0: Lanes = tuple(start if start is not None
+                          else e21.reshape(3).tolist() + e31.reshape(3).tolist())
+        M = np.array(rows(_runs(flat[0], x0, max_iter, deadline, restart_above, False)))[None]
     else:
-        M = np.concatenate([np.array(rows(e)) for e in blocks], axis=1)
-    x = M[3:9]
-    return Projection(distance=M[0].reshape(batch),
-                      nearest=T - M[9:36].T.reshape(batch + (3, 3, 3)),
-                      cameras=M[36:].T.reshape(batch + (3, 3, 4)) if witnesses else None,
-                      epipoles=(x[:3].T.reshape(batch + (3,)), x[3:].T.reshape(batch + (3,))),
-                      converged=M[1].astype(bool).reshape(batch),
-                      iterations=M[2].astype(np.int64).reshape(batch))
+        x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
+        M = np.empty((K, 36 + 36 * witnesses))
+        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and
+        # their restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
+        parts = max(1, -(-K // DISTANCE_BLOCK))
+        cuts = [K * i // parts for i in range(parts + 1)]
+        for i, j in zip(cuts[:-1], cuts[1:], strict=True):
+            e = _runs(flat[i:j], tuple(v[i:j] for v in x0), max_iter, deadline, restart_above,
+                      far[i:j])
+            for r, v in enumerate(rows(e)):
+                M[i:j, r] = v
+            del e
+    x = M[:, 3:9]
+    return Projection(distance=M[:, 0].reshape(batch),
+                      nearest=T - M[:, 9:36].reshape(batch + (3, 3, 3)),
+                      cameras=M[:, 36:].reshape(batch + (3, 3, 4)) if witnesses else None,
+                      epipoles=(x[:, :3].reshape(batch + (3,)), x[:, 3:].reshape(batch + (3,))),
+                      converged=M[:, 1].astype(bool).reshape(batch),
+                      iterations=M[:, 2].astype(np.int64).reshape(batch))
