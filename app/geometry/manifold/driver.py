@@ -190,8 +190,9 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     else:
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
         M = np.empty((K, 36 + 36 * witnesses))
-        # in blocks of at most DISTANCE_BLOCK: the loop's arrays over 100,000 tensors and
-        # their restarts no longer fit in any cache (0.63-0.84x the time over 65,000-100,000)
+        # in blocks of at most DISTANCE_BLOCK: the lanes of 100,000 tensors at once took 2.6x
+        # the peak memory (+325 MB against +127) and no less time; blocks of the core's CHUNK
+        # (4,096) took 1.2x the time (5.3-5.7 us per realistic tensor against 4.3-4.7)
         parts = max(1, -(-K // DISTANCE_BLOCK))
         cuts = [K * i // parts for i in range(parts + 1)]
         for i, j in zip(cuts[:-1], cuts[1:], strict=True):

@@ -34,7 +34,9 @@ _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 deg
 # random tensors: the same two starts for every one, in 9.8 ms against 17.5); where two are
 # that close, either is as good a start for the Newton steps, which run in float64
 _GRID32 = _GRID.astype(np.float32)
-# the grid's arrays for this many tensors at a time stay in cache (G x 9 floats per tensor)
+# the grid's arrays for this many tensors at a time stay in cache (G x 9 float32 per tensor,
+# about 4 KB with C's entries): 8,192 random tensors took 1.9-2.5 us each in blocks of 1,024
+# and 3.2-3.7 in blocks of the core's CHUNK (4,096), about a tenth of a far tensor's distance
 GRID_ITEMS = 1024
 
 

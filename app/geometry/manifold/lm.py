@@ -55,8 +55,10 @@ CUBIC = 100.0
 # keeps the relative accuracy of a small f.
 CLOSED_FORM_ABOVE = 1e-3
 # Once at most this many items iterate (and no chord step is pending) each goes on in floats:
-# an iteration over arrays of a few items costs a few hundred numpy calls of ~1 us, one over
-# floats about 30 us.
+# an iteration over arrays of a few items costs a few hundred numpy calls of about 1 us, one
+# over floats 8-30 us. The same operations run, so the results do not depend on it (a test
+# sets it to 0 and to 10^9); at 6, 16, 32 and 64 realistic batches of 100, 1,000 and 10,000
+# took the same time within the noise (37.9-39.1, 8.3-10.6 and 3.6-3.8 us per tensor).
 HAND_OFF = 6
 
 
