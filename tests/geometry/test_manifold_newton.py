@@ -49,44 +49,46 @@ def tangent_directions(rng, x):
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
-def test_gradient_and_hessian_match_finite_differences(rng):
-    T = np.concatenate([unit(rng.normal(size=(4, 3, 3, 3))), noisy(rng, 4, 1e-2)])
-    x = unit_pair(rng, 8)
-    g, H = tangent_model(T, x, "newton")
-    d = tangent_directions(rng, x)
-    h = 1e-4
-    fp, f0, fm = (objective_of(T, retract(x, h * d)), objective_of(T, x),
-                  objective_of(T, retract(x, -h * d)))
-    np.testing.assert_allclose((fp - fm) / (2 * h), 2 * np.sum(g * d, -1), atol=1e-7)
-    np.testing.assert_allclose((fp - 2 * f0 + fm) / h ** 2,
-                               2 * np.einsum("ks,kst,kt->k", d, H, d), atol=1e-5)
+class TestModel:
+    """The reference model in R^6 (manifold_model) the steps are compared with, and the bound
+    behind lm.CUBIC."""
 
+    def test_gradient_and_hessian_match_finite_differences(self, rng):
+        T = np.concatenate([unit(rng.normal(size=(4, 3, 3, 3))), noisy(rng, 4, 1e-2)])
+        x = unit_pair(rng, 8)
+        g, H = tangent_model(T, x, "newton")
+        d = tangent_directions(rng, x)
+        h = 1e-4
+        fp, f0, fm = (objective_of(T, retract(x, h * d)), objective_of(T, x),
+                      objective_of(T, retract(x, -h * d)))
+        np.testing.assert_allclose((fp - fm) / (2 * h), 2 * np.sum(g * d, -1), atol=1e-7)
+        np.testing.assert_allclose((fp - 2 * f0 + fm) / h ** 2,
+                                   2 * np.einsum("ks,kst,kt->k", d, H, d), atol=1e-5)
 
-def test_gauss_newton_matrix_is_jtj_of_the_residual(rng):
-    T = unit(rng.normal(size=(5, 3, 3, 3)))
-    x = unit_pair(rng, 5)
-    _, H = tangent_model(T, x, "gauss-newton")
-    for k in range(5):
-        XX = np.outer(x[k], x[k]) * model.BLOCKS
-        basis = np.linalg.eigh(np.eye(6) - XX)[1][:, 2:]      # the tangent space, 6 x 4
-        h = 1e-6
-        J = np.stack([(residual(T[k], *np.split(retract(x[k], h * e), 2))
-                       - residual(T[k], *np.split(retract(x[k], -h * e), 2))).ravel() / (2 * h)
-                      for e in basis.T], axis=1)
-        np.testing.assert_allclose(basis.T @ H[k] @ basis, J.T @ J, atol=1e-6)
+    def test_gauss_newton_matrix_is_jtj_of_the_residual(self, rng):
+        T = unit(rng.normal(size=(5, 3, 3, 3)))
+        x = unit_pair(rng, 5)
+        _, H = tangent_model(T, x, "gauss-newton")
+        for k in range(5):
+            XX = np.outer(x[k], x[k]) * model.BLOCKS
+            basis = np.linalg.eigh(np.eye(6) - XX)[1][:, 2:]      # the tangent space, 6 x 4
+            h = 1e-6
+            J = np.stack([(residual(T[k], *np.split(retract(x[k], h * e), 2))
+                           - residual(T[k], *np.split(retract(x[k], -h * e), 2))).ravel() / (2 * h)
+                          for e in basis.T], axis=1)
+            np.testing.assert_allclose(basis.T @ H[k] @ basis, J.T @ J, atol=1e-6)
 
-
-@pytest.mark.parametrize("length", [1e-1, 1e-2, 1e-3])
-def test_cubic_remainder_bound_behind_unevaluated_steps(rng, length):
-    """|f(x + d) - f - 2 g.d - d^T H d| <= 6 |d|^3 for unit tensors: CUBIC = 100 leaves a margin
-    of 16 before a step taken without evaluation could raise f."""
-    T = np.concatenate([unit(rng.normal(size=(200, 3, 3, 3))), noisy(rng, 200, 1e-3)])
-    x = unit_pair(rng, 400)
-    g, H = tangent_model(T, x, "newton")
-    d = length * tangent_directions(rng, x)
-    model = objective_of(T, x) + 2 * np.sum(g * d, -1) + np.einsum("ks,kst,kt->k", d, H, d)
-    assert np.max(np.abs(objective_of(T, retract(x, d)) - model)) <= 6 * length ** 3
-    assert manifold.lm.CUBIC >= 16 * 6
+    @pytest.mark.parametrize("length", [1e-1, 1e-2, 1e-3])
+    def test_cubic_remainder_bound_behind_unevaluated_steps(self, rng, length):
+        """|f(x + d) - f - 2 g.d - d^T H d| <= 6 |d|^3 for unit tensors: CUBIC = 100 leaves a margin
+        of 16 before a step taken without evaluation could raise f."""
+        T = np.concatenate([unit(rng.normal(size=(200, 3, 3, 3))), noisy(rng, 200, 1e-3)])
+        x = unit_pair(rng, 400)
+        g, H = tangent_model(T, x, "newton")
+        d = length * tangent_directions(rng, x)
+        model = objective_of(T, x) + 2 * np.sum(g * d, -1) + np.einsum("ks,kst,kt->k", d, H, d)
+        assert np.max(np.abs(objective_of(T, retract(x, d)) - model)) <= 6 * length ** 3
+        assert manifold.lm.CUBIC >= 16 * 6
 
 
 class TestNearestTrifocal:
