@@ -13,19 +13,22 @@ of the 18-dimensional manifold (X, Y up to gauge, and scale) being eliminated ex
 projection). It is solved by a damped Newton method on the two spheres, batched over tensors,
 from the decomposition's epipoles. Tensors far from the manifold start again from two
 directions b of a search over a grid, for each of which the least objective over a is known
-in closed form (``grid.grid_directions``), so that they do not stop in a poor local minimum; from
-there a damped Newton method in b alone minimises that closed form (``direction.direction_newton``).
+in closed form (``grid.grid_directions``), so that they do not stop in a poor local
+minimum; from there a damped Newton method in b alone minimises that closed form
+(``direction.direction_newton``).
 
-The package, by what each part is:
+The package, by what each part is. Every per-item formula is written once, as straight-line
+arithmetic on lanes (``lanes``: a Python float for one tensor, an array (K,) over the items of
+a batch), so one tensor and a batch take the same steps:
 
-- ``objective``: the residual, f and its closed-form derivatives (Z_n, c_n, A, B, the tangent
-  bases), for items as the last axis of arrays and for one tensor on Python floats;
+- ``objective``: the tensor's lanes, the residual, f and its closed-form pieces (Z_n, c_n,
+  A, B, the tangent bases), the retraction and the witness cameras;
 - ``solve``: the 4x4 solves of a step in the tangent space;
-- ``lm_one`` and ``lm``: the damped Newton loop over (a, b) (its step rules in ``lm_one``'s
-  docstring), on one tensor's floats and over many tensors, which hands its last few items to
-  the first;
+- ``lm``: the damped Newton loop over (a, b) (its step rules in its docstring), which hands
+  a batch's last few items on to floats;
 - ``grid`` and ``direction``: the far tensors' starts and their Newton steps in b alone;
-- ``driver``: ``nearest_trifocal``, which picks the starts and keeps the best run.
+- ``driver``: ``nearest_trifocal``, which picks the starts, the kind of lane and the blocks,
+  and keeps the best run.
 """
 
 from .driver import EARLY_RESTART, MAX_ITERATIONS, RESTART_ABOVE, Projection, nearest_trifocal

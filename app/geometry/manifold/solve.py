@@ -1,6 +1,6 @@
 """The 4x4 solves of the optimiser's tangent steps, one formula for one item and for many.
 
-The matrices H of the steps (``lm._Step``, ``lm_one._StepOne``) are Gauss-Newton matrices
+The matrices H of the steps (``lm.Step``) are Gauss-Newton matrices
 plus a damping, or Newton matrices near a minimum: positive definite in all but a few cases.
 ``factor4`` eliminates without row exchanges, in straight-line arithmetic on lanes (the 16
 entries as Python floats for one matrix, or as arrays over the items for many), and reports
