@@ -3,11 +3,13 @@ batches of realistic tensors, this tree beside another checkout, in turns.
 
 For each tree a subprocess times ``nearest_trifocal`` on: the one tensor of the check
 request (bench/http_bench.py's body, with its null lines, as check_tensors calls it; best
-and median of ``--reps`` rounds of 300 calls), and realistic tensors (bench/_common.py: noise
-1e-6, one in ten random) at N = 100, 10,000 and 100,000 (median of ``--reps`` calls, per
-tensor). The trees run in turns, ``--turns`` times, so that the machine's load falls on both
-alike; the summary gives the median over turns and the ratio base / this tree (> 1: faster
-here).
+and median of ``--reps`` rounds of 300 calls), check_tensors on that body, and realistic
+tensors (bench/_common.py: noise 1e-6, one in ten random) at N = 100, 10,000 and 100,000
+(median of ``--reps`` calls, per tensor). Times are the thread's CPU time
+(``time.thread_time``, one BLAS thread): on the shared machine a wall clock counts the other
+engineers' processes too. The trees run in turns, ``--turns`` times, so that the machine's
+load falls on both alike; the summary gives the median over turns and the ratio
+base / this tree (> 1: faster here).
 
     .venv/bin/python bench/distance_bench.py [--base DIR] [--turns 3] [--reps 5]
 
@@ -41,10 +43,10 @@ out = {"distance": float(nearest_trifocal(T, nl=nl).distance)}
 def rounds(fn, n):
     r = []
     for _ in range(reps):
-        t = time.perf_counter()
+        t = time.thread_time()
         for _ in range(n):
             fn()
-        r.append((time.perf_counter() - t) / n * 1e6)
+        r.append((time.thread_time() - t) / n * 1e6)
     return min(r), sorted(r)[len(r) // 2]
 out["one_us"] = rounds(lambda: nearest_trifocal(T, nl=nl), 300)
 out["check_one_us"] = rounds(lambda: check_tensors(body["tensor"]), 300)
@@ -53,9 +55,9 @@ for n in sizes:
     nearest_trifocal(X[:100])
     times = []
     for _ in range(reps if n < 100000 else max(1, reps // 2)):
-        t = time.perf_counter()
+        t = time.thread_time()
         p = nearest_trifocal(X)
-        times.append(time.perf_counter() - t)
+        times.append(time.thread_time() - t)
     out[f"batch_{n}_us_per_tensor"] = statistics.median(times) / n * 1e6
     out[f"batch_{n}_distance_sum"] = float(np.sum(p.distance))
 print(json.dumps(out))
