@@ -201,10 +201,13 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             for r, v in enumerate(rows(e)):
                 M[i:j, r] = v
             del e
-    x = M[:, 3:9]
-    return Projection(distance=M[:, 0].reshape(batch),
+    # C-contiguous copies of the columns (orjson writes only those itself; for one tensor
+    # they are already)
+    c = np.ascontiguousarray
+    return Projection(distance=c(M[:, 0]).reshape(batch),
                       nearest=T - M[:, 9:36].reshape(batch + (3, 3, 3)),
-                      cameras=M[:, 36:].reshape(batch + (3, 3, 4)) if witnesses else None,
-                      epipoles=(x[:, :3].reshape(batch + (3,)), x[:, 3:].reshape(batch + (3,))),
+                      cameras=c(M[:, 36:]).reshape(batch + (3, 3, 4)) if witnesses else None,
+                      epipoles=(c(M[:, 3:6]).reshape(batch + (3,)),
+                                c(M[:, 6:9]).reshape(batch + (3,))),
                       converged=M[:, 1].astype(bool).reshape(batch),
                       iterations=M[:, 2].astype(np.int64).reshape(batch))
