@@ -57,8 +57,10 @@ CLOSED_FORM_ABOVE = 1e-3
 # Once at most this many items iterate (and no chord step is pending) each goes on in floats:
 # an iteration over arrays of a few items costs a few hundred numpy calls of about 1 us, one
 # over floats 8-30 us. The same operations run, so the results do not depend on it (a test
-# sets it to 0 and to 10^9); at 6, 16, 32 and 64 realistic batches of 100, 1,000 and 10,000
-# took the same time within the noise (37.9-39.1, 8.3-10.6 and 3.6-3.8 us per tensor).
+# sets it to 0 and to 10^9). Newton in b alone (``direction``) hands off at the same count.
+# Realistic batches of 100, 1,000 and 10,000 took the same time at 6, 16, 32 and 64 in this
+# loop (37.9-39.1, 8.3-10.6 and 3.6-3.8 us per tensor); with both loops, 100 tensors took
+# 54-58 us each at 6 and 12, 67-68 at 24 (ten far tensors' 20 runs in b go on floats).
 HAND_OFF = 6
 
 
