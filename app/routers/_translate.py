@@ -7,13 +7,11 @@ the request limits that depend on the settings.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Annotated, Any, TypeVar
+from typing import Any
 
 import numpy as np
 import orjson
-from fastapi import Depends, Request, Response
-from starlette.concurrency import run_in_threadpool
+from fastapi import Response
 
 from app import geometry
 from app.errors import RequestLimitError, non_finite_response
@@ -84,18 +82,6 @@ def transfer_answer(r: geometry.operations.TransferResult, values: str) -> Respo
     return answer(transfer_fields(r, values), t.values, condition=r.diagnostics.condition)
 
 
-async def _batch_limit(request: Request) -> int:
-    limit: int = request.app.state.settings.max_batch_items
-    return limit
-
-
-# The configured TRIFOCAL_MAX_BATCH_ITEMS, as a dependency of the batch routes. ``async``:
-# FastAPI runs a plain function dependency in the thread pool, a hop that cost more than the
-# transfer of a few lines (measured in the server's profile: 4 thread-pool calls per one-line
-# transfer with it plain, against none for its echo).
-BatchLimit = Annotated[int, Depends(_batch_limit)]
-
-
 def limit_batch(limit: int, **batches: list[Any]) -> None:
     """Refuse a batch longer than TRIFOCAL_MAX_BATCH_ITEMS (the schema caps it at 100,000)."""
     for field, items in batches.items():
@@ -104,19 +90,3 @@ def limit_batch(limit: int, **batches: list[Any]) -> None:
                 f"{field} has {len(items)} items; this service accepts at most {limit}",
                 field=field,
             )
-
-
-# A batch of at most this many items is computed on the event loop, a larger one in the thread
-# pool so that it does not hold up other requests. Measured in a 1-worker server: the hop to
-# the pool cost about 0.25-0.4 ms of the 1.55 ms a transfer of one line took end to end, while
-# 256 items take 0.2-0.37 ms to transfer (lines, points, epipolar).
-INLINE_ITEMS = 256
-
-R = TypeVar("R")
-
-
-async def computed(items: int, work: Callable[[], R]) -> R:
-    """``work()`` for a batch of ``items`` items: here for a few, in the thread pool for more."""
-    if items <= INLINE_ITEMS:
-        return work()
-    return await run_in_threadpool(work)

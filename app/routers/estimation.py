@@ -1,76 +1,31 @@
 """POST /v1/trifocal/estimate: the tensor from point, line and segment triplets
 (docs/estimation.md).
 
-A batch route as far as the front is concerned (``EstimateRoute``): its body may be as large
-as TRIFOCAL_MAX_BODY_BYTES, so a JSON body is parsed and validated in the thread pool, its
-lists counted against TRIFOCAL_MAX_CORRESPONDENCES before any item is validated and its
-validation errors capped before they are built (``_bulk.validate_bulk``), all under the
-request's deadline, which the optimisers read between iterations.
+A batch route as far as the front is concerned (app/routers/_bulk.py): its body may be as
+large as TRIFOCAL_MAX_BODY_BYTES, so a JSON body is parsed and validated in the thread pool,
+its lists counted against TRIFOCAL_MAX_CORRESPONDENCES before any item is validated and its
+validation errors capped before they are built, all under the request's deadline, which the
+optimisers read between iterations.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Coroutine
-from typing import Annotated, Any
-
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Request, Response
 
 from api_schemas import EstimateRequest, EstimateResponse
 from app.errors import GEOMETRY_ERRORS, RequestLimitError
 from app.geometry.estimation import RobustOptions, estimate_trifocal
 from app.middleware import current_deadline
 
-from . import _bulk as bulk
+from ._bulk import Bulk, bulk_route
 from ._translate import answer, diagnostics
 
 router = APIRouter(prefix="/v1/trifocal", tags=["trifocal"], responses=GEOMETRY_ERRORS)
 
-
-def _correspondence_limit(request: Request) -> int:
-    limit: int = request.app.state.settings.max_correspondences
-    return limit
-
-
-CorrespondenceLimit = Annotated[int, Depends(_correspondence_limit)]
-
-
 FIELDS = ("points", "lines", "segments")
 
 
-class EstimateRoute(bulk.BulkRoute):
-    """A JSON body read whole (up to TRIFOCAL_MAX_BODY_BYTES: the route is in ``bulk_paths``)
-    and handed to the thread pool, where it is parsed, validated with its errors capped, and
-    estimated under the request deadline (``in_thread`` sets it; the optimisers read it).
-    Any other content type goes FastAPI's way, which refuses it in words."""
-
-    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
-        fallback = super().get_route_handler()
-
-        async def handler(request: Request) -> Response:
-            if not bulk._is_json(bulk._media(request.headers.get("content-type"))):
-                return await fallback(request)
-            started = time.monotonic()
-            raw = await request.body()
-            if raw.lstrip()[:1] != b"{":
-                # no body, not an object, a byte-order mark: FastAPI's own handling, as on
-                # every other route (it reads the same body, kept on the request)
-                return await fallback(request)
-            settings = request.app.state.settings
-            limit: int = settings.max_correspondences
-            deadline = started + settings.request_timeout_s
-
-            def work() -> Response:
-                body = bulk.validate_bulk(EstimateRequest, bulk.parse_json(raw), FIELDS, limit,
-                                          deadline)
-                return estimate(body, limit)
-
-            return await bulk.in_thread(request, started, work)
-
-        return handler
-
-
-def estimate(body: EstimateRequest, limit: CorrespondenceLimit) -> Response:
+def estimate(body: EstimateRequest, request: Request) -> Response:
     """The trifocal tensor of view 1 with (2, 3), its cameras (P1 = [I|0]), epipoles and F's,
     estimated from point, line and segment triplets in pixels by the normalised linear
     solution, the algebraic fit on the manifold, or the gold-standard fit (default), with an
@@ -81,8 +36,8 @@ def estimate(body: EstimateRequest, limit: CorrespondenceLimit) -> Response:
     plane and no lines, on a line, repeated), `no_consensus` when the robust fit finds fewer
     inliers than a minimal set, `too_many_items` over TRIFOCAL_MAX_CORRESPONDENCES.
     """
-    counts = {name: len(v) for name, v in (("points", body.points), ("lines", body.lines),
-                                            ("segments", body.segments)) if v is not None}
+    limit: int = request.app.state.settings.max_correspondences
+    counts = {name: len(v) for name in FIELDS if (v := getattr(body, name)) is not None}
     if sum(counts.values()) > limit:
         field = max(counts, key=lambda k: counts[k])
         given = ", ".join(f"{v} {k}" for k, v in counts.items())
@@ -119,4 +74,5 @@ def estimate(body: EstimateRequest, limit: CorrespondenceLimit) -> Response:
 
 router.add_api_route("/estimate", estimate, methods=["POST"], response_model=EstimateResponse,
                      summary="Trifocal tensor estimated from correspondences",
-                     route_class_override=EstimateRoute)
+                     route_class_override=bulk_route(Bulk(
+                         EstimateRequest, FIELDS, limit="max_correspondences", on_loop=False)))

@@ -11,8 +11,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app import geometry
-from app.routers import _bulk, trifocal
-from app.routers._bulk import paused_gc
+from app.routers import trifocal
+from app.runtime import collector
+from app.runtime.collector import paused_gc
 from tests.api.api_examples import EXAMPLES
 from tests.api.conftest import MakeClient
 
@@ -75,13 +76,13 @@ def test_the_single_item_routes_leave_the_collector_alone(client: TestClient,
 def test_the_transfer_echo_pauses_as_its_route(make_client: MakeClient,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
-    real = _bulk.paused_gc
+    real = collector.paused_gc
 
     def counting() -> Any:
         calls.append(1)
         return real()
 
-    monkeypatch.setattr(_bulk, "paused_gc", counting)
+    monkeypatch.setattr(collector, "paused_gc", counting)
     client = make_client(benchmark_routes=True)
     echo = "/v1/_baseline/echo-transfer-lines"
     many = _many("/v1/trifocal/transfer/lines")
@@ -136,8 +137,8 @@ def test_requests_that_keep_overlapping_still_collect(monkeypatch: pytest.Monkey
     """Past PAUSE_LIMIT_S of pause, a request that ends while others still hold the pause
     collects once, and the pause goes on until the last one ends."""
     collected: list[int] = []
-    monkeypatch.setattr(_bulk.gc, "collect", lambda *a: collected.append(1) or 0)
-    monkeypatch.setattr(_bulk, "PAUSE_LIMIT_S", 0.0)
+    monkeypatch.setattr(collector.gc, "collect", lambda *a: collected.append(1) or 0)
+    monkeypatch.setattr(collector, "PAUSE_LIMIT_S", 0.0)
     with paused_gc():
         with paused_gc():
             pass

@@ -1,11 +1,14 @@
-"""The transfer routes parse their JSON bodies with orjson (``_bulk.loads``): the same values
-as json.loads, which FastAPI uses, on every document orjson reads, and json.loads itself on
-the rest, so that the answers, refusals included, are those of FastAPI's own parse."""
+"""The batch routes parse a large JSON body with orjson in the thread pool: the same values as
+json.loads, which FastAPI uses, and json.loads itself where orjson declines a document, so
+that the answers, refusals included, are those of FastAPI's own parse. Seen through the
+service's transfer echo (it answers the body it validated) and the transfers: a body padded
+with whitespace past 64 KiB goes that way, the same body unpadded the small way."""
 
 from __future__ import annotations
 
 import json
 import struct
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -13,11 +16,14 @@ from fastapi.testclient import TestClient
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.routers import _bulk
+from app.main import create_app
+from app.settings import Settings
 from tests.api.api_examples import EXAMPLES
 
 TRANSFERS = ["/v1/trifocal/transfer/lines", "/v1/trifocal/transfer/points",
              "/v1/epipolar/transfer"]
+ECHO = "/v1/_baseline/echo-transfer-lines"
+PAD = b" " * (70 * 1024)
 
 
 def same_value(a: Any, b: Any) -> bool:
@@ -31,47 +37,47 @@ def same_value(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
 
 
-doubles = st.floats(allow_nan=False, allow_infinity=False)
-values = st.recursive(
-    st.none() | st.booleans() | doubles | st.integers(-(2**63), 2**64 - 1) | st.text(),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(), inner, max_size=4),
-    max_leaves=20)
+@pytest.fixture(scope="module")
+def echo() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(benchmark_routes=True)),
+                    raise_server_exceptions=False) as client:
+        yield client
 
 
-@settings(max_examples=300, deadline=None)
-@given(values)
-def test_loads_reads_what_json_dumps_writes_as_json_loads_does(value: Any) -> None:
-    raw = json.dumps(value, allow_nan=False).encode()
-    assert same_value(_bulk.loads(raw), json.loads(raw))
+def echoed(client: TestClient, literal: str) -> Any:
+    """The first entry of the first line of view j in a large body, as the route read it
+    (None when it refused the body)."""
+    example = dict(EXAMPLES["/v1/trifocal/transfer/lines"])
+    raw = json.dumps({**example, "lines_j": [[0.5, 1.0, 1.0]] + example["lines_j"][1:]})
+    raw = raw.replace("0.5", literal, 1).encode() + PAD
+    r = client.post(ECHO, content=raw, headers={"content-type": "application/json"})
+    return r.json()["lines_j"][0][0] if r.status_code == 200 else None
 
 
 digits = st.text("0123456789", min_size=1, max_size=30)
 
 
-@settings(max_examples=500, deadline=None)
-@given(sign=st.sampled_from(["", "-"]), whole=digits, frac=st.none() | digits,
-       exp=st.none() | st.integers(-400, 400))
-def test_number_literals_are_the_same_double_or_left_to_json_loads(
-        sign: str, whole: str, frac: str | None, exp: int | None) -> None:
-    """Every JSON number literal: orjson's double is json.loads's (correctly rounded, the
-    subnormals and the edge of overflow included), or orjson declines it."""
-    whole = whole.lstrip("0") or "0"
-    text = sign + whole + ("." + frac if frac else "") + (f"e{exp}" if exp is not None else "")
-    raw = f"[{text}]".encode()
-    ours, theirs = _bulk.loads(raw), json.loads(raw)
-    if ours is None:
-        return
-    (a,), (b,) = ours, theirs
-    if isinstance(b, int) and not -(2**63) <= b < 2**64:
-        assert a == float(b)                  # past 64 bits: the nearest double
-    else:
-        assert same_value(a, b)
+class TestEchoTransferLines:
+    """Numbers of a large body, read back through the echo."""
 
-
-@pytest.mark.parametrize("raw", [b"[NaN]", b"[Infinity]", b"[1e400]", b'["\\ud800"]',
-                                 "[1.5]".encode("utf-16"), b"\xef\xbb\xbf[1]", b"[1,]"])
-def test_what_orjson_declines_is_left_to_json_loads(raw: bytes) -> None:
-    assert _bulk.loads(raw) is None
+    @settings(max_examples=300, deadline=None)
+    @given(sign=st.sampled_from(["", "-"]), whole=digits, frac=st.none() | digits,
+           exp=st.none() | st.integers(-400, 400))
+    def test_number_literals_are_json_loads_doubles(self, echo: TestClient, sign: str,
+                                                    whole: str, frac: str | None,
+                                                    exp: int | None) -> None:
+        """Every JSON number literal: the double json.loads reads (correctly rounded, the
+        subnormals and the edge of overflow included), or a refusal where that is not a
+        finite double."""
+        whole = whole.lstrip("0") or "0"
+        text = (sign + whole + ("." + frac if frac else "")
+                + (f"e{exp}" if exp is not None else ""))
+        theirs = float(json.loads(text))
+        ours = echoed(echo, text)
+        if ours is None:
+            assert theirs in (float("inf"), float("-inf"))
+        else:
+            assert same_value(float(ours), theirs)
 
 
 def _bodies() -> list[tuple[str, bytes]]:
@@ -79,18 +85,19 @@ def _bodies() -> list[tuple[str, bytes]]:
     for path in TRANSFERS:
         good = json.dumps(EXAMPLES[path]).encode()
         out += [(path, good), (path, good.replace(b"]]", b", NaN]]", 1)),
-                (path, good.replace(b"0", b"1e400", 1)), (path, good[:-1]),
-                (path, json.dumps(EXAMPLES[path]).encode("utf-16")),
-                (path, b'{"tensor": null}'), (path, b"null"), (path, b"[]")]
+                (path, good.replace(b"0", b"1e400", 1)),
+                (path, b'{"tensor": null}'), (path, json.dumps(EXAMPLES[path]).replace(
+                    "1", "1" + "0" * 30, 1).encode()), (path, b'{"\\ud800": 1}')]
     return out
 
 
-@pytest.mark.parametrize(("path", "raw"), _bodies())
-def test_transfer_answers_are_those_of_fastapis_parse(client: TestClient, path: str,
-                                                      raw: bytes,
-                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    headers = {"content-type": "application/json"}
-    ours = client.post(path, content=raw, headers=headers)
-    monkeypatch.setattr(_bulk, "loads", lambda raw: None)     # FastAPI's json.loads only
-    theirs = client.post(path, content=raw, headers=headers)
-    assert (ours.status_code, ours.content) == (theirs.status_code, theirs.content)
+class TestTransfers:
+    """The transfers, large bodies against small ones."""
+
+    @pytest.mark.parametrize(("path", "raw"), _bodies())
+    def test_answers_are_those_of_fastapis_parse(self, client: TestClient, path: str,
+                                                 raw: bytes) -> None:
+        headers = {"content-type": "application/json"}
+        small = client.post(path, content=raw, headers=headers)
+        large = client.post(path, content=raw + PAD, headers=headers)
+        assert (small.status_code, small.content) == (large.status_code, large.content)

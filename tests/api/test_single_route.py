@@ -105,35 +105,26 @@ TRANSFERS = ("/v1/trifocal/transfer/lines", "/v1/trifocal/transfer/points",
              "/v1/epipolar/transfer")
 
 
-@pytest.fixture(scope="module")
-def both_transfers() -> Iterator[tuple[TestClient, TestClient]]:
-    """Two apps with a limit of 3 items; the test sends the second one's requests with the
-    short way off (no model to validate from the bytes: FastAPI's handling)."""
-    with TestClient(create_app(Settings(max_batch_items=3)),
-                    raise_server_exceptions=False) as a, \
-            TestClient(create_app(Settings(max_batch_items=3)),
-                       raise_server_exceptions=False) as b:
-        yield a, b
+PAD = b" " * (70 * 1024)     # past the size the transfers validate on the event loop
 
 
 @pytest.mark.parametrize("path", TRANSFERS)
-def test_small_transfers_answer_the_same_both_ways(
-        both_transfers: tuple[TestClient, TestClient], path: str) -> None:
-    from app.routers import _bulk
-
-    short, long = both_transfers
+def test_small_transfers_answer_the_same_as_large_ones(path: str) -> None:
+    """A small body is validated from its bytes on the event loop; the same body padded with
+    whitespace past 64 KiB is parsed and validated in the thread pool, its errors capped."""
     example = EXAMPLES[path]
     first, second = (k for k in example if isinstance(example[k], list)
                      and k not in ("tensor", "cameras"))
-    bodies = [(name, raw, ctype) for name, raw, ctype in _variants(example)]
+    bodies = [(name, raw, ctype) for name, raw, ctype in _variants(example)
+              if raw.lstrip()[:1] == b"{" and name != "not JSON"]   # (its error's position)
     four = {**example, first: example[first] * 2, second: example[second] * 2}
     bodies.append(("over the limit", json.dumps(four).encode(), "application/json"))
     uneven = {**example, first: example[first][:1]}
     bodies.append(("lengths differ", json.dumps(uneven).encode(), "application/json"))
-    for name, raw, ctype in bodies:
-        headers = {"content-type": ctype} if ctype else {}
-        a = short.post(path, content=raw, headers=headers)
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(_bulk, "TRANSFER_MODELS", {})
-            b = long.post(path, content=raw, headers=headers)
-        assert (a.status_code, a.content) == (b.status_code, b.content), name
+    with TestClient(create_app(Settings(max_batch_items=3)),
+                    raise_server_exceptions=False) as client:
+        for name, raw, ctype in bodies:
+            headers = {"content-type": ctype} if ctype else {}
+            a = client.post(path, content=raw, headers=headers)
+            b = client.post(path, content=raw + PAD, headers=headers)
+            assert (a.status_code, a.content) == (b.status_code, b.content), name
