@@ -7,7 +7,7 @@ generators handle poorly).
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -30,6 +30,9 @@ NullableVec3 = Vec3 | None
 # Parallel batches of image points or lines, one vector (x, y, z) per item.
 ImageVectors = Annotated[list[Vec3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)]
 BATCH_NOTE = f"at most {MAX_BATCH_ITEMS} items"
+
+# The order of a line's Plücker coordinates (docs/conventions.md §1).
+PLUCKER_ORDER = "(L12, L13, L14, L23, L24, L34)"
 
 THREE_CAMERAS = (
     "[P_1, P_2, P_3], each 3x4 row-major with rows Gamma, Lambda, Theta (projection planes)."
@@ -60,3 +63,9 @@ class ResponseModel(BaseModel):
         # Fields with defaults are always present in a response: say so to generators.
         json_schema_serialization_defaults_required=True,
     )
+
+
+def examples(*bodies: Any) -> ConfigDict:
+    """The model_config of a request model whose examples (in /docs and the generated
+    clients) are ``bodies``."""
+    return ConfigDict(json_schema_extra={"examples": list(bodies)})

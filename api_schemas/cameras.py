@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
-from ._types import Matrix3x4, Matrix3x6, RequestModel, ResponseModel, Vec4
+from ._types import PLUCKER_ORDER, Matrix3x4, Matrix3x6, RequestModel, ResponseModel, Vec4, examples
 from .diagnostics import Diagnostics
 from .examples import P2
 
@@ -17,7 +17,7 @@ CAMERA_DESCRIPTION = (
 class CameraAnalyzeRequest(RequestModel):
     """A camera to analyse."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"camera": P2}]})
+    model_config = examples({"camera": P2})
 
     camera: Matrix3x4 = Field(description=CAMERA_DESCRIPTION)
 
@@ -34,11 +34,11 @@ class CameraAnalyzeResponse(ResponseModel):
     )
     rays: Matrix3x6 = Field(
         description="Projection rays Lambda^Theta, Theta^Gamma, Gamma^Lambda, each in Plücker "
-        "order (L12, L13, L14, L23, L24, L34)."
+        "order " + PLUCKER_ORDER + "."
     )
     line_projection: Matrix3x6 = Field(
         description="3x6 matrix, row-major, mapping a space line L in Plücker order "
-        "(L12, L13, L14, L23, L24, L34) to its image line l (eqs. 12-14)."
+        + PLUCKER_ORDER + " to its image line l (eqs. 12-14)."
     )
     is_affine: bool = Field(description="True when Theta is proportional to (0, 0, 0, 1).")
     diagnostics: Diagnostics

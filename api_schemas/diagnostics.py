@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import Any
 
 from pydantic import Field
 
@@ -39,3 +40,12 @@ class TransferDegeneracy(StrEnum):
     point_on_epipolar_line = "point_on_epipolar_line"
     trifocal_plane = "trifocal_plane"
     collinear_centres = "collinear_centres"
+
+
+# The degeneracy codes of a transfer's items, and the field's description
+TransferDegeneracies = list[TransferDegeneracy | None]
+
+
+def why_null(values: str) -> Any:
+    """The ``degeneracies`` field of a transfer whose vectors are the field ``values``."""
+    return Field(description=f"Per item: null, or why {values} is null.")

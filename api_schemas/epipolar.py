@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
 from ._types import (
     BATCH_NOTE,
@@ -12,21 +12,17 @@ from ._types import (
     RequestModel,
     ResponseModel,
     ThreeCameras,
+    examples,
 )
-from .diagnostics import Diagnostics, TransferDegeneracy
+from .diagnostics import Diagnostics, TransferDegeneracies, why_null
 from .examples import P1, P2, P3, POINTS_1, POINTS_2
 
 
 class EpipolarTransferRequest(RequestModel):
     """Three cameras and corresponding points of views 1 and 2."""
 
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [
-                {"cameras": [P1, P2, P3], "points_1": POINTS_1, "points_2": POINTS_2}
-            ]
-        }
-    )
+    model_config = examples({"cameras": [P1, P2, P3], "points_1": POINTS_1,
+                             "points_2": POINTS_2})
 
     cameras: ThreeCameras = Field(description=THREE_CAMERAS)
     points_1: ImageVectors = Field(
@@ -44,7 +40,5 @@ class EpipolarPointTransferResponse(ResponseModel):
         description="Image point in view 3 per item, homogeneous (x, y, z), or null where "
         "undefined (trifocal plane, collinear centres)."
     )
-    degeneracies: list[TransferDegeneracy | None] = Field(
-        description="Per item: null, or why points_3 is null."
-    )
+    degeneracies: TransferDegeneracies = why_null("points_3")
     diagnostics: Diagnostics

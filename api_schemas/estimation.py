@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import ConfigDict, Field, JsonValue
+from pydantic import Field, JsonValue
 
 from ._types import (
     MAX_BATCH_ITEMS,
@@ -17,6 +17,7 @@ from ._types import (
     ThreeCameras,
     Vec3,
     Vec4,
+    examples,
 )
 from .diagnostics import Diagnostics
 from .trifocal import TENSOR_DESCRIPTION, TrifocalEpipoles, TrifocalFundamentals
@@ -78,8 +79,7 @@ class EstimateRequest(RequestModel):
     at least 26 linear equations, 4 per point and 2 per line or segment (7 points, 13 lines,
     or a mix)."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [
-        {"points": EXAMPLE_POINTS, "method": "gold_standard"}]})
+    model_config = examples({"points": EXAMPLE_POINTS, "method": "gold_standard"})
 
     points: Annotated[list[PointTriplet], Field(max_length=MAX_BATCH_ITEMS)] | None = Field(
         default=None, description="N point triplets [[x1, y1], [x2, y2], [x3, y3]], px; "
@@ -152,8 +152,7 @@ class EstimateResponse(ResponseModel):
 class CompatibleRequest(RequestModel):
     """Three fundamental matrices, F_ab with m_b^T F_ab m_a = 0 (docs/conventions.md §1)."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [
-        {"F12": EXAMPLE_F12, "F23": EXAMPLE_F23, "F31": EXAMPLE_F31}]})
+    model_config = examples({"F12": EXAMPLE_F12, "F23": EXAMPLE_F23, "F31": EXAMPLE_F31})
 
     F12: Matrix3x3 = Field(description="F_12, 3x3 row-major: m_2^T F_12 m_1 = 0.")
     F23: Matrix3x3 = Field(description="F_23, 3x3 row-major: m_3^T F_23 m_2 = 0.")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
-from ._types import Matrix3x3, Matrix3x4, RequestModel, ResponseModel, Vec3
+from ._types import Matrix3x3, Matrix3x4, RequestModel, ResponseModel, Vec3, examples
 from .diagnostics import Diagnostics
 from .examples import P1, P2
 
@@ -18,7 +18,7 @@ CAMERAS_DESCRIPTION = (
 class FundamentalFromCamerasRequest(RequestModel):
     """Two cameras P_1, P_2."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"cameras": [P1, P2]}]})
+    model_config = examples({"cameras": [P1, P2]})
 
     cameras: Annotated[list[Matrix3x4], Field(min_length=2, max_length=2)] = Field(
         description="[P_1, P_2]. " + CAMERAS_DESCRIPTION

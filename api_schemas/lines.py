@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
-from ._types import Double, RequestModel, ResponseModel, Vec4, Vec6
+from ._types import PLUCKER_ORDER, Double, RequestModel, ResponseModel, Vec4, Vec6, examples
 from .diagnostics import Diagnostics
 
-PLUCKER = "Plücker coordinates in the order (L12, L13, L14, L23, L24, L34)"
+PLUCKER = "Plücker coordinates in the order " + PLUCKER_ORDER
 
 
 class LineJoinRequest(RequestModel):
     """Two points of P^3 to join."""
 
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"a": [1.0, 2.0, 4.0, 1.0], "b": [-2.0, 1.0, 2.0, 1.0]}]}
-    )
+    model_config = examples({"a": [1.0, 2.0, 4.0, 1.0], "b": [-2.0, 1.0, 2.0, 1.0]})
 
     a: Vec4 = Field(description="First point of P^3, homogeneous (x, y, z, w).")
     b: Vec4 = Field(description="Second point of P^3, homogeneous (x, y, z, w).")
@@ -24,9 +22,7 @@ class LineJoinRequest(RequestModel):
 class LineMeetRequest(RequestModel):
     """Two planes of P^3 to intersect."""
 
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"a": [1.0, 0.0, 0.0, -1.0], "b": [0.0, 1.0, 0.0, -2.0]}]}
-    )
+    model_config = examples({"a": [1.0, 0.0, 0.0, -1.0], "b": [0.0, 1.0, 0.0, -2.0]})
 
     a: Vec4 = Field(description="First plane (a, b, c, d): the points M with Pi . M = 0.")
     b: Vec4 = Field(description="Second plane (a, b, c, d): the points M with Pi . M = 0.")
@@ -42,11 +38,8 @@ class LineResponse(ResponseModel):
 class LineInnerRequest(RequestModel):
     """Two 6-vectors to pair with the inner product [L|L'] of eq. 4."""
 
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [{"a": [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], "b": [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]}]
-        }
-    )
+    model_config = examples({"a": [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                             "b": [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]})
 
     a: Vec6 = Field(description=f"First 6-vector, {PLUCKER}.")
     b: Vec6 = Field(description=f"Second 6-vector, {PLUCKER}.")

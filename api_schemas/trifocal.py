@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from ._types import (
     BATCH_NOTE,
@@ -20,8 +20,9 @@ from ._types import (
     Tensor3,
     ThreeCameras,
     Vec3,
+    examples,
 )
-from .diagnostics import Diagnostics, TransferDegeneracy
+from .diagnostics import Diagnostics, TransferDegeneracies, why_null
 from .examples import LINES_J, LINES_K, P1, P2, P3, POINTS_1, POINTS_2, TENSOR
 
 # Three view numbers [i, j, k], 1-based: a tensor is for view i with views (j, k). Not
@@ -104,9 +105,7 @@ class ConditionedRequest(RequestModel):
 class TrifocalFromCamerasRequest(RequestModel):
     """Three cameras, and the view the tensor is for."""
 
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"cameras": [P1, P2, P3], "view": 1}]}
-    )
+    model_config = examples({"cameras": [P1, P2, P3], "view": 1})
 
     cameras: ThreeCameras = Field(description=THREE_CAMERAS)
     view: Literal[1, 2, 3] = Field(
@@ -161,7 +160,7 @@ class TensorFromCamerasResponse(ResponseModel):
 class TensorCheckRequest(ConditionedRequest):
     """A 3x3x3 array to test for membership of the manifold of trifocal tensors."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tensor": TENSOR}]})
+    model_config = examples({"tensor": TENSOR})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     tolerance: Tolerance = DEFAULT_TOLERANCE
@@ -237,9 +236,7 @@ class TensorCheckResponse(ResponseModel):
 class TensorCheckBatchRequest(ConditionedRequest):
     """Many tensors to check with one tolerance; results keep the order."""
 
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"tensors": [TENSOR, TENSOR], "tolerance": 1e-8}]}
-    )
+    model_config = examples({"tensors": [TENSOR, TENSOR], "tolerance": DEFAULT_TOLERANCE})
 
     tensors: Annotated[list[Tensor3], Field(min_length=1, max_length=MAX_BATCH_ITEMS)] = Field(
         description="Tensors, each " + TENSOR_DESCRIPTION
@@ -303,10 +300,7 @@ class TensorCheckBatchResponse(ResponseModel):
 class TensorDecomposeRequest(RequestModel):
     """A trifocal tensor to decompose into epipoles, F's and canonical cameras."""
 
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"tensor": TENSOR}, {"tensor": TENSOR,
-                                                              "views": [2, 3, 1]}]}
-    )
+    model_config = examples({"tensor": TENSOR}, {"tensor": TENSOR, "views": [2, 3, 1]})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     views: Views = Field(
@@ -365,11 +359,7 @@ class TensorDecomposeResponse(ResponseModel):
 class LineTransferRequest(ConditionedRequest):
     """Lines l_j, l_k seen in views j and k, to transfer to view i (eq. 21)."""
 
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [{"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K}],
-        }
-    )
+    model_config = examples({"tensor": TENSOR, "lines_j": LINES_J, "lines_k": LINES_K})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     lines_j: ImageVectors = Field(
@@ -388,20 +378,14 @@ class LineTransferResponse(ResponseModel):
     lines_i: list[NullableVec3] = Field(
         description="Image line in view i per item, or null where undefined (Theorem 1)."
     )
-    degeneracies: list[TransferDegeneracy | None] = Field(
-        description="Per item: null, or why lines_i is null."
-    )
+    degeneracies: TransferDegeneracies = why_null("lines_i")
     diagnostics: Diagnostics
 
 
 class PointTransferRequest(ConditionedRequest):
     """Corresponding points of views i and j, to transfer to view k."""
 
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [{"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2}],
-        }
-    )
+    model_config = examples({"tensor": TENSOR, "points_i": POINTS_1, "points_j": POINTS_2})
 
     tensor: Tensor3 = Field(description=TENSOR_DESCRIPTION)
     points_i: ImageVectors = Field(
@@ -421,7 +405,5 @@ class PointTransferResponse(ResponseModel):
         description="Image point in view k per item, homogeneous (x, y, z), or null where "
         "undefined."
     )
-    degeneracies: list[TransferDegeneracy | None] = Field(
-        description="Per item: null, or why points_k is null."
-    )
+    degeneracies: TransferDegeneracies = why_null("points_k")
     diagnostics: Diagnostics
