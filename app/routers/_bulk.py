@@ -135,6 +135,8 @@ class Bulk:
         query = self.npy.query if self.npy is not None else None
         if query is None:
             return {}
+        if not request.scope["query_string"]:   # most requests: no query to validate
+            return query().fields()
         try:
             return query.model_validate(dict(request.query_params)).fields()
         except ValidationError as exc:

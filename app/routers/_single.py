@@ -22,11 +22,7 @@ from fastapi import Request, Response
 from fastapi.routing import APIRoute
 from pydantic import BaseModel, ValidationError
 
-
-def _is_json(media: bytes) -> bool:
-    media = media.split(b";", 1)[0].strip().lower()
-    return media == b"application/json" or (media.startswith(b"application/")
-                                            and media.endswith(b"+json"))
+from ._media import is_json, media_type
 
 
 def single_body_model(route: APIRoute) -> type[BaseModel] | None:
@@ -66,7 +62,7 @@ class SingleBodyRoute(APIRoute):
                 if name == b"content-type":
                     ctype = value
                     break
-            if _is_json(ctype):
+            if is_json(media_type(ctype.decode("latin-1"))):
                 raw = await request.body()
                 if raw:
                     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from typing import Any
@@ -360,30 +361,56 @@ def test_unexpected_error_is_a_500_without_internals(
     assert r.headers["x-content-type-options"] == "nosniff"
 
 
-@pytest.mark.parametrize("numbers, condition", [
-    ((np.array([1.0, np.inf]),), {}),
-    ((np.array([[0.5, 0.5]]).T[:, 0], np.float64(np.nan)), {}),
-    ((np.ones(3),), {"camera_1": float("inf")}),
-])
-def test_answer_refuses_what_is_not_finite(numbers: tuple[Any, ...],
-                                           condition: dict[str, float]) -> None:
-    # The routes write their answers with orjson, which would turn NaN into null: answer()
-    # refuses them, the numbers and the condition numbers (a part of every payload).
-    from app.routers._translate import answer
+NAN, INF = float("nan"), float("inf")
+JOIN = "/v1/lines/join"
 
-    r = answer({"x": list(numbers), "condition_numbers": condition}, *numbers,
-               condition=condition)
-    assert r.status_code == 422
-    assert b"non_finite_result" in r.body
-    ok = answer({"x": np.ones((2, 3)).T, "y": np.float64(0.25)}, np.ones(3))
-    assert ok.status_code == 200 and ok.body == b'{"x":[[1.0,1.0],[1.0,1.0],[1.0,1.0]],"y":0.25}'
-    # a legitimate null (an undefined transfer, a word in a message) is not a refusal
-    fine = answer({"x": [None, [1.0]], "w": "null lines"}, np.ones(1))
-    assert fine.status_code == 200 and fine.body == b'{"x":[null,[1.0]],"w":"null lines"}'
-    # a NaN is found wherever orjson writes its null: first in an array, after a comma, as a
-    # field's value, beside the words "null lines"
-    for where in ({"x": [np.nan, 1.0]}, {"x": [1.0, np.nan]}, {"x": np.float64(np.nan)},
-                  {"w": "of null lines", "x": [[1.0], [np.inf]]}):
-        bad = list(where.values())[-1]
-        r = answer(where, np.asarray(bad, dtype=float))
-        assert r.status_code == 422 and b"non_finite_result" in r.body, where
+
+def _joined(monkeypatch: pytest.MonkeyPatch, line: list[float],
+            diagnostics: geometry.Diagnostics | None = None) -> None:
+    """/v1/lines/join's core made to give ``line`` (and ``diagnostics``)."""
+    real = geometry.join_points
+
+    def fake(a: Any, b: Any) -> Any:
+        r = real(a, b)
+        return dataclasses.replace(r, line=np.asarray(line),
+                                   diagnostics=diagnostics or r.diagnostics)
+
+    monkeypatch.setattr(geometry, "join_points", fake)
+
+
+class TestLinesJoinNonFinite:
+    """The routes write their answers with orjson, which would turn NaN into null: a number
+    that is not finite, wherever orjson would write its null, is refused."""
+
+    @pytest.mark.parametrize("line", [[NAN, 0, 0, 0, 0, 1.0], [1.0, 0, 0, 0, 0, INF],
+                                      [1.0, 0, NAN, 0, 0, 0]])
+    def test_a_number_of_the_answer(self, client: TestClient,
+                                    monkeypatch: pytest.MonkeyPatch, line: list[float]) -> None:
+        _joined(monkeypatch, line)
+        r = client.post(JOIN, json=EXAMPLES[JOIN])
+        assert r.status_code == 422 and r.json()["code"] == "non_finite_result"
+
+    def test_a_condition_number(self, client: TestClient,
+                                monkeypatch: pytest.MonkeyPatch) -> None:
+        _joined(monkeypatch, [1.0, 0, 0, 0, 0, 0], geometry.Diagnostics(condition={"a": INF}))
+        r = client.post(JOIN, json=EXAMPLES[JOIN])
+        assert r.status_code == 422 and r.json()["code"] == "non_finite_result"
+
+    def test_the_words_null_lines_are_no_refusal(self, client: TestClient,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+        _joined(monkeypatch, [1.0, 0, 0, 0, 0, 0],
+                geometry.Diagnostics(warnings=["of null lines", "null"]))
+        r = client.post(JOIN, json=EXAMPLES[JOIN])
+        assert r.status_code == 200
+        assert r.json()["diagnostics"]["warnings"] == ["of null lines", "null"]
+
+
+class TestLinesInnerNonFinite:
+    """A field whose value is a number (orjson's null after a colon)."""
+
+    def test_a_scalar_value(self, client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+        real = geometry.inner_product
+        monkeypatch.setattr(geometry, "inner_product",
+                            lambda a, b: dataclasses.replace(real(a, b), value=NAN))
+        r = client.post("/v1/lines/inner", json=EXAMPLES["/v1/lines/inner"])
+        assert r.status_code == 422 and r.json()["code"] == "non_finite_result"

@@ -6,29 +6,27 @@ from typing import Any
 
 import numpy as np
 import pytest
+from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
+from pydantic import BaseModel
 
 import api_schemas as s
 from app import geometry
+from app.main import create_app
+from app.settings import Settings
 from tests.api.api_examples import BASELINE_EXAMPLES, EXAMPLES, GEOMETRY_PATHS
 from tests.api.conftest import MakeClient
 
-RESPONSE_MODELS: dict[str, type[Any]] = {
-    "/v1/cameras/analyze": s.CameraAnalyzeResponse,
-    "/v1/lines/join": s.LineResponse,
-    "/v1/lines/meet": s.LineResponse,
-    "/v1/lines/inner": s.LineInnerResponse,
-    "/v1/fundamental/from-cameras": s.FundamentalMatrixFromCamerasResponse,
-    "/v1/fundamental/compatible": s.CompatibleResponse,
-    "/v1/trifocal/from-cameras": s.TensorFromCamerasResponse,
-    "/v1/trifocal/check": s.TensorCheckResponse,
-    "/v1/trifocal/check/batch": s.TensorCheckBatchResponse,
-    "/v1/trifocal/decompose": s.TensorDecomposeResponse,
-    "/v1/trifocal/estimate": s.EstimateResponse,
-    "/v1/trifocal/transfer/lines": s.LineTransferResponse,
-    "/v1/trifocal/transfer/points": s.PointTransferResponse,
-    "/v1/epipolar/transfer": s.EpipolarPointTransferResponse,
-}
+
+def _response_models() -> dict[str, type[Any]]:
+    """path -> the response model each POST route of the OpenAPI declares (its
+    ``response_model=``, which the OpenAPI publishes and the answers must match)."""
+    return {r.path: r.response_model for r in create_app(Settings()).routes
+            if isinstance(r, APIRoute) and r.include_in_schema and "POST" in r.methods
+            and r.response_model is not None}
+
+
+RESPONSE_MODELS = _response_models()
 
 
 def same(got: Any, want: Any) -> None:
@@ -48,8 +46,9 @@ def post(client: TestClient, path: str, body: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def test_every_route_has_a_response_model_here() -> None:
+def test_every_route_declares_a_response_model() -> None:
     assert sorted(RESPONSE_MODELS) == GEOMETRY_PATHS
+    assert all(issubclass(m, BaseModel) for m in RESPONSE_MODELS.values())
 
 
 @pytest.mark.parametrize("path", GEOMETRY_PATHS)
@@ -164,8 +163,7 @@ def test_trifocal_check(client: TestClient) -> None:
     want = geometry.check_tensors(req["tensor"])
     alg, proj = want.algebraic, want.projection
     assert proj is not None
-    assert sorted(got["constraints"]) == sorted(
-        ["rank", "epipolar", "vertical", "row", "column", "extended_rank"])
+    assert list(got["constraints"]) == list(s.Constraints.model_fields)
     for family, verdict in got["constraints"].items():
         same(verdict["residuals"], alg.residuals[family])
         assert verdict["max"] == float(alg.max[family])

@@ -1,50 +1,37 @@
-"""The fixed-size JSON routes answer the same bytes whether a request goes the short way
-(app/routers/_single.py: the model validated from the body's bytes) or FastAPI's."""
+"""The fixed-size JSON routes validate a JSON body straight from its bytes and leave every body
+their model refuses to FastAPI, which words the refusal (app/routers/_single.py): whichever
+way a request goes, its answer is that of FastAPI's own reading of the body (json.loads,
+then the model). The transfers likewise, a small body against the same body padded past
+the size they validate on the event loop. And every route is found as Starlette would
+find it (app/routers/_index.py looks the literal paths up)."""
 
 from __future__ import annotations
 
 import json
 import warnings
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, get_type_hints
 
 import pytest
+from fastapi.routing import APIRoute
+from pydantic import BaseModel, ValidationError
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient`")
     from fastapi.testclient import TestClient
 
 from app.main import create_app
-from app.routers import _single
-from app.routers._single import SingleBodyRoute, single_body_model
 from app.settings import Settings
 from tests.api.api_examples import EXAMPLES
 
-
-def _app_routes(app: Any) -> list[str]:
-    return sorted(r.path for r in app.routes
-                  if isinstance(r, SingleBodyRoute) and single_body_model(r) is not None)
-
-
-SHORT = _app_routes(create_app(Settings()))
-
-
-@pytest.fixture(scope="module")
-def both() -> Iterator[tuple[TestClient, TestClient]]:
-    short = create_app(Settings())
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(_single, "single_body_model", lambda route: None)
-        long = create_app(Settings())
-    with TestClient(short, raise_server_exceptions=False) as a, \
-            TestClient(long, raise_server_exceptions=False) as b:
-        yield a, b
-
-
-def test_the_fixed_size_routes_go_the_short_way() -> None:
-    assert SHORT == ["/v1/fundamental/compatible", "/v1/fundamental/from-cameras",
-                     "/v1/lines/inner", "/v1/lines/join",
-                     "/v1/lines/meet", "/v1/trifocal/check", "/v1/trifocal/decompose",
-                     "/v1/trifocal/from-cameras"]
+FIXED_SIZE = ["/v1/fundamental/compatible", "/v1/fundamental/from-cameras",
+              "/v1/lines/inner", "/v1/lines/join", "/v1/lines/meet", "/v1/trifocal/check",
+              "/v1/trifocal/decompose", "/v1/trifocal/from-cameras"]
+TRANSFERS = ("/v1/trifocal/transfer/lines", "/v1/trifocal/transfer/points",
+             "/v1/epipolar/transfer")
+# path -> the request model of its endpoint
+REQUEST_MODELS = {r.path: get_type_hints(r.endpoint)["body"] for r in create_app(Settings()).routes
+                  if isinstance(r, APIRoute) and r.path in FIXED_SIZE}
 
 
 def _strings(x: Any) -> Any:
@@ -78,53 +65,76 @@ def _variants(example: dict[str, Any]) -> Iterator[tuple[str, bytes, str]]:
     yield "big integer", good.replace(b"1", b"1" + b"0" * 30, 1), "application/json"
 
 
-@pytest.mark.parametrize("path", SHORT)
-def test_both_ways_answer_the_same_bytes(both: tuple[TestClient, TestClient],
-                                         path: str) -> None:
-    short, long = both
-    for name, raw, ctype in _variants(EXAMPLES[path]):
-        headers = {"content-type": ctype} if ctype else {}
-        a = short.post(path, content=raw, headers=headers)
-        b = long.post(path, content=raw, headers=headers)
-        assert (a.status_code, a.content) == (b.status_code, b.content), name
-        assert a.headers.get("content-type") == b.headers.get("content-type"), name
+def fastapis_reading(model: type[BaseModel], raw: bytes, ctype: str) -> BaseModel | None:
+    """The body FastAPI reads from ``raw`` sent as ``ctype``; None where it refuses it."""
+    media = ctype.split(";")[0].strip()
+    if not (media == "application/json" or media.endswith("+json")):
+        return None
+    try:
+        return model.model_validate(json.loads(raw))
+    except (ValueError, ValidationError):
+        return None
 
 
-def test_every_route_path_is_looked_up_not_searched() -> None:
-    from app.routers._index import IndexedRouter, index_routes
+class TestFixedSizeRoutes:
+    """Each fixed-size route, every variant of its example."""
 
-    app = create_app(Settings())
-    assert isinstance(app.router, IndexedRouter)
-    assert app.router.middleware_stack.__func__ is IndexedRouter.app     # the one called
-    indexed = set(index_routes(app.router.routes))
-    assert set(create_app(Settings()).openapi()["paths"]) <= indexed
-    assert not any(path.startswith("/docs/assets") for path in indexed)   # the Mount's
+    @pytest.mark.parametrize("path", FIXED_SIZE)
+    def test_answers_are_those_of_fastapis_reading(self, client: TestClient,
+                                                   path: str) -> None:
+        for name, raw, ctype in _variants(EXAMPLES[path]):
+            headers = {"content-type": ctype} if ctype else {}
+            r = client.post(path, content=raw, headers=headers)
+            read = fastapis_reading(REQUEST_MODELS[path], raw, ctype)
+            if read is None:
+                assert 400 <= r.status_code < 500, name
+                assert r.headers["content-type"] == "application/problem+json", name
+                continue
+            same = client.post(path, content=read.model_dump_json(),
+                               headers={"content-type": "application/json"})
+            assert (r.status_code, r.content) == (same.status_code, same.content), name
+            assert r.headers["content-type"] == same.headers["content-type"], name
 
 
-TRANSFERS = ("/v1/trifocal/transfer/lines", "/v1/trifocal/transfer/points",
-             "/v1/epipolar/transfer")
+class TestRouting:
+    """Every path of the OpenAPI, an unknown one, and the docs' assets (a Mount)."""
+
+    def test_every_path_is_found_with_its_methods(self, client: TestClient) -> None:
+        paths = client.get("/openapi.json").json()["paths"]
+        for path, operations in paths.items():
+            for method in ("get", "post", "put"):
+                r = client.request(method, path, json=EXAMPLES.get(path, {}))
+                if method in operations:
+                    assert r.status_code == 200, (method, path)
+                else:
+                    assert r.status_code == 405, (method, path)
+        assert client.post("/v1/nowhere", json={}).status_code == 404
+        assert client.get("/docs/assets/swagger-ui.css").status_code == 200
 
 
 PAD = b" " * (70 * 1024)     # past the size the transfers validate on the event loop
 
 
-@pytest.mark.parametrize("path", TRANSFERS)
-def test_small_transfers_answer_the_same_as_large_ones(path: str) -> None:
-    """A small body is validated from its bytes on the event loop; the same body padded with
-    whitespace past 64 KiB is parsed and validated in the thread pool, its errors capped."""
-    example = EXAMPLES[path]
-    first, second = (k for k in example if isinstance(example[k], list)
-                     and k not in ("tensor", "cameras"))
-    bodies = [(name, raw, ctype) for name, raw, ctype in _variants(example)
-              if raw.lstrip()[:1] == b"{" and name != "not JSON"]   # (its error's position)
-    four = {**example, first: example[first] * 2, second: example[second] * 2}
-    bodies.append(("over the limit", json.dumps(four).encode(), "application/json"))
-    uneven = {**example, first: example[first][:1]}
-    bodies.append(("lengths differ", json.dumps(uneven).encode(), "application/json"))
-    with TestClient(create_app(Settings(max_batch_items=3)),
-                    raise_server_exceptions=False) as client:
-        for name, raw, ctype in bodies:
-            headers = {"content-type": ctype} if ctype else {}
-            a = client.post(path, content=raw, headers=headers)
-            b = client.post(path, content=raw + PAD, headers=headers)
-            assert (a.status_code, a.content) == (b.status_code, b.content), name
+class TestTransfers:
+    """The three transfers, small bodies against large ones."""
+
+    @pytest.mark.parametrize("path", TRANSFERS)
+    def test_small_transfers_answer_the_same_as_large_ones(self, path: str) -> None:
+        """A small body is validated from its bytes on the event loop; the same body padded with
+        whitespace past 64 KiB is parsed and validated in the thread pool, its errors capped."""
+        example = EXAMPLES[path]
+        first, second = (k for k in example if isinstance(example[k], list)
+                         and k not in ("tensor", "cameras"))
+        bodies = [(name, raw, ctype) for name, raw, ctype in _variants(example)
+                  if raw.lstrip()[:1] == b"{" and name != "not JSON"]   # (its error's position)
+        four = {**example, first: example[first] * 2, second: example[second] * 2}
+        bodies.append(("over the limit", json.dumps(four).encode(), "application/json"))
+        uneven = {**example, first: example[first][:1]}
+        bodies.append(("lengths differ", json.dumps(uneven).encode(), "application/json"))
+        with TestClient(create_app(Settings(max_batch_items=3)),
+                        raise_server_exceptions=False) as client:
+            for name, raw, ctype in bodies:
+                headers = {"content-type": ctype} if ctype else {}
+                a = client.post(path, content=raw, headers=headers)
+                b = client.post(path, content=raw + PAD, headers=headers)
+                assert (a.status_code, a.content) == (b.status_code, b.content), name
