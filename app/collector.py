@@ -19,7 +19,7 @@ percentile of from-cameras fell to 9-15 ms, that of check from 27-37 ms to 13-20
 program (the tests' TestClient) leaves nothing frozen.
 
 The bulk routes hold the collector off while they build and drop their objects
-(``app.routers._bulk.paused_gc``); that is independent of these settings.
+(``app.runtime.collector.paused_gc``); that is independent of these settings.
 """
 
 from __future__ import annotations

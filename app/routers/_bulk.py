@@ -37,7 +37,6 @@ from starlette.concurrency import run_in_threadpool
 
 from api_schemas import DEFAULT_TOLERANCE
 from app.errors import (
-    CappedValidationError,
     RequestLimitError,
     deadline_response,
     geometry_response,
@@ -177,8 +176,9 @@ class Bulk:
 def refusal(exc: Exception) -> Response:
     """The answer to an exception of the bulk path, built where it was raised (in the
     thread), so that no exception carrying the body's frames leaves it."""
-    if isinstance(exc, CappedValidationError):
-        return invalid_response(exc.errors(), exc.total)
+    if isinstance(exc, RequestValidationError):     # capped, or an .npy array of a wrong kind
+        errors = exc.errors()
+        return invalid_response(errors, getattr(exc, "total", len(errors)))
     if isinstance(exc, RequestLimitError):
         return limit_response(exc)
     if isinstance(exc, DeadlineExceeded):
@@ -192,7 +192,7 @@ def refusal(exc: Exception) -> Response:
     raise exc
 
 
-REFUSED = (CappedValidationError, RequestLimitError, GeometryError, DeadlineExceeded,
+REFUSED = (RequestValidationError, RequestLimitError, GeometryError, DeadlineExceeded,
            MalformedNpy, MalformedJson)
 
 

@@ -66,157 +66,166 @@ def apart(a: Any, b: Any) -> float:
     return float(min(np.linalg.norm(a - b), np.linalg.norm(a + b)))
 
 
-def test_pixels_inflate_the_frobenius_measures(house: dict[str, Any]) -> None:
-    """The issue's observation: the estimate is 0.69 from the true tensor in pixels, 0.03 in
-    conditioned coordinates, with the same transfer error (0.84 against 0.83 px)."""
-    H = geometry.view_conditioning(SIZES)
-    assert apart(house["estimate"], house["true"]) > 0.5
-    assert apart(cond.transform_tensor(house["estimate"], H),
-                 cond.transform_tensor(house["true"], H)) < 0.05
-    assert transfer_rms(house["estimate"], house) < 1.2 * transfer_rms(house["true"], house)
+class TestTrifocalCheck:
+    """POST /v1/trifocal/check with image_sizes or normalisations."""
+
+    def test_pixels_inflate_the_frobenius_measures(self, house: dict[str, Any]) -> None:
+        """The issue's observation: the estimate is 0.69 from the true tensor in pixels, 0.03 in
+        conditioned coordinates, with the same transfer error (0.84 against 0.83 px)."""
+        H = geometry.view_conditioning(SIZES)
+        assert apart(house["estimate"], house["true"]) > 0.5
+        assert apart(cond.transform_tensor(house["estimate"], H),
+                     cond.transform_tensor(house["true"], H)) < 0.05
+        assert transfer_rms(house["estimate"], house) < 1.2 * transfer_rms(house["true"], house)
+
+    def test_check_far_in_pixels_near_when_conditioned(self, client: TestClient,
+                                                        house: dict[str, Any]) -> None:
+        body = {"tensor": house["estimate"].tolist(), "tolerance": 1e-3}
+        pixels = client.post("/v1/trifocal/check", json=body).json()
+        conditioned = client.post("/v1/trifocal/check", json={**body, "image_sizes": SIZES}).json()
+        assert pixels["distance"] > 2e-3 and pixels["is_trifocal"] is False
+        assert conditioned["distance"] < 1e-3 and conditioned["is_trifocal"] is True
+        assert conditioned["distance"] < pixels["distance"] / 3
+        # the nearest tensor comes back in the caller's pixels: trifocal there too, and it
+        # transfers the points as well as the estimate does; the one found in pixels, nearest
+        # by a measure the large coordinates dominate, transfers them hundreds of pixels off
+        near = np.asarray(conditioned["nearest"]["tensor"])
+        assert float(geometry.check_tensors(near).projection.distance) < 1e-10
+        assert transfer_rms(near, house) < 1.5
+        assert transfer_rms(np.asarray(pixels["nearest"]["tensor"]), house) > 50
+        # scaled as the projection of the unit input on its line, and the witness cameras
+        # produce it in pixels
+        unit = house["estimate"]
+        assert np.linalg.norm(near) == pytest.approx(abs(np.sum(unit * near))
+                                                     / np.linalg.norm(near))
+        rebuilt = geometry.three_views(conditioned["nearest"]["cameras"]).views.tensor
+        assert apart(rebuilt, near) < 1e-9
+
+    def test_normalisations_are_the_same_as_the_sizes_they_come_from(self,
+            client: TestClient, house: dict[str, Any]) -> None:
+        body = {"tensor": house["estimate"].tolist(), "tolerance": 1e-3}
+        by_size = client.post("/v1/trifocal/check", json={**body, "image_sizes": SIZES}).json()
+        H = cond.from_image_sizes(SIZES).tolist()
+        by_h = client.post("/v1/trifocal/check", json={**body, "normalisations": H}).json()
+        assert by_h["distance"] == pytest.approx(by_size["distance"], rel=1e-9)
+        both = client.post("/v1/trifocal/check",
+                           json={**body, "image_sizes": SIZES, "normalisations": H})
+        assert both.status_code == 422 and "not both" in both.text
+        # null is absent: generated clients (Go's) send every nullable field, null when unset
+        nulls = client.post("/v1/trifocal/check",
+                            json={**body, "image_sizes": None, "normalisations": None})
+        assert nulls.status_code == 200, nulls.text
+        one = client.post("/v1/trifocal/check",
+                          json={**body, "image_sizes": SIZES, "normalisations": None}).json()
+        assert one["distance"] == pytest.approx(by_size["distance"], rel=1e-12)
 
 
-def test_check_far_in_pixels_near_when_conditioned(client: TestClient,
-                                                    house: dict[str, Any]) -> None:
-    body = {"tensor": house["estimate"].tolist(), "tolerance": 1e-3}
-    pixels = client.post("/v1/trifocal/check", json=body).json()
-    conditioned = client.post("/v1/trifocal/check", json={**body, "image_sizes": SIZES}).json()
-    assert pixels["distance"] > 2e-3 and pixels["is_trifocal"] is False
-    assert conditioned["distance"] < 1e-3 and conditioned["is_trifocal"] is True
-    assert conditioned["distance"] < pixels["distance"] / 3
-    # the nearest tensor comes back in the caller's pixels: trifocal there too, and it
-    # transfers the points as well as the estimate does; the one found in pixels, nearest
-    # by a measure the large coordinates dominate, transfers them hundreds of pixels off
-    near = np.asarray(conditioned["nearest"]["tensor"])
-    assert float(geometry.check_tensors(near).projection.distance) < 1e-10
-    assert transfer_rms(near, house) < 1.5
-    assert transfer_rms(np.asarray(pixels["nearest"]["tensor"]), house) > 50
-    # scaled as the projection of the unit input on its line, and the witness cameras
-    # produce it in pixels
-    unit = house["estimate"]
-    assert np.linalg.norm(near) == pytest.approx(abs(np.sum(unit * near)) / np.linalg.norm(near))
-    rebuilt = geometry.three_views(conditioned["nearest"]["cameras"]).views.tensor
-    assert apart(rebuilt, near) < 1e-9
+class TestTrifocalCheckBatch:
+    """POST /v1/trifocal/check/batch conditioned, JSON and .npy."""
+
+    def test_check_batch_conditioned(self, client: TestClient, house: dict[str, Any]) -> None:
+        single = client.post("/v1/trifocal/check", json={
+            "tensor": house["estimate"].tolist(), "tolerance": 1e-3, "image_sizes": SIZES}).json()
+        body = {"tensors": [house["estimate"].tolist(), house["true"].tolist()],
+                "tolerance": 1e-3, "image_sizes": SIZES}
+        got = client.post("/v1/trifocal/check/batch", json=body).json()
+        assert [r["is_trifocal"] for r in got["results"]] == [True, True]
+        assert got["results"][0]["distance"] == pytest.approx(single["distance"], rel=1e-6)
+        plain = client.post("/v1/trifocal/check/batch",
+                            json={**body, "image_sizes": None}).json()
+        assert [r["is_trifocal"] for r in plain["results"]] == [False, True]
+
+    def test_check_batch_conditioned_in_npy(self, client: TestClient, house: dict[str,
+                                            Any]) -> None:
+        # an .npy body has no fields: the sizes come as a query option, with the same effect
+        import io
+        buf = io.BytesIO()
+        np.save(buf, np.stack([house["estimate"], house["true"]]))
+        flat = ",".join(str(v) for size in SIZES for v in size)
+
+        def batch(query: str) -> Any:
+            r = client.post(f"/v1/trifocal/check/batch?tolerance=1e-3{query}",
+                            content=buf.getvalue(),
+                            headers={"Content-Type": "application/x-npy",
+                                     "Accept": "application/x-npy"})
+            assert r.status_code == 200, r.text
+            return np.load(io.BytesIO(r.content))
+
+        json_got = client.post("/v1/trifocal/check/batch", json={
+            "tensors": [house["estimate"].tolist(), house["true"].tolist()], "tolerance": 1e-3,
+            "image_sizes": SIZES}).json()
+        got = batch(f"&image_sizes={flat}")
+        assert list(got["is_trifocal"]) == [True, True]
+        assert got["distance"][0] == pytest.approx(json_got["results"][0]["distance"], rel=1e-9)
+        assert list(batch("")["is_trifocal"]) == [False, True]
+        bad = client.post("/v1/trifocal/check/batch?image_sizes=1,2,3", content=buf.getvalue(),
+                          headers={"Content-Type": "application/x-npy"})
+        assert bad.status_code == 422 and "six positive decimal numbers" in bad.text
 
 
-def test_normalisations_are_the_same_as_the_sizes_they_come_from(
-        client: TestClient, house: dict[str, Any]) -> None:
-    body = {"tensor": house["estimate"].tolist(), "tolerance": 1e-3}
-    by_size = client.post("/v1/trifocal/check", json={**body, "image_sizes": SIZES}).json()
-    H = cond.from_image_sizes(SIZES).tolist()
-    by_h = client.post("/v1/trifocal/check", json={**body, "normalisations": H}).json()
-    assert by_h["distance"] == pytest.approx(by_size["distance"], rel=1e-9)
-    both = client.post("/v1/trifocal/check",
-                       json={**body, "image_sizes": SIZES, "normalisations": H})
-    assert both.status_code == 422 and "not both" in both.text
-    # null is absent: generated clients (Go's) send every nullable field, null when unset
-    nulls = client.post("/v1/trifocal/check",
-                        json={**body, "image_sizes": None, "normalisations": None})
-    assert nulls.status_code == 200, nulls.text
-    one = client.post("/v1/trifocal/check",
-                      json={**body, "image_sizes": SIZES, "normalisations": None}).json()
-    assert one["distance"] == pytest.approx(by_size["distance"], rel=1e-12)
+class TestTransfers:
+    """The tensor's transfers (lines, points) conditioned."""
 
+    def test_transfers_conditioned(self, client: TestClient, house: dict[str, Any]) -> None:
+        hom = house["hom"][:40]
+        T = house["true"].tolist()
+        body = {"tensor": T, "points_i": hom[:, 0].tolist(), "points_j": hom[:, 1].tolist()}
+        for extra in ({}, {"image_sizes": SIZES}):
+            got = client.post("/v1/trifocal/transfer/points", json={**body, **extra}).json()
+            m = np.asarray(got["points_k"])
+            error = np.linalg.norm(m[:, :2] / m[:, 2:] - house["points"][:40, 2], axis=1)
+            assert np.sqrt(np.mean(error ** 2)) < 1.5, extra   # the data's noise: 0.2-0.5 px
+        # line transfer commutes with the transforms: the same lines, in the caller's pixels
+        lj = np.cross(hom[:20, 1], hom[20:40, 1])
+        lk = np.cross(hom[:20, 2], hom[20:40, 2])
+        lines = {"tensor": T, "lines_j": lj.tolist(), "lines_k": lk.tolist()}
+        plain = np.asarray(client.post("/v1/trifocal/transfer/lines", json=lines).json()["lines_i"])
+        conditioned = np.asarray(client.post("/v1/trifocal/transfer/lines", json={
+            **lines, "image_sizes": SIZES}).json()["lines_i"])
+        cos = np.abs(np.sum(plain * conditioned, axis=1))
+        np.testing.assert_allclose(cos, 1, atol=1e-9)
 
-def test_check_batch_conditioned(client: TestClient, house: dict[str, Any]) -> None:
-    single = client.post("/v1/trifocal/check", json={
-        "tensor": house["estimate"].tolist(), "tolerance": 1e-3, "image_sizes": SIZES}).json()
-    body = {"tensors": [house["estimate"].tolist(), house["true"].tolist()],
-            "tolerance": 1e-3, "image_sizes": SIZES}
-    got = client.post("/v1/trifocal/check/batch", json=body).json()
-    assert [r["is_trifocal"] for r in got["results"]] == [True, True]
-    assert got["results"][0]["distance"] == pytest.approx(single["distance"], rel=1e-6)
-    plain = client.post("/v1/trifocal/check/batch",
-                        json={**body, "image_sizes": None}).json()
-    assert [r["is_trifocal"] for r in plain["results"]] == [False, True]
+    def test_every_transfer_path_conditions(self, client: TestClient, house: dict[str,
+                                            Any]) -> None:
+        # The point transfer goes through the line of view j perpendicular to the epipolar line:
+        # a similarity (image_sizes) keeps it, an anisotropic normalisation does not. So each way
+        # a JSON body can come (a few items validated from the bytes; a large body validated in
+        # the thread pool) must give the conditioned answer, not the plain one; and an .npy body
+        # takes the query's image_sizes as check/batch does.
+        import io
+        hom = house["hom"][:40]
+        T = house["true"].tolist()
+        pi, pj = hom[:, 0].tolist(), hom[:, 1].tolist()
+        H = [np.diag([1 / 400, 1 / 100, 1]).tolist()] * 3
 
+        def unit(m: Any) -> np.ndarray:
+            m = np.asarray(m)[:40]
+            return m / np.linalg.norm(m, axis=1, keepdims=True) * np.sign(m[:, 2:])
 
-def test_check_batch_conditioned_in_npy(client: TestClient, house: dict[str, Any]) -> None:
-    # an .npy body has no fields: the sizes come as a query option, with the same effect
-    import io
-    buf = io.BytesIO()
-    np.save(buf, np.stack([house["estimate"], house["true"]]))
-    flat = ",".join(str(v) for size in SIZES for v in size)
+        def points(body: dict[str, Any]) -> np.ndarray:
+            r = client.post("/v1/trifocal/transfer/points", json=body)
+            assert r.status_code == 200, r.text
+            return unit(r.json()["points_k"])
 
-    def batch(query: str) -> Any:
-        r = client.post(f"/v1/trifocal/check/batch?tolerance=1e-3{query}", content=buf.getvalue(),
-                        headers={"Content-Type": "application/x-npy",
-                                 "Accept": "application/x-npy"})
+        plain = points({"tensor": T, "points_i": pi, "points_j": pj})
+        small = points({"tensor": T, "points_i": pi, "points_j": pj, "normalisations": H})
+        reps = 40   # 1,600 items: well over the 64 KiB of the small path
+        large = points({"tensor": T, "points_i": pi * reps, "points_j": pj * reps,
+                        "normalisations": H})
+        assert np.max(np.abs(small - plain)) > 1e-6       # this conditioning changes the transfer
+        np.testing.assert_allclose(large, small, atol=1e-12)
+
+        buf = io.BytesIO()
+        np.save(buf, np.asarray(T))
+        np.save(buf, np.stack([hom[:, 0], hom[:, 1]], axis=1))
+        headers = {"Content-Type": "application/x-npy", "Accept": "application/x-npy"}
+        flat = ",".join(str(v) for size in SIZES for v in size)
+        r = client.post(f"/v1/trifocal/transfer/points?image_sizes={flat}", content=buf.getvalue(),
+                        headers=headers)
         assert r.status_code == 200, r.text
-        return np.load(io.BytesIO(r.content))
-
-    json_got = client.post("/v1/trifocal/check/batch", json={
-        "tensors": [house["estimate"].tolist(), house["true"].tolist()], "tolerance": 1e-3,
-        "image_sizes": SIZES}).json()
-    got = batch(f"&image_sizes={flat}")
-    assert list(got["is_trifocal"]) == [True, True]
-    assert got["distance"][0] == pytest.approx(json_got["results"][0]["distance"], rel=1e-9)
-    assert list(batch("")["is_trifocal"]) == [False, True]
-    bad = client.post("/v1/trifocal/check/batch?image_sizes=1,2,3", content=buf.getvalue(),
-                      headers={"Content-Type": "application/x-npy"})
-    assert bad.status_code == 422 and "six positive decimal numbers" in bad.text
-
-
-def test_transfers_conditioned(client: TestClient, house: dict[str, Any]) -> None:
-    hom = house["hom"][:40]
-    T = house["true"].tolist()
-    body = {"tensor": T, "points_i": hom[:, 0].tolist(), "points_j": hom[:, 1].tolist()}
-    for extra in ({}, {"image_sizes": SIZES}):
-        got = client.post("/v1/trifocal/transfer/points", json={**body, **extra}).json()
-        m = np.asarray(got["points_k"])
-        error = np.linalg.norm(m[:, :2] / m[:, 2:] - house["points"][:40, 2], axis=1)
-        assert np.sqrt(np.mean(error ** 2)) < 1.5, extra   # the data's noise: 0.2-0.5 px
-    # line transfer commutes with the transforms: the same lines, in the caller's pixels
-    lj = np.cross(hom[:20, 1], hom[20:40, 1])
-    lk = np.cross(hom[:20, 2], hom[20:40, 2])
-    lines = {"tensor": T, "lines_j": lj.tolist(), "lines_k": lk.tolist()}
-    plain = np.asarray(client.post("/v1/trifocal/transfer/lines", json=lines).json()["lines_i"])
-    conditioned = np.asarray(client.post("/v1/trifocal/transfer/lines", json={
-        **lines, "image_sizes": SIZES}).json()["lines_i"])
-    cos = np.abs(np.sum(plain * conditioned, axis=1))
-    np.testing.assert_allclose(cos, 1, atol=1e-9)
-
-
-def test_every_transfer_path_conditions(client: TestClient, house: dict[str, Any]) -> None:
-    # The point transfer goes through the line of view j perpendicular to the epipolar line:
-    # a similarity (image_sizes) keeps it, an anisotropic normalisation does not. So each way
-    # a JSON body can come (a few items validated from the bytes; a large body validated in
-    # the thread pool) must give the conditioned answer, not the plain one; and an .npy body
-    # takes the query's image_sizes as check/batch does.
-    import io
-    hom = house["hom"][:40]
-    T = house["true"].tolist()
-    pi, pj = hom[:, 0].tolist(), hom[:, 1].tolist()
-    H = [np.diag([1 / 400, 1 / 100, 1]).tolist()] * 3
-
-    def unit(m: Any) -> np.ndarray:
-        m = np.asarray(m)[:40]
-        return m / np.linalg.norm(m, axis=1, keepdims=True) * np.sign(m[:, 2:])
-
-    def points(body: dict[str, Any]) -> np.ndarray:
-        r = client.post("/v1/trifocal/transfer/points", json=body)
-        assert r.status_code == 200, r.text
-        return unit(r.json()["points_k"])
-
-    plain = points({"tensor": T, "points_i": pi, "points_j": pj})
-    small = points({"tensor": T, "points_i": pi, "points_j": pj, "normalisations": H})
-    reps = 40   # 1,600 items: well over the 64 KiB of the small path
-    large = points({"tensor": T, "points_i": pi * reps, "points_j": pj * reps,
-                    "normalisations": H})
-    assert np.max(np.abs(small - plain)) > 1e-6       # this conditioning changes the transfer
-    np.testing.assert_allclose(large, small, atol=1e-12)
-
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(T))
-    np.save(buf, np.stack([hom[:, 0], hom[:, 1]], axis=1))
-    headers = {"Content-Type": "application/x-npy", "Accept": "application/x-npy"}
-    flat = ",".join(str(v) for size in SIZES for v in size)
-    r = client.post(f"/v1/trifocal/transfer/points?image_sizes={flat}", content=buf.getvalue(),
-                    headers=headers)
-    assert r.status_code == 200, r.text
-    sized = points({"tensor": T, "points_i": pi, "points_j": pj, "image_sizes": SIZES})
-    np.testing.assert_allclose(unit(np.load(io.BytesIO(r.content))["points_k"]), sized,
-                               atol=1e-12)
-    bad = client.post("/v1/trifocal/transfer/points?image_sizes=0,1,1,1,1,1",
-                      content=buf.getvalue(), headers=headers)
-    assert bad.status_code == 422 and "six positive decimal numbers" in bad.text
+        sized = points({"tensor": T, "points_i": pi, "points_j": pj, "image_sizes": SIZES})
+        np.testing.assert_allclose(unit(np.load(io.BytesIO(r.content))["points_k"]), sized,
+                                   atol=1e-12)
+        bad = client.post("/v1/trifocal/transfer/points?image_sizes=0,1,1,1,1,1",
+                          content=buf.getvalue(), headers=headers)
+        assert bad.status_code == 422 and "six positive decimal numbers" in bad.text

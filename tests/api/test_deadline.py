@@ -13,29 +13,34 @@ from tests.api.conftest import MakeClient
 from tests.api.problems import problem
 
 
-def test_core_deadline_gives_503(make_client: MakeClient) -> None:
-    # The core checks the deadline itself (check_tensors' `deadline`).
-    client = make_client(request_timeout_s=0.05)
-    tensors = np.random.default_rng(5).normal(size=(3000, 3, 3, 3)).tolist()
-    start = time.monotonic()
-    r = client.post("/v1/trifocal/check/batch", json={"tensors": tensors})
-    problem(r, 503, "deadline_exceeded")
-    assert time.monotonic() - start < 2.5
-    assert client.get("/healthz").status_code == 200
+class TestCheckTensors:
+    """app.geometry.check_tensors with a deadline."""
+
+    def test_the_algebraic_check_stops_at_the_deadline(self) -> None:
+        # without the distance too: 100,000 tensors take about 2 s of constraints
+        tensors = np.random.default_rng(6).normal(size=(50, 3, 3, 3))
+        with pytest.raises(DeadlineExceeded, match="algebraic check"):
+            geometry.check_tensors(tensors, with_distance=False, deadline=time.monotonic() - 1)
+        assert geometry.check_tensors(tensors, with_distance=False,
+                                      deadline=time.monotonic() + 60).projection is None
 
 
-def test_the_algebraic_check_stops_at_the_deadline() -> None:
-    # without the distance too: 100,000 tensors take about 2 s of constraints
-    tensors = np.random.default_rng(6).normal(size=(50, 3, 3, 3))
-    with pytest.raises(DeadlineExceeded, match="algebraic check"):
-        geometry.check_tensors(tensors, with_distance=False, deadline=time.monotonic() - 1)
-    assert geometry.check_tensors(tensors, with_distance=False,
-                                  deadline=time.monotonic() + 60).projection is None
+class TestTrifocalCheckBatch:
+    """POST /v1/trifocal/check/batch past TRIFOCAL_REQUEST_TIMEOUT_S."""
 
+    def test_core_deadline_gives_503(self, make_client: MakeClient) -> None:
+        # The core checks the deadline itself (check_tensors' `deadline`).
+        client = make_client(request_timeout_s=0.05)
+        tensors = np.random.default_rng(5).normal(size=(3000, 3, 3, 3)).tolist()
+        start = time.monotonic()
+        r = client.post("/v1/trifocal/check/batch", json={"tensors": tensors})
+        problem(r, 503, "deadline_exceeded")
+        assert time.monotonic() - start < 2.5
+        assert client.get("/healthz").status_code == 200
 
-def test_a_batch_without_the_distance_past_its_deadline_is_503(make_client: MakeClient
-                                                                ) -> None:
-    client = make_client(request_timeout_s=0.001)
-    tensors = np.random.default_rng(7).normal(size=(2000, 3, 3, 3)).tolist()
-    r = client.post("/v1/trifocal/check/batch", json={"tensors": tensors, "distance": False})
-    problem(r, 503, "deadline_exceeded")
+    def test_a_batch_without_the_distance_past_its_deadline_is_503(self, make_client: MakeClient
+                                                                    ) -> None:
+        client = make_client(request_timeout_s=0.001)
+        tensors = np.random.default_rng(7).normal(size=(2000, 3, 3, 3)).tolist()
+        r = client.post("/v1/trifocal/check/batch", json={"tensors": tensors, "distance": False})
+        problem(r, 503, "deadline_exceeded")

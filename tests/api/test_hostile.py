@@ -27,102 +27,99 @@ def no_non_finite(text: str) -> None:
     json.loads(text, parse_constant=refuse)
 
 
-@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999", "-1e400"])
-def test_non_finite_numbers_are_422_naming_the_field(client: TestClient, literal: str) -> None:
-    raw = CAMERA.replace("1.0", literal, 1)
-    body = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422,
-                   "invalid_input")
-    assert body["errors"] == [{"loc": ["body", "camera", 0, 0],
-                               "msg": "Input should be a finite number"}]
-    assert "camera[0][0]" in body["detail"]
+class TestRequestBodies:
+    """What every route does with bodies that are not its model."""
 
+    @pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999", "-1e400"])
+    def test_non_finite_numbers_are_422_naming_the_field(self, client: TestClient,
+                                                         literal: str) -> None:
+        raw = CAMERA.replace("1.0", literal, 1)
+        body = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422,
+                       "invalid_input")
+        assert body["errors"] == [{"loc": ["body", "camera", 0, 0],
+                                   "msg": "Input should be a finite number"}]
+        assert "camera[0][0]" in body["detail"]
 
-@pytest.mark.parametrize("value", ['"1"', '"1.0"', "true", "false", "null", "[]", "{}"])
-def test_non_numbers_are_422(client: TestClient, value: str) -> None:
-    raw = CAMERA.replace("1.0", value, 1)
-    body = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422,
-                   "invalid_input")
-    assert body["errors"][0]["loc"] == ["body", "camera", 0, 0]
+    @pytest.mark.parametrize("value", ['"1"', '"1.0"', "true", "false", "null", "[]", "{}"])
+    def test_non_numbers_are_422(self, client: TestClient, value: str) -> None:
+        raw = CAMERA.replace("1.0", value, 1)
+        body = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422,
+                       "invalid_input")
+        assert body["errors"][0]["loc"] == ["body", "camera", 0, 0]
 
+    def test_integers_are_numbers(self, client: TestClient) -> None:
+        r = client.post("/v1/cameras/analyze", json={"camera": [[1, 0, 0, 1], [0, 1, 0, 1],
+                                                                [0, 0, 1, 0]]})
+        assert r.status_code == 200
 
-def test_integers_are_numbers(client: TestClient) -> None:
-    r = client.post("/v1/cameras/analyze", json={"camera": [[1, 0, 0, 1], [0, 1, 0, 1],
-                                                            [0, 0, 1, 0]]})
-    assert r.status_code == 200
+    @pytest.mark.parametrize(("body", "loc"), [
+        ({"camera": [[1, 0, 0, 0], [0, 1, 0, 0]]}, ["body", "camera"]),
+        ({"camera": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}, ["body", "camera", 0]),
+        ({"camera": [[1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 1, 0, 0]]}, ["body", "camera", 0]),
+        ({"camera": [1, 0, 0, 0]}, ["body", "camera"]),
+        ({"camera": 1}, ["body", "camera"]),
+        ({}, ["body", "camera"]),
+        ({"cam": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]}, ["body", "camera"]),
+    ])
+    def test_wrong_shapes_are_422(self, client: TestClient, body: Any, loc: list[Any]) -> None:
+        got = problem(client.post("/v1/cameras/analyze", json=body), 422, "invalid_input")
+        assert loc in [e["loc"] for e in got["errors"]]
 
+    def test_unknown_fields_are_422(self, client: TestClient) -> None:
+        body = {**EXAMPLES["/v1/cameras/analyze"], "extra": 1}
+        got = problem(client.post("/v1/cameras/analyze", json=body), 422, "invalid_input")
+        assert got["errors"] == [{"loc": ["body", "extra"],
+                                  "msg": "Extra inputs are not permitted"}]
 
-@pytest.mark.parametrize(("body", "loc"), [
-    ({"camera": [[1, 0, 0, 0], [0, 1, 0, 0]]}, ["body", "camera"]),
-    ({"camera": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}, ["body", "camera", 0]),
-    ({"camera": [[1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 1, 0, 0]]}, ["body", "camera", 0]),
-    ({"camera": [1, 0, 0, 0]}, ["body", "camera"]),
-    ({"camera": 1}, ["body", "camera"]),
-    ({}, ["body", "camera"]),
-    ({"cam": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]}, ["body", "camera"]),
-])
-def test_wrong_shapes_are_422(client: TestClient, body: Any, loc: list[Any]) -> None:
-    got = problem(client.post("/v1/cameras/analyze", json=body), 422, "invalid_input")
-    assert loc in [e["loc"] for e in got["errors"]]
+    @pytest.mark.parametrize("path", GEOMETRY_PATHS)
+    def test_empty_body_is_422(self, client: TestClient, path: str) -> None:
+        got = problem(client.post(path, content=b"", headers=JSON), 422, "invalid_input")
+        assert got["errors"] == [{"loc": ["body"], "msg": "A JSON object body is required"}]
 
+    @pytest.mark.parametrize("raw", ["[]", "[1, 2]", "1", '"camera"', "null", "true"])
+    def test_a_body_that_is_not_an_object_is_422(self, client: TestClient, raw: str) -> None:
+        got = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422)
+        assert got["errors"][0]["loc"] == ["body"]
 
-def test_unknown_fields_are_422(client: TestClient) -> None:
-    body = {**EXAMPLES["/v1/cameras/analyze"], "extra": 1}
-    got = problem(client.post("/v1/cameras/analyze", json=body), 422, "invalid_input")
-    assert got["errors"] == [{"loc": ["body", "extra"], "msg": "Extra inputs are not permitted"}]
+    @pytest.mark.parametrize("raw", [b"{", b'{"camera": [[1, 0, 0, 0]', b"{camera: 1}", b"\xff\xfe",
+                                     b"[" * 100_000 + b"]" * 100_000,
+                                     b'{"camera": [[1' + b"0" * 5000 + b', 0, 0, 0]]}'])
+    def test_malformed_json_is_400(self, client: TestClient, raw: bytes) -> None:
+        problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 400,
+                "malformed_json")
 
+    @pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded",
+                                              None])
+    def test_body_not_sent_as_json_is_415(self, client: TestClient,
+                                          content_type: str | None) -> None:
+        headers = {"content-type": content_type} if content_type else {}
+        got = problem(client.post("/v1/cameras/analyze", content=CAMERA, headers=headers), 415,
+                      "unsupported_media_type")
+        assert "application/json" in got["detail"]
 
-@pytest.mark.parametrize("path", GEOMETRY_PATHS)
-def test_empty_body_is_422(client: TestClient, path: str) -> None:
-    got = problem(client.post(path, content=b"", headers=JSON), 422, "invalid_input")
-    assert got["errors"] == [{"loc": ["body"], "msg": "A JSON object body is required"}]
+    @pytest.mark.parametrize("path, content_type", [
+        ("/v1/cameras/analyze", "application/json"),
+        ("/v1/trifocal/check/batch", "application/x-npy")])
+    def test_compressed_bodies_are_415_not_malformed(self, client: TestClient, path: str,
+                                                     content_type: str) -> None:
+        """A gzip body is refused for its encoding, not answered as malformed JSON or .npy."""
+        import gzip
+        r = client.post(path, content=gzip.compress(CAMERA.encode()),
+                        headers={"content-type": content_type, "content-encoding": "gzip"})
+        got = problem(r, 415, "unsupported_media_type")
+        assert "Content-Encoding gzip" in got["detail"]
+        assert r.headers["accept-encoding"] == "identity"
 
+    def test_identity_encoding_is_read(self, client: TestClient) -> None:
+        r = client.post("/v1/cameras/analyze", content=CAMERA,
+                        headers={"content-type": "application/json",
+                                 "content-encoding": "identity"})
+        assert r.status_code == 200
 
-@pytest.mark.parametrize("raw", ["[]", "[1, 2]", "1", '"camera"', "null", "true"])
-def test_a_body_that_is_not_an_object_is_422(client: TestClient, raw: str) -> None:
-    got = problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 422)
-    assert got["errors"][0]["loc"] == ["body"]
-
-
-@pytest.mark.parametrize("raw", [b"{", b'{"camera": [[1, 0, 0, 0]', b"{camera: 1}", b"\xff\xfe",
-                                 b"[" * 100_000 + b"]" * 100_000,
-                                 b'{"camera": [[1' + b"0" * 5000 + b', 0, 0, 0]]}'])
-def test_malformed_json_is_400(client: TestClient, raw: bytes) -> None:
-    problem(client.post("/v1/cameras/analyze", content=raw, headers=JSON), 400, "malformed_json")
-
-
-@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded",
-                                          None])
-def test_body_not_sent_as_json_is_415(client: TestClient, content_type: str | None) -> None:
-    headers = {"content-type": content_type} if content_type else {}
-    got = problem(client.post("/v1/cameras/analyze", content=CAMERA, headers=headers), 415,
-                  "unsupported_media_type")
-    assert "application/json" in got["detail"]
-
-
-@pytest.mark.parametrize("path, content_type", [("/v1/cameras/analyze", "application/json"),
-                                                ("/v1/trifocal/check/batch", "application/x-npy")])
-def test_compressed_bodies_are_415_not_malformed(client: TestClient, path: str,
-                                                 content_type: str) -> None:
-    """A gzip body is refused for its encoding, not answered as malformed JSON or .npy."""
-    import gzip
-    r = client.post(path, content=gzip.compress(CAMERA.encode()),
-                    headers={"content-type": content_type, "content-encoding": "gzip"})
-    got = problem(r, 415, "unsupported_media_type")
-    assert "Content-Encoding gzip" in got["detail"]
-    assert r.headers["accept-encoding"] == "identity"
-
-
-def test_identity_encoding_is_read(client: TestClient) -> None:
-    r = client.post("/v1/cameras/analyze", content=CAMERA,
-                    headers={"content-type": "application/json",
-                             "content-encoding": "identity"})
-    assert r.status_code == 200
-
-
-def test_json_with_charset_is_json(client: TestClient) -> None:
-    r = client.post("/v1/cameras/analyze", content=CAMERA,
-                    headers={"content-type": "application/json; charset=utf-8"})
-    assert r.status_code == 200
+    def test_json_with_charset_is_json(self, client: TestClient) -> None:
+        r = client.post("/v1/cameras/analyze", content=CAMERA,
+                        headers={"content-type": "application/json; charset=utf-8"})
+        assert r.status_code == 200
 
 
 # Routes whose inputs are pixels, not homogeneous vectors: scaling them changes the answer.
@@ -148,21 +145,24 @@ def _scaled(body: Any, factor: float) -> Any:
     return walk(body)
 
 
-@pytest.mark.parametrize("factor", [1e308, -1.7e308, 1e-300, 5e-324])
-@pytest.mark.parametrize("path", GEOMETRY_PATHS)
-def test_extreme_magnitudes_give_a_finite_answer_or_a_clear_422(
-    client: TestClient, path: str, factor: float
-) -> None:
-    body = _scaled(EXAMPLES[path], factor)
-    assert all(math.isfinite(x) for x in body_numbers(body))
-    r = client.post(path, json=body)
-    no_non_finite(r.text)
-    if r.status_code != 200:
-        problem(r, 422)
-    elif abs(factor) > 1e-300 and path not in PIXEL_INPUTS:
-        # Homogeneous inputs: the answer is the one of the unscaled example.
-        want = client.post(path, json=EXAMPLES[path]).json()
-        assert _close(r.json(), want, sign=factor > 0), path
+class TestEveryRoute:
+    """Every route at the edges of the doubles."""
+
+    @pytest.mark.parametrize("factor", [1e308, -1.7e308, 1e-300, 5e-324])
+    @pytest.mark.parametrize("path", GEOMETRY_PATHS)
+    def test_extreme_magnitudes_give_a_finite_answer_or_a_clear_422(self,
+        client: TestClient, path: str, factor: float
+    ) -> None:
+        body = _scaled(EXAMPLES[path], factor)
+        assert all(math.isfinite(x) for x in body_numbers(body))
+        r = client.post(path, json=body)
+        no_non_finite(r.text)
+        if r.status_code != 200:
+            problem(r, 422)
+        elif abs(factor) > 1e-300 and path not in PIXEL_INPUTS:
+            # Homogeneous inputs: the answer is the one of the unscaled example.
+            want = client.post(path, json=EXAMPLES[path]).json()
+            assert _close(r.json(), want, sign=factor > 0), path
 
 
 def _close(got: Any, want: Any, sign: bool) -> bool:
@@ -172,193 +172,205 @@ def _close(got: Any, want: Any, sign: bool) -> bool:
         else np.allclose(a, b, rtol=1e-6, atol=1e-9))
 
 
-def test_entries_of_1e308_in_a_camera(client: TestClient) -> None:
-    camera = [[1e308, 1e308, 1e308, 1e308], [1e308, -1e308, 1e308, 1.0], [0, 0, 1e308, 0]]
-    r = client.post("/v1/cameras/analyze", json={"camera": camera})
-    assert r.status_code == 200, r.text
-    no_non_finite(r.text)
+class TestCamerasAnalyze:
+    """POST /v1/cameras/analyze with cameras at the edges."""
+
+    def test_entries_of_1e308_in_a_camera(self, client: TestClient) -> None:
+        camera = [[1e308, 1e308, 1e308, 1e308], [1e308, -1e308, 1e308, 1.0], [0, 0, 1e308, 0]]
+        r = client.post("/v1/cameras/analyze", json={"camera": camera})
+        assert r.status_code == 200, r.text
+        no_non_finite(r.text)
+
+    @pytest.mark.parametrize("camera", [
+        [[1, 2, 3, 4], [2, 4, 6, 8], [0, 0, 1, 0]],
+        [[1, 0, 0, 0], [0, 1, 0, 0], [1, 1, 0, 0]],
+        [[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]],
+    ])
+    def test_rank_deficient_camera_is_422(self, client: TestClient,
+                                          camera: list[list[float]]) -> None:
+        got = problem(client.post("/v1/cameras/analyze", json={"camera": camera}), 422,
+                      "rank_deficient_camera")
+        assert got["errors"][0]["loc"] == ["body", "camera"]
+        assert "rank" in got["detail"]
 
 
-@pytest.mark.parametrize("camera", [
-    [[1, 2, 3, 4], [2, 4, 6, 8], [0, 0, 1, 0]],
-    [[1, 0, 0, 0], [0, 1, 0, 0], [1, 1, 0, 0]],
-    [[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]],
-])
-def test_rank_deficient_camera_is_422(client: TestClient, camera: list[list[float]]) -> None:
-    got = problem(client.post("/v1/cameras/analyze", json={"camera": camera}), 422,
-                  "rank_deficient_camera")
-    assert got["errors"][0]["loc"] == ["body", "camera"]
-    assert "rank" in got["detail"]
+class TestDegenerateInputs:
+    """Each degenerate input, refused by name."""
+
+    def test_coincident_centres_are_422(self, client: TestClient) -> None:
+        p = EXAMPLES["/v1/fundamental/from-cameras"]["cameras"][0]
+        q = [[2 * x for x in row] for row in p]
+        q[0][0] = 3.0  # another camera with the same centre (0, 0, 0, 1)
+        problem(client.post("/v1/fundamental/from-cameras", json={"cameras": [p, q]}), 422,
+                "coincident_centres")
+
+    @pytest.mark.parametrize(("path", "body"), [
+        ("/v1/lines/join", {"a": [0, 0, 0, 0], "b": [1, 2, 3, 1]}),
+        ("/v1/lines/inner", {"a": [0] * 6, "b": [1, 0, 0, 0, 0, 0]}),
+        ("/v1/trifocal/check", {"tensor": [[[0] * 3] * 3] * 3}),
+        ("/v1/trifocal/transfer/lines", {**EXAMPLES["/v1/trifocal/transfer/lines"],
+                                         "lines_j": [[0, 0, 0], [1, 2, 3]]}),
+    ])
+    def test_zero_vectors_are_422(self, client: TestClient, path: str, body: Any) -> None:
+        problem(client.post(path, json=body), 422, "zero_vector")
+
+    def test_coincident_points_are_422(self, client: TestClient) -> None:
+        problem(client.post("/v1/lines/join", json={"a": [1, 2, 3, 4], "b": [-2, -4, -6, -8]}),
+                422, "coincident_points")
 
 
-def test_rank_deficient_camera_in_a_list_names_its_index(client: TestClient) -> None:
-    cams = EXAMPLES["/v1/trifocal/from-cameras"]["cameras"]
-    bad = [cams[0], cams[1], [[1, 2, 3, 4], [2, 4, 6, 8], [0, 0, 1, 0]]]
-    got = problem(client.post("/v1/trifocal/from-cameras", json={"cameras": bad}), 422,
-                  "rank_deficient_camera")
-    assert got["errors"][0]["loc"] == ["body", "cameras", 2]
+class TestBatchLimits:
+    """The batch routes' lists: lengths, emptiness, TRIFOCAL_MAX_BATCH_ITEMS."""
+
+    def test_batches_of_different_lengths_are_422(self, client: TestClient) -> None:
+        body = {**EXAMPLES["/v1/trifocal/transfer/points"]}
+        body["points_j"] = body["points_j"][:1]
+        got = problem(client.post("/v1/trifocal/transfer/points", json=body), 422)
+        assert got["errors"][0]["loc"] == ["body", "points_j"]
+
+    def test_empty_batches_are_422(self, client: TestClient) -> None:
+        got = problem(client.post("/v1/trifocal/check/batch", json={"tensors": []}), 422)
+        assert got["errors"][0]["loc"] == ["body", "tensors"]
+
+    def test_batch_over_the_configured_limit_is_422(self, make_client: MakeClient) -> None:
+        client = make_client(max_batch_items=3)
+        body = {**EXAMPLES["/v1/epipolar/transfer"]}
+        body["points_1"] = body["points_1"] * 2
+        body["points_2"] = body["points_2"] * 2
+        got = problem(client.post("/v1/epipolar/transfer", json=body), 422, "too_many_items")
+        assert got["errors"][0]["loc"] == ["body", "points_1"]
+        assert "at most 3" in got["detail"]
+
+    def test_batch_over_the_default_limit_is_too_many_items(self, client: TestClient) -> None:
+        # One limit, one code: the JSON body is counted against TRIFOCAL_MAX_BATCH_ITEMS, as
+        # the .npy one, not refused by the schema's maxItems with another code.
+        lines = [[1.0, 2.0, 3.0]] * 100_001
+        body = {"tensor": EXAMPLES["/v1/trifocal/check"]["tensor"], "lines_j": lines,
+                "lines_k": lines}
+        got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422, "too_many_items")
+        assert got["errors"][0]["loc"] == ["body", "lines_j"]
+
+    def test_many_invalid_items_list_at_most_100(self, client: TestClient) -> None:
+        lines = [[1.0, 2.0, "x"]] * 1000
+        body = {"tensor": EXAMPLES["/v1/trifocal/check"]["tensor"], "lines_j": lines,
+                "lines_k": lines}
+        got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422)
+        assert len(got["errors"]) == 100
+        assert "2000 invalid values" in got["detail"]
 
 
-def test_coincident_centres_are_422(client: TestClient) -> None:
-    p = EXAMPLES["/v1/fundamental/from-cameras"]["cameras"][0]
-    q = [[2 * x for x in row] for row in p]
-    q[0][0] = 3.0  # another camera with the same centre (0, 0, 0, 1)
-    problem(client.post("/v1/fundamental/from-cameras", json={"cameras": [p, q]}), 422,
-            "coincident_centres")
+class TestTrifocalCheck:
+    """POST /v1/trifocal/check with bad tolerances."""
+
+    @pytest.mark.parametrize("tolerance", [0, -1, 2, "1e-3", True])
+    def test_bad_tolerance_is_422(self, client: TestClient, tolerance: Any) -> None:
+        body = {**EXAMPLES["/v1/trifocal/check"], "tolerance": tolerance}
+        got = problem(client.post("/v1/trifocal/check", json=body), 422)
+        assert got["errors"][0]["loc"] == ["body", "tolerance"]
 
 
-@pytest.mark.parametrize(("path", "body"), [
-    ("/v1/lines/join", {"a": [0, 0, 0, 0], "b": [1, 2, 3, 1]}),
-    ("/v1/lines/inner", {"a": [0] * 6, "b": [1, 0, 0, 0, 0, 0]}),
-    ("/v1/trifocal/check", {"tensor": [[[0] * 3] * 3] * 3}),
-    ("/v1/trifocal/transfer/lines", {**EXAMPLES["/v1/trifocal/transfer/lines"],
-                                     "lines_j": [[0, 0, 0], [1, 2, 3]]}),
-])
-def test_zero_vectors_are_422(client: TestClient, path: str, body: Any) -> None:
-    problem(client.post(path, json=body), 422, "zero_vector")
+class TestTrifocalFromCameras:
+    """POST /v1/trifocal/from-cameras with bad cameras and views."""
+
+    def test_rank_deficient_camera_in_a_list_names_its_index(self, client: TestClient) -> None:
+        cams = EXAMPLES["/v1/trifocal/from-cameras"]["cameras"]
+        bad = [cams[0], cams[1], [[1, 2, 3, 4], [2, 4, 6, 8], [0, 0, 1, 0]]]
+        got = problem(client.post("/v1/trifocal/from-cameras", json={"cameras": bad}), 422,
+                      "rank_deficient_camera")
+        assert got["errors"][0]["loc"] == ["body", "cameras", 2]
+
+    @pytest.mark.parametrize("view", [0, 4, "1", 1.0, True])
+    def test_bad_view_is_422(self, client: TestClient, view: Any) -> None:
+        body = {**EXAMPLES["/v1/trifocal/from-cameras"], "view": view}
+        got = problem(client.post("/v1/trifocal/from-cameras", json=body), 422)
+        assert got["errors"][0]["loc"][:2] == ["body", "view"]
 
 
-def test_coincident_points_are_422(client: TestClient) -> None:
-    problem(client.post("/v1/lines/join", json={"a": [1, 2, 3, 4], "b": [-2, -4, -6, -8]}),
-            422, "coincident_points")
+class TestRouting:
+    """Unknown routes and methods."""
+
+    def test_unknown_route_is_404(self, client: TestClient) -> None:
+        for r in (client.get("/nope"), client.post("/v1/trifocal/nope", json={}),
+                  client.get("/v2/trifocal/check")):
+            got = problem(r, 404, "not_found")
+            assert "nope" not in got["detail"]
+
+    def test_wrong_method_is_405_with_allow(self, client: TestClient) -> None:
+        r = client.get("/v1/trifocal/check")
+        problem(r, 405, "method_not_allowed")
+        assert r.headers["allow"] == "POST"
+        r = client.post("/healthz", json={})
+        problem(r, 405, "method_not_allowed")
+        assert r.headers["allow"] == "GET"
 
 
-def test_batches_of_different_lengths_are_422(client: TestClient) -> None:
-    body = {**EXAMPLES["/v1/trifocal/transfer/points"]}
-    body["points_j"] = body["points_j"][:1]
-    got = problem(client.post("/v1/trifocal/transfer/points", json=body), 422)
-    assert got["errors"][0]["loc"] == ["body", "points_j"]
+class TestBodyLimits:
+    """TRIFOCAL_MAX_BODY_BYTES and TRIFOCAL_MAX_SINGLE_BODY_BYTES."""
+
+    def test_oversized_body_is_413(self, make_client: MakeClient) -> None:
+        client = make_client(max_single_body_bytes=1000)
+        body = {**EXAMPLES["/v1/cameras/analyze"], "pad": "x" * 2000}
+        problem(client.post("/v1/cameras/analyze", json=body), 413, "body_too_large")
+
+    def test_batch_routes_take_the_larger_limit(self, make_client: MakeClient) -> None:
+        # the fixed-size routes take max_single_body_bytes, the batch routes max_body_bytes
+        client = make_client(max_single_body_bytes=1000, max_body_bytes=100_000)
+        body = {**EXAMPLES["/v1/trifocal/transfer/lines"]}
+        body["lines_j"] = body["lines_j"] * 100
+        body["lines_k"] = body["lines_k"] * 100
+        assert client.post("/v1/trifocal/transfer/lines", json=body).status_code == 200
+        body["lines_j"] = body["lines_j"] * 100
+        body["lines_k"] = body["lines_k"] * 100
+        problem(client.post("/v1/trifocal/transfer/lines", json=body), 413, "body_too_large")
+
+    def test_oversized_chunked_body_is_413(self, make_client: MakeClient) -> None:
+        client = make_client(max_single_body_bytes=1000)
+
+        def chunks() -> Any:
+            for _ in range(10):
+                yield b" " * 300
+
+        r = client.post("/v1/cameras/analyze", content=chunks(), headers=JSON)
+        problem(r, 413, "body_too_large")
+
+    def test_chunked_body_under_the_limit_is_read(self, make_client: MakeClient) -> None:
+        client = make_client(max_single_body_bytes=1000)
+        raw = CAMERA.encode()
+
+        def chunks() -> Any:
+            yield raw[:10]
+            yield raw[10:]
+
+        assert client.post("/v1/cameras/analyze", content=chunks(), headers=JSON).status_code == 200
 
 
-def test_empty_batches_are_422(client: TestClient) -> None:
-    got = problem(client.post("/v1/trifocal/check/batch", json={"tensors": []}), 422)
-    assert got["errors"][0]["loc"] == ["body", "tensors"]
+class TestErrors:
+    """Failures of the core: problems, never internals."""
 
+    def test_non_finite_result_is_a_422_not_a_500(self,
+        client: TestClient, monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        # Should the core ever overflow, the response model refuses the NaN and says why.
+        def overflowing(a: Any, b: Any) -> Any:
+            return geometry.operations.LineResult(np.full(6, np.nan), geometry.Diagnostics())
 
-def test_batch_over_the_configured_limit_is_422(make_client: MakeClient) -> None:
-    client = make_client(max_batch_items=3)
-    body = {**EXAMPLES["/v1/epipolar/transfer"]}
-    body["points_1"] = body["points_1"] * 2
-    body["points_2"] = body["points_2"] * 2
-    got = problem(client.post("/v1/epipolar/transfer", json=body), 422, "too_many_items")
-    assert got["errors"][0]["loc"] == ["body", "points_1"]
-    assert "at most 3" in got["detail"]
+        monkeypatch.setattr(geometry, "join_points", overflowing)
+        r = client.post("/v1/lines/join", json=EXAMPLES["/v1/lines/join"])
+        problem(r, 422, "non_finite_result")
+        no_non_finite(r.text)
 
+    def test_unexpected_error_is_a_500_without_internals(self,
+        client: TestClient, monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        def broken(camera: Any) -> Any:
+            raise RuntimeError("secret detail from /srv/app/geometry.py")
 
-def test_batch_over_the_default_limit_is_too_many_items(client: TestClient) -> None:
-    # One limit, one code: the JSON body is counted against TRIFOCAL_MAX_BATCH_ITEMS, as
-    # the .npy one, not refused by the schema's maxItems with another code.
-    lines = [[1.0, 2.0, 3.0]] * 100_001
-    body = {"tensor": EXAMPLES["/v1/trifocal/check"]["tensor"], "lines_j": lines,
-            "lines_k": lines}
-    got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422, "too_many_items")
-    assert got["errors"][0]["loc"] == ["body", "lines_j"]
-
-
-def test_many_invalid_items_list_at_most_100(client: TestClient) -> None:
-    lines = [[1.0, 2.0, "x"]] * 1000
-    body = {"tensor": EXAMPLES["/v1/trifocal/check"]["tensor"], "lines_j": lines,
-            "lines_k": lines}
-    got = problem(client.post("/v1/trifocal/transfer/lines", json=body), 422)
-    assert len(got["errors"]) == 100
-    assert "2000 invalid values" in got["detail"]
-
-
-@pytest.mark.parametrize("tolerance", [0, -1, 2, "1e-3", True])
-def test_bad_tolerance_is_422(client: TestClient, tolerance: Any) -> None:
-    body = {**EXAMPLES["/v1/trifocal/check"], "tolerance": tolerance}
-    got = problem(client.post("/v1/trifocal/check", json=body), 422)
-    assert got["errors"][0]["loc"] == ["body", "tolerance"]
-
-
-@pytest.mark.parametrize("view", [0, 4, "1", 1.0, True])
-def test_bad_view_is_422(client: TestClient, view: Any) -> None:
-    body = {**EXAMPLES["/v1/trifocal/from-cameras"], "view": view}
-    got = problem(client.post("/v1/trifocal/from-cameras", json=body), 422)
-    assert got["errors"][0]["loc"][:2] == ["body", "view"]
-
-
-def test_unknown_route_is_404(client: TestClient) -> None:
-    for r in (client.get("/nope"), client.post("/v1/trifocal/nope", json={}),
-              client.get("/v2/trifocal/check")):
-        got = problem(r, 404, "not_found")
-        assert "nope" not in got["detail"]
-
-
-def test_wrong_method_is_405_with_allow(client: TestClient) -> None:
-    r = client.get("/v1/trifocal/check")
-    problem(r, 405, "method_not_allowed")
-    assert r.headers["allow"] == "POST"
-    r = client.post("/healthz", json={})
-    problem(r, 405, "method_not_allowed")
-    assert r.headers["allow"] == "GET"
-
-
-def test_oversized_body_is_413(make_client: MakeClient) -> None:
-    client = make_client(max_single_body_bytes=1000)
-    body = {**EXAMPLES["/v1/cameras/analyze"], "pad": "x" * 2000}
-    problem(client.post("/v1/cameras/analyze", json=body), 413, "body_too_large")
-
-
-def test_batch_routes_take_the_larger_limit(make_client: MakeClient) -> None:
-    # the fixed-size routes take max_single_body_bytes, the batch routes max_body_bytes
-    client = make_client(max_single_body_bytes=1000, max_body_bytes=100_000)
-    body = {**EXAMPLES["/v1/trifocal/transfer/lines"]}
-    body["lines_j"] = body["lines_j"] * 100
-    body["lines_k"] = body["lines_k"] * 100
-    assert client.post("/v1/trifocal/transfer/lines", json=body).status_code == 200
-    body["lines_j"] = body["lines_j"] * 100
-    body["lines_k"] = body["lines_k"] * 100
-    problem(client.post("/v1/trifocal/transfer/lines", json=body), 413, "body_too_large")
-
-
-def test_oversized_chunked_body_is_413(make_client: MakeClient) -> None:
-    client = make_client(max_single_body_bytes=1000)
-
-    def chunks() -> Any:
-        for _ in range(10):
-            yield b" " * 300
-
-    r = client.post("/v1/cameras/analyze", content=chunks(), headers=JSON)
-    problem(r, 413, "body_too_large")
-
-
-def test_chunked_body_under_the_limit_is_read(make_client: MakeClient) -> None:
-    client = make_client(max_single_body_bytes=1000)
-    raw = CAMERA.encode()
-
-    def chunks() -> Any:
-        yield raw[:10]
-        yield raw[10:]
-
-    assert client.post("/v1/cameras/analyze", content=chunks(), headers=JSON).status_code == 200
-
-
-def test_non_finite_result_is_a_422_not_a_500(
-    client: TestClient, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # Should the core ever overflow, the response model refuses the NaN and says why.
-    def overflowing(a: Any, b: Any) -> Any:
-        return geometry.operations.LineResult(np.full(6, np.nan), geometry.Diagnostics())
-
-    monkeypatch.setattr(geometry, "join_points", overflowing)
-    r = client.post("/v1/lines/join", json=EXAMPLES["/v1/lines/join"])
-    problem(r, 422, "non_finite_result")
-    no_non_finite(r.text)
-
-
-def test_unexpected_error_is_a_500_without_internals(
-    client: TestClient, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    def broken(camera: Any) -> Any:
-        raise RuntimeError("secret detail from /srv/app/geometry.py")
-
-    monkeypatch.setattr(geometry, "analyze_camera", broken)
-    r = client.post("/v1/cameras/analyze", json=EXAMPLES["/v1/cameras/analyze"])
-    got = problem(r, 500, "internal_error")
-    assert "secret" not in r.text and "/srv" not in r.text and "Traceback" not in r.text
-    assert set(got) == {"type", "title", "status", "detail", "code"}
-    assert r.headers["x-content-type-options"] == "nosniff"
+        monkeypatch.setattr(geometry, "analyze_camera", broken)
+        r = client.post("/v1/cameras/analyze", json=EXAMPLES["/v1/cameras/analyze"])
+        got = problem(r, 500, "internal_error")
+        assert "secret" not in r.text and "/srv" not in r.text and "Traceback" not in r.text
+        assert set(got) == {"type", "title", "status", "detail", "code"}
+        assert r.headers["x-content-type-options"] == "nosniff"
 
 
 NAN, INF = float("nan"), float("inf")
