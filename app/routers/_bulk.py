@@ -27,6 +27,7 @@ import re
 import time
 from collections.abc import Callable, Coroutine, Iterable
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 from fastapi import Request, Response
@@ -101,6 +102,17 @@ class CheckQuery(SizesQuery):
         return {"tolerance": self.tolerance, "distance": self.distance, **super().fields()}
 
 
+@cache
+def _defaults(query: type[SizesQuery]) -> dict[str, Any]:
+    """The fields a query without parameters gives (not to be changed: shared)."""
+    return query().fields()
+
+
+# A body that is a JSON object: FastAPI's own handling takes any other (no body, an array, a
+# byte-order mark, UTF-16). Matched, not stripped: a copy of a large body costs.
+_OBJECT = re.compile(rb"\s*\{")
+
+
 @dataclass(frozen=True)
 class NpyBody:
     """How an ``application/x-npy`` body fills a route's request model: an optional leading
@@ -135,7 +147,7 @@ class Bulk:
         if query is None:
             return {}
         if not request.scope["query_string"]:   # most requests: no query to validate
-            return query().fields()
+            return _defaults(query)
         try:
             return query.model_validate(dict(request.query_params)).fields()
         except ValidationError as exc:
@@ -240,7 +252,7 @@ class BulkRoute(APIRoute):
             if not npy and not is_json(media):
                 return await fastapis(request, started)
             raw = await request.body()
-            if not npy and raw.lstrip()[:1] != b"{":
+            if not npy and not _OBJECT.match(raw):
                 return await fastapis(request, started)
             options = spec.options(request)
             settings = request.app.state.settings
