@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 from pathlib import Path
 from typing import Any
@@ -121,6 +122,18 @@ class TestOpenapi:
         from app.geometry.constraints import DEFAULT_TOLERANCE as CORE
 
         assert DEFAULT_TOLERANCE == CORE
+        schemas = committed()["components"]["schemas"]
+        for name in ("TensorCheckRequest", "TensorCheckBatchRequest"):
+            assert schemas[name]["properties"]["tolerance"]["default"] == CORE
+        batch = committed()["paths"]["/v1/trifocal/check/batch"]["post"]["parameters"]
+        assert {p["name"]: p["schema"].get("default") for p in batch}["tolerance"] == CORE
+
+    def test_docs_compatible_tolerance_is_the_cores(self) -> None:
+        from app.geometry.estimation import fundamental_compatible
+
+        wire = committed()["components"]["schemas"]["CompatibleRequest"]
+        core = inspect.signature(fundamental_compatible).parameters["tolerance"].default
+        assert wire["properties"]["tolerance"]["default"] == core
 
     def test_gen_openapi_writes_the_committed_text(self, tmp_path: Path) -> None:
         import subprocess
