@@ -138,3 +138,22 @@ class TestTransfers:
                 a = client.post(path, content=raw, headers=headers)
                 b = client.post(path, content=raw + PAD, headers=headers)
                 assert (a.status_code, a.content) == (b.status_code, b.content), name
+
+
+BATCH_ROUTES = ("/v1/trifocal/check/batch", "/v1/trifocal/estimate", *TRANSFERS)
+
+
+class TestBatchRoutes:
+    """check/batch, estimate and the transfers: a body FastAPI reads itself (UTF-16, a
+    byte-order mark) reaches the same endpoint as the route class's own reading."""
+
+    @pytest.mark.parametrize("path", BATCH_ROUTES)
+    def test_odd_encodings_answer_the_same_bytes(self, client: TestClient, path: str) -> None:
+        text = json.dumps(EXAMPLES[path])
+        headers = {"content-type": "application/json"}
+        plain = client.post(path, content=text.encode(), headers=headers)
+        assert plain.status_code == 200
+        for raw in (text.encode("utf-16"), b"\xef\xbb\xbf" + text.encode()):
+            other = client.post(path, content=raw, headers=headers)
+            assert (other.status_code, other.content) == (plain.status_code, plain.content)
+            assert other.headers["content-type"] == plain.headers["content-type"]
