@@ -10,7 +10,10 @@ beside the service in the same run:
 
 from __future__ import annotations
 
+from collections.abc import Awaitable, Callable
+
 from fastapi import FastAPI
+from pydantic import BaseModel
 
 from api_schemas import (
     FundamentalFromCamerasRequest,
@@ -19,24 +22,24 @@ from api_schemas import (
     TrifocalFromCamerasRequest,
 )
 
+# path -> the request model of the service route whose body it validates and returns
+ECHOES = {
+    "/echo-from-cameras": TrifocalFromCamerasRequest,
+    "/echo-fundamental": FundamentalFromCamerasRequest,
+    "/echo-transfer-lines": LineTransferRequest,
+    "/echo-check": TensorCheckRequest,
+}
+
+
+def echo_of(model: type[BaseModel]) -> Callable[..., Awaitable[BaseModel]]:
+    """``async def echo(body: model) -> model: return body``, for any model."""
+    async def echo(body: BaseModel) -> BaseModel:
+        return body
+
+    echo.__annotations__ = {"body": model, "return": model}
+    return echo
+
+
 app = FastAPI()
-
-
-@app.post("/echo-from-cameras")
-async def echo_from_cameras(body: TrifocalFromCamerasRequest) -> TrifocalFromCamerasRequest:
-    return body
-
-
-@app.post("/echo-fundamental")
-async def echo_fundamental(body: FundamentalFromCamerasRequest) -> FundamentalFromCamerasRequest:
-    return body
-
-
-@app.post("/echo-transfer-lines")
-async def echo_transfer_lines(body: LineTransferRequest) -> LineTransferRequest:
-    return body
-
-
-@app.post("/echo-check")
-async def echo_check(body: TensorCheckRequest) -> TensorCheckRequest:
-    return body
+for path, model in ECHOES.items():
+    app.post(path, name=path.strip("/").replace("-", "_"))(echo_of(model))

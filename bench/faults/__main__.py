@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from typing import Any
 
 from bench.load.record import record, row
-from bench.load.service import MissingTool
+from bench.load.service import exit_with
 
 from . import FAULTS
 from . import __doc__ as DOC
@@ -49,8 +48,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except MissingTool as exc:
-        print(f"FAIL: {exc}", file=sys.stderr)
-        sys.exit(2)
+    exit_with(main)

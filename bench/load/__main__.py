@@ -5,12 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
 from . import MAX_GROWTH, report, run_load
 from . import __doc__ as DOC
 from .record import record, row
-from .service import MissingTool
+from .service import exit_with
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,8 +54,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except MissingTool as exc:
-        print(f"FAIL: {exc}", file=sys.stderr)
-        sys.exit(2)
+    exit_with(main)

@@ -17,7 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -250,6 +250,15 @@ def running_service(workers: int = 2, **kw: Any) -> Iterator[Service]:
 
 class MissingTool(RuntimeError):
     """A program the run needs is not installed and could not be installed."""
+
+
+def exit_with(main: Callable[[], int]) -> None:
+    """Exit with ``main()``'s code; with 2, saying what to install, when a tool is missing."""
+    try:
+        sys.exit(main())
+    except MissingTool as exc:
+        print(f"FAIL: {exc}", file=sys.stderr)
+        sys.exit(2)
 
 
 def ensure_tool(name: str, package: str | None = None) -> str:

@@ -32,6 +32,8 @@ from typing import Any
 
 import pytest
 
+from tests.marked_blocks import marked_blocks
+
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 SECTION = HERE / "README-section.md"
@@ -75,11 +77,7 @@ class Service:
 
 def readme_blocks() -> dict[str, str]:
     """``name -> text`` of every marked code block of README-section.md."""
-    blocks: dict[str, str] = {}
-    for m in _BLOCK.finditer(SECTION.read_text()):
-        assert m["name"] not in blocks, f"two blocks named {m['name']}"
-        blocks[m["name"]] = m["text"]
-    return blocks
+    return marked_blocks(_BLOCK, SECTION, "text")
 
 
 def demo_excerpt(language: str) -> str:

@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.marked_blocks import marked_blocks
+
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -46,11 +48,7 @@ BASE_IMAGE = "localhost/trifocal-base:bookworm"
 
 def blocks() -> dict[str, str]:
     """``name -> command`` of every marked block of docker/README.md."""
-    found: dict[str, str] = {}
-    for m in BLOCK.finditer(README.read_text()):
-        assert m["name"] not in found, f"two blocks named {m['name']}"
-        found[m["name"]] = m["command"]
-    return found
+    return marked_blocks(BLOCK, README, "command")
 
 
 @dataclass(frozen=True)
