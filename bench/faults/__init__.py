@@ -114,13 +114,13 @@ class Nginx:
 
 
 @contextlib.contextmanager
-def running_nginx(upstream_ports: list[int]) -> Iterator[Nginx]:
+def running_nginx(upstream_ports: list[int], port: int | None = None) -> Iterator[Nginx]:
     nginx = ensure_tool("nginx")
     with tempfile.TemporaryDirectory(prefix="trifocal-nginx-") as tmp:
         # Started as root, nginx's workers run as nobody: they must reach the temp paths
         # (request bodies over 16 kB are buffered there).
         os.chmod(tmp, 0o755)
-        port = free_port()
+        port = port or free_port()
         servers = "\n".join(f"        server {HOST}:{p} max_fails=1 fail_timeout=2s;"
                             for p in upstream_ports)
         conf = Path(tmp) / "nginx.conf"

@@ -1,0 +1,241 @@
+"""Several workers, four ways to share their connections (issue 30 item 5), in turns.
+
+- ``board``: ``python -m app --workers N`` with the accept board (app/accepting.py as it was:
+  a worker leaves a new connection to an idle or lighter one);
+- ``shared``: the same with TRIFOCAL_BALANCE_CONNECTIONS=0: uvicorn's own accepting on the
+  supervisor's one socket, whichever worker wakes first takes what is pending;
+- ``reuseport``: N single-worker processes, each listening on its own SO_REUSEPORT socket of
+  the same port: the kernel spreads new connections over the sockets by a hash;
+- ``nginx``: N single-worker processes on ports of their own behind nginx (Debian's, on the
+  host: the topology of docker/compose.yaml, one worker per replica behind nginx, with the
+  proxy's CPU on the same machine), round robin over keep-alive upstream connections.
+
+Each turn starts every topology anew in an order that alternates, and measures with ``hey``
+for ``--duration`` s: from-cameras over 16 keep-alive connections, and with a new connection
+per request; then ``--trials`` pairs of bulk clients (each opens its connection at the same
+moment and sends check/batch of ``--n`` tensors without the distance): the pair's wall time,
+and whether each worker did at least a quarter of the work (its CPU from /proc). Writes
+bench/results/front_accept.json; prints the medians and spreads per topology.
+
+    .venv/bin/python bench/front_accept.py [--turns 4] [--duration 4] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import http.client
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+from _common import RESULTS, machine, median, now, write_json  # noqa: E402
+from http_bench import dumps, realistic_tensors, single_bodies  # noqa: E402
+
+from bench.faults import running_nginx  # noqa: E402
+from bench.load.service import HOST, Service, running_service  # noqa: E402
+
+TOPOLOGIES = ("board", "shared", "reuseport", "nginx")
+# One process of the reuseport topology: uvicorn served on a socket of its own, bound with
+# SO_REUSEPORT to the shared port, with the options python -m app gives one worker.
+REUSEPORT_WORKER = """
+import socket, sys, uvicorn
+from app.runtime import configure
+from app.settings import get_settings
+sock = socket.socket()
+sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+sock.bind(("127.0.0.1", int(sys.argv[1])))
+options = configure(get_settings(), workers=1, balance=False)
+config = uvicorn.Config("app.main:create_app", factory=True, log_level="info",
+                        access_log=False, **options)
+uvicorn.Server(config).run(sockets=[sock])
+"""
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@contextlib.contextmanager
+def reuseport(workers: int, port: int) -> Iterator[list[int]]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TRIFOCAL_")}
+    procs, logs = [], []
+    try:
+        for _ in range(workers):
+            log = tempfile.NamedTemporaryFile(prefix="accept-", suffix=".log", delete=False)
+            logs.append(Path(log.name))
+            procs.append(subprocess.Popen(
+                [sys.executable, "-c", REUSEPORT_WORKER, str(port)], cwd=ROOT, env=env,
+                stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
+        deadline = time.monotonic() + 60
+        while not all("Application startup complete" in p.read_text() for p in logs):
+            if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
+                raise RuntimeError("\n".join(p.read_text()[-2000:] for p in logs))
+            time.sleep(0.1)
+        yield [p.pid for p in procs]
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+        for log in logs:
+            log.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def topology(name: str, workers: int, port: int) -> Iterator[tuple[int, list[int]]]:
+    """(the port clients use, the pids that serve) of topology ``name``."""
+    if name in ("board", "shared"):
+        env = {} if name == "board" else {"TRIFOCAL_BALANCE_CONNECTIONS": "0"}
+        with running_service(workers, port=port, env=env) as service:
+            yield port, service.worker_pids()
+    elif name == "reuseport":
+        with reuseport(workers, port) as pids:
+            yield port, pids
+    else:
+        with contextlib.ExitStack() as stack:
+            services: list[Service] = [stack.enter_context(running_service(1, port=port + 1 + i))
+                                       for i in range(workers)]
+            proxy = stack.enter_context(running_nginx([s.port for s in services], port=port))
+            yield proxy.port, [s.pid for s in services]
+
+
+def hey(url: str, body: Path, duration: float, connections: int, keep_alive: bool
+        ) -> dict[str, float]:
+    command = [shutil.which("hey") or "hey", "-z", f"{duration}s", "-c", str(connections),
+               "-m", "POST", "-T", "application/json", "-D", str(body), url]
+    if not keep_alive:
+        command.insert(1, "-disable-keepalive")
+    out = subprocess.run(command, capture_output=True, text=True, timeout=duration + 60,
+                         check=True).stdout
+    codes = dict(re.findall(r"\[(\d{3})\]\s+(\d+) responses", out))
+    if set(codes) != {"200"} or "Error distribution" in out:
+        raise RuntimeError(f"{url}: not only 200s:\n{out[-1500:]}")
+    found = dict(re.findall(r"\s(\d+)%% in ([\d.]+) secs".replace("%%", "%"), out))
+    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
+    return {"rps": rps, "p50_ms": 1000 * float(found["50"]), "p99_ms": 1000 * float(found["99"])}
+
+
+def pair(port: int, body: bytes, pids: list[int]) -> dict[str, Any]:
+    """Two clients connect at the same moment and send ``body`` twice each."""
+    before = [cpu_s(p) for p in pids]
+    start = threading.Barrier(2)
+    statuses: list[int] = []
+
+    def client() -> None:
+        conn = http.client.HTTPConnection(HOST, port, timeout=120)
+        start.wait()
+        conn.connect()
+        for _ in range(2):
+            conn.request("POST", "/v1/trifocal/check/batch", body=body,
+                         headers={"Content-Type": "application/json"})
+            response = conn.getresponse()
+            response.read()
+            statuses.append(response.status)
+        conn.close()
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=client) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    per = [cpu_s(p) - b for p, b in zip(pids, before, strict=True)]
+    if statuses != [200] * 4:
+        raise RuntimeError(f"pair: {statuses}")
+    return {"wall_s": wall, "worker_cpu_s": per,
+            "spread": min(per) >= 0.25 * sum(per) > 0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--turns", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=4.0)
+    ap.add_argument("--connections", type=int, default=16)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--n", type=int, default=5000, help="tensors of a bulk client's body")
+    ap.add_argument("--trials", type=int, default=4, help="bulk pairs per turn")
+    ap.add_argument("--port", type=int, default=8640)
+    ap.add_argument("--only", nargs="*", default=list(TOPOLOGIES))
+    ap.add_argument("--out", type=Path, default=RESULTS / "front_accept.json")
+    cfg = ap.parse_args()
+
+    tmp = Path(tempfile.mkdtemp(prefix="front-accept-"))
+    single = tmp / "from_cameras.json"
+    single.write_bytes(dumps(single_bodies()["from_cameras"]["body"]))
+    bulk = dumps({"tensors": realistic_tensors(cfg.n).tolist(), "distance": False})
+    rows: list[dict[str, Any]] = []
+    try:
+        for turn in range(cfg.turns):
+            order = cfg.only if turn % 2 == 0 else cfg.only[::-1]
+            for name in order:
+                with topology(name, cfg.workers, cfg.port) as (port, pids):
+                    url = f"http://{HOST}:{port}/v1/trifocal/from-cameras"
+                    hey(url, single, 1.0, cfg.connections, True)          # warm-up
+                    for keep in (True, False):
+                        before = [cpu_s(p) for p in pids]
+                        got = hey(url, single, cfg.duration, cfg.connections, keep)
+                        per = [cpu_s(p) - b for p, b in zip(pids, before, strict=True)]
+                        rows.append({"topology": name, "turn": turn, "load": "keep-alive"
+                                     if keep else "close", **got, "worker_cpu_s": per})
+                        print(f"  turn {turn} {name:9s} {rows[-1]['load']:10s} "
+                              f"{got['rps']:7.0f} req/s p50 {got['p50_ms']:6.1f} p99 "
+                              f"{got['p99_ms']:6.1f} ms, worker CPU "
+                              f"{', '.join(f'{x:.2f}' for x in per)} s", flush=True)
+                    for trial in range(cfg.trials):
+                        got = pair(port, bulk, pids)
+                        rows.append({"topology": name, "turn": turn, "load": "bulk pair",
+                                     "trial": trial, **got})
+                    spread = sum(r["spread"] for r in rows[-cfg.trials:])
+                    walls = ", ".join(f"{r['wall_s']:.2f}" for r in rows[-cfg.trials:])
+                    print(f"  turn {turn} {name:9s} bulk pairs: wall {walls} s, "
+                          f"{spread}/{cfg.trials} spread over both workers", flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    summary: dict[str, Any] = {}
+    for name in cfg.only:
+        mine = [r for r in rows if r["topology"] == name]
+        entry: dict[str, Any] = {}
+        for load in ("keep-alive", "close"):
+            got = [r for r in mine if r["load"] == load]
+            entry[load] = {k: {"median": median([r[k] for r in got]),
+                               "min": min(r[k] for r in got), "max": max(r[k] for r in got)}
+                           for k in ("rps", "p50_ms", "p99_ms")}
+        pairs = [r for r in mine if r["load"] == "bulk pair"]
+        entry["bulk pair"] = {"wall_s": {"median": median([r["wall_s"] for r in pairs]),
+                                         "min": min(r["wall_s"] for r in pairs),
+                                         "max": max(r["wall_s"] for r in pairs)},
+                              "spread": f"{sum(r['spread'] for r in pairs)}/{len(pairs)}"}
+        summary[name] = entry
+        ka, cl, bp = entry["keep-alive"], entry["close"], entry["bulk pair"]
+        print(f"{name:9s} keep-alive {ka['rps']['median']:6.0f} req/s "
+              f"({ka['rps']['min']:.0f}-{ka['rps']['max']:.0f}) p99 "
+              f"{ka['p99_ms']['median']:.1f} ms; close {cl['rps']['median']:6.0f} "
+              f"({cl['rps']['min']:.0f}-{cl['rps']['max']:.0f}) p99 "
+              f"{cl['p99_ms']['median']:.1f} ms; bulk pair {bp['wall_s']['median']:.2f} s "
+              f"({bp['wall_s']['min']:.2f}-{bp['wall_s']['max']:.2f}), spread {bp['spread']}")
+    write_json(cfg.out, {"when": now(), "machine": machine(), "settings": vars(cfg) | {
+        "out": str(cfg.out)}, "summary": summary, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
