@@ -10,7 +10,6 @@ import argparse
 
 import uvicorn
 
-from .accepting import board_for_workers
 from .runtime import configure
 from .settings import get_settings
 
@@ -23,16 +22,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=settings.workers)
     parser.add_argument("--log-level", default=settings.log_level)
     args = parser.parse_args(argv)
-    # several workers share the listening socket; the board spreads connections over them
-    board = board_for_workers(args.workers) if settings.balance_connections else None
-    uvicorn.run(
-        "app.main:create_app",
-        factory=True,
-        host=args.host,
-        port=args.port,
-        log_level=args.log_level,
-        **configure(settings, workers=args.workers, balance=board is not None),
-    )
+    flags = {"host": args.host, "port": args.port, "workers": args.workers,
+             "log_level": args.log_level}
+    uvicorn.run(**configure(settings.model_copy(update=flags)))
 
 
 if __name__ == "__main__":

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
 from typing import Any
 
 import swagger_ui_bundle
@@ -18,7 +16,7 @@ from starlette.types import ASGIApp
 
 from api_schemas import Problem
 
-from . import __version__, allocator, collector
+from . import __version__
 from .errors import install_error_handlers
 from .middleware import (
     ApiKeyMiddleware,
@@ -122,29 +120,11 @@ class TrifocalAPI(FastAPI):
         return self.openapi_schema
 
 
-def _lifespan(settings: Settings) -> Any:
-    """Start-up and shutdown of a worker, where its process is tuned (not in create_app,
-    which changes nothing): with ``tune_malloc``, glibc's malloc thresholds are fixed when it
-    starts serving (app/allocator.py); with ``settle_gc``, the collector is settled then and
-    released when it stops (app/collector.py)."""
-    @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        if settings.tune_malloc:
-            allocator.tune()
-        settled = collector.settle() if settings.settle_gc else None
-        try:
-            yield
-        finally:
-            if settled is not None:
-                collector.release(settled)
-    return lifespan
-
-
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """The service, configured by ``settings`` (default: the TRIFOCAL_* environment)."""
+    """The service, configured by ``settings`` (default: the TRIFOCAL_* environment). It
+    changes nothing in the process (what a serving worker tunes is in app/runtime)."""
     settings = settings or get_settings()
     app = TrifocalAPI(
-        lifespan=_lifespan(settings),
         title="Trifocal service",
         version=__version__,
         description=DESCRIPTION,

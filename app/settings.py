@@ -40,15 +40,26 @@ class Settings(BaseSettings):
     keep_alive_s: Annotated[int, Field(ge=1)] = 5
     # open connections per worker; past it a new one is answered 503 and closed
     max_connections: Annotated[int, Field(ge=1)] = 1000
-    # With several workers, spread new connections by load (app/accepting.py); off: each
-    # goes to whichever worker wakes first, as uvicorn alone does.
-    balance_connections: bool = True
+    # What python -m app changes in its processes (app/runtime/; create_app changes nothing).
+    # The event loop of every worker.
+    event_loop: Literal["uvloop", "asyncio"] = "uvloop"
+    # numpy's BLAS threads per worker, unless OPENBLAS_NUM_THREADS, OMP_NUM_THREADS or
+    # MKL_NUM_THREADS say otherwise (app/runtime/__init__.py).
+    blas_threads: Annotated[int, Field(ge=1)] = 1
     # Freeze the worker's start-up objects out of the garbage collector's passes and collect
-    # its youngest generation less often (app/collector.py); off: CPython's defaults.
+    # its youngest generation every gc_first_generation allocations (app/runtime/settle.py);
+    # off: CPython's defaults.
     settle_gc: bool = True
-    # Fix glibc's malloc thresholds when a worker starts serving (app/allocator.py); off:
+    gc_first_generation: Annotated[int, Field(ge=1)] = 10_000
+    # Fix glibc's malloc thresholds when a worker starts (app/runtime/allocator.py); off:
     # glibc's defaults (or the MALLOC_* environment).
     tune_malloc: bool = True
+    # With tune_malloc, the malloc arenas of a worker: 1, every thread's freed memory can be
+    # given back (trim_after_bytes); 0: glibc's default (8 per CPU).
+    malloc_arena_max: Annotated[int, Field(ge=0)] = 1
+    # After a request whose body had at least this many bytes, give every malloc arena's
+    # freed memory back to the system (app/runtime/worker.py); 0: never.
+    trim_after_bytes: Annotated[int, Field(ge=0)] = 1 * MIB
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False
 

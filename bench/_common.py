@@ -32,9 +32,9 @@ if str(ROOT) not in sys.path:
 
 from _host import cpu_model  # noqa: E402
 
-from app import allocator  # noqa: E402
+from app.runtime import allocator  # noqa: E402
 
-# In-process timings see malloc as the service's workers set it (app/allocator.py).
+# In-process timings see malloc as the service's workers set it (app/runtime/allocator.py).
 MALLOC_TUNED = allocator.tune()
 
 HOST = "127.0.0.1"

@@ -342,7 +342,8 @@ def row6(port: int, pid: int, n: int = 40_000, retries: int = 6) -> dict[str, An
         at_answer = cpu_s(pid)
         time.sleep(1.0)
         runs.append({"status": status, "code": code_of(answer), "seconds": round(seconds, 2),
-                     "cpu_after_answer_s": round(cpu_s(pid) - at_answer, 3)})
+                     "cpu_after_answer_s": round(cpu_s(pid) - at_answer, 3),
+                     "rss": rss_mib(pid)})
     return {"runs": runs, "rss_before": before, "rss_after": rss_mib(pid)}
 
 

@@ -22,13 +22,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from app import allocator  # noqa: E402
 from app.geometry import check_tensors, lines_transfer, three_views  # noqa: E402
 from app.geometry.camera import project_line  # noqa: E402
 from app.geometry.lines import join  # noqa: E402
+from app.runtime import allocator  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "geometry.json"
-# malloc as the service's workers set it (app/allocator.py)
+# malloc as the service's workers set it (app/runtime/allocator.py)
 MALLOC_TUNED = allocator.tune()
 
 

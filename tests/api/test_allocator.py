@@ -1,5 +1,6 @@
-"""app.allocator: the malloc thresholds the service's workers fix (each case in a fresh
-interpreter, whose malloc has not been tuned yet), read back through glibc's mallinfo2."""
+"""app.runtime.allocator: the malloc thresholds the service's workers fix, and the trim after a
+large request (each case in a fresh interpreter, whose malloc has not been tuned yet), read
+back through glibc's mallinfo2 and the process's RSS."""
 
 import ctypes
 import json
@@ -9,9 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from fastapi.testclient import TestClient
 
-from app import allocator, main
+from app.runtime import allocator
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,7 +25,7 @@ PROBE = """
 import ctypes, json, sys
 import numpy as np
 sys.path.insert(0, {root!r})
-from app import allocator
+from app.runtime import allocator
 class Info(ctypes.Structure):
     _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks",
                 "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
@@ -50,39 +50,87 @@ def probe(tune: bool, **env: str) -> dict:
     return result
 
 
-@glibc
-def test_tuned_malloc_keeps_blocks_on_the_heap():
-    untuned, tuned = probe(False), probe(True)
-    assert tuned["tuned"] is True
-    # glibc's default maps a 4 MB array; tuned, it comes from the heap
-    assert untuned["mapped"] >= 4 << 20
-    assert tuned["mapped"] < 4 << 20
-    # 40 MB freed at the top of the heap stays there (below TRIM_THRESHOLD) for the next block
-    assert tuned["heap_after_free"] >= 40 << 20
-    assert untuned["heap_after_free"] < 40 << 20
+class TestTune:
+    @glibc
+    def test_tuned_malloc_keeps_blocks_on_the_heap(self):
+        untuned, tuned = probe(False), probe(True)
+        assert tuned["tuned"] is True
+        # glibc's default maps a 4 MB array; tuned, it comes from the heap
+        assert untuned["mapped"] >= 4 << 20
+        assert tuned["mapped"] < 4 << 20
+        # 40 MB freed at the top of the heap stays there (below TRIM_THRESHOLD) for the
+        # next block
+        assert tuned["heap_after_free"] >= 40 << 20
+        assert untuned["heap_after_free"] < 40 << 20
+
+    @glibc
+    @pytest.mark.parametrize("env", [{"MALLOC_TRIM_THRESHOLD_": "131072"},
+                                     {"MALLOC_ARENA_MAX": "4"},
+                                     {"MALLOC_MMAP_THRESHOLD_": "131072"},
+                                     {"GLIBC_TUNABLES": "glibc.malloc.trim_threshold=131072"}])
+    def test_the_environment_wins(self, env):
+        r = probe(True, **env)
+        assert r["tuned"] is False
+        assert r["mapped"] >= 4 << 20          # as glibc's defaults (or the environment's) say
+
+    def test_no_glibc_is_no_tuning(self, monkeypatch):
+        monkeypatch.setattr(allocator.sys, "platform", "darwin")
+        assert allocator.tune() is False
 
 
-@glibc
-@pytest.mark.parametrize("env", [{"MALLOC_TRIM_THRESHOLD_": "131072"},
-                                 {"MALLOC_MMAP_THRESHOLD_": "131072"},
-                                 {"GLIBC_TUNABLES": "glibc.malloc.trim_threshold=131072"}])
-def test_the_environment_wins(env):
-    r = probe(True, **env)
-    assert r["tuned"] is False
-    assert r["mapped"] >= 4 << 20          # as glibc's defaults (or the environment's) say
+# What tune() costs in memory, and what trim() gives back: 200 MB of arrays made and freed
+# by 4 threads at once (as the pool's threads parse and compute large requests), RSS read
+# after the threads end, and again after trim().
+TRIM_PROBE = """
+import json, sys, threading
+import numpy as np
+sys.path.insert(0, {root!r})
+from app.runtime import allocator
+def rss():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) // 1024
+allocator.tune(arena_max={arena_max})
+start = rss()
+def work():
+    blocks = [np.ones(1 << 17) for _ in range(50)]   # 50 x 1 MiB, below the mmap threshold
+    del blocks
+threads = [threading.Thread(target=work) for _ in range(4)]
+for t in threads:
+    t.start()
+for t in threads:
+    t.join()
+kept = rss()
+trimmed = allocator.trim()
+print(json.dumps({{"start": start, "kept": kept, "after_trim": rss(), "trimmed": trimmed}}))
+"""
 
 
-def test_a_serving_app_tunes_its_process_and_create_app_does_not(monkeypatch):
-    calls = []
-    monkeypatch.setattr(allocator, "tune", lambda: calls.append(1) or True)
-    app = main.create_app()
-    assert calls == []                      # create_app has no side effect
-    with TestClient(app):                   # the lifespan: a worker starts serving
-        assert calls == [1]
-    with TestClient(main.create_app(main.Settings(tune_malloc=False))):
-        assert calls == [1]
+def trim_probe(arena_max: int) -> dict:
+    out = subprocess.run([sys.executable, "-c", TRIM_PROBE.format(root=str(ROOT),
+                                                                  arena_max=arena_max)],
+                         capture_output=True, text=True, check=True, timeout=60,
+                         env={k: v for k, v in os.environ.items()
+                              if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))})
+    result: dict = json.loads(out.stdout)
+    return result
 
 
-def test_no_mallopt_is_no_tuning(monkeypatch):
-    monkeypatch.setattr(allocator.sys, "platform", "darwin")
-    assert allocator.tune() is False
+class TestTrim:
+    @glibc
+    def test_freed_memory_of_every_thread_returns_with_one_arena(self):
+        one = trim_probe(arena_max=1)
+        assert one["trimmed"] is True
+        assert one["after_trim"] - one["start"] < 10, one
+
+    @glibc
+    def test_the_harm_it_bounds_an_arena_per_thread_keeps_its_freed_memory(self):
+        # glibc's arenas (arena_max=0): each thread's keeps what it freed, below the trim
+        # threshold, and malloc_trim gives back none of it but the main arena's
+        many = trim_probe(arena_max=0)
+        assert many["kept"] - many["start"] > 100, many
+        assert many["after_trim"] - many["start"] > 50, many
+
+    def test_no_glibc_is_no_trim(self, monkeypatch):
+        monkeypatch.setattr(allocator.sys, "platform", "darwin")
+        assert allocator.trim() is False

@@ -259,19 +259,23 @@ def test_runs_unprivileged_on_a_read_only_root(service: Service) -> None:
     assert out["tests"] is False and out["pip"] is False and out["secrets"] is False
 
 
-def test_both_workers_are_on_the_accept_board(service: Service) -> None:
-    """On the read-only root the supervisor still makes the board that spreads connections
-    over the 2 workers (app/accepting.py), and each worker has taken a slot on it."""
+def test_both_workers_run_one_blas_thread(service: Service) -> None:
+    """The supervisor's configure (app/runtime) reaches the 2 workers it spawns: their
+    environment has TRIFOCAL_BLAS_THREADS's 1 for OpenBLAS, set before numpy loaded."""
     probe = (
-        "import glob, json, os\n"
-        "from app.accepting import Board\n"
-        "paths = glob.glob('/dev/shm/trifocal-accept-*') + glob.glob('/tmp/trifocal-accept-*')\n"
-        "print(json.dumps({'paths': paths,"
-        " 'pids': sorted(Board(paths[0]).counts()) if paths else []}))\n"
+        "import glob, json\n"
+        "envs = []\n"
+        "for d in glob.glob('/proc/[0-9]*'):\n"
+        "    try:\n"
+        "        if b'spawn_main' in open(d + '/cmdline', 'rb').read():\n"
+        "            envs.append(open(d + '/environ', 'rb').read().decode().split('\\0'))\n"
+        "    except OSError:\n"
+        "        pass\n"
+        "print(json.dumps({'workers': len(envs),"
+        " 'one': [('OPENBLAS_NUM_THREADS=1' in e) for e in envs]}))\n"
     )
     out = _exec_python(service, probe)
-    assert len(out["paths"]) == 1, out
-    assert len(out["pids"]) == 2, out
+    assert out == {"workers": 2, "one": [True, True]}, out
 
 
 def test_healthz(service: Service) -> None:

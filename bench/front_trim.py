@@ -1,0 +1,136 @@
+"""What the memory settings cost a large request (issue 26's memory bounds), in turns.
+
+Three 1-worker servers, started anew each turn in an alternating order:
+
+- ``default``: TRIFOCAL_MALLOC_ARENA_MAX=1 and TRIFOCAL_TRIM_AFTER_BYTES=1 MiB (the service's
+  settings: one malloc arena, its freed memory given back after each request of 1 MiB or more);
+- ``no-trim``: one arena, never trimmed (TRIFOCAL_TRIM_AFTER_BYTES=0);
+- ``before``: glibc's arenas and no trim (TRIFOCAL_MALLOC_ARENA_MAX=0, TRIFOCAL_TRIM_AFTER_BYTES=0),
+  what the service did before.
+
+On each, ``--requests`` check/batch requests one after another (``--n`` tensors in .npy with the
+distance, and ``--n-json`` in JSON without it, the two kinds alternating), then 4 concurrent
+clients of the .npy body; the median wall time per request, the worker's CPU per request, and
+its RSS before, at the end and after the concurrent burst. Writes bench/results/front_trim.json.
+
+    .venv/bin/python bench/front_trim.py [--turns 3] [--requests 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import io
+import json
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+from _common import RESULTS, machine, median, now, realistic_tensors, write_json  # noqa: E402
+
+from bench.load.service import HOST, rss_kib, running_service  # noqa: E402
+
+MODES = {"default": {},
+         "no-trim": {"TRIFOCAL_TRIM_AFTER_BYTES": "0"},
+         "before": {"TRIFOCAL_MALLOC_ARENA_MAX": "0", "TRIFOCAL_TRIM_AFTER_BYTES": "0"}}
+BATCH = "/v1/trifocal/check/batch"
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def post(port: int, path: str, body: bytes, ctype: str) -> float:
+    conn = http.client.HTTPConnection(HOST, port, timeout=120)
+    t0 = time.perf_counter()
+    conn.request("POST", path, body=body, headers={"Content-Type": ctype})
+    response = conn.getresponse()
+    response.read()
+    conn.close()
+    if response.status != 200:
+        raise RuntimeError(f"{path}: {response.status}")
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--turns", type=int, default=3)
+    ap.add_argument("--requests", type=int, default=8)
+    ap.add_argument("--n", type=int, default=20_000, help="tensors of the .npy body")
+    ap.add_argument("--n-json", type=int, default=10_000, help="tensors of the JSON body")
+    ap.add_argument("--port", type=int, default=8655)
+    ap.add_argument("--out", type=Path, default=RESULTS / "front_trim.json")
+    cfg = ap.parse_args()
+
+    buf = io.BytesIO()
+    np.save(buf, realistic_tensors(cfg.n))
+    npy = buf.getvalue()
+    as_json = json.dumps({"tensors": realistic_tensors(cfg.n_json, seed=5).tolist(),
+                          "distance": False}).encode()
+    kinds = {"npy": (BATCH, npy, "application/x-npy"),
+             "json": (BATCH, as_json, "application/json")}
+    rows: list[dict[str, Any]] = []
+    for turn in range(cfg.turns):
+        order = list(MODES) if turn % 2 == 0 else list(MODES)[::-1]
+        for mode in order:
+            with running_service(1, port=cfg.port, env=MODES[mode]) as service:
+                pid = service.worker_pids()[0]
+                for kind in kinds.values():
+                    post(service.port, *kind)                       # warm-up
+                rss0 = rss_kib(pid) or 0
+                times: dict[str, list[float]] = {k: [] for k in kinds}
+                cpus: dict[str, list[float]] = {k: [] for k in kinds}
+                for k in range(cfg.requests):
+                    name = list(kinds)[k % 2]
+                    c0 = cpu_s(pid)
+                    times[name].append(post(service.port, *kinds[name]))
+                    cpus[name].append(cpu_s(pid) - c0)
+                rss1 = rss_kib(pid) or 0
+                threads = [threading.Thread(target=post, args=(service.port, *kinds["npy"]))
+                           for _ in range(4)]
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join()
+                time.sleep(0.2)
+                rss2 = rss_kib(pid) or 0
+                row = {"mode": mode, "turn": turn, "rss_idle_mib": rss0 / 1024,
+                       "rss_after_mib": rss1 / 1024, "rss_after_burst_mib": rss2 / 1024,
+                       **{f"{k}_s": median(v) for k, v in times.items()},
+                       **{f"{k}_cpu_s": median(v) for k, v in cpus.items()}}
+                rows.append(row)
+                print(f"  turn {turn} {mode:8s} npy {row['npy_s'] * 1e3:6.0f} ms (CPU "
+                      f"{row['npy_cpu_s'] * 1e3:5.0f}) json {row['json_s'] * 1e3:6.0f} ms (CPU "
+                      f"{row['json_cpu_s'] * 1e3:5.0f}); RSS {row['rss_idle_mib']:.0f} -> "
+                      f"{row['rss_after_mib']:.0f}, after 4 at once "
+                      f"{row['rss_after_burst_mib']:.0f} MiB", flush=True)
+    summary: dict[str, Any] = {}
+    for mode in MODES:
+        mine = [r for r in rows if r["mode"] == mode]
+        summary[mode] = {k: median([r[k] for r in mine]) for k in mine[0]
+                         if k not in ("mode", "turn")}
+    base = summary["before"]
+    for mode, s in summary.items():
+        print(f"{mode:8s} npy {s['npy_s'] / base['npy_s']:.3f}x (CPU "
+              f"{s['npy_cpu_s'] / base['npy_cpu_s']:.3f}x), json "
+              f"{s['json_s'] / base['json_s']:.3f}x (CPU "
+              f"{s['json_cpu_s'] / base['json_cpu_s']:.3f}x) the before's; RSS idle "
+              f"{s['rss_idle_mib']:.0f}, after {s['rss_after_mib']:.0f}, after 4 at once "
+              f"{s['rss_after_burst_mib']:.0f} MiB")
+    write_json(cfg.out, {"when": now(), "machine": machine(),
+                         "settings": {**vars(cfg), "out": str(cfg.out)},
+                         "modes": MODES, "summary": summary, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
