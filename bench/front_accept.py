@@ -1,9 +1,9 @@
 """Several workers, four ways to share their connections (issue 30 item 5), in turns.
 
-- ``board``: ``python -m app --workers N`` with the accept board (app/accepting.py as it was:
-  a worker leaves a new connection to an idle or lighter one);
-- ``shared``: the same with TRIFOCAL_BALANCE_CONNECTIONS=0: uvicorn's own accepting on the
-  supervisor's one socket, whichever worker wakes first takes what is pending;
+- ``board`` (until 58c3a3b, where it was removed): ``python -m app --workers N`` with the
+  accept board (app/accepting.py: a worker left a new connection to an idle or lighter one);
+- ``shared``: ``python -m app --workers N``: uvicorn's own accepting on the supervisor's one
+  socket, whichever worker wakes first takes what is pending;
 - ``reuseport``: N single-worker processes, each listening on its own SO_REUSEPORT socket of
   the same port: the kernel spreads new connections over the sockets by a hash;
 - ``nginx``: N single-worker processes on ports of their own behind nginx (Debian's, on the
@@ -46,7 +46,7 @@ from http_bench import dumps, realistic_tensors, single_bodies  # noqa: E402
 from bench.faults import running_nginx  # noqa: E402
 from bench.load.service import HOST, Service, running_service  # noqa: E402
 
-TOPOLOGIES = ("board", "shared", "reuseport", "nginx")
+TOPOLOGIES = ("shared", "reuseport", "nginx")
 # One process of the reuseport topology: uvicorn served on a socket of its own, bound with
 # SO_REUSEPORT to the shared port, with the options python -m app gives one worker.
 REUSEPORT_WORKER = """
@@ -57,9 +57,9 @@ sock = socket.socket()
 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
 sock.bind(("127.0.0.1", int(sys.argv[1])))
-options = configure(get_settings(), workers=1, balance=False)
-config = uvicorn.Config("app.main:create_app", factory=True, log_level="info",
-                        access_log=False, **options)
+options = {**configure(get_settings()), "workers": 1, "log_level": "info",
+           "access_log": False}
+config = uvicorn.Config(**options)
 uvicorn.Server(config).run(sockets=[sock])
 """
 
@@ -102,9 +102,8 @@ def reuseport(workers: int, port: int) -> Iterator[list[int]]:
 @contextlib.contextmanager
 def topology(name: str, workers: int, port: int) -> Iterator[tuple[int, list[int]]]:
     """(the port clients use, the pids that serve) of topology ``name``."""
-    if name in ("board", "shared"):
-        env = {} if name == "board" else {"TRIFOCAL_BALANCE_CONNECTIONS": "0"}
-        with running_service(workers, port=port, env=env) as service:
+    if name == "shared":
+        with running_service(workers, port=port) as service:
             yield port, service.worker_pids()
     elif name == "reuseport":
         with reuseport(workers, port) as pids:

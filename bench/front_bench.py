@@ -13,10 +13,13 @@ throughput ratio a dedicated core would give. The bodies are bench/http_bench.py
 
     .venv/bin/python bench/front_bench.py [--reps 5] [--duration 4] [--tree DIR]
 
-``--tree`` runs the service of another checkout (e.g. an older commit, for the "before"),
-with this tree's bare app. Writes bench/results/front.json. Needs hey (Debian package
-``hey``). Every server listens on 127.0.0.1 and is stopped when the run ends. The machine
-is shared: compare the ratios, not the requests/s.
+``--tree`` runs the service of another checkout (e.g. an older commit), with this tree's bare
+app; ``--before DIR`` runs a second service, of that checkout, beside this one in the same
+turns (its route and echo after this one's), so that a change is measured before and after in
+one run: ``ratio_before`` and ``after_over_before`` in the summary. Writes
+bench/results/front.json. Needs hey (Debian package ``hey``). Every server listens on
+127.0.0.1 and is stopped when the run ends. The machine is shared: compare the ratios, not
+the requests/s.
 """
 
 from __future__ import annotations
@@ -106,6 +109,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=float, default=2.0)
     parser.add_argument("--connections", type=int, default=16)
     parser.add_argument("--tree", type=Path, default=ROOT)
+    parser.add_argument("--before", type=Path, default=None)
     parser.add_argument("--port", type=int, default=18150)
     parser.add_argument("--pairs", nargs="*", default=list(BARE))
     parser.add_argument("--out", type=Path, default=RESULTS / "front.json")
@@ -119,17 +123,25 @@ def main() -> None:
     bare, bare_log = start([PYTHON, "-m", "uvicorn", "bench.bare_echo:app", "--host",
                             "127.0.0.1", "--port", str(cfg.port), "--log-level", "warning"],
                            ROOT, base_env, bare_url, "/echo-check")
-    svc, svc_log = None, None
+    old_url = f"http://127.0.0.1:{cfg.port + 2}"
+    svc, svc_log, old, old_log = None, None, None, None
     cells: list[dict[str, Any]] = []
     try:
         svc, svc_log = start([PYTHON, "-m", "app"], cfg.tree.resolve(), {
             **base_env, "TRIFOCAL_PORT": str(cfg.port + 1), "TRIFOCAL_LOG_LEVEL": "warning",
             "TRIFOCAL_BENCHMARK_ROUTES": "1"}, svc_url, "/healthz")
+        if cfg.before is not None:
+            old, old_log = start([PYTHON, "-m", "app"], cfg.before.resolve(), {
+                **base_env, "TRIFOCAL_PORT": str(cfg.port + 2), "TRIFOCAL_LOG_LEVEL": "warning",
+                "TRIFOCAL_BENCHMARK_ROUTES": "1"}, old_url, "/healthz")
         for name, p in pairs.items():
             body = tmp / f"{name}.json"
             body.write_bytes(dumps(p["body"]))
             urls = {"bare": bare_url + BARE[name], "route": svc_url + p["route"],
                     "echo": svc_url + p["baseline"]}
+            if old is not None:
+                urls |= {"route_before": old_url + p["route"],
+                         "echo_before": old_url + p["baseline"]}
             for url in urls.values():
                 r = httpx.post(url, content=body.read_bytes(),
                                headers={"content-type": "application/json"})
@@ -137,28 +149,37 @@ def main() -> None:
                     raise RuntimeError(f"{url}: {r.status_code} {r.text[:300]}")
                 hey(url, body, cfg.warmup, cfg.connections)
             for rep in range(cfg.reps):
-                order = ("bare", "route", "echo") if rep % 2 == 0 else ("echo", "route", "bare")
+                order = tuple(urls) if rep % 2 == 0 else tuple(urls)[::-1]
                 got: dict[str, float] = {}
+                pids = {"bare": bare.pid, "route": svc.pid, "echo": svc.pid,
+                        "route_before": old.pid if old else 0,
+                        "echo_before": old.pid if old else 0}
                 for which in order:
-                    r = hey(urls[which], body, cfg.duration, cfg.connections,
-                            bare.pid if which == "bare" else svc.pid)
+                    r = hey(urls[which], body, cfg.duration, cfg.connections, pids[which])
                     got[which], got[which + "_cpu_us"] = r["rps"], r["cpu_us"]
                 cells.append({"pair": name, "rep": rep, **got,
                               "ratio": got["route"] / got["bare"],
                               "echo_ratio": got["echo"] / got["bare"],
                               "cpu_ratio": got["bare_cpu_us"] / got["route_cpu_us"],
-                              "echo_cpu_ratio": got["bare_cpu_us"] / got["echo_cpu_us"]})
+                              "echo_cpu_ratio": got["bare_cpu_us"] / got["echo_cpu_us"],
+                              **({"ratio_before": got["route_before"] / got["bare"],
+                                  "echo_ratio_before": got["echo_before"] / got["bare"]}
+                                 if old is not None else {})})
                 print(f"  {name:18s} rep {rep}: bare {got['bare']:7.0f}  route "
                       f"{got['route']:7.0f}  service echo {got['echo']:7.0f} req/s  ratio "
                       f"{got['route'] / got['bare']:.2f}; server CPU us/request bare "
                       f"{got['bare_cpu_us']:.0f} route {got['route_cpu_us']:.0f} echo "
-                      f"{got['echo_cpu_us']:.0f}", flush=True)
+                      f"{got['echo_cpu_us']:.0f}" + (
+                          f"; before: route {got['route_before']:7.0f} ratio "
+                          f"{got['route_before'] / got['bare']:.2f}" if old else ""), flush=True)
     finally:
         if svc is not None:
             stop(svc)
+        if old is not None:
+            stop(old)
         stop(bare)
         shutil.rmtree(tmp, ignore_errors=True)
-        for log in (bare_log, svc_log):
+        for log in (bare_log, svc_log, old_log):
             if log:
                 Path(log).unlink(missing_ok=True)
     summary = []
@@ -179,12 +200,23 @@ def main() -> None:
                         "route_cpu_us": median([c["route_cpu_us"] for c in mine]),
                         "echo_cpu_us": median([c["echo_cpu_us"] for c in mine]),
                         "met": median(ratios) >= GOALS[name], "reps": len(ratios)})
+        if old is not None:
+            before = [c["ratio_before"] for c in mine]
+            summary[-1] |= {"ratio_before": median(before), "ratio_before_min": min(before),
+                            "ratio_before_max": max(before),
+                            "echo_ratio_before": median([c["echo_ratio_before"] for c in mine]),
+                            "after_over_before": median([c["route"] / c["route_before"]
+                                                         for c in mine])}
     for s in summary:
         print(f"{s['pair']:18s} {s['ratio']:.2f}x the bare echo (spread {s['ratio_min']:.2f}-"
               f"{s['ratio_max']:.2f}; goal {s['goal']}); the service's echo "
               f"{s['echo_ratio']:.2f}x; CPU per request: route {s['cpu_ratio']:.2f}x, "
-              f"service echo {s['echo_cpu_ratio']:.2f}x the bare echo's")
+              f"service echo {s['echo_cpu_ratio']:.2f}x the bare echo's" + (
+                  f"; before: {s['ratio_before']:.2f}x ({s['ratio_before_min']:.2f}-"
+                  f"{s['ratio_before_max']:.2f}), after/before {s['after_over_before']:.2f}"
+                  if "ratio_before" in s else ""))
     write_json(cfg.out, {"when": now(), "machine": machine(), "tree": str(cfg.tree),
+                         "before": str(cfg.before) if cfg.before else None,
                          "settings": {k: getattr(cfg, k) for k in
                                       ("reps", "duration", "warmup", "connections")},
                          "summary": summary, "cells": cells})

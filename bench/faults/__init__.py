@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from bench.load import answers, answers_per_worker
-from bench.load.mix import Call, mix
+from bench.load.mix import Call, large_transfer, mix
 from bench.load.service import (
     HOST,
     Service,
@@ -203,7 +203,7 @@ def _line(name: str, passed: bool, text: str) -> str:
 
 def fault_nginx(seconds: float = 15, connections: int = 32, max_errors: int = 5,
                 ) -> dict[str, Any]:
-    calls = (*mix(), _big_call())  # the 100 kB body goes through nginx's temp files
+    calls = (*mix(), large_transfer())  # the 100 kB body goes through nginx's temp files
     services = [start_service(workers=1), start_service(workers=1)]
     try:
         reference = answers(services[0], calls, 1)
@@ -246,18 +246,6 @@ def fault_nginx(seconds: float = 15, connections: int = 32, max_errors: int = 5,
 # ---------------------------------------------------------------------------- (b) worker
 
 
-def _big_call() -> Call:
-    """A body of about 100 kB (many lines to transfer): one request shows in a worker's rchar."""
-    example = json.loads(dict((c.path, c) for c in mix())["/v1/trifocal/transfer/lines"].body
-                         or b"{}")
-    rng = np.random.default_rng(11)
-    lines = np.round(rng.normal(size=(2000, 2, 3)), 6).tolist()
-    body = {"tensor": example["tensor"], "lines_j": [a for a, _ in lines],
-            "lines_k": [b for _, b in lines]}
-    return Call("transfer/lines ×2000", "POST", "/v1/trifocal/transfer/lines",
-                json.dumps(body).encode())
-
-
 def both_workers_answer(service: Service, call: Call, repeat: int = 60, rounds: int = 5,
                         ) -> tuple[bool, set[bytes], dict[int, int]]:
     """True when every worker read at least one copy of ``call``'s body while it was sent
@@ -280,7 +268,7 @@ def both_workers_answer(service: Service, call: Call, repeat: int = 60, rounds: 
 def fault_worker(seconds: float = 12, connections: int = 16, restart_within_s: float = 20,
                  ) -> dict[str, Any]:
     calls = mix()
-    big = _big_call()
+    big = large_transfer()
     # Log level info: each worker logs its start, which times the replacement.
     service = start_service(workers=2, env={"TRIFOCAL_LOG_LEVEL": "info"})
     try:

@@ -70,6 +70,18 @@ def mix() -> tuple[Call, ...]:
     return tuple(calls)
 
 
+def large_transfer() -> Call:
+    """A body of about 100 kB (2,000 lines to transfer): one request shows in a worker's
+    rchar (bench/faults, tests/reliability/test_determinism.py)."""
+    example = json.loads(examples()["/v1/trifocal/transfer/lines"])
+    rng = np.random.default_rng(11)
+    lines = np.round(rng.normal(size=(2000, 2, 3)), 6).tolist()
+    body = {"tensor": example["tensor"], "lines_j": [a for a, _ in lines],
+            "lines_k": [b for _, b in lines]}
+    return Call("transfer/lines ×2000", "POST", "/v1/trifocal/transfer/lines",
+                json.dumps(body).encode())
+
+
 def wrk_script(calls: tuple[Call, ...] = ()) -> str:
     """A wrk Lua script that rotates over ``calls`` (each thread from its own offset) and
     prints one line ``WRKJSON {...}`` with the totals, errors and latency percentiles."""

@@ -13,9 +13,9 @@ with warnings.catch_warnings():
 
 from app.main import create_app
 from app.settings import Settings
-from bench.faults import _big_call, both_workers_answer
+from bench.faults import both_workers_answer
 from bench.load import answers
-from bench.load.mix import mix
+from bench.load.mix import large_transfer, mix
 from tests.reliability.servers import running_service
 
 pytestmark = pytest.mark.timeout(300)
@@ -27,7 +27,7 @@ def _one_server_run() -> tuple[dict[str, bytes], bytes]:
     identical), and the answer to a 100 kB request that both workers are shown to serve."""
     with running_service(workers=2) as service:
         got = answers(service, mix(), REPEAT)
-        both, big, read = both_workers_answer(service, _big_call())
+        both, big, read = both_workers_answer(service, large_transfer())
     for name, distinct in got.items():
         assert len(distinct) == 1, f"{name}: {len(distinct)} different answers"
         assert next(iter(distinct)).startswith(b"200 "), name
@@ -36,15 +36,18 @@ def _one_server_run() -> tuple[dict[str, bytes], bytes]:
     return {name: next(iter(v)) for name, v in got.items()}, next(iter(big))
 
 
-def test_byte_identical_across_repeats_workers_and_restarts() -> None:
-    first, first_big = _one_server_run()
-    second, second_big = _one_server_run()
-    assert first == second
-    assert first_big == second_big
-    # And what the app answers in process, through ASGI, is the same bytes.
-    settings = Settings(api_key=None, cors_origins=[], request_timeout_s=30.0)
-    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
-        for call in mix():
-            r = client.request(call.method, call.path, content=call.body,
-                               headers={"content-type": "application/json"})
-            assert b"%d " % r.status_code + r.content == first[call.name], call.name
+class TestAnswers:
+    """bench.load.answers: every route's answer, over repeats, workers and restarts."""
+
+    def test_byte_identical_across_repeats_workers_and_restarts(self) -> None:
+        first, first_big = _one_server_run()
+        second, second_big = _one_server_run()
+        assert first == second
+        assert first_big == second_big
+        # And what the app answers in process, through ASGI, is the same bytes.
+        settings = Settings(api_key=None, cors_origins=[], request_timeout_s=30.0)
+        with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+            for call in mix():
+                r = client.request(call.method, call.path, content=call.body,
+                                   headers={"content-type": "application/json"})
+                assert b"%d " % r.status_code + r.content == first[call.name], call.name
