@@ -26,7 +26,6 @@ import argparse
 import contextlib
 import http.client
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -41,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 from _common import RESULTS, machine, median, now, write_json  # noqa: E402
+from front_bench import cpu_s, hey  # noqa: E402
 from http_bench import dumps, realistic_tensors, single_bodies  # noqa: E402
 
 from bench.faults import running_nginx  # noqa: E402
@@ -62,11 +62,6 @@ options = {**configure(get_settings()), "workers": 1, "log_level": "info",
 config = uvicorn.Config(**options)
 uvicorn.Server(config).run(sockets=[sock])
 """
-
-
-def cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 @contextlib.contextmanager
@@ -114,22 +109,6 @@ def topology(name: str, workers: int, port: int) -> Iterator[tuple[int, list[int
                                        for i in range(workers)]
             proxy = stack.enter_context(running_nginx([s.port for s in services], port=port))
             yield proxy.port, [s.pid for s in services]
-
-
-def hey(url: str, body: Path, duration: float, connections: int, keep_alive: bool
-        ) -> dict[str, float]:
-    command = [shutil.which("hey") or "hey", "-z", f"{duration}s", "-c", str(connections),
-               "-m", "POST", "-T", "application/json", "-D", str(body), url]
-    if not keep_alive:
-        command.insert(1, "-disable-keepalive")
-    out = subprocess.run(command, capture_output=True, text=True, timeout=duration + 60,
-                         check=True).stdout
-    codes = dict(re.findall(r"\[(\d{3})\]\s+(\d+) responses", out))
-    if set(codes) != {"200"} or "Error distribution" in out:
-        raise RuntimeError(f"{url}: not only 200s:\n{out[-1500:]}")
-    found = dict(re.findall(r"\s(\d+)%% in ([\d.]+) secs".replace("%%", "%"), out))
-    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
-    return {"rps": rps, "p50_ms": 1000 * float(found["50"]), "p99_ms": 1000 * float(found["99"])}
 
 
 def pair(port: int, body: bytes, pids: list[int]) -> dict[str, Any]:
@@ -189,10 +168,10 @@ def main() -> None:
             for name in order:
                 with topology(name, cfg.workers, cfg.port) as (port, pids):
                     url = f"http://{HOST}:{port}/v1/trifocal/from-cameras"
-                    hey(url, single, 1.0, cfg.connections, True)          # warm-up
+                    hey(url, single, 1.0, cfg.connections)          # warm-up
                     for keep in (True, False):
                         before = [cpu_s(p) for p in pids]
-                        got = hey(url, single, cfg.duration, cfg.connections, keep)
+                        got = hey(url, single, cfg.duration, cfg.connections, keep_alive=keep)
                         per = [cpu_s(p) - b for p, b in zip(pids, before, strict=True)]
                         rows.append({"topology": name, "turn": turn, "load": "keep-alive"
                                      if keep else "close", **got, "worker_cpu_s": per})

@@ -82,14 +82,17 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def hey(url: str, body: Path, duration: float, connections: int, pid: int | None = None
-        ) -> dict[str, Any]:
-    """hey's requests/s on ``url``; with ``pid``, the server's CPU µs per request too."""
+def hey(url: str, body: Path, duration: float, connections: int, pid: int | None = None,
+        keep_alive: bool = True) -> dict[str, Any]:
+    """hey's requests/s and median and 99th-percentile latency on ``url`` (keep-alive
+    connections, or a new one per request); with ``pid``, the server's CPU µs per request."""
     c0 = cpu_s(pid) if pid else 0.0
-    out = subprocess.run(
-        [shutil.which("hey") or "hey", "-z", f"{duration}s", "-c", str(connections),
-         "-m", "POST", "-T", "application/json", "-D", str(body), url],
-        capture_output=True, text=True, timeout=duration + 60, check=True).stdout
+    command = [shutil.which("hey") or "hey", "-z", f"{duration}s", "-c", str(connections),
+               "-m", "POST", "-T", "application/json", "-D", str(body), url]
+    if not keep_alive:
+        command.insert(1, "-disable-keepalive")
+    out = subprocess.run(command, capture_output=True, text=True, timeout=duration + 60,
+                         check=True).stdout
     rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
     codes = dict(re.findall(r"\[(\d{3})\]\s+(\d+) responses", out))
     errors = re.search(r"Error distribution:(.*)", out, re.S)
@@ -98,7 +101,9 @@ def hey(url: str, body: Path, duration: float, connections: int, pid: int | None
         raise RuntimeError(f"{url}: not only 200s: {codes} {detail}")
     n = int(codes["200"])
     cpu = (cpu_s(pid) - c0) * 1e6 / n if pid else None
-    return {"rps": rps, "responses": n, "cpu_us": cpu}
+    latency = dict(re.findall(r"\s(\d+)% in ([\d.]+) secs", out))
+    return {"rps": rps, "responses": n, "cpu_us": cpu,
+            "p50_ms": 1000 * float(latency["50"]), "p99_ms": 1000 * float(latency["99"])}
 
 
 def main() -> None:

@@ -27,16 +27,14 @@ from app.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# In a fresh interpreter: the process state the app must not touch, before and after
-# create_app() and a TestClient's start, request and stop; malloc's state read as whether an
-# array of 8 MB or more is mapped (glibc's default mmap threshold) or not (tuned: 32 MiB).
-STATE_PROBE = """
+# The start of both probes: whether an array of 8 MB or more is mapped (glibc's default
+# mmap threshold) or comes from the heap (tuned: 32 MiB), each probe larger than the last
+# (glibc raises its threshold to the largest mapped block freed so far).
+MALLOC_PROBE = f"""
 import asyncio, ctypes, gc, json, os, sys, warnings
-sys.path.insert(0, {root!r})
+sys.path.insert(0, {str(ROOT)!r})
 warnings.simplefilter("ignore")
 import numpy as np
-from fastapi.testclient import TestClient
-from app.main import create_app
 class Info(ctypes.Structure):
     _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks",
                 "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
@@ -44,26 +42,31 @@ libc = ctypes.CDLL(None)
 libc.mallinfo2.restype = Info
 sizes = iter(range(8, 30, 2))
 def mapped():
-    # each probe larger than the last: glibc raises its mmap threshold to the largest
-    # mapped block freed so far
     size = next(sizes) << 20
     before = libc.mallinfo2().hblkhd
     a = np.ones(size // 8)
     return libc.mallinfo2().hblkhd - before >= size
+"""
+
+# In a fresh interpreter: the process state the app must not touch, before and after
+# create_app() and a TestClient's start, request and stop.
+STATE_PROBE = MALLOC_PROBE + """
+from fastapi.testclient import TestClient
+from app.main import create_app
 def state():
-    return {{"threshold": gc.get_threshold(), "frozen": gc.get_freeze_count(),
+    return {"threshold": gc.get_threshold(), "frozen": gc.get_freeze_count(),
             "enabled": gc.isenabled(), "env": dict(os.environ), "mmap_8mb": mapped(),
-            "policy": type(asyncio.get_event_loop_policy()).__name__}}
+            "policy": type(asyncio.get_event_loop_policy()).__name__}
 before = state()
 app = create_app()
 built = state()
 with TestClient(app) as client:
     client.get("/healthz")
     client.post("/v1/trifocal/check/batch", content=b"x" * (2 << 20),
-                headers={{"content-type": "application/json"}})
+                headers={"content-type": "application/json"})
     serving = state()
 after = state()
-print(json.dumps({{"before": before, "built": built, "serving": serving, "after": after}}))
+print(json.dumps({"before": before, "built": built, "serving": serving, "after": after}))
 """
 
 
@@ -77,7 +80,7 @@ def _python(code: str, **env: str) -> str:
 
 class TestCreateApp:
     def test_building_and_serving_an_app_leaves_the_process_alone(self) -> None:
-        got = json.loads(_python(STATE_PROBE.format(root=str(ROOT))))
+        got = json.loads(_python(STATE_PROBE))
         before = got["before"]
         assert before["frozen"] == 0 and before["mmap_8mb"]     # CPython's, glibc's own
         for moment in ("built", "serving", "after"):
@@ -155,26 +158,13 @@ class TestTrimAfterLarge:
 
 class TestTunedApp:
     def test_a_worker_is_tuned_by_its_settings(self) -> None:
-        code = f"""
-import ctypes, gc, json, sys, warnings
-sys.path.insert(0, {str(ROOT)!r})
-warnings.simplefilter("ignore")
-import numpy as np
+        code = MALLOC_PROBE + """
 from app.runtime.worker import TrimAfterLarge, tuned_app
 from app.settings import Settings
-class Info(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks",
-                "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
-libc = ctypes.CDLL(None)
-libc.mallinfo2.restype = Info
-def mapped():
-    before = libc.mallinfo2().hblkhd
-    a = np.ones(4 << 17)
-    return libc.mallinfo2().hblkhd - before >= 4 << 20
 settings = Settings(**json.loads(sys.argv[1]))
 app = tuned_app(settings)
-print(json.dumps({{"frozen": gc.get_freeze_count(), "first": gc.get_threshold()[0],
-                  "mmap_8mb": mapped(), "trims": isinstance(app, TrimAfterLarge)}}))
+print(json.dumps({"frozen": gc.get_freeze_count(), "first": gc.get_threshold()[0],
+                  "mmap_8mb": mapped(), "trims": isinstance(app, TrimAfterLarge)}))
 """
         tuned = json.loads(subprocess.run(
             [sys.executable, "-c", code, json.dumps({"gc_first_generation": 5000})],
