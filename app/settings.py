@@ -57,8 +57,8 @@ class Settings(BaseSettings):
     # With tune_malloc, the malloc arenas of a worker: 1, every thread's freed memory can be
     # given back (trim_after_bytes); 0: glibc's default (8 per CPU).
     malloc_arena_max: Annotated[int, Field(ge=0)] = 1
-    # After a request whose body had at least this many bytes, give every malloc arena's
-    # freed memory back to the system (app/runtime/worker.py); 0: never.
+    # Once a worker has served no request whose body had at least this many bytes for a
+    # moment, give malloc's freed memory back to the system (app/runtime/worker.py); 0: never.
     trim_after_bytes: Annotated[int, Field(ge=0)] = 1 * MIB
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False

@@ -10,6 +10,12 @@
   host: the topology of docker/compose.yaml, one worker per replica behind nginx, with the
   proxy's CPU on the same machine), round robin over keep-alive upstream connections.
 
+The N processes of every topology share one session (``one_session``): this machine's kernel
+shares a busy CPU fairly between sessions (autogroup scheduling), and N processes in sessions
+of their own got about twice the CPU of one ``python -m app``'s N workers in a first run
+(bench/results/front_accept.json at 39c54a6), a difference of the machine, not of the
+topology.
+
 Each turn starts every topology anew in an order that alternates, and measures with ``hey``
 for ``--duration`` s: from-cameras over 16 keep-alive connections, and with a new connection
 per request; then ``--trials`` pairs of bulk clients (each opens its connection at the same
@@ -26,7 +32,9 @@ import argparse
 import contextlib
 import http.client
 import os
+import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,7 +52,7 @@ from front_bench import cpu_s, hey  # noqa: E402
 from http_bench import dumps, realistic_tensors, single_bodies  # noqa: E402
 
 from bench.faults import running_nginx  # noqa: E402
-from bench.load.service import HOST, Service, running_service  # noqa: E402
+from bench.load.service import HOST, children, request, running_service  # noqa: E402
 
 TOPOLOGIES = ("shared", "reuseport", "nginx")
 # One process of the reuseport topology: uvicorn served on a socket of its own, bound with
@@ -57,41 +65,71 @@ sock = socket.socket()
 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
 sock.bind(("127.0.0.1", int(sys.argv[1])))
-options = {**configure(get_settings()), "workers": 1, "log_level": "info",
-           "access_log": False}
+options = {**configure(get_settings()), "workers": 1, "log_level": "warning"}
 config = uvicorn.Config(**options)
 uvicorn.Server(config).run(sockets=[sock])
 """
 
 
 @contextlib.contextmanager
-def reuseport(workers: int, port: int) -> Iterator[list[int]]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("TRIFOCAL_")}
-    procs, logs = [], []
+def one_session(commands: list[list[str]], envs: list[dict[str, str]]
+                ) -> Iterator[tuple[int, list[Path]]]:
+    """``commands`` started together in one new session (one process group), as a
+    supervisor's workers are: with the kernel's autogroup scheduling (on here), each session
+    gets a fair share of a busy machine's CPUs, so that processes in sessions of their own
+    would get more of it than the workers of one ``python -m app``. Yields the session's
+    leader (whose children they are) and their logs."""
+    logs = [Path(tempfile.mkstemp(prefix="accept-", suffix=".log")[1]) for _ in commands]
+    script = " ".join(
+        f"env {' '.join(shlex.quote(f'{k}={v}') for k, v in env.items())} "
+        f"{' '.join(shlex.quote(c) for c in command)} > {shlex.quote(str(log))} 2>&1 &"
+        for command, env, log in zip(commands, envs, logs, strict=True)) + " wait"
+    base = {k: v for k, v in os.environ.items() if not k.startswith("TRIFOCAL_")}
+    shell = subprocess.Popen(["sh", "-c", script], cwd=ROOT, env=base, start_new_session=True)
     try:
-        for _ in range(workers):
-            log = tempfile.NamedTemporaryFile(prefix="accept-", suffix=".log", delete=False)
-            logs.append(Path(log.name))
-            procs.append(subprocess.Popen(
-                [sys.executable, "-c", REUSEPORT_WORKER, str(port)], cwd=ROOT, env=env,
-                stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
-        deadline = time.monotonic() + 60
-        while not all("Application startup complete" in p.read_text() for p in logs):
-            if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
-                raise RuntimeError("\n".join(p.read_text()[-2000:] for p in logs))
-            time.sleep(0.1)
-        yield [p.pid for p in procs]
+        yield shell.pid, logs
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(shell.pid, signal.SIGTERM)
+        try:
+            shell.wait(20)
+        except subprocess.TimeoutExpired:
+            os.killpg(shell.pid, signal.SIGKILL)
+            shell.wait(5)
         for log in logs:
             log.unlink(missing_ok=True)
+
+
+def _wait_ready(leader: int, ports: list[int], logs: list[Path]) -> list[int]:
+    """Once /healthz answers on each of ``ports``: the pids of the session's processes."""
+    deadline = time.monotonic() + 60
+    for port in ports:
+        while True:
+            with contextlib.suppress(OSError):
+                if request(port, "GET", "/healthz", timeout=2)[0] == 200:
+                    break
+            if time.monotonic() > deadline:
+                raise RuntimeError("\n".join(log.read_text()[-2000:] for log in logs))
+            time.sleep(0.1)
+    return children(leader)
+
+
+@contextlib.contextmanager
+def reuseport(workers: int, port: int) -> Iterator[list[int]]:
+    """``workers`` processes, each serving its own SO_REUSEPORT socket of ``port``."""
+    commands = [[sys.executable, "-c", REUSEPORT_WORKER, str(port)]] * workers
+    with one_session(commands, [{}] * workers) as (leader, logs):
+        pids = _wait_ready(leader, [port], logs)
+        time.sleep(3)                    # /healthz answered by one: give the other its start
+        yield pids
+
+
+@contextlib.contextmanager
+def one_worker_processes(ports: list[int]) -> Iterator[list[int]]:
+    """``python -m app`` with one worker on each of ``ports``, in one session."""
+    envs = [{"TRIFOCAL_PORT": str(p), "TRIFOCAL_LOG_LEVEL": "warning"} for p in ports]
+    with one_session([[sys.executable, "-m", "app"]] * len(ports), envs) as (leader, logs):
+        yield _wait_ready(leader, ports, logs)
 
 
 @contextlib.contextmanager
@@ -104,11 +142,9 @@ def topology(name: str, workers: int, port: int) -> Iterator[tuple[int, list[int
         with reuseport(workers, port) as pids:
             yield port, pids
     else:
-        with contextlib.ExitStack() as stack:
-            services: list[Service] = [stack.enter_context(running_service(1, port=port + 1 + i))
-                                       for i in range(workers)]
-            proxy = stack.enter_context(running_nginx([s.port for s in services], port=port))
-            yield proxy.port, [s.pid for s in services]
+        ports = [port + 1 + i for i in range(workers)]
+        with one_worker_processes(ports) as pids, running_nginx(ports, port=port) as proxy:
+            yield proxy.port, pids
 
 
 def pair(port: int, body: bytes, pids: list[int]) -> dict[str, Any]:

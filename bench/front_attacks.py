@@ -218,10 +218,11 @@ def row1(port: int, pid: int, n: int = 100_000, lines: int = 99_000) -> dict[str
     lines_raw = string_lines(lines)
     with PeakRss(pid) as mem2:
         s2, _, a2, t2 = post(port, "/v1/trifocal/transfer/lines", lines_raw)
+    time.sleep(0.5)                  # the worker trims once idle (app/runtime/worker.py)
     return {"body_mb": len(body) / 1e6, "status": status, "code": doc.get("code"),
             "listed": len(doc.get("errors") or []), "detail": str(doc.get("detail"))[:120],
             "seconds": seconds, "healthz_s": probe, "rss_before": mem.before,
-            "rss_peak": mem.peak, "rss_after": mem.after,
+            "rss_peak": mem.peak, "rss_after": mem.after, "rss_settled": rss_mib(pid),
             "lines_body_mb": len(lines_raw) / 1e6, "lines_status": s2, "lines_code": code_of(a2),
             "lines_seconds": t2, "lines_rss_peak": mem2.peak, "lines_rss_before": mem2.before}
 

@@ -3,7 +3,8 @@
 Three 1-worker servers, started anew each turn in an alternating order:
 
 - ``default``: TRIFOCAL_MALLOC_ARENA_MAX=1 and TRIFOCAL_TRIM_AFTER_BYTES=1 MiB (the service's
-  settings: one malloc arena, its freed memory given back after each request of 1 MiB or more);
+  settings: one malloc arena, its freed memory given back once the requests of 1 MiB or more
+  are over);
 - ``no-trim``: one arena, never trimmed (TRIFOCAL_TRIM_AFTER_BYTES=0);
 - ``before``: glibc's arenas and no trim (TRIFOCAL_MALLOC_ARENA_MAX=0, TRIFOCAL_TRIM_AFTER_BYTES=0),
   what the service did before.
@@ -11,7 +12,8 @@ Three 1-worker servers, started anew each turn in an alternating order:
 On each, ``--requests`` check/batch requests one after another (``--n`` tensors in .npy with the
 distance, and ``--n-json`` in JSON without it, the two kinds alternating), then 4 concurrent
 clients of the .npy body; the median wall time per request, the worker's CPU per request, and
-its RSS before, at the end and after the concurrent burst. Writes bench/results/front_trim.json.
+its RSS before, 0.5 s after the last and 0.5 s after the concurrent burst. Writes
+bench/results/front_trim.json.
 
     .venv/bin/python bench/front_trim.py [--turns 3] [--requests 8]
 """
@@ -95,6 +97,7 @@ def main() -> None:
                     c0 = cpu_s(pid)
                     times[name].append(post(service.port, *kinds[name]))
                     cpus[name].append(cpu_s(pid) - c0)
+                time.sleep(0.5)              # the worker trims once idle
                 rss1 = rss_kib(pid) or 0
                 threads = [threading.Thread(target=post, args=(service.port, *kinds["npy"]))
                            for _ in range(4)]
@@ -102,7 +105,7 @@ def main() -> None:
                     t.start()
                 for t in threads:
                     t.join()
-                time.sleep(0.2)
+                time.sleep(0.5)
                 rss2 = rss_kib(pid) or 0
                 row = {"mode": mode, "turn": turn, "rss_idle_mib": rss0 / 1024,
                        "rss_after_mib": rss1 / 1024, "rss_after_burst_mib": rss2 / 1024,

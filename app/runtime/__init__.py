@@ -3,7 +3,7 @@
 ``configure(settings)`` is called once, by ``python -m app``, before numpy is loaded: it sets
 the BLAS threads of the workers (``blas_threads``, unless the environment already says) and
 returns uvicorn's options, whose app is ``app.runtime.worker:serve``: each worker tunes its own
-process there (malloc, the collector, the trim after large requests) and builds the app with
+process there (malloc, the collector, the trim once large requests are over) and builds the app with
 ``app.main.create_app``, which itself changes nothing in the process. The HTTP protocol is the
 service's own (``protocol.FrontProtocol``: uvicorn's httptools protocol with head and body
 timeouts and a connection cap). docs/operations.md lists each setting with its figure.

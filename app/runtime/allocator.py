@@ -33,10 +33,10 @@ uploads left a 1-worker server +39 to +63 MiB, six retried requests past the dea
 +200 MiB, +100 MiB after malloc_trim. With one arena (``arena_max``, TRIFOCAL_MALLOC_ARENA_MAX,
 1 by default: the threads allocate under the GIL, so they hardly ever contend for it) the same
 threads keep +33 MiB, and 0 after ``trim()``. ``trim()`` (malloc_trim(0): the heap's free top
-given back, and the free pages inside it) is what the workers call after a request whose body
-was large (TRIFOCAL_TRIM_AFTER_BYTES, app.runtime.worker.TrimAfterLarge), so that the memory of
-a large or refused request returns when it ends, while the blocks of one request still reuse
-their freed temporaries.
+given back, and the free pages inside it) is what the workers call once their requests with a
+large body are over (TRIFOCAL_TRIM_AFTER_BYTES, app.runtime.worker.TrimAfterLarge), so that
+the memory of large or refused requests returns when they end, while the blocks of one
+request, and requests sent back to back, still reuse their freed memory.
 
 The service's workers call ``tune()`` before they build their app (app.runtime.worker, with
 TRIFOCAL_TUNE_MALLOC); the in-process benchmarks call it too, so that they time the core as

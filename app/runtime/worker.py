@@ -8,8 +8,8 @@ after it builds the app, each by its setting:
   ``malloc_arena_max`` (app.runtime.allocator.tune);
 - ``settle_gc``: the start-up objects frozen out of the collector's passes, its first
   generation's threshold raised (app.runtime.settle);
-- ``trim_after_bytes``: after a request whose body had at least that many bytes, the freed
-  memory of every malloc arena given back (``TrimAfterLarge``).
+- ``trim_after_bytes``: once the requests whose bodies had at least that many bytes are over,
+  the freed memory of malloc given back to the system (``TrimAfterLarge``).
 
 The BLAS threads are set before numpy loads, by ``app.runtime.configure`` in the process that
 starts the workers (they inherit its environment).
@@ -17,6 +17,7 @@ starts the workers (they inherit its environment).
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Callable
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -25,19 +26,31 @@ from app.settings import Settings, get_settings
 
 from . import allocator, settle
 
+# How long a worker must have served no large request before it trims: longer than the gap
+# between the requests of a client that sends them one after another (a few ms on loopback),
+# short beside the time a person or a probe looks at the worker's memory.
+TRIM_IDLE_S = 0.25
+
 
 class TrimAfterLarge:
-    """Calls ``trim`` after each request whose body had ``min_bytes`` or more (declared by
-    Content-Length, or counted as read), whatever its answer, refusals and disconnects
-    included: its memory is then given back to the system when the request ends, not kept
-    by the arena of the thread that parsed it (app.runtime.allocator). A request with a
-    smaller Content-Length costs one pass over its headers."""
+    """Calls ``trim`` once the worker has served no request with a body of ``min_bytes`` or
+    more (declared by Content-Length, or counted as read) for ``idle_s``, whatever their
+    answers, refusals and disconnects included: the memory of large requests is then given
+    back to the system when they are over, not kept by malloc (app.runtime.allocator), while
+    requests that come back to back reuse it (trimming after each cost 1.11-1.18 times the
+    CPU of check/batch requests of 10,000 tensors sent one after another: their pages were
+    faulted in again each time). A request with a smaller Content-Length costs one pass over
+    its headers."""
 
     def __init__(self, app: ASGIApp, min_bytes: int,
-                 trim: Callable[[], object] = allocator.trim) -> None:
+                 trim: Callable[[], object] = allocator.trim, idle_s: float = TRIM_IDLE_S
+                 ) -> None:
         self.app = app
         self.min_bytes = min_bytes
         self.trim = trim
+        self.idle_s = idle_s
+        self._large = 0                      # large requests in flight
+        self._pending: asyncio.TimerHandle | None = None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope["method"] in ("GET", "HEAD"):
@@ -48,27 +61,48 @@ class TrimAfterLarge:
                 if not value.isdigit() or int(value) < self.min_bytes:
                     await self.app(scope, receive, send)
                     return
+                self._began()
                 try:
                     await self.app(scope, receive, send)
                 finally:
-                    self.trim()
+                    self._ended()
                 return
         await self._counted(scope, receive, send)
 
     async def _counted(self, scope: Scope, receive: Receive, send: Send) -> None:
         received = 0
+        large = False
 
         async def counting() -> Message:
-            nonlocal received
+            nonlocal received, large
             message = await receive()
             received += len(message.get("body", b""))
+            if not large and received >= self.min_bytes:
+                large = True
+                self._began()
             return message
 
         try:
             await self.app(scope, counting, send)
         finally:
-            if received >= self.min_bytes:
-                self.trim()
+            if large:
+                self._ended()
+
+    def _began(self) -> None:
+        self._large += 1
+        if self._pending is not None:
+            self._pending.cancel()
+            self._pending = None
+
+    def _ended(self) -> None:
+        self._large -= 1
+        if self._large == 0:
+            self._pending = asyncio.get_running_loop().call_later(self.idle_s, self._idle)
+
+    def _idle(self) -> None:
+        self._pending = None
+        if self._large == 0:
+            self.trim()
 
 
 def tuned_app(settings: Settings) -> ASGIApp:

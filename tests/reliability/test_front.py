@@ -51,7 +51,7 @@ class TestRow1BatchOfStrings:
         assert got["healthz_s"] is not None and got["healthz_s"] < 2   # before: the whole time
         # what the parsed JSON holds, about as much per byte as a valid body (before: 5 GB)
         assert got["rss_peak"] - got["rss_before"] < 35 * got["body_mb"]
-        assert got["rss_after"] - got["rss_before"] < 24          # and it is given back
+        assert got["rss_settled"] - got["rss_before"] < 24        # and it is given back
         assert (got["lines_status"], got["lines_code"]) == (422, "invalid_input")
         assert got["lines_seconds"] < 5                 # before: 8 s, 1.7 GB
         assert got["lines_rss_peak"] - got["lines_rss_before"] < 35 * got["lines_body_mb"]

@@ -10,6 +10,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -92,9 +93,12 @@ def _recorder() -> tuple[list[int], Any]:
     return calls, lambda: calls.append(1)
 
 
+IDLE_S = 0.3
+
+
 def _client(trim: Any, min_bytes: int = 1 << 20, **settings: Any) -> TestClient:
-    return TestClient(TrimAfterLarge(create_app(Settings(**settings)), min_bytes, trim),
-                      raise_server_exceptions=False)
+    app = TrimAfterLarge(create_app(Settings(**settings)), min_bytes, trim, idle_s=IDLE_S)
+    return TestClient(app, raise_server_exceptions=False)
 
 
 def _chunks(total: int, size: int = 1 << 16) -> Any:
@@ -104,6 +108,7 @@ def _chunks(total: int, size: int = 1 << 16) -> Any:
 
 BATCH = "/v1/trifocal/check/batch"
 JSON = {"content-type": "application/json"}
+LARGE = b" " * (1 << 20) + b'{"tensors": "x"}'
 
 
 class TestTrimAfterLarge:
@@ -114,21 +119,32 @@ class TestTrimAfterLarge:
             tensor = [[[float(3 * u + v + 9 * n + 1) for v in range(3)] for u in range(3)]
                       for n in range(3)]
             assert client.post(BATCH, json={"tensors": [tensor]}).status_code == 200
+            time.sleep(2 * IDLE_S)
         assert calls == []
 
-    def test_a_large_body_is_trimmed_after_its_answer(self) -> None:
+    def test_a_large_body_is_trimmed_once_the_worker_is_idle(self) -> None:
         calls, trim = _recorder()
         with _client(trim) as client:
-            body = b" " * (1 << 20) + b'{"tensors": "x"}'
-            assert client.post(BATCH, content=body, headers=JSON).status_code == 422
-        assert calls == [1]
+            assert client.post(BATCH, content=LARGE, headers=JSON).status_code == 422
+            assert calls == []                    # not at once: another may follow
+            time.sleep(2 * IDLE_S)
+            assert calls == [1]
+
+    def test_large_requests_back_to_back_are_trimmed_once_after_the_last(self) -> None:
+        calls, trim = _recorder()
+        with _client(trim) as client:
+            for _ in range(4):
+                assert client.post(BATCH, content=LARGE, headers=JSON).status_code == 422
+            time.sleep(2 * IDLE_S)
+            assert calls == [1]
 
     def test_a_refused_body_is_trimmed(self) -> None:
         calls, trim = _recorder()
         with _client(trim, max_body_bytes=1 << 20) as client:
             response = client.post(BATCH, content=_chunks(3 << 20), headers=JSON)
             assert response.status_code == 413
-        assert calls == [1]
+            time.sleep(2 * IDLE_S)
+            assert calls == [1]
 
     def test_a_refused_content_length_is_trimmed_too(self) -> None:
         # refused before reading: nothing to give back, and the trim is cheap then
@@ -136,7 +152,8 @@ class TestTrimAfterLarge:
         with _client(trim, max_body_bytes=1 << 20) as client:
             assert client.post(BATCH, content=b" " * (2 << 20), headers=JSON
                                ).status_code == 413
-        assert calls == [1]
+            time.sleep(2 * IDLE_S)
+            assert calls == [1]
 
     def test_the_trim_follows_an_exception(self) -> None:
         calls, trim = _recorder()
@@ -145,14 +162,18 @@ class TestTrimAfterLarge:
             await receive()
             raise RuntimeError("boom")
 
-        app = TrimAfterLarge(failing, 10, trim)
+        app = TrimAfterLarge(failing, 10, trim, idle_s=0.01)
         scope = {"type": "http", "method": "POST", "headers": [(b"content-length", b"100")]}
 
         async def receive() -> dict[str, Any]:
             return {"type": "http.request", "body": b"x" * 100}
 
-        with pytest.raises(RuntimeError):
-            asyncio.run(app(scope, receive, None))  # type: ignore[arg-type]
+        async def run() -> None:
+            with pytest.raises(RuntimeError):
+                await app(scope, receive, None)  # type: ignore[arg-type]
+            await asyncio.sleep(0.1)
+
+        asyncio.run(run())
         assert calls == [1]
 
 
