@@ -98,22 +98,23 @@ CASES: list[tuple[str, bytes, str | None, str | None, str, int, str | None]] = [
 ]
 
 
-@pytest.mark.parametrize(("name", "body", "content_type", "accept", "query", "status", "code"),
-                         CASES, ids=[c[0] for c in CASES])
-def test_check_batch_bodies(client: TestClient, name: str, body: bytes,
-                            content_type: str | None, accept: str | None, query: str,
-                            status: int, code: str | None) -> None:
-    headers = {k: v for k, v in (("content-type", content_type), ("accept", accept)) if v}
-    r = client.post(BATCH + query, content=body, headers=headers)
-    assert r.status_code == status, r.text[:400]
-    media = r.headers["content-type"]
-    if status == 200 and accept == NPY:
-        assert media == NPY
-        out = np.load(io.BytesIO(r.content), allow_pickle=False)
-        assert out.shape == (1,) and bool(out["is_trifocal"][0])
-        return
-    parsed = parse_finite(r.content)
-    assert not list(validator(BATCH, status, media).iter_errors(parsed))
-    if code is not None:
-        assert parsed["code"] == code
+class TestCheckBatchBodies:
+    @pytest.mark.parametrize(("name", "body", "content_type", "accept", "query", "status", "code"),
+                             CASES, ids=[c[0] for c in CASES])
+    def test_check_batch_bodies(self, client: TestClient, name: str, body: bytes,
+                                content_type: str | None, accept: str | None, query: str,
+                                status: int, code: str | None) -> None:
+        headers = {k: v for k, v in (("content-type", content_type), ("accept", accept)) if v}
+        r = client.post(BATCH + query, content=body, headers=headers)
+        assert r.status_code == status, r.text[:400]
+        media = r.headers["content-type"]
+        if status == 200 and accept == NPY:
+            assert media == NPY
+            out = np.load(io.BytesIO(r.content), allow_pickle=False)
+            assert out.shape == (1,) and bool(out["is_trifocal"][0])
+            return
+        parsed = parse_finite(r.content)
+        assert not list(validator(BATCH, status, media).iter_errors(parsed))
+        if code is not None:
+            assert parsed["code"] == code
 

@@ -155,19 +155,20 @@ ROUTES = ["/v1/cameras/analyze", "/v1/lines/join", "/v1/lines/meet", "/v1/lines/
           "/v1/trifocal/transfer/points", "/v1/epipolar/transfer"]
 
 
-@pytest.mark.parametrize("path", ROUTES)
-def test_arbitrary_finite_doubles(client: TestClient, path: str) -> None:
-    @FUZZ
-    @given(case=bodies(path))
-    def run(case: tuple[str, dict[str, Any]]) -> None:
-        _, body = case
-        response, out = post(client, path, body, "arbitrary_doubles")
-        if response.status_code == 200 and "degeneracies" in out:
-            # The undefined items of a transfer say why; the defined ones say nothing.
-            values = next(out[k] for k in ("lines_i", "points_k", "points_3") if k in out)
-            assert [v is None for v in values] == [d is not None for d in out["degeneracies"]]
+class TestArbitraryFiniteDoubles:
+    @pytest.mark.parametrize("path", ROUTES)
+    def test_arbitrary_finite_doubles(self, client: TestClient, path: str) -> None:
+        @FUZZ
+        @given(case=bodies(path))
+        def run(case: tuple[str, dict[str, Any]]) -> None:
+            _, body = case
+            response, out = post(client, path, body, "arbitrary_doubles")
+            if response.status_code == 200 and "degeneracies" in out:
+                # The undefined items of a transfer say why; the defined ones say nothing.
+                values = next(out[k] for k in ("lines_i", "points_k", "points_3") if k in out)
+                assert [v is None for v in values] == [d is not None for d in out["degeneracies"]]
 
-    run()
+        run()
 
 
 # ---------------------------------------------------------------------------- geometry
@@ -197,23 +198,25 @@ def scaled(x: np.ndarray, s: float) -> list[Any]:
     return out
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE, view=st.sampled_from([1, 2, 3]))
-def test_almost_coincident_centres(client: TestClient, seed: int, eps: float, scale: float,
-                                   view: int) -> None:
-    rng = np.random.default_rng(seed)
-    c1, c3 = random_centres(rng, 2)
-    c2 = c1 + eps * np.append(rng.normal(size=3), 0.0)
-    P = [camera_with_centre(rng, c) for c in (c1, c2, c3)]
-    cams2 = [scaled(P[0], scale), scaled(P[1], scale)]
-    cams3 = [scaled(p, scale) for p in P]
-    for path, body in (("/v1/fundamental/from-cameras", {"cameras": cams2}),
-                       ("/v1/trifocal/from-cameras", {"cameras": cams3, "view": view})):
-        response, out = post(client, path, body, "coincident_centres")
-        if eps == 0.0:
-            assert response.status_code == 422 and out["code"] == "coincident_centres", out
-        elif response.status_code == 422:
-            assert out["code"] == "coincident_centres", out
+class TestAlmostCoincidentCentres:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE, view=st.sampled_from([1, 2, 3]))
+    def test_almost_coincident_centres(
+        self, client: TestClient, seed: int, eps: float, scale: float,
+        view: int) -> None:
+        rng = np.random.default_rng(seed)
+        c1, c3 = random_centres(rng, 2)
+        c2 = c1 + eps * np.append(rng.normal(size=3), 0.0)
+        P = [camera_with_centre(rng, c) for c in (c1, c2, c3)]
+        cams2 = [scaled(P[0], scale), scaled(P[1], scale)]
+        cams3 = [scaled(p, scale) for p in P]
+        for path, body in (("/v1/fundamental/from-cameras", {"cameras": cams2}),
+                           ("/v1/trifocal/from-cameras", {"cameras": cams3, "view": view})):
+            response, out = post(client, path, body, "coincident_centres")
+            if eps == 0.0:
+                assert response.status_code == 422 and out["code"] == "coincident_centres", out
+            elif response.status_code == 422:
+                assert out["code"] == "coincident_centres", out
 
 
 def _plane_through(*points: np.ndarray) -> np.ndarray:
@@ -221,33 +224,34 @@ def _plane_through(*points: np.ndarray) -> np.ndarray:
     return np.asarray(np.linalg.svd(np.stack(points))[2][-1])
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE, t=st.sampled_from([-1.5, 0.3, 0.5, 2.0, 7.0]))
-def test_almost_collinear_centres(client: TestClient, seed: int, eps: float, scale: float,
-                                  t: float) -> None:
-    rng = np.random.default_rng(seed)
-    c1, c2 = random_centres(rng, 2)
-    c3 = c1 + t * (c2 - c1) + eps * np.append(rng.normal(size=3), 0.0)
-    P = [camera_with_centre(rng, c) for c in (c1, c2, c3)]
-    X = np.append(rng.normal(size=(4, 3)) * 3, np.ones((4, 1)), axis=1)
-    m1, m2 = (X @ P[0].T), (X @ P[1].T)
-    body = {"cameras": [scaled(p, scale) for p in P], "points_1": scaled(m1, scale),
-            "points_2": scaled(m2, 1.0)}
-    response, out = post(client, "/v1/epipolar/transfer", body, "collinear_centres")
-    assert response.status_code == 200, out
-    if eps == 0.0:
-        assert out["points_3"] == [None] * 4, out
-        assert out["degeneracies"] == ["collinear_centres"] * 4, out
-    for value, code in zip(out["points_3"], out["degeneracies"], strict=True):
-        assert (value is None) == (code is not None)
-        assert code in (None, "collinear_centres", "trifocal_plane")
-    # The tensor of such cameras is still a tensor: from-cameras and check answer it.
-    response, out = post(client, "/v1/trifocal/from-cameras",
-                         {"cameras": [scaled(p, scale) for p in P]}, "collinear_centres")
-    assert response.status_code == 200, out
-    response, check = post(client, "/v1/trifocal/check", {"tensor": out["tensor"]},
-                           "collinear_centres")
-    assert response.status_code == 200
+class TestAlmostCollinearCentres:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE, t=st.sampled_from([-1.5, 0.3, 0.5, 2.0, 7.0]))
+    def test_almost_collinear_centres(self, client: TestClient, seed: int, eps: float, scale: float,
+                                      t: float) -> None:
+        rng = np.random.default_rng(seed)
+        c1, c2 = random_centres(rng, 2)
+        c3 = c1 + t * (c2 - c1) + eps * np.append(rng.normal(size=3), 0.0)
+        P = [camera_with_centre(rng, c) for c in (c1, c2, c3)]
+        X = np.append(rng.normal(size=(4, 3)) * 3, np.ones((4, 1)), axis=1)
+        m1, m2 = (X @ P[0].T), (X @ P[1].T)
+        body = {"cameras": [scaled(p, scale) for p in P], "points_1": scaled(m1, scale),
+                "points_2": scaled(m2, 1.0)}
+        response, out = post(client, "/v1/epipolar/transfer", body, "collinear_centres")
+        assert response.status_code == 200, out
+        if eps == 0.0:
+            assert out["points_3"] == [None] * 4, out
+            assert out["degeneracies"] == ["collinear_centres"] * 4, out
+        for value, code in zip(out["points_3"], out["degeneracies"], strict=True):
+            assert (value is None) == (code is not None)
+            assert code in (None, "collinear_centres", "trifocal_plane")
+        # The tensor of such cameras is still a tensor: from-cameras and check answer it.
+        response, out = post(client, "/v1/trifocal/from-cameras",
+                             {"cameras": [scaled(p, scale) for p in P]}, "collinear_centres")
+        assert response.status_code == 200, out
+        response, check = post(client, "/v1/trifocal/check", {"tensor": out["tensor"]},
+                               "collinear_centres")
+        assert response.status_code == 200
 
 
 def _projective_close(a: list[float], b: np.ndarray, tol: float) -> bool:
@@ -255,30 +259,31 @@ def _projective_close(a: list[float], b: np.ndarray, tol: float) -> bool:
     return bool(min(np.linalg.norm(u - v), np.linalg.norm(u + v)) <= tol)
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE)
-def test_points_almost_on_the_trifocal_plane(client: TestClient, seed: int, eps: float,
-                                             scale: float) -> None:
-    rng = np.random.default_rng(seed)
-    centres = random_centres(rng, 3)
-    P = [camera_with_centre(rng, c) for c in centres]
-    plane = _plane_through(*centres)
-    normal = np.append(plane[:3], 0.0)
-    weights = rng.normal(size=(3, 3))
-    on_plane = weights @ np.stack([c / np.linalg.norm(c) for c in centres])
-    X = on_plane + eps * normal * np.linalg.norm(on_plane, axis=1, keepdims=True)
-    m1, m2, m3 = (X @ p.T for p in P)
-    body = {"cameras": [scaled(p, 1.0) for p in P], "points_1": scaled(m1, scale),
-            "points_2": scaled(m2, scale)}
-    response, out = post(client, "/v1/epipolar/transfer", body, "trifocal_plane")
-    assert response.status_code == 200, out
-    for i, (value, code) in enumerate(zip(out["points_3"], out["degeneracies"], strict=True)):
-        if eps == 0.0:
-            assert value is None and code == "trifocal_plane", out
-        elif value is None:
-            assert code == "trifocal_plane", out
-        elif eps >= 1e-3:
-            assert _projective_close(value, m3[i], 1e-6), (value, m3[i] / np.linalg.norm(m3[i]))
+class TestPointsAlmostOnTheTrifocalPlane:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE)
+    def test_points_almost_on_the_trifocal_plane(self, client: TestClient, seed: int, eps: float,
+                                                 scale: float) -> None:
+        rng = np.random.default_rng(seed)
+        centres = random_centres(rng, 3)
+        P = [camera_with_centre(rng, c) for c in centres]
+        plane = _plane_through(*centres)
+        normal = np.append(plane[:3], 0.0)
+        weights = rng.normal(size=(3, 3))
+        on_plane = weights @ np.stack([c / np.linalg.norm(c) for c in centres])
+        X = on_plane + eps * normal * np.linalg.norm(on_plane, axis=1, keepdims=True)
+        m1, m2, m3 = (X @ p.T for p in P)
+        body = {"cameras": [scaled(p, 1.0) for p in P], "points_1": scaled(m1, scale),
+                "points_2": scaled(m2, scale)}
+        response, out = post(client, "/v1/epipolar/transfer", body, "trifocal_plane")
+        assert response.status_code == 200, out
+        for i, (value, code) in enumerate(zip(out["points_3"], out["degeneracies"], strict=True)):
+            if eps == 0.0:
+                assert value is None and code == "trifocal_plane", out
+            elif value is None:
+                assert code == "trifocal_plane", out
+            elif eps >= 1e-3:
+                assert _projective_close(value, m3[i], 1e-6), (value, m3[i] / np.linalg.norm(m3[i]))
 
 
 def _tensor_case(rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.ndarray],
@@ -289,35 +294,37 @@ def _tensor_case(rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.nd
     return P, C, np.asarray(tensor_from_cameras(*P))
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE, which=st.sampled_from(["view_i", "corresponding"]))
-def test_lines_almost_epipolar(client: TestClient, seed: int, eps: float, scale: float,
-                               which: str) -> None:
-    """l_j, l_k images of a space line through C_i (Theorem 1.1a), or of two lines of one
-    plane through C_j and C_k (1.1b), moved off by eps."""
-    rng = np.random.default_rng(seed)
-    P, C, T = _tensor_case(rng)
-    X = np.append(rng.normal(size=(3, 3)) * 3, np.ones((3, 1)), axis=1)
-    off = eps * np.append(rng.normal(size=(3, 3)), np.zeros((3, 1)), axis=1)
-    if which == "view_i":
-        L = join(np.broadcast_to(C[0] / np.linalg.norm(C[0]), X.shape) + off, X)
-        lj = np.einsum("ij,nj->ni", _line_projection(P[1]), L)
-        lk = np.einsum("ij,nj->ni", _line_projection(P[2]), L)
-    else:
-        # Plane through C_j, C_k and X: its images in views j and k.
-        Y = X + off
-        lj = np.cross(Y @ P[1].T, P[1] @ C[2])
-        lk = np.cross(X @ P[2].T, P[2] @ C[1])
-    body = {"tensor": scaled(T, scale), "lines_j": scaled(lj, scale), "lines_k": scaled(lk, 1.0)}
-    response, out = post(client, "/v1/trifocal/transfer/lines", body, "epipolar_lines")
-    assert response.status_code == 200, out
-    want = "epipolar_lines_of_view_i" if which == "view_i" else "corresponding_epipolar_lines"
-    for value, code in zip(out["lines_i"], out["degeneracies"], strict=True):
-        assert (value is None) == (code is not None)
-        if eps == 0.0:
-            assert value is None and code == want, out
-        elif code is not None:
-            assert code in ("epipolar_lines_of_view_i", "corresponding_epipolar_lines"), out
+class TestLinesAlmostEpipolar:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE, which=st.sampled_from(["view_i", "corresponding"]))
+    def test_lines_almost_epipolar(self, client: TestClient, seed: int, eps: float, scale: float,
+                                   which: str) -> None:
+        """l_j, l_k images of a space line through C_i (Theorem 1.1a), or of two lines of one
+        plane through C_j and C_k (1.1b), moved off by eps."""
+        rng = np.random.default_rng(seed)
+        P, C, T = _tensor_case(rng)
+        X = np.append(rng.normal(size=(3, 3)) * 3, np.ones((3, 1)), axis=1)
+        off = eps * np.append(rng.normal(size=(3, 3)), np.zeros((3, 1)), axis=1)
+        if which == "view_i":
+            L = join(np.broadcast_to(C[0] / np.linalg.norm(C[0]), X.shape) + off, X)
+            lj = np.einsum("ij,nj->ni", _line_projection(P[1]), L)
+            lk = np.einsum("ij,nj->ni", _line_projection(P[2]), L)
+        else:
+            # Plane through C_j, C_k and X: its images in views j and k.
+            Y = X + off
+            lj = np.cross(Y @ P[1].T, P[1] @ C[2])
+            lk = np.cross(X @ P[2].T, P[2] @ C[1])
+        body = {"tensor": scaled(T, scale), "lines_j": scaled(lj, scale),
+                "lines_k": scaled(lk, 1.0)}
+        response, out = post(client, "/v1/trifocal/transfer/lines", body, "epipolar_lines")
+        assert response.status_code == 200, out
+        want = "epipolar_lines_of_view_i" if which == "view_i" else "corresponding_epipolar_lines"
+        for value, code in zip(out["lines_i"], out["degeneracies"], strict=True):
+            assert (value is None) == (code is not None)
+            if eps == 0.0:
+                assert value is None and code == want, out
+            elif code is not None:
+                assert code in ("epipolar_lines_of_view_i", "corresponding_epipolar_lines"), out
 
 
 def _line_projection(P: np.ndarray) -> np.ndarray:
@@ -326,81 +333,85 @@ def _line_projection(P: np.ndarray) -> np.ndarray:
     return np.asarray(line_projection_matrix(P))
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE)
-def test_point_almost_at_an_epipole(client: TestClient, seed: int, eps: float,
-                                    scale: float) -> None:
-    """m_i = e_ij, the image in view i of C_j: its epipolar line in view j vanishes."""
-    rng = np.random.default_rng(seed)
-    P, C, T = _tensor_case(rng)
-    e12 = P[0] @ C[1]
-    mi = np.stack([e12 + eps * np.linalg.norm(e12) * rng.normal(size=3) for _ in range(3)])
-    mj = rng.normal(size=(3, 3))
-    body = {"tensor": scaled(T, scale), "points_i": scaled(mi, scale),
-            "points_j": scaled(mj, 1.0)}
-    response, out = post(client, "/v1/trifocal/transfer/points", body, "epipole")
-    assert response.status_code == 200, out
-    for value, code in zip(out["points_k"], out["degeneracies"], strict=True):
-        assert (value is None) == (code is not None)
-        if eps == 0.0:
-            assert value is None and code == "point_on_epipolar_line", out
-        elif code is not None:
-            assert code == "point_on_epipolar_line", out
+class TestPointAlmostAtAnEpipole:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE)
+    def test_point_almost_at_an_epipole(self, client: TestClient, seed: int, eps: float,
+                                        scale: float) -> None:
+        """m_i = e_ij, the image in view i of C_j: its epipolar line in view j vanishes."""
+        rng = np.random.default_rng(seed)
+        P, C, T = _tensor_case(rng)
+        e12 = P[0] @ C[1]
+        mi = np.stack([e12 + eps * np.linalg.norm(e12) * rng.normal(size=3) for _ in range(3)])
+        mj = rng.normal(size=(3, 3))
+        body = {"tensor": scaled(T, scale), "points_i": scaled(mi, scale),
+                "points_j": scaled(mj, 1.0)}
+        response, out = post(client, "/v1/trifocal/transfer/points", body, "epipole")
+        assert response.status_code == 200, out
+        for value, code in zip(out["points_k"], out["degeneracies"], strict=True):
+            assert (value is None) == (code is not None)
+            if eps == 0.0:
+                assert value is None and code == "point_on_epipolar_line", out
+            elif code is not None:
+                assert code == "point_on_epipolar_line", out
 
 
-@FUZZ
-@given(seed=SEED, eps=EPS, scale=SCALE, kind=st.sampled_from(["coincident", "collinear"]))
-def test_tensors_of_near_degenerate_cameras(client: TestClient, seed: int, eps: float,
-                                            scale: float, kind: str) -> None:
-    """check, check/batch and decompose on tensors of almost degenerate camera triples."""
-    rng = np.random.default_rng(seed)
-    c1, c2 = random_centres(rng, 2)
-    step = eps * np.append(rng.normal(size=3), 0.0)
-    c3 = (c1 + step) if kind == "coincident" else (c1 + 0.5 * (c2 - c1) + step)
-    P = np.stack([camera_with_centre(rng, c) for c in (c1, c2, c3)])
-    T = scaled(np.asarray(tensor_from_cameras(*P)), scale)
-    if not np.any(T):
-        return
-    response, out = post(client, "/v1/trifocal/check", {"tensor": T}, "degenerate_tensors")
-    assert response.status_code == 200 or out["code"] == "zero_vector", out
-    if response.status_code == 200:
-        assert 0.0 <= out["distance"] <= 1.0
-    post(client, "/v1/trifocal/check/batch", {"tensors": [T, T]}, "degenerate_tensors")
-    post(client, "/v1/trifocal/decompose", {"tensor": T}, "degenerate_tensors")
+class TestTensorsOfNearDegenerateCameras:
+    @FUZZ
+    @given(seed=SEED, eps=EPS, scale=SCALE, kind=st.sampled_from(["coincident", "collinear"]))
+    def test_tensors_of_near_degenerate_cameras(self, client: TestClient, seed: int, eps: float,
+                                                scale: float, kind: str) -> None:
+        """check, check/batch and decompose on tensors of almost degenerate camera triples."""
+        rng = np.random.default_rng(seed)
+        c1, c2 = random_centres(rng, 2)
+        step = eps * np.append(rng.normal(size=3), 0.0)
+        c3 = (c1 + step) if kind == "coincident" else (c1 + 0.5 * (c2 - c1) + step)
+        P = np.stack([camera_with_centre(rng, c) for c in (c1, c2, c3)])
+        T = scaled(np.asarray(tensor_from_cameras(*P)), scale)
+        if not np.any(T):
+            return
+        response, out = post(client, "/v1/trifocal/check", {"tensor": T}, "degenerate_tensors")
+        assert response.status_code == 200 or out["code"] == "zero_vector", out
+        if response.status_code == 200:
+            assert 0.0 <= out["distance"] <= 1.0
+        post(client, "/v1/trifocal/check/batch", {"tensors": [T, T]}, "degenerate_tensors")
+        post(client, "/v1/trifocal/decompose", {"tensor": T}, "degenerate_tensors")
 
 
-@FUZZ
-@given(case=st.one_of(bodies(), bodies(num=tame)),
-       factor=st.sampled_from([1e-300, 1e300, -1.0, 1e-150]))
-def test_answers_do_not_depend_on_the_scale(client: TestClient, case: tuple[str, dict[str, Any]],
-                                            factor: float) -> None:
-    """Homogeneous inputs: a body and the same body times a factor get the same status (and
-    the same code when refused)."""
-    path, body = case
-    first, out = post(client, path, body, "scale_invariance")
-    big = json.loads(json.dumps(body))
-    # (its `distance` flag is a boolean, so not counted)
-    numbers = body_numbers(body)
-    top = max((abs(x) for x in numbers), default=0.0)
-    least = min((abs(x) for x in numbers if x), default=top)
-    if top == 0.0:
-        return
-    # every x times a power of two 2^e (exact: the same projective objects), and by the
-    # sign of factor: the largest becomes about |factor|, or as near it as keeps the least
-    # non-zero one a normal double (below, its digits would be lost: another input).
-    # 2^e is applied by ldexp, so that no intermediate factor overflows or underflows.
-    span = top / least
-    size = min(max(abs(factor), 1e-290 * span), 1e300)
-    if size < 1e-290 * span:
-        return  # no scale keeps every number a normal double
-    e = math.frexp(size)[1] - math.frexp(top)[1]
-    for key, value in big.items():
-        if key not in ("view", "tolerance", "distance"):
-            big[key] = _scale(value, e, math.copysign(1.0, factor))
-    again, out2 = post(client, path, big, "scale_invariance")
-    assert again.status_code == first.status_code, (out, out2)
-    if first.status_code == 422:
-        assert out2["code"] == out["code"], (out, out2)
+class TestAnswersDoNotDependOnTheScale:
+    @FUZZ
+    @given(case=st.one_of(bodies(), bodies(num=tame)),
+           factor=st.sampled_from([1e-300, 1e300, -1.0, 1e-150]))
+    def test_answers_do_not_depend_on_the_scale(
+        self, client: TestClient, case: tuple[str, dict[str, Any]],
+        factor: float) -> None:
+        """Homogeneous inputs: a body and the same body times a factor get the same status (and
+        the same code when refused)."""
+        path, body = case
+        first, out = post(client, path, body, "scale_invariance")
+        big = json.loads(json.dumps(body))
+        # (its `distance` flag is a boolean, so not counted)
+        numbers = body_numbers(body)
+        top = max((abs(x) for x in numbers), default=0.0)
+        least = min((abs(x) for x in numbers if x), default=top)
+        if top == 0.0:
+            return
+        # every x times a power of two 2^e (exact: the same projective objects), and by the
+        # sign of factor: the largest becomes about |factor|, or as near it as keeps the least
+        # non-zero one a normal double (below, its digits would be lost: another input).
+        # 2^e is applied by ldexp, so that no intermediate factor overflows or underflows.
+        span = top / least
+        size = min(max(abs(factor), 1e-290 * span), 1e300)
+        if size < 1e-290 * span:
+            return  # no scale keeps every number a normal double
+        e = math.frexp(size)[1] - math.frexp(top)[1]
+        for key, value in big.items():
+            if key not in ("view", "tolerance", "distance"):
+                big[key] = _scale(value, e, math.copysign(1.0, factor))
+        again, out2 = post(client, path, big, "scale_invariance")
+        assert again.status_code == first.status_code, (out, out2)
+        if first.status_code == 422:
+            assert out2["code"] == out["code"], (out, out2)
 
 
 
@@ -435,48 +446,49 @@ def _cameras(rng: np.random.Generator, kind: str) -> list[np.ndarray]:
     return P
 
 
-@FUZZ
-@given(seed=SEED, scale=SCALE, kind=CAMERA_KIND)
-def test_tensor_check_decompose_round_trip(client: TestClient, seed: int, scale: float,
-                                           kind: str) -> None:
-    """The tensor of three cameras is trifocal; its canonical cameras give it back; points
-    and lines transfer to their true images."""
-    rng = np.random.default_rng(seed)
-    P = _cameras(rng, kind)
-    r, made = post(client, "/v1/trifocal/from-cameras",
-                   {"cameras": [scaled(p, scale) for p in P]}, "round_trip")
-    assert r.status_code == 200, made
-    T = made["tensor"]
-    assert _close_up_to_scale(T, tensor_from_cameras(*P), 1e-9)
+class TestTensorCheckDecomposeRoundTrip:
+    @FUZZ
+    @given(seed=SEED, scale=SCALE, kind=CAMERA_KIND)
+    def test_tensor_check_decompose_round_trip(self, client: TestClient, seed: int, scale: float,
+                                               kind: str) -> None:
+        """The tensor of three cameras is trifocal; its canonical cameras give it back; points
+        and lines transfer to their true images."""
+        rng = np.random.default_rng(seed)
+        P = _cameras(rng, kind)
+        r, made = post(client, "/v1/trifocal/from-cameras",
+                       {"cameras": [scaled(p, scale) for p in P]}, "round_trip")
+        assert r.status_code == 200, made
+        T = made["tensor"]
+        assert _close_up_to_scale(T, tensor_from_cameras(*P), 1e-9)
 
-    r, check = post(client, "/v1/trifocal/check", {"tensor": scaled(np.asarray(T), scale)},
-                    "round_trip")
-    assert r.status_code == 200, check
-    assert check["is_trifocal"] and check["distance"] <= 1e-8, check["distance"]
-    assert check["theorem5"]["satisfied"], check["theorem5"]
+        r, check = post(client, "/v1/trifocal/check", {"tensor": scaled(np.asarray(T), scale)},
+                        "round_trip")
+        assert r.status_code == 200, check
+        assert check["is_trifocal"] and check["distance"] <= 1e-8, check["distance"]
+        assert check["theorem5"]["satisfied"], check["theorem5"]
 
-    r, dec = post(client, "/v1/trifocal/decompose", {"tensor": scaled(np.asarray(T), scale)},
-                  "round_trip")
-    assert r.status_code == 200, dec
-    r, again = post(client, "/v1/trifocal/from-cameras", {"cameras": dec["cameras"]},
-                    "round_trip")
-    assert r.status_code == 200, again
-    assert _close_up_to_scale(again["tensor"], T, 1e-7)
+        r, dec = post(client, "/v1/trifocal/decompose", {"tensor": scaled(np.asarray(T), scale)},
+                      "round_trip")
+        assert r.status_code == 200, dec
+        r, again = post(client, "/v1/trifocal/from-cameras", {"cameras": dec["cameras"]},
+                        "round_trip")
+        assert r.status_code == 200, again
+        assert _close_up_to_scale(again["tensor"], T, 1e-7)
 
-    X = np.append(rng.normal(size=(4, 3)) * 3, np.ones((4, 1)), axis=1)
-    m = [X @ p.T for p in P]
-    r, pts = post(client, "/v1/trifocal/transfer/points",
-                  {"tensor": T, "points_i": scaled(m[0], scale), "points_j": scaled(m[1], 1.0)},
-                  "round_trip")
-    assert r.status_code == 200, pts
-    for got, want in zip(pts["points_k"], m[2], strict=True):
-        assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
+        X = np.append(rng.normal(size=(4, 3)) * 3, np.ones((4, 1)), axis=1)
+        m = [X @ p.T for p in P]
+        r, pts = post(client, "/v1/trifocal/transfer/points",
+                      {"tensor": T, "points_i": scaled(m[0], scale), "points_j": scaled(m[1], 1.0)},
+                      "round_trip")
+        assert r.status_code == 200, pts
+        for got, want in zip(pts["points_k"], m[2], strict=True):
+            assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
 
-    L = join(X[:2], X[2:])
-    li, lj, lk = (np.einsum("ij,nj->ni", _line_projection(p), L) for p in P)
-    r, lines = post(client, "/v1/trifocal/transfer/lines",
-                    {"tensor": T, "lines_j": scaled(lj, scale), "lines_k": scaled(lk, 1.0)},
-                    "round_trip")
-    assert r.status_code == 200, lines
-    for got, want in zip(lines["lines_i"], li, strict=True):
-        assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
+        L = join(X[:2], X[2:])
+        li, lj, lk = (np.einsum("ij,nj->ni", _line_projection(p), L) for p in P)
+        r, lines = post(client, "/v1/trifocal/transfer/lines",
+                        {"tensor": T, "lines_j": scaled(lj, scale), "lines_k": scaled(lk, 1.0)},
+                        "round_trip")
+        assert r.status_code == 200, lines
+        for got, want in zip(lines["lines_i"], li, strict=True):
+            assert got is not None and _close_up_to_scale(got, want, 1e-6), (got, want)
