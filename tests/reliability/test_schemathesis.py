@@ -38,22 +38,24 @@ schema = schemathesis.openapi.from_dict(json.loads(OPENAPI.read_text()), config=
 schema.app = create_app(SETTINGS)
 
 
-@schema.parametrize()
-def test_every_operation_in_process(case: Any) -> None:
-    case.call_and_validate()
+class TestEveryOperationInProcess:
+    @schema.parametrize()
+    def test_every_operation_in_process(self, case: Any) -> None:
+        case.call_and_validate()
 
 
-def test_every_check_is_on() -> None:
-    """All of ``--checks all``, and ours, run on every response."""
-    from schemathesis.checks import CHECKS, load_all_checks
+class TestEveryCheckIsOn:
+    def test_every_check_is_on(self) -> None:
+        """All of ``--checks all``, and ours, run on every response."""
+        from schemathesis.checks import CHECKS, load_all_checks
 
-    load_all_checks()
-    names = set(CHECKS.get_all_names())
-    ours = {"finite_json_only", "problem_is_consistent", "refusals_of_valid_data_are_geometric"}
-    assert ours <= names
-    checks = schema.config.checks_config_for(operation=None, phase=None)
-    for name in names:
-        assert checks.get_by_name(name=name).enabled, name
+        load_all_checks()
+        names = set(CHECKS.get_all_names())
+        ours = {"finite_json_only", "problem_is_consistent", "refusals_of_valid_data_are_geometric"}
+        assert ours <= names
+        checks = schema.config.checks_config_for(operation=None, phase=None)
+        for name in names:
+            assert checks.get_by_name(name=name).enabled, name
 
 
 def st_run(url: str, report: Path, *extra: str, timeout: float = 600) -> dict[str, Any]:
@@ -71,16 +73,18 @@ def st_run(url: str, report: Path, *extra: str, timeout: float = 600) -> dict[st
     return out
 
 
-def test_cli_against_a_live_server(tmp_path: Path) -> None:
-    with running_service(workers=1) as service:
-        result = st_run(service.url, tmp_path / "st.json", "--max-examples", "10")
-    summary = result["stdout"][-4000:]
-    assert result["returncode"] == 0, summary
-    assert result["operations"]["tested"] == result["operations"]["total"] == OPERATIONS, summary
-    assert result["test_cases"]["with_failures"] == 0, summary
-    assert result["test_cases"]["errored"] == 0, summary
-    assert result["errors"] == [], summary
-    assert result["test_cases"]["generated"] > OPERATIONS * 10
+class TestCliAgainstALiveServer:
+    def test_cli_against_a_live_server(self, tmp_path: Path) -> None:
+        with running_service(workers=1) as service:
+            result = st_run(service.url, tmp_path / "st.json", "--max-examples", "10")
+        summary = result["stdout"][-4000:]
+        assert result["returncode"] == 0, summary
+        operations = result["operations"]
+        assert operations["tested"] == operations["total"] == OPERATIONS, summary
+        assert result["test_cases"]["with_failures"] == 0, summary
+        assert result["test_cases"]["errored"] == 0, summary
+        assert result["errors"] == [], summary
+        assert result["test_cases"]["generated"] > OPERATIONS * 10
 
 
 @pytest.mark.parametrize(("check", "status", "media_type", "body"), [
@@ -95,14 +99,15 @@ def test_cli_against_a_live_server(tmp_path: Path) -> None:
      b'{"detail": "Traceback (most recent call last)"}'),
     ("problem_is_consistent", 200, "application/json", b'{"where": "/work/main/app/x.py"}'),
 ])
-def test_hook_checks_catch_what_they_are_for(check: str, status: int, media_type: str,
-                                             body: bytes) -> None:
-    from tests.reliability import st_hooks
+class TestHookChecksCatchWhatTheyAreFor:
+    def test_hook_checks_catch_what_they_are_for(self, check: str, status: int, media_type: str,
+                                                 body: bytes) -> None:
+        from tests.reliability import st_hooks
 
-    class FakeResponse:
-        status_code = status
-        headers = {"content-type": [media_type]}
-        content = body
+        class FakeResponse:
+            status_code = status
+            headers = {"content-type": [media_type]}
+            content = body
 
-    with pytest.raises(AssertionError):
-        getattr(st_hooks, check)(None, FakeResponse(), None)
+        with pytest.raises(AssertionError):
+            getattr(st_hooks, check)(None, FakeResponse(), None)
