@@ -28,13 +28,11 @@ bench/results/front_accept.json; prints the medians and spreads per topology.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import http.client
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -48,7 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 from _common import RESULTS, machine, median, now, write_json  # noqa: E402
-from front_bench import cpu_s, hey  # noqa: E402
+from front_bench import cpu_s, hey, hey_parser, stop  # noqa: E402
 from http_bench import dumps, realistic_tensors, single_bodies  # noqa: E402
 
 from bench.faults import running_nginx  # noqa: E402
@@ -90,12 +88,7 @@ def one_session(commands: list[list[str]], envs: list[dict[str, str]]
         yield shell.pid, logs
     finally:
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(shell.pid, signal.SIGTERM)
-        try:
-            shell.wait(20)
-        except subprocess.TimeoutExpired:
-            os.killpg(shell.pid, signal.SIGKILL)
-            shell.wait(5)
+            stop(shell)
         for log in logs:
             log.unlink(missing_ok=True)
 
@@ -180,11 +173,8 @@ def pair(port: int, body: bytes, pids: list[int]) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = hey_parser(__doc__)
     ap.add_argument("--turns", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=4.0)
-    ap.add_argument("--connections", type=int, default=16)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--n", type=int, default=5000, help="tensors of a bulk client's body")
     ap.add_argument("--trials", type=int, default=4, help="bulk pairs per turn")

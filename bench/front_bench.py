@@ -106,13 +106,19 @@ def hey(url: str, body: Path, duration: float, connections: int, pid: int | None
             "p50_ms": 1000 * float(latency["50"]), "p99_ms": 1000 * float(latency["99"])}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
+def hey_parser(doc: str | None) -> argparse.ArgumentParser:
+    """The command line of the front's hey benchmarks: ``doc`` and the load's options."""
+    parser = argparse.ArgumentParser(description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=float, default=4.0, help="seconds of each hey run")
+    parser.add_argument("--connections", type=int, default=16, help="hey's connections")
+    return parser
+
+
+def main() -> None:
+    parser = hey_parser(__doc__)
     parser.add_argument("--reps", type=int, default=5)
-    parser.add_argument("--duration", type=float, default=4.0)
     parser.add_argument("--warmup", type=float, default=2.0)
-    parser.add_argument("--connections", type=int, default=16)
     parser.add_argument("--tree", type=Path, default=ROOT)
     parser.add_argument("--before", type=Path, default=None)
     parser.add_argument("--port", type=int, default=18150)

@@ -21,7 +21,7 @@ import math
 import os
 import warnings
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -180,6 +180,15 @@ SCALE = st.sampled_from([1e-300, 1e-150, 1e-20, 1.0, 1.0, 1e20, 1e150, 1e300])
 SEED = st.integers(0, 2**32 - 1)
 
 
+def near_degenerate(**more: Any) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    """A test of a configuration ``eps`` from a degenerate one, at every ``scale``: fuzzed by
+    Hypothesis over random seeds (and ``more``)."""
+    def wrap(test: Callable[..., None]) -> Callable[..., None]:
+        fuzzed: Callable[..., None] = FUZZ(given(seed=SEED, eps=EPS, scale=SCALE, **more)(test))
+        return fuzzed
+    return wrap
+
+
 def camera_with_centre(rng: np.random.Generator, centre: np.ndarray) -> np.ndarray:
     """A random rank-3 camera P with P centre = 0."""
     c = centre / np.linalg.norm(centre)
@@ -199,8 +208,7 @@ def scaled(x: np.ndarray, s: float) -> list[Any]:
 
 
 class TestAlmostCoincidentCentres:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE, view=st.sampled_from([1, 2, 3]))
+    @near_degenerate(view=st.sampled_from([1, 2, 3]))
     def test_almost_coincident_centres(
         self, client: TestClient, seed: int, eps: float, scale: float,
         view: int) -> None:
@@ -225,8 +233,7 @@ def _plane_through(*points: np.ndarray) -> np.ndarray:
 
 
 class TestAlmostCollinearCentres:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE, t=st.sampled_from([-1.5, 0.3, 0.5, 2.0, 7.0]))
+    @near_degenerate(t=st.sampled_from([-1.5, 0.3, 0.5, 2.0, 7.0]))
     def test_almost_collinear_centres(self, client: TestClient, seed: int, eps: float, scale: float,
                                       t: float) -> None:
         rng = np.random.default_rng(seed)
@@ -260,8 +267,7 @@ def _projective_close(a: list[float], b: np.ndarray, tol: float) -> bool:
 
 
 class TestPointsAlmostOnTheTrifocalPlane:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE)
+    @near_degenerate()
     def test_points_almost_on_the_trifocal_plane(self, client: TestClient, seed: int, eps: float,
                                                  scale: float) -> None:
         rng = np.random.default_rng(seed)
@@ -295,8 +301,7 @@ def _tensor_case(rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.nd
 
 
 class TestLinesAlmostEpipolar:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE, which=st.sampled_from(["view_i", "corresponding"]))
+    @near_degenerate(which=st.sampled_from(["view_i", "corresponding"]))
     def test_lines_almost_epipolar(self, client: TestClient, seed: int, eps: float, scale: float,
                                    which: str) -> None:
         """l_j, l_k images of a space line through C_i (Theorem 1.1a), or of two lines of one
@@ -334,8 +339,7 @@ def _line_projection(P: np.ndarray) -> np.ndarray:
 
 
 class TestPointAlmostAtAnEpipole:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE)
+    @near_degenerate()
     def test_point_almost_at_an_epipole(self, client: TestClient, seed: int, eps: float,
                                         scale: float) -> None:
         """m_i = e_ij, the image in view i of C_j: its epipolar line in view j vanishes."""
@@ -357,8 +361,7 @@ class TestPointAlmostAtAnEpipole:
 
 
 class TestTensorsOfNearDegenerateCameras:
-    @FUZZ
-    @given(seed=SEED, eps=EPS, scale=SCALE, kind=st.sampled_from(["coincident", "collinear"]))
+    @near_degenerate(kind=st.sampled_from(["coincident", "collinear"]))
     def test_tensors_of_near_degenerate_cameras(self, client: TestClient, seed: int, eps: float,
                                                 scale: float, kind: str) -> None:
         """check, check/batch and decompose on tensors of almost degenerate camera triples."""
