@@ -121,7 +121,12 @@ def running_nginx(upstream_ports: list[int], port: int | None = None) -> Iterato
         # (request bodies over 16 kB are buffered there).
         os.chmod(tmp, 0o755)
         port = port or free_port()
-        servers = "\n".join(f"        server {HOST}:{p} max_fails=1 fail_timeout=2s;"
+        # max_fails=0: nginx never takes an instance out of the rotation. With max_fails=1 a
+        # restarting instance's refusals took it out, and one slow answer of the survivor on
+        # this busy machine then took that one out too: 'no live upstreams', every request a
+        # 502 for fail_timeout (the rolling restart lost thousands). A refused connection is
+        # retried on the other instance at once (proxy_next_upstream error) either way.
+        servers = "\n".join(f"        server {HOST}:{p} max_fails=0;"
                             for p in upstream_ports)
         conf = Path(tmp) / "nginx.conf"
         conf.write_text(NGINX_CONF.format(tmp=tmp, servers=servers, host=HOST, port=port))
