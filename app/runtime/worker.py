@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from app.main import create_app
 from app.settings import Settings, get_settings
 
 from . import allocator, settle
@@ -107,8 +108,6 @@ class TrimAfterLarge:
 
 def tuned_app(settings: Settings) -> ASGIApp:
     """The app of a worker that serves with ``settings``, its process tuned by them."""
-    from app.main import create_app
-
     if settings.tune_malloc:
         allocator.tune(settings.malloc_arena_max)
     app: ASGIApp = create_app(settings)
