@@ -18,7 +18,7 @@ Parts (``--parts``, default all), each writing bench/results/http_<part>.json:
   placement  connection placement over 2 workers, the service's (app/accepting.py) against
            uvicorn's own, in turns: how often 2 bulk clients get a worker each, and wrk
            req/s with a new connection per request and with keep-alive.
-  collector  single-item routes on 1 worker with the collector settled (app/collector.py)
+  collector  single-item routes on 1 worker with the collector settled (app/runtime/settle.py)
            and with CPython's defaults (TRIFOCAL_SETTLE_GC=0), in turns: wrk req/s and the
            50th and 99th percentile latencies.
 
@@ -1085,7 +1085,7 @@ COLLECTOR_ROUTES = ("from_cameras", "check")
 
 
 def part_collector(cfg: argparse.Namespace) -> dict[str, Any]:
-    """The collector settled (app/collector.py) against CPython's defaults
+    """The collector settled (app/runtime/settle.py) against CPython's defaults
     (TRIFOCAL_SETTLE_GC=0), in turns with the order alternating, on a new 1-worker server per
     turn: wrk on the lightest and the heaviest single-item routes, req/s and latency
     percentiles (the collector's full passes show in the 99th)."""

@@ -288,7 +288,7 @@ def machine_section(d: dict[str, Any]) -> str:
         if isinstance(mt, dict):
             lines += ["", f"malloc: glibc's mmap and trim thresholds fixed at "
                       f"{mt['mmap'] >> 20} and {mt['trim'] >> 20} MiB in the servers' workers "
-                      "and in the in-process benchmarks alike (`app/allocator.py`)."]
+                      "and in the in-process benchmarks alike (`app/runtime/allocator.py`)."]
         elif mt:
             lines += ["", f"malloc: {mt} in the in-process benchmarks."]
         gs = m.get("git") or {}
@@ -621,7 +621,7 @@ def placement_section(p: dict[str, Any]) -> str:
 @section("collector")
 def collector_section(c: dict[str, Any]) -> str:
     rows = c["rows"]
-    out = [f"The worker's collector settled (app/collector.py: start-up objects frozen, "
+    out = [f"The worker's collector settled (app/runtime/settle.py: start-up objects frozen, "
            f"first-generation threshold raised) against CPython's defaults "
            f"(TRIFOCAL_SETTLE_GC=0), {c['turns']} turns with the order alternating, a new "
            f"1-worker server each; wrk, {c['connections']} connections, "

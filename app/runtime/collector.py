@@ -3,7 +3,7 @@
 Process tuning, as the rest of app/runtime: ``paused_gc`` changes a process-wide setting
 (``gc.disable``) for as long as any request that asked for it runs. The routers that take
 lists of items use it (app/routers/_bulk.py); the collector's thresholds for the server's
-start-up objects are ``app.collector``'s, and independent of this.
+start-up objects are ``app.runtime.settle``'s, and independent of this.
 """
 
 from __future__ import annotations

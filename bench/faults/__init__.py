@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from bench.load import answers, answers_per_worker
-from bench.load.mix import Call, mix
+from bench.load.mix import Call, large_transfer, mix
 from bench.load.service import (
     HOST,
     Service,
@@ -114,14 +114,19 @@ class Nginx:
 
 
 @contextlib.contextmanager
-def running_nginx(upstream_ports: list[int]) -> Iterator[Nginx]:
+def running_nginx(upstream_ports: list[int], port: int | None = None) -> Iterator[Nginx]:
     nginx = ensure_tool("nginx")
     with tempfile.TemporaryDirectory(prefix="trifocal-nginx-") as tmp:
         # Started as root, nginx's workers run as nobody: they must reach the temp paths
         # (request bodies over 16 kB are buffered there).
         os.chmod(tmp, 0o755)
-        port = free_port()
-        servers = "\n".join(f"        server {HOST}:{p} max_fails=1 fail_timeout=2s;"
+        port = port or free_port()
+        # max_fails=0: nginx never takes an instance out of the rotation. With max_fails=1 a
+        # restarting instance's refusals took it out, and one slow answer of the survivor on
+        # this busy machine then took that one out too: 'no live upstreams', every request a
+        # 502 for fail_timeout (the rolling restart lost thousands). A refused connection is
+        # retried on the other instance at once (proxy_next_upstream error) either way.
+        servers = "\n".join(f"        server {HOST}:{p} max_fails=0;"
                             for p in upstream_ports)
         conf = Path(tmp) / "nginx.conf"
         conf.write_text(NGINX_CONF.format(tmp=tmp, servers=servers, host=HOST, port=port))
@@ -203,7 +208,7 @@ def _line(name: str, passed: bool, text: str) -> str:
 
 def fault_nginx(seconds: float = 15, connections: int = 32, max_errors: int = 5,
                 ) -> dict[str, Any]:
-    calls = (*mix(), _big_call())  # the 100 kB body goes through nginx's temp files
+    calls = (*mix(), large_transfer())  # the 100 kB body goes through nginx's temp files
     services = [start_service(workers=1), start_service(workers=1)]
     try:
         reference = answers(services[0], calls, 1)
@@ -246,18 +251,6 @@ def fault_nginx(seconds: float = 15, connections: int = 32, max_errors: int = 5,
 # ---------------------------------------------------------------------------- (b) worker
 
 
-def _big_call() -> Call:
-    """A body of about 100 kB (many lines to transfer): one request shows in a worker's rchar."""
-    example = json.loads(dict((c.path, c) for c in mix())["/v1/trifocal/transfer/lines"].body
-                         or b"{}")
-    rng = np.random.default_rng(11)
-    lines = np.round(rng.normal(size=(2000, 2, 3)), 6).tolist()
-    body = {"tensor": example["tensor"], "lines_j": [a for a, _ in lines],
-            "lines_k": [b for _, b in lines]}
-    return Call("transfer/lines ×2000", "POST", "/v1/trifocal/transfer/lines",
-                json.dumps(body).encode())
-
-
 def both_workers_answer(service: Service, call: Call, repeat: int = 60, rounds: int = 5,
                         ) -> tuple[bool, set[bytes], dict[int, int]]:
     """True when every worker read at least one copy of ``call``'s body while it was sent
@@ -280,7 +273,7 @@ def both_workers_answer(service: Service, call: Call, repeat: int = 60, rounds: 
 def fault_worker(seconds: float = 12, connections: int = 16, restart_within_s: float = 20,
                  ) -> dict[str, Any]:
     calls = mix()
-    big = _big_call()
+    big = large_transfer()
     # Log level info: each worker logs its start, which times the replacement.
     service = start_service(workers=2, env={"TRIFOCAL_LOG_LEVEL": "info"})
     try:
