@@ -15,14 +15,11 @@ Parts (``--parts``, default all), each writing bench/results/http_<part>.json:
   scaling  time against N (1 ... 100,000) for check/batch (with, and without the distance when
            the route can skip it), transfer/lines and transfer/points; 1 worker with 1 and 2
            clients, 2 workers with 2 clients.
-  placement  connection placement over 2 workers, the service's (app/accepting.py) against
-           uvicorn's own, in turns: how often 2 bulk clients get a worker each, and wrk
-           req/s with a new connection per request and with keep-alive.
   collector  single-item routes on 1 worker with the collector settled (app/runtime/settle.py)
            and with CPython's defaults (TRIFOCAL_SETTLE_GC=0), in turns: wrk req/s and the
            50th and 99th percentile latencies.
 
-    .venv/bin/python bench/http_bench.py [--parts single bulk npy scaling placement collector]
+    .venv/bin/python bench/http_bench.py [--parts single bulk npy scaling collector]
                                          [--quick]
 
 Needs wrk (installed with apt-get when missing and running as root). The servers use the
@@ -70,7 +67,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 
-PARTS = ("single", "bulk", "npy", "scaling", "placement", "collector")
+PARTS = ("single", "bulk", "npy", "scaling", "collector")
 CHECK_BATCH = "/v1/trifocal/check/batch"
 NPY = "application/x-npy"
 HTTP_TIMEOUT = 900.0
@@ -198,6 +195,7 @@ class Pipeline:
     """
 
     def __init__(self, app: Any, path: str):
+        self.app = app
         self.route = find_route(app, path)
         self.body_field = self.route.body_field
         self.response_field = self.route.response_field
@@ -224,7 +222,7 @@ class Pipeline:
             elif p == "request":            # what a JSON client sends: JSON answers
                 kwargs[p] = Request({"type": "http", "method": "POST", "path": self.route.path,
                                      "headers": [(b"accept", b"application/json")],
-                                     "query_string": b""})
+                                     "query_string": b"", "app": self.app})
             else:
                 raise LookupError(f"endpoint parameter {p!r} has no in-process value")
         result = self.route.endpoint(**kwargs)
@@ -1023,63 +1021,6 @@ def scaling_cell(srv: Any, path: str, route: str, n: int, workers: int, clients:
     return row
 
 
-# --------------------------------------------------------------------------- part: placement
-
-PLACEMENT_MODES = {"balanced": {}, "uvicorn": {"TRIFOCAL_BALANCE_CONNECTIONS": "0"}}
-
-
-def part_placement(cfg: argparse.Namespace) -> dict[str, Any]:
-    """Connection placement over 2 workers: the service's (app/accepting.py) against uvicorn's
-    own (TRIFOCAL_BALANCE_CONNECTIONS=0), in turns, on a new server per turn.
-
-    bulk   2 clients open their connections at the same moment and send check/batch of
-           N tensors (algebraic) twice each; a trial is "spread" when each worker spent at
-           least a quarter of the CPU, and items/s is over the trial's wall time
-    churn  wrk on from-cameras, once with a new connection per request (Connection: close),
-           once with keep-alive: what the accepting costs where it runs most often."""
-    import httpx
-
-    n, trials = cfg.placement_n, cfg.placement_trials
-    T = realistic_tensors(n)
-    bodies = single_bodies()
-    wrk = Wrk(Path(tempfile.mkdtemp(prefix="placement-")), cfg.wrk_threads, cfg.connections)
-    script = wrk.script("from_cameras", dumps(bodies["from_cameras"]["body"]))
-    rows: list[dict[str, Any]] = []
-    for turn in range(cfg.placement_turns):
-        order = list(PLACEMENT_MODES) if turn % 2 == 0 else list(PLACEMENT_MODES)[::-1]
-        for mode in order:
-            with server(2, extra_env=PLACEMENT_MODES[mode]) as srv:
-                with httpx.Client(timeout=HTTP_TIMEOUT) as client:
-                    flag = distance_flag(openapi(client, srv.url), CHECK_BATCH)
-                body, params = with_flag({"tensors": T}, flag, distance=False)
-                raw = dumps(body)
-                for trial in range(trials):
-                    w0 = srv.worker_cpu()
-                    wall, lat = concurrent(srv.url + CHECK_BATCH, raw, params, 2, 2)
-                    per = srv.worker_cpu_since(w0)
-                    spread = len(per) == 2 and min(per) >= 0.25 * sum(per) > 0
-                    rows.append({"kind": "bulk", "mode": mode, "turn": turn, "trial": trial,
-                                 "n": n, "wall_s": wall, "items_per_s": len(lat) * n / wall,
-                                 "worker_cpu_s": per, "spread": spread})
-                    print(f"  placement {mode:8s} bulk trial {trial}: "
-                          f"{len(lat) * n / wall:9.0f} items/s, worker CPU "
-                          f"{', '.join(f'{x:.2f}' for x in per)} s", flush=True)
-                url = srv.url + "/v1/trifocal/from-cameras"
-                wrk.run(url, script, cfg.warmup)
-                for name, headers in (("close", ("Connection: close",)), ("keep-alive", ())):
-                    w0 = srv.worker_cpu()
-                    r = wrk.run(url, script, cfg.duration, headers)
-                    per = srv.worker_cpu_since(w0)
-                    rows.append({"kind": "churn", "mode": mode, "turn": turn,
-                                 "connection": name, "rps": r["rps"], "p50_us": r["p50_us"],
-                                 "worker_cpu_s": per})
-                    print(f"  placement {mode:8s} wrk {name:10s}: {r['rps']:8.0f} req/s, "
-                          f"worker CPU {', '.join(f'{x:.2f}' for x in per)} s", flush=True)
-    return {"rows": rows, "n": n, "trials": trials, "turns": cfg.placement_turns,
-            "modes": PLACEMENT_MODES, "connections": cfg.connections,
-            "duration_s": cfg.duration}
-
-
 COLLECTOR_MODES = {"settled": {}, "cpython": {"TRIFOCAL_SETTLE_GC": "0"}}
 COLLECTOR_ROUTES = ("from_cameras", "check")
 
@@ -1157,9 +1098,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scaling-reps", type=int, default=None, help="(5)")
     ap.add_argument("--concurrent-max-n", type=int, default=10_000,
                     help="largest N of the 2-client cells")
-    ap.add_argument("--placement-n", type=int, default=10_000)
-    ap.add_argument("--placement-trials", type=int, default=None, help="(4)")
-    ap.add_argument("--placement-turns", type=int, default=None, help="(4)")
     ap.add_argument("--collector-turns", type=int, default=None, help="(4)")
     ap.add_argument("--budget", type=float, default=None,
                     help="seconds after which a cell's repetitions stop (60)")
@@ -1170,12 +1108,11 @@ def main(argv: list[str] | None = None) -> int:
                 "npy_n": [10_000] if q else [10_000, 100_000],
                 "scaling_n": [1, 100, 10_000] if q else [1, 10, 100, 1000, 10_000, 100_000],
                 "scaling_reps": 2 if q else 5, "budget": 15.0 if q else 60.0,
-                "placement_trials": 2 if q else 4, "placement_turns": 1 if q else 4,
                 "collector_turns": 1 if q else 4}
     for k, v in defaults.items():
         if getattr(args, k) is None:
             setattr(args, k, v)
-    if {"single", "placement", "collector"} & set(args.parts):
+    if {"single", "collector"} & set(args.parts):
         ensure_tool("wrk")
     command = " ".join([".venv/bin/python", "bench/http_bench.py", *argv])
     for part in args.parts:

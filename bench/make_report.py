@@ -29,7 +29,7 @@ FILES = {
     "bulk": ("http_bulk.json", "bench/http_bench.py --parts bulk"),
     "npy": ("http_npy.json", "bench/http_bench.py --parts npy"),
     "scaling": ("http_scaling.json", "bench/http_bench.py --parts scaling"),
-    "placement": ("http_placement.json", "bench/http_bench.py --parts placement"),
+    "placement": ("front_accept.json", "bench/front_accept.py"),
     "collector": ("http_collector.json", "bench/http_bench.py --parts collector"),
     "scipy": ("scipy_baseline.json", "bench/scipy_baseline.py"),
     "core": ("core.json", "bench/core_bench.py"),
@@ -582,39 +582,27 @@ def _cores_busy(one: dict[str, Any], two: dict[str, Any]) -> str:
 
 @section("placement")
 def placement_section(p: dict[str, Any]) -> str:
-    rows = p["rows"]
-    modes = list(p.get("modes", {}))
-    out = [f"The service's placement (app/accepting.py) against uvicorn's own "
-           f"(TRIFOCAL_BALANCE_CONNECTIONS=0), {p['turns']} turns with the order alternating, a "
-           f"new 2-worker server each. **bulk**: in each of {p['trials']} trials per turn, 2 "
-           f"clients open their connections at the same moment and send check/batch of "
-           f"{p['n']:,} tensors (distance false) twice each; a trial is served by both when "
-           f"each worker spent at least a quarter of the CPU. **churn**: wrk on "
-           f"from-cameras, {p['connections']} connections, {p['duration_s']:g} s per run, "
-           "with a new connection per request (Connection: close) and with keep-alive: the "
-           "accepting itself, where it runs most often.", ""]
-
-    def med(xs: list[float]) -> float | None:
-        return statistics.median(xs) if xs else None
-
-    table_rows = []
-    stats: dict[str, dict[str, float | None]] = {}
-    for mode in modes:
-        bulk = [r for r in rows if r["kind"] == "bulk" and r["mode"] == mode]
-        churn = {c: [r["rps"] for r in rows if r["kind"] == "churn" and r["mode"] == mode
-                     and r["connection"] == c] for c in ("close", "keep-alive")}
-        stats[mode] = {"bulk": med([r["items_per_s"] for r in bulk]),
-                       "close": med(churn["close"]), "keep-alive": med(churn["keep-alive"])}
-        table_rows.append([mode, f"{sum(r['spread'] for r in bulk)} of {len(bulk)}",
-                           stats[mode]["bulk"], stats[mode]["close"],
-                           stats[mode]["keep-alive"]])
-    if {"balanced", "uvicorn"} <= set(stats):
-        a, b = stats["balanced"], stats["uvicorn"]
-        table_rows.append(["balanced / uvicorn", "–"] + [
-            (a[k] / b[k]) if a[k] and b[k] else None for k in ("bulk", "close", "keep-alive")])
-    out.append(table(["placement", "bulk trials served by both workers",
-                      "bulk items/s (median)", "churn req/s, Connection: close (median)",
-                      "churn req/s, keep-alive (median)"], table_rows))
+    """bench/front_accept.py's topologies for several workers, medians over its turns."""
+    st = p["settings"]
+    out = [f"Several workers, four ways to share their connections (bench/front_accept.py, "
+           f"{st['workers']} workers, {st['turns']} turns with the order alternating, "
+           f"{p['when'][:16].replace('T', ' ')} UTC): **board**, the service's former accept "
+           "board (a worker left a new connection to an idle or lighter one; removed, since it "
+           "won nothing); **shared**, `python -m app --workers N` (uvicorn's one socket); "
+           "**reuseport**, single-worker processes on SO_REUSEPORT sockets of one port; "
+           "**nginx**, single-worker processes behind nginx (the compose file's topology). "
+           f"hey on from-cameras, {st['connections']} connections, {st['duration']:g} s per run, "
+           "keep-alive and a new connection per request; then pairs of clients sending "
+           f"check/batch of {st['n']:,} tensors at the same moment: the pair's wall time, and "
+           "whether both workers did at least a quarter of the work.", ""]
+    rows = []
+    for topology, t in p["summary"].items():
+        rows.append([topology, t["keep-alive"]["rps"]["median"], t["close"]["rps"]["median"],
+                     t["keep-alive"]["p99_ms"]["median"], t["bulk pair"]["wall_s"]["median"],
+                     t["bulk pair"]["spread"]])
+    out.append(table(["topology", "keep-alive req/s", "new connection req/s",
+                      "keep-alive p99 ms", "bulk pair wall s", "bulk pairs served by both"],
+                     rows))
     return "\n".join(out)
 
 
@@ -662,9 +650,8 @@ def scaling_section(s: dict[str, Any]) -> str:
            "over the wall time of the 2-client cells (up to 2 on this machine, whose 2 cores "
            "the clients share), and in brackets the busiest worker's share of the 2-worker "
            "cell's CPU (50% when both served alike, 100% when one did it all). With 2 workers "
-           "a worker leaves a new connection to one that is idle or holds 2 fewer "
-           "(app/accepting.py); a keep-alive connection stays with the worker that accepted "
-           "it.", ""]
+           "the workers share uvicorn's one listening socket; a keep-alive connection stays "
+           "with the worker that accepted it.", ""]
     routes = list(dict.fromkeys(r["route"] for r in rows_all))
     bends = []
     for route in routes:
