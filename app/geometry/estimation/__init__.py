@@ -130,21 +130,22 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                              tolerance=(START_TOLERANCE if method == "gold_standard"
                                         else ALGEBRAIC_TOLERANCE))
     cams = nm.cameras_to_pixels(alg.cameras)
+    alg_iterations, alg_converged = int(alg.iterations), bool(alg.converged)
     if method == "algebraic":
-        return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
+        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
     geometric = 4 * len(c.points) + 2 * len(c.segments)
     if geometric < NEEDED_EQUATIONS:
         d.warnings.append(
             "lines without end points have no reprojection error: the gold-standard fit needs "
             f"point and segment triplets worth {NEEDED_EQUATIONS} equations and has "
             f"{geometric}, so the algebraic estimate is returned")
-        return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
+        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline)
-    return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
+    return _Fit(gs.cameras, _tensor_of(gs.cameras), alg_iterations + gs.iterations,
                 gs.converged, (gs.point_residuals, gs.segment_residuals))
 
 

@@ -17,14 +17,31 @@ smallest singular value of R E (R: the triangular factor of the linear system A,
 and the algebraic error ``r(e21, e31) = R E x`` is a function of the epipoles alone (variable
 projection). Levenberg-Marquardt minimises |r|^2 over the epipoles, each moved in the tangent
 plane of its unit sphere and normalised again (4 parameters), from the epipoles of the linear
-tensor; its Jacobian comes from forward differences, the 4 displaced epipole pairs evaluated
-together with the current one as one batch of SVDs. Every iterate is a trifocal tensor, so the
-result lies on the manifold to rounding.
+tensor. Every iterate is a trifocal tensor, so the result lies on the manifold to rounding.
+
+**Jacobian** (closed form). The space of tensors with epipoles (e21', e31') near (e21, e31)
+is also spanned by the columns of E with b_k kept (they stay a complement of e21'): moving
+e21 by delta changes the 9 columns of Y to ``-e21' f_j^T``, so ``dE x = -delta Y_n^T`` at
+slice n, and moving e31 by eps gives ``dE x = X[:, n] eps^T``. That basis is orthonormal only
+at (e21, e31), so x minimises the Rayleigh quotient ``|M x|^2 / |E x|^2`` (M = R E), the
+generalised eigenproblem ``M^T M x = lam E^T E x``, lam = sigma_min^2. With the SVD M =
+U S V^T, the other 14 singular triplets U', s', V', y = dE x, z = R y, t = E x and
+``w = R^T r - lam t``, first-order perturbation of that eigenproblem (|E x| = 1 kept) gives
+
+    dr = z - (t . y) r - U' diag(s' / (s'^2 - lam)) V'^T (dE^T w + E^T (R^T z - lam y)),
+
+with ``dE^T w`` the 15 numbers ``-(delta^T W_n)_j`` (Y's) for e21 and ``b_k^T W_n eps``
+(X's) for e31 (W_n = slice n of w). One SVD per evaluation, none per direction.
+
+**Lanes.** Every function takes leading batch dimensions: the problems of a batch are the
+lanes of one loop, each with its own damping (Marquardt's, ``H + mu diag H``), a step taken
+where it lowers that lane's |r|^2 and refused (mu times 10) where it does not, masks instead
+of branches, until every lane has converged (batch == loop). The 4x4 damped systems are
+``manifold.solve``'s, on Python floats for one problem and on arrays over many.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -33,15 +50,19 @@ import numpy as np
 from .._arrays import Array
 from ..decompose import epipoles_from_tensor
 from ..errors import DeadlineExceeded
+from ..manifold.solve import factor4, solve4
 from .linear import complement_basis
 
 MAX_ITERATIONS = 50
-STEP = 1e-7                 # forward-difference step on the unit sphere
 # LM stops when |r|^2 decreases by less than this fraction (the epipoles are then within about
 # its square root, relatively, of the minimum's; the gold standard refines them further), or
 # when |r|^2 is at rounding level of |R|^2 (exact data).
 TOLERANCE = 1e-10
 EXACT = 1e-28
+MU_START = 1e-3
+MU_MIN = 1e-12
+# mu beyond this: no step lowers |r|^2 any more (converged to rounding)
+MU_MAX = 1e16
 
 
 def _tangent(e: Array) -> Array:
@@ -49,15 +70,9 @@ def _tangent(e: Array) -> Array:
     return np.swapaxes(complement_basis(e), -1, -2)
 
 
-def basis(e21: Array, e31: Array) -> Array:
-    """The orthonormal 27x15 matrices E (B, 27, 15) of the tensors with these epipoles (B, 3).
-
-    Slice n of the tensor holds the block n of each part: ``B[:, k] e31^T`` for the 6 columns
-    of X, ``-e21 f_j^T`` for the 9 of Y, in the order (n, k) and (n, j).
-    """
+def _basis(B21: Array, e21: Array, e31: Array) -> Array:
     b = e21.shape[0]
-    B = _tangent(e21)                                               # (b, 3, 2)
-    xs = (B[:, :, None, :] * e31[:, None, :, None]).reshape(b, 9, 2)  # [(u, v), k]
+    xs = (B21[:, :, None, :] * e31[:, None, :, None]).reshape(b, 9, 2)  # [(u, v), k]
     ys = -(e21[:, :, None, None] * np.eye(3)[None, None]).reshape(b, 9, 3)  # [(u, v), j]
     E = np.zeros((b, 27, 15))
     for n in range(3):
@@ -66,110 +81,178 @@ def basis(e21: Array, e31: Array) -> Array:
     return E
 
 
+def basis(e21: Array, e31: Array) -> Array:
+    """The orthonormal 27x15 matrices E (B, 27, 15) of the tensors with these epipoles (B, 3).
+
+    Slice n of the tensor holds the block n of each part: ``B[:, k] e31^T`` for the 6 columns
+    of X, ``-e21 f_j^T`` for the 9 of Y, in the order (n, k) and (n, j).
+    """
+    return _basis(_tangent(e21), e21, e31)
+
+
 @dataclass(frozen=True)
 class AlgebraicSolution:
-    """In normalised coordinates: ``tensor`` (3, 3, 3) unit, ``cameras`` (3, 3, 4) with
-    P1 = [I|0], the epipoles, the algebraic error |R t|, iterations and convergence."""
+    """In normalised coordinates, for a batch (...) of problems: ``tensor`` (..., 3, 3, 3)
+    unit, ``cameras`` (..., 3, 3, 4) with P1 = [I|0], the epipoles (..., 3), the algebraic
+    error |R t| (...), iterations (...) and convergence (...)."""
 
     tensor: Array
     cameras: Array
     e21: Array
     e31: Array
-    error: float
-    iterations: int
-    converged: bool
+    error: Array
+    iterations: Array
+    converged: Array
 
 
-def _evaluate(R: Array, e21: Array, e31: Array) -> tuple[Array, Array, Array]:
-    """Residuals r (B, 27), coefficients x (B, 15), bases E (B, 27, 15) for B epipole pairs."""
-    E = basis(e21, e31)
-    RE = R @ E
-    _, _, vt = np.linalg.svd(RE, full_matrices=False)
-    x = vt[:, -1, :]
-    r = np.einsum("bij,bj->bi", RE, x)
-    return r, x, E
+@dataclass(frozen=True)
+class _Point:
+    """One iterate of every lane (b lanes): the epipoles, their tangent bases (b, 3, 2), the
+    residual r (b, 27) and f = |r|^2 (b,), x (b, 15), E (b, 27, 15) and J = dr (b, 27, 4)."""
+
+    e21: Array
+    e31: Array
+    B21: Array
+    B31: Array
+    r: Array
+    f: Array
+    x: Array
+    E: Array
+    J: Array
+
+    def where(self, take: Array, other: _Point) -> _Point:
+        """``other`` in the lanes ``take``, self elsewhere."""
+        if take.all():
+            return other
+        if not take.any():
+            return self
+        return _Point(*(np.where(take.reshape((-1,) + (1,) * (a.ndim - 1)), b, a)
+                        for a, b in ((getattr(self, k), getattr(other, k))
+                                     for k in self.__dataclass_fields__)))
 
 
-def _with_jacobian(R: Array, e21: Array, e31: Array
-                   ) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """r (27,), x (15,), E (27, 15) at the epipoles, the forward-difference Jacobian (27, 4)
-    of r over the tangent steps of e21 then e31 (one batch of 5 evaluations), and the two
-    tangent bases (3, 2) it stepped along."""
+def _evaluate(R: Array, e21: Array, e31: Array) -> _Point:
+    """r, x, E and the closed-form Jacobian (module docstring) at unit epipoles (b, 3)."""
+    b = e21.shape[0]
     B21, B31 = _tangent(e21), _tangent(e31)
-    steps = np.zeros((5, 4))
-    steps[1:] = STEP * np.eye(4)
-    a = e21[None] + steps[:, :2] @ B21.T
-    b = e31[None] + steps[:, 2:] @ B31.T
-    a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
-    b /= np.sqrt(np.einsum("ij,ij->i", b, b))[:, None]
-    rd, xd, Ed = _evaluate(R, a, b)
-    # the sign of each singular vector is free: align the displaced ones with the first
-    sign = np.where(xd[1:] @ xd[0] < 0, -1.0, 1.0)
-    J = (rd[1:] * sign[:, None] - rd[0]).T / STEP
-    return rd[0], xd[0], Ed[0], J, B21, B31
+    E = _basis(B21, e21, e31)
+    M = R @ E
+    U, s, vt = np.linalg.svd(M, full_matrices=False)
+    x = vt[:, -1]
+    r = np.einsum("bij,bj->bi", M, x)
+    f = np.einsum("bi,bi->b", r, r)
+    lam = s[:, -1] * s[:, -1]
+    t = np.einsum("bij,bj->bi", E, x)
+    X = np.einsum("buk,bnk->bun", B21, x[:, :6].reshape(b, 3, 2))      # X[:, n]
+    Y = x[:, 6:].reshape(b, 3, 3)                                      # Y[:, n] = Y[n]
+    y = np.concatenate([-np.einsum("bui,bnv->binuv", B21, Y),          # e21 along B21[:, i]
+                        np.einsum("bun,bvi->binuv", X, B31)],           # e31 along B31[:, i]
+                       axis=1).reshape(b, 4, 27)
+    z = np.einsum("bij,bdj->bdi", R, y)
+    w = (np.einsum("bji,bj->bi", R, r) - lam[:, None] * t).reshape(b, 3, 3, 3)
+    q = np.zeros((b, 4, 15))
+    q[:, :2, 6:] = -np.einsum("bui,bnuj->binj", B21, w).reshape(b, 2, 9)
+    q[:, 2:, :6] = np.einsum("buk,bnuv,bvi->bink", B21, w, B31).reshape(b, 2, 6)
+    p = q + np.einsum("bjc,bdj->bdc", E, np.einsum("bji,bdj->bdi", R, z) - lam[:, None, None] * y)
+    gap = s[:, :-1] * s[:, :-1] - lam[:, None]
+    coef = s[:, :-1] / np.where(gap > 0, gap, np.inf)                 # 0 where not simple
+    c = np.einsum("bkc,bdc->bdk", vt[:, :-1], p) * coef[:, None]
+    dr = (z - np.einsum("bdi,bi->bd", y, t)[..., None] * r[:, None]
+          - np.einsum("bik,bdk->bdi", U[:, :, :-1], c))
+    return _Point(e21, e31, B21, B31, r, f, x, E, dr.transpose(0, 2, 1))
+
+
+def _damped_steps(J: Array, r: Array, mu: Array) -> tuple[Array, Array]:
+    """The LM steps d (b, 4), ``(H + D) d = -g`` with H = J^T J, g = J^T r and D = mu diag H,
+    by ``manifold.solve`` on the lanes (floats for one problem; LAPACK where a pivot is not
+    positive), and the decrease of |r|^2 the model predicts, ``-g.d + d.D d`` (b,)."""
+    H = np.einsum("bip,biq->bpq", J, J)
+    g = np.einsum("bip,bi->bp", J, r)
+    D = mu[:, None] * np.einsum("bpp->bp", H) + 1e-300
+    A = H + D[:, :, None] * np.eye(4)
+    d: Array | None = None
+    if len(mu) == 1:
+        try:
+            factors, ok = factor4(A[0].tolist())
+            if ok:
+                d = -np.array([solve4(factors, g[0].tolist())])
+        except ZeroDivisionError:
+            pass
+        if d is None:
+            d = -np.linalg.solve(A, g[..., None])[..., 0]
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            factors, ok = factor4(A.transpose(1, 2, 0))
+            d = -np.stack(solve4(factors, tuple(g.T)), axis=-1)
+        if not ok.all():
+            d[~ok] = -np.linalg.solve(A[~ok], g[~ok][..., None])[..., 0]
+    return d, np.einsum("bp,bp->b", d, D * d - g)
 
 
 def _moved(e: Array, Bt: Array, d: Array) -> Array:
-    out = e + Bt @ d
-    res: Array = out / math.sqrt(float(out @ out))
+    out = e + np.einsum("bij,bj->bi", Bt, d)
+    res: Array = out / np.sqrt(np.einsum("bi,bi->b", out, out))[:, None]
     return res
 
 
 def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
                        max_iterations: int = MAX_ITERATIONS,
                        tolerance: float = TOLERANCE) -> AlgebraicSolution:
-    """Minimise the algebraic error |R t| over trifocal tensors t, from the epipoles of T0.
+    """Minimise the algebraic error |R t| over trifocal tensors t, from the epipoles of T0,
+    for each problem of a batch (module docstring).
 
     Parameters
     ----------
-    R : array, shape (K, 27)
+    R : array, shape (..., K, 27), K >= 27
         The linear system (or its triangular factor), in normalised coordinates.
-    T0 : array, shape (3, 3, 3)
+    T0 : array, shape (..., 3, 3, 3)
         The linear estimate whose epipoles start the iteration.
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it.
     tolerance : float
-        LM stops when |r|^2 decreases by less than this fraction in a step.
+        A lane stops when a step lowers its |r|^2 by less than this fraction.
     """
-    if R.shape[0] > 27:
+    T0 = np.asarray(T0, dtype=np.float64)
+    batch = T0.shape[:-3]
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape[-2] > 27:
         R = np.asarray(np.linalg.qr(R, mode="r"))
-    e21, e31 = epipoles_from_tensor(T0)
-    e21, e31 = np.asarray(e21, dtype=np.float64), np.asarray(e31, dtype=np.float64)
-    mu = 1e-3
-    scale = float(np.sum(R * R))
-    r, x, E, J, B21, B31 = _with_jacobian(R, e21, e31)
-    f = float(r @ r)
-    converged = False
-    it = 0
-    for it in range(1, max_iterations + 1):  # noqa: B007
+    R = np.broadcast_to(R, batch + (27, 27)).reshape(-1, 27, 27)
+    e21, e31 = epipoles_from_tensor(T0.reshape(-1, 3, 3, 3))
+    scale = np.einsum("bij,bij->b", R, R)
+    cur = _evaluate(R, np.asarray(e21, dtype=np.float64), np.asarray(e31, dtype=np.float64))
+    mu = np.full(len(R), MU_START)
+    done = cur.f <= EXACT * scale
+    its = np.zeros(len(R), dtype=np.int64)
+    for _ in range(max_iterations):
+        if done.all():
+            break
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("algebraic estimation")
-        g = J.T @ r
-        H = J.T @ J
-        accepted = False
-        while mu < 1e16:
-            d = np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-300), -g)
-            na, nb = _moved(e21, B21, d[:2]), _moved(e31, B31, d[2:])
-            # the trial point and the displaced points of its Jacobian in one batch: when the
-            # step is taken (the usual case) the next iteration needs no other evaluation
-            rn, xn, En, Jn, Bn21, Bn31 = _with_jacobian(R, na, nb)
-            fn = float(rn @ rn)
-            if fn <= f:
-                small = (f - fn <= tolerance * f or float(d @ d) < 1e-20
-                         or fn <= EXACT * scale)
-                e21, e31, r, x, E, J, f = na, nb, rn, xn, En, Jn, fn
-                B21, B31 = Bn21, Bn31
-                mu = max(mu / 10, 1e-12)
-                accepted = True
-                converged = small
-                break
-            mu *= 10
-        if not accepted or converged or f == 0.0:
-            converged = True
+        d, pred = _damped_steps(cur.J, cur.r, mu)
+        # the model predicts no decrease worth a step: converged without evaluating it
+        done = done | (pred <= tolerance * cur.f)
+        if done.all():
             break
-    t = (E @ x).reshape(3, 3, 3)
-    X = B21 @ x[:6].reshape(3, 2).T               # X[:, n] = sum_k x[n, k] b_k
-    Y = x[6:].reshape(3, 3).T                                 # Y[:, n] = sum_j x[n, j] f_j
-    P = np.stack([np.eye(3, 4), np.column_stack([X, e21]), np.column_stack([Y, e31])])
-    return AlgebraicSolution(tensor=t, cameras=P, e21=e21, e31=e31, error=math.sqrt(f),
-                             iterations=it, converged=converged)
+        its += ~done
+        # the trial point with its Jacobian: when the step is taken (the usual case) the next
+        # iteration needs no other evaluation
+        trial = _evaluate(R, _moved(cur.e21, cur.B21, d[:, :2]), _moved(cur.e31, cur.B31, d[:, 2:]))
+        better = (trial.f <= cur.f) & ~done
+        small = ((cur.f - trial.f <= tolerance * cur.f) | (np.einsum("bp,bp->b", d, d) < 1e-20)
+                 | (trial.f <= EXACT * scale))
+        cur = cur.where(better, trial)
+        mu = np.where(better, np.maximum(mu / 10, MU_MIN), mu * 10)
+        done = done | (better & small) | (mu >= MU_MAX) | (cur.f == 0.0)
+    b = len(R)
+    t = np.einsum("bij,bj->bi", cur.E, cur.x).reshape(batch + (3, 3, 3))
+    X = np.einsum("buk,bnk->bun", cur.B21, cur.x[:, :6].reshape(b, 3, 2))
+    Y = np.swapaxes(cur.x[:, 6:].reshape(b, 3, 3), 1, 2)
+    P = np.zeros((b, 3, 3, 4))
+    P[:, 0, :, :3] = np.eye(3)
+    P[:, 1, :, :3], P[:, 1, :, 3] = X, cur.e21
+    P[:, 2, :, :3], P[:, 2, :, 3] = Y, cur.e31
+    return AlgebraicSolution(tensor=t, cameras=P.reshape(batch + (3, 3, 4)),
+                             e21=cur.e21.reshape(batch + (3,)), e31=cur.e31.reshape(batch + (3,)),
+                             error=np.sqrt(cur.f).reshape(batch), iterations=its.reshape(batch),
+                             converged=done.reshape(batch))
