@@ -143,8 +143,11 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
+    # the normalisation of the points and segments is the gold standard's: with lines it was
+    # computed from those only when there are neither points nor segments
     gs = gold_standard(cams, c.points if len(c.points) else None,
-                       c.segments if len(c.segments) else None, deadline=deadline)
+                       c.segments if len(c.segments) else None, deadline=deadline,
+                       conditioning=nm)
     return _Fit(gs.cameras, _tensor_of(gs.cameras), alg_iterations + gs.iterations,
                 gs.converged, (gs.point_residuals, gs.segment_residuals))
 

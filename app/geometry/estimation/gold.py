@@ -70,7 +70,8 @@ rho = (f - f_new) / pred, with the model's predicted decrease ``pred = -g.d + d^
 drives Nielsen's rule: a step is taken when f decreases, and then
 ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``; from
 ``mu = MU_START``: the start (the algebraic solution, its DLT points after one Gauss-Newton
-step, its lines triangulated optimally) is close.
+step of their own -- it saves a joint iteration, more steps cost more than they save -- and
+its lines triangulated optimally) is close.
 
 *Lines between steps.* A line seen from three views near its epipolar planes is weakly held
 along some of its four directions, and there the joint quadratic model is poor (steps of
@@ -82,7 +83,12 @@ are taken (Model-House segments: 17 steps, none refused, against 37 with 12 refu
 
 **Stopping.** Converged when the predicted decrease of the next step is at most
 ``REL_TOL f`` while mu <= 1 (the gradient is small in the metric of J^T J: no step can lower
-f by more), or a step taken lowered f by at most ``REL_TOL f``, or f is rounding
+f by more), or a step taken lowered f by at most ``REL_TOL f``, or two steps taken in a row
+lowered it by d_1 > d_2 (relative) and the decreases still to come, extrapolated as the
+geometric series of their ratio q = d_2 / d_1 (``d_2 q / (1 - q)``), are at most ``REL_TOL``:
+near the minimum the steps converge at least linearly (Julià's scene: d = 2.5e-2, 5.8e-7,
+then 1.2e-11 where the series says 1.3e-11), so the last step, which would only confirm it,
+is not computed; or f is rounding
 (``FLOOR_RMS``: noise-free data). Not converged when ``max_iterations`` steps were computed
 or mu passed ``MU_MAX``. The deadline (``time.monotonic()`` value) is checked before every
 iteration.
@@ -107,9 +113,6 @@ from ._normalise import Normalisation, normalisation
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
 MU_START = 1e-6
-# the start's points: the DLT and this many Gauss-Newton steps of their own (the joint fit
-# refines them further; one step saves a joint iteration, more cost more than they save)
-TRIANGULATION_STEPS = 1
 # Gauss-Newton steps re-fitting every line to the cameras after each joint step (docstring)
 LINE_STEPS = 5
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
@@ -209,6 +212,13 @@ class _Points:
         Cg = np.einsum("ren,en->rn", self.C, self.g)
         rhs = (Cg @ self.X.T).reshape(24)
         return S, rhs
+
+    def structure_step(self, mu: float) -> Array:
+        """The damped Gauss-Newton step (4, N) of the points alone, the cameras fixed."""
+        tau = np.einsum("ppn->n", self.V)
+        A = self.V + ((mu * 0.25) * tau) * _EYE4 + tau * self.XX.reshape(4, 4, -1)
+        out: Array = -_m.spd_solve(A, self.g)
+        return out
 
     def back(self, dc: Array, P: Array) -> Array:
         """dx = -V^-1 (g + W^T dc), with W^T dc = sum_(v,r) B[v, r] (dP_v X)[r]."""
@@ -406,8 +416,8 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
 
 
 def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
-                  deadline: float | None = None,
-                  max_iterations: int = MAX_ITERATIONS) -> GoldStandard:
+                  deadline: float | None = None, max_iterations: int = MAX_ITERATIONS,
+                  conditioning: Normalisation | None = None) -> GoldStandard:
     """The maximum-likelihood cameras, points and lines (module docstring), with the
     restarts of a barely constrained problem (``restarts``).
 
@@ -421,8 +431,11 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         Segment triplets, end points (x, y, x', y') in pixels.
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it (between iterations).
+    conditioning : Normalisation, optional
+        Hartley's normalisation of these points and segments when the caller has it (the
+        answer is the same; it is not computed again).
     """
-    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations)
+    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations, conditioning)
     equations = 4 * len(fit.point_residuals) + 2 * len(fit.segment_residuals)
     if equations < RESTART_BELOW and fit.rms > FLOOR_RMS:
         _, pts, segs = _validated(cameras0, points, segments)
@@ -466,16 +479,18 @@ continued to convergence; only problems below ``RESTART_BELOW`` equations take t
 
 
 def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | None,
-                   max_iterations: int) -> GoldStandard:
+                   max_iterations: int, nz: Normalisation | None = None) -> GoldStandard:
     P0, pts, segs = _validated(cameras0, points, segments)
-    nz = normalisation(points=pts if len(pts) else None, segments=segs if len(segs) else None)
+    if nz is None:
+        nz = normalisation(points=pts if len(pts) else None,
+                           segments=segs if len(segs) else None)
     Pn = _canonical_frame(np.einsum("vij,vjk->vik", nz.H, P0))
     d = _Data(x=np.ascontiguousarray(nz.points(pts).transpose(1, 2, 0)),
-              e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
+              e=(_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0)))
+                 if len(segs) else np.zeros((3, 2, 3, 0))),
               wv=(1.0 / nz.scale)[:, None])
     lanes = Pn[..., None]
-    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, TRIANGULATION_STEPS)[0] if len(pts)
-          else np.zeros((4, 0)))
+    X0 = _m.dlt_lanes(lanes, d.x) if len(pts) else np.zeros((4, 0))
     if len(segs):
         U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
     else:
@@ -483,12 +498,17 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
     s = _State(Pn, X0, U0, w0)
     count = 3 * len(pts) + 6 * len(segs)
     b = _blocks(s, d)
+    if b.points is not None:
+        # the DLT points refined by one Gauss-Newton step of their own, the cameras fixed
+        s = _State(Pn, _m.unit_lanes(X0 + b.points.structure_step(MU_START)), U0, w0)
+        b = _blocks(s, d)
     f_start = b.f
     mu = -1.0
     nu = 2.0
     converged = False
     iterations = 0
     floor = count * FLOOR_RMS * FLOOR_RMS
+    previous = math.inf              # the relative decrease of the step taken just before
     while iterations < max_iterations:
         if b.f <= floor:
             converged = True
@@ -517,12 +537,16 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             s, b = trial, tb
-            if decrease <= REL_TOL * (b.f + decrease):
+            relative = decrease / (b.f + decrease)
+            q = relative / previous if previous < math.inf else 1.0
+            if relative <= REL_TOL or (q < 1.0 and relative * q <= REL_TOL * (1.0 - q)):
                 converged = True
                 break
+            previous = relative
         else:
             mu *= nu
             nu *= 2.0
+            previous = math.inf
     cams, X, L = _to_pixels(nz, s)
     rp = b.points.r if b.points is not None else np.zeros((3, 2, 0))
     rl = b.lines.r if b.lines is not None else np.zeros((3, 2, 0))

@@ -440,17 +440,39 @@ def _dlt(P: Array, x: Array) -> tuple[Array, Array]:
     return _least_eigenvector4(N)
 
 
-def triangulate_lanes(P: Array, x: Array, wv: Array, max_iterations: int
-                 ) -> tuple[Array, Array, Array]:
-    """X (4, *lanes), the residuals (3, 2, *lanes) in pixels and the converged lanes, for
-    conditioned cameras P (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
-    X0, rank = _dlt(P, x)
+def dlt_lanes(P: Array, x: Array) -> Array:
+    """The DLT points (4, *lanes) of conditioned cameras P (3, 3, 4, *lanes) and observations
+    x (3, 2, *lanes), each with an image in every view (module docstring); raises
+    DegenerateConfigurationError for a point whose rays are one line or that has no image."""
+    X, rank = _dlt(P, x)
     bad = rank <= RANK_TOL
     if bad.any():
         i = tuple(int(v) for v in np.argwhere(bad)[0])
         raise DegenerateConfigurationError(
             f"point {i[-1]} cannot be triangulated: its rays in the three views are one line "
             "(collinear centres and a point on their line)", field="points", index=i)
+    _imaged(P, X)
+    return X
+
+
+def _imaged(P: Array, X: Array, r: Array | None = None) -> None:
+    """Raise for a point (4, *lanes) on a focal plane of P (or with residuals r not finite)."""
+    w2 = np.einsum("vc...,c...->v...", P[:, 2], X)
+    bad = (np.abs(w2) <= 1e-12).any(axis=0)
+    if r is not None:
+        bad = bad | ~np.isfinite(r).all(axis=(0, 1))
+    if bad.any():
+        i = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise DegenerateConfigurationError(
+            f"point {i[-1]} triangulates onto a focal plane: it has no image in some view",
+            field="points", index=i)
+
+
+def triangulate_lanes(P: Array, x: Array, wv: Array, max_iterations: int
+                 ) -> tuple[Array, Array, Array]:
+    """X (4, *lanes), the residuals (3, 2, *lanes) in pixels and the converged lanes, for
+    conditioned cameras P (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
+    X0 = dlt_lanes(P, x)
 
     def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
         r, J, _, _ = point_terms(P, st[0], x, wv)
@@ -458,14 +480,7 @@ def triangulate_lanes(P: Array, x: Array, wv: Array, max_iterations: int
 
     (X,), r, done = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),
                       lambda st: st[0], max_iterations)
-    # the triangulated point must project to a finite point in every view
-    w2 = np.einsum("vc...,c...->v...", P[:, 2], X)
-    if (np.abs(w2) <= 1e-12).any() or not np.isfinite(r).all():
-        i = tuple(int(v) for v in np.argwhere((np.abs(w2) <= 1e-12).any(axis=0)
-                                              | ~np.isfinite(r).all(axis=(0, 1)))[0])
-        raise DegenerateConfigurationError(
-            f"point {i[-1]} triangulates onto a focal plane: it has no image in some view",
-            field="points", index=i)
+    _imaged(P, X, r)
     return X, r, done
 
 
