@@ -31,7 +31,7 @@ from ..errors import (
     InvalidInputError,
     NoConsensusError,
 )
-from ..manifold import nearest_trifocal
+from ..manifold import nearest_trifocal, residual
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
@@ -186,6 +186,24 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
     return np.asarray(pr, dtype=np.float64), np.asarray(sr, dtype=np.float64), lr
 
 
+def _distance(fit: _Fit, method: str, deadline: float | None) -> float:
+    """The distance of the fit's tensor to the manifold (the check's ``distance``).
+
+    Every method but ``linear`` builds its tensor from cameras with P1 = [I|0]: it is of
+    Hartley's form for the epipoles e21, e31 = the last columns of P2, P3, so the minimum over
+    (e21, e31) of the projection residual ``|Q_a T[n] Q_b|`` (``manifold``) is reached there
+    (0 in exact arithmetic), and that residual, evaluated at these epipoles, is the distance:
+    the rounding of the construction, no search (from the tensor's own decomposition the
+    search took 69-100 steps on the ill-scaled pixel tensor to reach 2e-14 at N = 100). The
+    linear tensor is projected by ``nearest_trifocal``."""
+    if method == "linear":
+        proj = nearest_trifocal(fit.tensor, deadline=deadline, witnesses=False)
+        return float(proj.distance)
+    e21, e31 = unit(fit.cameras[1, :, 3], 1), unit(fit.cameras[2, :, 3], 1)
+    R = residual(fit.tensor, e21, e31)
+    return min(float(np.sqrt(np.sum(R * R))), 1.0)
+
+
 def _rms(pr: Array, sr: Array, p_in: Array, s_in: Array) -> float | None:
     count = 3 * int(p_in.sum()) + 6 * int(s_in.sum())
     if count == 0:
@@ -282,7 +300,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
         d.warnings.append(
             f"only {int(p_in.sum())} points and {int(l_in.sum())} lines ({eq} equations for "
             f"the {NEEDED_EQUATIONS} needed): the estimate is barely constrained")
-    proj = nearest_trifocal(fit.tensor, deadline=deadline, witnesses=False)
+    distance = _distance(fit, method, deadline)
     views = trifocal_from_cameras(fit.cameras)
     if bool(views.collinear):
         d.degenerate("collinear_centres", "the three estimated optical centres are collinear")
@@ -290,7 +308,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
         d.warnings.append(f"the {method} optimiser did not converge within its iteration limit")
     return EstimateResult(
         tensor=fit.tensor, cameras=fit.cameras, epipoles=views.epipoles,
-        fundamentals=views.fundamentals, distance=float(proj.distance), rms=rms,
+        fundamentals=views.fundamentals, distance=distance, rms=rms,
         point_residuals=pr, line_residuals=np.concatenate([lr, sr]),
         point_inliers=p_in, line_inliers=l_in, iterations=fit.iterations,
         converged=fit.converged, method=method, diagnostics=d)
