@@ -139,27 +139,27 @@ def _evaluate(R: Array, e21: Array, e31: Array) -> _Point:
     M = R @ E
     U, s, vt = np.linalg.svd(M, full_matrices=False)
     x = vt[:, -1]
-    r = np.einsum("bij,bj->bi", M, x)
+    r = (M @ x[:, :, None])[:, :, 0]
     f = np.einsum("bi,bi->b", r, r)
-    lam = s[:, -1] * s[:, -1]
-    t = np.einsum("bij,bj->bi", E, x)
-    X = np.einsum("buk,bnk->bun", B21, x[:, :6].reshape(b, 3, 2))      # X[:, n]
-    Y = x[:, 6:].reshape(b, 3, 3)                                      # Y[:, n] = Y[n]
-    y = np.concatenate([-np.einsum("bui,bnv->binuv", B21, Y),          # e21 along B21[:, i]
-                        np.einsum("bun,bvi->binuv", X, B31)],           # e31 along B31[:, i]
+    lam = (s[:, -1] * s[:, -1])[:, None]
+    t = (E @ x[:, :, None])[:, :, 0]
+    Xt = x[:, :6].reshape(b, 3, 2) @ np.swapaxes(B21, 1, 2)            # [n, u] = X[u, n]
+    Y = x[:, 6:].reshape(b, 3, 3)                                      # [n, v] = Y[v, n]
+    B21t, B31t = np.swapaxes(B21, 1, 2), np.swapaxes(B31, 1, 2)        # [i, u]
+    y = np.concatenate([-(B21t[:, :, None, :, None] * Y[:, None, :, None, :]),  # e21 moved
+                        Xt[:, None, :, :, None] * B31t[:, :, None, None, :]],  # e31 moved
                        axis=1).reshape(b, 4, 27)
-    z = np.einsum("bij,bdj->bdi", R, y)
-    w = (np.einsum("bji,bj->bi", R, r) - lam[:, None] * t).reshape(b, 3, 3, 3)
+    z = y @ np.swapaxes(R, 1, 2)
+    w = ((r[:, None, :] @ R)[:, 0] - lam * t).reshape(b, 3, 3, 3)
     q = np.zeros((b, 4, 15))
-    q[:, :2, 6:] = -np.einsum("bui,bnuj->binj", B21, w).reshape(b, 2, 9)
-    q[:, 2:, :6] = np.einsum("buk,bnuv,bvi->bink", B21, w, B31).reshape(b, 2, 6)
-    p = q + np.einsum("bjc,bdj->bdc", E, np.einsum("bji,bdj->bdi", R, z) - lam[:, None, None] * y)
-    gap = s[:, :-1] * s[:, :-1] - lam[:, None]
+    q[:, :2, 6:] = -np.swapaxes(B21t[:, None] @ w, 1, 2).reshape(b, 2, 9)      # [i, (n, j)]
+    q[:, 2:, :6] = (B21t[:, None] @ w @ B31[:, None]).transpose(0, 3, 1, 2).reshape(b, 2, 6)
+    p = q + (z @ R - lam[:, :, None] * y) @ E
+    gap = s[:, :-1] * s[:, :-1] - lam
     coef = s[:, :-1] / np.where(gap > 0, gap, np.inf)                 # 0 where not simple
-    c = np.einsum("bkc,bdc->bdk", vt[:, :-1], p) * coef[:, None]
-    dr = (z - np.einsum("bdi,bi->bd", y, t)[..., None] * r[:, None]
-          - np.einsum("bik,bdk->bdi", U[:, :, :-1], c))
-    return _Point(e21, e31, B21, B31, r, f, x, E, dr.transpose(0, 2, 1))
+    c = (p @ np.swapaxes(vt[:, :-1], 1, 2)) * coef[:, None]
+    dr = z - (y @ t[:, :, None]) * r[:, None] - c @ np.swapaxes(U[:, :, :-1], 1, 2)
+    return _Point(e21, e31, B21, B31, r, f, x, E, np.swapaxes(dr, 1, 2))
 
 
 def _damped_steps(J: Array, r: Array, mu: Array) -> tuple[Array, Array]:
@@ -230,8 +230,11 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("algebraic estimation")
         d, pred = _damped_steps(cur.J, cur.r, mu)
-        # the model predicts no decrease worth a step: converged without evaluating it
-        done = done | (pred <= tolerance * cur.f)
+        # the model predicts a decrease below tolerance^2: the step would move the epipoles
+        # by about what the last step taken with a decrease of ``tolerance`` leaves, so the
+        # lane has converged without evaluating it (the gold standard's start: one evaluation
+        # fewer)
+        done = done | (pred <= tolerance * tolerance * cur.f)
         if done.all():
             break
         its += ~done
@@ -243,7 +246,9 @@ def algebraic_solution(R: Array, T0: Array, *, deadline: float | None = None,
                  | (trial.f <= EXACT * scale))
         cur = cur.where(better, trial)
         mu = np.where(better, np.maximum(mu / 10, MU_MIN), mu * 10)
-        done = done | (better & small) | (mu >= MU_MAX) | (cur.f == 0.0)
+        # a refused step that promised less than the tolerance: f is at its rounding
+        done = (done | (better & small) | (~better & (pred <= tolerance * cur.f))
+                | (mu >= MU_MAX) | (cur.f == 0.0))
     b = len(R)
     t = np.einsum("bij,bj->bi", cur.E, cur.x).reshape(batch + (3, 3, 3))
     X = np.einsum("buk,bnk->bun", cur.B21, cur.x[:, :6].reshape(b, 3, 2))

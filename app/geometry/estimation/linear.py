@@ -162,16 +162,24 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
-_EYE3 = np.eye(3)
-
-
 def complement_basis(v: Array) -> Array:
     """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
-    points of a line, or the tangent plane of a unit vector (``algebraic``)."""
-    p = cross(v, _EYE3[np.argmin(np.abs(v), axis=-1)])
-    p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = cross(v, p)
-    return np.stack([p, q], axis=-2)
+    points of a line, or the tangent plane of a unit vector (``algebraic``).
+
+    They are the first two columns of the Householder reflection ``I - k w w^T`` with
+    w = v + s e_z, s = sign(v_z), k = 2 / |w|^2 = 1 / (1 + |v_z|) (between 1/2 and 1), which
+    maps e_z to -s v: straight-line arithmetic on lanes, no division by a small number."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    s = np.copysign(1.0, z)
+    k = 1.0 / (1.0 + np.abs(z))
+    kx = k * x
+    out = np.empty(v.shape[:-1] + (2, 3))
+    out[..., 0, 0] = 1.0 - kx * x
+    out[..., 0, 1] = out[..., 1, 0] = -kx * y
+    out[..., 0, 2] = -s * x
+    out[..., 1, 1] = 1.0 - k * y * y
+    out[..., 1, 2] = -s * y
+    return out
 
 
 def point_rows(pts: Array) -> Array:
