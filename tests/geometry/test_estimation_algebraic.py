@@ -5,8 +5,10 @@ and batch == loop."""
 import numpy as np
 import pytest
 
+from app.geometry.decompose import canonical_cameras, epipoles_from_tensor
+from app.geometry.errors import DeadlineExceeded
 from app.geometry.estimation import linear as L
-from app.geometry.estimation.algebraic import algebraic_solution, basis
+from app.geometry.estimation.algebraic import algebraic_solution, basis, with_epipoles
 from app.geometry.trifocal import tensor_from_cameras
 from tests.geometry.estimation_scenes import scene
 from tests.geometry.helpers import proportional_error
@@ -92,7 +94,42 @@ class TestAlgebraicSolution:
         assert float(proportional_error(T.ravel(), sc.tensor.ravel())) < 1e-9
 
     def test_the_deadline_is_respected(self, rng):
-        from app.geometry.errors import DeadlineExceeded
         R, T0 = _system(rng)
         with pytest.raises(DeadlineExceeded):
             algebraic_solution(R, T0, deadline=0.0)
+
+
+class TestWithEpipoles:
+    def test_least_algebraic_error_among_the_tensors_of_these_epipoles(self, rng):
+        R, T0 = _system(rng, noise=2.0)
+        e21, e31 = epipoles_from_tensor(T0)
+        t, P = with_epipoles(R, e21, e31)
+        assert abs(np.linalg.norm(t) - 1.0) < 1e-12
+        # a trifocal tensor with these epipoles: its cameras give it, their last columns
+        assert proportional_error(tensor_from_cameras(*P).ravel(), t.ravel()) < 1e-12
+        assert np.allclose(P[0], np.eye(3, 4))
+        assert np.allclose(P[1][:, 3], e21) and np.allclose(P[2][:, 3], e31)
+        err = np.linalg.norm(R @ t.ravel())
+        assert abs(err - _error(R, e21, e31)) <= 1e-12 * err
+        # Hartley & Zisserman 15.1's completion of the same epipoles satisfies the equations
+        # less well (it is the tensor's own, off the manifold)
+        Tc = tensor_from_cameras(*canonical_cameras(T0, e21, e31))
+        assert err < np.linalg.norm(R @ (Tc / np.linalg.norm(Tc)).ravel())
+
+    def test_noise_free_data_gives_the_true_tensor(self, rng):
+        sc = scene(rng, 9, 0)
+        c = L.correspondences(sc.points)
+        n = L.normalise(c)
+        sol = L.linear_solution(c, n)
+        t, _ = with_epipoles(sol.system, *epipoles_from_tensor(sol.tensor))
+        T = n.nm.tensor_to_pixels(t)
+        assert float(proportional_error(T.ravel(), sc.tensor.ravel())) < 1e-9
+
+    def test_a_batch_is_the_loop(self, rng):
+        problems = [_system(rng, n) for n in (10, 30)]
+        R = np.stack([np.linalg.qr(r, mode="r") for r, _ in problems])
+        e21, e31 = epipoles_from_tensor(np.stack([t for _, t in problems]))
+        tb, Pb = with_epipoles(R, e21, e31)
+        for i in range(2):
+            t, P = with_epipoles(R[i], e21[i], e31[i])
+            assert float(proportional_error(tb[i].ravel(), t.ravel())) < 1e-12

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import Array, as_array, condition, cross, skew, unit
-from ..decompose import canonical_cameras, epipoles_from_tensor
+from ..decompose import epipoles_from_tensor
 from ..errors import (
     DegenerateConfigurationError,
     GeometryError,
@@ -36,7 +36,7 @@ from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
 from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
-from .algebraic import algebraic_solution
+from .algebraic import algebraic_solution, with_epipoles
 from .gold import gold_standard
 from .linear import (
     NEEDED_EQUATIONS,
@@ -121,8 +121,10 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                           f"{lin.condition:.3g}): the configuration is close to degenerate")
     nm = n.nm
     if method == "linear":
+        # the tensor as it is; the cameras of the tensor with its epipoles that best
+        # satisfies the equations (``algebraic.with_epipoles``)
         e21, e31 = epipoles_from_tensor(lin.tensor)
-        cams = nm.cameras_to_pixels(canonical_cameras(lin.tensor, e21, e31))
+        cams = nm.cameras_to_pixels(with_epipoles(lin.system, e21, e31)[1])
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
     # as the gold standard's start the algebraic fit need only be in its basin: it stops at
     # a looser relative decrease there (the gold standard then polishes the same cameras)
