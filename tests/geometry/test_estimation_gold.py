@@ -13,6 +13,7 @@ from scipy.sparse import lil_matrix
 from app.geometry.errors import DeadlineExceeded, InvalidInputError
 from app.geometry.estimation import gold
 from app.geometry.estimation import measures as m
+from app.geometry.estimation import plucker as pl
 from app.geometry.trifocal import tensor_from_cameras
 from tests.geometry.helpers import proportional_error
 from tests.geometry.julia_scene import cameras, project, scene_segments
@@ -82,7 +83,7 @@ class TestBlocks:
                        wv=np.array([[1000.0], [800.0], [1200.0]]))
         X = m.triangulate_lanes(Pc[..., None], d.x, d.wv, 50)[0]
         L = m.fit_lines_lanes(Pc[..., None], d.e, d.wv, 50)[0]
-        U, w = m.orthonormal(L)
+        U, w = pl.orthonormal(L)
         return gold._State(Pc, X, U, w), d
 
     def _camera_columns(self, s: gold._State, d: gold._Data,
@@ -102,7 +103,7 @@ class TestBlocks:
     def _residuals(self, s: gold._State, d: gold._Data) -> np.ndarray:
         rp = m.project(s.P[..., None], s.X, d.x, d.wv)[0]
         R = np.stack([m._k.row_minors(s.P[v][..., None]) for v in range(3)])
-        rl = m.line_terms(R, m.plucker(s.U, s.w), d.e, d.wv)[0]
+        rl = m.line_terms(R, pl.plucker(s.U, s.w), d.e, d.wv)[0]
         return np.concatenate([rp.ravel(), rl.ravel()])
 
     def test_camera_blocks_and_gradient(self, rng):
@@ -133,7 +134,7 @@ class TestBlocks:
             for c in range(4):
                 step = np.zeros((4, M))
                 step[c, i] = h
-                up, down = m.rotate_line(s.U, s.w, step), m.rotate_line(s.U, s.w, -step)
+                up, down = pl.rotate_line(s.U, s.w, step), pl.rotate_line(s.U, s.w, -step)
                 cols.append((self._residuals(gold._State(s.P, s.X, *up), d)
                              - self._residuals(gold._State(s.P, s.X, *down), d)) / (2 * h))
         J = np.stack(cols, 1)

@@ -9,6 +9,7 @@ from scipy.optimize import least_squares
 
 from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
 from app.geometry.estimation import measures as m
+from app.geometry.estimation import plucker as pl
 from tests.geometry.julia_scene import cameras, scene_points, scene_segments
 
 
@@ -122,7 +123,7 @@ class TestPointTerms:
     def test_jacobian_against_finite_differences(self, rng):
         P, _, x = scene_points(rng, 5)
         Pn = rng.normal(size=(3, 3, 4, 1))
-        X = m.unit_lanes(rng.normal(size=(4, 5)))
+        X = pl.unit_lanes(rng.normal(size=(4, 5)))
         xn = rng.normal(size=(3, 2, 5))
         wv = np.array([[1.5], [0.7], [2.0]])
         _, J, _, _ = m.point_terms(Pn, X, xn, wv)
@@ -164,7 +165,7 @@ class TestSegmentFit:
         for i in range(5):
             # two points of the fitted line (its meets with the planes x = -100 and x = 100:
             # the primal matrix maps a plane to the meet), moved, start the reference
-            M = m.line_matrix_lanes(fit.lines3d[i])
+            M = pl.line_matrix_lanes(fit.lines3d[i])
             ends = [M @ np.array([1.0, 0.0, 0.0, -c]) for c in (-100.0, 100.0)]
             start = np.concatenate([p[:3] / p[3] for p in ends]) + 1.0
             ref = least_squares(lambda q, si: segment_cost(P, np.append(q[:3], 1.0),
@@ -213,29 +214,29 @@ class TestLineTerms:
         s = np.moveaxis(segs / 1000.0, (0, 1), (-1, -2)).swapaxes(0, 1)   # (3, 4, M)
         e = m.segment_points(s)
         wv = np.array([[2.0], [1.0], [0.5]])
-        U, w = m.orthonormal(np.moveaxis(L, 0, -1))
-        r0, G, _ = m.line_terms(R, m.plucker(U, w), e, wv)
-        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, m.plucker_tangent(U, w))
+        U, w = pl.orthonormal(np.moveaxis(L, 0, -1))
+        r0, G, _ = m.line_terms(R, pl.plucker(U, w), e, wv)
+        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, pl.plucker_tangent(U, w))
         h = 1e-6
         for p in range(4):
             d = np.zeros((4, 4))
             d[p] = h
-            rp = m.line_terms(R, m.plucker(*m.rotate_line(U, w, d)), e, wv)[0]
-            rm = m.line_terms(R, m.plucker(*m.rotate_line(U, w, -d)), e, wv)[0]
+            rp = m.line_terms(R, pl.plucker(*pl.rotate_line(U, w, d)), e, wv)[0]
+            rm = m.line_terms(R, pl.plucker(*pl.rotate_line(U, w, -d)), e, wv)[0]
             num = (rp - rm) / (2 * h)
             assert np.allclose(J[:, :, p], num, rtol=1e-5, atol=1e-7 * np.abs(J).max())
         assert r0.shape == (3, 2, 4)
 
     def test_orthonormal_representation_round_trip(self, rng):
         _, L, _ = scene_segments(rng, 6)
-        U, w = m.orthonormal(np.moveaxis(L, 0, -1))
+        U, w = pl.orthonormal(np.moveaxis(L, 0, -1))
         assert np.allclose(np.einsum("ijm,ikm->jkm", U, U), np.eye(3)[..., None], atol=1e-14)
-        back = np.moveaxis(m.plucker(U, w), 0, -1)
+        back = np.moveaxis(pl.plucker(U, w), 0, -1)
         assert np.allclose(np.abs(np.sum(back * L, -1)), 1.0, atol=1e-14)
         # a line through the origin (m = 0) and one at infinity (d = 0)
         special = np.array([[0, 0, 1.0, 0, 2.0, 0], [1.0, 0, 0, 0, 0, 0]]).T
-        U, w = m.orthonormal(special)
-        assert np.allclose(np.abs(np.sum(m.plucker(U, w) * special, 0))
+        U, w = pl.orthonormal(special)
+        assert np.allclose(np.abs(np.sum(pl.plucker(U, w) * special, 0))
                            / np.linalg.norm(special, axis=0), 1.0)
 
 

@@ -54,15 +54,13 @@ from ..manifold.solve import factor4, solve4
 from .linear import complement_basis
 
 MAX_ITERATIONS = 50
-# LM stops when |r|^2 decreases by less than this fraction (the epipoles are then within about
-# its square root, relatively, of the minimum's; the gold standard refines them further), or
-# when |r|^2 is at rounding level of |R|^2 (exact data).
-TOLERANCE = 1e-10
-EXACT = 1e-28
-MU_START = 1e-3
-MU_MIN = 1e-12
-# mu beyond this: no step lowers |r|^2 any more (converged to rounding)
-MU_MAX = 1e16
+# A lane stops when a step lowers |r|^2 by less than TOLERANCE of it (the epipoles are then
+# within about its square root, relatively, of the minimum's; the gold standard refines them
+# further), or when |r|^2 is below EXACT |R|^2 (exact data).
+TOLERANCE, EXACT = 1e-10, 1e-28
+# Marquardt's mu: from MU_START, never below MU_MIN; beyond MU_MAX no step lowers |r|^2 any
+# more (converged to rounding).
+MU_START, MU_MIN, MU_MAX = 1e-3, 1e-12, 1e16
 
 
 def _tangent(e: Array) -> Array:

@@ -108,6 +108,7 @@ from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInputError
 from . import measures as _m
+from . import plucker as _pl
 from ._normalise import Normalisation, normalisation
 
 MAX_ITERATIONS = 100
@@ -235,11 +236,11 @@ class _Lines:
     def __init__(self, P: Array, U: Array, w: Array, d: _Data) -> None:
         M = U.shape[2]
         R = np.stack([_k.row_minors(P[v][..., None]) for v in range(3)])     # (3, 3, 6, 1)
-        L = _m.plucker(U, w)
+        L = _pl.plucker(U, w)
         r, G, _ = _m.line_terms(R, L, d.e, d.wv)
-        RT = np.einsum("vnj...,jp...->vnp...", R, _m.plucker_tangent(U, w))  # (3, 3, 4, M)
+        RT = np.einsum("vnj...,jp...->vnp...", R, _pl.plucker_tangent(U, w))  # (3, 3, 4, M)
         JL = np.einsum("venm,vnpm->vepm", G, RT)                            # (3, 2, 4, M)
-        PM = np.einsum("vrc,cdm->vrdm", P[1:], _m.line_matrix_lanes(L))     # (2, 3, 4, M)
+        PM = np.einsum("vrc,cdm->vrdm", P[1:], _pl.line_matrix_lanes(L))     # (2, 3, 4, M)
         g0, g1, g2 = (G[1:, :, i, None] for i in range(3))                   # (2, 2, 1, M)
         y0, y1, y2 = (PM[:, None, i] for i in range(3))                      # (2, 1, 4, M)
         Jc = np.stack([g1 * y2 - g2 * y1, g2 * y0 - g0 * y2, g0 * y1 - g1 * y0],
@@ -340,13 +341,13 @@ def _moved(s: _State, dc: Array, dxs: list[Array], d: _Data) -> _State:
     X, U, w = s.X, s.U, s.w
     i = 0
     if X.shape[1]:
-        X = _m.unit_lanes(X + dxs[0])
+        X = _pl.unit_lanes(X + dxs[0])
         i = 1
     if U.shape[2]:
-        U, w = _m.rotate_line(U, w, dxs[i])
+        U, w = _pl.rotate_line(U, w, dxs[i])
         if LINE_STEPS:
             L = _m.fit_lines_lanes(P[..., None], d.e, d.wv, LINE_STEPS, (U, w))[0]
-            U, w = _m.orthonormal(L)
+            U, w = _pl.orthonormal(L)
     return _State(P, X, U, w)
 
 
@@ -408,7 +409,7 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
     Gi[3, 3] = 1.0
     X = (Gi @ s.X).T
     X /= np.linalg.norm(X, axis=1, keepdims=True)
-    Mn = _m.line_matrix_lanes(_m.plucker(s.U, s.w))                # (4, 4, M)
+    Mn = _pl.line_matrix_lanes(_pl.plucker(s.U, s.w))                # (4, 4, M)
     Mp = np.einsum("ab,bcm,dc->adm", Gi, Mn, Gi)
     L = np.stack([Mp[i, j] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], -1)
     L /= np.linalg.norm(L, axis=1, keepdims=True)
@@ -492,7 +493,7 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
     lanes = Pn[..., None]
     X0 = _m.dlt_lanes(lanes, d.x) if len(pts) else np.zeros((4, 0))
     if len(segs):
-        U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
+        U0, w0 = _pl.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
     else:
         U0, w0 = np.zeros((3, 3, 0)), np.zeros((2, 0))
     s = _State(Pn, X0, U0, w0)
@@ -500,7 +501,7 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
     b = _blocks(s, d)
     if b.points is not None:
         # the DLT points refined by one Gauss-Newton step of their own, the cameras fixed
-        s = _State(Pn, _m.unit_lanes(X0 + b.points.structure_step(MU_START)), U0, w0)
+        s = _State(Pn, _pl.unit_lanes(X0 + b.points.structure_step(MU_START)), U0, w0)
         b = _blocks(s, d)
     f_start = b.f
     mu = -1.0

@@ -39,19 +39,15 @@ from ..errors import (
 )
 from ._normalise import Normalisation, normalisation
 
-NEEDED_EQUATIONS = 26
-EQUATIONS_PER_POINT = 4
-EQUATIONS_PER_LINE = 2
-# sigma_25 / sigma_0 at or below this: the null space has dimension above one. Exact data of a
-# degenerate configuration leaves it at rounding level (1e-16..1e-14); exact data of a general
-# one far above (1e-3 and more in normalised coordinates).
-NULL_TOL = 1e-10
-# A segment shorter than this in normalised units (the measurements' spread is about 1.4).
-SHORT_SEGMENT = 1e-12
-# Two point triplets closer than this (normalised units, each view) are the same point.
-REPEAT_TOL = 1e-9
-# Points whose spread about their best line or plane (relative) is below this lie on it.
-FLAT_TOL = 1e-9
+NEEDED_EQUATIONS, EQUATIONS_PER_POINT, EQUATIONS_PER_LINE = 26, 4, 2
+# The tolerances, in normalised coordinates (the measurements' spread is about 1.4):
+# - NULL_TOL: sigma_25 / sigma_0 at or below it, the null space has dimension above one (exact
+#   data of a degenerate configuration leaves it at 1e-16..1e-14, of a general one at 1e-3 and
+#   more);
+# - SHORT_SEGMENT: a segment shorter than it gives no line;
+# - REPEAT_TOL: two point triplets closer than it (in each view) are the same point;
+# - FLAT_TOL: points whose relative spread about their best line or plane is below it lie on it.
+NULL_TOL, SHORT_SEGMENT, REPEAT_TOL, FLAT_TOL = 1e-10, 1e-12, 1e-9, 1e-9
 
 
 @dataclass(frozen=True)

@@ -54,16 +54,8 @@ for L the join of A, B), ``l_v[n] = P_r^T M P_s`` for the rows (r, s) = PAIRS[n]
 rho = |(l_0, l_1)|; with respect to the camera, ``dd/dP = [g]_x P M`` (g = dd/dl): from
 ``dl = (dP A) x (P B) + (P A) x (dP B)``.
 
-*Parametrisation* (Bartoli & Sturm's orthonormal representation). L = (m, d) with the moment
-m = (L23, -L13, L12) and the direction d = (L14, L24, L34) (for points (a, 1), (b, 1):
-m = a x b, d = a - b); ``[m d] = U diag(w1, w2)`` up to scale with U in SO(3) and
-(w1, w2) unit. The update ``U <- U R(theta)``, ``(w1, w2) <- R(phi) (w1, w2)`` has exactly
-the 4 degrees of freedom of a line and no singular configuration. At theta = phi = 0:
-
-    dm = w1 (theta_3 u2 - theta_2 u3) - w2 phi u1,    dd = w2 (theta_1 u3 - theta_3 u1) + w1 phi u2.
-
-Rotations are applied by Cayley's formula (exactly orthogonal, no trigonometry); its first
-order is the above. *Start:* each segment's image line back-projects to the plane
+*Parametrisation*: Bartoli & Sturm's orthonormal representation (``plucker``).
+*Start:* each segment's image line back-projects to the plane
 ``P_v^T l_v``; the line that best lies in the three planes is spanned by the two least right
 singular vectors of the 3x4 matrix of the planes (one LAPACK call over all lines). When its
 second singular value vanishes the three planes are one: the line is not determined.
@@ -83,6 +75,7 @@ from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DegenerateConfigurationError, InvalidInputError
 from ._normalise import normalisation
+from .plucker import cross_lanes, orthonormal, plucker, plucker_tangent, rotate_line, unit_lanes
 
 # Gauss-Newton steps of the triangulations; converged when a step lowers the cost by at most
 # REL_TOL of it (or the cost is below ABS_TOL squared pixels)
@@ -158,17 +151,6 @@ def spd_solve(A: Array, B: Array) -> Array:
     return x
 
 
-def unit_lanes(v: Array) -> Array:
-    """v (k, *lanes) divided by its norm over the first axis."""
-    out: Array = v / np.sqrt(np.einsum("k...,k...->...", v, v))
-    return out
-
-
-def _cross(a: Array, b: Array) -> Array:
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
 def _null_of_rows(a: Array, b: Array, c: Array) -> Array:
     """The generalised cross product n (4, ...) of 4-vectors a, b, c (4, ...): n . a = n . b =
     n . c = 0, n_i = (-1)^i det of [a; b; c] without column i, by the 2x2 minors of (b, c)."""
@@ -237,32 +219,6 @@ def _sum_squares(r: Array) -> Array:
 # --- the line terms (also the gold standard's) ------------------------------------------------
 
 
-def plucker(U: Array, w: Array) -> Array:
-    """The Plücker vector (6, *lanes), the order of docs/conventions.md §1, of the orthonormal
-    representation U (3, 3, *lanes) (columns u1, u2, u3), w (2, *lanes): m = w1 u1, d = w2 u2."""
-    m, d = w[0] * U[:, 0], w[1] * U[:, 1]
-    return np.stack([m[2], -m[1], d[0], m[0], d[1], d[2]])
-
-
-def line_matrix_lanes(L: Array) -> Array:
-    """The antisymmetric M (4, 4, *lanes) with M_ij = L_ij of Plücker vectors L (6, *lanes)."""
-    z = np.zeros_like(L[0])
-    l01, l02, l03, l12, l13, l23 = L
-    return np.stack([np.stack([z, l01, l02, l03]), np.stack([-l01, z, l12, l13]),
-                     np.stack([-l02, -l12, z, l23]), np.stack([-l03, -l13, -l23, z])])
-
-
-def plucker_tangent(U: Array, w: Array) -> Array:
-    """dL/d(theta_1, theta_2, theta_3, phi) (6, 4, *lanes), the order of docs/conventions.md §1
-    (module docstring)."""
-    u1, u2, u3 = U[:, 0], U[:, 1], U[:, 2]
-    w1, w2 = w
-    z = np.zeros_like(u1)
-    dm = np.stack([z, -w1 * u3, w1 * u2, -w2 * u1], axis=1)      # (3, 4, *lanes)
-    dd = np.stack([w2 * u3, z, -w2 * u1, w1 * u2], axis=1)
-    return np.stack([dm[2], -dm[1], dd[0], dm[0], dd[1], dd[2]])
-
-
 def line_terms(R: Array, L: Array, e: Array, wv: Array) -> tuple[Array, Array, Array]:
     """End-point distances in pixels and their derivative with respect to the image lines.
 
@@ -281,63 +237,6 @@ def line_terms(R: Array, L: Array, e: Array, wv: Array) -> tuple[Array, Array, A
     G[:, :, :2] -= d[:, :, None] * foot[:, None]
     G *= (inv * wv)[:, None, None]
     return r, G, l
-
-
-def cayley(t: Array) -> Array:
-    """The rotation (3, 3, *lanes) of Cayley's formula for t (3, *lanes): first order
-    I + [t]_x, exactly orthogonal: I + 2 ([h]_x + [h]_x^2) / (1 + |h|^2), h = t / 2."""
-    h = t * 0.5
-    K = _skew(h)
-    K2 = np.einsum("ij...,jk...->ik...", K, K)
-    c = 2.0 / (1.0 + np.einsum("i...,i...->...", h, h))
-    out: Array = np.eye(3).reshape((3, 3) + (1,) * (t.ndim - 1)) + c * (K + K2)
-    return out
-
-
-def _skew(v: Array) -> Array:
-    z = np.zeros_like(v[0])
-    return np.stack([np.stack([z, -v[2], v[1]]), np.stack([v[2], z, -v[0]]),
-                     np.stack([-v[1], v[0], z])])
-
-
-def rotate_line(U: Array, w: Array, step: Array) -> tuple[Array, Array]:
-    """The orthonormal representation moved by step (4, *lanes) = (theta, phi)."""
-    Un = np.einsum("ij...,jk...->ik...", U, cayley(step[:3]))
-    t = step[3] * 0.5
-    c, s = (1.0 - t * t) / (1.0 + t * t), 2.0 * t / (1.0 + t * t)
-    wn = np.stack([c * w[0] - s * w[1], s * w[0] + c * w[1]])
-    return Un, wn
-
-
-def _perpendicular(u: Array) -> Array:
-    """A unit vector (3, *lanes) orthogonal to each unit u (3, *lanes)."""
-    cand = np.stack([_cross(u, np.broadcast_to(np.eye(3)[i].reshape((3,) + (1,) * (u.ndim - 1)),
-                                               u.shape)) for i in range(3)])
-    n2 = np.einsum("ci...,ci...->c...", cand, cand)
-    best = np.argmax(n2, axis=0)
-    v = np.take_along_axis(cand, best[None, None], axis=0)[0]
-    return unit_lanes(v)
-
-
-def orthonormal(L: Array) -> tuple[Array, Array]:
-    """The orthonormal representation (U (3, 3, *lanes), w (2, *lanes)) of lines L (6, *lanes):
-    the QR factors of [m d], with any completion where m or d vanishes."""
-    m = np.stack([L[3], -L[1], L[0]])
-    d = np.stack([L[2], L[4], L[5]])
-    nm, nd = np.sqrt(np.einsum("i...,i...->...", m, m)), np.sqrt(np.einsum("i...,i...->...", d, d))
-    big = np.where(nd >= nm, nd, nm)
-    first = np.where(nd >= nm, d, m) / big                 # the longer of the two, unit
-    other = np.where(nd >= nm, m, d)
-    other = other - np.einsum("i...,i...->...", other, first) * first
-    no = np.sqrt(np.einsum("i...,i...->...", other, other))
-    second = np.where(no > 1e-12 * big, other / np.where(no > 0, no, 1.0), _perpendicular(first))
-    u1 = np.where(nd >= nm, second, first)
-    u2 = np.where(nd >= nm, first, second)
-    # w1 u1 = m and w2 u2 = d (m, d orthogonal for a line): signs kept positive
-    w = unit_lanes(np.stack([np.einsum("i...,i...->...", m, u1),
-                             np.einsum("i...,i...->...", d, u2)]))
-    U = np.stack([u1, u2, _cross(u1, u2)], axis=1)
-    return U, w
 
 
 # --- the refinement loop over lanes ----------------------------------------------------------
@@ -438,6 +337,17 @@ def _layout(cameras: Any, obs: Any, core: tuple[int, int], name: str
             (1.0 / s).T[:, :, None], batch, mm, H)
 
 
+def _sizes(P: Array, pix: Array, batch: tuple[int, ...], *cores: tuple[int, ...]
+           ) -> tuple[tuple[int, int], list[Array] | None]:
+    """(lanes of cameras, items) of a layout, and the empty answer's arrays when there are no
+    items (of the cores, then the residuals and the converged flags)."""
+    K = pix.shape[-3]
+    if K:
+        return (P.shape[-2], K), None
+    return (P.shape[-2], 0), ([np.empty(batch + (0,) + c) for c in cores]
+                              + [np.empty(batch + (0,)), np.empty(batch + (0,), dtype=bool)])
+
+
 # --- points -----------------------------------------------------------------------------------
 
 
@@ -504,11 +414,9 @@ def point_fit(cameras: Any, points: Any, *, max_iterations: int = MAX_ITERATIONS
         cameras' (shared points are conditioned once).
     """
     P, x, wv, batch, pix, _ = _layout(cameras, points, (3, 2), "points")
-    N = pix.shape[-3]
-    B = P.shape[-2]
-    if N == 0:
-        return PointFit(np.empty(batch + (0, 4)), np.empty(batch + (0, 3, 2)),
-                        np.empty(batch + (0,)), np.empty(batch + (0,), dtype=bool))
+    (B, N), nothing = _sizes(P, pix, batch, (4,), (3, 2))
+    if nothing is not None:
+        return PointFit(*nothing)
     X, r, done = triangulate_lanes(P, x, wv, max_iterations)          # (4, B, N), (3, 2, B, N)
     X = np.broadcast_to(X, (4, B, N))
     r = np.broadcast_to(r, (3, 2, B, N))
@@ -544,7 +452,7 @@ def segment_points(e: Array) -> Array:
 
 def _line_start(P: Array, e: Array) -> Array:
     """The start L (6, *lanes) of each segment triplet (module docstring)."""
-    l = _cross(np.moveaxis(e[:, 0], 1, 0), np.moveaxis(e[:, 1], 1, 0))  # noqa: E741  (3, 3v, ...)
+    l = cross_lanes(np.moveaxis(e[:, 0], 1, 0), np.moveaxis(e[:, 1], 1, 0))  # noqa: E741  (3, 3v, ...)
     size = np.sqrt(l[0] * l[0] + l[1] * l[1])
     if (size <= 1e-12).any():
         i = tuple(int(v) for v in np.argwhere((size <= 1e-12).any(axis=0))[0])
@@ -603,11 +511,9 @@ def segment_fit(cameras: Any, segments: Any, *,
         End points (x, y, x', y') in pixels of each segment in views 1, 2, 3.
     """
     P, s, wv, batch, pix, H = _layout(cameras, segments, (3, 4), "segments")
-    M = pix.shape[-3]
-    B = P.shape[-2]
-    if M == 0:
-        return SegmentFit(np.empty(batch + (0, 6)), np.empty(batch + (0, 3, 3)),
-                          np.empty(batch + (0,)), np.empty(batch + (0,), dtype=bool))
+    (B, M), nothing = _sizes(P, pix, batch, (6,), (3, 3))
+    if nothing is not None:
+        return SegmentFit(*nothing)
     e = segment_points(s)
     L, r, lines, done = fit_lines_lanes(P, e, wv, max_iterations)
     L = np.broadcast_to(L, (6, B, M))
