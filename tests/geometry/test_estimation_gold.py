@@ -11,9 +11,8 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
 from app.geometry.errors import DeadlineExceeded, InvalidInputError
-from app.geometry.estimation import gold
+from app.geometry.estimation import estimate_trifocal, gold
 from app.geometry.estimation import measures as m
-from app.geometry.estimation import plucker as pl
 from app.geometry.trifocal import tensor_from_cameras
 from tests.geometry.helpers import proportional_error
 from tests.geometry.julia_scene import cameras, project, scene_segments
@@ -66,108 +65,6 @@ def reference_rms(P: np.ndarray, x: np.ndarray) -> float:
     fit = least_squares(res, p0, jac_sparsity=sparsity, x_scale="jac", xtol=1e-15,
                         ftol=1e-15, gtol=1e-15)
     return float(np.sqrt(np.mean(np.sum(fit.fun.reshape(N, 3, 2) ** 2, -1))))
-
-
-class TestBlocks:
-    """The closed-form blocks of the normal equations against finite differences of the
-    residual vector (conditioned data, as the fit builds them)."""
-
-    def _data(self, rng, n_points: int, n_lines: int):
-        P, _, x = points_scene(rng, n_points, 1.0)
-        _, _, segs = scene_segments(rng, n_lines)
-        segs = segs + rng.normal(size=segs.shape)
-        Pc = canonical(P)
-        Pc[1:] += 1e-3 * rng.normal(size=(2, 3, 4))
-        d = gold._Data(x=np.ascontiguousarray(x.transpose(1, 2, 0) / 1000.0),
-                       e=m.segment_points(np.ascontiguousarray(segs.transpose(1, 2, 0)) / 1000.0),
-                       wv=np.array([[1000.0], [800.0], [1200.0]]))
-        X = m.triangulate_lanes(Pc[..., None], d.x, d.wv, 50)[0]
-        L = m.fit_lines_lanes(Pc[..., None], d.e, d.wv, 50)[0]
-        U, w = pl.orthonormal(L)
-        return gold._State(Pc, X, U, w), d
-
-    def _camera_columns(self, s: gold._State, d: gold._Data,
-                        h: float = 1e-7) -> list[np.ndarray]:
-        """The residuals' derivatives in the 24 entries of P2, P3, by central differences."""
-        cols = []
-        for j in range(24):
-            dP = np.zeros(24)
-            dP[j] = h
-            Pp, Pm = s.P.copy(), s.P.copy()
-            Pp[1:] += dP.reshape(2, 3, 4)
-            Pm[1:] -= dP.reshape(2, 3, 4)
-            cols.append((self._residuals(gold._State(Pp, s.X, s.U, s.w), d)
-                         - self._residuals(gold._State(Pm, s.X, s.U, s.w), d)) / (2 * h))
-        return cols
-
-    def _residuals(self, s: gold._State, d: gold._Data) -> np.ndarray:
-        rp = m.project(s.P[..., None], s.X, d.x, d.wv)[0]
-        R = np.stack([m._k.row_minors(s.P[v][..., None]) for v in range(3)])
-        rl = m.line_terms(R, pl.plucker(s.U, s.w), d.e, d.wv)[0]
-        return np.concatenate([rp.ravel(), rl.ravel()])
-
-    def test_camera_blocks_and_gradient(self, rng):
-        s, d = self._data(rng, 6, 4)
-        b = gold._blocks(s, d)
-        r0 = self._residuals(s, d)
-        J = np.stack(self._camera_columns(s, d), axis=1)
-        assert np.allclose(b.gc, J.T @ r0, rtol=1e-5, atol=1e-6 * np.abs(b.gc).max())
-        assert np.allclose(b.Uc, J.T @ J, rtol=1e-5, atol=1e-6 * np.abs(b.Uc).max())
-        assert abs(b.f - r0 @ r0) <= 1e-12 * b.f
-
-    def test_reduced_system_equals_the_dense_schur_complement(self, rng):
-        s, d = self._data(rng, 5, 3)
-        b = gold._blocks(s, d)
-        r0 = self._residuals(s, d)
-        h = 1e-7
-        # dense Jacobian over (P2, P3, X_i (4 each), line parameters (4 each))
-        N, M = s.X.shape[1], s.U.shape[2]
-        cols = self._camera_columns(s, d, h)
-        for i in range(N):
-            for c in range(4):
-                dX = np.zeros((4, N))
-                dX[c, i] = h
-                cols.append((self._residuals(gold._State(s.P, s.X + dX, s.U, s.w), d)
-                             - self._residuals(gold._State(s.P, s.X - dX, s.U, s.w), d))
-                            / (2 * h))
-        for i in range(M):
-            for c in range(4):
-                step = np.zeros((4, M))
-                step[c, i] = h
-                up, down = pl.rotate_line(s.U, s.w, step), pl.rotate_line(s.U, s.w, -step)
-                cols.append((self._residuals(gold._State(s.P, s.X, *up), d)
-                             - self._residuals(gold._State(s.P, s.X, *down), d)) / (2 * h))
-        J = np.stack(cols, 1)
-        H = J.T @ J
-        g = J.T @ r0
-        mu = 1e-3
-        # damped as the fit damps: mu times the cameras' mean diagonal, each point's mean
-        # diagonal (its scale direction augmented), each line parameter's own diagonal
-        A = H.copy()
-        A[:24, :24] += mu * np.trace(H[:24, :24]) / 24 * np.eye(24)
-        for i in range(N):
-            sl = slice(24 + 4 * i, 28 + 4 * i)
-            Xi = s.X[:, i]
-            A[sl, sl] += (mu * np.trace(H[sl, sl]) / 4 * np.eye(4)
-                          + np.trace(H[sl, sl]) * np.outer(Xi, Xi))
-        for i in range(M):
-            sl = slice(24 + 4 * N + 4 * i, 28 + 4 * N + 4 * i)
-            A[sl, sl] += mu * np.diag(np.diag(H[sl, sl]))
-        Ucc, W, V = A[:24, :24], A[:24, 24:], A[24:, 24:]
-        S_dense = Ucc - W @ np.linalg.solve(V, W.T)
-        rhs_dense = -g[:24] + W @ np.linalg.solve(V, g[24:])
-        S = b.Uc + mu * np.trace(b.Uc) / 24 * np.eye(24)
-        rhs = -b.gc
-        for part in b.parts:
-            dS, dr = part.reduce(mu)
-            S, rhs = S - dS, rhs + dr
-        assert np.allclose(S, S_dense, rtol=1e-4, atol=1e-5 * np.abs(S_dense).max())
-        assert np.allclose(rhs, rhs_dense, rtol=1e-4, atol=1e-5 * np.abs(rhs_dense).max())
-        # back-substitution: the structure step of the dense system for the same camera step
-        dc = rng.normal(size=24)
-        dx_dense = -np.linalg.solve(V, g[24:] + W.T @ dc)
-        dx = np.concatenate([part.back(dc, s.P).T.ravel() for part in b.parts])
-        assert np.allclose(dx, dx_dense, rtol=1e-4, atol=1e-5 * np.abs(dx_dense).max())
 
 
 # Julià's scene, N = 7, sigma = 1 (estbench's bench.estimation.scene, seed 7052): the
@@ -223,6 +120,39 @@ OTHER_MINIMUM_x = np.array([[[ 988.0148147953978 ,  478.4664348243877 ],
 
 
 class TestGoldStandard:
+    @pytest.mark.parametrize("segments", [0, 6])
+    def test_a_few_steps_from_near_the_optimum(self, rng, segments):
+        # the closed-form blocks and the Schur complement make the steps Gauss-Newton's: from
+        # cameras near the optimum the fit is back in two; a wrong block or coupling takes
+        # many more, or stops elsewhere
+        P, _, x = points_scene(rng, 20, 1.0)
+        segs = None
+        if segments:
+            _, _, segs = scene_segments(rng, segments)
+            segs = segs + rng.normal(size=segs.shape)
+        first = gold.gold_standard(perturbed(rng, P, 1e-3), x, segs)
+        again = gold.gold_standard(perturbed(rng, first.cameras, 1e-5), x, segs)
+        assert first.converged and again.converged and again.iterations <= 3
+        assert abs(again.rms - first.rms) <= 1e-9 * first.rms
+
+    def test_the_answer_is_stationary(self, rng):
+        # the objective of the cameras alone, the points triangulated optimally (measures):
+        # along any direction of P2, P3 its central difference vanishes against its curvature
+        P, _, x = points_scene(rng, 15, 1.0)
+        fit = gold.gold_standard(perturbed(rng, P, 1e-3), x)
+
+        def f(Q):
+            return 3.0 * float(np.sum(m.point_residuals(Q, x) ** 2))
+
+        f0, h = f(fit.cameras), 1e-4
+        assert abs(3 * len(x) * fit.rms ** 2 - f0) <= 1e-9 * f0
+        for _ in range(4):
+            D = np.zeros((3, 3, 4))
+            D[1:] = rng.normal(size=(2, 3, 4)) * np.abs(fit.cameras[1:])
+            up, down = f(fit.cameras + h * D), f(fit.cameras - h * D)
+            assert up > f0 and down > f0
+            assert abs(up - down) <= 1e-3 * (up + down - 2 * f0)
+
     def test_noise_free_gives_the_true_tensor(self, rng):
         P, x0, _ = points_scene(rng, 12, 1.0)
         fit = gold.gold_standard(perturbed(rng, P, 1e-3), x0)
@@ -296,12 +226,12 @@ class TestGoldStandard:
                 back[v] = np.linalg.solve(S, two.cameras[v])
             assert proportional_error(tensor(back).ravel(), tensor(one.cameras).ravel()) < 1e-7
 
-    def test_restarts_leave_a_poorer_minimum(self):
-        from app.geometry.estimation import estimate_trifocal
+    def test_restarts_leave_a_poorer_minimum(self, monkeypatch):
         x = OTHER_MINIMUM_x
         start = estimate_trifocal(points=x, method="algebraic").cameras
-        single = gold._gold_standard(start, x, None, None, gold.MAX_ITERATIONS)
         fit = gold.gold_standard(start, x)
+        monkeypatch.setattr(gold, "RESTART_BELOW", 0)          # a single fit, no restarts
+        single = gold.gold_standard(start, x)
         optimum = reference_rms(canonical(OTHER_MINIMUM_P), x)
         assert single.rms > 1.2 * optimum                  # the case is what it says
         assert fit.converged and fit.rms <= optimum * (1 + 1e-6)

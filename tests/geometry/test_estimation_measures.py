@@ -27,6 +27,15 @@ def segment_cost(P: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray) -> 
     return np.array(out)
 
 
+def _zero_until_moved(rng, residuals, P, measured, view):
+    """Noise-free measurements: zero residuals with their cameras, clearly not with one
+    camera moved by 1e-3 of its norm."""
+    Pp = P.copy()
+    Pp[view] += 1e-3 * np.linalg.norm(P[view]) * rng.normal(size=(3, 4))
+    assert np.max(residuals(P, measured)) < 1e-9
+    assert np.median(residuals(Pp, measured)) > 1e-2
+
+
 class TestPointFit:
     def test_noise_free_gives_the_points_and_zero_residuals(self, rng):
         P, Y, x = scene_points(rng, 50)
@@ -82,10 +91,7 @@ class TestPointFit:
 
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, x = scene_points(rng, 20)
-        Pp = P.copy()
-        Pp[2] += 1e-3 * np.linalg.norm(P[2]) * rng.normal(size=(3, 4))
-        assert np.max(m.point_residuals(P, x)) < 1e-9
-        assert np.median(m.point_residuals(Pp, x)) > 1e-2
+        _zero_until_moved(rng, m.point_residuals, P, x, view=2)
 
     def test_rigid_motion_of_one_view_keeps_the_residuals(self, rng):
         P, _, x = scene_points(rng, 25)
@@ -138,7 +144,9 @@ class TestPointTerms:
         # homogeneous of degree 0: J X = 0
         assert np.max(np.abs(np.einsum("vkc...,c...->vk...", J, X))) < 1e-10 * np.abs(J).max()
 
-    def test_spd_solve_equals_lapack(self, rng):
+
+class TestSpdSolve:
+    def test_equals_lapack(self, rng):
         G = rng.normal(size=(7, 5, 5))
         A = G @ G.transpose(0, 2, 1) + np.eye(5)
         b = rng.normal(size=(7, 5, 3))
@@ -194,10 +202,7 @@ class TestSegmentFit:
 
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, segs = scene_segments(rng, 10)
-        Pp = P.copy()
-        Pp[1] += 1e-3 * np.linalg.norm(P[1]) * rng.normal(size=(3, 4))
-        assert np.max(m.segment_residuals(P, segs)) < 1e-9
-        assert np.median(m.segment_residuals(Pp, segs)) > 1e-2
+        _zero_until_moved(rng, m.segment_residuals, P, segs, view=1)
 
     def test_zero_length_segment_is_refused(self, rng):
         P, _, segs = scene_segments(rng, 3)
@@ -210,7 +215,7 @@ class TestLineTerms:
     def test_jacobian_against_finite_differences(self, rng):
         P, L, segs = scene_segments(rng, 4)
         Pn = np.moveaxis(P / np.linalg.norm(P, axis=(1, 2), keepdims=True), 0, 0)[..., None]
-        R = np.stack([m._k.row_minors(Pn[v]) for v in range(3)])
+        R = m.line_projections(Pn)
         s = np.moveaxis(segs / 1000.0, (0, 1), (-1, -2)).swapaxes(0, 1)   # (3, 4, M)
         e = m.segment_points(s)
         wv = np.array([[2.0], [1.0], [0.5]])
@@ -227,7 +232,9 @@ class TestLineTerms:
             assert np.allclose(J[:, :, p], num, rtol=1e-5, atol=1e-7 * np.abs(J).max())
         assert r0.shape == (3, 2, 4)
 
-    def test_orthonormal_representation_round_trip(self, rng):
+
+class TestOrthonormal:
+    def test_representation_round_trip(self, rng):
         _, L, _ = scene_segments(rng, 6)
         U, w = pl.orthonormal(np.moveaxis(L, 0, -1))
         assert np.allclose(np.einsum("ijm,ikm->jkm", U, U), np.eye(3)[..., None], atol=1e-14)

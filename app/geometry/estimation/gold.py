@@ -103,7 +103,6 @@ from typing import Any
 
 import numpy as np
 
-from .. import _kernels as _k
 from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInputError
@@ -235,7 +234,7 @@ class _Lines:
 
     def __init__(self, P: Array, U: Array, w: Array, d: _Data) -> None:
         M = U.shape[2]
-        R = np.stack([_k.row_minors(P[v][..., None]) for v in range(3)])     # (3, 3, 6, 1)
+        R = _m.line_projections(P[..., None])                               # (3, 3, 6, 1)
         L = _pl.plucker(U, w)
         r, G, _ = _m.line_terms(R, L, d.e, d.wv)
         RT = np.einsum("vnj...,jp...->vnp...", R, _pl.plucker_tangent(U, w))  # (3, 3, 4, M)

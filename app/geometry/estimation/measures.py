@@ -219,10 +219,16 @@ def _sum_squares(r: Array) -> Array:
 # --- the line terms (also the gold standard's) ------------------------------------------------
 
 
+def line_projections(P: Array) -> Array:
+    """R (3 views, 3, 6, *lanes): the image ``l_v = R_v L`` of a line L (6, *lanes) in each
+    camera P (3, 3, 4, *lanes) (module docstring, ``_kernels.row_minors``)."""
+    return np.stack([_k.row_minors(P[v]) for v in range(3)])
+
+
 def line_terms(R: Array, L: Array, e: Array, wv: Array) -> tuple[Array, Array, Array]:
     """End-point distances in pixels and their derivative with respect to the image lines.
 
-    R: line projections (3 views, 3, 6, *lanes) (``_kernels.row_minors`` of the conditioned
+    R: line projections (3 views, 3, 6, *lanes) (``line_projections`` of the conditioned
     cameras); L (6, *lanes); e: conditioned homogeneous end points (3, 2, 3, *lanes);
     wv = 1 / s_v (3, *lanes). Returns r (3, 2, *lanes), G = dr/dl (3, 2, 3, *lanes) and the
     image lines l (3, 3, *lanes)."""
@@ -483,7 +489,7 @@ def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int,
     lanes, for conditioned cameras P (3, 3, 4, *lanes) and homogeneous end points e
     (3, 2, 3, *lanes); from the orthonormal representations ``start`` if given, otherwise
     from the planes' start (module docstring)."""
-    R = np.stack([_k.row_minors(P[v]) for v in range(3)])          # (3, 3, 6, *lanes)
+    R = line_projections(P)
     U0, w0 = orthonormal(_line_start(P, e)) if start is None else start
 
     def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
