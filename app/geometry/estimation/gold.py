@@ -213,19 +213,23 @@ class _Points:
         rhs = (Cg @ self.X.T).reshape(24)
         return S, rhs
 
-    def structure_step(self, mu: float) -> Array:
-        """The damped Gauss-Newton step (4, N) of the points alone, the cameras fixed."""
-        tau = np.einsum("ppn->n", self.V)
-        A = self.V + ((mu * 0.25) * tau) * _EYE4 + tau * self.XX.reshape(4, 4, -1)
-        out: Array = -_m.spd_solve(A, self.g)
-        return out
-
     def back(self, dc: Array, P: Array) -> Array:
         """dx = -V^-1 (g + W^T dc), with W^T dc = sum_(v,r) B[v, r] (dP_v X)[r]."""
         y = np.einsum("vrc,cn->vrn", dc.reshape(2, 3, 4), self.X)
         t = self.g + np.einsum("vrdn,vrn->dn", self.B, y)
         out: Array = -np.einsum("den,en->dn", self.Vinv, t)
         return out
+
+
+def _structure_step(P: Array, X: Array, d: _Data, mu: float) -> Array:
+    """The damped Gauss-Newton step (4, N) of the points alone, the cameras fixed: V and g of
+    the points' blocks (``_Points``), damped as there."""
+    r, JX, _, _ = _m.point_terms(P[..., None], X, d.x, d.wv)
+    V = np.einsum("vkpn,vkqn->pqn", JX, JX)
+    tau = np.einsum("ppn->n", V)
+    A = V + ((mu * 0.25) * tau) * _EYE4 + tau * (X[:, None] * X[None])
+    out: Array = -_m.spd_solve(A, np.einsum("vkpn,vkn->pn", JX, r))
+    return out
 
 
 class _Lines:
@@ -406,8 +410,9 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
     Gi = np.zeros((4, 4))                                          # G^-1 = diag(H_1^-1, 1)
     Gi[:3, :3] = nz.H_inv[0]
     Gi[3, 3] = 1.0
-    X = (Gi @ s.X).T
-    X /= np.linalg.norm(X, axis=1, keepdims=True)
+    X = _pl.unit_lanes(Gi @ s.X).T
+    if s.U.shape[2] == 0:
+        return cams, X, np.zeros((0, 6))
     Mn = _pl.line_matrix_lanes(_pl.plucker(s.U, s.w))                # (4, 4, M)
     Mp = np.einsum("ab,bcm,dc->adm", Gi, Mn, Gi)
     L = np.stack([Mp[i, j] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], -1)
@@ -497,11 +502,10 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
         U0, w0 = np.zeros((3, 3, 0)), np.zeros((2, 0))
     s = _State(Pn, X0, U0, w0)
     count = 3 * len(pts) + 6 * len(segs)
-    b = _blocks(s, d)
-    if b.points is not None:
+    if len(pts):
         # the DLT points refined by one Gauss-Newton step of their own, the cameras fixed
-        s = _State(Pn, _pl.unit_lanes(X0 + b.points.structure_step(MU_START)), U0, w0)
-        b = _blocks(s, d)
+        s = _State(Pn, _pl.unit_lanes(X0 + _structure_step(Pn, X0, d, MU_START)), U0, w0)
+    b = _blocks(s, d)
     f_start = b.f
     mu = -1.0
     nu = 2.0
