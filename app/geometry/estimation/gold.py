@@ -83,13 +83,13 @@ are taken (Model-House segments: 17 steps, none refused, against 37 with 12 refu
 
 **Stopping.** Converged when the predicted decrease of the next step is at most
 ``REL_TOL f`` while mu <= 1 (the gradient is small in the metric of J^T J: no step can lower
-f by more), or a step taken lowered f by at most ``REL_TOL f``, or two steps taken in a row
-lowered it by d_1 > d_2 (relative) and the decreases still to come, extrapolated as the
-geometric series of their ratio q = d_2 / d_1 (``d_2 q / (1 - q)``), are at most ``REL_TOL``:
-near the minimum the steps converge at least linearly (Julià's scene: d = 2.5e-2, 5.8e-7,
-then 1.2e-11 where the series says 1.3e-11), so the last step, which would only confirm it,
-is not computed; or f is rounding
-(``FLOOR_RMS``: noise-free data). Not converged when ``max_iterations`` steps were computed
+f by more), or a step taken lowered f by at most ``REL_TOL f``, or two Gauss-Newton steps
+(mu <= ``GN_MU``) taken in a row lowered it by d_1 > d_2 (relative) and the decreases still
+to come, extrapolated as the geometric series of their ratio q = d_2 / d_1
+(``d_2 q / (1 - q)``), are at most ``REL_TOL``: near the minimum the steps converge at least
+linearly (Julià's scene: d = 2.5e-2, 5.8e-7, then 1.2e-11 where the series says 1.3e-11), so
+the last step, which would only confirm it, is not computed; or f is rounding (``FLOOR_RMS``:
+noise-free data). Not converged when ``max_iterations`` steps were computed
 or mu passed ``MU_MAX``. The deadline (``time.monotonic()`` value) is checked before every
 iteration.
 """
@@ -123,8 +123,9 @@ FLOOR_RMS = 1e-10
 RESTART_BELOW = 40
 RESTART_ITERATIONS = 30
 RESTART_GAIN = 1e-9
-# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything
-MU_MAX = 1e16
+# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything; at most
+# GN_MU the steps are Gauss-Newton's to within 0.1% (the stopping rule's extrapolation)
+MU_MAX, GN_MU = 1e16, 1e-3
 
 
 @dataclass(frozen=True)
@@ -542,7 +543,9 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
             nu = 2.0
             s, b = trial, tb
             relative = decrease / (b.f + decrease)
-            q = relative / previous if previous < math.inf else 1.0
+            # the extrapolation only for Gauss-Newton's steps (mu small): a damped step's
+            # small decrease says nothing of the steps to come
+            q = relative / previous if previous < math.inf and mu <= GN_MU else 1.0
             if relative <= REL_TOL or (q < 1.0 and relative * q <= REL_TOL * (1.0 - q)):
                 converged = True
                 break

@@ -39,8 +39,7 @@ system is solved by Cholesky over lanes (``spd_solve``); the point is retracted 
 (actual over predicted decrease; ``gold``'s docstring), and a step that does not lower its
 cost is refused. A lane has converged when the model predicts, or a step taken makes, a
 decrease of at most ``REL_TOL`` times its cost, or the cost is below ``ABS_TOL`` (squared
-pixels), or the decreases still to come, extrapolated from two steps taken in a row (``gold``),
-are at most ``REL_TOL``; the loop ends when every lane has, or after ``max_iterations``.
+pixels); the loop ends when every lane has, or after ``max_iterations``.
 
 **Segments.** For end points e_{v,1}, e_{v,2} (homogeneous, pixels) of the segment in view v
 and a 3D line L with image ``l_v`` in view v, the distance of e to the image line is
@@ -264,7 +263,6 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
     mu: Array | None = None
     nu: Array = np.full(f.shape, 2.0)
     done = f <= ABS_TOL
-    previous = np.full(f.shape, np.inf)
     for _ in range(max_iterations):
         if done.all():
             break
@@ -284,14 +282,8 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
         rt, Jt = terms(trial)
         ft = _sum_squares(rt)
         better = (ft < f) & ~done
-        # the relative decrease of a step taken, and the ones still to come extrapolated
-        # from its ratio q to the step before (``gold``'s stopping rule)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rel = np.where(better, (f - ft) / f, np.inf)
-            q = np.where(previous < np.inf, rel / previous, 1.0)
-        done = (done | (pred <= REL_TOL * f) | (better & (rel <= REL_TOL))
-                | (better & (q < 1.0) & (rel * q <= REL_TOL * (1.0 - q))) | (ft <= ABS_TOL))
-        previous = rel
+        done = (done | (pred <= REL_TOL * f) | (better & (f - ft <= REL_TOL * f))
+                | (ft <= ABS_TOL))
         state = tuple(np.where(better, b, a) for a, b in zip(state, trial, strict=True))
         r = np.where(better, rt, r)
         J = np.where(better, Jt, J)
