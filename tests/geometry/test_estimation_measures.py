@@ -210,6 +210,18 @@ class TestSegmentFit:
         with pytest.raises(DegenerateConfigurationError, match="segment 1 has zero length"):
             m.segment_fit(P, segs)
 
+    def test_model_house_lines_and_points_converge_by_default(self):
+        load = _shared_data_loader()
+        P, points, segments = load.load_triplet("Model-House", (0, 1, 2))
+        fit = m.segment_fit(P, segments)
+        long = m.segment_fit(P, segments, max_iterations=500)
+        assert fit.converged.all()
+        assert np.allclose(fit.residuals, long.residuals, rtol=1e-9, atol=1e-12)
+        pts = m.point_fit(P, points)
+        assert pts.converged.all()
+        # the measurements' own noise level (data README: 0.19-0.51 px with these cameras)
+        assert 0.05 < np.sqrt(np.mean(pts.residuals ** 2)) < 1.0
+
 
 class TestLineTerms:
     def test_jacobian_against_finite_differences(self, rng):
@@ -246,20 +258,6 @@ class TestOrthonormal:
         assert np.allclose(np.abs(np.sum(pl.plucker(U, w) * special, 0))
                            / np.linalg.norm(special, axis=0), 1.0)
 
-
-
-class TestRealData:
-    def test_model_house_lines_converge_by_default(self):
-        load = _shared_data_loader()
-        P, points, segments = load.load_triplet("Model-House", (0, 1, 2))
-        fit = m.segment_fit(P, segments)
-        long = m.segment_fit(P, segments, max_iterations=500)
-        assert fit.converged.all()
-        assert np.allclose(fit.residuals, long.residuals, rtol=1e-9, atol=1e-12)
-        pts = m.point_fit(P, points)
-        assert pts.converged.all()
-        # the measurements' own noise level (data README: 0.19-0.51 px with these cameras)
-        assert 0.05 < np.sqrt(np.mean(pts.residuals ** 2)) < 1.0
 
 
 def _shared_data_loader():
