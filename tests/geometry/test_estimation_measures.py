@@ -9,6 +9,7 @@ from scipy.optimize import least_squares
 
 from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
 from app.geometry.estimation import measures as m
+from app.geometry.estimation import plucker as pl
 from tests.geometry.julia_scene import cameras, scene_points, scene_segments
 
 
@@ -24,6 +25,15 @@ def segment_cost(P: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray) -> 
         li = li / np.hypot(li[0], li[1])
         out += [li @ np.append(s[v, :2], 1), li @ np.append(s[v, 2:], 1)]
     return np.array(out)
+
+
+def _zero_until_moved(rng, residuals, P, measured, view):
+    """Noise-free measurements: zero residuals with their cameras, clearly not with one
+    camera moved by 1e-3 of its norm."""
+    Pp = P.copy()
+    Pp[view] += 1e-3 * np.linalg.norm(P[view]) * rng.normal(size=(3, 4))
+    assert np.max(residuals(P, measured)) < 1e-9
+    assert np.median(residuals(Pp, measured)) > 1e-2
 
 
 class TestPointFit:
@@ -81,10 +91,7 @@ class TestPointFit:
 
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, x = scene_points(rng, 20)
-        Pp = P.copy()
-        Pp[2] += 1e-3 * np.linalg.norm(P[2]) * rng.normal(size=(3, 4))
-        assert np.max(m.point_residuals(P, x)) < 1e-9
-        assert np.median(m.point_residuals(Pp, x)) > 1e-2
+        _zero_until_moved(rng, m.point_residuals, P, x, view=2)
 
     def test_rigid_motion_of_one_view_keeps_the_residuals(self, rng):
         P, _, x = scene_points(rng, 25)
@@ -122,7 +129,7 @@ class TestPointTerms:
     def test_jacobian_against_finite_differences(self, rng):
         P, _, x = scene_points(rng, 5)
         Pn = rng.normal(size=(3, 3, 4, 1))
-        X = m.unit_lanes(rng.normal(size=(4, 5)))
+        X = pl.unit_lanes(rng.normal(size=(4, 5)))
         xn = rng.normal(size=(3, 2, 5))
         wv = np.array([[1.5], [0.7], [2.0]])
         _, J, _, _ = m.point_terms(Pn, X, xn, wv)
@@ -137,7 +144,9 @@ class TestPointTerms:
         # homogeneous of degree 0: J X = 0
         assert np.max(np.abs(np.einsum("vkc...,c...->vk...", J, X))) < 1e-10 * np.abs(J).max()
 
-    def test_spd_solve_equals_lapack(self, rng):
+
+class TestSpdSolve:
+    def test_equals_lapack(self, rng):
         G = rng.normal(size=(7, 5, 5))
         A = G @ G.transpose(0, 2, 1) + np.eye(5)
         b = rng.normal(size=(7, 5, 3))
@@ -164,7 +173,7 @@ class TestSegmentFit:
         for i in range(5):
             # two points of the fitted line (its meets with the planes x = -100 and x = 100:
             # the primal matrix maps a plane to the meet), moved, start the reference
-            M = m.line_matrix_lanes(fit.lines3d[i])
+            M = pl.line_matrix_lanes(fit.lines3d[i])
             ends = [M @ np.array([1.0, 0.0, 0.0, -c]) for c in (-100.0, 100.0)]
             start = np.concatenate([p[:3] / p[3] for p in ends]) + 1.0
             ref = least_squares(lambda q, si: segment_cost(P, np.append(q[:3], 1.0),
@@ -193,10 +202,7 @@ class TestSegmentFit:
 
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, segs = scene_segments(rng, 10)
-        Pp = P.copy()
-        Pp[1] += 1e-3 * np.linalg.norm(P[1]) * rng.normal(size=(3, 4))
-        assert np.max(m.segment_residuals(P, segs)) < 1e-9
-        assert np.median(m.segment_residuals(Pp, segs)) > 1e-2
+        _zero_until_moved(rng, m.segment_residuals, P, segs, view=1)
 
     def test_zero_length_segment_is_refused(self, rng):
         P, _, segs = scene_segments(rng, 3)
@@ -204,44 +210,7 @@ class TestSegmentFit:
         with pytest.raises(DegenerateConfigurationError, match="segment 1 has zero length"):
             m.segment_fit(P, segs)
 
-
-class TestLineTerms:
-    def test_jacobian_against_finite_differences(self, rng):
-        P, L, segs = scene_segments(rng, 4)
-        Pn = np.moveaxis(P / np.linalg.norm(P, axis=(1, 2), keepdims=True), 0, 0)[..., None]
-        R = np.stack([m._k.row_minors(Pn[v]) for v in range(3)])
-        s = np.moveaxis(segs / 1000.0, (0, 1), (-1, -2)).swapaxes(0, 1)   # (3, 4, M)
-        e = m.segment_points(s)
-        wv = np.array([[2.0], [1.0], [0.5]])
-        U, w = m.orthonormal(np.moveaxis(L, 0, -1))
-        r0, G, _ = m.line_terms(R, m.plucker(U, w), e, wv)
-        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, m.plucker_tangent(U, w))
-        h = 1e-6
-        for p in range(4):
-            d = np.zeros((4, 4))
-            d[p] = h
-            rp = m.line_terms(R, m.plucker(*m.rotate_line(U, w, d)), e, wv)[0]
-            rm = m.line_terms(R, m.plucker(*m.rotate_line(U, w, -d)), e, wv)[0]
-            num = (rp - rm) / (2 * h)
-            assert np.allclose(J[:, :, p], num, rtol=1e-5, atol=1e-7 * np.abs(J).max())
-        assert r0.shape == (3, 2, 4)
-
-    def test_orthonormal_representation_round_trip(self, rng):
-        _, L, _ = scene_segments(rng, 6)
-        U, w = m.orthonormal(np.moveaxis(L, 0, -1))
-        assert np.allclose(np.einsum("ijm,ikm->jkm", U, U), np.eye(3)[..., None], atol=1e-14)
-        back = np.moveaxis(m.plucker(U, w), 0, -1)
-        assert np.allclose(np.abs(np.sum(back * L, -1)), 1.0, atol=1e-14)
-        # a line through the origin (m = 0) and one at infinity (d = 0)
-        special = np.array([[0, 0, 1.0, 0, 2.0, 0], [1.0, 0, 0, 0, 0, 0]]).T
-        U, w = m.orthonormal(special)
-        assert np.allclose(np.abs(np.sum(m.plucker(U, w) * special, 0))
-                           / np.linalg.norm(special, axis=0), 1.0)
-
-
-
-class TestRealData:
-    def test_model_house_lines_converge_by_default(self):
+    def test_model_house_lines_and_points_converge_by_default(self):
         load = _shared_data_loader()
         P, points, segments = load.load_triplet("Model-House", (0, 1, 2))
         fit = m.segment_fit(P, segments)
@@ -252,6 +221,43 @@ class TestRealData:
         assert pts.converged.all()
         # the measurements' own noise level (data README: 0.19-0.51 px with these cameras)
         assert 0.05 < np.sqrt(np.mean(pts.residuals ** 2)) < 1.0
+
+
+class TestLineTerms:
+    def test_jacobian_against_finite_differences(self, rng):
+        P, L, segs = scene_segments(rng, 4)
+        Pn = np.moveaxis(P / np.linalg.norm(P, axis=(1, 2), keepdims=True), 0, 0)[..., None]
+        R = m.line_projections(Pn)
+        s = np.moveaxis(segs / 1000.0, (0, 1), (-1, -2)).swapaxes(0, 1)   # (3, 4, M)
+        e = m.segment_points(s)
+        wv = np.array([[2.0], [1.0], [0.5]])
+        U, w = pl.orthonormal(np.moveaxis(L, 0, -1))
+        r0, G, _ = m.line_terms(R, pl.plucker(U, w), e, wv)
+        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, pl.plucker_tangent(U, w))
+        h = 1e-6
+        for p in range(4):
+            d = np.zeros((4, 4))
+            d[p] = h
+            rp = m.line_terms(R, pl.plucker(*pl.rotate_line(U, w, d)), e, wv)[0]
+            rm = m.line_terms(R, pl.plucker(*pl.rotate_line(U, w, -d)), e, wv)[0]
+            num = (rp - rm) / (2 * h)
+            assert np.allclose(J[:, :, p], num, rtol=1e-5, atol=1e-7 * np.abs(J).max())
+        assert r0.shape == (3, 2, 4)
+
+
+class TestOrthonormal:
+    def test_representation_round_trip(self, rng):
+        _, L, _ = scene_segments(rng, 6)
+        U, w = pl.orthonormal(np.moveaxis(L, 0, -1))
+        assert np.allclose(np.einsum("ijm,ikm->jkm", U, U), np.eye(3)[..., None], atol=1e-14)
+        back = np.moveaxis(pl.plucker(U, w), 0, -1)
+        assert np.allclose(np.abs(np.sum(back * L, -1)), 1.0, atol=1e-14)
+        # a line through the origin (m = 0) and one at infinity (d = 0)
+        special = np.array([[0, 0, 1.0, 0, 2.0, 0], [1.0, 0, 0, 0, 0, 0]]).T
+        U, w = pl.orthonormal(special)
+        assert np.allclose(np.abs(np.sum(pl.plucker(U, w) * special, 0))
+                           / np.linalg.norm(special, axis=0), 1.0)
+
 
 
 def _shared_data_loader():

@@ -24,19 +24,19 @@ from typing import Any
 import numpy as np
 
 from .._arrays import Array, as_array, condition, cross, skew, unit
-from ..decompose import canonical_cameras, epipoles_from_tensor
+from ..decompose import epipoles_from_tensor
 from ..errors import (
     DegenerateConfigurationError,
     GeometryError,
     InvalidInputError,
     NoConsensusError,
 )
-from ..manifold import nearest_trifocal
+from ..manifold import nearest_trifocal, residual
 from ..operations import Diagnostics
 from ..trifocal import tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
 from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
-from .algebraic import algebraic_solution
+from .algebraic import algebraic_solution, with_epipoles
 from .gold import gold_standard
 from .linear import (
     NEEDED_EQUATIONS,
@@ -121,8 +121,10 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                           f"{lin.condition:.3g}): the configuration is close to degenerate")
     nm = n.nm
     if method == "linear":
+        # the tensor as it is; the cameras of the tensor with its epipoles that best
+        # satisfies the equations (``algebraic.with_epipoles``)
         e21, e31 = epipoles_from_tensor(lin.tensor)
-        cams = nm.cameras_to_pixels(canonical_cameras(lin.tensor, e21, e31))
+        cams = nm.cameras_to_pixels(with_epipoles(lin.system, e21, e31)[1])
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
     # as the gold standard's start the algebraic fit need only be in its basin: it stops at
     # a looser relative decrease there (the gold standard then polishes the same cameras)
@@ -130,21 +132,25 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                              tolerance=(START_TOLERANCE if method == "gold_standard"
                                         else ALGEBRAIC_TOLERANCE))
     cams = nm.cameras_to_pixels(alg.cameras)
+    alg_iterations, alg_converged = int(alg.iterations), bool(alg.converged)
     if method == "algebraic":
-        return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
+        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
     geometric = 4 * len(c.points) + 2 * len(c.segments)
     if geometric < NEEDED_EQUATIONS:
         d.warnings.append(
             "lines without end points have no reprojection error: the gold-standard fit needs "
             f"point and segment triplets worth {NEEDED_EQUATIONS} equations and has "
             f"{geometric}, so the algebraic estimate is returned")
-        return _Fit(cams, _tensor_of(cams), alg.iterations, alg.converged)
+        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
+    # the normalisation of the points and segments is the gold standard's: with lines it was
+    # computed from those only when there are neither points nor segments
     gs = gold_standard(cams, c.points if len(c.points) else None,
-                       c.segments if len(c.segments) else None, deadline=deadline)
-    return _Fit(gs.cameras, _tensor_of(gs.cameras), alg.iterations + gs.iterations,
+                       c.segments if len(c.segments) else None, deadline=deadline,
+                       conditioning=nm)
+    return _Fit(gs.cameras, _tensor_of(gs.cameras), alg_iterations + gs.iterations,
                 gs.converged, (gs.point_residuals, gs.segment_residuals))
 
 
@@ -180,6 +186,24 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))
     return np.asarray(pr, dtype=np.float64), np.asarray(sr, dtype=np.float64), lr
+
+
+def _distance(fit: _Fit, method: str, deadline: float | None) -> float:
+    """The distance of the fit's tensor to the manifold (the check's ``distance``).
+
+    Every method but ``linear`` builds its tensor from cameras with P1 = [I|0]: it is of
+    Hartley's form for the epipoles e21, e31 = the last columns of P2, P3, so the minimum over
+    (e21, e31) of the projection residual ``|Q_a T[n] Q_b|`` (``manifold``) is reached there
+    (0 in exact arithmetic), and that residual, evaluated at these epipoles, is the distance:
+    the rounding of the construction, no search (from the tensor's own decomposition the
+    search took 69-100 steps on the ill-scaled pixel tensor to reach 2e-14 at N = 100). The
+    linear tensor is projected by ``nearest_trifocal``."""
+    if method == "linear":
+        proj = nearest_trifocal(fit.tensor, deadline=deadline, witnesses=False)
+        return float(proj.distance)
+    e21, e31 = unit(fit.cameras[1, :, 3], 1), unit(fit.cameras[2, :, 3], 1)
+    R = residual(fit.tensor, e21, e31)
+    return min(float(np.sqrt(np.sum(R * R))), 1.0)
 
 
 def _rms(pr: Array, sr: Array, p_in: Array, s_in: Array) -> float | None:
@@ -278,7 +302,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
         d.warnings.append(
             f"only {int(p_in.sum())} points and {int(l_in.sum())} lines ({eq} equations for "
             f"the {NEEDED_EQUATIONS} needed): the estimate is barely constrained")
-    proj = nearest_trifocal(fit.tensor, deadline=deadline, witnesses=False)
+    distance = _distance(fit, method, deadline)
     views = trifocal_from_cameras(fit.cameras)
     if bool(views.collinear):
         d.degenerate("collinear_centres", "the three estimated optical centres are collinear")
@@ -286,7 +310,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
         d.warnings.append(f"the {method} optimiser did not converge within its iteration limit")
     return EstimateResult(
         tensor=fit.tensor, cameras=fit.cameras, epipoles=views.epipoles,
-        fundamentals=views.fundamentals, distance=float(proj.distance), rms=rms,
+        fundamentals=views.fundamentals, distance=distance, rms=rms,
         point_residuals=pr, line_residuals=np.concatenate([lr, sr]),
         point_inliers=p_in, line_inliers=l_in, iterations=fit.iterations,
         converged=fit.converged, method=method, diagnostics=d)

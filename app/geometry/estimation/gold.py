@@ -70,7 +70,8 @@ rho = (f - f_new) / pred, with the model's predicted decrease ``pred = -g.d + d^
 drives Nielsen's rule: a step is taken when f decreases, and then
 ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, nu = 2; otherwise ``mu *= nu``, ``nu *= 2``; from
 ``mu = MU_START``: the start (the algebraic solution, its DLT points after one Gauss-Newton
-step, its lines triangulated optimally) is close.
+step of their own -- it saves a joint iteration, more steps cost more than they save -- and
+its lines triangulated optimally) is close.
 
 *Lines between steps.* A line seen from three views near its epipolar planes is weakly held
 along some of its four directions, and there the joint quadratic model is poor (steps of
@@ -82,8 +83,13 @@ are taken (Model-House segments: 17 steps, none refused, against 37 with 12 refu
 
 **Stopping.** Converged when the predicted decrease of the next step is at most
 ``REL_TOL f`` while mu <= 1 (the gradient is small in the metric of J^T J: no step can lower
-f by more), or a step taken lowered f by at most ``REL_TOL f``, or f is rounding
-(``FLOOR_RMS``: noise-free data). Not converged when ``max_iterations`` steps were computed
+f by more), or a step taken lowered f by at most ``REL_TOL f``, or two Gauss-Newton steps
+(mu <= ``GN_MU``) taken in a row lowered it by d_1 > d_2 (relative) and the decreases still
+to come, extrapolated as the geometric series of their ratio q = d_2 / d_1
+(``d_2 q / (1 - q)``), are at most ``REL_TOL``: near the minimum the steps converge at least
+linearly (Julià's scene: d = 2.5e-2, 5.8e-7, then 1.2e-11 where the series says 1.3e-11), so
+the last step, which would only confirm it, is not computed; or f is rounding (``FLOOR_RMS``:
+noise-free data). Not converged when ``max_iterations`` steps were computed
 or mu passed ``MU_MAX``. The deadline (``time.monotonic()`` value) is checked before every
 iteration.
 """
@@ -97,19 +103,16 @@ from typing import Any
 
 import numpy as np
 
-from .. import _kernels as _k
 from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInputError
 from . import measures as _m
+from . import plucker as _pl
 from ._normalise import Normalisation, normalisation
 
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
 MU_START = 1e-6
-# the start's points: the DLT and this many Gauss-Newton steps of their own (the joint fit
-# refines them further; one step saves a joint iteration, more cost more than they save)
-TRIANGULATION_STEPS = 1
 # Gauss-Newton steps re-fitting every line to the cameras after each joint step (docstring)
 LINE_STEPS = 5
 # an RMS below this (px) is rounding: noise-free data, nothing left to fit
@@ -120,8 +123,9 @@ FLOOR_RMS = 1e-10
 RESTART_BELOW = 40
 RESTART_ITERATIONS = 30
 RESTART_GAIN = 1e-9
-# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything
-MU_MAX = 1e16
+# mu (relative to the blocks' diagonals) beyond this: steps no longer move anything; at most
+# GN_MU the steps are Gauss-Newton's to within 0.1% (the stopping rule's extrapolation)
+MU_MAX, GN_MU = 1e16, 1e-3
 
 
 @dataclass(frozen=True)
@@ -218,18 +222,29 @@ class _Points:
         return out
 
 
+def _structure_step(P: Array, X: Array, d: _Data, mu: float) -> Array:
+    """The damped Gauss-Newton step (4, N) of the points alone, the cameras fixed: V and g of
+    the points' blocks (``_Points``), damped as there."""
+    r, JX, _, _ = _m.point_terms(P[..., None], X, d.x, d.wv)
+    V = np.einsum("vkpn,vkqn->pqn", JX, JX)
+    tau = np.einsum("ppn->n", V)
+    A = V + ((mu * 0.25) * tau) * _EYE4 + tau * (X[:, None] * X[None])
+    out: Array = -_m.spd_solve(A, np.einsum("vkpn,vkn->pn", JX, r))
+    return out
+
+
 class _Lines:
     """The segments' residuals and blocks at one state, with the 24x4 coupling W of each line
     formed explicitly (the camera Jacobian ``[g]_x P M`` has no product form)."""
 
     def __init__(self, P: Array, U: Array, w: Array, d: _Data) -> None:
         M = U.shape[2]
-        R = np.stack([_k.row_minors(P[v][..., None]) for v in range(3)])     # (3, 3, 6, 1)
-        L = _m.plucker(U, w)
+        R = _m.line_projections(P[..., None])                               # (3, 3, 6, 1)
+        L = _pl.plucker(U, w)
         r, G, _ = _m.line_terms(R, L, d.e, d.wv)
-        RT = np.einsum("vnj...,jp...->vnp...", R, _m.plucker_tangent(U, w))  # (3, 3, 4, M)
+        RT = np.einsum("vnj...,jp...->vnp...", R, _pl.plucker_tangent(U, w))  # (3, 3, 4, M)
         JL = np.einsum("venm,vnpm->vepm", G, RT)                            # (3, 2, 4, M)
-        PM = np.einsum("vrc,cdm->vrdm", P[1:], _m.line_matrix_lanes(L))     # (2, 3, 4, M)
+        PM = np.einsum("vrc,cdm->vrdm", P[1:], _pl.line_matrix_lanes(L))     # (2, 3, 4, M)
         g0, g1, g2 = (G[1:, :, i, None] for i in range(3))                   # (2, 2, 1, M)
         y0, y1, y2 = (PM[:, None, i] for i in range(3))                      # (2, 1, 4, M)
         Jc = np.stack([g1 * y2 - g2 * y1, g2 * y0 - g0 * y2, g0 * y1 - g1 * y0],
@@ -330,13 +345,13 @@ def _moved(s: _State, dc: Array, dxs: list[Array], d: _Data) -> _State:
     X, U, w = s.X, s.U, s.w
     i = 0
     if X.shape[1]:
-        X = _m.unit_lanes(X + dxs[0])
+        X = _pl.unit_lanes(X + dxs[0])
         i = 1
     if U.shape[2]:
-        U, w = _m.rotate_line(U, w, dxs[i])
+        U, w = _pl.rotate_line(U, w, dxs[i])
         if LINE_STEPS:
             L = _m.fit_lines_lanes(P[..., None], d.e, d.wv, LINE_STEPS, (U, w))[0]
-            U, w = _m.orthonormal(L)
+            U, w = _pl.orthonormal(L)
     return _State(P, X, U, w)
 
 
@@ -396,9 +411,10 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
     Gi = np.zeros((4, 4))                                          # G^-1 = diag(H_1^-1, 1)
     Gi[:3, :3] = nz.H_inv[0]
     Gi[3, 3] = 1.0
-    X = (Gi @ s.X).T
-    X /= np.linalg.norm(X, axis=1, keepdims=True)
-    Mn = _m.line_matrix_lanes(_m.plucker(s.U, s.w))                # (4, 4, M)
+    X = _pl.unit_lanes(Gi @ s.X).T
+    if s.U.shape[2] == 0:
+        return cams, X, np.zeros((0, 6))
+    Mn = _pl.line_matrix_lanes(_pl.plucker(s.U, s.w))                # (4, 4, M)
     Mp = np.einsum("ab,bcm,dc->adm", Gi, Mn, Gi)
     L = np.stack([Mp[i, j] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], -1)
     L /= np.linalg.norm(L, axis=1, keepdims=True)
@@ -406,8 +422,8 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
 
 
 def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
-                  deadline: float | None = None,
-                  max_iterations: int = MAX_ITERATIONS) -> GoldStandard:
+                  deadline: float | None = None, max_iterations: int = MAX_ITERATIONS,
+                  conditioning: Normalisation | None = None) -> GoldStandard:
     """The maximum-likelihood cameras, points and lines (module docstring), with the
     restarts of a barely constrained problem (``restarts``).
 
@@ -421,8 +437,11 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
         Segment triplets, end points (x, y, x', y') in pixels.
     deadline : float, optional
         A ``time.monotonic()`` value; DeadlineExceeded is raised past it (between iterations).
+    conditioning : Normalisation, optional
+        Hartley's normalisation of these points and segments when the caller has it (the
+        answer is the same; it is not computed again).
     """
-    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations)
+    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations, conditioning)
     equations = 4 * len(fit.point_residuals) + 2 * len(fit.segment_residuals)
     if equations < RESTART_BELOW and fit.rms > FLOOR_RMS:
         _, pts, segs = _validated(cameras0, points, segments)
@@ -466,22 +485,27 @@ continued to convergence; only problems below ``RESTART_BELOW`` equations take t
 
 
 def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | None,
-                   max_iterations: int) -> GoldStandard:
+                   max_iterations: int, nz: Normalisation | None = None) -> GoldStandard:
     P0, pts, segs = _validated(cameras0, points, segments)
-    nz = normalisation(points=pts if len(pts) else None, segments=segs if len(segs) else None)
+    if nz is None:
+        nz = normalisation(points=pts if len(pts) else None,
+                           segments=segs if len(segs) else None)
     Pn = _canonical_frame(np.einsum("vij,vjk->vik", nz.H, P0))
     d = _Data(x=np.ascontiguousarray(nz.points(pts).transpose(1, 2, 0)),
-              e=_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0))),
+              e=(_m.segment_points(np.ascontiguousarray(nz.segments(segs).transpose(1, 2, 0)))
+                 if len(segs) else np.zeros((3, 2, 3, 0))),
               wv=(1.0 / nz.scale)[:, None])
     lanes = Pn[..., None]
-    X0 = (_m.triangulate_lanes(lanes, d.x, d.wv, TRIANGULATION_STEPS)[0] if len(pts)
-          else np.zeros((4, 0)))
+    X0 = _m.dlt_lanes(lanes, d.x) if len(pts) else np.zeros((4, 0))
     if len(segs):
-        U0, w0 = _m.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
+        U0, w0 = _pl.orthonormal(_m.fit_lines_lanes(lanes, d.e, d.wv, _m.MAX_ITERATIONS)[0])
     else:
         U0, w0 = np.zeros((3, 3, 0)), np.zeros((2, 0))
     s = _State(Pn, X0, U0, w0)
     count = 3 * len(pts) + 6 * len(segs)
+    if len(pts):
+        # the DLT points refined by one Gauss-Newton step of their own, the cameras fixed
+        s = _State(Pn, _pl.unit_lanes(X0 + _structure_step(Pn, X0, d, MU_START)), U0, w0)
     b = _blocks(s, d)
     f_start = b.f
     mu = -1.0
@@ -489,6 +513,7 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
     converged = False
     iterations = 0
     floor = count * FLOOR_RMS * FLOOR_RMS
+    previous = math.inf              # the relative decrease of the step taken just before
     while iterations < max_iterations:
         if b.f <= floor:
             converged = True
@@ -517,12 +542,18 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             s, b = trial, tb
-            if decrease <= REL_TOL * (b.f + decrease):
+            relative = decrease / (b.f + decrease)
+            # the extrapolation only for Gauss-Newton's steps (mu small): a damped step's
+            # small decrease says nothing of the steps to come
+            q = relative / previous if previous < math.inf and mu <= GN_MU else 1.0
+            if relative <= REL_TOL or (q < 1.0 and relative * q <= REL_TOL * (1.0 - q)):
                 converged = True
                 break
+            previous = relative
         else:
             mu *= nu
             nu *= 2.0
+            previous = math.inf
     cams, X, L = _to_pixels(nz, s)
     rp = b.points.r if b.points is not None else np.zeros((3, 2, 0))
     rl = b.lines.r if b.lines is not None else np.zeros((3, 2, 0))

@@ -39,19 +39,15 @@ from ..errors import (
 )
 from ._normalise import Normalisation, normalisation
 
-NEEDED_EQUATIONS = 26
-EQUATIONS_PER_POINT = 4
-EQUATIONS_PER_LINE = 2
-# sigma_25 / sigma_0 at or below this: the null space has dimension above one. Exact data of a
-# degenerate configuration leaves it at rounding level (1e-16..1e-14); exact data of a general
-# one far above (1e-3 and more in normalised coordinates).
-NULL_TOL = 1e-10
-# A segment shorter than this in normalised units (the measurements' spread is about 1.4).
-SHORT_SEGMENT = 1e-12
-# Two point triplets closer than this (normalised units, each view) are the same point.
-REPEAT_TOL = 1e-9
-# Points whose spread about their best line or plane (relative) is below this lie on it.
-FLAT_TOL = 1e-9
+NEEDED_EQUATIONS, EQUATIONS_PER_POINT, EQUATIONS_PER_LINE = 26, 4, 2
+# The tolerances, in normalised coordinates (the measurements' spread is about 1.4):
+# - NULL_TOL: sigma_25 / sigma_0 at or below it, the null space has dimension above one (exact
+#   data of a degenerate configuration leaves it at 1e-16..1e-14, of a general one at 1e-3 and
+#   more);
+# - SHORT_SEGMENT: a segment shorter than it gives no line;
+# - REPEAT_TOL: two point triplets closer than it (in each view) are the same point;
+# - FLAT_TOL: points whose relative spread about their best line or plane is below it lie on it.
+NULL_TOL, SHORT_SEGMENT, REPEAT_TOL, FLAT_TOL = 1e-10, 1e-12, 1e-9, 1e-9
 
 
 @dataclass(frozen=True)
@@ -162,16 +158,24 @@ def _lines_through(m: Array) -> Array:
     return np.stack([np.stack([o, z, -m[..., 0]], -1), np.stack([z, o, -m[..., 1]], -1)], -2)
 
 
-_EYE3 = np.eye(3)
-
-
 def complement_basis(v: Array) -> Array:
     """Two orthonormal vectors (..., 2, 3) orthogonal to each unit vector v (..., 3): the
-    points of a line, or the tangent plane of a unit vector (``algebraic``)."""
-    p = cross(v, _EYE3[np.argmin(np.abs(v), axis=-1)])
-    p /= np.sqrt(np.einsum("...a,...a->...", p, p))[..., None]
-    q = cross(v, p)
-    return np.stack([p, q], axis=-2)
+    points of a line, or the tangent plane of a unit vector (``algebraic``).
+
+    They are the first two columns of the Householder reflection ``I - k w w^T`` with
+    w = v + s e_z, s = sign(v_z), k = 2 / |w|^2 = 1 / (1 + |v_z|) (between 1/2 and 1), which
+    maps e_z to -s v: straight-line arithmetic on lanes, no division by a small number."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    s = np.copysign(1.0, z)
+    k = 1.0 / (1.0 + np.abs(z))
+    kx = k * x
+    out = np.empty(v.shape[:-1] + (2, 3))
+    out[..., 0, 0] = 1.0 - kx * x
+    out[..., 0, 1] = out[..., 1, 0] = -kx * y
+    out[..., 0, 2] = -s * x
+    out[..., 1, 1] = 1.0 - k * y * y
+    out[..., 1, 2] = -s * y
+    return out
 
 
 def point_rows(pts: Array) -> Array:
