@@ -351,3 +351,45 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
     """d(a, b, c): the determinant of the matrix with columns a, b, c (docs/conventions.md §2)."""
     out: Array = np.sum(a * cross(b, c), axis=-1)
     return out
+
+
+# --- lanes --------------------------------------------------------------------------------
+# A per-item formula is written once, as straight-line arithmetic over "lanes": each quantity
+# of the item is one Python float (one item) or one numpy array holding it for every item of a
+# block (many items). + - * / and sqrt round the same way on both (IEEE 754, correctly
+# rounded), so the two give the same bits and a batch equals a loop exactly. Branches are
+# masks: ``where`` picks per lane, and comparisons combine with & and | (on Python bools as
+# on arrays). What numpy and Python do not share is named here: the square root of Python
+# floats raises below zero, so the formulas take it of guarded values only, and no division
+# by zero is left unguarded (Python raises; the arrays' lanes run under np.errstate).
+
+
+class Lanes:
+    """The operations of a lanes formula that differ between floats and arrays."""
+
+    __slots__ = ("every", "negate", "sqrt", "where")
+
+    def __init__(self, sqrt: Callable[[Any], Any], where: Callable[[Any, Any, Any], Any],
+                 negate: Callable[[Any], Any], every: Callable[[Any], bool]) -> None:
+        self.sqrt, self.where, self.negate, self.every = sqrt, where, negate, every
+
+
+FLOATS = Lanes(math.sqrt, lambda c, a, b: a if c else b, lambda c: not c, bool)
+ARRAYS = Lanes(np.sqrt, np.where, np.logical_not, lambda c: bool(np.all(c)))
+
+
+# The one memory block size of the core: the items-last code (the lanes over arrays, the
+# kernels of ``_kernels``) walks a batch CHUNK items at a time.
+# Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
+# temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
+# alternating, with malloc as the service sets it (app/allocator.py): against 2048, 4096 took
+# 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
+# and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
+# 2048 had been about 10% faster for the constraints and 20% for the construction. With
+# glibc's default thresholds 4096 was 5-40% slower at 10,000: its blocks were faulted in
+# again each time. On an AMD EPYC with 512 KB of L2 (N = 100,000, best of 5 in two runs,
+# 4096 against the others): 2048 took 1.08-1.29x the time, 1024 1.34-1.62x, and 8192 was
+# 0.88-1.03x for the construction, 0.72-0.97x for the constraints (0.72 against a slow
+# turn of 4096) and 0.90-0.93x for the epipoles and F's: CHUNK stays 4096, within about 10%
+# of the best on both hosts, where 8192 was 10-20% behind on the Intel one.
+CHUNK = 4096

@@ -35,24 +35,12 @@ from typing import Any
 
 import numpy as np
 
+from ._arrays import CHUNK as CHUNK  # the block size of _arrays, which callers read here
 from ._arrays import SMALL as SMALL  # the threshold of _arrays, which callers read here
 from ._arrays import Array
 
-# Items per block. Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
-# temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
-# alternating, with malloc as the service sets it (app/allocator.py): against 2048, 4096 took
-# 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
-# and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
-# 2048 had been about 10% faster for the constraints and 20% for the construction. With
-# glibc's default thresholds 4096 was 5-40% slower at 10,000: its blocks were faulted in
-# again each time. On an AMD EPYC with 512 KB of L2 (N = 100,000, best of 5 in two runs,
-# 4096 against the others): 2048 took 1.08-1.29x the time, 1024 1.34-1.62x, and 8192 was
-# 0.88-1.03x for the construction, 0.72-0.97x for the constraints (0.72 against a slow
-# turn of 4096) and 0.90-0.93x for the epipoles and F's: CHUNK stays 4096, within about 10%
-# of the best on both hosts, where 8192 was 10-20% behind on the Intel one.
 # The tables of the degree-six residuals (54 numbers per item each) are built TABLE_BLOCK
 # items at a time (4096 there: 1.05x).
-CHUNK = 4096
 TABLE_BLOCK = 2048
 
 # Half power steps are taken until sqrt(3) rho ** h <= STEP_TARGET for every item.
@@ -335,51 +323,8 @@ def _minors_into(P: Array, out: list[Array]) -> None:
         m -= A[:, d] * Bm[:, c]
 
 
-def tensor_block(Pi: Array, Pj: Array, Pk: Array, s: Array | None = None) -> Array:
-    """X[n, u, v, B] = det[P_i[PAIRS[n]]; P_j[u]; P_k[v]] for cameras P[row, col, B].
-
-    As in the C floor: the minors s of the n-th pair of rows of P_i and the row c = P_j[u]
-    give the point w common to the three planes (the signed 3x3 minors of [a; b; c]), and
-    T[n][u][v] = w . P_k[v] expands the 4x4 determinant along its last row. ``s`` may hold
-    ``row_minors(Pi)`` already."""
-    # w[n, u] = M[n] P_j[u] with M[n] the 4x4 skew matrix of the minors of the n-th ray
-    M = _skew_of_rows(Pi) if s is None else _skew_of_minors(s)
-    w = np.einsum("ncdb,udb->nucb", M, Pj)
-    out: Array = np.einsum("nucb,vcb->nuvb", w, Pk)
-    return out
-
-
-def _skew_of_minors(s: Array) -> Array:
-    """M[n, r, c, B]: the skew matrices of the row minors s[n, k, B] (``row_minors``)."""
-    M = np.empty((3, 4, 4) + s.shape[2:])
-    for k, (r, c) in enumerate(_SKEW_AT):
-        M[:, r, c] = s[:, k]
-    return _skewed(M)
-
-
-def _skew_of_rows(P: Array) -> Array:
-    """``_skew_of_minors(row_minors(P))``, each minor computed in its place in M (0.81-0.83x
-    the time of the construction of 100,000 tensors, in turns: no array of minors, and half
-    as many copies)."""
-    M = np.empty((3, 4, 4) + P.shape[2:])
-    _minors_into(P, [M[:, r, c] for r, c in _SKEW_AT])
-    return _skewed(M)
-
-
-def _skewed(M: Array) -> Array:
-    """M with its diagonal zeroed and the negatives of its _SKEW_AT entries transposed."""
-    for r in range(4):
-        M[:, r, r] = 0.0
-    for r, c in _SKEW_AT:
-        np.negative(M[:, r, c], out=M[:, c, r])
-    return M
-
-
-# The 2x2 minors s_cd of two rows, in the order of ``row_minors``, and where each stands with
-# a plus sign in the skew matrix M (minus at the transposed place) with M x = the point common
-# to the two planes and the plane x
+# The 2x2 minors s_cd of two rows, in the order of ``row_minors``
 _MINOR_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
-_SKEW_AT = ((3, 2), (1, 3), (2, 1), (3, 0), (0, 2), (1, 0))
 
 
 # --- decomposition (Props. 18-19, Hartley & Zisserman Alg. 15.1) ----------------------------
@@ -430,43 +375,3 @@ def rebuild_block(X: Array, e21: Array, e31: Array, Xc: Array, Y: Array) -> Arra
     d = t - c * r
     out: Array = np.sqrt(np.einsum("nuvb,nuvb->b", d, d))
     return out
-
-
-
-# --- cameras ----------------------------------------------------------------------------
-
-# Singular values of a 3x4 camera from invariants are taken where the roots of its cubic
-# are this far apart (relative), and where s1^2 / (s2 s3), which bounds the relative error
-# of |C| = s1 s2 s3 in units of eps, is below CAMERA_SPREAD; elsewhere the SVD.
-CAMERA_GAP = 1e-3
-CAMERA_SPREAD = 1e4
-
-
-def camera_singular(P: Array, minors: Array, C: Array) -> tuple[Array, Array, Array]:
-    """s1, s3 and ``ok`` (cam, B) of cameras P[cam, row, col, B] with their row minors
-    minors[n, k, cam, B] and centres C[4, cam, B].
-
-    The eigenvalues l1 >= l2 >= l3 of P P^T are the roots of l^3 - F l^2 + e2 l - c with
-    F = |P|_F^2, e2 = the sum of the squared 2x2 minors, c = |C|^2 (Cauchy-Binet): l1 from
-    the trigonometric formula refined by two Newton steps (its relative error is about
-    3 eps / (gap12 gap13)), then l2 + l3 = (e2 - c / l1) / l1 and l2 l3 = c / l1, so that
-    s3 = |C| / (s1 s2) keeps the relative accuracy of |C|.
-    """
-    F = np.einsum("arcb,arcb->ab", P, P)
-    e2 = np.einsum("nkab,nkab->ab", minors, minors)
-    c = np.einsum("iab,iab->ab", C, C)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        q = F / 3.0
-        p = np.sqrt(np.maximum(F * F - 3.0 * e2, 0.0)) / 3.0
-        r = -(((q - F) * q + e2) * q - c) / (2.0 * p * p * p)
-        lam = q + 2.0 * p * np.cos(np.arccos(np.clip(r, -1.0, 1.0)) / 3.0)
-        for _ in range(2):
-            lam = lam - (((lam - F) * lam + e2) * lam - c) / ((3.0 * lam - 2.0 * F) * lam + e2)
-        pi = c / lam
-        sigma = (e2 - pi) / lam
-        D = np.sqrt(np.maximum(sigma * sigma - 4.0 * pi, 0.0))
-        l2 = 0.5 * (sigma + D)
-        l3 = pi / l2
-        ok = ((lam - l2 >= CAMERA_GAP * lam) & (D >= CAMERA_GAP * sigma)
-              & (lam <= CAMERA_SPREAD * np.sqrt(l2 * l3)) & (c > 0) & np.isfinite(lam))
-    return np.sqrt(lam), np.sqrt(l3), ok

@@ -1,5 +1,7 @@
-"""The singular values of one camera (3x4) in plain Python floats, or None when they might
-differ from np.linalg.svd's by more than ``AGREEMENT`` (the caller then asks LAPACK).
+"""The singular values of a camera (3x4) from closed-form invariants, over lanes (one camera
+as Python floats, or a block of cameras as arrays; ``_arrays.Lanes``), with a mask ``ok``
+False where they might differ from np.linalg.svd's by more than ``AGREEMENT`` (the caller
+then asks LAPACK for those).
 
 Inside the server one np.linalg.svd of a request's cameras costs some 25-30 us of CPU, LAPACK's
 code being cold in the caches after the HTTP stack ran, against a few us back to back; plain
@@ -11,21 +13,24 @@ The squared singular values l1 >= l2 >= l3 of P are the roots of
 
 c2 = |P|_F^2, c1 the sum of the squares of the 18 2x2 minors of P (Cauchy-Binet on P P^T) and
 c0 that of its four 3x3 minors (|C|^2 for the centre C): sums of squares, each as accurate as
-its minors. l3 comes from the trigonometric form polished by Newton's method, l1 and l2 from
-the quadratic f(l) / (l - l3), each polished by one Newton step. Their error is bounded, to
+its minors. l3 comes from Newton's method started at c0 / c1 (below it: see there), l1 and l2
+from the quadratic f(l) / (l - l3), each polished by one Newton step. Their error is bounded, to
 first order and with generous constants, by the effect on the roots of the errors of c2, c1,
 c0 and of the rounding of f, |delta f(l_i)| / |f'(l_i)|: the bound grows as two singular
 values come close (f' small) or as the minors lose digits (C small against the rows). A value
-is given only where that bound and LAPACK's own error (at most about ``LAPACK_ERROR`` u s1,
+is accepted only where that bound and LAPACK's own error (at most about ``LAPACK_ERROR`` u s1,
 so relative to s3 it grows as s1 / s3) keep the two within AGREEMENT; which also keeps
 s3 / s1 above 1 / 57, far from any rank tolerance (camera.RANK_TOL is 1e-12). On random
-normal cameras about 99% are given (the rest: s1 / s3 > 57, or two values within a few %).
+normal cameras about 99% are accepted (the rest: s1 / s3 > 57, or two values within a few %).
+The bound depends on the last Newton step and on the roots found, not on where Newton began.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+from typing import Any
+
+from ._arrays import Lanes
 
 U = 2.0 ** -53               # unit roundoff
 AGREEMENT = 1e-13            # relative, each singular value against np.linalg.svd's
@@ -33,17 +38,21 @@ LAPACK_ERROR = 16.0          # np.linalg.svd within LAPACK_ERROR u s1 (measured:
 # sigma_i may differ from LAPACK's by err_i / 2 + u (err_i that of l_i, u for the sqrt) +
 # LAPACK_ERROR u sigma_1 / sigma_i: err_1 <= _E1 keeps sigma_1 within AGREEMENT
 _E1 = 2.0 * (AGREEMENT - (1.0 + LAPACK_ERROR) * U)
-_THIRD = 2.0943951023931957     # 2 pi / 3
+# Newton's steps on l3 from c0 / c1, at most: 99.0% of random normal cameras settle within 9
+# and are accepted (as many as with 12); a lane still moving after these is left to LAPACK
+NEWTON_STEPS = 10
 
 
-def singular_values(p: list[float], minors: Sequence[tuple[float, ...]],
-                    centre: tuple[float, float, float, float]
-                    ) -> tuple[float, float, float] | None:
-    """(s1, s2, s3), largest first, of the flat camera p (12 floats, rows Gamma, Lambda,
+def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
+                    centre: tuple[Any, Any, Any, Any], lanes: Lanes
+                    ) -> tuple[Any, Any, Any, Any]:
+    """(s1, s2, s3, ok), largest first, of the flat camera p (12 lanes, rows Gamma, Lambda,
     Theta; conditioned, as ``two_view.conditioned_floats`` gives), from the join minors of its
-    three row pairs (``two_view.join_minors_flat``, three sextuples) and its centre (the signed 3x3
-    minors, ``two_view.centre_of_flat`` on the minors of its first two rows); None where
-    these might differ from np.linalg.svd's by more than AGREEMENT (relative)."""
+    three row pairs (``two_view.join_minors_flat``, three sextuples) and its centre (the signed
+    3x3 minors, ``two_view.centre_of_flat`` on the minors of its first two rows); ``ok`` is
+    False where these might differ from np.linalg.svd's by more than AGREEMENT (relative), and
+    there the values are meaningless (finite)."""
+    where, sqrt, negate = lanes.where, lanes.sqrt, lanes.negate
     a0, a1, a2, a3, b0, b1, b2, b3, r0, r1, r2, r3 = p
     n0 = (a0 * a0 + a1 * a1) + (a2 * a2 + a3 * a3)
     n1 = (b0 * b0 + b1 * b1) + (b2 * b2 + b3 * b3)
@@ -56,55 +65,56 @@ def singular_values(p: list[float], minors: Sequence[tuple[float, ...]],
            + ((z0 * z0 + z1 * z1) + (z2 * z2 + z3 * z3)))) + (z4 * z4 + z5 * z5))
     w0, w1, w2, w3 = centre
     c0 = (w0 * w0 + w1 * w1) + (w2 * w2 + w3 * w3)
-    if not (c0 > 1e-30 * c2 * c2 * c2 and c1 > 0.0):
-        return None                                 # s3 < 1e-15 s1, or rank < 3: LAPACK's
-    # l3: the smallest root in trigonometric form, then Newton's method to convergence
+    # s3 < 1e-15 s1, rank < 3, or three (nearly) equal singular values: LAPACK's
     q = c2 / 3.0
     h = q * q - c1 / 3.0                            # sum (l_i - l_j)^2 / 18
-    if not h > 1e-16 * q * q:
-        return None                                 # three (nearly) equal singular values
-    cosine = ((q * q - 0.5 * c1) * q + 0.5 * c0) / (h * math.sqrt(h))
-    cosine = -1.0 if cosine < -1.0 else 1.0 if cosine > 1.0 else cosine
-    l3 = q + 2.0 * math.sqrt(h) * math.cos(math.acos(cosine) / 3.0 + _THIRD)
-    for _ in range(4):
+    ok = (c0 > 1e-30 * c2 * c2 * c2) & (c1 > 0.0) & (h > 1e-16 * q * q)
+    c0s, c1s = where(ok, c0, 1.0), where(ok, c1, 1.0)
+    # l3: c0 / c1 = l3 l1 l2 / (l1 l2 + l1 l3 + l2 l3) lies in [l3 / 3, l3], and f is
+    # increasing and concave on [0, l3] (f'' = 6 l - 2 c2 < 0 below the mean c2 / 3 of the
+    # roots), so Newton's iterates from there rise to l3; each lane stops at its own step
+    # whose square bounds Newton's error after it (max|f''| step^2 / (2 f') <= c2 step^2 / d)
+    # below 1e-17 l3 (a fraction of u, which the bound below holds many times over)
+    l3 = c0s / c1s
+    settled = ok & False
+    for _ in range(NEWTON_STEPS):
         d = (3.0 * l3 - 2.0 * c2) * l3 + c1
-        if not d > 0.0:
-            return None
-        step = (((l3 - c2) * l3 + c1) * l3 - c0) / d
-        l3 -= step
-        # Newton's error after the step is at most max|f''| step^2 / (2 f') <= c2 step^2 / d,
-        # here below 1e-17 l3 (a fraction of u, which the bound below holds many times over)
-        if step * step * c2 <= 1e-17 * d * l3:
+        ok = ok & (settled | (d > 0.0))
+        live = ok & negate(settled)
+        ds = where(live, d, 1.0)
+        step = (((l3 - c2) * l3 + c1) * l3 - c0) / ds
+        l3 = where(live, l3 - step, l3)
+        settled = settled | (live & (step * step * c2 <= 1e-17 * ds * l3))
+        if lanes.every(settled | negate(ok)):
             break
-    else:
-        return None
+    ok = ok & settled
     # l1, l2: the roots of l^2 - s l + t, f(l) = (l - l3) (l^2 - s l + t), each polished by
     # one Newton step on f (so that only the rounding of f's residual stays in the bound)
     s = c2 - l3
     t = c1 - l3 * s
     disc = s * s - 4.0 * t
-    if not (disc > 0.0 and s > 0.0 and l3 > 0.0):
-        return None
-    l1 = 0.5 * (s + math.sqrt(disc))
+    ok = ok & (disc > 0.0) & (s > 0.0) & (l3 > 0.0)
+    l1 = where(ok, 0.5 * (s + sqrt(where(ok, disc, 1.0))), 1.0)
     l2 = t / l1
     d1 = (3.0 * l1 - 2.0 * c2) * l1 + c1
     d2 = (3.0 * l2 - 2.0 * c2) * l2 + c1
-    if not (d1 > 0.0 and d2 < 0.0):
-        return None                  # l3 was not the smallest root (two of them nearly equal)
+    ok = ok & (d1 > 0.0) & (d2 < 0.0)  # else l3 was not the smallest root (two nearly equal)
+    d1, d2 = where(ok, d1, 1.0), where(ok, d2, -1.0)
     step1 = (((l1 - c2) * l1 + c1) * l1 - c0) / d1
     step2 = (((l2 - c2) * l2 + c1) * l2 - c0) / d2
-    l1 -= step1
-    l2 -= step2
+    l1 = l1 - step1
+    l2 = l2 - step2
     d12, d13, d23 = l1 - l2, l1 - l3, l2 - l3
-    if not (d12 > 0.0 and d23 > 0.0):
-        return None
+    ok = ok & (d12 > 0.0) & (d23 > 0.0)
+    l1, l2, l3 = where(ok, l1, 3.0), where(ok, l2, 2.0), where(ok, l3, 1.0)
+    d12, d13, d23 = where(ok, d12, 1.0), where(ok, d13, 1.0), where(ok, d23, 1.0)
     # Relative errors of c2, c1, c0: rounding, and for c1, c0 that of the minors. A 2x2 minor
     # errs by at most 2u (|a_i b_j| + |a_j b_i|), which over a row pair (a, b) is at most
     # 2 sqrt(2) u |a| |b|; C = r ^ s (third row, minors s of the first two) by at most
     # sqrt(2) |r| (|delta s| + 3u |s|) <= 7.7u |a| |b| |r|. Doubled for the squares.
     e2 = 6.0 * U
-    e1 = 10.0 * U + 3.0 * U * math.sqrt((n0 * n1 + n1 * n2 + n2 * n0) / c1)
-    e0 = 4.0 * U + 16.0 * U * math.sqrt(n0 * n1 * n2 / c0)
+    e1 = 10.0 * U + 3.0 * U * sqrt((n0 * n1 + n1 * n2 + n2 * n0) / c1s)
+    e0 = 4.0 * U + 16.0 * U * sqrt(n0 * n1 * n2 / c0s)
     k2, k1, k0 = e2 * c2, e1 * c1, e0 * c0
     # A bound on the relative error of l_i is |delta f(l_i)| / (l_i |f'(l_i)|), with
     # |delta f(l)| <= e2 c2 l^2 + e1 c1 l + e0 c0 + 6u g(l), g(l) = l^3 + c2 l^2 + c1 l + c0,
@@ -119,8 +129,7 @@ def singular_values(p: list[float], minors: Sequence[tuple[float, ...]],
     err2 = (((k2 * l2 + k1) * l2 + k0 + r * g2) / (d12 * d23)
             - 2.0 * c2 * step2 * step2 / d2) / l2
     err3 = ((k2 * l3 + k1) * l3 + k0 + r * g3) / (l3 * d13 * d23) + 0.1 * U
-    s1, s2, s3 = math.sqrt(l1), math.sqrt(l2), math.sqrt(l3)
-    if not (err1 <= _E1 and err2 <= _E1 - 2.0 * LAPACK_ERROR * U * (s1 / s2 - 1.0)
-            and err3 <= _E1 - 2.0 * LAPACK_ERROR * U * (s1 / s3 - 1.0)):
-        return None
-    return s1, s2, s3
+    s1, s2, s3 = sqrt(l1), sqrt(l2), sqrt(l3)
+    ok = ok & ((err1 <= _E1) & (err2 <= _E1 - 2.0 * LAPACK_ERROR * U * (s1 / s2 - 1.0))
+               & (err3 <= _E1 - 2.0 * LAPACK_ERROR * U * (s1 / s3 - 1.0)))
+    return s1, s2, s3, ok

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._arrays import Array, condition, norm, unit
+from ._arrays import FLOATS, Array, condition, norm, unit
 from ._singular import singular_values
 from .camera import (
     PAIRS,
@@ -154,25 +155,25 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets in a flat camera
 
 
-def join_minors_flat(p: list[float], i: int, q: list[float], j: int) -> tuple[float, ...]:
+def join_minors_flat(p: Sequence[Any], i: int, q: Sequence[Any], j: int) -> tuple[Any, ...]:
     """The join minors (01, 02, 03, 12, 13, 23) of the row at offset i of the flat camera p
-    and the row at offset j of q."""
+    and the row at offset j of q (lanes: ``_arrays.Lanes``)."""
     a0, a1, a2, a3 = p[i:i + 4]
     b0, b1, b2, b3 = q[j:j + 4]
     return (a0 * b1 - a1 * b0, a0 * b2 - a2 * b0, a0 * b3 - a3 * b0,
             a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)
 
 
-def centre_of_flat(p: list[float], s: tuple[float, ...]) -> tuple[float, float, float, float]:
-    """The signed 3x3 minors of a flat camera p from the minors s of its first two rows
-    (as ``trifocal._centres_block``): P C = 0."""
+def centre_of_flat(p: Sequence[Any], s: tuple[Any, ...]) -> tuple[Any, Any, Any, Any]:
+    """The signed 3x3 minors of a flat camera p (lanes) from the minors s of its first two
+    rows: P C = 0, the optical centre (Prop. 7)."""
     r0, r1, r2, r3 = p[8:12]
     return (r1 * s[5] - r2 * s[4] + r3 * s[3], r2 * s[2] - r0 * s[5] - r3 * s[1],
             r0 * s[4] - r1 * s[2] + r3 * s[0], r1 * s[1] - r0 * s[3] - r2 * s[0])
 
 
-def image_of_flat(p: list[float], c: tuple[float, ...]) -> list[float]:
-    """P c for a flat camera p."""
+def image_of_flat(p: Sequence[Any], c: tuple[Any, ...]) -> list[Any]:
+    """P c for a flat camera p (lanes)."""
     c0, c1, c2, c3 = c
     return [p[k] * c0 + p[k + 1] * c1 + p[k + 2] * c2 + p[k + 3] * c3 for k in (0, 4, 8)]
 
@@ -216,8 +217,8 @@ def camera_pair_scalar(cameras: object) -> CameraPair | None:
     m1 = [join_minors_flat(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
     m2 = [join_minors_flat(P2, i, P2, j) for i, j in PAIR_OFFSETS]
     C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])              # PAIRS[2] = (0, 1)
-    fast = [singular_values(P1, m1, C1), singular_values(P2, m2, C2)]
-    sv: list[Any] = (fast if None not in fast        # else LAPACK's, as camera_pairs has them
+    fast = [singular_values(P1, m1, C1, FLOATS), singular_values(P2, m2, C2, FLOATS)]
+    sv: list[Any] = ([s[:3] for s in fast] if fast[0][3] and fast[1][3]  # else LAPACK's
                      else np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False).tolist())
     if any(x[2] <= RANK_TOL * x[0] for x in sv):
         return None

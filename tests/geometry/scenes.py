@@ -78,3 +78,50 @@ def special(rng: np.random.Generator) -> np.ndarray:
                      validate_tensor(canonical_tensor(X, e21, Y, e31)),
                      validate_tensor(rng.normal(size=(3, 3, 3))),
                      validate_tensor(CORRECTED_PROP27), validate_tensor(equal)])
+
+
+# --- single cameras of every kind, for the singular values (camera.RANK_TOL and the closed
+# forms' acceptance) -------------------------------------------------------------------------
+
+def with_values(rng: np.random.Generator, s: list[float]) -> np.ndarray:
+    """A 3x4 matrix with singular values s, random singular vectors."""
+    u, _, vt = np.linalg.svd(rng.normal(size=(3, 4)), full_matrices=False)
+    return np.asarray(u @ np.diag(s) @ vt)
+
+
+def krt(rng: np.random.Generator, focal: float) -> np.ndarray:
+    K = np.array([[focal, 0.0, rng.uniform(0.2, 0.4) * focal],
+                  [0.0, focal, rng.uniform(0.15, 0.3) * focal], [0.0, 0.0, 1.0]])
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    return np.asarray(K @ np.c_[R, rng.normal(size=3) * [1.0, 1.0, 5.0]])
+
+
+def affine_camera(rng: np.random.Generator) -> np.ndarray:
+    P = rng.normal(size=(3, 4))
+    P[2, :3] = 0.0
+    return P
+
+
+CAMERA_KINDS = {
+    "normal": lambda rng: rng.normal(size=(3, 4)),
+    "scaled": lambda rng: rng.normal(size=(3, 4)) * 10.0 ** rng.integers(-120, 120),
+    "uniform": lambda rng: rng.uniform(-1.0, 1.0, size=(3, 4)),
+    "integers": lambda rng: rng.integers(-3, 4, size=(3, 4)).astype(float),
+    "affine": affine_camera,
+    "krt_1e3": lambda rng: krt(rng, 1e3),
+    "krt_2": lambda rng: krt(rng, 2.0),
+    "graded": lambda rng: with_values(rng, [1.0, 10.0 ** -rng.uniform(0, 1),
+                                            10.0 ** -rng.uniform(0, 3)]),
+    "close": lambda rng: with_values(rng, list(rng.permutation(
+        [1.0, 1.0 + 10.0 ** -rng.uniform(0, 8), rng.uniform(0.05, 1.0)]))),
+    "nearly_rank_2": lambda rng: with_values(rng, [1.0, 0.5, 10.0 ** -rng.uniform(8, 16)]),
+}
+
+
+def centres_off_a_line(rng: np.random.Generator, offset: float) -> np.ndarray:
+    """Camera triples whose centres are off a line by ``offset`` (relative), at any scale."""
+    c = [rng.normal(size=3) for _ in range(2)]
+    t = rng.uniform(-2.0, 3.0)
+    c.append(c[0] + t * (c[1] - c[0]) + offset * rng.normal(size=3))
+    P = np.stack([rng.normal(size=(3, 3)) @ np.c_[np.eye(3), -x] for x in c])
+    return np.asarray(P * 10.0 ** rng.uniform(-100, 100, size=(3, 1, 1)))

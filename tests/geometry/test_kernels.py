@@ -271,30 +271,6 @@ def test_check_of_random_tensors_falls_back_and_agrees(rng):
 
 # --- construction ---------------------------------------------------------------------------
 
-def test_tensor_block_equals_4x4_determinants(rng):
-    from tests.geometry.helpers import det4_tensor
-
-    P = rng.normal(size=(N, 3, 3, 4))
-    got = tensor_from_cameras(P[:, 0], P[:, 1], P[:, 2])
-    want = np.array([det4_tensor(*p) for p in P])
-    assert np.max(np.abs(got - want) / np.max(np.abs(want), axis=(1, 2, 3), keepdims=True)) < 1e-13
-    loop = np.array([tensor_from_cameras(*p) for p in P])      # the small path, item by item
-    np.testing.assert_allclose(got, loop, rtol=0, atol=1e-13 * np.max(np.abs(loop)))
-
-
-def test_the_skew_matrix_of_the_rows_is_that_of_their_minors(rng):
-    P = np.ascontiguousarray(rng.normal(size=(3, 4, N)))          # [row, col, B]
-    M = K._skew_of_rows(P)
-    assert np.array_equal(M, K._skew_of_minors(K.row_minors(P)))
-    assert np.array_equal(M, -M.transpose(0, 2, 1, 3))
-    # M[n] c is the point common to the planes of rows PAIRS[n] and c: on all three
-    c = rng.normal(size=(4, N))
-    w = np.einsum("ncdb,db->ncb", M, c)
-    for n, (a, b) in enumerate(zip(K._RA, K._RB, strict=True)):
-        for plane in (P[a], P[b], c):
-            assert np.max(np.abs(np.einsum("cb,cb->b", plane, w[n]))) < 1e-12
-
-
 def test_tensor_from_cameras_broadcasts(rng):
     P = rng.normal(size=(2, K.SMALL, 3, 4))
     P1 = np.eye(3, 4)                                            # one camera for all
@@ -464,42 +440,6 @@ def test_three_views_batch_equals_loop(rng, view):
     np.testing.assert_array_equal(batch.collinear, [x.collinear for x in loop])
     assert batch.coincident.any() and batch.collinear.any()
     np.testing.assert_allclose(batch.condition, [x.condition for x in loop], rtol=1e-11)
-
-
-def test_camera_singular_values_equal_the_svd_or_are_flagged(rng):
-    from app.geometry.lines import centre_of_rows
-
-    P = camera_triples(rng, 2000)
-    P[0, 0] = np.c_[np.eye(3), np.zeros(3)]            # s = (1, 1, 1): equal roots, the SVD
-    P[1, 1, 2] = P[1, 1, 0] + P[1, 1, 1]               # rank 2: the SVD
-    Pb = np.ascontiguousarray(np.moveaxis(P, 0, -1))
-    minors = K.row_minors(Pb.transpose(1, 2, 0, 3))
-    C = np.ascontiguousarray(np.moveaxis(centre_of_rows(P), (0, 1, 2), (2, 1, 0)))
-    s1, s3, ok = K.camera_singular(Pb, minors, C)
-    s = np.linalg.svd(P, compute_uv=False)
-    ok = ok.T
-    assert not ok[0, 0] and not ok[1, 1] and ok.mean() > 0.95
-    np.testing.assert_allclose(s1.T[ok], s[..., 0][ok], rtol=1e-12)
-    np.testing.assert_allclose(s3.T[ok], s[..., 2][ok], rtol=1e-11)
-
-
-def test_three_views_batch_rejects_the_same_camera_as_the_loop(rng):
-    from app.geometry.errors import InvalidInputError, RankDeficientCameraError
-
-    P = rng.normal(size=(N, 3, 3, 4))
-    P[17, 2, 1] = 2 * P[17, 2, 0]
-    P[30, 0] = 0.0
-    with pytest.raises(RankDeficientCameraError) as batch:
-        trifocal_from_cameras(P)
-    with pytest.raises(RankDeficientCameraError) as one:
-        trifocal_from_cameras(P[17])
-    assert batch.value.index == (17, 2)
-    assert str(batch.value).split(" has ")[1] == str(one.value).split(" has ")[1]
-    P[17] = rng.normal(size=(3, 3, 4))
-    P[21, 1, 0, 3] = np.nan
-    with pytest.raises(InvalidInputError) as bad:
-        trifocal_from_cameras(P)
-    assert bad.value.index == (21,)
 
 
 # --- null lines computed on first use -------------------------------------------------------

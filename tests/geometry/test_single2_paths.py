@@ -10,8 +10,7 @@ from app.geometry import InvalidInputError, lines_transfer, three_views, two_vie
 from app.geometry._arrays import as_array, as_conditioned, condition, validated_unit_pair
 from app.geometry.camera import validate_cameras
 from app.geometry.errors import GeometryError
-from app.geometry.trifocal import COLLINEAR_TOL, _three_views_small, trifocal_from_cameras
-from app.geometry.two_view import COINCIDENT_TOL
+from app.geometry.trifocal import trifocal_from_cameras
 from tests.geometry.helpers import compare_three
 from tests.reference import careful_unit, reference_three_views, reference_two_views
 
@@ -61,11 +60,6 @@ def camera_at(rng, centre):
     return rng.normal(size=(3, 3)) @ np.concatenate([np.eye(3), -centre[:, None]], axis=1)
 
 
-def test_coincident_pairs_make_collinear_triples():
-    # what lets _three_views_small join the centres only in collinear triples
-    assert COINCIDENT_TOL <= COLLINEAR_TOL
-
-
 @pytest.mark.parametrize("shape", [(), (6,)])
 def test_coincidence_on_collinear_triples_only_as_before(rng, shape):
     # pairs of centres apart by 1e-13 .. 1e-7 relative: both sides of COINCIDENT_TOL
@@ -87,19 +81,6 @@ def test_coincidence_on_collinear_triples_only_as_before(rng, shape):
         compare_three(got, ref, skip_pairs=("23",))
 
 
-def test_small_path_with_or_without_the_conditioned_cameras(rng):
-    for shape in ((), (1,), (5,)):
-        P = rng.normal(size=shape + (3, 3, 4)) * 10.0 ** rng.uniform(-120, 120)
-        raw, conditioned = as_conditioned(P, (3, 3, 4), "cameras", 24)
-        a, b = _three_views_small(raw, 2, conditioned), _three_views_small(raw, 2)
-        np.testing.assert_array_equal(a.tensor, b.tensor)
-        np.testing.assert_array_equal(a.condition, b.condition)
-        np.testing.assert_array_equal(a.coincident, b.coincident)
-        np.testing.assert_array_equal(a.collinear, b.collinear)
-        assert a.condition.dtype == np.float64 and a.collinear.dtype == bool
-        assert a.condition.shape == shape + (3,) and a.collinear.shape == shape
-
-
 def test_single_item_diagnostics_are_the_reference_values(rng):
     for n in range(50):
         scale = 10.0 ** rng.uniform(-120, 120, size=(3, 1, 1))
@@ -108,8 +89,8 @@ def test_single_item_diagnostics_are_the_reference_values(rng):
         cond = three_views(given).diagnostics.condition
         s = validate_cameras(as_array(P, (3, 3, 4), "c"), "c", with_singular_values=True)[1]
         want = {f"camera_{k + 1}": float(s[k, 0] / s[k, 2]) for k in range(3)}
-        # lists: the singular values in plain Python (_singular), within 1e-13 of LAPACK's
-        assert cond == (pytest.approx(want, rel=1e-12, abs=0.0) if n % 2 else want)
+        # the singular values from the closed forms where they are within 1e-13 of LAPACK's
+        assert cond == pytest.approx(want, rel=1e-12, abs=0.0)
         assert all(type(v) is float for v in cond.values())
         ref = reference_two_views(P[:2])
         cond = two_views(P[:2].tolist() if n % 2 else P[:2]).diagnostics.condition

@@ -18,7 +18,7 @@ from app.geometry import (
     three_views,
     two_views,
 )
-from app.geometry._arrays import as_array, validated_unit
+from app.geometry._arrays import validated_unit
 from app.geometry.camera import (
     centre_index,
     optical_centre,
@@ -27,16 +27,11 @@ from app.geometry.camera import (
 )
 from app.geometry.lines import PLUCKER_PAIRS, join, meet, minor_index, minors_at
 from app.geometry.trifocal import (
-    EPIPOLE_KEYS,
-    FUNDAMENTAL_KEYS,
-    VIEW_ORDERS,
-    _three_views_blocks,
-    _three_views_small,
     bilinear,
     trifocal_from_cameras,
 )
 from app.geometry.two_view import camera_pairs
-from tests.geometry.helpers import assert_close, compare_three
+from tests.geometry.helpers import assert_close
 from tests.geometry.scenes import collinear_cameras
 from tests.reference import careful_unit, reference_three_views, reference_two_views
 
@@ -51,66 +46,6 @@ def scaled_cameras(rng, shape, views=3):
 
 
 # --- three views ------------------------------------------------------------------------------
-
-@pytest.mark.parametrize("view", [1, 2, 3])
-@pytest.mark.parametrize("shape", SHAPES)
-def test_three_views_equal_the_previous_code(rng, view, shape):
-    for _ in range(20):
-        P = scaled_cameras(rng, shape)
-        got = trifocal_from_cameras(P, view)
-        assert got.views == tuple(v + 1 for v in VIEW_ORDERS[view])
-        compare_three(got, reference_three_views(P, view))
-
-
-def test_three_views_from_nested_lists(rng):
-    P = rng.normal(size=(3, 3, 4))
-    compare_three(trifocal_from_cameras(P.tolist()), reference_three_views(P))
-
-
-def test_small_path_batch_equals_loop(rng):
-    for m in (2, 7, 23):
-        P = rng.normal(size=(m, 3, 3, 4))
-        batch = trifocal_from_cameras(P, 2)
-        for n in range(m):
-            one = trifocal_from_cameras(P[n], 2)
-            np.testing.assert_array_equal(batch.tensor[n], one.tensor)
-            np.testing.assert_array_equal(batch.condition[n], one.condition)
-            for key in EPIPOLE_KEYS:
-                np.testing.assert_array_equal(batch.epipoles[key][n], one.epipoles[key])
-            for key in FUNDAMENTAL_KEYS:
-                np.testing.assert_array_equal(batch.fundamentals[key][n], one.fundamentals[key])
-
-
-def test_small_path_equals_the_block_path(rng):
-    raw = scaled_cameras(rng, (40,))
-    raw[3] = collinear_cameras(rng)
-    for view in (1, 2, 3):
-        small, blocks = _three_views_small(raw, view), _three_views_blocks(raw, view)
-        assert_close(small.tensor, blocks.tensor, 1e-11)
-        assert_close(small.condition, blocks.condition, 1e-11)
-        for key in EPIPOLE_KEYS:
-            assert_close(small.epipoles[key], blocks.epipoles[key], 1e-11)
-        for key in FUNDAMENTAL_KEYS:
-            assert_close(small.fundamentals[key], blocks.fundamentals[key], 1e-11)
-        np.testing.assert_array_equal(small.coincident, blocks.coincident)
-        np.testing.assert_array_equal(small.collinear, blocks.collinear)
-
-
-def test_collinear_and_coincident_triples_as_before(rng):
-    for _ in range(10):
-        P = collinear_cameras(rng)
-        got, ref = trifocal_from_cameras(P), reference_three_views(P)
-        assert bool(got.collinear) and not got.coincident.any()
-        compare_three(got, ref)
-        Q = rng.normal(size=(3, 3, 4))
-        Q[2] = rng.normal(size=(3, 3)) @ Q[1]           # C2 = C3
-        got, ref = trifocal_from_cameras(Q), reference_three_views(Q)
-        assert got.coincident.tolist() == [False, False, True]
-        # F_23 and e_23, e_32 are rounding noise there: the rest must agree
-        compare_three(got, ref, skip_pairs=("23",))
-        with pytest.raises(DegenerateConfigurationError, match=r"\(2, 3\)"):
-            three_views(Q)
-
 
 def test_three_views_diagnostics_as_before(rng):
     P = collinear_cameras(rng)
@@ -129,28 +64,6 @@ def test_three_views_diagnostics_as_before(rng):
         {f"camera_{n + 1}": float(worst[n]) for n in range(3)}, rel=1e-12)
     with pytest.raises(ValueError):
         three_views(np.zeros((0, 3, 3, 4)))              # no item: no worst condition number
-
-
-@pytest.mark.parametrize("shape", [(), (4,)])
-def test_three_views_refuse_what_they_refused(rng, shape):
-    P = rng.normal(size=shape + (3, 3, 4))
-    bad = P.copy()
-    bad[(..., 1, 2, slice(None))] = bad[(..., 1, 0, slice(None))] * 3.0     # rank 2
-    with pytest.raises(RankDeficientCameraError) as new:
-        trifocal_from_cameras(bad)
-    with pytest.raises(RankDeficientCameraError) as old:
-        validate_cameras(as_array(bad, (3, 3, 4), "cameras"), "cameras")
-    assert str(new.value) == str(old.value) and new.value.index == old.value.index
-    zero = P.copy()
-    zero[(..., 2, slice(None), slice(None))] = 0.0
-    with pytest.raises(RankDeficientCameraError, match="not a camera"):
-        trifocal_from_cameras(zero)
-    nan = P.copy()
-    nan[(..., 0, 1, 2)] = np.nan
-    with pytest.raises(InvalidInputError, match="non-finite"):
-        trifocal_from_cameras(nan)
-    with pytest.raises(InvalidInputError, match="shape"):
-        trifocal_from_cameras(P[..., :3])
 
 
 # --- two views --------------------------------------------------------------------------------

@@ -1,5 +1,10 @@
 """Three cameras (section 5): eq. 22 in the orders of docs/conventions.md, Hartley's form, transfer
-(eq. 21), point transfer, trilinearities, epipolar transfer, and the degenerate cases by name."""
+(eq. 21), point transfer, trilinearities, epipolar transfer, and the degenerate cases by name;
+``trifocal_from_cameras`` against the plain formulas of tests/reference.py, its condition
+numbers and collinearity against LAPACK and exact arithmetic, a batch against a loop."""
+
+from decimal import Decimal, localcontext
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -7,21 +12,36 @@ import pytest
 from app.geometry import (
     DegenerateConfigurationError,
     InvalidInputError,
+    RankDeficientCameraError,
     lines_transfer,
     points_epipolar_transfer,
     points_transfer,
     three_views,
 )
-from app.geometry.camera import optical_centre, project_line, project_points
+from app.geometry.camera import RANK_TOL, optical_centre, project_line, project_points
 from app.geometry.lines import join
 from app.geometry.trifocal import (
+    COLLINEAR_TOL,
+    VIEW_ORDERS,
     canonical_tensor,
     tensor_from_cameras,
     trifocal_from_cameras,
 )
-from tests.geometry.helpers import assert_proportional, det4_tensor, proportional_error
-from tests.geometry.scenes import collinear_cameras
-from tests.reference import trilinearities
+from tests.geometry.helpers import (
+    assert_lists_fail_as_arrays,
+    assert_proportional,
+    compare_three,
+    det4_tensor,
+    proportional_error,
+)
+from tests.geometry.scenes import (
+    CAMERA_KINDS,
+    centres_off_a_line,
+    collinear_cameras,
+    krt,
+    with_values,
+)
+from tests.reference import reference_three_views, trilinearities
 
 
 def test_eq22_equals_brute_force_determinants(rng):
@@ -201,20 +221,6 @@ def test_transfer_rejects_mismatched_lengths(rng):
         lines_transfer(T, rng.normal(size=(3, 3)), rng.normal(size=(2, 3)))
 
 
-def test_batch_equals_loop(rng):
-    P = rng.normal(size=(6, 3, 3, 4))
-    batch = trifocal_from_cameras(P).tensor
-    for n in range(6):
-        np.testing.assert_array_equal(batch[n], trifocal_from_cameras(P[n]).tensor)
-
-
-@pytest.mark.parametrize("scale", [1e-150, 1e150, 1e300])
-def test_extreme_magnitudes_give_the_same_tensor(rng, scale):
-    P = rng.normal(size=(3, 3, 4))
-    np.testing.assert_allclose(trifocal_from_cameras(P * scale).tensor,
-                               trifocal_from_cameras(P).tensor, rtol=1e-12, atol=1e-14)
-
-
 def test_transfer_through_a_tensor_that_is_not_trifocal_warns(rng):
     T = rng.normal(size=(3, 3, 3))
     out = lines_transfer(T, rng.normal(size=(2, 3)), rng.normal(size=(2, 3)))
@@ -222,3 +228,260 @@ def test_transfer_through_a_tensor_that_is_not_trifocal_warns(rng):
     good = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
     assert not lines_transfer(good, rng.normal(size=(2, 3)),
                               rng.normal(size=(2, 3))).diagnostics.warnings
+
+
+# --- trifocal_from_cameras ------------------------------------------------------------------
+
+def _scaled_cameras(rng, shape):
+    P = rng.normal(size=shape + (3, 3, 4))
+    return P * 10.0 ** rng.uniform(-120, 120, size=shape + (3, 1, 1))
+
+
+def _lapack(P):
+    """np.linalg.svd of the cameras P (..., 3, 4) conditioned by their powers of two."""
+    _, e = np.frexp(np.max(np.abs(P), axis=(-2, -1), keepdims=True))
+    return np.linalg.svd(np.ldexp(P, -e), compute_uv=False)
+
+
+def _exact_singular(P):
+    """The singular values of the float matrix P (3, 4), to 50 digits: the characteristic
+    polynomial of P P^T in rational arithmetic, its roots by bisection between its critical
+    points."""
+    A = [[Fraction(x) for x in row] for row in P.tolist()]
+    G = [[sum(A[i][k] * A[j][k] for k in range(4)) for j in range(3)] for i in range(3)]
+    c2 = G[0][0] + G[1][1] + G[2][2]
+    c1 = sum(G[i][i] * G[j][j] - G[i][j] ** 2 for i, j in ((0, 1), (0, 2), (1, 2)))
+    c0 = (G[0][0] * (G[1][1] * G[2][2] - G[1][2] ** 2)
+          - G[0][1] * (G[0][1] * G[2][2] - G[1][2] * G[0][2])
+          + G[0][2] * (G[0][1] * G[1][2] - G[1][1] * G[0][2]))
+    with localcontext() as ctx:
+        ctx.prec = 60
+        C2, C1, C0 = (Decimal(c.numerator) / Decimal(c.denominator) for c in (c2, c1, c0))
+
+        def f(x):
+            return ((x - C2) * x + C1) * x - C0
+
+        r = max(C2 * C2 - 3 * C1, Decimal(0)).sqrt()
+        a, b = (C2 - r) / 3, (C2 + r) / 3             # f' = 0: a root in each interval
+        out = []
+        for lo, hi in ((b, C2), (a, b), (Decimal(0), a)):
+            rising = f(hi) > f(lo)
+            for _ in range(200):
+                mid = (lo + hi) / 2
+                if (f(mid) > 0) == rising:
+                    hi = mid
+                else:
+                    lo = mid
+            out.append(float(((lo + hi) / 2).sqrt()))
+        return out
+
+
+def _assert_same(a, b, n=None):
+    """The outputs of two calls bit for bit (item n of b when given)."""
+    def at(x):
+        return x if n is None else x[n]
+    np.testing.assert_array_equal(a.tensor, at(b.tensor))
+    np.testing.assert_array_equal(a.condition, at(b.condition))
+    np.testing.assert_array_equal(a.coincident, at(b.coincident))
+    np.testing.assert_array_equal(a.collinear, at(b.collinear))
+    for key in a.epipoles:
+        np.testing.assert_array_equal(a.epipoles[key], at(b.epipoles[key]))
+    for key in a.fundamentals:
+        np.testing.assert_array_equal(a.fundamentals[key], at(b.fundamentals[key]))
+
+
+class TestTrifocalFromCameras:
+    @pytest.mark.parametrize("view", [1, 2, 3])
+    @pytest.mark.parametrize("shape", [(), (1,), (5,), (2, 3), (30,)])
+    def test_equals_the_reference(self, rng, view, shape):
+        for _ in range(4 if shape == (30,) else 20):
+            P = _scaled_cameras(rng, shape)
+            got = trifocal_from_cameras(P, view)
+            assert got.views == tuple(v + 1 for v in VIEW_ORDERS[view])
+            compare_three(got, reference_three_views(P, view))
+
+    @pytest.mark.parametrize("view", [1, 2, 3])
+    def test_nested_lists_equal_an_array_bit_for_bit(self, view):
+        rng = np.random.default_rng(view)
+        for n in range(40):
+            P = rng.normal(size=(3, 3, 4))
+            if n % 4 == 1:
+                P = P * 10.0 ** rng.integers(-120, 120, size=(3, 1, 1))
+            if n % 4 == 2:
+                P[:, 2, :3] = 0.0                                   # affine cameras
+            if n % 4 == 3:
+                P = collinear_cameras(rng)
+            got = trifocal_from_cameras(P.tolist(), view)
+            _assert_same(got, trifocal_from_cameras(P, view))
+            assert got.tensor.shape == (3, 3, 3) and got.condition.shape == (3,)
+            assert got.tensor.flags.c_contiguous
+
+    @pytest.mark.parametrize("m", [2, 23, 24, 25, 300, 4097])
+    def test_batch_equals_loop_bit_for_bit(self, rng, m):
+        P = _scaled_cameras(rng, (m,))
+        P[1] = collinear_cameras(rng)
+        P[0, 0] = krt(rng, 1e3)                           # LAPACK's singular values
+        batch = trifocal_from_cameras(P, 2)
+        for n in sorted({0, 1, m // 2, m - 1}):
+            _assert_same(trifocal_from_cameras(P[n], 2), batch, n)
+        assert bool(batch.collinear[1]) and not batch.collinear[0]
+
+    @pytest.mark.parametrize("scale", [1e-150, 1e150, 1e300])
+    def test_extreme_magnitudes_give_the_same_tensor(self, rng, scale):
+        P = rng.normal(size=(3, 3, 4))
+        np.testing.assert_allclose(trifocal_from_cameras(P * scale).tensor,
+                                   trifocal_from_cameras(P).tensor, rtol=1e-12, atol=1e-14)
+
+    def test_collinear_and_coincident_triples(self, rng):
+        for _ in range(10):
+            P = collinear_cameras(rng)
+            got, ref = trifocal_from_cameras(P), reference_three_views(P)
+            assert bool(got.collinear) and not got.coincident.any()
+            compare_three(got, ref)
+            Q = rng.normal(size=(3, 3, 4))
+            Q[2] = rng.normal(size=(3, 3)) @ Q[1]           # C2 = C3
+            got, ref = trifocal_from_cameras(Q), reference_three_views(Q)
+            assert got.coincident.tolist() == [False, False, True]
+            # F_23 and e_23, e_32 are rounding noise there: the rest must agree
+            compare_three(got, ref, skip_pairs=("23",))
+            for cams in (Q, Q.tolist()):
+                with pytest.raises(DegenerateConfigurationError, match=r"\(2, 3\)") as err:
+                    three_views(cams)
+                assert err.value.code == "coincident_centres"
+        r = three_views(collinear_cameras(rng).tolist())
+        assert [d["code"] for d in r.diagnostics.degeneracies] == ["collinear_centres"]
+
+    def test_the_collinearity_decision_is_lapacks(self, rng):
+        outcomes = set()
+        for n in range(200):
+            P = centres_off_a_line(rng, 10.0 ** rng.uniform(-14, -4) if n % 4
+                                   else rng.uniform(0.1, 1.0))
+            got, ref = trifocal_from_cameras(P.tolist(), 1 + n % 3), reference_three_views(P)
+            outcomes.add(bool(ref["collinear"]))
+            assert bool(got.collinear) == bool(ref["collinear"])
+            assert got.coincident.tolist() == ref["coincident"].tolist()
+        assert outcomes == {False, True}                   # both sides of COLLINEAR_TOL
+        assert COLLINEAR_TOL >= 1e-10                      # what the coincidence test needs
+
+    def test_condition_numbers_agree_with_lapack(self, rng):
+        for name, make in CAMERA_KINDS.items():
+            if name == "nearly_rank_2":
+                continue
+            P = np.stack([[make(rng) for _ in range(3)] for _ in range(100)])
+            s = _lapack(P)
+            cameras = np.all(s[..., 2] > RANK_TOL * s[..., 0], axis=-1)      # integers: not all
+            P, s = P[cameras], s[cameras]
+            want = s[..., 0] / s[..., 2]
+            got = trifocal_from_cameras(P).condition
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+            np.testing.assert_array_equal(trifocal_from_cameras(P[7].tolist()).condition,
+                                          got[7])
+
+    def test_condition_numbers_are_lapacks_where_the_closed_form_cannot_tell(self, rng):
+        # sigma_1 / sigma_3 beyond 57 (LAPACK's own error could exceed 1e-13 on sigma_3), two
+        # singular values within 1e-6 of each other, equal ones: LAPACK's, bit for bit
+        for _ in range(50):
+            a, b = rng.uniform(0.1, 1.0, size=2)
+            close = 1.0 + 1e-6 * rng.uniform(-1, 1)
+            for cams in ([with_values(rng, [1.0, rng.uniform(0.02, 1.0),
+                                            1 / rng.uniform(57, 1e6)]), krt(rng, 1e3),
+                          with_values(rng, [1.0, close, a])],
+                         [with_values(rng, [1.0, b, b * close]), np.eye(3, 4),
+                          np.c_[np.eye(3), rng.normal(size=3)]]):
+                P = np.stack(cams)
+                s = _lapack(P)
+                np.testing.assert_array_equal(trifocal_from_cameras(P.tolist()).condition,
+                                              s[:, 0] / s[:, 2])
+
+    def test_condition_numbers_are_within_1e_13_of_the_exact_ones(self):
+        rng = np.random.default_rng(7)
+        for _ in range(6):
+            for name, make in CAMERA_KINDS.items():
+                if name in ("nearly_rank_2", "krt_1e3"):
+                    continue
+                P = np.stack([make(rng) for _ in range(3)])
+                _, e = np.frexp(np.max(np.abs(P), axis=(1, 2), keepdims=True))
+                got = trifocal_from_cameras(P.tolist()).condition
+                for x, Q in zip(got.tolist(), np.ldexp(P, -e), strict=True):
+                    s = _exact_singular(Q)
+                    if s[0] / s[2] < 57:
+                        assert abs(x - s[0] / s[2]) <= 2.1e-13 * s[0] / s[2]
+
+    def test_the_rank_decision_is_lapacks(self, rng):
+        outcomes = set()
+        for n in range(100):
+            P = rng.normal(size=(3, 3, 4))
+            P[n % 3] = with_values(rng, [1.0, rng.uniform(0.1, 1.0),
+                                         RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
+            s = _lapack(P[n % 3])
+            deficient = bool(s[2] <= RANK_TOL * s[0])
+            outcomes.add(deficient)
+            for cams in (P.tolist(), P, np.stack([P] * 30)):
+                if deficient:
+                    with pytest.raises(RankDeficientCameraError):
+                        trifocal_from_cameras(cams)
+                else:
+                    trifocal_from_cameras(cams)
+        assert outcomes == {False, True}                   # both sides of RANK_TOL
+
+    @pytest.mark.parametrize("shape", [(), (4,), (30,)])
+    def test_refuses_what_is_not_a_camera_triple(self, rng, shape):
+        P = rng.normal(size=shape + (3, 3, 4))
+        bad = P.copy()
+        bad[(..., 1, 2, slice(None))] = bad[(..., 1, 0, slice(None))] * 3.0     # rank 2
+        with pytest.raises(RankDeficientCameraError) as err:
+            trifocal_from_cameras(bad)
+        want = (0,) * len(shape) + (1,)
+        assert err.value.index == want and str(err.value).startswith(
+            "cameras" + "".join(f"[{i}]" for i in want))
+        zero = P.copy()
+        zero[(..., 2, slice(None), slice(None))] = 0.0
+        with pytest.raises(RankDeficientCameraError, match="not a camera"):
+            trifocal_from_cameras(zero)
+        nan = P.copy()
+        nan[(..., 0, 1, 2)] = np.nan
+        with pytest.raises(InvalidInputError, match="non-finite"):
+            trifocal_from_cameras(nan)
+        with pytest.raises(InvalidInputError, match="shape"):
+            trifocal_from_cameras(P[..., :3])
+        with pytest.raises(InvalidInputError, match="view"):
+            trifocal_from_cameras(P, 4)
+
+    def test_a_batch_names_the_same_camera_as_the_loop(self, rng):
+        P = rng.normal(size=(40, 3, 3, 4))
+        P[17, 2, 2] = P[17, 2, 0] + P[17, 2, 1]
+        P[30, 0] = 0.0
+        with pytest.raises(RankDeficientCameraError) as batch:
+            trifocal_from_cameras(P)
+        with pytest.raises(RankDeficientCameraError) as one:
+            trifocal_from_cameras(P[17])
+        assert batch.value.index == (17, 2) and one.value.index == (2,)
+
+    @pytest.mark.parametrize("bad", [
+        "x", [[[1.0] * 4] * 3] * 2, [[[1.0] * 4] * 3] * 4, [[[1.0] * 4] * 2] * 3,
+        [[[1] * 4] * 3] * 3, [[[float("inf")] * 4] * 3] * 3, [[[1e308] * 4] * 3] * 3,
+    ])
+    def test_lists_are_read_as_arrays(self, bad):
+        try:
+            want = trifocal_from_cameras(np.asarray(bad, dtype=float))
+        except Exception as exc:                                       # noqa: BLE001
+            with pytest.raises(type(exc)):
+                trifocal_from_cameras(bad)
+            return
+        _assert_same(trifocal_from_cameras(bad), want)
+
+    def test_lists_fail_as_arrays(self, rng):
+        P = rng.normal(size=(3, 3, 4))
+        flat = P.copy()
+        flat[1, 2] = flat[1, 0] - 2 * flat[1, 1]
+        assert isinstance(assert_lists_fail_as_arrays(three_views, flat),
+                          RankDeficientCameraError)
+        zero = P.copy()
+        zero[2] = 0.0
+        assert_lists_fail_as_arrays(three_views, zero)
+
+    def test_no_item(self):
+        got = trifocal_from_cameras(np.zeros((0, 3, 3, 4)))
+        assert got.tensor.shape == (0, 3, 3, 3) and got.condition.shape == (0, 3)
+        with pytest.raises(ValueError):
+            three_views(np.zeros((0, 3, 3, 4)))              # no item: no worst condition number
