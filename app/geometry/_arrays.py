@@ -358,24 +358,26 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
 # of the item is one Python float (one item) or one numpy array holding it for every item of a
 # block (many items). + - * / and sqrt round the same way on both (IEEE 754, correctly
 # rounded), so the two give the same bits and a batch equals a loop exactly. Branches are
-# masks: ``where`` picks per lane, and comparisons combine with & and | (on Python bools as
-# on arrays). What numpy and Python do not share is named here: the square root of Python
-# floats raises below zero, so the formulas take it of guarded values only, and no division
-# by zero is left unguarded (Python raises; the arrays' lanes run under np.errstate).
+# masks: comparisons combine with & and |, and ^ True negates (on Python bools as on arrays
+# of them); a lane is picked by arithmetic that is exact (x * mask is x or 0, n + (n == 0) is
+# n or 1); a loop or a computation stops when no lane needs it (``every``, ``some``). Python
+# floats raise where arrays give inf or NaN (a square root below zero, a division by zero),
+# so a formula divides by, or takes the square root of, only what it tested in every lane it
+# goes on with (the arrays' lanes run under np.errstate for the others).
 
 
 class Lanes:
     """The operations of a lanes formula that differ between floats and arrays."""
 
-    __slots__ = ("every", "negate", "sqrt", "where")
+    __slots__ = ("every", "some", "sqrt")
 
-    def __init__(self, sqrt: Callable[[Any], Any], where: Callable[[Any, Any, Any], Any],
-                 negate: Callable[[Any], Any], every: Callable[[Any], bool]) -> None:
-        self.sqrt, self.where, self.negate, self.every = sqrt, where, negate, every
+    def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
+                 some: Callable[[Any], bool]) -> None:
+        self.sqrt, self.every, self.some = sqrt, every, some
 
 
-FLOATS = Lanes(math.sqrt, lambda c, a, b: a if c else b, lambda c: not c, bool)
-ARRAYS = Lanes(np.sqrt, np.where, np.logical_not, lambda c: bool(np.all(c)))
+FLOATS = Lanes(math.sqrt, bool, bool)
+ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)))
 
 
 # The one memory block size of the core: the items-last code (the lanes over arrays, the

@@ -51,8 +51,8 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
     three row pairs (``two_view.join_minors_flat``, three sextuples) and its centre (the signed
     3x3 minors, ``two_view.centre_of_flat`` on the minors of its first two rows); ``ok`` is
     False where these might differ from np.linalg.svd's by more than AGREEMENT (relative), and
-    there the values are meaningless (finite)."""
-    where, sqrt, negate = lanes.where, lanes.sqrt, lanes.negate
+    there the values are meaningless."""
+    sqrt, some, every = lanes.sqrt, lanes.some, lanes.every
     a0, a1, a2, a3, b0, b1, b2, b3, r0, r1, r2, r3 = p
     n0 = (a0 * a0 + a1 * a1) + (a2 * a2 + a3 * a3)
     n1 = (b0 * b0 + b1 * b1) + (b2 * b2 + b3 * b3)
@@ -65,27 +65,34 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
            + ((z0 * z0 + z1 * z1) + (z2 * z2 + z3 * z3)))) + (z4 * z4 + z5 * z5))
     w0, w1, w2, w3 = centre
     c0 = (w0 * w0 + w1 * w1) + (w2 * w2 + w3 * w3)
+    # Each test below clears ``ok`` in the lanes it fails, and the computation stops as soon
+    # as no lane is left: what follows a test divides by, or takes the square root of, what
+    # that test found positive, which holds in every lane still ok (the others may turn inf
+    # or NaN, silently on arrays; on floats none is left to).
     # s3 < 1e-15 s1, rank < 3, or three (nearly) equal singular values: LAPACK's
     q = c2 / 3.0
     h = q * q - c1 / 3.0                            # sum (l_i - l_j)^2 / 18
     ok = (c0 > 1e-30 * c2 * c2 * c2) & (c1 > 0.0) & (h > 1e-16 * q * q)
-    c0s, c1s = where(ok, c0, 1.0), where(ok, c1, 1.0)
+    one = c2 * 0.0 + 1.0                            # what a lane not ok gets (c2 is finite)
+    if not some(ok):
+        return one, one, one, ok
     # l3: c0 / c1 = l3 l1 l2 / (l1 l2 + l1 l3 + l2 l3) lies in [l3 / 3, l3], and f is
     # increasing and concave on [0, l3] (f'' = 6 l - 2 c2 < 0 below the mean c2 / 3 of the
     # roots), so Newton's iterates from there rise to l3; each lane stops at its own step
     # whose square bounds Newton's error after it (max|f''| step^2 / (2 f') <= c2 step^2 / d)
     # below 1e-17 l3 (a fraction of u, which the bound below holds many times over)
-    l3 = c0s / c1s
+    l3 = c0 / c1
     settled = ok & False
     for _ in range(NEWTON_STEPS):
         d = (3.0 * l3 - 2.0 * c2) * l3 + c1
         ok = ok & (settled | (d > 0.0))
-        live = ok & negate(settled)
-        ds = where(live, d, 1.0)
-        step = (((l3 - c2) * l3 + c1) * l3 - c0) / ds
-        l3 = where(live, l3 - step, l3)
-        settled = settled | (live & (step * step * c2 <= 1e-17 * ds * l3))
-        if lanes.every(settled | negate(ok)):
+        if not some(ok):
+            return one, one, one, ok
+        live = ok & (settled ^ True)
+        step = (((l3 - c2) * l3 + c1) * l3 - c0) / d
+        l3 = l3 - step * live            # l3 - step, or l3 exactly (l3 - 0) in the other lanes
+        settled = settled | (live & (step * step * c2 <= 1e-17 * d * l3))
+        if every(settled | (ok ^ True)):
             break
     ok = ok & settled
     # l1, l2: the roots of l^2 - s l + t, f(l) = (l - l3) (l^2 - s l + t), each polished by
@@ -94,27 +101,30 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
     t = c1 - l3 * s
     disc = s * s - 4.0 * t
     ok = ok & (disc > 0.0) & (s > 0.0) & (l3 > 0.0)
-    l1 = where(ok, 0.5 * (s + sqrt(where(ok, disc, 1.0))), 1.0)
+    if not some(ok):
+        return one, one, one, ok
+    l1 = 0.5 * (s + sqrt(disc))
     l2 = t / l1
     d1 = (3.0 * l1 - 2.0 * c2) * l1 + c1
     d2 = (3.0 * l2 - 2.0 * c2) * l2 + c1
     ok = ok & (d1 > 0.0) & (d2 < 0.0)  # else l3 was not the smallest root (two nearly equal)
-    d1, d2 = where(ok, d1, 1.0), where(ok, d2, -1.0)
+    if not some(ok):
+        return one, one, one, ok
     step1 = (((l1 - c2) * l1 + c1) * l1 - c0) / d1
     step2 = (((l2 - c2) * l2 + c1) * l2 - c0) / d2
     l1 = l1 - step1
     l2 = l2 - step2
     d12, d13, d23 = l1 - l2, l1 - l3, l2 - l3
     ok = ok & (d12 > 0.0) & (d23 > 0.0)
-    l1, l2, l3 = where(ok, l1, 3.0), where(ok, l2, 2.0), where(ok, l3, 1.0)
-    d12, d13, d23 = where(ok, d12, 1.0), where(ok, d13, 1.0), where(ok, d23, 1.0)
+    if not some(ok):
+        return one, one, one, ok
     # Relative errors of c2, c1, c0: rounding, and for c1, c0 that of the minors. A 2x2 minor
     # errs by at most 2u (|a_i b_j| + |a_j b_i|), which over a row pair (a, b) is at most
     # 2 sqrt(2) u |a| |b|; C = r ^ s (third row, minors s of the first two) by at most
     # sqrt(2) |r| (|delta s| + 3u |s|) <= 7.7u |a| |b| |r|. Doubled for the squares.
     e2 = 6.0 * U
-    e1 = 10.0 * U + 3.0 * U * sqrt((n0 * n1 + n1 * n2 + n2 * n0) / c1s)
-    e0 = 4.0 * U + 16.0 * U * sqrt(n0 * n1 * n2 / c0s)
+    e1 = 10.0 * U + 3.0 * U * sqrt((n0 * n1 + n1 * n2 + n2 * n0) / c1)
+    e0 = 4.0 * U + 16.0 * U * sqrt(n0 * n1 * n2 / c0)
     k2, k1, k0 = e2 * c2, e1 * c1, e0 * c0
     # A bound on the relative error of l_i is |delta f(l_i)| / (l_i |f'(l_i)|), with
     # |delta f(l)| <= e2 c2 l^2 + e1 c1 l + e0 c0 + 6u g(l), g(l) = l^3 + c2 l^2 + c1 l + c0,

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import mul
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -224,11 +225,27 @@ class _Lanes(NamedTuple):
     coincident: list[Any]          # 3: the pairs (1, 2), (1, 3), (2, 3)
 
 
-def _unit_lanes(v: list[Any], lanes: Lanes) -> list[Any]:
-    """v / |v| (sums in the order of v); zero stays zero."""
-    n = lanes.sqrt(sum([x * x for x in v]))
-    s = lanes.where(n > 0.0, n, 1.0)
+def _unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """v / |v|, the squares summed in the order of v; zero stays zero."""
+    n = lanes.sqrt(sum(map(mul, v, v)))
+    s = n + (n == 0.0)                              # 1 for zero, n itself (exactly) otherwise
     return [x / s for x in v]
+
+
+def _unit3(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``_unit_lanes`` of three lanes, written out (the same operations: 0 + x0^2 = x0^2)."""
+    a, b, c = v
+    n = lanes.sqrt((a * a + b * b) + c * c)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s]
+
+
+def _unit4(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``_unit_lanes`` of four lanes, written out."""
+    a, b, c, d = v
+    n = lanes.sqrt(((a * a + b * b) + c * c) + d * d)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s, d / s]
 
 
 def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _Lanes:
@@ -244,17 +261,28 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
     m = [_camera_minors(p) for p in P]
     C = [centre_of_flat(p, mp[2]) for p, mp in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
     singular = [singular_values(p, mp, c, lanes) for p, mp, c in zip(P, m, C, strict=True)]
-    Cu = [_unit_lanes(list(c), lanes) for c in C]
+    Cu = [_unit4(c, lanes) for c in C]
     T = _tensor_lanes(m[i], P[j], P[k])
     F = [_unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
                       for x0, x1, x2, x3, x4, x5 in m[b] for y0, y1, y2, y3, y4, y5 in m[a]],
                      lanes) for a, b in _PAIR_CAMERAS]
-    E = [_unit_lanes(image_of_flat(P[a], C[b]), lanes) for a, b in _E_CAMERAS]
-    joins = [join_minors_flat(Cu[a], 0, Cu[b], 0) for a, b in _CENTRE_PAIRS]
-    coincident = [lanes.sqrt(sum([x * x for x in jn])) <= COINCIDENT_TOL for jn in joins]
+    E = [_unit3(image_of_flat(P[a], C[b]), lanes) for a, b in _E_CAMERAS]
+    certain = _not_collinear(Cu)
+    # a pair whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the
+    # smallest singular value of the matrix of the three unit centres at most
+    # sin(angle) / sqrt(1 + cos(angle)^2) (about sin(angle) / sqrt(2) there), while its
+    # largest is at least 1: such a triple is collinear (s3 <= COLLINEAR_TOL s1, with
+    # COLLINEAR_TOL >= COINCIDENT_TOL) with a margin far beyond rounding, so none that is
+    # certainly not collinear has a coincident pair, and the joins are needed only where some
+    # lane is not certain (and are masked by it)
+    coincident = [certain & False] * 3
+    if not lanes.every(certain):
+        joins = [join_minors_flat(Cu[a], 0, Cu[b], 0) for a, b in _CENTRE_PAIRS]
+        coincident = [(lanes.sqrt(sum([x * x for x in jn])) <= COINCIDENT_TOL)
+                      & (certain ^ True) for jn in joins]
     return _Lanes(tensor=_unit_lanes(T, lanes), fundamentals=F[0] + F[1] + F[2],
                   epipoles=[x for e in E for x in e], singular=singular,
-                  unit_centres=Cu[0] + Cu[1] + Cu[2], not_collinear=_not_collinear(Cu),
+                  unit_centres=Cu[0] + Cu[1] + Cu[2], not_collinear=certain,
                   coincident=coincident)
 
 
