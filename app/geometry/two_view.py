@@ -196,7 +196,10 @@ def conditioned_floats(cameras: object, count: int) -> list[list[float]] | None:
         if set(map(type, flat)) != {float} or not math.isfinite(sum(flat)):
             return None                   # a NaN or inf makes the sum so
         e = math.frexp(max(map(abs, flat)))[1]
-        out.append([math.ldexp(x, -e) for x in flat])
+        # x * 2^-e is ldexp(x, -e), both correctly rounded, where 2^-e is a float (not for a
+        # largest entry below 2^-1000)
+        s = math.ldexp(1.0, -e) if e > -1000 else 0.0
+        out.append([x * s for x in flat] if s else [math.ldexp(x, -e) for x in flat])
     return out
 
 
