@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from operator import mul
 from typing import Any
 
 import numpy as np
@@ -76,32 +77,6 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     _, e = np.frexp(m)
     out: Array = np.ldexp(a, -e)
     return out
-
-
-def as_conditioned(x: Any, core: tuple[int, ...], name: str,
-                   items: int) -> tuple[Array, Array | None]:
-    """``as_array(x, core, name)`` and, when it holds fewer than ``items`` items of shape
-    ``core`` (at least one), ``condition(that, len(core) - 1, name, allow_zero=True)``: each
-    sub-item (a camera of a camera pair or triple) scaled by its power of two; None otherwise.
-
-    Made for a request's one item: the largest |entry| of each sub-item, which conditioning
-    needs, also decides finiteness (np.maximum propagates NaN and inf), so the sum and the
-    errstate of ``as_array`` are spared. Anything else (no item, a non-finite entry, a wrong
-    shape, not numbers) takes ``as_array``, which raises its errors.
-    """
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        return as_array(x, core, name), None       # raises
-    k = len(core)
-    if a.ndim >= k and a.shape[a.ndim - k:] == core and 0 < a.size < items * math.prod(core):
-        top = np.maximum.reduce(np.abs(a), axis=tuple(range(a.ndim - k + 1, a.ndim)),
-                                keepdims=True)
-        if math.isfinite(np.maximum.reduce(top, axis=None)):
-            _, e = np.frexp(top)                  # as ``condition``: a zero sub-item stays zero
-            out: Array = np.ldexp(a, -e)
-            return a, out
-    return as_array(a, core, name), None
 
 
 # The direct paths divide by the norm straight from the input where that is the careful path's
@@ -378,6 +353,29 @@ class Lanes:
 
 FLOATS = Lanes(math.sqrt, bool, bool)
 ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)))
+
+
+def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """v / |v| over lanes, the squares summed in the order of v; zero stays zero."""
+    n = lanes.sqrt(sum(map(mul, v, v)))
+    s = n + (n == 0.0)                              # 1 for zero, n itself (exactly) otherwise
+    return [x / s for x in v]
+
+
+def unit3_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``unit_lanes`` of three lanes, written out (the same operations: 0 + x0^2 = x0^2)."""
+    a, b, c = v
+    n = lanes.sqrt((a * a + b * b) + c * c)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s]
+
+
+def unit4_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``unit_lanes`` of four lanes, written out."""
+    a, b, c, d = v
+    n = lanes.sqrt(((a * a + b * b) + c * c) + d * d)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s, d / s]
 
 
 # The one memory block size of the core: the items-last code (the lanes over arrays, the

@@ -13,14 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from . import _kernels as _k
 from . import camera as cam
 from . import conditioning as cond
 from . import lines as pl
 from ._arrays import (
     Array,
     as_array,
-    as_conditioned,
     condition,
     every,
     norm,
@@ -60,7 +58,7 @@ from .trifocal import (
     validate_tensor,
     validate_vectors,
 )
-from .two_view import camera_pair_scalar, camera_pairs
+from .two_view import camera_pairs
 
 PAIR_NAMES = ("(1, 2)", "(1, 3)", "(2, 3)")
 
@@ -171,10 +169,7 @@ class TwoViews:
 
 def two_views(cameras: Any) -> TwoViews:
     """F_12 (eq. 15) and the epipoles e_12, e_21 (Prop. 14) of two cameras (2, 3, 4)."""
-    pair = camera_pair_scalar(cameras)           # a request's one pair, as nested floats
-    if pair is None:
-        raw, P = as_conditioned(cameras, (2, 3, 4), "cameras", _k.SMALL)
-        pair = camera_pairs(raw, conditioned=P)
+    pair = camera_pairs(cameras)
     if some(pair.coincident):
         raise DegenerateConfigurationError(
             "the optical centres of the two cameras coincide: F vanishes and there are no "

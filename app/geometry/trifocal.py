@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from operator import mul
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -24,21 +23,25 @@ from ._arrays import (
     cross,
     norm,
     unit,
+    unit3_lanes,
+    unit4_lanes,
+    unit_lanes,
     unit_tensor_of_floats,
     validated_unit,
 )
 from ._kernels import chunks
 from ._singular import singular_values
-from .camera import RANK_TOL, optical_centre, validate_cameras
+from .camera import optical_centre, validate_cameras
 from .errors import InvalidInputError
 from .two_view import (
     COINCIDENT_TOL,
-    PAIR_OFFSETS,
+    camera_minors,
     centre_of_flat,
     conditioned_floats,
     fundamental_from_cameras,
     image_of_flat,
     join_minors_flat,
+    lapack_singular,
     points_coincide,
 )
 
@@ -60,20 +63,15 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
     batch = np.broadcast_shapes(*(P.shape[:-2] for P in Ps))
     if not batch:
         pi, pj, pk = (P.reshape(12).tolist() for P in Ps)
-        one: Array = np.array(_tensor_lanes(_camera_minors(pi), pj, pk)).reshape(3, 3, 3)
+        one: Array = np.array(_tensor_lanes(camera_minors(pi), pj, pk)).reshape(3, 3, 3)
         return one
     m = math.prod(batch)
     flat = [np.broadcast_to(P, batch + (3, 4)).reshape((m, 12)) for P in Ps]
     out = np.empty((m, 27))
     for start, stop in chunks(m):
         pi, pj, pk = (list(np.ascontiguousarray(P[start:stop].T)) for P in flat)
-        out[start:stop] = np.array(_tensor_lanes(_camera_minors(pi), pj, pk)).T
+        out[start:stop] = np.array(_tensor_lanes(camera_minors(pi), pj, pk)).T
     return out.reshape(batch + (3, 3, 3))
-
-
-def _camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
-    """The join minors of the row pairs PAIRS[n] of a flat camera (12 lanes)."""
-    return [join_minors_flat(p, a, p, b) for a, b in PAIR_OFFSETS]
 
 
 def _tensor_lanes(mi: list[tuple[Any, ...]], pj: Sequence[Any], pk: Sequence[Any]) -> list[Any]:
@@ -197,14 +195,14 @@ def _three_views_floats(P: list[list[float]], view: int, cameras: Any
     pairs and the collinearity, LAPACK's where the closed forms leave them (``_fallback``,
     which refuses, naming it, a camera of ``cameras`` of rank < 3)."""
     r = _three_views_lanes(P, view, FLOATS)
-    sv, certain = r.singular, r.not_collinear
+    sv = r.singular
     cond = [s1 / s3 for s1, _, s3, _ in sv]
-    collinear = False
-    if not (sv[0][3] and sv[1][3] and sv[2][3] and certain):
-        c, col = _fallback(np.array(P).reshape(1, 3, 3, 4), np.array([[s[3] for s in sv]]),
-                           np.array([cond]), np.array([certain]),
-                           np.array(r.unit_centres).reshape(1, 3, 4), cameras)
-        cond, collinear = c[0].tolist(), bool(col[0])
+    if not (sv[0][3] and sv[1][3] and sv[2][3]):
+        s = lapack_singular(np.array(P).reshape(3, 3, 4), np.array([x[3] for x in sv]),
+                            np.array([x[:3] for x in sv]), cameras, "cameras")
+        cond = (s[:, 0] / s[:, 2]).tolist()
+    collinear = False if r.not_collinear else bool(_collinear_where_undecided(
+        np.array([False]), np.array(r.unit_centres).reshape(1, 3, 4))[0])
     return np.array(r.tensor + r.fundamentals + r.epipoles), cond, r.coincident, collinear
 
 
@@ -225,29 +223,6 @@ class _Lanes(NamedTuple):
     coincident: list[Any]          # 3: the pairs (1, 2), (1, 3), (2, 3)
 
 
-def _unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
-    """v / |v|, the squares summed in the order of v; zero stays zero."""
-    n = lanes.sqrt(sum(map(mul, v, v)))
-    s = n + (n == 0.0)                              # 1 for zero, n itself (exactly) otherwise
-    return [x / s for x in v]
-
-
-def _unit3(v: Sequence[Any], lanes: Lanes) -> list[Any]:
-    """``_unit_lanes`` of three lanes, written out (the same operations: 0 + x0^2 = x0^2)."""
-    a, b, c = v
-    n = lanes.sqrt((a * a + b * b) + c * c)
-    s = n + (n == 0.0)
-    return [a / s, b / s, c / s]
-
-
-def _unit4(v: Sequence[Any], lanes: Lanes) -> list[Any]:
-    """``_unit_lanes`` of four lanes, written out."""
-    a, b, c, d = v
-    n = lanes.sqrt(((a * a + b * b) + c * c) + d * d)
-    s = n + (n == 0.0)
-    return [a / s, b / s, c / s, d / s]
-
-
 def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _Lanes:
     """The tensor (eq. 22), the F's (eq. 15), the epipoles e_ab = P_a C_b (Prop. 14), the
     cameras' singular values, the coincidence of the centres and the screen of their
@@ -258,15 +233,15 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
     coincide when the join of the unit centres has norm |a v b| = sin(angle) <=
     COINCIDENT_TOL."""
     i, j, k = VIEW_ORDERS[view]
-    m = [_camera_minors(p) for p in P]
+    m = [camera_minors(p) for p in P]
     C = [centre_of_flat(p, mp[2]) for p, mp in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
     singular = [singular_values(p, mp, c, lanes) for p, mp, c in zip(P, m, C, strict=True)]
-    Cu = [_unit4(c, lanes) for c in C]
+    Cu = [unit4_lanes(c, lanes) for c in C]
     T = _tensor_lanes(m[i], P[j], P[k])
-    F = [_unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
+    F = [unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
                       for x0, x1, x2, x3, x4, x5 in m[b] for y0, y1, y2, y3, y4, y5 in m[a]],
                      lanes) for a, b in _PAIR_CAMERAS]
-    E = [_unit3(image_of_flat(P[a], C[b]), lanes) for a, b in _E_CAMERAS]
+    E = [unit3_lanes(image_of_flat(P[a], C[b]), lanes) for a, b in _E_CAMERAS]
     certain = _not_collinear(Cu)
     # a pair whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the
     # smallest singular value of the matrix of the three unit centres at most
@@ -280,7 +255,7 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
         joins = [join_minors_flat(Cu[a], 0, Cu[b], 0) for a, b in _CENTRE_PAIRS]
         coincident = [(lanes.sqrt(sum([x * x for x in jn])) <= COINCIDENT_TOL)
                       & (certain ^ True) for jn in joins]
-    return _Lanes(tensor=_unit_lanes(T, lanes), fundamentals=F[0] + F[1] + F[2],
+    return _Lanes(tensor=unit_lanes(T, lanes), fundamentals=F[0] + F[1] + F[2],
                   epipoles=[x for e in E for x in e], singular=singular,
                   unit_centres=Cu[0] + Cu[1] + Cu[2], not_collinear=certain,
                   coincident=coincident)
@@ -293,7 +268,7 @@ def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
     m = math.prod(batch)
     flat = raw.reshape((m, 3, 12)).transpose(0, 2, 1)
     out = np.empty((m, 72))                         # the tensor, the F's, the epipoles
-    cond, sv_ok = np.empty((m, 3)), np.empty((m, 3), dtype=bool)
+    sv, sv_ok = np.empty((m, 3, 3)), np.empty((m, 3), dtype=bool)
     certain, coincident = np.empty(m, dtype=bool), np.empty((m, 3), dtype=bool)
     Cu = np.empty((m, 12))
     for start, stop in chunks(m):
@@ -302,14 +277,16 @@ def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
         cols = np.ldexp(cols, -e[:, None, :])
         with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
             r = _three_views_lanes([list(c) for c in cols], view, ARRAYS)
-            cond[start:stop] = np.array([s1 / s3 for s1, _, s3, _ in r.singular]).T
         out[start:stop] = np.array(r.tensor + r.fundamentals + r.epipoles).T
+        sv[start:stop] = np.array([s[:3] for s in r.singular]).transpose(2, 0, 1)
         sv_ok[start:stop] = np.array([s[3] for s in r.singular]).T
         certain[start:stop] = r.not_collinear
         coincident[start:stop] = np.array(r.coincident).T
         Cu[start:stop] = np.array(r.unit_centres).T
-    cond, collinear = _fallback(raw.reshape((m, 3, 3, 4)), sv_ok, cond, certain,
-                                Cu.reshape((m, 3, 4)), raw)
+    s = lapack_singular(raw.reshape((m * 3, 3, 4)), sv_ok.reshape(-1), sv.reshape((-1, 3)),
+                        raw, "cameras").reshape((m, 3, 3))
+    cond = s[..., 0] / s[..., 2]
+    collinear = _collinear_where_undecided(certain, Cu.reshape((m, 3, 4)))
     i, j, k = VIEW_ORDERS[view]
     return ThreeViews(
         tensor=out[:, :27].reshape(batch + (3, 3, 3)), views=(i + 1, j + 1, k + 1),
@@ -321,25 +298,14 @@ def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
         condition=cond.reshape(batch + (3,)))
 
 
-def _fallback(P: Array, sv_ok: Array, cond: Array, certain: Array, Cu: Array,
-              cameras: Any) -> tuple[Array, Array]:
-    """LAPACK where the closed forms leave it: the condition numbers (m, 3) of the cameras
-    P (m, 3, 3, 4) whose singular values are not ``ok`` (conditioned here), with the rank test
-    (``validate_cameras`` of ``cameras`` raises, naming the first camera of rank < 3), and
-    the collinearity (m,) of the unit centres Cu (m, 3, 4) not certainly non-collinear."""
-    cond = cond.copy()
-    redo = np.flatnonzero(~sv_ok.reshape(-1))
-    if redo.size:
-        sub = condition(P.reshape((-1, 3, 4))[redo], 2, "cameras", allow_zero=True)
-        s = np.linalg.svd(sub, compute_uv=False)
-        if bool(np.any(s[:, 2] <= RANK_TOL * s[:, 0])):
-            validate_cameras(cameras, "cameras")          # raises, naming the camera
-        cond.reshape(-1)[redo] = s[:, 0] / s[:, 2]
+def _collinear_where_undecided(certain: Array, Cu: Array) -> Array:
+    """The collinearity (m,) of the unit centres Cu (m, 3, 4): False where ``certain`` (not
+    collinear, ``_not_collinear``), LAPACK's (``_collinear_unit``) elsewhere."""
     collinear = np.zeros(certain.shape, dtype=bool)
     undecided = np.flatnonzero(~certain)
     if undecided.size:
         collinear[undecided] = _collinear_unit(Cu[undecided])
-    return cond, collinear
+    return collinear
 
 
 # c0 = det(Cu Cu^T) of three unit centres above this makes them certainly not collinear

@@ -4,20 +4,33 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from operator import mul
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._arrays import FLOATS, Array, condition, norm, unit
+from ._arrays import (
+    ARRAYS,
+    FLOATS,
+    SMALL,
+    Array,
+    Lanes,
+    as_array,
+    condition,
+    norm,
+    unit,
+    unit3_lanes,
+    unit_lanes,
+)
+from ._kernels import chunks
 from ._singular import singular_values
 from .camera import (
     PAIRS,
     RANK_TOL,
-    centre_index,
     projection_rays,
     validate_cameras,
 )
-from .lines import INNER, join, minor_index, minors_at, minors_index
+from .lines import INNER, join
 
 COINCIDENT_TOL = 1e-10
 
@@ -43,74 +56,129 @@ class CameraPair(NamedTuple):
     affine: Array       # (..., 2) Theta proportional to (0, 0, 0, 1) (``camera.is_affine``)
 
 
-def _pair_columns() -> Array:
-    """Columns of ``minors_at`` for a flat camera pair (24,): the join minors of the row pairs
-    of P_2 (3, 6), the meets of those of P_1 transposed (6, 3), and the matrices S of each
-    camera (2, 4, 4) whose product with its third row is its centre (``camera.centre_index``)."""
-    def pair(c: int, n: int, kind: str) -> list[tuple[int, int, int, int]]:
-        a, b = PAIRS[n]
-        return minor_index(12 * c + 4 * a, 12 * c + 4 * b, kind)
-
-    left = [x for n in range(3) for x in pair(1, n, "join")]
-    right = [pair(0, n, "meet")[t] for t in range(6) for n in range(3)]
-    centres = [x for c in range(2) for x in centre_index(12 * c, 12 * c + 4)]
-    return minors_index(np.array(left + right + centres).T)
-
-
-_PAIR_COLUMNS = _pair_columns()
-_CENTRE_JOIN = minors_index(np.array(minor_index(0, 4, "join")).T)
-# The flat outputs of camera_pairs, (45,): F (9), e_12, e_21 (3 each), the centres (4 each),
-# the join of the centres (6), the focal planes Theta (4 each) and their first three
-# coordinates (3 each): 10 items, whose norms np.add.reduceat over _PAIR_STARTS gives row by
-# row (so that a batch equals a loop); _UNIT_OF spreads those of F, e_12, e_21 back.
-_PAIR_STARTS = np.array([0, 9, 12, 15, 19, 23, 29, 33, 37, 40])
-_UNIT_OF = np.array([0] * 9 + [1] * 3 + [2] * 3)
-# Theta of each camera, then its first three coordinates, in the flat camera pair (24,).
-_THETA = np.array([12 * c + 8 + x for c in range(2) for x in range(4)]
-                  + [12 * c + 8 + x for c in range(2) for x in range(3)])
 SMALLEST_SUBNORMAL = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
 
-def camera_pairs(raw: Array, name: str = "cameras",
-                 conditioned: Array | None = None) -> CameraPair:
-    """F_12, e_12, e_21, the coincidence of the centres and the singular values of camera pairs
-    raw (..., 2, 3, 4) (finite, as from ``as_array``), conditioned as ``validate_cameras`` does
-    and refused by it when a camera has rank < 3.
+def camera_pairs(cameras: Any, name: str = "cameras") -> CameraPair:
+    """F_12, e_12, e_21, the coincidence of the centres, the singular values and the
+    affinity of camera pairs (..., 2, 3, 4), conditioned as ``validate_cameras`` does and
+    refused by it when a camera has rank < 3 (naming it).
 
-    Made for a request's one pair: every 2x2 minor from one ``minors_at``, and the norms of
-    the outputs, of the join of the centres and of the focal planes from one product. Equal,
-    to rounding, to ``fundamental_from_cameras``, the epipoles P C' and P' C (Prop. 14),
-    ``points_coincide`` of the centres (|C1 v C2| / (|C1| |C2|), the join of the unit centres) and
-    ``camera.is_affine`` on the conditioned cameras. ``conditioned`` is
-    ``raw`` conditioned, when the caller has it (``as_conditioned``); the rank test reads the
-    singular values in plain Python (the same IEEE comparisons).
+    One formula per quantity, ``_two_views_lanes``, over lanes (``_arrays.Lanes``): a
+    request's one pair, and each pair of a batch of fewer than ``_arrays.SMALL``, as Python
+    floats; a larger batch as arrays of ``_arrays.CHUNK`` items; LAPACK only where the closed
+    forms leave the singular values to it (``lapack_singular``). A batch equals a loop bit for
+    bit. Equal, to rounding, to ``fundamental_from_cameras``, the epipoles P C' and P' C
+    (Prop. 14), ``points_coincide`` of the centres and ``camera.is_affine``.
     """
+    P = conditioned_floats(cameras, 2)              # a request's one pair, nested floats
+    if P is not None:
+        values, sv, coincident, affine = _pair_of_floats(P, cameras, name)
+        return CameraPair(F=values[:9].reshape(3, 3), epipoles=values[9:].reshape(2, 3),
+                          coincident=np.array(coincident), singular=np.array(sv),
+                          affine=np.array(affine))
+    raw = as_array(cameras, (2, 3, 4), name)
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    P = (condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
-         if conditioned is None else conditioned.reshape((m, 2, 3, 4)))
-    flat = P.reshape((m, 24))
-    M = minors_at(flat, _PAIR_COLUMNS)
-    F = M[:, :18].reshape((m, 3, 6)) @ M[:, 18:36].reshape((m, 6, 3))       # eq. 15
-    C = (P[:, :, 2:, :] @ M[:, 36:].reshape((m, 2, 4, 4))).reshape((m, 8))
-    e = P @ C.reshape((m, 2, 4, 1))[:, ::-1]                                # Prop. 14
-    out = np.concatenate([F.reshape((m, 9)), e.reshape((m, 6)), C,
-                          minors_at(C, _CENTRE_JOIN), flat.take(_THETA, axis=1)], axis=1)
-    size = np.sqrt(np.maximum(np.add.reduceat(out * out, _PAIR_STARTS, axis=1), SMALLEST_SUBNORMAL))
-    unit_out = out[:, :15] / size.take(_UNIT_OF, axis=1)               # zero items stay zero
-    # the tests on the sizes, in plain Python (the same IEEE products and comparisons)
-    sizes = size.tolist()
-    coincident = np.array([x[5] <= COINCIDENT_TOL * x[3] * x[4] for x in sizes],
-                          dtype=bool).reshape(batch)
-    affine = np.array([(x[8] <= AFFINE_TOL * x[6], x[9] <= AFFINE_TOL * x[7]) for x in sizes],
-                      dtype=bool).reshape(batch + (2,))
-    s = np.linalg.svd(P, compute_uv=False)
-    if any(x[2] <= RANK_TOL * x[0] for item in s.tolist() for x in item):
-        validate_cameras(raw, name)                           # raises, naming the camera
-    return CameraPair(F=unit_out[:, :9].reshape(batch + (3, 3)),
-                      epipoles=unit_out[:, 9:].reshape(batch + (2, 3)),
-                      coincident=coincident, singular=s.reshape(batch + (2, 3)), affine=affine)
+    if m >= SMALL:
+        return _pairs_of_arrays(raw, name)
+    items = condition(raw.reshape((m, 2, 3, 4)), 2, name, allow_zero=True)
+    ones = [_pair_of_floats(p, raw, name) for p in items.reshape((m, 2, 12)).tolist()]
+    out = np.array([x[0] for x in ones]) if m else np.empty((0, 15))
+    return CameraPair(F=out[:, :9].reshape(batch + (3, 3)),
+                      epipoles=out[:, 9:].reshape(batch + (2, 3)),
+                      coincident=np.array([x[2] for x in ones], dtype=bool).reshape(batch),
+                      singular=np.array([x[1] for x in ones], dtype=np.float64
+                                        ).reshape(batch + (2, 3)),
+                      affine=np.array([x[3] for x in ones], dtype=bool).reshape(batch + (2,)))
+
+
+class _PairLanes(NamedTuple):
+    values: list[Any]                             # 15: F_12 (9), e_12, e_21, each unit
+    singular: list[tuple[Any, Any, Any, Any]]     # (s1, s2, s3, ok) of each camera
+    coincident: Any
+    affine: list[Any]                             # 2
+
+
+def _two_views_lanes(P: Sequence[Sequence[Any]], lanes: Lanes) -> _PairLanes:
+    """F_12 (eq. 15), e_12 = P_1 C_2 and e_21 = P_2 C_1 (Prop. 14), the singular values, the
+    coincidence of the centres (|C1 v C2| <= COINCIDENT_TOL |C1| |C2|) and the affinity of each
+    camera (|Theta_123| <= AFFINE_TOL |Theta|), over lanes, from two conditioned flat cameras
+    (12 lanes each). F[a][b] = det[P_1[PAIRS[b]]; P_2[PAIRS[a]]] by Laplace from the minors y
+    of P_1's row pair and x of P_2's."""
+    P1, P2 = P
+    m1, m2 = camera_minors(P1), camera_minors(P2)
+    C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])           # PAIRS[2] = (0, 1)
+    singular = [singular_values(P1, m1, C1, lanes), singular_values(P2, m2, C2, lanes)]
+    F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
+         for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
+    values = (unit_lanes(F, lanes) + unit3_lanes(image_of_flat(P1, C2), lanes)
+              + unit3_lanes(image_of_flat(P2, C1), lanes))
+    sqrt = lanes.sqrt
+    joined = sqrt(sum(map(mul, *[join_minors_flat([*C1, *C2], 0, [*C1, *C2], 4)] * 2)))
+    coincident = joined <= COINCIDENT_TOL * sqrt(sum(map(mul, C1, C1))) * sqrt(
+        sum(map(mul, C2, C2)))
+    affine = [sqrt(sum(map(mul, Q[8:11], Q[8:11]))) <= AFFINE_TOL * sqrt(
+        sum(map(mul, Q[8:12], Q[8:12]))) for Q in P]
+    return _PairLanes(values=values, singular=singular, coincident=coincident, affine=affine)
+
+
+def _pair_of_floats(P: list[list[float]], cameras: Any, name: str
+                    ) -> tuple[Array, list[list[float]], bool, list[bool]]:
+    """``_two_views_lanes`` of one pair of conditioned flat cameras as Python floats: the 15
+    values (F_12, e_12, e_21), the singular values (LAPACK's where the closed forms leave
+    them: ``lapack_singular``, which refuses a camera of rank < 3), the coincidence and the
+    affinity."""
+    r = _two_views_lanes(P, FLOATS)
+    sv = [[s1, s2, s3] for s1, s2, s3, _ in r.singular]
+    if not (r.singular[0][3] and r.singular[1][3]):
+        sv = lapack_singular(np.array(P).reshape(2, 3, 4), np.array(
+            [s[3] for s in r.singular]), np.array(sv), cameras, name).tolist()
+    return np.array(r.values), sv, r.coincident, r.affine
+
+
+def _pairs_of_arrays(raw: Array, name: str) -> CameraPair:
+    """``camera_pairs`` of a batch raw (..., 2, 3, 4) (finite): ``_two_views_lanes`` over
+    blocks of ``_arrays.CHUNK`` items, each camera conditioned as ``condition`` does."""
+    batch = raw.shape[:-3]
+    m = math.prod(batch)
+    flat = raw.reshape((m, 2, 12)).transpose(0, 2, 1)
+    out, sv = np.empty((m, 15)), np.empty((m, 2, 3))
+    ok, affine = np.empty((m, 2), dtype=bool), np.empty((m, 2), dtype=bool)
+    coincident = np.empty(m, dtype=bool)
+    for start, stop in chunks(m):
+        cols = np.ascontiguousarray(flat[start:stop].T)      # [camera, entry, item]
+        _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=1))   # as ``condition``
+        cols = np.ldexp(cols, -e[:, None, :])
+        with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
+            r = _two_views_lanes([list(c) for c in cols], ARRAYS)
+        out[start:stop] = np.array(r.values).T
+        sv[start:stop] = np.array([s[:3] for s in r.singular]).transpose(2, 0, 1)
+        ok[start:stop] = np.array([s[3] for s in r.singular]).T
+        coincident[start:stop] = r.coincident
+        affine[start:stop] = np.array(r.affine).T
+    sv = lapack_singular(raw.reshape((m * 2, 3, 4)), ok.reshape(-1), sv.reshape((-1, 3)),
+                         raw, name)
+    return CameraPair(F=out[:, :9].reshape(batch + (3, 3)),
+                      epipoles=out[:, 9:].reshape(batch + (2, 3)),
+                      coincident=coincident.reshape(batch), singular=sv.reshape(batch + (2, 3)),
+                      affine=affine.reshape(batch + (2,)))
+
+
+def lapack_singular(P: Array, ok: Array, values: Array, cameras: Any, name: str) -> Array:
+    """The singular values (k, 3) of cameras P (k, 3, 4) (finite): ``values`` where ``ok``,
+    np.linalg.svd's of P conditioned elsewhere (the one LAPACK fallback of the closed forms,
+    ``_singular``), with the rank test there: ``validate_cameras(cameras, name)`` raises,
+    naming the first camera of rank < 3."""
+    values = np.array(values, dtype=np.float64)
+    redo = np.flatnonzero(~ok)
+    if redo.size:
+        s = np.linalg.svd(condition(P[redo], 2, name, allow_zero=True), compute_uv=False)
+        if bool(np.any(s[:, 2] <= RANK_TOL * s[:, 0])):
+            validate_cameras(cameras, name)               # raises, naming the camera
+        values[redo] = s
+    return values
 
 
 def points_coincide(c: Array, cp: Array, tol: float = COINCIDENT_TOL) -> Array:
@@ -145,14 +213,14 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
     return out
 
 
-# --- one pair in plain Python ----------------------------------------------------------------
-# Inside the server a numpy call on a tiny array costs 2-3x its micro-benchmark time, plain
-# Python arithmetic about 1.3x (bench/inflation_bench.py); a request's one pair is some 400
-# multiplications, so it is computed here on Python floats, the singular values too
-# (``_singular``) but where np.linalg.svd's might differ. Equal to camera_pairs to rounding
-# (tests/geometry/test_two_view_scalar.py).
+# --- the per-camera pieces over lanes (``_arrays.Lanes``) -----------------------------------
 
 PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets in a flat camera
+
+
+def camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
+    """The join minors of the row pairs PAIRS[n] of a flat camera (12 lanes)."""
+    return [join_minors_flat(p, a, p, b) for a, b in PAIR_OFFSETS]
 
 
 def join_minors_flat(p: Sequence[Any], i: int, q: Sequence[Any], j: int) -> tuple[Any, ...]:
@@ -201,40 +269,3 @@ def conditioned_floats(cameras: object, count: int) -> list[list[float]] | None:
         s = math.ldexp(1.0, -e) if e > -1000 else 0.0
         out.append([x * s for x in flat] if s else [math.ldexp(x, -e) for x in flat])
     return out
-
-
-def size_or_one(v: Any) -> float:
-    """|v|, or 1 for zero (so that zero stays zero, as in ``camera_pairs``)."""
-    return math.hypot(*v) or 1.0
-
-
-def camera_pair_scalar(cameras: object) -> CameraPair | None:
-    """``camera_pairs`` of one pair given as nested Python floats (a request's body), in plain
-    Python (np.linalg.svd only where ``_singular.singular_values`` leaves the singular values
-    to it); None when ``cameras`` is anything else, or when a camera has rank < 3
-    (``camera_pairs`` then raises, naming it)."""
-    P = conditioned_floats(cameras, 2)
-    if P is None:
-        return None
-    P1, P2 = P
-    m1 = [join_minors_flat(P1, i, P1, j) for i, j in PAIR_OFFSETS]   # rows of P_1 but n
-    m2 = [join_minors_flat(P2, i, P2, j) for i, j in PAIR_OFFSETS]
-    C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])              # PAIRS[2] = (0, 1)
-    fast = [singular_values(P1, m1, C1, FLOATS), singular_values(P2, m2, C2, FLOATS)]
-    sv: list[Any] = ([s[:3] for s in fast] if fast[0][3] and fast[1][3]  # else LAPACK's
-                     else np.linalg.svd(np.array(P).reshape(2, 3, 4), compute_uv=False).tolist())
-    if any(x[2] <= RANK_TOL * x[0] for x in sv):
-        return None
-    # F[a][b] = det[P_1[PAIRS[b]]; P_2[PAIRS[a]]] (eq. 15), by Laplace from the minors y of
-    # P_1's row pair and x of P_2's
-    F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
-         for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
-    e12, e21 = image_of_flat(P1, C2), image_of_flat(P2, C1)                  # Prop. 14
-    join = join_minors_flat([*C1, *C2], 0, [*C1, *C2], 4)
-    coincident = math.hypot(*join) <= COINCIDENT_TOL * math.hypot(*C1) * math.hypot(*C2)
-    affine = [math.hypot(*Q[8:11]) <= AFFINE_TOL * math.hypot(*Q[8:12]) for Q in P]
-    f, a, b = size_or_one(F), size_or_one(e12), size_or_one(e21)
-    values = np.array([x / f for x in F] + [x / a for x in e12] + [x / b for x in e21])
-    return CameraPair(F=values[:9].reshape(3, 3), epipoles=values[9:].reshape(2, 3),
-                      coincident=np.array(coincident), singular=np.array(sv),
-                      affine=np.array(affine))

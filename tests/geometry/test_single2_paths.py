@@ -7,52 +7,12 @@ import numpy as np
 import pytest
 
 from app.geometry import InvalidInputError, lines_transfer, three_views, two_views
-from app.geometry._arrays import as_array, as_conditioned, condition, validated_unit_pair
+from app.geometry._arrays import as_array, validated_unit_pair
 from app.geometry.camera import validate_cameras
 from app.geometry.errors import GeometryError
 from app.geometry.trifocal import trifocal_from_cameras
 from tests.geometry.helpers import compare_three
 from tests.reference import careful_unit, reference_three_views, reference_two_views
-
-
-@pytest.mark.parametrize("core", [(3, 3, 4), (2, 3, 4)])
-def test_as_conditioned_is_as_array_then_condition(rng, core):
-    for n in range(400):
-        batch = [(), (1,), (3,), (2, 2)][n % 4]
-        x = rng.normal(size=batch + core) * 10.0 ** rng.uniform(
-            -300, 300, size=batch + (core[0], 1, 1))
-        if n % 7 == 0:
-            x[(..., 1, slice(None), slice(None))] = 0.0           # a zero camera stays zero
-        if n % 3 == 0:
-            x = x.tolist()
-        raw, P = as_conditioned(x, core, "cameras", 24)
-        ref = as_array(x, core, "cameras")
-        np.testing.assert_array_equal(raw, ref)
-        assert P is not None
-        np.testing.assert_array_equal(P, condition(ref, 2, "cameras", allow_zero=True))
-
-
-def test_as_conditioned_leaves_the_rest_to_as_array(rng):
-    big = rng.normal(size=(24, 3, 3, 4))
-    raw, P = as_conditioned(big, (3, 3, 4), "cameras", 24)
-    assert P is None
-    np.testing.assert_array_equal(raw, big)
-    raw, P = as_conditioned(np.zeros((0, 3, 3, 4)), (3, 3, 4), "cameras", 24)
-    assert P is None and raw.shape == (0, 3, 3, 4)
-    for bad in (np.nan, np.inf, -np.inf):
-        x = rng.normal(size=(2, 3, 3, 4))
-        x[1, 2, 0, 3] = bad
-        with pytest.raises(InvalidInputError) as new:
-            as_conditioned(x.tolist(), (3, 3, 4), "cameras", 24)
-        with pytest.raises(InvalidInputError) as old:
-            as_array(x, (3, 3, 4), "cameras")
-        assert str(new.value) == str(old.value) and new.value.index == old.value.index == (1,)
-    with pytest.raises(InvalidInputError, match=r"shape \(\.\.\., 3, 3, 4\); got \(3, 3, 3\)"):
-        as_conditioned(np.ones((3, 3, 3)), (3, 3, 4), "cameras", 24)
-    with pytest.raises(InvalidInputError, match="array of numbers"):
-        as_conditioned([[1.0, "a"]], (3, 3, 4), "cameras", 24)
-    with pytest.raises(InvalidInputError, match="array of numbers"):
-        as_conditioned([[1.0], [1.0, 2.0]], (3, 3, 4), "cameras", 24)
 
 
 def camera_at(rng, centre):
@@ -95,7 +55,7 @@ def test_single_item_diagnostics_are_the_reference_values(rng):
         ref = reference_two_views(P[:2])
         cond = two_views(P[:2].tolist() if n % 2 else P[:2]).diagnostics.condition
         want = {"camera_1": float(ref["condition"][0]), "camera_2": float(ref["condition"][1])}
-        assert cond == (pytest.approx(want, rel=1e-12, abs=0.0) if n % 2 else want)
+        assert cond == pytest.approx(want, rel=1e-12, abs=0.0)
         assert all(type(v) is float for v in cond.values())
 
 

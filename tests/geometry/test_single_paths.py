@@ -30,7 +30,6 @@ from app.geometry.trifocal import (
     bilinear,
     trifocal_from_cameras,
 )
-from app.geometry.two_view import camera_pairs
 from tests.geometry.helpers import assert_close
 from tests.geometry.scenes import collinear_cameras
 from tests.reference import careful_unit, reference_three_views, reference_two_views
@@ -83,25 +82,6 @@ def test_two_views_equal_the_previous_code(rng):
             rel=1e-12)
         affine = bool(np.all(ref["affine"]))
         assert bool(got.diagnostics.warnings) == affine == (n % 4 == 0)
-
-
-@pytest.mark.parametrize("shape", SHAPES)
-def test_camera_pairs_batch_equals_reference_and_loop(rng, shape):
-    P = rng.normal(size=shape + (2, 3, 4))
-    P[(..., 1, 2, slice(None))] = [0.0, 0.0, 0.0, 1.0]
-    P = P * 10.0 ** rng.uniform(-120, 120, size=shape + (2, 1, 1))
-    got, ref = camera_pairs(P), reference_two_views(P)
-    assert_close(got.F, ref["F"])
-    assert_close(got.epipoles[..., 0, :], ref["e12"])
-    assert_close(got.epipoles[..., 1, :], ref["e21"])
-    assert_close(got.singular[..., 0] / got.singular[..., 2], ref["condition"])
-    np.testing.assert_array_equal(got.coincident, ref["coincident"])
-    np.testing.assert_array_equal(got.affine, ref["affine"])
-    flat = P.reshape((-1, 2, 3, 4))
-    for n in range(flat.shape[0]):
-        one = camera_pairs(flat[n])
-        np.testing.assert_array_equal(got.F.reshape((-1, 3, 3))[n], one.F)
-        np.testing.assert_array_equal(got.epipoles.reshape((-1, 2, 3))[n], one.epipoles)
 
 
 def test_two_views_refuse_what_they_refused(rng):

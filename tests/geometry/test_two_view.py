@@ -3,14 +3,21 @@
 import numpy as np
 import pytest
 
-from app.geometry import DegenerateConfigurationError, two_views
-from app.geometry.camera import optical_centre, project_points
+from app.geometry import (
+    DegenerateConfigurationError,
+    InvalidInputError,
+    RankDeficientCameraError,
+    two_views,
+)
+from app.geometry.camera import RANK_TOL, optical_centre, project_points
 from app.geometry.two_view import (
+    camera_pairs,
     compatibility_residuals,
     fundamental_from_cameras,
 )
-from tests.geometry.helpers import assert_proportional
-from tests.reference import epipoles_from_cameras, is_affine_form
+from tests.geometry.helpers import assert_close, assert_lists_fail_as_arrays, assert_proportional
+from tests.geometry.scenes import krt, with_values
+from tests.reference import epipoles_from_cameras, is_affine_form, reference_two_views
 
 
 def test_epipolar_constraint_holds_for_corresponding_points(rng):
@@ -77,3 +84,129 @@ def test_eq17_holds_for_fundamentals_of_three_cameras_and_not_for_random(rng):
     # three F's of three *different* triples are each valid but not compatible
     G23 = fundamental_from_cameras(*rng.normal(size=(2, 10, 3, 4)))
     assert np.min(np.max(compatibility_residuals(F12, G23, F31), axis=-1)) > 1e-6
+
+
+# --- camera_pairs and two_views -----------------------------------------------------------
+
+def _pairs(seed, n):
+    rng = np.random.default_rng(seed)
+    out = [rng.normal(size=(2, 3, 4)) for _ in range(n)]
+    out += [rng.normal(size=(2, 3, 4)) * 10.0 ** rng.integers(-120, 120) for _ in range(n)]
+    affine = rng.normal(size=(2, 3, 4))
+    affine[:, 2, :3] = 0.0
+    out.append(affine)
+    out.append(np.stack([krt(rng, 1e3), rng.normal(size=(3, 4))]))     # LAPACK's values
+    return out
+
+
+def _lapack(P):
+    _, e = np.frexp(np.max(np.abs(P), axis=(-2, -1), keepdims=True))
+    return np.linalg.svd(np.ldexp(P, -e), compute_uv=False)
+
+
+def _same_pair(a, b, n=None):
+    def at(x):
+        return x if n is None else x[n]
+    for field in ("F", "epipoles", "coincident", "singular", "affine"):
+        np.testing.assert_array_equal(getattr(a, field), at(getattr(b, field)))
+
+
+class TestCameraPairs:
+    @pytest.mark.parametrize("seed", range(3))
+    def test_equals_the_reference(self, seed):
+        for P in _pairs(seed, 20):
+            for given in (P, P.tolist()):
+                got, ref = camera_pairs(given), reference_two_views(P)
+                assert_close(got.F, ref["F"])
+                assert_close(got.epipoles[0], ref["e12"])
+                assert_close(got.epipoles[1], ref["e21"])
+                assert_close(got.singular[:, 0] / got.singular[:, 2], ref["condition"])
+                np.testing.assert_allclose(got.singular, _lapack(P), rtol=1e-12, atol=0)
+                assert bool(got.coincident) == bool(ref["coincident"])
+                assert got.affine.tolist() == ref["affine"].tolist()
+            _same_pair(camera_pairs(P.tolist()), camera_pairs(P))
+
+    @pytest.mark.parametrize("m", [2, 23, 24, 25, 4097])
+    def test_batch_equals_loop_bit_for_bit(self, rng, m):
+        P = rng.normal(size=(m, 2, 3, 4)) * 10.0 ** rng.uniform(-100, 100, size=(m, 2, 1, 1))
+        P[0, 0] = krt(rng, 1e3)
+        P[1, 1, 2, :3] = 0.0                                    # an affine camera
+        batch = camera_pairs(P)
+        for n in sorted({0, 1, m // 2, m - 1}):
+            _same_pair(camera_pairs(P[n]), batch, n)
+        assert batch.affine[1].tolist() == [False, True]
+        got = camera_pairs(P.reshape((1, m, 2, 3, 4)))
+        assert got.F.shape == (1, m, 3, 3) and got.singular.shape == (1, m, 2, 3)
+
+    def test_an_identity_holds(self, rng):
+        P = rng.normal(size=(2, 3, 4))
+        r = two_views(P.tolist())
+        X = rng.normal(size=4)
+        m1, m2 = P[0] @ X, P[1] @ X
+        assert abs(m2 @ r.F @ m1) <= 1e-12 * np.linalg.norm(m1) * np.linalg.norm(m2)
+        assert np.linalg.norm(r.F @ r.e12) <= 1e-12 and np.linalg.norm(r.F.T @ r.e21) <= 1e-12
+
+    def test_the_rank_decision_is_lapacks(self, rng):
+        outcomes = set()
+        for n in range(60):
+            P = rng.normal(size=(2, 3, 4))
+            P[n % 2] = with_values(rng, [1.0, rng.uniform(0.1, 1.0),
+                                         RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
+            s = _lapack(P[n % 2])
+            deficient = bool(s[2] <= RANK_TOL * s[0])
+            outcomes.add(deficient)
+            for cams in (P.tolist(), P, np.stack([P] * 30)):
+                if deficient:
+                    with pytest.raises(RankDeficientCameraError):
+                        camera_pairs(cams)
+                else:
+                    got = camera_pairs(cams).singular.reshape(-1, 2, 3)[0, n % 2]
+                    np.testing.assert_array_equal(got, s)      # LAPACK's there, bit for bit
+        assert outcomes == {False, True}
+
+    def test_errors(self, rng):
+        P = rng.normal(size=(2, 3, 4))
+        coincident = P.copy()
+        coincident[1] = rng.normal(size=(3, 3)) @ P[0]          # same centre
+        for cams in (coincident.tolist(), coincident):
+            with pytest.raises(DegenerateConfigurationError) as err:
+                two_views(cams)
+            assert err.value.code == "coincident_centres"
+        flat = P.copy()
+        flat[1, 2] = flat[1, 0] + flat[1, 1]                      # rank 2
+        assert isinstance(assert_lists_fail_as_arrays(two_views, flat), RankDeficientCameraError)
+        zero = P.copy()
+        zero[0] = 0.0
+        assert_lists_fail_as_arrays(two_views, zero)
+        with pytest.raises(InvalidInputError):
+            two_views([[[float("inf")] * 4] * 3] * 2)
+        big = rng.normal(size=(40, 2, 3, 4))
+        big[17, 1, 2] = big[17, 1, 0] + big[17, 1, 1]
+        with pytest.raises(RankDeficientCameraError) as err:
+            camera_pairs(big)
+        assert err.value.index == (17, 1)
+
+    @pytest.mark.parametrize("bad", [
+        "not a list", [[[1.0] * 4] * 3], [[[1.0] * 4] * 3] * 3, [[[1.0] * 3] * 3] * 2,
+        [[[1] * 4] * 3] * 2, [[[float("nan")] + [1.0] * 3] * 3] * 2, [[[True] * 4] * 3] * 2,
+    ])
+    def test_lists_are_read_as_arrays(self, bad):
+        try:
+            want = camera_pairs(np.asarray(bad, dtype=float))
+        except Exception as exc:                                       # noqa: BLE001
+            with pytest.raises(type(exc)):
+                camera_pairs(bad)
+            return
+        _same_pair(camera_pairs(bad), want)
+
+    def test_two_views_reports_the_condition_numbers_and_affinity(self, rng):
+        for P in _pairs(7, 10):
+            a, b = two_views(P.tolist()), two_views(P)
+            np.testing.assert_array_equal(a.F, b.F)
+            assert a.diagnostics.warnings == b.diagnostics.warnings
+            assert a.diagnostics.condition == b.diagnostics.condition
+            s = _lapack(P)
+            assert a.diagnostics.condition == pytest.approx(
+                {"camera_1": s[0, 0] / s[0, 2], "camera_2": s[1, 0] / s[1, 2]}, rel=1e-12)
+        affine = _pairs(7, 0)[-2]
+        assert two_views(affine.tolist()).diagnostics.warnings       # the affine case is seen
