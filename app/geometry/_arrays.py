@@ -115,11 +115,10 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
-# Rows of at least this many entries are divided _ROWS_STEP rows at a time by a repeated
-# divisor: numpy's broadcast of one divisor per row runs its inner loop over each row, which
-# for the 27 entries of a tensor took 1.6 times as long (the same quotients).
+# Rows of at least this many entries are divided CHUNK rows at a time by a repeated divisor:
+# numpy's broadcast of one divisor per row runs its inner loop over each row, which for the 27
+# entries of a tensor took 1.6 times as long (the same quotients).
 _WIDE_ROWS = 16
-_ROWS_STEP = 4096
 
 
 def _divide_rows(flat: Array, s: Array) -> Array:
@@ -129,8 +128,8 @@ def _divide_rows(flat: Array, s: Array) -> Array:
         out: Array = flat / s[:, None]
         return out
     out = np.empty_like(flat)
-    for start in range(0, m, _ROWS_STEP):
-        stop = min(start + _ROWS_STEP, m)
+    for start in range(0, m, CHUNK):
+        stop = min(start + CHUNK, m)
         np.divide(flat[start:stop], np.repeat(s[start:stop], k).reshape(stop - start, k),
                   out=out[start:stop])
     return out
@@ -261,13 +260,11 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     return None if out is None else (out[0], out[1])
 
 
-# Flags of at most this many items are read as a list: over a request's few flags a ufunc
-# reduction costs several times more (cold in the server's caches: about 22 us against 9).
-_FEW_FLAGS = 64
-
-
 def _over_flags(flags: Any, ufunc: np.ufunc, python: Callable[[Iterable[bool]], bool]) -> bool:
-    if flags.size > _FEW_FLAGS:
+    # the flags of a request's few items (fewer than SMALL, at most three flags each: the
+    # pairs of a triple) are read as a list: there a ufunc reduction costs several times more
+    # (cold in the server's caches: about 22 us against 9)
+    if flags.size >= 3 * SMALL:
         return bool(ufunc.reduce(flags, axis=None))
     if flags.ndim == 0:
         return bool(flags)

@@ -222,10 +222,6 @@ def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | No
     return T.reshape((3, 3, 3)).astype(np.float64, copy=False), batch
 
 
-# Items per block in the one-tensor transfers (a few vectors of 3 numbers each).
-_BLOCK = 16384
-
-
 def _lines_one_tensor(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
     """l_i / |l_i| (zero where l_i is) and |l_i| for one tensor T (3, 3, 3) and lines (M, 3),
     block by block with the components first: l_i[n] = sum_{u,v} T[n, u, v] l_j[u] l_k[v] is
@@ -235,7 +231,7 @@ def _lines_one_tensor(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
     m = lj.shape[0]
     T9 = T.reshape((3, 9))                                     # T9[n, 3 u + v]
     values, size = np.empty((m, 3)), np.empty(m)
-    for start, stop in _k.chunks(m, _BLOCK):
+    for start, stop in _k.chunks(m):
         x = _k.to_cm(lj, start, stop, (3,))
         y = _k.to_cm(lk, start, stop, (3,))
         li = T9 @ (x[:, None] * y[None, :]).reshape((9, -1))
@@ -258,7 +254,7 @@ def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,
                          np.einsum("nuv,muv->nm", T, T)])                   # G
     T9 = np.ascontiguousarray(T.reshape((9, 3)).T)            # T9[v, 3 n + u]
     values, size, lsize = np.empty((m, 3)), np.empty(m), np.empty(m)
-    for start, stop in _k.chunks(m, _BLOCK):
+    for start, stop in _k.chunks(m):
         x = _k.to_cm(mi, start, stop, (3,))
         y = _k.to_cm(mj, start, stop, (3,))
         ez = FG @ x

@@ -114,7 +114,7 @@ def test_slice_flags_of_the_block_path_equal_the_svd(rng):
 @pytest.mark.parametrize("k", (3, 27))
 def test_divide_rows_is_the_broadcast_quotient_bit_for_bit(rng, k):
     from app.geometry import _arrays as A
-    m = 2 * A._ROWS_STEP + 17                  # several steps and a short last one
+    m = 2 * A.CHUNK + 17                       # several steps and a short last one
     flat = rng.normal(size=(m, k)) * np.exp(rng.normal(scale=20, size=(m, 1)))
     s = np.sqrt(np.einsum("ij,ij->i", flat, flat))
     got = A._divide_rows(flat, s)
