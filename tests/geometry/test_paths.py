@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.geometry import _kernels as K
 from app.geometry import (
     check_tensors,
     lines_transfer,
@@ -19,14 +18,22 @@ from app.geometry import (
     transfer,
     two_views,
 )
+from app.geometry._arrays import CHUNK, SMALL
+from app.geometry._constraint_kernels import ROW_WISE
+from app.geometry._kernels import TABLE_BLOCK
+from app.geometry.decompose import SVD3_ITEMS, decompose
 from app.geometry.manifold import lm_one, nearest_trifocal
-from tests.geometry.scenes import mixed, unit
+from tests.geometry.scenes import collinear_cameras, mixed, unit
 
 # name -> (value, what switches there)
 THRESHOLDS = {
-    "SMALL": (K.SMALL, "trailing-axis code below, items-last kernels from there on"),
+    "SMALL": (SMALL, "one item's lanes as floats, item by item, below; as arrays from there"),
+    "CHUNK": (CHUNK, "the one memory block size: a batch is walked CHUNK items at a time"),
     "HAND_OFF": (lm_one.HAND_OFF, "the distance's loops go on in floats for this few items"),
     "SCALAR_LINES": (transfer.SCALAR_LINES, "line transfer of a request's few lines in floats"),
+    "ROW_WISE": (ROW_WISE, "the residuals' factors row by row from this block size"),
+    "TABLE_BLOCK": (TABLE_BLOCK, "the degree-six residuals' tables built this many at a time"),
+    "SVD3_ITEMS": (SVD3_ITEMS, "svd3 of the slices from this many 3x3 matrices, LAPACK below"),
 }
 
 
@@ -35,46 +42,80 @@ def around(value: int) -> list[int]:
 
 
 def test_the_registry_knows_every_threshold():
-    assert {k: v[0] for k, v in THRESHOLDS.items()} == {"SMALL": 24, "HAND_OFF": 6,
-                                                        "SCALAR_LINES": 8}
+    assert {k: v[0] for k, v in THRESHOLDS.items()} == {
+        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "SCALAR_LINES": 8, "ROW_WISE": 512,
+        "TABLE_BLOCK": 2048, "SVD3_ITEMS": 16}
 
 
 def close(a, b, rtol=1e-12, atol=1e-14):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=atol)
 
 
-@pytest.mark.parametrize("n", around(K.SMALL))
-def test_three_views_at_the_switch(rng, n):
-    P = rng.normal(size=(n, 3, 3, 4))
+def _triples(rng, n):
+    P = rng.normal(size=(n, 3, 3, 4)) * 10.0 ** rng.uniform(-50, 50, size=(n, 3, 1, 1))
+    P[n // 2] = collinear_cameras(rng)
+    return P
+
+
+@pytest.mark.parametrize("n", around(SMALL) + around(CHUNK)[1:])
+def test_three_views_at_the_switches(rng, n):
+    P = _triples(rng, n)
     batch = three_views(P).views
-    for i in range(n):
-        one = three_views(P[i].tolist()).views              # nested floats: the scalar path
-        close(batch.tensor[i], one.tensor)
+    for i in sorted({0, n // 2, n - 1} | (set(range(n)) if n <= SMALL + 1 else set())):
+        one = three_views(P[i].tolist()).views         # nested floats: one item's lanes
+        np.testing.assert_array_equal(batch.tensor[i], one.tensor)
+        np.testing.assert_array_equal(batch.condition[i], one.condition)
         for key, e in one.epipoles.items():
-            close(batch.epipoles[key][i], e)
+            np.testing.assert_array_equal(batch.epipoles[key][i], e)
         for key, f in one.fundamentals.items():
-            close(batch.fundamentals[key][i], f)
+            np.testing.assert_array_equal(batch.fundamentals[key][i], f)
         np.testing.assert_array_equal(batch.collinear[i], one.collinear)
+        np.testing.assert_array_equal(batch.coincident[i], one.coincident)
 
 
-@pytest.mark.parametrize("n", around(K.SMALL))
-def test_two_views_at_the_switch(rng, n):
+@pytest.mark.parametrize("n", around(SMALL) + around(CHUNK)[1:])
+def test_two_views_at_the_switches(rng, n):
     P = rng.normal(size=(n, 2, 3, 4))
     batch = two_views(P)
     worst = [0.0, 0.0]
     for i in range(n):
+        if n > SMALL + 1 and i not in (0, n // 2, n - 1):
+            continue
         one = two_views(P[i].tolist())
-        close(batch.F[i], one.F)
-        close(batch.e12[i], one.e12)
-        close(batch.e21[i], one.e21)
+        np.testing.assert_array_equal(batch.F[i], one.F)
+        np.testing.assert_array_equal(batch.e12[i], one.e12)
+        np.testing.assert_array_equal(batch.e21[i], one.e21)
         worst = [max(w, one.diagnostics.condition[f"camera_{c + 1}"]) for c, w in
                  enumerate(worst)]
-    # a batch reports the worst condition of each camera, as three_views does
-    close([batch.diagnostics.condition["camera_1"], batch.diagnostics.condition["camera_2"]],
-          worst, rtol=1e-12)
+    if n <= SMALL + 1:  # a batch reports the worst condition of each camera, as three_views
+        assert [batch.diagnostics.condition["camera_1"],
+                batch.diagnostics.condition["camera_2"]] == worst
 
 
-@pytest.mark.parametrize("n", sorted(set(around(K.SMALL) + around(lm_one.HAND_OFF))))
+@pytest.mark.parametrize("n", around(ROW_WISE)[1:] + around(TABLE_BLOCK)[1:])
+def test_algebraic_check_at_the_block_sizes(rng, n):
+    T = unit(three_views(rng.normal(size=(n, 3, 3, 4))).views.tensor)
+    T[::5] = unit(rng.normal(size=T[::5].shape))
+    batch = check_tensors(T, with_distance=False)
+    for i in (0, 5, n // 2, n - 1):
+        one = check_tensors(T[i], with_distance=False)
+        for family, r in one.algebraic.residuals.items():
+            close(batch.algebraic.residuals[family][i], r, rtol=1e-9, atol=1e-15)
+        assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
+
+
+@pytest.mark.parametrize("n", sorted({1, 4, 5, 6, 16, 17}))
+def test_decomposition_at_the_svd3_switch(rng, n):
+    # three slices per tensor: SVD3_ITEMS matrices from 6 tensors on
+    T = unit(three_views(rng.normal(size=(n, 3, 3, 4))).views.tensor)
+    batch = decompose(T)
+    for i in range(n):
+        one = decompose(T[i])
+        for a, b in ((batch.e21[i], one.e21), (batch.e31[i], one.e31)):
+            assert min(np.abs(a - b).max(), np.abs(a + b).max()) <= 1e-10
+
+
+@pytest.mark.parametrize("n", sorted(set(around(SMALL) + around(lm_one.HAND_OFF))))
 def test_check_with_the_distance_at_the_switches(rng, n):
     T = mixed(rng)[:n] if n <= 42 else unit(rng.normal(size=(n, 3, 3, 3)))
     batch = check_tensors(T)
@@ -87,7 +128,7 @@ def test_check_with_the_distance_at_the_switches(rng, n):
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
 
 
-@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + around(K.SMALL))))
+@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + around(SMALL))))
 def test_line_transfer_at_the_switches(rng, n):
     T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
     lj, lk = rng.normal(size=(2, n, 3))
@@ -100,7 +141,7 @@ def test_line_transfer_at_the_switches(rng, n):
     assert batch.warnings == arrays.warnings
 
 
-@pytest.mark.parametrize("n", around(K.SMALL))
+@pytest.mark.parametrize("n", around(SMALL))
 def test_point_transfer_at_the_switch(rng, n):
     T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
     mi, mj = rng.normal(size=(2, n, 3))
