@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from app.geometry import camera as cam
-from app.geometry._arrays import as_array, condition, cross, det3, det3_cols, norm, unit
 from app.geometry.camera import optical_centre, project_points, projection_rays, validate_cameras
 from app.geometry.constraints import EXTENDED_MONOMIALS, UNORDERED
 from app.geometry.decompose import NullLines, null_lines
@@ -17,12 +16,51 @@ from app.geometry.trifocal import (
     EPIPOLE_KEYS,
     FUNDAMENTAL_KEYS,
     VIEW_ORDERS,
-    _collinear,
     pairs_coincide,
 )
 from app.geometry.two_view import fundamental_from_cameras, points_coincide
 
 Array = np.ndarray
+COLLINEAR_TOL = 1e-10
+
+
+# --- plain numpy ------------------------------------------------------------------------
+
+def norm(a: Array, ncore: int = 1) -> Array:
+    return np.sqrt(np.sum(a * a, axis=tuple(range(-ncore, 0))))
+
+
+def unit(a: Array, ncore: int = 1) -> Array:
+    """Each item over its last ``ncore`` axes divided by its norm; zero items stay zero."""
+    n = norm(a, ncore)[(...,) + (None,) * ncore]
+    return a / np.where(n == 0, 1.0, n)
+
+
+def cross(a: Array, b: Array) -> Array:
+    return np.cross(a, b)
+
+
+def det3(m: Array) -> Array:
+    return (m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+            - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+            + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0]))
+
+
+def det3_cols(a: Array, b: Array, c: Array) -> Array:
+    """d(a, b, c): the determinant with columns a, b, c (docs/conventions.md §2)."""
+    return np.sum(a * cross(b, c), axis=-1)
+
+
+def collinear_centres(C: Array, tol: float = COLLINEAR_TOL) -> Array:
+    """Three centres (..., 3, 4) on a line: s3 <= tol s1 of the matrix of the unit centres."""
+    s = np.linalg.svd(unit(C), compute_uv=False)
+    return s[..., 2] <= tol * s[..., 0]
+
+
+def power_of_two_conditioned(a: Array, ncore: int) -> Array:
+    """Each item scaled by the power of two that puts its largest |entry| in [0.5, 1)."""
+    _, e = np.frexp(np.max(np.abs(a), axis=tuple(range(-ncore, 0)), keepdims=True))
+    return np.ldexp(a, -e)
 
 
 # --- the 42 constraints, family by family (docs/conventions.md §2) --------------------------
@@ -193,7 +231,7 @@ def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # --- the previous trailing-axis implementations of the one-request paths ----------------
 
 def reference_three_views(cameras, view=1):
-    P, s = validate_cameras(as_array(cameras, (3, 3, 4), "cameras"), "cameras",
+    P, s = validate_cameras(np.asarray(cameras, dtype=float), "cameras",
                             with_singular_values=True)
     i, j, k = VIEW_ORDERS[view]
     rays = projection_rays(P)
@@ -207,12 +245,12 @@ def reference_three_views(cameras, view=1):
     fundamentals = {key: Fs[..., int(key[0]) - 1, int(key[1]) - 1, :, :]
                     for key in FUNDAMENTAL_KEYS}
     return dict(tensor=T, epipoles=epipoles, fundamentals=fundamentals,
-                coincident=pairs_coincide(C), collinear=_collinear(C),
+                coincident=pairs_coincide(C), collinear=collinear_centres(C),
                 condition=s[..., 0] / s[..., 2])
 
 
 def reference_two_views(cameras):
-    P, s = validate_cameras(as_array(cameras, (2, 3, 4), "cameras"), "cameras",
+    P, s = validate_cameras(np.asarray(cameras, dtype=float), "cameras",
                             with_singular_values=True)
     C = optical_centre(P)
     coincident = points_coincide(C[..., 0, :], C[..., 1, :])
@@ -223,4 +261,7 @@ def reference_two_views(cameras):
 
 
 def careful_unit(x, core, name):
-    return unit(condition(as_array(x, core, name), len(core), name), len(core))
+    """The careful path of ``trifocal.validate_tensor`` and ``validate_vectors``: conditioned
+    by powers of two, then divided by the norm."""
+    a = np.asarray(x, dtype=np.float64)
+    return unit(power_of_two_conditioned(a, len(core)), len(core))

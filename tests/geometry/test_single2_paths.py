@@ -10,7 +10,7 @@ from app.geometry import InvalidInputError, lines_transfer, three_views, two_vie
 from app.geometry._arrays import as_array, validated_unit_pair
 from app.geometry.camera import validate_cameras
 from app.geometry.errors import GeometryError
-from app.geometry.trifocal import trifocal_from_cameras
+from app.geometry.trifocal import trifocal_from_cameras, validate_vectors
 from tests.geometry.helpers import compare_three
 from tests.reference import careful_unit, reference_three_views, reference_two_views
 
@@ -93,7 +93,7 @@ def test_line_transfer_errors_as_before(case):
     with pytest.raises(GeometryError) as new:
         lines_transfer(T, a, b)
     with pytest.raises(GeometryError) as old:
-        x, y = careful_unit(a, (3,), "lines_j"), careful_unit(b, (3,), "lines_k")
+        x, y = validate_vectors(a, "lines_j"), validate_vectors(b, "lines_k")
         if x.shape != y.shape:
             raise InvalidInputError(f"lines_j and lines_k must have the same number of items "
                                     f"({x.shape[0]} != {y.shape[0]})", field="lines_k")

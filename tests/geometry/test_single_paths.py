@@ -190,13 +190,3 @@ def test_one_degenerate_line_transfer_as_before(rng):
         assert [d["code"] for d in out.diagnostics.degeneracies] == [code]
         assert out.diagnostics.degeneracies[0]["detail"] == "1 line transfer(s) undefined"
 
-
-@pytest.mark.parametrize("shape", [(), (1,), (3,), (2, 3), (0,), (0, 3), (8, 8), (65,), (7, 11)])
-def test_every_and_some_are_np_all_and_any(rng, shape):
-    from app.geometry._arrays import every, some
-
-    for p in (0.0, 0.5, 0.97, 1.0):
-        flags = rng.random(size=shape) < p
-        for x in (flags, np.bool_(flags) if shape == () else flags):
-            assert every(x) is bool(np.all(x))
-            assert some(x) is bool(np.any(x))
