@@ -23,7 +23,6 @@ from ._arrays import (
     cross,
     norm,
     unit,
-    unit3_lanes,
     unit4_lanes,
     unit_lanes,
     unit_tensor_of_floats,
@@ -39,7 +38,7 @@ from .two_view import (
     centre_of_flat,
     conditioned_floats,
     fundamental_from_cameras,
-    image_of_flat,
+    images_of_centres,
     join_minors_flat,
     lapack_singular,
     points_coincide,
@@ -241,7 +240,6 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
     F = [unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
                       for x0, x1, x2, x3, x4, x5 in m[b] for y0, y1, y2, y3, y4, y5 in m[a]],
                      lanes) for a, b in _PAIR_CAMERAS]
-    E = [unit3_lanes(image_of_flat(P[a], C[b]), lanes) for a, b in _E_CAMERAS]
     certain = _not_collinear(Cu)
     # a pair whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the
     # smallest singular value of the matrix of the three unit centres at most
@@ -256,7 +254,7 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
         coincident = [(lanes.sqrt(sum([x * x for x in jn])) <= COINCIDENT_TOL)
                       & (certain ^ True) for jn in joins]
     return _Lanes(tensor=unit_lanes(T, lanes), fundamentals=F[0] + F[1] + F[2],
-                  epipoles=[x for e in E for x in e], singular=singular,
+                  epipoles=images_of_centres(P, C, _E_CAMERAS, lanes), singular=singular,
                   unit_centres=Cu[0] + Cu[1] + Cu[2], not_collinear=certain,
                   coincident=coincident)
 

@@ -19,7 +19,6 @@ from ._arrays import (
     condition,
     norm,
     unit,
-    unit3_lanes,
     unit_lanes,
 )
 from ._kernels import chunks
@@ -113,8 +112,7 @@ def _two_views_lanes(P: Sequence[Sequence[Any]], lanes: Lanes) -> _PairLanes:
     singular = [singular_values(P1, m1, C1, lanes), singular_values(P2, m2, C2, lanes)]
     F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
          for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
-    values = (unit_lanes(F, lanes) + unit3_lanes(image_of_flat(P1, C2), lanes)
-              + unit3_lanes(image_of_flat(P2, C1), lanes))
+    values = unit_lanes(F, lanes) + images_of_centres(P, (C1, C2), ((0, 1), (1, 0)), lanes)
     sqrt = lanes.sqrt
     joined = sqrt(sum(map(mul, *[join_minors_flat([*C1, *C2], 0, [*C1, *C2], 4)] * 2)))
     coincident = joined <= COINCIDENT_TOL * sqrt(sum(map(mul, C1, C1))) * sqrt(
@@ -219,8 +217,33 @@ PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets 
 
 
 def camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
-    """The join minors of the row pairs PAIRS[n] of a flat camera (12 lanes)."""
-    return [join_minors_flat(p, a, p, b) for a, b in PAIR_OFFSETS]
+    """The join minors (01, 02, 03, 12, 13, 23) of the row pairs PAIRS[n] = (1, 2), (2, 0),
+    (0, 1) of a flat camera (12 lanes): ``join_minors_flat`` of each, written out."""
+    a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3 = p
+    return [(b0 * c1 - b1 * c0, b0 * c2 - b2 * c0, b0 * c3 - b3 * c0,
+             b1 * c2 - b2 * c1, b1 * c3 - b3 * c1, b2 * c3 - b3 * c2),
+            (c0 * a1 - c1 * a0, c0 * a2 - c2 * a0, c0 * a3 - c3 * a0,
+             c1 * a2 - c2 * a1, c1 * a3 - c3 * a1, c2 * a3 - c3 * a2),
+            (a0 * b1 - a1 * b0, a0 * b2 - a2 * b0, a0 * b3 - a3 * b0,
+             a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)]
+
+
+def images_of_centres(P: Sequence[Sequence[Any]], C: Sequence[Sequence[Any]],
+                      pairs: Sequence[tuple[int, int]], lanes: Lanes) -> list[Any]:
+    """P_a C_b / |P_a C_b| for each (a, b) of ``pairs``, flat cameras P and centres C
+    (lanes), the squares summed as ``unit3_lanes`` sums them."""
+    out: list[Any] = []
+    sqrt = lanes.sqrt
+    for a, b in pairs:
+        p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11 = P[a]
+        w0, w1, w2, w3 = C[b]
+        x = p0 * w0 + p1 * w1 + p2 * w2 + p3 * w3
+        y = p4 * w0 + p5 * w1 + p6 * w2 + p7 * w3
+        z = p8 * w0 + p9 * w1 + p10 * w2 + p11 * w3
+        n = sqrt((x * x + y * y) + z * z)
+        n = n + (n == 0.0)
+        out += (x / n, y / n, z / n)
+    return out
 
 
 def join_minors_flat(p: Sequence[Any], i: int, q: Sequence[Any], j: int) -> tuple[Any, ...]:
