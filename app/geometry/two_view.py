@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from operator import mul
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -114,11 +113,17 @@ def _two_views_lanes(P: Sequence[Sequence[Any]], lanes: Lanes) -> _PairLanes:
          for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
     values = unit_lanes(F, lanes) + images_of_centres(P, (C1, C2), ((0, 1), (1, 0)), lanes)
     sqrt = lanes.sqrt
-    joined = sqrt(sum(map(mul, *[join_minors_flat([*C1, *C2], 0, [*C1, *C2], 4)] * 2)))
-    coincident = joined <= COINCIDENT_TOL * sqrt(sum(map(mul, C1, C1))) * sqrt(
-        sum(map(mul, C2, C2)))
-    affine = [sqrt(sum(map(mul, Q[8:11], Q[8:11]))) <= AFFINE_TOL * sqrt(
-        sum(map(mul, Q[8:12], Q[8:12]))) for Q in P]
+    j0, j1, j2, j3, j4, j5 = join_minors_flat(C1, 0, C2, 0)
+    a0, a1, a2, a3 = C1
+    b0, b1, b2, b3 = C2
+    coincident = (sqrt((((j0 * j0 + j1 * j1) + j2 * j2) + (j3 * j3 + j4 * j4)) + j5 * j5)
+                  <= COINCIDENT_TOL * sqrt(((a0 * a0 + a1 * a1) + a2 * a2) + a3 * a3)
+                  * sqrt(((b0 * b0 + b1 * b1) + b2 * b2) + b3 * b3))
+    affine = []
+    for Q in P:                                   # Theta = Q[8:12]
+        t0, t1, t2, t3 = Q[8], Q[9], Q[10], Q[11]
+        t = (t0 * t0 + t1 * t1) + t2 * t2
+        affine.append(sqrt(t) <= AFFINE_TOL * sqrt(t + t3 * t3))
     return _PairLanes(values=values, singular=singular, coincident=coincident, affine=affine)
 
 

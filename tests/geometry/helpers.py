@@ -72,3 +72,24 @@ def compare_three(got, ref, skip_pairs=()):
     for key in FUNDAMENTAL_KEYS:
         if key not in skip_pairs:
             assert_close(got.fundamentals[key], ref["fundamentals"][key])
+
+
+def lapack_singular_values(P: np.ndarray) -> np.ndarray:
+    """np.linalg.svd of the cameras P (..., 3, 4) conditioned by their powers of two."""
+    _, e = np.frexp(np.max(np.abs(P), axis=(-2, -1), keepdims=True))
+    return np.linalg.svd(np.ldexp(P, -e), compute_uv=False)
+
+
+def straddling_rank_tol(rng: np.random.Generator, views: int, count: int):
+    """``count`` camera sets (views, 3, 4) in which one camera, ``at``, has s3 / s1 within a
+    factor 10 of camera.RANK_TOL: (P, at, LAPACK's singular values of that camera, whether
+    LAPACK finds it of rank < 3). Both sides come up (the caller's test holds it)."""
+    from app.geometry.camera import RANK_TOL
+    from tests.geometry.scenes import with_values
+
+    for n in range(count):
+        P = rng.normal(size=(views, 3, 4))
+        P[n % views] = with_values(rng, [1.0, rng.uniform(0.1, 1.0),
+                                         RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
+        s = lapack_singular_values(P[n % views])
+        yield P, n % views, s, bool(s[2] <= RANK_TOL * s[0])

@@ -32,7 +32,9 @@ from tests.geometry.helpers import (
     assert_proportional,
     compare_three,
     det4_tensor,
+    lapack_singular_values,
     proportional_error,
+    straddling_rank_tol,
 )
 from tests.geometry.scenes import (
     CAMERA_KINDS,
@@ -237,12 +239,6 @@ def _scaled_cameras(rng, shape):
     return P * 10.0 ** rng.uniform(-120, 120, size=shape + (3, 1, 1))
 
 
-def _lapack(P):
-    """np.linalg.svd of the cameras P (..., 3, 4) conditioned by their powers of two."""
-    _, e = np.frexp(np.max(np.abs(P), axis=(-2, -1), keepdims=True))
-    return np.linalg.svd(np.ldexp(P, -e), compute_uv=False)
-
-
 def _exact_singular(P):
     """The singular values of the float matrix P (3, 4), to 50 digits: the characteristic
     polynomial of P P^T in rational arithmetic, its roots by bisection between its critical
@@ -363,12 +359,12 @@ class TestTrifocalFromCameras:
         assert outcomes == {False, True}                   # both sides of COLLINEAR_TOL
         assert COLLINEAR_TOL >= 1e-10                      # what the coincidence test needs
 
-    def test_condition_numbers_agree_with_lapack(self, rng):
+    def test_condition_numbers_agree_withlapack_singular_values(self, rng):
         for name, make in CAMERA_KINDS.items():
             if name == "nearly_rank_2":
                 continue
             P = np.stack([[make(rng) for _ in range(3)] for _ in range(100)])
-            s = _lapack(P)
+            s = lapack_singular_values(P)
             cameras = np.all(s[..., 2] > RANK_TOL * s[..., 0], axis=-1)      # integers: not all
             P, s = P[cameras], s[cameras]
             want = s[..., 0] / s[..., 2]
@@ -389,7 +385,7 @@ class TestTrifocalFromCameras:
                          [with_values(rng, [1.0, b, b * close]), np.eye(3, 4),
                           np.c_[np.eye(3), rng.normal(size=3)]]):
                 P = np.stack(cams)
-                s = _lapack(P)
+                s = lapack_singular_values(P)
                 np.testing.assert_array_equal(trifocal_from_cameras(P.tolist()).condition,
                                               s[:, 0] / s[:, 2])
 
@@ -409,12 +405,7 @@ class TestTrifocalFromCameras:
 
     def test_the_rank_decision_is_lapacks(self, rng):
         outcomes = set()
-        for n in range(100):
-            P = rng.normal(size=(3, 3, 4))
-            P[n % 3] = with_values(rng, [1.0, rng.uniform(0.1, 1.0),
-                                         RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
-            s = _lapack(P[n % 3])
-            deficient = bool(s[2] <= RANK_TOL * s[0])
+        for P, _, _, deficient in straddling_rank_tol(rng, 3, 100):
             outcomes.add(deficient)
             for cams in (P.tolist(), P, np.stack([P] * 30)):
                 if deficient:

@@ -9,14 +9,20 @@ from app.geometry import (
     RankDeficientCameraError,
     two_views,
 )
-from app.geometry.camera import RANK_TOL, optical_centre, project_points
+from app.geometry.camera import optical_centre, project_points
 from app.geometry.two_view import (
     camera_pairs,
     compatibility_residuals,
     fundamental_from_cameras,
 )
-from tests.geometry.helpers import assert_close, assert_lists_fail_as_arrays, assert_proportional
-from tests.geometry.scenes import krt, with_values
+from tests.geometry.helpers import (
+    assert_close,
+    assert_lists_fail_as_arrays,
+    assert_proportional,
+    lapack_singular_values,
+    straddling_rank_tol,
+)
+from tests.geometry.scenes import krt
 from tests.reference import epipoles_from_cameras, is_affine_form, reference_two_views
 
 
@@ -99,11 +105,6 @@ def _pairs(seed, n):
     return out
 
 
-def _lapack(P):
-    _, e = np.frexp(np.max(np.abs(P), axis=(-2, -1), keepdims=True))
-    return np.linalg.svd(np.ldexp(P, -e), compute_uv=False)
-
-
 def _same_pair(a, b, n=None):
     def at(x):
         return x if n is None else x[n]
@@ -121,7 +122,8 @@ class TestCameraPairs:
                 assert_close(got.epipoles[0], ref["e12"])
                 assert_close(got.epipoles[1], ref["e21"])
                 assert_close(got.singular[:, 0] / got.singular[:, 2], ref["condition"])
-                np.testing.assert_allclose(got.singular, _lapack(P), rtol=1e-12, atol=0)
+                np.testing.assert_allclose(got.singular, lapack_singular_values(P), rtol=1e-12,
+                                           atol=0)
                 assert bool(got.coincident) == bool(ref["coincident"])
                 assert got.affine.tolist() == ref["affine"].tolist()
             _same_pair(camera_pairs(P.tolist()), camera_pairs(P))
@@ -148,19 +150,14 @@ class TestCameraPairs:
 
     def test_the_rank_decision_is_lapacks(self, rng):
         outcomes = set()
-        for n in range(60):
-            P = rng.normal(size=(2, 3, 4))
-            P[n % 2] = with_values(rng, [1.0, rng.uniform(0.1, 1.0),
-                                         RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
-            s = _lapack(P[n % 2])
-            deficient = bool(s[2] <= RANK_TOL * s[0])
+        for P, at, s, deficient in straddling_rank_tol(rng, 2, 60):
             outcomes.add(deficient)
             for cams in (P.tolist(), P, np.stack([P] * 30)):
                 if deficient:
                     with pytest.raises(RankDeficientCameraError):
                         camera_pairs(cams)
                 else:
-                    got = camera_pairs(cams).singular.reshape(-1, 2, 3)[0, n % 2]
+                    got = camera_pairs(cams).singular.reshape(-1, 2, 3)[0, at]
                     np.testing.assert_array_equal(got, s)      # LAPACK's there, bit for bit
         assert outcomes == {False, True}
 
@@ -205,7 +202,7 @@ class TestCameraPairs:
             np.testing.assert_array_equal(a.F, b.F)
             assert a.diagnostics.warnings == b.diagnostics.warnings
             assert a.diagnostics.condition == b.diagnostics.condition
-            s = _lapack(P)
+            s = lapack_singular_values(P)
             assert a.diagnostics.condition == pytest.approx(
                 {"camera_1": s[0, 0] / s[0, 2], "camera_2": s[1, 0] / s[1, 2]}, rel=1e-12)
         affine = _pairs(7, 0)[-2]
