@@ -11,7 +11,7 @@ import numpy as np
 
 from ._arrays import Array, as_array, condition, unit
 from .errors import RankDeficientCameraError
-from .lines import INNER, centre_of_rows, meet, minor_index
+from .lines import INNER, centre_of_rows, meet
 
 # Row pairs of the projection rays: Lambda^Theta, Theta^Gamma, Gamma^Lambda.
 PAIRS = ((1, 2), (2, 0), (0, 1))
@@ -66,38 +66,6 @@ def condition_number(P: Array) -> Array:
 def optical_centre(P: Array) -> Array:
     """Optical centre C = Gamma ^ Lambda ^ Theta, the signed minors of P (Prop. 7): P C = 0."""
     return centre_of_rows(P)
-
-
-# C = (r (x) s) @ _CENTRE_FROM_MINORS: the signed 3x3 minors expanded along the third row r,
-# with s the join minors (01, 02, 03, 12, 13, 23) of the first two rows; r (x) s is the
-# (..., 24) outer product, index 6 col + k.
-_CENTRE_FROM_MINORS = np.zeros((24, 4))
-for _c, _terms in enumerate((((1, 5, 1.0), (2, 4, -1.0), (3, 3, 1.0)),
-                             ((2, 2, 1.0), (0, 5, -1.0), (3, 1, -1.0)),
-                             ((0, 4, 1.0), (1, 2, -1.0), (3, 0, 1.0)),
-                             ((1, 1, 1.0), (0, 3, -1.0), (2, 0, -1.0)))):
-    for _col, _k, _sign in _terms:
-        _CENTRE_FROM_MINORS[6 * _col + _k, _c] = _sign
-_CENTRE_FROM_MINORS.setflags(write=False)
-
-
-def centre_index(p: int, q: int) -> list[tuple[int, int, int, int]]:
-    """Positions (a, b, c, d) for ``minors_at`` of the 4x4 matrix S, row-major, with
-    ``optical_centre = r S`` (r the third row) from the first two rows of a camera at positions
-    p, q of a flat item: S[col, c] is the signed join minor of ``_CENTRE_FROM_MINORS`` (a sign
-    swaps the two products, which is exact) and zero, as (p, q, p, q), where it has none."""
-    joins = minor_index(p, q, "join")
-    out = []
-    for col in range(4):
-        for c in range(4):
-            terms = _CENTRE_FROM_MINORS[6 * col:6 * col + 6, c]
-            ks = np.flatnonzero(terms)
-            if not ks.size:
-                out.append((p, q, p, q))
-                continue
-            a, b, x, y = joins[int(ks[0])]
-            out.append((a, b, x, y) if terms[ks[0]] > 0 else (x, y, a, b))
-    return out
 
 
 def projection_rays(P: Array) -> Array:

@@ -5,8 +5,6 @@ Order of the six coordinates: (L12, L13, L14, L23, L24, L34), 0-based pairs PLUC
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from ._arrays import Array, norm
@@ -46,36 +44,6 @@ def meet(p: Array, q: Array) -> Array:
     """
     s = _minors(np.asarray(p, float), np.asarray(q, float))
     out: Array = s[..., _MEET_ORDER] * _MEET_SIGN
-    return out
-
-
-def minor_index(p: int, q: int, kind: str) -> list[tuple[int, int, int, int]]:
-    """Positions (a, b, c, d) in a flat item x with ``x[a] x[b] - x[c] x[d]`` the six
-    coordinates of ``join`` (kind "join") or ``meet`` (kind "meet") of the 4-vectors that start
-    at positions p and q: a sign of the meet swaps the two products, which is exact."""
-    out = []
-    for t in range(6):
-        k, sign = (t, 1.0) if kind == "join" else (int(_MEET_ORDER[t]), _MEET_SIGN[t])
-        i, j = PLUCKER_PAIRS[k]
-        out.append((p + i, q + j, p + j, q + i) if sign > 0 else (p + j, q + i, p + i, q + j))
-    return out
-
-
-def minors_at(flat: Array, index: Array) -> Array:
-    """``x[a] x[b] - x[c] x[d]`` for the columns (a, b, c, d) of index (4, K), or of the same
-    index shaped ``((a, b), (c, d))`` as (2, 2, K) (``minors_index``, one numpy call fewer), on
-    each item of flat (M, N): many join and meet coordinates of small items in three numpy
-    calls (one product and one difference per minor, as written)."""
-    if index.ndim == 2:
-        index = minors_index(index)
-    x = flat.take(index, axis=1)              # (M, 2, 2, K); take is cheaper than x[:, index]
-    out: Array = np.subtract.reduce(np.multiply.reduce(x, axis=2), axis=1)
-    return out
-
-
-def minors_index(columns: Any) -> Array:
-    """The columns (a, b, c, d) (4, K) of ``minors_at`` shaped (2, 2, K), as it reads them."""
-    out: Array = np.asarray(columns).reshape((2, 2, -1))
     return out
 
 
