@@ -86,10 +86,14 @@ _DIRECT_MAX = 1e140
 _DIRECT_MIN_SQUARE = 1e-280
 
 
-# The one size threshold between a request's few items and a batch: under SMALL items the
-# core keeps its trailing-axis code (few numpy calls over tiny arrays), from SMALL on the
-# items-last kernels of ``_kernels`` (long loops over the items) and the one-pass path of
-# ``validated_unit`` (which had its own threshold of the same value).
+# The one size threshold between a request's few items and a batch. Under SMALL items the
+# lanes formulas run item by item on Python floats (the camera constructions) and the rest of
+# the core keeps its trailing-axis code (few numpy calls over tiny arrays); from SMALL on the
+# lanes run on arrays, and the items-last kernels of ``_kernels`` (long loops over the items)
+# and the one-pass path of ``validated_unit`` take over. Measured for the three views (in
+# turns, one process per side): 24 triples take 1.18 ms as arrays and about 1.3 ms as 24
+# floats triples (55 us each), 10 take 0.55 ms as floats, where the arrays' 2,500 numpy
+# calls cost about as much at any size below a few hundred.
 SMALL = 24
 
 
