@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ._arrays import Array
-from ._kernels import _N1, _N2, TABLE_BLOCK, det0, dot0
+from ._kernels import _N1, _N2, det0, dot0
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
 
@@ -208,11 +208,9 @@ def polynomial_residuals(X: Array, cofS: Array, out: Array | None = None) -> Arr
     """
     b = X.shape[3]
     res: Array = np.empty((40, b)) if out is None else out
-    work = _Tables(min(b, TABLE_BLOCK))
-    cof_pairs = _pairs(cofS, 0)
-    for start in range(0, b, TABLE_BLOCK):      # 54 numbers per item per table: in blocks
-        sl = slice(start, min(start + TABLE_BLOCK, b))
-        _tables_block(X[..., sl], cofS[..., sl], cof_pairs[..., sl], res[:, sl], work)
+    # 54 numbers per item per table, over the caller's block of at most CHUNK items (built
+    # 2048 at a time they had been 1.05x faster: not worth a second block size)
+    _tables_block(X, cofS, _pairs(cofS, 0), res, _Tables(b))
     np.einsum("njb,njb->nb", X[:, 0], cofS[:3, 0], out=res[0:3])     # det T[n]
     res[30:33] = res[0:3]
     # l0 l1 l2: det(T[0] + T[1] + T[2]) is the sum of all ten coefficients (l = (1, 1, 1)),

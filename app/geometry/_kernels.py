@@ -39,10 +39,6 @@ from ._arrays import CHUNK as CHUNK  # the block size of _arrays, which callers 
 from ._arrays import SMALL as SMALL  # the threshold of _arrays, which callers read here
 from ._arrays import Array
 
-# The tables of the degree-six residuals (54 numbers per item each) are built TABLE_BLOCK
-# items at a time (4096 there: 1.05x).
-TABLE_BLOCK = 2048
-
 # Half power steps are taken until sqrt(3) rho ** h <= STEP_TARGET for every item.
 STEP_TARGET = 1e-16
 # Flagged for the SVD: s3 / s2 above RHO_MAX, or s2 / s1 below the separation.

@@ -181,12 +181,11 @@ def test_null_lines_across_blocks(rng, monkeypatch):
     assert np.array_equal(fast.rank_one, ref.rank_one)
 
 
-@pytest.mark.parametrize("chunk, table", [(32, 2048), (40, 16)])
-def test_residuals_across_blocks(rng, monkeypatch, chunk, table):
-    """Blocks of ``chunk`` items (the last one short), each in table blocks of ``table``:
-    the residuals and maxima of the block path are the one-tensor path's."""
+@pytest.mark.parametrize("chunk", [32, 40])
+def test_residuals_across_blocks(rng, monkeypatch, chunk):
+    """Blocks of ``chunk`` items (the last one short): the residuals and maxima of the block
+    path are the one-tensor path's."""
     monkeypatch.setattr(K, "CHUNK", chunk)
-    monkeypatch.setattr(K, "TABLE_BLOCK", table)
     T = tensors(rng, 100, 1e-6)
     T[40] = rank_one_slice(rng)
     batch = C.check_algebraic(T)

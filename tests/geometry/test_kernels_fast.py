@@ -19,9 +19,7 @@ def spec_polynomials(T: np.ndarray) -> np.ndarray:
                            R.column_residuals(T), R.extended_rank_residuals(T)], axis=-1)
 
 
-@pytest.mark.parametrize("table_block", (16, 37, 1024))
-def test_polynomial_residuals_over_several_table_blocks(rng, monkeypatch, table_block):
-    monkeypatch.setattr(K, "TABLE_BLOCK", table_block)
+def test_polynomial_residuals_equal_the_spec_polynomials(rng):
     T = trifocal_from_cameras(rng.normal(size=(60, 3, 3, 4))).tensor
     T = np.concatenate([T, validate_tensor(T + 1e-4 * rng.normal(size=T.shape)),
                         rng.normal(size=(41, 3, 3, 3))])
@@ -31,9 +29,9 @@ def test_polynomial_residuals_over_several_table_blocks(rng, monkeypatch, table_
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert np.max(np.abs(got - want) / scale) < 1e-13
-    # the same numbers whatever the blocks
-    monkeypatch.setattr(K, "TABLE_BLOCK", 1024)
-    np.testing.assert_array_equal(got, CK.polynomial_residuals(X, K.slice_cofactors(X)).T)
+    # an item's numbers whatever the block it is in
+    Y = K.tensors_block(T[5:9], 0, 4)
+    np.testing.assert_array_equal(got[5:9], CK.polynomial_residuals(Y, K.slice_cofactors(Y)).T)
 
 
 def test_slice_cofactors_repeat_the_first_two_slices(rng):

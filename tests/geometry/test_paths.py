@@ -20,7 +20,6 @@ from app.geometry import (
 )
 from app.geometry._arrays import CHUNK, SMALL
 from app.geometry._constraint_kernels import ROW_WISE
-from app.geometry._kernels import TABLE_BLOCK
 from app.geometry.decompose import SVD3_ITEMS, decompose
 from app.geometry.manifold import lm_one, nearest_trifocal
 from tests.geometry.scenes import collinear_cameras, mixed, unit
@@ -32,7 +31,6 @@ THRESHOLDS = {
     "HAND_OFF": (lm_one.HAND_OFF, "the distance's loops go on in floats for this few items"),
     "SCALAR_LINES": (transfer.SCALAR_LINES, "line transfer of a request's few lines in floats"),
     "ROW_WISE": (ROW_WISE, "the residuals' factors row by row from this block size"),
-    "TABLE_BLOCK": (TABLE_BLOCK, "the degree-six residuals' tables built this many at a time"),
     "SVD3_ITEMS": (SVD3_ITEMS, "svd3 of the slices from this many 3x3 matrices, LAPACK below"),
 }
 
@@ -44,7 +42,7 @@ def around(value: int) -> list[int]:
 def test_the_registry_knows_every_threshold():
     assert {k: v[0] for k, v in THRESHOLDS.items()} == {
         "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "SCALAR_LINES": 8, "ROW_WISE": 512,
-        "TABLE_BLOCK": 2048, "SVD3_ITEMS": 16}
+        "SVD3_ITEMS": 16}
 
 
 def close(a, b, rtol=1e-12, atol=1e-14):
@@ -92,7 +90,7 @@ def test_two_views_at_the_switches(rng, n):
                 batch.diagnostics.condition["camera_2"]] == worst
 
 
-@pytest.mark.parametrize("n", around(ROW_WISE)[1:] + around(TABLE_BLOCK)[1:])
+@pytest.mark.parametrize("n", around(ROW_WISE)[1:])
 def test_algebraic_check_at_the_block_sizes(rng, n):
     T = unit(three_views(rng.normal(size=(n, 3, 3, 4))).views.tensor)
     T[::5] = unit(rng.normal(size=T[::5].shape))
