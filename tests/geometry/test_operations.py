@@ -205,19 +205,19 @@ class TestLinesTransfer:
         assert new.value.field == old.value.field and new.value.index == old.value.index
 
     def test_not_trifocal_warning_as_before(self, rng):
-        from app.geometry._arrays import norm, unit
         from app.geometry.decompose import epipoles_from_tensor
         from app.geometry.manifold import residual
-        from app.geometry.transfer import _epipoles_and_warnings
+        from tests.reference import norm, unit
 
         for shape in ((), (1,), (4,)):
             T = unit(rng.normal(size=shape + (3, 3, 3)), 3)
             e21, e31 = epipoles_from_tensor(T)
-            worst = float(np.maximum.reduce(norm(residual(T, e21, e31), 3), axis=None))
-            warnings = _epipoles_and_warnings(T)[2]
-            assert len(warnings) == 1 and f"at least {worst:.3g} of it" in warnings[0]
-            out = lines_transfer(T.reshape((-1, 3, 3, 3))[0], [[1.0, 2.0, 3.0]], [[3.0, 1.0, 2.0]])
-            assert out.diagnostics.warnings and out.transfer.warnings == out.diagnostics.warnings
+            worst = float(np.max(norm(residual(T, e21, e31), 3)))
+            out = lines_transfer(T, np.ones(shape + (3,)), np.ones(shape + (3,)))
+            assert len(out.diagnostics.warnings) == 1
+            assert f"at least {worst:.3g} of it" in out.diagnostics.warnings[0]
+            one = lines_transfer(T.reshape((-1, 3, 3, 3))[0], [[1.0, 2.0, 3.0]], [[3.0, 1.0, 2.0]])
+            assert one.diagnostics.warnings and one.transfer.warnings == one.diagnostics.warnings
 
 
 class TestValidateVectors:
