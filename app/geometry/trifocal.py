@@ -191,8 +191,9 @@ def _three_views_floats(P: list[list[float]], view: int, cameras: Any
                         ) -> tuple[Array, list[float], list[bool], bool]:
     """``_three_views_lanes`` of one triple of conditioned flat cameras as Python floats: the
     72 values (the tensor, the F's, the epipoles), the condition numbers, the coincident
-    pairs and the collinearity, LAPACK's where the closed forms leave them (``_fallback``,
-    which refuses, naming it, a camera of ``cameras`` of rank < 3)."""
+    pairs and the collinearity, LAPACK's where the closed forms leave them
+    (``two_view.lapack_singular``, which refuses, naming it, a camera of ``cameras`` of rank
+    < 3, and ``_collinear_where_undecided``)."""
     r = _three_views_lanes(P, view, FLOATS)
     sv = r.singular
     cond = [s1 / s3 for s1, _, s3, _ in sv]
