@@ -124,7 +124,7 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
 # such tiny arrays costs 2-3x its micro-benchmark time, LAPACK's most, and plain Python about
 # 1.3x (bench/inflation_bench.py). The same formulas as transfer_lines for the usual case
 # (every transfer defined, the epipoles read off the cofactors); anything else returns None
-# and takes the array path. Equal to it to rounding (tests/geometry/test_transfer_scalar.py).
+# and takes the array path. Equal to it to rounding (tests/geometry/test_transfer.py).
 
 SCALAR_LINES = 8
 

@@ -6,10 +6,22 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from app.geometry import _constraint_kernels as CK
+from app.geometry import _kernels as K
 from app.geometry import check_tensors
+from app.geometry import constraints as C
 from app.geometry.constraints import FAMILY_SIZES, UNORDERED, constraint_residuals
-from app.geometry.decompose import null_lines
+from app.geometry.decompose import (
+    NullLines,
+    _common_point,
+    _null_lines_svd,
+    epipoles_from_null_lines,
+    epipoles_from_tensor,
+    null_lines,
+)
 from app.geometry.trifocal import trifocal_from_cameras
+from tests import reference as R
+from tests.geometry.scenes import special, tensors
 from tests.reference import extended_rank_residuals, q_expression
 
 CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
@@ -217,3 +229,216 @@ def test_batched_theorem_details_equal_one_by_one(rng):
     for number in (4, 5):
         assert theorem_details(check, number) == [theorem_detail(check, number, (i,))
                                                   for i in range(len(T))]
+
+
+NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
+
+
+SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
+
+
+EPS = float(np.finfo(float).eps)
+
+
+def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
+    """The 42 residuals by the trailing-axis formulas of docs/conventions.md §2."""
+    return R.all_residuals(T, _null_lines_svd(T))
+
+
+def assert_residuals_equal(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
+    for f in C.FAMILIES:
+        assert got[f].shape == want[f].shape, f
+        # unit tensors: the residuals are at most of order one, so 1e-15 absolute is rounding
+        np.testing.assert_allclose(got[f], want[f], rtol=1e-12, atol=1e-15, err_msg=f)
+
+
+@pytest.mark.parametrize("noise", NOISES)
+@pytest.mark.parametrize("shape", SHAPES)
+def test_small_residuals_equal_the_spec_formulas(rng, shape, noise):
+    T = tensors(rng, shape, noise)
+    assert_residuals_equal(C.constraint_residuals(T), reference_residuals(T))
+
+
+def test_small_residuals_of_special_tensors(rng):
+    T = special(rng)
+    assert null_lines(T).rank_one[:3].any(axis=-1).all()
+    assert_residuals_equal(C.constraint_residuals(T), reference_residuals(T))
+    for t in T:
+        assert_residuals_equal(C.constraint_residuals(t), reference_residuals(t))
+
+
+def reference_check(T: np.ndarray, tol: float) -> dict[str, object]:
+    nl = _null_lines_svd(T)
+    res = reference_residuals(T)
+    mx = {f: np.max(v, axis=-1) for f, v in res.items()}
+    ok = {f: v <= tol for f, v in mx.items()}
+    s = np.linalg.svd(np.stack([nl.left, nl.right], axis=-3), compute_uv=False)
+    lines_two = s[..., 1] / np.where(s[..., 0] == 0, 1.0, s[..., 0]) > C.HYPOTHESIS_TOL
+    slices_two = nl.singular[..., 1] > C.HYPOTHESIS_TOL * nl.singular[..., 0]
+    hyp = slices_two.all(-1) & lines_two.all(-1)
+    eq4 = ok["rank"] & ok["epipolar"] & ok["vertical"]
+    eq5 = ok["extended_rank"] & ok["epipolar"]
+    return {"max": mx, "ok": ok, "lines_two": lines_two, "slices_two": slices_two,
+            "theorem4": (eq4, hyp, eq4 & hyp), "theorem5": (eq5, hyp, eq5 & hyp)}
+
+
+def assert_check_equal(check: C.AlgebraicCheck, ref: dict[str, object]) -> None:
+    for f in C.FAMILIES:
+        np.testing.assert_allclose(check.max[f], ref["max"][f], rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(check.satisfied[f], ref["ok"][f])
+    np.testing.assert_array_equal(check.null_lines_rank_two, ref["lines_two"])
+    np.testing.assert_array_equal(check.slice_rank_two, ref["slices_two"])
+    for name in ("theorem4", "theorem5"):
+        thm = getattr(check, name)
+        for got, want in zip((thm.satisfied, thm.hypotheses_hold, thm.certified), ref[name],
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("noise", NOISES)
+def test_small_check_equals_the_reference(rng, noise):
+    T = np.concatenate([tensors(rng, (5,), noise), special(rng)])
+    for tol in (1e-8, 1e-4):
+        assert_check_equal(C.check_algebraic(T, tol), reference_check(T, tol))
+        for t in T:
+            assert_check_equal(C.check_algebraic(t, tol), reference_check(t, tol))
+
+
+def test_one_tensor_gives_numpy_scalars_as_before(rng):
+    check = C.check_algebraic(tensors(rng, (), 1e-6))
+    for f in C.FAMILIES:
+        assert type(check.max[f]) is np.float64
+        assert type(check.satisfied[f]) is np.bool_
+        assert check.residuals[f].shape == (C.FAMILY_SIZES[f],)
+    assert check.slice_rank_two.shape == (3,) and check.null_lines_rank_two.shape == (2,)
+    assert check.theorem4.hypotheses_hold.shape == ()
+
+
+def test_small_batch_equals_loop(rng):
+    T = np.concatenate([tensors(rng, (8,), 1e-7), special(rng)]).reshape(2, 7, 3, 3, 3)
+    batch = C.check_algebraic(T)
+    for idx in np.ndindex(2, 7):
+        one = C.check_algebraic(T[idx])
+        for f in C.FAMILIES:
+            # one tensor alone reads its null lines on Python floats (_nulls_one), the batch
+            # by SVD: to rounding, as the block path (test_kernels.test_check_batch_equals_loop)
+            np.testing.assert_allclose(batch.residuals[f][idx], one.residuals[f], rtol=1e-12,
+                                       atol=1e-13)
+            assert bool(batch.satisfied[f][idx]) == bool(one.satisfied[f])
+        np.testing.assert_array_equal(batch.null_lines_rank_two[idx], one.null_lines_rank_two)
+        assert C.theorem_detail(batch, 4, idx) == C.theorem_detail(one, 4)
+
+
+def test_empty_batch(rng):
+    check = C.check_algebraic(np.zeros((0, 3, 3, 3)))
+    assert check.residuals["column"].shape == (0, 9) and check.max["rank"].shape == (0,)
+    assert check.null_lines_rank_two.shape == (0, 2)
+
+
+def unit_rows(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+
+def test_null_lines_rank_two_near_the_threshold_on_the_small_path(rng):
+    # triples of unit lines spread by `angle` about one direction: certain verdicts from the
+    # bounds, the undecided band from the SVD, always the SVD's verdict
+    n = K.SMALL - 1
+    T = tensors(rng, (n,), 1e-6)
+    svd = _null_lines_svd(T)
+    d = unit_rows(rng.normal(size=(n, 1, 3)))
+    angle = np.geomspace(1e-8, 1e-4, n)[:, None, None]
+    left = unit_rows(d + angle * rng.normal(size=(n, 3, 3)))
+    nl = NullLines(left=left, right=svd.right, left2=svd.left2, right2=svd.right2,
+                   singular=svd.singular, rank_one=svd.rank_one)
+    got = C.check_algebraic(T, nl=nl).null_lines_rank_two
+    s = np.linalg.svd(left, compute_uv=False)
+    np.testing.assert_array_equal(got[:, 0], s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL)
+    assert got[:, 0].any() and not got[:, 0].all()
+    yes, no = CK.rank_two_bounds(np.sum(np.triu(left @ np.swapaxes(left, -1, -2), 1) ** 2,
+                                       axis=(-1, -2)), C.HYPOTHESIS_TOL)
+    assert np.any(~(yes | no))              # some items went to the SVD
+
+
+def reference_epipoles(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    nl = _null_lines_svd(T)
+    ones, zeros = np.ones(T.shape[:-3] + (3,)), np.zeros(T.shape[:-3] + (3,))
+    return (_common_point(nl.left, nl.left2, ones, zeros),
+            _common_point(nl.right, nl.right2, ones, zeros))
+
+
+def assert_same_points(got: np.ndarray, want: np.ndarray, lines: np.ndarray) -> None:
+    """Unit points on the triples of lines ``lines`` (..., 3, 3), equal to rounding up to
+    sign where the triple fixes its point (s3 / s2 <= 1e-2); elsewhere (Prop. 27's lines of
+    the identity) any smallest eigenvector of sum l l^T will do, and got must be one."""
+    got, want = got.reshape(-1, 3), want.reshape(-1, 3)
+    M = np.einsum("kni,knj->kij", lines.reshape(-1, 3, 3), lines.reshape(-1, 3, 3))
+    lam = np.linalg.eigvalsh(M)
+    fixed = lam[:, 0] <= 1e-4 * lam[:, 1]             # (s3 / s2)^2
+    np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, rtol=0, atol=4 * EPS)
+    np.testing.assert_allclose(np.einsum("ki,kij,kj->k", got, M, got), lam[:, 0], rtol=0,
+                               atol=16 * EPS)
+    err = np.minimum(np.linalg.norm(got - want, axis=-1), np.linalg.norm(got + want, axis=-1))
+    assert np.all(err[fixed] <= 1e-12)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(rng, shape):
+    # one tensor alone is read on Python floats (_nulls_one) where the block path's criteria
+    # hold: LAPACK's points to rounding; a batch of a few takes the very same eigh
+    def check(t: np.ndarray, got: tuple[np.ndarray, ...], want: tuple[np.ndarray, ...]) -> None:
+        if t.size == 27:
+            nl = _null_lines_svd(t)
+            for g, w, lines in zip(got, want, (nl.left, nl.right), strict=True):
+                assert_same_points(g, w, lines)
+        else:
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)   # the same eigh, the same input
+
+    for noise in (0.0, 1e-6, 1e-1):
+        T = tensors(rng, shape, noise)
+        check(T, epipoles_from_tensor(T), reference_epipoles(T))
+    T = special(rng)[3:]                                    # no rank-1 slice
+    for t in [T, *T]:
+        check(t, epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t))
+
+
+def test_theorem_summary_of_one_tensor_is_theorem_detail(rng):
+    T = np.concatenate([tensors(rng, (3,), 0.0), tensors(rng, (2,), 1e-6), special(rng)])
+    for tol in (1e-9, 1e-3):
+        for t in T:
+            check = C.check_algebraic(t, tol)
+            for number, thm in ((4, check.theorem4), (5, check.theorem5)):
+                got = C.theorem_summary(check, number)
+                want = (bool(thm.satisfied), bool(thm.hypotheses_hold), bool(thm.certified),
+                        C.theorem_detail(check, number))
+                assert got == want
+                assert all(type(x) is bool for x in got[:3])
+
+
+def test_theorem_details_are_the_plain_formatting(rng):
+    T = np.concatenate([tensors(rng, (3,), 0.0), special(rng)])
+    check = C.check_algebraic(T)
+    for number in (4, 5):
+        for i in range(len(T)):
+            fams = C.THEOREM_FAMILIES[number]
+            failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
+            thm = check.theorem4 if number == 4 else check.theorem5
+            want = C._detail(number, check.tolerance, failing,
+                             [bool(x) for x in check.slice_rank_two[i]],
+                             [bool(x) for x in check.null_lines_rank_two[i]],
+                             bool(thm.satisfied[i]))
+            assert C.theorem_detail(check, number, (i,)) == want
+
+
+def test_large_batch_residuals_alone_equal_the_reference_and_the_check(rng):
+    # constraint_residuals over a large batch skips the maxima and rank-2 tests: its
+    # residuals must still be the formulas of docs/conventions.md, special tensors (rank-1
+    # slices, SVD fallbacks) included, and the same numbers as the full check's
+    T = np.concatenate([tensors(rng, (40,), noise) for noise in NOISES] + [special(rng)] * 5)
+    assert len(T) >= K.SMALL and null_lines(T).rank_one.any()
+    got, want = C.constraint_residuals(T), reference_residuals(T)
+    for f in C.FAMILIES:     # the block path's tolerance (the null lines: cofactors vs SVD)
+        np.testing.assert_allclose(got[f], want[f], rtol=1e-10, atol=1e-13, err_msg=f)
+    full = C.check_algebraic(T).residuals
+    for f in C.FAMILIES:
+        np.testing.assert_array_equal(got[f], full[f])
