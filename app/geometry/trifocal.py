@@ -15,7 +15,6 @@ import numpy as np
 from ._arrays import (
     ARRAYS,
     FLOATS,
-    SMALL,
     Array,
     Lanes,
     as_array,
@@ -28,7 +27,7 @@ from ._arrays import (
     unit_tensor_of_floats,
     validated_unit,
 )
-from ._kernels import chunks
+from ._kernels import SMALL, chunks
 from ._singular import singular_values
 from .camera import optical_centre, validate_cameras
 from .errors import InvalidInputError

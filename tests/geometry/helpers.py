@@ -93,3 +93,17 @@ def straddling_rank_tol(rng: np.random.Generator, views: int, count: int):
                                          RANK_TOL * 10.0 ** rng.uniform(-1, 1)])
         s = lapack_singular_values(P[n % views])
         yield P, n % views, s, bool(s[2] <= RANK_TOL * s[0])
+
+
+def assert_lists_read_as_arrays(fn, bad, same) -> None:
+    """fn(bad) (nested lists, maybe malformed) does what fn(np.asarray(bad, float)) does:
+    raises the same exception type, or gives the same result (``same(a, b)`` asserts it)."""
+    import pytest
+
+    try:
+        want = fn(np.asarray(bad, dtype=float))
+    except Exception as exc:                                       # noqa: BLE001
+        with pytest.raises(type(exc)):
+            fn(bad)
+        return
+    same(fn(bad), want)

@@ -33,6 +33,7 @@ from app.geometry.trifocal import (
 )
 from tests.geometry.helpers import (
     assert_lists_fail_as_arrays,
+    assert_lists_read_as_arrays,
     assert_proportional,
     compare_three,
     det4_tensor,
@@ -457,13 +458,7 @@ class TestTrifocalFromCameras:
         [[[1] * 4] * 3] * 3, [[[float("inf")] * 4] * 3] * 3, [[[1e308] * 4] * 3] * 3,
     ])
     def test_lists_are_read_as_arrays(self, bad):
-        try:
-            want = trifocal_from_cameras(np.asarray(bad, dtype=float))
-        except Exception as exc:                                       # noqa: BLE001
-            with pytest.raises(type(exc)):
-                trifocal_from_cameras(bad)
-            return
-        _assert_same(trifocal_from_cameras(bad), want)
+        assert_lists_read_as_arrays(trifocal_from_cameras, bad, _assert_same)
 
     def test_lists_fail_as_arrays(self, rng):
         P = rng.normal(size=(3, 3, 4))

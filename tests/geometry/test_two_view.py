@@ -18,6 +18,7 @@ from app.geometry.two_view import (
 from tests.geometry.helpers import (
     assert_close,
     assert_lists_fail_as_arrays,
+    assert_lists_read_as_arrays,
     assert_proportional,
     lapack_singular_values,
     straddling_rank_tol,
@@ -188,13 +189,7 @@ class TestCameraPairs:
         [[[1] * 4] * 3] * 2, [[[float("nan")] + [1.0] * 3] * 3] * 2, [[[True] * 4] * 3] * 2,
     ])
     def test_lists_are_read_as_arrays(self, bad):
-        try:
-            want = camera_pairs(np.asarray(bad, dtype=float))
-        except Exception as exc:                                       # noqa: BLE001
-            with pytest.raises(type(exc)):
-                camera_pairs(bad)
-            return
-        _same_pair(camera_pairs(bad), want)
+        assert_lists_read_as_arrays(camera_pairs, bad, _same_pair)
 
     def test_two_views_reports_the_condition_numbers_and_affinity(self, rng):
         for P in _pairs(7, 10):
