@@ -19,7 +19,6 @@ from app.geometry import (
     points_transfer,
     three_views,
 )
-from app.geometry._arrays import unit_tensor_of_floats, validated_unit
 from app.geometry.camera import RANK_TOL, optical_centre, project_line, project_points
 from app.geometry.errors import ZeroVectorError
 from app.geometry.lines import join
@@ -48,7 +47,7 @@ from tests.geometry.scenes import (
     krt,
     with_values,
 )
-from tests.reference import reference_three_views, trilinearities
+from tests.reference import careful_unit, reference_three_views, trilinearities
 
 
 def test_eq22_equals_brute_force_determinants(rng):
@@ -481,16 +480,17 @@ class TestTrifocalFromCameras:
 
 
 class TestValidateTensor:
-    def test_equals_the_array_path(self) -> None:
+    def test_lists_equal_an_array(self) -> None:
         rng = np.random.default_rng(4)
         for n in range(300):
             T = rng.normal(size=(3, 3, 3)) * 10.0 ** rng.integers(-120, 120)
             if n % 5 == 0:
                 T[rng.integers(0, 3)] = 0.0                     # a zero slice is still a tensor
-            got = unit_tensor_of_floats(T.tolist())
-            want = validated_unit(T, (3, 3, 3), "tensor")       # an array: the numpy path
-            assert got is not None and got.shape == (3, 3, 3) and got.dtype == np.float64
+            got = validate_tensor(T.tolist())
+            want = validate_tensor(T)                           # an array: the numpy path
+            assert got.shape == (3, 3, 3) and got.dtype == np.float64
             np.testing.assert_allclose(got, want, rtol=0, atol=4e-16)
+            np.testing.assert_allclose(got, careful_unit(T, (3, 3, 3), "t"), rtol=0, atol=4e-16)
             assert abs(np.linalg.norm(got) - 1.0) <= 4e-16
 
     @pytest.mark.parametrize("bad", [
@@ -499,8 +499,8 @@ class TestValidateTensor:
         [[[float("inf")] + [1.0] * 2] * 3] * 3, [[[1e200] * 3] * 3] * 3,
         [[[1e-150] * 3] * 3] * 3, [[[0.0] * 3] * 3] * 3, [[[[1.0] * 3] * 3] * 3],
     ])
-    def test_anything_else_is_left_to_the_array_path(self, bad: Any) -> None:
-        assert unit_tensor_of_floats(bad) is None
+    def test_anything_else_as_an_array(self, bad: Any) -> None:
+        assert_lists_read_as_arrays(validate_tensor, bad, np.testing.assert_array_equal)
 
     def test_the_errors_are_the_array_paths(self) -> None:
         with pytest.raises(ZeroVectorError):
