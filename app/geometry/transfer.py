@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +28,6 @@ from ._nulls_one import common_point, slice_null_lines
 from .camera import backproject_line
 from .decompose import canonical_cameras, epipoles_from_tensor
 from .lines import join
-from .manifold import residual
 from .trifocal import bilinear, centres_collinear, contract_point, epipolar_transfer_points
 
 TRANSFER_CODES: tuple[str | None, ...] = (None, "corresponding_epipolar_lines",
@@ -60,11 +60,22 @@ def _epipoles_and_warnings(T: Array) -> tuple[Array, Array, list[str]]:
     of T that no tensor with these epipoles explains (an upper bound of the distance to the
     manifold, zero for a trifocal tensor) exceeds NOT_TRIFOCAL_TOL."""
     e21, e31 = epipoles_from_tensor(T)
-    r = residual(T, e21, e31)
+    m = T.size // 27
+    if m == 0:
+        return e21, e31, []
     # the largest Frobenius norm, as the square root of the largest sum of squares (the same
-    # value: the square root is correctly rounded and increasing)
-    worst = (math.sqrt(np.maximum.reduce(np.add.reduce(r * r, axis=(-3, -2, -1)), axis=None))
-             if r.size else 0.0)
+    # value: the square root is correctly rounded and increasing), block by block
+    # (lanes of floats item by item below SMALL tensors, of arrays from there)
+    t, a, b = T.reshape((m, 27)), e21.reshape((m, 3)), e31.reshape((m, 3))
+    if m < _k.SMALL:
+        f2 = max(_off_the_form(item)
+                 for item in zip(t.tolist(), a.tolist(), b.tolist(), strict=True))
+    else:
+        f2 = 0.0
+        for start, stop in _k.chunks(m):
+            f = _off_the_form([list(np.ascontiguousarray(x[start:stop].T)) for x in (t, a, b)])
+            f2 = max(f2, float(np.maximum.reduce(f, axis=None)))
+    worst = math.sqrt(f2)
     if worst > NOT_TRIFOCAL_TOL:
         return e21, e31, _not_trifocal_warnings(worst)
     return e21, e31, []
@@ -129,20 +140,14 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
 SCALAR_LINES = 8
 
 
-def _not_trifocal_floats(T: list[float]) -> tuple[list[str], bool]:
-    """``_epipoles_and_warnings``'s warnings for one unit tensor (27 floats), and whether the
-    epipoles were read here (False: the array path must decide)."""
-    lines = slice_null_lines(T)
-    if lines is None:
-        return [], False
-    a, b = common_point(lines[0]), common_point(lines[1])
-    if a is None or b is None:
-        return [], False
-    a0, a1, a2 = a
-    b0, b1, b2 = b
-    f = 0.0
+def _off_the_form(lanes: Any) -> Any:
+    """|Q_a T Q_b|_F^2 = sum_n |Q_a T_n Q_b|_F^2 (``manifold.residual``: the part of T that no
+    tensor with the unit epipoles a, b explains), over lanes (``_arrays.Lanes``): the 27
+    entries of T, then a and b. Q_a T_n Q_b = T_n - a (T_n^T a - c b)^T - (T_n b) b^T with
+    c = a^T T_n b."""
+    T, (a0, a1, a2), (b0, b1, b2) = lanes
+    f: Any = 0.0
     for n in range(3):
-        # Q_a T_n Q_b = T_n - a (T_n^T a - c b)^T - (T_n b) b^T, c = a^T T_n b
         t = T[9 * n:9 * n + 9]
         x0 = t[0] * b0 + t[1] * b1 + t[2] * b2
         x1 = t[3] * b0 + t[4] * b1 + t[5] * b2
@@ -155,7 +160,20 @@ def _not_trifocal_floats(T: list[float]) -> tuple[list[str], bool]:
             r0 = t[3 * u] - au * y0 - xu * b0
             r1 = t[3 * u + 1] - au * y1 - xu * b1
             r2 = t[3 * u + 2] - au * y2 - xu * b2
-            f += r0 * r0 + r1 * r1 + r2 * r2
+            f = f + (r0 * r0 + r1 * r1 + r2 * r2)
+    return f
+
+
+def _not_trifocal_floats(T: list[float]) -> tuple[list[str], bool]:
+    """``_epipoles_and_warnings``'s warnings for one unit tensor (27 floats), and whether the
+    epipoles were read here (False: the array path must decide)."""
+    lines = slice_null_lines(T)
+    if lines is None:
+        return [], False
+    a, b = common_point(lines[0]), common_point(lines[1])
+    if a is None or b is None:
+        return [], False
+    f = _off_the_form([T, list(a), list(b)])
     worst = math.sqrt(f)
     return (_not_trifocal_warnings(worst) if worst > NOT_TRIFOCAL_TOL else []), True
 
