@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from operator import mul
 from typing import Any
 
 import numpy as np
@@ -78,32 +79,6 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
     return out
 
 
-def as_conditioned(x: Any, core: tuple[int, ...], name: str,
-                   items: int) -> tuple[Array, Array | None]:
-    """``as_array(x, core, name)`` and, when it holds fewer than ``items`` items of shape
-    ``core`` (at least one), ``condition(that, len(core) - 1, name, allow_zero=True)``: each
-    sub-item (a camera of a camera pair or triple) scaled by its power of two; None otherwise.
-
-    Made for a request's one item: the largest |entry| of each sub-item, which conditioning
-    needs, also decides finiteness (np.maximum propagates NaN and inf), so the sum and the
-    errstate of ``as_array`` are spared. Anything else (no item, a non-finite entry, a wrong
-    shape, not numbers) takes ``as_array``, which raises its errors.
-    """
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        return as_array(x, core, name), None       # raises
-    k = len(core)
-    if a.ndim >= k and a.shape[a.ndim - k:] == core and 0 < a.size < items * math.prod(core):
-        top = np.maximum.reduce(np.abs(a), axis=tuple(range(a.ndim - k + 1, a.ndim)),
-                                keepdims=True)
-        if math.isfinite(np.maximum.reduce(top, axis=None)):
-            _, e = np.frexp(top)                  # as ``condition``: a zero sub-item stays zero
-            out: Array = np.ldexp(a, -e)
-            return a, out
-    return as_array(a, core, name), None
-
-
 # The direct paths divide by the norm straight from the input where that is the careful path's
 # quotient: no square overflows below _DIRECT_MAX, and no squared norm above _DIRECT_MIN_SQUARE
 # has lost bits to underflow (a NaN fails both comparisons).
@@ -111,10 +86,14 @@ _DIRECT_MAX = 1e140
 _DIRECT_MIN_SQUARE = 1e-280
 
 
-# The one size threshold between a request's few items and a batch: under SMALL items the
-# core keeps its trailing-axis code (few numpy calls over tiny arrays), from SMALL on the
-# items-last kernels of ``_kernels`` (long loops over the items) and the one-pass path of
-# ``validated_unit`` (which had its own threshold of the same value).
+# The one size threshold between a request's few items and a batch. Under SMALL items the
+# lanes formulas run item by item on Python floats (the camera constructions) and the rest of
+# the core keeps its trailing-axis code (few numpy calls over tiny arrays); from SMALL on the
+# lanes run on arrays, and the items-last kernels of ``_kernels`` (long loops over the items)
+# and the one-pass path of ``validated_unit`` take over. Measured for the three views (in
+# turns, one process per side): 24 triples take 1.18 ms as arrays and about 1.3 ms as 24
+# floats triples (55 us each), 10 take 0.55 ms as floats, where the arrays' 2,500 numpy
+# calls cost about as much at any size below a few hundred.
 SMALL = 24
 
 
@@ -140,11 +119,10 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
-# Rows of at least this many entries are divided _ROWS_STEP rows at a time by a repeated
-# divisor: numpy's broadcast of one divisor per row runs its inner loop over each row, which
-# for the 27 entries of a tensor took 1.6 times as long (the same quotients).
+# Rows of at least this many entries are divided CHUNK rows at a time by a repeated divisor:
+# numpy's broadcast of one divisor per row runs its inner loop over each row, which for the 27
+# entries of a tensor took 1.6 times as long (the same quotients).
 _WIDE_ROWS = 16
-_ROWS_STEP = 4096
 
 
 def _divide_rows(flat: Array, s: Array) -> Array:
@@ -154,8 +132,8 @@ def _divide_rows(flat: Array, s: Array) -> Array:
         out: Array = flat / s[:, None]
         return out
     out = np.empty_like(flat)
-    for start in range(0, m, _ROWS_STEP):
-        stop = min(start + _ROWS_STEP, m)
+    for start in range(0, m, CHUNK):
+        stop = min(start + CHUNK, m)
         np.divide(flat[start:stop], np.repeat(s[start:stop], k).reshape(stop - start, k),
                   out=out[start:stop])
     return out
@@ -286,13 +264,11 @@ def validated_unit_pair(a: Any, b: Any, core: tuple[int, ...]) -> tuple[Array, A
     return None if out is None else (out[0], out[1])
 
 
-# Flags of at most this many items are read as a list: over a request's few flags a ufunc
-# reduction costs several times more (cold in the server's caches: about 22 us against 9).
-_FEW_FLAGS = 64
-
-
 def _over_flags(flags: Any, ufunc: np.ufunc, python: Callable[[Iterable[bool]], bool]) -> bool:
-    if flags.size > _FEW_FLAGS:
+    # the flags of a request's few items (fewer than SMALL, at most three flags each: the
+    # pairs of a triple) are read as a list: there a ufunc reduction costs several times more
+    # (cold in the server's caches: about 22 us against 9)
+    if flags.size >= 3 * SMALL:
         return bool(ufunc.reduce(flags, axis=None))
     if flags.ndim == 0:
         return bool(flags)
@@ -351,3 +327,70 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
     """d(a, b, c): the determinant of the matrix with columns a, b, c (docs/conventions.md §2)."""
     out: Array = np.sum(a * cross(b, c), axis=-1)
     return out
+
+
+# --- lanes --------------------------------------------------------------------------------
+# A per-item formula is written once, as straight-line arithmetic over "lanes": each quantity
+# of the item is one Python float (one item) or one numpy array holding it for every item of a
+# block (many items). + - * / and sqrt round the same way on both (IEEE 754, correctly
+# rounded), so the two give the same bits and a batch equals a loop exactly. Branches are
+# masks: comparisons combine with & and |, and ^ True negates (on Python bools as on arrays
+# of them); a lane is picked by arithmetic that is exact (x * mask is x or 0, n + (n == 0) is
+# n or 1); a loop or a computation stops when no lane needs it (``every``, ``some``). Python
+# floats raise where arrays give inf or NaN (a square root below zero, a division by zero),
+# so a formula divides by, or takes the square root of, only what it tested in every lane it
+# goes on with (the arrays' lanes run under np.errstate for the others).
+
+
+class Lanes:
+    """The operations of a lanes formula that differ between floats and arrays."""
+
+    __slots__ = ("every", "some", "sqrt")
+
+    def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
+                 some: Callable[[Any], bool]) -> None:
+        self.sqrt, self.every, self.some = sqrt, every, some
+
+
+FLOATS = Lanes(math.sqrt, bool, bool)
+ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)))
+
+
+def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """v / |v| over lanes, the squares summed in the order of v; zero stays zero."""
+    n = lanes.sqrt(sum(map(mul, v, v)))
+    s = n + (n == 0.0)                              # 1 for zero, n itself (exactly) otherwise
+    return [x / s for x in v]
+
+
+def unit3_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``unit_lanes`` of three lanes, written out (the same operations: 0 + x0^2 = x0^2)."""
+    a, b, c = v
+    n = lanes.sqrt((a * a + b * b) + c * c)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s]
+
+
+def unit4_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """``unit_lanes`` of four lanes, written out."""
+    a, b, c, d = v
+    n = lanes.sqrt(((a * a + b * b) + c * c) + d * d)
+    s = n + (n == 0.0)
+    return [a / s, b / s, c / s, d / s]
+
+
+# The one memory block size of the core: the items-last code (the lanes over arrays, the
+# kernels of ``_kernels``) walks a batch CHUNK items at a time.
+# Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
+# temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
+# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048, 4096 took
+# 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
+# and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
+# 2048 had been about 10% faster for the constraints and 20% for the construction. With
+# glibc's default thresholds 4096 was 5-40% slower at 10,000: its blocks were faulted in
+# again each time. On an AMD EPYC with 512 KB of L2 (N = 100,000, best of 5 in two runs,
+# 4096 against the others): 2048 took 1.08-1.29x the time, 1024 1.34-1.62x, and 8192 was
+# 0.88-1.03x for the construction, 0.72-0.97x for the constraints (0.72 against a slow
+# turn of 4096) and 0.90-0.93x for the epipoles and F's: CHUNK stays 4096, within about 10%
+# of the best on both hosts, where 8192 was 10-20% behind on the Intel one.
+CHUNK = 4096
