@@ -66,6 +66,11 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
     m = math.prod(batch)
     flat = [np.broadcast_to(P, batch + (3, 4)).reshape((m, 12)) for P in Ps]
     out = np.empty((m, 27))
+    if m < SMALL:   # each triple as floats, as three_views does (one triple: 33 us; as arrays
+        # of one item, where every lane operation is a numpy call: 150-280 us)
+        for i, (pi, pj, pk) in enumerate(zip(*(P.tolist() for P in flat), strict=True)):
+            out[i] = _tensor_lanes(camera_minors(pi), pj, pk)
+        return out.reshape(batch + (3, 3, 3))
     for start, stop in chunks(m):
         pi, pj, pk = (list(np.ascontiguousarray(P[start:stop].T)) for P in flat)
         out[start:stop] = np.array(_tensor_lanes(camera_minors(pi), pj, pk)).T
