@@ -116,3 +116,23 @@ def fibonacci_hemisphere(count):
     phi = i * np.pi * (3.0 - np.sqrt(5.0))
     r = np.sqrt(1.0 - z * z)
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+
+
+def pixel_cameras(rng, count):
+    """count triples of cameras K [R | t] (count, 3, 3, 4) in pixel coordinates: focal length
+    800, principal point (320, 240), the first camera at the origin, the others turned by
+    about 0.1 radian and moved by about 1 (the tensors' entries span 1e-12 to 1)."""
+    K = np.array([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]])
+    P = np.zeros((count, 3, 3, 4))
+    P[:, 0, :, :3] = K
+    for view in (1, 2):
+        w = 0.1 * rng.normal(size=(count, 3))
+        theta = np.linalg.norm(w, axis=1)[:, None, None]
+        W = np.zeros((count, 3, 3))
+        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+        W -= W.swapaxes(1, 2)
+        W /= theta
+        R = np.eye(3) + np.sin(theta) * W + (1 - np.cos(theta)) * (W @ W)     # Rodrigues
+        P[:, view, :, :3] = K @ R
+        P[:, view, :, 3] = (K @ rng.normal(size=(count, 3, 1)))[..., 0]
+    return P

@@ -11,6 +11,7 @@ from app.geometry.constraints import constraint_residuals
 from app.geometry.decompose import rebuild_error
 from app.geometry.manifold import nearest_trifocal
 from app.geometry.trifocal import canonical_tensor, trifocal_from_cameras
+from tests.geometry.manifold_model import pixel_cameras
 from tests.geometry.scenes import unit
 
 
@@ -28,6 +29,21 @@ class TestNearestTrifocal:
         p = nearest_trifocal(T)
         assert np.max(p.distance) < 1e-12
         assert np.all(p.converged)
+
+    @pytest.mark.parametrize("coordinates", ["normalised", "pixel"])
+    def test_exact_tensors_stop_at_once(self, rng, coordinates):
+        """A tensor on the manifold to rounding (built from cameras) stops within a few steps,
+        alone and in a batch: its steps soon predict no more than the gradient's rounding."""
+        P = (rng.normal(size=(100, 3, 3, 4)) if coordinates == "normalised"
+             else pixel_cameras(rng, 100))
+        T = unit(trifocal_from_cameras(P).tensor)
+        batch = nearest_trifocal(T, witnesses=False)
+        assert np.all(batch.converged)
+        assert np.max(batch.iterations) <= 2
+        assert np.max(batch.distance) < 1e-11
+        for X in T[:20]:
+            one = nearest_trifocal(X, witnesses=False)
+            assert bool(one.converged) and int(one.iterations) <= 2
 
     @pytest.mark.parametrize("noise", [1e-6, 1e-5, 1e-4, 1e-3, 1e-2])
     def test_distance_is_of_the_order_of_the_noise(self, rng, noise):

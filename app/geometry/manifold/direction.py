@@ -217,7 +217,7 @@ def _loop(ten: Tensor, st: Direction, radius: Any, idx: Any, start: int, out: Ou
         if deadline is not None and time.monotonic() > deadline:
             raise DeadlineExceeded("the distance computation ran past the request deadline")
         bn, step2, pred = direction_step(ten, st, radius)
-        final = negligible(step2, pred, st.g)
+        final = negligible(step2, pred, st.g, ten.T2)
         sane = ln.finite(pred)
         nxt = direction(ten, ln.pick(sane, bn, st.b))
         take = sane & ((nxt.g < st.g) | final)

@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import DeadlineExceeded
 from . import lanes as ln
 from .objective import (
+    F_FLOOR,
     Lanes,
     Tensor,
     closed_form,
@@ -287,7 +288,7 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
             d, step2, gd = chord.chord((ga0 + sa * a0, ga1 + sa * a1, ga2 + sa * a2,
                                         gb0 + sb * b0, gb1 + sb * b1, gb2 + sb * b2))  # P g6
             pred = 0.5 * (NEWTON_MU * step2 - gd)
-            final = negligible(step2, pred, f)
+            final = negligible(step2, pred, f, run.ten.T2)
             length = ln.sqrt(step2)
             go = final | (CUBIC * step2 * (length + run.reach) <= pred)
             ngo = ln.count(go)
@@ -315,7 +316,7 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
         d, step2, gd = step.step(g6)
         # the decrease of f/2 the model predicts: -(g.d + d^T H d / 2), H d = -g - damp d
         pred = 0.5 * (damp * step2 - gd)
-        final = negligible(step2, pred, f)
+        final = negligible(step2, pred, f, run.ten.T2)
         xn = retract(x, d)
         if ln.count(final) == k:
             run.x, run.done = xn, final
@@ -354,7 +355,7 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
         # a Newton step that failed: back to Gauss-Newton until the steps are 10x shorter
         run.radius = ln.where(newton & ln.negate(take), radius * 1e-2, radius)
         run.newton = take & (newton | (step2 <= radius))
-        run.done = final | (run.f <= 1e-30) | (run.mu > 1e12)
+        run.done = final | (run.f <= F_FLOOR * ten.T2) | (run.mu > 1e12)
         run.chord = None
 
 
@@ -364,7 +365,8 @@ def levenberg_marquardt(ten: Tensor, x: Lanes, pt: Lanes, f: Any, max_iter: int,
     its point pt and f there). Returns x, converged and iterations, lanes of the kind of f."""
     if ln.floats(f):
         out: Out = ([x], [False], [0])
-        run = _Run(0, ten, x, pt, f, 1e-3, f <= NEAR, SWITCH ** 2, f <= 1e-30, None, 0.0)
+        run = _Run(0, ten, x, pt, f, 1e-3, f <= NEAR, SWITCH ** 2, f <= F_FLOOR * ten.T2, None,
+                   0.0)
         _loop(run, 0, out, max_iter, deadline)
         return out[0][0], out[1][0], out[2][0]
     K = f.size
@@ -372,6 +374,6 @@ def levenberg_marquardt(ten: Tensor, x: Lanes, pt: Lanes, f: Any, max_iter: int,
     # mu: Levenberg-Marquardt damping of Gauss-Newton steps; newton: the next step is a
     # Newton step; radius: the squared Gauss-Newton step that switches to Newton
     run = _Run(np.arange(K), ten, x, pt, f, np.full(K, 1e-3), f <= NEAR,
-               np.full(K, SWITCH ** 2), f <= 1e-30, None, np.zeros(K))
+               np.full(K, SWITCH ** 2), f <= F_FLOOR * ten.T2, None, np.zeros(K))
     _loop(run, 0, out, max_iter, deadline)
     return tuple(out[0]), out[1], out[2]

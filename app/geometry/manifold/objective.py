@@ -25,8 +25,16 @@ import numpy as np
 from .._arrays import Array
 from . import lanes
 
-# Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12).
+# Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12), or
+# by no more than the rounding of the gradient alone predicts along it (``negligible``).
 PRED_TOL = 1e-12
+# The rounding of half the gradient g6, in units of |T|^2: each of its entries is three products
+# c_n Z_n minus three A x (or B x), terms of size up to |T|^2 that cancel near the manifold,
+# with A and B sums of nine products; a few eps |T|^2 (eps = 2^-52).
+GRADIENT_ROUNDING = 4 * 2.0 ** -52
+# f at most this times |T|^2 (a residual of about 4.5 eps |T|, the rounding of the residual
+# itself) ends an item at once.
+F_FLOOR = 1e-30
 
 _EYE = np.eye(3)
 
@@ -230,9 +238,22 @@ def tangent_basis(x0: Any, x1: Any, x2: Any) -> Lanes:
     return (-(u1 * h0), 1.0 - u1 * x1, -(u1 * x2), -(u2 * h0), -(u2 * x1), 1.0 - u2 * x2)
 
 
-def negligible(step2: Any, pred: Any, f: Any) -> Any:
-    """Whether a step of squared length step2 and predicted decrease pred of f/2 is the last."""
-    return (step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+def negligible(step2: Any, pred: Any, f: Any, T2: Any) -> Any:
+    """Whether a step of squared length step2 and predicted decrease pred of f/2 is the last,
+    for a tensor of squared norm T2.
+
+    The step is the last when it is shorter than 1e-12, when pred is at most PRED_TOL f, or
+    when |pred| <= GRADIENT_ROUNDING T2 |d|: pred is -g6 . d (plus the damping's term), and an
+    error of GRADIENT_ROUNDING T2 in the computed g6 alone moves it by up to that much, so the
+    decrease it predicts is rounding. Without this test a tensor on the manifold to rounding
+    (one built from cameras) went on: f stays above PRED_TOL f's reach once it is at the
+    residual's rounding (f there is that of the last evaluated point, the later Newton steps
+    being taken unevaluated), and the steps, solutions of an ill-conditioned system (pixel
+    coordinates: entries from 1e-12 to 1) for a gradient that is all rounding, are 1e-11 long,
+    not 1e-12: tensors in pixel coordinates ran their 100 iterations, unconverged, and
+    exact ones in normalised coordinates up to 4 (now 2 for both)."""
+    return ((step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+            | (pred * pred <= (GRADIENT_ROUNDING * T2) ** 2 * step2))
 
 
 def cameras_lanes(x: Lanes, pt: Lanes) -> list[list[list[Any]]]:
