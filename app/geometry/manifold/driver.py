@@ -176,20 +176,19 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             items, bound = nl.off_rank_two()
             far[items[bound > EARLY_RESTART ** 2]] = True
         e21, e31 = epipoles_from_null_lines(T, nl, np.flatnonzero(far))
-    # every output of every item, one column per lane (floats or arrays alike), filled block
-    # by block: the blocks' lanes are freed as they are written
+    # every output of every item, one row per lane (floats or arrays alike), filled block by
+    # block: the blocks' lanes are freed as they are written, each into a contiguous row
     def rows(e: _Ends) -> tuple[Any, ...]:
-        cams = tuple(v for P in cameras_lanes(e.x, e.pt) for row in P for v in row) \
-            if witnesses else ()
-        return (ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + e.x + e.R + cams
+        return ((ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + e.x + e.R
+                + (cameras_lanes(e.x, e.pt) if witnesses else ()))
 
     if K == 1:           # one tensor: lanes of Python floats
         x0: Lanes = tuple(start if start is not None
                           else e21.reshape(3).tolist() + e31.reshape(3).tolist())
-        M = np.array(rows(_runs(flat[0], x0, max_iter, deadline, restart_above, False)))[None]
+        M = np.array(rows(_runs(flat[0], x0, max_iter, deadline, restart_above, False)))[:, None]
     else:
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
-        M = np.empty((K, 36 + 36 * witnesses))
+        M = np.empty((36 + 36 * witnesses, K))
         # in blocks of at most DISTANCE_BLOCK: the lanes of 100,000 tensors at once took 2.6x
         # the peak memory (+325 MB against +127) and no less time; blocks of the core's CHUNK
         # (4,096) took 1.2x the time (5.3-5.7 us per realistic tensor against 4.3-4.7)
@@ -199,15 +198,15 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
             e = _runs(flat[i:j], tuple(v[i:j] for v in x0), max_iter, deadline, restart_above,
                       far[i:j])
             for r, v in enumerate(rows(e)):
-                M[i:j, r] = v
+                M[r, i:j] = v
             del e
-    # C-contiguous copies of the columns (orjson writes only those itself; for one tensor
-    # they are already)
+    # the rows are contiguous; the items' vectors C-contiguous copies (orjson writes only
+    # those itself; for one tensor they are already)
     c = np.ascontiguousarray
-    return Projection(distance=c(M[:, 0]).reshape(batch),
-                      nearest=T - M[:, 9:36].reshape(batch + (3, 3, 3)),
-                      cameras=c(M[:, 36:]).reshape(batch + (3, 3, 4)) if witnesses else None,
-                      epipoles=(c(M[:, 3:6]).reshape(batch + (3,)),
-                                c(M[:, 6:9]).reshape(batch + (3,))),
-                      converged=M[:, 1].astype(bool).reshape(batch),
-                      iterations=M[:, 2].astype(np.int64).reshape(batch))
+    return Projection(distance=M[0].reshape(batch),
+                      nearest=T - M[9:36].T.reshape(batch + (3, 3, 3)),
+                      cameras=c(M[36:].T).reshape(batch + (3, 3, 4)) if witnesses else None,
+                      epipoles=(c(M[3:6].T).reshape(batch + (3,)),
+                                c(M[6:9].T).reshape(batch + (3,))),
+                      converged=M[1].astype(bool).reshape(batch),
+                      iterations=M[2].astype(np.int64).reshape(batch))

@@ -256,14 +256,16 @@ def negligible(step2: Any, pred: Any, f: Any, T2: Any) -> Any:
             | (pred * pred <= (GRADIENT_ROUNDING * T2) ** 2 * step2))
 
 
-def cameras_lanes(x: Lanes, pt: Lanes) -> list[list[list[Any]]]:
-    """The canonical cameras (3, 3, 4) of T - R at x from its point: P1 = [I|0],
-    P2 = [T_n b | a], P3 = [c_n b - T_n^T a | b] = [-Q_b T_n^T a | b] (the columns of T - R are
-    those of T, as R b = 0 and R^T a = 0)."""
-    a, b = x[:3], x[3:]
-    zero = 0.0 * x[0]
+def cameras_lanes(x: Lanes, pt: Lanes) -> Lanes:
+    """The canonical cameras (3, 3, 4) of T - R at x from its point, as 36 lanes row by row:
+    P1 = [I|0], P2 = [T_n b | a], P3 = [c_n b - T_n^T a | b] = [-Q_b T_n^T a | b] (the
+    columns of T - R are those of T, as R b = 0 and R^T a = 0)."""
+    a0, a1, a2, b0, b1, b2 = x
+    zero = 0.0 * a0
     one = zero + 1.0
-    return [[[one, zero, zero, zero], [zero, one, zero, zero], [zero, zero, one, zero]],
-            [[pt[u], pt[3 + u], pt[6 + u], a[u]] for u in range(3)],
-            [[b[v] * pt[18] - pt[9 + v], b[v] * pt[19] - pt[12 + v],
-              b[v] * pt[20] - pt[15 + v], b[v]] for v in range(3)]]
+    c0, c1, c2 = pt[18:21]
+    return (one, zero, zero, zero, zero, one, zero, zero, zero, zero, one, zero,
+            pt[0], pt[3], pt[6], a0, pt[1], pt[4], pt[7], a1, pt[2], pt[5], pt[8], a2,
+            b0 * c0 - pt[9], b0 * c1 - pt[12], b0 * c2 - pt[15], b0,
+            b1 * c0 - pt[10], b1 * c1 - pt[13], b1 * c2 - pt[16], b1,
+            b2 * c0 - pt[11], b2 * c1 - pt[14], b2 * c2 - pt[17], b2)
