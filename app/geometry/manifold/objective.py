@@ -222,7 +222,9 @@ def closed_form(ten: Tensor, pt: Lanes) -> Any:
 
 def retract(x: Lanes, d: Lanes) -> Lanes:
     """(unit(a + d_a), unit(b + d_b))."""
-    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x, d, strict=True))
+    a0, a1, a2, b0, b1, b2 = x
+    d0, d1, d2, d3, d4, d5 = d
+    y0, y1, y2, y3, y4, y5 = a0 + d0, a1 + d1, a2 + d2, b0 + d3, b1 + d4, b2 + d5
     na = lanes.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     nb = lanes.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
     return (y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb)
