@@ -5,9 +5,11 @@ was, so that it settles in the same minima); once a step is shorter than ``SWITC
 the start when ``f <= NEAR``, a distance below 1e-3) they are Newton steps, which converge
 quadratically. A Newton step too short for the cubic remainder of the model to undo
 its predicted decrease is taken without evaluating f, and so is the last step, whose
-predicted decrease is negligible: from the decomposition's epipoles a tensor with noise 1e-6
-takes two iterations. After a step taken unevaluated an item goes on with that step's
-factored matrix (a chord) while the chord's steps stay as short.
+predicted decrease is negligible (against f, or against what the gradient's rounding alone
+predicts: ``objective.negligible``): from the decomposition's epipoles a tensor with noise
+1e-6 takes two iterations, and one on the manifold to rounding at most two. After a step
+taken unevaluated an item goes on with that step's factored matrix (a chord) while the
+chord's steps stay as short.
 
 The loop is written once over lanes (``objective``: Python floats for one tensor, arrays (K,)
 over the items of a batch; masks for the choices an item makes). Each step's system
