@@ -25,8 +25,16 @@ import numpy as np
 from .._arrays import Array
 from . import lanes
 
-# Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12).
+# Converged when a step would lower f/2 by at most PRED_TOL f (or is shorter than 1e-12), or
+# by no more than the rounding of the gradient alone predicts along it (``negligible``).
 PRED_TOL = 1e-12
+# The rounding of half the gradient g6, in units of |T|^2: each of its entries is three products
+# c_n Z_n minus three A x (or B x), terms of size up to |T|^2 that cancel near the manifold,
+# with A and B sums of nine products; a few eps |T|^2 (eps = 2^-52).
+GRADIENT_ROUNDING = 4 * 2.0 ** -52
+# f at most this times |T|^2 (a residual of about 4.5 eps |T|, the rounding of the residual
+# itself) ends an item at once.
+F_FLOOR = 1e-30
 
 _EYE = np.eye(3)
 
@@ -214,7 +222,9 @@ def closed_form(ten: Tensor, pt: Lanes) -> Any:
 
 def retract(x: Lanes, d: Lanes) -> Lanes:
     """(unit(a + d_a), unit(b + d_b))."""
-    y0, y1, y2, y3, y4, y5 = (u + v for u, v in zip(x, d, strict=True))
+    a0, a1, a2, b0, b1, b2 = x
+    d0, d1, d2, d3, d4, d5 = d
+    y0, y1, y2, y3, y4, y5 = a0 + d0, a1 + d1, a2 + d2, b0 + d3, b1 + d4, b2 + d5
     na = lanes.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     nb = lanes.sqrt(y3 * y3 + y4 * y4 + y5 * y5)
     return (y0 / na, y1 / na, y2 / na, y3 / nb, y4 / nb, y5 / nb)
@@ -230,19 +240,38 @@ def tangent_basis(x0: Any, x1: Any, x2: Any) -> Lanes:
     return (-(u1 * h0), 1.0 - u1 * x1, -(u1 * x2), -(u2 * h0), -(u2 * x1), 1.0 - u2 * x2)
 
 
-def negligible(step2: Any, pred: Any, f: Any) -> Any:
-    """Whether a step of squared length step2 and predicted decrease pred of f/2 is the last."""
-    return (step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+def negligible(step2: Any, pred: Any, f: Any, T2: Any) -> Any:
+    """Whether a step of squared length step2 and predicted decrease pred of f/2 is the last,
+    for a tensor of squared norm T2.
+
+    The step is the last when it is shorter than 1e-12, when pred is at most PRED_TOL f, or
+    when |pred| <= GRADIENT_ROUNDING T2 |d|. pred is -g6 . d (plus the damping's term), and an
+    error of GRADIENT_ROUNDING T2 in the computed g6 alone moves it by up to that much: what
+    such a step predicts is the gradient's rounding, not a decrease of f. The test is relative
+    to the tensor (T2), so it holds at any scale. Without it a tensor on the manifold to
+    rounding (one built from cameras) went on: its f, that of the last point evaluated (the
+    later Newton steps are taken unevaluated), stayed far above the point's own, so PRED_TOL f
+    was no test; and its steps, solutions of an ill-conditioned system (pixel coordinates:
+    entries from 1e-12 to 1) for a gradient that is all rounding, were about 3e-11 long, not
+    1e-12. Of 1,000 exact tensors in pixel coordinates 33 ran their 100 iterations unconverged
+    (11.9 on average), and exact ones in normalised coordinates took up to 8; both now stop
+    within 2, and the distances of 200 noisy tensors (noise 1e-6 and over) sum to the same
+    16 digits (those of the benchmark's realistic batches likewise).
+    """
+    return ((step2 <= 1e-24) | ((pred >= 0) & (pred <= PRED_TOL * f))
+            | (pred * pred <= (GRADIENT_ROUNDING * T2) ** 2 * step2))
 
 
-def cameras_lanes(x: Lanes, pt: Lanes) -> list[list[list[Any]]]:
-    """The canonical cameras (3, 3, 4) of T - R at x from its point: P1 = [I|0],
-    P2 = [T_n b | a], P3 = [c_n b - T_n^T a | b] = [-Q_b T_n^T a | b] (the columns of T - R are
-    those of T, as R b = 0 and R^T a = 0)."""
-    a, b = x[:3], x[3:]
-    zero = 0.0 * x[0]
+def cameras_lanes(x: Lanes, pt: Lanes) -> Lanes:
+    """The canonical cameras (3, 3, 4) of T - R at x from its point, as 36 lanes row by row:
+    P1 = [I|0], P2 = [T_n b | a], P3 = [c_n b - T_n^T a | b] = [-Q_b T_n^T a | b] (the
+    columns of T - R are those of T, as R b = 0 and R^T a = 0)."""
+    a0, a1, a2, b0, b1, b2 = x
+    zero = 0.0 * a0
     one = zero + 1.0
-    return [[[one, zero, zero, zero], [zero, one, zero, zero], [zero, zero, one, zero]],
-            [[pt[u], pt[3 + u], pt[6 + u], a[u]] for u in range(3)],
-            [[b[v] * pt[18] - pt[9 + v], b[v] * pt[19] - pt[12 + v],
-              b[v] * pt[20] - pt[15 + v], b[v]] for v in range(3)]]
+    c0, c1, c2 = pt[18:21]
+    return (one, zero, zero, zero, zero, one, zero, zero, zero, zero, one, zero,
+            pt[0], pt[3], pt[6], a0, pt[1], pt[4], pt[7], a1, pt[2], pt[5], pt[8], a2,
+            b0 * c0 - pt[9], b0 * c1 - pt[12], b0 * c2 - pt[15], b0,
+            b1 * c0 - pt[10], b1 * c1 - pt[13], b1 * c2 - pt[16], b1,
+            b2 * c0 - pt[11], b2 * c1 - pt[14], b2 * c2 - pt[17], b2)
