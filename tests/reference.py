@@ -221,6 +221,22 @@ def ab_residual(y, T):
     return residual(T, a, b).ravel()
 
 
+# --- null lines and common points by LAPACK ----------------------------------------------
+
+def svd_null_lines(T: Array) -> NullLines:
+    """The null lines of each slice T[..., n, :, :] (..., 3, 3, 3) as np.linalg.svd gives
+    them: left and right the last singular vectors, left2 and right2 the second."""
+    u, s, vt = np.linalg.svd(np.asarray(T, dtype=np.float64))
+    return NullLines(left=u[..., :, :, 2], right=vt[..., :, 2, :], left2=u[..., :, :, 1],
+                     right2=vt[..., :, 1, :], singular=s)
+
+
+def eigh_common_point(lines: Array) -> Array:
+    """The unit point nearest the lines (..., 3, 3) in least squares: the smallest
+    eigenvector of sum_n l_n l_n^T by np.linalg.eigh."""
+    return np.linalg.eigh(np.einsum("...ni,...nj->...ij", lines, lines))[1][..., :, 0]
+
+
 # --- vectors up to sign -------------------------------------------------------------------
 
 def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,24 +1,22 @@
-"""The null vectors of one tensor on Python floats (_nulls_one) are the block path's
-(_kernels.Nulls): the same items flagged, the same vectors to rounding, LAPACK's to rounding;
-and null_lines / the epipoles of one tensor take them only where those criteria hold."""
+"""The null lines and epipoles of one tensor (on Python floats) are the batch's (the block
+path) and LAPACK's to rounding; one tensor takes the floats only where they are as accurate,
+and LAPACK (bit for bit) elsewhere. Through the public functions: null_lines and
+epipoles_from_tensor of one tensor against the same tensors in a batch of many."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from app.geometry import _kernels as K
-from app.geometry._nulls_one import common_point, left_right_nulls, slice_null_lines
 from app.geometry.decompose import (
     NullLines,
-    _null_lines_svd,
     epipoles_from_null_lines,
     epipoles_from_tensor,
     null_lines,
 )
 from app.geometry.trifocal import trifocal_from_cameras, validate_tensor
 from tests.geometry.scenes import rank_one_slice, special
-from tests.reference import sign_free
+from tests.reference import eigh_common_point, sign_free, svd_null_lines
 
 EPS = float(np.finfo(float).eps)
 
@@ -26,7 +24,7 @@ EPS = float(np.finfo(float).eps)
 def matrices(rng: np.random.Generator) -> np.ndarray:
     """3x3 matrices (M, 3, 3) of norm at most about 1 (the slices of unit tensors, the
     kernels' domain): rank 2 with noise from 0 to 1, exactly rank 2, rank 1, zero, tiny,
-    nearly rank 1, and with a zero row or column."""
+    nearly rank 1, and with a zero row or column; M a multiple of 3."""
     T = trifocal_from_cameras(rng.normal(size=(60, 3, 3, 4))).tensor.reshape(-1, 3, 3)
     T /= np.abs(T).max()
     out = [T]
@@ -41,106 +39,138 @@ def matrices(rng: np.random.Generator) -> np.ndarray:
     zero_col = T[5:10].copy()
     zero_col[:, :, 2] = 0.0
     out += [zero_row, zero_col]
-    return np.concatenate(out)
+    A = np.concatenate(out)
+    return A[rng.permutation(len(A))][: len(A) // 3 * 3]
 
 
-def test_left_right_nulls_are_the_block_paths(rng):
-    A = matrices(rng)
-    nulls = K.Nulls(np.moveaxis(A, 0, -1))                # A[i, j, item]
-    ok = nulls.ok.tolist()
-    assert 0.3 < np.mean(ok) < 0.95                       # both kinds are in the sample
-    u_svd, s, vt = np.linalg.svd(A)
-    cond = s[:, 0] / np.where(s[:, 1] > s[:, 2], s[:, 1] - s[:, 2], 1.0)
-    for i, a in enumerate(A):
-        got = left_right_nulls(a.reshape(9).tolist())
-        assert (got is not None) == ok[i], i
-        if got is None:
-            continue
-        u, v = np.array(got[0]), np.array(got[1])
-        assert sign_free(u, nulls.left[:, i]) <= 8 * EPS
-        assert sign_free(v, nulls.right[:, i]) <= 8 * EPS
-        # LAPACK's own error is about eps s1 / (s2 - s3); 100 eps times that
-        assert sign_free(v, vt[i, 2]) <= 100 * EPS * cond[i]
-        assert sign_free(u, u_svd[i, :, 2]) <= 100 * EPS * cond[i]
+def tensor_with_slice(rng: np.random.Generator, slice0: list[float]) -> np.ndarray:
+    """A trifocal tensor whose first slice is replaced by slice0 (row-major)."""
+    T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor.copy()
+    T[0] = np.reshape(slice0, (3, 3))
+    return T
 
 
-def test_left_right_nulls_refuse_what_the_block_path_refuses():
-    assert left_right_nulls([0.0] * 9) is None
-    assert left_right_nulls([1.0, 2.0, 3.0, 2.0, 4.0, 6.0, -1.0, -2.0, -3.0]) is None   # rank 1
-    assert left_right_nulls([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]) is None      # rank 3
-    got = left_right_nulls([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])               # rank 2
-    assert got is not None
-    assert sign_free(np.array(got[1]), np.array([0.0, 0.0, 1.0])) == 0.0
-    assert sign_free(np.array(got[0]), np.array([0.0, 0.0, 1.0])) == 0.0
+class TestNullLines:
+    def test_one_tensor_is_the_batch_and_lapack(self, rng):
+        """Each triple of matrices as the slices of one tensor: null_lines of it alone (the
+        floats) is null_lines of all in one batch (the block path) to 8 eps where the batch
+        did not hand the item to LAPACK, and LAPACK's to its own accuracy everywhere."""
+        T = matrices(rng).reshape(-1, 3, 3, 3)
+        batch = null_lines(T)
+        lapack = np.linalg.svd(T)
+        fallback = set(batch.fallback().tolist())
+        assert 0.05 < len(fallback) / len(T) < 0.95            # both kinds in the sample
+        u_svd, s, vt = lapack
+        cond = s[..., 0] / np.where(s[..., 1] > s[..., 2], s[..., 1] - s[..., 2], 1.0)
+        floats = 0
+        for i, t in enumerate(T):
+            one = null_lines(t)
+            floats += "singular" not in one.__dict__
+            if i not in fallback:
+                assert np.max(sign_free(one.left, batch.left[i])) <= 8 * EPS
+                assert np.max(sign_free(one.right, batch.right[i])) <= 8 * EPS
+            if not np.any(batch.rank_one[i]):
+                # LAPACK's own error is about eps s1 / (s2 - s3); 100 eps times that
+                assert np.all(sign_free(one.right, vt[i, :, 2]) <= 100 * EPS * cond[i])
+                assert np.all(sign_free(one.left, u_svd[i, :, :, 2]) <= 100 * EPS * cond[i])
+        assert 0 < floats < len(T)
+
+    @pytest.mark.parametrize("slice0", [
+        [0.0] * 9,
+        [1.0, 2.0, 3.0, 2.0, 4.0, 6.0, -1.0, -2.0, -3.0],                     # rank 1
+        [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],                        # rank 3
+    ])
+    def test_a_slice_the_floats_refuse_gives_lapack_bit_for_bit(self, rng, slice0):
+        T = tensor_with_slice(rng, slice0)
+        got, want = null_lines(T), svd_null_lines(T)
+        assert "singular" in got.__dict__
+        np.testing.assert_array_equal(got.left, want.left)
+        np.testing.assert_array_equal(got.right, want.right)
+
+    def test_an_exactly_rank_two_slice_gives_its_exact_nulls(self, rng):
+        T = tensor_with_slice(rng, [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+        got = null_lines(T)
+        assert "singular" not in got.__dict__                  # the floats took it
+        assert sign_free(got.right[0], np.array([0.0, 0.0, 1.0])) == 0.0
+        assert sign_free(got.left[0], np.array([0.0, 0.0, 1.0])) == 0.0
+
+    @pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-6, 1e-3))
+    def test_null_lines_of_one_tensor_are_the_svds(self, rng, noise):
+        used = 0
+        for _ in range(20):
+            T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
+            T = validate_tensor(T + noise * rng.normal(size=T.shape))
+            for t in (T, T[None]):
+                fast, ref = null_lines(t), svd_null_lines(t)
+                python = "singular" not in fast.__dict__
+                used += python
+                assert isinstance(fast, NullLines)
+                assert np.max(sign_free(fast.left, ref.left)) < 1e-11
+                assert np.max(sign_free(fast.right, ref.right)) < 1e-11
+                assert fast.left.shape == ref.left.shape == t.shape[:-3] + (3, 3)
+                assert np.array_equal(fast.rank_one, ref.rank_one)
+                assert np.array_equal(fast.slice_rank_two(1e-6),
+                                      ref.singular[..., 1] > 1e-6 * ref.singular[..., 0])
+                # asked for, the rest comes from the block path
+                np.testing.assert_allclose(fast.singular, ref.singular, rtol=0,
+                                           atol=1e-14 * np.max(ref.singular))
+                a, b = epipoles_from_null_lines(t, fast)
+                ra, rb = epipoles_from_null_lines(t, ref)
+                assert a.shape == ra.shape == t.shape[:-3] + (3,)
+                assert np.max(sign_free(a, ra)) < 1e-11 and np.max(sign_free(b, rb)) < 1e-11
+        if noise <= 1e-6:
+            assert used == 40               # near the manifold the Python path is the only one
+
+    def test_one_tensor_with_a_rank_one_slice_takes_the_svd(self, rng):
+        t = rank_one_slice(rng, 1)
+        nl = null_lines(t)
+        assert "singular" in nl.__dict__ and bool(nl.rank_one[1])
+        ref = svd_null_lines(t)
+        np.testing.assert_array_equal(nl.left, ref.left)
+        np.testing.assert_array_equal(nl.right, ref.right)
 
 
-def test_common_points_are_the_block_paths(rng):
-    T = trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor
-    T = np.concatenate([T, validate_tensor(T + 1e-3 * rng.normal(size=T.shape)),
-                        validate_tensor(rng.normal(size=(10, 3, 3, 3)))])
-    nl = _null_lines_svd(T)
-    # _kernels takes [component, n, b]: left[b, n, component] -> (component, n, b)
-    a, b, ok = K.common_points(nl.left.transpose(2, 1, 0), nl.right.transpose(2, 1, 0))
-    okl = ok.tolist()
-    assert 0.5 < np.mean(okl) < 1.0
-    for i in range(len(T)):
-        for side, lines, want in ((0, nl.left[i], a[:, i]), (1, nl.right[i], b[:, i])):
-            got = common_point(lines.tolist())
-            assert (got is not None) == okl[side][i]
-            if got is not None:
-                assert sign_free(np.array(got), want) <= 8 * EPS
+class TestEpipolesFromTensor:
+    def test_one_tensor_is_the_batch(self, rng):
+        """The common points of one tensor's null lines (on floats where they are sure, else
+        eigh) are the batch's (the block path's, else eigh) to rounding, and the least-squares
+        point of LAPACK's null lines."""
+        T = trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor
+        T = np.concatenate([T, validate_tensor(T + 1e-3 * rng.normal(size=T.shape))])
+        a, b = epipoles_from_tensor(T)
+        ref = svd_null_lines(T)
+        ra, rb = eigh_common_point(ref.left), eigh_common_point(ref.right)
+        for i, t in enumerate(T):
+            one = epipoles_from_tensor(t)
+            assert sign_free(one[0], a[i]) <= 1e-12 and sign_free(one[1], b[i]) <= 1e-12
+            assert sign_free(one[0], ra[i]) <= 1e-10 and sign_free(one[1], rb[i]) <= 1e-10
 
+    def test_nearly_parallel_lines_go_to_eigh(self, rng):
+        """Null lines within 1e-4 of one another meet nowhere near a point: the floats'
+        intersection of two of them is not the answer, the least-squares point of all three
+        (eigh) is."""
+        line = rng.normal(size=3)
+        lines = line + 1e-4 * rng.normal(size=(3, 3))
+        lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
+        e = rng.normal(size=3)
+        e /= np.linalg.norm(e)
+        T = np.empty((3, 3, 3))
+        for n in range(3):   # T[n] of left null line lines[n], right null line r through e
+            r = np.cross(e, rng.normal(size=3))
+            r /= np.linalg.norm(r)
+            T[n] = ((np.eye(3) - np.outer(lines[n], lines[n])) @ rng.normal(size=(3, 3))
+                    @ (np.eye(3) - np.outer(r, r)))
+        T /= np.linalg.norm(T)
+        e21, e31 = epipoles_from_tensor(T)
+        want = eigh_common_point(svd_null_lines(T).left)
+        assert sign_free(e21, want) <= 1e-6
+        assert sign_free(e31, e) <= 1e-12
 
-def test_nearly_parallel_lines_go_to_eigh(rng):
-    line = rng.normal(size=3)
-    lines = line + 1e-4 * rng.normal(size=(3, 3))
-    lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
-    assert common_point(lines.tolist()) is None
-
-
-@pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-6, 1e-3))
-def test_null_lines_of_one_tensor_are_the_svds(rng, noise):
-    used = 0
-    for _ in range(20):
-        T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
-        T = validate_tensor(T + noise * rng.normal(size=T.shape))
-        for t in (T, T[None]):
-            fast, ref = null_lines(t), _null_lines_svd(t)
-            python = slice_null_lines(t.reshape(27).tolist()) is not None
-            used += python
-            assert isinstance(fast, NullLines) and ("singular" not in fast.__dict__) == python
-            assert np.max(sign_free(fast.left, ref.left)) < 1e-11
-            assert np.max(sign_free(fast.right, ref.right)) < 1e-11
-            assert fast.left.shape == ref.left.shape == t.shape[:-3] + (3, 3)
-            assert np.array_equal(fast.rank_one, ref.rank_one)
-            assert np.array_equal(fast.slice_rank_two(1e-6),
-                                  ref.singular[..., 1] > 1e-6 * ref.singular[..., 0])
-            # asked for, the rest comes from the block path
-            np.testing.assert_allclose(fast.singular, ref.singular, rtol=0,
-                                       atol=1e-14 * np.max(ref.singular))
-            a, b = epipoles_from_null_lines(t, fast)
-            ra, rb = epipoles_from_null_lines(t, ref)
-            assert a.shape == ra.shape == t.shape[:-3] + (3,)
-            assert np.max(sign_free(a, ra)) < 1e-11 and np.max(sign_free(b, rb)) < 1e-11
-    if noise <= 1e-6:
-        assert used == 40               # near the manifold the Python path is the only one
-
-
-def test_one_tensor_with_a_rank_one_slice_takes_the_svd(rng):
-    t = rank_one_slice(rng, 1)
-    assert slice_null_lines(t.reshape(27).tolist()) is None
-    nl = null_lines(t)
-    assert "singular" in nl.__dict__ and bool(nl.rank_one[1])        # _null_lines_svd's
-    ref = _null_lines_svd(t)
-    np.testing.assert_array_equal(nl.left, ref.left)
-    np.testing.assert_array_equal(nl.right, ref.right)
-
-
-def test_the_special_tensors_keep_their_epipoles(rng):
-    # rank-1 slices (Remark 1) and degenerate null lines: the paths that are not ok give the
-    # numpy path's answers exactly
-    for t in special(rng)[:3]:
-        a, b = epipoles_from_tensor(t)
-        ra, rb = epipoles_from_null_lines(t, _null_lines_svd(t))
-        np.testing.assert_array_equal(a, ra)
-        np.testing.assert_array_equal(b, rb)
+    def test_the_special_tensors_keep_their_epipoles(self, rng):
+        # rank-1 slices (Remark 1) and degenerate null lines: the paths that are not ok give
+        # LAPACK's null lines' answers exactly
+        for t in special(rng)[:3]:
+            a, b = epipoles_from_tensor(t)
+            ra, rb = epipoles_from_null_lines(t, svd_null_lines(t))
+            np.testing.assert_array_equal(a, ra)
+            np.testing.assert_array_equal(b, rb)
