@@ -1,14 +1,22 @@
-"""The closed forms of app.geometry._sym3: the eigenvalues of symmetric 3x3 matrices and the SVD
-of 3x3 matrices (svd3), against LAPACK."""
+"""The closed forms for 3x3 matrices, through the public functions that use them: the SVD of
+many slices (null_lines of a batch whose items the block path hands on: more than
+SVD3_ITEMS of them go to the closed form) against LAPACK, and the top eigenpair of symmetric
+3x3 matrices (manifold.direction.top_eigenpair, on floats and on arrays) against LAPACK,
+including the repeated and nearly repeated eigenvalues."""
 
 import numpy as np
 import pytest
 
-from app.geometry import _sym3
+from app.geometry.decompose import SVD3_ITEMS, null_lines
+from app.geometry.manifold.direction import top_eigenpair
+from app.geometry.trifocal import trifocal_from_cameras
+
+ENTRIES = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
 def entries(C):
-    return np.array([C[:, u, v] for u, v in _sym3.ENTRIES])
+    """The six lanes (c00, c11, c22, c01, c02, c12) of symmetric matrices C (K, 3, 3)."""
+    return tuple(C[:, u, v] for u, v in ENTRIES)
 
 
 def aligned_error(got, want):
@@ -17,99 +25,134 @@ def aligned_error(got, want):
     return np.abs(got * sign - want).max()
 
 
-def test_eigenvalues_against_lapack(rng):
-    M = rng.normal(size=(2000, 3, 3))
-    C = M + M.swapaxes(1, 2)
-    got = np.stack(_sym3.eigenvalues(entries(C)), axis=-1)
-    want = np.linalg.eigvalsh(C)[:, ::-1]
-    scale = np.abs(want).max(axis=1, keepdims=True)
-    assert np.abs(got - want).max() / scale.min() < 1e-12
-    np.testing.assert_allclose(_sym3.largest_eigenvalue(entries(C)), want[:, 0], rtol=0,
-                               atol=1e-12 * scale.max())
-
-
-@pytest.mark.parametrize("scale", [1.0, 1e-150, 1e150])
-def test_svd3_equals_lapack_to_rounding_and_up_to_sign(rng, scale):
-    M = scale * rng.normal(size=(3000, 3, 3))
-    u, s, vt = _sym3.svd3(M)
-    U, S, VT = np.linalg.svd(M)
-    # to eps times the largest, as any backward-stable SVD (a small sigma_3 has no more)
-    assert np.all(np.abs(s - S) <= 1e-14 * S[:, :1])
-    # each singular pair up to a common sign: gaps of at least GAP on the squares bound the
-    # eigenvectors' error by some eps / GAP
-    for i in range(3):
-        assert aligned_error(u[:, :, i], U[:, :, i]) < 1e-12
-        assert aligned_error(vt[:, i], VT[:, i]) < 1e-12
-    np.testing.assert_allclose(np.einsum("fij,fj,fjk->fik", u, s, vt), M, rtol=0,
-                               atol=1e-13 * scale)
-    np.testing.assert_allclose(np.einsum("fji,fjk->fik", u, u),
-                               np.broadcast_to(np.eye(3), u.shape), atol=1e-14)
-    det = np.linalg.det(u) * np.linalg.det(vt) * np.prod(s / scale, axis=1)
-    assert np.all(np.abs(det - np.linalg.det(M / scale)) <= 1e-13 * (S[:, 0] / scale) ** 3)
-
-
 def rotations(rng, n):
-    q = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
-    return q
+    return np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
 
 
-@pytest.mark.parametrize("values", [(1.0, 1.0, 0.5), (1.0, 0.5, 0.5), (1.0, 0.0, 0.0),
-                                    (1.0, 0.5, 0.0), (1.0, 0.5, 1e-9), (0.0, 0.0, 0.0),
-                                    (1.0, 0.999, 0.5)])
-def test_close_or_vanishing_singular_values_are_lapacks_bit_for_bit(rng, values):
-    """Where two squared singular values are within GAP of the largest, or the least below
-    FLOOR of it, the eigenvectors of M^T M are not accurate: those items are LAPACK's own."""
-    n = 50
-    M = np.einsum("fij,j,fkj->fik", rotations(rng, n), np.array(values), rotations(rng, n))
-    u, s, vt = _sym3.svd3(M)
-    U, S, VT = np.linalg.svd(M)
-    np.testing.assert_array_equal(u, U)
-    np.testing.assert_array_equal(s, S)
-    np.testing.assert_array_equal(vt, VT)
+def with_first_slice_random(rng, slices):
+    """Tensors (K, 3, 3, 3) whose slices 1 and 2 are ``slices`` (2K, 3, 3) and slice 0 a
+    random rank-3 matrix, which makes the block path hand every item to the SVD."""
+    K = len(slices) // 2
+    T = np.empty((K, 3, 3, 3))
+    T[:, 0] = rng.normal(size=(K, 3, 3))
+    T[:, 1:] = slices.reshape(K, 2, 3, 3)
+    return T
 
 
-def test_a_batch_mixes_both_and_each_item_is_its_own(rng):
-    """Items given to LAPACK and to the closed form in one batch; each item's answer does not
-    depend on the others (the same as alone in a batch of its kind)."""
-    good = rng.normal(size=(40, 3, 3))
-    bad = np.einsum("fij,j,fkj->fik", rotations(rng, 10), np.array([1.0, 1.0, 0.2]),
-                    rotations(rng, 10))
-    M = np.concatenate([good, bad])[rng.permutation(50)]
-    u, s, vt = _sym3.svd3(M)
-    for i in range(50):
-        ui, si, vti = _sym3.svd3(np.repeat(M[i:i + 1], 2, axis=0))
-        np.testing.assert_array_equal(ui[0], u[i])
-        np.testing.assert_array_equal(si[0], s[i])
-        np.testing.assert_array_equal(vti[0], vt[i])
-    assert np.all(np.isfinite(u)) and np.all(np.isfinite(s)) and np.all(np.isfinite(vt))
+class TestNullLinesSVD:
+    @pytest.mark.parametrize("scale", [1.0, 1e-150, 1e150])
+    def test_equal_lapack_to_rounding_and_up_to_sign(self, rng, scale):
+        T = scale * rng.normal(size=(1000, 3, 3, 3))       # no slice of rank 2: all handed on
+        nl = null_lines(T)
+        assert nl.fallback().size == len(T) >= SVD3_ITEMS
+        U, S, VT = np.linalg.svd(T)
+        # to eps times the largest, as any backward-stable SVD (a small sigma_3 has no more)
+        assert np.all(np.abs(nl.singular - S) <= 1e-14 * S[..., :1])
+        # each singular vector up to sign: gaps of at least GAP on the squares bound the
+        # eigenvectors' error by some eps / GAP
+        assert aligned_error(nl.left, U[..., 2]) < 1e-12
+        assert aligned_error(nl.right, VT[..., 2, :]) < 1e-12
+        assert aligned_error(nl.left2, U[..., 1]) < 1e-12
+        assert aligned_error(nl.right2, VT[..., 1, :]) < 1e-12
+        np.testing.assert_allclose(np.einsum("...i,...i->...", nl.left, nl.left), 1.0,
+                                   atol=1e-14)
+        # the null vectors are null to sigma_3: |T[n] right| = sigma_3
+        np.testing.assert_allclose(np.linalg.norm(np.einsum("...ij,...j->...i", T, nl.right),
+                                                  axis=-1), S[..., 2], rtol=1e-10,
+                                   atol=1e-13 * scale)
+
+    @pytest.mark.parametrize("values", [(1.0, 1.0, 0.5), (1.0, 0.5, 0.5), (1.0, 0.0, 0.0),
+                                        (1.0, 0.5, 0.0), (1.0, 0.5, 1e-9), (0.0, 0.0, 0.0),
+                                        (1.0, 0.999, 0.5)])
+    def test_close_or_vanishing_singular_values_are_lapacks_bit_for_bit(self, rng, values):
+        """Where two squared singular values are within GAP of the largest, or the least below
+        FLOOR of it, the eigenvectors of M^T M are not accurate: those slices are LAPACK's
+        own."""
+        n = 100
+        M = np.einsum("fij,j,fkj->fik", rotations(rng, n), np.array(values), rotations(rng, n))
+        T = with_first_slice_random(rng, M)
+        nl = null_lines(T)
+        f = nl.fallback()                  # nearly all: those are the closed form's items
+        assert f.size >= max(SVD3_ITEMS, 0.9 * len(T))
+        U, S, VT = np.linalg.svd(T[f, 1:])
+        np.testing.assert_array_equal(nl.singular[f, 1:], S)
+        np.testing.assert_array_equal(nl.left[f, 1:], U[..., 2])
+        np.testing.assert_array_equal(nl.right[f, 1:], VT[..., 2, :])
+        np.testing.assert_array_equal(nl.left2[f, 1:], U[..., 1])
+        np.testing.assert_array_equal(nl.right2[f, 1:], VT[..., 1, :])
+
+    def test_a_batch_mixes_both_and_each_item_is_its_own(self, rng):
+        """Slices given to LAPACK and to the closed form in one batch, with trifocal tensors
+        the block path keeps; each item's answer does not depend on the others (the same in
+        any order)."""
+        bad = np.einsum("fij,j,fkj->fik", rotations(rng, 40), np.array([1.0, 1.0, 0.2]),
+                        rotations(rng, 40))
+        T = np.concatenate([with_first_slice_random(rng, bad),
+                            rng.normal(size=(30, 3, 3, 3)),
+                            trifocal_from_cameras(rng.normal(size=(30, 3, 3, 4))).tensor])
+        nl = null_lines(T)
+        assert SVD3_ITEMS <= nl.fallback().size < len(T)
+        order = rng.permutation(len(T))
+        again = null_lines(T[order])
+        for name in ("left", "right", "left2", "right2", "singular"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(nl, name)[order])
+        assert all(np.all(np.isfinite(getattr(nl, name))) for name in ("left", "singular"))
 
 
-def test_the_one_matrix_forms_equal_the_batched_ones(rng):
-    """largest_eigenvalue_one and eigenvector_one on floats: the batched forms' values."""
-    M = rng.normal(size=(200, 3, 3))
-    C = M + M.swapaxes(1, 2)
-    C6 = entries(C)
-    lam = _sym3.largest_eigenvalue(C6)
-    v, top, rows2 = _sym3.eigenvector(C6, lam)
-    for k in range(200):
-        c = C6[:, k].tolist()
-        lk = _sym3.largest_eigenvalue_one(c)
-        assert lk == pytest.approx(lam[k], rel=1e-14, abs=1e-14)
-        vk, tk, rk = _sym3.eigenvector_one(c, float(lam[k]))
-        np.testing.assert_allclose(vk, v[:, k], rtol=0, atol=1e-14)
-        assert tk == pytest.approx(top[k], rel=1e-14) and rk == pytest.approx(rows2[k], rel=1e-14)
+class TestTopEigenpair:
+    @staticmethod
+    def check(C, lam, v, lam_tol=1e-12):
+        want_vals, want_vecs = np.linalg.eigh(C)
+        scale = np.abs(want_vals).max(axis=-1)
+        np.testing.assert_allclose(lam, want_vals[:, -1], rtol=0, atol=lam_tol * scale.max())
+        # C v = lambda_1 v to rounding: the vector is an eigenvector of the top eigenvalue
+        # even where that is repeated (and so not unique)
+        resid = np.einsum("kij,kj->ki", C, v) - want_vals[:, -1:] * v
+        assert np.abs(resid).max() <= 1e-12 * scale.max()
+        np.testing.assert_allclose(np.linalg.norm(v, axis=-1), 1.0, atol=1e-14)
+        return want_vecs[..., -1], want_vals
 
+    def test_against_lapack_on_arrays_and_floats(self, rng):
+        M = rng.normal(size=(400, 3, 3))
+        C = M + M.swapaxes(1, 2)
+        lam, v = top_eigenpair(entries(C))
+        lam, v = np.asarray(lam), np.stack(v, axis=-1)
+        want, vals = self.check(C, lam, v)
+        gap = vals[:, -1] - vals[:, -2]
+        assert np.all(np.abs(np.abs(np.einsum("ki,ki->k", v, want)) - 1.0)
+                      <= 1e-10 / np.minimum(gap, 1.0))
+        for k in range(0, 400, 7):        # one matrix on floats: the arrays' values
+            lk, vk = top_eigenpair(tuple(float(c[k]) for c in entries(C)))
+            assert isinstance(lk, float)
+            assert lk == pytest.approx(lam[k], rel=1e-14, abs=1e-14)
+            np.testing.assert_allclose(vk, v[k], rtol=0, atol=1e-13)
 
-def test_eigenvector_takes_the_longest_cross_product(rng):
-    """A top eigenvector within 1e-7 of e0 makes the first row of C - lambda I tiny, and with
-    it the two cross products that use it; the third, long one gives the vector to rounding
-    (a short one would carry its rounding, about eps / 1e-7, into the vector)."""
-    K = 200
-    w = rng.normal(scale=1e-7, size=(K, 3))
-    Q = np.linalg.qr(np.eye(3) + np.array([[0, -1, 1], [1, 0, -1], [-1, 1, 0]]) * w[:, :1, None]
-                     + rng.normal(scale=1e-7, size=(K, 3, 3)))[0]
-    C = np.einsum("kij,j,klj->kil", Q, np.array([3.0, 1.0, 0.5]), Q)
-    C6 = entries(C)
-    v, _, _ = _sym3.eigenvector(C6, _sym3.largest_eigenvalue(C6))
-    want = np.linalg.eigh(C)[1][..., -1]
-    assert aligned_error(v.T, want) < 1e-12
+    @pytest.mark.parametrize("values", [(3.0, 3.0, 1.0), (3.0, 3.0 - 1e-9, 1.0),
+                                        (3.0, 3.0 - 1e-13, 1.0), (2.0, 2.0, 2.0),
+                                        (3.0, 1.0, 1.0), (3.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                        (1.0, -1.0, -1.0)])
+    def test_repeated_and_nearly_repeated_eigenvalues(self, rng, values):
+        """lambda_1 double or nearly: the eigenvalue to about sqrt(eps) |C| (the trigonometric
+        form's accuracy there, see _sym3) and still a unit vector that C maps to lambda_1
+        times itself to rounding (LAPACK's, where the cross products cannot give it)."""
+        Q = rotations(rng, 100)
+        C = np.einsum("kij,j,klj->kil", Q, np.array(values), Q)
+        tol = 4 * np.sqrt(np.finfo(float).eps)
+        lam, v = top_eigenpair(entries(C))
+        self.check(C, np.asarray(lam), np.stack(v, axis=-1), tol)
+        for k in range(0, 100, 9):
+            lk, vk = top_eigenpair(tuple(float(c[k]) for c in entries(C)))
+            self.check(C[k:k + 1], np.array([lk]), np.array([vk]), tol)
+
+    def test_takes_the_longest_cross_product(self, rng):
+        """A top eigenvector within 1e-7 of e0 makes the first row of C - lambda I tiny, and
+        with it the two cross products that use it; the third, long one gives the vector to
+        rounding (a short one would carry its rounding, about eps / 1e-7, into the vector)."""
+        K = 200
+        w = rng.normal(scale=1e-7, size=(K, 3))
+        Q = np.linalg.qr(np.eye(3) + np.array([[0, -1, 1], [1, 0, -1], [-1, 1, 0]])
+                         * w[:, :1, None] + rng.normal(scale=1e-7, size=(K, 3, 3)))[0]
+        C = np.einsum("kij,j,klj->kil", Q, np.array([3.0, 1.0, 0.5]), Q)
+        _, v = top_eigenpair(entries(C))
+        want = np.linalg.eigh(C)[1][..., -1]
+        assert aligned_error(np.stack(v, axis=-1), want) < 1e-12
