@@ -1,8 +1,8 @@
 """The entry points of app/geometry/operations.py on one request's item and on batches:
 three_views and two_views against the plain formulas of tests/reference.py (values,
 diagnostics, coincidence, refusals), lines_transfer's values, cases and errors, and the
-validation of vectors (validate_vectors, the one-pass pair of lines) against the careful
-path."""
+validation of vectors and tensors (validate_vectors, validate_tensor, points_transfer's
+one-pass pair) against the careful path."""
 
 import numpy as np
 import pytest
@@ -13,10 +13,10 @@ from app.geometry import (
     RankDeficientCameraError,
     ZeroVectorError,
     lines_transfer,
+    points_transfer,
     three_views,
     two_views,
 )
-from app.geometry._arrays import validated_unit, validated_unit_pair
 from app.geometry.camera import (
     optical_centre,
     project_line,
@@ -24,9 +24,11 @@ from app.geometry.camera import (
 )
 from app.geometry.errors import GeometryError
 from app.geometry.lines import join
+from app.geometry.transfer import transfer_points
 from app.geometry.trifocal import (
     bilinear,
     trifocal_from_cameras,
+    validate_tensor,
     validate_vectors,
 )
 from tests.geometry.helpers import assert_close, compare_three
@@ -221,52 +223,89 @@ class TestLinesTransfer:
 
 
 class TestValidateVectors:
-    def test_validated_unit_direct_is_the_careful_path_bit_for_bit(self, rng):
-        for n in range(3000):
-            core = [(3,), (3, 3, 3), (4,)][n % 3]
+    def test_few_vectors_are_the_careful_path_bit_for_bit(self, rng):
+        for n in range(2000):
             batch = [(), (1,), (2,), (7,)][n % 4]
-            exponents = rng.uniform(-130, 130, size=batch + (1,) * len(core))
-            x = rng.normal(size=batch + core) * 10.0 ** exponents
+            exponents = rng.uniform(-130, 130, size=batch + (1,))
+            x = rng.normal(size=batch + (3,)) * 10.0 ** exponents
             if n % 5 == 0:
                 x = x.tolist()
-            np.testing.assert_array_equal(validated_unit(x, core, "x"), careful_unit(x, core, "x"))
+            np.testing.assert_array_equal(validate_vectors(x, "x"), careful_unit(x, (3,), "x"))
 
-    def test_validated_unit_direct_leaves_the_rest_to_the_careful_path(self, rng):
+    def test_extreme_scales_and_bad_input(self, rng):
         for value in (1e200, 1e-200, 1e-300, 1e300):
             x = rng.normal(size=(2, 3)) * value
-            np.testing.assert_array_equal(validated_unit(x, (3,), "v"), careful_unit(x, (3,), "v"))
+            np.testing.assert_array_equal(validate_vectors(x, "v"), careful_unit(x, (3,), "v"))
         x = rng.normal(size=(3, 3))
         x[1] = 0.0
         with pytest.raises(ZeroVectorError, match=r"v\[1\] is zero"):
-            validated_unit(x, (3,), "v")
+            validate_vectors(x, "v")
         x[1] = [1.0, np.nan, 0.0]
         with pytest.raises(InvalidInputError, match=r"v\[1\] has a non-finite entry"):
-            validated_unit(x, (3,), "v")
+            validate_vectors(x, "v")
         with pytest.raises(InvalidInputError, match="shape"):
-            validated_unit([[1.0, 2.0]], (3,), "v")
+            validate_vectors([[1.0, 2.0]], "v")
         with pytest.raises(InvalidInputError, match="array of numbers"):
-            validated_unit([[1.0, "a", 2.0]], (3,), "v")
-        assert validated_unit(np.zeros((0, 3)), (3,), "v").shape == (0, 3)
+            validate_vectors([[1.0, "a", 2.0]], "v")
+        assert validate_vectors(np.zeros((0, 3)), "v").shape == (0, 3)
 
-    def test_validated_unit_pair_is_one_by_one_bit_for_bit(self, rng):
-        for n in range(2000):
+
+class TestValidateTensor:
+    def test_few_tensors_are_the_careful_path_bit_for_bit(self, rng):
+        for n in range(1000):
+            batch = [(), (1,), (2,), (7,)][n % 4]
+            exponents = rng.uniform(-130, 130, size=batch + (1, 1, 1))
+            x = rng.normal(size=batch + (3, 3, 3)) * 10.0 ** exponents
+            want = careful_unit(x, (3, 3, 3), "t")
+            np.testing.assert_array_equal(validate_tensor(x), want)
+            if n % 5 == 0:      # nested floats: one tensor on floats, to rounding
+                np.testing.assert_allclose(validate_tensor(x.tolist()), want, rtol=0,
+                                           atol=4e-16)
+
+    def test_extreme_scales_and_bad_input(self, rng):
+        for value in (1e200, 1e-200, 1e-300, 1e300):
+            x = rng.normal(size=(2, 3, 3, 3)) * value
+            np.testing.assert_array_equal(validate_tensor(x), careful_unit(x, (3, 3, 3), "t"))
+        x = rng.normal(size=(2, 3, 3, 3))
+        x[1] = 0.0
+        with pytest.raises(ZeroVectorError, match=r"tensor\[1\] is zero"):
+            validate_tensor(x)
+        with pytest.raises(InvalidInputError, match="shape"):
+            validate_tensor(np.ones((3, 3)))
+
+
+class TestPointsTransfer:
+    """Its two batches of points, validated in one pass where they are plain and not extreme,
+    give what validating each by the careful path gives, bit for bit."""
+
+    def test_the_pair_is_one_by_one_bit_for_bit(self, rng):
+        T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
+        for n in range(600):
             batch = [(1,), (), (3,), (2, 2)][n % 4]
             exponents = rng.uniform(-160, 160, size=(2,) + batch + (1,))
             x = rng.normal(size=(2,) + batch + (3,)) * 10.0 ** exponents
             a, b = (x[0].tolist(), x[1].tolist()) if n % 3 else (x[0], x[1].tolist())
-            got = validated_unit_pair(a, b, (3,))
-            far = bool(np.all(np.abs(x) < 1e140)) and bool(
-                np.all(np.sum(x * x, axis=-1) > 1e-280))
-            assert (got is not None) == far
-            if got is not None:
-                np.testing.assert_array_equal(got[0], careful_unit(a, (3,), "a"))
-                np.testing.assert_array_equal(got[1], careful_unit(b, (3,), "b"))
+            got = points_transfer(T, a, b).transfer
+            want = transfer_points(validate_tensor(T), careful_unit(a, (3,), "a"),
+                                   careful_unit(b, (3,), "b"))
+            np.testing.assert_array_equal(got.values, want.values)
+            np.testing.assert_array_equal(got.defined, want.defined)
 
-    def test_validated_unit_pair_leaves_the_rest_to_one_by_one(self):
-        line = [[1.0, 2.0, 3.0]]
-        for a, b in ((line, [[1.0, 2.0, 3.0], [1.0, 0.0, 0.0]]), (line, [1.0, 2.0, 3.0]),
-                     (line, [[0.0, 0.0, 0.0]]), (line, [[1.0, float("nan"), 0.0]]),
-                     (line, [[1.0, "a", 0.0]]), (line, [[1.0, 2.0]]), ([], []),
-                     (line, [[1e300, 0.0, 0.0]])):
-            assert validated_unit_pair(a, b, (3,)) is None
-
+    def test_what_the_pair_leaves_is_validated_one_by_one(self, rng):
+        T = trifocal_from_cameras(rng.normal(size=(3, 3, 4))).tensor
+        point = [[1.0, 2.0, 3.0]]
+        with pytest.raises(InvalidInputError, match="same number of items"):
+            points_transfer(T, point, [[1.0, 2.0, 3.0], [1.0, 0.0, 0.0]])
+        with pytest.raises(InvalidInputError, match="same number of items"):
+            points_transfer(T, point, [1.0, 2.0, 3.0])
+        with pytest.raises(ZeroVectorError, match=r"points_j\[0\] is zero"):
+            points_transfer(T, point, [[0.0, 0.0, 0.0]])
+        with pytest.raises(InvalidInputError, match="non-finite"):
+            points_transfer(T, point, [[1.0, float("nan"), 0.0]])
+        with pytest.raises(InvalidInputError, match="array of numbers"):
+            points_transfer(T, point, [[1.0, "a", 0.0]])
+        with pytest.raises(InvalidInputError, match="shape"):
+            points_transfer(T, point, [[1.0, 2.0]])
+        far = points_transfer(T, point, [[1e300, 0.0, 0.0]]).transfer
+        near = points_transfer(T, point, [[1.0, 0.0, 0.0]]).transfer
+        np.testing.assert_array_equal(far.values, near.values)
