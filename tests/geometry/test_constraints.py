@@ -6,15 +6,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.geometry import _constraint_kernels as CK
-from app.geometry import _kernels as K
 from app.geometry import check_tensors
 from app.geometry import constraints as C
+from app.geometry._arrays import SMALL
 from app.geometry.constraints import FAMILY_SIZES, UNORDERED, constraint_residuals
 from app.geometry.decompose import (
     NullLines,
-    _common_point,
-    _null_lines_svd,
     epipoles_from_null_lines,
     epipoles_from_tensor,
     null_lines,
@@ -22,7 +19,13 @@ from app.geometry.decompose import (
 from app.geometry.trifocal import trifocal_from_cameras
 from tests import reference as R
 from tests.geometry.scenes import special, tensors
-from tests.reference import extended_rank_residuals, q_expression
+from tests.reference import (
+    eigh_common_point,
+    extended_rank_residuals,
+    q_expression,
+    svd_null_lines,
+    theorem_detail_text,
+)
 
 CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
                              [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
@@ -234,7 +237,7 @@ def test_batched_theorem_details_equal_one_by_one(rng):
 NOISES = (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 
 
-SHAPES = ((), (1,), (2,), (7,), (2, 3), (K.SMALL - 1,))
+SHAPES = ((), (1,), (2,), (7,), (2, 3), (SMALL - 1,))
 
 
 EPS = float(np.finfo(float).eps)
@@ -242,14 +245,18 @@ EPS = float(np.finfo(float).eps)
 
 def reference_residuals(T: np.ndarray) -> dict[str, np.ndarray]:
     """The 42 residuals by the trailing-axis formulas of docs/conventions.md §2."""
-    return R.all_residuals(T, _null_lines_svd(T))
+    return R.all_residuals(T, svd_null_lines(T))
 
 
 def assert_residuals_equal(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
     for f in C.FAMILIES:
         assert got[f].shape == want[f].shape, f
-        # unit tensors: the residuals are at most of order one, so 1e-15 absolute is rounding
-        np.testing.assert_allclose(got[f], want[f], rtol=1e-12, atol=1e-15, err_msg=f)
+        # unit tensors: the residuals are at most of order one, so 1e-15 absolute is rounding;
+        # the epipolar ones carry the null lines' error (LAPACK's in the reference, the
+        # closed-form SVD's over SVD3_ITEMS slices in the service: eps times the slice's
+        # condition, up to about 1e-14 at noise 1e-3)
+        atol = 1e-13 if f == "epipolar" else 1e-15
+        np.testing.assert_allclose(got[f], want[f], rtol=1e-12, atol=atol, err_msg=f)
 
 
 @pytest.mark.parametrize("noise", NOISES)
@@ -268,7 +275,7 @@ def test_small_residuals_of_special_tensors(rng):
 
 
 def reference_check(T: np.ndarray, tol: float) -> dict[str, object]:
-    nl = _null_lines_svd(T)
+    nl = svd_null_lines(T)
     res = reference_residuals(T)
     mx = {f: np.max(v, axis=-1) for f, v in res.items()}
     ok = {f: v <= tol for f, v in mx.items()}
@@ -342,9 +349,9 @@ def unit_rows(a: np.ndarray) -> np.ndarray:
 def test_null_lines_rank_two_near_the_threshold_on_the_small_path(rng):
     # triples of unit lines spread by `angle` about one direction: certain verdicts from the
     # bounds, the undecided band from the SVD, always the SVD's verdict
-    n = K.SMALL - 1
+    n = SMALL - 1
     T = tensors(rng, (n,), 1e-6)
-    svd = _null_lines_svd(T)
+    svd = svd_null_lines(T)
     d = unit_rows(rng.normal(size=(n, 1, 3)))
     angle = np.geomspace(1e-8, 1e-4, n)[:, None, None]
     left = unit_rows(d + angle * rng.normal(size=(n, 3, 3)))
@@ -354,16 +361,16 @@ def test_null_lines_rank_two_near_the_threshold_on_the_small_path(rng):
     s = np.linalg.svd(left, compute_uv=False)
     np.testing.assert_array_equal(got[:, 0], s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL)
     assert got[:, 0].any() and not got[:, 0].all()
-    yes, no = CK.rank_two_bounds(np.sum(np.triu(left @ np.swapaxes(left, -1, -2), 1) ** 2,
-                                       axis=(-1, -2)), C.HYPOTHESIS_TOL)
-    assert np.any(~(yes | no))              # some items went to the SVD
+    # some items in the band where the cheap bounds on s2 / s1 (within 3 sqrt(3) of it, see
+    # _constraint_kernels.rank_two_bounds) cannot decide, on both sides: those take the SVD
+    ratio, tol, factor = s[:, 1] / s[:, 0], C.HYPOTHESIS_TOL, 3.0 * np.sqrt(3.0)
+    assert np.any((ratio > tol) & (ratio < factor * tol))
+    assert np.any((ratio <= tol) & (ratio > tol / factor))
 
 
 def reference_epipoles(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    nl = _null_lines_svd(T)
-    ones, zeros = np.ones(T.shape[:-3] + (3,)), np.zeros(T.shape[:-3] + (3,))
-    return (_common_point(nl.left, nl.left2, ones, zeros),
-            _common_point(nl.right, nl.right2, ones, zeros))
+    nl = svd_null_lines(T)
+    return eigh_common_point(nl.left), eigh_common_point(nl.right)
 
 
 def assert_same_points(got: np.ndarray, want: np.ndarray, lines: np.ndarray) -> None:
@@ -384,15 +391,14 @@ def assert_same_points(got: np.ndarray, want: np.ndarray, lines: np.ndarray) -> 
 @pytest.mark.parametrize("shape", SHAPES)
 def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(rng, shape):
     # one tensor alone is read on Python floats (_nulls_one) where the block path's criteria
-    # hold: LAPACK's points to rounding; a batch of a few takes the very same eigh
+    # hold, a batch of a few by eigh of null lines from LAPACK (or from the closed-form SVD
+    # over SVD3_ITEMS slices): the points of LAPACK's null lines to rounding (not bit for
+    # bit: the service's eigh takes both sides in one stacked call)
     def check(t: np.ndarray, got: tuple[np.ndarray, ...], want: tuple[np.ndarray, ...]) -> None:
-        if t.size == 27:
-            nl = _null_lines_svd(t)
-            for g, w, lines in zip(got, want, (nl.left, nl.right), strict=True):
-                assert_same_points(g, w, lines)
-        else:
-            for g, w in zip(got, want, strict=True):
-                np.testing.assert_array_equal(g, w)   # the same eigh, the same input
+        nl = svd_null_lines(t)
+        for g, w, lines in zip(got, want, (nl.left, nl.right), strict=True):
+            assert g.shape == w.shape
+            assert_same_points(g, w, lines)
 
     for noise in (0.0, 1e-6, 1e-1):
         T = tensors(rng, shape, noise)
@@ -423,7 +429,7 @@ def test_theorem_details_are_the_plain_formatting(rng):
             fams = C.THEOREM_FAMILIES[number]
             failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
             thm = check.theorem4 if number == 4 else check.theorem5
-            want = C._detail(number, check.tolerance, failing,
+            want = theorem_detail_text(number, check.tolerance, failing,
                              [bool(x) for x in check.slice_rank_two[i]],
                              [bool(x) for x in check.null_lines_rank_two[i]],
                              bool(thm.satisfied[i]))
@@ -435,7 +441,7 @@ def test_large_batch_residuals_alone_equal_the_reference_and_the_check(rng):
     # residuals must still be the formulas of docs/conventions.md, special tensors (rank-1
     # slices, SVD fallbacks) included, and the same numbers as the full check's
     T = np.concatenate([tensors(rng, (40,), noise) for noise in NOISES] + [special(rng)] * 5)
-    assert len(T) >= K.SMALL and null_lines(T).rank_one.any()
+    assert len(T) >= SMALL and null_lines(T).rank_one.any()
     got, want = C.constraint_residuals(T), reference_residuals(T)
     for f in C.FAMILIES:     # the block path's tolerance (the null lines: cofactors vs SVD)
         np.testing.assert_allclose(got[f], want[f], rtol=1e-10, atol=1e-13, err_msg=f)
