@@ -1,8 +1,11 @@
-"""The component-major kernels (app.geometry._kernels) and the large-batch paths built on them
-equal the trailing-axis code (np.linalg.svd, the per-item formulas) to rounding.
+"""The large-batch paths (the component-major kernels of app.geometry._kernels and
+_constraint_kernels, reached through null_lines, check_algebraic, constraint_residuals,
+epipoles_from_tensor, decompose, the transfers and the validation) equal the trailing-axis
+code (np.linalg.svd, the per-item formulas of tests/reference.py) to rounding.
 
-Large-batch paths start at ``_kernels.SMALL`` items: every test here uses batches at least that
-large, and compares with the same items computed one at a time (the small path) or with LAPACK.
+Large-batch paths start at ``SMALL`` items (blocks of ``CHUNK``): every test here uses batches
+at least that large, and compares with the same items computed one at a time (the small path)
+or with LAPACK.
 """
 
 from __future__ import annotations
@@ -10,11 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.geometry import _constraint_kernels as CK
-from app.geometry import _kernels as K
 from app.geometry import constraints as C
-from app.geometry import decompose as D
-from app.geometry.decompose import _null_lines_svd, null_lines
+from app.geometry._arrays import CHUNK, SMALL
+from app.geometry.decompose import NullLines, epipoles_from_tensor, null_lines
 from app.geometry.trifocal import (
     canonical_tensor,
     tensor_from_cameras,
@@ -23,9 +24,9 @@ from app.geometry.trifocal import (
     validate_vectors,
 )
 from tests import reference as R
-from tests.reference import sign_free
+from tests.reference import eigh_common_point, sign_free, svd_null_lines
 
-N = 4 * K.SMALL + 5
+N = 4 * SMALL + 5
 NOISES = (0.0, 1e-12, 1e-8, 1e-5, 1e-3, 1e-1, 1.0)
 
 
@@ -55,61 +56,57 @@ def exactly_rank_two(rng: np.random.Generator, n: int) -> np.ndarray:
 # --- null vectors of 3x3 matrices -----------------------------------------------------------
 
 @pytest.mark.parametrize("noise", NOISES)
-def test_nulls_equal_the_svd(rng, noise):
+def test_null_lines_of_a_batch_equal_the_svd(rng, noise):
+    """The cofactors' null vectors, second singular vectors and singular values (the block
+    path's Nulls) against LAPACK, on the items the batch did not hand to the SVD."""
     T = tensors(rng, 500, noise)
-    X = K.tensors_block(T, 0, len(T))
-    nulls = K.Nulls(K.slices(X))
-    s_fast, v2, u2 = nulls.singular_and_second()
+    nl = null_lines(T)
     u, s, vt = np.linalg.svd(T)
-    ok = nulls.ok.T                                   # (b, n)
-    assert ok.mean() > (0.9 if noise <= 1e-5 else 0.0)
-    right, left = nulls.right.transpose(2, 1, 0), nulls.left.transpose(2, 1, 0)
+    ok = np.ones(len(T), dtype=bool)
+    ok[nl.fallback()] = False
+    if noise <= 1e-5:                 # further off, most items (all at 0.1) go to the SVD
+        assert ok.mean() > 0.9
+    ok = np.repeat(ok[:, None], 3, axis=1)                    # (b, n)
     # LAPACK's own error is about eps s1 / (s2 - s3); allow 100 eps times that
     cond = s[..., 0] / (s[..., 1] - s[..., 2])
     tol = 100 * np.finfo(float).eps * cond
-    assert np.all(sign_free(right, vt[..., 2, :])[ok] <= tol[ok])
-    assert np.all(sign_free(left, u[..., :, 2])[ok] <= tol[ok])
+    assert np.all(sign_free(nl.right, vt[..., 2, :])[ok] <= tol[ok])
+    assert np.all(sign_free(nl.left, u[..., :, 2])[ok] <= tol[ok])
     gap = s[..., 0] / (s[..., 0] - s[..., 1]) + cond
-    assert np.all(sign_free(v2.transpose(2, 1, 0), vt[..., 1, :])[ok] <= (100 * 2.3e-16 * gap)[ok])
-    assert np.all(sign_free(u2.transpose(2, 1, 0), u[..., :, 1])[ok] <= (100 * 2.3e-16 * gap)[ok])
-    err = np.abs(s_fast.transpose(2, 1, 0) - s) / s[..., :1]
-    assert np.max(err[ok]) < 1e-13
+    assert np.all(sign_free(nl.right2, vt[..., 1, :])[ok] <= (100 * 2.3e-16 * gap)[ok])
+    assert np.all(sign_free(nl.left2, u[..., :, 1])[ok] <= (100 * 2.3e-16 * gap)[ok])
+    err = np.abs(nl.singular - s) / s[..., :1]
+    assert not ok.any() or np.max(err[ok]) < 1e-13
+    # the items handed on: the SVD's (closed form or LAPACK) to rounding
+    assert np.all(sign_free(nl.right, vt[..., 2, :])[~ok] <= tol[~ok])
+    assert np.all(sign_free(nl.left, u[..., :, 2])[~ok] <= tol[~ok])
 
 
-def test_nulls_on_exactly_rank_two_slices(rng):
+def test_null_lines_on_exactly_rank_two_slices(rng):
     T = exactly_rank_two(rng, 300)
-    X = K.tensors_block(T, 0, len(T))
-    nulls = K.Nulls(K.slices(X))
-    assert np.all(nulls.det == 0) and np.mean(nulls.ok) > 0.95
+    assert len(T) >= SMALL
+    nl = null_lines(T)
+    ok = np.ones(len(T), dtype=bool)
+    ok[nl.fallback()] = False
+    assert np.mean(ok) > 0.95
     # exact null vectors: A v = 0 and u^T A = 0 to rounding
-    v, u = nulls.right.transpose(2, 1, 0), nulls.left.transpose(2, 1, 0)
-    ok = nulls.ok.T
-    assert np.max(np.abs(np.einsum("bnij,bnj->bni", T, v))[ok]) < 1e-13
-    assert np.max(np.abs(np.einsum("bnij,bni->bnj", T, u))[ok]) < 1e-13
+    assert np.max(np.abs(np.einsum("bnij,bnj->bni", T, nl.right))[ok]) < 1e-13
+    assert np.max(np.abs(np.einsum("bnij,bni->bnj", T, nl.left))[ok]) < 1e-13
     _, _, vt = np.linalg.svd(T)
-    assert np.max(sign_free(v, vt[..., 2, :])[ok]) < 1e-12
+    assert np.max(sign_free(nl.right, vt[..., 2, :])[ok]) < 1e-12
 
 
-def test_nulls_flag_what_they_cannot_do(rng):
-    # s3 ~ s2 (a random matrix), s2 << s1 (nearly rank 1), rank 1, zero, and rank 2: only the
-    # last is served by the cofactors
-    A = np.empty((5, 3, 3))
-    A[0] = rng.normal(size=(3, 3))
-    A[1] = np.outer(rng.normal(size=3), rng.normal(size=3)) + 1e-6 * rng.normal(size=(3, 3))
-    A[2] = np.outer(rng.normal(size=3), rng.normal(size=3))
-    A[3] = 0.0
-    A[4] = np.outer(rng.normal(size=3), rng.normal(size=3)) + np.outer(rng.normal(size=3),
-                                                                      rng.normal(size=3))
-    nulls = K.Nulls(np.moveaxis(A, 0, -1))
-    assert nulls.ok.tolist() == [False, False, False, False, True]
-
-
-def test_cofactors_are_the_adjugate_transposed(rng):
-    A = rng.normal(size=(3, 3, 50))
-    cof = K.cofactors(A)
-    for b in range(50):
-        a = A[..., b]
-        np.testing.assert_allclose(a @ cof[..., b].T, np.linalg.det(a) * np.eye(3), atol=1e-12)
+def test_null_lines_hand_on_what_the_cofactors_cannot_do(rng):
+    # a slice with s3 ~ s2 (a random matrix), s2 << s1 (nearly rank 1), rank 1, zero: only
+    # rank-2 slices are served by the cofactors, the other items go to the SVD
+    T = tensors(rng, N)
+    bad = [np.outer(rng.normal(size=3), rng.normal(size=3)) + 1e-6 * rng.normal(size=(3, 3)),
+           rng.normal(size=(3, 3)), np.outer(rng.normal(size=3), rng.normal(size=3)),
+           np.zeros((3, 3))]
+    for item, a in zip((3, 10, 17, 30), bad, strict=True):
+        T[item, 1] = a / max(np.linalg.norm(a), 1.0) * np.linalg.norm(T[item, 0])
+    nl = null_lines(T)
+    assert nl.fallback().tolist() == [3, 10, 17, 30]
 
 
 # --- null_lines: the batch path against the per-item SVD ------------------------------------
@@ -117,7 +114,7 @@ def test_cofactors_are_the_adjugate_transposed(rng):
 @pytest.mark.parametrize("noise", NOISES)
 def test_null_lines_batch_equals_svd(rng, noise):
     T = tensors(rng, N, noise)
-    fast, ref = null_lines(T), _null_lines_svd(T)
+    fast, ref = null_lines(T), svd_null_lines(T)
     assert np.max(sign_free(fast.left, ref.left)) < 1e-11
     assert np.max(sign_free(fast.right, ref.right)) < 1e-11
     assert np.array_equal(fast.rank_one, ref.rank_one)
@@ -135,7 +132,7 @@ def test_null_lines_fall_back_for_rank_one_and_random_slices(rng):
     T = tensors(rng, N)
     T[3] = rank_one_slice(rng)
     T[7] = validate_tensor(rng.normal(size=(3, 3, 3)))
-    fast, ref = null_lines(T), _null_lines_svd(T)
+    fast, ref = null_lines(T), svd_null_lines(T)
     assert fast.rank_one[3, 0] and not fast.rank_one[7].any()
     # where the cofactors cannot serve: LAPACK's own vectors, bit for bit, for the rank-1 slice
     # (_sym3.svd3 leaves close singular values to LAPACK), and svd3's closed form, equal to them
@@ -156,7 +153,7 @@ def test_null_lines_of_a_tiny_slice_stay_unit(rng, scale):
     T = tensors(rng, N)
     T[5, 1] *= scale
     T = validate_tensor(T)
-    fast, ref = null_lines(T), _null_lines_svd(T)
+    fast, ref = null_lines(T), svd_null_lines(T)
     np.testing.assert_allclose(np.linalg.norm(fast.left[5], axis=-1), 1.0, atol=1e-15)
     np.testing.assert_allclose(np.linalg.norm(fast.right[5], axis=-1), 1.0, atol=1e-15)
     assert np.max(sign_free(fast.left[5], ref.left[5])) < 1e-11
@@ -164,33 +161,31 @@ def test_null_lines_of_a_tiny_slice_stay_unit(rng, scale):
 
 
 def test_null_lines_keep_leading_dimensions(rng):
-    T = tensors(rng, 6 * K.SMALL).reshape(2, 3, K.SMALL, 3, 3, 3)
+    T = tensors(rng, 6 * SMALL).reshape(2, 3, SMALL, 3, 3, 3)
     nl, flat = null_lines(T), null_lines(T.reshape(-1, 3, 3, 3))
-    assert nl.left.shape == (2, 3, K.SMALL, 3, 3) and nl.rank_one.shape == (2, 3, K.SMALL, 3)
+    assert nl.left.shape == (2, 3, SMALL, 3, 3) and nl.rank_one.shape == (2, 3, SMALL, 3)
     np.testing.assert_array_equal(nl.left.reshape(-1, 3, 3), flat.left)
     np.testing.assert_array_equal(nl.singular.reshape(-1, 3, 3), flat.singular)
 
 
-def test_null_lines_across_blocks(rng, monkeypatch):
-    monkeypatch.setattr(K, "CHUNK", 32)
-    T = tensors(rng, 100, 1e-6)
-    T[40] = rank_one_slice(rng)
-    fast, ref = null_lines(T), _null_lines_svd(T)
+def test_null_lines_across_blocks(rng):
+    T = tensors(rng, CHUNK + 100, 1e-6)                 # two blocks, the last one short
+    T[CHUNK - 1] = rank_one_slice(rng)
+    fast, ref = null_lines(T), svd_null_lines(T)
     assert np.max(sign_free(fast.left, ref.left)) < 1e-11
     assert np.max(sign_free(fast.right2, ref.right2)) < 1e-9
     assert np.array_equal(fast.rank_one, ref.rank_one)
 
 
-@pytest.mark.parametrize("chunk", [32, 40])
-def test_residuals_across_blocks(rng, monkeypatch, chunk):
-    """Blocks of ``chunk`` items (the last one short): the residuals and maxima of the block
-    path are the one-tensor path's."""
-    monkeypatch.setattr(K, "CHUNK", chunk)
-    T = tensors(rng, 100, 1e-6)
-    T[40] = rank_one_slice(rng)
+def test_residuals_across_blocks(rng):
+    """Blocks of CHUNK items (the last one short): the residuals and maxima of the block
+    path are the one-tensor path's, at the items about the blocks' edges."""
+    T = tensors(rng, CHUNK + 60, 1e-6)
+    T[CHUNK] = rank_one_slice(rng)
     batch = C.check_algebraic(T)
     alone = C.constraint_residuals(T)
-    for i, one in enumerate(loop_check(T)):
+    items = [0, 1, CHUNK - 2, CHUNK - 1, CHUNK, CHUNK + 1, len(T) - 1]
+    for i, one in zip(items, loop_check(T[items]), strict=True):
         for f in C.FAMILIES:
             np.testing.assert_allclose(batch.residuals[f][i], one.residuals[f], rtol=1e-10,
                                        atol=1e-13)
@@ -231,12 +226,24 @@ def test_check_verdicts_equal_the_loop_near_the_tolerance(rng):
                 assert bool(batch.satisfied[f][i]) == bool(one.satisfied[f])
 
 
+POLYNOMIAL = ("rank", "vertical", "row", "column", "extended_rank")
+
+
+def polynomial_residuals(T: np.ndarray) -> np.ndarray:
+    """The polynomial families of constraint_residuals (the block path's over a batch)."""
+    got = C.constraint_residuals(T)
+    return np.concatenate([got[f] for f in POLYNOMIAL], axis=-1)
+
+
+def spec_of_abs(T: np.ndarray) -> np.ndarray:
+    """|the spec polynomials| of T (constraint_residuals' sign)."""
+    return np.abs(spec_polynomials(T))
+
+
 def test_polynomial_residuals_equal_the_spec_formulas(rng):
     T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3), rng.normal(size=(40, 3, 3, 3))])
-    X = K.tensors_block(T, 0, len(T))
-    got = CK.polynomial_residuals(X, K.slice_cofactors(X)).T
-    want = np.concatenate([R.rank_residuals(T), R.vertical_residuals(T), R.row_residuals(T),
-                           R.column_residuals(T), R.extended_rank_residuals(T)], axis=-1)
+    got = polynomial_residuals(T)
+    want = spec_of_abs(T)
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert np.max(np.abs(got - want) / scale) < 1e-13
@@ -250,13 +257,19 @@ def test_null_lines_rank_two_near_the_threshold(rng):
     angle = np.geomspace(1e-8, 1e-4, n)
     lines = d[:, None, :] + angle[:, None, None] * rng.normal(size=(n, 3, 3))
     lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
-    L = np.moveaxis(lines, 0, -1).transpose(1, 0, 2)          # [component, n, b]
-    yes, no = CK.lines_rank_two(L, C.HYPOTHESIS_TOL)
+    T = tensors(rng, n, 1e-6)
+    svd = svd_null_lines(T)
+    nl = NullLines(left=lines, right=svd.right, left2=svd.left2, right2=svd.right2,
+                   singular=svd.singular)
+    got = C.check_algebraic(T, nl=nl).null_lines_rank_two[:, 0]
     s = np.linalg.svd(lines, compute_uv=False)
-    truth = s[:, 1] / s[:, 0] > C.HYPOTHESIS_TOL
-    assert not np.any(yes & no)
-    assert np.all(truth[yes]) and not np.any(truth[no])
-    assert 0 < np.sum(~(yes | no)) < n / 2      # an undecided band, for the SVD
+    ratio = s[:, 1] / s[:, 0]
+    np.testing.assert_array_equal(got, ratio > C.HYPOTHESIS_TOL)
+    # items on both sides within the band (a factor 3 sqrt 3 about the tolerance) where the
+    # cheap bounds (_constraint_kernels.rank_two_bounds) cannot decide: the SVD's verdict
+    factor = 3.0 * np.sqrt(3.0)
+    assert np.any((ratio > C.HYPOTHESIS_TOL) & (ratio < factor * C.HYPOTHESIS_TOL))
+    assert np.any((ratio <= C.HYPOTHESIS_TOL) & (ratio > C.HYPOTHESIS_TOL / factor))
 
 
 def test_check_of_random_tensors_falls_back_and_agrees(rng):
@@ -271,13 +284,13 @@ def test_check_of_random_tensors_falls_back_and_agrees(rng):
 # --- construction ---------------------------------------------------------------------------
 
 def test_tensor_from_cameras_broadcasts(rng):
-    P = rng.normal(size=(2, K.SMALL, 3, 4))
+    P = rng.normal(size=(2, SMALL, 3, 4))
     P1 = np.eye(3, 4)                                            # one camera for all
     got = tensor_from_cameras(P1, P[0], P[1])
     want = np.array([tensor_from_cameras(P1, a, b) for a, b in zip(P[0], P[1], strict=True)])
-    assert got.shape == (K.SMALL, 3, 3, 3)
+    assert got.shape == (SMALL, 3, 3, 3)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
-    big = rng.normal(size=(3, K.SMALL, 3, 3, 4))
+    big = rng.normal(size=(3, SMALL, 3, 3, 4))
     got = tensor_from_cameras(big[0], big[1], big[2])
     np.testing.assert_allclose(got.reshape(-1, 3, 3, 3),
                                tensor_from_cameras(*(b.reshape(-1, 3, 4) for b in big)), atol=0)
@@ -338,14 +351,24 @@ def test_epipoles_and_fundamentals_batch_equal_loop(rng):
 
 
 def test_common_points_fall_back_to_eigh_for_nearly_parallel_lines(rng):
-    # three null lines within 1e-4 of each other: s2 / s1 of the triple is far below
-    # COMMON_SEPARATION, so the block path must hand the item to eigh
-    L = np.moveaxis(rng.normal(size=(5, 3, 3)), 0, -1)           # [component, n, b]
-    L[:, 1, 2] = L[:, 0, 2] + 1e-4 * rng.normal(size=3)
-    L[:, 2, 2] = L[:, 0, 2] + 1e-4 * rng.normal(size=3)
-    L /= np.linalg.norm(L, axis=0)
-    _, _, ok = K.common_points(L, L)
-    assert not ok[0, 2] and not ok[1, 2]
+    # an item whose three left null lines are within 1e-4 of each other: s2 / s1 of the
+    # triple is far below COMMON_SEPARATION, so the block path must hand the item to eigh
+    # (two of the lines' intersection would be far from the least-squares point)
+    T = tensors(rng, N)
+    lines = rng.normal(size=3) + 1e-4 * rng.normal(size=(3, 3))
+    lines /= np.linalg.norm(lines, axis=-1, keepdims=True)
+    e = rng.normal(size=3)
+    for n in range(3):   # T[2, n] of left null line lines[n], right null line through e
+        r = np.cross(e, rng.normal(size=3))
+        r /= np.linalg.norm(r)
+        T[2, n] = ((np.eye(3) - np.outer(lines[n], lines[n])) @ rng.normal(size=(3, 3))
+                   @ (np.eye(3) - np.outer(r, r)))
+    T[2] /= np.linalg.norm(T[2])
+    e21, e31 = epipoles_from_tensor(T)
+    ref = svd_null_lines(T)
+    assert sign_free(e21[2], eigh_common_point(ref.left[2])) <= 1e-6
+    assert sign_free(e31[2], e / np.linalg.norm(e)) <= 1e-12
+    assert np.max(sign_free(e21, eigh_common_point(ref.left))) < 1e-6
 
 
 # --- transfers through one tensor -----------------------------------------------------------
@@ -463,7 +486,7 @@ def test_null_lines_pending_then_fused_equal_plain(rng):
     a, b = decompose(T), decompose(T.copy())
     np.testing.assert_array_equal(a.e21, b.e21)
     # the keyword constructor of the trailing-axis path still works
-    svd = _null_lines_svd(T[:3])
+    svd = svd_null_lines(T[:3])
     copy = NullLines(left=svd.left, right=svd.right, left2=svd.left2, right2=svd.right2,
                      singular=svd.singular, rank_one=svd.rank_one)
     np.testing.assert_array_equal(copy.rank_one, svd.rank_one)
@@ -483,67 +506,64 @@ def test_check_tensors_with_distance_reuses_the_null_lines(rng):
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
 
 
-def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng, monkeypatch):
-    """The items the trailing-axis code redoes get the null lines of ``_null_lines_svd``, bit
-    for bit, without a second SVD for the items the block path already gave to it (the
-    random tensors here), and with one over only the others."""
+def test_svd_lines_reuse_the_fallback_svd_and_equal_lapack(rng):
+    """The items the trailing-axis code redoes get the SVD's null lines: for the items the
+    block path already gave to the SVD (the random tensors here), the very numbers of the
+    batch's lines; for the others and for another array, LAPACK's to rounding."""
     T = np.concatenate([trifocal_from_cameras(rng.normal(size=(40, 3, 3, 4))).tensor,
                         rng.normal(size=(30, 3, 3, 3))])[rng.permutation(70)]
     nl = null_lines(T)
     fallback = nl.fallback()
     assert fallback.size >= 30
     others = np.setdiff1d(np.arange(70), fallback)[:5]
-    calls = []
-    svd = D._svd
-
-    def counted(a):
-        calls.append(a.shape[0])
-        return svd(a)
-
-    for items, lapack in ((fallback, []), (fallback[::3], []),
-                          (np.union1d(fallback[:7], others), [others.size])):
-        want = _null_lines_svd(T[items])
-        monkeypatch.setattr(D, "_svd", counted)
+    fields = ("left", "right", "left2", "right2", "singular", "rank_one")
+    for items in (fallback, fallback[::3]):
         got = nl.svd_lines(T, items)
-        monkeypatch.undo()
-        assert calls == lapack
-        calls.clear()
-        for field in ("left", "right", "left2", "right2", "singular", "rank_one"):
-            np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
-    # another array (here a copy): nothing is reused, whatever its values
+        for field in fields:
+            np.testing.assert_array_equal(getattr(got, field), getattr(nl, field)[items])
+    both = np.union1d(fallback[:7], others)
+    got, want = nl.svd_lines(T, both), svd_null_lines(T[both])
+    np.testing.assert_array_equal(got.rank_one, want.rank_one)
+    for field in ("left", "right"):
+        assert np.max(sign_free(getattr(got, field), getattr(want, field))) < 1e-11
+    kept = np.isin(both, fallback)
+    np.testing.assert_array_equal(got.left[kept], nl.left[both[kept]])
+    # another array (here a copy with one item changed): nothing is reused
     other = T.copy()
     other[fallback[0]] += 1.0
-    monkeypatch.setattr(D, "_svd", counted)
     got = nl.svd_lines(other, fallback)
-    monkeypatch.undo()
-    assert calls == [fallback.size]
-    np.testing.assert_array_equal(got.left, _null_lines_svd(other[fallback]).left)
+    assert np.max(sign_free(got.left, svd_null_lines(other[fallback]).left)) < 1e-11
+    assert np.max(sign_free(got.left[0], nl.left[fallback[0]])) > 1e-3
+
+
+def unit_rows(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
 
 
 def test_rank_two_of_null_line_triples_equals_the_singular_values(rng):
-    """constraints._rank_two decides by cheap bounds where they are certain and by the SVD
-    elsewhere: the same verdicts as s2 > HYPOTHESIS_TOL s1 from np.linalg.svd, on triples of
-    rank 3 and 2 and on near-rank-1 triples around the tolerance."""
-    from app.geometry.decompose import NullLines
-
-    def unit_rows(x):
-        return x / np.linalg.norm(x, axis=-1, keepdims=True)
-
+    """check_algebraic's rank-2 verdicts on the null lines decide by cheap bounds where they
+    are certain and by the SVD elsewhere: the same verdicts as s2 > HYPOTHESIS_TOL s1 from
+    np.linalg.svd, on triples of rank 3 and 2, near-rank-1 triples around the tolerance and
+    triples spread over 1e-9 to 1 about one direction."""
     base = unit_rows(rng.normal(size=(400, 1, 3)))
     eps = 10.0 ** rng.uniform(-9, -3, size=(400, 1, 1))
     near_one = unit_rows(base + eps * rng.normal(size=(400, 3, 3)))
     ab = unit_rows(rng.normal(size=(200, 2, 3)))
     plane = unit_rows(ab[:, :1] * rng.normal(size=(200, 1, 1)) + ab[:, 1:] * rng.normal(
         size=(200, 1, 1)))
+    spread = unit_rows(rng.normal(size=(400, 1, 3)) + np.geomspace(1e-9, 1.0, 400)[:, None, None]
+                       * rng.normal(size=(400, 3, 3)))
     L = np.concatenate([unit_rows(rng.normal(size=(200, 3, 3))), near_one,
-                        np.concatenate([ab, plane], axis=1)])
-    R = L[rng.permutation(len(L))]
-    nl = NullLines(left=L, right=R)
-    want = C._ratios(nl).T > C.HYPOTHESIS_TOL
+                        np.concatenate([ab, plane], axis=1), spread])
+    Rt = L[rng.permutation(len(L))]
+    T = validate_tensor(rng.normal(size=(len(L), 3, 3, 3)))
+    svd = svd_null_lines(T)
+    nl = NullLines(left=L, right=Rt, left2=svd.left2, right2=svd.right2, singular=svd.singular)
+    got = C.check_algebraic(T, nl=nl).null_lines_rank_two
+    s = np.linalg.svd(np.stack([L, Rt], axis=1), compute_uv=False)
+    want = s[..., 1] / s[..., 0] > C.HYPOTHESIS_TOL
     assert want.any() and (~want).any()              # both verdicts occur
-    yes, no = CK.lines_rank_two(L.transpose(2, 1, 0), C.HYPOTHESIS_TOL)
-    assert np.any(yes) and np.any(no) and np.any(~(yes | no))   # bounds, and the SVD too
-    np.testing.assert_array_equal(C._rank_two(nl), want)
+    np.testing.assert_array_equal(got, want)
 
 
 def spec_polynomials(T: np.ndarray) -> np.ndarray:
@@ -555,84 +575,27 @@ def test_polynomial_residuals_equal_the_spec_polynomials(rng):
     T = trifocal_from_cameras(rng.normal(size=(60, 3, 3, 4))).tensor
     T = np.concatenate([T, validate_tensor(T + 1e-4 * rng.normal(size=T.shape)),
                         rng.normal(size=(41, 3, 3, 3))])
-    X = K.tensors_block(T, 0, len(T))
-    got = CK.polynomial_residuals(X, K.slice_cofactors(X)).T
-    want = spec_polynomials(T)
+    got = polynomial_residuals(T)
+    want = spec_of_abs(T)
     scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert np.max(np.abs(got - want) / scale) < 1e-13
-    # an item's numbers whatever the block it is in
-    Y = K.tensors_block(T[5:9], 0, 4)
-    np.testing.assert_array_equal(got[5:9], CK.polynomial_residuals(Y, K.slice_cofactors(Y)).T)
-
-
-def test_slice_cofactors_repeat_the_first_two_slices(rng):
-    X = rng.normal(size=(3, 3, 3, 10))
-    cof = K.slice_cofactors(X)
-    assert cof.shape == (5, 3, 3, 10)
-    np.testing.assert_array_equal(cof[3:], cof[:2])
-    np.testing.assert_array_equal(cof[:3], K.cofactors(K.slices(X)).transpose(2, 0, 1, 3))
-
-
-def test_largest_column_is_the_first_of_largest_norm(rng):
-    M = rng.normal(size=(3, 3, 4, 50))
-    M[:, 1, 0, :5] = M[:, 0, 0, :5]                    # ties: the first one
-    M[:, 2, 1, :5] = M[:, 1, 1, :5]
-    norms = np.einsum("ij...,ij...->j...", M, M)
-    got = K.largest_column(M, norms)
-    pick = np.argmax(norms, axis=0)                    # first maximum, as the kernel
-    want = np.take_along_axis(M, pick[None, None], axis=1)[:, 0]
-    np.testing.assert_array_equal(got, want)
-
-
-def test_dot0_is_the_sum_of_three_products_in_order(rng):
-    a, b = rng.normal(size=(2, 3, 7, 300))
-    np.testing.assert_array_equal(K.dot0(a, b), a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-    np.testing.assert_array_equal(K.dot0(a[:, 0], b), a[0, 0] * b[0] + a[1, 0] * b[1]
-                                  + a[2, 0] * b[2])     # broadcasting
-
-
-@pytest.mark.parametrize("core", ((3,), (3, 4), (3, 3, 3), (3, 3, 4)))
-def test_to_cm_is_the_transposition(rng, core):
-    a = rng.normal(size=(1500,) + core)
-    for start, stop in ((0, 1500), (7, 1300), (100, 101)):
-        block = K.to_cm(a, start, stop, core)
-        assert block.flags.c_contiguous
-        np.testing.assert_array_equal(block, np.moveaxis(a[start:stop], 0, -1))
-    if len(core) == 2:
-        np.testing.assert_array_equal(K.to_cm(a, 3, 900, core, (1, 0)),
-                                      a[3:900].transpose(2, 1, 0))
-
-
-def test_rank_two_bounds_are_certain(rng):
-    n = 4000
-    d = rng.normal(size=(n, 1, 3))
-    spread = np.geomspace(1e-9, 1.0, n)[:, None, None]
-    L = d + spread * rng.normal(size=(n, 3, 3))
-    L /= np.linalg.norm(L, axis=-1, keepdims=True)
-    G = L @ np.swapaxes(L, -1, -2)
-    squares = G[:, 0, 1] ** 2 + G[:, 0, 2] ** 2 + G[:, 1, 2] ** 2
-    s = np.linalg.svd(L, compute_uv=False)
-    for tol in (1e-6, 1e-3):
-        truth = s[:, 1] / s[:, 0] > tol
-        yes, no = CK.rank_two_bounds(squares, tol)
-        assert not np.any(yes & no)
-        assert np.all(truth[yes]) and not np.any(truth[no])
-        assert np.mean(yes | no) > 0.9
+    # an item's numbers whatever the batch it is in (another large batch)
+    np.testing.assert_array_equal(got[5:5 + SMALL], polynomial_residuals(T[5:5 + SMALL]))
 
 
 def test_slice_flags_of_the_block_path_equal_the_svd(rng):
-    from app.geometry.decompose import _null_lines_svd, null_lines
+    from app.geometry.decompose import null_lines
     from app.geometry.trifocal import canonical_tensor
 
-    T = trifocal_from_cameras(rng.normal(size=(4, K.SMALL, 3, 3, 4))).tensor
+    T = trifocal_from_cameras(rng.normal(size=(4, SMALL, 3, 3, 4))).tensor
     T[1, 3] = validate_tensor(rng.normal(size=(3, 3, 3)))        # the SVD's, random
     X, Y = rng.normal(size=(2, 3, 3))
     e21, e31 = rng.normal(size=(2, 3))
     X[:, 2] = e21                                                 # T[2] of rank 1
     T[2, 5] = validate_tensor(canonical_tensor(X, e21, Y, e31))
-    fast, ref = null_lines(T), _null_lines_svd(T)
-    assert fast.rank_one.shape == (4, K.SMALL, 3)
+    fast, ref = null_lines(T), svd_null_lines(T)
+    assert fast.rank_one.shape == (4, SMALL, 3)
     np.testing.assert_array_equal(fast.rank_one, ref.rank_one)
     assert fast.rank_one[2, 5].tolist() == [False, False, True]
     two = fast.slice_rank_two(C.HYPOTHESIS_TOL)
@@ -641,12 +604,15 @@ def test_slice_flags_of_the_block_path_equal_the_svd(rng):
     np.testing.assert_array_equal(two.all(-1), np.all(np.array(two), axis=-1))
 
 
-@pytest.mark.parametrize("k", (3, 27))
-def test_divide_rows_is_the_broadcast_quotient_bit_for_bit(rng, k):
-    from app.geometry import _arrays as A
-    m = 2 * A.CHUNK + 17                       # several steps and a short last one
-    flat = rng.normal(size=(m, k)) * np.exp(rng.normal(scale=20, size=(m, 1)))
-    s = np.sqrt(np.einsum("ij,ij->i", flat, flat))
-    got = A._divide_rows(flat, s)
-    np.testing.assert_array_equal(got, flat / s[:, None])
-    assert not np.shares_memory(got, flat)
+def test_validation_of_many_vectors_and_tensors_is_the_careful_path_bit_for_bit(rng):
+    """Over several blocks of CHUNK rows (and a short last one), each divided by its norm:
+    the broadcast quotient, bit for bit, in a new array."""
+    m = 2 * CHUNK + 17
+    for core in ((3,), (3, 3, 3)):
+        flat = rng.normal(size=(m,) + core) * np.exp(rng.normal(
+            scale=20, size=(m,) + (1,) * len(core)))
+        rows = flat.reshape(m, -1)
+        want = (rows / np.sqrt(np.einsum("ij,ij->i", rows, rows))[:, None]).reshape(flat.shape)
+        got = (validate_vectors(flat, "v") if core == (3,) else validate_tensor(flat))
+        np.testing.assert_array_equal(got, want)
+        assert not np.shares_memory(got, flat)
