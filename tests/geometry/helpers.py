@@ -3,9 +3,25 @@ scale (homogeneous objects are equal when proportional, sign included)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from app.geometry.decompose import null_lines
 from app.geometry.trifocal import EPIPOLE_KEYS, FUNDAMENTAL_KEYS
+
+
+@functools.cache
+def first_batched_size() -> int:
+    """The least batch of tensors that null_lines leaves to the block path (its lines
+    pending, computed on first use, fused with the caller's pass): the size from which the
+    large-batch paths run, found through the public function rather than read off the
+    private threshold."""
+    for n in range(1, 10_000):
+        T = np.zeros((n, 3, 3, 3))
+        if null_lines(T).pending_for(T):
+            return n
+    raise AssertionError("null_lines never leaves a batch to the block path")
 
 
 def proportional_error(a: np.ndarray, b: np.ndarray, ncore: int = 1) -> np.ndarray:

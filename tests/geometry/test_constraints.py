@@ -8,7 +8,6 @@ from hypothesis import strategies as st
 
 from app.geometry import check_tensors
 from app.geometry import constraints as C
-from app.geometry._arrays import SMALL
 from app.geometry.constraints import FAMILY_SIZES, UNORDERED, constraint_residuals
 from app.geometry.decompose import (
     NullLines,
@@ -18,6 +17,7 @@ from app.geometry.decompose import (
 )
 from app.geometry.trifocal import trifocal_from_cameras
 from tests import reference as R
+from tests.geometry.helpers import first_batched_size
 from tests.geometry.scenes import special, tensors
 from tests.reference import (
     eigh_common_point,
@@ -26,6 +26,9 @@ from tests.reference import (
     svd_null_lines,
     theorem_detail_text,
 )
+
+# the large-batch paths run from this many items (app.geometry._arrays.SMALL)
+SMALL = first_batched_size()
 
 CORRECTED_PROP27 = np.array([[[0, 0, 0], [1, 1, 0], [1, 0, 1]],
                              [[-1, -1, 0], [0, 0, 0], [0, 1, 0]],
