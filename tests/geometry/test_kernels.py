@@ -431,6 +431,15 @@ class TestConstraintResiduals:
         np.testing.assert_array_equal(got[5:5 + SMALL], polynomial_residuals(T[5:5 + SMALL]))
 
 
+    def test_both_table_paths_equal_the_spec_polynomials(self, rng):
+        """A batch of CHUNK + 60 tensors: a full block (at least ROW_WISE items, so its tables
+        are taken row by row) and a short one of 60 (from one gather)."""
+        T = tensors(rng, CHUNK + 60, 1e-4)
+        T[::5] = validate_tensor(rng.normal(size=T[::5].shape))
+        got, want = polynomial_residuals(T), spec_of_abs(T)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
+
+
 class TestTensorFromCameras:
     def test_tensor_from_cameras_broadcasts(self, rng):
         P = rng.normal(size=(2, SMALL, 3, 4))
