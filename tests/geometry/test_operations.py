@@ -306,6 +306,8 @@ class TestPointsTransfer:
             points_transfer(T, point, [[1.0, "a", 0.0]])
         with pytest.raises(InvalidInputError, match="shape"):
             points_transfer(T, point, [[1.0, 2.0]])
+        with pytest.raises(InvalidInputError, match=r"points_i must have shape"):
+            points_transfer(T, [], [])
         far = points_transfer(T, point, [[1e300, 0.0, 0.0]]).transfer
         near = points_transfer(T, point, [[1.0, 0.0, 0.0]]).transfer
         np.testing.assert_array_equal(far.values, near.values)
