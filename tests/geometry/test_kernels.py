@@ -406,6 +406,31 @@ class TestCheckAlgebraic:
         np.testing.assert_array_equal(got, want)
 
 
+    def test_rank_two_near_the_threshold_on_the_svds_null_lines(self, rng):
+        """Tensors of 1e-60 (whose slices the cofactors hand on: their lines are the SVD's)
+        with exactly rank-2 slices of chosen left null lines, spread by 1e-8 to 1e-4 about
+        one direction: the verdicts on the SVD's triples, inside the bounds' undecided band
+        too, are s2 > tol s1 of the chosen lines."""
+        n = N
+        d = unit_rows(rng.normal(size=(n, 1, 3)))
+        L = unit_rows(d + np.geomspace(1e-8, 1e-4, n)[:, None, None] * rng.normal(size=(n, 3, 3)))
+        Rt = unit_rows(rng.normal(size=(n, 3, 3)))
+
+        def projector(v):
+            return np.eye(3) - np.einsum("...i,...j->...ij", v, v)
+
+        T = 1e-60 * np.einsum("bnij,bnjk,bnkl->bnil", projector(L),
+                              rng.normal(size=(n, 3, 3, 3)), projector(Rt))
+        assert null_lines(T).fallback().size == n
+        got = C.check_algebraic(T).null_lines_rank_two
+        s = np.linalg.svd(L, compute_uv=False)
+        ratio, tol, factor = s[:, 1] / s[:, 0], C.HYPOTHESIS_TOL, 3.0 * np.sqrt(3.0)
+        np.testing.assert_array_equal(got[:, 0], ratio > tol)
+        assert np.all(got[:, 1])
+        assert np.any((ratio > tol) & (ratio < factor * tol))
+        assert np.any((ratio <= tol) & (ratio > tol / factor))
+
+
 class TestConstraintResiduals:
     """constraint_residuals' polynomial families over batches against the spec formulas."""
 
