@@ -383,7 +383,8 @@ def unit4_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
 # kernels of ``_kernels``) walks a batch CHUNK items at a time.
 # Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
 # temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
-# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048, 4096 took
+# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048,
+# 4096 took
 # 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
 # and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
 # 2048 had been about 10% faster for the constraints and 20% for the construction. With
