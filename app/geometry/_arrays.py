@@ -381,17 +381,15 @@ def unit4_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
 
 # The one memory block size of the core: the items-last code (the lanes over arrays, the
 # kernels of ``_kernels``) walks a batch CHUNK items at a time.
-# Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
-# temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
-# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048,
-# 4096 took
-# 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
-# and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
-# 2048 had been about 10% faster for the constraints and 20% for the construction. With
-# glibc's default thresholds 4096 was 5-40% slower at 10,000: its blocks were faulted in
-# again each time. On an AMD EPYC with 512 KB of L2 (N = 100,000, best of 5 in two runs,
-# 4096 against the others): 2048 took 1.08-1.29x the time, 1024 1.34-1.62x, and 8192 was
-# 0.88-1.03x for the construction, 0.72-0.97x for the constraints (0.72 against a slow
-# turn of 4096) and 0.90-0.93x for the epipoles and F's: CHUNK stays 4096, within about 10%
-# of the best on both hosts, where 8192 was 10-20% behind on the Intel one.
+# Larger blocks mean fewer numpy calls per item, smaller ones keep a block's temporaries in the L2
+# cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls alternating, with malloc as the
+# service sets it (app/runtime/allocator.py): against 2048, 4096 took 0.93-0.98x the time at N =
+# 100,000 (the 42 constraints 0.958, construction 0.978, epipoles and F's 0.930) and 0.93-1.03x at
+# 3,000-10,000 (construction at 10,000 1.027); against 8192, 2048 had been about 10% faster for the
+# constraints and 20% for the construction. With glibc's default thresholds 4096 was 5-40% slower at
+# 10,000: its blocks were faulted in again each time. On an AMD EPYC with 512 KB of L2 (N = 100,000,
+# best of 5 in two runs, 4096 against the others): 2048 took 1.08-1.29x the time, 1024 1.34-1.62x,
+# and 8192 was 0.88-1.03x for the construction, 0.72-0.97x for the constraints (0.72 against a slow
+# turn of 4096) and 0.90-0.93x for the epipoles and F's: CHUNK stays 4096, within about 10% of the
+# best on both hosts, where 8192 was 10-20% behind on the Intel one.
 CHUNK = 4096
