@@ -167,7 +167,14 @@ class _Points:
     36 x N by an N x 16 matrix, no 24 x 4 block per point."""
 
     def __init__(self, P: Array, X: Array, d: _Data) -> None:
-        r, JX, a, proj = _m.point_terms(P[..., None], X, d.x, d.wv)
+        self.r, self.JX, self.a, self.proj = _m.point_terms(P[..., None], X, d.x, d.wv)
+        self.X = X
+        self.f = float(np.einsum("vkn,vkn->", self.r, self.r))
+
+    def normal(self) -> None:
+        """The blocks of the normal equations (only for a state a step starts from: the
+        trial that ends the fit needs its residuals alone)."""
+        r, JX, a, proj, X = self.r, self.JX, self.a, self.proj, self.X
         N = X.shape[1]
         pr, J2, a2 = proj[1:], JX[1:], a[1:, None]                # views 2, 3
         B = np.empty((2, 3, 4, N))
@@ -194,8 +201,6 @@ class _Points:
         self.gc = ((rho * a2).reshape(6, N) @ X.T).reshape(24)
         self.V = np.einsum("vkpn,vkqn->pqn", JX, JX)
         self.g = np.einsum("vkpn,vkn->pn", JX, r)
-        self.r, self.X = r, X
-        self.f = float(np.einsum("vkn,vkn->", r, r))
 
     def reduce(self, mu: float) -> tuple[Array, Array]:
         """The correction of the reduced matrix and right-hand side for damping mu (times
@@ -260,6 +265,9 @@ class _Lines:
         self.r = r
         self.f = float(np.einsum("vkm,vkm->", r, r))
 
+    def normal(self) -> None:
+        """The blocks are formed with the residuals (the lines' refit needs them anyway)."""
+
     def reduce(self, mu: float) -> tuple[Array, Array]:
         """As the points', with mu times each line's own diagonal (Marquardt's scaling: the
         four angles of a line are constrained very differently)."""
@@ -281,25 +289,32 @@ _EYE4 = np.eye(4)[..., None]
 
 @dataclass
 class _Blocks:
-    """Residuals and normal-equation blocks at one state."""
+    """Residuals at one state, and the normal-equation blocks once ``normal`` formed them."""
 
     f: float
-    Uc: Array    # (24, 24)
-    gc: Array    # (24,)
     points: _Points | None
     lines: _Lines | None
+    Uc: Array | None = None    # (24, 24)
+    gc: Array | None = None    # (24,)
 
     @property
     def parts(self) -> list[_Points | _Lines]:
         return [p for p in (self.points, self.lines) if p is not None]
 
+    def normal(self) -> tuple[Array, Array]:
+        """Uc and gc, the parts' blocks formed on the first call."""
+        if self.Uc is None or self.gc is None:
+            for p in self.parts:
+                p.normal()
+            self.Uc = sum((p.Uc for p in self.parts), np.zeros((24, 24)))
+            self.gc = sum((p.gc for p in self.parts), np.zeros(24))
+        return self.Uc, self.gc
+
 
 def _blocks(s: _State, d: _Data) -> _Blocks:
     pts = _Points(s.P, s.X, d) if s.X.shape[1] else None
     lns = _Lines(s.P, s.U, s.w, d) if s.U.shape[2] else None
-    parts = [p for p in (pts, lns) if p is not None]
-    return _Blocks(sum(p.f for p in parts), sum((p.Uc for p in parts), np.zeros((24, 24))),
-                   sum((p.gc for p in parts), np.zeros(24)), pts, lns)
+    return _Blocks(sum(p.f for p in (pts, lns) if p is not None), pts, lns)
 
 
 def _null_directions(P: Array) -> Array:
@@ -319,9 +334,10 @@ def _null_directions(P: Array) -> Array:
 def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     """The damped Gauss-Newton step (camera part (24,), the parts of points and lines) and
     its predicted decrease (module docstring)."""
-    camera_damping = mu * np.trace(b.Uc) / 24.0
-    S = b.Uc + camera_damping * np.eye(24)
-    rhs = -b.gc
+    Uc, gc = b.normal()
+    camera_damping = mu * np.trace(Uc) / 24.0
+    S = Uc + camera_damping * np.eye(24)
+    rhs = -gc
     for part in b.parts:
         dS, drhs = part.reduce(mu)
         S -= dS
@@ -331,7 +347,7 @@ def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     S += tau * (n @ n.T)
     dc = np.linalg.solve(S, rhs)
     dxs = [part.back(dc, s.P) for part in b.parts]
-    pred = float(dc @ (camera_damping * dc - b.gc))
+    pred = float(dc @ (camera_damping * dc - gc))
     for dx, part in zip(dxs, b.parts, strict=True):
         pred += float(np.einsum("pk,pk->", dx, part.D * dx - part.g))
     return dc, dxs, pred
@@ -533,7 +549,7 @@ def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | 
         if pred <= REL_TOL * b.f and mu <= 1.0:
             converged = True
             break
-        # the trial's blocks at once: near the minimum nearly every step is taken
+        # the trial's residuals; its normal equations only if a step starts from it
         trial = _moved(s, dc, dxs, d)
         tb = _blocks(trial, d)
         if tb.f < b.f:

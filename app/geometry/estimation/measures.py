@@ -114,39 +114,33 @@ class SegmentFit:
 
 def spd_solve(A: Array, B: Array) -> Array:
     """Solve ``A x = B`` for symmetric positive definite A (k, k, *lanes), B (k, ..., *lanes),
-    by Cholesky over the lanes: straight-line arithmetic, one numpy call per entry. A pivot
-    that is not positive (A singular to rounding) is replaced by a tiny positive one, so the
+    by Cholesky over the lanes: straight-line arithmetic, a few numpy calls per column (the
+    factor's column j and the right-hand side are eliminated from the rows below j at once,
+    in the order of the textbook's inner products, so the rounding is theirs). A pivot that
+    is not positive (A singular to rounding) is replaced by a tiny positive one, so the
     answer stays finite; callers decide degeneracy elsewhere."""
     k = A.shape[0]
-    tail = (None,) * (B.ndim - 1 - (A.ndim - 2))    # B's axes between k and the lanes
+    tail = (slice(None),) + (None,) * (B.ndim - 1 - (A.ndim - 2))  # B's axes between k, lanes
     floor = 1e-300 * (1.0 + np.abs(A[0, 0]))
-    R: list[list[Any]] = [[None] * k for _ in range(k)]
-    inv: list[Any] = [None] * k
+    S = np.array(A, dtype=np.float64)          # its trailing blocks become the Schur complements
+    y = np.array(np.broadcast_to(B, np.broadcast_shapes(B.shape, (k,) + (1,) * (len(tail) - 1)
+                                                        + A.shape[2:])), dtype=np.float64)
+    cols: list[Array] = []                     # column j of the factor below the diagonal
+    inv: list[Array] = []
     for j in range(k):
-        s = A[j, j]
-        for p in range(j):
-            s = s - R[j][p] * R[j][p]
-        inv[j] = 1.0 / np.sqrt(np.maximum(s, floor))
-        for i in range(j + 1, k):
-            t = A[i, j]
-            for p in range(j):
-                t = t - R[i][p] * R[j][p]
-            R[i][j] = t * inv[j]
-    if tail:
-        R = [[None if v is None else v[tail] for v in row] for row in R]
-        inv = [v[tail] for v in inv]
-    y: list[Any] = [None] * k
-    for i in range(k):
-        t = B[i]
-        for p in range(i):
-            t = t - R[i][p] * y[p]
-        y[i] = t * inv[i]
-    x = np.empty(np.broadcast_shapes(B.shape, (k,) + y[0].shape))
+        inv.append(1.0 / np.sqrt(np.maximum(S[j, j], floor)))
+        c = S[j + 1:, j] * inv[j]
+        cols.append(c)
+        y[j] *= inv[j][tail[1:]]
+        if j + 1 < k:
+            S[j + 1:, j + 1:] -= c[:, None] * c[None]
+            y[j + 1:] -= c[tail] * y[j]
+    x = y
     for i in reversed(range(k)):
         t = y[i]
         for p in range(i + 1, k):
-            t = t - R[p][i] * x[p]
-        x[i] = t * inv[i]
+            t = t - cols[i][p - i - 1][tail[1:]] * x[p]
+        x[i] = t * inv[i][tail[1:]]
     return x
 
 
