@@ -20,7 +20,9 @@ equations give the normal matrix ``N = A^T A`` (4x4). Its adjugate is
 ``sum_k (prod_{j != k} lambda_j) v_k v_k^T``: where the least eigenvalue is well apart from the
 others, every non-zero column of adj(N) is along the least eigenvector, the DLT solution. A
 column of the adjugate is the generalised cross product of the other three columns of N (the
-signed 3x3 minors), straight-line arithmetic over lanes; the longest of the four is taken.
+signed 3x3 minors), computed for all four columns at once by Laplace's expansion along the
+row pairs (0, 1) and (2, 3) (twelve 2x2 minors, each cofactor three products of an entry and
+a minor): arithmetic over lanes; the longest of the four is taken.
 When all four vanish relative to |N|^3, N has rank <= 2: the rays of the three views are one
 line (collinear centres and a point on their line) and the point is not determined.
 
@@ -144,25 +146,50 @@ def spd_solve(A: Array, B: Array) -> Array:
     return x
 
 
-def _null_of_rows(a: Array, b: Array, c: Array) -> Array:
-    """The generalised cross product n (4, ...) of 4-vectors a, b, c (4, ...): n . a = n . b =
-    n . c = 0, n_i = (-1)^i det of [a; b; c] without column i, by the 2x2 minors of (b, c)."""
-    m01, m02, m03 = b[0] * c[1] - b[1] * c[0], b[0] * c[2] - b[2] * c[0], b[0] * c[3] - b[3] * c[0]
-    m12, m13, m23 = b[1] * c[2] - b[2] * c[1], b[1] * c[3] - b[3] * c[1], b[2] * c[3] - b[3] * c[2]
-    return np.stack([a[1] * m23 - a[2] * m13 + a[3] * m12,
-                     -(a[0] * m23 - a[2] * m03 + a[3] * m02),
-                     a[0] * m13 - a[1] * m03 + a[3] * m01,
-                     -(a[0] * m12 - a[1] * m02 + a[2] * m01)])
+# adj(N) of a 4x4 matrix by Laplace's expansion along rows (0, 1) and (2, 3): its 12 2x2
+# minors ``m[a] m[b] - m[c] m[d]`` (entries of the flattened matrix; (0, 1) then (2, 3), the
+# column pairs 01 02 03 12 13 23), then each cofactor ``sign (m[e0] k[0] - m[e1] k[1] + m[e2]
+# k[2])`` with k the minors of the other pair of rows and the columns other than its own
+_PAIRS = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
 
-_OTHERS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+def _adjugate_tables() -> tuple[Array, Array, Array, Array]:
+    pair = {tuple(p): k for k, p in enumerate(_PAIRS.tolist())}
+    a = np.concatenate([_PAIRS[:, 0], 8 + _PAIRS[:, 0]])           # m[row0, col a]
+    b = np.concatenate([4 + _PAIRS[:, 1], 12 + _PAIRS[:, 1]])      # m[row1, col b]
+    minors = np.stack([a, b, a + 4, b - 4])                        # m[a] m[b] - m[c] m[d]
+    entry = np.empty((3, 4, 4), dtype=np.intp)                     # [term, i, c]
+    which = np.empty((3, 4, 4), dtype=np.intp)
+    sign = np.empty((4, 4))
+    for r in range(4):                         # cofactor C[r, col] = adj[col, r]
+        for col in range(4):
+            other = [q for q in range(4) if q != col]
+            # row r's partner in its pair of rows expands the 3x3 minor; the other pair's
+            # 2x2 minors over the remaining columns
+            partner = r ^ 1
+            base = 6 if r < 2 else 0
+            for t, q in enumerate(other):
+                rest = tuple(x for x in other if x != q)
+                entry[t, col, r] = 4 * partner + q
+                which[t, col, r] = base + pair[rest]
+            # sign of the cofactor, of the partner's position among the remaining rows, and
+            # (-1)^r, so that column r is the null vector _least_eigenvector4 always took
+            rows = [x for x in range(4) if x != r]
+            sign[col, r] = ((-1) ** (r + col)) * ((-1) ** rows.index(partner)) * (-1) ** r
+    return minors, entry, which, sign
+
+
+_MINORS, _ENTRY, _WHICH, _SIGN = _adjugate_tables()
 
 
 def _least_eigenvector4(N: Array) -> tuple[Array, Array]:
     """For symmetric N (4, 4, *lanes): the longest column of adj(N), as a unit vector
     (4, *lanes), and its length over |N|_F^3 (*lanes) (0 when N has rank <= 2)."""
-    rows = N[_OTHERS]                                   # (4 candidates, 3, 4, *lanes)
-    cand = _null_of_rows(*(np.moveaxis(rows[:, t], 1, 0) for t in range(3)))  # (4, 4, ...)
+    m = N.reshape((16,) + N.shape[2:])
+    k = m[_MINORS[0]] * m[_MINORS[1]] - m[_MINORS[2]] * m[_MINORS[3]]     # (12, *lanes)
+    t = m[_ENTRY] * k[_WHICH]                                             # (3, 4, 4, *lanes)
+    tail = (slice(None), slice(None)) + (None,) * (N.ndim - 2)
+    cand = (t[0] - t[1] + t[2]) * _SIGN[tail]                             # (4, 4 candidates, ...)
     n2 = np.einsum("ic...,ic...->c...", cand, cand)      # (4 candidates, *lanes)
     best = np.argmax(n2, axis=0)
     v = np.take_along_axis(cand, best[None, None], axis=1)[:, 0]
