@@ -113,28 +113,34 @@ class Normalisation:
         return out
 
 
-def _similarity(xy: Array) -> tuple[Array, Array, float]:
-    """Hartley's similarity of one view from its positions, shape (K, 2); identity if none."""
-    if xy.shape[0] == 0:
-        return np.eye(3), np.eye(3), 1.0
+def _similarities(xy: Array, ok: Array) -> tuple[Array, Array, Array]:
+    """Hartley's similarities (3, 3, 3), their inverses and scales (3,) of the three views
+    from their positions xy (3, K, 2), those where ``ok`` (3, K): arithmetic over the views;
+    the identity for a view with none."""
+    count = np.maximum(ok.sum(axis=1), 1)
+    xy = np.where(ok[..., None], xy, 0.0)
     # positions near the ends of the exponent range: centroid and spread of the positions
     # scaled by a power of two (exact), so that neither the sums nor the squares overflow
-    _, exponent = np.frexp(np.abs(xy).max())
-    xs = np.ldexp(xy, -int(exponent))
-    try:
-        f = math.ldexp(1.0, -int(exponent))
-    except OverflowError:              # positions of at most 2^-1024: 1 / f is not finite
-        f = math.inf
-    c = xs.mean(axis=0)
-    d = float(np.sqrt(((xs - c) ** 2).sum(axis=1)).mean())
-    if not d > 0:
-        # all positions at one place: only the translation is defined, keep the scale
-        f, d = 1.0, SQRT2
-        c = xy.mean(axis=0)
+    _, exponent = np.frexp(np.abs(xy).max(axis=(1, 2), initial=0.0))
+    xs = np.ldexp(xy, -exponent[:, None, None])
+    with np.errstate(over="ignore"):
+        f = np.ldexp(1.0, -exponent)   # positions of at most 2^-1024: 1 / f is not finite
+    c = xs.sum(axis=1) / count[:, None]
+    spread = np.sqrt(((xs - c[:, None]) ** 2).sum(axis=2))
+    d = np.where(ok, spread, 0.0).sum(axis=1) / count
+    # all positions at one place (or none): only the translation is defined, keep the scale
+    flat = ~(d > 0)
+    if flat.any():
+        f, d = np.where(flat, 1.0, f), np.where(flat, SQRT2, d)
+        c = np.where(flat[:, None], xy.sum(axis=1) / count[:, None], c)
     # s = SQRT2 / (d / f): the map of a pixel p is (p f - c) SQRT2 / d
     s = SQRT2 * f / d
-    H = np.array([[s, 0.0, -SQRT2 * c[0] / d], [0.0, s, -SQRT2 * c[1] / d], [0.0, 0.0, 1.0]])
-    Hi = np.array([[1 / s, 0.0, c[0] / f], [0.0, 1 / s, c[1] / f], [0.0, 0.0, 1.0]])
+    H, Hi = np.zeros((3, 3, 3)), np.zeros((3, 3, 3))
+    H[:, 0, 0] = H[:, 1, 1] = s
+    H[:, :2, 2] = -SQRT2 * c / d[:, None]
+    Hi[:, 0, 0] = Hi[:, 1, 1] = 1 / s
+    Hi[:, :2, 2] = c / f[:, None]
+    H[:, 2, 2] = Hi[:, 2, 2] = 1.0
     return H, Hi, s
 
 
@@ -169,18 +175,20 @@ def normalisation(points: Array | None = None, lines: Array | None = None,
     if segments is not None and len(segments):
         s = np.asarray(segments, dtype=np.float64)
         parts += [s[..., :2], s[..., 2:]]
-    per_view = [np.concatenate([p[:, v] for p in parts]) if parts else np.empty((0, 2))
-                for v in range(3)]
-    if not parts and lines is not None and len(lines):
-        feet = _line_feet(np.asarray(lines, dtype=np.float64))
-        per_view = [f[np.isfinite(f).all(axis=1)] for f in feet.transpose(1, 0, 2)]
-    sims = [_similarity(xy) for xy in per_view]
-    for v, (H, Hi, sv) in enumerate(sims):
-        if not (math.isfinite(sv) and np.isfinite(H).all() and np.isfinite(Hi).all()):
-            raise GeometryError(
-                f"the coordinates of view {v + 1} are too near the ends of the floating-point "
-                "range to be normalised (Hartley's similarity overflows)",
-                code="non_finite_result")
-    return Normalisation(H=np.stack([h for h, _, _ in sims]),
-                         H_inv=np.stack([hi for _, hi, _ in sims]),
-                         scale=np.array([s for _, _, s in sims]))
+    if parts:
+        xy = np.concatenate([p.transpose(1, 0, 2) for p in parts], axis=1)
+        ok = np.ones(xy.shape[:2], dtype=bool)
+    elif lines is not None and len(lines):
+        xy = _line_feet(np.asarray(lines, dtype=np.float64)).transpose(1, 0, 2)
+        ok = np.isfinite(xy).all(axis=2)
+    else:
+        xy, ok = np.zeros((3, 0, 2)), np.zeros((3, 0), dtype=bool)
+    H, Hi, scale = _similarities(xy, ok)
+    finite = np.isfinite(scale) & np.isfinite(H).all(axis=(1, 2)) & np.isfinite(Hi).all(axis=(1, 2))
+    if not finite.all():
+        v = int(np.argmin(finite))
+        raise GeometryError(
+            f"the coordinates of view {v + 1} are too near the ends of the floating-point "
+            "range to be normalised (Hartley's similarity overflows)",
+            code="non_finite_result")
+    return Normalisation(H=H, H_inv=Hi, scale=scale)
