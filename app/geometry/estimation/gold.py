@@ -209,21 +209,21 @@ class _Points:
         tau = np.einsum("ppn->n", self.V)
         self.D = (mu * 0.25) * tau
         A = self.V + self.D * _EYE4 + tau * self.XX.reshape(4, 4, N)
-        self.Vinv = _m.spd_solve(A, _EYE4)
         B = self.B.reshape(6, 4, N)
-        self.C = np.einsum("rdn,den->ren", B, self.Vinv)            # B V^-1
-        K = np.einsum("ren,sen->rsn", self.C, B).reshape(36, N)
+        # [V^-1 B^T | V^-1 g] from one solve with seven right-hand sides
+        Y = _m.spd_solve(A, np.concatenate([B.transpose(1, 0, 2), self.g[:, None]], 1))
+        self.Y = Y
+        K = np.einsum("rdn,dsn->rsn", B, Y[:, :6]).reshape(36, N)
         S = (K @ self.XX.T).reshape(2, 3, 2, 3, 4, 4)
         S = S.transpose(0, 1, 4, 2, 3, 5).reshape(24, 24)
-        Cg = np.einsum("ren,en->rn", self.C, self.g)
+        Cg = np.einsum("rdn,dn->rn", B, Y[:, 6])
         rhs = (Cg @ self.X.T).reshape(24)
         return S, rhs
 
     def back(self, dc: Array, P: Array) -> Array:
         """dx = -V^-1 (g + W^T dc), with W^T dc = sum_(v,r) B[v, r] (dP_v X)[r]."""
-        y = np.einsum("vrc,cn->vrn", dc.reshape(2, 3, 4), self.X)
-        t = self.g + np.einsum("vrdn,vrn->dn", self.B, y)
-        out: Array = -np.einsum("den,en->dn", self.Vinv, t)
+        y = np.einsum("vrc,cn->vrn", dc.reshape(2, 3, 4), self.X).reshape(6, -1)
+        out: Array = -(self.Y[:, 6] + np.einsum("drn,rn->dn", self.Y[:, :6], y))
         return out
 
 
