@@ -33,7 +33,7 @@ from ..errors import (
 )
 from ..manifold import nearest_trifocal, residual
 from ..operations import Diagnostics
-from ..trifocal import tensor_from_cameras, trifocal_from_cameras
+from ..trifocal import ThreeViews, tensor_from_cameras, trifocal_from_cameras
 from ..two_view import compatibility_residuals, null_vectors
 from .algebraic import TOLERANCE as ALGEBRAIC_TOLERANCE
 from .algebraic import algebraic_solution, with_epipoles
@@ -104,6 +104,8 @@ class _Fit:
     # the gold standard's own residuals of the points and segments it was fitted to (px):
     # optimal for its cameras at convergence, so the measures need not triangulate again
     fitted: tuple[Array, Array] | None = None
+    # the epipolar geometry of the cameras, when the tensor is theirs (it is computed with it)
+    views: ThreeViews | None = None
 
 
 def _subset(c: Correspondences, p: Array, l: Array) -> Correspondences:  # noqa: E741
@@ -134,14 +136,14 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     cams = nm.cameras_to_pixels(alg.cameras)
     alg_iterations, alg_converged = int(alg.iterations), bool(alg.converged)
     if method == "algebraic":
-        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
+        return _of_cameras(cams, alg_iterations, alg_converged)
     geometric = 4 * len(c.points) + 2 * len(c.segments)
     if geometric < NEEDED_EQUATIONS:
         d.warnings.append(
             "lines without end points have no reprojection error: the gold-standard fit needs "
             f"point and segment triplets worth {NEEDED_EQUATIONS} equations and has "
             f"{geometric}, so the algebraic estimate is returned")
-        return _Fit(cams, _tensor_of(cams), alg_iterations, alg_converged)
+        return _of_cameras(cams, alg_iterations, alg_converged)
     if len(c.lines):
         d.warnings.append("the gold-standard fit uses the points and segments; lines without "
                           "end points only enter the linear and algebraic steps that start it")
@@ -150,8 +152,8 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
     gs = gold_standard(cams, c.points if len(c.points) else None,
                        c.segments if len(c.segments) else None, deadline=deadline,
                        conditioning=nm)
-    return _Fit(gs.cameras, _tensor_of(gs.cameras), alg_iterations + gs.iterations,
-                gs.converged, (gs.point_residuals, gs.segment_residuals))
+    return _of_cameras(gs.cameras, alg_iterations + gs.iterations, gs.converged,
+                       (gs.point_residuals, gs.segment_residuals))
 
 
 def _consensus(p_in: Array, l_in: Array, robust: RobustOptions) -> None:
@@ -168,6 +170,15 @@ def _checked(fit: _Fit) -> _Fit:
             "the estimate in the input's pixel coordinates is out of floating-point range "
             "(coordinates too near the ends of the exponent range)", code="non_finite_result")
     return fit
+
+
+def _of_cameras(cams: Array, iterations: int, converged: bool,
+                fitted: tuple[Array, Array] | None = None) -> _Fit:
+    """The fit of cameras (P1 = [I|0]) with their tensor and epipolar geometry (one
+    ``trifocal_from_cameras``, which the answer needs anyway), checked finite first."""
+    _checked(_Fit(cams, np.zeros(0), iterations, converged))
+    views = trifocal_from_cameras(cams)
+    return _Fit(cams, views.tensor, iterations, converged, fitted, views)
 
 
 def _tensor_of(P: Array) -> Array:
@@ -303,7 +314,7 @@ def _estimate(points: Any, lines: Any, segments: Any, method: str,
             f"only {int(p_in.sum())} points and {int(l_in.sum())} lines ({eq} equations for "
             f"the {NEEDED_EQUATIONS} needed): the estimate is barely constrained")
     distance = _distance(fit, method, deadline)
-    views = trifocal_from_cameras(fit.cameras)
+    views = fit.views if fit.views is not None else trifocal_from_cameras(fit.cameras)
     if bool(views.collinear):
         d.degenerate("collinear_centres", "the three estimated optical centres are collinear")
     if not fit.converged:
