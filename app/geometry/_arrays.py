@@ -345,15 +345,40 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
 class Lanes:
     """The operations of a lanes formula that differ between floats and arrays."""
 
-    __slots__ = ("every", "some", "sqrt")
+    __slots__ = ("combine", "every", "products", "some", "sqrt")
 
     def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
-                 some: Callable[[Any], bool]) -> None:
+                 some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
+                 combine: Callable[[Any, Any], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
+        # products(u, v): the lanes u[a] v[b], b fastest; combine(A, p): the lanes
+        # sum_k A[n][k] p[k] for each row n of A (one matrix for every lane, or, for arrays,
+        # one per lane on the last axis). Arrays do the sums in one matrix product, whose
+        # order of summation is BLAS's: equal to the floats' to rounding, not bit for bit.
+        self.products, self.combine = products, combine
 
 
-FLOATS = Lanes(math.sqrt, bool, bool)
-ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)))
+def _products_floats(u: Sequence[float], v: Sequence[float]) -> list[float]:
+    return [a * b for a in u for b in v]
+
+
+def _combine_floats(A: Sequence[Sequence[float]], p: Sequence[float]) -> list[float]:
+    return [sum(map(mul, row, p)) for row in A]
+
+
+def _products_arrays(u: Array, v: Array) -> Array:
+    out: Array = (u[:, None] * v[None, :]).reshape((-1,) + u.shape[1:])
+    return out
+
+
+def _combine_arrays(A: Array, p: Array) -> Array:
+    out: Array = A @ p if A.ndim == 2 else np.einsum("nkb,kb->nb", A, p)
+    return out
+
+
+FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats)
+ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)),
+               _products_arrays, _combine_arrays)
 
 
 def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
@@ -383,7 +408,8 @@ def unit4_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:
 # kernels of ``_kernels``) walks a batch CHUNK items at a time.
 # Larger blocks mean fewer numpy calls per item, smaller ones keep a block's
 # temporaries in the L2 cache. On an Intel Xeon with 2 MB of L2, in-process A/B, calls
-# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048, 4096 took
+# alternating, with malloc as the service sets it (app/runtime/allocator.py): against 2048,
+# 4096 took
 # 0.93-0.98x the time at N = 100,000 (the 42 constraints 0.958, construction 0.978, epipoles
 # and F's 0.930) and 0.93-1.03x at 3,000-10,000 (construction at 10,000 1.027); against 8192,
 # 2048 had been about 10% faster for the constraints and 20% for the construction. With

@@ -17,6 +17,7 @@ from . import camera as cam
 from . import conditioning as cond
 from . import lines as pl
 from ._arrays import (
+    SMALL,
     Array,
     as_array,
     condition,
@@ -43,7 +44,6 @@ from .errors import (
 )
 from .manifold import Projection, nearest_trifocal
 from .transfer import (
-    SCALAR_LINES,
     Transfer,
     epipolar_transfer,
     transfer_lines,
@@ -397,7 +397,7 @@ class TransferResult:
 
 def _transfer_diagnostics(t: Transfer, what: str) -> Diagnostics:
     size = t.conditioning.size
-    if 0 < size <= SCALAR_LINES:   # a request's few items: a list, no reduction
+    if 0 < size < SMALL:           # a request's few items: a list, no reduction
         smallest = min(t.conditioning.reshape(-1).tolist())
     else:
         smallest = float(np.minimum.reduce(t.conditioning, axis=None)) if size else 1.0

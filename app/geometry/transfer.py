@@ -16,7 +16,11 @@ from numpy.typing import NDArray
 
 from . import _kernels as _k
 from ._arrays import (
+    ARRAYS,
+    FLOATS,
+    SMALL,
     Array,
+    Lanes,
     cross,
     norm,
     some,
@@ -28,7 +32,7 @@ from ._nulls_one import common_point, slice_null_lines
 from .camera import backproject_line
 from .decompose import canonical_cameras, epipoles_from_tensor
 from .lines import join
-from .trifocal import bilinear, centres_collinear, contract_point, epipolar_transfer_points
+from .trifocal import centres_collinear, contract_point, epipolar_transfer_points
 
 TRANSFER_CODES: tuple[str | None, ...] = (None, "corresponding_epipolar_lines",
                                           "epipolar_lines_of_view_i", "point_on_epipolar_line",
@@ -86,6 +90,51 @@ def _vec(M: Array, v: Array) -> Array:
     return out
 
 
+def _lines_lanes(t9: Any, u: Any, v: Any, lanes: Lanes) -> tuple[list[Any], Any]:
+    """Eq. 21 once per lane: ``l_i[n] = sum_k T9[n, k] p[k]`` with ``p[3 a + b] =
+    l_j[a] l_k[b]`` and T9 the tensor as a 3 x 9 matrix (``T9[n, 3 a + b] = T[n, a, b]``);
+    returns l_i / |l_i| (zero where l_i is) and |l_i|. Floats (``_arrays.FLOATS``): T9 three
+    lists of 9 floats, u and v three floats. Arrays (``_arrays.ARRAYS``): T9 (3, 9) for one
+    tensor or (3, 9, B) for one per lane, u and v (3, B)."""
+    l0, l1, l2 = lanes.combine(t9, lanes.products(u, v))
+    size = lanes.sqrt((l0 * l0 + l1 * l1) + l2 * l2)
+    s = size + (size == 0.0)                    # 1 for zero, size itself (exactly) otherwise
+    return [l0 / s, l1 / s, l2 / s], size
+
+
+def _rows9(t: list[float]) -> list[list[float]]:
+    return [t[0:9], t[9:18], t[18:27]]
+
+
+def _lines(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
+    """``_lines_lanes`` of tensors T (M, 27) or (27,) and lines (M, 3): item by item on
+    floats for fewer than SMALL items (a request's few lines), on arrays of CHUNK items from
+    there (the batch axis last: every step a plain array operation, the sums one matrix
+    product per block). Returns the unit l_i (M, 3) and |l_i| (M,)."""
+    m = lj.shape[0]
+    one = T.ndim == 1
+    if m < SMALL:
+        pairs = zip(lj.tolist(), lk.tolist(), strict=True)
+        if one:
+            rows = _rows9(T.tolist())
+            done = [_lines_lanes(rows, u, v, FLOATS) for u, v in pairs]
+        else:
+            done = [_lines_lanes(_rows9(t), u, v, FLOATS)
+                    for t, (u, v) in zip(T.tolist(), pairs, strict=True)]
+        return (np.array([li for li, _ in done], dtype=np.float64).reshape((m, 3)),
+                np.array([s for _, s in done], dtype=np.float64))
+    values, size = np.empty((m, 3)), np.empty(m)
+    T9 = T.reshape((3, 9)) if one else None
+    for start, stop in _k.chunks(m):
+        t9 = T9 if T9 is not None else _k.to_cm(T, start, stop, (3, 9))
+        li, s = _lines_lanes(t9, _k.to_cm(lj, start, stop, (3,)),
+                             _k.to_cm(lk, start, stop, (3,)), ARRAYS)
+        size[start:stop] = s
+        for n in range(3):
+            values[start:stop, n] = li[n]
+    return values, size
+
+
 def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) -> Transfer:
     """``l_i = (l_j^T T[n] l_k)_n`` (eq. 21) for unit tensors and unit lines.
 
@@ -95,18 +144,14 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     through e_ki).
     """
     T, lj, lk = np.asarray(T), np.asarray(lj), np.asarray(lk)
-    one = _one_tensor(T, lj, lk)
-    if one is not None:
-        T0, batch = one
-        a = np.broadcast_to(lj, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
-        b = np.broadcast_to(lk, batch + (3,)).reshape((-1, 3)).astype(np.float64, copy=False)
-        unit_li, size = _lines_one_tensor(T0, a, b)
-        unit_li, size = unit_li.reshape(batch + (3,)), size.reshape(batch)
-        lj, lk = a.reshape(batch + (3,)), b.reshape(batch + (3,))
-    else:
-        li = bilinear(T, lj, lk)
-        size = norm(li)
-        unit_li = li / np.where(size == 0, 1.0, size)[..., None]
+    batch = np.broadcast_shapes(T.shape[:-3], lj.shape[:-1], lk.shape[:-1])
+    lj = np.broadcast_to(lj, batch + (3,)).astype(np.float64, copy=False)
+    lk = np.broadcast_to(lk, batch + (3,)).astype(np.float64, copy=False)
+    flat = (T.reshape(27) if T.size == 27 else
+            np.broadcast_to(T, batch + (3, 3, 3)).reshape((-1, 27))).astype(np.float64,
+                                                                            copy=False)
+    unit_li, size = _lines(flat, lj.reshape((-1, 3)), lk.reshape((-1, 3)))
+    unit_li, size = unit_li.reshape(batch + (3,)), size.reshape(batch)
     zero = size <= tol
     e21, e31, warnings = _epipoles_and_warnings(T)
     if not some(zero):
@@ -127,17 +172,6 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     values = np.where(zero[..., None], 0.0, unit_li)
     return Transfer(values=values, defined=~zero, codes=codes, conditioning=size,
                     warnings=warnings)
-
-
-# --- one tensor and a few lines, on Python floats --------------------------------------------
-#
-# A request transfers a line or two through one tensor: inside the server each numpy call on
-# such tiny arrays costs 2-3x its micro-benchmark time, LAPACK's most, and plain Python about
-# 1.3x (bench/inflation_bench.py). The same formulas as transfer_lines for the usual case
-# (every transfer defined, the epipoles read off the cofactors); anything else returns None
-# and takes the array path. Equal to it to rounding (tests/geometry/test_transfer.py).
-
-SCALAR_LINES = 8
 
 
 def _off_the_form(lanes: Any) -> Any:
@@ -187,28 +221,26 @@ def _not_trifocal_warnings(worst: float) -> list[str]:
 
 def transfer_lines_scalar(tensor: object, lines_j: object, lines_k: object,
                           tol: float = TRANSFER_TOL) -> Transfer | None:
-    """``transfer_lines`` of one tensor and at most SCALAR_LINES line pairs given as nested
-    Python floats (a request's body), validated and normalised as the array path does; None
-    for anything else, or where a transfer is undefined or the epipoles need LAPACK."""
+    """``transfer_lines`` of one tensor and fewer than SMALL line pairs given as nested
+    Python floats (a request's body: inside the server each numpy call on tiny arrays costs
+    2-3x its micro-benchmark time, LAPACK's most, plain Python about 1.3x,
+    bench/inflation_bench.py), validated and normalised as the array path does, by the same
+    lanes formula on floats; None for anything else, or where a transfer is undefined (Theorem
+    1's cases, which the array path names) or the epipoles need LAPACK."""
     T = unit_floats_of_tensor(tensor)
     if T is None:
         return None
-    lj = unit_floats_of_vectors(lines_j, SCALAR_LINES)
-    lk = unit_floats_of_vectors(lines_k, SCALAR_LINES)
+    lj = unit_floats_of_vectors(lines_j, SMALL - 1)
+    lk = unit_floats_of_vectors(lines_k, SMALL - 1)
     if lj is None or lk is None or len(lj) != len(lk):
         return None
+    t9 = _rows9(T)
     values, sizes = [], []
-    for (u0, u1, u2), (v0, v1, v2) in zip(lj, lk, strict=True):
-        li = []
-        for n in range(3):
-            t = T[9 * n:9 * n + 9]
-            li.append(u0 * (t[0] * v0 + t[1] * v1 + t[2] * v2)
-                      + u1 * (t[3] * v0 + t[4] * v1 + t[5] * v2)
-                      + u2 * (t[6] * v0 + t[7] * v1 + t[8] * v2))
-        size = math.sqrt(li[0] * li[0] + li[1] * li[1] + li[2] * li[2])
+    for u, v in zip(lj, lk, strict=True):
+        li, size = _lines_lanes(t9, u, v, FLOATS)
         if not size > tol:
             return None                       # Theorem 1's cases: the array path names them
-        values.append([x / size for x in li])
+        values.append(li)
         sizes.append(size)
     warnings, read = _not_trifocal_floats(T)
     if not read:
@@ -238,25 +270,6 @@ def _one_tensor(T: Array, *vectors: Array) -> tuple[Array, tuple[int, ...]] | No
         return None
     batch = np.broadcast_shapes(T.shape[:-3], *(v.shape[:-1] for v in vectors))
     return T.reshape((3, 3, 3)).astype(np.float64, copy=False), batch
-
-
-def _lines_one_tensor(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
-    """l_i / |l_i| (zero where l_i is) and |l_i| for one tensor T (3, 3, 3) and lines (M, 3),
-    block by block with the components first: l_i[n] = sum_{u,v} T[n, u, v] l_j[u] l_k[v] is
-    one product of T as a 3 x 9 matrix with the 9 products l_j[u] l_k[v]. With the batch axis
-    last every step is a plain array operation; with it first, the products and the norms
-    broadcast over rows of 3 and took 0.47 ms of 0.62 over 10,000 lines."""
-    m = lj.shape[0]
-    T9 = T.reshape((3, 9))                                     # T9[n, 3 u + v]
-    values, size = np.empty((m, 3)), np.empty(m)
-    for start, stop in _k.chunks(m):
-        x = _k.to_cm(lj, start, stop, (3,))
-        y = _k.to_cm(lk, start, stop, (3,))
-        li = T9 @ (x[:, None] * y[None, :]).reshape((9, -1))
-        s = np.sqrt(_k.dot0(li, li))
-        size[start:stop] = s
-        _k.from_cm(values, start, li / np.where(s == 0, 1.0, s))
-    return values, size
 
 
 def _points_one_tensor(T: Array, e21: Array, e31: Array, mi: Array, mj: Array,

@@ -159,17 +159,18 @@ class TestLinesTransfer:
             li = bilinear(careful_unit(T, (3, 3, 3), "t"), careful_unit(lj[n:n + 1], (3,), "l"),
                           careful_unit(lk[n:n + 1], (3,), "l"))
             size = np.sqrt(np.sum(li * li, axis=-1))
-            # nested floats take the plain-Python path (transfer_lines_scalar): the same sums in
-            # another order, so equal to rounding
+            # nested floats take the lanes formula on floats (transfer_lines_scalar): the same
+            # sums in another order, so equal to rounding
             np.testing.assert_allclose(out.transfer.values, li / size[:, None], rtol=0,
                                        atol=4 * np.finfo(float).eps)
             np.testing.assert_allclose(out.transfer.conditioning, size, rtol=1e-14)
             d = out.diagnostics.as_dict()
             assert d["condition"]["min_relative_size"] == pytest.approx(float(size[0]), rel=1e-14)
             assert d["degeneracies"] == [] and d["warnings"] == []
-            arrays = lines_transfer(T, lj[n:n + 1], lk[n:n + 1])      # the array path, as before
-            np.testing.assert_array_equal(arrays.transfer.values, li / size[:, None])
-            np.testing.assert_array_equal(arrays.transfer.conditioning, size)
+            # arrays of fewer than SMALL lines take the same lanes formula on floats: the same bits
+            arrays = lines_transfer(T, lj[n:n + 1], lk[n:n + 1])
+            np.testing.assert_array_equal(arrays.transfer.values, out.transfer.values)
+            np.testing.assert_array_equal(arrays.transfer.conditioning, out.transfer.conditioning)
 
     def test_one_degenerate_line_transfer_as_before(self, rng):
         P = rng.normal(size=(3, 3, 4))

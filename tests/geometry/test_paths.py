@@ -15,7 +15,6 @@ from app.geometry import (
     lines_transfer,
     points_transfer,
     three_views,
-    transfer,
     two_views,
 )
 from app.geometry._arrays import CHUNK, SMALL
@@ -29,7 +28,6 @@ THRESHOLDS = {
     "SMALL": (SMALL, "one item's lanes as floats, item by item, below; as arrays from there"),
     "CHUNK": (CHUNK, "the one memory block size: a batch is walked CHUNK items at a time"),
     "HAND_OFF": (lm.HAND_OFF, "the distance's loops go on in floats for this few items"),
-    "SCALAR_LINES": (transfer.SCALAR_LINES, "line transfer of a request's few lines in floats"),
     "ROW_WISE": (ROW_WISE, "the residuals' factors row by row from this block size"),
     "SVD3_ITEMS": (SVD3_ITEMS, "svd3 of the slices from this many 3x3 matrices, LAPACK below"),
 }
@@ -41,7 +39,7 @@ def around(value: int) -> list[int]:
 
 def test_the_registry_knows_every_threshold():
     assert {k: v[0] for k, v in THRESHOLDS.items()} == {
-        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "SCALAR_LINES": 8, "ROW_WISE": 512,
+        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "ROW_WISE": 512,
         "SVD3_ITEMS": 16}
 
 
@@ -126,17 +124,32 @@ def test_check_with_the_distance_at_the_switches(rng, n):
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
 
 
-@pytest.mark.parametrize("n", sorted(set(around(transfer.SCALAR_LINES) + around(SMALL))))
-def test_line_transfer_at_the_switches(rng, n):
-    T = three_views(rng.normal(size=(3, 3, 4))).views.tensor
+@pytest.mark.parametrize("n", around(SMALL) + around(CHUNK)[1:])
+@pytest.mark.parametrize("tensors", ["one", "each"])
+def test_line_transfer_at_the_switches(rng, n, tensors):
+    # one lanes formula: on floats line by line below SMALL (nested lists or arrays alike: the
+    # same bits), on arrays of CHUNK lines from there (the sums one matrix product: rounding)
+    P = rng.normal(size=(3, 3, 4) if tensors == "one" else (n, 3, 3, 4))
+    T = three_views(P).views.tensor
     lj, lk = rng.normal(size=(2, n, 3))
-    batch = lines_transfer(T.tolist(), lj.tolist(), lk.tolist()).transfer
     arrays = lines_transfer(T, lj, lk).transfer
-    for i in range(n):
-        one = lines_transfer(T.tolist(), lj[i:i + 1].tolist(), lk[i:i + 1].tolist()).transfer
-        close(batch.values[i], one.values[0])
-        close(arrays.values[i], one.values[0])
-    assert batch.warnings == arrays.warnings
+    if tensors == "one" and n < SMALL:
+        lists = lines_transfer(T.tolist(), lj.tolist(), lk.tolist()).transfer
+        np.testing.assert_array_equal(lists.values, arrays.values)
+        np.testing.assert_array_equal(lists.conditioning, arrays.conditioning)
+        assert lists.warnings == arrays.warnings
+    for i in sorted({0, n // 2, n - 1} | (set(range(n)) if n <= SMALL + 1 else set())):
+        if tensors == "one":       # a request's one line, nested floats
+            one = lines_transfer(T.tolist(), lj[i:i + 1].tolist(), lk[i:i + 1].tolist()).transfer
+        else:                      # the item's tensor validated alone: the same unit tensor
+            one = lines_transfer(T[i], lj[i:i + 1], lk[i:i + 1]).transfer
+        if n < SMALL:
+            np.testing.assert_array_equal(arrays.values[i], one.values[0])
+            np.testing.assert_array_equal(arrays.conditioning[i], one.conditioning[0])
+        else:
+            close(arrays.values[i], one.values[0], rtol=0, atol=1e-15)
+            close(arrays.conditioning[i], one.conditioning[0], rtol=1e-14)
+        assert bool(arrays.defined[i]) == bool(one.defined[0])
 
 
 @pytest.mark.parametrize("n", around(SMALL))

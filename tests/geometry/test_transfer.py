@@ -1,6 +1,7 @@
-"""The plain-Python line transfer of one tensor (transfer.transfer_lines_scalar) equals the
-array path, and steps aside for what it does not handle: undefined transfers, epipoles that
-need LAPACK, too many lines, anything but nested floats; errors stay the array path's."""
+"""The line transfer of one tensor given as nested floats (transfer.transfer_lines_scalar: the
+lanes formula on floats, for fewer than SMALL lines) equals the array path, and steps aside
+for what it does not handle: undefined transfers, epipoles that need LAPACK, too many lines,
+anything but nested floats; errors stay the array path's."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 from app.geometry import lines_transfer
 from app.geometry.camera import project_line
 from app.geometry.lines import join
-from app.geometry.transfer import SCALAR_LINES, transfer_lines, transfer_lines_scalar
+from app.geometry.transfer import SMALL, transfer_lines, transfer_lines_scalar
 from app.geometry.trifocal import trifocal_from_cameras, validate_tensor, validate_vectors
 
 
@@ -32,7 +33,7 @@ class TestTransferLines:
     @pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-4, 1e-2))
     def test_equals_the_array_path(self, rng, noise):
         seen_warning = False
-        for n in (1, 2, SCALAR_LINES):
+        for n in (1, 2, SMALL - 1):
             for scale in (1.0, 1e-90, 1e90):
                 T, lj, lk = _workload(rng, n, noise, scale)
                 got = transfer_lines_scalar(T.tolist(), lj.tolist(), lk.tolist())
@@ -66,7 +67,7 @@ class TestTransferLines:
         T, lj, lk = _workload(rng, 3)
         Tl, jl, kl = T.tolist(), lj.tolist(), lk.tolist()
         assert transfer_lines_scalar(Tl, jl, kl) is not None
-        many = _workload(rng, SCALAR_LINES + 1)
+        many = _workload(rng, SMALL)
         assert transfer_lines_scalar(many[0].tolist(), many[1].tolist(), many[2].tolist()) is None
         assert transfer_lines_scalar(Tl, jl, kl[:2]) is None                  # lengths differ
         assert transfer_lines_scalar(Tl, [[1, 0, 0]] * 3, kl) is None         # ints
@@ -108,7 +109,7 @@ class TestTransferLines:
         assert type(from_lists.value) is type(from_arrays.value)
         assert str(from_lists.value) == str(from_arrays.value)
 
-    @pytest.mark.parametrize("shape", [(1,), (2, 2), (SCALAR_LINES,), (SCALAR_LINES + 1,), (3, 3)])
+    @pytest.mark.parametrize("shape", [(1,), (2, 2), (SMALL - 1,), (SMALL,), (3, 3)])
     def test_diagnostics_of_few_and_many_items_alike(self, rng, shape):
         # a few items read their sizes and codes as lists, more by reductions: the same verdicts
         from app.geometry.operations import _transfer_diagnostics
