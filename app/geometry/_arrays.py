@@ -119,23 +119,11 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
     return unit(condition(as_array(x, core, name), len(core), name), len(core))
 
 
-# Rows of at least this many entries are divided CHUNK rows at a time by a repeated divisor:
-# numpy's broadcast of one divisor per row runs its inner loop over each row, which for the 27
-# entries of a tensor took 1.6 times as long (the same quotients).
-_WIDE_ROWS = 16
-
-
 def _divide_rows(flat: Array, s: Array) -> Array:
-    """flat[i] / s[i] for every row i of a 2D array."""
-    m, k = flat.shape
-    if k < _WIDE_ROWS:
-        out: Array = flat / s[:, None]
-        return out
-    out = np.empty_like(flat)
-    for start in range(0, m, CHUNK):
-        stop = min(start + CHUNK, m)
-        np.divide(flat[start:stop], np.repeat(s[start:stop], k).reshape(stop - start, k),
-                  out=out[start:stop])
+    """flat[i] / s[i] for every row i of a 2D array. (Dividing wide rows CHUNK at a time by a
+    repeated divisor, once 1.6x faster for tensors, now took 0.81-0.87x the time of this at
+    24-100 tensors and 1.01-1.04x at 10,000-100,000: within noise; bench/thresholds_ab.py.)"""
+    out: Array = flat / s[:, None]
     return out
 
 
@@ -351,19 +339,24 @@ class Lanes:
                  some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
                  combine: Callable[[Any, Any], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
-        # products(u, v): the lanes u[a] v[b], b fastest; combine(A, p): the lanes
-        # sum_k A[n][k] p[k] for each row n of A (one matrix for every lane, or, for arrays,
-        # one per lane on the last axis). Arrays do the sums in one matrix product, whose
-        # order of summation is BLAS's: equal to the floats' to rounding, not bit for bit.
+        # products(u, v): the lanes u[a] v[b] of two 3-vectors, b fastest; combine(A, p): the
+        # lanes sum_k A[n][k] p[k] (9 of them) for each row n of A (one matrix for every lane,
+        # or, for arrays, one per lane on the last axis). Arrays do the sums in one matrix
+        # product, whose order of summation is BLAS's: equal to the floats' to rounding, not
+        # bit for bit.
         self.products, self.combine = products, combine
 
 
 def _products_floats(u: Sequence[float], v: Sequence[float]) -> list[float]:
-    return [a * b for a in u for b in v]
+    u0, u1, u2 = u
+    v0, v1, v2 = v
+    return [u0 * v0, u0 * v1, u0 * v2, u1 * v0, u1 * v1, u1 * v2, u2 * v0, u2 * v1, u2 * v2]
 
 
 def _combine_floats(A: Sequence[Sequence[float]], p: Sequence[float]) -> list[float]:
-    return [sum(map(mul, row, p)) for row in A]
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
+    return [a0 * p0 + a1 * p1 + a2 * p2 + a3 * p3 + a4 * p4 + a5 * p5 + a6 * p6 + a7 * p7
+            + a8 * p8 for a0, a1, a2, a3, a4, a5, a6, a7, a8 in A]
 
 
 def _products_arrays(u: Array, v: Array) -> Array:
