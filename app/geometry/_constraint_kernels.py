@@ -57,6 +57,10 @@ _QI36 = _q_rows(_pair_index36)
 # Table blocks of at least this many items take their products row by row (``_Tables._q``),
 # smaller ones from one gather: against the gather, row by row took 0.90x the time of the
 # 42 constraints at N = 10,000 and 1.09-1.13x at N = 30-100 (27 numpy calls for 4).
+# Re-measured (bench/thresholds_ab.py, in turns, thread CPU, malloc as the service sets it):
+# row by row everywhere 1.06-1.16x at N = 24-511; the gather everywhere 0.92-0.98x at
+# 512-1,024, 1.00-1.05x at 2,048-4,096 and 1.03-1.05x at 10,000-100,000. Both sides pay
+# beyond the noise (about 3%), so the switch stays; at 512 it is within 5% of the best.
 ROW_WISE = 512
 
 
