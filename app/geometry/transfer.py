@@ -144,9 +144,12 @@ def transfer_lines(T: Array, lj: Array, lk: Array, tol: float = TRANSFER_TOL) ->
     through e_ki).
     """
     T, lj, lk = np.asarray(T), np.asarray(lj), np.asarray(lk)
-    batch = np.broadcast_shapes(T.shape[:-3], lj.shape[:-1], lk.shape[:-1])
-    lj = np.broadcast_to(lj, batch + (3,)).astype(np.float64, copy=False)
-    lk = np.broadcast_to(lk, batch + (3,)).astype(np.float64, copy=False)
+    if lj.shape == lk.shape and (T.ndim == 3 or T.shape[:-3] == lj.shape[:-1]):
+        batch = lj.shape[:-1]                  # the usual case: nothing to broadcast
+    else:
+        batch = np.broadcast_shapes(T.shape[:-3], lj.shape[:-1], lk.shape[:-1])
+        lj, lk = np.broadcast_to(lj, batch + (3,)), np.broadcast_to(lk, batch + (3,))
+    lj, lk = lj.astype(np.float64, copy=False), lk.astype(np.float64, copy=False)
     flat = (T.reshape(27) if T.size == 27 else
             np.broadcast_to(T, batch + (3, 3, 3)).reshape((-1, 27))).astype(np.float64,
                                                                             copy=False)
