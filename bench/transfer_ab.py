@@ -6,8 +6,8 @@ transfer.transfer_lines of N tensors with one line each.
 
     .venv/bin/python bench/transfer_ab.py /work/main [--turns 11]
 
-Writes bench/results/transfer_ab.json (median us per call and the median of the per-turn
-ratios this tree / the other).
+Writes bench/results/transfer_ab.json (AB_OUT names another file; AB_SIZES other sizes):
+median us per call and the median of the per-turn ratios this tree / the other.
 """
 
 from __future__ import annotations
