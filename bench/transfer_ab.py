@@ -62,7 +62,7 @@ def worker() -> None:
 
 def main() -> None:
     other = Path(sys.argv[1])
-    turns = int(sys.argv[3]) if len(sys.argv) > 3 else 11
+    turns = int(sys.argv[sys.argv.index("--turns") + 1]) if "--turns" in sys.argv else 11
     procs = {name: subprocess.Popen([sys.executable, __file__, "--worker"], cwd=tree,
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                                     env={"PYTHONPATH": str(tree), "PATH": "/usr/bin:/bin",
