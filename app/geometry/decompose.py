@@ -22,7 +22,11 @@ from .trifocal import canonical_tensor, tensor_from_cameras
 
 # A T[n] whose second singular value is below this fraction of the first has rank 1 (Remark 1).
 RANK_ONE_TOL = 1e-8
-# the SVDs of at least this many 3x3 matrices at once are by the closed form (``_svd``)
+# the SVDs of at least this many 3x3 matrices at once are by the closed form (``_svd``).
+# Re-measured (bench/thresholds_ab.py, in turns, thread CPU): svd3 costs about 230 us at
+# any size up to a hundred matrices, LAPACK about 2.3 us a matrix: LAPACK took 0.18x svd3's
+# time at 16, 0.66x at 72, 0.89x at 100; svd3 0.13x LAPACK's at 10,000, 0.25x at 100,000.
+# 3 * SMALL (the slices of SMALL tensors) would be faster below and the same above.
 SVD3_ITEMS = 16
 
 
