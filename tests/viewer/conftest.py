@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 
 from tests.api.conftest import LiveServer, start_live_server, stop_live_server
-from tests.api.test_docs_browser import chromium
+from tests.browser import chromium
 
 ROOT = Path(__file__).resolve().parents[2]
 # A screenshot of each state the tests reach, to look at; not committed (.gitignore).
