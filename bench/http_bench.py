@@ -946,10 +946,10 @@ def part_scaling(cfg: argparse.Namespace) -> dict[str, Any]:
     timeout_worker_healthcheck, 5 s by default).
 
     Every cell opens its own connections and closes them at its end, so that in a 2-client
-    cell the two clients' connections are the only ones open: the workers place connections
-    by how many each holds (app/accepting.py), and an idle connection of the benchmark's own
-    would count. Each cell records how much CPU each worker spent, so that the table can say
-    whether both workers served it."""
+    cell the two clients' connections are the only ones open (an idle connection of the
+    benchmark's own would hold a worker's place on uvicorn's shared socket). Each cell
+    records how much CPU each worker spent, so that the table can say whether both workers
+    served it."""
     import httpx
 
     rows: list[dict[str, Any]] = []
