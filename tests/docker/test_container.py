@@ -263,9 +263,11 @@ def test_both_workers_run_one_blas_thread(service: Service) -> None:
     """The supervisor's configure (app/runtime) reaches the 2 workers it spawns: their
     environment has TRIFOCAL_BLAS_THREADS's 1 for OpenBLAS, set before numpy loaded."""
     probe = (
-        "import glob, json\n"
+        "import glob, json, os\n"
         "envs = []\n"
         "for d in glob.glob('/proc/[0-9]*'):\n"
+        "    if d == f'/proc/{os.getpid()}':\n"
+        "        continue  # this probe, whose own command line holds the word\n"
         "    try:\n"
         "        if b'spawn_main' in open(d + '/cmdline', 'rb').read():\n"
         "            envs.append(open(d + '/environ', 'rb').read().decode().split('\\0'))\n"
