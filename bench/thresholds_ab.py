@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from app.geometry import _arrays, _constraint_kernels, decompose  # noqa: E402
+from app.geometry import _constraint_kernels, decompose  # noqa: E402
 from app.geometry.constraints import constraint_residuals  # noqa: E402
 from app.geometry.trifocal import tensor_from_cameras, validate_tensor  # noqa: E402
 from app.runtime import allocator  # noqa: E402
@@ -88,13 +88,6 @@ def main() -> None:
         res["SVD3_ITEMS"] = ab(decompose, "SVD3_ITEMS", [16, 0, BIG, 24, 72],
                                [1, 3, 9, 15, 16, 24, 48, 72, 100, 10000, 100000], make_svd,
                                a.turns)
-    if want("_WIDE_ROWS"):
-        for core in ((3, 3, 3), (3, 4), (3,)):
-            def make_unit(n, core=core):
-                x = rng.standard_normal((n,) + core)
-                return lambda: _arrays.validated_unit(x, core, "x")
-            res[f"_WIDE_ROWS{core}"] = ab(_arrays, "_WIDE_ROWS", [16, 0, BIG],
-                                          [24, 100, 10000, 100000], make_unit, a.turns)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "thresholds_ab.json").write_text(json.dumps(res, indent=1, default=str))
 
