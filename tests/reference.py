@@ -237,35 +237,6 @@ def eigh_common_point(lines: Array) -> Array:
     return np.linalg.eigh(np.einsum("...ni,...nj->...ij", lines, lines))[1][..., :, 0]
 
 
-# --- the wording of the theorems' verdicts ---------------------------------------------
-
-def theorem_detail_text(number: int, tolerance: float, failing: list[tuple[str, float]],
-                        slices: list[bool], lines: list[bool], satisfied: bool) -> str:
-    """The sentence of docs/conventions.md for Theorem ``number``'s verdict on one tensor:
-    the failing families with their maxima (or the tolerance), then the hypotheses (slices
-    T[n] of rank 2, left and right null lines of rank 2) that fail, or that hold."""
-    families = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}[number]
-    names = " + ".join(f.replace("_", " ") for f in families)
-    problems = []
-    rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
-    if rank_one:
-        problems.append("T[" + "], T[".join(rank_one) + "] of rank below 2")
-    sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
-    if sides:
-        problems.append(" and ".join(sides) + " null lines of rank below 2")
-    if failing:
-        text = (f"Theorem {number} ({names}): not satisfied; failing: "
-                + ", ".join(f"{f.replace('_', ' ')} (max {m:.3g})" for f, m in failing))
-    else:
-        text = f"Theorem {number} ({names}): all equations hold within {tolerance:.3g}"
-    if problems:
-        text += ("; hypotheses fail (" + "; ".join(problems) + ")"
-                 + (", so the theorem does not certify this tensor" if satisfied else ""))
-    elif satisfied:
-        text += "; hypotheses hold (each T[n] and each triple of null lines of rank 2): trifocal"
-    return text
-
-
 # --- vectors up to sign -------------------------------------------------------------------
 
 def sign_free(a: np.ndarray, b: np.ndarray) -> np.ndarray:

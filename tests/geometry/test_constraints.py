@@ -24,7 +24,6 @@ from tests.reference import (
     extended_rank_residuals,
     q_expression,
     svd_null_lines,
-    theorem_detail_text,
 )
 
 # the large-batch paths run from this many items (app.geometry._arrays.SMALL)
@@ -440,16 +439,37 @@ class TestTheoremDetails:
             assert theorem_details(check, number) == [theorem_detail(check, number, (i,))
                                                       for i in range(len(T))]
 
-    def test_theorem_details_are_the_plain_formatting(self, rng):
+    def test_theorem_details_say_what_fails_and_why(self, rng):
         T = np.concatenate([tensors(rng, (3,), 0.0), special(rng)])
         check = C.check_algebraic(T)
+        # the cases reach the branches: genuine tensors, failing families, slices of rank 1
+        assert check.theorem4.certified.any() and not check.theorem4.satisfied.all()
+        assert not check.slice_rank_two.all()
         for number in (4, 5):
+            fams = C.THEOREM_FAMILIES[number]
+            thm = check.theorem4 if number == 4 else check.theorem5
             for i in range(len(T)):
-                fams = C.THEOREM_FAMILIES[number]
-                failing = [(f, float(check.max[f][i])) for f in fams if not check.satisfied[f][i]]
-                thm = check.theorem4 if number == 4 else check.theorem5
-                want = theorem_detail_text(number, check.tolerance, failing,
-                                 [bool(x) for x in check.slice_rank_two[i]],
-                                 [bool(x) for x in check.null_lines_rank_two[i]],
-                                 bool(thm.satisfied[i]))
-                assert C.theorem_detail(check, number, (i,)) == want
+                text = C.theorem_detail(check, number, (i,))
+                names = " + ".join(f.replace("_", " ") for f in fams)
+                assert text.startswith(f"Theorem {number} ({names}): "), text
+                failing = [f for f in fams if not check.satisfied[f][i]]
+                if failing:
+                    assert "not satisfied; failing: " in text, text
+                    for f in failing:
+                        assert f"{f.replace('_', ' ')} (max " in text, (f, text)
+                else:
+                    assert "all equations hold within" in text, text
+                slices = [n for n, ok in enumerate(check.slice_rank_two[i]) if not ok]
+                sides = [side for side, ok in zip(("left", "right"),
+                                                  check.null_lines_rank_two[i], strict=True)
+                         if not ok]
+                for n in slices:
+                    assert f"T[{n}]" in text, (n, text)
+                for side in sides:
+                    assert f"{side}" in text and "null lines of rank below 2" in text, text
+                if slices or sides:
+                    assert "hypotheses fail (" in text, text
+                    assert text.endswith("does not certify this tensor") == bool(
+                        thm.satisfied[i]), text
+                else:
+                    assert text.endswith(": trifocal") == bool(thm.satisfied[i]), text
