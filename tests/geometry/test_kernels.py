@@ -434,24 +434,26 @@ class TestCheckAlgebraic:
 class TestConstraintResiduals:
     """constraint_residuals' polynomial families over batches against the spec formulas."""
 
-    def test_polynomial_residuals_equal_the_spec_formulas(self, rng):
-        T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3),
-                            rng.normal(size=(40, 3, 3, 3))])
+    @staticmethod
+    def _against_the_spec(T):
+        """The families of T against the spec's, to 1e-13 of |T|^6; the residuals."""
         got = polynomial_residuals(T)
         want = spec_of_abs(T)
         scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
         assert np.max(np.abs(got - want) / scale) < 1e-13
+        return got
+
+    def test_polynomial_residuals_equal_the_spec_formulas(self, rng):
+        T = np.concatenate([tensors(rng, 40), tensors(rng, 40, 1e-3),
+                            rng.normal(size=(40, 3, 3, 3))])
+        self._against_the_spec(T)
 
     def test_polynomial_residuals_equal_the_spec_polynomials(self, rng):
         T = trifocal_from_cameras(rng.normal(size=(60, 3, 3, 4))).tensor
         T = np.concatenate([T, validate_tensor(T + 1e-4 * rng.normal(size=T.shape)),
                             rng.normal(size=(41, 3, 3, 3))])
-        got = polynomial_residuals(T)
-        want = spec_of_abs(T)
-        scale = np.max(np.abs(T), axis=(1, 2, 3))[:, None] ** 6
-        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
-        assert np.max(np.abs(got - want) / scale) < 1e-13
+        got = self._against_the_spec(T)
         # an item's numbers whatever the batch it is in (another large batch)
         np.testing.assert_array_equal(got[5:5 + SMALL], polynomial_residuals(T[5:5 + SMALL]))
 
