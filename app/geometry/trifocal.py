@@ -59,15 +59,12 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
     """
     Ps = [np.asarray(P, dtype=np.float64) for P in (Pi, Pj, Pk)]
     batch = np.broadcast_shapes(*(P.shape[:-2] for P in Ps))
-    if not batch:
-        pi, pj, pk = (P.reshape(12).tolist() for P in Ps)
-        one: Array = np.array(_tensor_lanes(camera_minors(pi), pj, pk)).reshape(3, 3, 3)
-        return one
     m = math.prod(batch)
     flat = [np.broadcast_to(P, batch + (3, 4)).reshape((m, 12)) for P in Ps]
     out = np.empty((m, 27))
-    if m < SMALL:   # each triple as floats, as three_views does (one triple: 33 us; as arrays
-        # of one item, where every lane operation is a numpy call: 150-280 us)
+    if m < SMALL:   # one triple, and each of a few, as floats, as three_views does (one
+        # triple: 33 us; as arrays of one item, where every lane operation is a numpy call:
+        # 150-280 us)
         for i, (pi, pj, pk) in enumerate(zip(*(P.tolist() for P in flat), strict=True)):
             out[i] = _tensor_lanes(camera_minors(pi), pj, pk)
         return out.reshape(batch + (3, 3, 3))
