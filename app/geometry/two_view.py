@@ -23,7 +23,6 @@ from ._arrays import (
 from ._kernels import chunks
 from ._singular import singular_values
 from .camera import (
-    PAIRS,
     RANK_TOL,
     projection_rays,
     validate_cameras,
@@ -54,7 +53,6 @@ class CameraPair(NamedTuple):
     affine: Array       # (..., 2) Theta proportional to (0, 0, 0, 1) (``camera.is_affine``)
 
 
-SMALLEST_SUBNORMAL = float(np.finfo(np.float64).smallest_subnormal)
 AFFINE_TOL = 1e-12
 
 
@@ -218,9 +216,6 @@ def compatibility_residuals(F12: Array, F23: Array, F31: Array) -> Array:
 
 # --- the per-camera pieces over lanes (``_arrays.Lanes``) -----------------------------------
 
-PAIR_OFFSETS = tuple((4 * a, 4 * b) for a, b in PAIRS)   # PAIRS as row offsets in a flat camera
-
-
 def camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
     """The join minors (01, 02, 03, 12, 13, 23) of the row pairs PAIRS[n] = (1, 2), (2, 0),
     (0, 1) of a flat camera (12 lanes): ``join_minors_flat`` of each, written out."""
@@ -266,12 +261,6 @@ def centre_of_flat(p: Sequence[Any], s: tuple[Any, ...]) -> tuple[Any, Any, Any,
     r0, r1, r2, r3 = p[8:12]
     return (r1 * s[5] - r2 * s[4] + r3 * s[3], r2 * s[2] - r0 * s[5] - r3 * s[1],
             r0 * s[4] - r1 * s[2] + r3 * s[0], r1 * s[1] - r0 * s[3] - r2 * s[0])
-
-
-def image_of_flat(p: Sequence[Any], c: tuple[Any, ...]) -> list[Any]:
-    """P c for a flat camera p (lanes)."""
-    c0, c1, c2, c3 = c
-    return [p[k] * c0 + p[k + 1] * c1 + p[k + 2] * c2 + p[k + 3] * c3 for k in (0, 4, 8)]
 
 
 def conditioned_floats(cameras: object, count: int) -> list[list[float]] | None:
