@@ -216,6 +216,7 @@ def row1(port: int, pid: int, n: int = 100_000, lines: int = 99_000) -> dict[str
             port, lambda: post(port, "/v1/trifocal/check/batch", body))
     doc = json.loads(answer) if status else {}
     lines_raw = string_lines(lines)
+    time.sleep(0.5)                  # back to its level first (the trim, once idle)
     with PeakRss(pid) as mem2:
         s2, _, a2, t2 = post(port, "/v1/trifocal/transfer/lines", lines_raw)
     time.sleep(0.5)                  # the worker trims once idle (app/runtime/worker.py)

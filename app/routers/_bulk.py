@@ -49,7 +49,7 @@ from app.geometry.errors import DeadlineExceeded, GeometryError
 from app.middleware import REQUEST_DEADLINE
 from app.runtime import collector
 
-from ._decode import MalformedJson, parse_json, validate_bulk
+from ._decode import MalformedJson, decode_json
 from ._media import NPY, is_json, media_type
 from ._npy import MalformedNpy, parse_array, parse_leading
 
@@ -176,7 +176,15 @@ class Bulk:
         """The request model of any body this route reads itself (module docstring)."""
         if npy:
             return self.from_npy(raw, limit, options)
-        return validate_bulk(self.model, parse_json(raw), self.items, limit, deadline)
+        return decode_json(self.model, raw, self.items, limit, deadline, self.shapes())
+
+    def shapes(self) -> dict[str, tuple[int, ...]] | None:
+        """The shape of an item of each list, for a route that computes on arrays (one that
+        takes .npy: its endpoint is given arrays either way); None: lists."""
+        if self.npy is None:
+            return None
+        core = self.npy.core if len(self.items) == 1 else self.npy.core[1:]
+        return dict.fromkeys(self.items, core)
 
     def json_only(self) -> Bulk:
         return dataclasses.replace(self, npy=None)
