@@ -224,6 +224,14 @@ def split_body(raw: bytes, fields: Sequence[str], cap: int) -> dict[str, Any] | 
         return None
     if not isinstance(doc, dict):
         return None
+    used = {value[0] for value in doc.values() if isinstance(value, list)}
+    for k, (o, c) in enumerate(lists):
+        if k not in used:        # a key given twice: the list it no longer holds is JSON too
+            try:
+                for start in range(0, c - o, CHUNK):
+                    Items(raw, at[o:c + 1]).parsed(start, min(start + CHUNK, c - o))
+            except _Unsplit:
+                return None
     for key, value in doc.items():
         if not isinstance(value, list):
             continue
@@ -298,7 +306,7 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
         if len(doc[f]) > limit:
             raise RequestLimitError(f"{f} has {len(doc[f])} items; this service accepts at "
                                     f"most {limit}", field=f)
-    errors: list[Any] = []
+    listed: dict[str, list[Any]] = {}            # the first errors of each list
     total = 0
     validated: dict[str, Any] = {}
     firsts: dict[str, list[Any]] = {}
@@ -308,6 +316,7 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
         n = len(items)
         shape = shapes.get(f)
         out: Any = np.empty((n, *shape)) if shape is not None else []
+        mine = listed[f] = []
         for start in range(0, n, CHUNK):
             check_deadline(deadline)
             part = _slice(items, start, min(start + CHUNK, n))
@@ -318,11 +327,11 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
             except ValidationError as exc:
                 total += exc.error_count()
                 out = None                         # no answer: its memory goes now
-                room = MAX_LISTED_ERRORS - len(errors)
+                room = MAX_LISTED_ERRORS - len(mine)
                 if room > 0:
                     for e in exc.errors(include_url=False, include_input=False)[:room]:
                         index = start + int(e["loc"][0])
-                        errors.append({**e, "loc": ("body", f, index, *e["loc"][1:])})
+                        mine.append({**e, "loc": ("body", f, index, *e["loc"][1:])})
                 continue
             if total:
                 continue
@@ -331,6 +340,7 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
             else:
                 out.extend(chunk)
         validated[f] = out
+    others: list[Any] = []
     try:
         small = model.model_validate({**doc, **firsts})
     except ValidationError as exc:
@@ -339,13 +349,26 @@ def validate_bulk(model: type[BaseModel], doc: Any, fields: tuple[str, ...], lim
                   for e in exc.errors(include_url=False, include_input=False)
                   if not (e["loc"] and e["loc"][0] in validated and len(e["loc"]) > 1)]
         total += len(others)
-        errors += others[:MAX_LISTED_ERRORS - len(errors)]
         small = None
     if total or small is None:
+        errors = _in_field_order(model, listed, others)
         raise CappedValidationError(errors, max(total, len(errors)))
     values = {name: getattr(small, name) for name in small.model_fields_set}
     values.update(validated)
     return model.model_construct(_fields_set=small.model_fields_set, **values)
+
+
+def _in_field_order(model: type[BaseModel], listed: dict[str, list[Any]],
+                    others: list[Any]) -> list[Any]:
+    """The first MAX_LISTED_ERRORS errors, in the order in which the model validating the
+    whole body lists them: by field, as declared, then the others (unknown fields)."""
+    by_field: dict[str, list[Any]] = {name: list(errors) for name, errors in listed.items()}
+    rest: list[Any] = []
+    for e in others:
+        name = e["loc"][1] if len(e["loc"]) > 1 else None
+        (by_field.setdefault(name, []) if name in model.model_fields else rest).append(e)
+    ordered = [e for name in model.model_fields for e in by_field.get(name, ())]
+    return (ordered + rest)[:MAX_LISTED_ERRORS]
 
 
 def _whole(model: type[BaseModel], doc: Any) -> Any:

@@ -101,3 +101,57 @@ class TestTransfers:
         small = client.post(path, content=raw, headers=headers)
         large = client.post(path, content=raw + PAD, headers=headers)
         assert (small.status_code, small.content) == (large.status_code, large.content)
+
+
+# What a hostile or careless body may hold where the transfers expect numbers: strings with
+# quotes, backslashes and brackets in them (the split's scan must step over those), other
+# JSON values, objects, and keys given twice.
+_TEXT = st.text(alphabet='ab"\\[]{},: \u00e9\n', max_size=6)
+_LEAF = st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                  st.integers(-10**20, 10**20), _TEXT, st.booleans(), st.none())
+_VALUE = st.recursive(_LEAF, lambda inner: st.lists(inner, max_size=4)
+                      | st.dictionaries(_TEXT, inner, max_size=3), max_leaves=12)
+_VEC = st.one_of(st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3), _VALUE)
+_TENSOR = EXAMPLES["/v1/trifocal/transfer/lines"]["tensor"]
+
+
+@st.composite
+def _line_bodies(draw: st.DrawFn) -> bytes:
+    """A transfer/lines body as a client might write it, right or wrong, and sometimes
+    with a few bytes changed (so that it may no longer be JSON)."""
+    n = draw(st.integers(0, 6))
+    doc = {"tensor": draw(st.just(_TENSOR) | _VALUE),
+           "lines_j": draw(st.lists(_VEC, min_size=n, max_size=n)),
+           "lines_k": draw(st.lists(_VEC, min_size=n, max_size=n) | _VALUE)}
+    doc.update(draw(st.dictionaries(st.sampled_from(["image_sizes", "extra", "lines_j"]),
+                                    _VALUE, max_size=2)))
+    text = json.dumps(doc, indent=draw(st.sampled_from([None, 1])),
+                      ensure_ascii=draw(st.booleans()))
+    if draw(st.booleans()):       # a key given twice: the last one counts, as in json.loads
+        text = text[:-1] + ', "lines_j": ' + json.dumps(draw(st.lists(_VEC, max_size=3))) + "}"
+    raw = text.encode()
+    for _ in range(draw(st.integers(0, 2))):
+        i = draw(st.integers(0, len(raw) - 1))
+        byte = bytes([draw(st.sampled_from(b'[]{},:"\\ 1e'))])
+        raw = draw(st.sampled_from([raw[:i] + byte + raw[i + 1:], raw[:i] + byte + raw[i:],
+                                    raw[:i] + raw[i + 1:]]))
+    return raw
+
+
+class TestTransferLinesSplit:
+    """A large body is split at its items and parsed a slice at a time
+    (app/routers/_decode.py): what comes back is what the whole body parsed at once gets."""
+
+    @settings(max_examples=300, deadline=None)
+    @given(raw=_line_bodies(), path=st.sampled_from(["/v1/trifocal/transfer/lines", ECHO]))
+    def test_answers_are_those_of_the_whole_body(self, echo: TestClient, raw: bytes,
+                                                 path: str) -> None:
+        """Through the route (which computes on arrays) and its echo (lists). Where the body
+        is not JSON the error's position may be in the padding."""
+        headers = {"content-type": "application/json"}
+        small = echo.post(path, content=raw, headers=headers)
+        large = echo.post(path, content=raw + PAD, headers=headers)
+        if small.status_code == 400:
+            assert (large.status_code, large.json()["code"]) == (400, small.json()["code"])
+        else:
+            assert (small.status_code, small.content) == (large.status_code, large.content)

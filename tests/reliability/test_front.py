@@ -49,12 +49,14 @@ class TestRow1BatchOfStrings:
         assert got["detail"].startswith("2700000 invalid values: body.tensors[0][0][0][0]")
         assert got["seconds"] < 10                      # before: 45-75 s
         assert got["healthz_s"] is not None and got["healthz_s"] < 2   # before: the whole time
-        # what the parsed JSON holds, about as much per byte as a valid body (before: 5 GB)
-        assert got["rss_peak"] - got["rss_before"] < 35 * got["body_mb"]
+        # the body, read, and one slice of it parsed at a time (app/routers/_decode.py):
+        # +28..32 MiB for 13.4 MB (before: 5 GB; then +346..379 MiB, the JSON parsed whole)
+        assert got["rss_peak"] - got["rss_before"] < 3 * got["body_mb"]
         assert got["rss_settled"] - got["rss_before"] < 24        # and it is given back
         assert (got["lines_status"], got["lines_code"]) == (422, "invalid_input")
         assert got["lines_seconds"] < 5                 # before: 8 s, 1.7 GB
-        assert got["lines_rss_peak"] - got["lines_rss_before"] < 35 * got["lines_body_mb"]
+        # +10..11 MiB for 2.8 MB, some of it the first transfer's own (before: +53..66 MiB)
+        assert got["lines_rss_peak"] - got["lines_rss_before"] < 3 * got["lines_body_mb"] + 8
         _no_traceback(service)
 
 
