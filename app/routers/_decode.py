@@ -13,9 +13,10 @@ So what a body costs beyond its bytes is one slice's objects, the errors listed 
 array: a body of 100,000 tensors whose 2.7 million entries are strings (13.4 MB) is refused
 with +346..379 MiB of peak memory when parsed whole, and with a few MiB this way.
 
-A body the scan cannot split, or whose pieces orjson refuses (not JSON, NaN or Infinity
-literals, numbers past the doubles), is parsed whole (``parse_json``), so that its answer is
-the one the whole document gets.
+A piece orjson declines is read by json.loads, as parse_json reads a whole document (NaN and
+Infinity literals, numbers past the doubles: refused by validation as when parsed whole). A
+body the scan cannot split, or a piece neither reads (not JSON), is parsed whole
+(``parse_json``), so that its answer is the one the whole document gets.
 """
 
 from __future__ import annotations
@@ -72,6 +73,20 @@ def parse_json(raw: bytes) -> Any:
 
 
 # ----------------------------------------------------------------------------- the split
+
+def _loads(piece: bytes | memoryview) -> Any:
+    """A piece of a split body as parse_json reads a document: by orjson, or where orjson
+    declines it by json.loads (NaN and Infinity literals, numbers past the doubles, lone
+    surrogates); _Unsplit when neither reads it (the whole body then words the error)."""
+    try:
+        return orjson.loads(piece)
+    except orjson.JSONDecodeError:
+        pass
+    try:
+        return json.loads(bytes(piece).decode("utf-8"))
+    except (ValueError, RecursionError):
+        raise _Unsplit from None
+
 
 _QUOTE, _BACKSLASH, _COMMA = 34, 92, 44
 _OPEN, _CLOSE = 123, 125          # "{" and "}"; with bit 5 set, "[" and "]" become these
@@ -170,13 +185,10 @@ class Items:
         return len(self.bounds) - 1
 
     def parsed(self, start: int, stop: int) -> list[Any]:
-        """Items ``start:stop`` as Python objects, by orjson; _Unsplit when they are not
-        exactly that many JSON values (or orjson declines them)."""
+        """Items ``start:stop`` as Python objects (_loads); _Unsplit when they are not
+        exactly that many JSON values."""
         a, b = int(self.bounds[start]) + 1, int(self.bounds[stop])
-        try:
-            out = orjson.loads(b"".join((b"[", memoryview(self.raw)[a:b], b"]")))
-        except orjson.JSONDecodeError:
-            raise _Unsplit from None
+        out = _loads(b"".join((b"[", memoryview(self.raw)[a:b], b"]")))
         if len(out) != stop - start:
             raise _Unsplit
         return out  # type: ignore[no-any-return]
@@ -219,8 +231,8 @@ def split_body(raw: bytes, fields: Sequence[str], cap: int) -> dict[str, Any] | 
         end = int(at[c]) + 1
     pieces.append(view[end:])
     try:
-        doc = orjson.loads(b"".join(pieces))
-    except orjson.JSONDecodeError:
+        doc = _loads(b"".join(pieces))
+    except _Unsplit:
         return None
     if not isinstance(doc, dict):
         return None
@@ -243,8 +255,8 @@ def split_body(raw: bytes, fields: Sequence[str], cap: int) -> dict[str, Any] | 
             doc[key] = [] if empty else Items(raw, at[o:c + 1])
             continue
         try:
-            doc[key] = orjson.loads(view[a:z + 1])
-        except orjson.JSONDecodeError:
+            doc[key] = _loads(view[a:z + 1])
+        except _Unsplit:
             return None
     return doc
 

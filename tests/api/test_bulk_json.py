@@ -105,9 +105,10 @@ class TestTransfers:
 
 # What a hostile or careless body may hold where the transfers expect numbers: strings with
 # quotes, backslashes and brackets in them (the split's scan must step over those), other
-# JSON values, objects, and keys given twice.
+# JSON values, NaN and Infinity (which orjson declines and json.loads reads), objects, and
+# keys given twice.
 _TEXT = st.text(alphabet='ab"\\[]{},: \u00e9\n', max_size=6)
-_LEAF = st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+_LEAF = st.one_of(st.floats(),
                   st.integers(-10**20, 10**20), _TEXT, st.booleans(), st.none())
 _VALUE = st.recursive(_LEAF, lambda inner: st.lists(inner, max_size=4)
                       | st.dictionaries(_TEXT, inner, max_size=3), max_leaves=12)
