@@ -10,8 +10,10 @@ orjson and validated by the model's item type a slice of ``CHUNK`` at a time (``
 with the deadline looked at between slices and only the first MAX_LISTED_ERRORS errors built;
 where the route computes on arrays, each valid slice goes straight into one float64 array.
 So what a body costs beyond its bytes is one slice's objects, the errors listed and the
-array: a body of 100,000 tensors whose 2.7 million entries are strings (13.4 MB) is refused
-with +346..379 MiB of peak memory when parsed whole, and with a few MiB this way.
+array: a body of 100,000 tensors whose 2.7 million entries are strings (13.4 MB) took the
+worker's peak memory +346..379 MiB when parsed whole, and +28..32 MiB this way, most of it
+the body as read (tests/reliability/test_front.py, row 1); a valid 58 MB body of 100,000
+tensors decodes with +26 MiB (its array: 21.6 MB) against +322 MiB.
 
 A piece orjson declines is read by json.loads, as parse_json reads a whole document (NaN and
 Infinity literals, numbers past the doubles: refused by validation as when parsed whole). A
