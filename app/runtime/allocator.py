@@ -27,16 +27,20 @@ to the system when freed.
 What a worker keeps is TRIM_THRESHOLD per malloc *arena*, not per process: each thread of
 the pool that parses or computes a request allocates from an arena of its own (glibc makes
 up to 8 per CPU), each keeps up to that much freed memory at its top, and glibc's
-malloc_trim gives back the top of the main arena only. Measured before: 12 refused 64 MiB
-uploads left a 1-worker server +39 to +63 MiB, six retried requests past the deadline +49 to
-+179 MiB; in one process, 4 threads that each made and freed 50 MiB of 1 MiB arrays kept
-+200 MiB, +100 MiB after malloc_trim. With one arena (``arena_max``, TRIFOCAL_MALLOC_ARENA_MAX,
-1 by default: the threads allocate under the GIL, so they hardly ever contend for it) the same
-threads keep +33 MiB, and 0 after ``trim()``. ``trim()`` (malloc_trim(0): the heap's free top
-given back, and the free pages inside it) is what the workers call once their requests with a
-large body are over (TRIFOCAL_TRIM_AFTER_BYTES, app.runtime.worker.TrimAfterLarge), so that
-the memory of large or refused requests returns when they end, while the blocks of one
-request, and requests sent back to back, still reuse their freed memory.
+malloc_trim gives back the top of the main arena only (and the free pages inside every arena).
+Measured before: 12 refused 64 MiB uploads left a 1-worker server +39 to +63 MiB, six retried
+requests past the deadline +49 to +179 MiB; in one process, 4 threads that each held 50 MiB of
+1 MiB blocks at once, then freed them, kept +200 MiB, +150 to +200 MiB after malloc_trim
+(tests/api/test_allocator.py; with numpy's arrays +55 to +106 MiB after it, as numpy's small
+blocks happened to lie above a thread's freed ones or not). With one arena (``arena_max``,
+TRIFOCAL_MALLOC_ARENA_MAX, 1 by default: the threads allocate under the GIL, so they hardly
+ever contend for it) the same threads keep +0 (their 200 MiB freed at the top of one heap,
+past its trim threshold), and what stays below that threshold goes with ``trim()``.
+``trim()`` (malloc_trim(0): the heap's free top given back, and the free pages inside it) is
+what the workers call once their requests with a large body are over
+(TRIFOCAL_TRIM_AFTER_BYTES, app.runtime.worker.TrimAfterLarge), so that the memory of large or
+refused requests returns when they end, while the blocks of one request, and requests sent back
+to back, still reuse their freed memory.
 
 The service's workers call ``tune()`` before they build their app (app.runtime.worker, with
 TRIFOCAL_TUNE_MALLOC); the in-process benchmarks call it too, so that they time the core as

@@ -78,12 +78,18 @@ class TestTune:
         assert allocator.tune() is False
 
 
-# What tune() costs in memory, and what trim() gives back: 200 MB of arrays made and freed
-# by 4 threads at once (as the pool's threads parse and compute large requests), RSS read
-# after the threads end, and again after trim().
+# What tune() costs in memory, and what trim() gives back: 4 threads (as the pool's threads
+# parse and compute large requests) each hold 50 x 1 MiB at once, then free it; RSS read after
+# the threads end, and again after trim(). The threads call malloc themselves, and wait for
+# each other while they hold their blocks: then each thread has an arena of its own (glibc
+# hands an exited thread's arena to the next new thread, so threads that ran one after another,
+# as under load, shared one), and its freed blocks lie at the top of that arena, which
+# malloc_trim never gives back (it gives back the free pages inside an arena, and the top of
+# the main one). With numpy's arrays instead, some small block of numpy or of the interpreter
+# could be left above a thread's freed ones, and trim then gave back that arena's share:
+# +55 to +106 MiB after the trim, from run to run.
 TRIM_PROBE = """
-import json, sys, threading
-import numpy as np
+import ctypes, json, sys, threading
 sys.path.insert(0, {root!r})
 from app.runtime import allocator
 def rss():
@@ -91,10 +97,19 @@ def rss():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) // 1024
 allocator.tune(arena_max={arena_max})
+libc = ctypes.CDLL(None)
+libc.malloc.restype = ctypes.c_void_p
+libc.malloc.argtypes = (ctypes.c_size_t,)
+libc.free.argtypes = (ctypes.c_void_p,)
 start = rss()
+held = threading.Barrier(4)
 def work():
-    blocks = [np.ones(1 << 17) for _ in range(50)]   # 50 x 1 MiB, below the mmap threshold
-    del blocks
+    blocks = [libc.malloc(1 << 20) for _ in range(50)]   # below the mmap threshold
+    for p in blocks:
+        ctypes.memset(p, 1, 1 << 20)
+    held.wait()
+    for p in reversed(blocks):
+        libc.free(p)
 threads = [threading.Thread(target=work) for _ in range(4)]
 for t in threads:
     t.start()
@@ -125,11 +140,13 @@ class TestTrim:
 
     @glibc
     def test_the_harm_it_bounds_an_arena_per_thread_keeps_its_freed_memory(self):
-        # glibc's arenas (arena_max=0): each thread's keeps what it freed, below the trim
-        # threshold, and malloc_trim gives back none of it but the main arena's
+        # glibc's arenas (arena_max=0): each thread's keeps the 50 MiB it freed (below the
+        # trim threshold), and malloc_trim does not give back an arena's top: +200 MiB kept,
+        # +150 to +200 after the trim in 19 runs, 3 at a time (one thread had left a small
+        # block above its freed ones once); one arena: +0 and +0
         many = trim_probe(arena_max=0)
-        assert many["kept"] - many["start"] > 100, many
-        assert many["after_trim"] - many["start"] > 50, many
+        assert many["kept"] - many["start"] > 150, many
+        assert many["after_trim"] - many["start"] > 100, many
 
     def test_no_glibc_is_no_trim(self, monkeypatch):
         monkeypatch.setattr(allocator.sys, "platform", "darwin")
