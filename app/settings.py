@@ -57,9 +57,12 @@ class Settings(BaseSettings):
     # With tune_malloc, the malloc arenas of a worker: 1, every thread's freed memory can be
     # given back (trim_after_bytes); 0: glibc's default (8 per CPU).
     malloc_arena_max: Annotated[int, Field(ge=0)] = 1
-    # Once a worker has served no request whose body had at least this many bytes for a
-    # moment, give malloc's freed memory back to the system (app/runtime/worker.py); 0: never.
+    # Once a worker has served no request whose body had at least this many bytes for
+    # trim_idle_s, give malloc's freed memory back to the system (app/runtime/worker.py);
+    # 0: never. Each trim makes the next large request fault its pages in again: trims cost
+    # at most one such re-fault per trim_idle_s.
     trim_after_bytes: Annotated[int, Field(ge=0)] = 1 * MIB
+    trim_idle_s: Annotated[float, Field(gt=0)] = 10.0
     # The echo routes of /v1/_baseline (app/routers/baseline.py), for bench/ only.
     benchmark_routes: bool = False
 

@@ -8,8 +8,9 @@ after it builds the app, each by its setting:
   ``malloc_arena_max`` (app.runtime.allocator.tune);
 - ``settle_gc``: the start-up objects frozen out of the collector's passes, its first
   generation's threshold raised (app.runtime.settle);
-- ``trim_after_bytes``: once the requests whose bodies had at least that many bytes are over,
-  the freed memory of malloc given back to the system (``TrimAfterLarge``).
+- ``trim_after_bytes``, ``trim_idle_s``: once the worker has had no request whose body had at
+  least that many bytes for that long, the freed memory of malloc given back to the system
+  (``TrimAfterLarge``).
 
 The BLAS threads are set before numpy loads, by ``app.runtime.configure`` in the process that
 starts the workers (they inherit its environment).
@@ -27,25 +28,28 @@ from app.settings import Settings, get_settings
 
 from . import allocator, settle
 
-# How long a worker must have served no large request before it trims: longer than the gap
-# between the requests of a client that sends them one after another (a few ms on loopback),
-# short beside the time a person or a probe looks at the worker's memory.
-TRIM_IDLE_S = 0.25
-
 
 class TrimAfterLarge:
     """Calls ``trim`` once the worker has served no request with a body of ``min_bytes`` or
     more (declared by Content-Length, or counted as read) for ``idle_s``, whatever their
     answers, refusals and disconnects included: the memory of large requests is then given
-    back to the system when they are over, not kept by malloc (app.runtime.allocator), while
-    requests that come back to back reuse it (trimming after each cost 1.11-1.18 times the
-    CPU of check/batch requests of 10,000 tensors sent one after another: their pages were
-    faulted in again each time). A request with a smaller Content-Length costs one pass over
-    its headers."""
+    back to the system once they are over, not kept by malloc (app.runtime.allocator).
+    A request with a smaller Content-Length costs one pass over its headers.
+
+    The harm a trim does: the next large request faults the pages it gave back in again.
+    Measured (bench/front_trim.py --part spaced, .npy check/batch of 10,000 tensors with the
+    distance): 3,000-4,000 minor faults per request without the trim, 16,000-18,000 when a trim
+    came between two requests, that is 50 MiB faulted in again (the worker at 86-90 MiB
+    between requests instead of 137-144). Requests that come within ``idle_s`` of each other
+    cancel the trim and reuse that memory, so at most one request per ``idle_s`` pays the
+    re-fault: the extra CPU is at most (re-fault cost) / ``idle_s`` of a core, whatever the
+    traffic. With 0.25 s every request spaced by 0.25-5 s paid it; the default of
+    TRIFOCAL_TRIM_IDLE_S (10 s) spares requests up to 10 s apart, and the memory returns 10 s
+    after the large requests stop. Memory does not grow while they go on: one arena gives
+    back its top past the trim threshold by itself, and the next request reuses the rest."""
 
     def __init__(self, app: ASGIApp, min_bytes: int,
-                 trim: Callable[[], object] = allocator.trim, idle_s: float = TRIM_IDLE_S
-                 ) -> None:
+                 trim: Callable[[], object] = allocator.trim, *, idle_s: float) -> None:
         self.app = app
         self.min_bytes = min_bytes
         self.trim = trim
@@ -112,7 +116,7 @@ def tuned_app(settings: Settings) -> ASGIApp:
         allocator.tune(settings.malloc_arena_max)
     app: ASGIApp = create_app(settings)
     if settings.trim_after_bytes > 0:
-        app = TrimAfterLarge(app, settings.trim_after_bytes)
+        app = TrimAfterLarge(app, settings.trim_after_bytes, idle_s=settings.trim_idle_s)
     if settings.settle_gc:
         settle.settle(settings.gc_first_generation)
     return app

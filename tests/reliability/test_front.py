@@ -17,14 +17,18 @@ from bench.load.service import Service, running_service
 
 MIB = 1024 * 1024
 LIMIT = 64 * MIB                                   # the default TRIFOCAL_MAX_BODY_BYTES
+# The trim's idle shortened to 0.25 s (the default is 10 s): rows 1, 2 and 6 read the worker's
+# memory 0.5-1 s after their requests, once it has been given back.
+TRIM_ENV = {"TRIFOCAL_TRIM_IDLE_S": "0.25"}
 FRONT_ENV = {"TRIFOCAL_HEAD_TIMEOUT_S": "1", "TRIFOCAL_BODY_TIMEOUT_S": "1",
-             "TRIFOCAL_MAX_CONNECTIONS": "300"}
+             "TRIFOCAL_MAX_CONNECTIONS": "300", **TRIM_ENV}
 ORIGIN = "https://app.example"
 
 
 @pytest.fixture(scope="module")
 def front() -> Iterator[tuple[Service, int]]:
-    """One worker with the default limits, short head and body timeouts and a cap of 300."""
+    """One worker with the default limits, short head and body timeouts, a cap of 300 and a
+    short idle before the trim."""
     with running_service(1, env=FRONT_ENV) as service:
         yield service, service.worker_pids()[0]
 
@@ -32,7 +36,7 @@ def front() -> Iterator[tuple[Service, int]]:
 @pytest.fixture(scope="module")
 def short_deadline() -> Iterator[tuple[Service, int]]:
     with running_service(1, env={"TRIFOCAL_REQUEST_TIMEOUT_S": "0.3",
-                                 "TRIFOCAL_CORS_ORIGINS": ORIGIN}) as service:
+                                 "TRIFOCAL_CORS_ORIGINS": ORIGIN, **TRIM_ENV}) as service:
         yield service, service.worker_pids()[0]
 
 

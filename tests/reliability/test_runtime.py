@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import http.client
+import io
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -15,6 +18,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 with warnings.catch_warnings():
@@ -25,6 +29,7 @@ from app.main import create_app
 from app.runtime import BLAS_VARIABLES, configure
 from app.runtime.worker import TrimAfterLarge, tuned_app
 from app.settings import Settings
+from bench.load.service import running_service
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -175,6 +180,85 @@ class TestTrimAfterLarge:
 
         asyncio.run(run())
         assert calls == [1]
+
+
+def _faults_and_rss(pid: int) -> tuple[int, float]:
+    """A process's minor page faults so far (/proc/PID/stat) and its RSS in MiB."""
+    faults = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[7])
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return faults, int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+def _spaced(port: int, pid: int, body: bytes, gap: float, requests: int = 4
+            ) -> tuple[float, float]:
+    """``requests`` .npy check/batch requests, ``gap`` seconds from each answer to the next
+    request; the median minor page faults of the worker per request, and its median RSS
+    before them (MiB)."""
+    faults, rss = [], []
+    for _ in range(requests):
+        time.sleep(gap)
+        f0, r0 = _faults_and_rss(pid)
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+        conn.request("POST", BATCH + "?distance=false", body=body,
+                     headers={"Content-Type": "application/x-npy"})
+        response = conn.getresponse()
+        response.read()
+        conn.close()
+        assert response.status == 200
+        faults.append(_faults_and_rss(pid)[0] - f0)
+        rss.append(r0)
+    return statistics.median(faults), statistics.median(rss)
+
+
+@pytest.fixture(scope="module")
+def npy_batch() -> bytes:
+    """check/batch's .npy body of 20,000 random tensors (4.3 MB)."""
+    buf = io.BytesIO()
+    np.save(buf, np.random.default_rng(26).normal(size=(20_000, 3, 3, 3)))
+    return buf.getvalue()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, trims glibc")
+class TestTrimAfterLargeServed:
+    """The trim's harm in a served worker (``python -m app``): each trim gives back pages that
+    the next large request faults in again (bench/front_trim.py --part spaced: +14,000 minor
+    faults and 1.3-1.5x the CPU per request of 10,000 tensors with the distance, whenever the
+    requests were further apart than the idle). So a worker trims only once it has had no
+    large request for TRIFOCAL_TRIM_IDLE_S, and its re-faults are at most one per idle; the
+    counts of faults say it without timing anything."""
+
+    def test_the_harm_it_bounds_requests_within_the_idle_fault_nothing_in_again(
+            self, npy_batch: bytes) -> None:
+        page_mib = os.sysconf("SC_PAGE_SIZE") / (1 << 20)
+        with running_service(1, env={"TRIFOCAL_TRIM_IDLE_S": "0.5"}) as service:
+            pid = service.worker_pids()[0]
+            _spaced(service.port, pid, npy_batch, gap=0, requests=2)        # warm-up
+            close, rss_close = _spaced(service.port, pid, npy_batch, gap=0.05)
+            far, rss_far = _spaced(service.port, pid, npy_batch, gap=1.5)
+        # past the idle each request faults in again what the trim gave back (the harm;
+        # measured: 22,600 faults per request against 9,800 within it, 50 MiB); within the
+        # idle none of that: the same work, the same faults but those
+        assert (far - close) * page_mib > 16, (close, far)
+        # and what the trims give back is the benefit: the worker at 88 MiB before each
+        # request past the idle, 162 MiB within it
+        assert rss_close - rss_far > 16, (rss_close, rss_far)
+
+    def test_the_default_idle_spares_requests_a_second_apart(self, npy_batch: bytes) -> None:
+        # a second apart, each request faulted its memory in again with the idle of 0.25 s
+        # (1.5x the CPU); the default idle is longer than such gaps
+        with running_service(1, env={"TRIFOCAL_TRIM_IDLE_S": "0.25"}) as service:
+            pid = service.worker_pids()[0]
+            _spaced(service.port, pid, npy_batch, gap=0, requests=2)
+            short, _ = _spaced(service.port, pid, npy_batch, gap=1.0, requests=3)
+        with running_service(1) as service:
+            pid = service.worker_pids()[0]
+            _spaced(service.port, pid, npy_batch, gap=0, requests=2)
+            default, _ = _spaced(service.port, pid, npy_batch, gap=1.0, requests=3)
+        assert Settings().trim_idle_s > 1.0
+        page_mib = os.sysconf("SC_PAGE_SIZE") / (1 << 20)
+        assert (short - default) * page_mib > 16, (default, short)
 
 
 class TestTunedApp:
