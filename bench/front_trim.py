@@ -92,7 +92,7 @@ def spaced(cfg: argparse.Namespace) -> None:
     kind = (BATCH, buf.getvalue(), "application/x-npy")
     rows: list[dict[str, Any]] = []
     for turn in range(cfg.turns):
-        order = list(SPACED_MODES) if turn % 2 == 0 else list(SPACED_MODES)[::-1]
+        order = cfg.modes if turn % 2 == 0 else cfg.modes[::-1]
         for mode in order:
             with running_service(1, port=cfg.port, env=SPACED_MODES[mode]) as service:
                 pid = service.worker_pids()[0]
@@ -127,7 +127,7 @@ def spaced(cfg: argparse.Namespace) -> None:
                     f"{row[f'gap {g}']['rss_between_mib']:4.0f} MiB" for g in cfg.gaps)
                     + f"; settled {row['rss_settled_mib']:.0f} MiB", flush=True)
     summary: dict[str, Any] = {}
-    for mode in SPACED_MODES:
+    for mode in cfg.modes:
         mine = [r for r in rows if r["mode"] == mode]
         summary[mode] = {"rss_idle_mib": median([r["rss_idle_mib"] for r in mine]),
                          "rss_settled_mib": median([r["rss_settled_mib"] for r in mine])}
@@ -173,6 +173,8 @@ def main() -> None:
     ap.add_argument("--spaced", type=int, default=4, help="requests per gap")
     ap.add_argument("--n-spaced", type=int, default=10_000, help="tensors of the spaced body")
     ap.add_argument("--gaps", type=float, nargs="+", default=[0.25, 0.5, 1, 2, 5])
+    ap.add_argument("--modes", nargs="+", choices=list(SPACED_MODES), default=list(SPACED_MODES),
+                    help="the servers of --part spaced")
     ap.add_argument("--out-spaced", type=Path, default=RESULTS / "front_trim_spaced.json")
     cfg = ap.parse_args()
     if cfg.part == "spaced":

@@ -38,15 +38,16 @@ class TrimAfterLarge:
 
     The harm a trim does: the next large request faults the pages it gave back in again.
     Measured (bench/front_trim.py --part spaced, .npy check/batch of 10,000 tensors with the
-    distance): 3,000-4,000 minor faults per request without the trim, 16,000-18,000 when a trim
-    came between two requests, that is 50 MiB faulted in again (the worker at 86-90 MiB
-    between requests instead of 137-144). Requests that come within ``idle_s`` of each other
-    cancel the trim and reuse that memory, so at most one request per ``idle_s`` pays the
-    re-fault: the extra CPU is at most (re-fault cost) / ``idle_s`` of a core, whatever the
-    traffic. With 0.25 s every request spaced by 0.25-5 s paid it; the default of
-    TRIFOCAL_TRIM_IDLE_S (10 s) spares requests up to 10 s apart, and the memory returns 10 s
-    after the large requests stop. Memory does not grow while they go on: one arena gives
-    back its top past the trim threshold by itself, and the next request reuses the rest."""
+    distance): 1,900-4,200 minor faults and 10-28 ms of system CPU per request without the trim,
+    15,200-18,200 and 40-83 ms when a trim came between two requests, that is 50 MiB faulted in
+    again (the worker at 86-93 MiB between requests instead of 137-147). Requests that come
+    within ``idle_s`` of each other cancel the trim and reuse that memory, so at most one
+    request per ``idle_s`` pays the re-fault: the extra CPU is at most (re-fault cost) /
+    ``idle_s`` of a core, whatever the traffic. With 0.25 s every request spaced by 0.25-5 s
+    paid it; the default of TRIFOCAL_TRIM_IDLE_S (10 s) spares those (measured up to 5 s), and
+    the memory returns 10 s after the large requests stop. Memory does not grow while they go
+    on: one arena gives back its top past the trim threshold by itself, and the next request
+    reuses the rest."""
 
     def __init__(self, app: ASGIApp, min_bytes: int,
                  trim: Callable[[], object] = allocator.trim, *, idle_s: float) -> None:

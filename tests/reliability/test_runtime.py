@@ -223,11 +223,11 @@ def npy_batch() -> bytes:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, trims glibc")
 class TestTrimAfterLargeServed:
     """The trim's harm in a served worker (``python -m app``): each trim gives back pages that
-    the next large request faults in again (bench/front_trim.py --part spaced: +14,000 minor
-    faults and 1.3-1.5x the CPU per request of 10,000 tensors with the distance, whenever the
-    requests were further apart than the idle). So a worker trims only once it has had no
-    large request for TRIFOCAL_TRIM_IDLE_S, and its re-faults are at most one per idle; the
-    counts of faults say it without timing anything."""
+    the next large request faults in again (bench/front_trim.py --part spaced: +13,000 minor
+    faults, 50 MiB, and +35 ms of system CPU per request of 10,000 tensors with the distance,
+    whenever the requests were further apart than the idle). So a worker trims only once it has
+    had no large request for TRIFOCAL_TRIM_IDLE_S, and its re-faults are at most one per idle;
+    the counts of faults say it without timing anything."""
 
     def test_the_harm_it_bounds_requests_within_the_idle_fault_nothing_in_again(
             self, npy_batch: bytes) -> None:
@@ -246,8 +246,8 @@ class TestTrimAfterLargeServed:
         assert rss_close - rss_far > 16, (rss_close, rss_far)
 
     def test_the_default_idle_spares_requests_a_second_apart(self, npy_batch: bytes) -> None:
-        # a second apart, each request faulted its memory in again with the idle of 0.25 s
-        # (1.5x the CPU); the default idle is longer than such gaps
+        # a second apart, each request faulted its memory in again with the idle of 0.25 s;
+        # the default idle is longer than such gaps
         with running_service(1, env={"TRIFOCAL_TRIM_IDLE_S": "0.25"}) as service:
             pid = service.worker_pids()[0]
             _spaced(service.port, pid, npy_batch, gap=0, requests=2)
