@@ -84,6 +84,10 @@ def usage(pid: int) -> tuple[float, float, int, float]:
     return int(fields[11]) / tick, int(fields[12]) / tick, int(fields[7]), run_ns / 1e9
 
 
+def _settings(cfg: argparse.Namespace) -> dict[str, Any]:
+    return {k: str(v) if isinstance(v, Path) else v for k, v in vars(cfg).items()}
+
+
 def spaced(cfg: argparse.Namespace) -> None:
     from app.settings import Settings
     idle_default = Settings().trim_idle_s
@@ -142,8 +146,7 @@ def spaced(cfg: argparse.Namespace) -> None:
             for g in cfg.gaps) + f"; RSS idle {s['rss_idle_mib']:.0f}, settled "
             f"{s['rss_settled_mib']:.0f} MiB")
     write_json(cfg.out_spaced, {"when": now(), "machine": machine(),
-                                "settings": {**vars(cfg), "out": str(cfg.out),
-                                             "out_spaced": str(cfg.out_spaced),
+                                "settings": {**_settings(cfg),
                                              "default_trim_idle_s": idle_default},
                                 "modes": SPACED_MODES, "summary": summary, "rows": rows})
 
@@ -238,7 +241,7 @@ def main() -> None:
               f"{s['rss_idle_mib']:.0f}, after {s['rss_after_mib']:.0f}, after 4 at once "
               f"{s['rss_after_burst_mib']:.0f} MiB")
     write_json(cfg.out, {"when": now(), "machine": machine(),
-                         "settings": {**vars(cfg), "out": str(cfg.out)},
+                         "settings": _settings(cfg),
                          "modes": MODES, "summary": summary, "rows": rows})
 
 
