@@ -17,14 +17,18 @@ from bench.load.service import Service, running_service
 
 MIB = 1024 * 1024
 LIMIT = 64 * MIB                                   # the default TRIFOCAL_MAX_BODY_BYTES
+# The trim's idle shortened to 0.25 s (the default is 10 s): rows 1, 2 and 6 read the worker's
+# memory 0.5-1 s after their requests, once it has been given back.
+TRIM_ENV = {"TRIFOCAL_TRIM_IDLE_S": "0.25"}
 FRONT_ENV = {"TRIFOCAL_HEAD_TIMEOUT_S": "1", "TRIFOCAL_BODY_TIMEOUT_S": "1",
-             "TRIFOCAL_MAX_CONNECTIONS": "300"}
+             "TRIFOCAL_MAX_CONNECTIONS": "300", **TRIM_ENV}
 ORIGIN = "https://app.example"
 
 
 @pytest.fixture(scope="module")
 def front() -> Iterator[tuple[Service, int]]:
-    """One worker with the default limits, short head and body timeouts and a cap of 300."""
+    """One worker with the default limits, short head and body timeouts, a cap of 300 and a
+    short idle before the trim."""
     with running_service(1, env=FRONT_ENV) as service:
         yield service, service.worker_pids()[0]
 
@@ -32,7 +36,7 @@ def front() -> Iterator[tuple[Service, int]]:
 @pytest.fixture(scope="module")
 def short_deadline() -> Iterator[tuple[Service, int]]:
     with running_service(1, env={"TRIFOCAL_REQUEST_TIMEOUT_S": "0.3",
-                                 "TRIFOCAL_CORS_ORIGINS": ORIGIN}) as service:
+                                 "TRIFOCAL_CORS_ORIGINS": ORIGIN, **TRIM_ENV}) as service:
         yield service, service.worker_pids()[0]
 
 
@@ -49,12 +53,14 @@ class TestRow1BatchOfStrings:
         assert got["detail"].startswith("2700000 invalid values: body.tensors[0][0][0][0]")
         assert got["seconds"] < 10                      # before: 45-75 s
         assert got["healthz_s"] is not None and got["healthz_s"] < 2   # before: the whole time
-        # what the parsed JSON holds, about as much per byte as a valid body (before: 5 GB)
-        assert got["rss_peak"] - got["rss_before"] < 35 * got["body_mb"]
+        # the body, read, and one slice of it parsed at a time (app/routers/_decode.py):
+        # +28..32 MiB for 13.4 MB (before: 5 GB; then +346..379 MiB, the JSON parsed whole)
+        assert got["rss_peak"] - got["rss_before"] < 3 * got["body_mb"]
         assert got["rss_settled"] - got["rss_before"] < 24        # and it is given back
         assert (got["lines_status"], got["lines_code"]) == (422, "invalid_input")
         assert got["lines_seconds"] < 5                 # before: 8 s, 1.7 GB
-        assert got["lines_rss_peak"] - got["lines_rss_before"] < 35 * got["lines_body_mb"]
+        # +10..11 MiB for 2.8 MB, some of it the first transfer's own (before: +53..66 MiB)
+        assert got["lines_rss_peak"] - got["lines_rss_before"] < 3 * got["lines_body_mb"] + 8
         _no_traceback(service)
 
 
