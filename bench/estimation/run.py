@@ -29,9 +29,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
+from app.runtime import allocator  # noqa: E402
 from bench.estimation import measures as m  # noqa: E402
 from bench.estimation.reference import reference_fit  # noqa: E402
 from bench.estimation.scene import synthetic_scene  # noqa: E402
+
+# In-process timings see malloc as the service's workers set it (app/runtime/allocator.py),
+# as bench/_common.py's benchmarks do. With glibc's defaults the system of 8,000 rows, the
+# triangulation's lanes and the gold fit's blocks at N = 2,000 mapped and faulted in their
+# temporaries afresh on every call: 0.65-0.69x the time with the service's thresholds at
+# N = 2,000 (linear and gold_standard, 6bf377b, alternating processes), the same at N = 100.
+MALLOC_TUNED = allocator.tune()
 
 RESULTS = ROOT / "bench" / "results" / "estimation.json"
 SHARED = next((p for p in (ROOT.parent / "shared" / "data", Path("/work/shared/data"))
@@ -372,7 +380,8 @@ def boofcv(ns: tuple[int, ...], trials: int, skip: bool) -> dict[str, Any]:
 
 def machine() -> dict[str, Any]:
     return {"host": platform.node(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+            "numpy": np.__version__, "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "malloc_tuned": MALLOC_TUNED}
 
 
 def git_head() -> str:
