@@ -3,6 +3,8 @@ residuals."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
@@ -25,6 +27,19 @@ def segment_cost(P: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray) -> 
         li = li / np.hypot(li[0], li[1])
         out += [li @ np.append(s[v, :2], 1), li @ np.append(s[v, 2:], 1)]
     return np.array(out)
+
+
+def _count_lanes(monkeypatch, name, which):
+    """Record the number of lanes of argument ``which`` in every call of measures.<name>."""
+    real = getattr(m, name)
+    seen: list[int] = []
+
+    def spy(*args):
+        seen.append(int(np.prod(np.asarray(args[which]).shape[1:])))
+        return real(*args)
+
+    monkeypatch.setattr(m, name, spy)
+    return seen
 
 
 def _zero_until_moved(rng, residuals, P, measured, view):
@@ -88,6 +103,36 @@ class TestPointFit:
         shared = m.point_residuals(Ps, xs[0])
         assert shared.shape == (3, 30)
         assert np.allclose(shared[1], m.point_residuals(Ps[1], xs[0]), rtol=1e-10, atol=1e-12)
+
+    def test_converged_points_leave_the_loop_with_the_same_answers(self, rng, monkeypatch):
+        # gross outliers converge slowly: once the others have, they iterate alone, and every
+        # answer is the one of the loop that carries all the points to the end
+        P, _, x = scene_points(rng, 60)
+        x = x + 0.5 * rng.normal(size=x.shape)
+        x[:15] += 40.0 * rng.normal(size=(15, 3, 2))
+        monkeypatch.setattr(m, "COMPACT", math.inf)
+        full = m.point_fit(P, x)
+        lanes = _count_lanes(monkeypatch, "point_terms", 1)
+        monkeypatch.setattr(m, "COMPACT", 0.5)
+        monkeypatch.setattr(m, "COMPACT_LANES", 1)
+        out = m.point_fit(P, x)
+        assert max(lanes) == 60 and min(lanes) < 15
+        assert np.max(np.abs(out.residuals - full.residuals)) < 1e-12
+        assert np.array_equal(out.converged, full.converged)
+        assert np.allclose(np.abs(np.sum(out.points3d * full.points3d, -1)), 1.0, atol=1e-9)
+        assert np.max(np.abs(out.reprojected - full.reprojected)) < 1e-9
+
+    def test_batch_equals_loop_while_points_leave_the_loop(self, rng, monkeypatch):
+        monkeypatch.setattr(m, "COMPACT_LANES", 1)
+        P, _, x = scene_points(rng, 20)
+        xs = np.stack([x + rng.normal(size=x.shape) for _ in range(3)])
+        xs[1, :4] += 30.0 * rng.normal(size=(4, 3, 2))
+        Ps = np.stack([P, P * 2.0, P + 1e-3 * rng.normal(size=P.shape)])
+        batch = m.point_fit(Ps, xs)
+        for b in range(3):
+            one = m.point_fit(Ps[b], xs[b])
+            assert np.allclose(batch.residuals[b], one.residuals, rtol=1e-10, atol=1e-12)
+            assert np.array_equal(batch.converged[b], one.converged)
 
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, x = scene_points(rng, 20)
@@ -189,6 +234,21 @@ class TestSegmentFit:
         for b in range(2):
             one = m.segment_fit(Ps[b], ss[b])
             assert np.allclose(batch.residuals[b], one.residuals, rtol=1e-10, atol=1e-12)
+
+    def test_converged_lines_leave_the_loop_with_the_same_answers(self, rng, monkeypatch):
+        P, _, segs = scene_segments(rng, 24)
+        segs = segs + 0.5 * rng.normal(size=segs.shape)
+        segs[:5] += 25.0 * rng.normal(size=(5, 3, 4))
+        monkeypatch.setattr(m, "COMPACT", math.inf)
+        full = m.segment_fit(P, segs)
+        lanes = _count_lanes(monkeypatch, "line_terms", 1)
+        monkeypatch.setattr(m, "COMPACT", 0.5)
+        monkeypatch.setattr(m, "COMPACT_LANES", 1)
+        out = m.segment_fit(P, segs)
+        assert max(lanes) == 24 and min(lanes) < 24
+        assert np.max(np.abs(out.residuals - full.residuals)) < 1e-12
+        assert np.array_equal(out.converged, full.converged)
+        assert np.allclose(np.abs(np.sum(out.lines3d * full.lines3d, -1)), 1.0, atol=1e-9)
 
     def test_shared_segments_broadcast_with_batched_cameras(self, rng):
         P, _, segs = scene_segments(rng, 6)

@@ -41,7 +41,9 @@ system is solved by Cholesky over lanes (``spd_solve``); the point is retracted 
 (actual over predicted decrease; ``gold``'s docstring), and a step that does not lower its
 cost is refused. A lane has converged when the model predicts, or a step taken makes, a
 decrease of at most ``REL_TOL`` times its cost, or the cost is below ``ABS_TOL`` (squared
-pixels); the loop ends when every lane has, or after ``max_iterations``.
+pixels); the loop ends when every lane has, or after ``max_iterations``. Converged lanes
+leave the loop once they are half of those in it (``_refine``): the slow ones (outliers)
+then iterate alone, to the same answers.
 
 **Segments.** For end points e_{v,1}, e_{v,2} (homogeneous, pixels) of the segment in view v
 and a 3D line L with image ``l_v`` in view v, the distance of e to the image line is
@@ -65,6 +67,7 @@ Refinement as for points, with 4x4 blocks and no null direction.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -85,6 +88,10 @@ REL_TOL = 1e-12
 ABS_TOL = 1e-26
 MU_START = 1e-6          # times tr(V) / 4
 MU_MAX = 1e16            # times tr(V): the lane stops
+# converged lanes leave the loop once they are at least this fraction of those in it and
+# this many: compacting costs about 15 numpy calls, and below a few hundred lanes an
+# iteration's cost is its calls', not its lanes' (at N = 100, linear: 1.03x with any number)
+COMPACT, COMPACT_LANES = 0.5, 64
 # the adjugate's longest column over |N|^3 below this: N has rank <= 2
 RANK_TOL = 1e-13
 # a segment's three back-projected planes with sigma_2 / sigma_1 below this are one plane
@@ -268,31 +275,49 @@ def line_terms(R: Array, L: Array, e: Array, wv: Array) -> tuple[Array, Array, A
 # --- the refinement loop over lanes ----------------------------------------------------------
 
 
-def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple[Array, Array]],
+Terms = Callable[[tuple[Array, ...], tuple[Array, ...]], tuple[Array, Array]]
+
+
+def _refine(state: tuple[Array, ...], data: tuple[Array, ...], terms: Terms,
             move: Callable[[tuple[Array, ...], Array], tuple[Array, ...]],
             null: Callable[[tuple[Array, ...]], Array | None],
             max_iterations: int) -> tuple[tuple[Array, ...], Array, Array]:
     """Levenberg-Marquardt over independent lanes (module docstring): state is a tuple of
-    arrays (k_i, *lanes), terms(state) -> (r (a, b, *lanes), J (a, b, p, *lanes)),
-    move(state, step (p, *lanes)) -> state, null(state) -> a direction (p, *lanes) along which
-    J vanishes, or None. Returns the final state, the residuals r and the lanes that
-    converged (*lanes)."""
-    r, J = terms(state)
+    arrays (k_i, *lanes), data a tuple of arrays whose last axes broadcast with the lanes,
+    terms(state, data) -> (r (a, b, *lanes), J (a, b, p, *lanes)), move(state, step
+    (p, *lanes)) -> state, null(state) -> a direction (p, *lanes) along which J vanishes, or
+    None. Returns the final state, the residuals r and the lanes that converged (*lanes).
+
+    A lane that has converged keeps its state; once at least ``COMPACT`` of the lanes still
+    in the loop have, they leave it (``_Lanes``): their answers are stored and the loop goes
+    on over the others alone, so that the few slow points (outliers, points near a focal
+    plane) no longer carry the whole batch through their iterations. Each lane's arithmetic
+    is the same in or out of a compacted batch (to the order of einsum's sums: 1e-15)."""
+    r, J = terms(state, data)
     f = _sum_squares(r)
     p = J.shape[2]
-    eye = np.eye(p).reshape((p, p) + (1,) * (f.ndim))
     mu: Array | None = None
     nu: Array = np.full(f.shape, 2.0)
     done = f <= ABS_TOL
+    lanes = _Lanes(f.shape)
     for _ in range(max_iterations):
         if done.all():
             break
+        leaving = int(np.count_nonzero(done))
+        if leaving >= COMPACT_LANES and leaving >= COMPACT * done.size:
+            state, data, r, J, f, nu, done = (lanes.flat(x)
+                                              for x in (state, data, r, J, f, nu, done))
+            mu = None if mu is None else lanes.flat(mu)
+            keep = lanes.leave(done, state, r)
+            state, data, r, J, f, nu, done = (_take(x, keep)
+                                              for x in (state, data, r, J, f, nu, done))
+            mu = None if mu is None else _take(mu, keep)
         V = np.einsum("vkp...,vkq...->pq...", J, J)
         g = np.einsum("vkp...,vk...->p...", J, r)
         trace = np.einsum("pp...->...", V)
         if mu is None:
             mu = MU_START * trace / p
-        A = V + mu * eye
+        A = V + mu * np.eye(p).reshape((p, p) + (1,) * f.ndim)
         n = null(state)
         if n is not None:
             A = A + trace * (n[:, None] * n[None, :])
@@ -300,7 +325,7 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
         # the decrease of f = |r|^2 its model predicts: -2 g.d - d.V d = -g.d + mu |d|^2
         pred = np.einsum("p...,p...->...", step, mu * step - g)
         trial = move(state, step)
-        rt, Jt = terms(trial)
+        rt, Jt = terms(trial, data)
         ft = _sum_squares(rt)
         better = (ft < f) & ~done
         done = (done | (pred <= REL_TOL * f) | (better & (f - ft <= REL_TOL * f))
@@ -317,7 +342,72 @@ def _refine(state: tuple[Array, ...], terms: Callable[[tuple[Array, ...]], tuple
         nu = np.where(better, 2.0, np.minimum(nu * 2.0, 1e6))
         # a lane refused again and again: steps of this damping move nothing any more
         done = done | (mu >= MU_MAX * trace)
-    return state, r, done
+    return lanes.result(state, r, done)
+
+
+def _take(x: Any, keep: Array) -> Any:
+    """The lanes ``keep`` of a flat array, or of each of a tuple of them."""
+    if isinstance(x, tuple):
+        return tuple(_take(y, keep) for y in x)
+    return x[..., keep]
+
+
+class _Lanes:
+    """The bookkeeping of ``_refine``'s compaction: which lanes of the batch are still in the
+    loop (flat indices; None while all are, in the batch's own shape) and the answers (state,
+    residuals, converged) of those that left it, flat."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape, self.size = shape, math.prod(shape)
+        self.index: Array | None = None
+        self.state: list[Array] = []
+        self.r = self.done = np.empty(0)
+
+    def flat(self, x: Any) -> Any:
+        """x (an array (core, *lanes broadcasting with the batch), or a tuple of them) with
+        its lanes as one axis (as it is once they are)."""
+        if isinstance(x, tuple):
+            return tuple(self.flat(y) for y in x)
+        if self.index is not None:
+            return x
+        core = x.shape[:x.ndim - len(self.shape)]
+        return np.broadcast_to(x, core + self.shape).reshape(core + (self.size,))
+
+    def leave(self, done: Array, state: tuple[Array, ...], r: Array) -> Array:
+        """Store the answers of the lanes ``done`` (flat arrays), which leave the loop, and
+        return the mask of those that stay."""
+        if self.index is None:
+            index = np.arange(self.size)
+            self.state = [np.empty(x.shape[:-1] + (self.size,)) for x in state]
+            self.r = np.empty(r.shape[:-1] + (self.size,))
+            self.done = np.zeros(self.size, dtype=bool)
+        else:
+            index = self.index
+        out = index[done]
+        for store, x in zip(self.state, state, strict=True):
+            store[..., out] = x[..., done]
+        self.r[..., out] = r[..., done]
+        self.done[out] = True
+        keep = ~done
+        self.index = index[keep]
+        return keep
+
+    def result(self, state: tuple[Array, ...], r: Array, done: Array
+               ) -> tuple[tuple[Array, ...], Array, Array]:
+        """The answers of every lane in the batch's shape (those still in the loop with
+        theirs)."""
+        if self.index is None:
+            return state, r, done
+        i = self.index
+        for store, x in zip(self.state, state, strict=True):
+            store[..., i] = x
+        self.r[..., i] = r
+        self.done[i] = done
+
+        def shaped(x: Array) -> Array:
+            return x.reshape(x.shape[:-1] + self.shape)
+
+        return tuple(shaped(x) for x in self.state), shaped(self.r), shaped(self.done)
 
 
 # --- conditioning and layout ------------------------------------------------------------------
@@ -411,12 +501,12 @@ def triangulate_lanes(P: Array, x: Array, wv: Array, max_iterations: int
     conditioned cameras P (3, 3, 4, *lanes) and observations x (3, 2, *lanes)."""
     X0 = dlt_lanes(P, x)
 
-    def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
-        r, J, _, _ = point_terms(P, st[0], x, wv)
+    def terms(st: tuple[Array, ...], data: tuple[Array, ...]) -> tuple[Array, Array]:
+        r, J, _, _ = point_terms(data[0], st[0], data[1], data[2])
         return r, J
 
-    (X,), r, done = _refine((X0,), terms, lambda st, d: (unit_lanes(st[0] + d),),
-                      lambda st: st[0], max_iterations)
+    (X,), r, done = _refine((X0,), (P, x, wv), terms, lambda st, d: (unit_lanes(st[0] + d),),
+                            lambda st: st[0], max_iterations)
     _imaged(P, X, r)
     return X, r, done
 
@@ -505,14 +595,15 @@ def fit_lines_lanes(P: Array, e: Array, wv: Array, max_iterations: int,
     R = line_projections(P)
     U0, w0 = orthonormal(_line_start(P, e)) if start is None else start
 
-    def terms(st: tuple[Array, ...]) -> tuple[Array, Array]:
-        U, w = st
-        r, G, _ = line_terms(R, plucker(U, w), e, wv)
-        J = np.einsum("vek...,vkj...,jp...->vep...", G, R, plucker_tangent(U, w))
+    def terms(st: tuple[Array, ...], data: tuple[Array, ...]) -> tuple[Array, Array]:
+        (U, w), (Rd, ed, wd) = st, data
+        r, G, _ = line_terms(Rd, plucker(U, w), ed, wd)
+        J = np.einsum("vek...,vkj...,jp...->vep...", G, Rd, plucker_tangent(U, w))
         return r, J
 
-    (U, w), r, done = _refine((U0, w0), terms, lambda st, d: rotate_line(st[0], st[1], d),
-                        lambda st: None, max_iterations)
+    (U, w), r, done = _refine((U0, w0), (R, e, wv), terms,
+                              lambda st, d: rotate_line(st[0], st[1], d), lambda st: None,
+                              max_iterations)
     L = plucker(U, w)
     _, _, lines = line_terms(R, L, e, wv)
     return L, r, lines, done
