@@ -179,12 +179,14 @@ def complement_basis(v: Array) -> Array:
 
 
 def point_rows(pts: Array) -> Array:
-    """The 4 equations of each point triplet (..., 3, 3) -> (..., 4, 27)."""
-    a = _lines_through(pts[..., 1, :])
+    """The 4 equations of each point triplet (..., 3, 3) -> (..., 4, 27): x ⊗ a ⊗ b for the
+    two lines a through the point of view 2 and the two b through that of view 3 (``_outer``'s
+    products in its order, (x a) b, over fewer broadcast axes)."""
+    a = _lines_through(pts[..., 1, :])                             # (..., 2, 3)
     b = _lines_through(pts[..., 2, :])
-    x = pts[..., 0, None, None, :]
-    return _outer(x, a[..., :, None, :], b[..., None, :, :]).reshape(
-        pts.shape[:-2] + (4, 27))
+    xa = (pts[..., 0, None, :, None] * a[..., :, None, :]).reshape(a.shape[:-2] + (2, 1, 9, 1))
+    out: Array = (xa * b[..., None, :, None, :]).reshape(pts.shape[:-2] + (4, 27))
+    return out
 
 
 def line_rows(lines: Array) -> Array:
@@ -200,10 +202,11 @@ def segment_rows(ends: Array, seg_lines: Array) -> Array:
 
 
 def system(n: Normalised) -> Array:
-    """The whole matrix A (K, 27) of one problem."""
-    parts = [point_rows(n.points).reshape(-1, 27), line_rows(n.lines).reshape(-1, 27),
-             segment_rows(n.ends, n.segment_lines).reshape(-1, 27)]
-    return np.concatenate(parts, axis=0)
+    """The whole matrix A (K, 27) of one problem (the rows of the kinds it has)."""
+    parts = [rows(*args).reshape(-1, 27) for rows, args, count in (
+        (point_rows, (n.points,), len(n.points)), (line_rows, (n.lines,), len(n.lines)),
+        (segment_rows, (n.ends, n.segment_lines), len(n.ends))) if count]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
 
 
 def check_count(c: Correspondences) -> None:
