@@ -132,7 +132,7 @@ class _Point:
 def _evaluate(R: Array, e21: Array, e31: Array) -> _Point:
     """r, x, E and the closed-form Jacobian (module docstring) at unit epipoles (b, 3)."""
     b = e21.shape[0]
-    B21, B31 = _tangent(e21), _tangent(e31)
+    B21, B31 = _tangent(np.stack([e21, e31]))                          # both in one pass
     E = _basis(B21, e21, e31)
     M = R @ E
     U, s, vt = np.linalg.svd(M, full_matrices=False)

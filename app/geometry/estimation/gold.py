@@ -178,8 +178,7 @@ class _Points:
         N = X.shape[1]
         pr, J2, a2 = proj[1:], JX[1:], a[1:, None]                # views 2, 3
         B = np.empty((2, 3, 4, N))
-        B[:, 0] = a2 * J2[:, 0]
-        B[:, 1] = a2 * J2[:, 1]
+        B[:, :2] = a2[:, None] * J2
         B[:, 2] = -(pr[:, 0, None] * B[:, 0] + pr[:, 1, None] * B[:, 1])
         self.B = B
         self.XX = (X[:, None] * X[None]).reshape(16, N)
@@ -285,6 +284,7 @@ class _Lines:
 
 
 _EYE4 = np.eye(4)[..., None]
+_COLUMNS = np.arange(4)
 
 
 @dataclass
@@ -323,9 +323,7 @@ def _null_directions(P: Array) -> Array:
     n = np.zeros((6, 2, 3, 4))
     n[0, 0] = P[1]
     n[1, 1] = P[2]
-    for c in range(4):
-        n[2 + c, 0, :, c] = P[1, :, 3]
-        n[2 + c, 1, :, c] = P[2, :, 3]
+    n[2 + _COLUMNS, :, :, _COLUMNS] = P[1:, :, 3]        # column c of both moved by a_j
     q = n.reshape(6, 24)
     out: Array = (q / np.sqrt(np.einsum("kj,kj->k", q, q))[:, None]).T
     return out
