@@ -57,7 +57,13 @@ BARELY = 1.5
 # A normalised system whose condition number exceeds this is close to degenerate.
 ILL_CONDITIONED = 1e8
 COMPATIBLE_TOLERANCE = 1e-8
-START_TOLERANCE = 1e-4
+# The algebraic fit that starts the gold standard stops once its model promises less than
+# START_TOLERANCE^2 (1%) of the algebraic error: the gold standard only needs its basin.
+# From the linear tensor's epipoles that is usually at once (their best tensor, alg. 16.2's
+# first iterate), and the gold standard then takes the same steps as from the algebraic
+# minimum: Julia's scene, 40 trials per N = 7-100 and 5 at 2,000, RMS within 5e-11
+# (relative) of the fit started at 1e-4, 2.0 instead of 3.0 iterations in all at N = 100.
+START_TOLERANCE = 0.1
 # A robust fit refits on the inliers of its own cameras at most this many times after the
 # first, until its inlier set changes by at most SETTLED of its size (a few correspondences at
 # the threshold move the estimate by a small fraction of its own uncertainty).
@@ -129,7 +135,8 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
         cams = nm.cameras_to_pixels(with_epipoles(lin.system, e21, e31)[1])
         return _Fit(cams, unit(nm.tensor_to_pixels(lin.tensor), 3), 0, True)
     # as the gold standard's start the algebraic fit need only be in its basin: it stops at
-    # a looser relative decrease there (the gold standard then polishes the same cameras)
+    # a looser relative decrease there (START_TOLERANCE; the gold standard then polishes the
+    # same cameras)
     alg = algebraic_solution(lin.system, lin.tensor, deadline=deadline,
                              tolerance=(START_TOLERANCE if method == "gold_standard"
                                         else ALGEBRAIC_TOLERANCE))
