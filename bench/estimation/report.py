@@ -244,6 +244,27 @@ def section(d: dict[str, Any]) -> str:
                       [[h["date"], h["commit"]] + [None if h.get(k) is None else h[k] * 1e3
                        for k in ("gold_standard_n100", "gold_standard_n2000",
                                  "robust_50pct_n1000")] for h in hist]), ""]
+    sb = d.get("speed_baseline")
+    if sb:
+        names = {"gold_standard_n100": "gold_standard, N = 100",
+                 "gold_standard_n2000": "gold_standard, N = 2,000",
+                 "robust_50pct_n1000": "robust, 50% outliers, N = 1,000",
+                 "linear_n100": "linear, N = 100", "linear_n2000": "linear, N = 2,000"}
+        rows = []
+        for case, v in sb.get("cases", {}).items():
+            this, base = v.get("this", {}), v.get("baseline", {})
+            rows.append([names.get(case, case), 1e3 * this["cpu_median_s"],
+                         1e3 * base["cpu_median_s"],
+                         _ratio(this["cpu_median_s"], base["cpu_median_s"]),
+                         1e3 * this["median_s"], 1e3 * base["median_s"],
+                         _ratio(this["median_s"], base["median_s"])])
+        out += [f"### Speed beside {sb.get('commit')} in the same run", "",
+                f"bench/estimation/speed_ab.py: one worker process per tree ({d.get('commit')} "
+                f"and {sb.get('commit')}, both with the service's malloc thresholds), asked in "
+                f"alternating order, {sb.get('rounds')} turns each; medians over all the "
+                "estimates of a case, in ms.", "",
+                table(["case", "CPU, this", "CPU, baseline", "ratio", "wall, this",
+                       "wall, baseline", "ratio"], rows), ""]
     bo = d.get("boofcv")
     if bo:
         rows = [[r["n"], f"{r['ours']} / {r['boofcv']}", r.get("ours_rms"), r.get("boof_rms"),

@@ -3,6 +3,7 @@ fit, real data (Strecha, Model-House), robustness, speed, and BoofCV 1.2.2 in th
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/estimation/run.py [--quick] [--skip-java]
         [--parts agreement synthetic sweep strecha house robust speed boofcv]
+        [--baseline OTHER_TREE [--baseline-rounds 12]]
 
 Prints the tables, writes bench/results/estimation.json, and the section of BENCHMARKS.md
 (bench/estimation/report.py renders it from the JSON; bench/make_report.py includes it).
@@ -384,9 +385,9 @@ def machine() -> dict[str, Any]:
             "malloc_tuned": MALLOC_TUNED}
 
 
-def git_head() -> str:
+def git_head(root: Path = ROOT) -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
                               capture_output=True).stdout.strip()
     except OSError:
         return "unknown"
@@ -411,6 +412,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", nargs="+", default=["agreement", "synthetic", "sweep", "strecha",
                                                    "house", "robust", "speed", "boofcv"])
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="with the speed part: another tree (a checkout of an earlier commit) "
+                         "timed on the same cases in turns with this one (speed_ab.py)")
+    ap.add_argument("--baseline-rounds", type=int, default=12)
     args = ap.parse_args(argv)
     q = args.quick
     started = dt.datetime.now(dt.UTC)
@@ -427,6 +432,8 @@ def main(argv: list[str] | None = None) -> int:
                       "boofcv"):
                 if k in old and k not in args.parts:
                     data[k] = old[k]
+                    if k == "speed" and "speed_baseline" in old:   # it goes with its part
+                        data["speed_baseline"] = old["speed_baseline"]
                     data.setdefault("stale_parts", []).append(k)
                     if k in old.get("part_runs", {}):
                         data.setdefault("part_runs", {})[k] = old["part_runs"][k]
@@ -462,6 +469,14 @@ def main(argv: list[str] | None = None) -> int:
             hist.append({"date": data["date"], "commit": data["commit"],
                          **{k: v["median_s"] for k, v in data["speed"].items()}})
         data["speed_history"] = hist[-8:]
+        if args.baseline is not None:
+            from bench.estimation import speed_ab
+            print(f"== speed beside {args.baseline}, in turns", flush=True)
+            data["speed_baseline"] = {
+                "root": str(args.baseline), "commit": git_head(args.baseline),
+                "rounds": args.baseline_rounds,
+                "cases": speed_ab.alternate({"this": ROOT, "baseline": args.baseline},
+                                            args.baseline_rounds)}
     if "boofcv" in parts:
         print("== BoofCV", flush=True)
         data["boofcv"] = boofcv((100, 2000), 3 if q else 10, args.skip_java)

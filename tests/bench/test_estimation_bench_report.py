@@ -48,3 +48,15 @@ def test_goals_ratios_and_verdicts() -> None:
 def test_ransac_iterations_for_confidence() -> None:
     k = ransac_iterations(0.7, 0.999)
     assert (1 - 0.7 ** 7) ** k <= 0.001 < (1 - 0.7 ** 7) ** (k - 1)
+
+
+def test_speed_beside_a_baseline_shows_both_trees_and_their_ratio() -> None:
+    case = {"this": {"median_s": 2e-3, "cpu_median_s": 1.8e-3, "estimates": 20},
+            "baseline": {"median_s": 2.5e-3, "cpu_median_s": 2.4e-3, "estimates": 20}}
+    d = {"commit": "abc1234", "speed_baseline": {"commit": "6bf377b", "rounds": 2,
+                                                 "cases": {"gold_standard_n100": case}}}
+    text = report.section(d)
+    assert "### Speed beside 6bf377b in the same run" in text
+    row = next(line for line in text.splitlines() if line.startswith("| gold_standard, N = 100"))
+    assert "| 1.800 | 2.400 | 0.7500 |" in row and "| 0.8000 |" in row
+    assert "Speed beside" not in report.section({"commit": "abc1234"})
