@@ -300,6 +300,7 @@ def _refine(state: tuple[Array, ...], data: tuple[Array, ...], terms: Terms,
     nu: Array = np.full(f.shape, 2.0)
     done = f <= ABS_TOL
     lanes = _Lanes(f.shape)
+    eye = np.eye(p).reshape((p, p) + (1,) * f.ndim)
     for _ in range(max_iterations):
         if done.all():
             break
@@ -312,12 +313,13 @@ def _refine(state: tuple[Array, ...], data: tuple[Array, ...], terms: Terms,
             state, data, r, J, f, nu, done = (_take(x, keep)
                                               for x in (state, data, r, J, f, nu, done))
             mu = None if mu is None else _take(mu, keep)
+            eye = np.eye(p)[..., None]
         V = np.einsum("vkp...,vkq...->pq...", J, J)
         g = np.einsum("vkp...,vk...->p...", J, r)
         trace = np.einsum("pp...->...", V)
         if mu is None:
             mu = MU_START * trace / p
-        A = V + mu * np.eye(p).reshape((p, p) + (1,) * f.ndim)
+        A = V + mu * eye
         n = null(state)
         if n is not None:
             A = A + trace * (n[:, None] * n[None, :])
