@@ -330,20 +330,20 @@ def _refine(state: tuple[Array, ...], data: tuple[Array, ...], terms: Terms,
         rt, Jt = terms(trial, data)
         ft = _sum_squares(rt)
         better = (ft < f) & ~done
-        done = (done | (pred <= REL_TOL * f) | (better & (f - ft <= REL_TOL * f))
-                | (ft <= ABS_TOL))
+        decrease, small, ceiling = f - ft, REL_TOL * f, MU_MAX * trace
+        done = done | (pred <= small) | (better & (decrease <= small)) | (ft <= ABS_TOL)
         state = tuple(np.where(better, b, a) for a, b in zip(state, trial, strict=True))
         r = np.where(better, rt, r)
         J = np.where(better, Jt, J)
         # Nielsen's rule on the gain ratio (the gold standard's, module gold)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            gain = np.where(pred > 0, (f - ft) / pred, 0.0)
+            gain = np.where(pred > 0, decrease / pred, 0.0)
             shrink = np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(gain, 1.0) - 1.0) ** 3)
         f = np.where(better, ft, f)
-        mu = np.where(better, mu * shrink, np.minimum(mu * nu, MU_MAX * trace))
+        mu = np.where(better, mu * shrink, np.minimum(mu * nu, ceiling))
         nu = np.where(better, 2.0, np.minimum(nu * 2.0, 1e6))
         # a lane refused again and again: steps of this damping move nothing any more
-        done = done | (mu >= MU_MAX * trace)
+        done = done | (mu >= ceiling)
     return lanes.result(state, r, done)
 
 
