@@ -42,6 +42,18 @@ def _count_lanes(monkeypatch, name, which):
     return seen
 
 
+def _with_and_without_compaction(monkeypatch, fit, terms, *args):
+    """fit(*args) with every lane carried to the end of the loop, then with the converged
+    lanes leaving it as soon as any has, and the lanes of each call of measures.<terms> in
+    the second."""
+    monkeypatch.setattr(m, "COMPACT", math.inf)
+    full = fit(*args)
+    lanes = _count_lanes(monkeypatch, terms, 1)
+    monkeypatch.setattr(m, "COMPACT", 0.5)
+    monkeypatch.setattr(m, "COMPACT_LANES", 1)
+    return full, fit(*args), lanes
+
+
 def _zero_until_moved(rng, residuals, P, measured, view):
     """Noise-free measurements: zero residuals with their cameras, clearly not with one
     camera moved by 1e-3 of its norm."""
@@ -110,12 +122,8 @@ class TestPointFit:
         P, _, x = scene_points(rng, 60)
         x = x + 0.5 * rng.normal(size=x.shape)
         x[:15] += 40.0 * rng.normal(size=(15, 3, 2))
-        monkeypatch.setattr(m, "COMPACT", math.inf)
-        full = m.point_fit(P, x)
-        lanes = _count_lanes(monkeypatch, "point_terms", 1)
-        monkeypatch.setattr(m, "COMPACT", 0.5)
-        monkeypatch.setattr(m, "COMPACT_LANES", 1)
-        out = m.point_fit(P, x)
+        full, out, lanes = _with_and_without_compaction(monkeypatch, m.point_fit, "point_terms",
+                                                        P, x)
         assert max(lanes) == 60 and min(lanes) < 15
         assert np.max(np.abs(out.residuals - full.residuals)) < 1e-12
         assert np.array_equal(out.converged, full.converged)
@@ -239,12 +247,8 @@ class TestSegmentFit:
         P, _, segs = scene_segments(rng, 24)
         segs = segs + 0.5 * rng.normal(size=segs.shape)
         segs[:5] += 25.0 * rng.normal(size=(5, 3, 4))
-        monkeypatch.setattr(m, "COMPACT", math.inf)
-        full = m.segment_fit(P, segs)
-        lanes = _count_lanes(monkeypatch, "line_terms", 1)
-        monkeypatch.setattr(m, "COMPACT", 0.5)
-        monkeypatch.setattr(m, "COMPACT_LANES", 1)
-        out = m.segment_fit(P, segs)
+        full, out, lanes = _with_and_without_compaction(monkeypatch, m.segment_fit,
+                                                        "line_terms", P, segs)
         assert max(lanes) == 24 and min(lanes) < 24
         assert np.max(np.abs(out.residuals - full.residuals)) < 1e-12
         assert np.array_equal(out.converged, full.converged)
