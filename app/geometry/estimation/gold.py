@@ -390,10 +390,11 @@ def _canonical_frame(Pn: Array) -> Array:
     G = np.eye(4)
     G[3, :3] = -(A.T @ a) / aa
     A2 = A + np.outer(a, G[3, :3])
-    G[3, 3] = np.linalg.norm(A2) / math.sqrt(3.0 * aa)
+    flat = A2.ravel()
+    G[3, 3] = math.sqrt(float(flat.dot(flat))) / math.sqrt(3.0 * aa)   # np.linalg.norm's
     out: Array = Q @ G
-    out[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
-    out[1:] /= np.linalg.norm(out[1:], axis=(1, 2), keepdims=True)
+    out[0] = np.eye(3, 4)
+    out[1:] /= np.sqrt(np.add.reduce(out[1:] * out[1:], axis=(1, 2), keepdims=True))
     return out
 
 
@@ -421,7 +422,7 @@ def _validated(cameras0: Any, points: Any, segments: Any
 def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
     """Cameras (3, 3, 4), points (N, 4) and lines (M, 6) of the pixels' frame."""
     cams = nz.cameras_to_pixels(s.P)
-    cams[0] = np.hstack([np.eye(3), np.zeros((3, 1))])           # exactly (it is to rounding)
+    cams[0] = np.eye(3, 4)                                       # exactly (it is to rounding)
     Gi = np.zeros((4, 4))                                          # G^-1 = diag(H_1^-1, 1)
     Gi[:3, :3] = nz.H_inv[0]
     Gi[3, 3] = 1.0
