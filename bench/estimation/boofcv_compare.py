@@ -18,6 +18,7 @@ vs trifocalRansac.
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 import sys
@@ -70,31 +71,28 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
                            "threshold_px": THRESHOLD,
                            "ransac_threshold_px": math.sqrt(3.0) * THRESHOLD}
     boof: dict[tuple[str, str], dict[str, Any]] = {}
+    nb = None
     if skip:
         out["boofcv"] = "skipped (--skip-java)"
     else:
         try:
             nb = _native()
             out["build"] = nb.build_java()
-            with tempfile.TemporaryDirectory() as tmp:
-                inp, res = Path(tmp) / "in.txt", Path(tmp) / "out.jsonl"
-                with inp.open("w") as f:
-                    for cid, c in cases.items():
-                        f.write(f"case {cid} {len(c['points'])} {out['ransac_iterations']} "
-                                f"{math.sqrt(3.0) * THRESHOLD!r}\n")
-                        for row in c["points"].reshape(-1, 6):
-                            f.write(" ".join(repr(float(v)) for v in row) + "\n")
-                t0 = time.perf_counter()
-                nb.run(nb.java_cmd("estimate", str(inp), str(res), "--rounds", "5"),
-                       "BoofCV estimation benchmark")
-                out["java_seconds"] = time.perf_counter() - t0
-                for line in res.read_text().splitlines():
-                    r = __import__("json").loads(line)
-                    boof[(r["case"], r["method"])] = r
         except Exception as exc:  # noqa: BLE001 - reported, the rest still runs
             out["boofcv"] = f"failed: {exc}"
+            nb = None
+    out["java_seconds"] = 0.0
     rows = []
     for n in ns:
+        # BoofCV's estimates of this N, then ours right after: on a shared host the load
+        # changes less between the two than between BoofCV's whole run and ours
+        if nb is not None:
+            try:
+                out["java_seconds"] += _java(nb, {k: c for k, c in cases.items()
+                                                  if c["n"] == n}, out, boof)
+            except Exception as exc:  # noqa: BLE001 - reported, the rest still runs
+                out["boofcv"] = f"failed: {exc}"
+                nb = None
         for ours_name, b_name in PAIRS.items():
             kind = "outliers" if ours_name == "robust" else "clean"
             acc: dict[str, list[float]] = {"ours_rms": [], "ours_s": [], "boof_rms": [],
@@ -144,6 +142,26 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
             print(f"  BoofCV N={n} {ours_name} vs {b_name}: {row}", flush=True)
     out["rows"] = rows
     return out
+
+
+def _java(nb: Any, cases: dict[str, dict[str, Any]], out: dict[str, Any],
+          boof: dict[tuple[str, str], dict[str, Any]]) -> float:
+    """Run the Java harness on these cases; its results go into ``boof``; seconds taken."""
+    with tempfile.TemporaryDirectory() as tmp:
+        inp, res = Path(tmp) / "in.txt", Path(tmp) / "out.jsonl"
+        with inp.open("w") as f:
+            for cid, c in cases.items():
+                f.write(f"case {cid} {len(c['points'])} {out['ransac_iterations']} "
+                        f"{math.sqrt(3.0) * THRESHOLD!r}\n")
+                for row in c["points"].reshape(-1, 6):
+                    f.write(" ".join(repr(float(v)) for v in row) + "\n")
+        t0 = time.perf_counter()
+        nb.run(nb.java_cmd("estimate", str(inp), str(res), "--rounds", "5"),
+               "BoofCV estimation benchmark")
+        for line in res.read_text().splitlines():
+            r = json.loads(line)
+            boof[(r["case"], r["method"])] = r
+    return time.perf_counter() - t0
 
 
 def _ours_time(ours: Any, name: str, x: np.ndarray, first: float) -> float:
