@@ -3,6 +3,7 @@ fit, real data (Strecha, Model-House), robustness, speed, and BoofCV 1.2.2 in th
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/estimation/run.py [--quick] [--skip-java]
         [--parts agreement synthetic sweep strecha house robust speed boofcv]
+        [--baseline OTHER_TREE [--baseline-rounds 12]]
 
 Prints the tables, writes bench/results/estimation.json, and the section of BENCHMARKS.md
 (bench/estimation/report.py renders it from the JSON; bench/make_report.py includes it).
@@ -29,9 +30,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
+from app.runtime import allocator  # noqa: E402
 from bench.estimation import measures as m  # noqa: E402
 from bench.estimation.reference import reference_fit  # noqa: E402
 from bench.estimation.scene import synthetic_scene  # noqa: E402
+
+# In-process timings see malloc as the service's workers set it (app/runtime/allocator.py),
+# as bench/_common.py's benchmarks do. With glibc's defaults the system of 8,000 rows, the
+# triangulation's lanes and the gold fit's blocks at N = 2,000 mapped and faulted in their
+# temporaries afresh on every call: 0.65-0.69x the time with the service's thresholds at
+# N = 2,000 (linear and gold_standard, 6bf377b, alternating processes), the same at N = 100.
+MALLOC_TUNED = allocator.tune()
 
 RESULTS = ROOT / "bench" / "results" / "estimation.json"
 SHARED = next((p for p in (ROOT.parent / "shared" / "data", Path("/work/shared/data"))
@@ -372,12 +381,13 @@ def boofcv(ns: tuple[int, ...], trials: int, skip: bool) -> dict[str, Any]:
 
 def machine() -> dict[str, Any]:
     return {"host": platform.node(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+            "numpy": np.__version__, "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "malloc_tuned": MALLOC_TUNED}
 
 
-def git_head() -> str:
+def git_head(root: Path = ROOT) -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
                               capture_output=True).stdout.strip()
     except OSError:
         return "unknown"
@@ -402,6 +412,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", nargs="+", default=["agreement", "synthetic", "sweep", "strecha",
                                                    "house", "robust", "speed", "boofcv"])
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="with the speed part: another tree (a checkout of an earlier commit) "
+                         "timed on the same cases in turns with this one (speed_ab.py)")
+    ap.add_argument("--baseline-rounds", type=int, default=12)
     args = ap.parse_args(argv)
     q = args.quick
     started = dt.datetime.now(dt.UTC)
@@ -418,6 +432,8 @@ def main(argv: list[str] | None = None) -> int:
                       "boofcv"):
                 if k in old and k not in args.parts:
                     data[k] = old[k]
+                    if k == "speed" and "speed_baseline" in old:   # it goes with its part
+                        data["speed_baseline"] = old["speed_baseline"]
                     data.setdefault("stale_parts", []).append(k)
                     if k in old.get("part_runs", {}):
                         data.setdefault("part_runs", {})[k] = old["part_runs"][k]
@@ -453,6 +469,14 @@ def main(argv: list[str] | None = None) -> int:
             hist.append({"date": data["date"], "commit": data["commit"],
                          **{k: v["median_s"] for k, v in data["speed"].items()}})
         data["speed_history"] = hist[-8:]
+        if args.baseline is not None:
+            from bench.estimation import speed_ab
+            print(f"== speed beside {args.baseline}, in turns", flush=True)
+            data["speed_baseline"] = {
+                "root": str(args.baseline), "commit": git_head(args.baseline),
+                "rounds": args.baseline_rounds,
+                "cases": speed_ab.alternate({"this": ROOT, "baseline": args.baseline},
+                                            args.baseline_rounds)}
     if "boofcv" in parts:
         print("== BoofCV", flush=True)
         data["boofcv"] = boofcv((100, 2000), 3 if q else 10, args.skip_java)

@@ -178,8 +178,7 @@ class _Points:
         N = X.shape[1]
         pr, J2, a2 = proj[1:], JX[1:], a[1:, None]                # views 2, 3
         B = np.empty((2, 3, 4, N))
-        B[:, 0] = a2 * J2[:, 0]
-        B[:, 1] = a2 * J2[:, 1]
+        B[:, :2] = a2[:, None] * J2
         B[:, 2] = -(pr[:, 0, None] * B[:, 0] + pr[:, 1, None] * B[:, 1])
         self.B = B
         self.XX = (X[:, None] * X[None]).reshape(16, N)
@@ -285,6 +284,7 @@ class _Lines:
 
 
 _EYE4 = np.eye(4)[..., None]
+_COLUMNS = np.arange(4)
 
 
 @dataclass
@@ -323,9 +323,7 @@ def _null_directions(P: Array) -> Array:
     n = np.zeros((6, 2, 3, 4))
     n[0, 0] = P[1]
     n[1, 1] = P[2]
-    for c in range(4):
-        n[2 + c, 0, :, c] = P[1, :, 3]
-        n[2 + c, 1, :, c] = P[2, :, 3]
+    n[2 + _COLUMNS, :, :, _COLUMNS] = P[1:, :, 3]        # column c of both moved by a_j
     q = n.reshape(6, 24)
     out: Array = (q / np.sqrt(np.einsum("kj,kj->k", q, q))[:, None]).T
     return out
@@ -392,10 +390,11 @@ def _canonical_frame(Pn: Array) -> Array:
     G = np.eye(4)
     G[3, :3] = -(A.T @ a) / aa
     A2 = A + np.outer(a, G[3, :3])
-    G[3, 3] = np.linalg.norm(A2) / math.sqrt(3.0 * aa)
+    flat = A2.ravel()
+    G[3, 3] = math.sqrt(float(flat.dot(flat))) / math.sqrt(3.0 * aa)   # np.linalg.norm's
     out: Array = Q @ G
-    out[0] = np.hstack([np.eye(3), np.zeros((3, 1))])
-    out[1:] /= np.linalg.norm(out[1:], axis=(1, 2), keepdims=True)
+    out[0] = np.eye(3, 4)
+    out[1:] /= np.sqrt(np.add.reduce(out[1:] * out[1:], axis=(1, 2), keepdims=True))
     return out
 
 
@@ -423,7 +422,7 @@ def _validated(cameras0: Any, points: Any, segments: Any
 def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
     """Cameras (3, 3, 4), points (N, 4) and lines (M, 6) of the pixels' frame."""
     cams = nz.cameras_to_pixels(s.P)
-    cams[0] = np.hstack([np.eye(3), np.zeros((3, 1))])           # exactly (it is to rounding)
+    cams[0] = np.eye(3, 4)                                       # exactly (it is to rounding)
     Gi = np.zeros((4, 4))                                          # G^-1 = diag(H_1^-1, 1)
     Gi[:3, :3] = nz.H_inv[0]
     Gi[3, 3] = 1.0
