@@ -31,13 +31,14 @@ or with s2 / s1 below a separation (where the cofactors lose relative accuracy),
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from ._arrays import ARRAYS, FLOATS, Array, Lanes
 from ._arrays import CHUNK as CHUNK  # the block size of _arrays, which callers read here
 from ._arrays import SMALL as SMALL  # the threshold of _arrays, which callers read here
-from ._arrays import Array
 
 # Half power steps are taken until sqrt(3) rho ** h <= STEP_TARGET for every item.
 STEP_TARGET = 1e-16
@@ -172,98 +173,180 @@ def largest_column(M: Array, norms: Array) -> Array:
     return out
 
 
+# What ``null_vectors`` reads off one 3x3 matrix per lane, a plain tuple (a NamedTuple's
+# construction cost a tenth of one matrix's floats): the unit left and right null vectors
+# u3, v3 (three lanes each), ok (False where the caller must take the SVD's instead), det(A),
+# |A|_F^2, p = s1 s2 and s3.
+NullVectors = tuple[tuple[Any, Any, Any], tuple[Any, Any, Any], Any, Any, Any, Any, Any]
+
+
+def _pick(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Lane by lane, u where the mask m holds and v elsewhere (a selection, spelled per
+    kind: np.where on arrays; on a float lane, the one item's choice)."""
+    if isinstance(m, np.ndarray):
+        return tuple(np.where(m, x, y) for x, y in zip(u, v, strict=True))
+    return u if m else v
+
+
+def _unit3(x: Any, y: Any, z: Any, sqrt: Any) -> tuple[Any, Any, Any]:
+    """(x, y, z) / |.|; zero stays zero (n + (n == 0) is n itself, exactly, or 1)."""
+    n = sqrt(x * x + y * y + z * z)
+    s = n + (n == 0.0)
+    return x / s, y / s, z / s
+
+
+def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SEPARATION,
+                 cof: Sequence[Any] | None = None, vectors: bool = True,
+                 singular: bool = False) -> NullVectors:
+    """The unit null vectors u3, v3 of 3x3 matrices A read off their cofactors (the module
+    docstring), one matrix per lane: ``a`` its nine entries row-major, each a Python float
+    (``lanes`` FLOATS) or an array over items (ARRAYS, under ``np.errstate`` for the lanes
+    already refused). ``cof``, when given, are its cofactors, row-major. Without ``vectors``
+    only ok, det, frob2, p and s3 are computed (the vectors are zeros); p and s3 are refined
+    to the accuracy of the vectors (for ``Nulls.singular_and_second``) only if ``singular``.
+
+    One formula for one matrix and for a block of them: the same operations in the same
+    order on either kind, so a batch gives the bits of a loop. Masks, not branches: an item
+    that needs more half steps (or refinements of p) than another takes them under its mask,
+    and the computation stops when no lane needs more, or when every lane is refused (which
+    is also what keeps a float lane from dividing by a zero it has refused).
+    """
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    if cof is None:
+        # cof[i][j] = A[i+1][j+1] A[i+2][j+2] - A[i+1][j+2] A[i+2][j+1] (indices mod 3)
+        cof = (a4 * a8 - a5 * a7, a5 * a6 - a3 * a8, a3 * a7 - a4 * a6,
+               a7 * a2 - a8 * a1, a8 * a0 - a6 * a2, a6 * a1 - a7 * a0,
+               a1 * a5 - a2 * a4, a2 * a3 - a0 * a5, a0 * a4 - a1 * a3)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = cof
+    sqrt, some = lanes.sqrt, lanes.some
+    n0 = c0 * c0 + c3 * c3 + c6 * c6            # squared norms of the columns
+    n1 = c1 * c1 + c4 * c4 + c7 * c7
+    n2 = c2 * c2 + c5 * c5 + c8 * c8
+    cof2 = n0 + n1 + n2                         # |cof|_F^2
+    frob2 = (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3 + a4 * a4 + a5 * a5 + a6 * a6 + a7 * a7
+             + a8 * a8)
+    det = a0 * c0 + a1 * c1 + a2 * c2
+    adet = abs(det)
+    p = sqrt(cof2)
+    zero = 0.0 * frob2
+    ok = (frob2 > TINY) & (p > separation * frob2)
+    if not some(ok):
+        return ((zero, zero, zero), (zero, zero, zero), ok, det, frob2, p, zero)
+    # p = s1 s2 solves p^2 = |cof|_F^2 - s3^2 (|A|_F^2 - s3^2) with s3 = |det| / p; from
+    # p = |cof|_F the relative error shrinks by about rho^2 per iteration (the refined p is
+    # at most the first, so the test of ok on it is the test on both)
+    s3 = adet / p
+    t = cof2 - s3 * s3 * (frob2 - s3 * s3)
+    p = sqrt(t * (t > 0.0))
+    ok = ok & (p > separation * frob2)
+    if not some(ok):
+        return ((zero, zero, zero), (zero, zero, zero), ok, det, frob2, p, zero)
+    s3 = adet / p
+    # an upper bound of rho = s3 / s2 = s3 s1 / p (s1 <= |A|_F), within sqrt(2)
+    rest = frob2 - s3 * s3
+    ok = ok & (rest >= 0.0)
+    rho = s3 * sqrt(rest * (rest > 0.0)) / p
+    ok = ok & (rho <= RHO_MAX)
+    # p and s3 refined while rho^(2 (n + 1)) > STEP_TARGET (for the singular values)
+    n = 1
+    more = ok & (rho ** 4 > STEP_TARGET) if singular else False
+    while n < 1 + MAX_STEPS and some(more):
+        t = cof2 - s3 * s3 * (frob2 - s3 * s3)
+        pn = sqrt(t * (t > 0.0))
+        p, s3 = _pick(more, (pn, adet / pn), (p, s3))
+        n += 1
+        more = more & (rho ** (2 * (n + 1)) > STEP_TARGET)
+    if not vectors or not some(ok):
+        return ((zero, zero, zero), (zero, zero, zero), ok, det, frob2, p, s3)
+    # u0, the column of cof of largest norm (the first of equal ones), is off u3 by an angle
+    # below sqrt(3) rho; v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by
+    # sqrt(3) rho^3, and so on: every item takes these two half steps, and those whose
+    # sqrt(3) rho^h is still above STEP_TARGET take more, under their mask
+    t1 = n1 > n0
+    t2 = (n2 > n0) & (n2 > n1)
+    u0, u1, u2 = _pick(t2, (c2, c5, c8), _pick(t1, (c1, c4, c7), (c0, c3, c6)))
+    v0, v1, v2 = _unit3(c0 * u0 + c3 * u1 + c6 * u2, c1 * u0 + c4 * u1 + c7 * u2,
+                        c2 * u0 + c5 * u1 + c8 * u2, sqrt)
+    u0, u1, u2 = _unit3(c0 * v0 + c1 * v1 + c2 * v2, c3 * v0 + c4 * v1 + c5 * v2,
+                        c6 * v0 + c7 * v1 + c8 * v2, sqrt)
+    more = ok & (_SQRT3 * rho * rho > STEP_TARGET)
+    if some(more):
+        (u0, u1, u2), (v0, v1, v2) = _half_steps(cof, (u0, u1, u2), (v0, v1, v2), rho, more,
+                                                 lanes)
+    return ((u0, u1, u2), (v0, v1, v2), ok, det, frob2, p, s3)
+
+
+def _half_steps(cof: Sequence[Any], u: tuple[Any, ...], v: tuple[Any, ...], rho: Any,
+                more: Any, lanes: Lanes, h: int = 2, rh: Any = None
+                ) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The half steps from the h-th on (``null_vectors``; rh = rho^h), each under the mask
+    of the items whose sqrt(3) rho^h is still above STEP_TARGET. Over arrays, once fewer
+    than a quarter of the items need more, those go on on their own (the same steps on the
+    gathered items: their bits do not depend on it), as most items stop after one or two."""
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = cof
+    rh = rho * rho if rh is None else rh
+    while h < MAX_STEPS and lanes.some(more):
+        if isinstance(more, np.ndarray) and 4 * np.count_nonzero(more) < more.size:
+            at = np.flatnonzero(more)
+            few = [np.ravel(x).take(at) for x in (*cof, *u, *v, rho, rh, more)]
+            fu, fv = _half_steps(few[:9], tuple(few[9:12]), tuple(few[12:15]), few[15],
+                                 few[17], lanes, h, few[16])
+            u, v = tuple(np.array(x) for x in u), tuple(np.array(x) for x in v)
+            for x, y in zip(u + v, fu + fv, strict=True):
+                x.ravel()[at] = y
+            return u, v
+        if h % 2:
+            u = _pick(more, _unit3(c0 * v[0] + c1 * v[1] + c2 * v[2],
+                                   c3 * v[0] + c4 * v[1] + c5 * v[2],
+                                   c6 * v[0] + c7 * v[1] + c8 * v[2], lanes.sqrt), u)
+        else:
+            v = _pick(more, _unit3(c0 * u[0] + c3 * u[1] + c6 * u[2],
+                                   c1 * u[0] + c4 * u[1] + c7 * u[2],
+                                   c2 * u[0] + c5 * u[1] + c8 * u[2], lanes.sqrt), v)
+        h += 1
+        rh = rh * rho
+        more = more & (_SQRT3 * rh > STEP_TARGET)
+    return u, v
+
+
+_SQRT3 = math.sqrt(3.0)
+_ENTRIES = tuple((i, j) for i in range(3) for j in range(3))
+
+
+def _stack3(v: tuple[Any, Any, Any], shape: tuple[int, ...]) -> Array:
+    """Three lanes (arrays of ``shape``, or broadcastable) as one (3, *shape) array."""
+    out = np.empty((3,) + shape)
+    out[0], out[1], out[2] = v
+    return out
+
+
 class Nulls:
-    """Unit null vectors of 3x3 matrices A[i, j, ...] from their cofactors.
+    """``null_vectors`` of 3x3 matrices A[i, j, ...] (items last), as arrays.
 
     right, left : (3, ...)   v3 and u3 (left only when asked for)
     ok          : (...)      False where the caller must take the SVD's instead
     det, p, s3  : (...)      det(A), s1 s2 and s3
-    cof         : (3, 3, ...)
     """
 
-    __slots__ = ("A", "cof", "det", "frob2", "left", "ok", "p", "right", "s3")
+    __slots__ = ("A", "det", "frob2", "left", "ok", "p", "right", "s3")
 
     def __init__(self, A: Array, *, left: bool = True, separation: float = SEPARATION,
                  cof: Array | None = None, lines: tuple[Array, Array] | None = None) -> None:
         """``lines`` = (u3, v3) already found (for ``singular_and_second`` only)."""
-        cof = cofactors(A) if cof is None else cof
-        cols = np.einsum("ij...,ij...->j...", cof, cof)   # squared norms of the columns
-        cof2 = cols[0] + cols[1] + cols[2]         # |cof|_F^2
-        frob2 = np.einsum("ij...,ij...->...", A, A)  # |A|_F^2
-        det = dot0(A[0], cof[0])
-        adet = np.abs(det)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            # p = s1 s2 solves p^2 = |cof|_F^2 - s3^2 (|A|_F^2 - s3^2) with s3 = |det| / p;
-            # from p = |cof|_F the relative error shrinks by about rho^2 per iteration
-            # in place: over a block each temporary is a pass through memory
-            p = np.sqrt(cof2)
-            s3 = np.divide(adet, p)
-            t = np.multiply(s3, s3)
-            q = np.subtract(frob2, t)
-            np.multiply(t, q, out=t)
-            np.subtract(cof2, t, out=t)
-            np.maximum(t, 0.0, out=t)
-            np.sqrt(t, out=p)
-            np.divide(adet, p, out=s3)
-            # an upper bound of rho = s3 / s2 = s3 s1 / p (s1 <= |A|_F), within sqrt(2)
-            rho = np.multiply(s3, s3, out=t)
-            np.subtract(frob2, rho, out=rho)
-            np.sqrt(rho, out=rho)
-            rho *= s3
-            rho /= p
-            ok = np.greater(frob2, TINY)
-            ok &= np.greater(p, np.multiply(frob2, separation, out=q))
-            ok &= np.less_equal(rho, RHO_MAX)
-            r = float(np.max(rho, where=ok, initial=0.0))
-            n = 1
-            while n < 1 + MAX_STEPS and r ** (2 * (n + 1)) > STEP_TARGET:
-                p = np.sqrt(np.maximum(cof2 - s3 * s3 * (frob2 - s3 * s3), 0.0))
-                s3 = adet / p
-                n += 1
+            u, v, ok, det, frob2, p, s3 = null_vectors(
+                [A[i, j] for i, j in _ENTRIES], ARRAYS, separation,
+                None if cof is None else [cof[i, j] for i, j in _ENTRIES],
+                vectors=lines is None, singular=lines is not None)
+        shape = A.shape[2:]
         if lines is not None:
             self.left, self.right = lines
-            self.A, self.cof, self.det, self.frob2, self.p, self.s3, self.ok = (
-                A, cof, det, frob2, p, s3, ok)
-            return
-        # u0, the column of cof of largest norm, is off u3 by an angle below sqrt(3) rho;
-        # v1 = cof^T u0 / |.| by sqrt(3) rho^2, u2 = cof v1 / |.| by sqrt(3) rho^3, and so on:
-        # half steps alternate until the last two are within STEP_TARGET, all items taking
-        # two (enough for rho < 1e-8) and the rest taking theirs on the subset that needs them.
-        u = largest_column(cof, cols)
-        v = unit0(np.einsum("ij...,i...->j...", cof, u))
-        u = unit0(np.einsum("ij...,j...->i...", cof, v))
-        if r > 0 and np.sqrt(3.0) * r * r > STEP_TARGET:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                need = np.where(ok, np.ceil(np.log(STEP_TARGET / np.sqrt(3.0)) / np.log(rho)),
-                                0.0)
-            h = 2
-            while h < MAX_STEPS:
-                more = need > h
-                count = int(np.count_nonzero(more))
-                if count == 0:
-                    break
-                if 4 * count < more.size:     # few: finish them on their own
-                    where = np.nonzero(more)
-                    at: tuple[Any, ...] = (slice(None), *where)
-                    c = cof[(slice(None),) + at]
-                    su, sv = u[at], v[at]
-                    for step in range(h, int(min(np.max(need[where]), MAX_STEPS))):
-                        if step % 2:
-                            su = unit0(np.einsum("ijk,jk->ik", c, sv))
-                        else:
-                            sv = unit0(np.einsum("ijk,ik->jk", c, su))
-                    u[at], v[at] = su, sv
-                    break
-                if h % 2:
-                    u = unit0(np.einsum("ij...,j...->i...", cof, v))
-                else:
-                    v = unit0(np.einsum("ij...,i...->j...", cof, u))
-                h += 1
-        self.right = v
-        if left:
-            self.left = u
-        self.A, self.cof, self.det, self.frob2, self.p, self.s3, self.ok = (
-            A, cof, det, frob2, p, s3, ok)
+        else:
+            self.right = _stack3(v, shape)
+            if left:
+                self.left = _stack3(u, shape)
+        self.A, self.det, self.frob2, self.p, self.s3 = A, det, frob2, p, s3
+        self.ok = np.asarray(ok)
 
     def singular_and_second(self) -> tuple[Array, Array, Array]:
         """Singular values (3, L), largest first, and the second right and left singular
@@ -371,3 +454,4 @@ def rebuild_block(X: Array, e21: Array, e31: Array, Xc: Array, Y: Array) -> Arra
     d = t - c * r
     out: Array = np.sqrt(np.einsum("nuvb,nuvb->b", d, d))
     return out
+
