@@ -9,6 +9,7 @@ from fastapi import APIRouter, FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
+from fastapi.telemetry import TelemetryConfig
 from starlette.middleware.cors import CORSMiddleware
 from starlette.responses import HTMLResponse
 from starlette.staticfiles import StaticFiles
@@ -120,6 +121,27 @@ class TrifocalAPI(FastAPI):
         return self.openapi_schema
 
 
+def _telemetry() -> TelemetryConfig | None:
+    """FastAPI's native OpenTelemetry, decided once when the app is built: its defaults
+    (None) where it can serve (FASTAPI_OTEL_AUTO_CONFIGURE, or a global tracer, meter or
+    logger provider already set, as ``opentelemetry-instrument`` sets them before the app is
+    imported), or off. Left to its defaults, FastAPI asks on every request whether the three
+    global providers have been set since (three reads of os.environ and three lookups, about
+    5 us of a single-item request's 200-400, paid by every request of a service that never
+    traces). A provider set after create_app is not seen: set it before."""
+    import os
+
+    from fastapi.telemetry import _asgi  # the providers as FastAPI's own check reads them
+    from opentelemetry import metrics, trace
+
+    providers = (trace.get_tracer_provider(), metrics.get_meter_provider(),
+                 _asgi.get_logger_provider())  # type: ignore[attr-defined]
+    if (os.getenv("FASTAPI_OTEL_AUTO_CONFIGURE", "").lower() == "true"
+            or not all(_asgi._unconfigured(p) for p in providers)):  # type: ignore[attr-defined]
+        return None
+    return {"tracing": False, "metrics": False, "logs": False}
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service, configured by ``settings`` (default: the TRIFOCAL_* environment). It
     changes nothing in the process (what a serving worker tunes is in app/runtime)."""
@@ -135,6 +157,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # No trailing-slash redirects: uvicorn would build their Location from the Host
         # header, a redirect any client can point elsewhere.
         redirect_slashes=False,
+        telemetry=_telemetry(),
     )
     app.state.settings = settings
     use_index(app.router)
