@@ -256,8 +256,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
                           tail], axis=1)
     g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
-    products = g[:, 0] * g[:, 1]
-    products *= g[:, 2]
+    products = np.multiply.reduce(g, axis=1)        # (g0 g1) g2, in that order
     d = _TERM_SIGNS @ products                                   # (m, 143)
     six = d[:, 2:29] * d[:, 29:56]                               # eq. 24-25
     six -= d[:, 56:83] * d[:, 83:110]
@@ -356,21 +355,26 @@ def _fmt(x: float) -> str:
 THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
 
 
+# The families' and theorems' names as the wording says them, made once.
+_SAID = {f: f.replace("_", " ") for f in FAMILIES}
+_THEOREM_NAMES = {n: " + ".join(_SAID[f] for f in fams) for n, fams in THEOREM_FAMILIES.items()}
+
+
 def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
             slices: list[bool], lines: list[bool], satisfied: bool) -> str:
-    names = " + ".join(f.replace("_", " ") for f in THEOREM_FAMILIES[number])
     problems = []
-    rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
-    if rank_one:
-        problems.append("T[" + "], T[".join(rank_one) + "] of rank below 2")
-    sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
-    if sides:
+    if not all(slices):
+        problems.append("T[" + "], T[".join(str(n) for n, ok in enumerate(slices) if not ok)
+                        + "] of rank below 2")
+    if not all(lines):
+        sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
         problems.append(" and ".join(sides) + " null lines of rank below 2")
     if failing:
-        text = (f"Theorem {number} ({names}): not satisfied; failing: "
-                + ", ".join(f"{f.replace('_', ' ')} (max {_fmt(m)})" for f, m in failing))
+        text = (f"Theorem {number} ({_THEOREM_NAMES[number]}): not satisfied; failing: "
+                + ", ".join(f"{_SAID[f]} (max {m:.3g})" for f, m in failing))
     else:
-        text = f"Theorem {number} ({names}): all equations hold within {_fmt(tolerance)}"
+        text = (f"Theorem {number} ({_THEOREM_NAMES[number]}): all equations hold within "
+                f"{_fmt(tolerance)}")
     if problems:
         text += ("; hypotheses fail (" + "; ".join(problems) + ")"
                  + (", so the theorem does not certify this tensor" if satisfied else ""))

@@ -187,7 +187,13 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                           else e21.reshape(3).tolist() + e31.reshape(3).tolist())
         e1 = _runs(flat[0], x0, max_iter, deadline, restart_above, False)
         # (np.fromiter: 1.2 us against np.array's 1.8 for these 72 floats)
-        M = np.fromiter(rows(e1), float, 36 + 36 * witnesses)[:, None]
+        v = np.fromiter(rows(e1), float, 36 + 36 * witnesses)
+        if not batch:        # a request's tensor: its outputs are views of v (no copies)
+            return Projection(distance=v[0].reshape(()), nearest=T - v[9:36].reshape(T.shape),
+                              cameras=v[36:].reshape(3, 3, 4) if witnesses else None,
+                              epipoles=(v[3:6], v[6:9]), converged=np.array(e1.conv),
+                              iterations=np.array(e1.its))
+        M = v[:, None]
     else:
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
         M = np.empty((36 + 36 * witnesses, K))
