@@ -265,10 +265,17 @@ def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SE
     t1 = n1 > n0
     t2 = (n2 > n0) & (n2 > n1)
     u0, u1, u2 = _pick(t2, (c2, c5, c8), _pick(t1, (c1, c4, c7), (c0, c3, c6)))
-    v0, v1, v2 = _unit3(c0 * u0 + c3 * u1 + c6 * u2, c1 * u0 + c4 * u1 + c7 * u2,
-                        c2 * u0 + c5 * u1 + c8 * u2, sqrt)
-    u0, u1, u2 = _unit3(c0 * v0 + c1 * v1 + c2 * v2, c3 * v0 + c4 * v1 + c5 * v2,
-                        c6 * v0 + c7 * v1 + c8 * v2, sqrt)
+    # (unit vectors written out as ``_unit3``: two calls fewer per matrix on floats)
+    v0, v1, v2 = c0 * u0 + c3 * u1 + c6 * u2, c1 * u0 + c4 * u1 + c7 * u2, \
+        c2 * u0 + c5 * u1 + c8 * u2
+    nv = sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    nv = nv + (nv == 0.0)
+    v0, v1, v2 = v0 / nv, v1 / nv, v2 / nv
+    u0, u1, u2 = c0 * v0 + c1 * v1 + c2 * v2, c3 * v0 + c4 * v1 + c5 * v2, \
+        c6 * v0 + c7 * v1 + c8 * v2
+    nu = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    nu = nu + (nu == 0.0)
+    u0, u1, u2 = u0 / nu, u1 / nu, u2 / nu
     more = ok & (_SQRT3 * rho * rho > STEP_TARGET)
     if some(more):
         (u0, u1, u2), (v0, v1, v2) = _half_steps(cof, (u0, u1, u2), (v0, v1, v2), rho, more,
@@ -285,8 +292,9 @@ def _half_steps(cof: Sequence[Any], u: tuple[Any, ...], v: tuple[Any, ...], rho:
     gathered items: their bits do not depend on it), as most items stop after one or two."""
     c0, c1, c2, c3, c4, c5, c6, c7, c8 = cof
     rh = rho * rho if rh is None else rh
+    arrays = isinstance(more, np.ndarray)
     while h < MAX_STEPS and lanes.some(more):
-        if isinstance(more, np.ndarray) and 4 * np.count_nonzero(more) < more.size:
+        if arrays and 4 * np.count_nonzero(more) < more.size:
             at = np.flatnonzero(more)
             few = [np.ravel(x).take(at) for x in (*cof, *u, *v, rho, rh, more)]
             fu, fv = _half_steps(few[:9], tuple(few[9:12]), tuple(few[12:15]), few[15],
@@ -295,14 +303,15 @@ def _half_steps(cof: Sequence[Any], u: tuple[Any, ...], v: tuple[Any, ...], rho:
             for x, y in zip(u + v, fu + fv, strict=True):
                 x.ravel()[at] = y
             return u, v
+        # (a float lane is here only if it takes the step: the step is its selection)
         if h % 2:
-            u = _pick(more, _unit3(c0 * v[0] + c1 * v[1] + c2 * v[2],
-                                   c3 * v[0] + c4 * v[1] + c5 * v[2],
-                                   c6 * v[0] + c7 * v[1] + c8 * v[2], lanes.sqrt), u)
+            w = _unit3(c0 * v[0] + c1 * v[1] + c2 * v[2], c3 * v[0] + c4 * v[1] + c5 * v[2],
+                       c6 * v[0] + c7 * v[1] + c8 * v[2], lanes.sqrt)
+            u = _pick(more, w, u) if arrays else w
         else:
-            v = _pick(more, _unit3(c0 * u[0] + c3 * u[1] + c6 * u[2],
-                                   c1 * u[0] + c4 * u[1] + c7 * u[2],
-                                   c2 * u[0] + c5 * u[1] + c8 * u[2], lanes.sqrt), v)
+            w = _unit3(c0 * u[0] + c3 * u[1] + c6 * u[2], c1 * u[0] + c4 * u[1] + c7 * u[2],
+                       c2 * u[0] + c5 * u[1] + c8 * u[2], lanes.sqrt)
+            v = _pick(more, w, v) if arrays else w
         h += 1
         rh = rh * rho
         more = more & (_SQRT3 * rh > STEP_TARGET)
