@@ -26,6 +26,11 @@ take more. rho is bounded from invariants: s1 s2 s3 = |det A|, s1^2 + s2^2 + s3^
 s1^2 - s2^2 from A^T A restricted to the plane orthogonal to v3). An item with rho > RHO_MAX,
 or with s2 / s1 below a separation (where the cofactors lose relative accuracy), is flagged
 (``ok`` False) and its caller takes the SVD's.
+
+That algorithm is one lanes formula, ``null_vectors`` (docs/architecture.md): each entry a
+Python float for one matrix (a request's three slices and two triples of null lines,
+``_nulls_one``) or an array over the items of a block (``Nulls``), the extra half steps under
+masks, so one tensor's null lines are a batch's bit for bit.
 """
 
 from __future__ import annotations
@@ -148,13 +153,16 @@ def cofactors(A: Array, out: Array | None = None) -> Array:
     A[:, j+1] x A[:, j+2] (indices mod 3), so that A cof(A)^T = det(A) I. ``out``, when
     given, is a view in which out[i, j] receives entry (i, j)."""
     cof: Array = np.empty((3, 3) + A.shape[2:]) if out is None else out
-    for i in range(3):
-        i1, i2 = _N1[i], _N2[i]
-        for j in range(3):
-            j1, j2 = _N1[j], _N2[j]
-            c = cof[i, j]
-            np.multiply(A[i1, j1], A[i2, j2], out=c)
-            c -= A[i1, j2] * A[i2, j1]
+    # entries beyond about 1e154 overflow here: those items' null vectors are refused
+    # (``null_vectors``: not ok) and taken from LAPACK, which scales them itself
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i in range(3):
+            i1, i2 = _N1[i], _N2[i]
+            for j in range(3):
+                j1, j2 = _N1[j], _N2[j]
+                c = cof[i, j]
+                np.multiply(A[i1, j1], A[i2, j2], out=c)
+                c -= A[i1, j2] * A[i2, j1]
     return cof
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _constraint_kernels as _ck
 from . import _kernels as _k
-from ._arrays import Array, cross, det3, every, norm, some, unit
+from ._arrays import Array, condition, cross, det3, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -157,10 +157,19 @@ def _rank_two(nl: NullLines) -> Array:
 
 
 def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
-                    nl: NullLines | None = None) -> AlgebraicCheck:
-    """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
-    nl = null_lines(T) if nl is None else nl
+                    nl: NullLines | None = None, *, unit_norm: bool = False) -> AlgebraicCheck:
+    """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked.
+
+    T (..., 3, 3, 3) at any scale: the families are evaluated on T / ||T||_F, each tensor
+    conditioned by a power of two first (``_arrays.condition``: exact, so that entries of
+    1e+-300 neither overflow nor underflow), and on T itself where every tensor already has
+    unit norm (to 1e-12; then ``nl`` computed for T still serves in the same pass). With
+    ``unit_norm`` the caller says so (``check_tensors``' validated tensors): not looked at.
+    """
     T = np.asarray(T, dtype=np.float64)
+    if not unit_norm:
+        T = _at_unit_norm(T)
+    nl = null_lines(T) if nl is None else nl
     residuals, mx, lines_two = _residuals(T, nl)
     ok = {k: v <= tolerance for k, v in mx.items()}
     slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
@@ -175,6 +184,16 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                           null_lines_rank_two=lines_two,
                           theorem4=Theorem(eq4, hyp, eq4 & hyp),
                           theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
+
+
+def _at_unit_norm(T: Array) -> Array:
+    """T itself if each tensor has unit norm to 1e-12, otherwise each tensor conditioned by a
+    power of two and divided by its norm (zero tensors stay zero)."""
+    flat = T.reshape((-1, 27))
+    n2 = np.einsum("ij,ij->i", flat, flat)
+    if every(np.abs(n2 - 1.0) <= 1e-12):
+        return T
+    return unit(condition(T, 3, "tensor", allow_zero=True), 3)
 
 
 def _residuals(T: Array, nl: NullLines, summary: bool = True

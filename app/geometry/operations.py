@@ -291,7 +291,7 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     if conditioning is not None:
         T = unit(cond.transform_tensor(T, conditioning), 3)
     nl = null_lines(T)
-    alg = check_algebraic(T, tolerance, nl)
+    alg = check_algebraic(T, tolerance, nl, unit_norm=True)
     if deadline is not None and time.monotonic() > deadline:   # (100,000 tensors: ~2 s)
         raise DeadlineExceeded("the algebraic check ran past the request deadline")
     proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)

@@ -10,6 +10,8 @@ or with LAPACK.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -216,6 +218,27 @@ class TestNullLines:
         assert np.max(sign_free(fast.left[5], ref.left[5])) < 1e-11
         assert np.max(sign_free(fast.right[5], ref.right[5])) < 1e-11
 
+    @pytest.mark.parametrize("scale", (1e150, 1e300, 1e-150, 1e-300))
+    def test_null_lines_at_any_scale_are_the_unit_tensors(self, rng, scale):
+        """Tensors of entries about 1e+-300, a batch and one alone: the unit tensors' null
+        lines and rank-1 flags, without a floating-point warning (the items whose cofactors
+        overflow are LAPACK's, which scales them itself)."""
+        T = tensors(rng, N, 1e-6)
+        T[3] = rank_one_slice(rng)
+        unit_lines = null_lines(T)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            big = null_lines(T * scale)
+            left, right, rank_one = big.left, big.right, big.rank_one
+            one = null_lines(T[7] * scale)
+            one_left = one.left
+        rank_two = np.flatnonzero(~np.any(unit_lines.rank_one, axis=-1))   # unique lines
+        assert rank_two.size == N - 1
+        assert np.max(sign_free(left[rank_two], unit_lines.left[rank_two])) < 1e-11
+        assert np.max(sign_free(right[rank_two], unit_lines.right[rank_two])) < 1e-11
+        np.testing.assert_array_equal(rank_one, unit_lines.rank_one)
+        assert np.max(sign_free(one_left, unit_lines.left[7])) < 1e-11
+
     def test_null_lines_keep_leading_dimensions(self, rng):
         T = tensors(rng, 6 * SMALL).reshape(2, 3, SMALL, 3, 3, 3)
         nl, flat = null_lines(T), null_lines(T.reshape(-1, 3, 3, 3))
@@ -324,6 +347,27 @@ class TestCheckAlgebraic:
                                            atol=1e-13)
                 np.testing.assert_allclose(alone[f][i], one.residuals[f], rtol=1e-10, atol=1e-13)
                 np.testing.assert_allclose(batch.max[f][i], one.max[f], rtol=1e-10, atol=1e-13)
+
+    @pytest.mark.parametrize("scale", (1e150, 1e300, 1e-150, 1e-300, 3.0))
+    def test_check_at_any_scale_is_the_unit_tensors(self, rng, scale):
+        """check_algebraic of T * scale, a batch and one tensor: the residuals, maxima and
+        verdicts of T itself (at unit norm), without a floating-point warning; a unit tensor
+        is not normalised again (its null lines still serve in the same pass)."""
+        T = tensors(rng, N, 1e-6)
+        want = C.check_algebraic(T)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            got = C.check_algebraic(T * scale)
+            one = C.check_algebraic(T[4] * scale)
+        for f in C.FAMILIES:
+            np.testing.assert_allclose(got.residuals[f], want.residuals[f], rtol=1e-9,
+                                       atol=1e-14)
+            np.testing.assert_array_equal(got.satisfied[f], want.satisfied[f])
+            np.testing.assert_allclose(one.max[f], want.max[f][4], rtol=1e-9, atol=1e-14)
+        np.testing.assert_array_equal(got.theorem4.certified, want.theorem4.certified)
+        pending = null_lines(T)
+        C.check_algebraic(T, nl=pending)
+        assert not pending.pending_for(T)            # computed in check_algebraic's pass
 
     @pytest.mark.parametrize("noise", (0.0, 1e-9, 1e-5, 1e-2, 1.0))
     def test_check_batch_equals_loop(self, rng, noise):

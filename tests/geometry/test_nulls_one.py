@@ -53,8 +53,9 @@ def tensor_with_slice(rng: np.random.Generator, slice0: list[float]) -> np.ndarr
 class TestNullLines:
     def test_one_tensor_is_the_batch_and_lapack(self, rng):
         """Each triple of matrices as the slices of one tensor: null_lines of it alone (the
-        floats) is null_lines of all in one batch (the block path) to 8 eps where the batch
-        did not hand the item to LAPACK, and LAPACK's to its own accuracy everywhere."""
+        floats) is null_lines of all in one batch (the block path: the same lanes formula on
+        arrays) bit for bit where the batch did not hand the item to LAPACK, and LAPACK's to
+        its own accuracy everywhere."""
         T = matrices(rng).reshape(-1, 3, 3, 3)
         batch = null_lines(T)
         lapack = np.linalg.svd(T)
@@ -67,8 +68,8 @@ class TestNullLines:
             one = null_lines(t)
             floats += "singular" not in one.__dict__
             if i not in fallback:
-                assert np.max(sign_free(one.left, batch.left[i])) <= 8 * EPS
-                assert np.max(sign_free(one.right, batch.right[i])) <= 8 * EPS
+                np.testing.assert_array_equal(one.left, batch.left[i])
+                np.testing.assert_array_equal(one.right, batch.right[i])
             if not np.any(batch.rank_one[i]):
                 # LAPACK's own error is about eps s1 / (s2 - s3); 100 eps times that
                 assert np.all(sign_free(one.right, vt[i, :, 2]) <= 100 * EPS * cond[i])
