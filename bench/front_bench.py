@@ -216,6 +216,10 @@ def main() -> None:
             summary[-1] |= {"ratio_before": median(before), "ratio_before_min": min(before),
                             "ratio_before_max": max(before),
                             "echo_ratio_before": median([c["echo_ratio_before"] for c in mine]),
+                            "cpu_ratio_before": median([c["bare_cpu_us"] / c["route_before_cpu_us"]
+                                                        for c in mine]),
+                            "route_before_cpu_us": median([c["route_before_cpu_us"]
+                                                           for c in mine]),
                             "after_over_before": median([c["route"] / c["route_before"]
                                                          for c in mine])}
     for s in summary:
@@ -224,7 +228,8 @@ def main() -> None:
               f"{s['echo_ratio']:.2f}x; CPU per request: route {s['cpu_ratio']:.2f}x, "
               f"service echo {s['echo_cpu_ratio']:.2f}x the bare echo's" + (
                   f"; before: {s['ratio_before']:.2f}x ({s['ratio_before_min']:.2f}-"
-                  f"{s['ratio_before_max']:.2f}), after/before {s['after_over_before']:.2f}"
+                  f"{s['ratio_before_max']:.2f}), CPU {s['cpu_ratio_before']:.2f}x, after/before "
+                  f"{s['after_over_before']:.2f}"
                   if "ratio_before" in s else ""))
     write_json(cfg.out, {"when": now(), "machine": machine(), "tree": str(cfg.tree),
                          "before": str(cfg.before) if cfg.before else None,
