@@ -36,7 +36,11 @@ _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 deg
 _GRID32 = _GRID.astype(np.float32)
 # the grid's arrays for this many tensors at a time stay in cache (G x 9 float32 per tensor,
 # about 4 KB with C's entries): 8,192 random tensors took 1.9-2.5 us each in blocks of 1,024
-# and 3.2-3.7 in blocks of the core's CHUNK (4,096), about a tenth of a far tensor's distance
+# and 3.2-3.7 in blocks of the core's CHUNK (4,096), about a tenth of a far tensor's distance.
+# The grid's directions one after another over blocks of CHUNK (each direction's rows in
+# cache, no block size of its own) took the same at 1,000 and 8,192 tensors (5.1 against 5.2,
+# 2.56 against 2.47 us each) and 27x the time at 20 (2.3 ms: 60 rounds of numpy calls), which
+# is a far tensor's request: so the grid keeps its block.
 GRID_ITEMS = 1024
 
 
