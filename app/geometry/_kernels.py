@@ -196,13 +196,6 @@ def _pick(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
     return u if m else v
 
 
-def _unit3(x: Any, y: Any, z: Any, sqrt: Any) -> tuple[Any, Any, Any]:
-    """(x, y, z) / |.|; zero stays zero (n + (n == 0) is n itself, exactly, or 1)."""
-    n = sqrt(x * x + y * y + z * z)
-    s = n + (n == 0.0)
-    return x / s, y / s, z / s
-
-
 def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SEPARATION,
                  cof: Sequence[Any] | None = None, vectors: bool = True,
                  singular: bool = False) -> NullVectors:
@@ -256,14 +249,15 @@ def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SE
     rho = s3 * sqrt(rest * (rest > 0.0)) / p
     ok = ok & (rho <= RHO_MAX)
     # p and s3 refined while rho^(2 (n + 1)) > STEP_TARGET (for the singular values)
-    n = 1
-    more = ok & (rho ** 4 > STEP_TARGET) if singular else False
-    while n < 1 + MAX_STEPS and some(more):
-        t = cof2 - s3 * s3 * (frob2 - s3 * s3)
-        pn = sqrt(t * (t > 0.0))
-        p, s3 = _pick(more, (pn, adet / pn), (p, s3))
-        n += 1
-        more = more & (rho ** (2 * (n + 1)) > STEP_TARGET)
+    if singular:
+        n = 1
+        more = ok & (rho ** 4 > STEP_TARGET)
+        while n < 1 + MAX_STEPS and some(more):
+            t = cof2 - s3 * s3 * (frob2 - s3 * s3)
+            pn = sqrt(t * (t > 0.0))
+            p, s3 = _pick(more, (pn, adet / pn), (p, s3))
+            n += 1
+            more = more & (rho ** (2 * (n + 1)) > STEP_TARGET)
     if not vectors or not some(ok):
         return ((zero, zero, zero), (zero, zero, zero), ok, det, frob2, p, s3)
     # u0, the column of cof of largest norm (the first of equal ones), is off u3 by an angle
@@ -272,8 +266,11 @@ def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SE
     # sqrt(3) rho^h is still above STEP_TARGET take more, under their mask
     t1 = n1 > n0
     t2 = (n2 > n0) & (n2 > n1)
-    u0, u1, u2 = _pick(t2, (c2, c5, c8), _pick(t1, (c1, c4, c7), (c0, c3, c6)))
-    # (unit vectors written out as ``_unit3``: two calls fewer per matrix on floats)
+    if isinstance(t2, np.ndarray):
+        u0, u1, u2 = _pick(t2, (c2, c5, c8), _pick(t1, (c1, c4, c7), (c0, c3, c6)))
+    else:                    # one float lane: its column
+        u0, u1, u2 = (c2, c5, c8) if t2 else (c1, c4, c7) if t1 else (c0, c3, c6)
+    # (each unit vector n + (n == 0): n itself, exactly, or 1 for a zero vector)
     v0, v1, v2 = c0 * u0 + c3 * u1 + c6 * u2, c1 * u0 + c4 * u1 + c7 * u2, \
         c2 * u0 + c5 * u1 + c8 * u2
     nv = sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -297,33 +294,42 @@ def _half_steps(cof: Sequence[Any], u: tuple[Any, ...], v: tuple[Any, ...], rho:
     """The half steps from the h-th on (``null_vectors``; rh = rho^h), each under the mask
     of the items whose sqrt(3) rho^h is still above STEP_TARGET. Over arrays, once fewer
     than a quarter of the items need more, those go on on their own (the same steps on the
-    gathered items: their bits do not depend on it), as most items stop after one or two."""
+    gathered items: their bits do not depend on it), as most items stop after one or two.
+    A float lane is in the loop only if it takes the step: the step is its selection."""
     c0, c1, c2, c3, c4, c5, c6, c7, c8 = cof
+    u0, u1, u2 = u
+    v0, v1, v2 = v
+    sqrt, some = lanes.sqrt, lanes.some
     rh = rho * rho if rh is None else rh
     arrays = isinstance(more, np.ndarray)
-    while h < MAX_STEPS and lanes.some(more):
+    while h < MAX_STEPS and some(more):
         if arrays and 4 * np.count_nonzero(more) < more.size:
             at = np.flatnonzero(more)
-            few = [np.ravel(x).take(at) for x in (*cof, *u, *v, rho, rh, more)]
+            few = [np.ravel(x).take(at) for x in (*cof, u0, u1, u2, v0, v1, v2, rho, rh, more)]
             fu, fv = _half_steps(few[:9], tuple(few[9:12]), tuple(few[12:15]), few[15],
                                  few[17], lanes, h, few[16])
-            u, v = tuple(np.array(x) for x in u), tuple(np.array(x) for x in v)
+            u, v = (np.array(u0), np.array(u1), np.array(u2)), (np.array(v0), np.array(v1),
+                                                                 np.array(v2))
             for x, y in zip(u + v, fu + fv, strict=True):
                 x.ravel()[at] = y
             return u, v
-        # (a float lane is here only if it takes the step: the step is its selection)
+        if h % 2:            # u = cof v / |.|
+            x, y, z = c0 * v0 + c1 * v1 + c2 * v2, c3 * v0 + c4 * v1 + c5 * v2, \
+                c6 * v0 + c7 * v1 + c8 * v2
+        else:                # v = cof^T u / |.|
+            x, y, z = c0 * u0 + c3 * u1 + c6 * u2, c1 * u0 + c4 * u1 + c7 * u2, \
+                c2 * u0 + c5 * u1 + c8 * u2
+        n = sqrt(x * x + y * y + z * z)
+        n = n + (n == 0.0)
+        x, y, z = x / n, y / n, z / n
         if h % 2:
-            w = _unit3(c0 * v[0] + c1 * v[1] + c2 * v[2], c3 * v[0] + c4 * v[1] + c5 * v[2],
-                       c6 * v[0] + c7 * v[1] + c8 * v[2], lanes.sqrt)
-            u = _pick(more, w, u) if arrays else w
+            u0, u1, u2 = _pick(more, (x, y, z), (u0, u1, u2)) if arrays else (x, y, z)
         else:
-            w = _unit3(c0 * u[0] + c3 * u[1] + c6 * u[2], c1 * u[0] + c4 * u[1] + c7 * u[2],
-                       c2 * u[0] + c5 * u[1] + c8 * u[2], lanes.sqrt)
-            v = _pick(more, w, v) if arrays else w
+            v0, v1, v2 = _pick(more, (x, y, z), (v0, v1, v2)) if arrays else (x, y, z)
         h += 1
         rh = rh * rho
         more = more & (_SQRT3 * rh > STEP_TARGET)
-    return u, v
+    return (u0, u1, u2), (v0, v1, v2)
 
 
 _SQRT3 = math.sqrt(3.0)

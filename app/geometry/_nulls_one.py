@@ -24,11 +24,11 @@ def slice_null_lines(T: Vec) -> tuple[list[Vec], list[Vec]] | None:
     rows n, as ``null_lines`` gives them (up to sign); None when a slice is not ok."""
     left, right = [], []
     for n in range(3):
-        u, v, ok, *_ = null_vectors(T[9 * n:9 * n + 9])
-        if not ok:
+        r = null_vectors(T[9 * n:9 * n + 9])
+        if not r[2]:             # not ok
             return None
-        left.append(list(u))
-        right.append(list(v))
+        left.append(list(r[0]))
+        right.append(list(r[1]))
     return left, right
 
 
@@ -36,6 +36,5 @@ def common_point(lines: list[Vec]) -> Vec | None:
     """The unit point on three lines (rows), as ``_kernels.common_points`` reads it (the
     smallest eigenvector of sum l l^T to rounding, up to sign); None where it is not ok."""
     (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = lines
-    _, v, ok, *_ = null_vectors((a0, a1, a2, a3, a4, a5, a6, a7, a8),
-                                separation=COMMON_SEPARATION)
-    return list(v) if ok else None
+    r = null_vectors((a0, a1, a2, a3, a4, a5, a6, a7, a8), separation=COMMON_SEPARATION)
+    return list(r[1]) if r[2] else None
