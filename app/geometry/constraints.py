@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _constraint_kernels as _ck
 from . import _kernels as _k
-from ._arrays import Array, condition, cross, det3, every, norm, some, unit
+from ._arrays import ARRAYS, FLOATS, Array, condition, cross, det3, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -257,7 +257,6 @@ _GATHER = _gather_table()
 _GATHER_FLAT = _GATHER.reshape(-1)
 _TERM_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 _SOURCE_TAIL = np.array([[1.0, 0.0]])
-_SUM_THREES = np.repeat(np.eye(2), 3, axis=0)       # (6, 2): the sums of the three squares
 
 
 def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
@@ -287,11 +286,17 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     if rank_one:     # the rank-2 test is on the lines as found, not as settled
         lines_two = _ratios(nl) > HYPOTHESIS_TOL
     else:
-        dots = d[:, 137:]
-        yes, no = _ck.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
-        if not every(yes) and not every(yes | no):
-            yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
-        lines_two = yes.reshape(batch + (2,))
+        # the sums of the squared l_i . l_j of each triple, as lanes: the six dots' floats for
+        # one tensor (a request's: two numpy calls fewer than six), their columns for a few
+        lanes = FLOATS if m == 1 else ARRAYS
+        l0, l1, l2, r0, r1, r2 = d[0, 137:].tolist() if m == 1 else d[:, 137:].T
+        yl, nol = _ck.rank_two_bounds(l0 * l0 + l1 * l1 + l2 * l2, HYPOTHESIS_TOL)
+        yr, nor = _ck.rank_two_bounds(r0 * r0 + r1 * r1 + r2 * r2, HYPOTHESIS_TOL)
+        if (lanes.every(yl) and lanes.every(yr)
+                or lanes.every(yl | nol) and lanes.every(yr | nor)):   # all decided
+            lines_two = np.array([yl, yr]).T.reshape(batch + (2,))
+        else:
+            lines_two = (_ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL).reshape(batch + (2,))
     R = R.reshape(batch + (42,))
     residuals = {f: R[..., a:b] for f, a, b in _FAMILY_SLICES}
     if batch:
