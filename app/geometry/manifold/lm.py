@@ -64,6 +64,9 @@ CLOSED_FORM_ABOVE = 1e-3
 # Realistic batches of 100, 1,000 and 10,000 took the same time at 6, 16, 32 and 64 in this
 # loop (37.9-39.1, 8.3-10.6 and 3.6-3.8 us per tensor); with both loops, 100 tensors took
 # 54-58 us each at 6 and 12, 67-68 at 24 (ten far tensors' 20 runs in b go on floats).
+# Handing off at the core's SMALL (24) instead, re-measured in turns: 100 tensors 65.4 us each
+# against 54.8, 1,000 the same (10.1 against 10.6): an iteration over arrays of a few items
+# costs the same at any count, so this loop's break-even lies lower than the constructions'.
 HAND_OFF = 6
 
 
