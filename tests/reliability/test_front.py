@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import re
+import socket
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -17,8 +19,9 @@ from bench.load.service import Service, running_service
 
 MIB = 1024 * 1024
 LIMIT = 64 * MIB                                   # the default TRIFOCAL_MAX_BODY_BYTES
+KEEP_ALIVE_S = 1
 FRONT_ENV = {"TRIFOCAL_HEAD_TIMEOUT_S": "1", "TRIFOCAL_BODY_TIMEOUT_S": "1",
-             "TRIFOCAL_MAX_CONNECTIONS": "300"}
+             "TRIFOCAL_MAX_CONNECTIONS": "300", "TRIFOCAL_KEEP_ALIVE_S": str(KEEP_ALIVE_S)}
 ORIGIN = "https://app.example"
 
 
@@ -199,4 +202,65 @@ class TestH2cUpgrade:
         raw, _ = attack.exchange(front[0].port, head + body, timeout=10)
         status, headers, answer = attack.parse(raw)
         assert status == 200, answer
+        assert len(json.loads(answer)["lines_i"]) == 2
+
+
+def _read_answer(sock: socket.socket) -> bytes:
+    """One answer's bytes off ``sock``: its head, then Content-Length bytes of body (none
+    after a 1xx)."""
+    raw = b""
+    while b"\r\n\r\n" not in raw:
+        chunk = sock.recv(65536)
+        assert chunk, raw
+        raw += chunk
+    head = raw.partition(b"\r\n\r\n")[0]
+    declared = re.search(rb"(?im)^content-length: *(\d+)", head)
+    length = int(declared.group(1)) if declared else 0
+    while len(raw) < len(head) + 4 + length:
+        chunk = sock.recv(65536)
+        assert chunk, raw
+        raw += chunk
+    return raw
+
+
+class TestKeepAlive:
+    """The sweeper closes a connection idle for TRIFOCAL_KEEP_ALIVE_S after its last answer,
+    and only then (app.runtime.protocol: no timer per answer)."""
+
+    def test_idle_connection_closed_after_its_timeout(self, front: tuple[Service, int]) -> None:
+        request = b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n"
+        raw, elapsed = attack.exchange(front[0].port, request * 2, timeout=10)  # pipelined
+        assert raw.count(b"HTTP/1.1 200 OK\r\n") == 2
+        assert raw.count(b'{"status":"ok"}') == 2
+        assert KEEP_ALIVE_S <= elapsed < KEEP_ALIVE_S + 1    # swept every 0.25 s
+
+    def test_a_connection_in_use_is_kept(self, front: tuple[Service, int]) -> None:
+        request = b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n"
+        with socket.create_connection((attack.HOST, front[0].port), timeout=10) as sock:
+            start = time.monotonic()
+            for _ in range(4):                                # 4 x 0.6 s, past the timeout
+                sock.sendall(request)
+                assert _read_answer(sock).startswith(b"HTTP/1.1 200")
+                time.sleep(0.6)
+            assert time.monotonic() - start > 2 * KEEP_ALIVE_S
+
+
+class TestOneWritePerAnswer:
+    """An answer's head goes out with its body (app.runtime.protocol._HeadWithBody); what
+    uvicorn writes before the head, a 100 Continue, is not held back."""
+
+    def test_continue_then_the_answer(self, front: tuple[Service, int]) -> None:
+        body = attack.lines_body(2)
+        head = ("POST /v1/trifocal/transfer/lines HTTP/1.1\r\nHost: t\r\n"
+                "Expect: 100-continue\r\nContent-Type: application/json\r\n"
+                f"Content-Length: {len(body)}\r\n\r\n").encode()
+        with socket.create_connection((attack.HOST, front[0].port), timeout=10) as sock:
+            sock.sendall(head)
+            assert _read_answer(sock) == b"HTTP/1.1 100 Continue\r\n\r\n"
+            sock.sendall(body)
+            raw = _read_answer(sock)
+        status, headers, answer = attack.parse(raw)
+        assert status == 200, answer
+        assert headers["x-content-type-options"] == "nosniff"
+        assert int(headers["content-length"]) == len(answer)
         assert len(json.loads(answer)["lines_i"]) == 2
