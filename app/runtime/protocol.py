@@ -22,15 +22,9 @@ per worker looks at every connection every SWEEP_S (0.25 s) and ends what is lat
 a request that needs no protection pays a few attribute stores. A timeout therefore ends
 within SWEEP_S after its value. The same sweeper closes a keep-alive connection idle for
 uvicorn's ``timeout_keep_alive`` after its last answer (uvicorn arms a timer after every
-answer and cancels it at the next request). The app's own limits (body size, encoding, the request
-deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
+answer and cancels it at the next request). The app's own limits (body size, encoding, the
+request deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
 the geometry core), so that they hold under any ASGI server.
-
-A response's head is written together with the first part of its body, in one write
-(``_HeadWithBody``): uvicorn writes them apart, two sends and two segments on the wire for
-every answer, and the second send was a fifth of the server's CPU on a small answer
-(py-spy on a 1-worker server under hey). Heads of bodies too large to copy are still sent
-first.
 
 An ``Upgrade`` header other than websocket (the JDK's HttpClient asks for h2c on every first
 request over http://) is renamed before the parser sees it: llhttp treats any upgrade as
@@ -41,7 +35,6 @@ from __future__ import annotations
 
 import asyncio
 import re
-from collections.abc import Callable
 from http import HTTPStatus
 from typing import Any
 
@@ -93,60 +86,6 @@ class _Sweeper:
 
 
 _sweepers: dict[int, _Sweeper] = {}
-
-# A first body part up to this size is joined to its head for one write; a larger one is not
-# copied (the head goes first).
-JOIN_BYTES = 1 << 16
-
-
-class _HeadWithBody:
-    """The transport as one response's cycle sees it: the head it writes is held back and
-    written with the first part of the body (or when the response ends or the connection
-    closes without one: a HEAD request, an empty answer)."""
-
-    __slots__ = ("transport", "cycle", "head", "head_seen", "on_response")
-
-    def __init__(self, transport: asyncio.Transport, cycle: Any,
-                 on_response: Callable[[], None]) -> None:
-        self.transport = transport
-        self.cycle = cycle
-        self.head = b""
-        self.head_seen = False
-        self.on_response = on_response
-
-    def write(self, data: bytes) -> None:
-        head = self.head
-        if head:
-            self.head = b""
-            if len(data) <= JOIN_BYTES:
-                self.transport.write(head + data)
-                return
-            self.transport.write(head)
-        elif not self.head_seen and self.cycle.response_started:
-            # the head (uvicorn's first write once the response has started; a
-            # "100 Continue" is written before it starts)
-            self.head_seen = True
-            self.head = data
-            return
-        self.transport.write(data)
-
-    def flush(self) -> None:
-        head = self.head
-        if head:
-            self.head = b""
-            self.transport.write(head)
-
-    def complete(self) -> None:
-        """The cycle's ``on_response``: its answer is complete."""
-        self.flush()                     # a head without a body part (HEAD, empty answers)
-        self.on_response()
-
-    def is_closing(self) -> bool:
-        return self.transport.is_closing()
-
-    def close(self) -> None:
-        self.flush()
-        self.transport.close()
 
 _IDLE, _HEAD, _BODY, _KEEP = 0, 1, 2, 3
 
@@ -213,13 +152,7 @@ class FrontProtocol(HttpToolsProtocol):
     def on_headers_complete(self) -> None:
         # A body may follow; when none does, llhttp calls on_message_complete at once.
         self._phase, self._since, self._begun = _BODY, self.loop.time(), False
-        before = self.cycle
         super().on_headers_complete()
-        cycle = self.cycle
-        if cycle is not before and cycle is not None:
-            writer = _HeadWithBody(self.transport, cycle, cycle.on_response)
-            cycle.transport = writer  # type: ignore[assignment]
-            cycle.on_response = writer.complete
 
     def on_message_complete(self) -> None:
         cycle = self.cycle
@@ -245,7 +178,7 @@ class FrontProtocol(HttpToolsProtocol):
             self._phase, self._since = _KEEP, self.loop.time()
 
     def _look(self, now: float) -> None:
-        """Called by the sweeper: end a head or a body that is late."""
+        """Called by the sweeper: end a head or a body that is late, or an idle connection."""
         if self.transport.is_closing():
             self._phase = _IDLE
         elif self._phase == _HEAD and now - self._since >= self.head_timeout_s:

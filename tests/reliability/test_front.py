@@ -245,9 +245,9 @@ class TestKeepAlive:
             assert time.monotonic() - start > 2 * KEEP_ALIVE_S
 
 
-class TestOneWritePerAnswer:
-    """An answer's head goes out with its body (app.runtime.protocol._HeadWithBody); what
-    uvicorn writes before the head, a 100 Continue, is not held back."""
+class TestExpectContinue:
+    """A client that waits for 100 Continue gets it, then its answer, on the same connection
+    (uvicorn writes it from the cycle's receive, before the answer's head)."""
 
     def test_continue_then_the_answer(self, front: tuple[Service, int]) -> None:
         body = attack.lines_body(2)
