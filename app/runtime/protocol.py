@@ -19,9 +19,11 @@ closed after 30 s; 20,200 used up the worker's descriptors). Here, per connectio
 
 The parser's callbacks only note the phase of the connection and when it began; one timer
 per worker looks at every connection every SWEEP_S (0.25 s) and ends what is late, so that
-a request that needs no protection pays three attribute stores. A timeout therefore ends
-within SWEEP_S after its value. The app's own limits (body size, encoding, the request
-deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
+a request that needs no protection pays a few attribute stores. A timeout therefore ends
+within SWEEP_S after its value. The same sweeper closes a keep-alive connection idle for
+uvicorn's ``timeout_keep_alive`` after its last answer (uvicorn arms a timer after every
+answer and cancels it at the next request). The app's own limits (body size, encoding, the
+request deadline) are where the body is read and the work done (app.middleware, app.routers._bulk,
 the geometry core), so that they hold under any ASGI server.
 
 An ``Upgrade`` header other than websocket (the JDK's HttpClient asks for h2c on every first
@@ -85,7 +87,7 @@ class _Sweeper:
 
 _sweepers: dict[int, _Sweeper] = {}
 
-_IDLE, _HEAD, _BODY = 0, 1, 2
+_IDLE, _HEAD, _BODY, _KEEP = 0, 1, 2, 3
 
 
 class FrontProtocol(HttpToolsProtocol):
@@ -153,17 +155,39 @@ class FrontProtocol(HttpToolsProtocol):
         super().on_headers_complete()
 
     def on_message_complete(self) -> None:
-        self._phase = _IDLE
+        cycle = self.cycle
+        if cycle is not None and cycle.response_complete:
+            # answered before its body ended (a refusal): idle from now on
+            self._phase, self._since = _KEEP, self.loop.time()
+        else:
+            self._phase = _IDLE
         super().on_message_complete()
 
+    def on_response_complete(self) -> None:
+        """uvicorn's, with the keep-alive timeout left to the sweeper: an idle connection is
+        closed ``timeout_keep_alive`` after its last answer, without a timer armed after every
+        answer and cancelled by the next request (2.6 us a request by micro-benchmark)."""
+        self.server_state.total_requests += 1
+        if self.transport.is_closing():
+            return
+        self.flow.resume_reading()
+        if self.pipeline:
+            cycle, app = self.pipeline.pop()
+            self._start_asgi_task(cycle, app)
+        elif self._phase == _IDLE:       # (else its body is still coming, and timed)
+            self._phase, self._since = _KEEP, self.loop.time()
+
     def _look(self, now: float) -> None:
-        """Called by the sweeper: end a head or a body that is late."""
+        """Called by the sweeper: end a head or a body that is late, or an idle connection."""
         if self.transport.is_closing():
             self._phase = _IDLE
         elif self._phase == _HEAD and now - self._since >= self.head_timeout_s:
             self._head_expired()
         elif self._phase == _BODY and now - self._since >= self.body_timeout_s:
             self._body_expired()
+        elif self._phase == _KEEP and now - self._since >= self.timeout_keep_alive:
+            self._phase = _IDLE
+            self.transport.close()
 
     def _head_expired(self) -> None:
         cycle = self.cycle
