@@ -331,13 +331,30 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
 
 
 class Lanes:
-    """The operations of a lanes formula that differ between floats and arrays."""
+    """The operations of a lanes formula that differ between floats and arrays.
 
-    __slots__ = ("combine", "every", "products", "some", "sqrt")
+    A formula whose item holds a few members of one kind (the three cameras of a triple, the
+    three F's) is written for one member and applied to a *group* of them with ``each``:
+    floats run it member by member, arrays once, over lanes that hold that quantity of every
+    member of every item of the block (as many numpy calls as for one member). A group is,
+    for floats, a list of members, each a list of its component lanes; for arrays, one array
+    [component, member, item]. ``members`` lists a group's members (arrays: views [component,
+    item], which iterate over their lanes), ``part`` takes components start:stop of every
+    member, ``group`` makes a group of the lanes of its members given one after the other,
+    ``cycle`` appends a group's first ``wrap`` members after its last and ``shift`` takes k
+    members from the s-th on (arrays: a view), so that the pairs (c, c + s) of a group of
+    cameras taken cyclically are two groups of as many members.
+    The same operations on every lane, so floats and arrays still give the same bits."""
+
+    __slots__ = ("_each", "combine", "cycle", "every", "group", "members", "part", "products",
+                 "shift", "some", "sqrt")
 
     def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
                  some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
-                 combine: Callable[[Any, Any], Any]) -> None:
+                 combine: Callable[[Any, Any], Any], each: Callable[..., Any],
+                 members: Callable[[Any], list[Any]], part: Callable[[Any, int, int], Any],
+                 group: Callable[[Sequence[Any], int], Any], cycle: Callable[[Any, int], Any],
+                 shift: Callable[[Any, int, int], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
         # products(u, v): the lanes u[a] v[b] of two 3-vectors, b fastest; combine(A, p): the
         # lanes sum_k A[n][k] p[k] (9 of them) for each row n of A (one matrix for every lane,
@@ -345,6 +362,14 @@ class Lanes:
         # product, whose order of summation is BLAS's: equal to the floats' to rounding, not
         # bit for bit.
         self.products, self.combine = products, combine
+        # each(f, *groups): the group of f(*members, lanes) over the members of the groups, f
+        # taking and returning sequences of component lanes
+        self._each, self.members, self.part, self.group = each, members, part, group
+        self.cycle, self.shift = cycle, shift
+
+    def each(self, f: Callable[..., Sequence[Any]], *groups: Any) -> Any:
+        """The group of f(*members, self) over the members of ``groups``."""
+        return self._each(f, groups, self)
 
 
 def _products_floats(u: Sequence[float], v: Sequence[float]) -> list[float]:
@@ -359,6 +384,33 @@ def _combine_floats(A: Sequence[Sequence[float]], p: Sequence[float]) -> list[fl
             + a8 * p8 for a0, a1, a2, a3, a4, a5, a6, a7, a8 in A]
 
 
+def _each_floats(f: Callable[..., Sequence[Any]], groups: Sequence[list[Any]],
+                 lanes: Lanes) -> list[Any]:
+    if len(groups) == 1:
+        return [f(m, lanes) for m in groups[0]]
+    return [f(*members, lanes) for members in zip(*groups, strict=True)]
+
+
+def _members_floats(group: list[Any]) -> list[Any]:
+    return group
+
+
+def _part_floats(group: list[Any], start: int, stop: int) -> list[Any]:
+    return [m[start:stop] for m in group]
+
+
+def _group_floats(flat: Sequence[Any], width: int) -> list[Any]:
+    return [flat[i:i + width] for i in range(0, len(flat), width)]
+
+
+def _cycle_floats(group: list[Any], wrap: int) -> list[Any]:
+    return group + group[:wrap]
+
+
+def _shift_floats(group: list[Any], s: int, k: int) -> list[Any]:
+    return group[s:s + k]
+
+
 def _products_arrays(u: Array, v: Array) -> Array:
     out: Array = (u[:, None] * v[None, :]).reshape((-1,) + u.shape[1:])
     return out
@@ -369,9 +421,40 @@ def _combine_arrays(A: Array, p: Array) -> Array:
     return out
 
 
-FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats)
+def _each_arrays(f: Callable[..., Sequence[Any]], groups: Sequence[Array], lanes: Lanes
+                 ) -> Array:
+    out: Array = np.array(f(*groups, lanes))      # an array iterates over its components
+    return out
+
+
+def _members_arrays(group: Array) -> list[Array]:
+    return [group[:, c] for c in range(group.shape[1])]
+
+
+def _part_arrays(group: Array, start: int, stop: int) -> Array:
+    return group[start:stop]
+
+
+def _group_arrays(flat: Sequence[Array], width: int) -> Array:
+    a = np.array(flat)
+    out: Array = a.reshape((-1, width) + a.shape[1:]).swapaxes(0, 1)
+    return out
+
+
+def _cycle_arrays(group: Array, wrap: int) -> Array:
+    out: Array = np.concatenate([group, group[:, :wrap]], axis=1)
+    return out
+
+
+def _shift_arrays(group: Array, s: int, k: int) -> Array:
+    return group[:, s:s + k]
+
+
+FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats, _each_floats,
+               _members_floats, _part_floats, _group_floats, _cycle_floats, _shift_floats)
 ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)),
-               _products_arrays, _combine_arrays)
+               _products_arrays, _combine_arrays, _each_arrays, _members_arrays, _part_arrays,
+               _group_arrays, _cycle_arrays, _shift_arrays)
 
 
 def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:

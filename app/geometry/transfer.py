@@ -107,31 +107,20 @@ def _rows9(t: list[float]) -> list[list[float]]:
 
 
 def _lines(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
-    """``_lines_lanes`` of tensors T (M, 27) or (27,) and lines (M, 3): item by item on
-    floats for fewer than SMALL items (a request's few lines), on arrays of CHUNK items from
-    there (the batch axis last: every step a plain array operation, the sums one matrix
-    product per block). Returns the unit l_i (M, 3) and |l_i| (M,)."""
+    """``_lines_lanes`` of tensors T (M, 27) or (27,) and lines (M, 3) on arrays of CHUNK
+    items (the batch axis last: every step a plain array operation, the sums one matrix
+    product per block; about 20 numpy calls a block, so that a few lines given as arrays cost
+    no more than one line: line by line on floats, 3-4 us a line, 23 lines took 1.6x the
+    time of fa37710's einsum). Returns the unit l_i (M, 3) and |l_i| (M,)."""
     m = lj.shape[0]
-    one = T.ndim == 1
-    if m < SMALL:
-        pairs = zip(lj.tolist(), lk.tolist(), strict=True)
-        if one:
-            rows = _rows9(T.tolist())
-            done = [_lines_lanes(rows, u, v, FLOATS) for u, v in pairs]
-        else:
-            done = [_lines_lanes(_rows9(t), u, v, FLOATS)
-                    for t, (u, v) in zip(T.tolist(), pairs, strict=True)]
-        return (np.array([li for li, _ in done], dtype=np.float64).reshape((m, 3)),
-                np.array([s for _, s in done], dtype=np.float64))
     values, size = np.empty((m, 3)), np.empty(m)
-    T9 = T.reshape((3, 9)) if one else None
+    T9 = T.reshape((3, 9)) if T.ndim == 1 else None
     for start, stop in _k.chunks(m):
         t9 = T9 if T9 is not None else _k.to_cm(T, start, stop, (3, 9))
         li, s = _lines_lanes(t9, _k.to_cm(lj, start, stop, (3,)),
                              _k.to_cm(lk, start, stop, (3,)), ARRAYS)
         size[start:stop] = s
-        for n in range(3):
-            values[start:stop, n] = li[n]
+        values[start:stop] = np.array(li).T
     return values, size
 
 

@@ -28,11 +28,11 @@ from ._arrays import (
     validated_unit,
 )
 from ._kernels import SMALL, chunks
-from ._singular import singular_values
 from .camera import optical_centre, validate_cameras
 from .errors import InvalidInputError
 from .two_view import (
     COINCIDENT_TOL,
+    camera_lanes,
     camera_minors,
     centre_of_flat,
     conditioned_floats,
@@ -74,7 +74,7 @@ def tensor_from_cameras(Pi: Array, Pj: Array, Pk: Array) -> Array:
     return out.reshape(batch + (3, 3, 3))
 
 
-def _tensor_lanes(mi: list[tuple[Any, ...]], pj: Sequence[Any], pk: Sequence[Any]) -> list[Any]:
+def _tensor_lanes(mi: Sequence[Sequence[Any]], pj: Sequence[Any], pk: Sequence[Any]) -> list[Any]:
     """The 27 entries [n][u][v] of eq. 22 from the minors ``mi`` of P_i (``_camera_minors``)
     and the flat cameras pj, pk (12 lanes each).
 
@@ -196,53 +196,66 @@ def _three_views_floats(P: list[list[float]], view: int, cameras: Any
     (``two_view.lapack_singular``, which refuses, naming it, a camera of ``cameras`` of rank
     < 3, and ``_collinear_where_undecided``)."""
     r = _three_views_lanes(P, view, FLOATS)
-    sv = r.singular
-    cond = [s1 / s3 for s1, _, s3, _ in sv]
-    if not (sv[0][3] and sv[1][3] and sv[2][3]):
-        s = lapack_singular(np.array(P).reshape(3, 3, 4), np.array([x[3] for x in sv]),
-                            np.array([x[:3] for x in sv]), cameras, "cameras")
+    sv = [c[22:25] for c in r.cameras]
+    cond = [s1 / s3 for s1, _, s3 in sv]
+    if not (r.cameras[0][25] and r.cameras[1][25] and r.cameras[2][25]):
+        s = lapack_singular(np.array(P).reshape(3, 3, 4), np.array([c[25] for c in r.cameras]),
+                            np.array(sv), cameras, "cameras")
         cond = (s[:, 0] / s[:, 2]).tolist()
     collinear = False if r.not_collinear else bool(_collinear_where_undecided(
         np.array([False]), np.array(r.unit_centres).reshape(1, 3, 4))[0])
-    return np.array(r.tensor + r.fundamentals + r.epipoles), cond, r.coincident, collinear
+    return np.array(_values(r, FLOATS)), cond, r.coincident, collinear
 
 
-_PAIR_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in FUNDAMENTAL_KEYS)
-_E_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in EPIPOLE_KEYS)
+def _values(r: _Lanes, lanes: Lanes) -> list[Any]:
+    """The 72 lanes of the tensor, F_12, F_13, F_23 and the epipoles in EPIPOLE_KEYS' order
+    (F_13 = F_31^T: swapping the two row pairs of eq. 15's determinant is even)."""
+    f12, f23, f31 = lanes.members(r.fundamentals)
+    f13 = [f31[3 * y + x] for x in range(3) for y in range(3)]
+    return [*r.tensor, *f12, *f13, *f23, *r.epipoles]
+
+
 _CENTRE_PAIRS = ((0, 1), (0, 2), (1, 2))
+_E_CAMERAS = tuple((int(key[0]) - 1, int(key[1]) - 1) for key in EPIPOLE_KEYS)
+# the members of the (camera, row pair) minors for F_ab[x][y]: x of P_b's, y of P_a's
 
 
 class _Lanes(NamedTuple):
-    """The per-triple outputs of ``_three_views_lanes``, each a list of lanes."""
+    """The per-triple outputs of ``_three_views_lanes`` (groups: ``_arrays.Lanes``)."""
 
     tensor: list[Any]              # 27, unit
-    fundamentals: list[Any]        # 27: F_12, F_13, F_23 row by row, each unit
+    fundamentals: Any              # a group of F_12, F_23, F_31, 9 each (row by row), unit
     epipoles: list[Any]            # 18: e_ab as EPIPOLE_KEYS, each unit
-    singular: list[tuple[Any, Any, Any, Any]]   # (s1, s2, s3, ok) of each camera
+    cameras: Any                   # the group of ``two_view.camera_lanes`` of the 3 cameras
     unit_centres: list[Any]        # 12
     not_collinear: Any             # certainly not collinear (``_not_collinear``)
     coincident: list[Any]          # 3: the pairs (1, 2), (1, 3), (2, 3)
 
 
-def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _Lanes:
+def _three_views_lanes(P: Any, view: int, lanes: Lanes) -> _Lanes:
     """The tensor (eq. 22), the F's (eq. 15), the epipoles e_ab = P_a C_b (Prop. 14), the
     cameras' singular values, the coincidence of the centres and the screen of their
-    collinearity, over lanes, from three conditioned flat cameras P (12 lanes each).
+    collinearity, over lanes, from the group P of three conditioned flat cameras (12
+    components each: ``_arrays.Lanes``): what is computed for each camera, once for the
+    group (``two_view.camera_lanes``), the rest from its members.
 
     F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] by Laplace from the minors of the two row
     pairs; C_c the signed 3x3 minors of P_c (``two_view.centre_of_flat``); two centres
     coincide when the join of the unit centres has norm |a v b| = sin(angle) <=
     COINCIDENT_TOL."""
     i, j, k = VIEW_ORDERS[view]
-    m = [camera_minors(p) for p in P]
-    C = [centre_of_flat(p, mp[2]) for p, mp in zip(P, m, strict=True)]    # PAIRS[2] = (0, 1)
-    singular = [singular_values(p, mp, c, lanes) for p, mp, c in zip(P, m, C, strict=True)]
-    Cu = [unit4_lanes(c, lanes) for c in C]
-    T = _tensor_lanes(m[i], P[j], P[k])
-    F = [unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
-                      for x0, x1, x2, x3, x4, x5 in m[b] for y0, y1, y2, y3, y4, y5 in m[a]],
-                     lanes) for a, b in _PAIR_CAMERAS]
-    certain = _not_collinear(Cu)
+    cams = lanes.each(camera_lanes, P)
+    cam, p = lanes.members(cams), lanes.members(P)
+    mi = cam[i]
+    Cu = lanes.members(lanes.each(unit4_lanes, lanes.part(cams, 18, 22)))
+    T = unit_lanes(_tensor_lanes((mi[0:6], mi[6:12], mi[12:18]), p[j], p[k]), lanes)
+    # the pairs (c, c + 1) of the cameras taken cyclically, (1, 2), (2, 3), (3, 1): the
+    # second of each from the group cycled by one
+    F = lanes.each(_fundamental, cams, lanes.shift(lanes.cycle(lanes.part(cams, 0, 18), 1), 1, 3))
+    C = [c[18:22] for c in cam]
+    E = images_of_centres(p, C, _E_CAMERAS, lanes)
+    centres = [*Cu[0], *Cu[1], *Cu[2]]
+    certain = _not_collinear(centres)
     # a pair whose unit centres have a join |a v b| = sin(angle) <= COINCIDENT_TOL makes the
     # smallest singular value of the matrix of the three unit centres at most
     # sin(angle) / sqrt(1 + cos(angle)^2) (about sin(angle) / sqrt(2) there), while its
@@ -255,10 +268,17 @@ def _three_views_lanes(P: Sequence[Sequence[Any]], view: int, lanes: Lanes) -> _
         joins = [join_minors_flat(Cu[a], 0, Cu[b], 0) for a, b in _CENTRE_PAIRS]
         coincident = [(lanes.sqrt(sum([x * x for x in jn])) <= COINCIDENT_TOL)
                       & (certain ^ True) for jn in joins]
-    return _Lanes(tensor=unit_lanes(T, lanes), fundamentals=F[0] + F[1] + F[2],
-                  epipoles=images_of_centres(P, C, _E_CAMERAS, lanes), singular=singular,
-                  unit_centres=Cu[0] + Cu[1] + Cu[2], not_collinear=certain,
-                  coincident=coincident)
+    return _Lanes(tensor=T, fundamentals=F, epipoles=E, cameras=cams, unit_centres=centres,
+                  not_collinear=certain, coincident=coincident)
+
+
+def _fundamental(a: Sequence[Any], b: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """F_ab / |F_ab|, F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15) by Laplace, from
+    the join minors of the row pairs of P_a and of P_b (the first 18 lanes of a and b)."""
+    ya = (a[0:6], a[6:12], a[12:18])
+    return unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
+                       for x0, x1, x2, x3, x4, x5 in (b[0:6], b[6:12], b[12:18])
+                       for y0, y1, y2, y3, y4, y5 in ya], lanes)
 
 
 def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
@@ -266,20 +286,20 @@ def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
     over blocks of ``_arrays.CHUNK`` items, each camera conditioned as ``condition`` does."""
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    flat = raw.reshape((m, 3, 12)).transpose(0, 2, 1)
+    flat = raw.reshape((m, 3, 12))
     out = np.empty((m, 72))                         # the tensor, the F's, the epipoles
     sv, sv_ok = np.empty((m, 3, 3)), np.empty((m, 3), dtype=bool)
     certain, coincident = np.empty(m, dtype=bool), np.empty((m, 3), dtype=bool)
     Cu = np.empty((m, 12))
     for start, stop in chunks(m):
-        cols = np.ascontiguousarray(flat[start:stop].T)      # [camera, entry, item]
-        _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=1))   # as ``condition``
-        cols = np.ldexp(cols, -e[:, None, :])
+        cols = np.ascontiguousarray(flat[start:stop].transpose(2, 1, 0))   # [entry, camera, item]
+        _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=0))   # as ``condition``
+        cols = np.ldexp(cols, -e)
         with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
-            r = _three_views_lanes([list(c) for c in cols], view, ARRAYS)
-        out[start:stop] = np.array(r.tensor + r.fundamentals + r.epipoles).T
-        sv[start:stop] = np.array([s[:3] for s in r.singular]).transpose(2, 0, 1)
-        sv_ok[start:stop] = np.array([s[3] for s in r.singular]).T
+            r = _three_views_lanes(cols, view, ARRAYS)
+        out[start:stop] = np.array(_values(r, ARRAYS)).T
+        sv[start:stop] = r.cameras[22:25].transpose(2, 1, 0)
+        sv_ok[start:stop] = r.cameras[25].T != 0.0
         certain[start:stop] = r.not_collinear
         coincident[start:stop] = np.array(r.coincident).T
         Cu[start:stop] = np.array(r.unit_centres).T
@@ -313,8 +333,8 @@ def _collinear_where_undecided(certain: Array, Cu: Array) -> Array:
 _NOT_COLLINEAR_C0 = 7.0 * (1e3 * COLLINEAR_TOL) ** 2
 
 
-def _not_collinear(Cu: list[list[Any]]) -> Any:
-    """True when the three unit centres Cu (rows of a 3x4 matrix, 4 lanes each) are certainly
+def _not_collinear(flat: Sequence[Any]) -> Any:
+    """True when the three unit centres (the rows of a 3x4 matrix, 12 lanes) are certainly
     not collinear (``_collinear``: s3 <= COLLINEAR_TOL s1), with a margin beyond the error of
     either side; False when np.linalg.svd must decide.
 
@@ -325,7 +345,6 @@ def _not_collinear(Cu: list[list[Any]]) -> Any:
     of size at least 2.6e-7, err by less than 8u), and np.linalg.svd's s3, within 16u s1 of
     the exact one, far above COLLINEAR_TOL s1 too. (Each row of Cu has norm 1 within 2u, and
     a zero centre, which only a camera of rank < 3 has, gives c0 = 0: undecided.)"""
-    flat = Cu[0] + Cu[1] + Cu[2]
     w0, w1, w2, w3 = centre_of_flat(flat, join_minors_flat(flat, 0, flat, 4))
     return (w0 * w0 + w1 * w1) + (w2 * w2 + w3 * w3) > _NOT_COLLINEAR_C0
 

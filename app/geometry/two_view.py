@@ -91,25 +91,26 @@ def camera_pairs(cameras: Any, name: str = "cameras") -> CameraPair:
 
 
 class _PairLanes(NamedTuple):
-    values: list[Any]                             # 15: F_12 (9), e_12, e_21, each unit
-    singular: list[tuple[Any, Any, Any, Any]]     # (s1, s2, s3, ok) of each camera
+    values: list[Any]           # 15: F_12 (9), e_12, e_21, each unit
+    cameras: Any                # the group (``_arrays.Lanes``) of ``camera_lanes`` of the two
     coincident: Any
-    affine: list[Any]                             # 2
+    affine: list[Any]           # 2
 
 
-def _two_views_lanes(P: Sequence[Sequence[Any]], lanes: Lanes) -> _PairLanes:
+def _two_views_lanes(P: Any, lanes: Lanes) -> _PairLanes:
     """F_12 (eq. 15), e_12 = P_1 C_2 and e_21 = P_2 C_1 (Prop. 14), the singular values, the
     coincidence of the centres (|C1 v C2| <= COINCIDENT_TOL |C1| |C2|) and the affinity of each
-    camera (|Theta_123| <= AFFINE_TOL |Theta|), over lanes, from two conditioned flat cameras
-    (12 lanes each). F[a][b] = det[P_1[PAIRS[b]]; P_2[PAIRS[a]]] by Laplace from the minors y
-    of P_1's row pair and x of P_2's."""
-    P1, P2 = P
-    m1, m2 = camera_minors(P1), camera_minors(P2)
-    C1, C2 = centre_of_flat(P1, m1[2]), centre_of_flat(P2, m2[2])           # PAIRS[2] = (0, 1)
-    singular = [singular_values(P1, m1, C1, lanes), singular_values(P2, m2, C2, lanes)]
+    camera (|Theta_123| <= AFFINE_TOL |Theta|), over lanes, from the group P of two conditioned
+    flat cameras (12 components each: ``_arrays.Lanes``). F[a][b] = det[P_1[PAIRS[b]];
+    P_2[PAIRS[a]]] by Laplace from the minors y of P_1's row pair and x of P_2's."""
+    cams = lanes.each(camera_lanes, P)
+    (c1, c2), (P1, P2) = lanes.members(cams), lanes.members(P)
+    C1, C2 = c1[18:22], c2[18:22]
     F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
-         for x0, x1, x2, x3, x4, x5 in m2 for y0, y1, y2, y3, y4, y5 in m1]
-    values = unit_lanes(F, lanes) + images_of_centres(P, (C1, C2), ((0, 1), (1, 0)), lanes)
+         for x0, x1, x2, x3, x4, x5 in (c2[0:6], c2[6:12], c2[12:18])
+         for y0, y1, y2, y3, y4, y5 in (c1[0:6], c1[6:12], c1[12:18])]
+    values = unit_lanes(F, lanes) + images_of_centres((P1, P2), (C1, C2), ((0, 1), (1, 0)),
+                                                      lanes)
     sqrt = lanes.sqrt
     j0, j1, j2, j3, j4, j5 = join_minors_flat(C1, 0, C2, 0)
     a0, a1, a2, a3 = C1
@@ -118,11 +119,11 @@ def _two_views_lanes(P: Sequence[Sequence[Any]], lanes: Lanes) -> _PairLanes:
                   <= COINCIDENT_TOL * sqrt(((a0 * a0 + a1 * a1) + a2 * a2) + a3 * a3)
                   * sqrt(((b0 * b0 + b1 * b1) + b2 * b2) + b3 * b3))
     affine = []
-    for Q in P:                                   # Theta = Q[8:12]
+    for Q in (P1, P2):                            # Theta = Q[8:12]
         t0, t1, t2, t3 = Q[8], Q[9], Q[10], Q[11]
         t = (t0 * t0 + t1 * t1) + t2 * t2
         affine.append(sqrt(t) <= AFFINE_TOL * sqrt(t + t3 * t3))
-    return _PairLanes(values=values, singular=singular, coincident=coincident, affine=affine)
+    return _PairLanes(values=values, cameras=cams, coincident=coincident, affine=affine)
 
 
 def _pair_of_floats(P: list[list[float]], cameras: Any, name: str
@@ -132,10 +133,10 @@ def _pair_of_floats(P: list[list[float]], cameras: Any, name: str
     them: ``lapack_singular``, which refuses a camera of rank < 3), the coincidence and the
     affinity."""
     r = _two_views_lanes(P, FLOATS)
-    sv = [[s1, s2, s3] for s1, s2, s3, _ in r.singular]
-    if not (r.singular[0][3] and r.singular[1][3]):
+    sv = [c[22:25] for c in r.cameras]
+    if not (r.cameras[0][25] and r.cameras[1][25]):
         sv = lapack_singular(np.array(P).reshape(2, 3, 4), np.array(
-            [s[3] for s in r.singular]), np.array(sv), cameras, name).tolist()
+            [c[25] for c in r.cameras]), np.array(sv), cameras, name).tolist()
     return np.array(r.values), sv, r.coincident, r.affine
 
 
@@ -144,19 +145,19 @@ def _pairs_of_arrays(raw: Array, name: str) -> CameraPair:
     blocks of ``_arrays.CHUNK`` items, each camera conditioned as ``condition`` does."""
     batch = raw.shape[:-3]
     m = math.prod(batch)
-    flat = raw.reshape((m, 2, 12)).transpose(0, 2, 1)
+    flat = raw.reshape((m, 2, 12))
     out, sv = np.empty((m, 15)), np.empty((m, 2, 3))
     ok, affine = np.empty((m, 2), dtype=bool), np.empty((m, 2), dtype=bool)
     coincident = np.empty(m, dtype=bool)
     for start, stop in chunks(m):
-        cols = np.ascontiguousarray(flat[start:stop].T)      # [camera, entry, item]
-        _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=1))   # as ``condition``
-        cols = np.ldexp(cols, -e[:, None, :])
+        cols = np.ascontiguousarray(flat[start:stop].transpose(2, 1, 0))   # [entry, camera, item]
+        _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=0))   # as ``condition``
+        cols = np.ldexp(cols, -e)
         with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
-            r = _two_views_lanes([list(c) for c in cols], ARRAYS)
+            r = _two_views_lanes(cols, ARRAYS)
         out[start:stop] = np.array(r.values).T
-        sv[start:stop] = np.array([s[:3] for s in r.singular]).transpose(2, 0, 1)
-        ok[start:stop] = np.array([s[3] for s in r.singular]).T
+        sv[start:stop] = r.cameras[22:25].transpose(2, 1, 0)
+        ok[start:stop] = r.cameras[25].T != 0.0
         coincident[start:stop] = r.coincident
         affine[start:stop] = np.array(r.affine).T
     sv = lapack_singular(raw.reshape((m * 2, 3, 4)), ok.reshape(-1), sv.reshape((-1, 3)),
@@ -226,6 +227,16 @@ def camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
              c1 * a2 - c2 * a1, c1 * a3 - c3 * a1, c2 * a3 - c3 * a2),
             (a0 * b1 - a1 * b0, a0 * b2 - a2 * b0, a0 * b3 - a3 * b0,
              a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)]
+
+
+def camera_lanes(p: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """Of one flat camera p (12 lanes, conditioned): the join minors of its row pairs
+    (``camera_minors``, 18), its centre (``centre_of_flat``, 4) and its singular values with
+    their mask (``_singular.singular_values``: s1, s2, s3, ok)."""
+    minors = camera_minors(p)
+    centre = centre_of_flat(p, minors[2])                       # PAIRS[2] = (0, 1)
+    return [*minors[0], *minors[1], *minors[2], *centre,
+            *singular_values(p, minors, centre, lanes)]
 
 
 def images_of_centres(P: Sequence[Sequence[Any]], C: Sequence[Sequence[Any]],

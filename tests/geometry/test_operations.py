@@ -169,10 +169,13 @@ class TestLinesTransfer:
             d = out.diagnostics.as_dict()
             assert d["condition"]["min_relative_size"] == pytest.approx(float(size[0]), rel=1e-14)
             assert d["degeneracies"] == [] and d["warnings"] == []
-            # arrays of fewer than SMALL lines take the same lanes formula on floats: the same bits
+            # lines given as arrays take the same lanes formula on arrays, whose sums are one
+            # matrix product: equal to rounding
             arrays = lines_transfer(T, lj[n:n + 1], lk[n:n + 1])
-            np.testing.assert_array_equal(arrays.transfer.values, out.transfer.values)
-            np.testing.assert_array_equal(arrays.transfer.conditioning, out.transfer.conditioning)
+            np.testing.assert_allclose(arrays.transfer.values, out.transfer.values, rtol=0,
+                                       atol=4 * np.finfo(float).eps)
+            np.testing.assert_allclose(arrays.transfer.conditioning, out.transfer.conditioning,
+                                       rtol=1e-14)
 
     def test_one_degenerate_line_transfer_as_before(self, rng):
         P = rng.normal(size=(3, 3, 4))

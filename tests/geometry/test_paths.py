@@ -127,28 +127,25 @@ def test_check_with_the_distance_at_the_switches(rng, n):
 @pytest.mark.parametrize("n", around(SMALL) + around(CHUNK)[1:])
 @pytest.mark.parametrize("tensors", ["one", "each"])
 def test_line_transfer_at_the_switches(rng, n, tensors):
-    # one lanes formula: on floats line by line below SMALL (nested lists or arrays alike: the
-    # same bits), on arrays of CHUNK lines from there (the sums one matrix product: rounding)
+    # one lanes formula: on floats line by line for a request's fewer than SMALL lines given
+    # as nested lists, on arrays of CHUNK lines for lines given as arrays (the sums one matrix
+    # product: the same to rounding)
     P = rng.normal(size=(3, 3, 4) if tensors == "one" else (n, 3, 3, 4))
     T = three_views(P).views.tensor
     lj, lk = rng.normal(size=(2, n, 3))
     arrays = lines_transfer(T, lj, lk).transfer
     if tensors == "one" and n < SMALL:
         lists = lines_transfer(T.tolist(), lj.tolist(), lk.tolist()).transfer
-        np.testing.assert_array_equal(lists.values, arrays.values)
-        np.testing.assert_array_equal(lists.conditioning, arrays.conditioning)
+        close(lists.values, arrays.values, rtol=0, atol=1e-15)
+        close(lists.conditioning, arrays.conditioning, rtol=1e-14)
         assert lists.warnings == arrays.warnings
     for i in sorted({0, n // 2, n - 1} | (set(range(n)) if n <= SMALL + 1 else set())):
         if tensors == "one":       # a request's one line, nested floats
             one = lines_transfer(T.tolist(), lj[i:i + 1].tolist(), lk[i:i + 1].tolist()).transfer
         else:                      # the item's tensor validated alone: the same unit tensor
             one = lines_transfer(T[i], lj[i:i + 1], lk[i:i + 1]).transfer
-        if n < SMALL:
-            np.testing.assert_array_equal(arrays.values[i], one.values[0])
-            np.testing.assert_array_equal(arrays.conditioning[i], one.conditioning[0])
-        else:
-            close(arrays.values[i], one.values[0], rtol=0, atol=1e-15)
-            close(arrays.conditioning[i], one.conditioning[0], rtol=1e-14)
+        close(arrays.values[i], one.values[0], rtol=0, atol=1e-15)
+        close(arrays.conditioning[i], one.conditioning[0], rtol=1e-14)
         assert bool(arrays.defined[i]) == bool(one.defined[0])
 
 
