@@ -340,21 +340,19 @@ class Lanes:
     for floats, a list of members, each a list of its component lanes; for arrays, one array
     [component, member, item]. ``members`` lists a group's members (arrays: views [component,
     item], which iterate over their lanes), ``part`` takes components start:stop of every
-    member, ``group`` makes a group of the lanes of its members given one after the other,
-    ``cycle`` appends a group's first ``wrap`` members after its last and ``shift`` takes k
-    members from the s-th on (arrays: a view), so that the pairs (c, c + s) of a group of
-    cameras taken cyclically are two groups of as many members.
+    member (arrays: a view), and ``rotate`` the members from the s-th on, then the first s,
+    so that the pairs (c, c + s) of a group of cameras taken cyclically are two groups of as
+    many members.
     The same operations on every lane, so floats and arrays still give the same bits."""
 
-    __slots__ = ("_each", "combine", "cycle", "every", "group", "members", "part", "products",
-                 "shift", "some", "sqrt")
+    __slots__ = ("_each", "combine", "every", "members", "part", "products", "rotate", "some",
+                 "sqrt")
 
     def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
                  some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
                  combine: Callable[[Any, Any], Any], each: Callable[..., Any],
                  members: Callable[[Any], list[Any]], part: Callable[[Any, int, int], Any],
-                 group: Callable[[Sequence[Any], int], Any], cycle: Callable[[Any, int], Any],
-                 shift: Callable[[Any, int, int], Any]) -> None:
+                 rotate: Callable[[Any, int], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
         # products(u, v): the lanes u[a] v[b] of two 3-vectors, b fastest; combine(A, p): the
         # lanes sum_k A[n][k] p[k] (9 of them) for each row n of A (one matrix for every lane,
@@ -364,8 +362,7 @@ class Lanes:
         self.products, self.combine = products, combine
         # each(f, *groups): the group of f(*members, lanes) over the members of the groups, f
         # taking and returning sequences of component lanes
-        self._each, self.members, self.part, self.group = each, members, part, group
-        self.cycle, self.shift = cycle, shift
+        self._each, self.members, self.part, self.rotate = each, members, part, rotate
 
     def each(self, f: Callable[..., Sequence[Any]], *groups: Any) -> Any:
         """The group of f(*members, self) over the members of ``groups``."""
@@ -399,16 +396,8 @@ def _part_floats(group: list[Any], start: int, stop: int) -> list[Any]:
     return [m[start:stop] for m in group]
 
 
-def _group_floats(flat: Sequence[Any], width: int) -> list[Any]:
-    return [flat[i:i + width] for i in range(0, len(flat), width)]
-
-
-def _cycle_floats(group: list[Any], wrap: int) -> list[Any]:
-    return group + group[:wrap]
-
-
-def _shift_floats(group: list[Any], s: int, k: int) -> list[Any]:
-    return group[s:s + k]
+def _rotate_floats(group: list[Any], s: int) -> list[Any]:
+    return group[s:] + group[:s]
 
 
 def _products_arrays(u: Array, v: Array) -> Array:
@@ -435,26 +424,16 @@ def _part_arrays(group: Array, start: int, stop: int) -> Array:
     return group[start:stop]
 
 
-def _group_arrays(flat: Sequence[Array], width: int) -> Array:
-    a = np.array(flat)
-    out: Array = a.reshape((-1, width) + a.shape[1:]).swapaxes(0, 1)
+def _rotate_arrays(group: Array, s: int) -> Array:
+    out: Array = np.concatenate([group[:, s:], group[:, :s]], axis=1)
     return out
-
-
-def _cycle_arrays(group: Array, wrap: int) -> Array:
-    out: Array = np.concatenate([group, group[:, :wrap]], axis=1)
-    return out
-
-
-def _shift_arrays(group: Array, s: int, k: int) -> Array:
-    return group[:, s:s + k]
 
 
 FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats, _each_floats,
-               _members_floats, _part_floats, _group_floats, _cycle_floats, _shift_floats)
+               _members_floats, _part_floats, _rotate_floats)
 ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)),
                _products_arrays, _combine_arrays, _each_arrays, _members_arrays, _part_arrays,
-               _group_arrays, _cycle_arrays, _shift_arrays)
+               _rotate_arrays)
 
 
 def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:

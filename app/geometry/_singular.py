@@ -52,7 +52,7 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
     3x3 minors, ``two_view.centre_of_flat`` on the minors of its first two rows); ``ok`` is
     False where these might differ from np.linalg.svd's by more than AGREEMENT (relative), and
     there the values are meaningless."""
-    sqrt, some, every = lanes.sqrt, lanes.some, lanes.every
+    sqrt, some = lanes.sqrt, lanes.some
     a0, a1, a2, a3, b0, b1, b2, b3, r0, r1, r2, r3 = p
     n0 = (a0 * a0 + a1 * a1) + (a2 * a2 + a3 * a3)
     n1 = (b0 * b0 + b1 * b1) + (b2 * b2 + b3 * b3)
@@ -78,23 +78,28 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
         return one, one, one, ok
     # l3: c0 / c1 = l3 l1 l2 / (l1 l2 + l1 l3 + l2 l3) lies in [l3 / 3, l3], and f is
     # increasing and concave on [0, l3] (f'' = 6 l - 2 c2 < 0 below the mean c2 / 3 of the
-    # roots), so Newton's iterates from there rise to l3; each lane stops at its own step
-    # whose square bounds Newton's error after it (max|f''| step^2 / (2 f') <= c2 step^2 / d)
-    # below 1e-17 l3 (a fraction of u, which the bound below holds many times over)
+    # roots), so Newton's iterates from there rise to l3. Newton starts one step of the fixed
+    # point l3 = c0 / (l1 l2) = c0 / g(l3), g(l) = c1 - l (c2 - l), further: g decreases
+    # below c2 / 2, so x = c0 / c1 <= l3 gives c0 / g(x) in [x, l3] (and g(x) >= l1 l2 >=
+    # c1 / 3 > 0), 0.6 Newton steps fewer on average on random cameras. Each lane stops at
+    # its own step whose square bounds Newton's error after it (max|f''| step^2 / (2 f') <=
+    # c2 step^2 / d) below 1e-17 l3 (a fraction of u, which the bound below holds many times
+    # over)
     l3 = c0 / c1
-    settled = ok & False
+    l3 = c0 / (c1 - l3 * (c2 - l3))
+    c2x2 = 2.0 * c2                                 # exact
+    live, settled = ok, ok & False                  # live: ok, not settled
     for _ in range(NEWTON_STEPS):
-        d = (3.0 * l3 - 2.0 * c2) * l3 + c1
-        ok = ok & (settled | (d > 0.0))
-        if not some(ok):
-            return one, one, one, ok
-        live = ok & (settled ^ True)
+        d = (3.0 * l3 - c2x2) * l3 + c1
+        live = live & (d > 0.0)                     # d <= 0: not ok
+        if not some(live):
+            break
         step = (((l3 - c2) * l3 + c1) * l3 - c0) / d
         l3 = l3 - step * live            # l3 - step, or l3 exactly (l3 - 0) in the other lanes
-        settled = settled | (live & (step * step * c2 <= 1e-17 * d * l3))
-        if every(settled | (ok ^ True)):
-            break
-    ok = ok & settled
+        now = live & (step * step * c2 <= 1e-17 * d * l3)
+        settled = settled | now
+        live = live & (now ^ True)
+    ok = settled
     # l1, l2: the roots of l^2 - s l + t, f(l) = (l - l3) (l^2 - s l + t), each polished by
     # one Newton step on f (so that only the rounding of f's residual stays in the bound)
     s = c2 - l3
@@ -105,8 +110,8 @@ def singular_values(p: Sequence[Any], minors: Sequence[tuple[Any, ...]],
         return one, one, one, ok
     l1 = 0.5 * (s + sqrt(disc))
     l2 = t / l1
-    d1 = (3.0 * l1 - 2.0 * c2) * l1 + c1
-    d2 = (3.0 * l2 - 2.0 * c2) * l2 + c1
+    d1 = (3.0 * l1 - c2x2) * l1 + c1
+    d2 = (3.0 * l2 - c2x2) * l2 + c1
     ok = ok & (d1 > 0.0) & (d2 < 0.0)  # else l3 was not the smallest root (two nearly equal)
     if not some(ok):
         return one, one, one, ok

@@ -37,6 +37,7 @@ from .two_view import (
     centre_of_flat,
     conditioned_floats,
     fundamental_from_cameras,
+    fundamental_lanes,
     images_of_centres,
     join_minors_flat,
     lapack_singular,
@@ -211,7 +212,7 @@ def _values(r: _Lanes, lanes: Lanes) -> list[Any]:
     """The 72 lanes of the tensor, F_12, F_13, F_23 and the epipoles in EPIPOLE_KEYS' order
     (F_13 = F_31^T: swapping the two row pairs of eq. 15's determinant is even)."""
     f12, f23, f31 = lanes.members(r.fundamentals)
-    f13 = [f31[3 * y + x] for x in range(3) for y in range(3)]
+    f13 = [f31[i] for i in (0, 3, 6, 1, 4, 7, 2, 5, 8)]
     return [*r.tensor, *f12, *f13, *f23, *r.epipoles]
 
 
@@ -250,8 +251,8 @@ def _three_views_lanes(P: Any, view: int, lanes: Lanes) -> _Lanes:
     Cu = lanes.members(lanes.each(unit4_lanes, lanes.part(cams, 18, 22)))
     T = unit_lanes(_tensor_lanes((mi[0:6], mi[6:12], mi[12:18]), p[j], p[k]), lanes)
     # the pairs (c, c + 1) of the cameras taken cyclically, (1, 2), (2, 3), (3, 1): the
-    # second of each from the group cycled by one
-    F = lanes.each(_fundamental, cams, lanes.shift(lanes.cycle(lanes.part(cams, 0, 18), 1), 1, 3))
+    # second of each from the group rotated by one
+    F = lanes.each(fundamental_lanes, cams, lanes.rotate(lanes.part(cams, 0, 18), 1))
     C = [c[18:22] for c in cam]
     E = images_of_centres(p, C, _E_CAMERAS, lanes)
     centres = [*Cu[0], *Cu[1], *Cu[2]]
@@ -270,15 +271,6 @@ def _three_views_lanes(P: Any, view: int, lanes: Lanes) -> _Lanes:
                       & (certain ^ True) for jn in joins]
     return _Lanes(tensor=T, fundamentals=F, epipoles=E, cameras=cams, unit_centres=centres,
                   not_collinear=certain, coincident=coincident)
-
-
-def _fundamental(a: Sequence[Any], b: Sequence[Any], lanes: Lanes) -> list[Any]:
-    """F_ab / |F_ab|, F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15) by Laplace, from
-    the join minors of the row pairs of P_a and of P_b (the first 18 lanes of a and b)."""
-    ya = (a[0:6], a[6:12], a[12:18])
-    return unit_lanes([y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
-                       for x0, x1, x2, x3, x4, x5 in (b[0:6], b[6:12], b[12:18])
-                       for y0, y1, y2, y3, y4, y5 in ya], lanes)
 
 
 def _three_views_arrays(raw: Array, view: int) -> ThreeViews:

@@ -106,11 +106,8 @@ def _two_views_lanes(P: Any, lanes: Lanes) -> _PairLanes:
     cams = lanes.each(camera_lanes, P)
     (c1, c2), (P1, P2) = lanes.members(cams), lanes.members(P)
     C1, C2 = c1[18:22], c2[18:22]
-    F = [y0 * x5 - y1 * x4 + y2 * x3 + y3 * x2 - y4 * x1 + y5 * x0
-         for x0, x1, x2, x3, x4, x5 in (c2[0:6], c2[6:12], c2[12:18])
-         for y0, y1, y2, y3, y4, y5 in (c1[0:6], c1[6:12], c1[12:18])]
-    values = unit_lanes(F, lanes) + images_of_centres((P1, P2), (C1, C2), ((0, 1), (1, 0)),
-                                                      lanes)
+    values = fundamental_lanes(c1, c2, lanes) + images_of_centres(
+        (P1, P2), (C1, C2), ((0, 1), (1, 0)), lanes)
     sqrt = lanes.sqrt
     j0, j1, j2, j3, j4, j5 = join_minors_flat(C1, 0, C2, 0)
     a0, a1, a2, a3 = C1
@@ -255,6 +252,28 @@ def images_of_centres(P: Sequence[Sequence[Any]], C: Sequence[Sequence[Any]],
         n = n + (n == 0.0)
         out += (x / n, y / n, z / n)
     return out
+
+
+def fundamental_lanes(a: Sequence[Any], b: Sequence[Any], lanes: Lanes) -> list[Any]:
+    """F_ab / |F_ab|, F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15) by Laplace from
+    the join minors of the row pairs of P_a and of P_b (the first 18 lanes of a and b), each
+    entry y0 x5 - y1 x4 + y2 x3 + y3 x2 - y4 x1 + y5 x0 of the minors y of P_a's row pair y
+    and x of P_b's row pair x, written out (as a comprehension over the row pairs, 1.5x the
+    time on floats)."""
+    (a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16,
+     a17) = a[0:18]
+    (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15, b16,
+     b17) = b[0:18]
+    return unit_lanes([
+        a0 * b5 - a1 * b4 + a2 * b3 + a3 * b2 - a4 * b1 + a5 * b0,
+        a6 * b5 - a7 * b4 + a8 * b3 + a9 * b2 - a10 * b1 + a11 * b0,
+        a12 * b5 - a13 * b4 + a14 * b3 + a15 * b2 - a16 * b1 + a17 * b0,
+        a0 * b11 - a1 * b10 + a2 * b9 + a3 * b8 - a4 * b7 + a5 * b6,
+        a6 * b11 - a7 * b10 + a8 * b9 + a9 * b8 - a10 * b7 + a11 * b6,
+        a12 * b11 - a13 * b10 + a14 * b9 + a15 * b8 - a16 * b7 + a17 * b6,
+        a0 * b17 - a1 * b16 + a2 * b15 + a3 * b14 - a4 * b13 + a5 * b12,
+        a6 * b17 - a7 * b16 + a8 * b15 + a9 * b14 - a10 * b13 + a11 * b12,
+        a12 * b17 - a13 * b16 + a14 * b15 + a15 * b14 - a16 * b13 + a17 * b12], lanes)
 
 
 def join_minors_flat(p: Sequence[Any], i: int, q: Sequence[Any], j: int) -> tuple[Any, ...]:
