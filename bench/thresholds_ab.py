@@ -1,7 +1,7 @@
 """A/B of the core's size switches, in process, in alternating turns, thread CPU time.
 
-Each switch is timed with its value as on main and with the values that make one side run at
-every size, at the sizes around the switch and at 100,000 items. Prints a table of medians
+Each switch (ROW_WISE) is timed with its value as on main and with the values that make one side
+run at every size, at the sizes around the switch and at 100,000 items. Prints a table of medians
 (us) and ratios against the main value; writes bench/results/thresholds_ab.json.
 
     .venv/bin/python bench/thresholds_ab.py [--turns 15] [--only ROW_WISE ...]
@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from app.geometry import _constraint_kernels, decompose  # noqa: E402
+from app.geometry import _constraint_kernels  # noqa: E402
 from app.geometry.constraints import constraint_residuals  # noqa: E402
 from app.geometry.trifocal import tensor_from_cameras, validate_tensor  # noqa: E402
 from app.runtime import allocator  # noqa: E402
@@ -81,13 +81,6 @@ def main() -> None:
             return lambda: constraint_residuals(T)
         res["ROW_WISE"] = ab(_constraint_kernels, "ROW_WISE", [512, 0, BIG, 24],
                              [24, 100, 256, 511, 512, 1024, 4096, 100000], make_check, a.turns)
-    if want("SVD3_ITEMS"):
-        def make_svd(n):
-            M = rng.standard_normal((n, 3, 3))
-            return lambda: decompose._svd(M)
-        res["SVD3_ITEMS"] = ab(decompose, "SVD3_ITEMS", [16, 0, BIG, 24, 72],
-                               [1, 3, 9, 15, 16, 24, 48, 72, 100, 10000, 100000], make_svd,
-                               a.turns)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "thresholds_ab.json").write_text(json.dumps(res, indent=1, default=str))
 

@@ -22,12 +22,6 @@ from .trifocal import canonical_tensor, tensor_from_cameras
 
 # A T[n] whose second singular value is below this fraction of the first has rank 1 (Remark 1).
 RANK_ONE_TOL = 1e-8
-# the SVDs of at least this many 3x3 matrices at once are by the closed form (``_svd``).
-# Re-measured (bench/thresholds_ab.py, in turns, thread CPU): svd3 costs about 230 us at
-# any size up to a hundred matrices, LAPACK about 2.3 us a matrix: LAPACK took 0.18x svd3's
-# time at 16, 0.66x at 72, 0.89x at 100; svd3 0.13x LAPACK's at 10,000, 0.25x at 100,000.
-# 3 * SMALL (the slices of SMALL tensors) would be faster below and the same above.
-SVD3_ITEMS = 16
 
 
 # Per block of a large batch: (start, stop, X[n, u, v, b], cofactors of the slices
@@ -259,15 +253,21 @@ def _lines_of_svd(u: Array, s: Array, vt: Array) -> NullLines:
                      right2=vt[..., :, 1, :], singular=s, rank_one=rank_one)
 
 
-def _svd(M: Array) -> tuple[Array, Array, Array]:
-    """np.linalg.svd of the 3x3 matrices M (..., 3, 3): over at least SVD3_ITEMS of them by
-    ``_sym3.svd3`` (equal to LAPACK's to rounding and up to sign, at a fifth of the time),
-    over fewer by LAPACK (one tensor: svd3's numpy calls would cost more than LAPACK's)."""
-    if M[..., 0, 0].size < SVD3_ITEMS:
-        u, s, vt = np.linalg.svd(M)
+def _svd(T: Array) -> tuple[Array, Array, Array]:
+    """np.linalg.svd of the slices of tensors T (..., 3, 3, 3): over ``_k.SMALL`` tensors or
+    more by ``_sym3.svd3`` (equal to LAPACK's to rounding and up to sign, at a fifth of the
+    time and less), over fewer by LAPACK. (bench/thresholds_ab.py, in turns, thread CPU:
+    svd3 costs about 230 us at any size up to a hundred matrices, LAPACK about 2.3 us a
+    matrix: LAPACK took 0.18x svd3's time at 16 matrices, 0.66x at 72, the slices of SMALL
+    tensors, 0.89x at 100; svd3 0.13x LAPACK's at 10,000, 0.25x at 100,000. Again in this
+    session, one process, thread CPU: LAPACK 0.16-0.59x at 6-23 tensors, 0.39x at 24,
+    1.2x at 35-50. The switch had its own size, 16 matrices (6 tensors), from which svd3
+    made 6 to 23 tensors 2-6x slower; at SMALL it costs up to 0.2 ms at 24-30 tensors.)"""
+    if T.size < 27 * _k.SMALL:
+        u, s, vt = np.linalg.svd(T)
         return u, s, vt
-    u, s, vt = svd3(M.reshape((-1, 3, 3)))
-    shape = M.shape[:-2]
+    u, s, vt = svd3(T.reshape((-1, 3, 3)))
+    shape = T.shape[:-2]
     return u.reshape(shape + (3, 3)), s.reshape(shape + (3,)), vt.reshape(shape + (3, 3))
 
 

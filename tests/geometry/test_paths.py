@@ -19,7 +19,7 @@ from app.geometry import (
 )
 from app.geometry._arrays import CHUNK, SMALL
 from app.geometry._constraint_kernels import ROW_WISE
-from app.geometry.decompose import SVD3_ITEMS, decompose
+from app.geometry.decompose import decompose, null_lines
 from app.geometry.manifold import lm, nearest_trifocal
 from tests.geometry.scenes import collinear_cameras, mixed, unit
 
@@ -29,7 +29,6 @@ THRESHOLDS = {
     "CHUNK": (CHUNK, "the one memory block size: a batch is walked CHUNK items at a time"),
     "HAND_OFF": (lm.HAND_OFF, "the distance's loops go on in floats for this few items"),
     "ROW_WISE": (ROW_WISE, "the residuals' factors row by row from this block size"),
-    "SVD3_ITEMS": (SVD3_ITEMS, "svd3 of the slices from this many 3x3 matrices, LAPACK below"),
 }
 
 
@@ -39,8 +38,7 @@ def around(value: int) -> list[int]:
 
 def test_the_registry_knows_every_threshold():
     assert {k: v[0] for k, v in THRESHOLDS.items()} == {
-        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "ROW_WISE": 512,
-        "SVD3_ITEMS": 16}
+        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "ROW_WISE": 512}
 
 
 def close(a, b, rtol=1e-12, atol=1e-14):
@@ -100,15 +98,30 @@ def test_algebraic_check_at_the_block_sizes(rng, n):
         assert bool(batch.is_trifocal[i]) == bool(one.is_trifocal)
 
 
-@pytest.mark.parametrize("n", sorted({1, 4, 5, 6, 16, 17}))
-def test_decomposition_at_the_svd3_switch(rng, n):
-    # three slices per tensor: SVD3_ITEMS matrices from 6 tensors on
+@pytest.mark.parametrize("n", around(SMALL))
+def test_decomposition_at_the_switches(rng, n):
+    # fewer than SMALL tensors: floats one by one or LAPACK; from SMALL on the block path
     T = unit(three_views(rng.normal(size=(n, 3, 3, 4))).views.tensor)
     batch = decompose(T)
     for i in range(n):
         one = decompose(T[i])
         for a, b in ((batch.e21[i], one.e21), (batch.e31[i], one.e31)):
             assert min(np.abs(a - b).max(), np.abs(a + b).max()) <= 1e-10
+
+
+@pytest.mark.parametrize("n", around(SMALL))
+def test_null_lines_of_the_items_the_block_path_hands_on(rng, n):
+    # random tensors (no slice of rank 2): every item to the SVD, of fewer than SMALL tensors
+    # by LAPACK, from SMALL on by the closed form (_sym3.svd3): to rounding and up to sign
+    T = rng.normal(size=(SMALL + n, 3, 3, 3))
+    T[n:] = unit(three_views(rng.normal(size=(SMALL, 3, 3, 4))).views.tensor)
+    nl = null_lines(T)
+    assert nl.fallback().size == n
+    _, S, VT = np.linalg.svd(T[:n])
+    close(nl.singular[:n], S, rtol=1e-13, atol=1e-15)
+    right = nl.right[:n]
+    sign = np.sign(np.einsum("...i,...i->...", right, VT[..., 2, :]))[..., None]
+    close(right * sign, VT[..., 2, :], rtol=0, atol=1e-11)
 
 
 @pytest.mark.parametrize("n", sorted(set(around(SMALL) + around(lm.HAND_OFF))))

@@ -1,13 +1,14 @@
 """The closed forms for 3x3 matrices, through the public functions that use them: the SVD of
-many slices (null_lines of a batch whose items the block path hands on: more than
-SVD3_ITEMS of them go to the closed form) against LAPACK, and the top eigenpair of symmetric
+many slices (null_lines of a batch whose items the block path hands on: the slices of SMALL
+tensors or more go to the closed form) against LAPACK, and the top eigenpair of symmetric
 3x3 matrices (manifold.direction.top_eigenpair, on floats and on arrays) against LAPACK,
 including the repeated and nearly repeated eigenvalues."""
 
 import numpy as np
 import pytest
 
-from app.geometry.decompose import SVD3_ITEMS, null_lines
+from app.geometry._arrays import SMALL
+from app.geometry.decompose import null_lines
 from app.geometry.manifold.direction import top_eigenpair
 from app.geometry.trifocal import trifocal_from_cameras
 
@@ -44,7 +45,7 @@ class TestNullLinesSVD:
     def test_equal_lapack_to_rounding_and_up_to_sign(self, rng, scale):
         T = scale * rng.normal(size=(1000, 3, 3, 3))       # no slice of rank 2: all handed on
         nl = null_lines(T)
-        assert nl.fallback().size == len(T) >= SVD3_ITEMS
+        assert nl.fallback().size == len(T) >= SMALL
         U, S, VT = np.linalg.svd(T)
         # to eps times the largest, as any backward-stable SVD (a small sigma_3 has no more)
         assert np.all(np.abs(nl.singular - S) <= 1e-14 * S[..., :1])
@@ -73,7 +74,7 @@ class TestNullLinesSVD:
         T = with_first_slice_random(rng, M)
         nl = null_lines(T)
         f = nl.fallback()                  # nearly all: those are the closed form's items
-        assert f.size >= max(SVD3_ITEMS, 0.9 * len(T))
+        assert f.size >= max(SMALL, 0.9 * len(T))
         U, S, VT = np.linalg.svd(T[f, 1:])
         np.testing.assert_array_equal(nl.singular[f, 1:], S)
         np.testing.assert_array_equal(nl.left[f, 1:], U[..., 2])
@@ -91,7 +92,7 @@ class TestNullLinesSVD:
                             rng.normal(size=(30, 3, 3, 3)),
                             trifocal_from_cameras(rng.normal(size=(30, 3, 3, 4))).tensor])
         nl = null_lines(T)
-        assert SVD3_ITEMS <= nl.fallback().size < len(T)
+        assert SMALL <= nl.fallback().size < len(T)
         order = rng.permutation(len(T))
         again = null_lines(T[order])
         for name in ("left", "right", "left2", "right2", "singular"):

@@ -112,16 +112,22 @@ class TestTransferLines:
     @pytest.mark.parametrize("shape", [(1,), (2, 2), (SMALL - 1,), (SMALL,), (3, 3)])
     def test_diagnostics_of_few_and_many_items_alike(self, rng, shape):
         # a few items read their sizes and codes as lists, more by reductions: the same verdicts
-        from app.geometry.operations import _transfer_diagnostics
-        from app.geometry.transfer import Transfer
-
-        sizes = rng.uniform(0.1, 1.0, size=shape)
-        for codes in (np.zeros(shape, dtype=np.int8), np.eye(1, sizes.size, dtype=np.int8)
-                      .reshape(shape) * 2):
-            t = Transfer(values=np.zeros(shape + (3,)), defined=codes == 0, codes=codes,
-                         conditioning=sizes, warnings=["w"])
-            d = _transfer_diagnostics(t, "line transfer(s)")
-            assert d.condition == {"min_relative_size": float(sizes.min())}
-            assert d.warnings == ["w"]
+        # (a line pair through the epipoles e21, e31 has no transfer: Theorem 1a)
+        v = trifocal_from_cameras(rng.normal(size=(3, 3, 4)))
+        lj, lk = rng.normal(size=(2,) + shape + (3,))
+        first = (0,) * len(shape)
+        for degenerate in (False, True):
+            if degenerate:
+                lj[first] = np.cross(v.epipoles["21"], rng.normal(size=3))
+                lk[first] = np.cross(v.epipoles["31"], rng.normal(size=3))
+            out = lines_transfer(v.tensor, lj, lk)
+            d = out.diagnostics
+            assert d.condition == {"min_relative_size":
+                                   float(out.transfer.conditioning.min())}
             named = [x["code"] for x in d.as_dict()["degeneracies"]]
-            assert named == ([] if not codes.any() else ["epipolar_lines_of_view_i"])
+            assert named == (["epipolar_lines_of_view_i"] if degenerate else [])
+            assert d.warnings == out.transfer.warnings == []
+        # a tensor that is not trifocal: its warning in the diagnostics
+        out = lines_transfer(rng.normal(size=(3, 3, 3)), lj, lk)
+        assert out.diagnostics.warnings == out.transfer.warnings
+        assert "not trifocal" in out.diagnostics.warnings[0]
