@@ -30,6 +30,8 @@ WORK = {
     "tensor": SIZES,                # trifocal.tensor_from_cameras: the tensor alone
     "two_views": SIZES,             # operations.two_views: F, epipoles of camera pairs
     "lines": (1, 10, 23) + SIZES[2:],   # operations.lines_transfer: one tensor, lines as arrays
+    "from_cameras_nested": (1,),    # trifocal_from_cameras of a request's one triple, lists
+    "lines_nested": (1, 10),        # lines_transfer of a request's lines, nested lists
 }
 
 WORKER = r"""
@@ -50,8 +52,14 @@ def make(op, n):
         return lambda: tensor_from_cameras(P[:, 0], P[:, 1], P[:, 2])
     if op == "two_views":
         return lambda: two_views(P[:, :2])
+    if op == "from_cameras_nested":
+        one = P[0].tolist()
+        return lambda: trifocal_from_cameras(one)
     T = trifocal_from_cameras(P[0]).tensor
     lj, lk = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    if op == "lines_nested":
+        t, a, b = T.tolist(), lj.tolist(), lk.tolist()
+        return lambda: lines_transfer(t, a, b)
     return lambda: lines_transfer(T, lj, lk)
 
 work = {}

@@ -90,10 +90,12 @@ _DIRECT_MIN_SQUARE = 1e-280
 # lanes formulas run item by item on Python floats (the camera constructions) and the rest of
 # the core keeps its trailing-axis code (few numpy calls over tiny arrays); from SMALL on the
 # lanes run on arrays, and the items-last kernels of ``_kernels`` (long loops over the items)
-# and the one-pass path of ``validated_unit`` take over. Measured for the three views (in
-# turns, one process per side): 24 triples take 1.18 ms as arrays and about 1.3 ms as 24
-# floats triples (55 us each), 10 take 0.55 ms as floats, where the arrays' 2,500 numpy
-# calls cost about as much at any size below a few hundred.
+# and the one-pass path of ``validated_unit`` take over. Measured for the three views
+# (bench/core_ab.py, in turns, one process per tree): a block of triples as arrays, about 1,350
+# numpy calls since the cameras' formulas run once per group, took 1.05 ms at 24 triples and
+# 1.24 ms at 100, 10 triples as floats 0.55 ms (55 us a triple): the two cost the same near
+# 20 triples. The SVDs of the slices of fewer than SMALL tensors are LAPACK's, of more
+# ``_sym3.svd3``'s (``decompose._svd``, measured there).
 SMALL = 24
 
 
