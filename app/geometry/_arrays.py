@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Iterable, Sequence
 from operator import mul
 from typing import Any
@@ -339,21 +340,20 @@ class Lanes:
     three F's) is written for one member and applied to a *group* of them with ``each``:
     floats run it member by member, arrays once, over lanes that hold that quantity of every
     member of every item of the block (as many numpy calls as for one member). A group is,
-    for floats, a list of members, each a list of its component lanes; for arrays, one array
-    [component, member, item]. ``members`` lists a group's members (arrays: views [component,
-    item], which iterate over their lanes), ``part`` takes components start:stop of every
-    member (arrays: a view), and ``rotate`` the members from the s-th on, then the first s,
-    so that the pairs (c, c + s) of a group of cameras taken cyclically are two groups of as
-    many members.
-    The same operations on every lane, so floats and arrays still give the same bits."""
+    for floats, the list of its members (each a structure of tuples and lists of lanes); for
+    arrays, one such structure whose lanes are arrays [member, item]. ``members`` lists a
+    group's members (arrays: views), ``field`` takes the i-th part of every member, and
+    ``rotate`` the members from the s-th on, then the first s, so that the pairs (c, c + s)
+    of a group of cameras taken cyclically are two groups of as many members. The same
+    operations on every lane, so floats and arrays still give the same bits."""
 
-    __slots__ = ("_each", "combine", "every", "members", "part", "products", "rotate", "some",
+    __slots__ = ("_each", "combine", "every", "field", "members", "products", "rotate", "some",
                  "sqrt")
 
     def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
                  some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
                  combine: Callable[[Any, Any], Any], each: Callable[..., Any],
-                 members: Callable[[Any], list[Any]], part: Callable[[Any, int, int], Any],
+                 members: Callable[[Any], list[Any]], field: Callable[[Any, int], Any],
                  rotate: Callable[[Any, int], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
         # products(u, v): the lanes u[a] v[b] of two 3-vectors, b fastest; combine(A, p): the
@@ -362,11 +362,10 @@ class Lanes:
         # product, whose order of summation is BLAS's: equal to the floats' to rounding, not
         # bit for bit.
         self.products, self.combine = products, combine
-        # each(f, *groups): the group of f(*members, lanes) over the members of the groups, f
-        # taking and returning sequences of component lanes
-        self._each, self.members, self.part, self.rotate = each, members, part, rotate
+        # each(f, *groups): the group of f(*members, lanes) over the members of the groups
+        self._each, self.members, self.field, self.rotate = each, members, field, rotate
 
-    def each(self, f: Callable[..., Sequence[Any]], *groups: Any) -> Any:
+    def each(self, f: Callable[..., Any], *groups: Any) -> Any:
         """The group of f(*members, self) over the members of ``groups``."""
         return self._each(f, groups, self)
 
@@ -383,8 +382,8 @@ def _combine_floats(A: Sequence[Sequence[float]], p: Sequence[float]) -> list[fl
             + a8 * p8 for a0, a1, a2, a3, a4, a5, a6, a7, a8 in A]
 
 
-def _each_floats(f: Callable[..., Sequence[Any]], groups: Sequence[list[Any]],
-                 lanes: Lanes) -> list[Any]:
+def _each_floats(f: Callable[..., Any], groups: Sequence[list[Any]], lanes: Lanes
+                 ) -> list[Any]:
     if len(groups) == 1:
         return [f(m, lanes) for m in groups[0]]
     return [f(*members, lanes) for members in zip(*groups, strict=True)]
@@ -394,8 +393,8 @@ def _members_floats(group: list[Any]) -> list[Any]:
     return group
 
 
-def _part_floats(group: list[Any], start: int, stop: int) -> list[Any]:
-    return [m[start:stop] for m in group]
+def _field_floats(group: list[Any], i: int) -> list[Any]:
+    return [m[i] for m in group]
 
 
 def _rotate_floats(group: list[Any], s: int) -> list[Any]:
@@ -412,29 +411,37 @@ def _combine_arrays(A: Array, p: Array) -> Array:
     return out
 
 
-def _each_arrays(f: Callable[..., Sequence[Any]], groups: Sequence[Array], lanes: Lanes
-                 ) -> Array:
-    out: Array = np.array(f(*groups, lanes))      # an array iterates over its components
-    return out
+def _each_arrays(f: Callable[..., Any], groups: Sequence[Any], lanes: Lanes) -> Any:
+    return f(*groups, lanes)
 
 
-def _members_arrays(group: Array) -> list[Array]:
-    return [group[:, c] for c in range(group.shape[1])]
+def _tree(f: Callable[[Array], Any], x: Any) -> Any:
+    """f of every array of a structure of lists and tuples (as lists)."""
+    return [_tree(f, y) for y in x] if isinstance(x, (list, tuple)) else f(x)
 
 
-def _part_arrays(group: Array, start: int, stop: int) -> Array:
-    return group[start:stop]
+def _first(x: Any) -> Any:
+    while isinstance(x, (list, tuple)):
+        x = x[0]
+    return x
 
 
-def _rotate_arrays(group: Array, s: int) -> Array:
-    out: Array = np.concatenate([group[:, s:], group[:, :s]], axis=1)
-    return out
+def _members_arrays(group: Any) -> list[Any]:
+    return [_tree(operator.itemgetter(c), group) for c in range(_first(group).shape[0])]
+
+
+def _field_arrays(group: Any, i: int) -> Any:
+    return group[i]
+
+
+def _rotate_arrays(group: Any, s: int) -> Any:
+    return _tree(lambda a: np.concatenate((a[s:], a[:s])), group)
 
 
 FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats, _each_floats,
-               _members_floats, _part_floats, _rotate_floats)
+               _members_floats, _field_floats, _rotate_floats)
 ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)),
-               _products_arrays, _combine_arrays, _each_arrays, _members_arrays, _part_arrays,
+               _products_arrays, _combine_arrays, _each_arrays, _members_arrays, _field_arrays,
                _rotate_arrays)
 
 

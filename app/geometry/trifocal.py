@@ -197,11 +197,11 @@ def _three_views_floats(P: list[list[float]], view: int, cameras: Any
     (``two_view.lapack_singular``, which refuses, naming it, a camera of ``cameras`` of rank
     < 3, and ``_collinear_where_undecided``)."""
     r = _three_views_lanes(P, view, FLOATS)
-    sv = [c[22:25] for c in r.cameras]
-    cond = [s1 / s3 for s1, _, s3 in sv]
-    if not (r.cameras[0][25] and r.cameras[1][25] and r.cameras[2][25]):
-        s = lapack_singular(np.array(P).reshape(3, 3, 4), np.array([c[25] for c in r.cameras]),
-                            np.array(sv), cameras, "cameras")
+    sv = [c[2] for c in r.cameras]
+    cond = [s1 / s3 for s1, _, s3, _ in sv]
+    if not (sv[0][3] and sv[1][3] and sv[2][3]):
+        s = lapack_singular(np.array(P).reshape(3, 3, 4), np.array([x[3] for x in sv]),
+                            np.array([x[:3] for x in sv]), cameras, "cameras")
         cond = (s[:, 0] / s[:, 2]).tolist()
     collinear = False if r.not_collinear else bool(_collinear_where_undecided(
         np.array([False]), np.array(r.unit_centres).reshape(1, 3, 4))[0])
@@ -247,13 +247,13 @@ def _three_views_lanes(P: Any, view: int, lanes: Lanes) -> _Lanes:
     i, j, k = VIEW_ORDERS[view]
     cams = lanes.each(camera_lanes, P)
     cam, p = lanes.members(cams), lanes.members(P)
-    mi = cam[i]
-    Cu = lanes.members(lanes.each(unit4_lanes, lanes.part(cams, 18, 22)))
-    T = unit_lanes(_tensor_lanes((mi[0:6], mi[6:12], mi[12:18]), p[j], p[k]), lanes)
+    Cu = lanes.members(lanes.each(unit4_lanes, lanes.field(cams, 1)))
+    T = unit_lanes(_tensor_lanes(cam[i][0], p[j], p[k]), lanes)
     # the pairs (c, c + 1) of the cameras taken cyclically, (1, 2), (2, 3), (3, 1): the
     # second of each from the group rotated by one
-    F = lanes.each(fundamental_lanes, cams, lanes.rotate(lanes.part(cams, 0, 18), 1))
-    C = [c[18:22] for c in cam]
+    minors = lanes.field(cams, 0)
+    F = lanes.each(fundamental_lanes, minors, lanes.rotate(minors, 1))
+    C = [c[1] for c in cam]
     E = images_of_centres(p, C, _E_CAMERAS, lanes)
     centres = [*Cu[0], *Cu[1], *Cu[2]]
     certain = _not_collinear(centres)
@@ -288,10 +288,11 @@ def _three_views_arrays(raw: Array, view: int) -> ThreeViews:
         _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=0))   # as ``condition``
         cols = np.ldexp(cols, -e)
         with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
-            r = _three_views_lanes(cols, view, ARRAYS)
+            r = _three_views_lanes(list(cols), view, ARRAYS)
         out[start:stop] = np.array(_values(r, ARRAYS)).T
-        sv[start:stop] = r.cameras[22:25].transpose(2, 1, 0)
-        sv_ok[start:stop] = r.cameras[25].T != 0.0
+        singular = r.cameras[2]
+        sv[start:stop] = np.array(singular[:3]).transpose(2, 1, 0)
+        sv_ok[start:stop] = singular[3].T
         certain[start:stop] = r.not_collinear
         coincident[start:stop] = np.array(r.coincident).T
         Cu[start:stop] = np.array(r.unit_centres).T

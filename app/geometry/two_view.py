@@ -105,8 +105,8 @@ def _two_views_lanes(P: Any, lanes: Lanes) -> _PairLanes:
     P_2[PAIRS[a]]] by Laplace from the minors y of P_1's row pair and x of P_2's."""
     cams = lanes.each(camera_lanes, P)
     (c1, c2), (P1, P2) = lanes.members(cams), lanes.members(P)
-    C1, C2 = c1[18:22], c2[18:22]
-    values = fundamental_lanes(c1, c2, lanes) + images_of_centres(
+    C1, C2 = c1[1], c2[1]
+    values = fundamental_lanes(c1[0], c2[0], lanes) + images_of_centres(
         (P1, P2), (C1, C2), ((0, 1), (1, 0)), lanes)
     sqrt = lanes.sqrt
     j0, j1, j2, j3, j4, j5 = join_minors_flat(C1, 0, C2, 0)
@@ -130,10 +130,10 @@ def _pair_of_floats(P: list[list[float]], cameras: Any, name: str
     them: ``lapack_singular``, which refuses a camera of rank < 3), the coincidence and the
     affinity."""
     r = _two_views_lanes(P, FLOATS)
-    sv = [c[22:25] for c in r.cameras]
-    if not (r.cameras[0][25] and r.cameras[1][25]):
+    sv = [list(c[2][:3]) for c in r.cameras]
+    if not (r.cameras[0][2][3] and r.cameras[1][2][3]):
         sv = lapack_singular(np.array(P).reshape(2, 3, 4), np.array(
-            [c[25] for c in r.cameras]), np.array(sv), cameras, name).tolist()
+            [c[2][3] for c in r.cameras]), np.array(sv), cameras, name).tolist()
     return np.array(r.values), sv, r.coincident, r.affine
 
 
@@ -151,10 +151,11 @@ def _pairs_of_arrays(raw: Array, name: str) -> CameraPair:
         _, e = np.frexp(np.maximum.reduce(np.abs(cols), axis=0))   # as ``condition``
         cols = np.ldexp(cols, -e)
         with np.errstate(all="ignore"):             # the lanes that ``ok`` drops
-            r = _two_views_lanes(cols, ARRAYS)
+            r = _two_views_lanes(list(cols), ARRAYS)
         out[start:stop] = np.array(r.values).T
-        sv[start:stop] = r.cameras[22:25].transpose(2, 1, 0)
-        ok[start:stop] = r.cameras[25].T != 0.0
+        singular = r.cameras[2]
+        sv[start:stop] = np.array(singular[:3]).transpose(2, 1, 0)
+        ok[start:stop] = singular[3].T
         coincident[start:stop] = r.coincident
         affine[start:stop] = np.array(r.affine).T
     sv = lapack_singular(raw.reshape((m * 2, 3, 4)), ok.reshape(-1), sv.reshape((-1, 3)),
@@ -226,14 +227,14 @@ def camera_minors(p: Sequence[Any]) -> list[tuple[Any, ...]]:
              a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2)]
 
 
-def camera_lanes(p: Sequence[Any], lanes: Lanes) -> list[Any]:
+def camera_lanes(p: Sequence[Any], lanes: Lanes
+                 ) -> tuple[list[tuple[Any, ...]], tuple[Any, ...], tuple[Any, ...]]:
     """Of one flat camera p (12 lanes, conditioned): the join minors of its row pairs
-    (``camera_minors``, 18), its centre (``centre_of_flat``, 4) and its singular values with
-    their mask (``_singular.singular_values``: s1, s2, s3, ok)."""
+    (``camera_minors``, three sextuples), its centre (``centre_of_flat``, 4) and its
+    singular values with their mask (``_singular.singular_values``: s1, s2, s3, ok)."""
     minors = camera_minors(p)
     centre = centre_of_flat(p, minors[2])                       # PAIRS[2] = (0, 1)
-    return [*minors[0], *minors[1], *minors[2], *centre,
-            *singular_values(p, minors, centre, lanes)]
+    return minors, centre, singular_values(p, minors, centre, lanes)
 
 
 def images_of_centres(P: Sequence[Sequence[Any]], C: Sequence[Sequence[Any]],
@@ -256,14 +257,12 @@ def images_of_centres(P: Sequence[Sequence[Any]], C: Sequence[Sequence[Any]],
 
 def fundamental_lanes(a: Sequence[Any], b: Sequence[Any], lanes: Lanes) -> list[Any]:
     """F_ab / |F_ab|, F_ab[x][y] = det[P_a[PAIRS[y]]; P_b[PAIRS[x]]] (eq. 15) by Laplace from
-    the join minors of the row pairs of P_a and of P_b (the first 18 lanes of a and b), each
+    the join minors of the row pairs of P_a and of P_b (a and b, ``camera_minors``), each
     entry y0 x5 - y1 x4 + y2 x3 + y3 x2 - y4 x1 + y5 x0 of the minors y of P_a's row pair y
     and x of P_b's row pair x, written out (as a comprehension over the row pairs, 1.5x the
     time on floats)."""
-    (a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16,
-     a17) = a[0:18]
-    (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15, b16,
-     b17) = b[0:18]
+    (a0, a1, a2, a3, a4, a5), (a6, a7, a8, a9, a10, a11), (a12, a13, a14, a15, a16, a17) = a
+    (b0, b1, b2, b3, b4, b5), (b6, b7, b8, b9, b10, b11), (b12, b13, b14, b15, b16, b17) = b
     return unit_lanes([
         a0 * b5 - a1 * b4 + a2 * b3 + a3 * b2 - a4 * b1 + a5 * b0,
         a6 * b5 - a7 * b4 + a8 * b3 + a9 * b2 - a10 * b1 + a11 * b0,
