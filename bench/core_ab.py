@@ -32,6 +32,7 @@ WORK = {
     "lines": (1, 10, 23) + SIZES[2:],   # operations.lines_transfer: one tensor, lines as arrays
     "from_cameras_nested": (1,),    # trifocal_from_cameras of a request's one triple, lists
     "lines_nested": (1, 10),        # lines_transfer of a request's lines, nested lists
+    "check": (24, 1000, 100_000),   # constraints.constraint_residuals of unit tensors
 }
 
 WORKER = r"""
@@ -39,6 +40,8 @@ import json, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from app.geometry import lines_transfer, three_views, two_views
+from app.geometry.constraints import constraint_residuals
+from app.geometry.trifocal import validate_tensor
 from app.geometry.trifocal import tensor_from_cameras, trifocal_from_cameras
 
 def make(op, n):
@@ -52,6 +55,9 @@ def make(op, n):
         return lambda: tensor_from_cameras(P[:, 0], P[:, 1], P[:, 2])
     if op == "two_views":
         return lambda: two_views(P[:, :2])
+    if op == "check":
+        U = validate_tensor(trifocal_from_cameras(P).tensor)
+        return lambda: constraint_residuals(U)
     if op == "from_cameras_nested":
         one = P[0].tolist()
         return lambda: trifocal_from_cameras(one)
