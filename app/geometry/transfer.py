@@ -108,18 +108,19 @@ def _rows9(t: list[float]) -> list[list[float]]:
 
 def _lines(T: Array, lj: Array, lk: Array) -> tuple[Array, Array]:
     """``_lines_lanes`` of tensors T (M, 27) or (27,) and lines (M, 3) on arrays of CHUNK
-    items, the batch axis last (the lines' transposed views: the products are the first
-    operation and make their own contiguous arrays), every step a plain array operation and
-    the sums one matrix product per block: about 15 numpy calls a block, so that a few lines
-    given as arrays cost about what one does (line by line on floats, 3-4 us a line, 23 lines
-    had taken 1.6x the time of fa37710's einsum). Returns the unit l_i (M, 3) and |l_i|
-    (M,)."""
+    items, the batch axis last (every step a plain array operation, the sums one matrix
+    product per block): about 15 numpy calls a block, so that a few lines given as arrays
+    cost about what one does (line by line on floats, 3-4 us a line, 23 lines had taken 1.6x
+    the time of fa37710's einsum). The lines' blocks are copied contiguous first: read
+    through their transposed views, 100,000 lines took 1.4x the time. Returns the unit l_i
+    (M, 3) and |l_i| (M,)."""
     m = lj.shape[0]
     values, size = np.empty((m, 3)), np.empty(m)
     T9 = T.reshape((3, 9)) if T.ndim == 1 else None
     for start, stop in _k.chunks(m):
         t9 = T9 if T9 is not None else _k.to_cm(T, start, stop, (3, 9))
-        li, s = _lines_lanes(t9, lj[start:stop].T, lk[start:stop].T, ARRAYS)
+        li, s = _lines_lanes(t9, np.ascontiguousarray(lj[start:stop].T),
+                             np.ascontiguousarray(lk[start:stop].T), ARRAYS)
         size[start:stop] = s
         values[start:stop] = np.array(li).T
     return values, size
