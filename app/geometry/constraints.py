@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _constraint_kernels as _ck
 from . import _kernels as _k
-from ._arrays import Array, cross, det3, every, norm, some, unit
+from ._arrays import ARRAYS, FLOATS, Array, condition, cross, det3, every, norm, some, unit
 from .decompose import NullLines, _line_blocks, null_lines
 
 UNORDERED = ((0, 1), (0, 2), (1, 2))
@@ -157,10 +157,19 @@ def _rank_two(nl: NullLines) -> Array:
 
 
 def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
-                    nl: NullLines | None = None) -> AlgebraicCheck:
-    """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked."""
-    nl = null_lines(T) if nl is None else nl
+                    nl: NullLines | None = None, *, unit_norm: bool = False) -> AlgebraicCheck:
+    """Residuals, verdicts per family, and Theorems 4 and 5 with their hypotheses checked.
+
+    T (..., 3, 3, 3) at any scale: the families are evaluated on T / ||T||_F, each tensor
+    conditioned by a power of two first (``_arrays.condition``: exact, so that entries of
+    1e+-300 neither overflow nor underflow), and on T itself where every tensor already has
+    unit norm (to 1e-12; then ``nl`` computed for T still serves in the same pass). With
+    ``unit_norm`` the caller says so (``check_tensors``' validated tensors): not looked at.
+    """
     T = np.asarray(T, dtype=np.float64)
+    if not unit_norm:
+        T = _at_unit_norm(T)
+    nl = null_lines(T) if nl is None else nl
     residuals, mx, lines_two = _residuals(T, nl)
     ok = {k: v <= tolerance for k, v in mx.items()}
     slice_two = nl.slice_rank_two(HYPOTHESIS_TOL)
@@ -175,6 +184,16 @@ def check_algebraic(T: Array, tolerance: float = DEFAULT_TOLERANCE,
                           null_lines_rank_two=lines_two,
                           theorem4=Theorem(eq4, hyp, eq4 & hyp),
                           theorem5=Theorem(eq5, hyp, eq5 & hyp), tolerance=tolerance)
+
+
+def _at_unit_norm(T: Array) -> Array:
+    """T itself if each tensor has unit norm to 1e-12, otherwise each tensor conditioned by a
+    power of two and divided by its norm (zero tensors stay zero)."""
+    flat = T.reshape((-1, 27))
+    n2 = np.einsum("ij,ij->i", flat, flat)
+    if every(np.abs(n2 - 1.0) <= 1e-12):
+        return T
+    return unit(condition(T, 3, "tensor", allow_zero=True), 3)
 
 
 def _residuals(T: Array, nl: NullLines, summary: bool = True
@@ -238,7 +257,6 @@ _GATHER = _gather_table()
 _GATHER_FLAT = _GATHER.reshape(-1)
 _TERM_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 _SOURCE_TAIL = np.array([[1.0, 0.0]])
-_SUM_THREES = np.repeat(np.eye(2), 3, axis=0)       # (6, 2): the sums of the three squares
 
 
 def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
@@ -256,8 +274,7 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
                           tail], axis=1)
     g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
-    products = g[:, 0] * g[:, 1]
-    products *= g[:, 2]
+    products = np.multiply.reduce(g, axis=1)        # (g0 g1) g2, in that order
     d = _TERM_SIGNS @ products                                   # (m, 143)
     six = d[:, 2:29] * d[:, 29:56]                               # eq. 24-25
     six -= d[:, 56:83] * d[:, 83:110]
@@ -269,11 +286,17 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     if rank_one:     # the rank-2 test is on the lines as found, not as settled
         lines_two = _ratios(nl) > HYPOTHESIS_TOL
     else:
-        dots = d[:, 137:]
-        yes, no = _ck.rank_two_bounds((dots * dots) @ _SUM_THREES, HYPOTHESIS_TOL)   # (m, 2)
-        if not every(yes) and not every(yes | no):
-            yes = _ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL
-        lines_two = yes.reshape(batch + (2,))
+        # the sums of the squared l_i . l_j of each triple, as lanes: the six dots' floats for
+        # one tensor (a request's: two numpy calls fewer than six), their columns for a few
+        lanes = FLOATS if m == 1 else ARRAYS
+        l0, l1, l2, r0, r1, r2 = d[0, 137:].tolist() if m == 1 else d[:, 137:].T
+        yl, nol = _ck.rank_two_bounds(l0 * l0 + l1 * l1 + l2 * l2, HYPOTHESIS_TOL)
+        yr, nor = _ck.rank_two_bounds(r0 * r0 + r1 * r1 + r2 * r2, HYPOTHESIS_TOL)
+        if (lanes.every(yl) and lanes.every(yr)
+                or lanes.every(yl | nol) and lanes.every(yr | nor)):   # all decided
+            lines_two = np.array([yl, yr]).T.reshape(batch + (2,))
+        else:
+            lines_two = (_ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL).reshape(batch + (2,))
     R = R.reshape(batch + (42,))
     residuals = {f: R[..., a:b] for f, a, b in _FAMILY_SLICES}
     if batch:
@@ -356,21 +379,26 @@ def _fmt(x: float) -> str:
 THEOREM_FAMILIES = {4: ("rank", "epipolar", "vertical"), 5: ("extended_rank", "epipolar")}
 
 
+# The families' and theorems' names as the wording says them, made once.
+_SAID = {f: f.replace("_", " ") for f in FAMILIES}
+_THEOREM_NAMES = {n: " + ".join(_SAID[f] for f in fams) for n, fams in THEOREM_FAMILIES.items()}
+
+
 def _detail(number: int, tolerance: float, failing: list[tuple[str, float]],
             slices: list[bool], lines: list[bool], satisfied: bool) -> str:
-    names = " + ".join(f.replace("_", " ") for f in THEOREM_FAMILIES[number])
     problems = []
-    rank_one = [str(n) for n, ok in enumerate(slices) if not ok]
-    if rank_one:
-        problems.append("T[" + "], T[".join(rank_one) + "] of rank below 2")
-    sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
-    if sides:
+    if not all(slices):
+        problems.append("T[" + "], T[".join(str(n) for n, ok in enumerate(slices) if not ok)
+                        + "] of rank below 2")
+    if not all(lines):
+        sides = [side for side, ok in zip(("left", "right"), lines, strict=True) if not ok]
         problems.append(" and ".join(sides) + " null lines of rank below 2")
     if failing:
-        text = (f"Theorem {number} ({names}): not satisfied; failing: "
-                + ", ".join(f"{f.replace('_', ' ')} (max {_fmt(m)})" for f, m in failing))
+        text = (f"Theorem {number} ({_THEOREM_NAMES[number]}): not satisfied; failing: "
+                + ", ".join(f"{_SAID[f]} (max {m:.3g})" for f, m in failing))
     else:
-        text = f"Theorem {number} ({names}): all equations hold within {_fmt(tolerance)}"
+        text = (f"Theorem {number} ({_THEOREM_NAMES[number]}): all equations hold within "
+                f"{_fmt(tolerance)}")
     if problems:
         text += ("; hypotheses fail (" + "; ".join(problems) + ")"
                  + (", so the theorem does not certify this tensor" if satisfied else ""))
