@@ -32,7 +32,7 @@ WORK = {
     "lines": (1, 10, 23) + SIZES[2:],   # operations.lines_transfer: one tensor, lines as arrays
     "from_cameras_nested": (1,),    # trifocal_from_cameras of a request's one triple, lists
     "lines_nested": (1, 10),        # lines_transfer of a request's lines, nested lists
-    "check": (24, 1000, 100_000),   # constraints.constraint_residuals of unit tensors
+    "check": (24, 64, 128, 256, 1000, 10_000, 30_000, 100_000),  # constraint_residuals, unit
 }
 
 WORKER = r"""

@@ -125,7 +125,7 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
 def _divide_rows(flat: Array, s: Array) -> Array:
     """flat[i] / s[i] for every row i of a 2D array. (Dividing wide rows CHUNK at a time by a
     repeated divisor, once 1.6x faster for tensors, now took 0.81-0.87x the time of this at
-    24-100 tensors and 1.01-1.04x at 10,000-100,000: within noise; bench/thresholds_ab.py.)"""
+    24-100 tensors and 1.01-1.04x at 10,000-100,000: within noise, in turns.)"""
     out: Array = flat / s[:, None]
     return out
 

@@ -256,7 +256,7 @@ def _lines_of_svd(u: Array, s: Array, vt: Array) -> NullLines:
 def _svd(T: Array) -> tuple[Array, Array, Array]:
     """np.linalg.svd of the slices of tensors T (..., 3, 3, 3): over ``_k.SMALL`` tensors or
     more by ``_sym3.svd3`` (equal to LAPACK's to rounding and up to sign, at a fifth of the
-    time and less), over fewer by LAPACK. (bench/thresholds_ab.py, in turns, thread CPU:
+    time and less), over fewer by LAPACK. (in turns, thread CPU, bench/results/thresholds*.json:
     svd3 costs about 230 us at any size up to a hundred matrices, LAPACK about 2.3 us a
     matrix: LAPACK took 0.18x svd3's time at 16 matrices, 0.66x at 72, the slices of SMALL
     tensors, 0.89x at 100; svd3 0.13x LAPACK's at 10,000, 0.25x at 100,000. Again in this

@@ -503,8 +503,8 @@ class TestConstraintResiduals:
 
 
     def test_both_table_paths_equal_the_spec_polynomials(self, rng):
-        """A batch of CHUNK + 60 tensors: a full block (at least ROW_WISE items, so its tables
-        are taken row by row) and a short one of 60 (from one gather)."""
+        """A batch of CHUNK + 60 tensors: a full block and a short one of 60 (the same table
+        layout at every block size)."""
         T = tensors(rng, CHUNK + 60, 1e-4)
         T[::5] = validate_tensor(rng.normal(size=T[::5].shape))
         got, want = polynomial_residuals(T), spec_of_abs(T)

@@ -18,7 +18,6 @@ from app.geometry import (
     two_views,
 )
 from app.geometry._arrays import CHUNK, SMALL
-from app.geometry._constraint_kernels import ROW_WISE
 from app.geometry.decompose import decompose, null_lines
 from app.geometry.manifold import lm, nearest_trifocal
 from tests.geometry.scenes import collinear_cameras, mixed, unit
@@ -28,7 +27,6 @@ THRESHOLDS = {
     "SMALL": (SMALL, "one item's lanes as floats, item by item, below; as arrays from there"),
     "CHUNK": (CHUNK, "the one memory block size: a batch is walked CHUNK items at a time"),
     "HAND_OFF": (lm.HAND_OFF, "the distance's loops go on in floats for this few items"),
-    "ROW_WISE": (ROW_WISE, "the residuals' factors row by row from this block size"),
 }
 
 
@@ -38,7 +36,7 @@ def around(value: int) -> list[int]:
 
 def test_the_registry_knows_every_threshold():
     assert {k: v[0] for k, v in THRESHOLDS.items()} == {
-        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6, "ROW_WISE": 512}
+        "SMALL": 24, "CHUNK": 4096, "HAND_OFF": 6}
 
 
 def close(a, b, rtol=1e-12, atol=1e-14):
@@ -86,7 +84,7 @@ def test_two_views_at_the_switches(rng, n):
                 batch.diagnostics.condition["camera_2"]] == worst
 
 
-@pytest.mark.parametrize("n", around(ROW_WISE)[1:])
+@pytest.mark.parametrize("n", [6, SMALL] + around(CHUNK)[1:])
 def test_algebraic_check_at_the_block_sizes(rng, n):
     T = unit(three_views(rng.normal(size=(n, 3, 3, 4))).views.tensor)
     T[::5] = unit(rng.normal(size=T[::5].shape))
