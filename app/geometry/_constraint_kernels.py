@@ -18,16 +18,14 @@ UNORDERED = ((0, 1), (0, 2), (1, 2))
 def _factor_views(V: Array, W: Array) -> tuple[Array, Array]:
     """The views V[4 - i - alpha, 4 - j - beta] (2, 2, 3, 3, 3, b) and W[3 - i + alpha, 2 - j]
     (2, 3, 3, 3, b) of the C-contiguous V (5, 5, 3, b) and W (5, 3, 3, b) whose entries repeat
-    cyclically (the table ``F`` below). Made by the ndarray constructor, about 1.5 us a view
-    (``as_strided`` costs about 9)."""
+    cyclically (the table ``F`` below), read only by the einsum. Made by the ndarray
+    constructor, about 1.5 us a view (``as_strided`` costs about 9)."""
     v0, v1, v2, v3 = V.strides
     w0, w1, w2, w3 = W.strides
     Vv: Array = np.ndarray((2, 2, 3, 3) + V.shape[2:], V.dtype, buffer=V,
                            offset=4 * v0 + 4 * v1, strides=(-v0, -v1, -v0, -v1, v2, v3))
     Wv: Array = np.ndarray((2, 3, 3) + W.shape[2:], W.dtype, buffer=W,
                            offset=3 * w0 + 2 * w1, strides=(w0, -w0, -w1, w2, w3))
-    Vv.flags.writeable = False
-    Wv.flags.writeable = False
     return Vv, Wv
 
 
