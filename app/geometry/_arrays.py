@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Iterable, Sequence
 from operator import mul
 from typing import Any
@@ -90,10 +91,12 @@ _DIRECT_MIN_SQUARE = 1e-280
 # lanes formulas run item by item on Python floats (the camera constructions) and the rest of
 # the core keeps its trailing-axis code (few numpy calls over tiny arrays); from SMALL on the
 # lanes run on arrays, and the items-last kernels of ``_kernels`` (long loops over the items)
-# and the one-pass path of ``validated_unit`` take over. Measured for the three views (in
-# turns, one process per side): 24 triples take 1.18 ms as arrays and about 1.3 ms as 24
-# floats triples (55 us each), 10 take 0.55 ms as floats, where the arrays' 2,500 numpy
-# calls cost about as much at any size below a few hundred.
+# and the one-pass path of ``validated_unit`` take over. Measured for the three views
+# (bench/core_ab.py, in turns, one process per tree): a block of triples as arrays, about 1,350
+# numpy calls since the cameras' formulas run once per group, took 1.05 ms at 24 triples and
+# 1.24 ms at 100, 10 triples as floats 0.55 ms (55 us a triple): the two cost the same near
+# 20 triples. The SVDs of the slices of fewer than SMALL tensors are LAPACK's, of more
+# ``_sym3.svd3``'s (``decompose._svd``, measured there).
 SMALL = 24
 
 
@@ -122,7 +125,7 @@ def validated_unit(x: Any, core: tuple[int, ...], name: str) -> Array:
 def _divide_rows(flat: Array, s: Array) -> Array:
     """flat[i] / s[i] for every row i of a 2D array. (Dividing wide rows CHUNK at a time by a
     repeated divisor, once 1.6x faster for tensors, now took 0.81-0.87x the time of this at
-    24-100 tensors and 1.01-1.04x at 10,000-100,000: within noise; bench/thresholds_ab.py.)"""
+    24-100 tensors and 1.01-1.04x at 10,000-100,000: within noise, in turns.)"""
     out: Array = flat / s[:, None]
     return out
 
@@ -331,13 +334,27 @@ def det3_cols(a: Array, b: Array, c: Array) -> Array:
 
 
 class Lanes:
-    """The operations of a lanes formula that differ between floats and arrays."""
+    """The operations of a lanes formula that differ between floats and arrays.
 
-    __slots__ = ("combine", "every", "products", "some", "sqrt")
+    A formula whose item holds a few members of one kind (the three cameras of a triple, the
+    three F's) is written for one member and applied to a *group* of them with ``each``:
+    floats run it member by member, arrays once, over lanes that hold that quantity of every
+    member of every item of the block (as many numpy calls as for one member). A group is,
+    for floats, the list of its members (each a structure of tuples and lists of lanes); for
+    arrays, one such structure whose lanes are arrays [member, item]. ``members`` lists a
+    group's members (arrays: views), ``field`` takes the i-th part of every member, and
+    ``rotate`` the members from the s-th on, then the first s, so that the pairs (c, c + s)
+    of a group of cameras taken cyclically are two groups of as many members. The same
+    operations on every lane, so floats and arrays still give the same bits."""
+
+    __slots__ = ("_each", "combine", "every", "field", "members", "products", "rotate", "some",
+                 "sqrt")
 
     def __init__(self, sqrt: Callable[[Any], Any], every: Callable[[Any], bool],
                  some: Callable[[Any], bool], products: Callable[[Any, Any], Any],
-                 combine: Callable[[Any, Any], Any]) -> None:
+                 combine: Callable[[Any, Any], Any], each: Callable[..., Any],
+                 members: Callable[[Any], list[Any]], field: Callable[[Any, int], Any],
+                 rotate: Callable[[Any, int], Any]) -> None:
         self.sqrt, self.every, self.some = sqrt, every, some
         # products(u, v): the lanes u[a] v[b] of two 3-vectors, b fastest; combine(A, p): the
         # lanes sum_k A[n][k] p[k] (9 of them) for each row n of A (one matrix for every lane,
@@ -345,6 +362,12 @@ class Lanes:
         # product, whose order of summation is BLAS's: equal to the floats' to rounding, not
         # bit for bit.
         self.products, self.combine = products, combine
+        # each(f, *groups): the group of f(*members, lanes) over the members of the groups
+        self._each, self.members, self.field, self.rotate = each, members, field, rotate
+
+    def each(self, f: Callable[..., Any], *groups: Any) -> Any:
+        """The group of f(*members, self) over the members of ``groups``."""
+        return self._each(f, groups, self)
 
 
 def _products_floats(u: Sequence[float], v: Sequence[float]) -> list[float]:
@@ -359,6 +382,25 @@ def _combine_floats(A: Sequence[Sequence[float]], p: Sequence[float]) -> list[fl
             + a8 * p8 for a0, a1, a2, a3, a4, a5, a6, a7, a8 in A]
 
 
+def _each_floats(f: Callable[..., Any], groups: Sequence[list[Any]], lanes: Lanes
+                 ) -> list[Any]:
+    if len(groups) == 1:
+        return [f(m, lanes) for m in groups[0]]
+    return [f(*members, lanes) for members in zip(*groups, strict=True)]
+
+
+def _members_floats(group: list[Any]) -> list[Any]:
+    return group
+
+
+def _field_floats(group: list[Any], i: int) -> list[Any]:
+    return [m[i] for m in group]
+
+
+def _rotate_floats(group: list[Any], s: int) -> list[Any]:
+    return group[s:] + group[:s]
+
+
 def _products_arrays(u: Array, v: Array) -> Array:
     out: Array = (u[:, None] * v[None, :]).reshape((-1,) + u.shape[1:])
     return out
@@ -369,9 +411,38 @@ def _combine_arrays(A: Array, p: Array) -> Array:
     return out
 
 
-FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats)
+def _each_arrays(f: Callable[..., Any], groups: Sequence[Any], lanes: Lanes) -> Any:
+    return f(*groups, lanes)
+
+
+def _tree(f: Callable[[Array], Any], x: Any) -> Any:
+    """f of every array of a structure of lists and tuples (as lists)."""
+    return [_tree(f, y) for y in x] if isinstance(x, (list, tuple)) else f(x)
+
+
+def _first(x: Any) -> Any:
+    while isinstance(x, (list, tuple)):
+        x = x[0]
+    return x
+
+
+def _members_arrays(group: Any) -> list[Any]:
+    return [_tree(operator.itemgetter(c), group) for c in range(_first(group).shape[0])]
+
+
+def _field_arrays(group: Any, i: int) -> Any:
+    return group[i]
+
+
+def _rotate_arrays(group: Any, s: int) -> Any:
+    return _tree(lambda a: np.concatenate((a[s:], a[:s])), group)
+
+
+FLOATS = Lanes(math.sqrt, bool, bool, _products_floats, _combine_floats, _each_floats,
+               _members_floats, _field_floats, _rotate_floats)
 ARRAYS = Lanes(np.sqrt, lambda c: bool(np.all(c)), lambda c: bool(np.any(c)),
-               _products_arrays, _combine_arrays)
+               _products_arrays, _combine_arrays, _each_arrays, _members_arrays, _field_arrays,
+               _rotate_arrays)
 
 
 def unit_lanes(v: Sequence[Any], lanes: Lanes) -> list[Any]:

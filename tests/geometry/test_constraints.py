@@ -89,7 +89,7 @@ def assert_residuals_equal(got: dict[str, np.ndarray], want: dict[str, np.ndarra
         assert got[f].shape == want[f].shape, f
         # unit tensors: the residuals are at most of order one, so 1e-15 absolute is rounding;
         # the epipolar ones carry the null lines' error (LAPACK's in the reference, the
-        # closed-form SVD's over SVD3_ITEMS slices in the service: eps times the slice's
+        # closed-form SVD's of SMALL tensors or more in the service: eps times the slice's
         # condition, up to about 1e-14 at noise 1e-3)
         atol = 1e-13 if f == "epipolar" else 1e-15
         np.testing.assert_allclose(got[f], want[f], rtol=1e-12, atol=atol, err_msg=f)
@@ -393,7 +393,7 @@ class TestEpipolesFromTensor:
     def test_epipoles_of_small_batches_equal_the_eigh_of_each_side(self, rng, shape):
         # one tensor alone is read on Python floats (_nulls_one) where the block path's criteria
         # hold, a batch of a few by eigh of null lines from LAPACK (or from the closed-form SVD
-        # over SVD3_ITEMS slices): the points of LAPACK's null lines to rounding (not bit for
+        # of SMALL tensors or more): the points of LAPACK's null lines to rounding (not bit for
         # bit: the service's eigh takes both sides in one stacked call)
         def check(t: np.ndarray, got: tuple[np.ndarray, ...], want: tuple[np.ndarray, ...]) -> None:
             nl = svd_null_lines(t)
