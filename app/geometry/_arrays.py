@@ -173,9 +173,14 @@ def unit_floats_of_tensor(x: Any) -> list[float] | None:
 
 def unit_floats_of_vectors(x: Any, most: int) -> list[list[float]] | None:
     """``validated_unit(x, (3,))`` of a list of at most ``most`` 3-vectors given as Python
-    floats (a request's few lines or points), as lists of floats: each vector divided by its
+    floats (a request's few lines or points), or as a float64 array of them (a large body's
+    decoding gives arrays: the same few lines then take the same path, so that an answer does
+    not depend on how its body was read), as lists of floats: each vector divided by its
     norm, summed in numpy's order (the same quotient bit for bit); None for anything else or
     where the careful path is needed (whose errors the caller's validation then raises)."""
+    if (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2
+            and x.shape[1] == 3 and len(x) <= most):
+        x = x.tolist()
     if type(x) is not list or not 0 < len(x) <= most:
         return None
     out = []

@@ -150,6 +150,11 @@ def test_line_transfer_at_the_switches(rng, n, tensors):
         close(lists.values, arrays.values, rtol=0, atol=1e-15)
         close(lists.conditioning, arrays.conditioning, rtol=1e-14)
         assert lists.warnings == arrays.warnings
+        # a large body's decoding gives the lines as arrays beside the tensor's lists: the
+        # same path as the nested lists, so the same answer bit for bit
+        decoded = lines_transfer(T.tolist(), lj, lk).transfer
+        assert np.array_equal(decoded.values, lists.values)
+        assert np.array_equal(decoded.conditioning, lists.conditioning)
     for i in sorted({0, n // 2, n - 1} | (set(range(n)) if n <= SMALL + 1 else set())):
         if tensors == "one":       # a request's one line, nested floats
             one = lines_transfer(T.tolist(), lj[i:i + 1].tolist(), lk[i:i + 1].tolist()).transfer
