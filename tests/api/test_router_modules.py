@@ -1,5 +1,5 @@
 """The shape of app/routers and api_schemas as a maintainer finds it: no import cycle among
-the routers' modules, none over 600 lines, and api_schemas importing nothing of the app
+the routers' modules, no module of the app over 600 lines, and api_schemas importing nothing of the app
 (clients import it alone)."""
 
 from __future__ import annotations
@@ -72,8 +72,11 @@ class TestRouterModules:
         assert cycle(edges) is None
 
     def test_no_module_over_600_lines(self) -> None:
-        for path in [*ROUTERS.glob("*.py"), *(ROOT / "api_schemas").glob("*.py")]:
-            assert len(path.read_text().splitlines()) <= 600, path.name
+        # the whole app, the core included (issue 30), and the schemas
+        paths = [*(ROOT / "app").rglob("*.py"), *(ROOT / "api_schemas").glob("*.py")]
+        assert len(paths) > 50                          # the tree was found
+        for path in paths:
+            assert len(path.read_text().splitlines()) <= 600, path.relative_to(ROOT)
 
     def test_api_schemas_import_nothing_of_the_app(self) -> None:
         for path in (ROOT / "api_schemas").glob("*.py"):

@@ -12,6 +12,7 @@ from scipy.optimize import least_squares
 from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
 from app.geometry.estimation import measures as m
 from app.geometry.estimation import plucker as pl
+from app.geometry.estimation.lanes4 import spd_solve
 from tests.geometry.julia_scene import cameras, scene_points, scene_segments
 
 
@@ -203,7 +204,7 @@ class TestSpdSolve:
         G = rng.normal(size=(7, 5, 5))
         A = G @ G.transpose(0, 2, 1) + np.eye(5)
         b = rng.normal(size=(7, 5, 3))
-        x = m.spd_solve(np.moveaxis(A, 0, -1), np.moveaxis(b, 0, -1))
+        x = spd_solve(np.moveaxis(A, 0, -1), np.moveaxis(b, 0, -1))
         assert np.allclose(np.moveaxis(x, -1, 0), np.linalg.solve(A, b), rtol=1e-10)
 
 

@@ -59,7 +59,7 @@ D (below) and ``V_D = V + D (+ tau X X^T)``:
     dx = -V_D^-1 (g_x + W^T dc).
 
 The V_D^-1 [W^T, g_x] come from one batched Cholesky over all points (lines) at once
-(``measures.spd_solve``: arithmetic over lanes, no Python loop over points); the sums are
+(``lanes4.spd_solve``: arithmetic over lanes, no Python loop over points); the sums are
 tensor contractions (BLAS); the 24x24 system is one LAPACK solve.
 
 **Damping.** One dimensionless mu, scaled per block: the cameras by their mean diagonal
@@ -109,6 +109,7 @@ from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInpu
 from . import measures as _m
 from . import plucker as _pl
 from ._normalise import Normalisation, normalisation
+from .lanes4 import spd_solve
 
 MAX_ITERATIONS = 100
 REL_TOL = 1e-10
@@ -210,7 +211,7 @@ class _Points:
         A = self.V + self.D * _EYE4 + tau * self.XX.reshape(4, 4, N)
         B = self.B.reshape(6, 4, N)
         # [V^-1 B^T | V^-1 g] from one solve with seven right-hand sides
-        Y = _m.spd_solve(A, np.concatenate([B.transpose(1, 0, 2), self.g[:, None]], 1))
+        Y = spd_solve(A, np.concatenate([B.transpose(1, 0, 2), self.g[:, None]], 1))
         self.Y = Y
         K = np.einsum("rdn,dsn->rsn", B, Y[:, :6]).reshape(36, N)
         S = (K @ self.XX.T).reshape(2, 3, 2, 3, 4, 4)
@@ -233,7 +234,7 @@ def _structure_step(P: Array, X: Array, d: _Data, mu: float) -> Array:
     V = np.einsum("vkpn,vkqn->pqn", JX, JX)
     tau = np.einsum("ppn->n", V)
     A = V + ((mu * 0.25) * tau) * _EYE4 + tau * (X[:, None] * X[None])
-    out: Array = -_m.spd_solve(A, np.einsum("vkpn,vkn->pn", JX, r))
+    out: Array = -spd_solve(A, np.einsum("vkpn,vkn->pn", JX, r))
     return out
 
 
@@ -273,7 +274,7 @@ class _Lines:
         diag = np.einsum("ppm->pm", self.V)
         self.D = mu * np.maximum(diag, 1e-12 * diag.max(axis=0))
         A = self.V + self.D * _EYE4
-        Y = _m.spd_solve(A, np.concatenate([self.W.transpose(1, 0, 2), self.g[:, None]], 1))
+        Y = spd_solve(A, np.concatenate([self.W.transpose(1, 0, 2), self.g[:, None]], 1))
         self.Y = Y
         return (np.tensordot(self.W, Y[:, :24], ([1, 2], [0, 2])),
                 np.tensordot(self.W, Y[:, 24], ([1, 2], [0, 1])))

@@ -1,0 +1,101 @@
+"""4x4 systems over lanes (component axes first, lanes last), for the measures and the gold
+standard: straight-line arithmetic, a few numpy calls for any number of lanes.
+
+- ``spd_solve``: A x = B for symmetric positive definite A, by Cholesky (the points' 4x4
+  blocks of the triangulation and of the gold standard's Schur complement).
+- ``least_eigenvector4``: the DLT's solution, the longest column of adj(N) (measures'
+  docstring, *Start*).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._arrays import Array
+
+
+def spd_solve(A: Array, B: Array) -> Array:
+    """Solve ``A x = B`` for symmetric positive definite A (k, k, *lanes), B (k, ..., *lanes),
+    by Cholesky over the lanes: straight-line arithmetic, a few numpy calls per column (the
+    factor's column j and the right-hand side are eliminated from the rows below j at once,
+    in the order of the textbook's inner products, so the rounding is theirs). A pivot that
+    is not positive (A singular to rounding) is replaced by a tiny positive one, so the
+    answer stays finite; callers decide degeneracy elsewhere."""
+    k = A.shape[0]
+    tail = (slice(None),) + (None,) * (B.ndim - 1 - (A.ndim - 2))  # B's axes between k, lanes
+    floor = 1e-300 * (1.0 + np.abs(A[0, 0]))
+    S = np.array(A, dtype=np.float64)          # its trailing blocks become the Schur complements
+    y = np.array(np.broadcast_to(B, np.broadcast_shapes(B.shape, (k,) + (1,) * (len(tail) - 1)
+                                                        + A.shape[2:])), dtype=np.float64)
+    cols: list[Array] = []                     # column j of the factor below the diagonal
+    inv: list[Array] = []
+    for j in range(k):
+        inv.append(1.0 / np.sqrt(np.maximum(S[j, j], floor)))
+        c = S[j + 1:, j] * inv[j]
+        cols.append(c)
+        y[j] *= inv[j][tail[1:]]
+        if j + 1 < k:
+            S[j + 1:, j + 1:] -= c[:, None] * c[None]
+            y[j + 1:] -= c[tail] * y[j]
+    x = y
+    for i in reversed(range(k)):
+        t = y[i]
+        for p in range(i + 1, k):
+            t = t - cols[i][p - i - 1][tail[1:]] * x[p]
+        x[i] = t * inv[i][tail[1:]]
+    return x
+
+
+# adj(N) of a 4x4 matrix by Laplace's expansion along rows (0, 1) and (2, 3): its 12 2x2
+# minors ``m[a] m[b] - m[c] m[d]`` (entries of the flattened matrix; (0, 1) then (2, 3), the
+# column pairs 01 02 03 12 13 23), then each cofactor ``sign (m[e0] k[0] - m[e1] k[1] + m[e2]
+# k[2])`` with k the minors of the other pair of rows and the columns other than its own
+_PAIRS = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+
+
+def _adjugate_tables() -> tuple[Array, Array, Array, Array]:
+    pair = {tuple(p): k for k, p in enumerate(_PAIRS.tolist())}
+    a = np.concatenate([_PAIRS[:, 0], 8 + _PAIRS[:, 0]])           # m[row0, col a]
+    b = np.concatenate([4 + _PAIRS[:, 1], 12 + _PAIRS[:, 1]])      # m[row1, col b]
+    minors = np.stack([a, b, a + 4, b - 4])                        # m[a] m[b] - m[c] m[d]
+    entry = np.empty((3, 4, 4), dtype=np.intp)                     # [term, i, c]
+    which = np.empty((3, 4, 4), dtype=np.intp)
+    sign = np.empty((4, 4))
+    for r in range(4):                         # cofactor C[r, col] = adj[col, r]
+        for col in range(4):
+            other = [q for q in range(4) if q != col]
+            # row r's partner in its pair of rows expands the 3x3 minor; the other pair's
+            # 2x2 minors over the remaining columns
+            partner = r ^ 1
+            base = 6 if r < 2 else 0
+            for t, q in enumerate(other):
+                rest = tuple(x for x in other if x != q)
+                entry[t, col, r] = 4 * partner + q
+                which[t, col, r] = base + pair[rest]
+            # sign of the cofactor, of the partner's position among the remaining rows, and
+            # (-1)^r, so that column r is the null vector least_eigenvector4 always took
+            rows = [x for x in range(4) if x != r]
+            sign[col, r] = ((-1) ** (r + col)) * ((-1) ** rows.index(partner)) * (-1) ** r
+    return minors, entry, which, sign
+
+
+_MINORS, _ENTRY, _WHICH, _SIGN = _adjugate_tables()
+
+
+def least_eigenvector4(N: Array) -> tuple[Array, Array]:
+    """For symmetric N (4, 4, *lanes): the longest column of adj(N), as a unit vector
+    (4, *lanes), and its length over |N|_F^3 (*lanes) (0 when N has rank <= 2)."""
+    m = N.reshape((16,) + N.shape[2:])
+    k = m[_MINORS[0]] * m[_MINORS[1]] - m[_MINORS[2]] * m[_MINORS[3]]     # (12, *lanes)
+    t = m[_ENTRY] * k[_WHICH]                                             # (3, 4, 4, *lanes)
+    tail = (slice(None), slice(None)) + (None,) * (N.ndim - 2)
+    cand = (t[0] - t[1] + t[2]) * _SIGN[tail]                             # (4, 4 candidates, ...)
+    n2 = np.einsum("ic...,ic...->c...", cand, cand)      # (4 candidates, *lanes)
+    best = np.argmax(n2, axis=0)
+    v = np.take_along_axis(cand, best[None, None], axis=1)[:, 0]
+    top = np.take_along_axis(n2, best[None], axis=0)[0]
+    size = np.einsum("ij...,ij...->...", N, N)           # |N|_F^2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.sqrt(top) / np.maximum(size, 1e-300) ** 1.5
+        out = v / np.sqrt(np.where(top > 0, top, 1.0))
+    return out, np.where(np.isfinite(rel), rel, 0.0)
