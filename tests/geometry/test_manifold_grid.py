@@ -5,6 +5,7 @@ find. One class per public function."""
 import numpy as np
 
 from app.geometry import manifold
+from app.geometry._arrays import CHUNK
 from app.geometry.manifold import grid, nearest_trifocal
 from app.geometry.trifocal import trifocal_from_cameras
 from tests.geometry import manifold_model as model
@@ -50,6 +51,14 @@ class TestGridDirections:
                 assert np.all(np.isfinite(b))
                 np.testing.assert_allclose(np.max(b.reshape(-1, 3) @ G.T, axis=1), 1.0,
                                            atol=1e-15)
+
+    def test_a_batch_across_the_block_is_its_tensors_alone(self, rng):
+        """The grid is ranked CHUNK tensors at a time: a batch one past the block gives each
+        tensor the starts it gets alone (batch == loop)."""
+        T = unit(rng.normal(size=(CHUNK + 1, 3, 3, 3)))
+        b = grid.grid_directions(T)
+        for i in (0, CHUNK - 1, CHUNK):
+            np.testing.assert_array_equal(b[i], grid.grid_directions(T[i:i + 1])[0])
 
     def test_starts_minimise_over_a_and_over_the_grid(self, rng):
         T = unit(rng.normal(size=(200, 3, 3, 3)))

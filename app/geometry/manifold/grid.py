@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .._arrays import Array
+from .._arrays import CHUNK, Array
 from .._sym3 import ENTRIES, largest_eigenvalue
 
 
@@ -34,14 +34,11 @@ _GRID_CLOSE = np.abs(_GRID @ _GRID.T) >= GRID_APART      # (G, G): within 26 deg
 # random tensors: the same two starts for every one, in 9.8 ms against 17.5); where two are
 # that close, either is as good a start for the Newton steps, which run in float64
 _GRID32 = _GRID.astype(np.float32)
-# the grid's arrays for this many tensors at a time stay in cache (G x 9 float32 per tensor,
-# about 4 KB with C's entries): 8,192 random tensors took 1.9-2.5 us each in blocks of 1,024
-# and 3.2-3.7 in blocks of the core's CHUNK (4,096), about a tenth of a far tensor's distance.
-# The grid's directions one after another over blocks of CHUNK (each direction's rows in
-# cache, no block size of its own) took the same at 1,000 and 8,192 tensors (5.1 against 5.2,
-# 2.56 against 2.47 us each) and 27x the time at 20 (2.3 ms: 60 rounds of numpy calls), which
-# is a far tensor's request: so the grid keeps its block.
-GRID_ITEMS = 1024
+# The grid is ranked CHUNK tensors at a time, the core's one block size (G x 15 float32 per
+# tensor, about 3.6 MB a block). A block of its own of 1,024 tensors had been 1.5-1.9x faster
+# on an Intel host; on this AMD EPYC one (512 KB of L2), in turns, CHUNK took 0.97-1.03x its
+# time at 20-8,192 random tensors and 1.14x at 30,000 (2.05 against 1.81 us a tensor, about 2%
+# of a far tensor's distance of 12 us): not worth a threshold of its own (issue 30).
 
 
 def grid_directions(T: Array) -> Array:
@@ -57,8 +54,8 @@ def grid_directions(T: Array) -> Array:
     K = T.shape[0]
     G = _GRID.shape[0]
     pick = np.empty((2, K), dtype=np.int64)
-    for lo in range(0, K, GRID_ITEMS):
-        hi = min(K, lo + GRID_ITEMS)
+    for lo in range(0, K, CHUNK):
+        hi = min(K, lo + CHUNK)
         n = hi - lo
         X = np.ascontiguousarray(T[lo:hi].transpose(3, 1, 2, 0),
                                  dtype=np.float32).reshape(3, 9 * n)
