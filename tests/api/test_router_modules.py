@@ -1,6 +1,6 @@
 """The shape of app/routers and api_schemas as a maintainer finds it: no import cycle among
-the routers' modules, no module of the app over 600 lines, and api_schemas importing nothing of the app
-(clients import it alone)."""
+the routers' modules, no module of the app over 600 lines, and api_schemas importing nothing
+of the app (clients import it alone)."""
 
 from __future__ import annotations
 
