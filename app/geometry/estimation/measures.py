@@ -551,12 +551,6 @@ def segment_fit(cameras: Any, segments: Any, *,
                       np.broadcast_to(done, (B, M)).reshape(batch + (M,)))
 
 
-def optimal_lines(cameras: Any, segments: Any, *,
-                  max_iterations: int = MAX_ITERATIONS) -> Array:
-    """The optimal 3D lines (..., M, 6), unit Plücker vectors (``segment_fit``)."""
-    return segment_fit(cameras, segments, max_iterations=max_iterations).lines3d
-
-
 def segment_residuals(cameras: Any, segments: Any) -> Array:
     """docs/conventions.md §4's segment residual (..., M): RMS of the six orthogonal distances
     (pixels) of the end points to the projections of the optimal 3D line."""
