@@ -10,6 +10,7 @@ import pytest
 from app import geometry
 from app.geometry.errors import DeadlineExceeded
 from tests.api.conftest import MakeClient
+from tests.api.npy_bodies import npy
 from tests.api.problems import problem
 
 
@@ -29,11 +30,14 @@ class TestTrifocalCheckBatch:
     """POST /v1/trifocal/check/batch past TRIFOCAL_REQUEST_TIMEOUT_S."""
 
     def test_core_deadline_gives_503(self, make_client: MakeClient) -> None:
-        # The core checks the deadline itself (check_tensors' `deadline`).
+        # The core checks the deadline itself (check_tensors' `deadline`). An .npy body is
+        # decoded in about a millisecond, so the deadline falls in the distance computation
+        # (20,000 tensors: about 0.3 s of it here, six times the timeout), not in the parse.
         client = make_client(request_timeout_s=0.05)
-        tensors = np.random.default_rng(5).normal(size=(3000, 3, 3, 3)).tolist()
+        tensors = np.random.default_rng(5).normal(size=(20000, 3, 3, 3))
         start = time.monotonic()
-        r = client.post("/v1/trifocal/check/batch", json={"tensors": tensors})
+        r = client.post("/v1/trifocal/check/batch", content=npy(tensors),
+                        headers={"content-type": "application/x-npy"})
         problem(r, 503, "deadline_exceeded")
         assert time.monotonic() - start < 2.5
         assert client.get("/healthz").status_code == 200
