@@ -145,11 +145,11 @@ class TestLiveServer:
                                                                 "Origin": ORIGIN})
             assert ok.status_code == 200
             assert ok.headers["access-control-allow-origin"] == ORIGIN
-            # 0.3 s deadline: a batch that takes seconds (40,000 random tensors, each restarted
-            # from the grid: about 30 us apiece) gets a 503 on time. In npy, so that the request
-            # itself costs little.
+            # 0.3 s deadline: a batch that takes seconds (100,000 random tensors, each restarted
+            # from the grid: about 17 us apiece, 1.7 s) gets a 503 on time. In npy, so that the
+            # request itself costs little (21.6 MB, parsed in milliseconds).
             body = io.BytesIO()
-            np.save(body, np.random.default_rng(9).normal(size=(40_000, 3, 3, 3)))
+            np.save(body, np.random.default_rng(9).normal(size=(100_000, 3, 3, 3)))
             start = time.monotonic()
             slow = http.post("/v1/trifocal/check/batch", content=body.getvalue(),
                              headers={"X-API-Key": API_KEY, "Content-Type": "application/x-npy"})
