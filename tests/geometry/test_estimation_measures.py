@@ -201,11 +201,30 @@ class TestPointTerms:
 
 class TestSpdSolve:
     def test_equals_lapack(self, rng):
-        G = rng.normal(size=(7, 5, 5))
-        A = G @ G.transpose(0, 2, 1) + np.eye(5)
-        b = rng.normal(size=(7, 5, 3))
+        G = rng.normal(size=(7, 4, 4))
+        A = G @ G.transpose(0, 2, 1) + np.eye(4)
+        b = rng.normal(size=(7, 4, 3))
         x = spd_solve(np.moveaxis(A, 0, -1), np.moveaxis(b, 0, -1))
         assert np.allclose(np.moveaxis(x, -1, 0), np.linalg.solve(A, b), rtol=1e-10)
+        one = spd_solve(np.moveaxis(A, 0, -1), np.moveaxis(b[:, :, 0], 0, -1))
+        assert np.allclose(one.T, np.linalg.solve(A, b[:, :, :1])[:, :, 0], rtol=1e-10)
+
+    def test_ill_conditioned_to_its_condition(self, rng):
+        # eigenvalues 1 .. 1e-8 in a random frame: Cramer's rule alone is off by up to 7e-5
+        # here; with its refinement the error stays within cond * eps, as Cholesky's
+        Q = np.linalg.qr(rng.normal(size=(200, 4, 4)))[0]
+        A = Q @ (np.array([1.0, 1e-2, 1e-5, 1e-8])[:, None] * Q.transpose(0, 2, 1))
+        b = rng.normal(size=(200, 4))
+        x = spd_solve(np.moveaxis(A, 0, -1), b.T).T
+        ref = np.linalg.solve(A, b[..., None])[..., 0]
+        err = np.abs(x - ref).max(axis=1) / np.abs(ref).max(axis=1)
+        assert err.max() < 1e8 * 1e-15 * 100
+
+    def test_singular_stays_finite(self):
+        A = np.zeros((4, 4, 2))
+        A[0, 0] = 1.0                  # rank one: no solution, but no NaN or inf either
+        x = spd_solve(A, np.ones((4, 2)))
+        assert np.isfinite(x).all()
 
 
 class TestSegmentFit:

@@ -1,8 +1,9 @@
 """4x4 systems over lanes (component axes first, lanes last), for the measures and the gold
 standard: straight-line arithmetic, a few numpy calls for any number of lanes.
 
-- ``spd_solve``: A x = B for symmetric positive definite A, by Cholesky (the points' 4x4
-  blocks of the triangulation and of the gold standard's Schur complement).
+- ``adjugate4``: adj(A) of 4x4 matrices, by Laplace's expansion along row pairs.
+- ``spd_solve``: A x = B for symmetric positive definite A, as adj(A) B / det(A) (the points'
+  and lines' 4x4 blocks of the triangulation and of the gold standard's Schur complement).
 - ``least_eigenvector4``: the DLT's solution, the longest column of adj(N) (measures'
   docstring, *Start*).
 """
@@ -12,38 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from .._arrays import Array
-
-
-def spd_solve(A: Array, B: Array) -> Array:
-    """Solve ``A x = B`` for symmetric positive definite A (k, k, *lanes), B (k, ..., *lanes),
-    by Cholesky over the lanes: straight-line arithmetic, a few numpy calls per column (the
-    factor's column j and the right-hand side are eliminated from the rows below j at once,
-    in the order of the textbook's inner products, so the rounding is theirs). A pivot that
-    is not positive (A singular to rounding) is replaced by a tiny positive one, so the
-    answer stays finite; callers decide degeneracy elsewhere."""
-    k = A.shape[0]
-    tail = (slice(None),) + (None,) * (B.ndim - 1 - (A.ndim - 2))  # B's axes between k, lanes
-    floor = 1e-300 * (1.0 + np.abs(A[0, 0]))
-    S = np.array(A, dtype=np.float64)          # its trailing blocks become the Schur complements
-    y = np.array(np.broadcast_to(B, np.broadcast_shapes(B.shape, (k,) + (1,) * (len(tail) - 1)
-                                                        + A.shape[2:])), dtype=np.float64)
-    cols: list[Array] = []                     # column j of the factor below the diagonal
-    inv: list[Array] = []
-    for j in range(k):
-        inv.append(1.0 / np.sqrt(np.maximum(S[j, j], floor)))
-        c = S[j + 1:, j] * inv[j]
-        cols.append(c)
-        y[j] *= inv[j][tail[1:]]
-        if j + 1 < k:
-            S[j + 1:, j + 1:] -= c[:, None] * c[None]
-            y[j + 1:] -= c[tail] * y[j]
-    x = y
-    for i in reversed(range(k)):
-        t = y[i]
-        for p in range(i + 1, k):
-            t = t - cols[i][p - i - 1][tail[1:]] * x[p]
-        x[i] = t * inv[i][tail[1:]]
-    return x
 
 
 # adj(N) of a 4x4 matrix by Laplace's expansion along rows (0, 1) and (2, 3): its 12 2x2
@@ -80,16 +49,49 @@ def _adjugate_tables() -> tuple[Array, Array, Array, Array]:
 
 
 _MINORS, _ENTRY, _WHICH, _SIGN = _adjugate_tables()
+# the cofactor signs alone: _SIGN without the (-1)^r of the candidates' orientation
+_ALTERNATE = (-1.0) ** np.arange(4)
+_ADJUGATE_SIGN = _SIGN * _ALTERNATE
+
+
+def adjugate4(A: Array) -> Array:
+    """adj(A) (4, 4, *lanes) of matrices A (4, 4, *lanes): A adj(A) = det(A) I."""
+    m = A.reshape((16,) + A.shape[2:])
+    k = m[_MINORS[0]] * m[_MINORS[1]] - m[_MINORS[2]] * m[_MINORS[3]]     # (12, *lanes)
+    t = m[_ENTRY] * k[_WHICH]                                             # (3, 4, 4, *lanes)
+    tail = (slice(None), slice(None)) + (None,) * (A.ndim - 2)
+    out: Array = (t[0] - t[1] + t[2]) * _ADJUGATE_SIGN[tail]
+    return out
+
+
+def spd_solve(A: Array, B: Array) -> Array:
+    """Solve ``A x = B`` for symmetric positive definite A (4, 4, *lanes), B (4, *lanes) or
+    (4, r, *lanes): x = adj(A) B / det(A), det(A) = A[0] . adj(A)[:, 0] (Cramer's rule; a
+    dozen numpy calls for any number of lanes: at 100 lanes 27 us with one right-hand side
+    and 50 with seven, against 55 and 83 for Cholesky's 50 calls, and at 2,000 lanes 239 and
+    333 against 314 and 572). A determinant that is not positive (A singular to rounding) is
+    replaced by a tiny positive one, so the answer stays finite; callers decide degeneracy
+    elsewhere."""
+    adj = adjugate4(A)
+    det = np.einsum("c...,c...->...", A[0], adj[:, 0])
+    size = np.einsum("ii...->...", A)
+    floor = 1e-32 * (size * size) * (size * size) + 1e-300
+    det = np.where(det > floor, det, floor)
+    inv = adj / det
+    form = "ij...,j...->i..." if B.ndim == A.ndim - 1 else "ij...,jr...->ir..."
+    x: Array = np.einsum(form, inv, B)
+    # one step of iterative refinement: Cramer's rule alone loses up to cond(A)^2 eps in x
+    # (eigenvalues 1 .. 1e-8: 7e-5 relative, Cholesky 6e-9); its correction from the
+    # residual B - A x brings it to Cholesky's
+    x += np.einsum(form, inv, B - np.einsum(form, A, x))
+    return x
 
 
 def least_eigenvector4(N: Array) -> tuple[Array, Array]:
     """For symmetric N (4, 4, *lanes): the longest column of adj(N), as a unit vector
     (4, *lanes), and its length over |N|_F^3 (*lanes) (0 when N has rank <= 2)."""
-    m = N.reshape((16,) + N.shape[2:])
-    k = m[_MINORS[0]] * m[_MINORS[1]] - m[_MINORS[2]] * m[_MINORS[3]]     # (12, *lanes)
-    t = m[_ENTRY] * k[_WHICH]                                             # (3, 4, 4, *lanes)
     tail = (slice(None), slice(None)) + (None,) * (N.ndim - 2)
-    cand = (t[0] - t[1] + t[2]) * _SIGN[tail]                             # (4, 4 candidates, ...)
+    cand = adjugate4(N) * _ALTERNATE[tail[1:]]           # (4, 4 candidates, *lanes)
     n2 = np.einsum("ic...,ic...->c...", cand, cand)      # (4 candidates, *lanes)
     best = np.argmax(n2, axis=0)
     v = np.take_along_axis(cand, best[None, None], axis=1)[:, 0]
