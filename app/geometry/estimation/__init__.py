@@ -199,7 +199,8 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
     if fit.fitted is not None and fit.converged and all_fitted:
         pr, sr = fit.fitted
     else:
-        pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
+        pr = (point_residuals(fit.cameras, c.points, conditioning=n.nm) if len(c.points)
+              else np.empty(0))
         sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))

@@ -14,7 +14,6 @@ import numpy as np
 
 from .._arrays import Array
 
-
 # adj(N) of a 4x4 matrix by Laplace's expansion along rows (0, 1) and (2, 3): its 12 2x2
 # minors ``m[a] m[b] - m[c] m[d]`` (entries of the flattened matrix; (0, 1) then (2, 3), the
 # column pairs 01 02 03 12 13 23), then each cofactor ``sign (m[e0] k[0] - m[e1] k[1] + m[e2]

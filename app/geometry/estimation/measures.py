@@ -36,7 +36,7 @@ J_v`` and ``g = sum J_v^T r_v`` (both orthogonal to X), the damped step of the 3
 the tangent space, ``delta = -B (B^T V B + mu I)^-1 B^T g`` for an orthonormal basis B of X's
 complement, equals ``-(V + mu I + tau X X^T)^-1 g`` for any tau > 0: X is an eigenvector of
 that matrix and g is orthogonal to it, so the solution is too. The 4x4 positive definite
-system is solved by Cholesky over lanes (``lanes4.spd_solve``); the point is retracted as
+system is solved over lanes (``lanes4.spd_solve``); the point is retracted as
 ``unit(X + delta)``. Each lane (point) keeps its own mu, by Nielsen's rule on the gain ratio
 (actual over predicted decrease; ``gold``'s docstring), and a step that does not lower its
 cost is refused. A lane has converged when the model predicts, or a step taken makes, a
@@ -78,16 +78,22 @@ from .. import _kernels as _k
 from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DegenerateConfigurationError, InvalidInputError
-from ._normalise import normalisation
+from ._normalise import Normalisation, normalisation
 from .lanes4 import least_eigenvector4, spd_solve
 from .plucker import cross_lanes, orthonormal, plucker, plucker_tangent, rotate_line, unit_lanes
 
 # Gauss-Newton steps of the triangulations; converged when a step lowers the cost by at most
-# REL_TOL of it (or the cost is below ABS_TOL squared pixels)
+# REL_TOL of it (or the cost is below ABS_TOL squared pixels); REL_TOL is the gold standard's:
+# the step that meets it is taken, so the cost is then within about REL_TOL^2 of its minimum
 MAX_ITERATIONS = 50
-REL_TOL = 1e-12
+REL_TOL = 1e-10
 ABS_TOL = 1e-26
-MU_START = 1e-6          # times tr(V) / 4
+# The first damping, times tr(V) / 4. A point's depth is constrained far less than its image
+# position (V's least tangent eigenvalue is 1e-5 - 1e-6 of its trace in Julia's scene), so
+# 1e-6 damped the depth steps until mu had shrunk by 1/3 a step: 6 steps from the DLT to
+# 1e-12 at N = 100. At 1e-9 the DLT's Gauss-Newton steps converge quadratically: cost above
+# its minimum 0.18, 2e-8, 1e-15 (median over the points), 3 steps.
+MU_START = 1e-9
 MU_MAX = 1e16            # times tr(V): the lane stops
 # converged lanes leave the loop once they are at least this fraction of those in it and
 # this many: compacting costs about 15 numpy calls, and below a few hundred lanes an
@@ -456,10 +462,24 @@ def triangulate_points(cameras: Any, points: Any, *,
     return point_fit(cameras, points, max_iterations=max_iterations).points3d
 
 
-def point_residuals(cameras: Any, points: Any) -> Array:
+def point_residuals(cameras: Any, points: Any, *,
+                    conditioning: Normalisation | None = None) -> Array:
     """docs/conventions.md §4's point residual (..., N): RMS over the three views of the pixel
-    distance from each observed point to the reprojection of its optimal 3D point."""
-    return point_fit(cameras, points).residuals
+    distance from each observed point to the reprojection of its optimal 3D point.
+
+    ``conditioning``: Hartley's normalisation of the problem when the caller (an estimator)
+    has it, for one problem, cameras (3, 3, 4) and points (N, 3, 2) it has validated: they
+    are conditioned by it as ``point_fit`` conditions them (the same numbers when it is the
+    points' own), without validating or normalising again and without the reprojections."""
+    if conditioning is None:
+        return point_fit(cameras, points).residuals
+    H, s = conditioning.H, conditioning.scale
+    Pn = np.einsum("vij,vjk->vik", H, cameras)
+    Pn = Pn / np.sqrt(np.einsum("vij,vij->v", Pn, Pn))[:, None, None]
+    x = np.ascontiguousarray((points * s[:, None] + H[:, :2, 2]).transpose(1, 2, 0))
+    _, r, _ = triangulate_lanes(Pn[..., None], x, (1.0 / s)[:, None], MAX_ITERATIONS)
+    out: Array = np.sqrt(_sum_squares(r) / 3.0)
+    return out
 
 
 # --- segments ---------------------------------------------------------------------------------
