@@ -156,9 +156,8 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                           "end points only enter the linear and algebraic steps that start it")
     # the normalisation of the points and segments is the gold standard's: with lines it was
     # computed from those only when there are neither points nor segments
-    gs = gold_standard(cams, c.points if len(c.points) else None,
-                       c.segments if len(c.segments) else None, deadline=deadline,
-                       conditioning=nm)
+    gs = gold_standard(cams, c.points, c.segments, deadline=deadline, conditioning=nm,
+                       checked=True)
     return _of_cameras(gs.cameras, alg_iterations + gs.iterations, gs.converged,
                        (gs.point_residuals, gs.segment_residuals))
 

@@ -439,7 +439,8 @@ def _to_pixels(nz: Normalisation, s: _State) -> tuple[Array, Array, Array]:
 
 def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
                   deadline: float | None = None, max_iterations: int = MAX_ITERATIONS,
-                  conditioning: Normalisation | None = None) -> GoldStandard:
+                  conditioning: Normalisation | None = None, checked: bool = False
+                  ) -> GoldStandard:
     """The maximum-likelihood cameras, points and lines (module docstring), with the
     restarts of a barely constrained problem (``restarts``).
 
@@ -456,11 +457,16 @@ def gold_standard(cameras0: Any, points: Any = None, segments: Any = None, *,
     conditioning : Normalisation, optional
         Hartley's normalisation of these points and segments when the caller has it (the
         answer is the same; it is not computed again).
+    checked : bool
+        The caller (``estimate_trifocal``) has validated them: cameras0 a finite (3, 3, 4)
+        array of its own fit, points (N, 3, 2) and segments (M, 3, 4) finite arrays (either
+        may be empty, not both); they are used as they are.
     """
-    fit = _gold_standard(cameras0, points, segments, deadline, max_iterations, conditioning)
+    P0, pts, segs = ((np.asarray(cameras0), np.asarray(points), np.asarray(segments))
+                     if checked else _validated(cameras0, points, segments))
+    fit = _gold_standard(P0, pts, segs, deadline, max_iterations, conditioning)
     equations = 4 * len(fit.point_residuals) + 2 * len(fit.segment_residuals)
     if equations < RESTART_BELOW and fit.rms > FLOOR_RMS:
-        _, pts, segs = _validated(cameras0, points, segments)
         fit = restarts(fit, pts, segs, deadline, max_iterations)
     return fit
 
@@ -482,27 +488,24 @@ continued to convergence; only problems below ``RESTART_BELOW`` equations take t
         keep_p = np.arange(len(pts)) != i
         keep_s = np.arange(len(segs)) != i - len(pts)
         try:
-            sub = _gold_standard(fit.cameras, pts[keep_p] if keep_p.any() else None,
-                                 segs[keep_s] if keep_s.any() else None, deadline,
+            sub = _gold_standard(fit.cameras, pts[keep_p], segs[keep_s], deadline,
                                  RESTART_ITERATIONS)
-            again = _gold_standard(sub.cameras, pts if len(pts) else None,
-                                   segs if len(segs) else None, deadline, RESTART_ITERATIONS)
+            again = _gold_standard(sub.cameras, pts, segs, deadline, RESTART_ITERATIONS)
         except DegenerateConfigurationError:
             continue                 # that subset is degenerate: no restart from it
         total += sub.iterations + again.iterations
         if again.rms < best.rms * (1 - RESTART_GAIN):
             best = again
     if best is not fit and not best.converged:
-        best = _gold_standard(best.cameras, pts if len(pts) else None,
-                              segs if len(segs) else None, deadline, max_iterations)
+        best = _gold_standard(best.cameras, pts, segs, deadline, max_iterations)
         total += best.iterations
     return GoldStandard(best.cameras, best.points3d, best.lines3d, best.rms, fit.start_rms,
                         best.point_residuals, best.segment_residuals, total, best.converged)
 
 
-def _gold_standard(cameras0: Any, points: Any, segments: Any, deadline: float | None,
+def _gold_standard(P0: Array, pts: Array, segs: Array, deadline: float | None,
                    max_iterations: int, nz: Normalisation | None = None) -> GoldStandard:
-    P0, pts, segs = _validated(cameras0, points, segments)
+    """The fit from validated cameras (3, 3, 4), points (N, 3, 2) and segments (M, 3, 4)."""
     if nz is None:
         nz = normalisation(points=pts if len(pts) else None,
                            segments=segs if len(segs) else None)
