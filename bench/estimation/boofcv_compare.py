@@ -97,7 +97,7 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
             kind = "outliers" if ours_name == "robust" else "clean"
             acc: dict[str, list[float]] = {"ours_rms": [], "ours_s": [], "boof_rms": [],
                                            "boof_s": [], "ours_prec": [], "ours_rec": [],
-                                           "boof_prec": [], "boof_rec": []}
+                                           "boof_prec": [], "boof_rec": [], "ours_core_s": []}
             fails = {"ours": 0, "boofcv": 0}
             for cid, c in cases.items():
                 if c["n"] != n or c["kind"] != kind:
@@ -113,6 +113,8 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
                 else:
                     acc["ours_rms"].append(m.point_measure(r["P"], x[sel]).rms)
                     acc["ours_s"].append(_ours_time(ours, ours_name, x, r["seconds"]))
+                    if ours_name == "linear":
+                        acc["ours_core_s"].append(_linear_core_time(x))
                     if "inliers" in r:
                         p, q = m.precision_recall(r["inliers"], sel)
                         acc["ours_prec"].append(p)
@@ -138,6 +140,8 @@ def compare(ns: tuple[int, ...], trials: int, skip: bool, ours: Any) -> dict[str
             if row["ours_rms"] is not None and row["boof_rms"] is not None:
                 row["rms_ratio"] = row["ours_rms"] / row["boof_rms"]
                 row["time_ratio"] = row["ours_s"] / row["boof_s"]
+                if row["ours_core_s"] is not None:
+                    row["core_time_ratio"] = row["ours_core_s"] / row["boof_s"]
             rows.append(row)
             print(f"  BoofCV N={n} {ours_name} vs {b_name}: {row}", flush=True)
     out["rows"] = rows
@@ -174,3 +178,24 @@ def _ours_time(ours: Any, name: str, x: np.ndarray, first: float) -> float:
             r = ours(name, points=x)
         ts.append(r.get("seconds", first))
     return statistics.median(ts)
+
+
+def _linear_core_time(x: np.ndarray) -> float:
+    """Median of 5 runs (after one) of the part of our linear estimate that BoofCV's time
+    covers: TrifocalLinearPoint7.process (the normalised linear solution, its epipoles and the
+    tensor with them) and MultiViewOps.trifocalToCameraMatrices, i.e. our validation,
+    normalisation, linear solution and cameras (``estimate_trifocal``'s own ``_fit``), without
+    what every answer of ours also carries (SPEC §4: the residuals by optimal triangulation,
+    the distance to the manifold, the F's and epipoles of trifocal_from_cameras)."""
+    from app.geometry import estimation as est
+    from app.geometry.estimation import linear
+    from app.geometry.operations import Diagnostics
+
+    def once() -> float:
+        t0 = time.perf_counter()
+        c = linear.correspondences(x)
+        est._fit(c, linear.normalise(c), "linear", Diagnostics(), None)
+        return time.perf_counter() - t0
+
+    once()
+    return statistics.median(once() for _ in range(5))

@@ -106,6 +106,13 @@ def goals(d: dict[str, Any]) -> list[list[Any]]:
         ms = [f(None if v is None else v * 1e3) for v in (os_, bs)]
         g.append([f"{label}: time ours / BoofCV", f"{ms[0]} / {ms[1]} ms",
                   t, "< 1", met(None if t is None else t < 1)])
+        core = row.get("ours_core_s")
+        if core is not None:   # beside the goal, not for it: the work BoofCV's time covers
+            c = row.get("core_time_ratio")
+            g.append([f"{label}: time of the tensor and its cameras alone (BoofCV's work; not "
+                      "the goal, which is the whole answer) ours / BoofCV",
+                      f"{f(core * 1e3)} / {ms[1]} ms", c, "(< 1)",
+                      "(" + met(None if c is None else c < 1) + ")"])
     return g
 
 
@@ -113,7 +120,7 @@ def section(d: dict[str, Any]) -> str:
     g = goals(d)
     n_met = sum(1 for r in g if r[4] == "**met**")
     n_not = sum(1 for r in g if r[4] == "**not met**")
-    n_none = len(g) - n_met - n_not
+    n_none = sum(1 for r in g if r[4] == "–")   # the rows in brackets are beside the goals
     out = [f"## 9. Estimation (issue 27): {n_met} goals met, {n_not} not met, "
            f"{n_none} not measured",
            "",
@@ -237,6 +244,11 @@ def section(d: dict[str, Any]) -> str:
                        "median s", "Julià set: precision / recall",
                        "ceiling: worst precision / recall", "our worst triplet: ceiling's "
                        "precision"], rows), ""]
+    load = (d.get("speed") or {}).get("load_average")
+    if load:
+        out += [f"Load average (1 min) of this 2-core host during the speed part: "
+                f"{f(load[0], 2)} at its start, {f(load[1], 2)} at its end; its estimates were "
+                "taken in turns over the three cases.", ""]
     hist = d.get("speed_history") or []
     if hist:
         out += ["### Speed in the last runs (median wall ms; the host is shared)", "",
@@ -271,6 +283,8 @@ def section(d: dict[str, Any]) -> str:
                  r.get("rms_ratio"),
                  None if r.get("ours_s") is None else r["ours_s"] * 1e3,
                  None if r.get("boof_s") is None else r["boof_s"] * 1e3, r.get("time_ratio"),
+                 None if r.get("ours_core_s") is None else r["ours_core_s"] * 1e3,
+                 r.get("core_time_ratio"),
                  f"{f(r.get('ours_prec'))} / {f(r.get('boof_prec'))}; "
                  f"{f(r.get('ours_rec'))} / {f(r.get('boof_rec'))}" if r["ours"] == "robust"
                  else "", f"{r['failures']['ours']} / {r['failures']['boofcv']}"]
@@ -284,11 +298,14 @@ def section(d: dict[str, Any]) -> str:
                 "keep only ~60% of the genuine matches at σ = 1). Precision and recall against "
                 "the genuine matches. Our times include what every answer carries (the "
                 "residuals by optimal triangulation, the distance to the manifold); BoofCV's "
-                "the tensor and its cameras only. Times: median wall time of "
+                "the tensor and its cameras only: for the linear pair the time of that same "
+                "part of ours is given beside (validation, normalisation, linear solution, "
+                "cameras). Times: median wall time of "
                 "one estimate after warm-up, both in process on one core. "
                 f"{bo.get('boofcv') or ''}", "",
                 table(["N", "ours / BoofCV", "RMS ours", "RMS BoofCV", "ratio", "ms ours",
-                       "ms BoofCV", "time ratio", "precision; recall, ours / BoofCV",
+                       "ms BoofCV", "time ratio", "ms ours, tensor + cameras", "its ratio",
+                       "precision; recall, ours / BoofCV",
                        "failures ours / BoofCV"], rows), ""]
     return "\n".join(out)
 

@@ -53,6 +53,7 @@ PUBLISHED = {"fountain-P11": {"bundle_adjustment": 0.281, "linear_tft": 2.40,
              "Herz-Jesu-P8": {"bundle_adjustment": 0.372, "linear_tft": 4.81,
                               "best_nonlinear_tft": 3.48, "triplets": 50}}
 ROBUST_SIGMA = 1.0 / 3.0
+SPEED_ROUNDS = 7
 
 
 def _load_module() -> Any:
@@ -345,30 +346,49 @@ def agreement() -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------- speed
 
-def timed(fn: Any, repeat: int) -> dict[str, float]:
-    """Median wall seconds (the figure) and this thread's CPU seconds beside it (on a shared
-    machine they part by the time other processes took the core)."""
-    fn()
-    ts, cpu = [], []
-    for _ in range(repeat):
-        c0, t0 = time.thread_time(), time.perf_counter()
+def _samples(cases: dict[str, tuple[Any, int]], rounds: int
+             ) -> dict[str, list[tuple[float, float]]]:
+    """(wall, this thread's CPU) seconds of each case's estimates (fn, how many), taken in
+    ``rounds`` turns over the cases, each case warmed up once first."""
+    out: dict[str, list[tuple[float, float]]] = {k: [] for k in cases}
+    for fn, _ in cases.values():
         fn()
-        ts.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
-    return {"median_s": statistics.median(ts), "best_s": min(ts),
-            "cpu_median_s": statistics.median(cpu), "repeat": repeat}
+    for r in range(rounds):
+        for k, (fn, repeat) in cases.items():
+            for _ in range(r, repeat, rounds):
+                c0, t0 = time.thread_time(), time.perf_counter()
+                fn()
+                out[k].append((time.perf_counter() - t0, time.thread_time() - c0))
+    return out
+
+
+def _summary(xs: list[tuple[float, float]]) -> dict[str, float]:
+    """Median wall seconds (the figure) and the thread's CPU seconds beside it (on a shared
+    machine they part by the time other processes took the core)."""
+    return {"median_s": statistics.median(w for w, _ in xs), "best_s": min(w for w, _ in xs),
+            "cpu_median_s": statistics.median(c for _, c in xs), "repeat": len(xs)}
 
 
 def speed(repeat: int) -> dict[str, Any]:
+    """The speed goals' cases, in this process, their estimates taken in turns over the
+    cases (SPEED_ROUNDS turns), not each case's all at once: on a shared host the load
+    changes from one second to the next, and 21 estimates of 2 ms in a row measured whatever
+    it was in those 50 ms (gold N = 100: 4.5 ms here against 2.8 ms in speed_ab's worker a
+    few minutes later). This process's state is not what differs: after the accuracy parts
+    (scipy, the reference fits) it measured 2.44 ms against 2.42 for a fresh worker, asked
+    in turns. The load average at the start and the end is recorded beside."""
     if ESTIMATE is None:
         return {"error": MISSING}
-    out: dict[str, Any] = {}
+    cases: dict[str, tuple[Any, int]] = {}
     for n in (100, 2000):
         s = synthetic_scene(n, sigma=1.0, seed=7 + n)
-        out[f"gold_standard_n{n}"] = timed(lambda s=s: ESTIMATE(points=s.points), repeat)
-    s = synthetic_scene(1000, sigma=ROBUST_SIGMA, seed=99, outlier_fraction=0.5)
-    out["robust_50pct_n1000"] = timed(lambda: ESTIMATE(points=s.points, robust=ROBUST(seed=0)),
-                                      max(3, repeat // 2))
+        cases[f"gold_standard_n{n}"] = (lambda s=s: ESTIMATE(points=s.points), repeat)
+    o = synthetic_scene(1000, sigma=ROBUST_SIGMA, seed=99, outlier_fraction=0.5)
+    cases["robust_50pct_n1000"] = (lambda: ESTIMATE(points=o.points, robust=ROBUST(seed=0)),
+                                   max(3, repeat // 2))
+    load = os.getloadavg()[0]
+    out: dict[str, Any] = {k: _summary(v) for k, v in _samples(cases, SPEED_ROUNDS).items()}
+    out["load_average"] = [load, os.getloadavg()[0]]
     return out
 
 
@@ -467,7 +487,8 @@ def main(argv: list[str] | None = None) -> int:
         hist = [h for h in (old.get("speed_history", []) if args.out.exists() else [])]
         if not q and "error" not in data["speed"]:
             hist.append({"date": data["date"], "commit": data["commit"],
-                         **{k: v["median_s"] for k, v in data["speed"].items()}})
+                         **{k: v["median_s"] for k, v in data["speed"].items()
+                            if isinstance(v, dict)}})
         data["speed_history"] = hist[-8:]
         if args.baseline is not None:
             from bench.estimation import speed_ab
