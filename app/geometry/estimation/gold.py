@@ -106,6 +106,7 @@ import numpy as np
 from .._arrays import Array, as_array
 from ..camera import validate_cameras
 from ..errors import DeadlineExceeded, DegenerateConfigurationError, InvalidInputError
+from ..lines import centre_of_rows
 from . import measures as _m
 from . import plucker as _pl
 from ._normalise import Normalisation, normalisation
@@ -285,6 +286,7 @@ class _Lines:
 
 
 _EYE4 = np.eye(4)[..., None]
+_EYE24 = np.eye(24)
 _COLUMNS = np.arange(4)
 
 
@@ -334,14 +336,14 @@ def _step(b: _Blocks, s: _State, mu: float) -> tuple[Array, list[Array], float]:
     """The damped Gauss-Newton step (camera part (24,), the parts of points and lines) and
     its predicted decrease (module docstring)."""
     Uc, gc = b.normal()
-    camera_damping = mu * np.trace(Uc) / 24.0
-    S = Uc + camera_damping * np.eye(24)
+    camera_damping = mu * Uc.trace() / 24.0
+    S = Uc + camera_damping * _EYE24
     rhs = -gc
     for part in b.parts:
         dS, drhs = part.reduce(mu)
         S -= dS
         rhs += drhs
-    tau = np.trace(S) / 24.0
+    tau = S.trace() / 24.0
     n = _null_directions(s.P)
     S += tau * (n @ n.T)
     dc = np.linalg.solve(S, rhs)
@@ -380,7 +382,7 @@ def _canonical_frame(Pn: Array) -> Array:
     the two parts. So the frame the fit starts in depends on the start's geometry only, not
     on the frame it came in: the answer is the same for any projective change of the start,
     and its conditioning is that of the cameras."""
-    C = np.linalg.svd(Pn[0])[2][-1]
+    C = centre_of_rows(Pn[0])        # its scale and sign change nothing below
     Q = Pn @ np.linalg.inv(np.vstack([Pn[0], C[None]]))
     A, a = Q[1, :, :3], Q[1, :, 3]
     aa = float(a @ a)

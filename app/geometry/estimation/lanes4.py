@@ -92,9 +92,14 @@ def least_eigenvector4(N: Array) -> tuple[Array, Array]:
     tail = (slice(None), slice(None)) + (None,) * (N.ndim - 2)
     cand = adjugate4(N) * _ALTERNATE[tail[1:]]           # (4, 4 candidates, *lanes)
     n2 = np.einsum("ic...,ic...->c...", cand, cand)      # (4 candidates, *lanes)
-    best = np.argmax(n2, axis=0)
-    v = np.take_along_axis(cand, best[None, None], axis=1)[:, 0]
-    top = np.take_along_axis(n2, best[None], axis=0)[0]
+    # the longest candidate of each lane, by flat indices (np.take_along_axis's two calls
+    # cost more than the rest of the selection at 100 lanes)
+    lanes = n2.shape[1:]
+    flat = n2.reshape(4, -1)
+    best = np.argmax(flat, axis=0)
+    every = np.arange(flat.shape[1])
+    v = cand.reshape(4, 4, -1)[:, best, every].reshape((4,) + lanes)
+    top = flat[best, every].reshape(lanes)
     size = np.einsum("ij...,ij...->...", N, N)           # |N|_F^2
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.sqrt(top) / np.maximum(size, 1e-300) ** 1.5
