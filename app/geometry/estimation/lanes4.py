@@ -71,6 +71,9 @@ def spd_solve(A: Array, B: Array) -> Array:
     333 against 314 and 572). A determinant that is not positive (A singular to rounding) is
     replaced by a tiny positive one, so the answer stays finite; callers decide degeneracy
     elsewhere."""
+    # lanes last in memory too (a sum of einsum outputs may keep their operands' order: the
+    # refinement's product with a lanes-first A took 8x the time at 2,000 lanes)
+    A = np.ascontiguousarray(A)
     adj = adjugate4(A)
     det = np.einsum("c...,c...->...", A[0], adj[:, 0])
     size = np.einsum("ii...->...", A)
