@@ -65,12 +65,15 @@ def adjugate4(A: Array) -> Array:
 
 def spd_solve(A: Array, B: Array) -> Array:
     """Solve ``A x = B`` for symmetric positive definite A (4, 4, *lanes), B (4, *lanes) or
-    (4, r, *lanes): x = adj(A) B / det(A), det(A) = A[0] . adj(A)[:, 0] (Cramer's rule; a
-    dozen numpy calls for any number of lanes: at 100 lanes 27 us with one right-hand side
-    and 50 with seven, against 55 and 83 for Cholesky's 50 calls, and at 2,000 lanes 239 and
-    333 against 314 and 572). A determinant that is not positive (A singular to rounding) is
-    replaced by a tiny positive one, so the answer stays finite; callers decide degeneracy
-    elsewhere."""
+    (4, r, *lanes): x = adj(A) B / det(A), det(A) = A[0] . adj(A)[:, 0] (Cramer's rule), then
+    one step of iterative refinement: a dozen numpy calls for any number of lanes against
+    Cholesky's 50. At 100 lanes, where the calls are the cost, 39 us with one right-hand side
+    and 49 with seven against 65 and 102 (in turns, loaded host); at 2,000 lanes it does
+    2.3x Cholesky's instructions with seven (the adjugate's gathers), 240 and 522 us against
+    362 and 670 in the same turns, and gold_standard at N = 2,000 takes 1.05x the time it
+    takes with Cholesky (0.95x at N = 100). A determinant that is not positive (A singular
+    to rounding) is replaced by a tiny positive one, so the answer stays finite; callers
+    decide degeneracy elsewhere."""
     # lanes last in memory too (a sum of einsum outputs may keep their operands' order: the
     # refinement's product with a lanes-first A took 8x the time at 2,000 lanes)
     A = np.ascontiguousarray(A)
