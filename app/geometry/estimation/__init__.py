@@ -156,9 +156,8 @@ def _fit(c: Correspondences, n: Normalised, method: str, d: Diagnostics,
                           "end points only enter the linear and algebraic steps that start it")
     # the normalisation of the points and segments is the gold standard's: with lines it was
     # computed from those only when there are neither points nor segments
-    gs = gold_standard(cams, c.points if len(c.points) else None,
-                       c.segments if len(c.segments) else None, deadline=deadline,
-                       conditioning=nm)
+    gs = gold_standard(cams, c.points, c.segments, deadline=deadline, conditioning=nm,
+                       checked=True)
     return _of_cameras(gs.cameras, alg_iterations + gs.iterations, gs.converged,
                        (gs.point_residuals, gs.segment_residuals))
 
@@ -199,7 +198,8 @@ def _residuals(c: Correspondences, n: Normalised, fit: _Fit, all_fitted: bool = 
     if fit.fitted is not None and fit.converged and all_fitted:
         pr, sr = fit.fitted
     else:
-        pr = (point_residuals(fit.cameras, c.points) if len(c.points) else np.empty(0))
+        pr = (point_residuals(fit.cameras, c.points, conditioning=n.nm) if len(c.points)
+              else np.empty(0))
         sr = (segment_residuals(fit.cameras, c.segments) if len(c.segments) else np.empty(0))
     lr = (line_transfer_residuals(n.nm.tensor_to_normalised(fit.tensor), n.lines)
           if len(c.lines) else np.empty(0))
