@@ -198,13 +198,15 @@ def _pick(m: Any, u: tuple[Any, ...], v: tuple[Any, ...]) -> tuple[Any, ...]:
 
 def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SEPARATION,
                  cof: Sequence[Any] | None = None, vectors: bool = True,
-                 singular: bool = False) -> NullVectors:
+                 singular: bool = False, left: bool = True) -> NullVectors:
     """The unit null vectors u3, v3 of 3x3 matrices A read off their cofactors (the module
     docstring), one matrix per lane: ``a`` its nine entries row-major, each a Python float
     (``lanes`` FLOATS) or an array over items (ARRAYS, under ``np.errstate`` for the lanes
     already refused). ``cof``, when given, are its cofactors, row-major. Without ``vectors``
     only ok, det, frob2, p and s3 are computed (the vectors are zeros); p and s3 are refined
     to the accuracy of the vectors (for ``Nulls.singular_and_second``) only if ``singular``.
+    Without ``left`` u3 is zeros unless a lane takes more half steps than the first two (the
+    second half step, u = cof v / |.|, is then not taken: v3 is the same bits either way).
 
     One formula for one matrix and for a block of them: the same operations in the same
     order on either kind, so a batch gives the bits of a loop. Masks, not branches: an item
@@ -276,13 +278,16 @@ def null_vectors(a: Sequence[Any], lanes: Lanes = FLOATS, separation: float = SE
     nv = sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     nv = nv + (nv == 0.0)
     v0, v1, v2 = v0 / nv, v1 / nv, v2 / nv
+    more = ok & (_SQRT3 * rho * rho > STEP_TARGET)
+    further = some(more)
+    if not (left or further):
+        return ((zero, zero, zero), (v0, v1, v2), ok, det, frob2, p, s3)
     u0, u1, u2 = c0 * v0 + c1 * v1 + c2 * v2, c3 * v0 + c4 * v1 + c5 * v2, \
         c6 * v0 + c7 * v1 + c8 * v2
     nu = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     nu = nu + (nu == 0.0)
     u0, u1, u2 = u0 / nu, u1 / nu, u2 / nu
-    more = ok & (_SQRT3 * rho * rho > STEP_TARGET)
-    if some(more):
+    if further:
         (u0, u1, u2), (v0, v1, v2) = _half_steps(cof, (u0, u1, u2), (v0, v1, v2), rho, more,
                                                  lanes)
     return ((u0, u1, u2), (v0, v1, v2), ok, det, frob2, p, s3)
@@ -360,7 +365,7 @@ class Nulls:
             u, v, ok, det, frob2, p, s3 = null_vectors(
                 [A[i, j] for i, j in _ENTRIES], ARRAYS, separation,
                 None if cof is None else [cof[i, j] for i, j in _ENTRIES],
-                vectors=lines is None, singular=lines is not None)
+                vectors=lines is None, singular=lines is not None, left=left)
         shape = A.shape[2:]
         if lines is not None:
             self.left, self.right = lines

@@ -14,27 +14,28 @@ rounding either way, and a batch's bit for bit (tests/geometry/test_nulls_one.py
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from ._kernels import COMMON_SEPARATION, null_vectors
 
-Vec = list[float]
+Vec = Sequence[float]
 
 
-def slice_null_lines(T: Vec) -> tuple[list[Vec], list[Vec]] | None:
+def slice_null_lines(T: Sequence[float]) -> tuple[list[Vec], list[Vec]] | None:
     """The left and right null lines of the three slices of one tensor (27 floats, [n][u][v]),
-    rows n, as ``null_lines`` gives them (up to sign); None when a slice is not ok."""
-    left, right = [], []
-    for n in range(3):
-        r = null_vectors(T[9 * n:9 * n + 9])
-        if not r[2]:             # not ok
-            return None
-        left.append(list(r[0]))
-        right.append(list(r[1]))
-    return left, right
+    rows n, as ``null_lines`` gives them (up to sign), each a tuple of three floats; None when
+    a slice is not ok."""
+    r0, r1, r2 = null_vectors(T[0:9]), null_vectors(T[9:18]), null_vectors(T[18:27])
+    if not (r0[2] and r1[2] and r2[2]):
+        return None
+    return [r0[0], r1[0], r2[0]], [r0[1], r1[1], r2[1]]
 
 
-def common_point(lines: list[Vec]) -> Vec | None:
+def common_point(lines: Sequence[Vec]) -> Vec | None:
     """The unit point on three lines (rows), as ``_kernels.common_points`` reads it (the
-    smallest eigenvector of sum l l^T to rounding, up to sign); None where it is not ok."""
+    smallest eigenvector of sum l l^T to rounding, up to sign), a tuple of three floats;
+    None where it is not ok."""
     (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = lines
-    r = null_vectors((a0, a1, a2, a3, a4, a5, a6, a7, a8), separation=COMMON_SEPARATION)
-    return list(r[1]) if r[2] else None
+    r = null_vectors((a0, a1, a2, a3, a4, a5, a6, a7, a8), separation=COMMON_SEPARATION,
+                     left=False)
+    return r[1] if r[2] else None

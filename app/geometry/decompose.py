@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _kernels as _k
 from ._arrays import Array, norm, skew, some, unit
-from ._nulls_one import common_point, slice_null_lines
+from ._nulls_one import Vec, common_point, slice_null_lines
 from ._sym3 import svd3
 from .trifocal import canonical_tensor, tensor_from_cameras
 
@@ -62,7 +62,7 @@ class NullLines:
         self._svd: tuple[Array, Array, Array] | None = None
         self._blocks: list[tuple[int, Array, Array]] = []   # lines of each block, until used
         self._batch: tuple[int, ...] = ()
-        self._floats: tuple[list[list[float]], list[list[float]]] | None = None
+        self._floats: tuple[list[Vec], list[Vec]] | None = None
         if source is None:       # the trailing-axis path: everything is known
             if left is not None and right is not None:
                 self.left, self.right = left, right
@@ -108,7 +108,7 @@ class NullLines:
         self.left, self.right = left.reshape(shape), right.reshape(shape)
 
     @classmethod
-    def of_one(cls, source: Array, left: list[list[float]], right: list[list[float]]
+    def of_one(cls, source: Array, left: list[Vec], right: list[Vec]
                ) -> NullLines:
         """The null lines of one tensor found on Python floats (``_nulls_one``) where the
         block path's criteria hold, so that no slice has rank 1, kept as floats too (for
@@ -398,14 +398,14 @@ def _epipoles_small(T: Array, nl: NullLines) -> tuple[Array, Array]:
     return e21, e31
 
 
-def common_points_one(nl: NullLines) -> list[float] | None:
+def common_points_one(nl: NullLines) -> tuple[float, ...] | None:
     """(e21, e31) of one tensor without rank-1 slices as six floats, read off the cofactors
     of its null lines (``_nulls_one.common_point``); None where eigh must decide."""
     left, right = nl._floats if nl._floats is not None else (
         nl.left.reshape(3, 3).tolist(), nl.right.reshape(3, 3).tolist())
     a = common_point(left)
     b = common_point(right) if a is not None else None
-    return None if a is None or b is None else a + b
+    return None if a is None or b is None else (*a, *b)
 
 
 def epipoles_from_null_lines(T: Array, nl: NullLines, skip: Array | None = None

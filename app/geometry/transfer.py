@@ -176,19 +176,21 @@ def _off_the_form(lanes: Any) -> Any:
     T, (a0, a1, a2), (b0, b1, b2) = lanes
     f: Any = 0.0
     for n in range(3):
-        t = T[9 * n:9 * n + 9]
-        x0 = t[0] * b0 + t[1] * b1 + t[2] * b2
-        x1 = t[3] * b0 + t[4] * b1 + t[5] * b2
-        x2 = t[6] * b0 + t[7] * b1 + t[8] * b2
+        t0, t1, t2, t3, t4, t5, t6, t7, t8 = T[9 * n:9 * n + 9]
+        x0 = t0 * b0 + t1 * b1 + t2 * b2
+        x1 = t3 * b0 + t4 * b1 + t5 * b2
+        x2 = t6 * b0 + t7 * b1 + t8 * b2
         c = a0 * x0 + a1 * x1 + a2 * x2
-        y0 = a0 * t[0] + a1 * t[3] + a2 * t[6] - c * b0
-        y1 = a0 * t[1] + a1 * t[4] + a2 * t[7] - c * b1
-        y2 = a0 * t[2] + a1 * t[5] + a2 * t[8] - c * b2
-        for u, (au, xu) in enumerate(((a0, x0), (a1, x1), (a2, x2))):
-            r0 = t[3 * u] - au * y0 - xu * b0
-            r1 = t[3 * u + 1] - au * y1 - xu * b1
-            r2 = t[3 * u + 2] - au * y2 - xu * b2
-            f = f + (r0 * r0 + r1 * r1 + r2 * r2)
+        y0 = a0 * t0 + a1 * t3 + a2 * t6 - c * b0
+        y1 = a0 * t1 + a1 * t4 + a2 * t7 - c * b1
+        y2 = a0 * t2 + a1 * t5 + a2 * t8 - c * b2
+        # the rows u of Q_a T_n Q_b, written out (an inner loop over them took 1.5x the time)
+        r0, r1, r2 = t0 - a0 * y0 - x0 * b0, t1 - a0 * y1 - x0 * b1, t2 - a0 * y2 - x0 * b2
+        f = f + (r0 * r0 + r1 * r1 + r2 * r2)
+        r0, r1, r2 = t3 - a1 * y0 - x1 * b0, t4 - a1 * y1 - x1 * b1, t5 - a1 * y2 - x1 * b2
+        f = f + (r0 * r0 + r1 * r1 + r2 * r2)
+        r0, r1, r2 = t6 - a2 * y0 - x2 * b0, t7 - a2 * y1 - x2 * b1, t8 - a2 * y2 - x2 * b2
+        f = f + (r0 * r0 + r1 * r1 + r2 * r2)
     return f
 
 
@@ -201,7 +203,7 @@ def _not_trifocal_floats(T: list[float]) -> tuple[list[str], bool]:
     a, b = common_point(lines[0]), common_point(lines[1])
     if a is None or b is None:
         return [], False
-    f = _off_the_form([T, list(a), list(b)])
+    f = _off_the_form((T, a, b))
     worst = math.sqrt(f)
     return (_not_trifocal_warnings(worst) if worst > NOT_TRIFOCAL_TOL else []), True
 
