@@ -85,6 +85,7 @@ def condition(a: Array, ncore: int, name: str, *, allow_zero: bool = False) -> A
 # has lost bits to underflow (a NaN fails both comparisons).
 _DIRECT_MAX = 1e140
 _DIRECT_MIN_SQUARE = 1e-280
+_DIRECT_MAX_SQUARE = _DIRECT_MAX * _DIRECT_MAX
 
 
 # The one size threshold between a request's few items and a batch. Under SMALL items the
@@ -164,8 +165,14 @@ def unit_floats_of_tensor(x: Any) -> list[float] | None:
     flat = _tensor_floats(x)
     if flat is None:
         return None
-    n2 = math.fsum([v * v for v in flat])
-    if not n2 > _DIRECT_MIN_SQUARE:
+    # every entry is finite and below _DIRECT_MAX where the sum of the squares is below its
+    # square (a NaN or an inf fails the test, and fsum raises where the sum overflows); the
+    # rare tensors of entries below it whose sum is not take the careful path
+    try:
+        n2 = math.fsum([v * v for v in flat])
+    except OverflowError:
+        return None
+    if not _DIRECT_MIN_SQUARE < n2 < _DIRECT_MAX_SQUARE:
         return None
     s = math.sqrt(n2)
     return [v / s for v in flat]
@@ -201,21 +208,22 @@ def unit_floats_of_vectors(x: Any, most: int) -> list[list[float]] | None:
 
 
 def _tensor_floats(x: Any) -> list[float] | None:
-    """The 27 entries of one tensor given as nested lists of finite Python floats, all below
-    _DIRECT_MAX, in order [n][u][v]; None for anything else."""
+    """The 27 entries of one tensor given as nested lists of Python floats, in order
+    [n][u][v]; None for anything else."""
     if type(x) is not list or len(x) != 3:
         return None
     flat: list[float] = []
     for slab in x:
         if type(slab) is not list or len(slab) != 3:
             return None
-        for row in slab:
-            if type(row) is not list or len(row) != 3:
-                return None
-            flat += row
-    if set(map(type, flat)) != {float} or not math.isfinite(sum(flat)):
-        return None                          # a NaN or inf makes the sum so
-    if not max(map(abs, flat)) < _DIRECT_MAX:
+        r0, r1, r2 = slab
+        if not (type(r0) is list and type(r1) is list and type(r2) is list
+                and len(r0) == len(r1) == len(r2) == 3):
+            return None
+        flat += r0
+        flat += r1
+        flat += r2
+    if set(map(type, flat)) != {float}:
         return None
     return flat
 
@@ -223,8 +231,8 @@ def _tensor_floats(x: Any) -> list[float] | None:
 def unit_tensor_of_floats(x: Any) -> Array | None:
     """``validated_unit(x, (3, 3, 3))`` of one tensor given as nested lists of Python floats
     (a request's body), checked and normalised in plain Python with one numpy call; None for
-    anything else, or where the careful path is needed (entries of _DIRECT_MAX or more, a
-    squared norm of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
+    anything else, or where the careful path is needed (a squared norm of _DIRECT_MAX^2 or
+    more, or of _DIRECT_MIN_SQUARE or less), whose errors the caller's validated_unit
     then raises. Inside the server each numpy call on a tiny array costs 2-3x its
     micro-benchmark time (bench/inflation_bench.py). The norm is math.fsum's, correctly
     rounded, so the result may differ from numpy's pairwise sum in the last bit."""

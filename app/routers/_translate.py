@@ -34,7 +34,7 @@ def diagnostics(d: geometry.Diagnostics) -> dict[str, Any]:
 
 
 def answer(payload: dict[str, Any], *numbers: Any,
-           condition: dict[str, float] | None = None) -> Response:
+           condition: dict[str, float] | None = None, nulls: int = 0) -> Response:
     """A route's JSON answer, written by orjson straight from the core's arrays.
 
     ``payload`` holds plain data and numpy arrays, keyed and ordered as the route's declared
@@ -46,12 +46,13 @@ def answer(payload: dict[str, Any], *numbers: Any,
     item costs.
 
     orjson writes a non-finite float as the value ``null``, which in its compact output
-    follows ``:``, ``[`` or ``,``; an answer without those three had none, so the numbers
-    are looked at one by one only when it has them (a nullable field; the words "null
-    lines" of a message follow a space and do not count).
+    follows ``:``, ``[`` or ``,``; ``nulls`` is how many such values the payload holds by
+    design (a nullable field's; the words "null lines" of a message follow a space and do
+    not count), so an answer with no more than those had no non-finite number, and the
+    numbers are looked at one by one only when it has more.
     """
     out = orjson.dumps(payload, default=_fallback, option=_NUMPY)
-    if b":null" in out or b"[null" in out or b",null" in out:
+    if out.count(b":null") + out.count(b"[null") + out.count(b",null") > nulls:
         for x in numbers:
             if not bool(np.isfinite(x).all()):
                 return non_finite_response()
@@ -69,17 +70,22 @@ def nullable(values: np.ndarray, defined: np.ndarray) -> list[Any]:
 
 def transfer_fields(r: geometry.operations.TransferResult, values: str) -> dict[str, Any]:
     """The body of a transfer response: the vectors under ``values`` (null where undefined),
-    their degeneracy codes, and the diagnostics."""
+    their degeneracy codes, and the diagnostics. Where every item is defined (the usual
+    case) the vectors go to orjson as the array itself, rows of the same numbers."""
     t = r.transfer
-    return {values: nullable(t.values, t.defined), "degeneracies": t.degeneracies(),
-            "diagnostics": diagnostics(r.diagnostics)}
+    codes = t.degeneracies()
+    vectors = (nullable(t.values, t.defined) if any(codes)
+               else t.values.reshape(-1, t.values.shape[-1]))
+    return {values: vectors, "degeneracies": codes, "diagnostics": diagnostics(r.diagnostics)}
 
 
 def transfer_answer(r: geometry.operations.TransferResult, values: str) -> Response:
-    """transfer_fields as the route's answer; undefined items are null by design, and zero
-    in ``values``, so the finiteness test of all of them is that of the defined ones."""
+    """transfer_fields as the route's answer. Each item is null once by design, its vector
+    where undefined (zero in ``values``), its degeneracy where defined; so the finiteness
+    test of all of them is that of the defined ones."""
     t = r.transfer
-    return answer(transfer_fields(r, values), t.values, condition=r.diagnostics.condition)
+    return answer(transfer_fields(r, values), t.values, condition=r.diagnostics.condition,
+                  nulls=t.defined.size)
 
 
 def limit_batch(limit: int, **batches: list[Any]) -> None:

@@ -426,3 +426,49 @@ class TestLinesInnerNonFinite:
                             lambda a, b: dataclasses.replace(real(a, b), value=NAN))
         r = client.post("/v1/lines/inner", json=EXAMPLES["/v1/lines/inner"])
         assert r.status_code == 422 and r.json()["code"] == "non_finite_result"
+
+
+class TestTransferLinesNonFinite:
+    """A transfer answer holds one null per item by design (its vector where undefined, its
+    degeneracy where defined): a non-finite number beyond those is refused all the same."""
+
+    LINES = "/v1/trifocal/transfer/lines"
+
+    def _transferred(self, monkeypatch: pytest.MonkeyPatch, bad: list[int],
+                     undefined: list[int]) -> None:
+        real = geometry.lines_transfer
+
+        def fake(*args: Any) -> Any:
+            r = real(*args)
+            t = r.transfer
+            values, defined = t.values.copy(), t.defined.copy()
+            codes = t.codes.copy()
+            values[bad] = NAN
+            values[undefined] = 0.0
+            defined[undefined] = False
+            codes[undefined] = 2                        # epipolar_lines_of_view_i
+            return dataclasses.replace(r, transfer=dataclasses.replace(
+                t, values=values, defined=defined, codes=codes))
+
+        monkeypatch.setattr(geometry, "lines_transfer", fake)
+
+    @pytest.mark.parametrize(("bad", "undefined", "status"), [
+        ([], [], 200), ([], [0], 200), ([], [0, 1], 200),
+        ([0], [], 422), ([1], [0], 422), ([0], [1], 422)])
+    def test_nulls_beyond_the_designed_ones(self, client: TestClient,
+                                            monkeypatch: pytest.MonkeyPatch, bad: list[int],
+                                            undefined: list[int], status: int) -> None:
+        body = dict(EXAMPLES[self.LINES])
+        body["lines_j"] = body["lines_j"][:1] * 2
+        body["lines_k"] = body["lines_k"][:1] * 2
+        self._transferred(monkeypatch, bad, undefined)
+        r = client.post(self.LINES, json=body)
+        assert r.status_code == status, r.text
+        no_non_finite(r.text)
+        if status == 200:
+            lines = r.json()["lines_i"]
+            assert [x is None for x in lines] == [i in undefined for i in range(2)]
+            assert [c is None for c in r.json()["degeneracies"]] == [
+                i not in undefined for i in range(2)]
+        else:
+            assert r.json()["code"] == "non_finite_result"
