@@ -242,7 +242,8 @@ def transfer_lines_scalar(tensor: object, lines_j: object, lines_k: object,
     if not read:
         return None
     m = len(values)
-    return Transfer(values=np.array(values), defined=np.ones(m, dtype=bool),
+    # (np.array of a list of bools: a third of np.ones' time, which is Python)
+    return Transfer(values=np.array(values), defined=np.array([True] * m),
                     codes=np.zeros(m, dtype=np.int8), conditioning=np.array(sizes),
                     warnings=warnings)
 
