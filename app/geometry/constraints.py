@@ -257,58 +257,72 @@ _GATHER = _gather_table()
 _GATHER_FLAT = _GATHER.reshape(-1)
 _TERM_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 _SOURCE_TAIL = np.array([[1.0, 0.0]])
+_SOURCE_TAIL_ONE = _SOURCE_TAIL[0]
 
 
 def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[str, Array],
                                                          Array]:
     """constraint_residuals, their maxima and the null lines' rank-2 test for a few tensors:
-    one gather of every factor, two products, one signed sum."""
+    one gather of every factor, two products, one signed sum. One tensor (no batch
+    dimensions: a request's) keeps its arrays one-dimensional throughout, and its few flags
+    as floats: no reshape between the steps (each numpy call there costs more than its
+    arithmetic)."""
     batch = T.shape[:-3]
+    one = not batch
     m = math.prod(batch)
     left, right = nl.left, nl.right
     rank_one = some(nl.rank_one)
     if rank_one:
         left = _settle_rank_one(left, nl.left2, nl.rank_one)
         right = _settle_rank_one(right, nl.right2, nl.rank_one)
-    tail = _SOURCE_TAIL if m == 1 else np.broadcast_to(_SOURCE_TAIL, (m, 2))
-    src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
-                          tail], axis=1)
-    g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
-    products = np.multiply.reduce(g, axis=1)        # (g0 g1) g2, in that order
-    d = _TERM_SIGNS @ products                                   # (m, 143)
-    six = d[:, 2:29] * d[:, 29:56]                               # eq. 24-25
-    six -= d[:, 56:83] * d[:, 83:110]
-    ext = d[:, 110:137] @ _EXTENDED.T
+    if one:          # (47,): the gather's (3, 6, 143) straight from its table
+        src = np.concatenate([T.reshape(27), left.reshape(9), right.reshape(9),
+                              _SOURCE_TAIL_ONE])
+        g = src.take(_GATHER)
+    else:
+        tail = _SOURCE_TAIL if m == 1 else np.broadcast_to(_SOURCE_TAIL, (m, 2))
+        src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
+                              tail], axis=1)
+        g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
+    products = np.multiply.reduce(g, axis=-3)       # (g0 g1) g2, in that order
+    d = _TERM_SIGNS @ products                                   # (..., 143)
+    six = d[..., 2:29] * d[..., 29:56]                           # eq. 24-25
+    six -= d[..., 56:83] * d[..., 83:110]
+    ext = d[..., 110:137] @ _EXTENDED_T
     # rank: the cubes of the extended rank family, D[n, n, n] = det T[n]
-    R = np.concatenate([ext[:, :3], d[:, :2], six, ext], axis=1)
+    R = np.concatenate([ext[..., :3], d[..., :2], six, ext], axis=-1)
     np.abs(R, out=R)
-    mx = np.maximum.reduceat(R, _OFFSETS[:-1], axis=1)
+    mx = np.maximum.reduceat(R, _STARTS, axis=-1)
     if rank_one:     # the rank-2 test is on the lines as found, not as settled
-        lines_two = _ratios(nl) > HYPOTHESIS_TOL
+        lines_two = (_ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL).reshape(batch + (2,))
     else:
         # the sums of the squared l_i . l_j of each triple, as lanes: the six dots' floats for
         # one tensor (a request's: two numpy calls fewer than six), their columns for a few
-        lanes = FLOATS if m == 1 else ARRAYS
-        l0, l1, l2, r0, r1, r2 = d[0, 137:].tolist() if m == 1 else d[:, 137:].T
+        lanes = FLOATS if one else ARRAYS
+        l0, l1, l2, r0, r1, r2 = d[137:].tolist() if one else d[:, 137:].T
         yl, nol = _ck.rank_two_bounds(l0 * l0 + l1 * l1 + l2 * l2, HYPOTHESIS_TOL)
         yr, nor = _ck.rank_two_bounds(r0 * r0 + r1 * r1 + r2 * r2, HYPOTHESIS_TOL)
-        if (lanes.every(yl) and lanes.every(yr)
-                or lanes.every(yl | nol) and lanes.every(yr | nor)):   # all decided
-            lines_two = np.array([yl, yr]).T.reshape(batch + (2,))
-        else:
+        if not (lanes.every(yl) and lanes.every(yr)
+                or lanes.every(yl | nol) and lanes.every(yr | nor)):   # undecided: the SVD
             lines_two = (_ratios(nl).reshape((m, 2)) > HYPOTHESIS_TOL).reshape(batch + (2,))
+        elif one:
+            lines_two = np.array((yl, yr))
+        else:
+            lines_two = np.array([yl, yr]).T.reshape(batch + (2,))
+    if one:          # numpy scalars, as np.max over the last axis gives for one tensor
+        residuals = {f: R[a:b] for f, a, b in _FAMILY_SLICES}
+        return residuals, dict(zip(FAMILIES, mx, strict=True)), lines_two
     R = R.reshape(batch + (42,))
     residuals = {f: R[..., a:b] for f, a, b in _FAMILY_SLICES}
-    if batch:
-        maxima = {f: v.reshape(batch) for f, v in zip(FAMILIES, mx.T, strict=True)}
-    else:            # numpy scalars, as np.max over the last axis gives for one tensor
-        maxima = dict(zip(FAMILIES, mx[0], strict=True))
+    maxima = {f: v.reshape(batch) for f, v in zip(FAMILIES, mx.T, strict=True)}
     return residuals, maxima, lines_two
 
 
 # Offsets of each family in the 42 residuals, in FAMILIES order.
 _OFFSETS = np.cumsum([0] + [FAMILY_SIZES[f] for f in FAMILIES])
 _FAMILY_SLICES = [(f, int(_OFFSETS[i]), int(_OFFSETS[i + 1])) for i, f in enumerate(FAMILIES)]
+_STARTS = _OFFSETS[:-1].copy()
+_EXTENDED_T = np.ascontiguousarray(_EXTENDED.T)
 
 
 def _fast_residuals(T: Array, nl: NullLines, summary: bool = True
@@ -418,17 +432,20 @@ def theorem_detail(check: AlgebraicCheck, number: int, index: tuple[int, ...] = 
                   bool(thm.satisfied[index]))
 
 
-def theorem_summary(check: AlgebraicCheck, number: int) -> tuple[bool, bool, bool, str]:
-    """(satisfied, hypotheses_hold, certified, theorem_detail) of Theorem 4 or 5 for the check
-    of one tensor (no batch dimensions): its numpy scalars read once each, as a request's
-    answer needs them (the same values and words as ``theorem_detail``)."""
-    thm = check.theorem4 if number == 4 else check.theorem5
-    satisfied = bool(thm.satisfied)
-    failing = [(f, float(check.max[f])) for f in THEOREM_FAMILIES[number]
-               if not check.satisfied[f]]
-    detail = _words(number, check.tolerance, failing, check.slice_rank_two.tolist(),
-                    check.null_lines_rank_two.tolist(), satisfied)
-    return satisfied, bool(thm.hypotheses_hold), bool(thm.certified), detail
+def theorem_summaries(check: AlgebraicCheck) -> tuple[tuple[bool, bool, bool, str], ...]:
+    """(satisfied, hypotheses_hold, certified, theorem_detail) of Theorems 4 and 5 for the
+    check of one tensor (no batch dimensions): its numpy scalars read once each, and the
+    hypotheses' flags once for both, as a request's answer needs them (the same values and
+    words as ``theorem_detail``)."""
+    slices, lines = check.slice_rank_two.tolist(), check.null_lines_rank_two.tolist()
+    out = []
+    for number, thm in ((4, check.theorem4), (5, check.theorem5)):
+        satisfied = bool(thm.satisfied)
+        failing = [(f, float(check.max[f])) for f in THEOREM_FAMILIES[number]
+                   if not check.satisfied[f]]
+        detail = _words(number, check.tolerance, failing, slices, lines, satisfied)
+        out.append((satisfied, bool(thm.hypotheses_hold), bool(thm.certified), detail))
+    return tuple(out)
 
 
 def _words(number: int, tolerance: float, failing: list[tuple[str, float]],

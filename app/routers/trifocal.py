@@ -20,7 +20,7 @@ from fastapi import APIRouter, Request, Response
 import api_schemas as schemas
 from app import geometry
 from app.errors import GEOMETRY_ERRORS, non_finite_response
-from app.geometry.constraints import FAMILIES, theorem_details, theorem_summary
+from app.geometry.constraints import FAMILIES, theorem_details, theorem_summaries
 from app.middleware import current_deadline
 
 from ._bulk import SIX_SIZES, Bulk, CheckQuery, NpyBody, bulk_route
@@ -72,6 +72,7 @@ async def check(body: schemas.TensorCheckRequest) -> Response:
                                conditioning=H)
     alg, proj = r.algebraic, r.projection
     assert proj is not None and proj.cameras is not None  # with_distance, witnesses
+    theorem4, theorem5 = theorem_summaries(alg)
     return answer(
         {
             "constraints": {
@@ -82,8 +83,8 @@ async def check(body: schemas.TensorCheckRequest) -> Response:
                 }
                 for family in alg.residuals
             },
-            "theorem4": _verdict(*theorem_summary(r.algebraic, 4)),
-            "theorem5": _verdict(*theorem_summary(r.algebraic, 5)),
+            "theorem4": _verdict(*theorem4),
+            "theorem5": _verdict(*theorem5),
             "distance": float(proj.distance),
             "nearest": {"tensor": proj.nearest, "cameras": proj.cameras},
             "is_trifocal": bool(r.is_trifocal),

@@ -409,14 +409,16 @@ class TestEpipolesFromTensor:
             check(t, epipoles_from_null_lines(t, null_lines(t)), reference_epipoles(t))
 
 
-class TestTheoremSummary:
-    def test_theorem_summary_of_one_tensor_is_theorem_detail(self, rng):
+class TestTheoremSummaries:
+    def test_theorem_summaries_of_one_tensor_are_theorem_detail(self, rng):
         T = np.concatenate([tensors(rng, (3,), 0.0), tensors(rng, (2,), 1e-6), special(rng)])
         for tol in (1e-9, 1e-3):
             for t in T:
                 check = C.check_algebraic(t, tol)
-                for number, thm in ((4, check.theorem4), (5, check.theorem5)):
-                    got = C.theorem_summary(check, number)
+                summaries = C.theorem_summaries(check)
+                assert len(summaries) == 2
+                for got, (number, thm) in zip(summaries, ((4, check.theorem4),
+                                                          (5, check.theorem5)), strict=True):
                     want = (bool(thm.satisfied), bool(thm.hypotheses_hold), bool(thm.certified),
                             C.theorem_detail(check, number))
                     assert got == want

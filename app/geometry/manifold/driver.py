@@ -167,11 +167,14 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     start = (common_points_one(nl) if K == 1 and nl is not None
              and not some(nl.rank_one) else None)
     # tensors whose slices are farther from rank 2 than EARLY_RESTART are at least as far from
-    # the manifold: they run from the grid's starts without the epipoles
-    far = np.zeros(K, dtype=bool)
-    if start is None and nl is None:
+    # the manifold: they run from the grid's starts without the epipoles (read only without
+    # the start, which only one tensor has)
+    far = np.zeros(K, dtype=bool) if start is None else None
+    if far is None:
+        pass
+    elif nl is None:
         e21, e31 = epipoles_from_tensor(flat)
-    elif start is None and nl is not None:
+    else:
         if K > 1:
             items, bound = nl.off_rank_two()
             far[items[bound > EARLY_RESTART ** 2]] = True
