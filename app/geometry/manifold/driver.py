@@ -198,6 +198,7 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                               iterations=np.array(e1.its))
         M = v[:, None]
     else:
+        assert far is not None                # (a start only for one tensor)
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
         M = np.empty((36 + 36 * witnesses, K))
         # in blocks of at most DISTANCE_BLOCK: the lanes of 100,000 tensors at once took 2.6x
