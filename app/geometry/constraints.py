@@ -255,6 +255,7 @@ def _gather_table() -> Array:
 
 _GATHER = _gather_table()
 _GATHER_FLAT = _GATHER.reshape(-1)
+_TERMS = _GATHER.shape[1] * _GATHER.shape[2]
 _TERM_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 _SOURCE_TAIL = np.array([[1.0, 0.0]])
 _SOURCE_TAIL_ONE = _SOURCE_TAIL[0]
@@ -275,17 +276,21 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     if rank_one:
         left = _settle_rank_one(left, nl.left2, nl.rank_one)
         right = _settle_rank_one(right, nl.right2, nl.rank_one)
-    if one:          # (47,): the gather's (3, 6, 143) straight from its table
+    if one:
         src = np.concatenate([T.reshape(27), left.reshape(9), right.reshape(9),
                               _SOURCE_TAIL_ONE])
-        g = src.take(_GATHER)
     else:
         tail = _SOURCE_TAIL if m == 1 else np.broadcast_to(_SOURCE_TAIL, (m, 2))
         src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
                               tail], axis=1)
-        g = src.take(_GATHER_FLAT, axis=1).reshape((m,) + _GATHER.shape)
-    products = np.multiply.reduce(g, axis=-3)       # (g0 g1) g2, in that order
-    d = _TERM_SIGNS @ products                                   # (..., 143)
+    # the three factors of every term, (..., 3, 6 x 143), multiplied (g0 g1) g2 in that order
+    # (two products over contiguous rows: about 1 us less than a reduction over the factors'
+    # axis, or a gather by the table's own shape, for one tensor)
+    lead = () if one else (m,)
+    g = src.take(_GATHER_FLAT, axis=-1).reshape(lead + (3, _TERMS))
+    products = g[..., 0, :] * g[..., 1, :]
+    products *= g[..., 2, :]
+    d = _TERM_SIGNS @ products.reshape(lead + _GATHER.shape[1:])       # (..., 143)
     six = d[..., 2:29] * d[..., 29:56]                           # eq. 24-25
     six -= d[..., 56:83] * d[..., 83:110]
     ext = d[..., 110:137] @ _EXTENDED_T

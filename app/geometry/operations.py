@@ -308,12 +308,14 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
                           "its iteration limit; the distance is an upper bound there")
     if proj is not None:
         d.warnings.extend(verdicts_disagree(alg, proj.distance, is_tri, tolerance))
-    if not every(alg.slice_rank_two):
-        d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not apply "
-                     "(the distance still decides)")
-    if not every(alg.null_lines_rank_two):
-        d.degenerate("degenerate_null_lines", "a triple of null lines of rank below 2 "
-                     "(Proposition 20): Theorems 4 and 5 do not apply")
+    # the hypotheses hold for each tensor (the usual case) where neither degeneracy is
+    if not every(alg.theorem4.hypotheses_hold):
+        if not every(alg.slice_rank_two):
+            d.degenerate("rank_one_slice", "a T[n] of rank below 2: Theorems 4 and 5 do not "
+                         "apply (the distance still decides)")
+        if not every(alg.null_lines_rank_two):
+            d.degenerate("degenerate_null_lines", "a triple of null lines of rank below 2 "
+                         "(Proposition 20): Theorems 4 and 5 do not apply")
     return TensorCheck(algebraic=alg, projection=proj, is_trifocal=is_tri, tolerance=tolerance,
                        diagnostics=d)
 
