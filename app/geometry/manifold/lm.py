@@ -224,11 +224,14 @@ class _Run:
         self.mu, self.newton, self.radius, self.done = mu, newton, radius, done
         self.chord, self.reach = chord, reach
 
-    def part(self, keep: Any, chord: bool = True) -> _Run:
+    def part(self, keep: Any, chord: bool = True, at: tuple[Lanes, Lanes] | None = None
+             ) -> _Run:
         """A run of the items where keep (K,) holds (arrays), with their chord, or with none
-        (and no reach) if not chord."""
+        (and no reach) if not chord; ``at`` (x and its point, lanes of all the items) in place
+        of the run's own x and point, which are then not gathered."""
         ten = self.ten
-        v = ln.take(keep, ten.t + ten.A + ten.B + (ten.T2,) + self.x + self.pt
+        x, pt = (self.x, self.pt) if at is None else at
+        v = ln.take(keep, ten.t + ten.A + ten.B + (ten.T2,) + x + pt
                     + (self.f, self.mu, self.newton, self.radius, self.done, self.reach))
         return _Run(self.idx[keep], Tensor(v[:27], v[27:33], v[33:39], v[39]), v[40:46],
                     v[46:73], v[73], v[74], v[75].astype(bool), v[76], v[77].astype(bool),
@@ -338,8 +341,8 @@ def _loop(run: _Run, start: int, out: Out, max_iter: int, deadline: float | None
             if ride.any():
                 # taken unevaluated: these go on with this step's matrix, in a loop of their
                 # own
-                sub = run.part(ride)
-                sub.x, sub.pt, sub.chord = ln.take(ride, xn), ln.take(ride, ptn), step.take(ride)
+                sub = run.part(ride, at=(xn, ptn))
+                sub.chord = step.take(ride)
                 sub.reach = length[ride]
                 _loop(sub, it + 1, out, max_iter, deadline)
                 keep = ~ride
