@@ -267,8 +267,10 @@ def _to_caller(T: Array, proj: Projection, H: Array) -> Projection:
     witness cameras ``H_a^-1 P_a'`` (a tensor of the manifold stays on it: the manifold is
     invariant under the images' homographies)."""
     back = cond.inverse(H)
-    N = unit(cond.transform_tensor(proj.nearest, back), 3)
-    N = N * np.einsum("...nuv,...nuv->...", T, N)[..., None, None, None]
+    N = None
+    if proj.nearest is not None:
+        N = unit(cond.transform_tensor(proj.nearest, back), 3)
+        N = N * np.einsum("...nuv,...nuv->...", T, N)[..., None, None, None]
     cams = None if proj.cameras is None else cond.transform_cameras(proj.cameras, back)
     return replace(proj, nearest=N, cameras=cams)
 
@@ -281,7 +283,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
 
     ``is_trifocal`` is ``distance <= tolerance``; without the distance it falls back on
     Theorem 4 certified (equations and hypotheses). Without ``witnesses`` the projection has
-    no cameras (check/batch reports none: 0.5-0.9 us of a tensor's 10). With
+    no cameras, nor the nearest tensor and its epipoles (check/batch reports none: the cameras
+    cost 0.5-0.9 us of a tensor's 10, writing out the others 0.15-0.2). With
     ``conditioning`` (the views' normalising homographies, ``view_conditioning``) the
     residuals and the distance are those of the tensor in conditioned coordinates, and the
     nearest tensor and cameras are given back in the caller's.
@@ -294,8 +297,8 @@ def check_tensors(tensors: Any, tolerance: float = DEFAULT_TOLERANCE, *,
     alg = check_algebraic(T, tolerance, nl, unit_norm=True)
     if deadline is not None and time.monotonic() > deadline:   # (100,000 tensors: ~2 s)
         raise DeadlineExceeded("the algebraic check ran past the request deadline")
-    proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses)
-            if with_distance else None)
+    proj = (nearest_trifocal(T, deadline=deadline, nl=nl, witnesses=witnesses,
+                             nearest=witnesses) if with_distance else None)
     if proj is not None and conditioning is not None:
         proj = _to_caller(caller, proj, conditioning)
     is_tri = proj.distance <= tolerance if proj is not None else alg.theorem4.certified

@@ -108,7 +108,8 @@ class TestNearestTrifocal:
 
     @pytest.mark.parametrize("count", [1, 12])
     def test_without_witnesses_the_same_distances_and_no_cameras(self, rng, count):
-        """check/batch asks for no cameras: the rest of the projection is the same, bit for bit."""
+        """check/batch asks for no cameras, nearest tensors or epipoles: the rest of the
+        projection is the same, bit for bit."""
         T = unit(np.concatenate([trifocal_from_cameras(rng.normal(size=(count, 3, 3, 4))).tensor,
                                  rng.normal(size=(count, 3, 3, 3))]))[count - 1:]
         for X in (T, T[0]):
@@ -117,8 +118,15 @@ class TestNearestTrifocal:
             assert bare.cameras is None
             np.testing.assert_array_equal(bare.distance, full.distance)
             np.testing.assert_array_equal(bare.nearest, full.nearest)
+            lean = nearest_trifocal(X, witnesses=False, nearest=False)
+            assert lean.nearest is None and lean.epipoles is None and lean.cameras is None
+            for got, want in ((lean.distance, full.distance), (lean.converged, full.converged),
+                              (lean.iterations, full.iterations)):
+                assert got.shape == want.shape
+                np.testing.assert_array_equal(got, want)
         r = check_tensors(T, witnesses=False)
         assert r.projection is not None and r.projection.cameras is None
+        assert r.projection.nearest is None and r.projection.epipoles is None
         np.testing.assert_array_equal(r.projection.distance, check_tensors(T).projection.distance)
 
 

@@ -44,9 +44,10 @@ DISTANCE_BLOCK = 32768
 @dataclass(frozen=True)
 class Projection:
     distance: Array     # (...): |T - T*| for the unit tensor T: the sine of the angle
-    nearest: Array      # (..., 3, 3, 3): T*, the nearest trifocal tensor at the scale of T
+    nearest: Array | None   # (..., 3, 3, 3): T*, the nearest trifocal tensor at the scale of
+                            # T (or not asked)
     cameras: Array | None   # (..., 3, 3, 4): canonical witness cameras of T* (or not asked)
-    epipoles: tuple[Array, Array]  # (e21, e31) of T*
+    epipoles: tuple[Array, Array] | None  # (e21, e31) of T* (asked with the nearest tensor)
     converged: Array    # (...)
     iterations: Array   # (...)
 
@@ -149,8 +150,8 @@ def _runs(T: Array, x0: Lanes, max_iter: int, deadline: float | None, restart_ab
 
 def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
                      deadline: float | None = None, nl: NullLines | None = None,
-                     restart_above: float = RESTART_ABOVE, witnesses: bool = True
-                     ) -> Projection:
+                     restart_above: float = RESTART_ABOVE, witnesses: bool = True,
+                     nearest: bool = True) -> Projection:
     """The trifocal tensor nearest to each unit tensor T (..., 3, 3, 3), with its distance.
 
     ``distance = min |T - T*|_F`` over trifocal T* of any scale and sign (T of unit norm), in
@@ -158,8 +159,10 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     ``restart_above`` from the manifold is restarted from the two starts of ``grid_starts``
     (by ``direction_newton``) and the best end kept, and one farther than EARLY_RESTART at
     its start runs from those two alone. One tensor runs on Python floats, many on arrays, by
-    the same code (``lm``). Without ``witnesses`` the cameras are not computed (None). Raises
-    DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
+    the same code (``lm``). Without ``witnesses`` the cameras are not computed (None), and
+    without ``nearest`` neither the nearest tensor nor its epipoles (None: check/batch reports
+    the distance alone, and at 10,000 tensors writing them out took 1.5-2 ms, some 4% of the
+    distance). Raises DeadlineExceeded when ``time.monotonic()`` passes ``deadline``.
     """
     batch = T.shape[:-3]
     flat = T.reshape((-1, 3, 3, 3))
@@ -182,25 +185,29 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     # every output of every item, one row per lane (floats or arrays alike), filled block by
     # block: the blocks' lanes are freed as they are written, each into a contiguous row
     def rows(e: _Ends) -> tuple[Any, ...]:
-        return ((ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + e.x + e.R
+        return ((ln.sqrt(ln.minimum(e.f, 1.0)), e.conv, e.its) + (e.x + e.R if nearest else ())
                 + (cameras_lanes(e.x, e.pt) if witnesses else ()))
+
+    cam = 36 if nearest else 3           # the first row of the cameras
+    count = cam + 36 * witnesses
 
     if K == 1:           # one tensor: lanes of Python floats
         x0: Lanes = tuple(start if start is not None
                           else e21.reshape(3).tolist() + e31.reshape(3).tolist())
         e1 = _runs(flat[0], x0, max_iter, deadline, restart_above, False)
         # (np.fromiter: 1.2 us against np.array's 1.8 for these 72 floats)
-        v = np.fromiter(rows(e1), float, 36 + 36 * witnesses)
+        v = np.fromiter(rows(e1), float, count)
         if not batch:        # a request's tensor: its outputs are views of v (no copies)
-            return Projection(distance=v[0].reshape(()), nearest=T - v[9:36].reshape(T.shape),
-                              cameras=v[36:].reshape(3, 3, 4) if witnesses else None,
-                              epipoles=(v[3:6], v[6:9]), converged=np.array(e1.conv),
-                              iterations=np.array(e1.its))
+            return Projection(distance=v[0].reshape(()),
+                              nearest=T - v[9:36].reshape(T.shape) if nearest else None,
+                              cameras=v[cam:].reshape(3, 3, 4) if witnesses else None,
+                              epipoles=(v[3:6], v[6:9]) if nearest else None,
+                              converged=np.array(e1.conv), iterations=np.array(e1.its))
         M = v[:, None]
     else:
         assert far is not None                # (a start only for one tensor)
         x0 = tuple(np.concatenate([e21.reshape(-1, 3), e31.reshape(-1, 3)], axis=1).T)
-        M = np.empty((36 + 36 * witnesses, K))
+        M = np.empty((count, K))
         # in blocks of at most DISTANCE_BLOCK: the lanes of 100,000 tensors at once took 2.6x
         # the peak memory (+325 MB against +127) and no less time; blocks of the core's CHUNK
         # (4,096) took 1.2x the time (5.3-5.7 us per realistic tensor against 4.3-4.7)
@@ -216,9 +223,9 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     # those itself; for one tensor they are already)
     c = np.ascontiguousarray
     return Projection(distance=M[0].reshape(batch),
-                      nearest=T - M[9:36].T.reshape(batch + (3, 3, 3)),
-                      cameras=c(M[36:].T).reshape(batch + (3, 3, 4)) if witnesses else None,
+                      nearest=T - M[9:36].T.reshape(batch + (3, 3, 3)) if nearest else None,
+                      cameras=c(M[cam:].T).reshape(batch + (3, 3, 4)) if witnesses else None,
                       epipoles=(c(M[3:6].T).reshape(batch + (3,)),
-                                c(M[6:9].T).reshape(batch + (3,))),
+                                c(M[6:9].T).reshape(batch + (3,))) if nearest else None,
                       converged=M[1].astype(bool).reshape(batch),
                       iterations=M[2].astype(np.int64).reshape(batch))
