@@ -265,8 +265,8 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
                                                          Array]:
     """constraint_residuals, their maxima and the null lines' rank-2 test for a few tensors:
     one gather of every factor, two products, one signed sum. One tensor (no batch
-    dimensions: a request's) keeps its arrays one-dimensional throughout, and its few flags
-    as floats: no reshape between the steps (each numpy call there costs more than its
+    dimensions: a request's) keeps its arrays without a leading axis of one, and reads its
+    six dots as floats: no reshape of the results (each numpy call there costs more than its
     arithmetic)."""
     batch = T.shape[:-3]
     one = not batch

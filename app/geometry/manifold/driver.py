@@ -173,11 +173,9 @@ def nearest_trifocal(T: Array, *, max_iter: int = MAX_ITERATIONS,
     # the manifold: they run from the grid's starts without the epipoles (read only without
     # the start, which only one tensor has)
     far = np.zeros(K, dtype=bool) if start is None else None
-    if far is None:
-        pass
-    elif nl is None:
+    if far is not None and nl is None:
         e21, e31 = epipoles_from_tensor(flat)
-    else:
+    elif far is not None and nl is not None:
         if K > 1:
             items, bound = nl.off_rank_two()
             far[items[bound > EARLY_RESTART ** 2]] = True
