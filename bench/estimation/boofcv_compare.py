@@ -185,8 +185,9 @@ def _linear_core_time(x: np.ndarray) -> float:
     covers: TrifocalLinearPoint7.process (the normalised linear solution, its epipoles and the
     tensor with them) and MultiViewOps.trifocalToCameraMatrices, i.e. our validation,
     normalisation, linear solution and cameras (``estimate_trifocal``'s own ``_fit``), without
-    what every answer of ours also carries (SPEC §4: the residuals by optimal triangulation,
-    the distance to the manifold, the F's and epipoles of trifocal_from_cameras)."""
+    what every answer of ours also carries (docs/conventions.md §4: the residuals by optimal
+    triangulation, the distance to the manifold, the F's and epipoles of
+    trifocal_from_cameras)."""
     from app.geometry import estimation as est
     from app.geometry.estimation import linear
     from app.geometry.operations import Diagnostics

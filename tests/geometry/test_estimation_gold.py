@@ -4,13 +4,14 @@ answer on noise-free and noisy data against a scipy reference, its invariances, 
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
-from app.geometry.errors import DeadlineExceeded, InvalidInputError
+from app.geometry.errors import DeadlineExceeded, InvalidInputError, RankDeficientCameraError
 from app.geometry.estimation import estimate_trifocal, gold
 from app.geometry.estimation import measures as m
 from app.geometry.trifocal import tensor_from_cameras
@@ -225,6 +226,16 @@ class TestGoldStandard:
             for v in ((view,) if view is not None else (0, 1, 2)):
                 back[v] = np.linalg.solve(S, two.cameras[v])
             assert proportional_error(tensor(back).ravel(), tensor(one.cameras).ravel()) < 1e-7
+
+    def test_pixels_at_the_edge_of_the_doubles(self, rng):
+        # pixels near 1e-298 are conditioned by ~1e298: the start's frame is built without an
+        # overflow (each camera brought to unit magnitude first); the fit's cameras in those
+        # pixels are then refused by name (their singular values 1 and 1e-295), not by a NaN
+        _, _, x = points_scene(rng, 15, 1.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            with pytest.raises(RankDeficientCameraError, match="cameras"):
+                estimate_trifocal(points=2.0 ** -990 * x)
 
     def test_restarts_leave_a_poorer_minimum(self, monkeypatch):
         x = OTHER_MINIMUM_x

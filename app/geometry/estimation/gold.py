@@ -382,7 +382,12 @@ def _canonical_frame(Pn: Array) -> Array:
     the two parts. So the frame the fit starts in depends on the start's geometry only, not
     on the frame it came in: the answer is the same for any projective change of the start,
     and its conditioning is that of the cameras."""
-    C = centre_of_rows(Pn[0])        # its scale and sign change nothing below
+    # No camera's scale changes the frame (out is normalised below), so each is first brought
+    # to unit magnitude by a power of two (exact): a start at the edges of the doubles (pixels
+    # near 1e-300, conditioned by ~1e300) would overflow C's minors, cubes of P_1's entries,
+    # and a @ a. C's own scale and sign change nothing either.
+    Pn = np.ldexp(Pn, -np.frexp(np.max(np.abs(Pn), axis=(1, 2)))[1][:, None, None])
+    C = centre_of_rows(Pn[0])
     Q = Pn @ np.linalg.inv(np.vstack([Pn[0], C[None]]))
     A, a = Q[1, :, :3], Q[1, :, 3]
     aa = float(a @ a)
