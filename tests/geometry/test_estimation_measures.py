@@ -10,6 +10,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from app.geometry.errors import DegenerateConfigurationError, InvalidInputError
+from app.geometry.estimation import linear
 from app.geometry.estimation import measures as m
 from app.geometry.estimation import plucker as pl
 from app.geometry.estimation.lanes4 import spd_solve
@@ -146,6 +147,13 @@ class TestPointFit:
     def test_perturbed_cameras_give_non_zero_residuals(self, rng):
         P, _, x = scene_points(rng, 20)
         _zero_until_moved(rng, m.point_residuals, P, x, view=2)
+
+    def test_residuals_under_the_callers_normalisation_are_the_same(self, rng):
+        # an estimator passes its own normalisation: that of these points gives the same bits
+        P, _, x = scene_points(rng, 25)
+        x = x + rng.normal(size=x.shape)
+        own = linear.normalise(linear.correspondences(x, None, None)).nm
+        assert np.array_equal(m.point_residuals(P, x, conditioning=own), m.point_residuals(P, x))
 
     def test_rigid_motion_of_one_view_keeps_the_residuals(self, rng):
         P, _, x = scene_points(rng, 25)

@@ -354,15 +354,22 @@ def _layout(cameras: Any, obs: Any, core: tuple[int, int], name: str
     for b in range(mm.shape[0]):
         nz = (normalisation(points=mm[b]) if core[1] == 2 else normalisation(segments=mm[b]))
         H[b], s[b] = nz.H, nz.scale
-    Hb = H if not shared else np.broadcast_to(H, (B, 3, 3, 3))
-    Pn = np.einsum("bvij,bvjk->bvik", Hb, P)
+    Pn, xn, wv = _conditioned(P, H, s, mm)
+    return Pn, xn, wv, batch, mm, H
+
+
+def _conditioned(P: Array, H: Array, s: Array, mm: Array) -> tuple[Array, Array, Array]:
+    """Cameras P (B, 3, 3, 4) and observations mm (B', K, 3, c) in pixels conditioned by
+    Hartley's similarities H (B', 3, 3, 3) of scales s (B', 3) (B' = 1 when shared): the
+    cameras' rows for the lanes (3, 3, 4, B, 1), the observations (3, c, B', K) and
+    wv = 1 / s_v (3, B', 1)."""
+    Pn = np.einsum("bvij,bvjk->bvik", np.broadcast_to(H, P.shape[:1] + H.shape[1:]), P)
     Pn = Pn / np.sqrt(np.einsum("bvij,bvij->bv", Pn, Pn))[..., None, None]
-    ends = mm.reshape(mm.shape[:-1] + (core[1] // 2, 2))         # (B', K, 3, e, 2)
+    ends = mm.reshape(mm.shape[:-1] + (mm.shape[-1] // 2, 2))    # (B', K, 3, e, 2)
     xn = ends * s[:, None, :, None, None] + H[:, None, :, None, :2, 2]
     xn = xn.reshape(mm.shape)
     return (np.ascontiguousarray(Pn.transpose(1, 2, 3, 0)[..., None]),
-            np.ascontiguousarray(np.moveaxis(xn, (0, 1), (-2, -1))),
-            (1.0 / s).T[:, :, None], batch, mm, H)
+            np.ascontiguousarray(np.moveaxis(xn, (0, 1), (-2, -1))), (1.0 / s).T[:, :, None])
 
 
 def _sizes(P: Array, pix: Array, batch: tuple[int, ...], *cores: tuple[int, ...]
@@ -473,12 +480,10 @@ def point_residuals(cameras: Any, points: Any, *,
     points' own), without validating or normalising again and without the reprojections."""
     if conditioning is None:
         return point_fit(cameras, points).residuals
-    H, s = conditioning.H, conditioning.scale
-    Pn = np.einsum("vij,vjk->vik", H, cameras)
-    Pn = Pn / np.sqrt(np.einsum("vij,vij->v", Pn, Pn))[:, None, None]
-    x = np.ascontiguousarray((points * s[:, None] + H[:, :2, 2]).transpose(1, 2, 0))
-    _, r, _ = triangulate_lanes(Pn[..., None], x, (1.0 / s)[:, None], MAX_ITERATIONS)
-    out: Array = np.sqrt(_sum_squares(r) / 3.0)
+    P, x, wv = _conditioned(np.asarray(cameras)[None], conditioning.H[None],
+                            conditioning.scale[None], np.asarray(points)[None])
+    _, r, _ = triangulate_lanes(P, x, wv, MAX_ITERATIONS)
+    out: Array = np.sqrt(_sum_squares(r) / 3.0).reshape(-1)
     return out
 
 
