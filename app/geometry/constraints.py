@@ -276,17 +276,14 @@ def _small_residuals(T: Array, nl: NullLines) -> tuple[dict[str, Array], dict[st
     if rank_one:
         left = _settle_rank_one(left, nl.left2, nl.rank_one)
         right = _settle_rank_one(right, nl.right2, nl.rank_one)
-    if one:
-        src = np.concatenate([T.reshape(27), left.reshape(9), right.reshape(9),
-                              _SOURCE_TAIL_ONE])
-    else:
-        tail = _SOURCE_TAIL if m == 1 else np.broadcast_to(_SOURCE_TAIL, (m, 2))
-        src = np.concatenate([T.reshape((m, 27)), left.reshape((m, 9)), right.reshape((m, 9)),
-                              tail], axis=1)
+    lead = () if one else (m,)
+    tail = (_SOURCE_TAIL_ONE if one else _SOURCE_TAIL if m == 1
+            else np.broadcast_to(_SOURCE_TAIL, (m, 2)))
+    src = np.concatenate([T.reshape(lead + (27,)), left.reshape(lead + (9,)),
+                          right.reshape(lead + (9,)), tail], axis=-1)
     # the three factors of every term, (..., 3, 6 x 143), multiplied (g0 g1) g2 in that order
     # (two products over contiguous rows: about 1 us less than a reduction over the factors'
     # axis, or a gather by the table's own shape, for one tensor)
-    lead = () if one else (m,)
     g = src.take(_GATHER_FLAT, axis=-1).reshape(lead + (3, _TERMS))
     products = g[..., 0, :] * g[..., 1, :]
     products *= g[..., 2, :]
